@@ -1,0 +1,124 @@
+"""Plan a walk: walk description -> gait references -> DAE solution -> :class:`Plan`."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from models.registry import load_robot
+from models.robot import Robot
+from planner import bvp, ivp
+from planner.dae import DaeSystem
+from planner.feasibility import check_reach
+from planner.gait import GaitReference
+from planner.plan import Plan
+from planner.walk import WalkDescription
+from walkgen.errors import ConfigError, DivergenceError
+
+METHODS = ("bvp", "ivp")
+
+
+def make_dae(walk: WalkDescription, robot: Robot | None = None) -> DaeSystem:
+    robot = robot or load_robot(walk.robot)
+    gait = GaitReference(walk, robot.foot_lateral)
+    return DaeSystem(robot, gait, posture_joints=getattr(robot, "posture_joints", ()))
+
+
+def standing_guess(dae: DaeSystem) -> np.ndarray:
+    """A bent-knee posture at the prescribed height, then the standing state of Section 4."""
+    return dae.standing_state(0.0, dae.robot.q_neutral)
+
+
+def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None = None,
+              progress: Callable[[str], None] | None = None, tol: float = 1e-10) -> Plan:
+    """Plan ``walk`` by ``method`` ("bvp" or "ivp").
+
+    Raises :class:`~walkgen.errors.UnreachableStepError` before solving if a step cannot be
+    reached, :class:`~walkgen.errors.ConvergenceError` if Newton stalls, and for "ivp"
+    :class:`~walkgen.errors.DivergenceError` (with the plan up to divergence attached).
+    """
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    progress = progress or (lambda msg: None)
+    start = time.perf_counter()
+    dae = make_dae(walk, robot)
+    t = dae.gait.times()
+    check_reach(dae, t)
+    q_stand = standing_guess(dae)
+    timings = {}
+    if method == "bvp":
+        chi0 = initial_guess(dae, t, q_stand)
+        solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress)
+        chi, q, states, report = solver.solve(chi0, np.tile(q_stand, (t.size, 1)))
+        vel, acc = bvp.finite_differences(chi, solver.h)
+        v = np.stack([s.v for s in states])
+        a = np.stack([s.qdd(x) for s, x in zip(states, acc)])
+        solver_meta = {"newton_iterations": report.iterations, "residual_history_m": report.residual_history,
+                       "line_search_steps": report.step_history, "tolerance_m": tol}
+        timings["newton_s"] = report.seconds
+        plan = _assemble(dae, t, q, v, a, "bvp", solver_meta)
+    else:
+        chi, chi_d, last, divergence = ivp.integrate(dae, t, q_stand, progress=progress)
+        n = last + 1
+        q, v, a = _reconstruct(dae, t[:n], chi[:n], chi_d[:n], q_stand)
+        solver_meta = {"integrator": "scipy LSODA (Adams/BDF)", "integrated_to_s": float(t[last])}
+        if divergence is not None:
+            solver_meta["divergence"] = {"time_s": divergence.time, "cause": divergence.cause}
+        plan = _assemble(dae, t[:n], q, v, a, "ivp", solver_meta)
+        if divergence is not None:
+            plan.meta["timings"] = {"total_s": time.perf_counter() - start}
+            raise DivergenceError(
+                f"ivp: forward integration diverged at t = {divergence.time:.3f} s: {divergence.cause}. "
+                f"The ZMP equation's unstable mode (growth ~ e^(wt), w = sqrt(g/z_com)) makes forward "
+                f"integration run away; use --method bvp (the default).",
+                divergence.time, divergence.cause, partial=plan)
+    timings["total_s"] = time.perf_counter() - start
+    plan.meta["timings"] = timings
+    return plan
+
+
+def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray) -> np.ndarray:
+    """Base over the midpoint of the feet, offset as in the standing state (DESIGN.md)."""
+    g = dae.gait
+    mid = 0.5 * (g.sole("left", t).pos + g.sole("right", t).pos)
+    dae.constraints.at(q_stand)
+    chi_stand = dae.constraints.independent()
+    axes = list(dae.constraints.independent_axes)
+    return mid[:, axes] - mid[0, axes] + chi_stand
+
+
+def _reconstruct(dae: DaeSystem, t, chi, chi_d, q_start):
+    """q, q̇, q̈ from χ(t), χ̇(t) by the paper's position, velocity and acceleration analysis."""
+    ref, zmp = dae.references(t)
+    q_prev = q_start
+    Q, V, A = [], [], []
+    for k in range(t.size):
+        q = dae.position_analysis(chi[k], ref.pos[k], q_prev, t[k])
+        node = dae.analyse(q, chi_d[k], ref.vel[k], ref.acc[k], zmp.pos[k])
+        Q.append(q), V.append(node.v), A.append(node.qdd(node.chi_dd()))
+        q_prev = q
+    return np.array(Q), np.array(V), np.array(A)
+
+
+def _assemble(dae: DaeSystem, t, q, v, a, method: str, solver_meta: dict) -> Plan:
+    model, data, robot = dae.model, dae.data, dae.robot
+    ref, zmp_ref = dae.references(t)
+    zmp = np.array([dae.multibody_zmp(q[k], v[k], a[k]) for k in range(t.size)])
+    com = np.array([pin.centerOfMass(model, data, q[k]) for k in range(t.size)])
+    residual = np.array([dae.constraint_residual(q[k], ref.pos[k]) for k in range(t.size)])
+    contact = np.column_stack([dae.gait.in_contact(s, t) for s in ("left", "right")])
+    meta = {
+        "walk": dae.gait.walk.to_dict(),
+        "robot": {"name": robot.name, "mass_kg": dae.mass, "planar": robot.planar,
+                  "source": getattr(robot.description, "source", "")},
+        "solver": solver_meta,
+        "footsteps": [{"side": s, "x": float(xy[0]), "y": float(xy[1])} for s, xy in dae.gait.footprints],
+        "phases": [{"kind": p.kind, "t0": p.t0, "t1": p.t1, "stance": list(p.stance), "step": p.step}
+                   for p in dae.gait.phases],
+    }
+    return Plan(t=t, q=q, v=v, a=a, zmp_ref=zmp_ref.pos, zmp=zmp, com=com, contact=contact,
+                coordinate_names=robot.coordinate_names, planar=robot.planar, method=method,
+                constraint_residual=residual, meta=meta)

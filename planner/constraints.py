@@ -1,0 +1,209 @@
+r"""Driving constraints Φ(q, t) = 0 on Pinocchio frames, with Φ_q, Φ_t and γ.
+
+The paper writes the kinematic joints as constraints on Cartesian body coordinates, eq. (6),
+and the prescribed motions as driving constraints, eq. (9). In Pinocchio's joint coordinates
+the joints hold by construction, so Φ is the driving part alone:
+
+* base height and orientation (the paper's y1 and θ1),
+* each sole's position and orientation (x4, y4, θ4 and x7, y7, θ7),
+* for a humanoid, the joints not used for walking held at their standing posture.
+
+What is left free are the *independent coordinates* χ = s(q): the base's world x (and y in 3D),
+the paper's x1. Eqs. (11)-(13) become
+
+.. math::
+
+    Φ_q \dot q = -Φ_t, \qquad Φ_q \ddot q = γ = \ddot p_d - \dot J \dot q,
+
+where :math:`\dot J \dot q` is the frame's classical acceleration at zero :math:`\ddot q`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from models.robot import Robot
+from planner.gait import GaitReference, Trajectory
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+LOCAL = pin.ReferenceFrame.LOCAL
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One block of constraint rows on a frame (or on joints, ``kind == 'posture'``)."""
+
+    label: str  #: for messages, e.g. "left_sole.z"
+    kind: str  #: "translation", "pitch", "rotation" or "posture"
+    frame: str | None = None
+    axes: tuple = ()  #: translation axes (0, 1, 2) of the world frame
+    joints: tuple = ()  #: (q index, v index) pairs for posture rows
+    target: object = None  #: t -> Trajectory (translation, pitch); a rotation matrix; joint values
+
+
+class DrivingConstraints:
+    """Φ(q, t) for a robot walking a gait. ``m`` rows; Φ_q is m x nv.
+
+    Use :meth:`at` to compute Pinocchio kinematics once per configuration, then read
+    :meth:`residual`, :meth:`jacobian`, :meth:`velocity_rhs` and :meth:`gamma` from it.
+    """
+
+    def __init__(self, robot: Robot, gait: GaitReference, posture_joints: tuple = ()):
+        self.robot = robot
+        self.gait = gait
+        self.model = robot.model
+        self.data = robot.model.createData()
+        w = gait.walk
+        rows: list[Row] = []
+        base = robot.base_frame
+        rows.append(Row("base.z", "translation", base, (2,), target=gait.base_height))
+        if robot.planar:
+            rows.append(Row("base.pitch", "pitch", base, target=gait.base_pitch))
+            for side, frame in robot.sole_frames.items():
+                rows.append(Row(f"{frame}.xz", "translation", frame, (0, 2),
+                                target=(lambda t, s=side: _select(gait.sole(s, t), (0, 2)))))
+                rows.append(Row(f"{frame}.pitch", "pitch", frame, target=gait.foot_pitch))
+        else:
+            rows.append(Row("base.rotation", "rotation", base, target=_pitch_matrix(w.base_pitch)))
+            for side, frame in robot.sole_frames.items():
+                rows.append(Row(f"{frame}.xyz", "translation", frame, (0, 1, 2),
+                                target=(lambda t, s=side: _select(gait.sole(s, t), (0, 1, 2)))))
+                rows.append(Row(f"{frame}.rotation", "rotation", frame, target=_pitch_matrix(w.foot_pitch)))
+            if posture_joints:
+                idx = tuple((self.model.joints[self.model.getJointId(n)].idx_q,
+                             self.model.joints[self.model.getJointId(n)].idx_v) for n in posture_joints)
+                values = np.array([robot.q_neutral[iq] for iq, _ in idx])
+                rows.append(Row("posture", "posture", joints=idx, target=values))
+        self.rows = rows
+        self.frame_ids = {r.frame: robot.frame_id(r.frame) for r in rows if r.frame}
+        self.sizes = [self._size(r) for r in rows]
+        self.m = int(sum(self.sizes))
+        # Independent coordinates χ = s(q): the base's world x (and y).
+        self.independent_axes = (0,) if robot.planar else (0, 1)
+        self.n_independent = len(self.independent_axes)
+        self.base_id = robot.frame_id(robot.base_frame)
+
+    @staticmethod
+    def _size(r: Row) -> int:
+        return {"translation": len(r.axes), "pitch": 1, "rotation": 3, "posture": len(r.joints)}[r.kind]
+
+    def row_labels(self) -> list[str]:
+        out = []
+        for r, n in zip(self.rows, self.sizes):
+            out += [f"{r.label}[{i}]" for i in range(n)] if n > 1 else [r.label]
+        return out
+
+    def references(self, t) -> Trajectory:
+        """Prescribed values, velocities and accelerations of every row at times ``t``: (T, m) each.
+
+        Rotation rows hold zeros (their target is a fixed orientation); posture rows hold the
+        standing joint values.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        pos, vel, acc = [], [], []
+        for r, n in zip(self.rows, self.sizes):
+            if r.kind in ("translation", "pitch"):
+                tr = r.target(t)
+                pos.append(tr.pos), vel.append(tr.vel), acc.append(tr.acc)
+            else:
+                zero = np.zeros((t.size, n))
+                pos.append(zero + (r.target if r.kind == "posture" else 0.0)), vel.append(zero), acc.append(zero)
+        return Trajectory(np.hstack(pos), np.hstack(vel), np.hstack(acc))
+
+    # ------------------------------------------------------------------ kinematics
+    def at(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
+        """Compute placements and Jacobians at q (and velocities, zero-q̈ accelerations at v)."""
+        m, d = self.model, self.data
+        if v is None:
+            pin.computeJointJacobians(m, d, q)
+        else:
+            pin.forwardKinematics(m, d, q, v, np.zeros(m.nv))
+            pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+
+    def _jac(self, frame: str, ref=LWA) -> np.ndarray:
+        return pin.getFrameJacobian(self.model, self.data, self.frame_ids[frame], ref)
+
+    # ------------------------------------------------------------------ Φ, Φ_q
+    def residual(self, q: np.ndarray, ref_pos: np.ndarray) -> np.ndarray:
+        """Φ(q, t) after :meth:`at` (q); ``ref_pos`` = ``references(t).pos[k]``. Units: m and rad."""
+        out = []
+        for r in self.rows:
+            if r.kind == "posture":
+                out.append(np.array([q[iq] for iq, _ in r.joints]))
+                continue
+            oMf = self.data.oMf[self.frame_ids[r.frame]]
+            if r.kind == "translation":
+                out.append(oMf.translation[list(r.axes)])
+            elif r.kind == "pitch":
+                R = oMf.rotation
+                out.append(np.array([np.arctan2(R[0, 2], R[0, 0])]))
+            else:
+                out.append(pin.log3(r.target.T @ oMf.rotation))
+        return np.concatenate(out) - ref_pos
+
+    def jacobian(self) -> np.ndarray:
+        """Φ_q (m x nv) after :meth:`at`."""
+        out = []
+        for r in self.rows:
+            if r.kind == "posture":
+                J = np.zeros((len(r.joints), self.model.nv))
+                for i, (_, iv) in enumerate(r.joints):
+                    J[i, iv] = 1.0
+                out.append(J)
+            elif r.kind == "translation":
+                out.append(self._jac(r.frame)[list(r.axes)])
+            elif r.kind == "pitch":
+                out.append(self._jac(r.frame)[4:5])
+            else:
+                R = self.data.oMf[self.frame_ids[r.frame]].rotation
+                out.append(pin.Jlog3(r.target.T @ R) @ self._jac(r.frame, LOCAL)[3:6])
+        return np.vstack(out)
+
+    def gamma(self, ref_acc: np.ndarray) -> np.ndarray:
+        """γ = p̈_d - J̇ q̇ (eq. 13) after :meth:`at` (q, v); ``ref_acc`` = ``references(t).acc[k]``.
+
+        The velocity equation (11) needs no method: -Φ_t is ``references(t).vel[k]``.
+        """
+        m, d = self.model, self.data
+        out = []
+        for r, n in zip(self.rows, self.sizes):
+            if r.kind == "posture":
+                out.append(np.zeros(n))
+                continue
+            fid = self.frame_ids[r.frame]
+            if r.kind == "rotation":
+                out.append(pin.getFrameClassicalAcceleration(m, d, fid, LOCAL).angular)
+            elif r.kind == "translation":
+                out.append(pin.getFrameClassicalAcceleration(m, d, fid, LWA).linear[list(r.axes)])
+            else:
+                out.append(pin.getFrameClassicalAcceleration(m, d, fid, LWA).angular[1:2])
+        return ref_acc - np.concatenate(out)
+
+    # ------------------------------------------------------------------ χ = s(q)
+    def independent(self) -> np.ndarray:
+        """χ = s(q): base world x (and y) [m], after :meth:`at`."""
+        return self.data.oMf[self.base_id].translation[list(self.independent_axes)].copy()
+
+    def independent_jacobian(self) -> np.ndarray:
+        """S = ∂s/∂q (n_i x nv)."""
+        return pin.getFrameJacobian(self.model, self.data, self.base_id, LWA)[list(self.independent_axes)]
+
+    def independent_bias(self) -> np.ndarray:
+        """σ = Ṡ q̇, so that χ̈ = S q̈ + σ, after :meth:`at` (q, v)."""
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.base_id, LWA)
+        return acc.linear[list(self.independent_axes)].copy()
+
+
+def _select(traj: Trajectory, axes) -> Trajectory:
+    ax = list(axes)
+    return Trajectory(traj.pos[:, ax], traj.vel[:, ax], traj.acc[:, ax])
+
+
+def _pitch_matrix(pitch: float) -> np.ndarray:
+    c, s = np.cos(pitch), np.sin(pitch)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
