@@ -12,6 +12,7 @@ from models.registry import load_robot
 from models.robot import Robot
 from planner import bvp, ivp
 from planner.dae import DaeSystem
+from planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
 from planner.feasibility import check_reach
 from planner.gait import GaitReference
 from planner.plan import Plan
@@ -52,22 +53,21 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
     if method == "bvp":
         chi0 = initial_guess(dae, t, q_stand)
         solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress)
-        chi, q, states, report = solver.solve(chi0, np.tile(q_stand, (t.size, 1)))
-        vel, acc = bvp.finite_differences(chi, solver.h)
-        v = np.stack([s.v for s in states])
-        a = np.stack([s.qdd(x) for s, x in zip(states, acc)])
+        nodes, report = solver.solve(chi0, np.tile(q_stand, (t.size, 1)))
         solver_meta = {"newton_iterations": report.iterations, "residual_history_m": report.residual_history,
-                       "line_search_steps": report.step_history, "tolerance_m": tol}
+                       "line_search_steps": report.step_history, "tolerance_m": tol,
+                       "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
+                       "(planner.discrete)"}
         timings["newton_s"] = report.seconds
-        plan = _assemble(dae, t, q, v, a, "bvp", solver_meta)
+        plan = _assemble(dae, t, nodes.q, "bvp", solver_meta)
     else:
         chi, chi_d, last, divergence = ivp.integrate(dae, t, q_stand, progress=progress)
         n = last + 1
-        q, v, a = _reconstruct(dae, t[:n], chi[:n], chi_d[:n], q_stand)
+        q = _reconstruct(dae, t[:n], chi[:n], q_stand)
         solver_meta = {"integrator": "scipy LSODA (Adams/BDF)", "integrated_to_s": float(t[last])}
         if divergence is not None:
             solver_meta["divergence"] = {"time_s": divergence.time, "cause": divergence.cause}
-        plan = _assemble(dae, t[:n], q, v, a, "ivp", solver_meta)
+        plan = _assemble(dae, t[:n], q, "ivp", solver_meta)
         if divergence is not None:
             plan.meta["timings"] = {"total_s": time.perf_counter() - start}
             raise DivergenceError(
@@ -90,23 +90,28 @@ def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray) -> np.ndar
     return mid[:, axes] - mid[0, axes] + chi_stand
 
 
-def _reconstruct(dae: DaeSystem, t, chi, chi_d, q_start):
-    """q, q̇, q̈ from χ(t), χ̇(t) by the paper's position, velocity and acceleration analysis."""
-    ref, zmp = dae.references(t)
-    q_prev = q_start
-    Q, V, A = [], [], []
+def _reconstruct(dae: DaeSystem, t, chi, q_start):
+    """q from χ(t) by the paper's position analysis (eqs. 15-16)."""
+    ref = dae.constraints.references(t)
+    out = [q_start]
     for k in range(t.size):
-        q = dae.position_analysis(chi[k], ref.pos[k], q_prev, t[k])
-        node = dae.analyse(q, chi_d[k], ref.vel[k], ref.acc[k], zmp.pos[k])
-        Q.append(q), V.append(node.v), A.append(node.qdd(node.chi_dd()))
-        q_prev = q
-    return np.array(Q), np.array(V), np.array(A)
+        out.append(dae.position_analysis(chi[k], ref.pos[k], out[-1], t[k]))
+    return np.array(out[1:])
 
 
-def _assemble(dae: DaeSystem, t, q, v, a, method: str, solver_meta: dict) -> Plan:
+def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
+    """Velocities, accelerations and the ZMP of the sampled motion, as anyone would recompute them."""
     model, data, robot = dae.model, dae.data, dae.robot
     ref, zmp_ref = dae.references(t)
-    zmp = np.array([dae.multibody_zmp(q[k], v[k], a[k]) for k in range(t.size)])
+    h = float(t[1] - t[0])
+    v, a = finite_difference_velocity(model, q, h)
+    bodies = BodySet.of(model)
+    zmp = discrete_zmp(bodies, *sample_bodies(model, q, bodies), h)
+    # The same motion's ZMP by Pinocchio's centroidal dynamics (continuous form, at the samples'
+    # finite-difference q̇, q̈): agrees with the sampled-motion ZMP to O(h^2).
+    zmp_centroidal = np.array([dae.multibody_zmp(q[k], v[k], a[k]) for k in range(t.size)])
+    n = 1 if robot.planar else 2
+    solver_meta["max_zmp_error_centroidal_m"] = float(np.max(np.abs(zmp_centroidal[:, :n] - zmp_ref.pos[:, :n])))
     com = np.array([pin.centerOfMass(model, data, q[k]) for k in range(t.size)])
     residual = np.array([dae.constraint_residual(q[k], ref.pos[k]) for k in range(t.size)])
     contact = np.column_stack([dae.gait.in_contact(s, t) for s in ("left", "right")])

@@ -78,8 +78,8 @@ class DaeSystem:
         self.robot = robot
         self.gait = gait
         self.model = robot.model
-        self.data = self.model.createData()
         self.constraints = DrivingConstraints(robot, gait, posture_joints)
+        self.data = self.constraints.data  # one Data: the last kinematics computed is the one read
         self.n_i = self.constraints.n_independent
         self.tol = tol  #: position analysis tolerance on max |Φ| [m, rad]
         self.max_iter = max_iter
@@ -97,7 +97,10 @@ class DaeSystem:
     # ------------------------------------------------------------------ eqs. (15)-(16)
     def position_analysis(self, chi: np.ndarray, ref_pos: np.ndarray, q_guess: np.ndarray,
                           t: float = float("nan")) -> np.ndarray:
-        """Solve Φ(q, t) = 0 with χ(q) = χ by Newton (eqs. 15-16), starting at ``q_guess``."""
+        """Solve Φ(q, t) = 0 with χ(q) = χ by Newton (eqs. 15-16), starting at ``q_guess``.
+
+        On return ``self.data`` holds the kinematics of the solution.
+        """
         c, model = self.constraints, self.model
         q = q_guess.copy()
         err = np.inf
@@ -107,7 +110,7 @@ class DaeSystem:
             err = np.max(np.abs(F))
             if err <= self.tol:
                 return q
-            M = np.vstack([c.jacobian(), c.independent_jacobian()])
+            M = self.partition_matrix()
             try:
                 dq = np.linalg.solve(M, -F)
             except np.linalg.LinAlgError:
@@ -120,13 +123,23 @@ class DaeSystem:
             f"position analysis failed at t = {t:.3f} s (max |Φ| = {err:.2e} after {self.max_iter} "
             f"iterations): {cause}", cause)
 
+    def partition_matrix(self) -> np.ndarray:
+        """M = [Φ_q; S] of eqs. (15) and (17), after ``constraints.at(q)``."""
+        return np.vstack([self.constraints.jacobian(), self.constraints.independent_jacobian()])
+
+    def tangent(self) -> np.ndarray:
+        """∂q/∂χ at fixed t (nv x n_i): eq. (17) with χ̇ = I and Φ_t = 0, at the last ``at(q)``."""
+        rhs = np.zeros((self.model.nv, self.n_i))
+        rhs[self.constraints.m:] = np.eye(self.n_i)
+        return np.linalg.solve(self.partition_matrix(), rhs)
+
     # ------------------------------------------------------------------ eqs. (17)-(18)
     def analyse(self, q: np.ndarray, chi_d: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray,
                 zmp_ref: np.ndarray) -> NodeState:
         """Velocity analysis (eq. 17) and the acceleration terms of eq. (18) at a solved q."""
         c = self.constraints
         c.at(q)
-        M = np.vstack([c.jacobian(), c.independent_jacobian()])
+        M = self.partition_matrix()
         m = c.m
         rhs_v = np.concatenate([ref_vel, chi_d])
         lu = _lu(M)

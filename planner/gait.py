@@ -11,8 +11,10 @@ Footprints are ``step_length`` apart: step 1 puts the first foot one step ahead,
 move the rear foot two step lengths (a stride), step N brings the rear foot alongside.
 The desired ZMP sits at the stance sole's centre in single support, at the midpoint of the
 feet while standing, and moves between them across each double support by a quintic
-smoothstep (C2). Swing feet follow a quintic smoothstep forward and a C2 bump upward, so
-velocity and acceleration vanish at lift-off and touch-down.
+smoothstep (C2). Swing feet follow a septic smoothstep forward and a bump upward (each
+time-warped, see :data:`SWING_FORWARD`), both C3:
+velocity, acceleration and jerk vanish at lift-off and touch-down, so the feet's accelerations
+are continuous and finite differences of the sampled plan converge at second order.
 """
 
 from __future__ import annotations
@@ -36,14 +38,49 @@ def smoothstep(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
-def bump(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """64 t^3 (1-t)^3 on [0, 1] (peak 1 at t = 1/2), zero outside; C2 at both ends."""
+def smoothstep7(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Septic 35t^4 - 84t^5 + 70t^6 - 20t^7 on [0, 1]: velocity, acceleration and jerk vanish at both ends."""
     t = np.clip(tau, 0.0, 1.0)
     inside = (tau > 0.0) & (tau < 1.0)
-    b = 64 * t**3 * (1 - t) ** 3
-    db = np.where(inside, 192 * t**2 * (1 - t) ** 2 * (1 - 2 * t), 0.0)
-    ddb = np.where(inside, 384 * t * (1 - t) * ((1 - 2 * t) ** 2 - t * (1 - t)), 0.0)
+    s = t**4 * (35 - 84 * t + 70 * t**2 - 20 * t**3)
+    ds = np.where(inside, 140 * t**3 * (1 - t) ** 3, 0.0)
+    dds = np.where(inside, 420 * t**2 * (1 - t) ** 2 * (1 - 2 * t), 0.0)
+    return s, ds, dds
+
+
+def warp(profile, kappa: float):
+    """Compose ``profile`` with the time warp w(t) = t + kappa t (1 - t), |kappa| < 1.
+
+    w is monotone with w(0) = 0, w(1) = 1, so the end conditions of ``profile`` are kept;
+    kappa > 0 runs the profile early (fast start, slow finish), kappa < 0 late.
+    """
+
+    def warped(tau: np.ndarray):
+        tau = np.asarray(tau, dtype=float)
+        w = tau + kappa * tau * (1 - tau)
+        dw = 1 + kappa * (1 - 2 * tau)
+        s, ds, dds = profile(np.where((tau > 0) & (tau < 1), w, tau))
+        return s, ds * dw, dds * dw**2 - 2 * kappa * ds
+
+    return warped
+
+
+def bump(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """256 t^4 (1-t)^4 on [0, 1] (peak 1 at t = 1/2), zero outside; C3 at both ends."""
+    t = np.clip(tau, 0.0, 1.0)
+    inside = (tau > 0.0) & (tau < 1.0)
+    u = t * (1 - t)
+    b = 256 * u**4
+    db = np.where(inside, 1024 * u**3 * (1 - 2 * t), 0.0)
+    ddb = np.where(inside, 1024 * u**2 * (3 * (1 - 2 * t) ** 2 - 2 * u), 0.0)
     return b, db, ddb
+
+
+#: Swing-foot profiles. The foot rises quickly and sets down slowly (lift peaks at 38 % of the
+#: swing), and moves forward mostly once lifted: on the paper's robot this keeps the swing knee
+#: bent (>= 0.4 rad) at touch-down, where a symmetric profile nearly straightens it.
+SWING_FORWARD = warp(smoothstep7, -0.7)
+SWING_LIFT = warp(bump, 0.5)
 
 
 @dataclass(frozen=True)
@@ -182,8 +219,8 @@ class GaitReference:
             inside = (tau > 0.0) & (tau < 1.0)
             if not inside.any():
                 continue
-            s, ds, dds = smoothstep(tau[inside])
-            b, db, ddb = bump(tau[inside])
+            s, ds, dds = SWING_FORWARD(tau[inside])
+            b, db, ddb = SWING_LIFT(tau[inside])
             delta = ph.swing_to - ph.swing_from
             T = ph.duration
             pos[inside, :2] = ph.swing_from + s[:, None] * delta

@@ -115,3 +115,92 @@ def library_versions() -> dict:
 
     return {"python": platform.python_version(), "pinocchio": pinocchio.__version__,
             "numpy": numpy.__version__, "scipy": scipy.__version__}
+
+
+@dataclass(frozen=True)
+class PlanTable:
+    """A ``plan.csv`` read back: every column by name, uniformly sampled."""
+
+    path: str
+    columns: dict  #: name -> (T,) array
+    coordinate_names: tuple  #: the configuration columns present, in file order
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.columns["t"]
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def planar(self) -> bool:
+        return "base_pitch" in self.columns
+
+    def q(self) -> np.ndarray:
+        return np.column_stack([self.columns[n] for n in self.coordinate_names])
+
+    def get(self, name: str, default=None):
+        return self.columns.get(name, default)
+
+
+#: The columns a planar plan must have, in order (issue 2).
+PLANAR_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle",
+                   "r_hip", "r_knee", "r_ankle", "zmp_ref_x", "zmp_x")
+SPATIAL_BASE = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")
+
+
+def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
+    """Read and check a plan file; every problem raises :class:`PlanFileError` naming it."""
+    from walkgen.errors import PlanFileError
+
+    path = Path(path)
+    if not path.is_file():
+        raise PlanFileError(f"plan file {str(path)!r} does not exist")
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanFileError(f"cannot read plan file {str(path)!r}: {exc}") from None
+    if not rows:
+        raise PlanFileError(f"plan file {str(path)!r} is empty")
+    header = [h.strip() for h in rows[0]]
+    body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+    spatial = "base_qw" in header
+    if required is None:
+        required = (("t", *SPATIAL_BASE, "zmp_ref_x", "zmp_ref_y") if spatial else PLANAR_REQUIRED[:-1])
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise PlanFileError(f"plan file {str(path)!r} is missing column{'s' if len(missing) > 1 else ''} "
+                            f"{', '.join(missing)}; it has: {', '.join(header)}")
+    if len(body) < 3:
+        raise PlanFileError(f"plan file {str(path)!r} has {len(body)} samples; at least 3 are needed")
+    try:
+        data = np.array([[float(c) for c in r] for r in body])
+    except ValueError as exc:
+        raise PlanFileError(f"plan file {str(path)!r} has a non-numeric value: {exc}") from None
+    if data.shape[1] != len(header):
+        raise PlanFileError(f"plan file {str(path)!r}: rows have {data.shape[1]} values for {len(header)} columns")
+    if not np.all(np.isfinite(data)):
+        bad = header[int(np.argwhere(~np.isfinite(data))[0, 1])]
+        raise PlanFileError(f"plan file {str(path)!r} has non-finite values in column {bad!r}")
+    cols = {name: data[:, i] for i, name in enumerate(header)}
+    t = cols["t"]
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise PlanFileError(f"plan file {str(path)!r}: time does not increase at row {k + 2} (t = {t[k + 1]} s)")
+    if np.max(np.abs(dt - dt.mean())) > 1e-6 * max(dt.mean(), 1e-9) + 1e-9:
+        k = int(np.argmax(np.abs(dt - dt.mean())))
+        raise PlanFileError(f"plan file {str(path)!r}: time is not uniformly sampled (step {dt[k]:.6g} s at "
+                            f"row {k + 2}, mean {dt.mean():.6g} s)")
+    if spatial:
+        joints = tuple(h for h in header if h not in ("t", *SPATIAL_BASE) and not _is_extra(h))
+        names = (*SPATIAL_BASE, *joints)
+    else:
+        names = PLANAR_REQUIRED[1:10]
+    return PlanTable(str(path), cols, names)
+
+
+def _is_extra(name: str) -> bool:
+    return name.startswith(("zmp_", "com_")) or name.endswith("_contact")
