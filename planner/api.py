@@ -19,7 +19,7 @@ from planner.plan import Plan
 from planner.walk import WalkDescription
 from walkgen.errors import ConfigError, DivergenceError
 
-METHODS = ("bvp", "ivp")
+METHODS = ("bvp", "ivp", "preview", "preview2")
 
 
 def make_dae(walk: WalkDescription, robot: Robot | None = None) -> DaeSystem:
@@ -35,7 +35,8 @@ def standing_guess(dae: DaeSystem) -> np.ndarray:
 
 def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None = None,
               progress: Callable[[str], None] | None = None, tol: float = 1e-10) -> Plan:
-    """Plan ``walk`` by ``method`` ("bvp" or "ivp").
+    """Plan ``walk`` by ``method``: "bvp" (default), "ivp" (the paper's forward integration),
+    "preview" / "preview2" (ZMP preview control on the cart-table model, one or two stages).
 
     Raises :class:`~walkgen.errors.UnreachableStepError` before solving if a step cannot be
     reached, :class:`~walkgen.errors.ConvergenceError` if Newton stalls, and for "ivp"
@@ -60,6 +61,11 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
                        "(planner.discrete)"}
         timings["newton_s"] = report.seconds
         plan = _assemble(dae, t, nodes.q, "bvp", solver_meta)
+    elif method in ("preview", "preview2"):
+        from planner.preview import plan_preview
+
+        q, solver_meta = plan_preview(dae, t, q_stand, two_stage=(method == "preview2"), progress=progress)
+        plan = _assemble(dae, t, q, method, solver_meta)
     else:
         chi, chi_d, last, divergence = ivp.integrate(dae, t, q_stand, progress=progress)
         n = last + 1

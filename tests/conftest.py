@@ -1,0 +1,38 @@
+"""Shared fixtures: plans are expensive, so each walk is planned once per test session."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def _plan(tmp_path_factory, name: str, **walk):
+    from planner import WalkDescription, plan_walk
+
+    plan = plan_walk(WalkDescription(**walk), "bvp")
+    out = tmp_path_factory.mktemp(name)
+    plan.write(out)
+    return plan, out / "plan.csv"
+
+
+@pytest.fixture(scope="session")
+def default_plan(tmp_path_factory):
+    """(Plan, path to plan.csv) of the default walk (the paper's robot and walk, 4 steps)."""
+    return _plan(tmp_path_factory, "default")
+
+
+@pytest.fixture(scope="session")
+def ten_step_plan(tmp_path_factory):
+    """(Plan, path to plan.csv) of a 10-step walk."""
+    return _plan(tmp_path_factory, "ten", steps=10)
+
+
+@pytest.fixture(scope="session")
+def paper_robot():
+    from models import load_robot
+
+    return load_robot()
