@@ -16,6 +16,7 @@ from planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, 
 from planner.feasibility import check_reach
 from planner.gait import GaitReference
 from planner.plan import Plan
+from planner.zmp import GRAVITY
 from planner.walk import WalkDescription
 from walkgen.errors import ConfigError, DivergenceError
 
@@ -54,7 +55,7 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
     if method == "bvp":
         chi0 = initial_guess(dae, t, q_stand)
         solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress)
-        nodes, report = solver.solve(chi0, np.tile(q_stand, (t.size, 1)))
+        nodes, report = solver.solve(chi0)
         solver_meta = {"newton_iterations": report.iterations, "residual_history_m": report.residual_history,
                        "line_search_steps": report.step_history, "tolerance_m": tol,
                        "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
@@ -86,14 +87,37 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
     return plan
 
 
-def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray) -> np.ndarray:
-    """Base over the midpoint of the feet, offset as in the standing state (DESIGN.md)."""
+def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray, kind: str = "lipm") -> np.ndarray:
+    r"""Starting χ(t) for Newton.
+
+    ``"lipm"`` (default): the linear inverted pendulum at the standing CoM height z_c, solved
+    over the whole horizon like the DAE itself, :math:`\ddot x = (g / z_c)(x - p_{ref})` with
+    rest at both ends (a tridiagonal system), shifted by the standing base-CoM offset.
+    ``"midpoint"``: the base over the midpoint of the feet (DESIGN.md; needs the line search).
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     g = dae.gait
-    mid = 0.5 * (g.sole("left", t).pos + g.sole("right", t).pos)
     dae.constraints.at(q_stand)
     chi_stand = dae.constraints.independent()
     axes = list(dae.constraints.independent_axes)
-    return mid[:, axes] - mid[0, axes] + chi_stand
+    com = pin.centerOfMass(dae.model, dae.data, q_stand)
+    if kind == "midpoint":
+        mid = 0.5 * (g.sole("left", t).pos + g.sole("right", t).pos)
+        return mid[:, axes] - mid[0, axes] + chi_stand
+    if kind != "lipm":
+        raise ConfigError(f"unknown initial guess {kind!r}; valid: lipm, midpoint")
+    h, n = float(t[1] - t[0]), t.size
+    w2 = GRAVITY / com[2]
+    upper = np.full(n - 1, 1 / h**2)
+    lower = upper.copy()
+    upper[0] = lower[-1] = 2 / h**2  # mirrored ghost nodes: rest at both ends
+    A = sp.diags([lower, np.full(n, -2 / h**2 - w2), upper], [-1, 0, 1], format="csc")
+    lu = spla.splu(A)
+    p = g.zmp(t).pos
+    x = np.column_stack([lu.solve(-w2 * p[:, i]) for i in range(len(axes))])
+    return x - com[axes] + chi_stand
 
 
 def _reconstruct(dae: DaeSystem, t, chi, q_start):

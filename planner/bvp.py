@@ -77,16 +77,26 @@ class BvpSolver:
         self.n_i = dae.n_i
 
     # ------------------------------------------------------------------ nodes
-    def solve_nodes(self, chi: np.ndarray, q_guess: np.ndarray) -> Nodes:
-        """Position analysis at every node; raises PositionAnalysisError at the first failure."""
+    def solve_nodes(self, chi: np.ndarray, q_guess: np.ndarray | None) -> Nodes:
+        """Position analysis at every node; raises PositionAnalysisError at the first failure.
+
+        ``q_guess`` (T, nq) starts each node's Newton iteration; ``None`` continues from the
+        previous node instead (the first node starts at the robot's neutral posture).
+        """
         dae = self.dae
         T = len(self.t)
-        q = np.empty_like(q_guess)
+        q = np.empty((T, dae.model.nq))
         tangent = np.empty((T, dae.model.nv, self.n_i))
         c = np.empty((T, len(self.bodies.mass), 3))
         R = np.empty((T, len(self.bodies.mass), 3, 3))
         for k in range(T):
-            q[k] = dae.position_analysis(chi[k], self.ref.pos[k], q_guess[k], self.t[k])
+            if q_guess is not None:
+                guess = q_guess[k]
+            elif k == 0:
+                guess = dae.robot.q_neutral
+            else:
+                guess = pin.integrate(dae.model, q[k - 1], tangent[k - 1] @ (chi[k] - chi[k - 1]))
+            q[k] = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
             tangent[k] = dae.tangent()
             c[k], R[k] = self.bodies.sample(dae.data)
         return Nodes(chi, q, tangent, c, R)
@@ -123,11 +133,14 @@ class BvpSolver:
                              shape=(T * ni, T * ni))
 
     # ------------------------------------------------------------------ Newton
-    def solve(self, chi0: np.ndarray, q0: np.ndarray) -> tuple[Nodes, BvpReport]:
-        """Newton from χ = ``chi0`` (T, n_i) with position-analysis guesses ``q0``."""
+    def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
+        """Newton from χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
         report = BvpReport()
-        nodes = self.solve_nodes(chi0.copy(), q0)
+        try:
+            nodes = self.solve_nodes(chi0.copy(), None)
+        except PositionAnalysisError as exc:
+            raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
         R = self.residual(nodes.c, nodes.R)
         err, worst = np.inf, 0
         for it in range(self.max_iter + 1):

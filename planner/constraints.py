@@ -86,6 +86,7 @@ class DrivingConstraints:
         self.independent_axes = (0,) if robot.planar else (0, 1)
         self.n_independent = len(self.independent_axes)
         self.base_id = robot.frame_id(robot.base_frame)
+        self._compile()
 
     @staticmethod
     def _size(r: Row) -> int:
@@ -125,44 +126,57 @@ class DrivingConstraints:
             pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
 
-    def _jac(self, frame: str, ref=LWA) -> np.ndarray:
-        return pin.getFrameJacobian(self.model, self.data, self.frame_ids[frame], ref)
-
     # ------------------------------------------------------------------ Φ, Φ_q
+    def _compile(self) -> None:
+        """Row blocks as (start, size, kind, frame id, selected rows, target) for the hot loops."""
+        ops, start = [], 0
+        for r, n in zip(self.rows, self.sizes):
+            fid = self.frame_ids.get(r.frame, -1)
+            if r.kind == "translation":
+                sel = np.array(r.axes)
+            elif r.kind == "pitch":
+                sel = np.array([4])  # angular y of the LOCAL_WORLD_ALIGNED Jacobian
+            elif r.kind == "posture":
+                sel = np.array([iv for _, iv in r.joints])
+            else:
+                sel = np.arange(3, 6)
+            ops.append((start, n, r.kind, fid, sel, r))
+            start += n
+        self._ops = ops
+        self._posture_q = {id(r): np.array([iq for iq, _ in r.joints]) for r in self.rows if r.kind == "posture"}
+
     def residual(self, q: np.ndarray, ref_pos: np.ndarray) -> np.ndarray:
         """Φ(q, t) after :meth:`at` (q); ``ref_pos`` = ``references(t).pos[k]``. Units: m and rad."""
-        out = []
-        for r in self.rows:
-            if r.kind == "posture":
-                out.append(np.array([q[iq] for iq, _ in r.joints]))
-                continue
-            oMf = self.data.oMf[self.frame_ids[r.frame]]
-            if r.kind == "translation":
-                out.append(oMf.translation[list(r.axes)])
-            elif r.kind == "pitch":
-                R = oMf.rotation
-                out.append(np.array([np.arctan2(R[0, 2], R[0, 0])]))
+        out = np.empty(self.m)
+        oMf = self.data.oMf
+        for start, n, kind, fid, sel, r in self._ops:
+            if kind == "translation":
+                out[start:start + n] = oMf[fid].translation[sel]
+            elif kind == "pitch":
+                R = oMf[fid].rotation
+                out[start] = np.arctan2(R[0, 2], R[0, 0])
+            elif kind == "posture":
+                out[start:start + n] = q[self._posture_q[id(r)]]
             else:
-                out.append(pin.log3(r.target.T @ oMf.rotation))
-        return np.concatenate(out) - ref_pos
+                out[start:start + n] = pin.log3(r.target.T @ oMf[fid].rotation)
+        return out - ref_pos
 
     def jacobian(self) -> np.ndarray:
         """Φ_q (m x nv) after :meth:`at`."""
-        out = []
-        for r in self.rows:
-            if r.kind == "posture":
-                J = np.zeros((len(r.joints), self.model.nv))
-                for i, (_, iv) in enumerate(r.joints):
-                    J[i, iv] = 1.0
-                out.append(J)
-            elif r.kind == "translation":
-                out.append(self._jac(r.frame)[list(r.axes)])
-            elif r.kind == "pitch":
-                out.append(self._jac(r.frame)[4:5])
+        model, data = self.model, self.data
+        J = np.zeros((self.m, model.nv))
+        cache = {}
+        for start, n, kind, fid, sel, r in self._ops:
+            if kind == "posture":
+                J[np.arange(start, start + n), sel] = 1.0
+            elif kind == "rotation":
+                R = data.oMf[fid].rotation
+                J[start:start + n] = pin.Jlog3(r.target.T @ R) @ pin.getFrameJacobian(model, data, fid, LOCAL)[3:6]
             else:
-                R = self.data.oMf[self.frame_ids[r.frame]].rotation
-                out.append(pin.Jlog3(r.target.T @ R) @ self._jac(r.frame, LOCAL)[3:6])
-        return np.vstack(out)
+                if fid not in cache:
+                    cache[fid] = pin.getFrameJacobian(model, data, fid, LWA)
+                J[start:start + n] = cache[fid][sel]
+        return J
 
     def gamma(self, ref_acc: np.ndarray) -> np.ndarray:
         """γ = p̈_d - J̇ q̇ (eq. 13) after :meth:`at` (q, v); ``ref_acc`` = ``references(t).acc[k]``.

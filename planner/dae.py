@@ -99,7 +99,8 @@ class DaeSystem:
                           t: float = float("nan")) -> np.ndarray:
         """Solve Φ(q, t) = 0 with χ(q) = χ by Newton (eqs. 15-16), starting at ``q_guess``.
 
-        On return ``self.data`` holds the kinematics of the solution.
+        On return ``self.data.oMi`` holds the joint placements of the solution (frames and
+        Jacobians may be those of the last Newton iterate, within ~1e-10 of it).
         """
         c, model = self.constraints, self.model
         q = q_guess.copy()
@@ -115,9 +116,13 @@ class DaeSystem:
                 dq = np.linalg.solve(M, -F)
             except np.linalg.LinAlgError:
                 break
-            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+            step = np.max(np.abs(dq))
+            if not np.isfinite(step) or step > 10.0:
                 break
             q = pin.integrate(model, q, dq)
+            if step < 1e-10:  # Newton converges quadratically: the residual is now ~ step^2
+                pin.forwardKinematics(model, self.data, q)
+                return q
         cause = self.reach_diagnosis(chi, ref_pos, t)
         raise PositionAnalysisError(
             f"position analysis failed at t = {t:.3f} s (max |Φ| = {err:.2e} after {self.max_iter} "
