@@ -33,7 +33,7 @@ import pinocchio as pin
 from models.robot import Robot
 from planner.constraints import DrivingConstraints
 from planner.gait import GaitReference
-from planner.zmp import GRAVITY, multibody_zmp, total_mass, zmp_rows
+from planner.zmp import GRAVITY, CentroidalZmp, total_mass
 from walkgen.errors import WalkgenError
 
 
@@ -80,6 +80,7 @@ class DaeSystem:
         self.model = robot.model
         self.constraints = DrivingConstraints(robot, gait, posture_joints)
         self.data = self.constraints.data  # one Data: the last kinematics computed is the one read
+        self.centroidal = CentroidalZmp(self.model)
         self.n_i = self.constraints.n_independent
         self.tol = tol  #: position analysis tolerance on max |Φ| [m, rad]
         self.max_iter = max_iter
@@ -158,11 +159,11 @@ class DaeSystem:
         rhs[m:, -1] = -sigma
         sol = lu(rhs)
         Q_chi, qdd_gamma = sol[:, :self.n_i], sol[:, -1]
-        rows = zmp_rows(self.model, self.data, q, v, zmp_ref, self.n_i)
+        rows = self.centroidal.rows(q, v, zmp_ref, self.n_i)
         return NodeState(q, v, Q_chi, qdd_gamma, rows.A @ Q_chi, rows.A @ qdd_gamma + rows.b)
 
     def multibody_zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return multibody_zmp(self.model, self.data, q, v, a)
+        return self.centroidal.zmp(q, v, a)
 
     def constraint_residual(self, q: np.ndarray, ref_pos: np.ndarray) -> float:
         """max |Φ(q, t)| [m, rad]."""

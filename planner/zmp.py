@@ -48,13 +48,38 @@ def total_mass(model: pin.Model) -> float:
     return float(sum(inertia.mass for inertia in model.inertias))
 
 
+class CentroidalZmp:
+    """The ZMP row and the multibody ZMP of one model, each on a Data object of its own.
+
+    Pinocchio 4.1's ``computeCentroidalMapTimeVariation`` returns a wrong dA_g q̇ when the same
+    Data was used by ``computeCentroidalMomentum(TimeVariation)`` before (seen here: errors of
+    tens of N in ḣ); ``tests/test_model.py`` alternates the two calls to catch it.
+    """
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self._row_data = model.createData()
+        self._zmp_data = model.createData()
+
+    def rows(self, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray, n_rows: int) -> "ZmpRows":
+        return zmp_rows(self.model, self._row_data, q, v, zmp_ref, n_rows)
+
+    def zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return multibody_zmp(self.model, self._zmp_data, q, v, a)
+
+    def momentum_rate(self) -> np.ndarray:
+        """ḣ_g = (ṗ, L̇) of the last :meth:`zmp` call [N, N m]."""
+        return self._zmp_data.dhg.vector.copy()
+
+
 def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray,
              n_rows: int) -> ZmpRows:
     """The ZMP row(s) of eq. (18) at (q, q̇) for the desired ZMP ``zmp_ref`` = (x, y) [m].
 
     ``n_rows`` = 1 (sagittal, planar robots) or 2 (sagittal and lateral).
     Uses ``computeCentroidalMapTimeVariation``: ``data.Ag`` and the product dA_g q̇ only (API
-    notes). Its return value is dA_g, not A_g, and it leaves ``data.mass`` unset.
+    notes). Its return value is dA_g, not A_g, and it leaves ``data.mass`` unset. Give it a
+    ``data`` that no other centroidal algorithm uses (:class:`CentroidalZmp` does).
     """
     pin.computeCentroidalMapTimeVariation(model, data, q, v)
     Ag = data.Ag

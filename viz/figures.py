@@ -1,0 +1,302 @@
+"""The paper's figures (Figs. 4-7) and two of the validation, as headless PNGs.
+
+Each function takes a :class:`~planner.plan.PlanTable` (and, for the validation figures, a
+:class:`~viz.trace.Validation`), writes one PNG atomically and returns its path. Everything
+drawn is recomputed from the plan's columns by forward kinematics on the robot's model, so the
+figures also work for plans made elsewhere. Figures are built on :class:`matplotlib.figure.Figure`
+(no pyplot), so no display and no global state are involved.
+
+Paper figures: Fig. 4 desired ZMP, Fig. 5 prescribed motions (hip and feet, x and height),
+Fig. 6 the hip's x1 found by the method, Fig. 7 stick diagram of the walk.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from models.description import SIDES
+from viz.kinematics import contacts, plan_meta, robot_for, stick_pose, support_interval
+from viz.trace import Validation
+from walkgen.atomic import atomic_path
+
+DPI = 100
+#: name -> (file name, size in inches); the PNG is size * DPI pixels.
+FIGURES = {
+    "fig4": ("fig4_desired_zmp.png", (9.0, 4.0)),
+    "fig5": ("fig5_prescribed_motions.png", (11.0, 7.0)),
+    "fig6": ("fig6_hip_x.png", (9.0, 4.0)),
+    "fig7": ("fig7_stick_diagram.png", (12.0, 4.5)),
+    "validation_cop": ("validation_cop_zmp.png", (10.0, 6.5)),
+    "validation_base": ("validation_base.png", (10.0, 6.0)),
+}
+#: Figures that need a validation run.
+VALIDATION_FIGURES = ("validation_cop", "validation_base")
+
+PLANNED = "tab:blue"
+SIMULATED = "tab:orange"
+DESIRED = "black"
+SIDE_COLORS = {"left": "tab:blue", "right": "tab:red", None: "0.15"}
+SUPPORT = "0.85"
+SINGLE_SUPPORT = "#fff4d6"
+
+
+def pixel_size(name: str) -> tuple[int, int]:
+    """(width, height) in pixels of figure ``name``."""
+    w, h = FIGURES[name][1]
+    return int(round(w * DPI)), int(round(h * DPI))
+
+
+# ---------------------------------------------------------------------- helpers
+class _PlanData:
+    """A plan with what its figures need: robot, forward kinematics, contacts, support region."""
+
+    def __init__(self, table):
+        self.table = table
+        self.meta = plan_meta(table.path)
+        self.robot = robot_for(self.meta)
+        self.t = table.t
+        self.pose = stick_pose(self.robot, table.q())
+        self.contact = contacts(table, self.pose)
+        self.support = support_interval(self.robot, self.pose, self.contact)
+
+
+def _new(name: str, nrows: int = 1, ncols: int = 1, **kw):
+    fig = Figure(figsize=FIGURES[name][1], dpi=DPI, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
+    return path
+
+
+def _spans(mask: np.ndarray, t: np.ndarray):
+    """(t0, t1) of each run of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        yield t[a], t[min(b, len(t) - 1)]
+
+
+def _shade_single_support(ax, data: _PlanData, label: bool = True) -> None:
+    single = ~(data.contact["left"] & data.contact["right"])
+    for k, (a, b) in enumerate(_spans(single, data.t)):
+        ax.axvspan(a, b, color=SINGLE_SUPPORT, zorder=0, lw=0,
+                   label="single support" if (label and k == 0) else None)
+
+
+def _shade_support(ax, data: _PlanData, t=None) -> None:
+    lo, hi = data.support
+    ax.fill_between(data.t, lo, hi, color=SUPPORT, lw=0, step="mid", label="support region (soles on the ground)",
+                    zorder=0)
+
+
+def _mark_fall(validation: Validation | None, axes) -> None:
+    if validation is None or validation.walked or validation.fall_time is None:
+        return
+    for k, ax in enumerate(axes):
+        ax.axvline(validation.fall_time, color="tab:red", lw=1.2, ls="--",
+                   label=f"fall (t = {validation.fall_time:.2f} s)" if k == 0 else None)
+
+
+def _status(validation: Validation) -> str:
+    if validation.walked:
+        return "simulation: walked"
+    reason = validation.summary.get("fall_reason") or "fell"
+    when = f" at t = {validation.fall_time:.2f} s" if validation.fall_time is not None else ""
+    return f"simulation: FELL{when} ({reason})"
+
+
+def _finish(ax, ylabel: str, xlabel: str | None = "time t [s]", legend: bool = True, loc: str = "best") -> None:
+    ax.set_ylabel(ylabel)
+    if xlabel:
+        ax.set_xlabel(xlabel)
+    ax.grid(True, lw=0.4, alpha=0.6)
+    if legend:
+        ax.legend(loc=loc, fontsize="small", framealpha=0.9)
+
+
+# ---------------------------------------------------------------------- the paper's figures
+def fig4_desired_zmp(table, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Fig. 4: the desired ZMP x over time, with the planned ZMP and the support region."""
+    data = data or _PlanData(table)
+    fig, ax = _new("fig4")
+    ax = ax[0, 0]
+    _shade_single_support(ax, data)
+    _shade_support(ax, data)
+    ax.plot(data.t, table.get("zmp_ref_x"), color=DESIRED, lw=2.0, label="desired ZMP $x$")
+    if table.get("zmp_x") is not None:
+        err = np.max(np.abs(table.get("zmp_x") - table.get("zmp_ref_x")))
+        ax.plot(data.t, table.get("zmp_x"), color=PLANNED, lw=1.2, ls="--",
+                label=f"planned multibody ZMP $x$ (max error {err:.1e} m)")
+    ax.set_title("Fig. 4  Desired ZMP trajectory")
+    _finish(ax, "ZMP $x$ [m]", loc="upper left")
+    return _save(fig, path)
+
+
+def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Fig. 5: prescribed motions of the hip (base) and feet, forward (x) and height (z), and pitches."""
+    data = data or _PlanData(table)
+    fig, axes = _new("fig5", 2, 2, sharex=True)
+    pose = data.pose
+    style = {"left": {"color": SIDE_COLORS["left"]}, "right": {"color": SIDE_COLORS["right"], "ls": "--"}}
+    for side in SIDES:
+        axes[0, 0].plot(data.t, pose.soles[side][:, 0], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
+        axes[0, 1].plot(data.t, pose.soles[side][:, 2], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
+        axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot $\\theta_{{{4 if side == 'left' else 7}}}$",
+                        **style[side])
+    axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height $y_1$")
+    axes[1, 1].plot(data.t, table.get("base_pitch"), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")
+    z = table.get("base_z")
+    if np.ptp(z) < 1e-3:  # a constant height: show it with a sensible range rather than round-off
+        axes[1, 0].set_ylim(z.mean() - 0.05, z.mean() + 0.05)
+    pitch = np.concatenate([table.get("base_pitch"), *(pose.sole_pitch(s) for s in SIDES)])
+    if np.ptp(pitch) < 1e-3:
+        axes[1, 1].set_ylim(pitch.mean() - 0.1, pitch.mean() + 0.1)
+    axes[0, 0].set_title("(a) feet, forward $x$")
+    axes[0, 1].set_title("(b) feet, height")
+    axes[1, 0].set_title("(c) hip, height")
+    axes[1, 1].set_title("(d) hip and feet, pitch")
+    _finish(axes[0, 0], "$x$ [m]", xlabel=None, loc="upper left")
+    _finish(axes[0, 1], "height $z$ [m]", xlabel=None, loc="upper left")
+    _finish(axes[1, 0], "height $z$ [m]")
+    _finish(axes[1, 1], "pitch [rad]")
+    fig.suptitle("Fig. 5  Prescribed motions of the hip and feet")
+    return _save(fig, path)
+
+
+def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
+               data: _PlanData | None = None) -> Path:
+    """Fig. 6: the hip's forward position x1 (base x) that satisfies the ZMP equation."""
+    data = data or _PlanData(table)
+    fig, ax = _new("fig6")
+    ax = ax[0, 0]
+    _shade_single_support(ax, data)
+    ax.plot(data.t, table.get("base_x"), color=PLANNED, lw=2.0, label="$x_1$ planned (DAE method)")
+    if validation is not None:
+        tr = validation.trace
+        ax.plot(tr.t, tr.get("base_x"), color=SIMULATED, lw=1.2, ls="--", label="$x_1$ simulated (MuJoCo)")
+        _mark_fall(validation, [ax])
+    ax.set_title("Fig. 6  $x_1$ of the hip (base x)")
+    _finish(ax, "$x_1$ [m]", loc="upper left")
+    return _save(fig, path)
+
+
+def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None) -> None:
+    idx = np.unique(np.searchsorted(t, times - 1e-9).clip(0, len(t) - 1))
+    for k, i in enumerate(idx):
+        alpha = 0.35 + 0.5 * k / max(len(idx) - 1, 1)
+        for seg, (a, b) in zip(pose.segments, pose.points[i]):
+            ax.plot([a[0], b[0]], [a[2], b[2]], color=SIDE_COLORS[seg.side], lw=1.0, alpha=alpha,
+                    solid_capstyle="round")
+    lo, hi = pose.extent()
+    ax.axhline(0.0, color="0.3", lw=1.0)
+    ax.set_aspect("equal")
+    margin = 0.1
+    ax.set_xlim(lo[0] - margin, hi[0] + margin)
+    ax.set_ylim(-0.05, hi[2] + 0.05)
+    ax.set_xlabel("$x$ [m]")
+    ax.set_ylabel("$z$ [m]")
+    ax.grid(True, lw=0.3, alpha=0.5)
+    for side in ("left", "right", None):
+        ax.plot([], [], color=SIDE_COLORS[side], lw=1.5, label=f"{side} leg" if side else "trunk")
+
+
+def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = None, interval: float = 0.1,
+                       data: _PlanData | None = None) -> Path:
+    """Fig. 7: stick diagram of the walk, one pose every ``interval`` seconds (planned; simulated too
+    when ``validation`` is given)."""
+    data = data or _PlanData(table)
+    rows = 2 if validation is not None else 1
+    name = "fig7"
+    fig = Figure(figsize=(FIGURES[name][1][0], FIGURES[name][1][1] * (1.6 if rows == 2 else 1.0)), dpi=DPI,
+                 layout="constrained") if rows == 2 else None
+    if fig is None:
+        fig, axes = _new(name)
+        axes = axes[:, 0]
+    else:
+        axes = fig.subplots(rows, 1, squeeze=False, sharex=True)[:, 0]
+    times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
+    _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
+    axes[0].set_title(f"planned, every {interval:g} s", fontsize="medium")
+    if validation is not None:
+        tr = validation.trace
+        sim_pose = stick_pose(data.robot, tr.q(table.coordinate_names))
+        _draw_sticks(axes[1], sim_pose, times[times <= tr.t[-1] + 1e-9], tr.t, data.robot)
+        axes[1].set_title(f"simulated in MuJoCo, every {interval:g} s ({_status(validation)})", fontsize="medium")
+        lo = min(axes[0].get_xlim()[0], axes[1].get_xlim()[0])
+        hi = max(axes[0].get_xlim()[1], axes[1].get_xlim()[1])
+        axes[0].set_xlim(lo, hi)
+    axes[0].legend(loc="upper left", fontsize="small", ncols=3)
+    fig.suptitle("Fig. 7  Stick diagram of the biped walking")
+    return _save(fig, path)
+
+
+def fig7_pixel_size(with_validation: bool) -> tuple[int, int]:
+    w, h = FIGURES["fig7"][1]
+    return int(round(w * DPI)), int(round(h * (1.6 if with_validation else 1.0) * DPI))
+
+
+# ---------------------------------------------------------------------- validation figures
+def validation_cop(table, validation: Validation, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Measured centre of pressure against the planned ZMP, the support region shaded."""
+    data = data or _PlanData(table)
+    tr = validation.trace
+    fig, axes = _new("validation_cop", 2, 1, sharex=True, height_ratios=[2, 1])
+    ax = axes[0, 0]
+    _shade_support(ax, data)
+    ax.plot(data.t, table.get("zmp_ref_x"), color=DESIRED, lw=0.8, ls=":", label="desired ZMP $x$")
+    ax.plot(data.t, table.get("zmp_x"), color=PLANNED, lw=1.8, label="planned ZMP $x$")
+    ax.plot(tr.t, tr.get("cop_x"), color=SIMULATED, lw=1.0, label="measured CoP $x$ (MuJoCo contact forces)")
+    _mark_fall(validation, [ax, axes[1, 0]])
+    ax.set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
+    _finish(ax, "$x$ [m]", xlabel=None, loc="upper left")
+    n = min(len(tr.t), len(data.t))
+    err = 1e3 * (tr.get("cop_x")[:n] - table.get("zmp_x")[:n])
+    ax2 = axes[1, 0]
+    ax2.axhline(0.0, color="0.4", lw=0.8)
+    finite = np.isfinite(err)
+    rms = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
+    ax2.plot(tr.t[:n], err, color=SIMULATED, lw=1.0, label=f"CoP $-$ planned ZMP (RMS {rms:.1f} mm)")
+    _finish(ax2, "error [mm]", loc="upper left")
+    return _save(fig, path)
+
+
+def validation_base(table, validation: Validation, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Base height and pitch over time, planned against simulated."""
+    data = data or _PlanData(table)
+    tr = validation.trace
+    fig, axes = _new("validation_base", 2, 1, sharex=True)
+    a, b = axes[0, 0], axes[1, 0]
+    a.plot(data.t, table.get("base_z"), color=PLANNED, lw=1.8, label="planned")
+    a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
+    b.plot(data.t, np.degrees(table.get("base_pitch")), color=PLANNED, lw=1.8, label="planned")
+    b.plot(tr.t, np.degrees(tr.get("base_pitch")), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
+    _mark_fall(validation, [a, b])
+    a.set_title(f"Validation: base height and pitch, planned against simulated  ({_status(validation)})")
+    _finish(a, "base height $z$ [m]", xlabel=None)
+    _finish(b, "base pitch $\\theta_1$ [deg]")
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------------- all at once
+def write_figures(table, out_dir: str | Path, validation: Validation | None = None) -> dict:
+    """Write every figure that the inputs allow into ``out_dir``; name -> path."""
+    out_dir = Path(out_dir)
+    data = _PlanData(table)
+    paths = {
+        "fig4": fig4_desired_zmp(table, out_dir / FIGURES["fig4"][0], data=data),
+        "fig5": fig5_prescribed_motions(table, out_dir / FIGURES["fig5"][0], data=data),
+        "fig6": fig6_hip_x(table, out_dir / FIGURES["fig6"][0], validation, data=data),
+        "fig7": fig7_stick_diagram(table, out_dir / FIGURES["fig7"][0], validation, data=data),
+    }
+    if validation is not None:
+        paths["validation_cop"] = validation_cop(table, validation, out_dir / FIGURES["validation_cop"][0], data=data)
+        paths["validation_base"] = validation_base(table, validation, out_dir / FIGURES["validation_base"][0],
+                                                   data=data)
+    return paths

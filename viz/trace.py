@@ -1,0 +1,100 @@
+"""A validation run read back: ``validation.json`` and the simulated trace ``sim.csv``.
+
+``sim.csv`` columns (written by :mod:`validate`): ``t``, the configuration in plan order
+(``base_x, base_z, base_pitch, l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle``), the measured
+centre of pressure ``cop_x, cop_y`` (NaN without contact), the feet's normal forces
+``fz_left, fz_right`` and the joint torques ``tau_<joint>``. SI units: m, rad, N, N m, s.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from walkgen.errors import PlanFileError
+
+SIM_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee",
+                "r_ankle", "cop_x", "cop_y", "fz_left", "fz_right")
+
+
+@dataclass(frozen=True)
+class SimTrace:
+    """The simulated run, column by column, at (a prefix of) the plan's sample times."""
+
+    path: str
+    columns: dict  #: name -> (T,) array
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.columns["t"]
+
+    def get(self, name: str, default=None):
+        return self.columns.get(name, default)
+
+    def q(self, coordinate_names) -> np.ndarray:
+        return np.column_stack([self.columns[n] for n in coordinate_names])
+
+    def torque_names(self) -> list[str]:
+        return [c[len("tau_"):] for c in self.columns if c.startswith("tau_")]
+
+
+@dataclass(frozen=True)
+class Validation:
+    """``validation.json`` (``summary``) and ``sim.csv`` (``trace``) of one folder."""
+
+    folder: str
+    summary: dict
+    trace: SimTrace
+
+    @property
+    def walked(self) -> bool:
+        return bool(self.summary.get("walked", False))
+
+    @property
+    def fall_time(self) -> float | None:
+        value = self.summary.get("fall_time")
+        return None if value is None else float(value)
+
+
+def read_sim_csv(path: str | Path) -> SimTrace:
+    """Read ``sim.csv``; NaN is allowed (no contact), a missing column or a bad number is not."""
+    path = Path(path)
+    if not path.is_file():
+        raise PlanFileError(f"simulated trace {str(path)!r} does not exist")
+    with path.open(newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    if len(rows) < 2:
+        raise PlanFileError(f"simulated trace {str(path)!r} has no samples")
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in SIM_REQUIRED if c not in header]
+    if missing:
+        raise PlanFileError(f"simulated trace {str(path)!r} is missing columns {', '.join(missing)}; "
+                            f"it has: {', '.join(header)}")
+    try:
+        data = np.array([[float(c) if c.strip() else math.nan for c in r] for r in rows[1:]])
+    except ValueError as exc:
+        raise PlanFileError(f"simulated trace {str(path)!r} has a non-numeric value: {exc}") from None
+    if data.ndim != 2 or data.shape[1] != len(header):
+        raise PlanFileError(f"simulated trace {str(path)!r}: rows do not all have {len(header)} values")
+    return SimTrace(str(path), {name: data[:, i] for i, name in enumerate(header)})
+
+
+def read_validation(folder: str | Path) -> Validation:
+    """Read a validation folder: ``validation.json`` and ``sim.csv``."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise PlanFileError(f"validation folder {str(folder)!r} does not exist")
+    summary_path = folder / "validation.json"
+    if not summary_path.is_file():
+        raise PlanFileError(f"validation folder {str(folder)!r} has no validation.json "
+                            f"(write one with: walkgen validate PLAN.csv -o {folder})")
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise PlanFileError(f"cannot read {str(summary_path)!r}: {exc}") from None
+    return Validation(str(folder), summary, read_sim_csv(folder / "sim.csv"))
