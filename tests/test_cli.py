@@ -1,0 +1,82 @@
+"""walkgen plan from the command line: summary, exit codes, clear errors, nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from planner.plan import PLANAR_REQUIRED
+
+
+def walkgen(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "walkgen.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+
+
+def test_plan_writes_csv_and_json(tmp_path):
+    out = tmp_path / "out"
+    r = walkgen("plan", "--steps", "2", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    header = (out / "plan.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header[: len(PLANAR_REQUIRED)]) == PLANAR_REQUIRED
+    meta = json.loads((out / "plan.json").read_text())
+    assert meta["walk"]["steps"] == 2 and meta["method"] == "bvp"
+    assert meta["summary"]["max_zmp_error_m"] < 1e-6
+    assert {"pinocchio", "numpy", "scipy"} <= set(meta["versions"])
+    assert "max |zmp_x - zmp_ref_x|" in r.stdout and "newton iterations" in r.stdout
+
+
+def test_config_file_and_overrides(tmp_path):
+    cfg = tmp_path / "walk.toml"
+    cfg.write_text("steps = 3\nstep_length = 0.2\nsingle_support = 0.8\n")
+    r = walkgen("plan", str(cfg), "--step-length", "0.25", "-o", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    walk = json.loads((tmp_path / "o" / "plan.json").read_text())["walk"]
+    assert (walk["steps"], walk["step_length"], walk["single_support"]) == (3, 0.25, 0.8)
+
+
+def _assert_user_error(r, out, *fragments):
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr
+    for f in fragments:
+        assert f in r.stderr, r.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_unreachable_step_is_named(tmp_path):
+    out = tmp_path / "o"
+    r = walkgen("plan", "--step-length", "0.9", "-o", str(out))
+    _assert_user_error(r, out, "step 1", "out of reach by")
+    excess = float(r.stderr.split("out of reach by ")[1].split(" m")[0])
+    assert 0.05 < excess < 0.2  # 0.9 m against two legs' reach at 0.843 m
+
+
+@pytest.mark.parametrize("text,fragments", [
+    ("stpes = 4\n", ["unknown key 'stpes'", "valid keys:", "steps", "step_length"]),
+    ("single_support = -0.6\n", ["single_support", "positive"]),
+    ("double_support = 0\n", ["double_support", "positive"]),
+    ("steps = 'four'\n", ["steps", "integer"]),
+    ("steps = [\n", ["not valid TOML"]),
+])
+def test_malformed_config(tmp_path, text, fragments):
+    cfg = tmp_path / "walk.toml"
+    cfg.write_text(text)
+    out = tmp_path / "o"
+    _assert_user_error(walkgen("plan", str(cfg), "-o", str(out)), out, *fragments)
+
+
+def test_missing_config(tmp_path):
+    out = tmp_path / "o"
+    _assert_user_error(walkgen("plan", str(tmp_path / "nope.toml"), "-o", str(out)), out, "does not exist")
+
+
+def test_ivp_divergence_exits_1_with_time_and_cause(tmp_path):
+    out = tmp_path / "o"
+    r = walkgen("plan", "--method", "ivp", "-o", str(out))
+    assert r.returncode == 1
+    assert "Traceback" not in r.stderr
+    assert "diverged at t = 1." in r.stderr and "leg" in r.stderr
+    assert not out.exists()

@@ -1,0 +1,221 @@
+"""The DAE planner: constraint derivatives by finite differences, the standing start, the
+whole-horizon (bvp) plan's physics on 2-, 4- and 10-step walks, and the forward integration's
+honest divergence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from planner import WalkDescription, plan_walk
+from planner.api import make_dae, standing_guess
+from planner.plan import read_plan_csv
+from walkgen.errors import DivergenceError
+
+RNG = np.random.default_rng(11)
+G = 9.81
+
+
+@pytest.fixture(scope="module")
+def dae():
+    return make_dae(WalkDescription())
+
+
+# ---------------------------------------------------------------------- derivatives
+def test_constraint_jacobian_matches_finite_differences(dae):
+    c = dae.constraints
+    t = 1.5  # single support: the swing foot's references move
+    ref = c.references(t)
+    for _ in range(5):
+        q = dae.robot.q_neutral + RNG.uniform(-0.3, 0.3, dae.model.nq)
+        c.at(q)
+        J = c.jacobian()
+        eps = 1e-7
+        numeric = np.empty_like(J)
+        for i in range(dae.model.nv):
+            dq = np.zeros(dae.model.nv)
+            dq[i] = eps
+            qp, qm = pin.integrate(dae.model, q, dq), pin.integrate(dae.model, q, -dq)
+            c.at(qp)
+            fp = c.residual(qp, ref.pos[0])
+            c.at(qm)
+            numeric[:, i] = (fp - c.residual(qm, ref.pos[0])) / (2 * eps)
+        assert np.max(np.abs(J - numeric)) < 1e-7
+
+
+def test_gamma_matches_finite_differences(dae):
+    """Φ_q q̈ = γ: γ = p̈_d - J̇q̇ where J̇q̇ is d²/ds² of the constrained features along q(s)."""
+    c = dae.constraints
+    t = 1.5
+    ref = c.references(t)
+    for _ in range(5):
+        q = dae.robot.q_neutral + RNG.uniform(-0.3, 0.3, dae.model.nq)
+        v, a = RNG.normal(size=dae.model.nv), RNG.normal(size=dae.model.nv)
+        c.at(q, v)
+        bias = ref.acc[0] - c.gamma(ref.acc[0])  # J̇ q̇
+        c.at(q)
+        analytic = c.jacobian() @ a + bias
+        eps = 1e-4
+
+        def features(s):
+            qs = q + s * v + 0.5 * s * s * a
+            c.at(qs)
+            return c.residual(qs, np.zeros(c.m))
+
+        numeric = (features(eps) - 2 * features(0.0) + features(-eps)) / eps**2
+        assert np.max(np.abs(analytic - numeric)) < 1e-5
+
+
+def test_gait_references_have_consistent_derivatives():
+    """Analytic first and second derivatives of every driving constraint and of the ZMP:
+    integrating the derivative (trapezoid rule, exact to O(h^2) even across the references'
+    jerk steps) gives back the function."""
+    from scipy.integrate import cumulative_trapezoid
+
+    dae = make_dae(WalkDescription())
+    t = np.linspace(0.0, dae.gait.duration, 54001)
+    for traj in (dae.constraints.references(t), dae.gait.zmp(t)):
+        pos = traj.pos[0] + cumulative_trapezoid(traj.vel, t, axis=0, initial=0)
+        vel = traj.vel[0] + cumulative_trapezoid(traj.acc, t, axis=0, initial=0)
+        assert np.max(np.abs(pos - traj.pos)) < 1e-7
+        assert np.max(np.abs(vel - traj.vel)) < 1e-5
+        assert np.max(np.abs(traj.acc)) > 1.0  # the references do move
+
+
+def test_swing_feet_start_and_stop_at_rest():
+    dae = make_dae(WalkDescription())
+    g = dae.gait
+    for ph in (p for p in g.phases if p.kind == "single"):
+        for tt in (ph.t0, ph.t1):
+            for eps in (-1e-9, 1e-9):
+                tr = g.sole(ph.swing, np.array([tt + eps]))
+                assert np.max(np.abs(tr.vel)) < 1e-6 and np.max(np.abs(tr.acc)) < 1e-5
+        mid = g.sole(ph.swing, np.array([0.5 * (ph.t0 + ph.t1)]))
+        assert mid.pos[0, 2] > 0.5 * g.walk.foot_lift
+
+
+# ---------------------------------------------------------------------- standing start
+def test_standing_state_has_com_over_the_desired_zmp(dae):
+    """Section 4: zero velocity and acceleration satisfy the ZMP equation."""
+    q = standing_guess(dae)
+    ref, zmp = dae.references(0.0)
+    assert dae.constraint_residual(q, ref.pos[0]) < 1e-10
+    com = pin.centerOfMass(dae.model, dae.data, q)
+    assert com[0] == pytest.approx(zmp.pos[0, 0], abs=1e-10)
+    node = dae.analyse(q, np.zeros(1), ref.vel[0], ref.acc[0], zmp.pos[0])
+    assert abs(node.chi_dd()[0]) < 1e-9  # eq. (18) gives zero acceleration there
+
+
+# ---------------------------------------------------------------------- bvp physics
+def _independent_eq2_zmp(robot, table):
+    """The paper's eq. (2) with the inertia term, from the plan columns alone (own code)."""
+    model = robot.model
+    data = model.createData()
+    q = table.q()
+    bodies = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+    pos = np.zeros((len(q), len(bodies), 2))
+    ang = np.zeros((len(q), len(bodies)))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        for b, j in enumerate(bodies):
+            p = data.oMi[j].act(model.inertias[j].lever)
+            pos[k, b] = p[0], p[2]
+            R = data.oMi[j].rotation
+            ang[k, b] = np.arctan2(R[0, 2], R[0, 0])
+    h = table.dt
+    acc = (pos[2:] - 2 * pos[1:-1] + pos[:-2]) / h**2
+    alpha = (ang[2:] - 2 * ang[1:-1] + ang[:-2]) / h**2
+    m = np.array([model.inertias[j].mass for j in bodies])
+    I = np.array([model.inertias[j].inertia[1, 1] for j in bodies])
+    x, z = pos[1:-1, :, 0], pos[1:-1, :, 1]
+    fz = m * (acc[..., 1] + G)
+    return (np.sum(fz * x - m * acc[..., 0] * z - I * alpha, axis=1)) / np.sum(fz, axis=1)
+
+
+@pytest.fixture(scope="module")
+def two_step_plan(tmp_path_factory):
+    plan = plan_walk(WalkDescription(steps=2))
+    out = tmp_path_factory.mktemp("two")
+    plan.write(out)
+    return plan, out / "plan.csv"
+
+
+@pytest.mark.parametrize("which", ["two_step_plan", "default_plan", "ten_step_plan"])
+def test_bvp_plan_physics(which, request, paper_robot):
+    plan, csv_path = request.getfixturevalue(which)
+    steps = plan.meta["walk"]["steps"]
+    # The planner's own measure: ZMP = desired ZMP, constraints hold, at every sample.
+    assert plan.max_zmp_error() <= 1e-6
+    assert plan.max_constraint_residual() <= 1e-9
+    # Rest at both ends; the start is a true standing state.
+    assert np.max(np.abs(plan.v[0])) < 1e-12 and np.max(np.abs(plan.v[-1])) < 1e-12
+    assert abs(plan.a[0, 0]) < 0.01
+    # Recomputed from plan.csv alone by independent code.
+    table = read_plan_csv(csv_path)
+    zmp = _independent_eq2_zmp(paper_robot, table)
+    assert np.max(np.abs(zmp - table.columns["zmp_ref_x"][1:-1])) < 1e-4
+    assert np.max(np.abs(zmp - table.columns["zmp_x"][1:-1])) < 1e-4
+    # Feet: each stance sole flat on the ground, at least one on the ground at every sample.
+    model, data = paper_robot.model, paper_robot.model.createData()
+    on_ground = np.zeros((len(table.t), 2), bool)
+    for k, q in enumerate(table.q()):
+        pin.framesForwardKinematics(model, data, q)
+        for s, side in enumerate(("left", "right")):
+            M = data.oMf[model.getFrameId(f"{side}_sole")]
+            on_ground[k, s] = abs(M.translation[2]) < 1e-9
+            if plan.contact[k, s]:
+                assert abs(M.translation[2]) < 1e-9 and abs(np.arctan2(M.rotation[0, 2], M.rotation[0, 0])) < 1e-9
+    assert on_ground.any(axis=1).all()
+    # The walk ends where it was planned, nearly at rest: feet side by side (steps - 1) step
+    # lengths ahead, the centre of mass over them (to z_com/g times the remaining acceleration).
+    final = (steps - 1) * plan.meta["walk"]["step_length"]
+    assert abs(plan.a[-1, 0]) < 0.01
+    assert plan.com[-1, 0] == pytest.approx(final, abs=plan.com[-1, 2] / G * 0.01)
+    # Newton's budget.
+    assert plan.meta["solver"]["newton_iterations"] <= 8
+
+
+def test_bvp_converges_from_the_midpoint_guess_with_line_search():
+    """DESIGN.md's guess: the full first step overshoots; backtracking still converges."""
+    from planner.api import initial_guess
+    from planner.bvp import BvpSolver
+
+    dae = make_dae(WalkDescription())
+    t = dae.gait.times()
+    chi0 = initial_guess(dae, t, standing_guess(dae), kind="midpoint")
+    nodes, report = BvpSolver(dae, t).solve(chi0)
+    assert report.final_residual <= 1e-10
+    assert report.iterations <= 12
+    assert min(report.step_history) < 1.0  # the line search did cut a step
+
+
+def test_other_foot_first_swaps_left_and_right(default_plan):
+    plan, _ = default_plan
+    mirror = plan_walk(WalkDescription(first_foot="right"))
+    names = list(plan.coordinate_names)
+    swap = [names.index(n.replace("l_", "#").replace("r_", "l_").replace("#", "r_")) for n in names]
+    assert np.max(np.abs(mirror.q - plan.q[:, swap])) < 1e-9
+    assert np.max(np.abs(mirror.zmp - plan.zmp)) < 1e-9
+
+
+# ---------------------------------------------------------------------- ivp
+def test_ivp_agrees_with_bvp_while_standing_and_then_diverges(default_plan):
+    plan, _ = default_plan
+    with pytest.raises(DivergenceError) as info:
+        plan_walk(WalkDescription(), "ivp")
+    exc = info.value
+    # It runs away within the first step (single support 1.2 s - 1.8 s) because a leg straightens.
+    assert 1.0 < exc.time < 1.9
+    assert "leg" in exc.cause
+    partial = exc.partial
+    # While standing they agree; the bvp plan already leans into the first step, by an amount
+    # that decays like e^(-w (t_step - t)) before it, which is 0.2 mm at t = 0 here.
+    standing = partial.t <= 0.5
+    assert np.max(np.abs(partial.q[standing, 0] - plan.q[: standing.sum(), 0])) < 1e-3  # base x [m]
+    assert np.max(np.abs(partial.q[standing, 3:] - plan.q[: standing.sum(), 3:])) < 2e-3  # joints [rad]
+    # It did follow the ZMP until the runaway: the samples' ZMP is the continuous solution's
+    # to O(h^2) (zero while standing), until the last 0.1 s where the hip accelerates wildly.
+    err = partial.zmp_error()
+    assert np.max(err[partial.t < 1.2]) < 1e-12
+    assert np.max(err[partial.t < exc.time - 0.1]) < 1e-4
