@@ -28,7 +28,7 @@ FIGURES = {
     "fig4": ("fig4_desired_zmp.png", (9.0, 4.0)),
     "fig5": ("fig5_prescribed_motions.png", (11.0, 7.0)),
     "fig6": ("fig6_hip_x.png", (9.0, 4.0)),
-    "fig7": ("fig7_stick_diagram.png", (12.0, 4.5)),
+    "fig7": ("fig7_stick_diagram.png", (7.0, 4.5)),  # per panel: two panels side by side with validation
     "validation_cop": ("validation_cop_zmp.png", (10.0, 6.5)),
     "validation_base": ("validation_base.png", (10.0, 6.0)),
 }
@@ -43,9 +43,15 @@ SUPPORT = "0.85"
 SINGLE_SUPPORT = "#fff4d6"
 
 
-def pixel_size(name: str) -> tuple[int, int]:
-    """(width, height) in pixels of figure ``name``."""
+def figure_size(name: str, with_validation: bool = False) -> tuple[float, float]:
+    """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation)."""
     w, h = FIGURES[name][1]
+    return (2 * w if name == "fig7" and with_validation else w), h
+
+
+def pixel_size(name: str, with_validation: bool = False) -> tuple[int, int]:
+    """(width, height) in pixels of figure ``name``."""
+    w, h = figure_size(name, with_validation)
     return int(round(w * DPI)), int(round(h * DPI))
 
 
@@ -64,7 +70,7 @@ class _PlanData:
 
 
 def _new(name: str, nrows: int = 1, ncols: int = 1, **kw):
-    fig = Figure(figsize=FIGURES[name][1], dpi=DPI, layout="constrained")
+    fig = Figure(figsize=figure_size(name), dpi=DPI, layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
@@ -209,18 +215,11 @@ def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None
 
 def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = None, interval: float = 0.1,
                        data: _PlanData | None = None) -> Path:
-    """Fig. 7: stick diagram of the walk, one pose every ``interval`` seconds (planned; simulated too
-    when ``validation`` is given)."""
+    """Fig. 7: stick diagram of the walk, one pose every ``interval`` seconds; with ``validation``
+    the simulated walk is drawn beside the planned one."""
     data = data or _PlanData(table)
-    rows = 2 if validation is not None else 1
-    name = "fig7"
-    fig = Figure(figsize=(FIGURES[name][1][0], FIGURES[name][1][1] * (1.6 if rows == 2 else 1.0)), dpi=DPI,
-                 layout="constrained") if rows == 2 else None
-    if fig is None:
-        fig, axes = _new(name)
-        axes = axes[:, 0]
-    else:
-        axes = fig.subplots(rows, 1, squeeze=False, sharex=True)[:, 0]
+    fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI, layout="constrained")
+    axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False, sharey=True)[0]
     times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
     _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
     axes[0].set_title(f"planned, every {interval:g} s", fontsize="medium")
@@ -228,18 +227,15 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
         tr = validation.trace
         sim_pose = stick_pose(data.robot, tr.q(table.coordinate_names))
         _draw_sticks(axes[1], sim_pose, times[times <= tr.t[-1] + 1e-9], tr.t, data.robot)
-        axes[1].set_title(f"simulated in MuJoCo, every {interval:g} s ({_status(validation)})", fontsize="medium")
-        lo = min(axes[0].get_xlim()[0], axes[1].get_xlim()[0])
-        hi = max(axes[0].get_xlim()[1], axes[1].get_xlim()[1])
-        axes[0].set_xlim(lo, hi)
+        axes[1].set_title(f"simulated in MuJoCo, every {interval:g} s\n({_status(validation)})", fontsize="medium")
+        axes[1].set_ylabel("")
+        lo = min(ax.get_xlim()[0] for ax in axes)
+        hi = max(ax.get_xlim()[1] for ax in axes)
+        for ax in axes:  # the same x range, so a fall shows as a shorter walk
+            ax.set_xlim(lo, hi)
     axes[0].legend(loc="upper left", fontsize="small", ncols=3)
     fig.suptitle("Fig. 7  Stick diagram of the biped walking")
     return _save(fig, path)
-
-
-def fig7_pixel_size(with_validation: bool) -> tuple[int, int]:
-    w, h = FIGURES["fig7"][1]
-    return int(round(w * DPI)), int(round(h * (1.6 if with_validation else 1.0) * DPI))
 
 
 # ---------------------------------------------------------------------- validation figures

@@ -1,0 +1,246 @@
+"""Recordings and figures: read back with Rerun's own reader, PNGs checked pixel by pixel."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import struct
+
+import numpy as np
+import pytest
+
+from models.description import SIDES
+from planner.plan import read_plan_csv
+from walkgen.errors import PlanFileError
+
+# ---------------------------------------------------------------------- fixtures
+def _fake_validation(plan_csv, folder, fall_time=None):
+    """A validation folder in ``sim.csv`` format: the plan with small offsets (no simulator needed)."""
+    table = read_plan_csv(plan_csv)
+    c = table.columns
+    keep = np.ones(len(table.t), bool) if fall_time is None else table.t <= fall_time
+    cols = {"t": c["t"]}
+    for name in table.coordinate_names:
+        cols[name] = c[name] + (0.01 * np.sin(c["t"]) if name != "base_z" else -0.003)
+    cols["cop_x"] = c["zmp_x"] + 0.005 * np.sin(7 * c["t"])
+    cols["cop_y"] = np.zeros(len(table.t))
+    cols["cop_x"][100:105] = np.nan  # no contact for a moment
+    cols["fz_left"] = 180.0 * c["left_contact"]
+    cols["fz_right"] = 180.0 * c["right_contact"]
+    for name in table.coordinate_names[3:]:
+        cols[f"tau_{name}"] = 20 * np.sin(3 * c["t"] + len(name))
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / "sim.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(cols)
+        writer.writerows(np.column_stack(list(cols.values()))[keep])
+    summary = {"walked": fall_time is None, "fall_time": fall_time,
+               "fall_reason": None if fall_time is None else "trunk_too_low",
+               "metrics": {"cop_zmp_rms_m": 0.0035}}
+    (folder / "validation.json").write_text(json.dumps(summary))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def fake_validation(default_plan, tmp_path_factory):
+    return _fake_validation(default_plan[1], tmp_path_factory.mktemp("fake_validation"))
+
+
+@pytest.fixture(scope="module")
+def fell_validation(default_plan, tmp_path_factory):
+    return _fake_validation(default_plan[1], tmp_path_factory.mktemp("fell_validation"), fall_time=2.5)
+
+
+@pytest.fixture(scope="module")
+def real_validation(default_plan, tmp_path_factory):
+    """The real MuJoCo replay of the default plan (skipped until validate/ provides it)."""
+    try:
+        from validate import ReplayOptions, validate_plan_file
+    except ImportError as exc:
+        pytest.skip(f"validate is not available yet: {exc}")
+    out = tmp_path_factory.mktemp("real_validation")
+    result = validate_plan_file(default_plan[1], ReplayOptions())
+    result.write(out)
+    return out, result
+
+
+# ---------------------------------------------------------------------- reading back
+def _read_rrd(path):
+    """entity path -> sorted unique times [ns] on the ``time`` line (None for static-only entities)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    store = reader.store()
+    times: dict = {p: None for p in store.schema().entity_paths()}
+    for chunk in store.stream().collect().stream():
+        if chunk.is_static:
+            continue
+        col = chunk.to_record_batch().column("time").cast("int64").to_numpy()
+        prev = times.get(chunk.entity_path)
+        times[chunk.entity_path] = np.unique(col if prev is None else np.concatenate([prev, col]))
+    return reader, times
+
+
+def _png(path):
+    """(width, height, distinct RGBA values) of a PNG, with its signature and header checked."""
+    import matplotlib.image
+
+    raw = path.read_bytes()
+    assert raw[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
+    assert raw[12:16] == b"IHDR"
+    width, height = struct.unpack(">II", raw[16:24])
+    pixels = matplotlib.image.imread(path)
+    assert pixels.shape[:2] == (height, width)
+    distinct = len(np.unique(pixels.reshape(-1, pixels.shape[2]), axis=0))
+    return width, height, distinct, pixels
+
+
+def _plan_times_ns(plan_csv):
+    return np.round(read_plan_csv(plan_csv).t * 1e9).astype(np.int64)
+
+
+# ---------------------------------------------------------------------- recordings
+def test_recording_with_validation_reads_back(default_plan, fake_validation, tmp_path):
+    from viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, joint_entities, record_plan
+
+    plan, plan_csv = default_plan
+    path = record_plan(plan_csv, validation_dir=fake_validation, output=tmp_path / "walk.rrd")
+    assert path == tmp_path / "walk.rrd" and path.stat().st_size > 0
+    assert not list(tmp_path.glob(".*.tmp")), "atomic write left a temporary file"
+    reader, times = _read_rrd(path)
+    assert reader.blueprints(), "the recording carries no blueprint"
+    expected = {f"/{p}" for p in (*PLAN_ENTITIES, *VALIDATION_ENTITIES,
+                                  *joint_entities(plan.coordinate_names[3:], validation=True))}
+    assert expected <= set(times), f"missing entities: {sorted(expected - set(times))}"
+    t_plan = _plan_times_ns(plan_csv)
+    timed = {p: t for p, t in times.items() if t is not None}
+    for entity in ("/world/planned/trunk", "/world/planned/left_leg", "/world/simulated/right_leg",
+                   "/world/zmp/desired", "/plots/base_x/planned", "/plots/base_x/simulated",
+                   "/plots/joint_torques/l_knee"):
+        assert np.array_equal(timed[entity], t_plan), f"{entity}: not one sample per plan sample"
+    # One time line, and nothing on it but the plan's samples.
+    assert np.array_equal(np.unique(np.concatenate(list(timed.values()))), t_plan)
+
+
+def test_recording_without_validation_defaults_beside_plan(default_plan, tmp_path):
+    from viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, record_plan
+
+    plan_csv = tmp_path / "plan.csv"
+    shutil.copy(default_plan[1], plan_csv)  # no plan.json: a plan made elsewhere
+    path = record_plan(plan_csv)
+    assert path == tmp_path / "walk.rrd"
+    _, times = _read_rrd(path)
+    assert {f"/{p}" for p in PLAN_ENTITIES} <= set(times)
+    assert not any(p.startswith("/world/simulated") for p in times)
+    assert not {f"/{p}" for p in VALIDATION_ENTITIES} & set(times)
+    assert np.array_equal(times["/world/planned/trunk"], _plan_times_ns(plan_csv))
+
+
+def test_recording_of_a_fall_has_an_event_and_a_shorter_simulation(default_plan, fell_validation, tmp_path):
+    from viz.recording import record_plan
+
+    _, times = _read_rrd(record_plan(default_plan[1], fell_validation, tmp_path / "fell.rrd"))
+    assert "/events" in times
+    sim = times["/world/simulated/trunk"]
+    assert sim[-1] <= 2.5e9 and len(sim) < len(times["/world/planned/trunk"])
+
+
+def test_view_command(default_plan, fake_validation, tmp_path, capsys):
+    from walkgen.cli import main
+
+    out = tmp_path / "view.rrd"
+    assert main(["view", str(default_plan[1]), "--validation", str(fake_validation), "-o", str(out)]) == 0
+    assert out.is_file() and "rerun" in capsys.readouterr().out
+    assert main(["view", str(default_plan[1]), "--validation", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere" in capsys.readouterr().err
+
+
+def test_validation_folder_errors(tmp_path):
+    from viz.trace import read_validation
+
+    with pytest.raises(PlanFileError, match="does not exist"):
+        read_validation(tmp_path / "missing")
+    (tmp_path / "validation.json").write_text("{}")
+    with pytest.raises(PlanFileError, match="sim.csv"):
+        read_validation(tmp_path)
+    (tmp_path / "sim.csv").write_text("t,base_x\n0,0\n")
+    with pytest.raises(PlanFileError, match="missing columns"):
+        read_validation(tmp_path)
+
+
+# ---------------------------------------------------------------------- geometry
+def test_link_geometry_comes_from_the_model(paper_robot):
+    from viz.kinematics import link_segments, stick_pose
+
+    desc = paper_robot.description
+    pose = stick_pose(paper_robot, paper_robot.q_neutral)
+    lengths = {s.name: float(np.linalg.norm(p[1] - p[0])) for s, p in zip(pose.segments, pose.points[0])}
+    assert lengths["l_hip"] == pytest.approx(desc.thigh.length)
+    assert lengths["r_knee"] == pytest.approx(desc.shank.length)
+    assert lengths["l_ankle"] == pytest.approx(desc.foot.length)
+    assert lengths["base_pitch"] + lengths["base_pitch_upper"] == pytest.approx(desc.trunk.length)
+    assert lengths["left_sole"] == pytest.approx(paper_robot.sole_length)
+    sides = {s.name: s.side for s in link_segments(paper_robot)}
+    assert sides["base_pitch"] is None and sides["l_knee"] == "left" and sides["r_ankle"] == "right"
+    for side in SIDES:  # the soles rest on the ground in the neutral posture
+        assert pose.soles[side][0, 2] == pytest.approx(0.0, abs=1e-9)
+
+
+# ---------------------------------------------------------------------- figures
+def _check_figures(paths, with_validation):
+    from viz.figures import pixel_size
+
+    for name, path in paths.items():
+        width, height, distinct, _ = _png(path)
+        assert (width, height) == pixel_size(name, with_validation), name
+        assert distinct > 50, f"{name}: only {distinct} distinct pixel values, looks blank"
+
+
+def test_figures_without_validation(default_plan, tmp_path):
+    from viz.figures import FIGURES, VALIDATION_FIGURES, write_figures
+
+    paths = write_figures(read_plan_csv(default_plan[1]), tmp_path)
+    assert set(paths) == set(FIGURES) - set(VALIDATION_FIGURES)
+    _check_figures(paths, with_validation=False)
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_figures_with_validation(default_plan, fell_validation, tmp_path):
+    from viz.figures import FIGURES, write_figures
+    from viz.trace import read_validation
+
+    paths = write_figures(read_plan_csv(default_plan[1]), tmp_path, read_validation(fell_validation))
+    assert set(paths) == set(FIGURES)
+    assert all(p.name == FIGURES[n][0] for n, p in paths.items())
+    _check_figures(paths, with_validation=True)
+
+
+def test_stick_diagram_shows_the_robot_moving(default_plan, tmp_path):
+    """Leg-coloured (saturated) pixels fill both halves of the walk's panel, not one spot."""
+    from viz.figures import fig7_stick_diagram
+
+    _, _, _, pixels = _png(fig7_stick_diagram(read_plan_csv(default_plan[1]), tmp_path / "fig7.png"))
+    rgb = pixels[..., :3]
+    coloured = (rgb.max(axis=2) - rgb.min(axis=2)) > 0.3
+    columns = np.flatnonzero(coloured.any(axis=0))
+    width = coloured.shape[1]
+    left, right = coloured[:, : width // 2].sum(), coloured[:, width // 2:].sum()
+    assert min(left, right) > 0.3 * max(left, right), (left, right)
+    assert columns.max() - columns.min() > 0.6 * width
+
+
+# ---------------------------------------------------------------------- the real replay
+def test_recording_and_figures_of_the_real_validation(default_plan, real_validation, tmp_path):
+    from viz.figures import write_figures
+    from viz.recording import VALIDATION_ENTITIES, record_plan
+    from viz.trace import read_validation
+
+    folder, result = real_validation
+    validation = read_validation(folder)
+    assert validation.walked == result.walked
+    _check_figures(write_figures(read_plan_csv(default_plan[1]), tmp_path, validation), with_validation=True)
+    _, times = _read_rrd(record_plan(default_plan[1], folder, tmp_path / "walk.rrd"))
+    assert {f"/{p}" for p in VALIDATION_ENTITIES} <= set(times)
+    t_plan = _plan_times_ns(default_plan[1])
+    assert np.array_equal(np.unique(np.concatenate([t for t in times.values() if t is not None])), t_plan)
