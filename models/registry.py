@@ -17,8 +17,15 @@ def _paper_biped() -> Robot:
     return planar_robot(PAPER_BIPED)
 
 
+def _talos() -> Robot:
+    from models.talos import talos_robot
+
+    return talos_robot()
+
+
 ROBOTS: dict[str, Callable[[], Robot]] = {
     "paper_biped": _paper_biped,
+    "talos": _talos,
 }
 
 

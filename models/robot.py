@@ -37,6 +37,9 @@ class Robot:
     q_neutral: np.ndarray = field(repr=False)  #: a standing posture, the solvers' starting guess
     foot_lateral: dict = field(default_factory=lambda: {s: 0.0 for s in SIDES})  #: side -> y [m]
     description: PlanarBiped | None = None
+    posture_joints: tuple = ()  #: joints held at ``q_neutral`` (not used for walking)
+    walk_defaults: dict = field(default_factory=dict)  #: walk-description defaults for this robot
+    source: str = ""  #: where the model comes from
 
     @property
     def total_mass(self) -> float:  # [kg]
@@ -72,4 +75,5 @@ def planar_robot(desc: PlanarBiped) -> Robot:
         coordinate_names=PLANAR_COORDINATES,
         q_neutral=q,
         description=desc,
+        source=desc.source,
     )

@@ -26,7 +26,7 @@ METHODS = ("bvp", "ivp", "preview", "preview2")
 def make_dae(walk: WalkDescription, robot: Robot | None = None) -> DaeSystem:
     robot = robot or load_robot(walk.robot)
     gait = GaitReference(walk, robot.foot_lateral)
-    return DaeSystem(robot, gait, posture_joints=getattr(robot, "posture_joints", ()))
+    return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
 
 
 def standing_guess(dae: DaeSystem) -> np.ndarray:
@@ -148,7 +148,7 @@ def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
     meta = {
         "walk": dae.gait.walk.to_dict(),
         "robot": {"name": robot.name, "mass_kg": dae.mass, "planar": robot.planar,
-                  "source": getattr(robot.description, "source", "")},
+                  "source": robot.source},
         "solver": solver_meta,
         "footsteps": [{"side": s, "x": float(xy[0]), "y": float(xy[1])} for s, xy in dae.gait.footprints],
         "phases": [{"kind": p.kind, "t0": p.t0, "t1": p.t1, "stance": list(p.stance), "step": p.step}

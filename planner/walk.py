@@ -75,11 +75,22 @@ class WalkDescription:
         return [f.name for f in dataclasses.fields(cls)]
 
     @classmethod
+    def for_robot(cls, robot: str = "paper_biped", **overrides) -> "WalkDescription":
+        """The registered robot's default walk (the paper's for its biped), with ``overrides``."""
+        return cls.from_mapping({"robot": robot, **overrides})
+
+    @classmethod
     def from_mapping(cls, data: dict, source: str = "walk description") -> "WalkDescription":
+        """Keys not given take the robot's defaults (``Robot.walk_defaults``), then the class's."""
         data = dict(data)
         if "walk" in data and isinstance(data["walk"], dict):  # optional [walk] table
             nested = data.pop("walk")
             data.update(nested)
+        robot = data.get("robot", cls.robot)
+        if isinstance(robot, str):
+            from models.registry import load_robot
+
+            data = {**load_robot(robot).walk_defaults, **data}
         unknown = sorted(set(data) - set(cls.keys()))
         if unknown:
             raise ConfigError(f"{source}: unknown key{'s' if len(unknown) > 1 else ''} "
@@ -99,17 +110,23 @@ class WalkDescription:
         return cls(**clean)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "WalkDescription":
+    def from_toml(cls, path: str | Path, **overrides) -> "WalkDescription":
+        """Read a TOML walk description; ``overrides`` (not None) win over the file."""
+        data = cls.read_toml(path)
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        return cls.from_mapping(data, source=str(path))
+
+    @staticmethod
+    def read_toml(path: str | Path) -> dict:
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
+            return tomllib.loads(path.read_text())
         except FileNotFoundError:
             raise ConfigError(f"walk description {str(path)!r} does not exist") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"cannot read walk description {str(path)!r}: {exc}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"walk description {str(path)!r} is not valid TOML: {exc}") from None
-        return cls.from_mapping(data, source=str(path))
 
     def replace(self, **changes) -> "WalkDescription":
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})

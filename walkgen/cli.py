@@ -25,9 +25,11 @@ def _progress(quiet: bool):
 def cmd_plan(args: argparse.Namespace) -> int:
     from planner import WalkDescription, plan_walk
 
-    walk = WalkDescription.from_toml(args.config) if args.config else WalkDescription()
-    walk = walk.replace(steps=args.steps, step_length=args.step_length, first_foot=args.first_foot,
-                        sample_period=args.sample_period, robot=args.robot)
+    flags = {"steps": args.steps, "step_length": args.step_length, "first_foot": args.first_foot,
+             "sample_period": args.sample_period, "robot": args.robot}
+    flags = {k: v for k, v in flags.items() if v is not None}
+    data = WalkDescription.read_toml(args.config) if args.config else {}
+    walk = WalkDescription.from_mapping({**data, **flags}, source=args.config or "command line")
     out = Path(args.output)
     progress = _progress(args.quiet)
     progress(f"planning {walk.steps} steps of {walk.step_length} m on {walk.robot} by {args.method} ...")
