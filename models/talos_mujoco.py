@@ -1,0 +1,147 @@
+"""MuJoCo model of Talos from the same URDF as its Pinocchio model (:mod:`models.talos`).
+
+MuJoCo's URDF import (``MjSpec.from_file``) reads the kinematics, masses and inertias; then,
+through the spec:
+
+* ``package://`` mesh paths are rewritten to example-robot-data's files;
+* a free joint ``root`` is added to ``base_link`` (without it the root link is welded to the
+  world and its 13.5 kg vanish);
+* each foot's mesh collision is replaced by a box matching the sole, 0.21 m x 0.13 m x 0.02 m
+  (the foot collision box of ``talos_reduced_box.urdf``), its bottom face on the sole frame;
+* a floor, the contact settings of :class:`models.mjcf.ContactParams`, the solver options;
+* only robot-floor contacts (robot geoms do not collide with each other), so a link other
+  than a foot touching the floor is seen;
+* a PD + feed-forward actuator per joint (:func:`models.mjcf.pd_actuator_parameters` form).
+
+``tests/test_talos.py`` checks masses and forward kinematics against Pinocchio.
+
+Coordinates differ from Pinocchio's: MuJoCo's free joint is [x y z qw qx qy qz] with the linear
+velocity in the world frame (Pinocchio: [x y z qx qy qz qw], local frame), and joints come in
+the URDF's tree order. :class:`TalosMapping` converts by name.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models.mjcf import GRAVITY, ContactParams
+from models.talos import SOLE_SIZE, talos_files
+
+SOLE_THICKNESS = 0.02  #: [m], the foot box's height (talos_reduced_box.urdf)
+SOLE_OFFSET = 0.107  #: [m], sole frame below the ankle-roll joint (leg_*_sole_fix_joint)
+FOOT_BODIES = {"left": "leg_left_6_link", "right": "leg_right_6_link"}
+FOOT_GEOMS = {"left": "left_sole_box", "right": "right_sole_box"}
+FLOOR_GEOM = "floor"
+
+
+def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 0.001):
+    """The Talos ``MjSpec``: URDF import plus the changes listed in the module docstring."""
+    import mujoco
+
+    c = contact or ContactParams()
+    files = talos_files()
+    text = files["urdf"].read_text().replace("package://", str(files["package_dir"]) + "/")
+    # MuJoCo cannot read the URDF's <transmission> tags; they carry nothing we use.
+    text = re.sub(r"<transmission.*?</transmission>", "", text, flags=re.S)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "talos.urdf"
+        path.write_text(text)
+        spec = mujoco.MjSpec.from_file(str(path))
+    spec.modelname = "talos"
+    spec.option.timestep = timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if c.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    spec.option.gravity = [0.0, 0.0, -GRAVITY]
+    spec.compiler.autolimits = True
+    spec.body("base_link").add_freejoint(name="root")
+    friction = [c.friction, c.torsional_friction, c.rolling_friction]
+    for geom in spec.geoms:
+        geom.contype, geom.conaffinity = 2, 1  # robot: collides with the floor only
+        geom.condim = c.condim
+        geom.friction = friction
+    for side, body_name in FOOT_BODIES.items():
+        body = spec.body(body_name)
+        for geom in list(body.geoms):
+            spec.delete(geom)
+        box = body.add_geom()
+        box.name = FOOT_GEOMS[side]
+        box.type = mujoco.mjtGeom.mjGEOM_BOX
+        box.size = [SOLE_SIZE[0] / 2, SOLE_SIZE[1] / 2, SOLE_THICKNESS / 2]
+        box.pos = [0.0, 0.0, -SOLE_OFFSET + SOLE_THICKNESS / 2]
+        box.contype, box.conaffinity, box.condim, box.friction = 2, 1, c.condim, friction
+        box.mass = 0.0
+        site = body.add_site()
+        site.name = f"{side}_sole"
+        site.pos = [0.0, 0.0, -SOLE_OFFSET]
+    floor = spec.worldbody.add_geom()
+    floor.name = FLOOR_GEOM
+    floor.type = mujoco.mjtGeom.mjGEOM_PLANE
+    floor.size = [0.0, 0.0, 0.05]
+    floor.contype, floor.conaffinity, floor.condim, floor.friction = 1, 1, c.condim, friction
+    floor.solref = [c.solref_timeconst, c.solref_dampratio]
+    floor.solimp = list(c.solimp) + [0.5, 2.0]
+    for joint in spec.joints:
+        if joint.name == "root":
+            continue
+        act = spec.add_actuator()
+        act.name = joint.name
+        act.target = joint.name
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.gainprm = [1.0] + [0.0] * 9
+        act.biasprm = [0.0] * 10
+    return spec
+
+
+def load_talos_mujoco(contact: ContactParams | None = None, *, timestep: float = 0.001):
+    """Compiled ``mujoco.MjModel`` of Talos."""
+    return build_talos_spec(contact, timestep=timestep).compile()
+
+
+@dataclass(frozen=True)
+class TalosMapping:
+    """Index maps between Pinocchio's (q, v) and MuJoCo's (qpos, qvel) for the same robot."""
+
+    qpos_index: np.ndarray  #: MuJoCo qpos address of each Pinocchio joint's coordinate (joints only)
+    dof_index: np.ndarray  #: MuJoCo dof address of each Pinocchio joint velocity (joints only)
+    joint_names: tuple  #: Pinocchio joint order (after the free flyer)
+
+    @classmethod
+    def between(cls, pin_model, mj_model) -> "TalosMapping":
+        names = tuple(pin_model.names[2:])
+        qpos = [mj_model.joint(n).qposadr[0] for n in names]
+        dof = [mj_model.joint(n).dofadr[0] for n in names]
+        return cls(np.array(qpos), np.array(dof), names)
+
+    def qpos(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio q -> MuJoCo qpos (free joint first)."""
+        out = np.zeros(7 + len(self.joint_names))
+        out[:3] = q[:3]
+        out[3], out[4:7] = q[6], q[3:6]  # (qx qy qz qw) -> (qw qx qy qz)
+        out[self.qpos_index] = q[7:]
+        return out
+
+    def q(self, qpos: np.ndarray) -> np.ndarray:
+        """MuJoCo qpos -> Pinocchio q."""
+        out = np.zeros(7 + len(self.joint_names))
+        out[:3] = qpos[:3]
+        out[3:6], out[6] = qpos[4:7], qpos[3]
+        out[7:] = qpos[self.qpos_index]
+        return out
+
+    def qvel(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Pinocchio (q, v) -> MuJoCo qvel: the free joint's linear velocity in the world frame."""
+        import pinocchio as pin
+
+        R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        out = np.zeros(6 + len(self.joint_names))
+        out[:3] = R @ v[:3]
+        out[3:6] = v[3:6]  # MuJoCo's free-joint angular velocity is in the body frame, as Pinocchio's
+        out[self.dof_index] = v[6:]
+        return out
