@@ -4,6 +4,11 @@ Forward kinematics of the configuration columns (Pinocchio), central differences
 body's position and orientation, and eq. (2) with the inertia term (:mod:`planner.discrete`).
 It knows nothing about how the plan was made, so plans of every method (and plans made
 elsewhere) are judged by the same code.
+
+The ends are mirrored, as in :mod:`planner.discrete`: a plan is taken to start and end at rest.
+A plan whose last samples still move (preview control's centre of mass has not quite settled
+1 s after the last step) shows that as a ZMP error at its final samples: the acceleration it
+would take to stop there.
 """
 
 from __future__ import annotations
