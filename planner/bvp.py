@@ -56,7 +56,7 @@ class Nodes:
     chi: np.ndarray  #: (T, n_i)
     q: np.ndarray  #: (T, nq)
     tangent: np.ndarray  #: (T, nv, n_i) ∂q/∂χ
-    c: np.ndarray  #: (T, nb, 3) body centres of mass
+    c: np.ndarray  #: (T, nb, 3) body joint-frame origins (BodySet.sample)
     R: np.ndarray  #: (T, nb, 3, 3) body orientations
 
 
@@ -107,7 +107,12 @@ class BvpSolver:
 
     # ------------------------------------------------------------------ Jacobian
     def jacobian(self, nodes: Nodes) -> sp.csc_matrix:
-        """Block-tridiagonal ∂R/∂χ, (T n_i) square, by coloured central differences."""
+        """Block-tridiagonal ∂R/∂χ, (T n_i) square, by coloured central differences.
+
+        Central, not forward: the matrix is a discrete (d²/dt² - ω²) whose smallest eigenvalue
+        is ~ω² h² of its largest, so the O(ε) bias of forward differences (4e-4 relative here)
+        is enough to make Newton stall.
+        """
         model, data, bodies = self.dae.model, self.dae.model.createData(), self.bodies
         T, ni, e = len(self.t), self.n_i, self.fd_step
         rows, cols, vals = [], [], []

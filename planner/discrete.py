@@ -51,10 +51,15 @@ class BodySet:
                    np.array([model.inertias[j].inertia for j in ids]))
 
     def sample(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
-        """(c, R) of every body from ``data.oMi`` after forward kinematics: (nb, 3), (nb, 3, 3)."""
-        R = np.array([data.oMi[j].rotation for j in self.joint_ids])
-        p = np.array([data.oMi[j].translation for j in self.joint_ids])
-        return p + np.einsum("bij,bj->bi", R, self.lever), R
+        """(p, R): every body's joint-frame origin and orientation from ``data.oMi`` after forward
+        kinematics, (nb, 3) and (nb, 3, 3). :meth:`centres` turns stacks of them into centres of mass."""
+        oMi = data.oMi
+        return (np.array([oMi[j].translation for j in self.joint_ids]),
+                np.array([oMi[j].rotation for j in self.joint_ids]))
+
+    def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
+        return p + np.einsum("...bij,bj->...bi", R, self.lever)
 
 
 def mirrored(x: np.ndarray) -> np.ndarray:
@@ -72,8 +77,10 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
     return skew * scale[..., None]
 
 
-def discrete_zmp(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float) -> np.ndarray:
-    """ZMP (x, y) [m] at every sample of the motion sampled as c (T, nb, 3), R (T, nb, 3, 3)."""
+def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float) -> np.ndarray:
+    """ZMP (x, y) [m] at every sample of the motion sampled as joint origins p (T, nb, 3) and
+    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`)."""
+    c = bodies.centres(p, R)
     cp, Rp = mirrored(c), mirrored(R)
     acc = (cp[2:] - 2 * cp[1:-1] + cp[:-2]) / h**2  # (T, nb, 3)
     # Spin momentum at half steps j + 1/2, j = -1 .. N.
@@ -91,7 +98,7 @@ def discrete_zmp(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float) -> np.
 
 
 def sample_bodies(model: pin.Model, q: np.ndarray, bodies: BodySet | None = None):
-    """Forward kinematics of every row of q: (c, R) arrays for :func:`discrete_zmp`."""
+    """Forward kinematics of every row of q: (p, R) arrays for :func:`discrete_zmp`."""
     bodies = bodies or BodySet.of(model)
     data = model.createData()
     cs, Rs = [], []
