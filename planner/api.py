@@ -56,7 +56,8 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
         chi0 = initial_guess(dae, t, q_stand)
         solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress)
         nodes, report = solver.solve(chi0)
-        solver_meta = {"newton_iterations": report.iterations, "residual_history_m": report.residual_history,
+        solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
+                       "residual_history_m": report.residual_history,
                        "line_search_steps": report.step_history, "tolerance_m": tol,
                        "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
                        "(planner.discrete)"}

@@ -42,6 +42,7 @@ class BvpReport:
     iterations: int = 0
     residual_history: list = field(default_factory=list)  #: max |ZMP error| [m] before each step
     step_history: list = field(default_factory=list)  #: accepted line-search fractions
+    jacobians: int = 0  #: Newton matrices formed (the others were chord steps)
     seconds: float = 0.0
 
     @property
@@ -64,13 +65,14 @@ class BvpSolver:
     """Newton on the ZMP error at every node of the grid ``t``."""
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
-                 fd_step: float = 1e-6, progress: Callable[[str], None] | None = None):
+                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
         self.tol = tol  #: on max |ZMP - ZMP_ref| [m]
         self.max_iter = max_iter
         self.fd_step = fd_step  #: [m] along ∂q/∂χ
+        self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this
         self.progress = progress or (lambda msg: None)
         self.ref, self.zmp_ref = dae.references(t)
         self.bodies = BodySet.of(dae.model)
@@ -147,7 +149,7 @@ class BvpSolver:
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
         R = self.residual(nodes.c, nodes.R)
-        err, worst = np.inf, 0
+        err, worst, lu = np.inf, 0, None
         for it in range(self.max_iter + 1):
             err = float(np.max(np.abs(R)))
             worst = int(np.argmax(np.max(np.abs(R), axis=1)))
@@ -159,11 +161,14 @@ class BvpSolver:
                 return nodes, report
             if it == self.max_iter:
                 break
-            J = self.jacobian(nodes)
-            try:
-                delta = spla.splu(J).solve(-R.ravel()).reshape(nodes.chi.shape)
-            except RuntimeError as exc:  # singular factor
-                raise ConvergenceError(f"bvp: singular Newton matrix at iteration {it} ({exc})", it, err) from None
+            # Chord steps: keep the factorised Newton matrix while the error keeps falling fast.
+            if lu is None or err > self.reuse_ratio * report.residual_history[-2]:
+                try:
+                    lu = spla.splu(self.jacobian(nodes))
+                except RuntimeError as exc:  # singular factor
+                    raise ConvergenceError(f"bvp: singular Newton matrix at iteration {it} ({exc})", it, err) from None
+                report.jacobians += 1
+            delta = lu.solve(-R.ravel()).reshape(nodes.chi.shape)
             merit = float(np.sum(R**2))
             alpha, accepted = 1.0, False
             while alpha >= 1.0 / 1024:

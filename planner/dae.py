@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv
 
 from models.robot import Robot
 from planner.constraints import DrivingConstraints
@@ -106,16 +107,20 @@ class DaeSystem:
         c, model = self.constraints, self.model
         q = q_guess.copy()
         err = np.inf
+        m = c.m
+        F = np.empty(model.nv)
+        M = np.empty((model.nv, model.nv))
         for _ in range(self.max_iter):
             c.at(q)
-            F = np.concatenate([c.residual(q, ref_pos), c.independent() - chi])
+            F[:m] = c.residual(q, ref_pos)
+            F[m:] = c.independent() - chi
             err = np.max(np.abs(F))
             if err <= self.tol:
                 return q
-            M = self.partition_matrix()
-            try:
-                dq = np.linalg.solve(M, -F)
-            except np.linalg.LinAlgError:
+            M[:m] = c.jacobian()
+            M[m:] = c.independent_jacobian()
+            _, _, dq, info = dgesv(M, -F)  # LAPACK directly: numpy.linalg's checks cost more than a 9x9 solve
+            if info != 0:
                 break
             step = np.max(np.abs(dq))
             if not np.isfinite(step) or step > 10.0:
