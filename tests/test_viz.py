@@ -230,6 +230,25 @@ def test_stick_diagram_shows_the_robot_moving(default_plan, tmp_path):
     assert columns.max() - columns.min() > 0.6 * width
 
 
+def test_a_plan_with_only_the_required_columns(default_plan, fake_validation, tmp_path):
+    """Plans made elsewhere: no plan.json, no planned ZMP, no CoM, no contact flags."""
+    from planner.plan import PLANAR_REQUIRED
+    from viz.figures import write_figures
+    from viz.recording import record_plan
+    from viz.trace import read_validation
+
+    table = read_plan_csv(default_plan[1])
+    columns = PLANAR_REQUIRED[:-1]
+    with (tmp_path / "plan.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(columns)
+        writer.writerows(np.column_stack([table.columns[c] for c in columns]))
+    minimal = read_plan_csv(tmp_path / "plan.csv")
+    _check_figures(write_figures(minimal, tmp_path, read_validation(fake_validation)), with_validation=True)
+    _, times = _read_rrd(record_plan(tmp_path / "plan.csv", fake_validation))
+    assert len(times["/world/support/left"]) == len(table.t)
+
+
 # ---------------------------------------------------------------------- the real replay
 def test_recording_and_figures_of_the_real_validation(default_plan, real_validation, tmp_path):
     from viz.figures import write_figures

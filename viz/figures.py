@@ -247,13 +247,14 @@ def validation_cop(table, validation: Validation, path: str | Path, data: _PlanD
     ax = axes[0, 0]
     _shade_support(ax, data)
     ax.plot(data.t, table.get("zmp_ref_x"), color=DESIRED, lw=0.8, ls=":", label="desired ZMP $x$")
-    ax.plot(data.t, table.get("zmp_x"), color=PLANNED, lw=1.8, label="planned ZMP $x$")
+    zmp = table.get("zmp_x", table.get("zmp_ref_x"))  # plans made elsewhere may lack the planned ZMP
+    ax.plot(data.t, zmp, color=PLANNED, lw=1.8, label="planned ZMP $x$")
     ax.plot(tr.t, tr.get("cop_x"), color=SIMULATED, lw=1.0, label="measured CoP $x$ (MuJoCo contact forces)")
     _mark_fall(validation, [ax, axes[1, 0]])
     ax.set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
     _finish(ax, "$x$ [m]", xlabel=None, loc="upper left")
     n = min(len(tr.t), len(data.t))
-    err = 1e3 * (tr.get("cop_x")[:n] - table.get("zmp_x")[:n])
+    err = 1e3 * (tr.get("cop_x")[:n] - zmp[:n])
     ax2 = axes[1, 0]
     ax2.axhline(0.0, color="0.4", lw=0.8)
     finite = np.isfinite(err)
