@@ -19,7 +19,9 @@ The three root joints sit in one body (MuJoCo applies them in order: slide x, sl
 which is the same kinematics as Pinocchio's PX -> PZ -> RY chain; ``qpos`` is therefore in
 :data:`~models.pinocchio_model.PLANAR_COORDINATES` order. Both legs lie in the plane y = 0 and
 do not collide with each other or with the trunk: only robot-floor pairs are in contact, so
-a link other than a foot touching the floor is seen (a fall). Each leg joint has a motor-like
+a link other than a foot touching the floor is seen (a fall). Leg joints may carry an
+``armature`` (reflected rotor inertia; 0 by default, the description's robot exactly). Each leg
+joint has a motor-like
 ``general`` actuator whose gain and affine bias make it a PD controller with a feed-forward
 input, see :func:`pd_actuator_parameters`; the damping term then enters MuJoCo's implicit
 integration.
@@ -56,10 +58,14 @@ class ContactParams:
 
     Defaults: a soft contact stiff enough that the feet sink well under a millimetre under the
     robot's weight, yet with a time constant at least twice the simulation step (MuJoCo's
-    stability rule for ``solref``). See ``models/README.md`` for the origin of each value.
+    stability rule for ``solref``). The friction coefficient, 0.5, is 1.5 times the largest
+    ratio |F_x| / F_z the default walks need (0.33); it is also low enough that a swing foot
+    grazing the floor slides on instead of catching (the planner's swing foot is below 3 mm for
+    the last 8 cm of each step; at 0.8 and above the replays trip at some gains). See
+    ``models/README.md`` for the origin of each value.
     """
 
-    friction: float = 1.0  #: sliding friction coefficient [-] (rubber sole on a hard floor)
+    friction: float = 0.5  #: sliding friction coefficient [-]; 1.5 times what the default walk needs
     torsional_friction: float = 0.005  #: [m], used only when condim >= 4
     rolling_friction: float = 0.0001  #: [m], used only when condim = 6
     condim: int = 3  #: contact dimensionality: normal + 2 tangential (no torsional/rolling)
@@ -103,7 +109,8 @@ def _vec(*xs: float) -> str:
     return " ".join(_f(x) for x in xs)
 
 
-def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, timestep: float = 0.001) -> str:
+def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, timestep: float = 0.001,
+               armature: float = 0.0) -> str:
     """MJCF text of the planar biped ``desc`` with a floor, contact settings ``contact``.
 
     Parameters
@@ -114,6 +121,11 @@ def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, times
         Contact parameters; None gives the defaults of :class:`ContactParams`.
     timestep:
         Simulation step [s]; the contact time constant must be at least twice as long.
+    armature:
+        Rotor inertia reflected at each leg joint [kg m^2] (MJCF ``armature``), 0 by default:
+        the description's robot exactly. It adds to the joint's own diagonal of the mass
+        matrix only, so it changes the joint torques a motion needs but not the root rows,
+        i.e. not the ground reaction or the ZMP of any motion (``tests/test_mjcf.py``).
 
     The inertias of :class:`~models.description.Link` are isotropic (the description gives the
     pitch-axis value; Pinocchio uses ``inertia * I3``), and so are these. Geoms carry no mass:
@@ -124,6 +136,8 @@ def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, times
     c = contact or ContactParams()
     if not timestep > 0:
         raise ConfigError(f"timestep must be positive [s], got {timestep!r}")
+    if not armature >= 0:
+        raise ConfigError(f"armature must not be negative [kg m^2], got {armature!r}")
     if c.solref_timeconst < 2 * timestep:
         raise ConfigError(f"contact time constant {c.solref_timeconst} s is shorter than twice the timestep "
                           f"({timestep} s): MuJoCo's soft contact would be unstable")
@@ -168,15 +182,15 @@ def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, times
         th, sh, ft = desc.thigh, desc.shank, desc.foot
         lines += [
             f'      <body name="{p}_thigh" pos="{_vec(0, 0, -desc.hip_below_base)}">',
-            f'        <joint name="{p}_hip" type="hinge" axis="0 1 0"/>',
+            f'        <joint name="{p}_hip" type="hinge" axis="0 1 0" armature="{_f(armature)}"/>',
             f'        {inertial(th, -th.length / 2)}',
             f'        {capsule(f"{p}_thigh", 0.0, -th.length)}',
             f'        <body name="{p}_shank" pos="{_vec(0, 0, -th.length)}">',
-            f'          <joint name="{p}_knee" type="hinge" axis="0 1 0"/>',
+            f'          <joint name="{p}_knee" type="hinge" axis="0 1 0" armature="{_f(armature)}"/>',
             f'          {inertial(sh, -sh.length / 2)}',
             f'          {capsule(f"{p}_shank", 0.0, -sh.length)}',
             f'          <body name="{p}_foot" pos="{_vec(0, 0, -sh.length)}">',
-            f'            <joint name="{p}_ankle" type="hinge" axis="0 1 0"/>',
+            f'            <joint name="{p}_ankle" type="hinge" axis="0 1 0" armature="{_f(armature)}"/>',
             f'            {inertial(ft, -ft.length / 2)}',
             f'            <geom name="{FOOT_GEOMS[side]}" type="box" pos="{_vec(0, 0, -ft.length / 2)}" '
             f'size="{_vec(desc.sole_length / 2, width / 2, ft.length / 2)}" mass="0" {robot_contact} '
@@ -196,11 +210,12 @@ def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, times
     return "\n".join(lines)
 
 
-def load_mujoco(desc: PlanarBiped, contact: ContactParams | None = None, *, timestep: float = 0.001):
+def load_mujoco(desc: PlanarBiped, contact: ContactParams | None = None, *, timestep: float = 0.001,
+                armature: float = 0.0):
     """Compile :func:`build_mjcf` into a ``mujoco.MjModel``; checks the joint order."""
     import mujoco
 
-    model = mujoco.MjModel.from_xml_string(build_mjcf(desc, contact, timestep=timestep))
+    model = mujoco.MjModel.from_xml_string(build_mjcf(desc, contact, timestep=timestep, armature=armature))
     names = tuple(model.joint(j).name for j in range(model.njnt))
     expected = (*ROOT_JOINTS, *LEG_JOINTS)
     if names != expected or model.nq != len(expected) or model.nv != len(expected):

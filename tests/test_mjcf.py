@@ -137,3 +137,22 @@ def test_bad_contact_parameters_are_named():
         build_mjcf(PAPER_BIPED, ContactParams(solref_timeconst=0.001), timestep=0.001)
     with pytest.raises(ConfigError, match="condim"):
         ContactParams(condim=2)
+
+
+def test_armature_changes_the_joint_torques_only_not_the_ground_reaction(models):
+    """Armature adds to the leg joints' own rows of M: the root rows of the inverse dynamics,
+    i.e. the ground reaction and the ZMP a motion needs, are those of the description's robot."""
+    pm, _ = models
+    pd = pm.createData()
+    armature = 0.05
+    m = load_mujoco(PAPER_BIPED, armature=armature)
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(5)
+    for q in random_configurations(10, seed=9):
+        v, a = rng.normal(size=9), rng.normal(size=9)
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, v, a
+        mujoco.mj_inverse(m, d)
+        tau = pin.rnea(pm, pd, q, v, a)
+        np.testing.assert_allclose(d.qfrc_inverse[:3], tau[:3], atol=TOL)
+        np.testing.assert_allclose(d.qfrc_inverse[3:], tau[3:] + armature * a[3:], atol=TOL)
