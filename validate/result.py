@@ -1,0 +1,120 @@
+"""The verdict of a replay: walked or fell, figures of merit, and the files they are written to.
+
+``validation.json``::
+
+    {"walked": bool, "fall": null | {"time_s", "reason", "message"}, "metrics": {...},
+     "options": {...}, "plan": {"path", "samples", "sample_period_s", "duration_s"},
+     "files": {"sim_csv": "sim.csv"}, "versions": {...}}
+
+``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
+:data:`SIM_COLUMNS`. ``cop_x``/``cop_y`` are empty-valued (``nan``) where no foot touches.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models.mjcf import LEG_JOINTS
+from models.pinocchio_model import PLANAR_COORDINATES
+from validate.replay import SimTrace
+from walkgen.atomic import write_json, write_text
+
+SIM_COLUMNS = ("t", *PLANAR_COORDINATES, "cop_x", "cop_y", "fz_left", "fz_right",
+               *(f"tau_{j}" for j in LEG_JOINTS))
+
+
+@dataclass
+class ValidationResult:
+    """Outcome of :func:`validate.validate_plan_table`: verdict, figures of merit, simulated trace."""
+
+    walked: bool
+    fall_time: float | None  #: [s]
+    fall_reason: str | None  #: "trunk_too_low", "trunk_pitched_over", "link_touched_ground", "simulation_unstable"
+    fall_message: str | None  #: human-readable detail of the fall
+    metrics: dict  #: figures of merit, see :func:`validate.metrics.compute_metrics`
+    sim: SimTrace  #: the simulated run
+    options: dict  #: the replay options in force
+    plan: dict = field(default_factory=dict)  #: path, samples, sample period, duration
+
+    @property
+    def verdict(self) -> str:
+        if self.walked:
+            return "walked"
+        return f"fell at t = {self.fall_time:.3f} s ({self.fall_reason}: {self.fall_message})"
+
+    def to_json(self) -> dict:
+        fall = None if self.walked else {"time_s": self.fall_time, "reason": self.fall_reason,
+                                         "message": self.fall_message}
+        return {"walked": self.walked, "fall": fall, "metrics": _finite(self.metrics), "options": self.options,
+                "plan": self.plan, "files": {"sim_csv": "sim.csv"}, "versions": _versions()}
+
+    def sim_csv_text(self) -> str:
+        s = self.sim
+        table = np.column_stack([s.t, s.q, s.cop, s.fz_left, s.fz_right, s.torque])
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(SIM_COLUMNS)
+        for row in table:
+            writer.writerow([f"{x:.12g}" for x in row])
+        return buf.getvalue()
+
+    def write(self, out_dir: str | Path | None = None) -> Path:
+        """Write ``validation.json`` and ``sim.csv`` atomically into ``out_dir``.
+
+        ``out_dir`` None means the plan's folder. Returns the path of ``validation.json``.
+        """
+        folder = Path(out_dir) if out_dir is not None else Path(self.plan.get("path") or "plan.csv").parent
+        json_path = folder / "validation.json"
+        write_text(folder / "sim.csv", self.sim_csv_text())
+        write_json(json_path, self.to_json())
+        return json_path
+
+
+def _finite(obj):
+    """JSON has no NaN: replace non-finite floats by None."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def _versions() -> dict:
+    import mujoco
+
+    return {"python": platform.python_version(), "mujoco": mujoco.__version__, "numpy": np.__version__}
+
+
+def print_validation_table(result: ValidationResult, file=None) -> None:
+    """The verdict and the figures of merit, one per line."""
+    m = result.metrics
+    mm = lambda x: "-" if x is None or not np.isfinite(x) else f"{x * 1e3:.1f} mm"  # noqa: E731
+    mrad = lambda x: "-" if x is None or not np.isfinite(x) else f"{x * 1e3:.1f} mrad"  # noqa: E731
+    peak = m["peak_torque_Nm"]
+    rows = [
+        ("verdict", result.verdict),
+        ("distance walked / planned", f"{m['distance_walked_m']:.3f} / {m['distance_planned_m']:.3f} m"),
+        ("final base error (x, z)", f"{mm(m['final_base_x_error_m'])}, {mm(m['final_base_z_error_m'])}"),
+        ("base x error rms / max", f"{mm(m['base_x_rms_error_m'])} / {mm(m['base_x_max_error_m'])}"),
+        ("base z error rms / max", f"{mm(m['base_z_rms_error_m'])} / {mm(m['base_z_max_error_m'])}"),
+        ("base pitch error rms / max", f"{mrad(m['base_pitch_rms_error_rad'])} / {mrad(m['base_pitch_max_error_rad'])}"),
+        ("joint error rms / max", f"{mrad(m['joint_rms_error_rad'])} / {mrad(m['joint_max_error_rad'])}"),
+        ("CoP - planned ZMP rms / max", f"{mm(m['cop_rms_error_m'])} / {mm(m['cop_max_error_m'])}"),
+        ("stance-foot slip max", mm(m["stance_slip_max_m"])),
+        ("footstep error max", mm(m["footstep_max_error_m"])),
+        ("swing foot on the ground", f"{m['swing_foot_ground_contact_s'] * 1e3:.0f} ms"),
+        ("peak torque (hip, knee, ankle)", " / ".join(
+            f"{max(peak[f'l_{j}'], peak[f'r_{j}']):.1f}" for j in ("hip", "knee", "ankle")) + " N m"),
+        ("real-time factor", f"{m['real_time_factor_x']:.1f}x ({m['simulated_time_s']:.2f} s simulated in "
+                             f"{m['wall_time_s']:.2f} s, step {m['timestep_s'] * 1e3:g} ms)"),
+        ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}", file=file)
