@@ -1,0 +1,270 @@
+"""The MuJoCo check (issue 3): planned walks replay without falling, and physically wrong plans fall.
+
+Every test here runs the physics; none mocks it. Plans come from the session fixtures of
+``conftest.py`` (bvp planner) or are derived from them: a plan whose hip is moved forward with
+its legs re-solved by inverse kinematics, so that its ZMP (recomputed from the motion) is
+inside or beyond the toes; and the ivp planner's plan up to its divergence.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from models import PAPER_BIPED, load_robot
+from models.mjcf import load_mujoco
+from planner.discrete import BodySet, discrete_zmp, sample_bodies
+from planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv
+from validate import (SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
+                      validate_plan_table)
+from validate.reference import build_reference, split_ground_reaction
+from walkgen.cli import main as walkgen_main
+from walkgen.errors import PlanFileError
+
+GRAVITY = 9.81
+
+
+# ---------------------------------------------------------------------- helpers
+def leg_ik(base: np.ndarray, sole_xz: np.ndarray, desc=PAPER_BIPED) -> np.ndarray:
+    """(hip, knee, ankle) [rad] putting the sole centre at ``sole_xz`` (T, 2), sole flat, for base (T, 3)."""
+    x, z, pitch = base.T
+    hip_x = x - desc.hip_below_base * np.sin(pitch)
+    hip_z = z - desc.hip_below_base * np.cos(pitch)
+    dx, dz = sole_xz[:, 0] - hip_x, sole_xz[:, 1] + desc.foot.length - hip_z
+    l1, l2 = desc.thigh.length, desc.shank.length
+    reach = np.hypot(dx, dz)
+    assert np.all(reach < l1 + l2), "test plan out of the legs' reach"
+    thigh = np.arctan2(-dx, -dz) - np.arccos((l1**2 + reach**2 - l2**2) / (2 * l1 * reach))
+    knee = np.pi - np.arccos((l1**2 + l2**2 - reach**2) / (2 * l1 * l2))
+    hip = thigh - pitch
+    return np.column_stack([hip, knee, -(pitch + hip + knee)])
+
+
+def soles(q: np.ndarray) -> np.ndarray:
+    """Sole centres (T, 2, 3) of configurations q by Pinocchio forward kinematics."""
+    model = load_robot().model
+    data = model.createData()
+    ids = [model.getFrameId(f"{s}_sole") for s in ("left", "right")]
+    out = np.zeros((len(q), 2, 3))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        out[k] = [data.oMf[i].translation for i in ids]
+    return out
+
+
+def standing(table: PlanTable, duration: float) -> PlanTable:
+    """The first sample of ``table`` held for ``duration`` [s]: a plan of standing still."""
+    n = int(round(duration / table.dt)) + 1
+    cols = {k: np.full(n, v[0], dtype=float) for k, v in table.columns.items()}
+    cols["t"] = np.arange(n) * table.dt
+    return PlanTable(f"{table.path} (standing)", cols, table.coordinate_names)
+
+
+def moved_hip(table: PlanTable, shift: float) -> PlanTable:
+    """``table`` with the hip ``shift`` [m] forward, legs re-solved, ZMP recomputed from the motion."""
+    cols = {k: np.array(v, dtype=float) for k, v in table.columns.items()}
+    q = np.column_stack([cols[n] for n in table.coordinate_names])
+    feet = soles(q)
+    cols["base_x"] = cols["base_x"] + shift
+    base = np.column_stack([cols["base_x"], cols["base_z"], cols["base_pitch"]])
+    for s, p in enumerate(("l", "r")):
+        angles = leg_ik(base, feet[:, s, [0, 2]])
+        for i, joint in enumerate(("hip", "knee", "ankle")):
+            cols[f"{p}_{joint}"] = angles[:, i]
+    moved = PlanTable(f"{table.path} (hip +{shift} m)", cols, table.coordinate_names)
+    model = load_robot().model
+    cols["zmp_x"] = discrete_zmp(BodySet.of(model), *sample_bodies(model, moved.q()), moved.dt)[:, 0]
+    return moved
+
+
+def write_plan_csv(table: PlanTable, path) -> None:
+    names = list(table.columns)
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        for row in np.column_stack([table.columns[n] for n in names]):
+            writer.writerow([repr(float(x)) for x in row])
+
+
+@pytest.fixture(scope="module")
+def default_table(default_plan):
+    return read_plan_csv(default_plan[1], PLANAR_REQUIRED)
+
+
+@pytest.fixture(scope="module")
+def default_result(default_plan):
+    return validate_plan_file(default_plan[1])
+
+
+# ---------------------------------------------------------------------- the walks
+def test_default_walk_replays_without_falling(default_plan, default_result):
+    plan, _ = default_plan
+    r = default_result
+    assert r.walked, r.verdict
+    m = r.metrics
+    assert m["cop_rms_error_m"] < 0.02
+    assert m["final_base_error_m"] < 0.05
+    assert m["distance_walked_m"] == pytest.approx(plan.q[-1, 0] - plan.q[0, 0], abs=0.05)
+    assert m["stance_slip_max_m"] < 0.01
+
+
+def test_ten_step_walk_replays_without_falling(ten_step_plan):
+    r = validate_plan_file(ten_step_plan[1])
+    assert r.walked, r.verdict
+    assert r.metrics["cop_rms_error_m"] < 0.02
+    assert r.metrics["final_base_error_m"] < 0.05
+    assert r.metrics["real_time_factor_x"] > 1.0
+
+
+def test_a_plan_sampled_at_10_ms_replays(default_table):
+    """Every other sample of the 5 ms plan: a 10 ms plan, recorded at its own sample times."""
+    cols = {k: v[::2] for k, v in default_table.columns.items()}
+    r = validate_plan_table(PlanTable("10 ms", cols, default_table.coordinate_names))
+    assert r.walked, r.verdict
+    assert r.sim.substeps == 10
+    np.testing.assert_allclose(r.sim.t[:cols["t"].size], cols["t"], atol=1e-12)
+    assert r.metrics["final_base_error_m"] < 0.05
+
+
+def test_pd_alone_at_the_default_gains_falls(default_plan):
+    """The feed-forward is what makes the walk: without it the same servo lets the robot fall."""
+    r = validate_plan_file(default_plan[1], ReplayOptions(feedforward=False))
+    assert not r.walked
+    assert r.fall_reason == "trunk_pitched_over"
+
+
+# ---------------------------------------------------------------------- the validator can fail
+def test_standing_with_the_zmp_beyond_the_toes_falls_forward(default_table):
+    """Hip 0.25 m ahead while standing: the ZMP (= centre of mass at rest) is beyond the toes."""
+    lean = moved_hip(standing(default_table, 1.0), 0.25)
+    toes = PAPER_BIPED.sole_length / 2
+    assert np.min(lean.columns["zmp_x"]) > toes + 0.02
+    r = validate_plan_table(lean)
+    assert not r.walked
+    assert r.fall_reason == "trunk_pitched_over"
+    assert r.fall_time < 1.0
+    assert r.sim.q[-1, 2] > 0.5  # pitched forward (positive pitch leans the trunk forward)
+
+
+def test_standing_with_the_zmp_inside_the_feet_stands(default_table):
+    """The same lean at 0.10 m keeps the ZMP 5 cm inside the toes: the robot stands, and the
+    measured centre of pressure is the centre of mass (static balance), within 1 mm."""
+    lean = moved_hip(standing(default_table, 1.0), 0.10)
+    r = validate_plan_table(lean, ReplayOptions(settle=0.5))
+    assert r.walked, r.verdict
+    model = load_robot().model
+    com_x = pin.centerOfMass(model, model.createData(), r.sim.q[-1])[0]
+    assert com_x > 0.04  # well away from the sole centres: the test sees sign and weighting
+    assert r.sim.cop[-1, 0] == pytest.approx(com_x, abs=1e-3)
+    weight = PAPER_BIPED.total_mass * GRAVITY
+    assert r.sim.fz_left[-1] + r.sim.fz_right[-1] == pytest.approx(weight, rel=2e-3)
+    assert r.metrics["cop_rms_error_m"] < 2e-3
+
+
+def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path):
+    from planner import WalkDescription, plan_walk
+    from walkgen.errors import DivergenceError
+
+    with pytest.raises(DivergenceError) as info:
+        plan_walk(WalkDescription(), "ivp")
+    csv_path, _ = info.value.partial.write(tmp_path)
+    r = validate_plan_file(csv_path)
+    assert not r.walked
+    assert r.fall_reason == "trunk_pitched_over"
+    assert r.fall_time > info.value.partial.t[-1] - 0.5
+
+
+# ---------------------------------------------------------------------- the feed-forward
+def test_planned_ground_reaction_has_its_centre_of_pressure_at_the_zmp():
+    sole = np.array([[0.0, 0.0, 0.0], [0.36, 0.0, 0.0]])
+    for zmp in (0.0, 0.1, 0.36, 0.5, -0.05):
+        share, pts = split_ground_reaction(zmp, sole, np.array([True, True]))
+        assert share.sum() == pytest.approx(1.0) and np.all(share >= 0)
+        assert share @ np.array([p[0] for p in pts]) == pytest.approx(zmp, abs=1e-12)
+    share, pts = split_ground_reaction(0.3, sole, np.array([False, True]))
+    np.testing.assert_allclose(share, [0.0, 1.0])
+    assert pts[1][0] == pytest.approx(0.3)
+
+
+def test_feedforward_equals_pinocchio_rnea_minus_jacobian_transpose_force(default_table):
+    """tau_ff = S (rnea(q, v, a) - sum J_i^T F_i), with Pinocchio's RNEA and frame Jacobians."""
+    robot = load_robot()
+    ref = build_reference(default_table, robot, load_mujoco(PAPER_BIPED), 1e-5)
+    model, data = robot.model, robot.model.createData()
+    ankles = {"left": model.getJointId("l_ankle"), "right": model.getJointId("r_ankle")}
+    for k in range(0, ref.t.size, 97):
+        tau = pin.rnea(model, data, ref.q[k], ref.v[k], ref.a[k]).copy()
+        pin.computeJointJacobians(model, data, ref.q[k])
+        for i, side in enumerate(("left", "right")):
+            if not ref.grf[k, i].any():
+                continue
+            j = ankles[side]
+            J6 = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)
+            lever = ref.grf_point[k, i] - data.oMi[j].translation
+            Jp = J6[:3] - pin.skew(lever) @ J6[3:]  # point on the foot where the force acts
+            tau -= Jp.T @ ref.grf[k, i]
+        np.testing.assert_allclose(ref.tau_ff[k], tau[3:], atol=1e-8)
+        np.testing.assert_allclose(ref.base_residual[k], tau[:3], atol=1e-8)
+    assert np.max(np.abs(ref.base_residual[:, :2])) < 1e-9  # force balance exact by construction
+    assert np.max(np.abs(ref.base_residual[:, 2])) < 0.5  # N m: the plan's ZMP is the motion's
+
+
+def test_contact_phases_come_from_the_sole_heights(default_plan, default_table):
+    plan, _ = default_plan
+    ref = build_reference(default_table, load_robot(), load_mujoco(PAPER_BIPED), 1e-5)
+    # Wherever the planner's own flags say "down", the sole heights say so too; they differ only
+    # where a swinging sole is within 10 um of the floor (just after lift-off, before touch-down).
+    assert not np.any(plan.contact & ~ref.contact)
+    assert np.mean(ref.contact == plan.contact) > 0.95
+
+
+# ---------------------------------------------------------------------- outputs and the command line
+def test_write_gives_validation_json_and_sim_csv(default_result, default_plan, tmp_path):
+    path = default_result.write(tmp_path)
+    assert path == tmp_path / "validation.json"
+    doc = json.loads(path.read_text())
+    assert doc["walked"] is True and doc["fall"] is None
+    assert doc["metrics"]["cop_rms_error_m"] == pytest.approx(default_result.metrics["cop_rms_error_m"])
+    with open(tmp_path / "sim.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == SIM_COLUMNS
+    assert len(rows) - 1 == default_result.sim.t.size
+    t_plan = default_plan[0].t
+    np.testing.assert_allclose([float(r[0]) for r in rows[1:t_plan.size + 1]], t_plan, atol=1e-9)
+    print_validation_table(default_result)
+
+
+def test_cli_exit_codes(default_plan, default_table, tmp_path, capsys):
+    assert walkgen_main(["validate", str(default_plan[1]), "-o", str(tmp_path / "ok"), "-q"]) == 0
+    assert (tmp_path / "ok" / "validation.json").is_file() and (tmp_path / "ok" / "sim.csv").is_file()
+
+    lean = tmp_path / "lean.csv"
+    write_plan_csv(moved_hip(standing(default_table, 1.0), 0.25), lean)
+    assert walkgen_main(["validate", str(lean), "-q"]) == 1
+    assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] == "trunk_pitched_over"
+
+    capsys.readouterr()
+    assert walkgen_main(["validate", str(tmp_path / "nope.csv")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+    cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
+    write_plan_csv(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "nozmp.csv")
+    assert walkgen_main(["validate", str(tmp_path / "nozmp.csv")]) == 2
+    assert "zmp_x" in capsys.readouterr().err
+
+    cols = dict(default_table.columns)
+    cols["t"] = cols["t"].copy()
+    cols["t"][100] += 0.002
+    write_plan_csv(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "jitter.csv")
+    assert walkgen_main(["validate", str(tmp_path / "jitter.csv")]) == 2
+    assert "uniformly" in capsys.readouterr().err
+
+
+def test_a_table_without_the_zmp_is_refused(default_table):
+    cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
+    with pytest.raises(PlanFileError, match="zmp_x"):
+        validate_plan_table(PlanTable("x", cols, default_table.coordinate_names))
