@@ -61,13 +61,13 @@ with :math:`G_p(j) = -f_j`; the incremental form is what is run. The preview gai
 solution). Past the end of the walk the reference is held at its last value.
 
 **Multibody motion.** At every node the base x is chosen so that the *multibody* centre of mass
-(``pin.centerOfMass``, after the paper's position analysis of the driving constraints, eqs.
-15-16) has the cart-table's x: a scalar Newton per node (two for a 3D robot, x and y) with the
-exact derivative :math:`∂c_x/∂χ = J_{com} \, ∂q/∂χ`, warm-started from the previous node. On the
-paper's robot (26 of 36 kg in the legs) the light trunk must then cancel the swing leg's
-horizontal momentum: the two accelerate in opposite directions above and below the centre of
-mass, an angular-momentum rate the cart-table model does not have. With 0.36 m steps the base
-this needs is out of the swing leg's reach late in single support, and
+(``pin.centerOfMass``) has the cart-table's x while the driving constraints hold: the paper's
+position analysis (eqs. 15-16) with the centre of mass's x in place of the base's
+(:func:`follow_com`; x and y for a 3D robot). On the paper's robot (26 of 36 kg in the legs)
+the light trunk must then cancel the swing leg's horizontal momentum: the two accelerate in
+opposite directions above and below the centre of mass, an angular-momentum rate the cart-table
+model does not have. With 0.36 m steps the base this needs is at the edge of the swing leg's
+reach late in single support (the knee nearly straight); where it is beyond,
 :class:`~walkgen.errors.UnreachableStepError` says where. ``follow="base"`` (not a method of
 ``walkgen plan``; ``scripts/bench.py`` reports it as a diagnostic) instead moves the base itself
 along the cart-table's x, at its standing offset from the centre of mass.
@@ -262,67 +262,76 @@ class Realisation:
 
     q: np.ndarray  #: (T, nq)
     chi: np.ndarray  #: (T, n_i) base x (and y) [m]
-    iterations: np.ndarray  #: (T,) Newton iterations on χ per node (0 for ``follow="base"``)
+    iterations: np.ndarray  #: (T,) Newton iterations per node (0 for ``follow="base"``)
     residual: np.ndarray  #: (T,) max |c(q) - c_target| [m] (0 for ``follow="base"``)
     seconds: float
 
 
 def follow_com(dae: DaeSystem, t: np.ndarray, com_target: np.ndarray, q_start: np.ndarray, *,
-               tol: float = 1e-11, max_iter: int = 20, q_guess: np.ndarray | None = None) -> Realisation:
-    r"""At every node the base χ with :math:`c_χ(q(χ, t)) = c^{target}`, q by position analysis.
+               max_iter: int = 20, q_guess: np.ndarray | None = None) -> Realisation:
+    r"""At every node the q with Φ(q, t) = 0 and :math:`c_χ(q) = c^{target}`: the base x (and y)
+    that puts the multibody centre of mass on its target, the rest by the driving constraints.
 
-    Newton on χ with :math:`∂c/∂χ = J_{com}\, ∂q/∂χ` (the tangent of eq. 17 at fixed t). Each
-    node starts from the previous node's solution shifted by the change of the target (or from
-    ``q_guess[k]`` when given). Raises :class:`~walkgen.errors.UnreachableStepError` when the
-    base that the target needs is out of the legs' reach, and
-    :class:`~walkgen.errors.ConvergenceError` if a node does not converge.
+    Newton on both at once, as the standing state of Section 4 does (eqs. 20-23, with the
+    centre of mass's target in place of the ZMP): the paper's position analysis (eqs. 15-16)
+    with the row χ(q) - χ = 0 replaced by :math:`c_χ(q) - c^{target} = 0`, so the matrix is
+    :math:`[Φ_q; J_{com,χ}]`. Its solution is the one a scalar Newton on χ around position
+    analysis would find, with one factorisation per step instead of one position analysis, and
+    it does not fail where a trial χ of that outer Newton is out of reach. Each node starts from
+    the previous one moved along the tangent :math:`∂q/∂χ` (eq. 17) by
+    :math:`(∂c/∂χ)^{-1} Δc^{target}` (or from ``q_guess[k]``).
+    Tolerance: the position analysis's, on max |Φ| [m, rad] and |c - c_target| [m].
+
+    Raises :class:`~walkgen.errors.UnreachableStepError` when the base the target needs is out
+    of the legs' reach, :class:`~walkgen.errors.ConvergenceError` if a node does not converge.
     """
     start = time.perf_counter()
-    model, data = dae.model, dae.data
-    axes = list(dae.constraints.independent_axes)
-    ref = dae.constraints.references(t)
-    T, n_i = t.size, dae.n_i
+    model, data, c = dae.model, dae.data, dae.constraints
+    axes = list(c.independent_axes)
+    ref = c.references(t)
+    T, n_i, m, tol = t.size, dae.n_i, c.m, dae.tol
     q_out = np.empty((T, model.nq))
     chi_out = np.empty((T, n_i))
     iters = np.zeros(T, dtype=int)
     resid = np.zeros(T)
-    dae.constraints.at(q_start)
-    chi = dae.constraints.independent()
+    F = np.empty(model.nv)
+    M = np.empty((model.nv, model.nv))
     q = q_start.copy()
     slope = tangent = None  # ∂c/∂χ and ∂q/∂χ at the previous node
     for k in range(T):
         if q_guess is not None:
             q = q_guess[k].copy()
-            dae.constraints.at(q)
-            chi = dae.constraints.independent()
         elif slope is not None:
-            step = np.linalg.solve(slope, com_target[k] - com_target[k - 1])
-            chi = chi + step
-            q = pin.integrate(model, q, tangent @ step)
-        q_last = q_out[k - 1] if k > 0 else q_start
-        err, it = np.inf, 0
+            q = pin.integrate(model, q, tangent @ np.linalg.solve(slope, com_target[k] - com_target[k - 1]))
+        err, it, failed = np.inf, 0, False
         for it in range(max_iter + 1):
-            try:
-                q = dae.position_analysis(chi, ref.pos[k], q, float(t[k]))
-            except PositionAnalysisError as exc:
-                raise _out_of_reach(dae, float(t[k]), ref.pos[k], com_target[k], q_last) or exc
-            tangent = dae.tangent()  # uses the Jacobians of the converged position analysis
-            Jc = pin.jacobianCenterOfMass(model, data, q)[axes]
-            F = data.com[0][axes] - com_target[k]
+            c.at(q)
+            F[:m] = c.residual(q, ref.pos[k])
+            M[:m] = c.jacobian()
+            Jc = pin.jacobianCenterOfMass(model, data, q)[axes]  # same q: leaves c.at's kinematics valid
+            F[m:] = data.com[0][axes] - com_target[k]
             err = float(np.max(np.abs(F)))
-            if err <= tol:
+            if err <= tol or it == max_iter:
                 break
-            if it == max_iter:
-                raise ConvergenceError(
-                    f"preview: the base position that puts the centre of mass at x = {com_target[k][0]:.4f} m "
-                    f"was not found at t = {t[k]:.3f} s (|error| {err:.2e} m after {max_iter} iterations)",
-                    max_iter, err)
-            slope = Jc @ tangent
-            dchi = np.linalg.solve(slope, -F)
-            chi = chi + dchi
-            q = pin.integrate(model, q, tangent @ dchi)
+            M[m:] = Jc
+            try:
+                dq = np.linalg.solve(M, -F)
+            except np.linalg.LinAlgError:
+                failed = True
+                break
+            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+                failed = True
+                break
+            q = pin.integrate(model, q, dq)
+        if failed or err > tol:
+            q_last = q_out[k - 1] if k > 0 else q_start
+            raise _out_of_reach(dae, float(t[k]), ref.pos[k], com_target[k], q_last) or ConvergenceError(
+                f"preview: no configuration puts the centre of mass at x = {com_target[k][0]:.4f} m at "
+                f"t = {t[k]:.3f} s with the driving constraints held (max residual {err:.2e} after {it} "
+                f"iterations)", it, err)
+        tangent = dae.tangent()  # at the converged q (c.at above)
         slope = Jc @ tangent
-        q_out[k], chi_out[k], iters[k], resid[k] = q, chi, it, err
+        q_out[k], chi_out[k], iters[k], resid[k] = q, c.independent(), it, float(np.max(np.abs(F[m:])))
     return Realisation(q_out, chi_out, iters, resid, time.perf_counter() - start)
 
 
@@ -343,7 +352,7 @@ def _out_of_reach(dae: DaeSystem, t: float, ref_pos: np.ndarray, target: np.ndar
     """If no reachable base puts the CoM on ``target`` at time t (planar robots), say why."""
     if dae.n_i != 1:
         return None
-    reach = 0.999 * dae.robot.leg_reach  # just short of a straight knee, where position analysis works
+    reach = 0.9999 * dae.robot.leg_reach  # just short of a straight knee, where position analysis works
     hips, ankles = dae.hip_ankle_targets(np.array([t]))
     bounds = {}
     for side in hips:
@@ -371,7 +380,7 @@ def _out_of_reach(dae: DaeSystem, t: float, ref_pos: np.ndarray, target: np.ndar
     where = f"{phase.kind} support of step {phase.step}" if phase.step else phase.kind
     return UnreachableStepError(
         f"preview: at t = {t:.3f} s ({where}) the cart-table centre of mass x = {x:.4f} m needs the base "
-        f"further {label} than the {side} leg reaches: with the {side} leg at {reach:.3f} m the multibody "
+        f"further {label} than the {side} leg reaches: with the {side} leg stretched to {reach:.4f} m the multibody "
         f"centre of mass is at {com:.4f} m, still {gap * 1e3:.1f} mm {'ahead of' if label == 'behind' else 'behind'} "
         f"it. The cart-table model leaves out "
         f"the legs' mass, so keeping the whole robot's centre of mass on its path needs the base to "

@@ -67,11 +67,14 @@ class Row:
     zmp_max_m: float = float("nan")
     zmp_rms_m: float = float("nan")
     zmp_max_single_support_m: float = float("nan")
+    knee_min_rad: float = float("nan")  #: least knee flexion of the plan (0: straight, singular)
     plan_csv: str = ""
     walked: bool | None = None  #: None: not simulated
     mujoco_note: str = ""
-    cop_rms_m: float = float("nan")
+    cop_rms_m: float = float("nan")  #: MuJoCo CoP - desired ZMP (zmp_ref_x), during the walk [m]
     cop_max_m: float = float("nan")
+    cop_plan_rms_m: float = float("nan")  #: MuJoCo CoP - the plan's own ZMP (zmp_x): validate's metric [m]
+    cop_plan_max_m: float = float("nan")
     extra: dict = field(default_factory=dict)
 
 
@@ -109,7 +112,9 @@ def plan_one(walk: WalkDescription, method: str, folder: Path, robot) -> Row:
     row.nodes = len(plan.t)
     plan.write(folder)
     row.plan_csv = str(folder / "plan.csv")
-    ev = evaluate(read_plan_csv(row.plan_csv), robot)  # the one evaluator, from the file alone
+    table = read_plan_csv(row.plan_csv)
+    ev = evaluate(table, robot)  # the one evaluator, from the file alone
+    row.knee_min_rad = float(min(table.columns[k].min() for k in ("l_knee", "r_knee")))
     err = np.abs(ev.error[:, 0])
     single = ~(plan.contact[:, 0] & plan.contact[:, 1])
     row.zmp_max_m, row.zmp_rms_m = ev.max_error(), ev.rms_error()
@@ -120,6 +125,23 @@ def plan_one(walk: WalkDescription, method: str, folder: Path, robot) -> Row:
     if "newton_iterations" in solver:
         row.extra["newton_iterations"] = solver["newton_iterations"]
     return row
+
+
+def cop_against_desired(sim, table) -> tuple[float, float]:
+    """RMS and max of the simulated CoP minus the *desired* ZMP over the walk (up to a fall) [m].
+
+    ``validate`` measures the CoP against the plan's own ZMP column (is the plan physically what
+    it says?); the benchmark's question is how close each method gets to the desired ZMP.
+    """
+    n = min(sim.walk_samples, table.t.size)
+    if sim.fall is not None:
+        n = min(n, int(np.searchsorted(sim.t, sim.fall.time, side="right")))
+    cop = sim.cop[:n, 0]
+    ok = np.isfinite(cop)
+    if not ok.any():
+        return float("nan"), float("nan")
+    e = cop[ok] - table.columns["zmp_ref_x"][:n][ok]
+    return float(np.sqrt(np.mean(e**2))), float(np.max(np.abs(e)))
 
 
 def validate_rows(rows: list[Row], progress) -> str:
@@ -143,12 +165,15 @@ def validate_rows(rows: list[Row], progress) -> str:
                 traceback.print_exc()
             continue
         r.walked = bool(result.walked)
-        r.cop_rms_m = float(result.metrics.get("cop_rms_error_m", float("nan")))
-        r.cop_max_m = float(result.metrics.get("cop_max_error_m", float("nan")))
+        r.cop_plan_rms_m = float(result.metrics.get("cop_rms_error_m", float("nan")))
+        r.cop_plan_max_m = float(result.metrics.get("cop_max_error_m", float("nan")))
+        r.cop_rms_m, r.cop_max_m = cop_against_desired(result.sim, read_plan_csv(r.plan_csv))
         if not r.walked:
-            r.mujoco_note = str(getattr(result, "reason", "") or result.metrics.get("fall_reason", ""))
-        progress(f"[mujoco {i}/{len(todo)}] {r.walk} {r.method}: {'walked' if r.walked else 'FELL'}, "
-                 f"CoP RMS {r.cop_rms_m * 1e3:.1f} mm ({time.perf_counter() - start:.1f} s)")
+            r.mujoco_note = result.verdict
+        progress(f"[mujoco {i}/{len(todo)}] {r.walk} {r.method}: {result.verdict}, "
+                 f"CoP - desired ZMP RMS {r.cop_rms_m * 1e3:.1f} mm, "
+                 f"CoP - plan ZMP RMS {r.cop_plan_rms_m * 1e3:.1f} mm "
+                 f"({time.perf_counter() - start:.1f} s)")
     return ""
 
 
@@ -168,18 +193,40 @@ def _verdict(r: Row) -> str:
 
 
 def results_table(rows: list[Row]) -> str:
-    head = ("| walk | method | planning time [s] | ZMP error max [mm] | ZMP error RMS [mm] | MuJoCo | "
-            "CoP error RMS [mm] | CoP error max [mm] |")
-    lines = [head, "|" + "---|" * 8]
+    head = ("| walk | method | planning time [s] | ZMP error max [mm] | ZMP error RMS [mm] "
+            "| least knee bend [rad] | MuJoCo | CoP − desired ZMP, RMS / max [mm] | CoP − plan's ZMP, RMS [mm] |")
+    lines = [head, "|" + "---|" * 9]
     for r in rows:
         walk = f"{r.steps} × {r.step_length:.2f} m, SS {r.single_support:.1f} s"
         if not r.planned:
             reason = r.failure.split(": ", 1)[-1]
-            short = reason.split(". ")[0]
-            lines.append(f"| {walk} | {LABEL[r.method]} | — | no plan: {short} | | | | |")
+            short = reason.split(": with")[0].split(". ")[0]
+            lines.append(f"| {walk} | {LABEL[r.method]} | — | no plan: {short} | | | | | |")
             continue
         lines.append(f"| {walk} | {LABEL[r.method]} | {r.planning_time_s:.2f} | {_mm(r.zmp_max_m)} | "
-                     f"{_mm(r.zmp_rms_m, 2)} | {_verdict(r)} | {_mm(r.cop_rms_m)} | {_mm(r.cop_max_m)} |")
+                     f"{_mm(r.zmp_rms_m, 2)} | {r.knee_min_rad:.2f} | {_verdict(r)} | "
+                     f"{_mm(r.cop_rms_m)} / {_mm(r.cop_max_m)} | "
+                     f"{_mm(r.cop_plan_rms_m)} |")
+    return "\n".join(lines)
+
+
+def summary_table(rows: list[Row], methods) -> str:
+    """Per method, over every walk: how many it planned, the ZMP error's range, the MuJoCo verdicts."""
+    lines = ["| method | walks planned | ZMP error max [mm], worst | ZMP error RMS [mm], range | MuJoCo walked "
+             "| CoP − desired ZMP RMS [mm], range |", "|" + "---|" * 6]
+
+    def span(values, digits=1):
+        v = [x for x in values if np.isfinite(x)]
+        return f"{_mm(min(v), digits)} – {_mm(max(v), digits)}" if v else "—"
+
+    for m in methods:
+        mine = [r for r in rows if r.method == m]
+        ok = [r for r in mine if r.planned]
+        sim = [r for r in ok if r.walked is not None]
+        walked = f"{sum(r.walked for r in sim)} of {len(sim)}" if sim else "—"
+        worst = _mm(max(r.zmp_max_m for r in ok)) if ok else "—"
+        lines.append(f"| {LABEL[m]} | {len(ok)} of {len(mine)} | {worst} | {span([r.zmp_rms_m for r in ok], 2)} | "
+                     f"{walked} | {span([r.cop_rms_m for r in sim])} |")
     return "\n".join(lines)
 
 
@@ -301,16 +348,20 @@ def main(argv: list[str] | None = None) -> int:
     # Phase 2: MuJoCo.
     mujoco_note = "MuJoCo replays skipped (--no-mujoco)" if args.no_mujoco else validate_rows(rows, progress)
     timing_md, timing = timing_table([r for r in rows if r.method in args.methods], list(args.methods))
-    figure_walk = args.figure_walk or next(
-        (walk_name(w) for w in walks if all(r.planned for r in rows if r.walk == walk_name(w))), walk_name(walks[0]))
+    complete = [walk_name(w) for w in walks if all(r.planned for r in rows if r.walk == walk_name(w))]
+    figure_walk = args.figure_walk or (complete[0] if complete else walk_name(walks[0]))
     fig_path = out / "bench_zmp_error.png"
     have_fig = write_figure(rows, figure_walk, fig_path, robot)
     command = "python scripts/bench.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    md = [f"Command: `{command.strip()}` (started {started}; "
-          f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, Python {platform.python_version()})",
+    machine = f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}"
+    md = [f"Command: `{command.strip()}` (started {started}; {machine}, Python {platform.python_version()})",
           "", "ZMP error: multibody ZMP of each `plan.csv` against the desired ZMP, by `planner.evaluate` "
-          "(the same code for every method). CoP: MuJoCo replay's centre of pressure against the plan's ZMP.",
-          "", results_table(rows), "", "Planning time (wall clock, one process, sequential):", "", timing_md]
+          "(the same code for every method). MuJoCo: `validate` replays the plan's joints (PD + feed-forward) "
+          "with foot contact; 'walked' = no fall by its criteria. CoP: the simulated centre of pressure, "
+          "during the walk (up to a fall), against the desired ZMP and against the plan's own `zmp_x` "
+          "(validate's metric). Least knee bend: the plan's smallest knee angle (0 = straight, singular).",
+          "", summary_table(rows, methods), "", "Every walk:", "", results_table(rows), "",
+          "Planning time (wall clock, one process, sequential):", "", timing_md]
     if mujoco_note:
         md += ["", mujoco_note]
     if have_fig:

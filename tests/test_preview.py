@@ -157,9 +157,16 @@ def test_preview_misses_by_far_more_than_the_dae_planner(short_plans):
     assert rms["preview2"] < rms["preview"] and peak["preview2"] < peak["preview"]
 
 
-def test_preview_cannot_walk_the_papers_steps():
-    """With 0.36 m steps, keeping the multibody CoM on the cart-table's path needs the base further
-    back than the swing leg reaches (the DAE planner walks it: ``default_plan``)."""
+def test_preview_needs_a_straight_knee_for_the_papers_steps(default_plan):
+    """With 0.36 m steps, keeping the multibody CoM on the cart-table's path needs the base so far
+    back that the swing knee almost straightens (the DAE planner keeps it bent: ``default_plan``);
+    with 0.8 s single support the base it needs is beyond the swing leg's reach."""
+    knees = ["l_knee", "r_knee"]
+    names = list(default_plan[0].coordinate_names)
+    bent = min(default_plan[0].q[:, names.index(k)].min() for k in knees)
+    preview = plan_walk(WalkDescription(), "preview")
+    nearly_straight = min(preview.q[:, names.index(k)].min() for k in knees)
+    assert bent > 0.3 and nearly_straight < 0.1  # [rad]
     with pytest.raises(UnreachableStepError, match="cart-table centre of mass") as info:
-        plan_walk(WalkDescription(), "preview")
-    assert info.value.step >= 1
+        plan_walk(WalkDescription(single_support=0.8), "preview")
+    assert info.value.step >= 1 and info.value.excess > 0
