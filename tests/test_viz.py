@@ -263,3 +263,40 @@ def test_recording_and_figures_of_the_real_validation(default_plan, real_validat
     assert {f"/{p}" for p in VALIDATION_ENTITIES} <= set(times)
     t_plan = _plan_times_ns(default_plan[1])
     assert np.array_equal(np.unique(np.concatenate([t for t in times.values() if t is not None])), t_plan)
+
+
+# ---------------------------------------------------------------------- the main job
+def _run_demo(*args, cwd):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
+    env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, str(script), *args], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path):
+    pytest.importorskip("validate.api")
+    proc = _run_demo("-o", "out", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = tmp_path / "out"
+    for name in ("plan.csv", "plan.json", "validation.json", "sim.csv", "walk.rrd", "fig4_desired_zmp.png",
+                 "fig5_prescribed_motions.png", "fig6_hip_x.png", "fig7_stick_diagram.png",
+                 "validation_cop_zmp.png", "validation_base.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+        assert str(out / name).replace(str(tmp_path) + "/", "") in proc.stdout, f"{name} not listed"
+    assert json.loads((out / "validation.json").read_text())["walked"] is True
+    assert "verdict" in proc.stdout and "[1/5] planning" in proc.stderr
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_main_job_bad_input_exits_2_without_traceback(tmp_path):
+    proc = _run_demo("--steps", "1", "-o", "out", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "steps" in proc.stderr and "Traceback" not in proc.stderr
+    (tmp_path / "walk.toml").write_text("stride = 1\n")
+    proc = _run_demo("walk.toml", cwd=tmp_path)
+    assert proc.returncode == 2 and "stride" in proc.stderr and "Traceback" not in proc.stderr

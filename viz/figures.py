@@ -28,7 +28,7 @@ FIGURES = {
     "fig4": ("fig4_desired_zmp.png", (9.0, 4.0)),
     "fig5": ("fig5_prescribed_motions.png", (11.0, 7.0)),
     "fig6": ("fig6_hip_x.png", (9.0, 4.0)),
-    "fig7": ("fig7_stick_diagram.png", (7.0, 4.5)),  # per panel: two panels side by side with validation
+    "fig7": ("fig7_stick_diagram.png", (6.0, 4.8)),  # per panel: two panels side by side with validation
     "validation_cop": ("validation_cop_zmp.png", (10.0, 6.5)),
     "validation_base": ("validation_base.png", (10.0, 6.0)),
 }
@@ -102,8 +102,15 @@ def _shade_support(ax, data: _PlanData, t=None) -> None:
                     zorder=0)
 
 
-def _mark_fall(validation: Validation | None, axes) -> None:
-    if validation is None or validation.walked or validation.fall_time is None:
+def _mark_fall(validation: Validation | None, axes, plan_end: float | None = None) -> None:
+    """The fall time, and where the plan ends when the replay goes on (settling)."""
+    if validation is None:
+        return
+    if plan_end is not None and validation.trace.t[-1] > plan_end + 1e-9:
+        for k, ax in enumerate(axes):
+            ax.axvline(plan_end, color="0.45", lw=1.0, ls=":",
+                       label="end of plan (replay holds the last posture)" if k == 0 else None)
+    if validation.walked or validation.fall_time is None:
         return
     for k, ax in enumerate(axes):
         ax.axvline(validation.fall_time, color="tab:red", lw=1.2, ls="--",
@@ -113,7 +120,7 @@ def _mark_fall(validation: Validation | None, axes) -> None:
 def _status(validation: Validation) -> str:
     if validation.walked:
         return "simulation: walked"
-    reason = validation.summary.get("fall_reason") or "fell"
+    reason = validation.fall_reason or "fell"
     when = f" at t = {validation.fall_time:.2f} s" if validation.fall_time is not None else ""
     return f"simulation: FELL{when} ({reason})"
 
@@ -187,7 +194,7 @@ def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
     if validation is not None:
         tr = validation.trace
         ax.plot(tr.t, tr.get("base_x"), color=SIMULATED, lw=1.2, ls="--", label="$x_1$ simulated (MuJoCo)")
-        _mark_fall(validation, [ax])
+        _mark_fall(validation, [ax], data.t[-1])
     ax.set_title("Fig. 6  $x_1$ of the hip (base x)")
     _finish(ax, "$x_1$ [m]", loc="upper left")
     return _save(fig, path)
@@ -219,7 +226,7 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
     the simulated walk is drawn beside the planned one."""
     data = data or _PlanData(table)
     fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI, layout="constrained")
-    axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False, sharey=True)[0]
+    axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False)[0]
     times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
     _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
     axes[0].set_title(f"planned, every {interval:g} s", fontsize="medium")
@@ -250,7 +257,7 @@ def validation_cop(table, validation: Validation, path: str | Path, data: _PlanD
     zmp = table.get("zmp_x", table.get("zmp_ref_x"))  # plans made elsewhere may lack the planned ZMP
     ax.plot(data.t, zmp, color=PLANNED, lw=1.8, label="planned ZMP $x$")
     ax.plot(tr.t, tr.get("cop_x"), color=SIMULATED, lw=1.0, label="measured CoP $x$ (MuJoCo contact forces)")
-    _mark_fall(validation, [ax, axes[1, 0]])
+    _mark_fall(validation, [ax, axes[1, 0]], data.t[-1])
     ax.set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
     _finish(ax, "$x$ [m]", xlabel=None, loc="upper left")
     n = min(len(tr.t), len(data.t))
@@ -274,7 +281,7 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
     a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
     b.plot(data.t, np.degrees(table.get("base_pitch")), color=PLANNED, lw=1.8, label="planned")
     b.plot(tr.t, np.degrees(tr.get("base_pitch")), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
-    _mark_fall(validation, [a, b])
+    _mark_fall(validation, [a, b], data.t[-1])
     a.set_title(f"Validation: base height and pitch, planned against simulated  ({_status(validation)})")
     _finish(a, "base height $z$ [m]", xlabel=None)
     _finish(b, "base pitch $\\theta_1$ [deg]")

@@ -276,7 +276,7 @@ class _Scene:
                          f"{side} foot Fz [N]")
         if not self.validation.walked and self.validation.fall_time is not None:
             fall = self.validation.fall_time
-            reason = self.validation.summary.get("fall_reason") or "fell"
+            reason = self.validation.fall_reason or "fell"
             # On the plan's nearest sample (a fall while settling is shown at the plan's end).
             k = min(int(np.searchsorted(self.t, fall)), len(self.t) - 1)
             rec.set_time(TIMELINE, duration=np.timedelta64(int(round(self.t[k] * 1e9)), "ns"))
@@ -301,7 +301,9 @@ class _Scene:
             lines += ["", "## Validation (MuJoCo)", "",
                       f"- walked: **{'yes' if self.validation.walked else 'no'}**"]
             if not self.validation.walked:
-                lines.append(f"- fall time: {v.get('fall_time')} s, reason: {v.get('fall_reason')}")
+                val = self.validation
+                lines.append(f"- fell at t = {val.fall_time} s: {val.fall_reason}"
+                             + (f" ({val.fall_message})" if val.fall_message else ""))
             for key, value in (v.get("metrics") or {}).items():
                 lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
         return "\n".join(lines) + "\n"

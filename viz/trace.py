@@ -55,10 +55,26 @@ class Validation:
     def walked(self) -> bool:
         return bool(self.summary.get("walked", False))
 
+    def _fall(self) -> dict:
+        """The fall, from ``"fall": {"time_s", "reason", "message"}`` or top-level ``fall_time``/``fall_reason``."""
+        fall = self.summary.get("fall")
+        if isinstance(fall, dict):
+            return {"time": fall.get("time_s"), "reason": fall.get("reason"), "message": fall.get("message")}
+        return {"time": self.summary.get("fall_time"), "reason": self.summary.get("fall_reason"),
+                "message": self.summary.get("fall_message")}
+
     @property
-    def fall_time(self) -> float | None:
-        value = self.summary.get("fall_time")
+    def fall_time(self) -> float | None:  # [s]
+        value = self._fall()["time"]
         return None if value is None else float(value)
+
+    @property
+    def fall_reason(self) -> str | None:
+        return self._fall()["reason"]
+
+    @property
+    def fall_message(self) -> str | None:
+        return self._fall()["message"]
 
 
 def read_sim_csv(path: str | Path) -> SimTrace:

@@ -1,0 +1,121 @@
+#!/usr/bin/env python3
+"""The main job (``make demo``): plan the default walk, validate it in MuJoCo, draw it.
+
+Leaves in the output folder (default ``out/``): ``plan.csv``, ``plan.json``, ``validation.json``,
+``sim.csv``, the paper's Figs. 4-7 and two validation figures (PNG), and a Rerun recording
+``walk.rrd``; then prints a summary table and where each file is.
+
+Exit codes: 0 the robot walked, 1 it fell (or a computation failed), 2 bad input.
+
+    python scripts/plan_and_validate.py [CONFIG.toml] [-o DIR] [--steps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+#: file name -> what it holds (printed at the end; the README section mirrors it).
+FILES = {
+    "plan.csv": "the planned walk: time, base and joint coordinates, desired and planned ZMP, CoM, contacts",
+    "plan.json": "walk parameters, phase timeline, footsteps, solver report, library versions",
+    "validation.json": "MuJoCo replay: walked or fell (when, why) and tracking / CoP metrics",
+    "sim.csv": "the simulated run at the plan's sample times: base, joints, CoP, foot forces, torques",
+    "fig4_desired_zmp.png": "Fig. 4: desired ZMP (and planned ZMP) with the support region",
+    "fig5_prescribed_motions.png": "Fig. 5: prescribed motions of the hip and feet, x, height and pitch",
+    "fig6_hip_x.png": "Fig. 6: the hip's x1 found by the DAE method (and as simulated)",
+    "fig7_stick_diagram.png": "Fig. 7: stick diagram of the walk, planned and simulated",
+    "validation_cop_zmp.png": "measured CoP against the planned ZMP, support region shaded",
+    "validation_base.png": "base height and pitch, planned against simulated",
+    "walk.rrd": "Rerun recording: 3D planned and simulated robot, ZMP, CoP, CoM, plots (open: rerun walk.rrd)",
+}
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _stage(k: int, n: int, what: str) -> float:
+    _progress(f"[{k}/{n}] {what}")
+    return time.perf_counter()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("config", nargs="?", help="walk description (TOML); defaults to the paper's walk")
+    parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    parser.add_argument("--steps", type=int, help="number of steps (overrides the config)")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    from planner import WalkDescription, plan_walk
+    from planner.plan import read_plan_csv
+    from validate import ReplayOptions, print_validation_table, validate_plan_file
+    from viz import read_validation, record_plan, write_figures
+    from walkgen.cli import print_plan_summary
+
+    out = Path(args.output)
+    walk = WalkDescription.from_toml(args.config) if args.config else WalkDescription()
+    walk = walk.replace(steps=args.steps)
+    n = 5
+    start = time.perf_counter()
+
+    t0 = _stage(1, n, f"planning {walk.steps} steps of {walk.step_length} m on {walk.robot} (DAE method, bvp) ...")
+    plan = plan_walk(walk, "bvp", progress=_progress)
+    csv_path, _ = plan.write(out)
+    _progress(f"      planned in {time.perf_counter() - t0:.1f} s")
+
+    t0 = _stage(2, n, "validating in MuJoCo (PD tracking with feed-forward, foot contact) ...")
+    result = validate_plan_file(csv_path, ReplayOptions(), progress=_progress)
+    result.write(out)
+    _progress(f"      simulated in {time.perf_counter() - t0:.1f} s: {'walked' if result.walked else 'FELL'}")
+
+    t0 = _stage(3, n, "drawing the figures ...")
+    table = read_plan_csv(csv_path)
+    validation = read_validation(out)
+    write_figures(table, out, validation)
+    _progress(f"      drawn in {time.perf_counter() - t0:.1f} s")
+
+    t0 = _stage(4, n, "writing the Rerun recording ...")
+    record_plan(csv_path, validation_dir=out, output=out / "walk.rrd")
+    _progress(f"      written in {time.perf_counter() - t0:.1f} s")
+
+    _stage(5, n, f"done in {time.perf_counter() - start:.1f} s")
+    print("\nPlan")
+    print_plan_summary(plan)
+    print("\nValidation (MuJoCo)")
+    print_validation_table(result)
+    print(f"\nFiles in {out}/")
+    width = max(len(name) for name in FILES)
+    for name, what in FILES.items():
+        mark = " " if (out / name).is_file() else "!"
+        print(f" {mark}{out / name!s:<{width + len(str(out)) + 1}}  {what}")
+    missing = [name for name in FILES if not (out / name).is_file()]
+    if missing:
+        print(f"missing: {', '.join(missing)}", file=sys.stderr)
+    print(f"\nOpen the recording with: {Path(sys.executable).parent / 'rerun'} {out / 'walk.rrd'}")
+    if not result.walked:
+        print("the simulated robot FELL; see validation.json and validation_*.png", file=sys.stderr)
+        return 1
+    return 1 if missing else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from walkgen.errors import WalkgenError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return run(args)
+    except WalkgenError as exc:
+        print(f"plan_and_validate: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
