@@ -27,7 +27,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from models.mjcf import ContactParams  # noqa: E402
 from validate import DEFAULT_KP, ReplayOptions, validate_plan_file  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 

@@ -150,6 +150,16 @@ def test_standing_with_the_zmp_beyond_the_toes_falls_forward(default_table):
     assert r.sim.q[-1, 2] > 0.5  # pitched forward (positive pitch leans the trunk forward)
 
 
+@pytest.mark.parametrize("shift, options, reason", [
+    (0.30, {}, "trunk_too_low"),  # so far ahead that the knees give way first
+    (0.25, {"fall_pitch": 3.0, "fall_drop": 1.0}, "link_touched_ground"),  # other checks off: it lands
+])
+def test_each_fall_reason_is_reported(default_table, shift, options, reason):
+    r = validate_plan_table(moved_hip(standing(default_table, 1.0), shift), ReplayOptions(**options))
+    assert not r.walked
+    assert r.fall_reason == reason, r.verdict
+
+
 def test_standing_with_the_zmp_inside_the_feet_stands(default_table):
     """The same lean at 0.10 m keeps the ZMP 5 cm inside the toes: the robot stands, and the
     measured centre of pressure is the centre of mass (static balance), within 1 mm."""

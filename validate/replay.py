@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -83,7 +83,6 @@ class SimTrace:
     simulated_time: float  #: [s]
     walk_samples: int  #: number of samples that belong to the plan (the rest is settling)
     fall: FallEvent | None = None
-    meta: dict = field(default_factory=dict)
 
 
 def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: int):
