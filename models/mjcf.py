@@ -58,14 +58,12 @@ class ContactParams:
 
     Defaults: a soft contact stiff enough that the feet sink well under a millimetre under the
     robot's weight, yet with a time constant at least twice the simulation step (MuJoCo's
-    stability rule for ``solref``). The friction coefficient, 0.5, is 1.5 times the largest
-    ratio |F_x| / F_z the default walks need (0.33); it is also low enough that a swing foot
-    grazing the floor slides on instead of catching (the planner's swing foot is below 3 mm for
-    the last 8 cm of each step; at 0.8 and above the replays trip at some gains). See
+    stability rule for ``solref``). The friction coefficient, 1.0 (API notes; rubber on a hard
+    floor), is 3 times the largest ratio |F_x| / F_z the default walks need (0.33). See
     ``models/README.md`` for the origin of each value.
     """
 
-    friction: float = 0.5  #: sliding friction coefficient [-]; 1.5 times what the default walk needs
+    friction: float = 1.0  #: sliding friction coefficient [-] (rubber on a hard floor; 3x what the walks need)
     torsional_friction: float = 0.005  #: [m], used only when condim >= 4
     rolling_friction: float = 0.0001  #: [m], used only when condim = 6
     condim: int = 3  #: contact dimensionality: normal + 2 tangential (no torsional/rolling)

@@ -11,8 +11,8 @@ Footprints are ``step_length`` apart: step 1 puts the first foot one step ahead,
 move the rear foot two step lengths (a stride), step N brings the rear foot alongside.
 The desired ZMP sits at the stance sole's centre in single support, at the midpoint of the
 feet while standing, and moves between them across each double support by a quintic
-smoothstep (C2). Swing feet follow a septic smoothstep forward and a bump upward (each
-time-warped, see :data:`SWING_FORWARD`), both C3:
+smoothstep (C2). Swing feet follow a septic smoothstep forward and a plateau upward (see
+:data:`SWING_FORWARD`), both C3:
 velocity, acceleration and jerk vanish at lift-off and touch-down, so the feet's accelerations
 are continuous and finite differences of the sampled plan converge at second order.
 """
@@ -65,6 +65,24 @@ def warp(profile, kappa: float):
     return warped
 
 
+def plateau(ramp: float):
+    """Rise over [0, ramp] and fall over [1 - ramp, 1] by :func:`smoothstep7`, 1 in between.
+
+    C3 everywhere (septic ramps join the plateau with zero velocity, acceleration and jerk).
+    """
+    if not 0 < ramp <= 0.5:
+        raise ValueError(f"ramp must be in (0, 0.5], got {ramp}")
+
+    def profile(tau: np.ndarray):
+        tau = np.asarray(tau, dtype=float)
+        up, down = smoothstep7(tau / ramp), smoothstep7((1 - tau) / ramp)
+        rising = tau < 0.5
+        return (np.minimum(up[0], down[0]), np.where(rising, up[1] / ramp, -down[1] / ramp),
+                np.where(rising, up[2] / ramp**2, down[2] / ramp**2))
+
+    return profile
+
+
 def bump(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """256 t^4 (1-t)^4 on [0, 1] (peak 1 at t = 1/2), zero outside; C3 at both ends."""
     t = np.clip(tau, 0.0, 1.0)
@@ -76,11 +94,14 @@ def bump(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b, db, ddb
 
 
-#: Swing-foot profiles. The foot rises quickly and sets down slowly (lift peaks at 38 % of the
-#: swing), and moves forward mostly once lifted: on the paper's robot this keeps the swing knee
-#: bent (>= 0.4 rad) at touch-down, where a symmetric profile nearly straightens it.
-SWING_FORWARD = warp(smoothstep7, -0.7)
-SWING_LIFT = warp(bump, 0.5)
+#: Swing-foot profiles: lift off, carry, set down. The foot reaches its full lift in the first
+#: quarter of the swing and keeps it until the last quarter; it moves forward a little early
+#: (time warp 0.2), so it is over its footprint before it comes down and lands nearly
+#: vertically (40 mm up with 6 mm to go). A single bump instead skims the floor before
+#: touch-down (3 mm up with 77 mm to go) and the MuJoCo replay trips on it; the carried foot
+#: also keeps the paper's robot's swing knee bent (>= 0.32 rad), where a bump straightens it.
+SWING_FORWARD = warp(smoothstep7, 0.2)
+SWING_LIFT = plateau(0.25)
 
 
 @dataclass(frozen=True)

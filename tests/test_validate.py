@@ -184,7 +184,9 @@ def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path):
     csv_path, _ = info.value.partial.write(tmp_path)
     r = validate_plan_file(csv_path)
     assert not r.walked
-    assert r.fall_reason == "trunk_pitched_over"
+    # The cut plan ends with the hip running backwards off the feet: the trunk goes down. Which
+    # of its two thresholds (height, pitch) trips first depends on the swing profile's details.
+    assert r.fall_reason in ("trunk_too_low", "trunk_pitched_over")
     assert r.fall_time > info.value.partial.t[-1] - 0.5
 
 
