@@ -300,3 +300,17 @@ def test_main_job_bad_input_exits_2_without_traceback(tmp_path):
     (tmp_path / "walk.toml").write_text("stride = 1\n")
     proc = _run_demo("walk.toml", cwd=tmp_path)
     assert proc.returncode == 2 and "stride" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_spawn_without_a_display_is_a_clear_error(default_plan, monkeypatch):
+    import sys
+
+    from viz.recording import record_plan
+    from walkgen.errors import WalkgenError
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the display check is for Linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(WalkgenError, match="no display"):
+        record_plan(default_plan[1], spawn=True)

@@ -20,6 +20,9 @@ A blueprint lays it out: the 3D view on the left, the plots in tabs on the right
 
 from __future__ import annotations
 
+import os
+import shutil
+import sys
 import uuid
 from pathlib import Path
 
@@ -32,8 +35,10 @@ from planner.plan import read_plan_csv
 from viz.kinematics import contacts, plan_meta, robot_for, stick_pose, support_rectangle
 from viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
+from walkgen.errors import WalkgenError
 
 TIMELINE = "time"
+SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
 APPLICATION_ID = "walkgen"
 
 #: RGBA colours; planned and simulated robots must read apart at a glance.
@@ -41,11 +46,14 @@ COLORS = {
     "planned": {None: (31, 119, 180, 255), "left": (31, 119, 180, 255), "right": (125, 175, 220, 255)},
     "simulated": {None: (230, 110, 0, 255), "left": (230, 110, 0, 255), "right": (255, 185, 110, 255)},
 }
-RADII = {"planned": 0.016, "simulated": 0.009}  # [m] line radius of the links
+# Rerun draws points and lines opaque (alpha is ignored), so where the two robots agree one hides
+# the other: the planned links are the thicker, the simulated joints the larger balls, so both show.
+RADII = {"planned": 0.018, "simulated": 0.010}  # [m] line radius of the links
+JOINT_RADII = {"planned": 0.022, "simulated": 0.030}  # [m] joint balls
 GROUND = (200, 200, 200, 255)
 SUPPORT = {"left": (60, 160, 60, 110), "right": (150, 200, 60, 110)}
 SIDE_SERIES = {"left": (44, 160, 44, 255), "right": (214, 39, 40, 255)}  # per-leg series (torques, forces)
-ZMP_DESIRED = (20, 20, 20, 255)
+ZMP_DESIRED = (240, 190, 0, 255)  # yellow: reads on the grey ground and on the viewer's dark plots
 ZMP_PLANNED = (31, 119, 180, 255)
 COP_MEASURED = (230, 110, 0, 255)
 COM_GROUND = (150, 60, 170, 255)
@@ -90,7 +98,8 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
 
     Saved headless to ``output`` (default: ``walk.rrd`` beside the plan), atomically, and its
     path returned; with ``spawn`` the Rerun viewer is opened instead and None returned.
-    Raises :class:`~walkgen.errors.PlanFileError` for an unreadable plan or validation folder.
+    Raises :class:`~walkgen.errors.PlanFileError` for an unreadable plan or validation folder,
+    :class:`~walkgen.errors.WalkgenError` when ``spawn`` cannot start the viewer.
     """
     table = read_plan_csv(plan_path)
     validation = read_validation(validation_dir) if validation_dir is not None else None
@@ -98,9 +107,13 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     blueprint = scene.blueprint()
     if spawn:
-        rec.spawn(default_blueprint=blueprint)
+        _spawn_viewer(rec, blueprint)
         scene.log(rec)
-        rec.flush()
+        try:
+            rec.flush(timeout_sec=SPAWN_FLUSH_TIMEOUT)  # a viewer that died must not hang the command
+        except RuntimeError as exc:
+            raise WalkgenError(f"the Rerun viewer did not take the recording ({exc}); write the recording "
+                               f"instead (without --spawn) and open it with: rerun FILE.rrd") from None
         return None
     output = Path(output) if output is not None else Path(plan_path).with_name("walk.rrd")
     with atomic_path(output) as tmp:
@@ -108,6 +121,28 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
         scene.log(rec)
         rec.disconnect()  # writes the footer; the file is complete only after this
     return output
+
+
+def viewer_executable() -> str | None:
+    """The Rerun viewer: on PATH, or beside this Python (a virtual environment not activated)."""
+    found = shutil.which("rerun")
+    if found:
+        return found
+    beside = Path(sys.executable).parent / "rerun"
+    return str(beside) if beside.is_file() else None
+
+
+def _spawn_viewer(rec, blueprint) -> None:
+    if sys.platform.startswith("linux") and not any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY")):
+        raise WalkgenError("cannot open the Rerun viewer: no display (neither DISPLAY nor WAYLAND_DISPLAY is "
+                           "set); write the recording instead (without --spawn) and open it where there is one")
+    executable = viewer_executable()
+    try:
+        rr.spawn(recording=rec, default_blueprint=blueprint, executable_path=executable)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise WalkgenError(f"cannot open the Rerun viewer ({first}); write the recording instead "
+                           f"(without --spawn) and open it with: rerun FILE.rrd") from None
 
 
 # ---------------------------------------------------------------------- content
@@ -180,7 +215,7 @@ class _Scene:
                              columns=rr.LineStrips3D.columns(strips=list(pts.reshape(-1, 2, 3)))
                              .partition([pts.shape[1]] * len(t)))
         joints = pose.joints
-        rec.log(f"world/{prefix}/joints", rr.Points3D.from_fields(colors=[colors[None]], radii=[1.6 * RADII[prefix]]),
+        rec.log(f"world/{prefix}/joints", rr.Points3D.from_fields(colors=[colors[None]], radii=[JOINT_RADII[prefix]]),
                 static=True)
         rec.send_columns(f"world/{prefix}/joints", indexes=self._times(t),
                          columns=rr.Points3D.columns(positions=joints.reshape(-1, 3)).partition([joints.shape[1]] * len(t)))
@@ -208,13 +243,13 @@ class _Scene:
         zmp_x = table.get("zmp_x", table.get("zmp_ref_x"))
         self._points(rec, "world/zmp/planned", t, _on_ground(np.column_stack([zmp_x, y]), 4 * _LIFT), ZMP_PLANNED, 0.018)
 
-        planned, simulated = COLORS["planned"][None], COLORS["simulated"][None]
+        planned, simulated = ZMP_PLANNED, COLORS["simulated"][None]  # opaque colours for the plots
         for name, unit in (("base_x", "m"), ("base_z", "m"), ("base_pitch", "rad")):
-            self._series(rec, f"plots/{name}/planned", t, table.get(name), planned, f"{name} planned [{unit}]", 2.0)
+            self._series(rec, f"plots/{name}/planned", t, table.get(name), planned, f"{name} planned [{unit}]", 3.5)
         self._series(rec, "plots/zmp_x/desired", t, table.get("zmp_ref_x"), ZMP_DESIRED, "desired ZMP x [m]", 1.0)
-        self._series(rec, "plots/zmp_x/planned", t, zmp_x, planned, "planned ZMP x [m]", 2.0)
+        self._series(rec, "plots/zmp_x/planned", t, zmp_x, planned, "planned ZMP x [m]", 3.5)
         for j in self.joint_names:
-            self._series(rec, f"plots/joint_angles/{j}/planned", t, table.get(j), planned, f"{j} planned [rad]", 2.0)
+            self._series(rec, f"plots/joint_angles/{j}/planned", t, table.get(j), planned, f"{j} planned [rad]", 3.5)
         if self.validation is not None:
             self._log_validation(rec, planned, simulated)
         rec.log("summary", rr.TextDocument(self.summary_markdown(), media_type=rr.MediaType.MARKDOWN), static=True)
@@ -293,8 +328,9 @@ class _Scene:
             lines.append(f"- method: {self.meta['method']}")
         if "max_zmp_error_m" in s:
             lines.append(f"- max |planned ZMP - desired ZMP|: {s['max_zmp_error_m']:.2e} m")
-        lines += ["", "Planned robot: blue (right leg lighter); simulated robot: orange. "
-                  "Black: desired ZMP, blue dot: planned ZMP, orange dot: measured CoP, purple: CoM on the ground, "
+        lines += ["", "Planned robot: blue, thick (right leg lighter); simulated robot: orange, thin, large joint balls; "
+                  "in the plots planned is the wide blue line under the simulated orange one. "
+                  "Yellow: desired ZMP, blue dot: planned ZMP, orange dot: measured CoP, purple: CoM on the ground, "
                   "green: support areas and polygon."]
         if self.validation is not None:
             v = self.validation.summary
@@ -312,7 +348,8 @@ class _Scene:
         lo, hi = self.pose.extent()
         mid = (lo + hi) / 2
         width = hi[0] - lo[0]
-        eye = rrb.EyeControls3D(position=[mid[0], -(1.3 * width + 1.5), 0.9], look_target=[mid[0], 0.0, 0.45],
+        # From the robot's right side (-y), a little above, framing the whole walk.
+        eye = rrb.EyeControls3D(position=[mid[0], -(0.9 * width + 1.0), 1.0], look_target=[mid[0], 0.0, 0.4],
                                 eye_up=[0.0, 0.0, 1.0])
         scene3d = rrb.Spatial3DView(origin="world", name="walk: planned (blue) and simulated (orange)",
                                     eye_controls=eye)
@@ -331,6 +368,7 @@ class _Scene:
             *([rrb.TimeSeriesView(origin="plots/contact_force", name="foot normal force [N]")]
               if self.validation is not None else []),
             name="base and contact"))
-        left = rrb.Vertical(scene3d, rrb.TextDocumentView(origin="summary", name="summary"), row_shares=[4, 1])
-        return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs), column_shares=[3, 2]),
-                             rrb.TimePanel(timeline=TIMELINE, expanded=True), collapse_panels=False)
+        left = rrb.Vertical(scene3d, rrb.TextDocumentView(origin="summary", name="summary"), row_shares=[3, 1])
+        return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs, active_tab=0), column_shares=[3, 2]),
+                             rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                             rrb.TimePanel(timeline=TIMELINE, state="collapsed"))
