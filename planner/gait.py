@@ -94,14 +94,15 @@ def bump(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b, db, ddb
 
 
-#: Swing-foot profiles: lift off, carry, set down. The foot reaches its full lift in the first
-#: quarter of the swing and keeps it until the last quarter; it moves forward a little early
-#: (time warp 0.2), so it is over its footprint before it comes down and lands nearly
-#: vertically (40 mm up with 6 mm to go). A single bump instead skims the floor before
-#: touch-down (3 mm up with 77 mm to go) and the MuJoCo replay trips on it; the carried foot
-#: also keeps the paper's robot's swing knee bent (>= 0.32 rad), where a bump straightens it.
-SWING_FORWARD = warp(smoothstep7, 0.2)
-SWING_LIFT = plateau(0.25)
+#: Swing-foot profiles: lift off, carry, set down. The foot rises over the first 35 % of the
+#: swing, is carried at full lift, and comes down over the last 35 %; it moves forward a little
+#: early (time warp 0.1), so it is nearly over its footprint before it comes down (41 mm up with
+#: 30 mm to go, 17 mm with 6 mm). A single bump instead skims the floor before touch-down (3 mm
+#: up with 77 mm to go) and the MuJoCo replay trips on it. Shorter ramps keep the swing knee more
+#: bent but need more hip torque (ramp 0.25: 161 N m; 0.35: 106 N m; 0.5: 95 N m, on the paper's
+#: robot); this one keeps the knee at >= 0.28 rad.
+SWING_FORWARD = warp(smoothstep7, 0.1)
+SWING_LIFT = plateau(0.35)
 
 
 @dataclass(frozen=True)
