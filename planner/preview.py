@@ -67,7 +67,7 @@ position analysis (eqs. 15-16) with the centre of mass's x in place of the base'
 the light trunk must then cancel the swing leg's horizontal momentum: the two accelerate in
 opposite directions above and below the centre of mass, an angular-momentum rate the cart-table
 model does not have. Pulled back while the swing leg reaches forward, the base straightens the
-swing knee more than the DAE plan does, and with long steps (from about 0.38 m with the
+swing knee more than the DAE plan does, and with long steps (about 0.36-0.38 m with the
 project's gait) it needs to be out of the leg's reach: :class:`~walkgen.errors.UnreachableStepError`
 says where. ``follow="base"`` (not a method of
 ``walkgen plan``; ``scripts/bench.py`` reports it as a diagnostic) instead moves the base itself

@@ -306,6 +306,21 @@ def write_figure(rows: list[Row], walk: str, path: Path, robot) -> bool:
     return True
 
 
+def git_state() -> str:
+    """The commit the numbers were made at, and which tracked files differed from it."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "diff", "--name-only", "HEAD"], cwd=root, capture_output=True, text=True,
+                               check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (f" with uncommitted changes to {', '.join(dirty)}" if dirty else "")
+
+
 # ---------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -354,7 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     have_fig = write_figure(rows, figure_walk, fig_path, robot)
     command = "python scripts/bench.py " + " ".join(argv if argv is not None else sys.argv[1:])
     machine = f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}"
-    md = [f"Command: `{command.strip()}` (started {started}; {machine}, Python {platform.python_version()})",
+    revision = git_state()
+    md = [f"Command: `{command.strip()}` (started {started}; {machine}, Python {platform.python_version()}; "
+          f"git {revision})",
           "", "ZMP error: multibody ZMP of each `plan.csv` against the desired ZMP, by `planner.evaluate` "
           "(the same code for every method). MuJoCo: `validate` replays the plan's joints (PD + feed-forward) "
           "with foot contact; 'walked' = no fall by its criteria. CoP: the simulated centre of pressure, "
@@ -368,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         md += ["", f"Figure: `{fig_path.name}`, walk {figure_walk}."]
     write_text(out / "bench.md", "\n".join(md) + "\n")
     write_json(out / "bench.json", {
-        "command": command.strip(), "started": started, "robot": robot.name,
+        "command": command.strip(), "started": started, "git": revision, "robot": robot.name,
         "walks": [w.to_dict() for w in walks], "methods": methods, "rows": [r.__dict__ for r in rows],
         "timing": timing, "mujoco_note": mujoco_note, "figure_walk": figure_walk,
         "versions": library_versions(), "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},

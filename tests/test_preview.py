@@ -159,14 +159,12 @@ def test_preview_misses_by_far_more_than_the_dae_planner(short_plans):
     assert rms["preview2"] < rms["preview"]
 
 
-def test_preview_needs_straighter_knees_than_the_dae_planner(default_plan):
+def test_preview_says_where_the_base_is_out_of_reach():
     """Keeping the multibody CoM on the cart-table's path pulls the base back while the swing leg
-    reaches forward: on the paper's 0.36 m steps the knee straightens further than in the DAE
-    plan; with longer steps the base it needs is out of reach, and the error says where."""
-    plan = default_plan[0]
-    knees = [list(plan.coordinate_names).index(k) for k in ("l_knee", "r_knee")]
-    preview = plan_walk(WalkDescription(), "preview")
-    assert preview.q[:, knees].min() < plan.q[:, knees].min()
+    reaches forward; with long steps the base it needs is beyond the leg's reach (the walk passes
+    the reach check, which asks only whether *some* base reaches both feet), and the error names
+    the step. How long is too long depends on the swing-foot profile: about 0.36-0.38 m with the
+    project's, which is why the benchmark's 0.36 m walks may have no preview plan."""
     with pytest.raises(UnreachableStepError, match="cart-table centre of mass") as info:
         plan_walk(WalkDescription(step_length=0.42), "preview")
     assert info.value.step >= 1 and info.value.excess > 0
