@@ -11,7 +11,9 @@ through the spec:
 * a floor, the contact settings of :class:`models.mjcf.ContactParams`, the solver options;
 * only robot-floor contacts (robot geoms do not collide with each other), so a link other
   than a foot touching the floor is seen;
-* a PD + feed-forward actuator per joint (:func:`models.mjcf.pd_actuator_parameters` form).
+* a PD + feed-forward actuator per joint (:func:`models.mjcf.pd_actuator_parameters` form);
+* optionally an ``armature`` (reflected rotor inertia) at each leg joint, 0 by default (the
+  URDF has none).
 
 ``tests/test_talos.py`` checks masses and forward kinematics against Pinocchio.
 
@@ -30,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from models.mjcf import GRAVITY, ContactParams
-from models.talos import SOLE_SIZE, talos_files
+from models.talos import LEG_JOINTS, SOLE_SIZE, talos_files
 
 SOLE_THICKNESS = 0.02  #: [m], the foot box's height (talos_reduced_box.urdf)
 SOLE_OFFSET = 0.107  #: [m], sole frame below the ankle-roll joint (leg_*_sole_fix_joint)
@@ -39,11 +41,24 @@ FOOT_GEOMS = {"left": "left_sole_box", "right": "right_sole_box"}
 FLOOR_GEOM = "floor"
 
 
-def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 0.001):
-    """The Talos ``MjSpec``: URDF import plus the changes listed in the module docstring."""
+def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 0.001, armature: float = 0.0):
+    """The Talos ``MjSpec``: URDF import plus the changes listed in the module docstring.
+
+    ``armature`` [kg m^2] is added at each of the 12 leg joints (:data:`models.talos.LEG_JOINTS`):
+    it enters those joints' own diagonal of the mass matrix only, as in :func:`models.mjcf.build_mjcf`.
+    """
     import mujoco
 
+    from walkgen.errors import ConfigError
+
     c = contact or ContactParams()
+    if not timestep > 0:
+        raise ConfigError(f"timestep must be positive [s], got {timestep!r}")
+    if not armature >= 0:
+        raise ConfigError(f"armature must not be negative [kg m^2], got {armature!r}")
+    if c.solref_timeconst < 2 * timestep:
+        raise ConfigError(f"contact time constant {c.solref_timeconst} s is shorter than twice the timestep "
+                          f"({timestep} s): MuJoCo's soft contact would be unstable")
     files = talos_files()
     text = files["urdf"].read_text().replace("package://", str(files["package_dir"]) + "/")
     # MuJoCo cannot read the URDF's <transmission> tags; they carry nothing we use.
@@ -88,6 +103,8 @@ def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 
     for joint in spec.joints:
         if joint.name == "root":
             continue
+        if joint.name in LEG_JOINTS:
+            joint.armature = armature
         act = spec.add_actuator()
         act.name = joint.name
         act.target = joint.name
@@ -99,9 +116,9 @@ def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 
     return spec
 
 
-def load_talos_mujoco(contact: ContactParams | None = None, *, timestep: float = 0.001):
-    """Compiled ``mujoco.MjModel`` of Talos."""
-    return build_talos_spec(contact, timestep=timestep).compile()
+def load_talos_mujoco(contact: ContactParams | None = None, *, timestep: float = 0.001, armature: float = 0.0):
+    """Compiled ``mujoco.MjModel`` of Talos (arguments: :func:`build_talos_spec`)."""
+    return build_talos_spec(contact, timestep=timestep, armature=armature).compile()
 
 
 @dataclass(frozen=True)
@@ -145,3 +162,34 @@ class TalosMapping:
         out[3:6] = v[3:6]  # MuJoCo's free-joint angular velocity is in the body frame, as Pinocchio's
         out[self.dof_index] = v[6:]
         return out
+
+    def v(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """MuJoCo (qpos, qvel) -> Pinocchio v: the base's linear velocity back in its own frame."""
+        R = _rotation(qpos[3:7])
+        out = np.zeros(6 + len(self.joint_names))
+        out[:3] = R.T @ qvel[:3]
+        out[3:6] = qvel[3:6]
+        out[6:] = qvel[self.dof_index]
+        return out
+
+    def qacc(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Pinocchio (q, v, a) -> MuJoCo qacc.
+
+        Pinocchio's free-flyer acceleration is the time derivative of the local-frame twist;
+        MuJoCo's linear part is the derivative of the world-frame velocity R v_lin, i.e.
+        R (a_lin + omega x v_lin). The angular parts are both local and agree.
+        """
+        R = _rotation(np.array([q[6], q[3], q[4], q[5]]))
+        out = np.zeros(6 + len(self.joint_names))
+        out[:3] = R @ (a[:3] + np.cross(v[3:6], v[:3]))
+        out[3:6] = a[3:6]
+        out[self.dof_index] = a[6:]
+        return out
+
+
+def _rotation(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = quat_wxyz / np.linalg.norm(quat_wxyz)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
