@@ -20,6 +20,28 @@ Why these defaults (the sweeps behind them are in ``scripts/bench_validate.py`` 
   feed-forward the same gains let the robot fall; PD alone needs kp ~ 1e4 to walk at all.
 * Timestep 1 ms, ``implicitfast``, elliptic cones, contact time constant 5 ms: the setting
   checked on this machine (API notes), 10-40 times faster than real time here.
+
+Talos (90 kg, URDF effort limits 100-300 N m at the legs; ``scripts/bench_talos.py``):
+
+* Gains per joint from the URDF effort limits, ``kp = effort / 0.05 rad`` and ``kd = 0.05 s x kp``
+  (:func:`validate.robots.talos_default_gains`): legs 2000-6000 N m/rad, torso 1560, arms
+  20-900, head 80-160. The stance ankle must be stiff against the robot's toppling stiffness
+  m g h ~ 650 N m/rad (88 kg, 0.75 m above the ankle): at ``effort / 0.1 rad`` (ankle roll
+  1000 N m/rad) the lateral sway grows step after step (CoP y 50 mm RMS). The whole-body sway on
+  the stance leg is a ~1 Hz mode, near the step frequency, that damping on the joints' own inertia
+  (kd = 2 sqrt(kp M_jj)) leaves undamped (damping ratio < 0.01): the CoP error then depends
+  erratically on kp (4-30 mm RMS between 0.03 and 0.1 rad). A derivative time of 0.05 s damps
+  it; 0.15 s and more make the landing leg rigid and the touch-down shows in the CoP. The walks
+  replay with CoP errors of 2-7 mm RMS in x and y for saturation errors 0.04-0.07 rad and
+  derivative times 0.03-0.1 s. Without the feed-forward the robot still walks at these gains but
+  the CoP misses the plan by 9 cm RMS.
+* Armature 0.05 kg m^2 at each leg joint, for the reason given above: the Talos foot hangs on
+  its ankle with 0.01 kg m^2 (roll) and 0.03 kg m^2 (pitch), so its rotation in the 5 ms soft
+  contact is about 0.01 / 0.005^2 = 400 N m/rad stiff, less than the toppling stiffness; with
+  ``armature=0`` the stance foot rocks (slip 7 mm, CoP 9 mm RMS), from 0.05 kg m^2 up it does not
+  (0.1 and 0.2 give the same figures). Posture joints (torso, arms, head) have none: their URDF
+  damping and friction loss (MuJoCo imports both) stay.
+* The friction coefficient (0.5-1.0) and condim (3, 4) change nothing that shows.
 """
 
 from __future__ import annotations
@@ -43,22 +65,27 @@ DEFAULT_ARMATURE = 0.05
 class ReplayOptions:
     """How a plan is replayed in MuJoCo and when the robot is said to have fallen.
 
-    ``kp``, ``kd`` and ``settle`` may be None, meaning :data:`DEFAULT_KP`, :data:`DEFAULT_KD`,
-    :data:`DEFAULT_SETTLE` (the command line passes None when a flag is absent); use
-    :meth:`resolved` for the values in force.
+    ``kp``, ``kd``, ``settle``, ``armature`` and ``robot`` may be None, meaning the default
+    (the command line passes None when a flag is absent); use :meth:`resolved` for the values
+    in force. The gains' and armature's defaults depend on the robot: the paper biped has
+    :data:`DEFAULT_KP`, :data:`DEFAULT_KD` at every leg joint and :data:`DEFAULT_ARMATURE`;
+    Talos has per-joint gains (:mod:`validate.robots`, kept None here and written out with the
+    result) and :data:`validate.robots.TALOS_ARMATURE`. A number given for ``kp`` or ``kd``
+    applies to every actuated joint.
     """
 
     feedforward: bool = True  #: add the planned motion's joint torques to the PD servo
-    kp: float | None = None  #: [N m/rad] PD stiffness; None: DEFAULT_KP
-    kd: float | None = None  #: [N m s/rad] PD damping; None: DEFAULT_KD
+    kp: float | None = None  #: [N m/rad] PD stiffness; None: the robot's default
+    kd: float | None = None  #: [N m s/rad] PD damping; None: the robot's default
     settle: float | None = None  #: [s] time simulated after the plan; None: DEFAULT_SETTLE
     timestep: float = 0.001  #: [s] largest simulation step; the step used divides the plan period
-    armature: float = DEFAULT_ARMATURE  #: [kg m^2] rotor inertia reflected at each leg joint
+    armature: float | None = None  #: [kg m^2] rotor inertia at each leg joint; None: the robot's default
     contact: ContactParams = field(default_factory=ContactParams)
-    robot: str = "paper_biped"  #: registered robot the plan was made for
+    robot: str | None = None  #: registered robot the plan was made for; None: detected from the plan's columns
     contact_height: float = 1e-5  #: [m] a planned sole lower than this is on the ground
     fall_drop: float = 0.15  #: [m] fall when the base is this far below its planned height
     fall_pitch: float = 0.5  #: [rad] fall when the trunk pitch is this far from the plan's
+    fall_roll: float = 0.5  #: [rad] fall when the trunk roll is this far from the plan's (3D robots)
     after_fall: float = 0.5  #: [s] keep simulating this long after a fall (for the recording)
 
     def __post_init__(self) -> None:
@@ -66,21 +93,28 @@ class ReplayOptions:
             value = getattr(self, key)
             if value is not None and not (value >= 0 and value < float("inf")):
                 raise ConfigError(f"replay option {key!r} must be a non-negative number, got {value!r}")
-        if not self.armature >= 0:
+        if self.armature is not None and not self.armature >= 0:
             raise ConfigError(f"replay option 'armature' must not be negative [kg m^2], got {self.armature!r}")
-        for key in ("timestep", "contact_height", "fall_drop", "fall_pitch"):
+        for key in ("timestep", "contact_height", "fall_drop", "fall_pitch", "fall_roll"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"replay option {key!r} must be positive, got {getattr(self, key)!r}")
         if not self.after_fall >= 0:
             raise ConfigError(f"replay option 'after_fall' must not be negative [s], got {self.after_fall!r}")
 
     def resolved(self) -> "ReplayOptions":
-        """A copy with every None replaced by its default."""
+        """A copy with every robot-independent None replaced by its default, and, once ``robot``
+        is known, the robot's defaults too (Talos keeps ``kp``, ``kd`` None: per-joint gains)."""
         from dataclasses import replace
 
-        return replace(self, kp=DEFAULT_KP if self.kp is None else float(self.kp),
-                       kd=DEFAULT_KD if self.kd is None else float(self.kd),
-                       settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
+        out = replace(self, settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
+        if self.robot is None:
+            return out
+        from validate.robots import replay_robot_class
+
+        cls = replay_robot_class(self.robot)
+        return replace(out, kp=cls.default_kp if self.kp is None else float(self.kp),
+                       kd=cls.default_kd if self.kd is None else float(self.kd),
+                       armature=cls.default_armature if self.armature is None else float(self.armature))
 
     def to_dict(self) -> dict:
         return asdict(self.resolved())

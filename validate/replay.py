@@ -1,19 +1,24 @@
 r"""Replay a plan in MuJoCo: joint PD tracking plus feed-forward, foot contact, fall detection.
 
-Control, at every simulation step, for each leg joint j (references interpolated from the plan)::
+Control, at every simulation step, for each actuated joint j (references interpolated from the
+plan; the paper biped's six leg joints, every joint of Talos)::
 
     tau_j = tau_ff,j + kp (q_ref,j - q_j) + kd (v_ref,j - qdot_j)
 
 applied by MuJoCo ``general`` actuators with ``ctrl = tau_ff + kp q_ref + kd v_ref`` and bias
-``-kp q - kd qdot`` (:func:`models.mjcf.pd_actuator_parameters`), so the damping is integrated
+``-kp q - kd qdot`` (:func:`models.mjcf.pd_actuator_parameters` form), so the damping is integrated
 implicitly by ``implicitfast`` (an explicit PD with these gains on the paper's 1e-4 kg m^2 links
-is unstable at a 1 ms step). Between plan samples q_ref is the cubic Hermite interpolant of
+is unstable at a 1 ms step). Gains: :class:`validate.options.ReplayOptions`, per robot
+:mod:`validate.robots`. Between plan samples q_ref is the cubic Hermite interpolant of
 (q, q̇), v_ref and tau_ff are linear. After the plan's last sample its posture is held
 (v_ref = 0, last feed-forward) for the settling time.
 
 Start: the plan's first sample with the whole robot lowered by the static penetration of the
 soft contact, found with ``mj_inverse`` (vertical force balance at rest), so the feet rest on
 the floor and nothing drops.
+
+Everything robot-specific (model, coordinate conversion, actuated joints, feet, base pose) comes
+from the reference's :class:`~validate.robots.ReplayRobot`; the loop is the same for all.
 
 The simulation step is the plan's sample period divided by the smallest whole number that
 brings it to ``options.timestep`` or below, so the state is recorded exactly at the plan's
@@ -30,6 +35,7 @@ Fall, first cause wins:
 * ``link_touched_ground``: a geom other than a foot in contact with the floor (every step);
 * ``trunk_too_low``: base height more than ``fall_drop`` below the plan's (every sample);
 * ``trunk_pitched_over``: trunk pitch more than ``fall_pitch`` from the plan's (every sample);
+* ``trunk_rolled_over``: trunk roll more than ``fall_roll`` from the plan's (3D robots, every sample);
 * ``simulation_unstable``: a non-finite state or a MuJoCo bad-acceleration warning.
 """
 
@@ -41,11 +47,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.mjcf import FLOOR_GEOM, FOOT_GEOMS, SOLE_SITES, pd_actuator_parameters
+from models.mjcf import LEG_JOINTS
+from models.pinocchio_model import PLANAR_COORDINATES
 from validate.options import ReplayOptions
-from validate.reference import SIDE_ORDER, ReplayReference
+from validate.reference import ReplayReference
+from validate.robots import SIDE_ORDER, ReplayRobot
 
-FALL_REASONS = ("link_touched_ground", "trunk_too_low", "trunk_pitched_over", "simulation_unstable")
+FALL_REASONS = ("link_touched_ground", "trunk_too_low", "trunk_pitched_over", "trunk_rolled_over",
+                "simulation_unstable")
 
 
 @dataclass(frozen=True)
@@ -65,29 +74,39 @@ class SimTrace:
     """
 
     t: np.ndarray  #: [s]
-    q: np.ndarray  #: (T, 9) plan coordinate order [m, rad]
-    qdot: np.ndarray  #: (T, 9) [m/s, rad/s]
+    q: np.ndarray  #: (T, nq) plan coordinate order [m, rad]
+    qdot: np.ndarray  #: (T, nv) plan velocity convention [m/s, rad/s]
     cop: np.ndarray  #: (T, 2) centre of pressure (x, y) of the foot contact forces [m]
     fz_left: np.ndarray  #: (T,) vertical contact force on the left foot [N]
     fz_right: np.ndarray  #: (T,) [N]
     fx_left: np.ndarray  #: (T,) horizontal contact force on the left foot [N]
     fx_right: np.ndarray  #: (T,) [N]
-    torque: np.ndarray  #: (T, 6) leg-joint torques [N m], l_hip .. r_ankle
+    torque: np.ndarray  #: (T, nu) actuated-joint torques [N m], ``actuated`` order
     sole: np.ndarray  #: (T, 2, 3) sole centres, left and right [m]
     foot_contact: np.ndarray  #: (T, 2) bool: the foot touched the floor within the sample's window
     timestep: float  #: [s] simulation step used
     substeps: int  #: simulation steps per plan sample
     base_offset: float  #: [m] initial lowering of the base: the feet's static penetration
-    peak_torque: np.ndarray  #: (6,) largest |torque| over every step of the walk, up to a fall [N m]
+    peak_torque: np.ndarray  #: (nu,) largest |torque| over every step of the walk, up to a fall [N m]
     wall_time: float  #: [s] wall-clock time of the simulation loop
     simulated_time: float  #: [s]
     walk_samples: int  #: number of samples that belong to the plan (the rest is settling)
     fall: FallEvent | None = None
+    coordinate_names: tuple = PLANAR_COORDINATES  #: names of the columns of q
+    actuated: tuple = LEG_JOINTS  #: names of the columns of torque
+    kp: np.ndarray | None = None  #: (nu,) PD stiffness used [N m/rad]
+    kd: np.ndarray | None = None  #: (nu,) PD damping used [N m s/rad]
 
 
-def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: int):
-    """q_ref, v_ref, tau_ff on the simulation grid: (N, 9), (N, 9), (N, 6), N = (T - 1 + settle) substeps + 1."""
-    q, v, ff, h = ref.q, ref.v, ref.tau_ff, ref.dt
+def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: int, q=None, v=None):
+    """q_ref, v_ref, tau_ff on the simulation grid: (N, n), (N, n), (N, nu), N = (T - 1 + settle) substeps + 1.
+
+    ``q``, ``v`` (T, n): the columns to interpolate, default ``ref.q``, ``ref.v`` (the replay
+    passes the actuated joints' columns).
+    """
+    q = ref.q if q is None else q
+    v = ref.v if v is None else v
+    ff, h = ref.tau_ff, ref.dt
     s = np.arange(substeps) / substeps  # fractions within one plan interval
     h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s  # cubic Hermite basis on [0, 1]
     h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
@@ -102,26 +121,26 @@ def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: 
     return q_ref, v_ref, tau
 
 
-def resting_offset(m, d, q0: np.ndarray) -> float:
-    """Base-height offset [m] at which the robot in posture q0 rests on the floor (<= 0: sinks in).
+def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
+    """Base-height offset [m] at which the robot in posture qpos0 (MuJoCo) rests on the floor (<= 0: sinks in).
 
     Solves, with ``mj_inverse`` at zero velocity and acceleration, for the height at which the
-    floor's soft contact carries the robot's weight: root-row force ``qfrc_inverse[base_z] = 0``.
+    floor's soft contact carries the robot's weight: the vertical root-row force is zero.
     """
     import mujoco
     from scipy.optimize import brentq
 
     def vertical_imbalance(dz: float) -> float:
-        d.qpos[:] = q0
-        d.qpos[1] += dz
+        d.qpos[:] = qpos0
+        d.qpos[rr.base_z_qpos] += dz
         d.qvel[:] = 0.0
         d.qacc[:] = 0.0
         mujoco.mj_inverse(m, d)
-        return float(d.qfrc_inverse[1])
+        return float(d.qfrc_inverse[rr.base_z_dof])
 
-    d.qpos[:] = q0
+    d.qpos[:] = qpos0
     mujoco.mj_kinematics(m, d)
-    touching = -min(float(d.site_xpos[m.site(SOLE_SITES[s]).id][2]) for s in SIDE_ORDER)
+    touching = -min(float(d.site_xpos[m.site(rr.sole_sites[s]).id][2]) for s in SIDE_ORDER)
     if vertical_imbalance(touching) <= 0:  # already carried (a plan with soles below the floor)
         return touching
     deep = touching - 0.01
@@ -130,15 +149,26 @@ def resting_offset(m, d, q0: np.ndarray) -> float:
     return float(brentq(vertical_imbalance, deep, touching, xtol=1e-12))
 
 
+def set_pd_gains(m, actuator_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+    """Make each actuator a PD controller with feed-forward: force = ctrl - kp q - kd q̇
+    (:func:`models.mjcf.pd_actuator_parameters`, for any actuators and per-actuator gains)."""
+    for a, p, dmp in zip(actuator_ids, kp, kd):
+        m.actuator_gainprm[a, :] = 0.0
+        m.actuator_gainprm[a, 0] = 1.0
+        m.actuator_biasprm[a, :] = 0.0
+        m.actuator_biasprm[a, 1] = -p
+        m.actuator_biasprm[a, 2] = -dmp
+
+
 class _ContactMeter:
     """Foot contact forces of one forward pass, and whether a non-foot geom touches the floor."""
 
-    def __init__(self, m):
+    def __init__(self, m, rr: ReplayRobot):
         self.m = m
-        self.floor = m.geom(FLOOR_GEOM).id
+        self.floor = m.geom(rr.floor_geom).id
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
-            self.side_of_geom[m.geom(FOOT_GEOMS[s]).id] = i
+            self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
         self.f6 = np.zeros(6)
 
     def measure(self, d):
@@ -174,43 +204,51 @@ class _ContactMeter:
 
 
 def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None) -> SimTrace:
-    """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period)."""
+    """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period).
+
+    ``mj_model`` is the model ``ref.robot`` built (:meth:`~validate.robots.ReplayRobot.load_model`).
+    """
     import mujoco
 
+    rr = ref.robot
     opts = options.resolved()
     progress = progress or (lambda msg: None)
     m = mj_model
     substeps = int(round(ref.dt / m.opt.timestep))
-    pd_actuator_parameters(m, opts.kp, opts.kd)
+    act = rr.actuator_ids(m)
+    kp, kd = rr.gains(m, opts.kp, opts.kd)
+    set_pd_gains(m, act, kp, kd)
     d = mujoco.MjData(m)
     settle_samples = int(math.ceil(opts.settle / ref.dt - 1e-9))
-    q_ref, v_ref, tau_ff = interpolate_references(ref, substeps, settle_samples)
+    q_ref, v_ref, tau_ff = interpolate_references(ref, substeps, settle_samples,
+                                                  ref.q[:, rr.q_index], ref.v[:, rr.v_index])
     if not opts.feedforward:
         tau_ff = np.zeros_like(tau_ff)
-    ctrl = tau_ff + opts.kp * q_ref[:, 3:] + opts.kd * v_ref[:, 3:]
+    ctrl = tau_ff + kp * q_ref + kd * v_ref
     T_plan = ref.t.size
     n_samples = T_plan + settle_samples
     t_rec = ref.t[0] + np.arange(n_samples) * ref.dt
-    plan_base = np.vstack([ref.q[:, :3], np.tile(ref.q[-1, :3], (settle_samples, 1))])
+    nu, nq, nv = act.size, ref.q.shape[1], ref.v.shape[1]
 
-    offset = resting_offset(m, d, ref.q[0])
+    qpos0, qvel0 = rr.to_mujoco(ref.q[0], ref.v[0])
+    offset = resting_offset(m, d, qpos0, rr)
     mujoco.mj_resetData(m, d)
-    d.qpos[:] = ref.q[0]
-    d.qpos[1] += offset
-    d.qvel[:] = ref.v[0]
+    d.qpos[:] = qpos0
+    d.qpos[rr.base_z_qpos] += offset
+    d.qvel[:] = qvel0
     d.time = float(ref.t[0])
 
-    meter = _ContactMeter(m)
-    sites = [m.site(SOLE_SITES[s]).id for s in SIDE_ORDER]
-    q_rec = np.full((n_samples, 9), np.nan)
-    qd_rec = np.full((n_samples, 9), np.nan)
-    tau_rec = np.full((n_samples, 6), np.nan)
+    meter = _ContactMeter(m, rr)
+    sites = [m.site(rr.sole_sites[s]).id for s in SIDE_ORDER]
+    q_rec = np.full((n_samples, nq), np.nan)
+    qd_rec = np.full((n_samples, nv), np.nan)
+    tau_rec = np.full((n_samples, nu), np.nan)
     sole_rec = np.full((n_samples, 2, 3), np.nan)
     # Window sums of the contact forces: sample k collects steps i with round(i / substeps) = k.
     fz_sum, fx_sum, mom_sum = np.zeros((n_samples, 2)), np.zeros((n_samples, 2)), np.zeros((n_samples, 2))
     n_sum = np.zeros(n_samples)
     touch = np.zeros((n_samples, 2), dtype=bool)
-    peak = np.zeros(6)
+    peak = np.zeros(nu)
     fall: FallEvent | None = None
     stop_sample = n_samples
     walk_steps = (T_plan - 1) * substeps
@@ -219,12 +257,11 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     start = time.perf_counter()
     k = 0
     for k in range(n_samples):
-        q_rec[k] = d.qpos
-        qd_rec[k] = d.qvel
+        q_rec[k], qd_rec[k] = rr.from_mujoco(d.qpos, d.qvel)
         last = k == n_samples - 1 or k == stop_sample - 1
         for j in range(1 if last else substeps):
             i = k * substeps + j
-            d.ctrl[:] = ctrl[i]
+            d.ctrl[act] = ctrl[i]
             t_step = d.time
             mujoco.mj_step(m, d)
             # mj_step's forward pass ran at the state of t_step: its contacts and forces belong there.
@@ -235,17 +272,18 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             mom_sum[b] += mom
             n_sum[b] += 1
             touch[b] |= touching
+            force = d.actuator_force[act]
             if fall is None and i <= walk_steps:
-                np.maximum(peak, np.abs(d.actuator_force), out=peak)
+                np.maximum(peak, np.abs(force), out=peak)
             if j == 0:
-                tau_rec[k] = d.actuator_force
+                tau_rec[k] = force
                 sole_rec[k] = d.site_xpos[sites]
             if fall is None:
                 if intruder >= 0:
-                    fall = FallEvent(t_step, "link_touched_ground",
-                                     f"link {m.geom(intruder).name!r} touched the ground")
+                    link = m.body(m.geom_bodyid[intruder]).name
+                    fall = FallEvent(t_step, "link_touched_ground", f"link {link!r} touched the ground")
                 elif j == 0:
-                    fall = _check_state(d, q_rec[k], plan_base[k], t_rec[k], opts)
+                    fall = _check_state(d, q_rec[k], ref.q[min(k, T_plan - 1)], t_rec[k], opts, rr)
                 if fall is not None:
                     after = 0 if fall.reason == "simulation_unstable" else int(round(opts.after_fall / ref.dt))
                     stop_sample = min(n_samples, k + 1 + after)
@@ -268,20 +306,26 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
         fz_left=fz_mean[:, 0], fz_right=fz_mean[:, 1], fx_left=fx_mean[:, 0], fx_right=fx_mean[:, 1],
         torque=tau_rec[:n], sole=sole_rec[:n], foot_contact=touch[:n],
         timestep=float(m.opt.timestep), substeps=substeps, base_offset=float(offset), peak_torque=peak,
-        wall_time=wall, simulated_time=float(d.time - ref.t[0]), walk_samples=min(T_plan, n), fall=fall)
+        wall_time=wall, simulated_time=float(d.time - ref.t[0]), walk_samples=min(T_plan, n), fall=fall,
+        coordinate_names=tuple(rr.coordinate_names), actuated=tuple(rr.actuated), kp=kp, kd=kd)
 
 
-def _check_state(d, q: np.ndarray, plan_base: np.ndarray, t: float, opts: ReplayOptions) -> FallEvent | None:
+def _check_state(d, q: np.ndarray, q_plan: np.ndarray, t: float, opts: ReplayOptions,
+                 rr: ReplayRobot) -> FallEvent | None:
     import mujoco
 
     if not np.all(np.isfinite(q)) or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
         return FallEvent(t, "simulation_unstable", "the simulation diverged (non-finite state or bad "
                                                    "acceleration): gains too stiff for the timestep?")
-    drop = plan_base[1] - q[1]
+    z, z_plan = rr.base_position(q[None])[0, 2], rr.base_position(q_plan[None])[0, 2]
+    drop = z_plan - z
     if drop > opts.fall_drop:
         return FallEvent(t, "trunk_too_low", f"base {drop:.3f} m below its planned height (limit {opts.fall_drop} m)")
-    tilt = q[2] - plan_base[2]
-    if abs(tilt) > opts.fall_pitch:
-        return FallEvent(t, "trunk_pitched_over", f"trunk pitch {tilt:+.3f} rad from the plan's "
+    pitch, roll = rr.tilt(q, q_plan)
+    if abs(pitch) > opts.fall_pitch:
+        return FallEvent(t, "trunk_pitched_over", f"trunk pitch {pitch:+.3f} rad from the plan's "
                                                   f"(limit {opts.fall_pitch} rad)")
+    if abs(roll) > opts.fall_roll:
+        return FallEvent(t, "trunk_rolled_over", f"trunk roll {roll:+.3f} rad from the plan's "
+                                                 f"(limit {opts.fall_roll} rad)")
     return None

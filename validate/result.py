@@ -7,7 +7,10 @@
      "files": {"sim_csv": "sim.csv"}, "versions": {...}}
 
 ``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
-:data:`SIM_COLUMNS`. ``cop_x``/``cop_y`` are empty-valued (``nan``) where no foot touches.
+``t``, the plan's coordinate columns (3D: base pose and joints, Pinocchio's convention, as in
+``plan.csv``), ``cop_x, cop_y, fz_left, fz_right``, then ``tau_<joint>`` for every actuated joint
+(:func:`sim_columns`; for the planar robot :data:`SIM_COLUMNS`). ``cop_x``/``cop_y`` are
+``nan`` where no foot touches.
 """
 
 from __future__ import annotations
@@ -25,8 +28,14 @@ from models.pinocchio_model import PLANAR_COORDINATES
 from validate.replay import SimTrace
 from walkgen.atomic import write_json, write_text
 
-SIM_COLUMNS = ("t", *PLANAR_COORDINATES, "cop_x", "cop_y", "fz_left", "fz_right",
-               *(f"tau_{j}" for j in LEG_JOINTS))
+
+def sim_columns(coordinate_names: tuple, actuated: tuple) -> tuple:
+    """The ``sim.csv`` header of a robot with these plan coordinates and actuated joints."""
+    return ("t", *coordinate_names, "cop_x", "cop_y", "fz_left", "fz_right", *(f"tau_{j}" for j in actuated))
+
+
+#: ``sim.csv`` columns of the planar paper biped.
+SIM_COLUMNS = sim_columns(PLANAR_COORDINATES, LEG_JOINTS)
 
 
 @dataclass
@@ -35,12 +44,13 @@ class ValidationResult:
 
     walked: bool
     fall_time: float | None  #: [s]
-    fall_reason: str | None  #: "trunk_too_low", "trunk_pitched_over", "link_touched_ground", "simulation_unstable"
+    fall_reason: str | None  #: one of :data:`validate.replay.FALL_REASONS`
     fall_message: str | None  #: human-readable detail of the fall
     metrics: dict  #: figures of merit, see :func:`validate.metrics.compute_metrics`
     sim: SimTrace  #: the simulated run
     options: dict  #: the replay options in force
-    plan: dict = field(default_factory=dict)  #: path, samples, sample period, duration
+    plan: dict = field(default_factory=dict)  #: path, robot, samples, sample period, duration
+    torque_groups: dict = field(default_factory=dict)  #: label -> joints, for the printed peak torques
 
     @property
     def verdict(self) -> str:
@@ -59,7 +69,7 @@ class ValidationResult:
         table = np.column_stack([s.t, s.q, s.cop, s.fz_left, s.fz_right, s.torque])
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(SIM_COLUMNS)
+        writer.writerow(sim_columns(s.coordinate_names, s.actuated))
         for row in table:
             writer.writerow([f"{x:.12g}" for x in row])
         return buf.getvalue()
@@ -97,20 +107,41 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
     mm = lambda x: "-" if x is None or not np.isfinite(x) else f"{x * 1e3:.1f} mm"  # noqa: E731
     mrad = lambda x: "-" if x is None or not np.isfinite(x) else f"{x * 1e3:.1f} mrad"  # noqa: E731
     peak = m["peak_torque_Nm"]
+    spatial = "final_base_y_error_m" in m
+    axes = ("x", "y", "z") if spatial else ("x", "z")
+    groups = result.torque_groups or {j: (f"l_{j}", f"r_{j}") for j in ("hip", "knee", "ankle")}
     rows = [
         ("verdict", result.verdict),
+        ("robot", result.plan.get("robot", "-")),
         ("distance walked / planned", f"{m['distance_walked_m']:.3f} / {m['distance_planned_m']:.3f} m"),
-        ("final base error (x, z)", f"{mm(m['final_base_x_error_m'])}, {mm(m['final_base_z_error_m'])}"),
-        ("base x error rms / max", f"{mm(m['base_x_rms_error_m'])} / {mm(m['base_x_max_error_m'])}"),
-        ("base z error rms / max", f"{mm(m['base_z_rms_error_m'])} / {mm(m['base_z_max_error_m'])}"),
-        ("base pitch error rms / max", f"{mrad(m['base_pitch_rms_error_rad'])} / {mrad(m['base_pitch_max_error_rad'])}"),
-        ("joint error rms / max", f"{mrad(m['joint_rms_error_rad'])} / {mrad(m['joint_max_error_rad'])}"),
-        ("CoP - planned ZMP rms / max", f"{mm(m['cop_rms_error_m'])} / {mm(m['cop_max_error_m'])}"),
+        (f"final base error ({', '.join(axes)})", ", ".join(mm(m[f"final_base_{a}_error_m"]) for a in axes)),
+    ]
+    for a in axes:
+        rows.append((f"base {a} error rms / max", f"{mm(m[f'base_{a}_rms_error_m'])} / {mm(m[f'base_{a}_max_error_m'])}"))
+    for a in (("roll", "pitch", "yaw") if spatial else ("pitch",)):
+        rows.append((f"base {a} error rms / max",
+                     f"{mrad(m[f'base_{a}_rms_error_rad'])} / {mrad(m[f'base_{a}_max_error_rad'])}"))
+    rows.append(("joint error rms / max", f"{mrad(m['joint_rms_error_rad'])} / {mrad(m['joint_max_error_rad'])}"))
+    if spatial:
+        rows.append(("leg joint error rms / max",
+                     f"{mrad(m['leg_joint_rms_error_rad'])} / {mrad(m['leg_joint_max_error_rad'])}"))
+        rows.append(("CoP - planned ZMP x rms / max", f"{mm(m['cop_x_rms_error_m'])} / {mm(m['cop_x_max_error_m'])}"))
+        rows.append(("CoP - planned ZMP y rms / max", f"{mm(m['cop_y_rms_error_m'])} / {mm(m['cop_y_max_error_m'])}"))
+    else:
+        rows.append(("CoP - planned ZMP rms / max", f"{mm(m['cop_rms_error_m'])} / {mm(m['cop_max_error_m'])}"))
+    rows += [
         ("stance-foot slip max", mm(m["stance_slip_max_m"])),
         ("footstep error max", mm(m["footstep_max_error_m"])),
         ("swing foot on the ground", f"{m['swing_foot_ground_contact_s'] * 1e3:.0f} ms"),
-        ("peak torque (hip, knee, ankle)", " / ".join(
-            f"{max(peak[f'l_{j}'], peak[f'r_{j}']):.1f}" for j in ("hip", "knee", "ankle")) + " N m"),
+        (f"peak torque ({', '.join(groups)})",
+         " / ".join(f"{max(peak[j] for j in joints):.1f}" for joints in groups.values()) + " N m"),
+    ]
+    if "peak_torque_over_effort_limit_max_x" in m:
+        over = m["joints_over_effort_limit"]
+        rows.append(("peak torque / effort limit", f"{m['peak_torque_over_effort_limit_max_x']:.2f} "
+                     f"({m['peak_torque_over_effort_limit_joint']}); "
+                     f"{'over the limit: ' + ', '.join(over) if over else 'all within the limits'}"))
+    rows += [
         ("real-time factor", f"{m['real_time_factor_x']:.1f}x ({m['simulated_time_s']:.2f} s simulated in "
                              f"{m['wall_time_s']:.2f} s, step {m['timestep_s'] * 1e3:g} ms)"),
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
