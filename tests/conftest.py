@@ -36,3 +36,14 @@ def paper_robot():
     from models import load_robot
 
     return load_robot()
+
+
+@pytest.fixture(scope="session")
+def talos_plan(tmp_path_factory):
+    """(Plan, path to plan.csv) of Talos' default walk (6 steps of 0.2 m, bvp planner)."""
+    from planner import WalkDescription, plan_walk
+
+    plan = plan_walk(WalkDescription.for_robot("talos"), "bvp")
+    out = tmp_path_factory.mktemp("talos")
+    plan.write(out)
+    return plan, out / "plan.csv"

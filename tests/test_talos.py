@@ -7,7 +7,6 @@ import pinocchio as pin
 import pytest
 
 from models import load_robot
-from planner import WalkDescription, plan_walk
 from planner.evaluate import evaluate
 from planner.plan import read_plan_csv
 
@@ -15,14 +14,6 @@ from planner.plan import read_plan_csv
 @pytest.fixture(scope="session")
 def talos():
     return load_robot("talos")
-
-
-@pytest.fixture(scope="session")
-def talos_plan(tmp_path_factory):
-    plan = plan_walk(WalkDescription.for_robot("talos"))
-    out = tmp_path_factory.mktemp("talos")
-    plan.write(out)
-    return plan, out / "plan.csv"
 
 
 def test_mujoco_model_matches_pinocchio(talos):
