@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     out = Path(args.output)
     plans = {"4 steps": Path(args.plan4) if args.plan4 else plan(out, 4),
              "10 steps": Path(args.plan10) if args.plan10 else plan(out, 10)}
-    base = ReplayOptions()
+    base = ReplayOptions(robot="paper_biped").resolved()  # the defaults in force, armature included
     variants = {"PD + feed-forward": base, "PD alone": replace(base, feedforward=False),
                 "PD alone, kp x10": replace(base, feedforward=False, kp=10 * DEFAULT_KP)}
     results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),

@@ -1,0 +1,132 @@
+#!/usr/bin/env python
+"""Benchmark of the MuJoCo check on Talos (issue 6): speed, figures, PD alone, sensitivity.
+
+    .venv/bin/python scripts/bench_talos.py [-o out] [--plan PLAN.csv] [--repeat 3] [--no-sweep]
+
+Plans Talos' default walk (6 steps of 0.2 m, bvp planner) or reads ``--plan``, then replays it
+
+* with the default replay options (PD + feed-forward, per-joint gains), ``--repeat`` times,
+  reporting the best real-time factor of the simulation loop (simulated time / wall-clock
+  time, one core) and the figures of merit;
+* with PD alone at the same gains;
+* (sweep) for the two gain constants of :mod:`validate.robots`: the saturation error
+  (``kp = effort / e``) and the derivative time (``kd = T_d kp``); then for leg armature
+  0 / 0.05 / 0.1 kg m^2 and friction 0.5 / 1.0 (see ``validate/options.py`` for what they show).
+
+Prints the tables and writes every number to ``<out>/bench_talos.json``. A benchmark, not a
+test: nothing here asserts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import validate.robots as robots  # noqa: E402
+from validate import ReplayOptions, validate_plan_file  # noqa: E402
+from walkgen.atomic import write_json  # noqa: E402
+
+KEYS = ("cop_x_rms_error_m", "cop_x_max_error_m", "cop_y_rms_error_m", "cop_y_max_error_m", "final_base_error_m",
+        "base_x_rms_error_m", "base_y_rms_error_m", "base_z_rms_error_m", "base_roll_max_error_rad",
+        "base_pitch_max_error_rad", "leg_joint_rms_error_rad", "leg_joint_max_error_rad", "joint_max_error_rad",
+        "stance_slip_max_m", "footstep_max_error_m", "swing_foot_ground_contact_s", "peak_torque_max_Nm",
+        "peak_torque_over_effort_limit_max_x", "peak_torque_over_effort_limit_joint",
+        "feedforward_roll_residual_max_Nm", "feedforward_pitch_residual_max_Nm", "real_time_factor_x",
+        "wall_time_s", "simulated_time_s", "total_time_s")
+
+
+def plan(out: Path) -> Path:
+    from planner import WalkDescription, plan_walk
+
+    p = plan_walk(WalkDescription.for_robot("talos"), "bvp")
+    csv_path, _ = p.write(out / "plans/talos")
+    return csv_path
+
+
+@contextmanager
+def talos_gains(saturation_error: float, derivative_time: float):
+    """Temporarily change the constants of :func:`validate.robots.talos_default_gains`."""
+    old = robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME
+    robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME = saturation_error, derivative_time
+    try:
+        yield
+    finally:
+        robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME = old
+
+
+def run(path: Path, options: ReplayOptions, repeat: int = 1) -> dict:
+    best = None
+    for _ in range(repeat):
+        r = validate_plan_file(path, options)
+        if best is None or r.metrics["real_time_factor_x"] > best.metrics["real_time_factor_x"]:
+            best = r
+    row = {"walked": best.walked, "fall_time_s": best.fall_time, "fall_reason": best.fall_reason}
+    row.update({k: best.metrics[k] for k in KEYS})
+    row["peak_torque_Nm"] = best.metrics["peak_torque_Nm"]
+    return row
+
+
+def fmt(row: dict) -> str:
+    verdict = "walked" if row["walked"] else f"FELL {row['fall_time_s']:.2f} s {row['fall_reason']}"
+    return (f"{verdict:<30} CoP x {row['cop_x_rms_error_m'] * 1e3:5.1f} / {row['cop_x_max_error_m'] * 1e3:5.1f} mm  "
+            f"y {row['cop_y_rms_error_m'] * 1e3:5.1f} / {row['cop_y_max_error_m'] * 1e3:5.1f} mm  "
+            f"final {row['final_base_error_m'] * 1e3:5.1f} mm  "
+            f"leg rms {row['leg_joint_rms_error_rad'] * 1e3:4.1f} mrad  "
+            f"slip {row['stance_slip_max_m'] * 1e3:4.1f} mm  "
+            f"peak {row['peak_torque_max_Nm']:5.1f} N m ({row['peak_torque_over_effort_limit_max_x']:.2f} of limit)  "
+            f"RTF {row['real_time_factor_x']:4.1f}x")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    parser.add_argument("--plan", help="plan.csv of a Talos walk (default: plan the default walk)")
+    parser.add_argument("--repeat", type=int, default=3, help="replays for the real-time factor")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the gain, armature and friction sweeps")
+    args = parser.parse_args(argv)
+    out = Path(args.output)
+    path = Path(args.plan) if args.plan else plan(out)
+    base = ReplayOptions(robot="talos")
+    results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),
+                     "plan": str(path), "defaults": {**base.to_dict(),
+                                                     "saturation_error_rad": robots.TALOS_SATURATION_ERROR,
+                                                     "derivative_time_s": robots.TALOS_DERIVATIVE_TIME},
+                     "replays": {}, "gain_sweep": [], "sweep": []}
+    start = time.perf_counter()
+    print(f"Talos replays of {path}:")
+    for label, opts, repeat in (("PD + feed-forward", base, args.repeat),
+                                ("PD alone", replace(base, feedforward=False), 1)):
+        row = run(path, opts, repeat)
+        results["replays"][label] = row
+        print(f"  {label:<18} {fmt(row)}")
+    if not args.no_sweep:
+        print("gains (kp = effort / e, kd = T_d kp):")
+        for e in (0.03, 0.05, 0.1):
+            for td in (0.02, 0.05, 0.1):
+                with talos_gains(e, td):
+                    row = run(path, base)
+                row.update({"saturation_error_rad": e, "derivative_time_s": td})
+                results["gain_sweep"].append(row)
+                print(f"  e {e:<5g} T_d {td:<5g} {fmt(row)}")
+        print("at the default gains (armature, friction):")
+        for armature, friction in ((0.0, 1.0), (0.05, 1.0), (0.1, 1.0), (0.05, 0.5)):
+            row = run(path, replace(base, armature=armature, contact=replace(base.contact, friction=friction)))
+            row.update({"armature_kgm2": armature, "friction": friction})
+            results["sweep"].append(row)
+            print(f"  armature {armature:<5g} friction {friction:<4g} {fmt(row)}")
+    results["total_s"] = time.perf_counter() - start
+    json_path = out / "bench_talos.json"
+    write_json(json_path, results)
+    print(f"wrote {json_path} ({results['total_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
