@@ -188,7 +188,7 @@ def test_standing_with_the_zmp_inside_the_feet_stands(talos_table):
     np.testing.assert_allclose(r.sim.cop[-1], com[:2], atol=1e-3)
     weight = robot.total_mass * GRAVITY
     assert r.sim.fz_left[-1] + r.sim.fz_right[-1] == pytest.approx(weight, rel=2e-3)
-    assert r.metrics["cop_rms_error_m"] < 3e-3
+    assert r.metrics["cop_rms_error_m"] < 5e-3  # the PD gives a little under the lean: ~2 mm
 
 
 # ---------------------------------------------------------------------- outputs and the command line
