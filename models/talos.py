@@ -72,8 +72,11 @@ def talos_robot() -> Robot:
         q_neutral=q0,
         foot_lateral=lateral,
         posture_joints=posture,
+        # Standing 1.5 s at each end: Talos's pendulum is slower (w = 3.3/s against the paper
+        # biped's 4.6/s), so the plan's lean into the first step, ~e^(-w T_stand), needs longer to
+        # fade: 1.5 s leaves the centre of mass 0.5 mm off the ZMP at t = 0.
         walk_defaults={"base_height": round(float(q0[2]) - 0.02, 3), "step_length": 0.2, "steps": 6,
-                       "single_support": 0.8, "double_support": 0.2},
+                       "single_support": 0.8, "double_support": 0.2, "stand_before": 1.5, "stand_after": 1.5},
         source=f"example-robot-data {importlib.metadata.version('example-robot-data')}: "
                f"talos_reduced.urdf, talos.srdf (half_sitting)",
     )

@@ -157,18 +157,21 @@ def test_planned_ground_reaction_has_its_centre_of_pressure_at_the_zmp_in_x_and_
 
 
 # ---------------------------------------------------------------------- the validator can fail
-@pytest.mark.parametrize("shift, reason, axis, sign", [
-    ((0.15, 0.0), "trunk_pitched_over", 0, +1),  # CoM 2 cm beyond the toes: falls forward
-    ((0.0, 0.20), "trunk_rolled_over", 1, +1),  # CoM 1.6 cm beyond the left foot's outer edge
+# Falling sideways about the sole's edge, the base drops 0.15 m at a roll of ~0.55 rad, so the
+# height and roll thresholds (0.15 m, 0.5 rad) trip within a few ms of each other: either is the
+# right verdict, and the direction of the fall is checked below.
+@pytest.mark.parametrize("shift, reasons, axis, sign", [
+    ((0.15, 0.0), ("trunk_pitched_over",), 0, +1),  # CoM 2 cm beyond the toes: falls forward
+    ((0.0, 0.20), ("trunk_rolled_over", "trunk_too_low"), 1, +1),  # CoM beyond the left sole's outer edge
 ])
-def test_standing_with_the_zmp_outside_the_feet_falls(talos_table, shift, reason, axis, sign):
+def test_standing_with_the_zmp_outside_the_feet_falls(talos_table, shift, reasons, axis, sign):
     lean = standing_shifted(talos_table, shift)
     robot = load_robot("talos")
     edge = (robot.sole_length / 2, robot.foot_lateral["left"] + robot.sole_width / 2)[axis]
     assert sign * lean.columns[("zmp_x", "zmp_y")[axis]][0] > edge + 0.01
     r = validate_plan_table(lean)
     assert not r.walked
-    assert r.fall_reason == reason, r.verdict
+    assert r.fall_reason in reasons, r.verdict
     assert r.fall_time < 1.5
     # It fell that way: the trunk's z axis leans towards +x (forward) or +y (left).
     quat = r.sim.q[-1, 3:7]
@@ -214,7 +217,8 @@ def test_talos_outputs_and_cli(talos_plan, talos_result, talos_table, tmp_path, 
     lean = tmp_path / "lean.csv"
     write_plan_csv(standing_shifted(talos_table, (0.0, 0.20)), lean)
     assert walkgen_main(["validate", str(lean), "-q"]) == 1
-    assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] == "trunk_rolled_over"
+    assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] in ("trunk_rolled_over",
+                                                                                       "trunk_too_low")
 
     cols = {k: v for k, v in talos_table.columns.items() if k != "zmp_y"}
     write_plan_csv(PlanTable("x", cols, talos_table.coordinate_names), tmp_path / "nozmp.csv")
