@@ -110,12 +110,17 @@ class DaeSystem:
         m = c.m
         F = np.empty(model.nv)
         M = np.empty((model.nv, model.nv))
+        iterated = False
         for _ in range(self.max_iter):
             c.at(q)
             F[:m] = c.residual(q, ref_pos)
             F[m:] = c.independent() - chi
             err = np.max(np.abs(F))
             if err <= self.tol:
+                if not iterated:  # else keep the last iterate's M: it is within one Newton step
+                    M[:m] = c.jacobian()
+                    M[m:] = c.independent_jacobian()
+                self._M = M
                 return q
             M[:m] = c.jacobian()
             M[m:] = c.independent_jacobian()
@@ -126,8 +131,10 @@ class DaeSystem:
             if not np.isfinite(step) or step > 10.0:
                 break
             q = pin.integrate(model, q, dq)
+            iterated = True
             if step < 1e-10:  # Newton converges quadratically: the residual is now ~ step^2
                 pin.forwardKinematics(model, self.data, q)
+                self._M = M
                 return q
         cause = self.reach_diagnosis(chi, ref_pos, t)
         raise PositionAnalysisError(
@@ -139,10 +146,15 @@ class DaeSystem:
         return np.vstack([self.constraints.jacobian(), self.constraints.independent_jacobian()])
 
     def tangent(self) -> np.ndarray:
-        """∂q/∂χ at fixed t (nv x n_i): eq. (17) with χ̇ = I and Φ_t = 0, at the last ``at(q)``."""
+        """∂q/∂χ at fixed t (nv x n_i): eq. (17) with χ̇ = I and Φ_t = 0, with the matrix M of the
+        last :meth:`position_analysis` (at its solution, or at its last Newton iterate, one
+        converging step away: the tangent is then off by the size of that step)."""
         rhs = np.zeros((self.model.nv, self.n_i))
         rhs[self.constraints.m:] = np.eye(self.n_i)
-        return np.linalg.solve(self.partition_matrix(), rhs)
+        _, _, x, info = dgesv(self._M, rhs)
+        if info != 0:
+            raise PositionAnalysisError("singular partition matrix [Φ_q; S]: the legs are straight", "singular")
+        return x
 
     # ------------------------------------------------------------------ eqs. (17)-(18)
     def analyse(self, q: np.ndarray, chi_d: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray,
