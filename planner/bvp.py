@@ -98,8 +98,7 @@ class BvpSolver:
                 guess = dae.robot.q_neutral
             else:
                 guess = pin.integrate(dae.model, q[k - 1], tangent[k - 1] @ (chi[k] - chi[k - 1]))
-            q[k] = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
-            tangent[k] = dae.tangent()
+            q[k], tangent[k] = dae.position_and_tangent(chi[k], self.ref.pos[k], guess, self.t[k])
             c[k], R[k] = self.bodies.sample(dae.data)
         return Nodes(chi, q, tangent, c, R)
 

@@ -145,16 +145,24 @@ class DaeSystem:
         """M = [Φ_q; S] of eqs. (15) and (17), after ``constraints.at(q)``."""
         return np.vstack([self.constraints.jacobian(), self.constraints.independent_jacobian()])
 
-    def tangent(self) -> np.ndarray:
-        """∂q/∂χ at fixed t (nv x n_i): eq. (17) with χ̇ = I and Φ_t = 0, with the matrix M of the
-        last :meth:`position_analysis` (at its solution, or at its last Newton iterate, one
-        converging step away: the tangent is then off by the size of that step)."""
+    def tangent(self, M: np.ndarray | None = None) -> np.ndarray:
+        """∂q/∂χ at fixed t (nv x n_i): eq. (17) with χ̇ = I and Φ_t = 0.
+
+        ``M`` = [Φ_q; S]; by default formed at the last ``constraints.at(q)``.
+        """
         rhs = np.zeros((self.model.nv, self.n_i))
         rhs[self.constraints.m:] = np.eye(self.n_i)
-        _, _, x, info = dgesv(self._M, rhs)
+        _, _, x, info = dgesv(self.partition_matrix() if M is None else M, rhs)
         if info != 0:
             raise PositionAnalysisError("singular partition matrix [Φ_q; S]: the legs are straight", "singular")
         return x
+
+    def position_and_tangent(self, chi: np.ndarray, ref_pos: np.ndarray, q_guess: np.ndarray,
+                             t: float = float("nan")) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`position_analysis` and :meth:`tangent` together, reusing the last Newton
+        iterate's M (one converging step from the solution: the tangent is off by that step)."""
+        q = self.position_analysis(chi, ref_pos, q_guess, t)
+        return q, self.tangent(self._M)
 
     # ------------------------------------------------------------------ eqs. (17)-(18)
     def analyse(self, q: np.ndarray, chi_d: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray,
