@@ -1,8 +1,9 @@
 """A validation run read back: ``validation.json`` and the simulated trace ``sim.csv``.
 
-``sim.csv`` columns (written by :mod:`validate`): ``t``, the configuration in plan order
-(``base_x, base_z, base_pitch, l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle``), the measured
-centre of pressure ``cop_x, cop_y`` (NaN without contact), the feet's normal forces
+``sim.csv`` columns (written by :mod:`validate`): ``t``, the configuration in plan order (planar:
+``base_x, base_z, base_pitch, l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle``; 3D: the base pose
+``base_x, base_y, base_z, base_qx, base_qy, base_qz, base_qw`` then every joint by its URDF name),
+the measured centre of pressure ``cop_x, cop_y`` (NaN without contact), the feet's normal forces
 ``fz_left, fz_right`` and the joint torques ``tau_<joint>``. SI units: m, rad, N, N m, s.
 """
 
@@ -20,6 +21,9 @@ from walkgen.errors import PlanFileError
 
 SIM_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee",
                 "r_ankle", "cop_x", "cop_y", "fz_left", "fz_right")
+#: The columns a 3D trace must have (its joints are the plan's, checked where the two meet).
+SPATIAL_SIM_REQUIRED = ("t", "base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw",
+                        "cop_x", "cop_y", "fz_left", "fz_right")
 
 
 @dataclass(frozen=True)
@@ -36,7 +40,16 @@ class SimTrace:
     def get(self, name: str, default=None):
         return self.columns.get(name, default)
 
+    @property
+    def planar(self) -> bool:
+        return "base_qw" not in self.columns
+
     def q(self, coordinate_names) -> np.ndarray:
+        """(T, nq) configuration in ``coordinate_names`` order; a missing column raises PlanFileError."""
+        missing = [n for n in coordinate_names if n not in self.columns]
+        if missing:
+            raise PlanFileError(f"simulated trace {self.path!r} is missing the plan's coordinate "
+                                f"column{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
         return np.column_stack([self.columns[n] for n in coordinate_names])
 
     def torque_names(self) -> list[str]:
@@ -87,7 +100,8 @@ def read_sim_csv(path: str | Path) -> SimTrace:
     if len(rows) < 2:
         raise PlanFileError(f"simulated trace {str(path)!r} has no samples")
     header = [h.strip() for h in rows[0]]
-    missing = [c for c in SIM_REQUIRED if c not in header]
+    required = SPATIAL_SIM_REQUIRED if "base_qw" in header else SIM_REQUIRED
+    missing = [c for c in required if c not in header]
     if missing:
         raise PlanFileError(f"simulated trace {str(path)!r} is missing columns {', '.join(missing)}; "
                             f"it has: {', '.join(header)}")
