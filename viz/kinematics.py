@@ -204,3 +204,96 @@ def robot_for(meta: dict) -> Robot:
 
     name = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot") or DEFAULT_ROBOT
     return load_robot(name)
+
+
+#: The robot a plan is drawn with when its ``plan.json`` does not say: by the plan's kind.
+DEFAULT_PLANAR_ROBOT = "paper_biped"
+DEFAULT_SPATIAL_ROBOT = "talos"
+
+
+def robot_for_plan(table, meta: dict | None = None) -> Robot:
+    """The robot of a plan: the one ``plan.json`` names if it is of the plan's kind, else the
+    registry's robot of that kind (a plan with ``base_qw`` is 3D: Talos; otherwise planar: the
+    paper biped).
+
+    Raises :class:`~walkgen.errors.PlanFileError` if the plan lacks one of the robot's
+    configuration columns.
+    """
+    from models import load_robot
+    from walkgen.errors import PlanFileError
+
+    meta = meta or {}
+    named = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot")
+    default = DEFAULT_PLANAR_ROBOT if table.planar else DEFAULT_SPATIAL_ROBOT
+    robot = load_robot(named) if named else load_robot(default)
+    if robot.planar != table.planar:  # a plan.json left beside another plan: the columns decide
+        robot = load_robot(default)
+    missing = [c for c in robot.coordinate_names if c not in table.columns]
+    if missing:
+        raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
+                            f"{', '.join(missing)} of robot {robot.name!r}")
+    return robot
+
+
+@dataclass(frozen=True)
+class LinkPoses:
+    """World placements of a robot's links (and what the 3D recording draws besides) over time."""
+
+    links: tuple  #: link (body frame) names
+    translations: np.ndarray  #: (T, L, 3) [m]
+    quaternions: np.ndarray  #: (T, L, 4) orientation, x y z w
+    soles: dict  #: side -> (T, 3) sole-frame position [m]
+    sole_rotations: dict  #: side -> (T, 3, 3) sole-frame orientation
+    com: np.ndarray  #: (T, 3) centre of mass [m]
+
+    def link(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(T, 3) translation and (T, 4) quaternion (xyzw) of one link."""
+        i = self.links.index(name)
+        return self.translations[:, i], self.quaternions[:, i]
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corner (3,) of the link origins over all samples [m]."""
+        pts = self.translations.reshape(-1, 3)
+        return pts.min(axis=0), pts.max(axis=0)
+
+
+def link_poses(robot: Robot, q: np.ndarray, links) -> LinkPoses:
+    """Forward kinematics of every sample of ``q`` (T, nq): the placements of ``links`` (frames of
+    the robot's model, e.g. the URDF's link names), the soles and the centre of mass."""
+    from scipy.spatial.transform import Rotation
+
+    model = robot.model
+    data = model.createData()
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if q.shape[1] != model.nq:
+        raise ValueError(f"configuration has {q.shape[1]} coordinates; robot {robot.name!r} has {model.nq}")
+    links = tuple(links)
+    frame_ids = [robot.frame_id(name) for name in links]
+    sole_ids = {s: robot.frame_id(robot.sole_frames[s]) for s in SIDES}
+    n = q.shape[0]
+    pos = np.zeros((n, len(links), 3))
+    rot = np.zeros((n, len(links), 3, 3))
+    sole_pos = {s: np.zeros((n, 3)) for s in SIDES}
+    sole_rot = {s: np.zeros((n, 3, 3)) for s in SIDES}
+    com = np.zeros((n, 3))
+    for k in range(n):
+        com[k] = pin.centerOfMass(model, data, q[k], False)  # also runs the forward kinematics
+        pin.updateFramePlacements(model, data)
+        for i, f in enumerate(frame_ids):
+            pos[k, i] = data.oMf[f].translation
+            rot[k, i] = data.oMf[f].rotation
+        for s, f in sole_ids.items():
+            sole_pos[s][k] = data.oMf[f].translation
+            sole_rot[s][k] = data.oMf[f].rotation
+    quat = Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(n, len(links), 4)  # x y z w
+    return LinkPoses(links=links, translations=pos, quaternions=quat, soles=sole_pos, sole_rotations=sole_rot,
+                     com=com)
+
+
+def base_rpy(table_or_trace) -> np.ndarray:
+    """(T, 3) roll, pitch, yaw [rad] (Z-Y-X Euler angles) of a 3D plan's or trace's base quaternion."""
+    x, y, z, w = (np.asarray(table_or_trace.get(f"base_q{c}"), float) for c in "xyzw")
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.column_stack([roll, pitch, yaw])
