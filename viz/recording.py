@@ -1,7 +1,9 @@
 """A Rerun recording of a plan, and of its simulated replay when there is one.
 
-One time line, ``time`` (seconds), with one sample per plan sample. Entity paths (see
-:data:`PLAN_ENTITIES` and :data:`VALIDATION_ENTITIES`):
+:func:`record_plan` draws a planar plan as below, a 3D plan (``base_qw`` in its columns: Talos)
+with the robot's URDF meshes (:mod:`viz.recording3d`). One time line, ``time`` (seconds), with
+one sample per plan sample. Entity paths of a planar plan (see :data:`PLAN_ENTITIES` and
+:data:`VALIDATION_ENTITIES`):
 
 - ``world/ground``; ``world/support/left``, ``world/support/right`` (each foot's support area
   while on the ground) and ``world/support/polygon`` (their convex hull);
@@ -32,10 +34,10 @@ import rerun.blueprint as rrb
 
 from models.description import SIDES
 from planner.plan import read_plan_csv
-from viz.kinematics import contacts, plan_meta, robot_for, stick_pose, support_rectangle
+from viz.kinematics import contacts, plan_meta, robot_for_plan, stick_pose, support_rectangle
 from viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
-from walkgen.errors import WalkgenError
+from walkgen.errors import PlanFileError, WalkgenError
 
 TIMELINE = "time"
 SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
@@ -103,7 +105,7 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
     """
     table = read_plan_csv(plan_path)
     validation = read_validation(validation_dir) if validation_dir is not None else None
-    scene = _Scene(table, validation)
+    scene = make_scene(table, validation)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     blueprint = scene.blueprint()
     if spawn:
@@ -121,6 +123,21 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
         scene.log(rec)
         rec.disconnect()  # writes the footer; the file is complete only after this
     return output
+
+
+def make_scene(table, validation: Validation | None = None):
+    """The scene of a plan: drawn as segments (planar plans) or with the robot's meshes (3D plans,
+    :class:`viz.recording3d.SpatialScene`). Raises :class:`PlanFileError` when the validation is
+    of the other kind."""
+    if validation is not None and validation.trace.planar != table.planar:
+        kinds = {True: "planar", False: "3D"}
+        raise PlanFileError(f"the validation in {validation.folder!r} is of a {kinds[validation.trace.planar]} run; "
+                            f"plan {table.path!r} is {kinds[table.planar]}")
+    if table.planar:
+        return _Scene(table, validation)
+    from viz.recording3d import SpatialScene
+
+    return SpatialScene(table, validation)
 
 
 def viewer_executable() -> str | None:
@@ -173,13 +190,18 @@ def _on_ground(xy: np.ndarray, lift: float = _LIFT) -> np.ndarray:
 
 
 class _Scene:
-    """Everything one recording shows, computed once, logged by :meth:`log`."""
+    """Everything one recording of a planar plan shows, computed once, logged by :meth:`log`."""
+
+    LEGEND = ("Planned robot: blue, thick (right leg lighter); simulated robot: orange, thin, large joint balls; "
+              "in the plots planned is the wide blue line under the simulated orange one. "
+              "Yellow: desired ZMP, blue dot: planned ZMP, orange dot: measured CoP, purple: CoM on the ground, "
+              "green: support areas and polygon.")
 
     def __init__(self, table, validation: Validation | None):
         self.table = table
         self.validation = validation
         self.meta = plan_meta(table.path)
-        self.robot = robot_for(self.meta)
+        self.robot = robot_for_plan(table, self.meta)
         self.t = table.t
         self.pose = stick_pose(self.robot, table.q())
         self.contact = contacts(table, self.pose)
@@ -309,6 +331,10 @@ class _Scene:
         for side in SIDES:
             self._series(rec, f"plots/contact_force/{side}", ts, tr.get(f"fz_{side}"), SIDE_SERIES[side],
                          f"{side} foot Fz [N]")
+        self._log_fall(rec)
+
+    def _log_fall(self, rec) -> None:
+        """An error event at the fall, on the plan's nearest sample."""
         if not self.validation.walked and self.validation.fall_time is not None:
             fall = self.validation.fall_time
             reason = self.validation.fall_reason or "fell"
@@ -328,10 +354,7 @@ class _Scene:
             lines.append(f"- method: {self.meta['method']}")
         if "max_zmp_error_m" in s:
             lines.append(f"- max |planned ZMP - desired ZMP|: {s['max_zmp_error_m']:.2e} m")
-        lines += ["", "Planned robot: blue, thick (right leg lighter); simulated robot: orange, thin, large joint balls; "
-                  "in the plots planned is the wide blue line under the simulated orange one. "
-                  "Yellow: desired ZMP, blue dot: planned ZMP, orange dot: measured CoP, purple: CoM on the ground, "
-                  "green: support areas and polygon."]
+        lines += ["", self.LEGEND]
         if self.validation is not None:
             v = self.validation.summary
             lines += ["", "## Validation (MuJoCo)", "",
@@ -341,7 +364,10 @@ class _Scene:
                 lines.append(f"- fell at t = {val.fall_time} s: {val.fall_reason}"
                              + (f" ({val.fall_message})" if val.fall_message else ""))
             for key, value in (v.get("metrics") or {}).items():
-                lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
+                if isinstance(value, dict):  # per joint: too long for the panel
+                    lines.append(f"- {key}: per joint, in validation.json")
+                else:
+                    lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
         return "\n".join(lines) + "\n"
 
     def blueprint(self) -> rrb.Blueprint:

@@ -1,0 +1,334 @@
+"""The Rerun recording of a 3D plan (Talos, issue 6 item 4): the robot drawn with its URDF meshes.
+
+Recordings are read back with Rerun's own reader. The walk is a short one (2 steps), planned once
+for the module; the link transforms are checked against an independent Pinocchio forward
+kinematics of the plan's columns, and the soles against the ground while they are in contact.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import rerun as rr
+
+from models import load_robot
+from models.talos import talos_files
+from planner.plan import read_plan_csv
+from walkgen.errors import PlanFileError
+
+FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
+
+
+# ---------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def short_talos_plan(tmp_path_factory):
+    """(Plan, path to plan.csv) of a 2-step Talos walk (bvp planner)."""
+    from planner import WalkDescription, plan_walk
+
+    plan = plan_walk(WalkDescription.for_robot("talos", steps=2), "bvp")
+    out = tmp_path_factory.mktemp("talos_short")
+    plan.write(out)
+    return plan, out / "plan.csv"
+
+
+def _fake_talos_validation(plan_csv, folder, fall_time=None):
+    """A 3D validation folder in ``sim.csv`` format: the plan with small offsets (no simulator):
+    the base moved and turned a little about z (a unit quaternion), the joints offset."""
+    table = read_plan_csv(plan_csv)
+    c, t = table.columns, table.t
+    keep = np.ones(len(t), bool) if fall_time is None else t <= fall_time
+    cols = {"t": t}
+    yaw = 0.02 * np.sin(t)
+    for name in table.coordinate_names:
+        cols[name] = c[name].copy()
+    cols["base_x"] = c["base_x"] + 0.01 * np.sin(t)
+    cols["base_y"] = c["base_y"] - 0.005
+    cols["base_qz"], cols["base_qw"] = np.sin(yaw / 2), np.cos(yaw / 2)  # the plan's base is level
+    for name in table.coordinate_names[7:]:
+        cols[name] = c[name] + 0.01 * np.sin(2 * t)
+    cols["cop_x"] = c["zmp_x"] + 0.005 * np.sin(7 * t)
+    cols["cop_y"] = c["zmp_y"] - 0.004
+    cols["cop_x"][50:55] = np.nan  # no contact for a moment
+    cols["fz_left"] = 450.0 * c["left_contact"]
+    cols["fz_right"] = 450.0 * c["right_contact"]
+    for name in table.coordinate_names[7:]:
+        cols[f"tau_{name}"] = 20 * np.sin(3 * t + len(name))
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / "sim.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(cols)
+        writer.writerows(np.column_stack(list(cols.values()))[keep])
+    fall = None if fall_time is None else {"time_s": fall_time, "reason": "trunk_rolled_over", "message": "test"}
+    summary = {"walked": fall_time is None, "fall": fall,
+               "metrics": {"cop_x_rms_error_m": 0.004, "peak_torque_Nm": {"leg_left_4_joint": 130.0}}}
+    (folder / "validation.json").write_text(json.dumps(summary))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def fake_talos_validation(short_talos_plan, tmp_path_factory):
+    return _fake_talos_validation(short_talos_plan[1], tmp_path_factory.mktemp("talos_fake_validation"))
+
+
+@pytest.fixture(scope="module")
+def talos_recording(short_talos_plan, fake_talos_validation, tmp_path_factory):
+    """(path, read-back) of the recording of the short walk with its fake validation."""
+    from viz.recording import record_plan
+
+    path = record_plan(short_talos_plan[1], fake_talos_validation,
+                       tmp_path_factory.mktemp("talos_rrd") / "walk.rrd")
+    return path, _Rrd(path)
+
+
+# ---------------------------------------------------------------------- reading back
+class _Rrd:
+    """A recording read back with Rerun's reader: per entity, its times and component columns."""
+
+    def __init__(self, path):
+        from rerun.chunk import RrdReader
+
+        self.reader = RrdReader(path)
+        store = self.reader.store()
+        self.entities = {str(p) for p in store.schema().entity_paths()}
+        self.times: dict = {}  # entity -> sorted unique times [ns] on the time line
+        self.static: dict = {}  # entity -> {component: last static value (a list of instances)}
+        self.temporal: dict = {}  # entity -> {component: (times [ns], values)}
+        for chunk in store.stream().collect().stream():
+            rb = chunk.to_record_batch()
+            path = str(chunk.entity_path)
+            comps = [n for n in rb.schema.names if ":" in n]
+            if chunk.is_static:
+                for name in comps:
+                    last = rb.column(name)[rb.num_rows - 1]
+                    # Mesh files: their sizes in bytes, not the bytes.
+                    value = [len(blob) for blob in last.values] if name.endswith(":blob") else last.as_py()
+                    self.static.setdefault(path, {})[name] = value
+                continue
+            t = rb.column("time").cast("int64").to_numpy()
+            self.times[path] = np.unique(np.concatenate([self.times.get(path, t[:0]), t]))
+            for name in comps:
+                prev_t, prev_v = self.temporal.setdefault(path, {}).get(name, (t[:0], []))
+                self.temporal[path][name] = (np.concatenate([prev_t, t]), prev_v + rb.column(name).to_pylist())
+
+    def column(self, entity: str, component: str):
+        """(times [ns], (T, ...) array) of one single-instance component; empty rows left out."""
+        t, values = self.temporal[entity][component]
+        order = [k for k in np.argsort(t, kind="stable") if values[k]]
+        return t[order], np.array([values[k][0] for k in order], dtype=float)
+
+    def under(self, prefix: str) -> set:
+        return {p for p in self.entities if p.startswith(prefix)}
+
+
+def _plan_times_ns(plan_csv):
+    return np.round(read_plan_csv(plan_csv).t * 1e9).astype(np.int64)
+
+
+def _urdf_mesh_links():
+    """Links of the Talos URDF with a mesh visual, read from the file itself."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(talos_files()["urdf"]).getroot()
+    return {link.get("name") for link in root.iter("link")
+            if any(v.find("geometry/mesh") is not None for v in link.findall("visual"))}
+
+
+# ---------------------------------------------------------------------- the recording
+def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_talos_plan, talos_recording):
+    from viz.recording3d import SPATIAL_ENTITIES, SPATIAL_VALIDATION_ENTITIES, leg_joints, spatial_joint_entities
+
+    plan, plan_csv = short_talos_plan
+    path, rrd = talos_recording
+    assert rrd.reader.blueprints(), "the recording carries no blueprint"
+    robot = load_robot("talos")
+    legs = leg_joints(robot)
+    assert [len(legs[s]) for s in ("left", "right")] == [6, 6]
+    tree = rr.urdf.UrdfTree.from_file_path(talos_files()["urdf"])
+    links = {tree.root_link().name} | {j.child_link for j in tree.joints()}
+    expected = {f"/{p}" for p in (*SPATIAL_ENTITIES, *SPATIAL_VALIDATION_ENTITIES,
+                                  *spatial_joint_entities(legs["left"] + legs["right"], sorted(links), True))}
+    assert expected <= rrd.entities, f"missing entities: {sorted(expected - rrd.entities)}"
+    # Every mesh visual of the URDF, in both copies, as an Asset3D with its mesh bytes.
+    mesh_links = _urdf_mesh_links()
+    assert len(mesh_links) > 40
+    for copy in ("planned", "simulated"):
+        meshes = {p for p in rrd.under(f"/world/{copy}/robot/visual_geometries/")
+                  if "Asset3D:blob" in rrd.static.get(p, {})}
+        assert {p.split("/")[-2] for p in meshes} == mesh_links, copy
+        assert all(rrd.static[p]["Asset3D:blob"][0] > 1000 for p in meshes)
+    assert not rrd.under("/world/planned/robot/collision_geometries"), "collision meshes are not drawn"
+    # One sample per plan sample, on one time line, and nothing else on it.
+    t_plan = _plan_times_ns(plan_csv)
+    for entity in ("/world/planned/tf/leg_left_6_link", "/world/planned/tf/base_link", "/world/simulated/tf/base_link",
+                   "/world/support/left", "/world/zmp/desired", "/world/zmp/planned", "/world/cop/measured",
+                   "/world/planned/com_ground", "/plots/base_y/planned", "/plots/zmp_y/measured_cop",
+                   "/plots/joint_angles/leg_right_4_joint/simulated", "/plots/joint_torques/leg_left_4_joint"):
+        assert np.array_equal(rrd.times[entity], t_plan), f"{entity}: not one sample per plan sample"
+    assert np.array_equal(np.unique(np.concatenate(list(rrd.times.values()))), t_plan)
+    # Posture joints (arms, head) are not plotted: the plots are the legs'.
+    assert not rrd.under("/plots/joint_angles/arm_left_1_joint")
+
+
+def test_meshes_sit_in_the_frames_the_transforms_place(talos_recording):
+    """Each mesh's CoordinateFrame is a frame that a transform places in the world."""
+    from viz.meshes import WORLD_FRAME
+
+    _, rrd = talos_recording
+    for copy in ("planned", "simulated"):
+        placed = {}
+        for entity in rrd.under(f"/world/{copy}/tf/"):
+            _, child = rrd.temporal[entity]["Transform3D:child_frame"]
+            _, parent = rrd.temporal[entity]["Transform3D:parent_frame"]
+            assert {p[0] for p in parent} == {WORLD_FRAME}
+            placed[entity] = {c[0] for c in child}
+            assert placed[entity] == {f"{copy}/{entity.rsplit('/', 1)[1]}"}, entity
+        frames = set().union(*placed.values())
+        for entity in rrd.under(f"/world/{copy}/robot/visual_geometries/"):
+            frame = rrd.static[entity]["CoordinateFrame:frame"][0]
+            assert frame in frames, f"{entity} is in frame {frame!r}, which nothing places"
+
+
+def test_link_transforms_are_the_plans_forward_kinematics(short_talos_plan, talos_recording):
+    """The soles' logged placements equal Pinocchio's sole frames, and rest on the ground in contact."""
+    _, plan_csv = short_talos_plan
+    _, rrd = talos_recording
+    table = read_plan_csv(plan_csv)
+    robot = load_robot("talos")
+    model, data = robot.model, robot.model.createData()
+    q = np.column_stack([table.columns[n] for n in robot.coordinate_names])
+    picks = np.linspace(0, len(table.t) - 1, 9).astype(int)
+    for side in ("left", "right"):
+        frame = robot.sole_frames[side]
+        _, pos = rrd.column(f"/world/planned/tf/{frame}", "Transform3D:translation")
+        _, quat = rrd.column(f"/world/planned/tf/{frame}", "Transform3D:quaternion")
+        for k in picks:
+            pin.framesForwardKinematics(model, data, q[k])
+            placement = data.oMf[model.getFrameId(frame)]
+            assert np.max(np.abs(pos[k] - placement.translation)) < FLOAT32, (side, k)
+            expected = pin.Quaternion(placement.rotation).coeffs()  # x y z w
+            assert min(np.max(np.abs(quat[k] - expected)), np.max(np.abs(quat[k] + expected))) < FLOAT32
+        on = table.get(f"{side}_contact") > 0.5
+        assert on.any() and (~on).any()
+        assert np.max(np.abs(pos[on, 2])) < FLOAT32, f"{side} sole off the ground while in contact"
+        assert pos[~on, 2].max() > 0.01, f"{side} sole never lifts"
+    # The base: the plan's own columns.
+    _, base = rrd.column("/world/planned/tf/base_link", "Transform3D:translation")
+    assert np.max(np.abs(base - q[:, :3])) < FLOAT32
+
+
+def test_support_areas_turn_with_the_foot_and_cover_the_sole(short_talos_plan, talos_recording):
+    _, plan_csv = short_talos_plan
+    _, rrd = talos_recording
+    table = read_plan_csv(plan_csv)
+    robot = load_robot("talos")
+    for side in ("left", "right"):
+        times, centers = rrd.column(f"/world/support/{side}", "Boxes3D:centers")
+        _, half = rrd.column(f"/world/support/{side}", "Boxes3D:half_sizes")
+        _, sole = rrd.column(f"/world/planned/tf/{robot.sole_frames[side]}", "Transform3D:translation")
+        idx = np.searchsorted(_plan_times_ns(plan_csv), times)
+        assert np.array_equal(idx, np.flatnonzero(table.get(f"{side}_contact") > 0.5)), "drawn exactly in contact"
+        assert np.allclose(half[:, :2], [robot.sole_length / 2, robot.sole_width / 2])
+        assert np.max(np.abs(centers[:, :2] - sole[idx, :2])) < 1e-6
+
+
+def test_simulated_robot_is_a_translucent_copy(talos_recording):
+    from viz.recording3d import SIMULATED_TINT
+
+    _, rrd = talos_recording
+    meshes = [p for p in rrd.under("/world/simulated/robot/visual_geometries/") if "Asset3D:blob" in rrd.static[p]]
+    assert meshes
+    for p in meshes:
+        rgba = rrd.static[p]["Asset3D:albedo_factor"][0]
+        assert rgba == int.from_bytes(bytes(SIMULATED_TINT), "big"), p
+    assert SIMULATED_TINT[3] < 255
+    planned = [p for p in rrd.under("/world/planned/robot/visual_geometries/") if "Asset3D:blob" in rrd.static[p]]
+    colours = {rrd.static[p].get("Asset3D:albedo_factor", [None])[0] for p in planned}
+    assert int.from_bytes(bytes(SIMULATED_TINT), "big") not in colours, "the planned robot keeps the URDF colours"
+
+
+def test_summary_names_the_robot_and_skips_per_joint_tables(talos_recording):
+    _, rrd = talos_recording
+    text = rrd.static["/summary"]["TextDocument:text"][0]
+    assert "talos" in text and "walked: **yes**" in text
+    assert "peak_torque_Nm: per joint" in text and "130" not in text
+
+
+def test_without_plan_json_the_robot_comes_from_the_columns(short_talos_plan, tmp_path):
+    from viz.recording import record_plan
+
+    plan_csv = tmp_path / "plan.csv"
+    shutil.copy(short_talos_plan[1], plan_csv)  # no plan.json
+    rrd = _Rrd(record_plan(plan_csv))
+    assert (tmp_path / "walk.rrd").is_file()
+    assert "talos" in rrd.static["/summary"]["TextDocument:text"][0]
+    assert rrd.under("/world/planned/robot/visual_geometries/") and not rrd.under("/world/simulated")
+    assert np.array_equal(rrd.times["/world/planned/tf/leg_right_6_link"], _plan_times_ns(plan_csv))
+
+
+def test_a_stale_plan_json_does_not_pick_a_planar_robot(short_talos_plan, tmp_path):
+    from viz.kinematics import plan_meta, robot_for_plan
+
+    plan_csv = tmp_path / "plan.csv"
+    shutil.copy(short_talos_plan[1], plan_csv)
+    (tmp_path / "plan.json").write_text(json.dumps({"robot": {"name": "paper_biped"}}))
+    table = read_plan_csv(plan_csv)
+    assert robot_for_plan(table, plan_meta(plan_csv)).name == "talos"
+    cols = [c for c in table.columns if c != "leg_left_4_joint"]
+    with (tmp_path / "cut.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(cols)
+        writer.writerows(np.column_stack([table.columns[c] for c in cols]))
+    with pytest.raises(PlanFileError, match="leg_left_4_joint"):
+        robot_for_plan(read_plan_csv(tmp_path / "cut.csv"))
+
+
+def test_fall_is_an_event_and_the_simulated_robot_stops(short_talos_plan, tmp_path):
+    from viz.recording import record_plan
+
+    folder = _fake_talos_validation(short_talos_plan[1], tmp_path / "fell", fall_time=1.5)
+    rrd = _Rrd(record_plan(short_talos_plan[1], folder, tmp_path / "fell.rrd"))
+    assert "/events" in rrd.entities
+    sim = rrd.times["/world/simulated/tf/base_link"]
+    assert sim[-1] <= 1.5e9 and len(sim) < len(rrd.times["/world/planned/tf/base_link"])
+
+
+def test_view_command_on_a_talos_plan(short_talos_plan, fake_talos_validation, default_plan, tmp_path, capsys):
+    from walkgen.cli import main
+
+    out = tmp_path / "view.rrd"
+    assert main(["view", str(short_talos_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 0
+    assert out.is_file() and "rerun" in capsys.readouterr().out
+    # A planar validation on a 3D plan (and the reverse) is bad input, said in one line.
+    from viz.trace import SIM_REQUIRED
+
+    planar = tmp_path / "planar_validation"
+    planar.mkdir()
+    (planar / "validation.json").write_text(json.dumps({"walked": True}))
+    (planar / "sim.csv").write_text(",".join(SIM_REQUIRED) + "\n" + ",".join("0" * len(SIM_REQUIRED)) + "\n")
+    assert main(["view", str(short_talos_plan[1]), "--validation", str(planar), "-o", str(out)]) == 2
+    assert "planar run" in capsys.readouterr().err
+    assert main(["view", str(default_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 2
+    assert "3D run" in capsys.readouterr().err
+
+
+def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
+    """The MuJoCo replay of the short walk, as ``walkgen validate`` writes it, records too."""
+    try:
+        from validate import ReplayOptions, validate_plan_file
+    except ImportError as exc:
+        pytest.skip(f"validate is not available: {exc}")
+    from viz.recording import record_plan
+    from viz.recording3d import SPATIAL_VALIDATION_ENTITIES
+
+    result = validate_plan_file(short_talos_plan[1], ReplayOptions())
+    result.write(tmp_path / "validation")
+    rrd = _Rrd(record_plan(short_talos_plan[1], tmp_path / "validation", tmp_path / "walk.rrd"))
+    assert {f"/{p}" for p in SPATIAL_VALIDATION_ENTITIES} <= rrd.entities
+    t_plan = _plan_times_ns(short_talos_plan[1])
+    assert np.array_equal(np.unique(np.concatenate(list(rrd.times.values()))), t_plan)
+    assert np.array_equal(rrd.times["/plots/joint_torques/leg_left_4_joint"], t_plan)
