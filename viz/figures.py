@@ -8,6 +8,11 @@ figures also work for plans made elsewhere. Figures are built on :class:`matplot
 
 Paper figures: Fig. 4 desired ZMP, Fig. 5 prescribed motions (hip and feet, x and height),
 Fig. 6 the hip's x1 found by the method, Fig. 7 stick diagram of the walk.
+
+3D plans (Talos) get the same figures: those about the ZMP and the base's independent
+coordinates (Figs. 4 and 6, the CoP check) have a y panel under the x one and are taller
+(:func:`figure_size`); Fig. 5, Fig. 7 and the base check are side views (x, height, pitch), the
+base pitch (and, in the base check, the roll) read from the base quaternion.
 """
 
 from __future__ import annotations
@@ -18,8 +23,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from models.description import SIDES
-from viz.kinematics import contacts, plan_meta, robot_for, stick_pose, support_interval
-from viz.trace import Validation
+from viz.kinematics import base_pitch, base_rpy, contacts, plan_meta, robot_for_plan, stick_pose, support_interval
+from viz.trace import SimTrace, Validation
 from walkgen.atomic import atomic_path
 
 DPI = 100
@@ -34,6 +39,8 @@ FIGURES = {
 }
 #: Figures that need a validation run.
 VALIDATION_FIGURES = ("validation_cop", "validation_base")
+#: Height factor of the figures that get a y panel for 3D plans.
+SPATIAL_HEIGHT = {"fig4": 1.75, "fig6": 1.75, "validation_cop": 1.4}
 
 PLANNED = "tab:blue"
 SIMULATED = "tab:orange"
@@ -43,15 +50,16 @@ SUPPORT = "0.85"
 SINGLE_SUPPORT = "#fff4d6"
 
 
-def figure_size(name: str, with_validation: bool = False) -> tuple[float, float]:
-    """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation)."""
+def figure_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[float, float]:
+    """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation;
+    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller)."""
     w, h = FIGURES[name][1]
-    return (2 * w if name == "fig7" and with_validation else w), h
+    return (2 * w if name == "fig7" and with_validation else w), (h if planar else h * SPATIAL_HEIGHT.get(name, 1.0))
 
 
-def pixel_size(name: str, with_validation: bool = False) -> tuple[int, int]:
+def pixel_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[int, int]:
     """(width, height) in pixels of figure ``name``."""
-    w, h = figure_size(name, with_validation)
+    w, h = figure_size(name, with_validation, planar)
     return int(round(w * DPI)), int(round(h * DPI))
 
 
@@ -62,15 +70,31 @@ class _PlanData:
     def __init__(self, table):
         self.table = table
         self.meta = plan_meta(table.path)
-        self.robot = robot_for(self.meta)
+        self.robot = robot_for_plan(table, self.meta)
+        self.planar = table.planar
         self.t = table.t
-        self.pose = stick_pose(self.robot, table.q())
+        self.pose = stick_pose(self.robot, self.q(table))
         self.contact = contacts(table, self.pose)
         self.support = support_interval(self.robot, self.pose, self.contact)
+        #: axis name -> support interval along it (y only for 3D plans)
+        self.supports = {"x": self.support}
+        if not self.planar:
+            self.supports["y"] = support_interval(self.robot, self.pose, self.contact, axis=1)
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The ground axes the ZMP figures draw: x, and y for a 3D plan."""
+        return ("x",) if self.planar else ("x", "y")
+
+    def q(self, columns) -> np.ndarray:
+        """(T, nq) configuration of a plan or a simulated trace in the robot's coordinate order."""
+        if isinstance(columns, SimTrace):
+            return columns.q(self.robot.coordinate_names)  # names a missing column
+        return np.column_stack([columns.get(n) for n in self.robot.coordinate_names])
 
 
-def _new(name: str, nrows: int = 1, ncols: int = 1, **kw):
-    fig = Figure(figsize=figure_size(name), dpi=DPI, layout="constrained")
+def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
+    fig = Figure(figsize=figure_size(name, planar=planar), dpi=DPI, layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
@@ -96,8 +120,8 @@ def _shade_single_support(ax, data: _PlanData, label: bool = True) -> None:
                    label="single support" if (label and k == 0) else None)
 
 
-def _shade_support(ax, data: _PlanData, t=None) -> None:
-    lo, hi = data.support
+def _shade_support(ax, data: _PlanData, axis: str = "x") -> None:
+    lo, hi = data.supports[axis]
     ax.fill_between(data.t, lo, hi, color=SUPPORT, lw=0, step="mid", label="support region (soles on the ground)",
                     zorder=0)
 
@@ -138,17 +162,18 @@ def _finish(ax, ylabel: str, xlabel: str | None = "time t [s]", legend: bool = T
 def fig4_desired_zmp(table, path: str | Path, data: _PlanData | None = None) -> Path:
     """Fig. 4: the desired ZMP x over time, with the planned ZMP and the support region."""
     data = data or _PlanData(table)
-    fig, ax = _new("fig4")
-    ax = ax[0, 0]
-    _shade_single_support(ax, data)
-    _shade_support(ax, data)
-    ax.plot(data.t, table.get("zmp_ref_x"), color=DESIRED, lw=2.0, label="desired ZMP $x$")
-    if table.get("zmp_x") is not None:
-        err = np.max(np.abs(table.get("zmp_x") - table.get("zmp_ref_x")))
-        ax.plot(data.t, table.get("zmp_x"), color=PLANNED, lw=1.2, ls="--",
-                label=f"planned multibody ZMP $x$ (max error {err:.1e} m)")
-    ax.set_title("Fig. 4  Desired ZMP trajectory")
-    _finish(ax, "ZMP $x$ [m]", loc="upper left")
+    fig, axes = _new("fig4", len(data.axes), 1, planar=data.planar, sharex=True)
+    for k, a in enumerate(data.axes):
+        ax = axes[k, 0]
+        _shade_single_support(ax, data)
+        _shade_support(ax, data, a)
+        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=2.0, label=f"desired ZMP ${a}$")
+        if table.get(f"zmp_{a}") is not None:
+            err = np.max(np.abs(table.get(f"zmp_{a}") - table.get(f"zmp_ref_{a}")))
+            ax.plot(data.t, table.get(f"zmp_{a}"), color=PLANNED, lw=1.2, ls="--",
+                    label=f"planned multibody ZMP ${a}$ (max error {err:.1e} m)")
+        _finish(ax, f"ZMP ${a}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
+    axes[0, 0].set_title("Fig. 4  Desired ZMP trajectory")
     return _save(fig, path)
 
 
@@ -164,11 +189,11 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
         axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot $\\theta_{{{4 if side == 'left' else 7}}}$",
                         **style[side])
     axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height $y_1$")
-    axes[1, 1].plot(data.t, table.get("base_pitch"), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")
+    axes[1, 1].plot(data.t, base_pitch(table), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")
     z = table.get("base_z")
     if np.ptp(z) < 1e-3:  # a constant height: show it with a sensible range rather than round-off
         axes[1, 0].set_ylim(z.mean() - 0.05, z.mean() + 0.05)
-    pitch = np.concatenate([table.get("base_pitch"), *(pose.sole_pitch(s) for s in SIDES)])
+    pitch = np.concatenate([base_pitch(table), *(pose.sole_pitch(s) for s in SIDES)])
     if np.ptp(pitch) < 1e-3:
         axes[1, 1].set_ylim(pitch.mean() - 0.1, pitch.mean() + 0.1)
     axes[0, 0].set_title("(a) feet, forward $x$")
@@ -187,16 +212,19 @@ def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
                data: _PlanData | None = None) -> Path:
     """Fig. 6: the hip's forward position x1 (base x) that satisfies the ZMP equation."""
     data = data or _PlanData(table)
-    fig, ax = _new("fig6")
-    ax = ax[0, 0]
-    _shade_single_support(ax, data)
-    ax.plot(data.t, table.get("base_x"), color=PLANNED, lw=2.0, label="$x_1$ planned (DAE method)")
-    if validation is not None:
-        tr = validation.trace
-        ax.plot(tr.t, tr.get("base_x"), color=SIMULATED, lw=1.2, ls="--", label="$x_1$ simulated (MuJoCo)")
-        _mark_fall(validation, [ax], data.t[-1])
-    ax.set_title("Fig. 6  $x_1$ of the hip (base x)")
-    _finish(ax, "$x_1$ [m]", loc="upper left")
+    fig, axes = _new("fig6", len(data.axes), 1, planar=data.planar, sharex=True)
+    for k, a in enumerate(data.axes):
+        ax = axes[k, 0]
+        sym = f"{a}_1"
+        _shade_single_support(ax, data)
+        ax.plot(data.t, table.get(f"base_{a}"), color=PLANNED, lw=2.0, label=f"${sym}$ planned (DAE method)")
+        if validation is not None:
+            tr = validation.trace
+            ax.plot(tr.t, tr.get(f"base_{a}"), color=SIMULATED, lw=1.2, ls="--", label=f"${sym}$ simulated (MuJoCo)")
+            _mark_fall(validation, [ax], data.t[-1])
+        _finish(ax, f"${sym}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
+    axes[0, 0].set_title("Fig. 6  $x_1$ of the hip (base x)" if data.planar
+                         else "Fig. 6  $x_1$, $y_1$ of the hip (base x, y)")
     return _save(fig, path)
 
 
@@ -232,7 +260,7 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
     axes[0].set_title(f"planned, every {interval:g} s", fontsize="medium")
     if validation is not None:
         tr = validation.trace
-        sim_pose = stick_pose(data.robot, tr.q(table.coordinate_names))
+        sim_pose = stick_pose(data.robot, data.q(tr))
         _draw_sticks(axes[1], sim_pose, times[times <= tr.t[-1] + 1e-9], tr.t, data.robot)
         axes[1].set_title(f"simulated in MuJoCo, every {interval:g} s\n({_status(validation)})", fontsize="medium")
         axes[1].set_ylabel("")
@@ -247,44 +275,57 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
 
 # ---------------------------------------------------------------------- validation figures
 def validation_cop(table, validation: Validation, path: str | Path, data: _PlanData | None = None) -> Path:
-    """Measured centre of pressure against the planned ZMP, the support region shaded."""
+    """Measured centre of pressure against the planned ZMP, the support region shaded (x, and y
+    for a 3D plan), and their difference."""
     data = data or _PlanData(table)
     tr = validation.trace
-    fig, axes = _new("validation_cop", 2, 1, sharex=True, height_ratios=[2, 1])
-    ax = axes[0, 0]
-    _shade_support(ax, data)
-    ax.plot(data.t, table.get("zmp_ref_x"), color=DESIRED, lw=0.8, ls=":", label="desired ZMP $x$")
-    zmp = table.get("zmp_x", table.get("zmp_ref_x"))  # plans made elsewhere may lack the planned ZMP
-    ax.plot(data.t, zmp, color=PLANNED, lw=1.8, label="planned ZMP $x$")
-    ax.plot(tr.t, tr.get("cop_x"), color=SIMULATED, lw=1.0, label="measured CoP $x$ (MuJoCo contact forces)")
-    _mark_fall(validation, [ax, axes[1, 0]], data.t[-1])
-    ax.set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
-    _finish(ax, "$x$ [m]", xlabel=None, loc="upper left")
+    rows = len(data.axes)
+    fig, axes = _new("validation_cop", rows + 1, 1, planar=data.planar, sharex=True, height_ratios=[2] * rows + [1])
+    zmp = {}
+    for k, a in enumerate(data.axes):
+        ax = axes[k, 0]
+        _shade_support(ax, data, a)
+        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=0.8, ls=":", label=f"desired ZMP ${a}$")
+        zmp[a] = table.get(f"zmp_{a}", table.get(f"zmp_ref_{a}"))  # plans made elsewhere may lack the planned ZMP
+        ax.plot(data.t, zmp[a], color=PLANNED, lw=1.8, label=f"planned ZMP ${a}$")
+        ax.plot(tr.t, tr.get(f"cop_{a}"), color=SIMULATED, lw=1.0,
+                label=f"measured CoP ${a}$ (MuJoCo contact forces)")
+    _mark_fall(validation, [axes[k, 0] for k in range(rows + 1)], data.t[-1])
+    axes[0, 0].set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
+    for k, a in enumerate(data.axes):
+        _finish(axes[k, 0], f"${a}$ [m]", xlabel=None, loc="upper left")
     n = min(len(tr.t), len(data.t))
-    err = 1e3 * (tr.get("cop_x")[:n] - zmp[:n])
-    ax2 = axes[1, 0]
+    ax2 = axes[rows, 0]
     ax2.axhline(0.0, color="0.4", lw=0.8)
-    finite = np.isfinite(err)
-    rms = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
-    ax2.plot(tr.t[:n], err, color=SIMULATED, lw=1.0, label=f"CoP $-$ planned ZMP (RMS {rms:.1f} mm)")
+    for a, color in zip(data.axes, (SIMULATED, "tab:purple")):
+        err = 1e3 * (tr.get(f"cop_{a}")[:n] - zmp[a][:n])
+        finite = np.isfinite(err)
+        rms = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
+        what = "CoP $-$ planned ZMP" if data.planar else f"CoP ${a}$ $-$ planned ZMP ${a}$"
+        ax2.plot(tr.t[:n], err, color=color, lw=1.0, label=f"{what} (RMS {rms:.1f} mm)")
     _finish(ax2, "error [mm]", loc="upper left")
     return _save(fig, path)
 
 
 def validation_base(table, validation: Validation, path: str | Path, data: _PlanData | None = None) -> Path:
-    """Base height and pitch over time, planned against simulated."""
+    """Base height and pitch over time (and roll, for a 3D plan), planned against simulated."""
     data = data or _PlanData(table)
     tr = validation.trace
     fig, axes = _new("validation_base", 2, 1, sharex=True)
     a, b = axes[0, 0], axes[1, 0]
     a.plot(data.t, table.get("base_z"), color=PLANNED, lw=1.8, label="planned")
     a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
-    b.plot(data.t, np.degrees(table.get("base_pitch")), color=PLANNED, lw=1.8, label="planned")
-    b.plot(tr.t, np.degrees(tr.get("base_pitch")), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
+    b.plot(data.t, np.degrees(base_pitch(table)), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
+    b.plot(tr.t, np.degrees(base_pitch(tr)), color=SIMULATED, lw=1.2,
+           label="simulated (MuJoCo)" if data.planar else "simulated pitch (MuJoCo)")
+    if not data.planar:
+        b.plot(data.t, np.degrees(base_rpy(table)[:, 0]), color=PLANNED, lw=1.0, ls="--", label="planned roll")
+        b.plot(tr.t, np.degrees(base_rpy(tr)[:, 0]), color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
     _mark_fall(validation, [a, b], data.t[-1])
-    a.set_title(f"Validation: base height and pitch, planned against simulated  ({_status(validation)})")
+    what = "base height and pitch" if data.planar else "base height, roll and pitch"
+    a.set_title(f"Validation: {what}, planned against simulated  ({_status(validation)})")
     _finish(a, "base height $z$ [m]", xlabel=None)
-    _finish(b, "base pitch $\\theta_1$ [deg]")
+    _finish(b, "base pitch $\\theta_1$ [deg]" if data.planar else "base roll, pitch [deg]")
     return _save(fig, path)
 
 

@@ -173,12 +173,13 @@ def contacts(table, pose: StickPose, height_tol: float = 1e-4) -> dict:
     return out
 
 
-def support_interval(robot: Robot, pose: StickPose, contact: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(T,) lower and upper x [m] of the support region (the contacting soles' hull along x)."""
+def support_interval(robot: Robot, pose: StickPose, contact: dict, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) lower and upper x (``axis`` 0) or y (1) [m] of the support region (the contacting
+    soles' hull along that axis)."""
     lo = np.full(len(pose.com), np.inf)
     hi = np.full(len(pose.com), -np.inf)
     for side in SIDES:
-        corners = support_rectangle(robot, pose.soles[side], pose.sole_rotations[side])[:, :, 0]
+        corners = support_rectangle(robot, pose.soles[side], pose.sole_rotations[side])[:, :, axis]
         on = contact[side]
         lo = np.where(on, np.minimum(lo, corners.min(axis=1)), lo)
         hi = np.where(on, np.maximum(hi, corners.max(axis=1)), hi)
@@ -291,9 +292,17 @@ def link_poses(robot: Robot, q: np.ndarray, links) -> LinkPoses:
 
 
 def base_rpy(table_or_trace) -> np.ndarray:
-    """(T, 3) roll, pitch, yaw [rad] (Z-Y-X Euler angles) of a 3D plan's or trace's base quaternion."""
+    """(T, 3) roll, pitch, yaw [rad] (Z-Y-X Euler angles) of a 3D plan's or trace's base quaternion
+    (anything with ``get(column)``: a plan table, a trace, a dict of columns)."""
     x, y, z, w = (np.asarray(table_or_trace.get(f"base_q{c}"), float) for c in "xyzw")
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.column_stack([roll, pitch, yaw])
+
+
+def base_pitch(table_or_trace) -> np.ndarray:
+    """(T,) base pitch about +y [rad]: the ``base_pitch`` column of a planar plan, or from a 3D
+    plan's base quaternion."""
+    pitch = table_or_trace.get("base_pitch")
+    return np.asarray(pitch, float) if pitch is not None else base_rpy(table_or_trace)[:, 1]
