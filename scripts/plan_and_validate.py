@@ -7,7 +7,10 @@ Leaves in the output folder (default ``out/``): ``plan.csv``, ``plan.json``, ``v
 
 Exit codes: 0 the robot walked, 1 it fell (or a computation failed), 2 bad input.
 
-    python scripts/plan_and_validate.py [CONFIG.toml] [-o DIR] [--steps N]
+    python scripts/plan_and_validate.py [CONFIG.toml] [-o DIR] [--steps N] [--robot NAME]
+
+With ``--robot talos`` the same files describe the 3D walk: the ZMP figures and Fig. 6 get a y
+panel, and the recording draws the robot with its URDF meshes.
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("config", nargs="?", help="walk description (TOML); defaults to the paper's walk")
     parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     parser.add_argument("--steps", type=int, help="number of steps (overrides the config)")
+    parser.add_argument("--robot", help="registered robot (overrides the config; default: paper_biped); "
+                                        "its own walk defaults apply")
     return parser
 
 
@@ -58,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     from walkgen.cli import print_plan_summary
 
     out = Path(args.output)
-    walk = WalkDescription.from_toml(args.config) if args.config else WalkDescription()
+    # The robot is chosen first: its walk defaults (step length, heights) fill what is not given.
+    robot = {"robot": args.robot} if args.robot else {}
+    walk = WalkDescription.from_toml(args.config, **robot) if args.config else WalkDescription.for_robot(**robot)
     walk = walk.replace(steps=args.steps)
     n = 5
     start = time.perf_counter()

@@ -332,3 +332,45 @@ def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
     t_plan = _plan_times_ns(short_talos_plan[1])
     assert np.array_equal(np.unique(np.concatenate(list(rrd.times.values()))), t_plan)
     assert np.array_equal(rrd.times["/plots/joint_torques/leg_left_4_joint"], t_plan)
+
+
+# ---------------------------------------------------------------------- figures and the main job
+def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validation, tmp_path):
+    import matplotlib.image
+
+    from viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size, write_figures
+    from viz.trace import read_validation
+
+    paths = write_figures(read_plan_csv(short_talos_plan[1]), tmp_path, read_validation(fake_talos_validation))
+    assert set(paths) == set(FIGURES)
+    for name, path in paths.items():
+        pixels = matplotlib.image.imread(path)
+        assert pixels.shape[1::-1] == pixel_size(name, True, planar=False), name
+        rgba = np.round(pixels * 255).astype(np.uint8).reshape(-1, pixels.shape[2])
+        packed = rgba[:, :3].astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], np.uint32)
+        assert len(np.unique(packed)) > 50, f"{name}: few distinct colours, looks blank"
+    for name in SPATIAL_HEIGHT:  # the figures with a y panel are taller than the planar ones
+        assert pixel_size(name, True, planar=False)[1] > pixel_size(name, True)[1]
+
+
+def test_main_job_with_talos(tmp_path):
+    """scripts/plan_and_validate.py --robot talos: plan, replay, figures and recording of a 3D walk."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("validate.api")
+    script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
+    env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, str(script), "--robot", "talos", "--steps", "2", "-o", "out"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = tmp_path / "out"
+    for name in ("plan.csv", "validation.json", "sim.csv", "walk.rrd", "fig4_desired_zmp.png",
+                 "fig7_stick_diagram.png", "validation_cop_zmp.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert "base_qw" in (out / "plan.csv").read_text().splitlines()[0]
+    rrd = _Rrd(out / "walk.rrd")
+    assert rrd.under("/world/planned/robot/visual_geometries/") and rrd.under("/world/simulated/robot/")
+    assert "on talos" in proc.stderr
