@@ -107,6 +107,21 @@ def _vec(*xs: float) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+def checked_settings(contact: ContactParams | None, timestep: float, armature: float) -> ContactParams:
+    """The contact parameters in force, after checking the simulation settings of any robot."""
+    from walkgen.errors import ConfigError
+
+    c = contact or ContactParams()
+    if not timestep > 0:
+        raise ConfigError(f"timestep must be positive [s], got {timestep!r}")
+    if not armature >= 0:
+        raise ConfigError(f"armature must not be negative [kg m^2], got {armature!r}")
+    if c.solref_timeconst < 2 * timestep:
+        raise ConfigError(f"contact time constant {c.solref_timeconst} s is shorter than twice the timestep "
+                          f"({timestep} s): MuJoCo's soft contact would be unstable")
+    return c
+
+
 def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, timestep: float = 0.001,
                armature: float = 0.0) -> str:
     """MJCF text of the planar biped ``desc`` with a floor, contact settings ``contact``.
@@ -129,16 +144,7 @@ def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, times
     pitch-axis value; Pinocchio uses ``inertia * I3``), and so are these. Geoms carry no mass:
     every body has an explicit ``<inertial>``.
     """
-    from walkgen.errors import ConfigError
-
-    c = contact or ContactParams()
-    if not timestep > 0:
-        raise ConfigError(f"timestep must be positive [s], got {timestep!r}")
-    if not armature >= 0:
-        raise ConfigError(f"armature must not be negative [kg m^2], got {armature!r}")
-    if c.solref_timeconst < 2 * timestep:
-        raise ConfigError(f"contact time constant {c.solref_timeconst} s is shorter than twice the timestep "
-                          f"({timestep} s): MuJoCo's soft contact would be unstable")
+    c = checked_settings(contact, timestep, armature)
     width = c.foot_width if c.foot_width is not None else desc.foot_width
     r = c.link_radius
     friction = _vec(c.friction, c.torsional_friction, c.rolling_friction)

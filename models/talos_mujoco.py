@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.mjcf import GRAVITY, ContactParams
+from models.mjcf import GRAVITY, ContactParams, checked_settings
 from models.talos import LEG_JOINTS, SOLE_SIZE, talos_files
 
 SOLE_THICKNESS = 0.02  #: [m], the foot box's height (talos_reduced_box.urdf)
@@ -49,16 +49,7 @@ def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 
     """
     import mujoco
 
-    from walkgen.errors import ConfigError
-
-    c = contact or ContactParams()
-    if not timestep > 0:
-        raise ConfigError(f"timestep must be positive [s], got {timestep!r}")
-    if not armature >= 0:
-        raise ConfigError(f"armature must not be negative [kg m^2], got {armature!r}")
-    if c.solref_timeconst < 2 * timestep:
-        raise ConfigError(f"contact time constant {c.solref_timeconst} s is shorter than twice the timestep "
-                          f"({timestep} s): MuJoCo's soft contact would be unstable")
+    c = checked_settings(contact, timestep, armature)
     files = talos_files()
     text = files["urdf"].read_text().replace("package://", str(files["package_dir"]) + "/")
     # MuJoCo cannot read the URDF's <transmission> tags; they carry nothing we use.

@@ -111,17 +111,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from walkgen.errors import WalkgenError
+    from walkgen.cli import guarded
 
-    args = build_parser().parse_args(argv)
-    try:
-        return run(args)
-    except WalkgenError as exc:
-        print(f"plan_and_validate: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    return guarded("plan_and_validate", run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -124,17 +124,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def guarded(prog: str, func, *args) -> int:
+    """Run ``func(*args)``; a WalkgenError becomes one message and its exit code, no traceback."""
     try:
-        return args.func(args)
+        return func(*args)
     except WalkgenError as exc:
-        print(f"walkgen {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return guarded(f"walkgen {args.command}", args.func, args)
 
 
 if __name__ == "__main__":
