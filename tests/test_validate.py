@@ -19,7 +19,7 @@ from models import PAPER_BIPED, load_robot
 from models.mjcf import load_mujoco
 from planner.discrete import BodySet, discrete_zmp, sample_bodies
 from planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv
-from validate import (SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
+from validate import (DEFAULT_KP, SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
                       validate_plan_table)
 from validate.reference import build_reference, split_ground_reaction
 from walkgen.cli import main as walkgen_main
@@ -110,6 +110,17 @@ def test_default_walk_replays_without_falling(default_plan, default_result):
     assert m["final_base_error_m"] < 0.05
     assert m["distance_walked_m"] == pytest.approx(plan.q[-1, 0] - plan.q[0, 0], abs=0.05)
     assert m["stance_slip_max_m"] < 0.01
+    assert r.followed_plan and r.tracking_issue is None
+
+
+def test_staying_up_is_not_walking_the_plan(default_plan):
+    """PD alone, ten times stiffer, does not fall, but its feet tip and slide: the CoP is a
+    decimetre off the plan. The verdict says so (the exit code stays "did not fall")."""
+    r = validate_plan_file(default_plan[1], ReplayOptions(feedforward=False, kp=10 * DEFAULT_KP))
+    assert r.walked
+    assert not r.followed_plan
+    assert "CoP" in r.tracking_issue and "off the plan" in r.verdict
+    assert r.metrics["cop_rms_error_m"] > 0.05
 
 
 def test_ten_step_walk_replays_without_falling(ten_step_plan):

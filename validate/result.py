@@ -2,7 +2,8 @@
 
 ``validation.json``::
 
-    {"walked": bool, "fall": null | {"time_s", "reason", "message"}, "metrics": {...},
+    {"walked": bool, "fall": null | {"time_s", "reason", "message"}, "followed_plan": bool,
+     "tracking_issue": null | str, "metrics": {...},
      "options": {...}, "plan": {"path", "samples", "sample_period_s", "duration_s"},
      "files": {"sim_csv": "sim.csv"}, "versions": {...}}
 
@@ -34,6 +35,11 @@ def sim_columns(coordinate_names: tuple, actuated: tuple) -> tuple:
     return ("t", *coordinate_names, "cop_x", "cop_y", "fz_left", "fz_right", *(f"tau_{j}" for j in actuated))
 
 
+#: [m] largest distance of the base's final position from the plan's for "followed the plan".
+FINAL_BASE_LIMIT = 0.05
+#: [m] largest RMS distance of the measured CoP from the planned ZMP (planar, per axis in 3D).
+COP_RMS_LIMIT = {False: 0.02, True: 0.03}
+
 #: ``sim.csv`` columns of the planar paper biped.
 SIM_COLUMNS = sim_columns(PLANAR_COORDINATES, LEG_JOINTS)
 
@@ -55,13 +61,41 @@ class ValidationResult:
     @property
     def verdict(self) -> str:
         if self.walked:
-            return "walked"
+            return "walked" if self.followed_plan else f"walked, but off the plan ({self.tracking_issue})"
         return f"fell at t = {self.fall_time:.3f} s ({self.fall_reason}: {self.fall_message})"
+
+    @property
+    def tracking_issue(self) -> str | None:
+        """Why a robot that did not fall still did not walk the planned walk, or None.
+
+        Not falling is not enough: with poor control (PD alone, stiff) the robot can stay up
+        while its feet tip and slide and it ends far from the plan. The limits are the CI
+        stability test's (issues 3 and 6): base within :data:`FINAL_BASE_LIMIT` of its planned
+        final position, measured CoP within :data:`COP_RMS_LIMIT` RMS of the planned ZMP
+        (per axis for a 3D robot).
+        """
+        m = self.metrics
+        spatial = "cop_y_rms_error_m" in m
+        limit = COP_RMS_LIMIT[spatial]
+        cop = max(m["cop_x_rms_error_m"], m["cop_y_rms_error_m"]) if spatial else m["cop_rms_error_m"]
+        issues = []
+        if not m["final_base_error_m"] <= FINAL_BASE_LIMIT:
+            issues.append(f"base ends {m['final_base_error_m'] * 1e3:.0f} mm from plan, limit {FINAL_BASE_LIMIT * 1e3:.0f} mm")
+        if not cop <= limit:
+            issues.append(f"CoP {cop * 1e3:.0f} mm RMS from the planned ZMP, limit {limit * 1e3:.0f} mm")
+        return "; ".join(issues) or None
+
+    @property
+    def followed_plan(self) -> bool:
+        """Walked, and walked the planned walk (:attr:`tracking_issue` is None)."""
+        return self.walked and self.tracking_issue is None
 
     def to_json(self) -> dict:
         fall = None if self.walked else {"time_s": self.fall_time, "reason": self.fall_reason,
                                          "message": self.fall_message}
-        return {"walked": self.walked, "fall": fall, "metrics": _finite(self.metrics), "options": self.options,
+        return {"walked": self.walked, "fall": fall, "followed_plan": self.followed_plan,
+                "tracking_issue": self.tracking_issue if self.walked else None,
+                "metrics": _finite(self.metrics), "options": self.options,
                 "plan": self.plan, "files": {"sim_csv": "sim.csv"}, "versions": _versions()}
 
     def sim_csv_text(self) -> str:
