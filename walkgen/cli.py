@@ -87,7 +87,8 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="walkgen", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="walkgen", description="Biped walking patterns by the DAE method "
+                                     "(Kang, Park, Yim 2005): plan, validate in MuJoCo, view in Rerun.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plan", help="plan a walk (the paper's DAE method)")
@@ -105,12 +106,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_plan)
 
-    p = sub.add_parser("validate", help="replay a plan in MuJoCo with foot contact")
-    p.add_argument("plan", help="plan.csv")
+    p = sub.add_parser("validate", help="replay a plan in MuJoCo with foot contact",
+                       description="Replay a plan (planar biped, or Talos for a 3D plan) in MuJoCo with PD "
+                                   "tracking and feed-forward; say whether the robot walked, walked off the "
+                                   "plan, or fell. Exit 0: did not fall; 1: fell; 2: bad input.")
+    p.add_argument("plan", help="plan.csv (any uniform sampling period)")
     p.add_argument("-o", "--output", default=None, help="output folder (default: beside the plan)")
     p.add_argument("--no-feedforward", action="store_true", help="PD tracking alone")
-    p.add_argument("--kp", type=float, default=None, help="PD stiffness [N m/rad]")
-    p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad]")
+    p.add_argument("--kp", type=float, default=None,
+                   help="PD stiffness [N m/rad] of every joint (default: the robot's, see validate/options.py)")
+    p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad] of every joint")
     p.add_argument("--settle", type=float, default=None, help="simulated time after the plan [s]")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
