@@ -70,6 +70,7 @@ class Row:
     knee_min_rad: float = float("nan")  #: least knee flexion of the plan (0: straight, singular)
     plan_csv: str = ""
     walked: bool | None = None  #: None: not simulated
+    followed: bool | None = None  #: walked, and walked the plan (validate's followed_plan)
     mujoco_note: str = ""
     cop_rms_m: float = float("nan")  #: MuJoCo CoP - desired ZMP (zmp_ref_x), during the walk [m]
     cop_max_m: float = float("nan")
@@ -165,6 +166,7 @@ def validate_rows(rows: list[Row], progress) -> str:
                 traceback.print_exc()
             continue
         r.walked = bool(result.walked)
+        r.followed = bool(result.followed_plan)
         r.cop_plan_rms_m = float(result.metrics.get("cop_rms_error_m", float("nan")))
         r.cop_plan_max_m = float(result.metrics.get("cop_max_error_m", float("nan")))
         r.cop_rms_m, r.cop_max_m = cop_against_desired(result.sim, read_plan_csv(r.plan_csv))
@@ -189,7 +191,9 @@ def _mm(x: float, digits: int = 1) -> str:
 def _verdict(r: Row) -> str:
     if r.walked is None:
         return "—" if r.planned else ""
-    return "walked" if r.walked else "**fell**"
+    if not r.walked:
+        return "**fell**"
+    return "walked" if r.followed else "walked, off the plan"
 
 
 def results_table(rows: list[Row]) -> str:
@@ -213,7 +217,7 @@ def results_table(rows: list[Row]) -> str:
 def summary_table(rows: list[Row], methods) -> str:
     """Per method, over every walk: how many it planned, the ZMP error's range, the MuJoCo verdicts."""
     lines = ["| method | walks planned | ZMP error max [mm], worst | ZMP error RMS [mm], range | MuJoCo walked "
-             "| CoP − desired ZMP RMS [mm], range |", "|" + "---|" * 6]
+             "| of which followed the plan | CoP − desired ZMP RMS [mm], range |", "|" + "---|" * 7]
 
     def span(values, digits=1):
         v = [x for x in values if np.isfinite(x)]
@@ -224,9 +228,10 @@ def summary_table(rows: list[Row], methods) -> str:
         ok = [r for r in mine if r.planned]
         sim = [r for r in ok if r.walked is not None]
         walked = f"{sum(r.walked for r in sim)} of {len(sim)}" if sim else "—"
+        followed = f"{sum(bool(r.followed) for r in sim)}" if sim else "—"
         worst = _mm(max(r.zmp_max_m for r in ok)) if ok else "—"
         lines.append(f"| {LABEL[m]} | {len(ok)} of {len(mine)} | {worst} | {span([r.zmp_rms_m for r in ok], 2)} | "
-                     f"{walked} | {span([r.cop_rms_m for r in sim])} |")
+                     f"{walked} | {followed} | {span([r.cop_rms_m for r in sim])} |")
     return "\n".join(lines)
 
 
@@ -374,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
           f"git {revision})",
           "", "ZMP error: multibody ZMP of each `plan.csv` against the desired ZMP, by `planner.evaluate` "
           "(the same code for every method). MuJoCo: `validate` replays the plan's joints (PD + feed-forward) "
-          "with foot contact; 'walked' = no fall by its criteria. CoP: the simulated centre of pressure, "
+          "with foot contact; 'walked' = no fall by its criteria; 'followed the plan' = walked, base ends within 5 cm of plan and CoP within 2 cm RMS of the plan's ZMP. CoP: the simulated centre of pressure, "
           "during the walk (up to a fall), against the desired ZMP and against the plan's own `zmp_x` "
           "(validate's metric). Least knee bend: the plan's smallest knee angle (0 = straight, singular).",
           "", summary_table(rows, methods), "", "Every walk:", "", results_table(rows), "",
