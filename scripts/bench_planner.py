@@ -10,7 +10,6 @@ core (planning is single-threaded Python + Pinocchio).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys

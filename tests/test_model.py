@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import PAPER_BIPED, load_robot
+from models import PAPER_BIPED
 from planner.zmp import CentroidalZmp, multibody_zmp
 
 RNG = np.random.default_rng(7)
