@@ -59,13 +59,6 @@ class NodeState:
     rho_A: np.ndarray  #: ∂ρ/∂χ̈ = A Q_χ (n_i x n_i) [m s^2 / m]
     rho_0: np.ndarray  #: ρ at χ̈ = 0 [m]
 
-    def qdd(self, chi_dd: np.ndarray) -> np.ndarray:
-        return self.Q_chi @ chi_dd + self.qdd_gamma
-
-    def rho(self, chi_dd: np.ndarray) -> np.ndarray:
-        """ZMP residual ρ [m] (weighted ZMP error, :mod:`planner.zmp`)."""
-        return self.rho_A @ chi_dd + self.rho_0
-
     def chi_dd(self) -> np.ndarray:
         """χ̈ that satisfies the ZMP equation: the DAE's right-hand side (eq. 18)."""
         return np.linalg.solve(self.rho_A, -self.rho_0)

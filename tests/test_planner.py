@@ -148,6 +148,7 @@ def test_bvp_plan_physics(which, request, paper_robot):
     # The planner's own measure: ZMP = desired ZMP, constraints hold, at every sample.
     assert plan.max_zmp_error() <= 1e-6
     assert plan.max_constraint_residual() <= 1e-9
+    assert plan.is_consistent(zmp_tol=1e-6, constraint_tol=1e-9)
     # Rest at both ends; the start is a true standing state.
     assert np.max(np.abs(plan.v[0])) < 1e-12 and np.max(np.abs(plan.v[-1])) < 1e-12
     assert abs(plan.a[0, 0]) < 0.01
