@@ -128,19 +128,32 @@ class DrivingConstraints:
 
     # ------------------------------------------------------------------ Φ, Φ_q
     def _compile(self) -> None:
-        """Row blocks as (start, size, kind, frame id, selected rows, target) for the hot loops."""
+        """Row blocks for the hot loops, one per frame where rows allow it.
+
+        Each block is (start, size, kind, frame id, selected rows, payload): ``"frame"`` blocks
+        hold a frame's translation rows and, if pitch is constrained too, its pitch row (payload:
+        number of translation rows, whether pitch follows), selecting rows of the frame's
+        LOCAL_WORLD_ALIGNED Jacobian (angular y is row 4); ``"rotation"`` and ``"posture"``
+        blocks carry their Row.
+        """
         ops, start = [], 0
         for r, n in zip(self.rows, self.sizes):
             fid = self.frame_ids.get(r.frame, -1)
-            if r.kind == "translation":
-                sel = np.array(r.axes)
-            elif r.kind == "pitch":
-                sel = np.array([4])  # angular y of the LOCAL_WORLD_ALIGNED Jacobian
+            if r.kind in ("translation", "pitch"):
+                axes = list(r.axes) if r.kind == "translation" else []
+                pitch = r.kind == "pitch"
+                prev = ops[-1] if ops else None
+                if prev and prev[2] == "frame" and prev[3] == fid and not prev[5][1]:
+                    n_t = prev[5][0] + len(axes)
+                    sel = np.concatenate([prev[4], axes, [4] if pitch else []]).astype(int)
+                    ops[-1] = (prev[0], prev[1] + n, "frame", fid, sel, (n_t, pitch))
+                else:
+                    sel = np.array(axes + ([4] if pitch else []), dtype=int)
+                    ops.append((start, n, "frame", fid, sel, (len(axes), pitch)))
             elif r.kind == "posture":
-                sel = np.array([iv for _, iv in r.joints])
+                ops.append((start, n, "posture", fid, np.array([iv for _, iv in r.joints]), r))
             else:
-                sel = np.arange(3, 6)
-            ops.append((start, n, r.kind, fid, sel, r))
+                ops.append((start, n, "rotation", fid, np.arange(3, 6), r))
             start += n
         self._ops = ops
         self._posture_q = {id(r): np.array([iq for iq, _ in r.joints]) for r in self.rows if r.kind == "posture"}
@@ -150,11 +163,13 @@ class DrivingConstraints:
         out = np.empty(self.m)
         oMf = self.data.oMf
         for start, n, kind, fid, sel, r in self._ops:
-            if kind == "translation":
-                out[start:start + n] = oMf[fid].translation[sel]
-            elif kind == "pitch":
-                R = oMf[fid].rotation
-                out[start] = np.arctan2(R[0, 2], R[0, 0])
+            if kind == "frame":
+                M = oMf[fid]
+                n_t, pitch = r
+                out[start:start + n_t] = M.translation[sel[:n_t]]
+                if pitch:
+                    R = M.rotation
+                    out[start + n_t] = np.arctan2(R[0, 2], R[0, 0])
             elif kind == "posture":
                 out[start:start + n] = q[self._posture_q[id(r)]]
             else:

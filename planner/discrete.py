@@ -59,7 +59,7 @@ class BodySet:
 
     def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
-        return p + np.einsum("...bij,bj->...bi", R, self.lever)
+        return p + (R @ self.lever[:, :, None])[..., 0]
 
 
 def mirrored(x: np.ndarray) -> np.ndarray:
@@ -84,11 +84,11 @@ def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float) -> np.
     cp, Rp = mirrored(c), mirrored(R)
     acc = (cp[2:] - 2 * cp[1:-1] + cp[:-2]) / h**2  # (T, nb, 3)
     # Spin momentum at half steps j + 1/2, j = -1 .. N.
-    dR = np.einsum("tbij,tbkj->tbik", Rp[1:], Rp[:-1])  # R_{j+1} R_j^T
+    dR = Rp[1:] @ np.swapaxes(Rp[:-1], -1, -2)  # R_{j+1} R_j^T
     omega = rotation_log(dR) / h  # world angular velocity
-    I_world = np.einsum("tbij,bjk,tblk->tbil", Rp, bodies.inertia, Rp)
+    I_world = Rp @ bodies.inertia @ np.swapaxes(Rp, -1, -2)
     I_half = 0.5 * (I_world[1:] + I_world[:-1])
-    L_half = np.einsum("tbij,tbj->tbi", I_half, omega)
+    L_half = (I_half @ omega[..., None])[..., 0]
     dL = (L_half[1:] - L_half[:-1]) / h  # (T, nb, 3)
     f = bodies.mass[None, :, None] * (acc + np.array([0.0, 0.0, GRAVITY]))
     Fz = f[..., 2].sum(axis=1)

@@ -34,7 +34,7 @@ def main() -> int:
     rows = []
     print(f"{'steps':>5} {'nodes':>6} {'time [s]':>9} {'per node [ms]':>13} {'newton':>6} {'max zmp err [m]':>16}")
     for n in args.steps:
-        walk = WalkDescription(steps=n, robot=args.robot).replace(step_length=args.step_length)
+        walk = WalkDescription.for_robot(args.robot, steps=n).replace(step_length=args.step_length)
         best, plan = float("inf"), None
         for _ in range(args.repeat):
             start = time.perf_counter()
