@@ -144,6 +144,18 @@ class PlanTable:
         return self.columns.get(name, default)
 
 
+def write_plan_table(table: "PlanTable", path: str | Path) -> Path:
+    """Write a (possibly edited) plan table back to a CSV file, atomically, at full precision."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    names = list(table.columns)
+    writer.writerow(names)
+    for row in np.column_stack([table.columns[n] for n in names]):
+        writer.writerow([repr(float(x)) for x in row])
+    write_text(path, buf.getvalue())
+    return Path(path)
+
+
 #: The columns a planar plan must have, in order (issue 2).
 PLANAR_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle",
                    "r_hip", "r_knee", "r_ankle", "zmp_ref_x", "zmp_x")

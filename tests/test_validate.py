@@ -18,7 +18,7 @@ import pytest
 from models import PAPER_BIPED, load_robot
 from models.mjcf import load_mujoco
 from planner.discrete import BodySet, discrete_zmp, sample_bodies
-from planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv
+from planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
 from validate import (DEFAULT_KP, SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
                       validate_plan_table)
 from validate.reference import build_reference, split_ground_reaction
@@ -79,15 +79,6 @@ def moved_hip(table: PlanTable, shift: float) -> PlanTable:
     model = load_robot().model
     cols["zmp_x"] = discrete_zmp(BodySet.of(model), *sample_bodies(model, moved.q()), moved.dt)[:, 0]
     return moved
-
-
-def write_plan_csv(table: PlanTable, path) -> None:
-    names = list(table.columns)
-    with open(path, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(names)
-        for row in np.column_stack([table.columns[n] for n in names]):
-            writer.writerow([repr(float(x)) for x in row])
 
 
 @pytest.fixture(scope="module")
@@ -266,7 +257,7 @@ def test_cli_exit_codes(default_plan, default_table, tmp_path, capsys):
     assert (tmp_path / "ok" / "validation.json").is_file() and (tmp_path / "ok" / "sim.csv").is_file()
 
     lean = tmp_path / "lean.csv"
-    write_plan_csv(moved_hip(standing(default_table, 1.0), 0.25), lean)
+    write_plan_table(moved_hip(standing(default_table, 1.0), 0.25), lean)
     assert walkgen_main(["validate", str(lean), "-q"]) == 1
     assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] == "trunk_pitched_over"
 
@@ -275,14 +266,14 @@ def test_cli_exit_codes(default_plan, default_table, tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
     cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
-    write_plan_csv(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "nozmp.csv")
+    write_plan_table(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "nozmp.csv")
     assert walkgen_main(["validate", str(tmp_path / "nozmp.csv")]) == 2
     assert "zmp_x" in capsys.readouterr().err
 
     cols = dict(default_table.columns)
     cols["t"] = cols["t"].copy()
     cols["t"][100] += 0.002
-    write_plan_csv(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "jitter.csv")
+    write_plan_table(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "jitter.csv")
     assert walkgen_main(["validate", str(tmp_path / "jitter.csv")]) == 2
     assert "uniformly" in capsys.readouterr().err
 

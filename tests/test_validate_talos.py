@@ -20,7 +20,7 @@ from models import load_robot
 from planner import WalkDescription
 from planner.api import make_dae
 from planner.discrete import BodySet, discrete_zmp, sample_bodies
-from planner.plan import PlanTable, read_plan_csv
+from planner.plan import PlanTable, read_plan_csv, write_plan_table
 from validate import ReplayOptions, print_validation_table, sim_columns, validate_plan_file, validate_plan_table
 from validate.reference import build_reference, split_ground_reaction
 from validate.robots import replay_robot, replay_robot_for
@@ -50,15 +50,6 @@ def standing_shifted(table: PlanTable, shift, duration: float = 1.5) -> PlanTabl
     zmp = discrete_zmp(BodySet.of(robot.model), *sample_bodies(robot.model, np.tile(q, (3, 1))), table.dt)[1]
     cols["zmp_x"], cols["zmp_y"] = np.full(n, zmp[0]), np.full(n, zmp[1])
     return PlanTable(f"{table.path} (standing, base moved {tuple(shift)} m)", cols, table.coordinate_names)
-
-
-def write_plan_csv(table: PlanTable, path) -> None:
-    names = list(table.columns)
-    with open(path, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(names)
-        for row in np.column_stack([table.columns[n] for n in names]):
-            writer.writerow([repr(float(x)) for x in row])
 
 
 @pytest.fixture(scope="module")
@@ -215,13 +206,13 @@ def test_talos_outputs_and_cli(talos_plan, talos_result, talos_table, tmp_path, 
     assert (tmp_path / "ok" / "validation.json").is_file()
 
     lean = tmp_path / "lean.csv"
-    write_plan_csv(standing_shifted(talos_table, (0.0, 0.20)), lean)
+    write_plan_table(standing_shifted(talos_table, (0.0, 0.20)), lean)
     assert walkgen_main(["validate", str(lean), "-q"]) == 1
     assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] in ("trunk_rolled_over",
                                                                                        "trunk_too_low")
 
     cols = {k: v for k, v in talos_table.columns.items() if k != "zmp_y"}
-    write_plan_csv(PlanTable("x", cols, talos_table.coordinate_names), tmp_path / "nozmp.csv")
+    write_plan_table(PlanTable("x", cols, talos_table.coordinate_names), tmp_path / "nozmp.csv")
     capsys.readouterr()
     assert walkgen_main(["validate", str(tmp_path / "nozmp.csv")]) == 2
     assert "zmp_y" in capsys.readouterr().err
