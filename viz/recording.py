@@ -198,23 +198,30 @@ class _Scene:
               "green: support areas and polygon.")
 
     def __init__(self, table, validation: Validation | None):
+        self._setup(table, validation)
+        self.pose = stick_pose(self.robot, table.q())
+        self.contact = contacts(table, self.pose)
+        self.joint_names = list(table.coordinate_names[3:])
+        self.sim_pose = None
+        if self.sim is not None:
+            self.sim_pose = stick_pose(self.robot, np.column_stack([self.sim[n] for n in table.coordinate_names]))
+
+    def _setup(self, table, validation: Validation | None) -> None:
+        """What every scene has: the plan, its robot, and the replay on the plan's time line.
+
+        The replay may go on after the plan (settling); the recording keeps the plan's time line,
+        so only the simulated samples within the plan's horizon (``self.sim_keep``) are shown.
+        """
         self.table = table
         self.validation = validation
         self.meta = plan_meta(table.path)
         self.robot = robot_for_plan(table, self.meta)
         self.t = table.t
-        self.pose = stick_pose(self.robot, table.q())
-        self.contact = contacts(table, self.pose)
-        self.joint_names = list(table.coordinate_names[3:]) if table.planar else list(table.coordinate_names[7:])
-        self.sim_pose = None
-        self.sim = None
+        self.sim = self.sim_keep = None
         if validation is not None:
-            # The replay may go on after the plan (settling); the recording keeps the plan's time
-            # line, so only the simulated samples within the plan's horizon are shown.
             tr = validation.trace
-            keep = tr.t <= self.t[-1] + 1e-9
-            self.sim = {name: col[keep] for name, col in tr.columns.items()}
-            self.sim_pose = stick_pose(self.robot, np.column_stack([self.sim[n] for n in table.coordinate_names]))
+            self.sim_keep = tr.t <= self.t[-1] + 1e-9
+            self.sim = {name: col[self.sim_keep] for name, col in tr.columns.items()}
 
     # ------------------------------------------------------------------ helpers
     @staticmethod

@@ -39,7 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from models.description import SIDES
-from viz.kinematics import base_rpy, contacts, link_poses, plan_meta, robot_for_plan
+from viz.kinematics import base_rpy, contacts, link_poses
 from viz.meshes import link_transform_columns, load_meshes
 from viz.recording import (COLORS, COM_GROUND, COP_MEASURED, GROUND, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
                            ZMP_PLANNED, _LIFT, _on_ground, _Scene)
@@ -111,11 +111,7 @@ class SpatialScene(_Scene):
               "orange dot: measured CoP, purple: CoM on the ground, green: the soles' support areas and polygon.")
 
     def __init__(self, table, validation: Validation | None):
-        self.table = table
-        self.validation = validation
-        self.meta = plan_meta(table.path)
-        self.robot = robot_for_plan(table, self.meta)
-        self.t = table.t
+        self._setup(table, validation)
         self.meshes = {"planned": load_meshes(self.robot, "world/planned/robot", "planned/")}
         self.links = self.meshes["planned"].links
         self.pose = link_poses(self.robot, self._q(table.columns), self.links)
@@ -123,12 +119,10 @@ class SpatialScene(_Scene):
         self.legs = leg_joints(self.robot)
         # Left and right joint k side by side (the joint-angle grid has two columns).
         self.joint_names = [j for pair in zip(self.legs["left"], self.legs["right"]) for j in pair]
-        self.sim = self.sim_pose = None
+        self.sim_pose = None
         if validation is not None:
-            tr = validation.trace
-            keep = tr.t <= self.t[-1] + 1e-9  # the plan's time line (the replay may settle after it)
-            q_sim = tr.q(self.robot.coordinate_names)[keep]  # PlanFileError if a coordinate is missing
-            self.sim = {name: col[keep] for name, col in tr.columns.items()}
+            # PlanFileError if a coordinate is missing
+            q_sim = validation.trace.q(self.robot.coordinate_names)[self.sim_keep]
             self.meshes["simulated"] = load_meshes(self.robot, "world/simulated/robot", "simulated/")
             self.sim_pose = link_poses(self.robot, q_sim, self.links)
 
