@@ -180,17 +180,14 @@ class DrivingConstraints:
         """Φ_q (m x nv) after :meth:`at`."""
         model, data = self.model, self.data
         J = np.zeros((self.m, model.nv))
-        cache = {}
         for start, n, kind, fid, sel, r in self._ops:
             if kind == "posture":
                 J[np.arange(start, start + n), sel] = 1.0
             elif kind == "rotation":
                 R = data.oMf[fid].rotation
                 J[start:start + n] = pin.Jlog3(r.target.T @ R) @ pin.getFrameJacobian(model, data, fid, LOCAL)[3:6]
-            else:
-                if fid not in cache:
-                    cache[fid] = pin.getFrameJacobian(model, data, fid, LWA)
-                J[start:start + n] = cache[fid][sel]
+            else:  # one "frame" block per frame: its rows of the frame Jacobian
+                J[start:start + n] = pin.getFrameJacobian(model, data, fid, LWA)[sel]
         return J
 
     def gamma(self, ref_acc: np.ndarray) -> np.ndarray:

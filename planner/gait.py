@@ -83,17 +83,6 @@ def plateau(ramp: float):
     return profile
 
 
-def bump(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """256 t^4 (1-t)^4 on [0, 1] (peak 1 at t = 1/2), zero outside; C3 at both ends."""
-    t = np.clip(tau, 0.0, 1.0)
-    inside = (tau > 0.0) & (tau < 1.0)
-    u = t * (1 - t)
-    b = 256 * u**4
-    db = np.where(inside, 1024 * u**3 * (1 - 2 * t), 0.0)
-    ddb = np.where(inside, 1024 * u**2 * (3 * (1 - 2 * t) ** 2 - 2 * u), 0.0)
-    return b, db, ddb
-
-
 #: Swing-foot profiles: lift off, carry, set down. The foot rises over the first 35 % of the
 #: swing, is carried at full lift, and comes down over the last 35 %; it moves forward a little
 #: early (time warp 0.1), so it is nearly over its footprint before it comes down (41 mm up with
