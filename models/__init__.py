@@ -1,8 +1,8 @@
 """Robot models: one description per robot, from which every simulator's model is built."""
 
-from models.description import Link, PlanarBiped
-from models.paper_biped import PAPER_BIPED
-from models.registry import DEFAULT_ROBOT, ROBOTS, load_robot
-from models.robot import Robot, planar_robot
+from walkgen.models.description import Link, PlanarBiped
+from walkgen.models.paper_biped import PAPER_BIPED
+from walkgen.models.registry import DEFAULT_ROBOT, ROBOTS, load_robot
+from walkgen.models.robot import Robot, planar_robot
 
 __all__ = ["DEFAULT_ROBOT", "Link", "PAPER_BIPED", "PlanarBiped", "ROBOTS", "Robot", "load_robot", "planar_robot"]

@@ -1,7 +1,7 @@
 """Model description of a planar biped: the one place its numbers live.
 
-Both the Pinocchio model (:mod:`models.pinocchio_model`) and the MuJoCo model
-(:mod:`models.mjcf`) are generated from a :class:`PlanarBiped`, so masses and lengths are
+Both the Pinocchio model (:mod:`walkgen.models.pinocchio_model`) and the MuJoCo model
+(:mod:`walkgen.models.mjcf`) are generated from a :class:`PlanarBiped`, so masses and lengths are
 never typed twice.
 
 Geometry (DESIGN.md conventions): x forward, z up, y to the robot's left. Each link is a

@@ -1,6 +1,6 @@
-"""MuJoCo (MJCF) model of a :class:`~models.description.PlanarBiped`, for the validation replay.
+"""MuJoCo (MJCF) model of a :class:`~walkgen.models.description.PlanarBiped`, for the validation replay.
 
-Generated from the same description as the Pinocchio model (:mod:`models.pinocchio_model`), so
+Generated from the same description as the Pinocchio model (:mod:`walkgen.models.pinocchio_model`), so
 masses, lengths and inertias are never typed twice; ``tests/test_mjcf.py`` checks that the two
 agree (masses, centres of mass, inertias, forward kinematics, mass matrix, contact-free inverse
 dynamics) at random configurations to 1e-9.
@@ -17,7 +17,7 @@ Structure (DESIGN.md conventions, x forward, z up, rotations about +y)::
 
 The three root joints sit in one body (MuJoCo applies them in order: slide x, slide z, hinge y),
 which is the same kinematics as Pinocchio's PX -> PZ -> RY chain; ``qpos`` is therefore in
-:data:`~models.pinocchio_model.PLANAR_COORDINATES` order. Both legs lie in the plane y = 0 and
+:data:`~walkgen.models.pinocchio_model.PLANAR_COORDINATES` order. Both legs lie in the plane y = 0 and
 do not collide with each other or with the trunk: only robot-floor pairs are in contact, so
 a link other than a foot touching the floor is seen (a fall). Leg joints may carry an
 ``armature`` (reflected rotor inertia; 0 by default, the description's robot exactly). Each leg
@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from models.description import SIDE_PREFIX, SIDES, PlanarBiped
+from walkgen.models.description import SIDE_PREFIX, SIDES, PlanarBiped
 
 #: Gravity [m/s^2]; equal to Pinocchio's default ``model.gravity`` (checked by a test).
 GRAVITY = 9.81
@@ -140,7 +140,7 @@ def build_mjcf(desc: PlanarBiped, contact: ContactParams | None = None, *, times
         matrix only, so it changes the joint torques a motion needs but not the root rows,
         i.e. not the ground reaction or the ZMP of any motion (``tests/test_mjcf.py``).
 
-    The inertias of :class:`~models.description.Link` are isotropic (the description gives the
+    The inertias of :class:`~walkgen.models.description.Link` are isotropic (the description gives the
     pitch-axis value; Pinocchio uses ``inertia * I3``), and so are these. Geoms carry no mass:
     every body has an explicit ``<inertial>``.
     """

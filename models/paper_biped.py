@@ -7,7 +7,7 @@ ankle. The foot width is not in the paper (planar model); 0.10 m is chosen for t
 boxes of the MuJoCo check and has no effect on the planar planner.
 """
 
-from models.description import Link, PlanarBiped
+from walkgen.models.description import Link, PlanarBiped
 
 PAPER_BIPED = PlanarBiped(
     name="paper_biped",

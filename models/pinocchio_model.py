@@ -1,4 +1,4 @@
-"""Pinocchio model of a :class:`~models.description.PlanarBiped`.
+"""Pinocchio model of a :class:`~walkgen.models.description.PlanarBiped`.
 
 The root is a chain PX -> PZ -> RY (``base_x``, ``base_z``, ``base_pitch``) with massless
 intermediate bodies, not a composite joint: Pinocchio's time-variation terms (``dAg v``,
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from models.description import SIDE_PREFIX, SIDES, Link, PlanarBiped
+from walkgen.models.description import SIDE_PREFIX, SIDES, Link, PlanarBiped
 
 #: Order of the configuration vector, which is also the order of the plan.csv columns.
 PLANAR_COORDINATES = (

@@ -5,20 +5,20 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Callable
 
-from models.robot import Robot
+from walkgen.models.robot import Robot
 
 DEFAULT_ROBOT = "paper_biped"
 
 
 def _paper_biped() -> Robot:
-    from models.paper_biped import PAPER_BIPED
-    from models.robot import planar_robot
+    from walkgen.models.paper_biped import PAPER_BIPED
+    from walkgen.models.robot import planar_robot
 
     return planar_robot(PAPER_BIPED)
 
 
 def _talos() -> Robot:
-    from models.talos import talos_robot
+    from walkgen.models.talos import talos_robot
 
     return talos_robot()
 

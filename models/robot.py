@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from models.description import SIDES, PlanarBiped
+from walkgen.models.description import SIDES, PlanarBiped
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class Robot:
 
 
 def planar_robot(desc: PlanarBiped) -> Robot:
-    from models.pinocchio_model import PLANAR_COORDINATES, build_planar_model
+    from walkgen.models.pinocchio_model import PLANAR_COORDINATES, build_planar_model
 
     model = build_planar_model(desc)
     # Knees bent (a straight knee is singular): hip -0.3, knee 0.6, ankle -0.3 rad, soles flat.

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from models.robot import Robot
+from walkgen.models.robot import Robot
 
 #: plan.csv names of the free-flyer coordinates (Pinocchio order: position, quaternion xyzw).
 SPATIAL_BASE = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")

@@ -1,4 +1,4 @@
-"""MuJoCo model of Talos from the same URDF as its Pinocchio model (:mod:`models.talos`).
+"""MuJoCo model of Talos from the same URDF as its Pinocchio model (:mod:`walkgen.models.talos`).
 
 MuJoCo's URDF import (``MjSpec.from_file``) reads the kinematics, masses and inertias; then,
 through the spec:
@@ -8,10 +8,10 @@ through the spec:
   world and its 13.5 kg vanish);
 * each foot's mesh collision is replaced by a box matching the sole, 0.21 m x 0.13 m x 0.02 m
   (the foot collision box of ``talos_reduced_box.urdf``), its bottom face on the sole frame;
-* a floor, the contact settings of :class:`models.mjcf.ContactParams`, the solver options;
+* a floor, the contact settings of :class:`walkgen.models.mjcf.ContactParams`, the solver options;
 * only robot-floor contacts (robot geoms do not collide with each other), so a link other
   than a foot touching the floor is seen;
-* a PD + feed-forward actuator per joint (:func:`models.mjcf.pd_actuator_parameters` form);
+* a PD + feed-forward actuator per joint (:func:`walkgen.models.mjcf.pd_actuator_parameters` form);
 * optionally an ``armature`` (reflected rotor inertia) at each leg joint, 0 by default (the
   URDF has none).
 
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from models.mjcf import GRAVITY, ContactParams, checked_settings
-from models.talos import LEG_JOINTS, SOLE_SIZE, talos_files
+from walkgen.models.mjcf import GRAVITY, ContactParams, checked_settings
+from walkgen.models.talos import LEG_JOINTS, SOLE_SIZE, talos_files
 
 SOLE_THICKNESS = 0.02  #: [m], the foot box's height (talos_reduced_box.urdf)
 SOLE_OFFSET = 0.107  #: [m], sole frame below the ankle-roll joint (leg_*_sole_fix_joint)
@@ -44,8 +44,8 @@ FLOOR_GEOM = "floor"
 def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 0.001, armature: float = 0.0):
     """The Talos ``MjSpec``: URDF import plus the changes listed in the module docstring.
 
-    ``armature`` [kg m^2] is added at each of the 12 leg joints (:data:`models.talos.LEG_JOINTS`):
-    it enters those joints' own diagonal of the mass matrix only, as in :func:`models.mjcf.build_mjcf`.
+    ``armature`` [kg m^2] is added at each of the 12 leg joints (:data:`walkgen.models.talos.LEG_JOINTS`):
+    it enters those joints' own diagonal of the mass matrix only, as in :func:`walkgen.models.mjcf.build_mjcf`.
     """
     import mujoco
 

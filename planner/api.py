@@ -8,16 +8,16 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from models.registry import load_robot
-from models.robot import Robot
-from planner import bvp, ivp
-from planner.dae import DaeSystem
-from planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
-from planner.feasibility import check_reach
-from planner.gait import GaitReference
-from planner.plan import Plan
-from planner.zmp import GRAVITY
-from planner.walk import WalkDescription
+from walkgen.models.registry import load_robot
+from walkgen.models.robot import Robot
+from walkgen.planner import bvp, ivp
+from walkgen.planner.dae import DaeSystem
+from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
+from walkgen.planner.feasibility import check_reach
+from walkgen.planner.gait import GaitReference
+from walkgen.planner.plan import Plan
+from walkgen.planner.zmp import GRAVITY
+from walkgen.planner.walk import WalkDescription
 from walkgen.errors import ConfigError, DivergenceError
 
 METHODS = ("bvp", "ivp", "preview", "preview2")
@@ -60,11 +60,11 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
                        "residual_history_m": report.residual_history,
                        "line_search_steps": report.step_history, "tolerance_m": tol,
                        "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
-                       "(planner.discrete)"}
+                       "(walkgen.planner.discrete)"}
         timings["newton_s"] = report.seconds
         plan = _assemble(dae, t, nodes.q, "bvp", solver_meta)
     elif method in ("preview", "preview2"):
-        from planner.preview import plan_preview
+        from walkgen.planner.preview import plan_preview
 
         q, solver_meta = plan_preview(dae, t, q_stand, two_stage=(method == "preview2"), progress=progress)
         plan = _assemble(dae, t, q, method, solver_meta)

@@ -1,13 +1,13 @@
 r"""Whole-horizon solution of the paper's DAE: the default method (``--method bvp``).
 
 Forward integration of the ZMP equation diverges (its unstable mode grows like e^{ωt},
-ω ≈ √(g/z_com); see ``planner.ivp``). Imposed at every node of a time grid at once, with the
+ω ≈ √(g/z_com); see ``walkgen.planner.ivp``). Imposed at every node of a time grid at once, with the
 robot at rest at both ends, the same equations form a well-posed boundary-value problem.
 
 Unknowns: the independent coordinates χ_k (base x, and y in 3D; the paper's x1) at the nodes
 t_k = k h, k = 0..N. At each node the dependent coordinates follow from position analysis
 (eqs. 15-16), so every driving constraint holds to round-off. The residual is the ZMP equation
-at every node, written for the sampled motion (:mod:`planner.discrete`): eq. (2) with the
+at every node, written for the sampled motion (:mod:`walkgen.planner.discrete`): eq. (2) with the
 inertia term, on central differences of the bodies' positions and orientations, mirrored at
 the ends (rest at both ends). So the plan's samples have the desired ZMP exactly, as anyone
 recomputing it from ``plan.csv`` finds.
@@ -30,8 +30,8 @@ import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from planner.dae import DaeSystem, PositionAnalysisError
-from planner.discrete import BodySet, discrete_zmp
+from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.discrete import BodySet, discrete_zmp
 from walkgen.errors import ConvergenceError
 
 

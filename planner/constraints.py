@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from models.robot import Robot
-from planner.gait import GaitReference, Trajectory
+from walkgen.models.robot import Robot
+from walkgen.planner.gait import GaitReference, Trajectory
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LOCAL = pin.ReferenceFrame.LOCAL

@@ -1,5 +1,5 @@
 r"""The paper's DAE on Pinocchio: position, velocity and acceleration analysis (Section 3)
-and the standing start (Section 4), for any :class:`~models.robot.Robot`.
+and the standing start (Section 4), for any :class:`~walkgen.models.robot.Robot`.
 
 Generalized-coordinate partitioning: the independent coordinates χ (the base's world x, and y
 for a 3D robot; the paper's x1) are given, the rest of q follows from the driving
@@ -13,14 +13,14 @@ so position analysis iterates :math:`M Δq = -[Φ; χ(q) - χ]` (eqs. 15-16), ve
 solves :math:`M \dot q = [-Φ_t; \dot χ]` (eq. 17), and the accelerations are
 :math:`\ddot q = Q_χ \ddot χ + \ddot q_γ` with :math:`M Q_χ = [0; I]` and
 :math:`M \ddot q_γ = [γ; -σ]`. Substituted into the ZMP row(s) :math:`ρ = A \ddot q + b`
-(eq. 18's first row, :mod:`planner.zmp`) this gives the node equation
+(eq. 18's first row, :mod:`walkgen.planner.zmp`) this gives the node equation
 
 .. math::
 
     ρ(χ, \dot χ, \ddot χ, t) = (A Q_χ) \ddot χ + A \ddot q_γ + b = 0,
 
-linear in χ̈. Forward integration (``planner.ivp``) solves it for χ̈; the whole-horizon
-solver (``planner.bvp``) imposes it at every node of a time grid.
+linear in χ̈. Forward integration (``walkgen.planner.ivp``) solves it for χ̈; the whole-horizon
+solver (``walkgen.planner.bvp``) imposes it at every node of a time grid.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
-from models.robot import Robot
-from planner.constraints import DrivingConstraints
-from planner.gait import GaitReference
-from planner.zmp import GRAVITY, CentroidalZmp, total_mass
+from walkgen.models.robot import Robot
+from walkgen.planner.constraints import DrivingConstraints
+from walkgen.planner.gait import GaitReference
+from walkgen.planner.zmp import GRAVITY, CentroidalZmp, total_mass
 from walkgen.errors import WalkgenError
 
 

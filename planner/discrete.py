@@ -18,9 +18,9 @@ exactly :math:`I_i (θ_{k+1} - 2θ_k + θ_{k-1}) / h^2`). With :math:`f_i = m_i 
     x_{ZMP} = \frac{\sum f_{iz} x_i - \sum f_{ix} z_i - \sum \dot L_{iy}}{\sum f_{iz}}, \qquad
     y_{ZMP} = \frac{\sum f_{iz} y_i - \sum f_{iy} z_i + \sum \dot L_{ix}}{\sum f_{iz}},
 
-which is eq. (2) with the rotational-inertia term. The whole-horizon solver (``planner.bvp``)
+which is eq. (2) with the rotational-inertia term. The whole-horizon solver (``walkgen.planner.bvp``)
 drives exactly this quantity to the desired ZMP, so the samples it writes have that ZMP to
-round-off; as h -> 0 it converges (at second order) to the centroidal ZMP of ``planner.zmp``.
+round-off; as h -> 0 it converges (at second order) to the centroidal ZMP of ``walkgen.planner.zmp``.
 The ends are mirrored (c_{-1} = c_1), which is rest at both ends.
 """
 
@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from planner.zmp import GRAVITY
+from walkgen.planner.zmp import GRAVITY
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,11 @@
 """One evaluator for every method: the multibody ZMP of a plan, from the plan file alone.
 
 Forward kinematics of the configuration columns (Pinocchio), central differences of every
-body's position and orientation, and eq. (2) with the inertia term (:mod:`planner.discrete`).
+body's position and orientation, and eq. (2) with the inertia term (:mod:`walkgen.planner.discrete`).
 It knows nothing about how the plan was made, so plans of every method (and plans made
 elsewhere) are judged by the same code.
 
-The ends are mirrored, as in :mod:`planner.discrete`: a plan is taken to start and end at rest.
+The ends are mirrored, as in :mod:`walkgen.planner.discrete`: a plan is taken to start and end at rest.
 A plan whose last samples still move (preview control's centre of mass has not quite settled
 1 s after the last step) shows that as a ZMP error at its final samples: the acceleration it
 would take to stop there.
@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.robot import Robot
-from planner.discrete import BodySet, discrete_zmp, sample_bodies
-from planner.plan import PlanTable
+from walkgen.models.robot import Robot
+from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.plan import PlanTable
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.dae import DaeSystem
+from walkgen.planner.dae import DaeSystem
 from walkgen.errors import UnreachableStepError
 
 #: Fraction of the straight-leg reach usable: a straight knee is a kinematic singularity.

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.walk import WalkDescription
+from walkgen.planner.walk import WalkDescription
 
 OTHER = {"left": "right", "right": "left"}
 

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import LSODA
 
-from planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 
 
 class IvpDiverged(Exception):

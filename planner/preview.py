@@ -75,7 +75,7 @@ along the cart-table's x, at its standing offset from the centre of mass.
 
 **Two stages** (``preview2``; Kajita 2003, Sec. IV, as in jrl-walkgen). The multibody ZMP of the
 stage-1 motion :math:`p^{mb}` is computed exactly as the evaluator computes it
-(:mod:`planner.discrete`: body-by-body eq. 2 with inertia, central differences of the sampled
+(:mod:`walkgen.planner.discrete`: body-by-body eq. 2 with inertia, central differences of the sampled
 motion); the same preview controller, started at rest at zero, tracks the error
 :math:`Δp = p^{ref} - p^{mb}` (taken as zero after the walk, where the robot stands and both
 models agree) and its cart-table CoM :math:`Δx` is added to the stage-1 CoM; the base
@@ -96,9 +96,9 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
-from planner.dae import DaeSystem, PositionAnalysisError
-from planner.discrete import BodySet, discrete_zmp, sample_bodies
-from planner.zmp import GRAVITY
+from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.zmp import GRAVITY
 from walkgen.errors import ConfigError, ConvergenceError, UnreachableStepError
 
 #: Kajita 2003: Q_e = 1, Q_x = 0, R = 1e-6, preview 1.6 s.

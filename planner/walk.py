@@ -88,7 +88,7 @@ class WalkDescription:
             data.update(nested)
         robot = data.get("robot", cls.robot)
         if isinstance(robot, str):
-            from models.registry import load_robot
+            from walkgen.models.registry import load_robot
 
             data = {**load_robot(robot).walk_defaults, **data}
         unknown = sorted(set(data) - set(cls.keys()))

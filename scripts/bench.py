@@ -8,7 +8,7 @@
 For every walk (steps x step length x single-support time, paper's robot) and every method:
 planning time (wall clock of ``plan_walk``, all plans one after another in this one process,
 before any simulation), the multibody ZMP error of the written ``plan.csv`` against the desired
-ZMP (max and RMS, by ``planner.evaluate`` for every method: the same code judges all), and the
+ZMP (max and RMS, by ``walkgen.planner.evaluate`` for every method: the same code judges all), and the
 MuJoCo verdict (walked or fell) with the centre-of-pressure error (``validate``; skipped with a
 note if it does not import). A method that cannot produce a plan for a walk (preview control's
 base out of the legs' reach) is reported with its reason.
@@ -38,10 +38,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from models import load_robot  # noqa: E402
-from planner import WalkDescription, plan_walk  # noqa: E402
-from planner.evaluate import evaluate  # noqa: E402
-from planner.plan import library_versions, read_plan_csv  # noqa: E402
+from walkgen.models import load_robot  # noqa: E402
+from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
+from walkgen.planner.evaluate import evaluate  # noqa: E402
+from walkgen.planner.plan import library_versions, read_plan_csv  # noqa: E402
 from walkgen.atomic import write_json, write_text  # noqa: E402
 from walkgen.errors import WalkgenError  # noqa: E402
 
@@ -84,10 +84,10 @@ def walk_name(w: WalkDescription) -> str:
 
 
 def plan_diagnostic(walk: WalkDescription, two_stage: bool):
-    """preview / preview2 with the base following the cart-table (see ``planner.preview``)."""
-    from planner.api import _assemble, make_dae, standing_guess  # the same assembly as plan_walk's
-    from planner.feasibility import check_reach
-    from planner.preview import plan_preview
+    """preview / preview2 with the base following the cart-table (see ``walkgen.planner.preview``)."""
+    from walkgen.planner.api import _assemble, make_dae, standing_guess  # the same assembly as plan_walk's
+    from walkgen.planner.feasibility import check_reach
+    from walkgen.planner.preview import plan_preview
 
     dae = make_dae(walk)
     t = dae.gait.times()
@@ -148,7 +148,7 @@ def cop_against_desired(sim, table) -> tuple[float, float]:
 def validate_rows(rows: list[Row], progress) -> str:
     """Fill the MuJoCo columns; returns a note ('' if validate was available)."""
     try:
-        from validate import ReplayOptions, validate_plan_file
+        from walkgen.validation import ReplayOptions, validate_plan_file
     except Exception as exc:  # not there yet, or broken: the planning columns stand on their own
         note = f"MuJoCo columns empty: `validate` does not import ({type(exc).__name__}: {exc})"
         progress(note)
@@ -301,7 +301,7 @@ def write_figure(rows: list[Row], walk: str, path: Path, robot) -> bool:
     ax1.set_ylabel("multibody ZMP − desired ZMP [mm]")
     ax2.set_ylabel("|ZMP error| [m]")
     ax2.set_xlabel("t [s]   (grey: single support)")
-    ax1.set_title(f"ZMP error of each method's plan.csv, judged by planner.evaluate — walk {walk}")
+    ax1.set_title(f"ZMP error of each method's plan.csv, judged by walkgen.planner.evaluate — walk {walk}")
     ax1.legend(loc="upper right", fontsize=8)
     ax2.set_ylim(1e-16, 1.0)
     fig.tight_layout()
@@ -377,7 +377,7 @@ def main(argv: list[str] | None = None) -> int:
     revision = git_state()
     md = [f"Command: `{command.strip()}` (started {started}; {machine}, Python {platform.python_version()}; "
           f"git {revision})",
-          "", "ZMP error: multibody ZMP of each `plan.csv` against the desired ZMP, by `planner.evaluate` "
+          "", "ZMP error: multibody ZMP of each `plan.csv` against the desired ZMP, by `walkgen.planner.evaluate` "
           "(the same code for every method). MuJoCo: `validate` replays the plan's joints (PD + feed-forward) "
           "with foot contact; 'walked' = no fall by its criteria; 'followed the plan' = walked, base ends within 5 cm of plan and CoP within 2 cm RMS of the plan's ZMP. CoP: the simulated centre of pressure, "
           "during the walk (up to a fall), against the desired ZMP and against the plan's own `zmp_x` "

@@ -18,8 +18,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner import WalkDescription, plan_walk  # noqa: E402
-from planner.plan import library_versions  # noqa: E402
+from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
+from walkgen.planner.plan import library_versions  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 
 

@@ -9,7 +9,7 @@ Plans Talos' default walk (6 steps of 0.2 m, bvp planner) or reads ``--plan``, t
   reporting the best real-time factor of the simulation loop (simulated time / wall-clock
   time, one core) and the figures of merit;
 * with PD alone at the same gains;
-* (sweep) for the two gain constants of :mod:`validate.robots`: the saturation error
+* (sweep) for the two gain constants of :mod:`walkgen.validation.robots`: the saturation error
   (``kp = effort / e``) and the derivative time (``kd = T_d kp``); then for leg armature
   0 / 0.05 / 0.1 kg m^2 and friction 0.5 / 1.0 (see ``validate/options.py`` for what they show).
 
@@ -29,8 +29,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import validate.robots as robots  # noqa: E402
-from validate import ReplayOptions, validate_plan_file  # noqa: E402
+import walkgen.validation.robots as robots  # noqa: E402
+from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 
 KEYS = ("cop_x_rms_error_m", "cop_x_max_error_m", "cop_y_rms_error_m", "cop_y_max_error_m", "final_base_error_m",
@@ -43,7 +43,7 @@ KEYS = ("cop_x_rms_error_m", "cop_x_max_error_m", "cop_y_rms_error_m", "cop_y_ma
 
 
 def plan(out: Path) -> Path:
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
 
     p = plan_walk(WalkDescription.for_robot("talos"), "bvp")
     csv_path, _ = p.write(out / "plans/talos")
@@ -52,7 +52,7 @@ def plan(out: Path) -> Path:
 
 @contextmanager
 def talos_gains(saturation_error: float, derivative_time: float):
-    """Temporarily change the constants of :func:`validate.robots.talos_default_gains`."""
+    """Temporarily change the constants of :func:`walkgen.validation.robots.talos_default_gains`."""
     old = robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME
     robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME = saturation_error, derivative_time
     try:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from validate import DEFAULT_KP, ReplayOptions, validate_plan_file  # noqa: E402
+from walkgen.validation import DEFAULT_KP, ReplayOptions, validate_plan_file  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 
 KEYS = ("cop_rms_error_m", "cop_max_error_m", "final_base_error_m", "base_x_rms_error_m", "base_z_rms_error_m",
@@ -37,7 +37,7 @@ KEYS = ("cop_rms_error_m", "cop_max_error_m", "final_base_error_m", "base_x_rms_
 
 
 def plan(out: Path, steps: int) -> Path:
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
 
     p = plan_walk(WalkDescription(steps=steps), "bvp")
     csv_path, _ = p.write(out / f"plans/{steps}_steps")

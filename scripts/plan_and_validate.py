@@ -56,10 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner import WalkDescription, plan_walk
-    from planner.plan import read_plan_csv
-    from validate import ReplayOptions, print_validation_table, validate_plan_file
-    from viz import read_validation, record_plan, write_figures
+    from walkgen.planner import WalkDescription, plan_walk
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_file
+    from walkgen.viz import read_validation, record_plan, write_figures
     from walkgen.cli import print_plan_summary
 
     out = Path(args.output)

@@ -11,7 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def _plan(tmp_path_factory, name: str, **walk):
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
 
     plan = plan_walk(WalkDescription(**walk), "bvp")
     out = tmp_path_factory.mktemp(name)
@@ -33,7 +33,7 @@ def ten_step_plan(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def paper_robot():
-    from models import load_robot
+    from walkgen.models import load_robot
 
     return load_robot()
 
@@ -41,7 +41,7 @@ def paper_robot():
 @pytest.fixture(scope="session")
 def talos_plan(tmp_path_factory):
     """(Plan, path to plan.csv) of Talos' default walk (6 steps of 0.2 m, bvp planner)."""
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
 
     plan = plan_walk(WalkDescription.for_robot("talos"), "bvp")
     out = tmp_path_factory.mktemp("talos")

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from planner.plan import PLANAR_REQUIRED
+from walkgen.planner.plan import PLANAR_REQUIRED
 
 
 def walkgen(*args, cwd=None):

@@ -1,6 +1,6 @@
 """The MuJoCo model is the Pinocchio model: masses, inertias, kinematics and dynamics agree.
 
-Both are generated from the same :class:`~models.description.PlanarBiped`; these tests compare
+Both are generated from the same :class:`~walkgen.models.description.PlanarBiped`; these tests compare
 what each simulator computed from it at random configurations (fixed seed), to 1e-9.
 """
 
@@ -11,10 +11,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import PAPER_BIPED, load_robot
-from models.mjcf import (BODIES, FLOOR_GEOM, FOOT_GEOMS, GRAVITY, LEG_JOINTS, SOLE_SITES, ContactParams,
+from walkgen.models import PAPER_BIPED, load_robot
+from walkgen.models.mjcf import (BODIES, FLOOR_GEOM, FOOT_GEOMS, GRAVITY, LEG_JOINTS, SOLE_SITES, ContactParams,
                          build_mjcf, load_mujoco)
-from models.pinocchio_model import PLANAR_COORDINATES
+from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 from walkgen.errors import ConfigError
 
 TOL = 1e-9

@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import PAPER_BIPED
-from planner.zmp import CentroidalZmp, multibody_zmp
+from walkgen.models import PAPER_BIPED
+from walkgen.planner.zmp import CentroidalZmp, multibody_zmp
 
 RNG = np.random.default_rng(7)
 

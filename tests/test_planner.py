@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import WalkDescription, plan_walk
-from planner.api import make_dae, standing_guess
-from planner.plan import read_plan_csv
+from walkgen.planner import WalkDescription, plan_walk
+from walkgen.planner.api import make_dae, standing_guess
+from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import DivergenceError
 
 RNG = np.random.default_rng(11)
@@ -179,8 +179,8 @@ def test_bvp_plan_physics(which, request, paper_robot):
 
 def test_bvp_converges_from_the_midpoint_guess_with_line_search():
     """DESIGN.md's guess: the full first step overshoots; backtracking still converges."""
-    from planner.api import initial_guess
-    from planner.bvp import BvpSolver
+    from walkgen.planner.api import initial_guess
+    from walkgen.planner.bvp import BvpSolver
 
     dae = make_dae(WalkDescription())
     t = dae.gait.times()

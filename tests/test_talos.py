@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import load_robot
-from planner.evaluate import evaluate
-from planner.plan import read_plan_csv
+from walkgen.models import load_robot
+from walkgen.planner.evaluate import evaluate
+from walkgen.planner.plan import read_plan_csv
 
 
 @pytest.fixture(scope="session")
@@ -19,7 +19,7 @@ def talos():
 def test_mujoco_model_matches_pinocchio(talos):
     import mujoco
 
-    from models.talos_mujoco import TalosMapping, load_talos_mujoco
+    from walkgen.models.talos_mujoco import TalosMapping, load_talos_mujoco
 
     pm, pd = talos.model, talos.model.createData()
     m = load_talos_mujoco()
@@ -52,7 +52,7 @@ def test_foot_boxes_sit_on_the_soles(talos):
     """The box's bottom face is the sole frame, so a planned sole at z = 0 touches the floor."""
     import mujoco
 
-    from models.talos_mujoco import FOOT_GEOMS, TalosMapping, load_talos_mujoco
+    from walkgen.models.talos_mujoco import FOOT_GEOMS, TalosMapping, load_talos_mujoco
 
     m = load_talos_mujoco()
     d = mujoco.MjData(m)

@@ -15,13 +15,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import PAPER_BIPED, load_robot
-from models.mjcf import load_mujoco
-from planner.discrete import BodySet, discrete_zmp, sample_bodies
-from planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
-from validate import (DEFAULT_KP, SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
+from walkgen.models import PAPER_BIPED, load_robot
+from walkgen.models.mjcf import load_mujoco
+from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
+from walkgen.validation import (DEFAULT_KP, SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
                       validate_plan_table)
-from validate.reference import build_reference, split_ground_reaction
+from walkgen.validation.reference import build_reference, split_ground_reaction
 from walkgen.cli import main as walkgen_main
 from walkgen.errors import PlanFileError
 
@@ -178,7 +178,7 @@ def test_standing_with_the_zmp_inside_the_feet_stands(default_table):
 
 
 def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path):
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
     from walkgen.errors import DivergenceError
 
     with pytest.raises(DivergenceError) as info:

@@ -16,14 +16,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import load_robot
-from planner import WalkDescription
-from planner.api import make_dae
-from planner.discrete import BodySet, discrete_zmp, sample_bodies
-from planner.plan import PlanTable, read_plan_csv, write_plan_table
-from validate import ReplayOptions, print_validation_table, sim_columns, validate_plan_file, validate_plan_table
-from validate.reference import build_reference, split_ground_reaction
-from validate.robots import replay_robot, replay_robot_for
+from walkgen.models import load_robot
+from walkgen.planner import WalkDescription
+from walkgen.planner.api import make_dae
+from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.plan import PlanTable, read_plan_csv, write_plan_table
+from walkgen.validation import ReplayOptions, print_validation_table, sim_columns, validate_plan_file, validate_plan_table
+from walkgen.validation.reference import build_reference, split_ground_reaction
+from walkgen.validation.robots import replay_robot, replay_robot_for
 from walkgen.cli import main as walkgen_main
 from walkgen.errors import PlanFileError
 

@@ -10,8 +10,8 @@ import struct
 import numpy as np
 import pytest
 
-from models.description import SIDES
-from planner.plan import read_plan_csv
+from walkgen.models.description import SIDES
+from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 
 # ---------------------------------------------------------------------- fixtures
@@ -56,7 +56,7 @@ def fell_validation(default_plan, tmp_path_factory):
 def real_validation(default_plan, tmp_path_factory):
     """The real MuJoCo replay of the default plan (skipped until validate/ provides it)."""
     try:
-        from validate import ReplayOptions, validate_plan_file
+        from walkgen.validation import ReplayOptions, validate_plan_file
     except ImportError as exc:
         pytest.skip(f"validate is not available yet: {exc}")
     out = tmp_path_factory.mktemp("real_validation")
@@ -102,7 +102,7 @@ def _plan_times_ns(plan_csv):
 
 # ---------------------------------------------------------------------- recordings
 def test_recording_with_validation_reads_back(default_plan, fake_validation, tmp_path):
-    from viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, joint_entities, record_plan
+    from walkgen.viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, joint_entities, record_plan
 
     plan, plan_csv = default_plan
     path = record_plan(plan_csv, validation_dir=fake_validation, output=tmp_path / "walk.rrd")
@@ -124,7 +124,7 @@ def test_recording_with_validation_reads_back(default_plan, fake_validation, tmp
 
 
 def test_recording_without_validation_defaults_beside_plan(default_plan, tmp_path):
-    from viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, record_plan
+    from walkgen.viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, record_plan
 
     plan_csv = tmp_path / "plan.csv"
     shutil.copy(default_plan[1], plan_csv)  # no plan.json: a plan made elsewhere
@@ -138,7 +138,7 @@ def test_recording_without_validation_defaults_beside_plan(default_plan, tmp_pat
 
 
 def test_recording_of_a_fall_has_an_event_and_a_shorter_simulation(default_plan, fell_validation, tmp_path):
-    from viz.recording import record_plan
+    from walkgen.viz.recording import record_plan
 
     _, times = _read_rrd(record_plan(default_plan[1], fell_validation, tmp_path / "fell.rrd"))
     assert "/events" in times
@@ -157,7 +157,7 @@ def test_view_command(default_plan, fake_validation, tmp_path, capsys):
 
 
 def test_validation_folder_errors(tmp_path):
-    from viz.trace import read_validation
+    from walkgen.viz.trace import read_validation
 
     with pytest.raises(PlanFileError, match="does not exist"):
         read_validation(tmp_path / "missing")
@@ -171,7 +171,7 @@ def test_validation_folder_errors(tmp_path):
 
 # ---------------------------------------------------------------------- geometry
 def test_link_geometry_comes_from_the_model(paper_robot):
-    from viz.kinematics import link_segments, stick_pose
+    from walkgen.viz.kinematics import link_segments, stick_pose
 
     desc = paper_robot.description
     pose = stick_pose(paper_robot, paper_robot.q_neutral)
@@ -189,7 +189,7 @@ def test_link_geometry_comes_from_the_model(paper_robot):
 
 # ---------------------------------------------------------------------- figures
 def _check_figures(paths, with_validation):
-    from viz.figures import pixel_size
+    from walkgen.viz.figures import pixel_size
 
     for name, path in paths.items():
         width, height, distinct, _ = _png(path)
@@ -198,7 +198,7 @@ def _check_figures(paths, with_validation):
 
 
 def test_figures_without_validation(default_plan, tmp_path):
-    from viz.figures import FIGURES, VALIDATION_FIGURES, write_figures
+    from walkgen.viz.figures import FIGURES, VALIDATION_FIGURES, write_figures
 
     paths = write_figures(read_plan_csv(default_plan[1]), tmp_path)
     assert set(paths) == set(FIGURES) - set(VALIDATION_FIGURES)
@@ -207,8 +207,8 @@ def test_figures_without_validation(default_plan, tmp_path):
 
 
 def test_figures_with_validation(default_plan, fell_validation, tmp_path):
-    from viz.figures import FIGURES, write_figures
-    from viz.trace import read_validation
+    from walkgen.viz.figures import FIGURES, write_figures
+    from walkgen.viz.trace import read_validation
 
     paths = write_figures(read_plan_csv(default_plan[1]), tmp_path, read_validation(fell_validation))
     assert set(paths) == set(FIGURES)
@@ -218,7 +218,7 @@ def test_figures_with_validation(default_plan, fell_validation, tmp_path):
 
 def test_stick_diagram_shows_the_robot_moving(default_plan, tmp_path):
     """Leg-coloured (saturated) pixels fill both halves of the walk's panel, not one spot."""
-    from viz.figures import fig7_stick_diagram
+    from walkgen.viz.figures import fig7_stick_diagram
 
     _, _, _, pixels = _png(fig7_stick_diagram(read_plan_csv(default_plan[1]), tmp_path / "fig7.png"))
     rgb = pixels[..., :3]
@@ -232,10 +232,10 @@ def test_stick_diagram_shows_the_robot_moving(default_plan, tmp_path):
 
 def test_a_plan_with_only_the_required_columns(default_plan, fake_validation, tmp_path):
     """Plans made elsewhere: no plan.json, no planned ZMP, no CoM, no contact flags."""
-    from planner.plan import PLANAR_REQUIRED
-    from viz.figures import write_figures
-    from viz.recording import record_plan
-    from viz.trace import read_validation
+    from walkgen.planner.plan import PLANAR_REQUIRED
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.recording import record_plan
+    from walkgen.viz.trace import read_validation
 
     table = read_plan_csv(default_plan[1])
     columns = PLANAR_REQUIRED[:-1]
@@ -251,9 +251,9 @@ def test_a_plan_with_only_the_required_columns(default_plan, fake_validation, tm
 
 # ---------------------------------------------------------------------- the real replay
 def test_recording_and_figures_of_the_real_validation(default_plan, real_validation, tmp_path):
-    from viz.figures import write_figures
-    from viz.recording import VALIDATION_ENTITIES, record_plan
-    from viz.trace import read_validation
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.recording import VALIDATION_ENTITIES, record_plan
+    from walkgen.viz.trace import read_validation
 
     folder, result = real_validation
     validation = read_validation(folder)
@@ -279,7 +279,7 @@ def _run_demo(*args, cwd):
 
 
 def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path):
-    pytest.importorskip("validate.api")
+    pytest.importorskip("walkgen.validation.api")
     proc = _run_demo("-o", "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = tmp_path / "out"
@@ -305,7 +305,7 @@ def test_main_job_bad_input_exits_2_without_traceback(tmp_path):
 def test_spawn_without_a_display_is_a_clear_error(default_plan, monkeypatch):
     import sys
 
-    from viz.recording import record_plan
+    from walkgen.viz.recording import record_plan
     from walkgen.errors import WalkgenError
 
     if not sys.platform.startswith("linux"):

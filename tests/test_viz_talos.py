@@ -16,9 +16,9 @@ import pinocchio as pin
 import pytest
 import rerun as rr
 
-from models import load_robot
-from models.talos import talos_files
-from planner.plan import read_plan_csv
+from walkgen.models import load_robot
+from walkgen.models.talos import talos_files
+from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 
 FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
@@ -28,7 +28,7 @@ FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
 @pytest.fixture(scope="module")
 def short_talos_plan(tmp_path_factory):
     """(Plan, path to plan.csv) of a 2-step Talos walk (bvp planner)."""
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
 
     plan = plan_walk(WalkDescription.for_robot("talos", steps=2), "bvp")
     out = tmp_path_factory.mktemp("talos_short")
@@ -78,7 +78,7 @@ def fake_talos_validation(short_talos_plan, tmp_path_factory):
 @pytest.fixture(scope="module")
 def talos_recording(short_talos_plan, fake_talos_validation, tmp_path_factory):
     """(path, read-back) of the recording of the short walk with its fake validation."""
-    from viz.recording import record_plan
+    from walkgen.viz.recording import record_plan
 
     path = record_plan(short_talos_plan[1], fake_talos_validation,
                        tmp_path_factory.mktemp("talos_rrd") / "walk.rrd")
@@ -140,7 +140,7 @@ def _urdf_mesh_links():
 
 # ---------------------------------------------------------------------- the recording
 def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_talos_plan, talos_recording):
-    from viz.recording3d import SPATIAL_ENTITIES, SPATIAL_VALIDATION_ENTITIES, leg_joints, spatial_joint_entities
+    from walkgen.viz.recording3d import SPATIAL_ENTITIES, SPATIAL_VALIDATION_ENTITIES, leg_joints, spatial_joint_entities
 
     plan, plan_csv = short_talos_plan
     path, rrd = talos_recording
@@ -176,7 +176,7 @@ def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_tal
 
 def test_meshes_sit_in_the_frames_the_transforms_place(talos_recording):
     """Each mesh's CoordinateFrame is a frame that a transform places in the world."""
-    from viz.meshes import WORLD_FRAME
+    from walkgen.viz.meshes import WORLD_FRAME
 
     _, rrd = talos_recording
     for copy in ("planned", "simulated"):
@@ -237,7 +237,7 @@ def test_support_areas_turn_with_the_foot_and_cover_the_sole(short_talos_plan, t
 
 
 def test_simulated_robot_is_a_translucent_copy(talos_recording):
-    from viz.recording3d import SIMULATED_TINT
+    from walkgen.viz.recording3d import SIMULATED_TINT
 
     _, rrd = talos_recording
     meshes = [p for p in rrd.under("/world/simulated/robot/visual_geometries/") if "Asset3D:blob" in rrd.static[p]]
@@ -259,7 +259,7 @@ def test_summary_names_the_robot_and_skips_per_joint_tables(talos_recording):
 
 
 def test_without_plan_json_the_robot_comes_from_the_columns(short_talos_plan, tmp_path):
-    from viz.recording import record_plan
+    from walkgen.viz.recording import record_plan
 
     plan_csv = tmp_path / "plan.csv"
     shutil.copy(short_talos_plan[1], plan_csv)  # no plan.json
@@ -271,7 +271,7 @@ def test_without_plan_json_the_robot_comes_from_the_columns(short_talos_plan, tm
 
 
 def test_a_stale_plan_json_does_not_pick_a_planar_robot(short_talos_plan, tmp_path):
-    from viz.kinematics import plan_meta, robot_for_plan
+    from walkgen.viz.kinematics import plan_meta, robot_for_plan
 
     plan_csv = tmp_path / "plan.csv"
     shutil.copy(short_talos_plan[1], plan_csv)
@@ -288,7 +288,7 @@ def test_a_stale_plan_json_does_not_pick_a_planar_robot(short_talos_plan, tmp_pa
 
 
 def test_fall_is_an_event_and_the_simulated_robot_stops(short_talos_plan, tmp_path):
-    from viz.recording import record_plan
+    from walkgen.viz.recording import record_plan
 
     folder = _fake_talos_validation(short_talos_plan[1], tmp_path / "fell", fall_time=1.5)
     rrd = _Rrd(record_plan(short_talos_plan[1], folder, tmp_path / "fell.rrd"))
@@ -304,7 +304,7 @@ def test_view_command_on_a_talos_plan(short_talos_plan, fake_talos_validation, d
     assert main(["view", str(short_talos_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 0
     assert out.is_file() and "rerun" in capsys.readouterr().out
     # A planar validation on a 3D plan (and the reverse) is bad input, said in one line.
-    from viz.trace import SIM_REQUIRED
+    from walkgen.viz.trace import SIM_REQUIRED
 
     planar = tmp_path / "planar_validation"
     planar.mkdir()
@@ -319,11 +319,11 @@ def test_view_command_on_a_talos_plan(short_talos_plan, fake_talos_validation, d
 def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
     """The MuJoCo replay of the short walk, as ``walkgen validate`` writes it, records too."""
     try:
-        from validate import ReplayOptions, validate_plan_file
+        from walkgen.validation import ReplayOptions, validate_plan_file
     except ImportError as exc:
         pytest.skip(f"validate is not available: {exc}")
-    from viz.recording import record_plan
-    from viz.recording3d import SPATIAL_VALIDATION_ENTITIES
+    from walkgen.viz.recording import record_plan
+    from walkgen.viz.recording3d import SPATIAL_VALIDATION_ENTITIES
 
     result = validate_plan_file(short_talos_plan[1], ReplayOptions())
     result.write(tmp_path / "validation")
@@ -338,8 +338,8 @@ def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
 def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validation, tmp_path):
     import matplotlib.image
 
-    from viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size, write_figures
-    from viz.trace import read_validation
+    from walkgen.viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size, write_figures
+    from walkgen.viz.trace import read_validation
 
     paths = write_figures(read_plan_csv(short_talos_plan[1]), tmp_path, read_validation(fake_talos_validation))
     assert set(paths) == set(FIGURES)
@@ -360,7 +360,7 @@ def test_main_job_with_talos(tmp_path):
     import sys
     from pathlib import Path
 
-    pytest.importorskip("validate.api")
+    pytest.importorskip("walkgen.validation.api")
     script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
     env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
     proc = subprocess.run([sys.executable, str(script), "--robot", "talos", "--steps", "2", "-o", "out"],

@@ -1,13 +1,13 @@
 """Validate a plan: read it, replay it in MuJoCo, judge the replay.
 
 Entry points: :func:`validate_plan_file` (a ``plan.csv``) and :func:`validate_plan_table`
-(a :class:`~planner.plan.PlanTable` in memory, e.g. a plan a test has modified). Both raise
+(a :class:`~walkgen.planner.plan.PlanTable` in memory, e.g. a plan a test has modified). Both raise
 :class:`~walkgen.errors.PlanFileError` for a plan that cannot be replayed (missing file,
 missing columns, non-uniform time, a plan of another robot than ``options.robot``) and return a
-:class:`~validate.result.ValidationResult` otherwise, whether the robot walked or fell.
+:class:`~walkgen.validation.result.ValidationResult` otherwise, whether the robot walked or fell.
 
 The robot is ``options.robot``, or, when None, detected from the plan's columns
-(:func:`validate.robots.replay_robot_for`): a plan with ``base_qw`` is a Talos plan, one with
+(:func:`walkgen.validation.robots.replay_robot_for`): a plan with ``base_qw`` is a Talos plan, one with
 ``base_pitch`` a plan of the planar paper biped.
 """
 
@@ -21,19 +21,19 @@ import numpy as np
 
 from dataclasses import replace
 
-from planner.plan import PlanTable, read_plan_csv
-from validate.metrics import compute_metrics
-from validate.options import ReplayOptions
-from validate.reference import build_reference
-from validate.replay import simulate
-from validate.result import ValidationResult
-from validate.robots import replay_robot_for
+from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.validation.metrics import compute_metrics
+from walkgen.validation.options import ReplayOptions
+from walkgen.validation.reference import build_reference
+from walkgen.validation.replay import simulate
+from walkgen.validation.result import ValidationResult
+from walkgen.validation.robots import replay_robot_for
 from walkgen.errors import PlanFileError
 
 
 def validate_plan_file(path: str | Path, options: ReplayOptions | None = None,
                        progress: Callable[[str], None] | None = None) -> ValidationResult:
-    """Read ``path`` (every required column, uniform time; see :func:`planner.plan.read_plan_csv`) and validate it."""
+    """Read ``path`` (every required column, uniform time; see :func:`walkgen.planner.plan.read_plan_csv`) and validate it."""
     return validate_plan_table(read_plan_csv(path), options, progress)
 
 
@@ -42,7 +42,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     """Replay ``table`` in MuJoCo and judge it.
 
     ``table.columns`` needs ``t``, the robot's coordinates (planar: the nine of
-    :data:`~planner.plan.PLANAR_REQUIRED`; Talos: base pose and every joint by URDF name) and
+    :data:`~walkgen.planner.plan.PLANAR_REQUIRED`; Talos: base pose and every joint by URDF name) and
     the planned ZMP (``zmp_x``; 3D also ``zmp_y``); ``t`` uniform with any period.
     ``table.path`` is only used as the default output folder of :meth:`ValidationResult.write`.
     """

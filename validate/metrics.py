@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from validate.reference import ReplayReference
-from validate.replay import SimTrace
-from validate.robots import SIDE_ORDER
+from walkgen.validation.reference import ReplayReference
+from walkgen.validation.replay import SimTrace
+from walkgen.validation.robots import SIDE_ORDER
 
 
 def _rms(x: np.ndarray) -> float:

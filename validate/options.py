@@ -24,7 +24,7 @@ Why these defaults (the sweeps behind them are in ``scripts/bench_validate.py`` 
 Talos (90 kg, URDF effort limits 100-300 N m at the legs; ``scripts/bench_talos.py``):
 
 * Gains per joint from the URDF effort limits, ``kp = effort / 0.05 rad`` and ``kd = 0.05 s x kp``
-  (:func:`validate.robots.talos_default_gains`): legs 2000-6000 N m/rad, torso 1560, arms
+  (:func:`walkgen.validation.robots.talos_default_gains`): legs 2000-6000 N m/rad, torso 1560, arms
   20-900, head 80-160. The stance ankle must be stiff against the robot's toppling stiffness
   m g h ~ 650 N m/rad (88 kg, 0.75 m above the ankle): at ``effort / 0.1 rad`` (ankle roll
   1000 N m/rad) the lateral sway grows step after step (CoP y 50 mm RMS). The whole-body sway on
@@ -48,7 +48,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from models.mjcf import ContactParams
+from walkgen.models.mjcf import ContactParams
 from walkgen.errors import ConfigError
 
 #: [N m/rad] joint stiffness of the PD servo (every leg joint).
@@ -69,8 +69,8 @@ class ReplayOptions:
     (the command line passes None when a flag is absent); use :meth:`resolved` for the values
     in force. The gains' and armature's defaults depend on the robot: the paper biped has
     :data:`DEFAULT_KP`, :data:`DEFAULT_KD` at every leg joint and :data:`DEFAULT_ARMATURE`;
-    Talos has per-joint gains (:mod:`validate.robots`, kept None here and written out with the
-    result) and :data:`validate.robots.TALOS_ARMATURE`. A number given for ``kp`` or ``kd``
+    Talos has per-joint gains (:mod:`walkgen.validation.robots`, kept None here and written out with the
+    result) and :data:`walkgen.validation.robots.TALOS_ARMATURE`. A number given for ``kp`` or ``kd``
     applies to every actuated joint.
     """
 
@@ -109,7 +109,7 @@ class ReplayOptions:
         out = replace(self, settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
         if self.robot is None:
             return out
-        from validate.robots import replay_robot_class
+        from walkgen.validation.robots import replay_robot_class
 
         cls = replay_robot_class(self.robot)
         return replace(out, kp=cls.default_kp if self.kp is None else float(self.kp),

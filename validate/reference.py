@@ -3,7 +3,7 @@ r"""What the replay tracks: the plan's joint trajectories and the torques that p
 A plan is only a CSV of configurations. From it, at every sample k:
 
 * velocities and accelerations by central differences on the configuration manifold
-  (:func:`planner.discrete.finite_difference_velocity`, ends mirrored, i.e. at rest);
+  (:func:`walkgen.planner.discrete.finite_difference_velocity`, ends mirrored, i.e. at rest);
 * which soles are on the ground, from their heights by forward kinematics (a sole lower than
   ``contact_height`` is down); plans made elsewhere need no contact columns;
 * the planned ground reaction. Its resultant is what the motion needs: with the contact-free
@@ -43,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.discrete import finite_difference_velocity
-from planner.plan import PlanTable
-from validate.robots import SIDE_ORDER, ReplayRobot, replay_robot
+from walkgen.planner.discrete import finite_difference_velocity
+from walkgen.planner.plan import PlanTable
+from walkgen.validation.robots import SIDE_ORDER, ReplayRobot, replay_robot
 
 
 @dataclass(frozen=True)
@@ -74,8 +74,8 @@ class ReplayReference:
 def build_reference(table: PlanTable, robot, mj_model, contact_height: float) -> ReplayReference:
     """Differentiate the plan and compute its planned ground reaction and feed-forward torques.
 
-    ``robot`` is a :class:`~validate.robots.ReplayRobot` or the planner's
-    :class:`~models.robot.Robot` (its registry name picks the replay robot); ``mj_model`` is
+    ``robot`` is a :class:`~walkgen.validation.robots.ReplayRobot` or the planner's
+    :class:`~walkgen.models.robot.Robot` (its registry name picks the replay robot); ``mj_model`` is
     its MuJoCo model (made by that replay robot; contacts are disabled on a copy here).
     """
     import mujoco

@@ -6,10 +6,10 @@ plan; the paper biped's six leg joints, every joint of Talos)::
     tau_j = tau_ff,j + kp (q_ref,j - q_j) + kd (v_ref,j - qdot_j)
 
 applied by MuJoCo ``general`` actuators with ``ctrl = tau_ff + kp q_ref + kd v_ref`` and bias
-``-kp q - kd qdot`` (:func:`models.mjcf.pd_actuator_parameters` form), so the damping is integrated
+``-kp q - kd qdot`` (:func:`walkgen.models.mjcf.pd_actuator_parameters` form), so the damping is integrated
 implicitly by ``implicitfast`` (an explicit PD with these gains on the paper's 1e-4 kg m^2 links
-is unstable at a 1 ms step). Gains: :class:`validate.options.ReplayOptions`, per robot
-:mod:`validate.robots`. Between plan samples q_ref is the cubic Hermite interpolant of
+is unstable at a 1 ms step). Gains: :class:`walkgen.validation.options.ReplayOptions`, per robot
+:mod:`walkgen.validation.robots`. Between plan samples q_ref is the cubic Hermite interpolant of
 (q, q̇), v_ref and tau_ff are linear. After the plan's last sample its posture is held
 (v_ref = 0, last feed-forward) for the settling time.
 
@@ -18,7 +18,7 @@ soft contact, found with ``mj_inverse`` (vertical force balance at rest), so the
 the floor and nothing drops.
 
 Everything robot-specific (model, coordinate conversion, actuated joints, feet, base pose) comes
-from the reference's :class:`~validate.robots.ReplayRobot`; the loop is the same for all.
+from the reference's :class:`~walkgen.validation.robots.ReplayRobot`; the loop is the same for all.
 
 The simulation step is the plan's sample period divided by the smallest whole number that
 brings it to ``options.timestep`` or below, so the state is recorded exactly at the plan's
@@ -47,11 +47,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.mjcf import LEG_JOINTS
-from models.pinocchio_model import PLANAR_COORDINATES
-from validate.options import ReplayOptions
-from validate.reference import ReplayReference
-from validate.robots import SIDE_ORDER, ReplayRobot
+from walkgen.models.mjcf import LEG_JOINTS
+from walkgen.models.pinocchio_model import PLANAR_COORDINATES
+from walkgen.validation.options import ReplayOptions
+from walkgen.validation.reference import ReplayReference
+from walkgen.validation.robots import SIDE_ORDER, ReplayRobot
 
 FALL_REASONS = ("link_touched_ground", "trunk_too_low", "trunk_pitched_over", "trunk_rolled_over",
                 "simulation_unstable")
@@ -151,7 +151,7 @@ def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
 
 def set_pd_gains(m, actuator_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
     """Make each actuator a PD controller with feed-forward: force = ctrl - kp q - kd q̇
-    (:func:`models.mjcf.pd_actuator_parameters`, for any actuators and per-actuator gains)."""
+    (:func:`walkgen.models.mjcf.pd_actuator_parameters`, for any actuators and per-actuator gains)."""
     for a, p, dmp in zip(actuator_ids, kp, kd):
         m.actuator_gainprm[a, :] = 0.0
         m.actuator_gainprm[a, 0] = 1.0
@@ -206,7 +206,7 @@ class _ContactMeter:
 def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None) -> SimTrace:
     """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period).
 
-    ``mj_model`` is the model ``ref.robot`` built (:meth:`~validate.robots.ReplayRobot.load_model`).
+    ``mj_model`` is the model ``ref.robot`` built (:meth:`~walkgen.validation.robots.ReplayRobot.load_model`).
     """
     import mujoco
 

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from models.mjcf import LEG_JOINTS
-from models.pinocchio_model import PLANAR_COORDINATES
-from validate.replay import SimTrace
+from walkgen.models.mjcf import LEG_JOINTS
+from walkgen.models.pinocchio_model import PLANAR_COORDINATES
+from walkgen.validation.replay import SimTrace
 from walkgen.atomic import write_json, write_text
 
 
@@ -50,9 +50,9 @@ class ValidationResult:
 
     walked: bool
     fall_time: float | None  #: [s]
-    fall_reason: str | None  #: one of :data:`validate.replay.FALL_REASONS`
+    fall_reason: str | None  #: one of :data:`walkgen.validation.replay.FALL_REASONS`
     fall_message: str | None  #: human-readable detail of the fall
-    metrics: dict  #: figures of merit, see :func:`validate.metrics.compute_metrics`
+    metrics: dict  #: figures of merit, see :func:`walkgen.validation.metrics.compute_metrics`
     sim: SimTrace  #: the simulated run
     options: dict  #: the replay options in force
     plan: dict = field(default_factory=dict)  #: path, robot, samples, sample period, duration

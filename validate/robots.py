@@ -1,7 +1,7 @@
 r"""The robot-specific parts of the replay, behind one small interface (:class:`ReplayRobot`).
 
-The replay loop (:mod:`validate.replay`), the reference (:mod:`validate.reference`) and the
-figures of merit (:mod:`validate.metrics`) are written once; what differs between robots is here:
+The replay loop (:mod:`walkgen.validation.replay`), the reference (:mod:`walkgen.validation.reference`) and the
+figures of merit (:mod:`walkgen.validation.metrics`) are written once; what differs between robots is here:
 
 * which MuJoCo model to build (:meth:`ReplayRobot.load_model`);
 * how the plan's coordinates (Pinocchio's q, v, a) map to MuJoCo's qpos, qvel, qacc and back;
@@ -14,7 +14,7 @@ figures of merit (:mod:`validate.metrics`) are written once; what differs betwee
 
 Two robots: the planar paper biped (:class:`PlanarReplayRobot`, plan coordinates are MuJoCo's,
 PX -> PZ -> RY root) and Talos (:class:`TalosReplayRobot`, free-flyer root, conversion by
-:class:`models.talos_mujoco.TalosMapping`). :func:`replay_robot_for` picks one from a plan's
+:class:`walkgen.models.talos_mujoco.TalosMapping`). :func:`replay_robot_for` picks one from a plan's
 columns.
 
 Talos gains (:func:`talos_default_gains`): every joint has the stiffness at which the PD alone
@@ -23,7 +23,7 @@ would reach the joint's URDF effort limit at a 0.05 rad error, ``kp = effort / 0
 for the loads their joints carry: a stance ankle carries the whole robot though its own inertia is
 0.01 kg m^2, so a bandwidth rule ``kp = I w^2`` would make it limp. The damping has a derivative
 time of 0.05 s, ``kd = 0.05 s x kp``, so that it damps the whole robot swaying on the stance leg,
-not only the joint's own inertia. The reasons and the sweeps: :mod:`validate.options`.
+not only the joint's own inertia. The reasons and the sweeps: :mod:`walkgen.validation.options`.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from functools import cached_property
 
 import numpy as np
 
-from planner.discrete import rotation_log
-from planner.plan import PLANAR_REQUIRED, PlanTable
-from validate.options import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP
+from walkgen.planner.discrete import rotation_log
+from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable
+from walkgen.validation.options import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP
 from walkgen.errors import ConfigError, PlanFileError
 
 SIDE_ORDER = ("left", "right")
@@ -72,8 +72,8 @@ class ReplayRobot:
     # ------------------------------------------------------------------ models
     @cached_property
     def robot(self):
-        """The planner's :class:`~models.robot.Robot` (Pinocchio model)."""
-        from models.registry import load_robot
+        """The planner's :class:`~walkgen.models.robot.Robot` (Pinocchio model)."""
+        from walkgen.models.registry import load_robot
 
         return load_robot(self.name)
 
@@ -158,8 +158,8 @@ class PlanarReplayRobot(ReplayRobot):
     default_kd = DEFAULT_KD
 
     def __init__(self, name: str = "paper_biped"):
-        from models.mjcf import FLOOR_GEOM, FOOT_GEOMS, LEG_JOINTS, SOLE_SITES
-        from models.pinocchio_model import PLANAR_COORDINATES
+        from walkgen.models.mjcf import FLOOR_GEOM, FOOT_GEOMS, LEG_JOINTS, SOLE_SITES
+        from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 
         self.name = name
         self.coordinate_names = PLANAR_COORDINATES
@@ -169,7 +169,7 @@ class PlanarReplayRobot(ReplayRobot):
         self.torque_groups = {j: (f"l_{j}", f"r_{j}") for j in ("hip", "knee", "ankle")}
 
     def load_model(self, contact, timestep: float, armature: float):
-        from models.mjcf import load_mujoco
+        from walkgen.models.mjcf import load_mujoco
 
         if self.robot.description is None:
             raise PlanFileError(f"robot {self.name!r} has no planar description for the MuJoCo model")
@@ -245,8 +245,8 @@ class TalosReplayRobot(ReplayRobot):
     default_kd = None
 
     def __init__(self):
-        from models.talos import LEG_JOINTS
-        from models.talos_mujoco import FLOOR_GEOM, FOOT_GEOMS
+        from walkgen.models.talos import LEG_JOINTS
+        from walkgen.models.talos_mujoco import FLOOR_GEOM, FOOT_GEOMS
 
         robot = self.robot
         self.coordinate_names = robot.coordinate_names
@@ -270,7 +270,7 @@ class TalosReplayRobot(ReplayRobot):
         self._mapping = None
 
     def load_model(self, contact, timestep: float, armature: float):
-        from models.talos_mujoco import TalosMapping, load_talos_mujoco
+        from walkgen.models.talos_mujoco import TalosMapping, load_talos_mujoco
 
         m = load_talos_mujoco(contact, timestep=timestep, armature=armature)
         self._mapping = TalosMapping.between(self.model, m)

@@ -1,7 +1,7 @@
 """The paper's figures (Figs. 4-7) and two of the validation, as headless PNGs.
 
-Each function takes a :class:`~planner.plan.PlanTable` (and, for the validation figures, a
-:class:`~viz.trace.Validation`), writes one PNG atomically and returns its path. Everything
+Each function takes a :class:`~walkgen.planner.plan.PlanTable` (and, for the validation figures, a
+:class:`~walkgen.viz.trace.Validation`), writes one PNG atomically and returns its path. Everything
 drawn is recomputed from the plan's columns by forward kinematics on the robot's model, so the
 figures also work for plans made elsewhere. Figures are built on :class:`matplotlib.figure.Figure`
 (no pyplot), so no display and no global state are involved.
@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from models.description import SIDES
-from viz.kinematics import base_pitch, base_rpy, contacts, plan_meta, robot_for_plan, stick_pose, support_interval
-from viz.trace import SimTrace, Validation
+from walkgen.models.description import SIDES
+from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, plan_meta, robot_for_plan, stick_pose, support_interval
+from walkgen.viz.trace import SimTrace, Validation
 from walkgen.atomic import atomic_path
 
 DPI = 100

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from models.description import SIDES
-from models.robot import Robot
+from walkgen.models.description import SIDES
+from walkgen.models.robot import Robot
 
 _EPS = 1e-9  # [m] below this, two points are the same point
 
@@ -201,7 +201,7 @@ def plan_meta(plan_path: str | Path) -> dict:
 
 def robot_for(meta: dict) -> Robot:
     """The robot a plan was made for (``plan.json``), or the default robot."""
-    from models import DEFAULT_ROBOT, load_robot
+    from walkgen.models import DEFAULT_ROBOT, load_robot
 
     name = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot") or DEFAULT_ROBOT
     return load_robot(name)
@@ -220,7 +220,7 @@ def robot_for_plan(table, meta: dict | None = None) -> Robot:
     Raises :class:`~walkgen.errors.PlanFileError` if the plan lacks one of the robot's
     configuration columns.
     """
-    from models import load_robot
+    from walkgen.models import load_robot
     from walkgen.errors import PlanFileError
 
     meta = meta or {}

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from models.robot import Robot
+from walkgen.models.robot import Robot
 from walkgen.errors import WalkgenError
 
 #: The transform frame the link frames are placed in: the implicit frame of entity ``world``,
@@ -43,7 +43,7 @@ class UrdfSource:
 
 
 def _talos_source() -> UrdfSource:
-    from models.talos import talos_files
+    from walkgen.models.talos import talos_files
 
     files = talos_files()
     return UrdfSource(Path(files["urdf"]), Path(files["package_dir"]))

@@ -1,14 +1,14 @@
 """A Rerun recording of a plan, and of its simulated replay when there is one.
 
 :func:`record_plan` draws a planar plan as below, a 3D plan (``base_qw`` in its columns: Talos)
-with the robot's URDF meshes (:mod:`viz.recording3d`). One time line, ``time`` (seconds), with
+with the robot's URDF meshes (:mod:`walkgen.viz.recording3d`). One time line, ``time`` (seconds), with
 one sample per plan sample. Entity paths of a planar plan (see :data:`PLAN_ENTITIES` and
 :data:`VALIDATION_ENTITIES`):
 
 - ``world/ground``; ``world/support/left``, ``world/support/right`` (each foot's support area
   while on the ground) and ``world/support/polygon`` (their convex hull);
 - ``world/planned/{trunk,left_leg,right_leg,joints,com,com_ground}``: the planned robot drawn
-  from the model's geometry (:mod:`viz.kinematics`), its centre of mass and its ground projection;
+  from the model's geometry (:mod:`walkgen.viz.kinematics`), its centre of mass and its ground projection;
 - ``world/zmp/desired``, ``world/zmp/planned``: the desired and the planned ZMP on the ground;
 - with a validation: ``world/simulated/...`` (the MuJoCo robot, another colour) and
   ``world/cop/measured``;
@@ -32,10 +32,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from models.description import SIDES
-from planner.plan import read_plan_csv
-from viz.kinematics import contacts, plan_meta, robot_for_plan, stick_pose, support_rectangle
-from viz.trace import Validation, read_validation
+from walkgen.models.description import SIDES
+from walkgen.planner.plan import read_plan_csv
+from walkgen.viz.kinematics import contacts, plan_meta, robot_for_plan, stick_pose, support_rectangle
+from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
 
@@ -127,7 +127,7 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
 
 def make_scene(table, validation: Validation | None = None):
     """The scene of a plan: drawn as segments (planar plans) or with the robot's meshes (3D plans,
-    :class:`viz.recording3d.SpatialScene`). Raises :class:`PlanFileError` when the validation is
+    :class:`walkgen.viz.recording3d.SpatialScene`). Raises :class:`PlanFileError` when the validation is
     of the other kind."""
     if validation is not None and validation.trace.planar != table.planar:
         kinds = {True: "planar", False: "3D"}
@@ -135,7 +135,7 @@ def make_scene(table, validation: Validation | None = None):
                             f"plan {table.path!r} is {kinds[table.planar]}")
     if table.planar:
         return _Scene(table, validation)
-    from viz.recording3d import SpatialScene
+    from walkgen.viz.recording3d import SpatialScene
 
     return SpatialScene(table, validation)
 

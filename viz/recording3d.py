@@ -1,13 +1,13 @@
 """The Rerun recording of a 3D plan (Talos): the robot drawn with its URDF meshes.
 
 The same time line (``time``, seconds, one sample per plan sample) and layout as the planar
-recording (:mod:`viz.recording`). Entity paths (see :data:`SPATIAL_ENTITIES`,
+recording (:mod:`walkgen.viz.recording`). Entity paths (see :data:`SPATIAL_ENTITIES`,
 :data:`SPATIAL_VALIDATION_ENTITIES` and :func:`spatial_joint_entities`):
 
 - ``world/ground``; ``world/support/left``, ``world/support/right`` (each sole's
   ``sole_length`` x ``sole_width`` support area, turned with the foot, while it is on the ground)
   and ``world/support/polygon`` (their convex hull);
-- ``world/planned/robot``: the URDF's visual meshes, static (:mod:`viz.meshes`:
+- ``world/planned/robot``: the URDF's visual meshes, static (:mod:`walkgen.viz.meshes`:
   ``world/planned/robot/visual_geometries/<link>/visual_0``), each in the transform frame
   ``planned/<link>``; ``world/planned/tf/<link>``: that frame's placement in the world at every
   sample, from Pinocchio's forward kinematics of the plan's columns;
@@ -38,12 +38,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from models.description import SIDES
-from viz.kinematics import base_rpy, contacts, link_poses
-from viz.meshes import link_transform_columns, load_meshes
-from viz.recording import (COLORS, COM_GROUND, COP_MEASURED, GROUND, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
+from walkgen.models.description import SIDES
+from walkgen.viz.kinematics import base_rpy, contacts, link_poses
+from walkgen.viz.meshes import link_transform_columns, load_meshes
+from walkgen.viz.recording import (COLORS, COM_GROUND, COP_MEASURED, GROUND, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
                            ZMP_PLANNED, _LIFT, _on_ground, _Scene)
-from viz.trace import Validation
+from walkgen.viz.trace import Validation
 
 #: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
 SIMULATED_TINT = (230, 110, 0, 110)

@@ -22,7 +22,7 @@ def _progress(quiet: bool):
 
 # ---------------------------------------------------------------------- plan
 def cmd_plan(args: argparse.Namespace) -> int:
-    from planner import WalkDescription, plan_walk
+    from walkgen.planner import WalkDescription, plan_walk
 
     flags = {"steps": args.steps, "step_length": args.step_length, "first_foot": args.first_foot,
              "sample_period": args.sample_period, "robot": args.robot}
@@ -65,7 +65,7 @@ def print_plan_summary(plan) -> None:
 
 # ---------------------------------------------------------------------- validate
 def cmd_validate(args: argparse.Namespace) -> int:
-    from validate import ReplayOptions, print_validation_table, validate_plan_file
+    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_file
 
     options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle)
     result = validate_plan_file(args.plan, options, progress=_progress(args.quiet))
@@ -77,7 +77,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- view
 def cmd_view(args: argparse.Namespace) -> int:
-    from viz.recording import record_plan
+    from walkgen.viz.recording import record_plan
 
     path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn)
     if path is not None:
