@@ -9,7 +9,9 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import json
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,12 +102,27 @@ class Plan:
                 "columns": self.columns()}
 
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
-        """Write ``plan.csv`` and ``plan.json`` atomically into ``out_dir``."""
+        """Write ``plan.csv`` and ``plan.json`` atomically into ``out_dir``.
+
+        ``plan.json`` records the SHA-256 of the ``plan.csv`` it describes
+        (``plan_csv_sha256``), so that a reader can tell whether the two belong together.
+        """
         out_dir = Path(out_dir)
         csv_path, json_path = out_dir / "plan.csv", out_dir / "plan.json"
-        write_text(csv_path, self.to_csv_text())
-        write_json(json_path, self.to_json())
+        text = self.to_csv_text()
+        write_text(csv_path, text)
+        write_json(json_path, {**self.to_json(), "plan_csv_sha256": sha256_text(text)})
         return csv_path, json_path
+
+
+def sha256_text(text: str) -> str:
+    """Hex SHA-256 of ``text`` as written to a file (UTF-8)."""
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def library_versions() -> dict:
@@ -124,6 +141,8 @@ class PlanTable:
     path: str
     columns: dict  #: name -> (T,) array
     coordinate_names: tuple  #: the configuration columns present, in file order
+    sha256: str | None = None  #: SHA-256 of the file read (None for a table made in memory)
+    meta: dict | None = None  #: the ``plan.json`` written with this plan, None if there is none
 
     @property
     def t(self) -> np.ndarray:
@@ -177,7 +196,7 @@ def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
     if not rows:
         raise PlanFileError(f"plan file {str(path)!r} is empty")
     header = [h.strip() for h in rows[0]]
-    body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+    body = [(i + 2, r) for i, r in enumerate(rows[1:]) if r and any(c.strip() for c in r)]
     spatial = "base_qw" in header
     if required is None:
         required = (("t", *SPATIAL_BASE, "zmp_ref_x", "zmp_ref_y") if spatial else PLANAR_REQUIRED[:-1])
@@ -187,31 +206,66 @@ def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
                             f"{', '.join(missing)}; it has: {', '.join(header)}")
     if len(body) < 3:
         raise PlanFileError(f"plan file {str(path)!r} has {len(body)} samples; at least 3 are needed")
-    try:
-        data = np.array([[float(c) for c in r] for r in body])
-    except ValueError as exc:
-        raise PlanFileError(f"plan file {str(path)!r} has a non-numeric value: {exc}") from None
-    if data.shape[1] != len(header):
-        raise PlanFileError(f"plan file {str(path)!r}: rows have {data.shape[1]} values for {len(header)} columns")
+    data = np.empty((len(body), len(header)))
+    for k, (line, r) in enumerate(body):
+        if len(r) != len(header):
+            raise PlanFileError(f"plan file {str(path)!r}, line {line}: {len(r)} values for {len(header)} columns "
+                                f"(a truncated or damaged row?)")
+        for j, c in enumerate(r):
+            try:
+                data[k, j] = float(c)
+            except ValueError:
+                raise PlanFileError(f"plan file {str(path)!r}, line {line}, column {header[j]!r}: "
+                                    f"{c!r} is not a number") from None
     if not np.all(np.isfinite(data)):
-        bad = header[int(np.argwhere(~np.isfinite(data))[0, 1])]
-        raise PlanFileError(f"plan file {str(path)!r} has non-finite values in column {bad!r}")
+        k, j = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
+        raise PlanFileError(f"plan file {str(path)!r}, line {body[k][0]}, column {header[j]!r}: "
+                            f"non-finite value {data[k, j]}")
     cols = {name: data[:, i] for i, name in enumerate(header)}
     t = cols["t"]
     dt = np.diff(t)
     if np.any(dt <= 0):
         k = int(np.argmax(dt <= 0))
-        raise PlanFileError(f"plan file {str(path)!r}: time does not increase at row {k + 2} (t = {t[k + 1]} s)")
+        raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time does not increase "
+                            f"(t = {t[k + 1]} s after {t[k]} s)")
     if np.max(np.abs(dt - dt.mean())) > 1e-6 * max(dt.mean(), 1e-9) + 1e-9:
         k = int(np.argmax(np.abs(dt - dt.mean())))
-        raise PlanFileError(f"plan file {str(path)!r}: time is not uniformly sampled (step {dt[k]:.6g} s at "
-                            f"row {k + 2}, mean {dt.mean():.6g} s)")
+        raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time is not uniformly sampled "
+                            f"(step {dt[k]:.6g} s, mean {dt.mean():.6g} s)")
     if spatial:
         joints = tuple(h for h in header if h not in ("t", *SPATIAL_BASE) and not _is_extra(h))
         names = (*SPATIAL_BASE, *joints)
     else:
         names = PLANAR_REQUIRED[1:10]
-    return PlanTable(str(path), cols, names)
+    digest = sha256_file(path)
+    return PlanTable(str(path), cols, names, sha256=digest, meta=read_plan_meta(path, digest))
+
+
+def read_plan_meta(csv_path: str | Path, digest: str) -> dict | None:
+    """The ``plan.json`` beside ``csv_path`` if there is one, checked to belong to it.
+
+    A plan made elsewhere has none (None is returned). A ``plan.json`` whose recorded
+    ``plan_csv_sha256`` differs from ``digest`` (or that records none) describes another plan:
+    :class:`PlanFileError`, since combining the two would silently mix two walks.
+    """
+    from walkgen.errors import PlanFileError
+
+    path = Path(csv_path).with_name("plan.json")
+    if not path.is_file():
+        return None
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise PlanFileError(f"cannot read {str(path)!r} beside the plan: {exc}") from None
+    if not isinstance(meta, dict):
+        raise PlanFileError(f"{str(path)!r} beside the plan is not a JSON object")
+    recorded = meta.get("plan_csv_sha256")
+    if recorded != digest:
+        why = "records no plan_csv_sha256" if recorded is None else \
+            f"was written for another plan.csv (sha256 {str(recorded)[:12]}…, this one {digest[:12]}…)"
+        raise PlanFileError(f"{str(path)!r} does not belong to {str(csv_path)!r}: it {why}; re-plan, "
+                            f"or move the plan.csv to a folder of its own")
+    return meta
 
 
 def _is_extra(name: str) -> bool:

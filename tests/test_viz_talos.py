@@ -270,14 +270,21 @@ def test_without_plan_json_the_robot_comes_from_the_columns(short_talos_plan, tm
     assert np.array_equal(rrd.times["/world/planned/tf/leg_right_6_link"], _plan_times_ns(plan_csv))
 
 
-def test_a_stale_plan_json_does_not_pick_a_planar_robot(short_talos_plan, tmp_path):
-    from walkgen.viz.kinematics import plan_meta, robot_for_plan
+def test_a_plan_json_of_another_plan_is_refused(short_talos_plan, tmp_path):
+    from walkgen.viz.kinematics import robot_for_plan
 
     plan_csv = tmp_path / "plan.csv"
     shutil.copy(short_talos_plan[1], plan_csv)
     (tmp_path / "plan.json").write_text(json.dumps({"robot": {"name": "paper_biped"}}))
+    with pytest.raises(PlanFileError, match="does not belong .* records no plan_csv_sha256"):
+        read_plan_csv(plan_csv)
+    stale = json.loads(short_talos_plan[1].with_name("plan.json").read_text())
+    stale["plan_csv_sha256"] = "0" * 64
+    (tmp_path / "plan.json").write_text(json.dumps(stale))
+    with pytest.raises(PlanFileError, match="written for another plan.csv"):
+        read_plan_csv(plan_csv)
+    (tmp_path / "plan.json").unlink()
     table = read_plan_csv(plan_csv)
-    assert robot_for_plan(table, plan_meta(plan_csv)).name == "talos"
     cols = [c for c in table.columns if c != "leg_left_4_joint"]
     with (tmp_path / "cut.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)

@@ -23,7 +23,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from walkgen.models.description import SIDES
-from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, plan_meta, robot_for_plan, stick_pose, support_interval
+from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, robot_for_plan, stick_pose, support_interval
 from walkgen.viz.trace import SimTrace, Validation
 from walkgen.atomic import atomic_path
 
@@ -69,7 +69,7 @@ class _PlanData:
 
     def __init__(self, table):
         self.table = table
-        self.meta = plan_meta(table.path)
+        self.meta = table.meta or {}
         self.robot = robot_for_plan(table, self.meta)
         self.planar = table.planar
         self.t = table.t

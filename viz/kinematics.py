@@ -15,7 +15,6 @@ Everything here is vectorised over the samples of a plan: arrays are (T, ...).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -186,17 +185,6 @@ def support_interval(robot: Robot, pose: StickPose, contact: dict, axis: int = 0
     none = ~np.isfinite(lo)
     lo[none], hi[none] = np.nan, np.nan
     return lo, hi
-
-
-def plan_meta(plan_path: str | Path) -> dict:
-    """``plan.json`` beside ``plan_path``, or {} when there is none (a plan made elsewhere)."""
-    path = Path(plan_path).with_name("plan.json")
-    if not path.is_file():
-        return {}
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
 
 
 def robot_for(meta: dict) -> Robot:

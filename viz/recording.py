@@ -34,7 +34,7 @@ import rerun.blueprint as rrb
 
 from walkgen.models.description import SIDES
 from walkgen.planner.plan import read_plan_csv
-from walkgen.viz.kinematics import contacts, plan_meta, robot_for_plan, stick_pose, support_rectangle
+from walkgen.viz.kinematics import contacts, robot_for_plan, stick_pose, support_rectangle
 from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
@@ -214,7 +214,7 @@ class _Scene:
         """
         self.table = table
         self.validation = validation
-        self.meta = plan_meta(table.path)
+        self.meta = table.meta or {}
         self.robot = robot_for_plan(table, self.meta)
         self.t = table.t
         self.sim = self.sim_keep = None
