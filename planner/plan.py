@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import platform
@@ -18,7 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
+from typing import NamedTuple
+
 from walkgen.atomic import write_json, write_text
+from walkgen.outputs import PLAN_CSV, PLAN_JSON, remove_stale, sha256_file, sha256_text
+
+
+class PlanFiles(NamedTuple):
+    """What :meth:`Plan.write` wrote, and the stale files of an older plan it removed."""
+
+    csv: Path
+    json: Path
+    removed: tuple = ()
 
 PLANAR_ZMP_COLUMNS = ("zmp_ref_x", "zmp_x")
 SPATIAL_ZMP_COLUMNS = ("zmp_ref_x", "zmp_ref_y", "zmp_x", "zmp_y")
@@ -101,28 +111,34 @@ class Plan:
         return {**self.meta, "method": self.method, "summary": self.summary(), "versions": library_versions(),
                 "columns": self.columns()}
 
-    def write(self, out_dir: str | Path) -> tuple[Path, Path]:
+    def write(self, out_dir: str | Path) -> PlanFiles:
         """Write ``plan.csv`` and ``plan.json`` atomically into ``out_dir``.
 
         ``plan.json`` records the SHA-256 of the ``plan.csv`` it describes
-        (``plan_csv_sha256``), so that a reader can tell whether the two belong together.
+        (``plan_csv_sha256``), so that a reader can tell whether the two belong together. When
+        the folder held another plan, the files made from it (validation, simulated run,
+        figures, recording: :data:`walkgen.outputs.DERIVED_FILES`) are removed; the same plan
+        written again keeps them.
         """
         out_dir = Path(out_dir)
-        csv_path, json_path = out_dir / "plan.csv", out_dir / "plan.json"
+        csv_path, json_path = out_dir / PLAN_CSV, out_dir / PLAN_JSON
         text = self.to_csv_text()
+        digest = sha256_text(text)
+        same_plan = csv_path.is_file() and sha256_file(csv_path) == digest
         write_text(csv_path, text)
-        write_json(json_path, {**self.to_json(), "plan_csv_sha256": sha256_text(text)})
-        return csv_path, json_path
+        write_json(json_path, {**self.to_json(), "plan_csv_sha256": digest})
+        removed = () if same_plan else tuple(remove_stale(out_dir))
+        return PlanFiles(csv_path, json_path, removed)
 
-
-def sha256_text(text: str) -> str:
-    """Hex SHA-256 of ``text`` as written to a file (UTF-8)."""
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    def to_table(self) -> "PlanTable":
+        """This plan as :func:`read_plan_csv` would read it back from :meth:`write`'s files."""
+        text = self.to_csv_text()
+        rows = list(csv.reader(io.StringIO(text)))
+        header, data = rows[0], np.array(rows[1:], dtype=float)
+        cols = {name: data[:, i] for i, name in enumerate(header)}
+        digest = sha256_text(text)
+        return PlanTable(f"<in-memory {self.method} plan>", cols, tuple(self.coordinate_names), sha256=digest,
+                         meta={**self.to_json(), "plan_csv_sha256": digest}, in_memory=True)
 
 
 def library_versions() -> dict:
@@ -143,6 +159,7 @@ class PlanTable:
     coordinate_names: tuple  #: the configuration columns present, in file order
     sha256: str | None = None  #: SHA-256 of the file read (None for a table made in memory)
     meta: dict | None = None  #: the ``plan.json`` written with this plan, None if there is none
+    in_memory: bool = False  #: made by :meth:`Plan.to_table`, not read from a file
 
     @property
     def t(self) -> np.ndarray:
@@ -250,7 +267,7 @@ def read_plan_meta(csv_path: str | Path, digest: str) -> dict | None:
     """
     from walkgen.errors import PlanFileError
 
-    path = Path(csv_path).with_name("plan.json")
+    path = Path(csv_path).with_name(PLAN_JSON)
     if not path.is_file():
         return None
     try:

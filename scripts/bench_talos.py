@@ -46,7 +46,7 @@ def plan(out: Path) -> Path:
     from walkgen.planner import WalkDescription, plan_walk
 
     p = plan_walk(WalkDescription.for_robot("talos"), "bvp")
-    csv_path, _ = p.write(out / "plans/talos")
+    csv_path = p.write(out / "plans/talos").csv
     return csv_path
 
 

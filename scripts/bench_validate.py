@@ -40,7 +40,7 @@ def plan(out: Path, steps: int) -> Path:
     from walkgen.planner import WalkDescription, plan_walk
 
     p = plan_walk(WalkDescription(steps=steps), "bvp")
-    csv_path, _ = p.write(out / f"plans/{steps}_steps")
+    csv_path = p.write(out / f"plans/{steps}_steps").csv
     return csv_path
 
 

@@ -56,38 +56,38 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from walkgen.planner import WalkDescription, plan_walk
-    from walkgen.planner.plan import read_plan_csv
-    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_file
-    from walkgen.viz import read_validation, record_plan, write_figures
+    import walkgen
     from walkgen.cli import print_plan_summary
+    from walkgen.outputs import check_output_dir
+    from walkgen.validation import print_validation_table
+    from walkgen.viz import read_validation, record_plan, write_figures
 
-    out = Path(args.output)
+    out = check_output_dir(args.output)
     # The robot is chosen first: its walk defaults (step length, heights) fill what is not given.
-    robot = {"robot": args.robot} if args.robot else {}
-    walk = WalkDescription.from_toml(args.config, **robot) if args.config else WalkDescription.for_robot(**robot)
-    walk = walk.replace(steps=args.steps)
+    walk = walkgen.walk_description(args.config, robot=args.robot, steps=args.steps)
     n = 5
     start = time.perf_counter()
 
     t0 = _stage(1, n, f"planning {walk.steps} steps of {walk.step_length} m on {walk.robot} (DAE method, bvp) ...")
-    plan = plan_walk(walk, "bvp", progress=_progress)
-    csv_path, _ = plan.write(out)
+    plan = walkgen.plan(walk, progress=_progress)
+    files = plan.write(out)
+    if files.removed:
+        _progress(f"      removed the files of the plan {out} held before: {', '.join(p.name for p in files.removed)}")
     _progress(f"      planned in {time.perf_counter() - t0:.1f} s")
 
     t0 = _stage(2, n, "validating in MuJoCo (PD tracking with feed-forward, foot contact) ...")
-    result = validate_plan_file(csv_path, ReplayOptions(), progress=_progress)
+    table = walkgen.read_plan(files.csv)
+    result = walkgen.validate(table, progress=_progress)
     result.write(out)
     _progress(f"      simulated in {time.perf_counter() - t0:.1f} s: {'walked' if result.walked else 'FELL'}")
 
     t0 = _stage(3, n, "drawing the figures ...")
-    table = read_plan_csv(csv_path)
-    validation = read_validation(out)
+    validation = read_validation(out, table.sha256)
     write_figures(table, out, validation)
     _progress(f"      drawn in {time.perf_counter() - t0:.1f} s")
 
     t0 = _stage(4, n, "writing the Rerun recording ...")
-    record_plan(csv_path, validation_dir=out, output=out / "walk.rrd")
+    record_plan(files.csv, validation_dir=out, output=out / "walk.rrd")
     _progress(f"      written in {time.perf_counter() - t0:.1f} s")
 
     _stage(5, n, f"done in {time.perf_counter() - start:.1f} s")

@@ -183,7 +183,7 @@ def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path):
 
     with pytest.raises(DivergenceError) as info:
         plan_walk(WalkDescription(), "ivp")
-    csv_path, _ = info.value.partial.write(tmp_path)
+    csv_path = info.value.partial.write(tmp_path).csv
     r = validate_plan_file(csv_path)
     assert not r.walked
     # The cut plan ends with the hip running backwards off the feet: the trunk goes down. Which

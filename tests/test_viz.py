@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import shutil
 import struct
@@ -13,10 +14,12 @@ import pytest
 from walkgen.models.description import SIDES
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
+from helpers import write_validation_folder
 
 # ---------------------------------------------------------------------- fixtures
-def _fake_validation(plan_csv, folder, fall_time=None):
-    """A validation folder in ``sim.csv`` format: the plan with small offsets (no simulator needed)."""
+def _fake_validation(plan_csv, folder, fall_time=None, of=None):
+    """A validation folder in ``sim.csv`` format: the plan with small offsets (no simulator needed),
+    recorded as the validation of ``of`` (default: of ``plan_csv``)."""
     table = read_plan_csv(plan_csv)
     c = table.columns
     keep = np.ones(len(table.t), bool) if fall_time is None else table.t <= fall_time
@@ -30,16 +33,10 @@ def _fake_validation(plan_csv, folder, fall_time=None):
     cols["fz_right"] = 180.0 * c["right_contact"]
     for name in table.coordinate_names[3:]:
         cols[f"tau_{name}"] = 20 * np.sin(3 * c["t"] + len(name))
-    folder.mkdir(parents=True, exist_ok=True)
-    with (folder / "sim.csv").open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(cols)
-        writer.writerows(np.column_stack(list(cols.values()))[keep])
     summary = {"walked": fall_time is None, "fall_time": fall_time,
                "fall_reason": None if fall_time is None else "trunk_too_low",
                "metrics": {"cop_zmp_rms_m": 0.0035}}
-    (folder / "validation.json").write_text(json.dumps(summary))
-    return folder
+    return write_validation_folder(folder, of or plan_csv, cols, summary, keep)
 
 
 @pytest.fixture(scope="module")
@@ -55,10 +52,8 @@ def fell_validation(default_plan, tmp_path_factory):
 @pytest.fixture(scope="module")
 def real_validation(default_plan, tmp_path_factory):
     """The real MuJoCo replay of the default plan (skipped until validate/ provides it)."""
-    try:
-        from walkgen.validation import ReplayOptions, validate_plan_file
-    except ImportError as exc:
-        pytest.skip(f"validate is not available yet: {exc}")
+    from walkgen.validation import ReplayOptions, validate_plan_file
+
     out = tmp_path_factory.mktemp("real_validation")
     result = validate_plan_file(default_plan[1], ReplayOptions())
     result.write(out)
@@ -165,8 +160,14 @@ def test_validation_folder_errors(tmp_path):
     with pytest.raises(PlanFileError, match="sim.csv"):
         read_validation(tmp_path)
     (tmp_path / "sim.csv").write_text("t,base_x\n0,0\n")
+    with pytest.raises(PlanFileError, match="sim.csv' is not the simulated run"):
+        read_validation(tmp_path)
+    digest = hashlib.sha256((tmp_path / "sim.csv").read_bytes()).hexdigest()
+    (tmp_path / "validation.json").write_text(json.dumps({"files": {"sim_csv_sha256": digest}}))
     with pytest.raises(PlanFileError, match="missing columns"):
         read_validation(tmp_path)
+    with pytest.raises(PlanFileError, match="records no plan hash"):
+        read_validation(tmp_path, plan_sha256="0" * 64)
 
 
 # ---------------------------------------------------------------------- geometry
@@ -230,7 +231,7 @@ def test_stick_diagram_shows_the_robot_moving(default_plan, tmp_path):
     assert columns.max() - columns.min() > 0.6 * width
 
 
-def test_a_plan_with_only_the_required_columns(default_plan, fake_validation, tmp_path):
+def test_a_plan_with_only_the_required_columns(default_plan, tmp_path):
     """Plans made elsewhere: no plan.json, no planned ZMP, no CoM, no contact flags."""
     from walkgen.planner.plan import PLANAR_REQUIRED
     from walkgen.viz.figures import write_figures
@@ -244,8 +245,9 @@ def test_a_plan_with_only_the_required_columns(default_plan, fake_validation, tm
         writer.writerow(columns)
         writer.writerows(np.column_stack([table.columns[c] for c in columns]))
     minimal = read_plan_csv(tmp_path / "plan.csv")
-    _check_figures(write_figures(minimal, tmp_path, read_validation(fake_validation)), with_validation=True)
-    _, times = _read_rrd(record_plan(tmp_path / "plan.csv", fake_validation))
+    validation = _fake_validation(default_plan[1], tmp_path / "validation", of=tmp_path / "plan.csv")
+    _check_figures(write_figures(minimal, tmp_path, read_validation(validation)), with_validation=True)
+    _, times = _read_rrd(record_plan(tmp_path / "plan.csv", validation))
     assert len(times["/world/support/left"]) == len(table.t)
 
 
@@ -279,7 +281,6 @@ def _run_demo(*args, cwd):
 
 
 def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path):
-    pytest.importorskip("walkgen.validation.api")
     proc = _run_demo("-o", "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = tmp_path / "out"

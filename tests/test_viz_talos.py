@@ -20,6 +20,7 @@ from walkgen.models import load_robot
 from walkgen.models.talos import talos_files
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
+from helpers import write_validation_folder
 
 FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
 
@@ -58,16 +59,10 @@ def _fake_talos_validation(plan_csv, folder, fall_time=None):
     cols["fz_right"] = 450.0 * c["right_contact"]
     for name in table.coordinate_names[7:]:
         cols[f"tau_{name}"] = 20 * np.sin(3 * t + len(name))
-    folder.mkdir(parents=True, exist_ok=True)
-    with (folder / "sim.csv").open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(cols)
-        writer.writerows(np.column_stack(list(cols.values()))[keep])
     fall = None if fall_time is None else {"time_s": fall_time, "reason": "trunk_rolled_over", "message": "test"}
     summary = {"walked": fall_time is None, "fall": fall,
                "metrics": {"cop_x_rms_error_m": 0.004, "peak_torque_Nm": {"leg_left_4_joint": 130.0}}}
-    (folder / "validation.json").write_text(json.dumps(summary))
-    return folder
+    return write_validation_folder(folder, plan_csv, cols, summary, keep)
 
 
 @pytest.fixture(scope="module")
@@ -313,22 +308,18 @@ def test_view_command_on_a_talos_plan(short_talos_plan, fake_talos_validation, d
     # A planar validation on a 3D plan (and the reverse) is bad input, said in one line.
     from walkgen.viz.trace import SIM_REQUIRED
 
-    planar = tmp_path / "planar_validation"
-    planar.mkdir()
-    (planar / "validation.json").write_text(json.dumps({"walked": True}))
-    (planar / "sim.csv").write_text(",".join(SIM_REQUIRED) + "\n" + ",".join("0" * len(SIM_REQUIRED)) + "\n")
+    planar = write_validation_folder(tmp_path / "planar_validation", short_talos_plan[1],
+                                     {c: np.zeros(3) for c in SIM_REQUIRED}, {"walked": True})
     assert main(["view", str(short_talos_plan[1]), "--validation", str(planar), "-o", str(out)]) == 2
     assert "planar run" in capsys.readouterr().err
+    # The validation of another plan is refused by its recorded plan hash, before anything is drawn.
     assert main(["view", str(default_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 2
-    assert "3D run" in capsys.readouterr().err
+    assert "is of another plan" in capsys.readouterr().err
 
 
 def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
     """The MuJoCo replay of the short walk, as ``walkgen validate`` writes it, records too."""
-    try:
-        from walkgen.validation import ReplayOptions, validate_plan_file
-    except ImportError as exc:
-        pytest.skip(f"validate is not available: {exc}")
+    from walkgen.validation import ReplayOptions, validate_plan_file
     from walkgen.viz.recording import record_plan
     from walkgen.viz.recording3d import SPATIAL_VALIDATION_ENTITIES
 
@@ -367,7 +358,6 @@ def test_main_job_with_talos(tmp_path):
     import sys
     from pathlib import Path
 
-    pytest.importorskip("walkgen.validation.api")
     script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
     env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
     proc = subprocess.run([sys.executable, str(script), "--robot", "talos", "--steps", "2", "-o", "out"],

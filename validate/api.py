@@ -74,7 +74,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         fall_reason=None if fall is None else fall.reason,
         fall_message=None if fall is None else fall.message,
         metrics=metrics, sim=sim, options=options_out,
-        plan={"path": str(table.path), "robot": rr.name, "samples": int(table.t.size), "sample_period_s": h,
+        plan={"path": str(table.path), "in_memory": table.in_memory, "sha256": table.sha256, "robot": rr.name,
+              "samples": int(table.t.size), "sample_period_s": h,
               "duration_s": float(table.t[-1] - table.t[0])},
         torque_groups=dict(rr.torque_groups))
 

@@ -4,8 +4,8 @@
 
     {"walked": bool, "fall": null | {"time_s", "reason", "message"}, "followed_plan": bool,
      "tracking_issue": null | str, "metrics": {...},
-     "options": {...}, "plan": {"path", "samples", "sample_period_s", "duration_s"},
-     "files": {"sim_csv": "sim.csv"}, "versions": {...}}
+     "options": {...}, "plan": {"path", "sha256", "robot", "samples", "sample_period_s", "duration_s"},
+     "files": {"sim_csv": "sim.csv", "sim_csv_sha256"}, "versions": {...}}
 
 ``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
 ``t``, the plan's coordinate columns (3D: base pose and joints, Pinocchio's convention, as in
@@ -28,6 +28,8 @@ from walkgen.models.mjcf import LEG_JOINTS
 from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 from walkgen.validation.replay import SimTrace
 from walkgen.atomic import write_json, write_text
+from walkgen.errors import OutputError
+from walkgen.outputs import PLAN_CSV, SIM_CSV, VALIDATION_JSON, check_output_dir, sha256_file, sha256_text
 
 
 def sim_columns(coordinate_names: tuple, actuated: tuple) -> tuple:
@@ -96,7 +98,7 @@ class ValidationResult:
         return {"walked": self.walked, "fall": fall, "followed_plan": self.followed_plan,
                 "tracking_issue": self.tracking_issue if self.walked else None,
                 "metrics": _finite(self.metrics), "options": self.options,
-                "plan": self.plan, "files": {"sim_csv": "sim.csv"}, "versions": _versions()}
+                "plan": self.plan, "versions": _versions()}
 
     def sim_csv_text(self) -> str:
         s = self.sim
@@ -111,13 +113,38 @@ class ValidationResult:
     def write(self, out_dir: str | Path | None = None) -> Path:
         """Write ``validation.json`` and ``sim.csv`` atomically into ``out_dir``.
 
-        ``out_dir`` None means the plan's folder. Returns the path of ``validation.json``.
+        ``out_dir`` None means the plan's folder (a plan read from a file only).
+        ``validation.json`` records the SHA-256 of the plan replayed (``plan.sha256``) and of the
+        ``sim.csv`` written with it (``files.sim_csv_sha256``). Raises
+        :class:`~walkgen.errors.OutputError` before writing anything if ``out_dir`` holds
+        another plan's ``plan.csv`` (see :func:`check_validation_folder`). Returns the path of
+        ``validation.json``.
         """
-        folder = Path(out_dir) if out_dir is not None else Path(self.plan.get("path") or "plan.csv").parent
-        json_path = folder / "validation.json"
-        write_text(folder / "sim.csv", self.sim_csv_text())
-        write_json(json_path, self.to_json())
-        return json_path
+        if out_dir is None:
+            if self.plan.get("in_memory") or not self.plan.get("path"):
+                raise OutputError("an in-memory plan's validation needs an output folder: result.write(FOLDER)")
+            out_dir = Path(self.plan["path"]).parent
+        folder = check_validation_folder(out_dir, self.plan.get("sha256"))
+        text = self.sim_csv_text()
+        out = self.to_json()
+        out["files"] = {"sim_csv": SIM_CSV, "sim_csv_sha256": sha256_text(text)}
+        write_text(folder / SIM_CSV, text)
+        write_json(folder / VALIDATION_JSON, out)
+        return folder / VALIDATION_JSON
+
+
+def check_validation_folder(out_dir: str | Path, plan_sha256: str | None) -> Path:
+    """A writable folder for a validation of the plan with SHA-256 ``plan_sha256``.
+
+    A folder that holds a ``plan.csv`` of another plan is refused
+    (:class:`~walkgen.errors.OutputError`): its validation would be read as that plan's.
+    """
+    folder = check_output_dir(out_dir, "validation folder")
+    there = folder / PLAN_CSV
+    if plan_sha256 is not None and there.is_file() and sha256_file(there) != plan_sha256:
+        raise OutputError(f"{str(folder)!r} holds another plan's {PLAN_CSV}; its validation would be read as "
+                          f"that plan's. Write into the plan's own folder or an empty one")
+    return folder
 
 
 def _finite(obj):

@@ -38,6 +38,7 @@ from walkgen.viz.kinematics import contacts, robot_for_plan, stick_pose, support
 from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
+from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
 
 TIMELINE = "time"
 SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
@@ -95,21 +96,35 @@ def joint_entities(joint_names, validation: bool) -> list[str]:
 
 # ---------------------------------------------------------------------- public entry
 def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None, output: str | Path | None = None,
-                spawn: bool = False) -> Path | None:
-    """Write the recording of ``plan_path`` (and of the validation in ``validation_dir``).
+                spawn: bool = False, with_validation: bool = True) -> Path | None:
+    """Write the recording of ``plan_path`` and of its validation.
+
+    The validation is read from ``validation_dir``, or, when that is None, from the plan's own
+    folder if it holds a ``validation.json``; ``with_validation=False`` draws the plan alone.
+    A validation of another plan is refused (:class:`~walkgen.errors.PlanFileError`), and so
+    is a ``plan.json`` of another plan. The recording records the plan's SHA-256 as the
+    recording property ``walkgen`` (``plan_csv_sha256``, and the validation's folder).
 
     Saved headless to ``output`` (default: ``walk.rrd`` beside the plan), atomically, and its
     path returned; with ``spawn`` the Rerun viewer is opened instead and None returned.
     Raises :class:`~walkgen.errors.PlanFileError` for an unreadable plan or validation folder,
-    :class:`~walkgen.errors.WalkgenError` when ``spawn`` cannot start the viewer.
+    :class:`~walkgen.errors.OutputError` for an output that cannot be written (checked before
+    any drawing), :class:`~walkgen.errors.WalkgenError` when ``spawn`` cannot start the viewer.
     """
+    output = Path(output) if output is not None else Path(plan_path).with_name(RECORDING)
+    if not spawn:
+        check_output_file(output, "recording")
     table = read_plan_csv(plan_path)
-    validation = read_validation(validation_dir) if validation_dir is not None else None
+    if with_validation and validation_dir is None and (Path(plan_path).parent / VALIDATION_JSON).is_file():
+        validation_dir = Path(plan_path).parent
+    validation = read_validation(validation_dir, table.sha256) if with_validation and validation_dir is not None \
+        else None
     scene = make_scene(table, validation)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     blueprint = scene.blueprint()
     if spawn:
         _spawn_viewer(rec, blueprint)
+        _log_provenance(rec, table, validation)
         scene.log(rec)
         try:
             rec.flush(timeout_sec=SPAWN_FLUSH_TIMEOUT)  # a viewer that died must not hang the command
@@ -117,12 +132,20 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
             raise WalkgenError(f"the Rerun viewer did not take the recording ({exc}); write the recording "
                                f"instead (without --spawn) and open it with: rerun FILE.rrd") from None
         return None
-    output = Path(output) if output is not None else Path(plan_path).with_name("walk.rrd")
     with atomic_path(output) as tmp:
         rec.save(tmp, default_blueprint=blueprint)
+        _log_provenance(rec, table, validation)
         scene.log(rec)
         rec.disconnect()  # writes the footer; the file is complete only after this
     return output
+
+
+def _log_provenance(rec, table, validation: Validation | None) -> None:
+    """Which files the recording was made from, as the recording property ``walkgen``."""
+    values = {"plan_csv": str(table.path), "plan_csv_sha256": table.sha256 or ""}
+    if validation is not None:
+        values["validation"] = str(validation.folder)
+    rr.send_property("walkgen", rr.AnyValues(**values), recording=rec)
 
 
 def make_scene(table, validation: Validation | None = None):

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from walkgen.errors import PlanFileError
+from walkgen.outputs import SIM_CSV, VALIDATION_JSON, sha256_file
 
 SIM_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee",
                 "r_ankle", "cop_x", "cop_y", "fz_left", "fz_right")
@@ -114,12 +115,17 @@ def read_sim_csv(path: str | Path) -> SimTrace:
     return SimTrace(str(path), {name: data[:, i] for i, name in enumerate(header)})
 
 
-def read_validation(folder: str | Path) -> Validation:
-    """Read a validation folder: ``validation.json`` and ``sim.csv``."""
+def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Validation:
+    """Read a validation folder: ``validation.json`` and ``sim.csv``, checked to belong together.
+
+    ``sim.csv`` must have the SHA-256 that ``validation.json`` recorded for it, and, when
+    ``plan_sha256`` is given, ``validation.json`` must be of that plan: otherwise
+    :class:`PlanFileError`, since the two runs would be drawn as one.
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise PlanFileError(f"validation folder {str(folder)!r} does not exist")
-    summary_path = folder / "validation.json"
+    summary_path = folder / VALIDATION_JSON
     if not summary_path.is_file():
         raise PlanFileError(f"validation folder {str(folder)!r} has no validation.json "
                             f"(write one with: walkgen validate PLAN.csv -o {folder})")
@@ -127,4 +133,15 @@ def read_validation(folder: str | Path) -> Validation:
         summary = json.loads(summary_path.read_text())
     except (OSError, ValueError) as exc:
         raise PlanFileError(f"cannot read {str(summary_path)!r}: {exc}") from None
-    return Validation(str(folder), summary, read_sim_csv(folder / "sim.csv"))
+    recorded = (summary.get("plan") or {}).get("sha256")
+    if plan_sha256 is not None and recorded != plan_sha256:
+        why = "records no plan hash" if recorded is None else \
+            f"is of another plan (sha256 {str(recorded)[:12]}…, this plan {plan_sha256[:12]}…)"
+        raise PlanFileError(f"the validation in {str(folder)!r} {why}; validate this plan again "
+                            f"(walkgen validate PLAN.csv -o {folder})")
+    sim_path = folder / SIM_CSV
+    sim_digest = (summary.get("files") or {}).get("sim_csv_sha256")
+    if sim_path.is_file() and sha256_file(sim_path) != sim_digest:
+        raise PlanFileError(f"{str(sim_path)!r} is not the simulated run that {str(summary_path)!r} describes "
+                            f"(its SHA-256 differs from the one recorded); validate the plan again")
+    return Validation(str(folder), summary, read_sim_csv(sim_path))

@@ -12,6 +12,17 @@ import sys
 from pathlib import Path
 
 from walkgen.errors import DivergenceError, WalkgenError
+from walkgen.outputs import check_output_dir
+
+
+def package_version() -> str:
+    """The installed walkgen's version (from the package metadata)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("walkgen")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
 
 
 def _progress(quiet: bool):
@@ -29,7 +40,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     flags = {k: v for k, v in flags.items() if v is not None}
     data = WalkDescription.read_toml(args.config) if args.config else {}
     walk = WalkDescription.from_mapping({**data, **flags}, source=args.config or "command line")
-    out = Path(args.output)
+    out = check_output_dir(args.output)
     progress = _progress(args.quiet)
     progress(f"planning {walk.steps} steps of {walk.step_length} m on {walk.robot} by {args.method} ...")
     try:
@@ -39,9 +50,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
             exc.partial.write(out)
             print(f"partial plan up to t = {exc.partial.t[-1]:.3f} s written to {out}", file=sys.stderr)
         raise
-    csv_path, json_path = plan.write(out)
+    files = plan.write(out)
     print_plan_summary(plan)
-    print(f"wrote {csv_path} and {json_path}")
+    print(f"wrote {files.csv} and {files.json}")
+    if files.removed:
+        print(f"removed the files of the plan {out} held before: {', '.join(p.name for p in files.removed)}")
     return 0
 
 
@@ -65,11 +78,15 @@ def print_plan_summary(plan) -> None:
 
 # ---------------------------------------------------------------------- validate
 def cmd_validate(args: argparse.Namespace) -> int:
-    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_file
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
+    from walkgen.validation.result import check_validation_folder
 
     options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle)
-    result = validate_plan_file(args.plan, options, progress=_progress(args.quiet))
-    path = result.write(args.output)
+    table = read_plan_csv(args.plan)
+    out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
+    result = validate_plan_table(table, options, progress=_progress(args.quiet))
+    path = result.write(out)
     print_validation_table(result)
     print(f"wrote {path}")
     return 0 if result.walked else 1
@@ -79,7 +96,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     from walkgen.viz.recording import record_plan
 
-    path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn)
+    path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn,
+                       with_validation=not args.no_validation)
     if path is not None:
         print(f"wrote {path}; open it with: rerun {path}")
     return 0
@@ -88,6 +106,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="walkgen", description="Biped walking patterns by the DAE method "
                                      "(Kang, Park, Yim 2005): plan, validate in MuJoCo, view in Rerun.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plan", help="plan a walk (the paper's DAE method)")
@@ -121,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("view", help="write (or show) a Rerun recording of a plan")
     p.add_argument("plan", help="plan.csv")
-    p.add_argument("--validation", default=None, help="folder with validation.json and the simulated run")
+    p.add_argument("--validation", default=None, help="folder with validation.json and the simulated run "
+                   "(default: the plan's folder, when it holds a validation of this plan)")
+    p.add_argument("--no-validation", action="store_true", help="draw the plan alone")
     p.add_argument("-o", "--output", default=None, help="recording path (default: walk.rrd beside the plan)")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer instead of saving")
     p.set_defaults(func=cmd_view)

@@ -31,6 +31,10 @@ class PlanFileError(WalkgenError):
     """A plan file that cannot be used: missing, missing columns, non-uniform time."""
 
 
+class OutputError(WalkgenError):
+    """An output location that cannot be written: a file where a folder is needed, no permission."""
+
+
 class ConvergenceError(WalkgenError):
     """An iterative solver that stopped before reaching its tolerance."""
 

@@ -1,0 +1,174 @@
+"""Outputs that belong together, and bad output locations refused before the work.
+
+Every file records the plan it came from (SHA-256 of plan.csv); validate and view refuse to
+combine files of different plans, a new plan removes the stale files of the old one, and an
+output location that cannot be written is exit 2 with one line, before planning or simulating.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+
+import pytest
+
+from helpers import write_validation_folder
+from walkgen.cli import main
+from walkgen.errors import PlanFileError
+from walkgen.planner.plan import read_plan_csv
+
+
+def _sha(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def validated(default_plan, tmp_path_factory):
+    """A folder as the main job leaves it: plan.csv, plan.json, validation.json, sim.csv."""
+    folder = tmp_path_factory.mktemp("validated")
+    for name in ("plan.csv", "plan.json"):
+        shutil.copy(default_plan[1].with_name(name), folder / name)
+    assert main(["validate", str(folder / "plan.csv"), "-q"]) == 0
+    return folder
+
+
+def _user_error(capsys, *fragments):
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1, err
+    for f in fragments:
+        assert f in err, err
+    return err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    from importlib.metadata import version
+
+    assert capsys.readouterr().out.strip() == f"walkgen {version('walkgen')}"
+
+
+def test_every_output_records_the_plan_it_came_from(validated):
+    plan_sha = _sha(validated / "plan.csv")
+    assert json.loads((validated / "plan.json").read_text())["plan_csv_sha256"] == plan_sha
+    summary = json.loads((validated / "validation.json").read_text())
+    assert summary["plan"]["sha256"] == plan_sha
+    assert summary["files"]["sim_csv_sha256"] == _sha(validated / "sim.csv")
+
+
+def test_view_picks_up_the_validation_beside_the_plan_and_records_the_hash(validated, tmp_path, capsys):
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "walk.rrd"
+    assert main(["view", str(validated / "plan.csv"), "-o", str(out)]) == 0
+    paths = {str(p) for p in RrdReader(out).store().schema().entity_paths()}
+    assert any(p.startswith("/world/simulated") for p in paths)
+    props = [c.to_record_batch() for c in RrdReader(out).store().stream().collect().stream()
+             if str(c.entity_path) == "/__properties/walkgen"]
+    assert props[0].column("plan_csv_sha256").to_pylist() == [[_sha(validated / "plan.csv")]]
+    assert props[0].column("validation").to_pylist() == [[str(validated)]]
+    # --no-validation draws the plan alone.
+    assert main(["view", str(validated / "plan.csv"), "--no-validation", "-o", str(out)]) == 0
+    paths = {str(p) for p in RrdReader(out).store().schema().entity_paths()}
+    assert not any(p.startswith("/world/simulated") for p in paths)
+
+
+def test_a_new_plan_removes_the_old_plans_files_and_the_same_plan_keeps_them(validated, tmp_path, capsys):
+    folder = tmp_path / "out"
+    shutil.copytree(validated, folder)
+    (folder / "fig4_desired_zmp.png").write_bytes(b"old figure")
+    (folder / "notes.txt").write_text("the user's own file")
+    assert main(["plan", "-o", str(folder), "-q"]) == 0  # the same walk: the same plan.csv, bit for bit
+    assert (folder / "validation.json").is_file() and (folder / "fig4_desired_zmp.png").is_file()
+    capsys.readouterr()
+    assert main(["plan", "--steps", "2", "-o", str(folder), "-q"]) == 0
+    assert "removed the files of the plan" in capsys.readouterr().out
+    left = sorted(p.name for p in folder.iterdir())
+    assert left == ["notes.txt", "plan.csv", "plan.json"]
+
+
+def test_validate_refuses_a_folder_of_another_plan_before_simulating(validated, ten_step_plan, tmp_path, capsys):
+    start = time.perf_counter()
+    assert main(["validate", str(ten_step_plan[1]), "-o", str(validated), "-q"]) == 2
+    _user_error(capsys, "holds another plan's plan.csv")
+    assert time.perf_counter() - start < 5  # refused before the 11 s walk was replayed
+
+
+def test_view_refuses_a_validation_of_another_plan(validated, ten_step_plan, tmp_path, capsys):
+    assert main(["view", str(ten_step_plan[1]), "--validation", str(validated), "-o", str(tmp_path / "x.rrd")]) == 2
+    _user_error(capsys, "is of another plan")
+    assert not (tmp_path / "x.rrd").exists()
+    # A sim.csv swapped under validation.json is refused too.
+    folder = tmp_path / "swapped"
+    shutil.copytree(validated, folder)
+    sim = (folder / "sim.csv").read_text().splitlines()
+    (folder / "sim.csv").write_text("\n".join(sim[:-5]) + "\n")
+    assert main(["view", str(folder / "plan.csv"), "-o", str(tmp_path / "x.rrd")]) == 2
+    _user_error(capsys, "is not the simulated run")
+
+
+def test_a_plan_json_of_another_plan_is_refused(validated, tmp_path, capsys):
+    folder = tmp_path / "mixed"
+    shutil.copytree(validated, folder)
+    meta = json.loads((folder / "plan.json").read_text())
+    meta["plan_csv_sha256"] = "0" * 64
+    (folder / "plan.json").write_text(json.dumps(meta))
+    with pytest.raises(PlanFileError, match="written for another plan.csv"):
+        read_plan_csv(folder / "plan.csv")
+    assert main(["validate", str(folder / "plan.csv"), "-q"]) == 2
+    _user_error(capsys, "does not belong")
+
+
+@pytest.mark.parametrize("target, cause", [
+    ("file", "is an existing file, not a folder"),
+    ("file/sub", "is a file, not a folder"),
+    ("/sys/walkgen-out", "cannot write into output folder"),  # a read-only filesystem
+])
+def test_plan_into_an_unwritable_place_is_refused_before_planning(tmp_path, capsys, target, cause):
+    (tmp_path / "file").write_text("x")
+    out = target if target.startswith("/") else str(tmp_path / target)
+    start = time.perf_counter()
+    assert main(["plan", "-o", out]) == 2
+    err = _user_error(capsys, cause)
+    assert "newton" not in err and time.perf_counter() - start < 2
+
+
+def test_validate_and_view_into_an_unwritable_place_are_refused(validated, tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    start = time.perf_counter()
+    assert main(["validate", str(validated / "plan.csv"), "-o", str(tmp_path / "file"), "-q"]) == 2
+    _user_error(capsys, "is an existing file, not a folder")
+    assert main(["view", str(validated / "plan.csv"), "-o", str(tmp_path)]) == 2
+    _user_error(capsys, "is an existing folder; give a file name")
+    assert main(["view", str(validated / "plan.csv"), "-o", "/sys/walkgen.rrd"]) == 2
+    _user_error(capsys, "cannot write into folder of the recording")
+    assert time.perf_counter() - start < 3
+    assert (tmp_path / "file").read_text() == "x"
+
+
+def test_a_csv_cut_mid_row_names_the_line(default_plan, tmp_path, capsys):
+    lines = default_plan[1].read_text().splitlines()
+    cut = "\n".join(lines[:40]) + "\n" + lines[40][: len(lines[40]) // 2]
+    (tmp_path / "plan.csv").write_text(cut)
+    assert main(["validate", str(tmp_path / "plan.csv"), "-q"]) == 2
+    _user_error(capsys, "line 41:", "values for", "columns")
+    cells = lines[10].split(",")
+    cells[3] = "1.2.3"
+    bad = lines[:10] + [",".join(cells)] + lines[11:]
+    (tmp_path / "plan.csv").write_text("\n".join(bad) + "\n")
+    assert main(["validate", str(tmp_path / "plan.csv"), "-q"]) == 2
+    header = lines[0].split(",")
+    _user_error(capsys, "line 11", f"column {header[3]!r}", "'1.2.3' is not a number")
+
+
+def test_fake_validation_helper_matches_what_validate_writes(validated, tmp_path):
+    """The helper other tests use writes what ``read_validation`` accepts for the same plan."""
+    from walkgen.viz.trace import read_validation
+
+    summary = json.loads((validated / "validation.json").read_text())
+    trace = read_validation(validated, _sha(validated / "plan.csv")).trace
+    folder = write_validation_folder(tmp_path / "v", validated / "plan.csv", trace.columns, summary)
+    assert read_validation(folder, _sha(validated / "plan.csv")).walked
