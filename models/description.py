@@ -4,7 +4,7 @@ Both the Pinocchio model (:mod:`walkgen.models.pinocchio_model`) and the MuJoCo 
 (:mod:`walkgen.models.mjcf`) are generated from a :class:`PlanarBiped`, so masses and lengths are
 never typed twice.
 
-Geometry (DESIGN.md conventions): x forward, z up, y to the robot's left. Each link is a
+Geometry (the conventions of ``docs/conventions.md``): x forward, z up, y to the robot's left. Each link is a
 straight segment with its centre of mass at its middle and its joints at its ends; the hips sit
 at the bottom of the trunk; the foot link runs from the ankle straight down to a flat sole,
 centred under the ankle; both legs lie in the same plane. With all angles zero the limbs hang

@@ -5,7 +5,7 @@ masses, lengths and inertias are never typed twice; ``tests/test_mjcf.py`` check
 agree (masses, centres of mass, inertias, forward kinematics, mass matrix, contact-free inverse
 dynamics) at random configurations to 1e-9.
 
-Structure (DESIGN.md conventions, x forward, z up, rotations about +y)::
+Structure (``docs/conventions.md``: x forward, z up, rotations about +y)::
 
     world ── floor (plane)
           └─ trunk      joints base_x (slide x), base_z (slide z), base_pitch (hinge y);
@@ -27,7 +27,7 @@ input, see :func:`pd_actuator_parameters`; the damping term then enters MuJoCo's
 integration.
 
 Contact parameters (:class:`ContactParams`) come from MuJoCo's documentation and from the
-settings checked on this machine (API notes, "MuJoCo 4"); ``models/README.md`` says where each
+settings checked on this machine (``docs/library-notes.md``, "MuJoCo"); ``models/README.md`` says where each
 one comes from.
 """
 
@@ -58,7 +58,7 @@ class ContactParams:
 
     Defaults: a soft contact stiff enough that the feet sink well under a millimetre under the
     robot's weight, yet with a time constant at least twice the simulation step (MuJoCo's
-    stability rule for ``solref``). The friction coefficient, 1.0 (API notes; rubber on a hard
+    stability rule for ``solref``). The friction coefficient, 1.0 (``docs/library-notes.md``; rubber on a hard
     floor), is 3 times the largest ratio |F_x| / F_z the default walks need (0.33). See
     ``models/README.md`` for the origin of each value.
     """

@@ -1,7 +1,7 @@
 """A robot as the planner sees it: a Pinocchio model plus the names that give it meaning.
 
 The planner's core is written against :class:`Robot` only, so the same DAE solver serves the
-planar paper biped and a 3D humanoid (issue 6): what differs is which frames are constrained,
+planar paper biped and a 3D humanoid: what differs is which frames are constrained,
 which coordinates are independent and how many ZMP rows there are.
 """
 

@@ -94,7 +94,7 @@ def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray, kind: str 
     ``"lipm"`` (default): the linear inverted pendulum at the standing CoM height z_c, solved
     over the whole horizon like the DAE itself, :math:`\ddot x = (g / z_c)(x - p_{ref})` with
     rest at both ends (a tridiagonal system), shifted by the standing base-CoM offset.
-    ``"midpoint"``: the base over the midpoint of the feet (DESIGN.md; needs the line search).
+    ``"midpoint"``: the base over the midpoint of the feet (a crude guess: it needs the line search).
     """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla

@@ -16,7 +16,7 @@ Newton on R(χ) = [ZMP_k - ZMP_ref,k]: node k depends on χ_{k-1}, χ_k, χ_{k+1
 Jacobian is block-tridiagonal. Its columns are central differences along the position
 analysis' tangent ∂q/∂χ (eq. 17), three colours at a time (column grouping: no position
 analysis needed), solved by SuperLU (``scipy.sparse.linalg.splu``). A backtracking line search
-rejects steps that take a leg out of reach (DESIGN.md: the full first step does).
+rejects steps that take a leg out of reach (from the crude midpoint guess the full first step does).
 """
 
 from __future__ import annotations

@@ -192,7 +192,7 @@ def write_plan_table(table: "PlanTable", path: str | Path) -> Path:
     return Path(path)
 
 
-#: The columns a planar plan must have, in order (issue 2).
+#: The columns a planar plan must have, in order.
 PLANAR_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle",
                    "r_hip", "r_knee", "r_ankle", "zmp_ref_x", "zmp_x")
 SPATIAL_BASE = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")

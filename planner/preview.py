@@ -63,15 +63,10 @@ solution). Past the end of the walk the reference is held at its last value.
 **Multibody motion.** At every node the base x is chosen so that the *multibody* centre of mass
 (``pin.centerOfMass``) has the cart-table's x while the driving constraints hold: the paper's
 position analysis (eqs. 15-16) with the centre of mass's x in place of the base's
-(:func:`follow_com`; x and y for a 3D robot). On the paper's robot (26 of 36 kg in the legs)
-the light trunk must then cancel the swing leg's horizontal momentum: the two accelerate in
-opposite directions above and below the centre of mass, an angular-momentum rate the cart-table
-model does not have. Pulled back while the swing leg reaches forward, the base straightens the
-swing knee more than the DAE plan does, and with long steps (about 0.36-0.38 m with the
-project's gait) it needs to be out of the leg's reach: :class:`~walkgen.errors.UnreachableStepError`
-says where. ``follow="base"`` (not a method of
-``walkgen plan``; ``scripts/bench.py`` reports it as a diagnostic) instead moves the base itself
-along the cart-table's x, at its standing offset from the centre of mass.
+(:func:`follow_com`; x and y for a 3D robot). ``follow="base"`` (a diagnostic of
+``scripts/bench.py``) instead moves the base itself along the cart-table's x, at its standing
+offset from the centre of mass. What this does on the paper's robot, whose legs carry most of
+its mass, is in the repository's ``docs/notes/preview-control.md``.
 
 **Two stages** (``preview2``; Kajita 2003, Sec. IV, as in jrl-walkgen). The multibody ZMP of the
 stage-1 motion :math:`p^{mb}` is computed exactly as the evaluator computes it

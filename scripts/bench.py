@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Side-by-side benchmark: ZMP preview control (Kajita 2003) against the DAE planner (issue 5).
+"""Side-by-side benchmark: ZMP preview control (Kajita 2003) against the DAE planner.
 
     .venv/bin/python scripts/bench.py [--quick] [-o bench_out] [--no-mujoco] [--no-diagnostic]
                                       [--steps 4 10 20] [--step-lengths 0.25 0.36]

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Benchmark of the MuJoCo check on Talos (issue 6): speed, figures, PD alone, sensitivity.
+"""Benchmark of the MuJoCo check on Talos: speed, figures, PD alone, sensitivity.
 
     .venv/bin/python scripts/bench_talos.py [-o out] [--plan PLAN.csv] [--repeat 3] [--no-sweep]
 

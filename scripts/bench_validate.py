@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Benchmark of the MuJoCo check (issue 3): speed, PD alone against PD + feed-forward, sensitivity.
+"""Benchmark of the MuJoCo check: speed, PD alone against PD + feed-forward, sensitivity.
 
     .venv/bin/python scripts/bench_validate.py [-o out] [--repeat 3] [--no-sweep]
 

@@ -178,7 +178,7 @@ def test_bvp_plan_physics(which, request, paper_robot):
 
 
 def test_bvp_converges_from_the_midpoint_guess_with_line_search():
-    """DESIGN.md's guess: the full first step overshoots; backtracking still converges."""
+    """The crude midpoint guess: the full first step overshoots; backtracking still converges."""
     from walkgen.planner.api import initial_guess
     from walkgen.planner.bvp import BvpSolver
 

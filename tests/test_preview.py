@@ -1,4 +1,4 @@
-"""Preview control on the cart-table model (Kajita 2003), the benchmark planner of issue 5.
+"""Preview control on the cart-table model (Kajita 2003), the benchmark planner.
 
 Three claims: the planner's internal model and gains are right (its cost is the optimum of
 Kajita's performance index, up to exactly what the finite horizon gives away, and its cart-table

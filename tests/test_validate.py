@@ -1,4 +1,4 @@
-"""The MuJoCo check (issue 3): planned walks replay without falling, and physically wrong plans fall.
+"""The MuJoCo check: planned walks replay without falling, and physically wrong plans fall.
 
 Every test here runs the physics; none mocks it. Plans come from the session fixtures of
 ``conftest.py`` (bvp planner) or are derived from them: a plan whose hip is moved forward with

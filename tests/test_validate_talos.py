@@ -1,4 +1,4 @@
-"""The MuJoCo check on Talos (issue 6, item 4): the 3D walk replays, wrong plans fall.
+"""The MuJoCo check on Talos: the 3D walk replays, wrong plans fall.
 
 Every test runs the physics; none mocks it. The walk is the session's ``talos_plan`` (bvp
 planner, 6 steps of 0.2 m, ``conftest.py``). Wrong plans are derived from its first sample by

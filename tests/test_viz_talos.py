@@ -1,4 +1,4 @@
-"""The Rerun recording of a 3D plan (Talos, issue 6 item 4): the robot drawn with its URDF meshes.
+"""The Rerun recording of a 3D plan (Talos): the robot drawn with its URDF meshes.
 
 Recordings are read back with Rerun's own reader. The walk is a short one (2 steps), planned once
 for the module; the link transforms are checked against an independent Pinocchio forward

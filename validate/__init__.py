@@ -1,4 +1,4 @@
-"""Validation of a plan in MuJoCo (issues 3 and 6): the paper's ADAMS check, with foot contact.
+"""Validation of a plan in MuJoCo: the paper's ADAMS check, with foot contact.
 
 The planned joint trajectories are replayed on a MuJoCo model of the same robot (the planar
 paper biped, :mod:`walkgen.models.mjcf`; Talos, :mod:`walkgen.models.talos_mujoco`, detected from the plan's

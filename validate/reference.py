@@ -32,7 +32,7 @@ A plan is only a CSV of configurations. From it, at every sample k:
   construction, and in pitch (and roll) the moment by which the plan's ZMP misses the motion's
   own, :math:`F_z (x_{ZMP,plan} - x_{ZMP})`.
 
-This is the feed-forward that worked (issue 3). ``mj_inverse`` with contacts active does not:
+This is the feed-forward that worked. ``mj_inverse`` with contacts active does not:
 a plan whose soles sit exactly on the floor has zero penetration, where MuJoCo's soft contact
 carries no force, so it would put the whole body weight on the joints.
 """

@@ -72,7 +72,7 @@ class ValidationResult:
 
         Not falling is not enough: with poor control (PD alone, stiff) the robot can stay up
         while its feet tip and slide and it ends far from the plan. The limits are the CI
-        stability test's (issues 3 and 6): base within :data:`FINAL_BASE_LIMIT` of its planned
+        stability test's: base within :data:`FINAL_BASE_LIMIT` of its planned
         final position, measured CoP within :data:`COP_RMS_LIMIT` RMS of the planned ZMP
         (per axis for a 3D robot).
         """

@@ -1,6 +1,6 @@
 """What the pictures draw, computed from the robot's Pinocchio model (never typed-in lengths).
 
-A robot is drawn as straight segments (DESIGN.md: each link is a straight segment with its
+A robot is drawn as straight segments (``docs/conventions.md``: each link is a straight segment with its
 centre of mass at its middle and its joints at its ends):
 
 - each body with mass is a segment from its joint to each child joint, or, for a body with no
