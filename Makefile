@@ -8,12 +8,12 @@ export MUJOCO_GL ?= egl
 export MESA_SHADER_CACHE_DISABLE ?= true
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test bench install clean
+.PHONY: demo test docs lint bench install clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,docs,lint]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -24,9 +24,16 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+docs: $(STAMP)
+	$(VENV)/bin/sphinx-build -E -q -W --keep-going -b html docs/api docs/_build/html
+	@echo "API reference: docs/_build/html/index.html"
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
 bench: $(STAMP)
 	$(PY) scripts/bench_planner.py
 	$(PY) scripts/bench.py
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) out docs/_build

@@ -59,7 +59,7 @@ class ContactParams:
     Defaults: a soft contact stiff enough that the feet sink well under a millimetre under the
     robot's weight, yet with a time constant at least twice the simulation step (MuJoCo's
     stability rule for ``solref``). The friction coefficient, 1.0 (``docs/library-notes.md``; rubber on a hard
-    floor), is 3 times the largest ratio |F_x| / F_z the default walks need (0.33). See
+    floor), is 3 times the largest ratio ``|F_x| / F_z`` the default walks need (0.33). See
     ``models/README.md`` for the origin of each value.
     """
 

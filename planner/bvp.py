@@ -40,7 +40,7 @@ class BvpReport:
     """What the Newton iteration did."""
 
     iterations: int = 0
-    residual_history: list = field(default_factory=list)  #: max |ZMP error| [m] before each step
+    residual_history: list = field(default_factory=list)  #: ``max |ZMP error|`` [m] before each step
     step_history: list = field(default_factory=list)  #: accepted line-search fractions
     jacobians: int = 0  #: Newton matrices formed (the others were chord steps)
     seconds: float = 0.0
@@ -69,7 +69,7 @@ class BvpSolver:
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
-        self.tol = tol  #: on max |ZMP - ZMP_ref| [m]
+        self.tol = tol  #: on ``max |ZMP - ZMP_ref|`` [m]
         self.max_iter = max_iter
         self.fd_step = fd_step  #: [m] along ∂q/∂χ
         self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this

@@ -76,7 +76,7 @@ class DaeSystem:
         self.data = self.constraints.data  # one Data: the last kinematics computed is the one read
         self.centroidal = CentroidalZmp(self.model)
         self.n_i = self.constraints.n_independent
-        self.tol = tol  #: position analysis tolerance on max |Φ| [m, rad]
+        self.tol = tol  #: position analysis tolerance on ``max |Φ|`` [m, rad]
         self.max_iter = max_iter
         self.mass = total_mass(self.model)
         if self.constraints.m + self.n_i != self.model.nv:
@@ -184,7 +184,7 @@ class DaeSystem:
         return self.centroidal.zmp(q, v, a)
 
     def constraint_residual(self, q: np.ndarray, ref_pos: np.ndarray) -> float:
-        """max |Φ(q, t)| [m, rad]."""
+        """``max |Φ(q, t)|`` [m, rad]."""
         self.constraints.at(q)
         return float(np.max(np.abs(self.constraints.residual(q, ref_pos))))
 

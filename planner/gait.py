@@ -49,7 +49,7 @@ def smoothstep7(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def warp(profile, kappa: float):
-    """Compose ``profile`` with the time warp w(t) = t + kappa t (1 - t), |kappa| < 1.
+    """Compose ``profile`` with the time warp w(t) = t + kappa t (1 - t), ``|kappa| < 1``.
 
     w is monotone with w(0) = 0, w(1) = 1, so the end conditions of ``profile`` are kept;
     kappa > 0 runs the profile early (fast start, slow finish), kappa < 0 late.

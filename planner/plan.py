@@ -49,7 +49,7 @@ class Plan:
     coordinate_names: tuple
     planar: bool
     method: str
-    constraint_residual: np.ndarray  #: max |Φ| per sample [m, rad]
+    constraint_residual: np.ndarray  #: ``max |Φ|`` per sample [m, rad]
     meta: dict = field(default_factory=dict)  #: walk, robot, solver report, timings
 
     # ------------------------------------------------------------------ checks
@@ -58,7 +58,7 @@ class Plan:
         return float(self.t[-1] - self.t[0])
 
     def zmp_error(self) -> np.ndarray:
-        """|zmp - zmp_ref| per sample [m], x (planar) or the larger of x and y."""
+        """``|zmp - zmp_ref|`` per sample [m], x (planar) or the larger of x and y."""
         n = 1 if self.planar else 2
         return np.max(np.abs(self.zmp[:, :n] - self.zmp_ref[:, :n]), axis=1)
 

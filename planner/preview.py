@@ -145,7 +145,7 @@ class PreviewGains:
     P: np.ndarray  #: (4, 4) Riccati solution
     Q_e: float
     R: float  #: [s^6]
-    closed_loop_radius: float  #: max |λ(Ã - B̃ K)|
+    closed_loop_radius: float  #: ``max |λ(Ã - B̃ K)|``
 
     @property
     def horizon(self) -> int:
@@ -154,7 +154,7 @@ class PreviewGains:
 
     @property
     def tail_ratio(self) -> float:
-        """|f_{N_L}| / |f_1|: how far the preview gains have decayed at the end of the horizon."""
+        """``|f_{N_L}| / |f_1|``: how far the preview gains have decayed at the end of the horizon."""
         return float(abs(self.f[-1]) / abs(self.f[0]))
 
     def kajita_preview_gain(self) -> np.ndarray:
@@ -259,7 +259,7 @@ class Realisation:
     q: np.ndarray  #: (T, nq)
     chi: np.ndarray  #: (T, n_i) base x (and y) [m]
     iterations: np.ndarray  #: (T,) Newton iterations per node (0 for ``follow="base"``)
-    residual: np.ndarray  #: (T,) max |c(q) - c_target| [m] (0 for ``follow="base"``)
+    residual: np.ndarray  #: (T,) ``max |c(q) - c_target|`` [m] (0 for ``follow="base"``)
     seconds: float
 
 
@@ -276,7 +276,7 @@ def follow_com(dae: DaeSystem, t: np.ndarray, com_target: np.ndarray, q_start: n
     it does not fail where a trial χ of that outer Newton is out of reach. Each node starts from
     the previous one moved along the tangent :math:`∂q/∂χ` (eq. 17) by
     :math:`(∂c/∂χ)^{-1} Δc^{target}` (or from ``q_guess[k]``).
-    Tolerance: the position analysis's, on max |Φ| [m, rad] and |c - c_target| [m].
+    Tolerance: the position analysis's, on ``max |Φ|`` [m, rad] and ``|c - c_target|`` [m].
 
     Raises :class:`~walkgen.errors.UnreachableStepError` when the base the target needs is out
     of the legs' reach, :class:`~walkgen.errors.ConvergenceError` if a node does not converge.

@@ -7,7 +7,7 @@ except for the final position (the last simulated sample against the plan's last
 The same keys for every robot, plus, for a 3D robot, its y and roll/yaw counterparts
 (``final_base_y_error_m``, ``base_y_*``, ``base_roll_*``, ``base_yaw_*``, ``cop_y_*``) and the
 peak torques against the URDF's effort limits. ``cop_rms_error_m`` / ``cop_max_error_m`` are of
-the horizontal distance between the CoP and the planned ZMP (planar: |x|); ``cop_x_*`` and
+the horizontal distance between the CoP and the planned ZMP (planar: ``|x|``); ``cop_x_*`` and
 ``cop_y_*`` are per axis. Base orientation errors of a 3D robot are the rotation vector of
 R_sim R_plan^T (world axes): roll about x, pitch about y, yaw about z.
 """

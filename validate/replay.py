@@ -87,7 +87,7 @@ class SimTrace:
     timestep: float  #: [s] simulation step used
     substeps: int  #: simulation steps per plan sample
     base_offset: float  #: [m] initial lowering of the base: the feet's static penetration
-    peak_torque: np.ndarray  #: (nu,) largest |torque| over every step of the walk, up to a fall [N m]
+    peak_torque: np.ndarray  #: (nu,) largest ``|torque|`` over every step of the walk, up to a fall [N m]
     wall_time: float  #: [s] wall-clock time of the simulation loop
     simulated_time: float  #: [s]
     walk_samples: int  #: number of samples that belong to the plan (the rest is settling)

@@ -1,0 +1,88 @@
+"""The Python API in three calls: :func:`plan`, :func:`validate`, :func:`read_plan`.
+
+.. code-block:: python
+
+    import walkgen
+
+    plan = walkgen.plan()                        # the paper's walk; or a TOML path, a WalkDescription, a dict
+    print(plan.max_zmp_error())                  # [m] multibody ZMP - desired ZMP, every sample
+    result = walkgen.validate(plan)              # MuJoCo replay, in memory
+    print(result.verdict)                        # "walked", "walked, but off the plan (...)", "fell at ..."
+    plan.write("out"); result.write("out")       # plan.csv, plan.json, validation.json, sim.csv
+
+Every error a user can cause is a :class:`~walkgen.errors.WalkgenError` with a message that
+names its cause.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Callable
+
+from walkgen.errors import ConfigError
+from walkgen.planner import Plan, WalkDescription, plan_walk
+from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.validation import ReplayOptions, ValidationResult, validate_plan_table
+
+WalkLike = "str | os.PathLike | WalkDescription | Mapping | None"
+
+
+def walk_description(walk: WalkLike = None, **overrides) -> WalkDescription:
+    """A :class:`~walkgen.planner.WalkDescription` from any of the accepted forms.
+
+    ``walk``: None (the default robot's default walk: the paper's), a path to a walk TOML file,
+    a mapping of walk keys (as in the TOML file), or a WalkDescription. ``overrides`` (walk
+    keys, e.g. ``steps=10``; None values ignored) win over it.
+    """
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if walk is None:
+        return WalkDescription.from_mapping(overrides, source="walkgen.plan()")
+    if isinstance(walk, WalkDescription):
+        return WalkDescription.from_mapping({**walk.to_dict(), **overrides}, source="walkgen.plan()")
+    if isinstance(walk, (str, os.PathLike)):
+        return WalkDescription.from_toml(walk, **overrides)
+    if isinstance(walk, Mapping):
+        return WalkDescription.from_mapping({**walk, **overrides}, source="walkgen.plan()")
+    raise ConfigError(f"walkgen.plan(): a walk is a TOML path, a mapping or a WalkDescription, not "
+                      f"{type(walk).__name__}")
+
+
+def plan(walk: WalkLike = None, method: str = "bvp", *, progress: Callable[[str], None] | None = None,
+         **overrides) -> Plan:
+    """Plan a walk by the DAE method (``method="bvp"``, the default; see
+    :func:`walkgen.planner.plan_walk` for the others) and return the :class:`~walkgen.planner.Plan`.
+
+    ``walk`` and ``overrides`` as in :func:`walk_description`. ``progress``, if given, receives
+    one line per Newton iteration.
+    """
+    return plan_walk(walk_description(walk, **overrides), method, progress=progress)
+
+
+def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions | None = None, *,
+             progress: Callable[[str], None] | None = None, **option_overrides) -> ValidationResult:
+    """Replay a plan in MuJoCo with foot contact and judge it (walked / off the plan / fell).
+
+    ``plan``: a :class:`~walkgen.planner.Plan` (in memory: nothing is written), a table read by
+    :func:`read_plan`, or the path of a ``plan.csv``. ``options`` or keyword overrides of
+    :class:`~walkgen.validation.ReplayOptions` (e.g. ``feedforward=False``, ``kp=2000``).
+    """
+    if option_overrides:
+        from dataclasses import replace
+
+        try:
+            options = replace(options or ReplayOptions(), **option_overrides)
+        except TypeError as exc:
+            raise ConfigError(f"walkgen.validate(): {exc}") from None
+    if isinstance(plan, Plan):
+        table = plan.to_table()
+    elif isinstance(plan, PlanTable):
+        table = plan
+    else:
+        table = read_plan_csv(plan)
+    return validate_plan_table(table, options, progress)
+
+
+def read_plan(path: str | os.PathLike) -> PlanTable:
+    """Read a ``plan.csv`` (and the ``plan.json`` beside it, checked to belong to it)."""
+    return read_plan_csv(path)

@@ -1,0 +1,170 @@
+"""Command line: ``walkgen plan | validate | view``.
+
+Exit codes: 0 success (for ``validate``: the robot walked), 1 a computation that ran and failed
+(divergence, no convergence; for ``validate``: the robot fell), 2 bad input. User errors print
+one message, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from walkgen.errors import DivergenceError, WalkgenError
+from walkgen.outputs import check_output_dir
+
+
+def package_version() -> str:
+    """The installed walkgen's version (from the package metadata)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("walkgen")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return lambda msg: None
+    return lambda msg: print(msg, file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------------- plan
+def cmd_plan(args: argparse.Namespace) -> int:
+    from walkgen.planner import WalkDescription, plan_walk
+
+    flags = {"steps": args.steps, "step_length": args.step_length, "first_foot": args.first_foot,
+             "sample_period": args.sample_period, "robot": args.robot}
+    flags = {k: v for k, v in flags.items() if v is not None}
+    data = WalkDescription.read_toml(args.config) if args.config else {}
+    walk = WalkDescription.from_mapping({**data, **flags}, source=args.config or "command line")
+    out = check_output_dir(args.output)
+    progress = _progress(args.quiet)
+    progress(f"planning {walk.steps} steps of {walk.step_length} m on {walk.robot} by {args.method} ...")
+    try:
+        plan = plan_walk(walk, args.method, progress=progress)
+    except DivergenceError as exc:
+        if args.keep_partial and exc.partial is not None:
+            exc.partial.write(out)
+            print(f"partial plan up to t = {exc.partial.t[-1]:.3f} s written to {out}", file=sys.stderr)
+        raise
+    files = plan.write(out)
+    print_plan_summary(plan)
+    print(f"wrote {files.csv} and {files.json}")
+    if files.removed:
+        print(f"removed the files of the plan {out} held before: {', '.join(p.name for p in files.removed)}")
+    return 0
+
+
+def print_plan_summary(plan) -> None:
+    s = plan.summary()
+    meta = plan.meta
+    iters = meta["solver"].get("newton_iterations", "-")
+    rows = [
+        ("method", plan.method),
+        ("steps", meta["walk"]["steps"]),
+        ("duration", f"{s['duration_s']:.3f} s ({s['samples']} samples at {s['sample_period_s'] * 1e3:g} ms)"),
+        ("max |zmp_x - zmp_ref_x|", f"{s['max_zmp_error_m']:.3e} m"),
+        ("max constraint residual", f"{s['max_constraint_residual']:.3e}"),
+        ("newton iterations", iters),
+        ("planning time", f"{meta['timings']['total_s']:.2f} s"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+
+
+# ---------------------------------------------------------------------- validate
+def cmd_validate(args: argparse.Namespace) -> int:
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
+    from walkgen.validation.result import check_validation_folder
+
+    options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle)
+    table = read_plan_csv(args.plan)
+    out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
+    result = validate_plan_table(table, options, progress=_progress(args.quiet))
+    path = result.write(out)
+    print_validation_table(result)
+    print(f"wrote {path}")
+    return 0 if result.walked else 1
+
+
+# ---------------------------------------------------------------------- view
+def cmd_view(args: argparse.Namespace) -> int:
+    from walkgen.viz.recording import record_plan
+
+    path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn,
+                       with_validation=not args.no_validation)
+    if path is not None:
+        print(f"wrote {path}; open it with: rerun {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="walkgen", description="Biped walking patterns by the DAE method "
+                                     "(Kang, Park, Yim 2005): plan, validate in MuJoCo, view in Rerun.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan a walk (the paper's DAE method)")
+    p.add_argument("config", nargs="?", help="walk description (TOML); defaults to the paper's walk")
+    p.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    p.add_argument("--method", default="bvp", choices=["bvp", "ivp", "preview", "preview2"],
+                   help="bvp: whole-horizon Newton (default); ivp: the paper's forward integration; "
+                        "preview/preview2: ZMP preview control on the cart-table model (benchmark)")
+    p.add_argument("--steps", type=int, help="number of steps (overrides the config)")
+    p.add_argument("--step-length", type=float, help="step length [m] (overrides the config)")
+    p.add_argument("--first-foot", choices=["left", "right"], help="the foot that swings first")
+    p.add_argument("--sample-period", type=float, help="node spacing and plan.csv sampling [s]")
+    p.add_argument("--robot", help="registered robot (default: paper_biped)")
+    p.add_argument("--keep-partial", action="store_true", help="ivp: write the plan up to divergence")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("validate", help="replay a plan in MuJoCo with foot contact",
+                       description="Replay a plan (planar biped, or Talos for a 3D plan) in MuJoCo with PD "
+                                   "tracking and feed-forward; say whether the robot walked, walked off the "
+                                   "plan, or fell. Exit 0: did not fall; 1: fell; 2: bad input.")
+    p.add_argument("plan", help="plan.csv (any uniform sampling period)")
+    p.add_argument("-o", "--output", default=None, help="output folder (default: beside the plan)")
+    p.add_argument("--no-feedforward", action="store_true", help="PD tracking alone")
+    p.add_argument("--kp", type=float, default=None,
+                   help="PD stiffness [N m/rad] of every joint (default: the robot's, see validate/options.py)")
+    p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad] of every joint")
+    p.add_argument("--settle", type=float, default=None, help="simulated time after the plan [s]")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("view", help="write (or show) a Rerun recording of a plan")
+    p.add_argument("plan", help="plan.csv")
+    p.add_argument("--validation", default=None, help="folder with validation.json and the simulated run "
+                   "(default: the plan's folder, when it holds a validation of this plan)")
+    p.add_argument("--no-validation", action="store_true", help="draw the plan alone")
+    p.add_argument("-o", "--output", default=None, help="recording path (default: walk.rrd beside the plan)")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer instead of saving")
+    p.set_defaults(func=cmd_view)
+    return parser
+
+
+def guarded(prog: str, func, *args) -> int:
+    """Run ``func(*args)``; a WalkgenError becomes one message and its exit code, no traceback."""
+    try:
+        return func(*args)
+    except WalkgenError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return guarded(f"walkgen {args.command}", args.func, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,58 @@
+"""One root exception for the whole project, and its user-facing subclasses.
+
+The command line turns a :class:`WalkgenError` into a one-paragraph message and an exit code:
+``exit_code = 2`` for bad input (the user can fix it), ``1`` for a computation that ran and
+failed (a diverging integration, a solver that did not converge).
+"""
+
+from __future__ import annotations
+
+
+class WalkgenError(Exception):
+    """Root of every error this project raises on purpose."""
+
+    exit_code: int = 2
+
+
+class ConfigError(WalkgenError):
+    """A malformed walk description: unknown key, wrong type, non-positive duration."""
+
+
+class UnreachableStepError(WalkgenError):
+    """A footstep that the legs cannot reach at the prescribed base height."""
+
+    def __init__(self, message: str, step: int, excess: float):
+        super().__init__(message)
+        self.step = step  #: 1-based index of the offending step
+        self.excess = excess  #: how far out of reach [m]
+
+
+class PlanFileError(WalkgenError):
+    """A plan file that cannot be used: missing, missing columns, non-uniform time."""
+
+
+class OutputError(WalkgenError):
+    """An output location that cannot be written: a file where a folder is needed, no permission."""
+
+
+class ConvergenceError(WalkgenError):
+    """An iterative solver that stopped before reaching its tolerance."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, iterations: int, residual: float):
+        super().__init__(message)
+        self.iterations = iterations
+        self.residual = residual  #: last residual norm, in the solver's units
+
+
+class DivergenceError(WalkgenError):
+    """A forward integration that ran away (the ZMP equation's unstable mode)."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, time: float, cause: str, partial=None):
+        super().__init__(message)
+        self.time = time  #: time at which divergence was detected [s]
+        self.cause = cause
+        self.partial = partial  #: the plan up to the last good sample, if any

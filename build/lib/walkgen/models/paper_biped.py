@@ -1,0 +1,21 @@
+"""The paper's robot: Kang, Park, Yim (2005), Table 1 and Fig. 2.
+
+Numbers from Table 1 (length, mass, inertia of bodies 1-7). Where the paper is silent the
+project's conventions (``docs/conventions.md``) fill in: centres of mass at mid-link, hips at the bottom of
+the trunk, the foot link from the ankle straight down to a 0.20 m sole centred under the
+ankle. The foot width is not in the paper (planar model); 0.10 m is chosen for the 3D contact
+boxes of the MuJoCo check and has no effect on the planar planner.
+"""
+
+from walkgen.models.description import Link, PlanarBiped
+
+PAPER_BIPED = PlanarBiped(
+    name="paper_biped",
+    trunk=Link("trunk", length=0.2, mass=10.0, inertia=1e-4),  # body 1
+    thigh=Link("thigh", length=0.4, mass=5.0, inertia=1e-4),  # bodies 2, 5
+    shank=Link("shank", length=0.4, mass=5.0, inertia=1e-4),  # bodies 3, 6
+    foot=Link("foot", length=0.05, mass=3.0, inertia=1e-4),  # bodies 4, 7
+    sole_length=0.20,  # docs/conventions.md
+    foot_width=0.10,  # not in the paper: contact boxes only
+    source="Kang, Park, Yim, KSME Int. J. 19(2), 2005, Table 1",
+)

@@ -1,0 +1,79 @@
+"""A robot as the planner sees it: a Pinocchio model plus the names that give it meaning.
+
+The planner's core is written against :class:`Robot` only, so the same DAE solver serves the
+planar paper biped and a 3D humanoid: what differs is which frames are constrained,
+which coordinates are independent and how many ZMP rows there are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from walkgen.models.description import SIDES, PlanarBiped
+
+
+@dataclass(frozen=True)
+class Robot:
+    """Everything the planner needs to know about a robot.
+
+    ``planar`` robots move in the x-z plane: their feet are constrained in (x, z, pitch), the
+    base in (z, pitch), the independent coordinate is ``base_x`` and there is one ZMP row (x).
+    """
+
+    name: str
+    model: pin.Model
+    planar: bool
+    base_frame: str  #: frame at the base (the paper's body 1 reference point)
+    sole_frames: dict  #: side -> frame at the centre of the sole
+    hip_frames: dict  #: side -> frame at the hip (for the reach check)
+    ankle_frames: dict  #: side -> frame at the ankle
+    leg_reach: float  #: largest hip-ankle distance [m]
+    sole_length: float  #: [m] along the foot's x
+    sole_width: float  #: [m] along the foot's y
+    coordinate_names: tuple  #: names of the plan.csv columns for q, in q order
+    q_neutral: np.ndarray = field(repr=False)  #: a standing posture, the solvers' starting guess
+    foot_lateral: dict = field(default_factory=lambda: {s: 0.0 for s in SIDES})  #: side -> y [m]
+    description: PlanarBiped | None = None
+    posture_joints: tuple = ()  #: joints held at ``q_neutral`` (not used for walking)
+    walk_defaults: dict = field(default_factory=dict)  #: walk-description defaults for this robot
+    source: str = ""  #: where the model comes from
+
+    @property
+    def total_mass(self) -> float:  # [kg]
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def frame_id(self, name: str) -> int:
+        if not self.model.existFrame(name):
+            raise KeyError(f"robot {self.name!r} has no frame {name!r}")
+        return self.model.getFrameId(name)
+
+    def joint_names(self) -> list[str]:
+        return list(self.model.names[1:])
+
+
+def planar_robot(desc: PlanarBiped) -> Robot:
+    from walkgen.models.pinocchio_model import PLANAR_COORDINATES, build_planar_model
+
+    model = build_planar_model(desc)
+    # Knees bent (a straight knee is singular): hip -0.3, knee 0.6, ankle -0.3 rad, soles flat.
+    q = np.array([0.0, 0.0, 0.0, -0.3, 0.6, -0.3, -0.3, 0.6, -0.3])
+    q[1] = desc.foot.length + (desc.thigh.length + desc.shank.length) * np.cos(0.3) + desc.hip_below_base
+    return Robot(
+        name=desc.name,
+        model=model,
+        planar=True,
+        base_frame="base",
+        sole_frames={s: f"{s}_sole" for s in SIDES},
+        hip_frames={s: f"{s}_hip" for s in SIDES},
+        ankle_frames={s: f"{s}_ankle" for s in SIDES},
+        leg_reach=desc.leg_reach,
+        sole_length=desc.sole_length,
+        sole_width=desc.foot_width,
+        coordinate_names=PLANAR_COORDINATES,
+        q_neutral=q,
+        description=desc,
+        source=desc.source,
+    )

@@ -1,0 +1,90 @@
+"""The files walkgen writes into an output folder, and the checks made before writing them.
+
+Every file in a folder belongs to one plan: ``plan.json`` records the SHA-256 of the
+``plan.csv`` beside it, ``validation.json`` the SHA-256 of the plan it replayed and of its
+``sim.csv``, and a recording the plan's SHA-256 as a recording property. Files derived from a
+plan (:data:`DERIVED_FILES`) go stale when a new plan is written into their folder;
+:func:`remove_stale` takes them away.
+
+The checks (:func:`check_output_dir`, :func:`check_output_file`) run before any long
+computation, so that a bad ``-o`` costs nothing and leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+from walkgen.errors import OutputError
+
+PLAN_CSV = "plan.csv"
+PLAN_JSON = "plan.json"
+VALIDATION_JSON = "validation.json"
+SIM_CSV = "sim.csv"
+RECORDING = "walk.rrd"
+#: The figures :func:`walkgen.viz.write_figures` can write (the paper's Figs. 4-7, validation).
+FIGURE_FILES = ("fig4_desired_zmp.png", "fig5_prescribed_motions.png", "fig6_hip_x.png", "fig7_stick_diagram.png",
+                "validation_cop_zmp.png", "validation_base.png")
+#: Files made from a plan.csv; stale once another plan is written into their folder.
+DERIVED_FILES = (VALIDATION_JSON, SIM_CSV, RECORDING, *FIGURE_FILES)
+
+
+def sha256_text(text: str) -> str:
+    """Hex SHA-256 of ``text`` as written to a file (UTF-8)."""
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def check_output_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
+    """Make sure ``path`` is, or can be made, a folder that can be written to.
+
+    Nothing is created: the folder itself, or its nearest existing parent, is probed with a
+    temporary file. Raises :class:`~walkgen.errors.OutputError` naming the cause: an existing
+    file of that name, a parent that is a file, no permission, a read-only filesystem.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{what} {str(path)!r} is an existing file, not a folder")
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(f"cannot make {what} {str(path)!r}: {str(existing)!r} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".walkgen-write-test.", dir=existing)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"cannot write into {what} {str(path)!r}: {exc.strerror or exc}") from None
+    return path
+
+
+def check_output_file(path: str | os.PathLike, what: str = "output file") -> Path:
+    """Make sure a file can be written at ``path`` (its folder is checked as by :func:`check_output_dir`)."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{what} {str(path)!r} is an existing folder; give a file name")
+    check_output_dir(path.parent, f"folder of the {what}")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise OutputError(f"cannot overwrite {what} {str(path)!r}: permission denied")
+    return path
+
+
+def remove_stale(folder: str | os.PathLike, keep: tuple = ()) -> list[Path]:
+    """Remove the :data:`DERIVED_FILES` in ``folder`` (except ``keep``); the paths removed."""
+    removed = []
+    for name in DERIVED_FILES:
+        path = Path(folder) / name
+        if name not in keep and path.is_file():
+            try:
+                path.unlink()
+            except OSError as exc:
+                raise OutputError(f"cannot remove the stale {str(path)!r}: {exc.strerror or exc}") from None
+            removed.append(path)
+    return removed

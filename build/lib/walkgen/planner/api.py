@@ -1,0 +1,160 @@
+"""Plan a walk: walk description -> gait references -> DAE solution -> :class:`Plan`."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from walkgen.models.registry import load_robot
+from walkgen.models.robot import Robot
+from walkgen.planner import bvp, ivp
+from walkgen.planner.dae import DaeSystem
+from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
+from walkgen.planner.feasibility import check_reach
+from walkgen.planner.gait import GaitReference
+from walkgen.planner.plan import Plan
+from walkgen.planner.zmp import GRAVITY
+from walkgen.planner.walk import WalkDescription
+from walkgen.errors import ConfigError, DivergenceError
+
+METHODS = ("bvp", "ivp", "preview", "preview2")
+
+
+def make_dae(walk: WalkDescription, robot: Robot | None = None) -> DaeSystem:
+    robot = robot or load_robot(walk.robot)
+    gait = GaitReference(walk, robot.foot_lateral)
+    return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
+
+
+def standing_guess(dae: DaeSystem) -> np.ndarray:
+    """A bent-knee posture at the prescribed height, then the standing state of Section 4."""
+    return dae.standing_state(0.0, dae.robot.q_neutral)
+
+
+def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None = None,
+              progress: Callable[[str], None] | None = None, tol: float = 1e-10) -> Plan:
+    """Plan ``walk`` by ``method``: "bvp" (default), "ivp" (the paper's forward integration),
+    "preview" / "preview2" (ZMP preview control on the cart-table model, one or two stages).
+
+    Raises :class:`~walkgen.errors.UnreachableStepError` before solving if a step cannot be
+    reached, :class:`~walkgen.errors.ConvergenceError` if Newton stalls, and for "ivp"
+    :class:`~walkgen.errors.DivergenceError` (with the plan up to divergence attached).
+    """
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    progress = progress or (lambda msg: None)
+    start = time.perf_counter()
+    dae = make_dae(walk, robot)
+    t = dae.gait.times()
+    check_reach(dae, t)
+    q_stand = standing_guess(dae)
+    timings = {}
+    if method == "bvp":
+        chi0 = initial_guess(dae, t, q_stand)
+        solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress)
+        nodes, report = solver.solve(chi0)
+        solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
+                       "residual_history_m": report.residual_history,
+                       "line_search_steps": report.step_history, "tolerance_m": tol,
+                       "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
+                       "(walkgen.planner.discrete)"}
+        timings["newton_s"] = report.seconds
+        plan = _assemble(dae, t, nodes.q, "bvp", solver_meta)
+    elif method in ("preview", "preview2"):
+        from walkgen.planner.preview import plan_preview
+
+        q, solver_meta = plan_preview(dae, t, q_stand, two_stage=(method == "preview2"), progress=progress)
+        plan = _assemble(dae, t, q, method, solver_meta)
+    else:
+        chi, chi_d, last, divergence = ivp.integrate(dae, t, q_stand, progress=progress)
+        n = last + 1
+        q = _reconstruct(dae, t[:n], chi[:n], q_stand)
+        solver_meta = {"integrator": "scipy LSODA (Adams/BDF)", "integrated_to_s": float(t[last])}
+        if divergence is not None:
+            solver_meta["divergence"] = {"time_s": divergence.time, "cause": divergence.cause}
+        plan = _assemble(dae, t[:n], q, "ivp", solver_meta)
+        if divergence is not None:
+            plan.meta["timings"] = {"total_s": time.perf_counter() - start}
+            raise DivergenceError(
+                f"ivp: forward integration diverged at t = {divergence.time:.3f} s: {divergence.cause}. "
+                f"The ZMP equation's unstable mode (growth ~ e^(wt), w = sqrt(g/z_com)) makes forward "
+                f"integration run away; use --method bvp (the default).",
+                divergence.time, divergence.cause, partial=plan)
+    timings["total_s"] = time.perf_counter() - start
+    plan.meta["timings"] = timings
+    return plan
+
+
+def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray, kind: str = "lipm") -> np.ndarray:
+    r"""Starting χ(t) for Newton.
+
+    ``"lipm"`` (default): the linear inverted pendulum at the standing CoM height z_c, solved
+    over the whole horizon like the DAE itself, :math:`\ddot x = (g / z_c)(x - p_{ref})` with
+    rest at both ends (a tridiagonal system), shifted by the standing base-CoM offset.
+    ``"midpoint"``: the base over the midpoint of the feet (a crude guess: it needs the line search).
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    g = dae.gait
+    dae.constraints.at(q_stand)
+    chi_stand = dae.constraints.independent()
+    axes = list(dae.constraints.independent_axes)
+    com = pin.centerOfMass(dae.model, dae.data, q_stand)
+    if kind == "midpoint":
+        mid = 0.5 * (g.sole("left", t).pos + g.sole("right", t).pos)
+        return mid[:, axes] - mid[0, axes] + chi_stand
+    if kind != "lipm":
+        raise ConfigError(f"unknown initial guess {kind!r}; valid: lipm, midpoint")
+    h, n = float(t[1] - t[0]), t.size
+    w2 = GRAVITY / com[2]
+    upper = np.full(n - 1, 1 / h**2)
+    lower = upper.copy()
+    upper[0] = lower[-1] = 2 / h**2  # mirrored ghost nodes: rest at both ends
+    A = sp.diags([lower, np.full(n, -2 / h**2 - w2), upper], [-1, 0, 1], format="csc")
+    lu = spla.splu(A)
+    p = g.zmp(t).pos
+    x = np.column_stack([lu.solve(-w2 * p[:, i]) for i in range(len(axes))])
+    return x - com[axes] + chi_stand
+
+
+def _reconstruct(dae: DaeSystem, t, chi, q_start):
+    """q from χ(t) by the paper's position analysis (eqs. 15-16)."""
+    ref = dae.constraints.references(t)
+    out = [q_start]
+    for k in range(t.size):
+        out.append(dae.position_analysis(chi[k], ref.pos[k], out[-1], t[k]))
+    return np.array(out[1:])
+
+
+def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
+    """Velocities, accelerations and the ZMP of the sampled motion, as anyone would recompute them."""
+    model, data, robot = dae.model, dae.data, dae.robot
+    ref, zmp_ref = dae.references(t)
+    h = float(t[1] - t[0])
+    v, a = finite_difference_velocity(model, q, h)
+    bodies = BodySet.of(model)
+    zmp = discrete_zmp(bodies, *sample_bodies(model, q, bodies), h)
+    # The same motion's ZMP by Pinocchio's centroidal dynamics (continuous form, at the samples'
+    # finite-difference q̇, q̈): agrees with the sampled-motion ZMP to O(h^2).
+    zmp_centroidal = np.array([dae.multibody_zmp(q[k], v[k], a[k]) for k in range(t.size)])
+    n = 1 if robot.planar else 2
+    solver_meta["max_zmp_error_centroidal_m"] = float(np.max(np.abs(zmp_centroidal[:, :n] - zmp_ref.pos[:, :n])))
+    com = np.array([pin.centerOfMass(model, data, q[k]) for k in range(t.size)])
+    residual = np.array([dae.constraint_residual(q[k], ref.pos[k]) for k in range(t.size)])
+    contact = np.column_stack([dae.gait.in_contact(s, t) for s in ("left", "right")])
+    meta = {
+        "walk": dae.gait.walk.to_dict(),
+        "robot": {"name": robot.name, "mass_kg": dae.mass, "planar": robot.planar,
+                  "source": robot.source},
+        "solver": solver_meta,
+        "footsteps": [{"side": s, "x": float(xy[0]), "y": float(xy[1])} for s, xy in dae.gait.footprints],
+        "phases": [{"kind": p.kind, "t0": p.t0, "t1": p.t1, "stance": list(p.stance), "step": p.step}
+                   for p in dae.gait.phases],
+    }
+    return Plan(t=t, q=q, v=v, a=a, zmp_ref=zmp_ref.pos, zmp=zmp, com=com, contact=contact,
+                coordinate_names=robot.coordinate_names, planar=robot.planar, method=method,
+                constraint_residual=residual, meta=meta)

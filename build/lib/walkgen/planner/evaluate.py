@@ -1,0 +1,57 @@
+"""One evaluator for every method: the multibody ZMP of a plan, from the plan file alone.
+
+Forward kinematics of the configuration columns (Pinocchio), central differences of every
+body's position and orientation, and eq. (2) with the inertia term (:mod:`walkgen.planner.discrete`).
+It knows nothing about how the plan was made, so plans of every method (and plans made
+elsewhere) are judged by the same code.
+
+The ends are mirrored, as in :mod:`walkgen.planner.discrete`: a plan is taken to start and end at rest.
+A plan whose last samples still move (preview control's centre of mass has not quite settled
+1 s after the last step) shows that as a ZMP error at its final samples: the acceleration it
+would take to stop there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from walkgen.models.robot import Robot
+from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.plan import PlanTable
+
+
+@dataclass(frozen=True)
+class ZmpEvaluation:
+    """Multibody ZMP of a plan against its desired ZMP, (T, 1) planar or (T, 2) [m]."""
+
+    t: np.ndarray
+    zmp: np.ndarray
+    zmp_ref: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.zmp - self.zmp_ref
+
+    def max_error(self) -> float:
+        return float(np.max(np.abs(self.error)))
+
+    def rms_error(self) -> float:
+        return float(np.sqrt(np.mean(self.error**2)))
+
+
+def evaluate(table: PlanTable, robot: Robot) -> ZmpEvaluation:
+    """Multibody ZMP of every sample of ``table`` for ``robot``."""
+    if tuple(table.coordinate_names) != tuple(robot.coordinate_names):
+        from walkgen.errors import PlanFileError
+
+        raise PlanFileError(f"plan {table.path!r} has coordinates {list(table.coordinate_names)}, robot "
+                            f"{robot.name!r} expects {list(robot.coordinate_names)}")
+    bodies = BodySet.of(robot.model)
+    c, R = sample_bodies(robot.model, table.q(), bodies)
+    zmp = discrete_zmp(bodies, c, R, table.dt)
+    if robot.planar:
+        return ZmpEvaluation(table.t, zmp[:, :1], table.columns["zmp_ref_x"][:, None])
+    ref = np.column_stack([table.columns["zmp_ref_x"], table.columns["zmp_ref_y"]])
+    return ZmpEvaluation(table.t, zmp, ref)

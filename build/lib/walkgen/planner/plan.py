@@ -1,0 +1,289 @@
+"""A planned walk: sampled joint trajectories, the desired and the planned ZMP; CSV and JSON.
+
+``plan.csv`` columns: ``t``, the configuration in the robot's coordinate order (planar:
+``base_x, base_z, base_pitch, l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle``), then
+``zmp_ref_x, zmp_x`` (3D: ``zmp_ref_x, zmp_ref_y, zmp_x, zmp_y``), then extra columns
+(centre of mass, contact flags). SI units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from typing import NamedTuple
+
+from walkgen.atomic import write_json, write_text
+from walkgen.outputs import PLAN_CSV, PLAN_JSON, remove_stale, sha256_file, sha256_text
+
+
+class PlanFiles(NamedTuple):
+    """What :meth:`Plan.write` wrote, and the stale files of an older plan it removed."""
+
+    csv: Path
+    json: Path
+    removed: tuple = ()
+
+PLANAR_ZMP_COLUMNS = ("zmp_ref_x", "zmp_x")
+SPATIAL_ZMP_COLUMNS = ("zmp_ref_x", "zmp_ref_y", "zmp_x", "zmp_y")
+
+
+@dataclass
+class Plan:
+    """Trajectories on a uniform grid. Arrays are (T, ·)."""
+
+    t: np.ndarray  #: [s]
+    q: np.ndarray  #: configuration
+    v: np.ndarray  #: q̇
+    a: np.ndarray  #: q̈
+    zmp_ref: np.ndarray  #: desired ZMP (x, y) [m]
+    zmp: np.ndarray  #: the planner's multibody ZMP of (q, q̇, q̈) (x, y) [m]
+    com: np.ndarray  #: centre of mass (x, y, z) [m]
+    contact: np.ndarray  #: (T, 2) bool: left, right sole on the ground
+    coordinate_names: tuple
+    planar: bool
+    method: str
+    constraint_residual: np.ndarray  #: ``max |Φ|`` per sample [m, rad]
+    meta: dict = field(default_factory=dict)  #: walk, robot, solver report, timings
+
+    # ------------------------------------------------------------------ checks
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def zmp_error(self) -> np.ndarray:
+        """``|zmp - zmp_ref|`` per sample [m], x (planar) or the larger of x and y."""
+        n = 1 if self.planar else 2
+        return np.max(np.abs(self.zmp[:, :n] - self.zmp_ref[:, :n]), axis=1)
+
+    def max_zmp_error(self) -> float:
+        return float(np.max(self.zmp_error()))
+
+    def max_constraint_residual(self) -> float:
+        return float(np.max(self.constraint_residual))
+
+    def is_consistent(self, zmp_tol: float = 1e-6, constraint_tol: float = 1e-9) -> bool:
+        """The ZMP follows its reference and the constraints hold, at every sample."""
+        return self.max_zmp_error() <= zmp_tol and self.max_constraint_residual() <= constraint_tol
+
+    # ------------------------------------------------------------------ output
+    def columns(self) -> list[str]:
+        zmp_cols = PLANAR_ZMP_COLUMNS if self.planar else SPATIAL_ZMP_COLUMNS
+        extra = ["com_x", "com_z"] if self.planar else ["com_x", "com_y", "com_z"]
+        return ["t", *self.coordinate_names, *zmp_cols, *extra, "left_contact", "right_contact"]
+
+    def table(self) -> np.ndarray:
+        if self.planar:
+            zmp = np.column_stack([self.zmp_ref[:, 0], self.zmp[:, 0]])
+            com = self.com[:, [0, 2]]
+        else:
+            zmp = np.column_stack([self.zmp_ref[:, :2], self.zmp[:, :2]])
+            com = self.com
+        return np.column_stack([self.t, self.q, zmp, com, self.contact.astype(float)])
+
+    def to_csv_text(self) -> str:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(self.columns())
+        for row in self.table():
+            writer.writerow([f"{x:.15g}" for x in row])
+        return buf.getvalue()
+
+    def summary(self) -> dict:
+        return {
+            "method": self.method,
+            "samples": int(len(self.t)),
+            "sample_period_s": float(self.t[1] - self.t[0]),
+            "duration_s": self.duration,
+            "max_zmp_error_m": self.max_zmp_error(),
+            "max_constraint_residual": self.max_constraint_residual(),
+            "base_velocity_start_m_s": float(np.linalg.norm(self.v[0, :3])),
+            "base_velocity_end_m_s": float(np.linalg.norm(self.v[-1, :3])),
+        }
+
+    def to_json(self) -> dict:
+        return {**self.meta, "method": self.method, "summary": self.summary(), "versions": library_versions(),
+                "columns": self.columns()}
+
+    def write(self, out_dir: str | Path) -> PlanFiles:
+        """Write ``plan.csv`` and ``plan.json`` atomically into ``out_dir``.
+
+        ``plan.json`` records the SHA-256 of the ``plan.csv`` it describes
+        (``plan_csv_sha256``), so that a reader can tell whether the two belong together. When
+        the folder held another plan, the files made from it (validation, simulated run,
+        figures, recording: :data:`walkgen.outputs.DERIVED_FILES`) are removed; the same plan
+        written again keeps them.
+        """
+        out_dir = Path(out_dir)
+        csv_path, json_path = out_dir / PLAN_CSV, out_dir / PLAN_JSON
+        text = self.to_csv_text()
+        digest = sha256_text(text)
+        same_plan = csv_path.is_file() and sha256_file(csv_path) == digest
+        write_text(csv_path, text)
+        write_json(json_path, {**self.to_json(), "plan_csv_sha256": digest})
+        removed = () if same_plan else tuple(remove_stale(out_dir))
+        return PlanFiles(csv_path, json_path, removed)
+
+    def to_table(self) -> "PlanTable":
+        """This plan as :func:`read_plan_csv` would read it back from :meth:`write`'s files."""
+        text = self.to_csv_text()
+        rows = list(csv.reader(io.StringIO(text)))
+        header, data = rows[0], np.array(rows[1:], dtype=float)
+        cols = {name: data[:, i] for i, name in enumerate(header)}
+        digest = sha256_text(text)
+        return PlanTable(f"<in-memory {self.method} plan>", cols, tuple(self.coordinate_names), sha256=digest,
+                         meta={**self.to_json(), "plan_csv_sha256": digest}, in_memory=True)
+
+
+def library_versions() -> dict:
+    import numpy
+    import pinocchio
+    import scipy
+
+    return {"python": platform.python_version(), "pinocchio": pinocchio.__version__,
+            "numpy": numpy.__version__, "scipy": scipy.__version__}
+
+
+@dataclass(frozen=True)
+class PlanTable:
+    """A ``plan.csv`` read back: every column by name, uniformly sampled."""
+
+    path: str
+    columns: dict  #: name -> (T,) array
+    coordinate_names: tuple  #: the configuration columns present, in file order
+    sha256: str | None = None  #: SHA-256 of the file read (None for a table made in memory)
+    meta: dict | None = None  #: the ``plan.json`` written with this plan, None if there is none
+    in_memory: bool = False  #: made by :meth:`Plan.to_table`, not read from a file
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.columns["t"]
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def planar(self) -> bool:
+        return "base_pitch" in self.columns
+
+    def q(self) -> np.ndarray:
+        return np.column_stack([self.columns[n] for n in self.coordinate_names])
+
+    def get(self, name: str, default=None):
+        return self.columns.get(name, default)
+
+
+def write_plan_table(table: "PlanTable", path: str | Path) -> Path:
+    """Write a (possibly edited) plan table back to a CSV file, atomically, at full precision."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    names = list(table.columns)
+    writer.writerow(names)
+    for row in np.column_stack([table.columns[n] for n in names]):
+        writer.writerow([repr(float(x)) for x in row])
+    write_text(path, buf.getvalue())
+    return Path(path)
+
+
+#: The columns a planar plan must have, in order.
+PLANAR_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle",
+                   "r_hip", "r_knee", "r_ankle", "zmp_ref_x", "zmp_x")
+SPATIAL_BASE = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")
+
+
+def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
+    """Read and check a plan file; every problem raises :class:`PlanFileError` naming it."""
+    from walkgen.errors import PlanFileError
+
+    path = Path(path)
+    if not path.is_file():
+        raise PlanFileError(f"plan file {str(path)!r} does not exist")
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanFileError(f"cannot read plan file {str(path)!r}: {exc}") from None
+    if not rows:
+        raise PlanFileError(f"plan file {str(path)!r} is empty")
+    header = [h.strip() for h in rows[0]]
+    body = [(i + 2, r) for i, r in enumerate(rows[1:]) if r and any(c.strip() for c in r)]
+    spatial = "base_qw" in header
+    if required is None:
+        required = (("t", *SPATIAL_BASE, "zmp_ref_x", "zmp_ref_y") if spatial else PLANAR_REQUIRED[:-1])
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise PlanFileError(f"plan file {str(path)!r} is missing column{'s' if len(missing) > 1 else ''} "
+                            f"{', '.join(missing)}; it has: {', '.join(header)}")
+    if len(body) < 3:
+        raise PlanFileError(f"plan file {str(path)!r} has {len(body)} samples; at least 3 are needed")
+    data = np.empty((len(body), len(header)))
+    for k, (line, r) in enumerate(body):
+        if len(r) != len(header):
+            raise PlanFileError(f"plan file {str(path)!r}, line {line}: {len(r)} values for {len(header)} columns "
+                                f"(a truncated or damaged row?)")
+        for j, c in enumerate(r):
+            try:
+                data[k, j] = float(c)
+            except ValueError:
+                raise PlanFileError(f"plan file {str(path)!r}, line {line}, column {header[j]!r}: "
+                                    f"{c!r} is not a number") from None
+    if not np.all(np.isfinite(data)):
+        k, j = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
+        raise PlanFileError(f"plan file {str(path)!r}, line {body[k][0]}, column {header[j]!r}: "
+                            f"non-finite value {data[k, j]}")
+    cols = {name: data[:, i] for i, name in enumerate(header)}
+    t = cols["t"]
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time does not increase "
+                            f"(t = {t[k + 1]} s after {t[k]} s)")
+    if np.max(np.abs(dt - dt.mean())) > 1e-6 * max(dt.mean(), 1e-9) + 1e-9:
+        k = int(np.argmax(np.abs(dt - dt.mean())))
+        raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time is not uniformly sampled "
+                            f"(step {dt[k]:.6g} s, mean {dt.mean():.6g} s)")
+    if spatial:
+        joints = tuple(h for h in header if h not in ("t", *SPATIAL_BASE) and not _is_extra(h))
+        names = (*SPATIAL_BASE, *joints)
+    else:
+        names = PLANAR_REQUIRED[1:10]
+    digest = sha256_file(path)
+    return PlanTable(str(path), cols, names, sha256=digest, meta=read_plan_meta(path, digest))
+
+
+def read_plan_meta(csv_path: str | Path, digest: str) -> dict | None:
+    """The ``plan.json`` beside ``csv_path`` if there is one, checked to belong to it.
+
+    A plan made elsewhere has none (None is returned). A ``plan.json`` whose recorded
+    ``plan_csv_sha256`` differs from ``digest`` (or that records none) describes another plan:
+    :class:`PlanFileError`, since combining the two would silently mix two walks.
+    """
+    from walkgen.errors import PlanFileError
+
+    path = Path(csv_path).with_name(PLAN_JSON)
+    if not path.is_file():
+        return None
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise PlanFileError(f"cannot read {str(path)!r} beside the plan: {exc}") from None
+    if not isinstance(meta, dict):
+        raise PlanFileError(f"{str(path)!r} beside the plan is not a JSON object")
+    recorded = meta.get("plan_csv_sha256")
+    if recorded != digest:
+        why = "records no plan_csv_sha256" if recorded is None else \
+            f"was written for another plan.csv (sha256 {str(recorded)[:12]}…, this one {digest[:12]}…)"
+        raise PlanFileError(f"{str(path)!r} does not belong to {str(csv_path)!r}: it {why}; re-plan, "
+                            f"or move the plan.csv to a folder of its own")
+    return meta
+
+
+def _is_extra(name: str) -> bool:
+    return name.startswith(("zmp_", "com_")) or name.endswith("_contact")

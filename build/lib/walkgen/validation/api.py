@@ -1,0 +1,97 @@
+"""Validate a plan: read it, replay it in MuJoCo, judge the replay.
+
+Entry points: :func:`validate_plan_file` (a ``plan.csv``) and :func:`validate_plan_table`
+(a :class:`~walkgen.planner.plan.PlanTable` in memory, e.g. a plan a test has modified). Both raise
+:class:`~walkgen.errors.PlanFileError` for a plan that cannot be replayed (missing file,
+missing columns, non-uniform time, a plan of another robot than ``options.robot``) and return a
+:class:`~walkgen.validation.result.ValidationResult` otherwise, whether the robot walked or fell.
+
+The robot is ``options.robot``, or, when None, detected from the plan's columns
+(:func:`walkgen.validation.robots.replay_robot_for`): a plan with ``base_qw`` is a Talos plan, one with
+``base_pitch`` a plan of the planar paper biped.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from dataclasses import replace
+
+from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.validation.metrics import compute_metrics
+from walkgen.validation.options import ReplayOptions
+from walkgen.validation.reference import build_reference
+from walkgen.validation.replay import simulate
+from walkgen.validation.result import ValidationResult
+from walkgen.validation.robots import replay_robot_for
+from walkgen.errors import PlanFileError
+
+
+def validate_plan_file(path: str | Path, options: ReplayOptions | None = None,
+                       progress: Callable[[str], None] | None = None) -> ValidationResult:
+    """Read ``path`` (every required column, uniform time; see :func:`walkgen.planner.plan.read_plan_csv`) and validate it."""
+    return validate_plan_table(read_plan_csv(path), options, progress)
+
+
+def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
+                        progress: Callable[[str], None] | None = None) -> ValidationResult:
+    """Replay ``table`` in MuJoCo and judge it.
+
+    ``table.columns`` needs ``t``, the robot's coordinates (planar: the nine of
+    :data:`~walkgen.planner.plan.PLANAR_REQUIRED`; Talos: base pose and every joint by URDF name) and
+    the planned ZMP (``zmp_x``; 3D also ``zmp_y``); ``t`` uniform with any period.
+    ``table.path`` is only used as the default output folder of :meth:`ValidationResult.write`.
+    """
+    options = options or ReplayOptions()
+    progress = progress or (lambda msg: None)
+    _check_time(table)
+    rr = replay_robot_for(table, options.robot)
+    _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
+    opts = replace(options, robot=rr.name).resolved()
+    h = table.dt
+    substeps = int(np.ceil(h / opts.timestep - 1e-9))
+    start = time.perf_counter()
+    model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature)
+    ref = build_reference(table, rr, model, opts.contact_height)
+    gains = "kp {:g}, kd {:g}".format(opts.kp, opts.kd) if opts.kp is not None and opts.kd is not None \
+        else "per-joint gains"
+    progress(f"replaying {table.t.size} samples of {rr.name} ({ref.t[-1] - ref.t[0]:.2f} s at {h * 1e3:g} ms) "
+             f"in MuJoCo, step {h / substeps * 1e3:g} ms, "
+             f"{'PD + feed-forward' if opts.feedforward else 'PD alone'} ({gains}) ...")
+    sim = simulate(ref, model, opts, progress)
+    metrics = compute_metrics(ref, sim)
+    metrics["total_time_s"] = time.perf_counter() - start
+    fall = sim.fall
+    options_out = opts.to_dict()
+    options_out["gains"] = {j: {"kp": float(p), "kd": float(d)} for j, p, d in zip(sim.actuated, sim.kp, sim.kd)}
+    return ValidationResult(
+        walked=fall is None,
+        fall_time=None if fall is None else float(fall.time),
+        fall_reason=None if fall is None else fall.reason,
+        fall_message=None if fall is None else fall.message,
+        metrics=metrics, sim=sim, options=options_out,
+        plan={"path": str(table.path), "in_memory": table.in_memory, "sha256": table.sha256, "robot": rr.name,
+              "samples": int(table.t.size), "sample_period_s": h,
+              "duration_s": float(table.t[-1] - table.t[0])},
+        torque_groups=dict(rr.torque_groups))
+
+
+def _check_time(table: PlanTable) -> None:
+    if "t" not in table.columns:
+        raise PlanFileError(f"plan {table.path!r} is missing column t")
+    t = np.asarray(table.t, dtype=float)
+    if t.size < 3:
+        raise PlanFileError(f"plan {table.path!r} has {t.size} samples; at least 3 are needed")
+    dt = np.diff(t)
+    if np.any(dt <= 0) or np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean() + 1e-9:
+        raise PlanFileError(f"plan {table.path!r}: time is not uniformly sampled")
+
+
+def _check_finite(table: PlanTable, names: tuple) -> None:
+    for name in names:
+        if not np.all(np.isfinite(table.columns[name])):
+            raise PlanFileError(f"plan {table.path!r} has non-finite values in column {name!r}")

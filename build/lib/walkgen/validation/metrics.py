@@ -1,0 +1,128 @@
+"""Figures of merit of a replay: how closely the simulated robot followed its plan.
+
+Every key carries its unit as a suffix (``_m``, ``_rad``, ``_s``, ``_Nm``, ``_N``, ``_x`` for a
+ratio). "During the walk" means the plan's samples up to the fall, if any; settling is left out,
+except for the final position (the last simulated sample against the plan's last sample).
+
+The same keys for every robot, plus, for a 3D robot, its y and roll/yaw counterparts
+(``final_base_y_error_m``, ``base_y_*``, ``base_roll_*``, ``base_yaw_*``, ``cop_y_*``) and the
+peak torques against the URDF's effort limits. ``cop_rms_error_m`` / ``cop_max_error_m`` are of
+the horizontal distance between the CoP and the planned ZMP (planar: ``|x|``); ``cop_x_*`` and
+``cop_y_*`` are per axis. Base orientation errors of a 3D robot are the rotation vector of
+R_sim R_plan^T (world axes): roll about x, pitch about y, yaw about z.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from walkgen.validation.reference import ReplayReference
+from walkgen.validation.replay import SimTrace
+from walkgen.validation.robots import SIDE_ORDER
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def _max_abs(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
+def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index ranges where ``mask`` is True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]))
+
+
+def compute_metrics(ref: ReplayReference, sim: SimTrace) -> dict:
+    """All figures of merit (SI units) of the replay ``sim`` of ``ref``."""
+    rr = ref.robot
+    h = ref.dt
+    n_walk = sim.walk_samples
+    if sim.fall is not None:
+        n_walk = min(n_walk, int(np.searchsorted(sim.t, sim.fall.time, side="right")))
+    n_walk = max(n_walk, 1)
+    out: dict = {}
+    axes = ("x", "z") if rr.planar else ("x", "y", "z")
+
+    # Distance and final position.
+    base_sim, base_ref = rr.base_position(sim.q), rr.base_position(ref.q)
+    out["distance_planned_m"] = float(ref.q[-1, 0] - ref.q[0, 0])
+    out["distance_walked_m"] = float(sim.q[-1, 0] - sim.q[0, 0])
+    final = base_sim[-1] - base_ref[-1]
+    for i, ax in enumerate("xyz"):
+        if ax in axes:
+            out[f"final_base_{ax}_error_m"] = float(final[i])
+    out["final_base_error_m"] = float(np.linalg.norm([out[f"final_base_{ax}_error_m"] for ax in axes]))
+
+    # Tracking.
+    for name, (err, unit) in rr.base_errors(sim.q[:n_walk], ref.q[:n_walk]).items():
+        out[f"{name}_rms_error_{unit}"] = _rms(err)
+        out[f"{name}_max_error_{unit}"] = _max_abs(err)
+    e = sim.q[:n_walk, rr.q_index] - ref.q[:n_walk, rr.q_index]
+    out["joint_rms_error_rad"] = _rms(e)
+    out["joint_max_error_rad"] = _max_abs(e)
+    if not rr.planar:
+        legs = np.isin(np.asarray(rr.actuated), rr.leg_joints)
+        out["leg_joint_rms_error_rad"] = _rms(e[:, legs])
+        out["leg_joint_max_error_rad"] = _max_abs(e[:, legs])
+
+    # Centre of pressure against the planned ZMP, where the simulation has foot contact.
+    cop = sim.cop[:n_walk]
+    ok = np.isfinite(cop[:, 0])
+    ce = cop[ok] - ref.zmp[:n_walk][ok]
+    if rr.planar:
+        ce = ce[:, :1]
+    dist = np.linalg.norm(ce, axis=1)
+    out["cop_rms_error_m"] = _rms(dist)
+    out["cop_max_error_m"] = _max_abs(dist)
+    for i, ax in enumerate(("x",) if rr.planar else ("x", "y")):
+        out[f"cop_{ax}_rms_error_m"] = _rms(ce[:, i])
+        out[f"cop_{ax}_max_error_m"] = _max_abs(ce[:, i])
+    out["cop_samples"] = int(ok.sum())
+
+    # Feet: slip while the plan has them down; contact while the plan has them in the air.
+    slip = []
+    step_error = []
+    swing_contact = 0
+    for s in range(len(SIDE_ORDER)):
+        planned = ref.contact[:n_walk, s]
+        touching = sim.foot_contact[:n_walk, s]
+        swing_contact += int(np.sum(~planned & touching))
+        for a, b in _intervals(planned & touching):
+            xy = sim.sole[a:b, s, :2]
+            slip.append(float(np.hypot(*np.ptp(xy, axis=0))))
+        for a, b in _intervals(planned):
+            step_error.append(float(np.hypot(*(sim.sole[b - 1, s, :2] - ref.sole[b - 1, s, :2]))))
+    out["stance_slip_max_m"] = max(slip) if slip else 0.0
+    out["footstep_max_error_m"] = max(step_error) if step_error else 0.0
+    out["swing_foot_ground_contact_s"] = swing_contact * h
+
+    # Effort and cost.
+    out["peak_torque_Nm"] = {name: float(v) for name, v in zip(sim.actuated, sim.peak_torque)}
+    out["peak_torque_max_Nm"] = float(np.max(sim.peak_torque))
+    if rr.effort_limits is not None:
+        ratio = sim.peak_torque / rr.effort_limits
+        worst = int(np.argmax(ratio))
+        out["peak_torque_over_effort_limit_max_x"] = float(ratio[worst])
+        out["peak_torque_over_effort_limit_joint"] = sim.actuated[worst]
+        out["joints_over_effort_limit"] = [j for j, r in zip(sim.actuated, ratio) if r > 1.0]
+        plan_ratio = np.max(np.abs(ref.tau_ff), axis=0) / rr.effort_limits
+        out["feedforward_over_effort_limit_max_x"] = float(np.max(plan_ratio))
+    fz = sim.fz_left[:n_walk] + sim.fz_right[:n_walk]
+    out["peak_vertical_force_N"] = float(np.max(fz)) if fz.size else float("nan")
+    if rr.planar:
+        out["feedforward_pitch_residual_max_Nm"] = _max_abs(ref.base_residual[:, 2])
+    else:
+        out["feedforward_force_residual_max_N"] = _max_abs(ref.base_residual[:, :3])
+        out["feedforward_roll_residual_max_Nm"] = _max_abs(ref.base_residual[:, 3])
+        out["feedforward_pitch_residual_max_Nm"] = _max_abs(ref.base_residual[:, 4])
+        out["feedforward_yaw_residual_max_Nm"] = _max_abs(ref.base_residual[:, 5])
+        out["planned_free_moment_max_Nm"] = _max_abs(ref.free_moment.sum(axis=1))
+    out["simulated_time_s"] = sim.simulated_time
+    out["wall_time_s"] = sim.wall_time
+    out["real_time_factor_x"] = sim.simulated_time / sim.wall_time if sim.wall_time > 0 else float("inf")
+    out["timestep_s"] = sim.timestep
+    out["initial_penetration_m"] = -sim.base_offset
+    return out

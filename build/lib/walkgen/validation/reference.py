@@ -1,0 +1,172 @@
+r"""What the replay tracks: the plan's joint trajectories and the torques that produce them.
+
+A plan is only a CSV of configurations. From it, at every sample k:
+
+* velocities and accelerations by central differences on the configuration manifold
+  (:func:`walkgen.planner.discrete.finite_difference_velocity`, ends mirrored, i.e. at rest);
+* which soles are on the ground, from their heights by forward kinematics (a sole lower than
+  ``contact_height`` is down); plans made elsewhere need no contact columns;
+* the planned ground reaction. Its resultant is what the motion needs: with the contact-free
+  inverse dynamics :math:`\tau^0 = M(q)\ddot q + b(q, \dot q)` (MuJoCo's ``mj_inverse`` with
+  contacts, joint limits and friction loss disabled; equal to Pinocchio's RNEA,
+  ``tests/test_mjcf.py``, ``tests/test_validate_talos.py``), the root rows are exactly the
+  wrench the ground must supply (the rate of the centroidal momentum plus the weight). Its force
+  F (planar root PX -> PZ -> RY: :math:`(\tau^0_x, 0, \tau^0_z)`; free joint: the first three
+  rows, world frame) acts at the plan's ZMP (columns ``zmp_x``, and ``zmp_y`` in 3D): all of it
+  on the stance sole in single support; in double support split between the soles, the share
+  of each from where the ZMP projects on the segment between the sole centres, and both
+  application points shifted alike so that their combined centre of pressure is the planned
+  ZMP, in x and y. In 3D the root rows also ask for a free moment :math:`M_z` about the vertical
+  through the ZMP (the swing leg's yaw momentum); it is applied as a couple on the same feet in
+  the same shares. (A planar robot has none.)
+* the feed-forward joint torques
+
+  .. math::
+
+      \tau_{ff} = S \Big(\tau^0 - \sum_i J_i(q)^T F_i - J^{rot\,T}_i M_{z,i} e_z\Big),
+
+  with :math:`J_i` the translational Jacobian (``mj_jac``) of the point where :math:`F_i` acts,
+  on foot i, :math:`J^{rot}_i` the foot's rotational Jacobian, and S the selection of the
+  actuated joints (planar: the six leg joints; Talos: every joint). The root rows of the
+  bracket are what is left unbalanced (``base_residual``): zero in force (and in yaw) by
+  construction, and in pitch (and roll) the moment by which the plan's ZMP misses the motion's
+  own, :math:`F_z (x_{ZMP,plan} - x_{ZMP})`.
+
+This is the feed-forward that worked. ``mj_inverse`` with contacts active does not:
+a plan whose soles sit exactly on the floor has zero penetration, where MuJoCo's soft contact
+carries no force, so it would put the whole body weight on the joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from walkgen.planner.discrete import finite_difference_velocity
+from walkgen.planner.plan import PlanTable
+from walkgen.validation.robots import SIDE_ORDER, ReplayRobot, replay_robot
+
+
+@dataclass(frozen=True)
+class ReplayReference:
+    """The plan, differentiated and with its ground reaction and feed-forward. Arrays (T, ·)."""
+
+    t: np.ndarray  #: [s] the plan's uniform sample times
+    q: np.ndarray  #: (T, nq) configuration, the robot's coordinate order [m, rad]
+    v: np.ndarray  #: (T, nv) [m/s, rad/s] (free-flyer: Pinocchio's local-frame twist)
+    a: np.ndarray  #: (T, nv) [m/s^2, rad/s^2]
+    zmp: np.ndarray  #: (T, 2) planned ZMP (x, y) [m] (columns zmp_x, zmp_y; planar: y = 0)
+    sole: np.ndarray  #: (T, 2, 3) planned sole centres, left and right [m]
+    contact: np.ndarray  #: (T, 2) bool, planned sole on the ground, left and right
+    grf: np.ndarray  #: (T, 2, 3) planned ground force on each foot (world frame) [N]
+    grf_point: np.ndarray  #: (T, 2, 3) where it acts [m] (NaN where a foot carries nothing)
+    tau_ff: np.ndarray  #: (T, nu) feed-forward torques of the actuated joints [N m]
+    base_residual: np.ndarray  #: (T, 3) planar [F_x, F_z, M_y]; (T, 6) 3D [F, M] (world) [N, N m]
+    free_moment: np.ndarray = None  #: (T, 2) planned free moment about the vertical on each foot [N m]
+    robot: ReplayRobot | None = None  #: the robot-specific parts
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+
+def build_reference(table: PlanTable, robot, mj_model, contact_height: float) -> ReplayReference:
+    """Differentiate the plan and compute its planned ground reaction and feed-forward torques.
+
+    ``robot`` is a :class:`~walkgen.validation.robots.ReplayRobot` or the planner's
+    :class:`~walkgen.models.robot.Robot` (its registry name picks the replay robot); ``mj_model`` is
+    its MuJoCo model (made by that replay robot; contacts are disabled on a copy here).
+    """
+    import mujoco
+
+    rr = robot if isinstance(robot, ReplayRobot) else replay_robot(robot.name)
+    t = np.asarray(table.t, dtype=float)
+    q = rr.plan_q(table)
+    h = table.dt
+    v, a = finite_difference_velocity(rr.model, q, h)
+    zmp = rr.plan_zmp(table)
+
+    m = _copy_for_inverse_dynamics(mj_model)
+    d = mujoco.MjData(m)
+    foot_body = [m.geom(rr.foot_geoms[s]).bodyid[0] for s in SIDE_ORDER]
+    site = [m.site(rr.sole_sites[s]).id for s in SIDE_ORDER]
+    dofs = rr.actuated_dofs(m)
+    T = t.size
+    sole = np.zeros((T, 2, 3))
+    grf = np.zeros((T, 2, 3))
+    free = np.zeros((T, 2))
+    point = np.full((T, 2, 3), np.nan)
+    tau_ff = np.zeros((T, dofs.size))
+    residual = np.zeros((T, 3 if rr.planar else 6))
+    jacp = np.zeros((3, m.nv))
+    jacr = np.zeros((3, m.nv))
+    for k in range(T):
+        d.qpos[:], d.qvel[:], d.qacc[:] = rr.to_mujoco(q[k], v[k], a[k])
+        mujoco.mj_inverse(m, d)  # runs kinematics and comPos too, as mj_jac needs
+        tau = d.qfrc_inverse.copy()
+        sole[k] = [d.site_xpos[i] for i in site]
+        down = sole[k, :, 2] < contact_height
+        share, pts = split_ground_reaction(zmp[k], sole[k], down)
+        zmp_point = np.array([zmp[k, 0], zmp[k, 1], float(np.mean(sole[k, :, 2]))])
+        force, moment_z = rr.ground_reaction(d, tau, zmp_point)
+        for i in range(2):
+            if share[i] <= 0.0:
+                continue
+            grf[k, i] = share[i] * force
+            point[k, i] = pts[i]
+            mujoco.mj_jac(m, d, jacp, jacr, pts[i], foot_body[i])
+            tau -= jacp.T @ grf[k, i]
+            if moment_z != 0.0:
+                free[k, i] = share[i] * moment_z
+                tau -= jacr[2] * free[k, i]
+        tau_ff[k] = tau[dofs]
+        residual[k] = rr.root_residual(d, tau)
+    contact = sole[:, :, 2] < contact_height
+    return ReplayReference(t=t, q=q, v=v, a=a, zmp=zmp, sole=sole, contact=contact, grf=grf,
+                           grf_point=point, tau_ff=tau_ff, base_residual=residual, free_moment=free, robot=rr)
+
+
+def split_ground_reaction(zmp, sole: np.ndarray, down: np.ndarray) -> tuple[np.ndarray, list]:
+    """Shares of the ground reaction carried by each sole and where each acts.
+
+    ``zmp`` is (x, y), or x alone (then only x is considered, as for a planar robot).
+
+    One sole down: it carries everything, at the ZMP. Both down: the share of the left sole is
+    where the ZMP projects on the segment from the right sole centre to the left one,
+    ``(p_r - zmp) . (p_r - p_l) / |p_r - p_l|^2`` clipped to [0, 1] (half each when the centres
+    coincide), and both points are the sole centres shifted by the same horizontal vector so
+    that the share-weighted centre of pressure is the ZMP. No sole down: nothing (the plan is then
+    not consistent; the imbalance shows in the base residual).
+    """
+    zmp = np.atleast_1d(np.asarray(zmp, dtype=float))
+    axes = slice(0, 1) if zmp.size == 1 else slice(0, 2)
+    z = zmp[axes]
+    share = np.zeros(2)
+    pts = [sole[0].copy(), sole[1].copy()]
+    if down.all():
+        span = sole[1, axes] - sole[0, axes]  # left -> right
+        length2 = float(span @ span)
+        share[0] = 0.5 if length2 < 1e-12 else float(np.clip((sole[1, axes] - z) @ span / length2, 0.0, 1.0))
+        share[1] = 1.0 - share[0]
+        shift = z - (share[0] * sole[0, axes] + share[1] * sole[1, axes])
+        for p in pts:
+            p[axes] += shift
+    elif down.any():
+        i = int(np.argmax(down))
+        share[i] = 1.0
+        pts[i][axes] = z
+    return share, pts
+
+
+def _copy_for_inverse_dynamics(mj_model):
+    """A copy of ``mj_model`` without contacts, joint limits and friction loss: the contact-free
+    rigid-body inverse dynamics (passive damping stays: the servo must overcome it too)."""
+    import copy
+
+    import mujoco
+
+    m = copy.deepcopy(mj_model)
+    flags = mujoco.mjtDisableBit
+    m.opt.disableflags |= flags.mjDSBL_CONTACT | flags.mjDSBL_LIMIT | flags.mjDSBL_FRICTIONLOSS
+    return m

@@ -1,0 +1,331 @@
+r"""Replay a plan in MuJoCo: joint PD tracking plus feed-forward, foot contact, fall detection.
+
+Control, at every simulation step, for each actuated joint j (references interpolated from the
+plan; the paper biped's six leg joints, every joint of Talos)::
+
+    tau_j = tau_ff,j + kp (q_ref,j - q_j) + kd (v_ref,j - qdot_j)
+
+applied by MuJoCo ``general`` actuators with ``ctrl = tau_ff + kp q_ref + kd v_ref`` and bias
+``-kp q - kd qdot`` (:func:`walkgen.models.mjcf.pd_actuator_parameters` form), so the damping is integrated
+implicitly by ``implicitfast`` (an explicit PD with these gains on the paper's 1e-4 kg m^2 links
+is unstable at a 1 ms step). Gains: :class:`walkgen.validation.options.ReplayOptions`, per robot
+:mod:`walkgen.validation.robots`. Between plan samples q_ref is the cubic Hermite interpolant of
+(q, q̇), v_ref and tau_ff are linear. After the plan's last sample its posture is held
+(v_ref = 0, last feed-forward) for the settling time.
+
+Start: the plan's first sample with the whole robot lowered by the static penetration of the
+soft contact, found with ``mj_inverse`` (vertical force balance at rest), so the feet rest on
+the floor and nothing drops.
+
+Everything robot-specific (model, coordinate conversion, actuated joints, feet, base pose) comes
+from the reference's :class:`~walkgen.validation.robots.ReplayRobot`; the loop is the same for all.
+
+The simulation step is the plan's sample period divided by the smallest whole number that
+brings it to ``options.timestep`` or below, so the state is recorded exactly at the plan's
+sample times (5 ms plan, 1 ms step: 5 sub-steps; 10 ms: 10).
+
+Recorded at each sample time t_k: the state (q, q̇), the actuator torques and sole positions of
+MuJoCo's forward pass at t_k; the foot contact forces and their centre of pressure are the
+mean over the simulation steps nearest to t_k (a window one sample period wide), what a
+force plate sampled at the plan's rate would report. The contact forces come from
+``mj_contactForce``.
+
+Fall, first cause wins:
+
+* ``link_touched_ground``: a geom other than a foot in contact with the floor (every step);
+* ``trunk_too_low``: base height more than ``fall_drop`` below the plan's (every sample);
+* ``trunk_pitched_over``: trunk pitch more than ``fall_pitch`` from the plan's (every sample);
+* ``trunk_rolled_over``: trunk roll more than ``fall_roll`` from the plan's (3D robots, every sample);
+* ``simulation_unstable``: a non-finite state or a MuJoCo bad-acceleration warning.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from walkgen.models.mjcf import LEG_JOINTS
+from walkgen.models.pinocchio_model import PLANAR_COORDINATES
+from walkgen.validation.options import ReplayOptions
+from walkgen.validation.reference import ReplayReference
+from walkgen.validation.robots import SIDE_ORDER, ReplayRobot
+
+FALL_REASONS = ("link_touched_ground", "trunk_too_low", "trunk_pitched_over", "trunk_rolled_over",
+                "simulation_unstable")
+
+
+@dataclass(frozen=True)
+class FallEvent:
+    """When and why the robot was declared fallen."""
+
+    time: float  #: [s]
+    reason: str  #: one of FALL_REASONS
+    message: str  #: human-readable detail
+
+
+@dataclass
+class SimTrace:
+    """The simulated run, recorded at the plan's sample times (continued through settling).
+
+    Arrays are (T, ·) on ``t``; ``cop`` is NaN where no foot touches the floor.
+    """
+
+    t: np.ndarray  #: [s]
+    q: np.ndarray  #: (T, nq) plan coordinate order [m, rad]
+    qdot: np.ndarray  #: (T, nv) plan velocity convention [m/s, rad/s]
+    cop: np.ndarray  #: (T, 2) centre of pressure (x, y) of the foot contact forces [m]
+    fz_left: np.ndarray  #: (T,) vertical contact force on the left foot [N]
+    fz_right: np.ndarray  #: (T,) [N]
+    fx_left: np.ndarray  #: (T,) horizontal contact force on the left foot [N]
+    fx_right: np.ndarray  #: (T,) [N]
+    torque: np.ndarray  #: (T, nu) actuated-joint torques [N m], ``actuated`` order
+    sole: np.ndarray  #: (T, 2, 3) sole centres, left and right [m]
+    foot_contact: np.ndarray  #: (T, 2) bool: the foot touched the floor within the sample's window
+    timestep: float  #: [s] simulation step used
+    substeps: int  #: simulation steps per plan sample
+    base_offset: float  #: [m] initial lowering of the base: the feet's static penetration
+    peak_torque: np.ndarray  #: (nu,) largest ``|torque|`` over every step of the walk, up to a fall [N m]
+    wall_time: float  #: [s] wall-clock time of the simulation loop
+    simulated_time: float  #: [s]
+    walk_samples: int  #: number of samples that belong to the plan (the rest is settling)
+    fall: FallEvent | None = None
+    coordinate_names: tuple = PLANAR_COORDINATES  #: names of the columns of q
+    actuated: tuple = LEG_JOINTS  #: names of the columns of torque
+    kp: np.ndarray | None = None  #: (nu,) PD stiffness used [N m/rad]
+    kd: np.ndarray | None = None  #: (nu,) PD damping used [N m s/rad]
+
+
+def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: int, q=None, v=None):
+    """q_ref, v_ref, tau_ff on the simulation grid: (N, n), (N, n), (N, nu), N = (T - 1 + settle) substeps + 1.
+
+    ``q``, ``v`` (T, n): the columns to interpolate, default ``ref.q``, ``ref.v`` (the replay
+    passes the actuated joints' columns).
+    """
+    q = ref.q if q is None else q
+    v = ref.v if v is None else v
+    ff, h = ref.tau_ff, ref.dt
+    s = np.arange(substeps) / substeps  # fractions within one plan interval
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s  # cubic Hermite basis on [0, 1]
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    q0, q1, v0, v1 = q[:-1, None], q[1:, None], v[:-1, None], v[1:, None]
+    qi = (h00[:, None] * q0 + h10[:, None] * h * v0 + h01[:, None] * q1 + h11[:, None] * h * v1)
+    vi = (1 - s)[:, None] * v0 + s[:, None] * v1
+    fi = (1 - s)[:, None] * ff[:-1, None] + s[:, None] * ff[1:, None]
+    n_hold = settle_samples * substeps + 1
+    q_ref = np.vstack([qi.reshape(-1, q.shape[1]), np.tile(q[-1], (n_hold, 1))])
+    v_ref = np.vstack([vi.reshape(-1, v.shape[1]), np.zeros((n_hold, v.shape[1]))])
+    tau = np.vstack([fi.reshape(-1, ff.shape[1]), np.tile(ff[-1], (n_hold, 1))])
+    return q_ref, v_ref, tau
+
+
+def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
+    """Base-height offset [m] at which the robot in posture qpos0 (MuJoCo) rests on the floor (<= 0: sinks in).
+
+    Solves, with ``mj_inverse`` at zero velocity and acceleration, for the height at which the
+    floor's soft contact carries the robot's weight: the vertical root-row force is zero.
+    """
+    import mujoco
+    from scipy.optimize import brentq
+
+    def vertical_imbalance(dz: float) -> float:
+        d.qpos[:] = qpos0
+        d.qpos[rr.base_z_qpos] += dz
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        mujoco.mj_inverse(m, d)
+        return float(d.qfrc_inverse[rr.base_z_dof])
+
+    d.qpos[:] = qpos0
+    mujoco.mj_kinematics(m, d)
+    touching = -min(float(d.site_xpos[m.site(rr.sole_sites[s]).id][2]) for s in SIDE_ORDER)
+    if vertical_imbalance(touching) <= 0:  # already carried (a plan with soles below the floor)
+        return touching
+    deep = touching - 0.01
+    if vertical_imbalance(deep) > 0:  # 1 cm deep still does not carry the weight
+        return deep
+    return float(brentq(vertical_imbalance, deep, touching, xtol=1e-12))
+
+
+def set_pd_gains(m, actuator_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+    """Make each actuator a PD controller with feed-forward: force = ctrl - kp q - kd q̇
+    (:func:`walkgen.models.mjcf.pd_actuator_parameters`, for any actuators and per-actuator gains)."""
+    for a, p, dmp in zip(actuator_ids, kp, kd):
+        m.actuator_gainprm[a, :] = 0.0
+        m.actuator_gainprm[a, 0] = 1.0
+        m.actuator_biasprm[a, :] = 0.0
+        m.actuator_biasprm[a, 1] = -p
+        m.actuator_biasprm[a, 2] = -dmp
+
+
+class _ContactMeter:
+    """Foot contact forces of one forward pass, and whether a non-foot geom touches the floor."""
+
+    def __init__(self, m, rr: ReplayRobot):
+        self.m = m
+        self.floor = m.geom(rr.floor_geom).id
+        self.side_of_geom = np.full(m.ngeom, -1)
+        for i, s in enumerate(SIDE_ORDER):
+            self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
+        self.f6 = np.zeros(6)
+
+    def measure(self, d):
+        """(fz[2], fx[2], moment[2] = sum fz (x, y), touching[2], intruder geom id or -1)."""
+        import mujoco
+
+        fz, fx, moment = np.zeros(2), np.zeros(2), np.zeros(2)
+        touching = np.zeros(2, dtype=bool)
+        if d.ncon == 0:
+            return fz, fx, moment, touching, -1
+        con = d.contact
+        geom = con.geom
+        floor_first = geom[:, 0] == self.floor
+        with_floor = floor_first | (geom[:, 1] == self.floor)
+        other = np.where(floor_first, geom[:, 1], geom[:, 0])
+        side = self.side_of_geom[other]
+        intruders = np.nonzero(with_floor & (side < 0) & (con.dist < 0))[0]
+        intruder = int(other[intruders[0]]) if intruders.size else -1
+        frames = con.frame
+        for c in np.nonzero(with_floor & (side >= 0))[0]:
+            # Force in the contact frame (row 0 of frame = normal, from geom1 to geom2), acting on
+            # geom2; in world axes frame.T @ f. Negated when the foot is geom1.
+            mujoco.mj_contactForce(self.m, d, int(c), self.f6)
+            world = frames[c].reshape(3, 3).T @ self.f6[:3]
+            if not floor_first[c]:
+                world = -world
+            j = side[c]
+            fz[j] += world[2]
+            fx[j] += world[0]
+            moment += world[2] * con.pos[c, :2]
+            touching[j] = True
+        return fz, fx, moment, touching, intruder
+
+
+def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None) -> SimTrace:
+    """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period).
+
+    ``mj_model`` is the model ``ref.robot`` built (:meth:`~walkgen.validation.robots.ReplayRobot.load_model`).
+    """
+    import mujoco
+
+    rr = ref.robot
+    opts = options.resolved()
+    progress = progress or (lambda msg: None)
+    m = mj_model
+    substeps = int(round(ref.dt / m.opt.timestep))
+    act = rr.actuator_ids(m)
+    kp, kd = rr.gains(m, opts.kp, opts.kd)
+    set_pd_gains(m, act, kp, kd)
+    d = mujoco.MjData(m)
+    settle_samples = int(math.ceil(opts.settle / ref.dt - 1e-9))
+    q_ref, v_ref, tau_ff = interpolate_references(ref, substeps, settle_samples,
+                                                  ref.q[:, rr.q_index], ref.v[:, rr.v_index])
+    if not opts.feedforward:
+        tau_ff = np.zeros_like(tau_ff)
+    ctrl = tau_ff + kp * q_ref + kd * v_ref
+    T_plan = ref.t.size
+    n_samples = T_plan + settle_samples
+    t_rec = ref.t[0] + np.arange(n_samples) * ref.dt
+    nu, nq, nv = act.size, ref.q.shape[1], ref.v.shape[1]
+
+    qpos0, qvel0 = rr.to_mujoco(ref.q[0], ref.v[0])
+    offset = resting_offset(m, d, qpos0, rr)
+    mujoco.mj_resetData(m, d)
+    d.qpos[:] = qpos0
+    d.qpos[rr.base_z_qpos] += offset
+    d.qvel[:] = qvel0
+    d.time = float(ref.t[0])
+
+    meter = _ContactMeter(m, rr)
+    sites = [m.site(rr.sole_sites[s]).id for s in SIDE_ORDER]
+    q_rec = np.full((n_samples, nq), np.nan)
+    qd_rec = np.full((n_samples, nv), np.nan)
+    tau_rec = np.full((n_samples, nu), np.nan)
+    sole_rec = np.full((n_samples, 2, 3), np.nan)
+    # Window sums of the contact forces: sample k collects steps i with round(i / substeps) = k.
+    fz_sum, fx_sum, mom_sum = np.zeros((n_samples, 2)), np.zeros((n_samples, 2)), np.zeros((n_samples, 2))
+    n_sum = np.zeros(n_samples)
+    touch = np.zeros((n_samples, 2), dtype=bool)
+    peak = np.zeros(nu)
+    fall: FallEvent | None = None
+    stop_sample = n_samples
+    walk_steps = (T_plan - 1) * substeps
+    half = substeps // 2
+    report_every = max(1, n_samples // 10)
+    start = time.perf_counter()
+    k = 0
+    for k in range(n_samples):
+        q_rec[k], qd_rec[k] = rr.from_mujoco(d.qpos, d.qvel)
+        last = k == n_samples - 1 or k == stop_sample - 1
+        for j in range(1 if last else substeps):
+            i = k * substeps + j
+            d.ctrl[act] = ctrl[i]
+            t_step = d.time
+            mujoco.mj_step(m, d)
+            # mj_step's forward pass ran at the state of t_step: its contacts and forces belong there.
+            fz, fx, mom, touching, intruder = meter.measure(d)
+            b = min((i + half) // substeps, n_samples - 1)
+            fz_sum[b] += fz
+            fx_sum[b] += fx
+            mom_sum[b] += mom
+            n_sum[b] += 1
+            touch[b] |= touching
+            force = d.actuator_force[act]
+            if fall is None and i <= walk_steps:
+                np.maximum(peak, np.abs(force), out=peak)
+            if j == 0:
+                tau_rec[k] = force
+                sole_rec[k] = d.site_xpos[sites]
+            if fall is None:
+                if intruder >= 0:
+                    link = m.body(m.geom_bodyid[intruder]).name
+                    fall = FallEvent(t_step, "link_touched_ground", f"link {link!r} touched the ground")
+                elif j == 0:
+                    fall = _check_state(d, q_rec[k], ref.q[min(k, T_plan - 1)], t_rec[k], opts, rr)
+                if fall is not None:
+                    after = 0 if fall.reason == "simulation_unstable" else int(round(opts.after_fall / ref.dt))
+                    stop_sample = min(n_samples, k + 1 + after)
+                    progress(f"  fell at t = {fall.time:.3f} s: {fall.message}")
+                    if fall.reason == "simulation_unstable":
+                        break
+        if k % report_every == 0 and k > 0:
+            progress(f"  simulated {t_rec[k]:.2f} / {t_rec[-1]:.2f} s")
+        if k + 1 >= stop_sample:
+            break
+    wall = time.perf_counter() - start
+    n = k + 1
+    count = np.maximum(n_sum[:n], 1)[:, None]
+    fz_mean, fx_mean = fz_sum[:n] / count, fx_sum[:n] / count
+    total = fz_mean.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cop = np.where((touch[:n].any(axis=1) & (total > 0))[:, None], (mom_sum[:n] / count) / total[:, None], np.nan)
+    return SimTrace(
+        t=t_rec[:n], q=q_rec[:n], qdot=qd_rec[:n], cop=cop,
+        fz_left=fz_mean[:, 0], fz_right=fz_mean[:, 1], fx_left=fx_mean[:, 0], fx_right=fx_mean[:, 1],
+        torque=tau_rec[:n], sole=sole_rec[:n], foot_contact=touch[:n],
+        timestep=float(m.opt.timestep), substeps=substeps, base_offset=float(offset), peak_torque=peak,
+        wall_time=wall, simulated_time=float(d.time - ref.t[0]), walk_samples=min(T_plan, n), fall=fall,
+        coordinate_names=tuple(rr.coordinate_names), actuated=tuple(rr.actuated), kp=kp, kd=kd)
+
+
+def _check_state(d, q: np.ndarray, q_plan: np.ndarray, t: float, opts: ReplayOptions,
+                 rr: ReplayRobot) -> FallEvent | None:
+    import mujoco
+
+    if not np.all(np.isfinite(q)) or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        return FallEvent(t, "simulation_unstable", "the simulation diverged (non-finite state or bad "
+                                                   "acceleration): gains too stiff for the timestep?")
+    z, z_plan = rr.base_position(q[None])[0, 2], rr.base_position(q_plan[None])[0, 2]
+    drop = z_plan - z
+    if drop > opts.fall_drop:
+        return FallEvent(t, "trunk_too_low", f"base {drop:.3f} m below its planned height (limit {opts.fall_drop} m)")
+    pitch, roll = rr.tilt(q, q_plan)
+    if abs(pitch) > opts.fall_pitch:
+        return FallEvent(t, "trunk_pitched_over", f"trunk pitch {pitch:+.3f} rad from the plan's "
+                                                  f"(limit {opts.fall_pitch} rad)")
+    if abs(roll) > opts.fall_roll:
+        return FallEvent(t, "trunk_rolled_over", f"trunk roll {roll:+.3f} rad from the plan's "
+                                                 f"(limit {opts.fall_roll} rad)")
+    return None

@@ -1,0 +1,347 @@
+"""The paper's figures (Figs. 4-7) and two of the validation, as headless PNGs.
+
+Each function takes a :class:`~walkgen.planner.plan.PlanTable` (and, for the validation figures, a
+:class:`~walkgen.viz.trace.Validation`), writes one PNG atomically and returns its path. Everything
+drawn is recomputed from the plan's columns by forward kinematics on the robot's model, so the
+figures also work for plans made elsewhere. Figures are built on :class:`matplotlib.figure.Figure`
+(no pyplot), so no display and no global state are involved.
+
+Paper figures: Fig. 4 desired ZMP, Fig. 5 prescribed motions (hip and feet, x and height),
+Fig. 6 the hip's x1 found by the method, Fig. 7 stick diagram of the walk.
+
+3D plans (Talos) get the same figures: those about the ZMP and the base's independent
+coordinates (Figs. 4 and 6, the CoP check) have a y panel under the x one and are taller
+(:func:`figure_size`); Fig. 5, Fig. 7 and the base check are side views (x, height, pitch), the
+base pitch (and, in the base check, the roll) read from the base quaternion.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from walkgen.models.description import SIDES
+from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, robot_for_plan, stick_pose, support_interval
+from walkgen.viz.trace import SimTrace, Validation
+from walkgen.atomic import atomic_path
+
+DPI = 100
+#: name -> (file name, size in inches); the PNG is size * DPI pixels.
+FIGURES = {
+    "fig4": ("fig4_desired_zmp.png", (9.0, 4.0)),
+    "fig5": ("fig5_prescribed_motions.png", (11.0, 7.0)),
+    "fig6": ("fig6_hip_x.png", (9.0, 4.0)),
+    "fig7": ("fig7_stick_diagram.png", (6.0, 4.8)),  # per panel: two panels side by side with validation
+    "validation_cop": ("validation_cop_zmp.png", (10.0, 6.5)),
+    "validation_base": ("validation_base.png", (10.0, 6.0)),
+}
+#: Figures that need a validation run.
+VALIDATION_FIGURES = ("validation_cop", "validation_base")
+#: Height factor of the figures that get a y panel for 3D plans.
+SPATIAL_HEIGHT = {"fig4": 1.75, "fig6": 1.75, "validation_cop": 1.4}
+
+PLANNED = "tab:blue"
+SIMULATED = "tab:orange"
+DESIRED = "black"
+SIDE_COLORS = {"left": "tab:blue", "right": "tab:red", None: "0.15"}
+SUPPORT = "0.85"
+SINGLE_SUPPORT = "#fff4d6"
+
+
+def figure_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[float, float]:
+    """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation;
+    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller)."""
+    w, h = FIGURES[name][1]
+    return (2 * w if name == "fig7" and with_validation else w), (h if planar else h * SPATIAL_HEIGHT.get(name, 1.0))
+
+
+def pixel_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[int, int]:
+    """(width, height) in pixels of figure ``name``."""
+    w, h = figure_size(name, with_validation, planar)
+    return int(round(w * DPI)), int(round(h * DPI))
+
+
+# ---------------------------------------------------------------------- helpers
+class _PlanData:
+    """A plan with what its figures need: robot, forward kinematics, contacts, support region."""
+
+    def __init__(self, table):
+        self.table = table
+        self.meta = table.meta or {}
+        self.robot = robot_for_plan(table, self.meta)
+        self.planar = table.planar
+        self.t = table.t
+        self.pose = stick_pose(self.robot, self.q(table))
+        self.contact = contacts(table, self.pose)
+        self.support = support_interval(self.robot, self.pose, self.contact)
+        #: axis name -> support interval along it (y only for 3D plans)
+        self.supports = {"x": self.support}
+        if not self.planar:
+            self.supports["y"] = support_interval(self.robot, self.pose, self.contact, axis=1)
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The ground axes the ZMP figures draw: x, and y for a 3D plan."""
+        return ("x",) if self.planar else ("x", "y")
+
+    def q(self, columns) -> np.ndarray:
+        """(T, nq) configuration of a plan or a simulated trace in the robot's coordinate order."""
+        if isinstance(columns, SimTrace):
+            return columns.q(self.robot.coordinate_names)  # names a missing column
+        return np.column_stack([columns.get(n) for n in self.robot.coordinate_names])
+
+
+def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
+    fig = Figure(figsize=figure_size(name, planar=planar), dpi=DPI, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
+    return path
+
+
+def _spans(mask: np.ndarray, t: np.ndarray):
+    """(t0, t1) of each run of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        yield t[a], t[min(b, len(t) - 1)]
+
+
+def _shade_single_support(ax, data: _PlanData, label: bool = True) -> None:
+    single = ~(data.contact["left"] & data.contact["right"])
+    for k, (a, b) in enumerate(_spans(single, data.t)):
+        ax.axvspan(a, b, color=SINGLE_SUPPORT, zorder=0, lw=0,
+                   label="single support" if (label and k == 0) else None)
+
+
+def _shade_support(ax, data: _PlanData, axis: str = "x") -> None:
+    lo, hi = data.supports[axis]
+    ax.fill_between(data.t, lo, hi, color=SUPPORT, lw=0, step="mid", label="support region (soles on the ground)",
+                    zorder=0)
+
+
+def _mark_fall(validation: Validation | None, axes, plan_end: float | None = None) -> None:
+    """The fall time, and where the plan ends when the replay goes on (settling)."""
+    if validation is None:
+        return
+    if plan_end is not None and validation.trace.t[-1] > plan_end + 1e-9:
+        for k, ax in enumerate(axes):
+            ax.axvline(plan_end, color="0.45", lw=1.0, ls=":",
+                       label="end of plan (replay holds the last posture)" if k == 0 else None)
+    if validation.walked or validation.fall_time is None:
+        return
+    for k, ax in enumerate(axes):
+        ax.axvline(validation.fall_time, color="tab:red", lw=1.2, ls="--",
+                   label=f"fall (t = {validation.fall_time:.2f} s)" if k == 0 else None)
+
+
+def _status(validation: Validation) -> str:
+    if validation.walked:
+        return "simulation: walked"
+    reason = validation.fall_reason or "fell"
+    when = f" at t = {validation.fall_time:.2f} s" if validation.fall_time is not None else ""
+    return f"simulation: FELL{when} ({reason})"
+
+
+def _finish(ax, ylabel: str, xlabel: str | None = "time t [s]", legend: bool = True, loc: str = "best") -> None:
+    ax.set_ylabel(ylabel)
+    if xlabel:
+        ax.set_xlabel(xlabel)
+    ax.grid(True, lw=0.4, alpha=0.6)
+    if legend:
+        ax.legend(loc=loc, fontsize="small", framealpha=0.9)
+
+
+# ---------------------------------------------------------------------- the paper's figures
+def fig4_desired_zmp(table, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Fig. 4: the desired ZMP x over time, with the planned ZMP and the support region."""
+    data = data or _PlanData(table)
+    fig, axes = _new("fig4", len(data.axes), 1, planar=data.planar, sharex=True)
+    for k, a in enumerate(data.axes):
+        ax = axes[k, 0]
+        _shade_single_support(ax, data)
+        _shade_support(ax, data, a)
+        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=2.0, label=f"desired ZMP ${a}$")
+        if table.get(f"zmp_{a}") is not None:
+            err = np.max(np.abs(table.get(f"zmp_{a}") - table.get(f"zmp_ref_{a}")))
+            ax.plot(data.t, table.get(f"zmp_{a}"), color=PLANNED, lw=1.2, ls="--",
+                    label=f"planned multibody ZMP ${a}$ (max error {err:.1e} m)")
+        _finish(ax, f"ZMP ${a}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
+    axes[0, 0].set_title("Fig. 4  Desired ZMP trajectory")
+    return _save(fig, path)
+
+
+def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Fig. 5: prescribed motions of the hip (base) and feet, forward (x) and height (z), and pitches."""
+    data = data or _PlanData(table)
+    fig, axes = _new("fig5", 2, 2, sharex=True)
+    pose = data.pose
+    style = {"left": {"color": SIDE_COLORS["left"]}, "right": {"color": SIDE_COLORS["right"], "ls": "--"}}
+    for side in SIDES:
+        axes[0, 0].plot(data.t, pose.soles[side][:, 0], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
+        axes[0, 1].plot(data.t, pose.soles[side][:, 2], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
+        axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot $\\theta_{{{4 if side == 'left' else 7}}}$",
+                        **style[side])
+    axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height $y_1$")
+    axes[1, 1].plot(data.t, base_pitch(table), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")
+    z = table.get("base_z")
+    if np.ptp(z) < 1e-3:  # a constant height: show it with a sensible range rather than round-off
+        axes[1, 0].set_ylim(z.mean() - 0.05, z.mean() + 0.05)
+    pitch = np.concatenate([base_pitch(table), *(pose.sole_pitch(s) for s in SIDES)])
+    if np.ptp(pitch) < 1e-3:
+        axes[1, 1].set_ylim(pitch.mean() - 0.1, pitch.mean() + 0.1)
+    axes[0, 0].set_title("(a) feet, forward $x$")
+    axes[0, 1].set_title("(b) feet, height")
+    axes[1, 0].set_title("(c) hip, height")
+    axes[1, 1].set_title("(d) hip and feet, pitch")
+    _finish(axes[0, 0], "$x$ [m]", xlabel=None, loc="upper left")
+    _finish(axes[0, 1], "height $z$ [m]", xlabel=None, loc="upper left")
+    _finish(axes[1, 0], "height $z$ [m]")
+    _finish(axes[1, 1], "pitch [rad]")
+    fig.suptitle("Fig. 5  Prescribed motions of the hip and feet")
+    return _save(fig, path)
+
+
+def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
+               data: _PlanData | None = None) -> Path:
+    """Fig. 6: the hip's forward position x1 (base x) that satisfies the ZMP equation."""
+    data = data or _PlanData(table)
+    fig, axes = _new("fig6", len(data.axes), 1, planar=data.planar, sharex=True)
+    for k, a in enumerate(data.axes):
+        ax = axes[k, 0]
+        sym = f"{a}_1"
+        _shade_single_support(ax, data)
+        ax.plot(data.t, table.get(f"base_{a}"), color=PLANNED, lw=2.0, label=f"${sym}$ planned (DAE method)")
+        if validation is not None:
+            tr = validation.trace
+            ax.plot(tr.t, tr.get(f"base_{a}"), color=SIMULATED, lw=1.2, ls="--", label=f"${sym}$ simulated (MuJoCo)")
+            _mark_fall(validation, [ax], data.t[-1])
+        _finish(ax, f"${sym}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
+    axes[0, 0].set_title("Fig. 6  $x_1$ of the hip (base x)" if data.planar
+                         else "Fig. 6  $x_1$, $y_1$ of the hip (base x, y)")
+    return _save(fig, path)
+
+
+def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None) -> None:
+    idx = np.unique(np.searchsorted(t, times - 1e-9).clip(0, len(t) - 1))
+    for k, i in enumerate(idx):
+        alpha = 0.35 + 0.5 * k / max(len(idx) - 1, 1)
+        for seg, (a, b) in zip(pose.segments, pose.points[i]):
+            ax.plot([a[0], b[0]], [a[2], b[2]], color=SIDE_COLORS[seg.side], lw=1.0, alpha=alpha,
+                    solid_capstyle="round")
+    lo, hi = pose.extent()
+    ax.axhline(0.0, color="0.3", lw=1.0)
+    ax.set_aspect("equal")
+    margin = 0.1
+    ax.set_xlim(lo[0] - margin, hi[0] + margin)
+    ax.set_ylim(-0.05, hi[2] + 0.05)
+    ax.set_xlabel("$x$ [m]")
+    ax.set_ylabel("$z$ [m]")
+    ax.grid(True, lw=0.3, alpha=0.5)
+    for side in ("left", "right", None):
+        ax.plot([], [], color=SIDE_COLORS[side], lw=1.5, label=f"{side} leg" if side else "trunk")
+
+
+def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = None, interval: float = 0.1,
+                       data: _PlanData | None = None) -> Path:
+    """Fig. 7: stick diagram of the walk, one pose every ``interval`` seconds; with ``validation``
+    the simulated walk is drawn beside the planned one."""
+    data = data or _PlanData(table)
+    fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI, layout="constrained")
+    axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False)[0]
+    times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
+    _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
+    axes[0].set_title(f"planned, every {interval:g} s", fontsize="medium")
+    if validation is not None:
+        tr = validation.trace
+        sim_pose = stick_pose(data.robot, data.q(tr))
+        _draw_sticks(axes[1], sim_pose, times[times <= tr.t[-1] + 1e-9], tr.t, data.robot)
+        axes[1].set_title(f"simulated in MuJoCo, every {interval:g} s\n({_status(validation)})", fontsize="medium")
+        axes[1].set_ylabel("")
+        lo = min(ax.get_xlim()[0] for ax in axes)
+        hi = max(ax.get_xlim()[1] for ax in axes)
+        for ax in axes:  # the same x range, so a fall shows as a shorter walk
+            ax.set_xlim(lo, hi)
+    axes[0].legend(loc="upper left", fontsize="small", ncols=3)
+    fig.suptitle("Fig. 7  Stick diagram of the biped walking")
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------------- validation figures
+def validation_cop(table, validation: Validation, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Measured centre of pressure against the planned ZMP, the support region shaded (x, and y
+    for a 3D plan), and their difference."""
+    data = data or _PlanData(table)
+    tr = validation.trace
+    rows = len(data.axes)
+    fig, axes = _new("validation_cop", rows + 1, 1, planar=data.planar, sharex=True, height_ratios=[2] * rows + [1])
+    zmp = {}
+    for k, a in enumerate(data.axes):
+        ax = axes[k, 0]
+        _shade_support(ax, data, a)
+        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=0.8, ls=":", label=f"desired ZMP ${a}$")
+        zmp[a] = table.get(f"zmp_{a}", table.get(f"zmp_ref_{a}"))  # plans made elsewhere may lack the planned ZMP
+        ax.plot(data.t, zmp[a], color=PLANNED, lw=1.8, label=f"planned ZMP ${a}$")
+        ax.plot(tr.t, tr.get(f"cop_{a}"), color=SIMULATED, lw=1.0,
+                label=f"measured CoP ${a}$ (MuJoCo contact forces)")
+    _mark_fall(validation, [axes[k, 0] for k in range(rows + 1)], data.t[-1])
+    axes[0, 0].set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
+    for k, a in enumerate(data.axes):
+        _finish(axes[k, 0], f"${a}$ [m]", xlabel=None, loc="upper left")
+    n = min(len(tr.t), len(data.t))
+    ax2 = axes[rows, 0]
+    ax2.axhline(0.0, color="0.4", lw=0.8)
+    for a, color in zip(data.axes, (SIMULATED, "tab:purple")):
+        err = 1e3 * (tr.get(f"cop_{a}")[:n] - zmp[a][:n])
+        finite = np.isfinite(err)
+        rms = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
+        what = "CoP $-$ planned ZMP" if data.planar else f"CoP ${a}$ $-$ planned ZMP ${a}$"
+        ax2.plot(tr.t[:n], err, color=color, lw=1.0, label=f"{what} (RMS {rms:.1f} mm)")
+    _finish(ax2, "error [mm]", loc="upper left")
+    return _save(fig, path)
+
+
+def validation_base(table, validation: Validation, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Base height and pitch over time (and roll, for a 3D plan), planned against simulated."""
+    data = data or _PlanData(table)
+    tr = validation.trace
+    fig, axes = _new("validation_base", 2, 1, sharex=True)
+    a, b = axes[0, 0], axes[1, 0]
+    a.plot(data.t, table.get("base_z"), color=PLANNED, lw=1.8, label="planned")
+    a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
+    b.plot(data.t, np.degrees(base_pitch(table)), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
+    b.plot(tr.t, np.degrees(base_pitch(tr)), color=SIMULATED, lw=1.2,
+           label="simulated (MuJoCo)" if data.planar else "simulated pitch (MuJoCo)")
+    if not data.planar:
+        b.plot(data.t, np.degrees(base_rpy(table)[:, 0]), color=PLANNED, lw=1.0, ls="--", label="planned roll")
+        b.plot(tr.t, np.degrees(base_rpy(tr)[:, 0]), color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
+    _mark_fall(validation, [a, b], data.t[-1])
+    what = "base height and pitch" if data.planar else "base height, roll and pitch"
+    a.set_title(f"Validation: {what}, planned against simulated  ({_status(validation)})")
+    _finish(a, "base height $z$ [m]", xlabel=None)
+    _finish(b, "base pitch $\\theta_1$ [deg]" if data.planar else "base roll, pitch [deg]")
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------------- all at once
+def write_figures(table, out_dir: str | Path, validation: Validation | None = None) -> dict:
+    """Write every figure that the inputs allow into ``out_dir``; name -> path."""
+    out_dir = Path(out_dir)
+    data = _PlanData(table)
+    paths = {
+        "fig4": fig4_desired_zmp(table, out_dir / FIGURES["fig4"][0], data=data),
+        "fig5": fig5_prescribed_motions(table, out_dir / FIGURES["fig5"][0], data=data),
+        "fig6": fig6_hip_x(table, out_dir / FIGURES["fig6"][0], validation, data=data),
+        "fig7": fig7_stick_diagram(table, out_dir / FIGURES["fig7"][0], validation, data=data),
+    }
+    if validation is not None:
+        paths["validation_cop"] = validation_cop(table, validation, out_dir / FIGURES["validation_cop"][0], data=data)
+        paths["validation_base"] = validation_base(table, validation, out_dir / FIGURES["validation_base"][0],
+                                                   data=data)
+    return paths

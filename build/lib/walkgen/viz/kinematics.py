@@ -1,0 +1,296 @@
+"""What the pictures draw, computed from the robot's Pinocchio model (never typed-in lengths).
+
+A robot is drawn as straight segments (``docs/conventions.md``: each link is a straight segment with its
+centre of mass at its middle and its joints at its ends):
+
+- each body with mass is a segment from its joint to each child joint, or, for a body with no
+  child joint (a foot), to the sole frames fixed to it;
+- a body whose centre of mass sits at its own joint (the trunk: the base *is* its centre of
+  mass) is extended beyond the joint by the same length, so the centre of mass is mid-segment;
+- each sole is a segment of ``robot.sole_length`` along the sole frame's x axis, and the
+  foot's support area a ``robot.sole_length`` x ``robot.sole_width`` rectangle on the ground.
+
+Everything here is vectorised over the samples of a plan: arrays are (T, ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from walkgen.models.description import SIDES
+from walkgen.models.robot import Robot
+
+_EPS = 1e-9  # [m] below this, two points are the same point
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One straight piece of the drawing, between two model points."""
+
+    name: str  #: e.g. "base_pitch", "l_knee", "left_sole"
+    side: str | None  #: "left", "right" or None (trunk)
+    start: tuple  #: ("joint", id) | ("frame", id) | ("mirror", joint id, child joint id)
+    end: tuple
+
+
+@dataclass(frozen=True)
+class StickPose:
+    """Positions of a robot's drawing over time."""
+
+    segments: tuple  #: the :class:`Segment` list
+    points: np.ndarray  #: (T, S, 2, 3) segment end points [m]
+    joints: np.ndarray  #: (T, J, 3) joint origins of the bodies with mass [m]
+    soles: dict  #: side -> (T, 3) sole-frame position [m]
+    sole_rotations: dict  #: side -> (T, 3, 3) sole-frame orientation
+    com: np.ndarray  #: (T, 3) centre of mass [m]
+
+    def side(self, side: str | None) -> np.ndarray:
+        """(T, k, 2, 3) end points of the segments of one side (None: trunk)."""
+        idx = [i for i, s in enumerate(self.segments) if s.side == side]
+        return self.points[:, idx]
+
+    def sole_pitch(self, side: str) -> np.ndarray:
+        """(T,) pitch of the sole frame about +y [rad]."""
+        r = self.sole_rotations[side]
+        return np.arctan2(r[:, 0, 2], r[:, 0, 0])
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corner (3,) of everything drawn over all samples [m]."""
+        pts = self.points.reshape(-1, 3)
+        return pts.min(axis=0), pts.max(axis=0)
+
+
+def _side_of(robot: Robot, joint_id: int) -> str | None:
+    """The one side whose sole frame hangs below ``joint_id``; None for bodies shared by both legs."""
+    model = robot.model
+    below = []
+    for side in SIDES:
+        j = model.frames[robot.frame_id(robot.sole_frames[side])].parentJoint
+        while j > 0 and j != joint_id:
+            j = model.parents[j]
+        if j == joint_id:
+            below.append(side)
+    return below[0] if len(below) == 1 else None
+
+
+def link_segments(robot: Robot) -> tuple[Segment, ...]:
+    """The segments that draw ``robot``, read from its joint tree, inertias and sole frames."""
+    model = robot.model
+    sole_ids = {robot.frame_id(robot.sole_frames[s]): s for s in SIDES}
+    segments = []
+    for j in range(1, model.njoints):
+        if model.inertias[j].mass <= 0:  # the massless links of the planar root chain
+            continue
+        side = _side_of(robot, j)
+        name = model.names[j]
+        children = [c for c in range(1, model.njoints) if model.parents[c] == j]
+        ends = [("joint", c) for c in children]
+        if not children:
+            ends = [("frame", f) for f in sole_ids if model.frames[f].parentJoint == j]
+        lever = model.inertias[j].lever
+        seen = []
+        for end in ends:
+            offset = (model.jointPlacements[end[1]].translation if end[0] == "joint"
+                      else model.frames[end[1]].placement.translation)
+            if np.linalg.norm(offset) < _EPS or any(np.linalg.norm(offset - o) < _EPS for o in seen):
+                continue
+            seen.append(offset)
+            segments.append(Segment(name, side, ("joint", j), end))
+            # Centre of mass at the joint itself: the link extends as far on the other side.
+            if end[0] == "joint" and np.linalg.norm(lever) < _EPS:
+                segments.append(Segment(f"{name}_upper", side, ("joint", j), ("mirror", j, end[1])))
+    for f, side in sole_ids.items():
+        segments.append(Segment(f"{side}_sole", side, ("sole", f, -1), ("sole", f, +1)))
+    return tuple(segments)
+
+
+def stick_pose(robot: Robot, q: np.ndarray) -> StickPose:
+    """Forward kinematics of every sample of ``q`` (T, nq) into drawable points."""
+    model = robot.model
+    data = model.createData()
+    segments = link_segments(robot)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if q.shape[1] != model.nq:
+        raise ValueError(f"configuration has {q.shape[1]} coordinates; robot {robot.name!r} has {model.nq}")
+    n = q.shape[0]
+    mass_joints = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+    sole_ids = {s: robot.frame_id(robot.sole_frames[s]) for s in SIDES}
+    joint_pos = np.zeros((n, model.njoints, 3))
+    frame_pos = {f: np.zeros((n, 3)) for f in sole_ids.values()}
+    frame_rot = {f: np.zeros((n, 3, 3)) for f in sole_ids.values()}
+    com = np.zeros((n, 3))
+    for k in range(n):
+        pin.forwardKinematics(model, data, q[k])
+        pin.updateFramePlacements(model, data)
+        for j in range(model.njoints):
+            joint_pos[k, j] = data.oMi[j].translation
+        for f in frame_pos:
+            frame_pos[f][k] = data.oMf[f].translation
+            frame_rot[f][k] = data.oMf[f].rotation
+        com[k] = pin.centerOfMass(model, data, q[k], False)
+    half = 0.5 * robot.sole_length
+
+    def point(ref: tuple) -> np.ndarray:
+        kind = ref[0]
+        if kind == "joint":
+            return joint_pos[:, ref[1]]
+        if kind == "frame":
+            return frame_pos[ref[1]]
+        if kind == "mirror":
+            return 2 * joint_pos[:, ref[1]] - joint_pos[:, ref[2]]
+        f, sign = ref[1], ref[2]
+        return frame_pos[f] + sign * half * frame_rot[f][:, :, 0]
+
+    points = np.stack([np.stack([point(s.start), point(s.end)], axis=1) for s in segments], axis=1)
+    return StickPose(segments=segments, points=points, joints=joint_pos[:, mass_joints],
+                     soles={s: frame_pos[f] for s, f in sole_ids.items()},
+                     sole_rotations={s: frame_rot[f] for s, f in sole_ids.items()}, com=com)
+
+
+def support_rectangle(robot: Robot, center: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """(T, 4, 3) corners of a sole's support area on the ground (z = 0), counter-clockwise."""
+    ex = rotation[:, :, 0].copy()
+    ex[:, 2] = 0.0
+    ex /= np.maximum(np.linalg.norm(ex, axis=1, keepdims=True), _EPS)
+    ey = np.column_stack([-ex[:, 1], ex[:, 0], np.zeros(len(ex))])
+    c = center.copy()
+    c[:, 2] = 0.0
+    a, b = 0.5 * robot.sole_length, 0.5 * robot.sole_width
+    return np.stack([c + sx * a * ex + sy * b * ey for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1)
+
+
+def contacts(table, pose: StickPose, height_tol: float = 1e-4) -> dict:
+    """side -> (T,) bool: the plan's contact flags, or (plans without them) sole on the ground."""
+    out = {}
+    for side in SIDES:
+        flag = table.get(f"{side}_contact")
+        out[side] = flag > 0.5 if flag is not None else pose.soles[side][:, 2] < height_tol
+    return out
+
+
+def support_interval(robot: Robot, pose: StickPose, contact: dict, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) lower and upper x (``axis`` 0) or y (1) [m] of the support region (the contacting
+    soles' hull along that axis)."""
+    lo = np.full(len(pose.com), np.inf)
+    hi = np.full(len(pose.com), -np.inf)
+    for side in SIDES:
+        corners = support_rectangle(robot, pose.soles[side], pose.sole_rotations[side])[:, :, axis]
+        on = contact[side]
+        lo = np.where(on, np.minimum(lo, corners.min(axis=1)), lo)
+        hi = np.where(on, np.maximum(hi, corners.max(axis=1)), hi)
+    none = ~np.isfinite(lo)
+    lo[none], hi[none] = np.nan, np.nan
+    return lo, hi
+
+
+def robot_for(meta: dict) -> Robot:
+    """The robot a plan was made for (``plan.json``), or the default robot."""
+    from walkgen.models import DEFAULT_ROBOT, load_robot
+
+    name = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot") or DEFAULT_ROBOT
+    return load_robot(name)
+
+
+#: The robot a plan is drawn with when its ``plan.json`` does not say: by the plan's kind.
+DEFAULT_PLANAR_ROBOT = "paper_biped"
+DEFAULT_SPATIAL_ROBOT = "talos"
+
+
+def robot_for_plan(table, meta: dict | None = None) -> Robot:
+    """The robot of a plan: the one ``plan.json`` names if it is of the plan's kind, else the
+    registry's robot of that kind (a plan with ``base_qw`` is 3D: Talos; otherwise planar: the
+    paper biped).
+
+    Raises :class:`~walkgen.errors.PlanFileError` if the plan lacks one of the robot's
+    configuration columns.
+    """
+    from walkgen.models import load_robot
+    from walkgen.errors import PlanFileError
+
+    meta = meta or {}
+    named = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot")
+    default = DEFAULT_PLANAR_ROBOT if table.planar else DEFAULT_SPATIAL_ROBOT
+    robot = load_robot(named) if named else load_robot(default)
+    if robot.planar != table.planar:  # a plan.json left beside another plan: the columns decide
+        robot = load_robot(default)
+    missing = [c for c in robot.coordinate_names if c not in table.columns]
+    if missing:
+        raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
+                            f"{', '.join(missing)} of robot {robot.name!r}")
+    return robot
+
+
+@dataclass(frozen=True)
+class LinkPoses:
+    """World placements of a robot's links (and what the 3D recording draws besides) over time."""
+
+    links: tuple  #: link (body frame) names
+    translations: np.ndarray  #: (T, L, 3) [m]
+    quaternions: np.ndarray  #: (T, L, 4) orientation, x y z w
+    soles: dict  #: side -> (T, 3) sole-frame position [m]
+    sole_rotations: dict  #: side -> (T, 3, 3) sole-frame orientation
+    com: np.ndarray  #: (T, 3) centre of mass [m]
+
+    def link(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(T, 3) translation and (T, 4) quaternion (xyzw) of one link."""
+        i = self.links.index(name)
+        return self.translations[:, i], self.quaternions[:, i]
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corner (3,) of the link origins over all samples [m]."""
+        pts = self.translations.reshape(-1, 3)
+        return pts.min(axis=0), pts.max(axis=0)
+
+
+def link_poses(robot: Robot, q: np.ndarray, links) -> LinkPoses:
+    """Forward kinematics of every sample of ``q`` (T, nq): the placements of ``links`` (frames of
+    the robot's model, e.g. the URDF's link names), the soles and the centre of mass."""
+    from scipy.spatial.transform import Rotation
+
+    model = robot.model
+    data = model.createData()
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if q.shape[1] != model.nq:
+        raise ValueError(f"configuration has {q.shape[1]} coordinates; robot {robot.name!r} has {model.nq}")
+    links = tuple(links)
+    frame_ids = [robot.frame_id(name) for name in links]
+    sole_ids = {s: robot.frame_id(robot.sole_frames[s]) for s in SIDES}
+    n = q.shape[0]
+    pos = np.zeros((n, len(links), 3))
+    rot = np.zeros((n, len(links), 3, 3))
+    sole_pos = {s: np.zeros((n, 3)) for s in SIDES}
+    sole_rot = {s: np.zeros((n, 3, 3)) for s in SIDES}
+    com = np.zeros((n, 3))
+    for k in range(n):
+        com[k] = pin.centerOfMass(model, data, q[k], False)  # also runs the forward kinematics
+        pin.updateFramePlacements(model, data)
+        for i, f in enumerate(frame_ids):
+            pos[k, i] = data.oMf[f].translation
+            rot[k, i] = data.oMf[f].rotation
+        for s, f in sole_ids.items():
+            sole_pos[s][k] = data.oMf[f].translation
+            sole_rot[s][k] = data.oMf[f].rotation
+    quat = Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(n, len(links), 4)  # x y z w
+    return LinkPoses(links=links, translations=pos, quaternions=quat, soles=sole_pos, sole_rotations=sole_rot,
+                     com=com)
+
+
+def base_rpy(table_or_trace) -> np.ndarray:
+    """(T, 3) roll, pitch, yaw [rad] (Z-Y-X Euler angles) of a 3D plan's or trace's base quaternion
+    (anything with ``get(column)``: a plan table, a trace, a dict of columns)."""
+    x, y, z, w = (np.asarray(table_or_trace.get(f"base_q{c}"), float) for c in "xyzw")
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.column_stack([roll, pitch, yaw])
+
+
+def base_pitch(table_or_trace) -> np.ndarray:
+    """(T,) base pitch about +y [rad]: the ``base_pitch`` column of a planar plan, or from a 3D
+    plan's base quaternion."""
+    pitch = table_or_trace.get("base_pitch")
+    return np.asarray(pitch, float) if pitch is not None else base_rpy(table_or_trace)[:, 1]

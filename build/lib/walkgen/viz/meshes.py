@@ -1,0 +1,134 @@
+"""A robot's URDF visual meshes for a Rerun recording, through Rerun's own URDF support.
+
+Rerun's :class:`rerun.urdf.UrdfTree` turns the URDF into static chunks: one entity per visual
+geometry (``Asset3D`` from the mesh file, its URDF origin as an instance pose) placed in a named
+transform frame ``<frame_prefix><link>``, and the root entity placed in the root link's frame.
+Its joint transforms (``/tf_static``) are left out: the recording places every link frame in the
+world itself, from Pinocchio's forward kinematics of the plan (:func:`link_transform_columns`),
+so the meshes move exactly as the model the planner used, free-flyer base included.
+
+Entity paths, for ``entity = "world/planned/robot"``::
+
+    world/planned/robot                                   root, in frame <prefix>base_link
+    world/planned/robot/visual_geometries/<link>/visual_0 one mesh per visual of <link>
+
+(the tree's own root entity ``/<robot name>`` is renamed to ``entity``: the tree's
+``entity_path_prefix`` takes a single path part, so it cannot put the robot under ``world/``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from walkgen.models.robot import Robot
+from walkgen.errors import WalkgenError
+
+#: The transform frame the link frames are placed in: the implicit frame of entity ``world``,
+#: the origin of the recording's 3D view.
+WORLD_FRAME = "tf#/world"
+
+
+@dataclass(frozen=True)
+class UrdfSource:
+    """Where a robot's URDF is and the folder its ``package://`` URIs resolve in."""
+
+    urdf: Path
+    package_dir: Path  #: ``package://<name>/...`` is ``package_dir/<name>/...``
+
+
+def _talos_source() -> UrdfSource:
+    from walkgen.models.talos import talos_files
+
+    files = talos_files()
+    return UrdfSource(Path(files["urdf"]), Path(files["package_dir"]))
+
+
+#: robot name -> its URDF (robots built from a URDF; the planar paper biped has none).
+URDF_SOURCES = {"talos": _talos_source}
+
+
+def urdf_source(robot: Robot) -> UrdfSource:
+    """The URDF of ``robot``; raises :class:`WalkgenError` for a robot without one."""
+    if robot.name not in URDF_SOURCES:
+        raise WalkgenError(f"robot {robot.name!r} has no URDF meshes to draw; robots with meshes: "
+                           f"{', '.join(sorted(URDF_SOURCES))}")
+    return URDF_SOURCES[robot.name]()
+
+
+@contextlib.contextmanager
+def _package_path(folder: Path):
+    """``ROS_PACKAGE_PATH`` with ``folder`` first, for as long as Rerun reads the mesh files."""
+    old = os.environ.get("ROS_PACKAGE_PATH")
+    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([str(folder), *([old] if old else [])])
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["ROS_PACKAGE_PATH"]
+        else:
+            os.environ["ROS_PACKAGE_PATH"] = old
+
+
+@dataclass(frozen=True)
+class UrdfMeshes:
+    """One copy of a robot's visual meshes, ready to send: static chunks and their frames."""
+
+    entity: str  #: root entity path, e.g. ``world/planned/robot``
+    frame_prefix: str  #: e.g. ``planned/``; the link frames are ``<frame_prefix><link>``
+    links: tuple  #: every link of the URDF (root first)
+    chunks: tuple  #: the static chunks (:class:`rerun.chunk.Chunk`)
+    mesh_paths: tuple  #: entity paths of the visuals that are meshes (Asset3D)
+
+    def frame(self, link: str) -> str:
+        return f"{self.frame_prefix}{link}"
+
+    def log(self, rec, albedo=None) -> None:
+        """Send the meshes (static); ``albedo`` (RGBA) tints every mesh of this copy."""
+        rec.send_chunks(list(self.chunks))
+        if albedo is not None:
+            for path in self.mesh_paths:
+                rec.log(path, rr.Asset3D.from_fields(albedo_factor=[albedo]), static=True)
+
+
+def load_meshes(robot: Robot, entity: str, frame_prefix: str) -> UrdfMeshes:
+    """The visual meshes of ``robot``'s URDF under ``entity``, in frames ``<frame_prefix><link>``.
+
+    Raises :class:`WalkgenError` for a robot without a URDF, or when no mesh file could be read
+    (Rerun only warns about a ``package://`` it cannot resolve).
+    """
+    source = urdf_source(robot)
+    if not source.urdf.is_file():
+        raise WalkgenError(f"the URDF of robot {robot.name!r} is not at {str(source.urdf)!r}")
+    with _package_path(source.package_dir):
+        tree = rr.urdf.UrdfTree.from_file_path(source.urdf, frame_prefix=frame_prefix)
+        root = f"/{tree.name}"
+        stream = tree.stream(include_joint_transforms=False).drop(content=f"{root}/collision_geometries/**")
+        raw = stream.to_chunks()  # the mesh files are read here
+    target = "/" + entity.strip("/")
+
+    def rename(path: str) -> str:
+        return target + path[len(root):] if path == root or path.startswith(root + "/") else path
+
+    chunks = tuple(c.with_entity_path(rename(str(c.entity_path))) for c in raw)
+    meshes = tuple(sorted({str(c.entity_path) for c in chunks
+                            if "Asset3D:blob" in c.to_record_batch().schema.names}))
+    if not meshes:
+        raise WalkgenError(f"no mesh of {str(source.urdf)!r} could be read (package:// resolved in "
+                           f"{str(source.package_dir)!r})")
+    links = (tree.root_link().name, *(j.child_link for j in tree.joints()))
+    return UrdfMeshes(entity=target.lstrip("/"), frame_prefix=frame_prefix, links=links, chunks=chunks,
+                      mesh_paths=meshes)
+
+
+def link_transform_columns(meshes: UrdfMeshes, link: str, translations: np.ndarray, quaternions: np.ndarray):
+    """``Transform3D`` columns placing frame ``<prefix><link>`` in :data:`WORLD_FRAME`, one row per
+    sample: (T, 3) translations [m] and (T, 4) quaternions (x y z w)."""
+    n = len(translations)
+    return rr.Transform3D.columns(translation=translations, quaternion=quaternions,
+                                  parent_frame=[WORLD_FRAME] * n, child_frame=[meshes.frame(link)] * n)

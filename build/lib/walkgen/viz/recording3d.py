@@ -1,0 +1,251 @@
+"""The Rerun recording of a 3D plan (Talos): the robot drawn with its URDF meshes.
+
+The same time line (``time``, seconds, one sample per plan sample) and layout as the planar
+recording (:mod:`walkgen.viz.recording`). Entity paths (see :data:`SPATIAL_ENTITIES`,
+:data:`SPATIAL_VALIDATION_ENTITIES` and :func:`spatial_joint_entities`):
+
+- ``world/ground``; ``world/support/left``, ``world/support/right`` (each sole's
+  ``sole_length`` x ``sole_width`` support area, turned with the foot, while it is on the ground)
+  and ``world/support/polygon`` (their convex hull);
+- ``world/planned/robot``: the URDF's visual meshes, static (:mod:`walkgen.viz.meshes`:
+  ``world/planned/robot/visual_geometries/<link>/visual_0``), each in the transform frame
+  ``planned/<link>``; ``world/planned/tf/<link>``: that frame's placement in the world at every
+  sample, from Pinocchio's forward kinematics of the plan's columns;
+  ``world/planned/{com,com_ground}``: the centre of mass and its ground projection;
+- ``world/zmp/desired``, ``world/zmp/planned``: the desired and the planned ZMP (x, y) on the ground;
+- with a validation: ``world/simulated/robot`` and ``world/simulated/tf/<link>`` (the MuJoCo run:
+  the same meshes, translucent orange, frames ``simulated/<link>``),
+  ``world/simulated/{com,com_ground}``, ``world/cop/measured``;
+- time series under ``plots/``: ``base_x``, ``base_y``, ``base_z``, ``base_roll``, ``base_pitch``
+  (each ``planned``, ``simulated``), ``zmp_x``, ``zmp_y`` (``desired``, ``planned``,
+  ``measured_cop``), ``joint_angles/<leg joint>/{planned,simulated}``,
+  ``joint_torques/<leg joint>``, ``contact_force/{left,right}``;
+- ``summary``: the plan's and the validation's numbers.
+
+A blueprint lays it out as the planar one: the 3D view on the left, over a view of the ground from
+above (the robots left out, so that the feet do not hide the ZMP: every footprint and the ZMP,
+CoP and CoM paths up to the time cursor) and the summary; the plots in tabs on the right.
+
+Why the simulated robot is a translucent copy of the meshes rather than a skeleton: it has the
+planned robot's shape, so a difference reads as the same body displaced; and it is translucent
+because the two agree to millimetres on a walk that succeeds, where an opaque copy would cover
+the planned one (or a skeleton vanish inside it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from walkgen.models.description import SIDES
+from walkgen.viz.kinematics import base_rpy, contacts, link_poses
+from walkgen.viz.meshes import link_transform_columns, load_meshes
+from walkgen.viz.recording import (COLORS, COM_GROUND, COP_MEASURED, GROUND, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
+                           ZMP_PLANNED, _LIFT, _on_ground, _Scene)
+from walkgen.viz.trace import Validation
+
+#: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
+SIMULATED_TINT = (230, 110, 0, 110)
+#: One colour per joint of a leg (hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll for Talos).
+LEG_JOINT_COLORS = ((31, 119, 180, 255), (255, 127, 14, 255), (44, 160, 44, 255), (214, 39, 40, 255),
+                    (148, 103, 189, 255), (140, 86, 75, 255))
+#: [m] point radii of the paths in the view of the ground from above (thinner than the markers
+#: of the 3D view, so that the paths drawn over each other stay apart).
+TRAIL_RADII = {"planned/com_ground": 0.006, "zmp/desired": 0.009, "zmp/planned": 0.006, "cop/measured": 0.003,
+               "simulated/com_ground": 0.003}
+BASE_SERIES = (("base_x", "m"), ("base_y", "m"), ("base_z", "m"), ("base_roll", "rad"), ("base_pitch", "rad"))
+
+
+def _robot_entities(prefix: str) -> list[str]:
+    return [f"world/{prefix}/{e}" for e in ("robot", "com", "com_ground")]
+
+
+#: Entities every 3D recording has (per-link transforms and per-joint series are added by name).
+SPATIAL_ENTITIES = (
+    "world/ground", "world/support/left", "world/support/right", "world/support/polygon",
+    *_robot_entities("planned"), "world/zmp/desired", "world/zmp/planned",
+    *(f"plots/{name}/planned" for name, _ in BASE_SERIES),
+    "plots/zmp_x/desired", "plots/zmp_x/planned", "plots/zmp_y/desired", "plots/zmp_y/planned", "summary",
+)
+#: Entities added by a validation run.
+SPATIAL_VALIDATION_ENTITIES = (
+    *_robot_entities("simulated"), "world/cop/measured",
+    *(f"plots/{name}/simulated" for name, _ in BASE_SERIES),
+    "plots/zmp_x/measured_cop", "plots/zmp_y/measured_cop", "plots/contact_force/left", "plots/contact_force/right",
+)
+
+
+def spatial_joint_entities(joint_names, links, validation: bool) -> list[str]:
+    """Per-joint series and per-link transform entity paths."""
+    out = [f"world/planned/tf/{link}" for link in links]
+    for j in joint_names:
+        out.append(f"plots/joint_angles/{j}/planned")
+        if validation:
+            out += [f"plots/joint_angles/{j}/simulated", f"plots/joint_torques/{j}"]
+    if validation:
+        out += [f"world/simulated/tf/{link}" for link in links]
+    return out
+
+
+def leg_joints(robot) -> dict:
+    """side -> the leg's joints, root to foot (the joints not held in the standing posture)."""
+    joints = [j for j in robot.coordinate_names if j in robot.model.names and j not in robot.posture_joints]
+    out = {}
+    for side in SIDES:
+        sole = robot.model.frames[robot.frame_id(robot.sole_frames[side])].parentJoint
+        chain = []
+        while sole > 0:
+            chain.append(robot.model.names[sole])
+            sole = robot.model.parents[sole]
+        out[side] = [j for j in reversed(chain) if j in joints]
+    return out
+
+
+class SpatialScene(_Scene):
+    """A 3D plan (and its replay): the robot's meshes placed by forward kinematics at every sample."""
+
+    LEGEND = ("Planned robot: the URDF's meshes in their own colours; simulated robot: the same meshes, "
+              "translucent orange (where the two agree the planned robot shows through). In the plots planned is "
+              "the wide blue line under the simulated orange one. Yellow: desired ZMP, blue dot: planned ZMP, "
+              "orange dot: measured CoP, purple: CoM on the ground, green: the soles' support areas and polygon.")
+
+    def __init__(self, table, validation: Validation | None):
+        self._setup(table, validation)
+        self.meshes = {"planned": load_meshes(self.robot, "world/planned/robot", "planned/")}
+        self.links = self.meshes["planned"].links
+        self.pose = link_poses(self.robot, self._q(table.columns), self.links)
+        self.contact = contacts(table, self.pose)
+        self.legs = leg_joints(self.robot)
+        # Left and right joint k side by side (the joint-angle grid has two columns).
+        self.joint_names = [j for pair in zip(self.legs["left"], self.legs["right"]) for j in pair]
+        self.sim_pose = None
+        if validation is not None:
+            # PlanFileError if a coordinate is missing
+            q_sim = validation.trace.q(self.robot.coordinate_names)[self.sim_keep]
+            self.meshes["simulated"] = load_meshes(self.robot, "world/simulated/robot", "simulated/")
+            self.sim_pose = link_poses(self.robot, q_sim, self.links)
+
+    def _q(self, columns: dict) -> np.ndarray:
+        return np.column_stack([columns[name] for name in self.robot.coordinate_names])
+
+    # ------------------------------------------------------------------ logging
+    def log(self, rec) -> None:
+        table, t = self.table, self.t
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._ground(rec)
+        self._support(rec)
+        self._robot(rec, "planned", self.pose, t)
+        zmp_ref = np.column_stack([table.get("zmp_ref_x"), table.get("zmp_ref_y")])
+        zmp = np.column_stack([table.get("zmp_x", zmp_ref[:, 0]), table.get("zmp_y", zmp_ref[:, 1])])
+        self._points(rec, "world/zmp/desired", t, _on_ground(zmp_ref, 3 * _LIFT), ZMP_DESIRED, 0.025)
+        self._points(rec, "world/zmp/planned", t, _on_ground(zmp, 4 * _LIFT), ZMP_PLANNED, 0.018)
+
+        planned = ZMP_PLANNED
+        rpy = base_rpy(table)
+        base = {"base_x": table.get("base_x"), "base_y": table.get("base_y"), "base_z": table.get("base_z"),
+                "base_roll": rpy[:, 0], "base_pitch": rpy[:, 1]}
+        for name, unit in BASE_SERIES:
+            self._series(rec, f"plots/{name}/planned", t, base[name], planned, f"{name} planned [{unit}]", 3.5)
+        for k, axis in enumerate("xy"):
+            self._series(rec, f"plots/zmp_{axis}/desired", t, zmp_ref[:, k], ZMP_DESIRED, f"desired ZMP {axis} [m]", 1.0)
+            self._series(rec, f"plots/zmp_{axis}/planned", t, zmp[:, k], planned, f"planned ZMP {axis} [m]", 3.5)
+        for j in self.joint_names:
+            self._series(rec, f"plots/joint_angles/{j}/planned", t, table.get(j), planned, f"{j} planned [rad]", 3.5)
+        if self.validation is not None:
+            self._log_validation(rec)
+        rec.log("summary", rr.TextDocument(self.summary_markdown(), media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def _ground(self, rec) -> None:
+        lo, hi = self.pose.extent()
+        margin = 0.5
+        center = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.005]
+        half = [(hi[0] - lo[0]) / 2 + margin, max((hi[1] - lo[1]) / 2 + margin, 2 * self.robot.sole_width), 0.005]
+        rec.log("world/ground", rr.Boxes3D(centers=[center], half_sizes=[half], colors=[GROUND],
+                                           fill_mode=rr.components.FillMode.Solid), static=True)
+
+    def _robot(self, rec, prefix: str, pose, t) -> None:
+        meshes = self.meshes[prefix]
+        meshes.log(rec, albedo=SIMULATED_TINT if prefix == "simulated" else None)
+        times = self._times(t)
+        for i, link in enumerate(pose.links):
+            rec.send_columns(f"world/{prefix}/tf/{link}", indexes=times,
+                             columns=link_transform_columns(meshes, link, pose.translations[:, i],
+                                                            pose.quaternions[:, i]))
+        self._points(rec, f"world/{prefix}/com", t, pose.com, COLORS[prefix][None], 0.03)
+        self._points(rec, f"world/{prefix}/com_ground", t, _on_ground(pose.com[:, :2], 2 * _LIFT), COM_GROUND, 0.02)
+
+    def _log_validation(self, rec) -> None:
+        tr = self.sim
+        ts = tr["t"]
+        simulated = COLORS["simulated"][None]
+        self._robot(rec, "simulated", self.sim_pose, ts)
+        cop = np.column_stack([tr["cop_x"], tr["cop_y"]])
+        self._points(rec, "world/cop/measured", ts, _on_ground(cop, 5 * _LIFT), COP_MEASURED, 0.02)
+        rpy = base_rpy(tr)
+        base = {"base_x": tr["base_x"], "base_y": tr["base_y"], "base_z": tr["base_z"],
+                "base_roll": rpy[:, 0], "base_pitch": rpy[:, 1]}
+        for name, unit in BASE_SERIES:
+            self._series(rec, f"plots/{name}/simulated", ts, base[name], simulated, f"{name} simulated [{unit}]")
+        for k, axis in enumerate("xy"):
+            self._series(rec, f"plots/zmp_{axis}/measured_cop", ts, cop[:, k], COP_MEASURED,
+                         f"measured CoP {axis} [m]")
+        for side in SIDES:
+            for k, j in enumerate(self.legs[side]):
+                self._series(rec, f"plots/joint_angles/{j}/simulated", ts, tr[j], simulated, f"{j} simulated [rad]")
+                tau = tr.get(f"tau_{j}")
+                if tau is not None:
+                    color = LEG_JOINT_COLORS[k % len(LEG_JOINT_COLORS)]
+                    self._series(rec, f"plots/joint_torques/{j}", ts, tau, color, f"{j} torque [N m]")
+            self._series(rec, f"plots/contact_force/{side}", ts, tr["fz_" + side], SIDE_SERIES[side],
+                         f"{side} foot Fz [N]")
+        self._log_fall(rec)
+
+    # ------------------------------------------------------------------ layout
+    def blueprint(self) -> rrb.Blueprint:
+        lo, hi = self.pose.extent()
+        mid = (lo + hi) / 2
+        width = hi[0] - lo[0]
+        # From the front right (+x, -y), above the hips: the steps forward and the sway sideways both show.
+        eye = rrb.EyeControls3D(position=[mid[0] + 0.3 * width + 0.7, mid[1] - (0.4 * width + 1.6), 1.4],
+                                look_target=[mid[0], mid[1], 0.6], eye_up=[0.0, 0.0, 1.0])
+        scene3d = rrb.Spatial3DView(origin="world", name="walk: planned (meshes) and simulated (translucent orange)",
+                                    eye_controls=eye)
+        # The ground from above, without the robots (whose feet hide the ZMP): every footprint, ZMP,
+        # CoP and CoM projection up to the time cursor.
+        above = rrb.EyeControls3D(position=[mid[0], mid[1], max(1.2, 1.1 * width + 0.4)],
+                                  look_target=[mid[0], mid[1], 0.0], eye_up=[1.0, 0.0, 0.0])
+        ground = rrb.Spatial3DView(
+            origin="world", name="ground from above: footprints, ZMP, CoP, CoM up to now",
+            contents=["+ $origin/ground", "+ $origin/support/left", "+ $origin/support/right", "+ $origin/zmp/**",
+                      "+ $origin/cop/**", "+ $origin/planned/com_ground", "+ $origin/simulated/com_ground"],
+            overrides={f"/world/{path}": rr.Points3D.from_fields(radii=[radius]) for path, radius in TRAIL_RADII.items()},
+            eye_controls=above, line_grid=False,
+            time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                             end=rrb.TimeRangeBoundary.cursor_relative()))
+        overview = rrb.Vertical(
+            rrb.TimeSeriesView(origin="plots/base_x", name="base x [m]"),
+            rrb.TimeSeriesView(origin="plots/base_y", name="base y [m]"),
+            rrb.TimeSeriesView(origin="plots/zmp_x", name="ZMP x: desired, planned, measured CoP [m]"),
+            rrb.TimeSeriesView(origin="plots/zmp_y", name="ZMP y: desired, planned, measured CoP [m]"),
+            name="base and ZMP")
+        joints = rrb.Grid(*(rrb.TimeSeriesView(origin=f"plots/joint_angles/{j}", name=f"{j} [rad]")
+                            for j in self.joint_names), grid_columns=2, name="leg joint angles")
+        tabs = [overview, joints]
+        if self.validation is not None:
+            tabs.append(rrb.Vertical(*(
+                rrb.TimeSeriesView(origin="plots/joint_torques", contents=[f"$origin/{j}" for j in self.legs[side]],
+                                   name=f"{side} leg torques (simulated) [N m]") for side in SIDES),
+                name="leg joint torques"))
+        tabs.append(rrb.Vertical(
+            rrb.TimeSeriesView(origin="plots/base_z", name="base height [m]"),
+            rrb.TimeSeriesView(origin="plots/base_roll", name="base roll [rad]"),
+            rrb.TimeSeriesView(origin="plots/base_pitch", name="base pitch [rad]"),
+            *([rrb.TimeSeriesView(origin="plots/contact_force", name="foot normal force [N]")]
+              if self.validation is not None else []),
+            name="base and contact"))
+        left = rrb.Vertical(scene3d, rrb.Horizontal(ground, rrb.TextDocumentView(origin="summary", name="summary")),
+                            row_shares=[3, 2])
+        return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs, active_tab=0), column_shares=[3, 2]),
+                             rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                             rrb.TimePanel(timeline=TIMELINE, state="collapsed"))
