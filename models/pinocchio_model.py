@@ -3,7 +3,7 @@
 The root is a chain PX -> PZ -> RY (``base_x``, ``base_z``, ``base_pitch``) with massless
 intermediate bodies, not a composite joint: Pinocchio's time-variation terms (``dAg v``,
 frame Jacobian derivatives) are wrong for a composite root (``docs/library-notes.md``), and
-``tests/test_model.py`` checks them against finite differences.
+``tests/test_derivatives.py`` checks them against finite differences.
 
 Joint placement of the trunk joint is the trunk's centre of mass, so ``q[:3]`` is the paper's
 (x1, y1, theta1). Every joint is a revolute about +y; with q = 0 the legs hang straight down.

@@ -53,7 +53,7 @@ class CentroidalZmp:
 
     Pinocchio 4.1's ``computeCentroidalMapTimeVariation`` returns a wrong dA_g q̇ when the same
     Data was used by ``computeCentroidalMomentum(TimeVariation)`` before (seen here: errors of
-    tens of N in ḣ); ``tests/test_model.py`` alternates the two calls to catch it.
+    tens of N in ḣ); ``tests/test_derivatives.py`` alternates the two calls to catch it.
     """
 
     def __init__(self, model: pin.Model):

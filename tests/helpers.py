@@ -26,3 +26,42 @@ def write_validation_folder(folder: Path, plan_csv: Path, cols: dict, summary: d
                "files": {"sim_csv": "sim.csv", "sim_csv_sha256": hashlib.sha256(text.encode()).hexdigest()}}
     (folder / "validation.json").write_text(json.dumps(summary))
     return folder
+
+
+# ---------------------------------------------------------------------- finite differences
+def fd_jacobian(model, f, q: np.ndarray, eps: float = 1e-7) -> np.ndarray:
+    """Central differences of ``f(q)`` on the configuration manifold: column i perturbs q by
+    ±eps along the i-th tangent direction (``pin.integrate``), as Pinocchio's Jacobians are."""
+    import pinocchio as pin
+
+    cols = []
+    for i in range(model.nv):
+        dq = np.zeros(model.nv)
+        dq[i] = eps
+        cols.append((f(pin.integrate(model, q, dq)) - f(pin.integrate(model, q, -dq))) / (2 * eps))
+    return np.column_stack(cols)
+
+
+def fd_along_curve(model, f, q: np.ndarray, v: np.ndarray, a: np.ndarray, eps: float = 1e-4):
+    """First and second derivatives at s = 0 of ``f(q(s), s)`` along q(s) = q ⊕ (s v + s²/2 a).
+
+    On the manifold this curve has velocity v and acceleration a at s = 0 (for a free-flyer
+    too: the exponential's correction, ad_v v, vanishes), so d²f/ds² is J q̈ + J̇ q̇ at (q, v, a).
+    """
+    import pinocchio as pin
+
+    def at(s):
+        return f(pin.integrate(model, q, s * v + 0.5 * s * s * a), s)
+
+    fp, f0, fm = at(eps), at(0.0), at(-eps)
+    return (fp - fm) / (2 * eps), (fp - 2 * f0 + fm) / eps**2
+
+
+def random_state(robot, rng, spread: float = 0.3):
+    """A configuration near the robot's standing one (every joint moved up to ``spread`` rad,
+    a free-flyer base moved and turned by as much), and random velocity and acceleration."""
+    import pinocchio as pin
+
+    model = robot.model
+    q = pin.integrate(model, robot.q_neutral, rng.uniform(-spread, spread, model.nv))
+    return q, rng.normal(size=model.nv), rng.normal(size=model.nv)

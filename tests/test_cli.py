@@ -24,7 +24,7 @@ def test_plan_writes_csv_and_json(tmp_path):
     assert tuple(header[: len(PLANAR_REQUIRED)]) == PLANAR_REQUIRED
     meta = json.loads((out / "plan.json").read_text())
     assert meta["walk"]["steps"] == 2 and meta["method"] == "bvp"
-    assert meta["summary"]["max_zmp_error_m"] < 1e-6
+    assert meta["summary"]["max_zmp_error_m"] < 1e-10
     assert {"pinocchio", "numpy", "scipy"} <= set(meta["versions"])
     assert "max |zmp_x - zmp_ref_x|" in r.stdout and "newton iterations" in r.stdout
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import pkgutil
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -38,9 +39,11 @@ def test_import_walkgen_is_light_and_the_api_is_lazy():
 def test_installs_beside_unrelated_models_and_planner_packages(tmp_path):
     """A wheel of walkgen, installed into a folder that already has top-level ``models`` and
     ``planner`` packages of someone else's, leaves both importable and walkgen working."""
-    wheel_dir, site = tmp_path / "wheel", tmp_path / "site"
-    r = _run(["-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheel_dir), str(ROOT)],
-             cwd=tmp_path)
+    wheel_dir, site, src = tmp_path / "wheel", tmp_path / "site", tmp_path / "src"
+    # Built from a copy: setuptools writes build/ and *.egg-info into the tree it builds.
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "*.egg-info", "out",
+                                                             "bench_out", "_build", "__pycache__"))
+    r = _run(["-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheel_dir), str(src)], cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("models", "planner"):
         (site / name).mkdir(parents=True)

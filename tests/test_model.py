@@ -1,5 +1,6 @@
-"""The paper's robot on Pinocchio: numbers from Table 1, and derivative terms checked by
-finite differences (a composite root joint gets them wrong; our chain root must not)."""
+"""The paper's robot on Pinocchio: numbers from Table 1, angle conventions, and the ZMP row
+against the paper's eq. (2). (Derivative terms, which a composite root joint gets wrong, are
+checked by finite differences on every robot in test_derivatives.py.)"""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from walkgen.models import PAPER_BIPED
-from walkgen.planner.zmp import CentroidalZmp, multibody_zmp
+from walkgen.planner.zmp import multibody_zmp
 
 RNG = np.random.default_rng(7)
 
@@ -46,40 +47,6 @@ def test_angle_conventions(paper_robot):
     q[4] = 0.5
     pin.framesForwardKinematics(model, data, q)
     assert data.oMf[model.getFrameId("left_ankle")].translation[0] < -0.1
-
-
-def test_centroidal_time_variation_matches_finite_differences(paper_robot):
-    """dA_g q̇ (used in the ZMP row) equals d/dt (A_g q̇) along q(s) = q + s q̇ + s²/2 q̈."""
-    model, data = paper_robot.model, paper_robot.model.createData()
-    for _ in range(5):
-        q, v, a = random_state(paper_robot)
-        pin.computeCentroidalMapTimeVariation(model, data, q, v)
-        analytic = data.Ag @ a + data.dAg @ v
-        eps = 1e-6
-
-        def h(s):
-            return pin.computeCentroidalMap(model, data, q + s * v + 0.5 * s * s * a) @ (v + s * a)
-
-        numeric = (h(eps) - h(-eps)) / (2 * eps)
-        assert np.max(np.abs(analytic - numeric)) < 1e-6 * max(1.0, np.max(np.abs(numeric)))
-
-
-def test_zmp_row_is_the_multibody_zmp(paper_robot):
-    """ρ = A q̈ + b equals (x_ZMP - x_ref) F_z / (M g) with x_ZMP from ḣ_g directly.
-
-    The two are called alternately, as the planner does: on a shared Data, Pinocchio 4.1's
-    dA_g q̇ is wrong after computeCentroidalMomentumTimeVariation, and this test fails.
-    """
-    model = paper_robot.model
-    centroidal = CentroidalZmp(model)
-    M = pin.computeTotalMass(model)
-    for _ in range(5):
-        q, v, a = random_state(paper_robot)
-        ref = np.array([RNG.uniform(-0.1, 0.1), 0.0])
-        rows = centroidal.rows(q, v, ref, 1)
-        zmp = centroidal.zmp(q, v, a)
-        Fz = centroidal.momentum_rate()[2] + M * 9.81
-        assert rows.residual(a)[0] == pytest.approx((zmp[0] - ref[0]) * Fz / (M * 9.81), abs=1e-12)
 
 
 def test_zmp_row_against_paper_eq2_point_masses(paper_robot):

@@ -1,4 +1,4 @@
-"""The DAE planner: constraint derivatives by finite differences, the standing start, the
+"""The DAE planner: the gait references' derivatives, the standing start, the
 whole-horizon (bvp) plan's physics on 2-, 4- and 10-step walks, and the forward integration's
 honest divergence."""
 
@@ -22,49 +22,8 @@ def dae():
     return make_dae(WalkDescription())
 
 
-# ---------------------------------------------------------------------- derivatives
-def test_constraint_jacobian_matches_finite_differences(dae):
-    c = dae.constraints
-    t = 1.5  # single support: the swing foot's references move
-    ref = c.references(t)
-    for _ in range(5):
-        q = dae.robot.q_neutral + RNG.uniform(-0.3, 0.3, dae.model.nq)
-        c.at(q)
-        J = c.jacobian()
-        eps = 1e-7
-        numeric = np.empty_like(J)
-        for i in range(dae.model.nv):
-            dq = np.zeros(dae.model.nv)
-            dq[i] = eps
-            qp, qm = pin.integrate(dae.model, q, dq), pin.integrate(dae.model, q, -dq)
-            c.at(qp)
-            fp = c.residual(qp, ref.pos[0])
-            c.at(qm)
-            numeric[:, i] = (fp - c.residual(qm, ref.pos[0])) / (2 * eps)
-        assert np.max(np.abs(J - numeric)) < 1e-7
-
-
-def test_gamma_matches_finite_differences(dae):
-    """Φ_q q̈ = γ: γ = p̈_d - J̇q̇ where J̇q̇ is d²/ds² of the constrained features along q(s)."""
-    c = dae.constraints
-    t = 1.5
-    ref = c.references(t)
-    for _ in range(5):
-        q = dae.robot.q_neutral + RNG.uniform(-0.3, 0.3, dae.model.nq)
-        v, a = RNG.normal(size=dae.model.nv), RNG.normal(size=dae.model.nv)
-        c.at(q, v)
-        bias = ref.acc[0] - c.gamma(ref.acc[0])  # J̇ q̇
-        c.at(q)
-        analytic = c.jacobian() @ a + bias
-        eps = 1e-4
-
-        def features(s):
-            qs = q + s * v + 0.5 * s * s * a
-            c.at(qs)
-            return c.residual(qs, np.zeros(c.m))
-
-        numeric = (features(eps) - 2 * features(0.0) + features(-eps)) / eps**2
-        assert np.max(np.abs(analytic - numeric)) < 1e-5
+# ---------------------------------------------------------------------- references
+# Φ_q, γ and the ZMP rows are checked by finite differences on every robot in test_derivatives.py.
 
 
 def test_gait_references_have_consistent_derivatives():
@@ -146,17 +105,20 @@ def test_bvp_plan_physics(which, request, paper_robot):
     plan, csv_path = request.getfixturevalue(which)
     steps = plan.meta["walk"]["steps"]
     # The planner's own measure: ZMP = desired ZMP, constraints hold, at every sample.
-    assert plan.max_zmp_error() <= 1e-6
-    assert plan.max_constraint_residual() <= 1e-9
-    assert plan.is_consistent(zmp_tol=1e-6, constraint_tol=1e-9)
+    # Newton stops at 1e-10 m; position analysis holds the constraints to 1e-12 (achieved: ZMP
+    # 5e-12 - 5e-11 m, constraints 1e-12).
+    assert plan.max_zmp_error() <= 1e-10
+    assert plan.max_constraint_residual() <= 1e-11
+    assert plan.is_consistent(zmp_tol=1e-10, constraint_tol=1e-11)
     # Rest at both ends; the start is a true standing state.
     assert np.max(np.abs(plan.v[0])) < 1e-12 and np.max(np.abs(plan.v[-1])) < 1e-12
     assert abs(plan.a[0, 0]) < 0.01
     # Recomputed from plan.csv alone by independent code.
     table = read_plan_csv(csv_path)
     zmp = _independent_eq2_zmp(paper_robot, table)
-    assert np.max(np.abs(zmp - table.columns["zmp_ref_x"][1:-1])) < 1e-4
-    assert np.max(np.abs(zmp - table.columns["zmp_x"][1:-1])) < 1e-4
+    # Recomputed from 15-digit CSV values: within 7e-11 m of the desired ZMP, 5e-11 m of the planned.
+    assert np.max(np.abs(zmp - table.columns["zmp_ref_x"][1:-1])) < 1e-9
+    assert np.max(np.abs(zmp - table.columns["zmp_x"][1:-1])) < 1e-9
     # Feet: each stance sole flat on the ground, at least one on the ground at every sample.
     model, data = paper_robot.model, paper_robot.model.createData()
     on_ground = np.zeros((len(table.t), 2), bool)

@@ -69,13 +69,14 @@ def test_talos_bvp_plan(talos_plan, talos):
     plan, csv_path = talos_plan
     assert plan.meta["walk"]["steps"] >= 6 and plan.meta["walk"]["step_length"] == pytest.approx(0.2)
     # The ZMP equals the desired ZMP in x and y, the constraints hold, at every sample.
-    assert np.max(np.abs(plan.zmp - plan.zmp_ref)) <= 1e-6
-    assert plan.max_constraint_residual() <= 1e-9
+    # Newton's tolerance is 1e-10 m (achieved 1e-12 m); constraints to 1e-12 (achieved 1e-12).
+    assert np.max(np.abs(plan.zmp - plan.zmp_ref)) <= 1e-10
+    assert plan.max_constraint_residual() <= 1e-11
     # The desired ZMP moves between the feet, laterally too.
     assert np.ptp(plan.zmp_ref[:, 1]) > 0.15
     # Recomputed from the file alone.
     ev = evaluate(read_plan_csv(csv_path), talos)
-    assert ev.max_error() < 1e-6
+    assert ev.max_error() < 1e-10  # achieved 7e-12 m
     # Arms and torso held at half_sitting; the base stays level.
     names = list(talos.coordinate_names)
     for joint in talos.posture_joints:

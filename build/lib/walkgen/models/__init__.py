@@ -1,8 +1,0 @@
-"""Robot models: one description per robot, from which every simulator's model is built."""
-
-from walkgen.models.description import Link, PlanarBiped
-from walkgen.models.paper_biped import PAPER_BIPED
-from walkgen.models.registry import DEFAULT_ROBOT, ROBOTS, load_robot
-from walkgen.models.robot import Robot, planar_robot
-
-__all__ = ["DEFAULT_ROBOT", "Link", "PAPER_BIPED", "PlanarBiped", "ROBOTS", "Robot", "load_robot", "planar_robot"]

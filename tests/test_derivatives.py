@@ -1,0 +1,133 @@
+"""Every analytic derivative the planner uses, against finite differences, on every robot.
+
+One helper (``helpers.fd_jacobian``, ``helpers.fd_along_curve``), perturbing on the
+configuration manifold, checks for each registered robot:
+
+- Φ_q, the Jacobian of every driving-constraint row: translations, pitch (planar), rotations
+  (log3 of the orientation error, 3D), and the posture rows of the held joints;
+- γ = p̈_d − J̇q̇ (eq. 13) of every row, including the rotation rows' angular acceleration;
+- dA_g·q̇, the centroidal momentum's time variation that the ZMP rows use;
+- the ZMP rows (x, and y for a 3D robot): a·q̈ − r is the ZMP error times F_z / (M g), with the
+  ZMP taken from the momentum rate directly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from helpers import fd_along_curve, fd_jacobian, random_state
+from walkgen.models.registry import ROBOTS, load_robot
+from walkgen.planner import WalkDescription
+from walkgen.planner.api import make_dae
+from walkgen.planner.zmp import CentroidalZmp
+
+G = 9.81
+
+
+@pytest.fixture(scope="module", params=sorted(ROBOTS))
+def dae(request):
+    return make_dae(WalkDescription.for_robot(request.param))
+
+
+def _rng(dae, salt: int):
+    return np.random.default_rng(abs(hash((dae.robot.name, salt))) % 2**32)
+
+
+def test_constraint_jacobian(dae):
+    c = dae.constraints
+    kinds = {r.kind for r in c.rows}
+    assert kinds == ({"translation", "pitch"} if dae.robot.planar else {"translation", "rotation", "posture"})
+    zero = np.zeros(c.m)
+
+    def phi(q):
+        c.at(q)
+        return c.residual(q, zero)
+
+    rng = _rng(dae, 1)
+    for _ in range(3):
+        q, _, _ = random_state(dae.robot, rng)
+        c.at(q)
+        J = c.jacobian()
+        numeric = fd_jacobian(dae.model, phi, q, eps=1e-6)
+        scale = max(1.0, np.max(np.abs(numeric)))
+        assert np.max(np.abs(J - numeric)) < 1e-8 * scale  # achieved 2e-10, c.row_labels()[int(np.argmax(np.max(np.abs(J - numeric), 1)))]
+
+
+def test_gamma(dae):
+    """Φ_q q̈ + J̇q̇ is d²/ds² of the constrained features along q(s). Rotation rows measure the
+    orientation against the one at s = 0 (where the log's Jacobian is the identity), as at a
+    solution of the constraints, where the planner uses γ."""
+    c = dae.constraints
+    zero = np.zeros(c.m)
+    rng = _rng(dae, 2)
+    for _ in range(3):
+        q0, v, a = random_state(dae.robot, rng)
+        c.at(q0)
+        R0 = {r.frame: c.data.oMf[c.frame_ids[r.frame]].rotation.copy() for r in c.rows if r.kind == "rotation"}
+
+        def features(q, s):
+            c.at(q)
+            out = c.residual(q, zero)
+            start = 0
+            for r, n in zip(c.rows, c.sizes):
+                if r.kind == "rotation":
+                    out[start:start + n] = pin.log3(R0[r.frame].T @ c.data.oMf[c.frame_ids[r.frame]].rotation)
+                start += n
+            return out
+
+        c.at(q0, v)
+        bias = -c.gamma(zero)  # J̇ q̇
+        c.at(q0)
+        J = c.jacobian()
+        start = 0
+        for r, n in zip(c.rows, c.sizes):  # at s = 0 the rotation rows' Jacobian is the frame's angular one
+            if r.kind == "rotation":
+                J[start:start + n] = pin.getFrameJacobian(dae.model, c.data, c.frame_ids[r.frame],
+                                                          pin.ReferenceFrame.LOCAL)[3:6]
+            start += n
+        first, second = fd_along_curve(dae.model, features, q0, v, a)
+        assert np.max(np.abs(J @ v - first)) < 1e-6 * max(1.0, np.max(np.abs(first)))  # achieved 2e-8
+        err = np.abs(J @ a + bias - second)
+        assert np.max(err) < 1e-6 * max(1.0, np.max(np.abs(second)))  # achieved 2e-8, c.row_labels()[int(np.argmax(err))]
+
+
+def test_centroidal_time_variation(dae):
+    """dA_g q̇ equals d/ds (A_g(q(s)) q̇(s)) − A_g q̈ along the curve (q̇(s) = v + s a to O(s²))."""
+    model, data = dae.model, dae.model.createData()
+    rng = _rng(dae, 3)
+    for _ in range(3):
+        q, v, a = random_state(dae.robot, rng)
+        pin.computeCentroidalMapTimeVariation(model, data, q, v)
+        analytic = data.Ag @ a + data.dAg @ v
+        h = lambda qs, s: pin.computeCentroidalMap(model, model.createData(), qs) @ (v + s * a)  # noqa: E731
+        first, _ = fd_along_curve(model, h, q, v, a, eps=1e-6)
+        assert np.max(np.abs(analytic - first)) < 2e-8 * max(1.0, np.max(np.abs(first)))  # achieved 5e-10
+
+
+def test_zmp_rows(dae):
+    """a·q̈ − r = (p_ZMP − p_ref) F_z / (M g), row by row (x; and y in 3D), with p_ZMP from ḣ_g."""
+    model = dae.model
+    n = 1 if dae.robot.planar else 2
+    zmp_rows = CentroidalZmp(model)
+    M = pin.computeTotalMass(model)
+    rng = _rng(dae, 4)
+    for _ in range(3):
+        q, v, a = random_state(dae.robot, rng)
+        com = pin.centerOfMass(model, model.createData(), q)
+        ref = com[:2] + rng.uniform(-0.1, 0.1, 2)
+        rows = zmp_rows.rows(q, v, ref, n)
+        zmp = zmp_rows.zmp(q, v, a)
+        Fz = zmp_rows.momentum_rate()[2] + M * G
+        expected = (zmp[:n] - ref[:n]) * Fz / (M * G)
+        assert np.allclose(rows.residual(a), expected, rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(expected))))
+        # ... and the rows are linear in q̈: their q̈-gradient is a.
+        da = rng.normal(size=model.nv)
+        assert np.allclose(rows.residual(a + da) - rows.residual(a), rows.A @ da, atol=1e-10)
+
+
+def test_every_registered_robot_is_checked():
+    assert {"paper_biped", "talos"} <= set(ROBOTS)
+    for name in ROBOTS:
+        assert load_robot(name).model.nv > 0
