@@ -19,3 +19,10 @@ PAPER_BIPED = PlanarBiped(
     foot_width=0.10,  # not in the paper: contact boxes only
     source="Kang, Park, Yim, KSME Int. J. 19(2), 2005, Table 1",
 )
+
+#: [N m/rad] joint stiffness of the PD servo of the paper biped's MuJoCo replay (every leg joint).
+DEFAULT_KP = 1000.0
+#: [N m s/rad] joint damping of that servo.
+DEFAULT_KD = 30.0
+#: [kg m^2] armature (reflected rotor inertia) of each leg joint in its MuJoCo model.
+DEFAULT_ARMATURE = 0.05

@@ -1,13 +1,24 @@
-"""Registry of robots: name -> how to build it. The planar paper biped is the default."""
+"""The one registry of robots: name -> how to build it. The planar paper biped is the default.
+
+Built-in robots are robot files (TOML, :mod:`walkgen.models.robot_file`) in ``models/robots/``,
+found by their file name: adding a robot is adding its file. The paper's biped is generated from
+its Table 1 (:mod:`walkgen.models.paper_biped`) and registered here under its name. A path to a
+``.toml`` file is a robot too: :func:`load_robot` accepts a name or a path.
+
+Plans record the robot they were made for (``plan.json``: name, file, SHA-256 of the file);
+:func:`robot_of_plan` reads it back. Nothing infers a robot from a plan's columns.
+"""
 
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Callable
+from pathlib import Path
 
 from walkgen.models.robot import Robot
 
 DEFAULT_ROBOT = "paper_biped"
+#: folder of the built-in robot files
+ROBOT_FILES = Path(__file__).resolve().parent / "robots"
 
 
 def _paper_biped() -> Robot:
@@ -17,25 +28,97 @@ def _paper_biped() -> Robot:
     return planar_robot(PAPER_BIPED)
 
 
-def _talos() -> Robot:
-    from walkgen.models.talos import talos_robot
-
-    return talos_robot()
+#: robots generated in code (name -> factory); every other built-in robot is a file in ROBOT_FILES
+GENERATED = {"paper_biped": _paper_biped}
 
 
-ROBOTS: dict[str, Callable[[], Robot]] = {
-    "paper_biped": _paper_biped,
-    "talos": _talos,
-}
+def builtin_files() -> dict[str, Path]:
+    """name -> robot file of every built-in robot described by a file."""
+    return {p.stem: p for p in sorted(ROBOT_FILES.glob("*.toml"))}
+
+
+def robot_names() -> list[str]:
+    """Every registered robot name."""
+    return sorted({*GENERATED, *builtin_files()})
+
+
+def is_robot_file(spec: str) -> bool:
+    """A ``--robot`` value that names a file rather than a registered robot."""
+    return spec.endswith(".toml") or "/" in spec or "\\" in spec
+
+
+def load_robot(spec: str = DEFAULT_ROBOT) -> Robot:
+    """A registered robot by name, or the robot a ``.toml`` file describes.
+
+    Unknown names list the valid ones (:class:`~walkgen.errors.ConfigError`); a bad file raises
+    :class:`~walkgen.errors.RobotFileError` naming what is wrong.
+    """
+    from walkgen.errors import ConfigError
+    from walkgen.planner.plan import sha256_file
+
+    if not isinstance(spec, str):
+        raise ConfigError(f"a robot is a name or a .toml file, got {spec!r}")
+    if is_robot_file(spec):
+        path = Path(spec).expanduser().resolve()
+        if not path.is_file():
+            from walkgen.errors import RobotFileError
+
+            raise RobotFileError(f"robot file {spec!r} does not exist")
+        return _load_file(str(path), sha256_file(path))
+    if spec in GENERATED:
+        return _generated(spec)
+    files = builtin_files()
+    if spec not in files:
+        raise ConfigError(f"unknown robot {spec!r}; valid robots: {', '.join(robot_names())}, "
+                          f"or a robot file (PATH.toml)")
+    return _load_file(str(files[spec]), sha256_file(files[spec]))
 
 
 @lru_cache(maxsize=None)
-def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
-    """Build a registered robot by name; unknown names list the valid ones."""
-    from walkgen.errors import ConfigError
+def _generated(name: str) -> Robot:
+    return GENERATED[name]()
 
-    try:
-        factory = ROBOTS[name]
-    except KeyError:
-        raise ConfigError(f"unknown robot {name!r}; valid robots: {', '.join(sorted(ROBOTS))}") from None
-    return factory()
+
+@lru_cache(maxsize=None)
+def _load_file(path: str, sha256: str) -> Robot:  # the hash in the key: an edited file is read again
+    from walkgen.models.robot_file import read_robot_file
+
+    return read_robot_file(path)
+
+
+def robot_of_plan(table, robot: str | None = None) -> Robot:
+    """The robot of a plan: ``robot`` (a name or a file) if given, else the one its ``plan.json``
+    records (``table.meta``).
+
+    Raises :class:`~walkgen.errors.PlanFileError` when neither names one (a plan.csv alone), when
+    the recorded robot file has changed since the plan was made, or when the plan lacks one of the
+    robot's configuration columns.
+    """
+    from walkgen.errors import PlanFileError
+    from walkgen.planner.plan import sha256_file
+
+    if robot is None:
+        meta = table.meta or {}
+        recorded = meta.get("robot") if isinstance(meta.get("robot"), dict) else None
+        if not recorded or not recorded.get("name"):
+            raise PlanFileError(f"plan {table.path!r} does not say which robot it is for: there is no plan.json "
+                                f"beside it naming one; pass --robot NAME or --robot FILE.toml "
+                                f"(robots: {', '.join(robot_names())})")
+        name, file, digest = recorded["name"], recorded.get("file"), recorded.get("sha256")
+        spec = name
+        if file and not (name in builtin_files() and Path(file).resolve() == builtin_files()[name].resolve()):
+            spec = file  # a user's robot file: read it again from where it was
+        if file and not Path(file).is_file():
+            raise PlanFileError(f"plan {table.path!r} was made for robot {name!r} from {file!r}, which no longer "
+                                f"exists; pass --robot NAME or --robot FILE.toml")
+        if file and digest and sha256_file(file) != digest:
+            raise PlanFileError(f"plan {table.path!r} was made for robot {name!r} from {file!r}, which has changed "
+                                f"since (sha256 {digest[:12]}…, now {sha256_file(file)[:12]}…); re-plan, or pass "
+                                f"--robot to replay it on the robot as it is now")
+        robot = spec
+    r = load_robot(robot)
+    missing = [c for c in r.coordinate_names if c not in table.columns]
+    if missing:
+        raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
+                            f"{', '.join(missing)} of robot {r.name!r}")
+    return r

@@ -40,6 +40,16 @@ class Robot:
     posture_joints: tuple = ()  #: joints held at ``q_neutral`` (not used for walking)
     walk_defaults: dict = field(default_factory=dict)  #: walk-description defaults for this robot
     source: str = ""  #: where the model comes from
+    knee_frames: dict = field(default_factory=dict)  #: side -> frame at the knee (for the reach)
+    planned_joints: tuple = ()  #: joints the planner moves (the legs); the rest are ``posture_joints``
+    urdf: object = None  #: :class:`~walkgen.models.robot_file.UrdfSource` of a robot built from a URDF
+    replay: object = None  #: :class:`~walkgen.models.robot_file.ReplaySettings` of the MuJoCo replay
+    file: str | None = None  #: the robot file (TOML) it was read from; None for a generated robot
+    file_sha256: str | None = None  #: SHA-256 of that file
+
+    def identity(self) -> dict:
+        """What ``plan.json`` records about the robot: name, file and the file's SHA-256."""
+        return {"name": self.name, "file": self.file, "sha256": self.file_sha256}
 
     @property
     def total_mass(self) -> float:  # [kg]
@@ -54,8 +64,16 @@ class Robot:
         return list(self.model.names[1:])
 
 
-def planar_robot(desc: PlanarBiped) -> Robot:
+def planar_robot(desc: PlanarBiped, replay=None) -> Robot:
+    """The :class:`Robot` of a planar biped; ``replay`` (:class:`~walkgen.models.robot_file.ReplaySettings`)
+    defaults to the paper biped's: kp, kd of :mod:`walkgen.models.paper_biped` at every leg joint."""
+    from walkgen.models.paper_biped import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP
     from walkgen.models.pinocchio_model import PLANAR_COORDINATES, build_planar_model
+    from walkgen.models.robot_file import GainGroup, ReplaySettings
+
+    if replay is None:
+        replay = ReplaySettings(groups=tuple(GainGroup(j, (f"l_{j}", f"r_{j}"), kp=DEFAULT_KP, kd=DEFAULT_KD)
+                                             for j in ("hip", "knee", "ankle")), armature=DEFAULT_ARMATURE)
 
     model = build_planar_model(desc)
     # Knees bent (a straight knee is singular): hip -0.3, knee 0.6, ankle -0.3 rad, soles flat.
@@ -76,4 +94,6 @@ def planar_robot(desc: PlanarBiped) -> Robot:
         q_neutral=q,
         description=desc,
         source=desc.source,
+        planned_joints=PLANAR_COORDINATES[3:],
+        replay=replay,
     )

@@ -148,8 +148,7 @@ def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
     contact = np.column_stack([dae.gait.in_contact(s, t) for s in ("left", "right")])
     meta = {
         "walk": dae.gait.walk.to_dict(),
-        "robot": {"name": robot.name, "mass_kg": dae.mass, "planar": robot.planar,
-                  "source": robot.source},
+        "robot": {**robot.identity(), "mass_kg": dae.mass, "planar": robot.planar, "source": robot.source},
         "solver": solver_meta,
         "footsteps": [{"side": s, "x": float(xy[0]), "y": float(xy[1])} for s, xy in dae.gait.footprints],
         "phases": [{"kind": p.kind, "t0": p.t0, "t1": p.t1, "stance": list(p.stance), "step": p.step}

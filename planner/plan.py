@@ -152,10 +152,6 @@ class PlanTable:
     def dt(self) -> float:
         return float(self.t[1] - self.t[0])
 
-    @property
-    def planar(self) -> bool:
-        return "base_pitch" in self.columns
-
     def q(self) -> np.ndarray:
         return np.column_stack([self.columns[n] for n in self.coordinate_names])
 
@@ -175,14 +171,20 @@ def write_plan_table(table: "PlanTable", path: str | Path) -> Path:
     return Path(path)
 
 
-#: The columns a planar plan must have, in order (issue 2).
+#: The columns a plan of the planar paper biped has, in order (issue 2).
 PLANAR_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle",
                    "r_hip", "r_knee", "r_ankle", "zmp_ref_x", "zmp_x")
-SPATIAL_BASE = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")
 
 
-def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
-    """Read and check a plan file; every problem raises :class:`PlanFileError` naming it."""
+def read_plan_csv(path: str | Path, required: tuple = ("t",)) -> PlanTable:
+    """Read and check a plan file; every problem raises :class:`PlanFileError` naming it.
+
+    The file's configuration columns (:attr:`PlanTable.coordinate_names`) are every column
+    but ``t`` and the extras (``zmp_*``, ``com_*``, ``*_contact``), in file order. Which robot
+    they belong to is not guessed from them: it is in ``meta`` (the ``plan.json`` beside the
+    file), and checked against the robot's coordinates where the two meet
+    (:func:`walkgen.models.registry.robot_of_plan`).
+    """
     from walkgen.errors import PlanFileError
 
     path = Path(path)
@@ -197,9 +199,6 @@ def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
         raise PlanFileError(f"plan file {str(path)!r} is empty")
     header = [h.strip() for h in rows[0]]
     body = [(i + 2, r) for i, r in enumerate(rows[1:]) if r and any(c.strip() for c in r)]
-    spatial = "base_qw" in header
-    if required is None:
-        required = (("t", *SPATIAL_BASE, "zmp_ref_x", "zmp_ref_y") if spatial else PLANAR_REQUIRED[:-1])
     missing = [c for c in required if c not in header]
     if missing:
         raise PlanFileError(f"plan file {str(path)!r} is missing column{'s' if len(missing) > 1 else ''} "
@@ -232,11 +231,7 @@ def read_plan_csv(path: str | Path, required: tuple | None = None) -> PlanTable:
         k = int(np.argmax(np.abs(dt - dt.mean())))
         raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time is not uniformly sampled "
                             f"(step {dt[k]:.6g} s, mean {dt.mean():.6g} s)")
-    if spatial:
-        joints = tuple(h for h in header if h not in ("t", *SPATIAL_BASE) and not _is_extra(h))
-        names = (*SPATIAL_BASE, *joints)
-    else:
-        names = PLANAR_REQUIRED[1:10]
+    names = tuple(h for h in header if h != "t" and not _is_extra(h))
     digest = sha256_file(path)
     return PlanTable(str(path), cols, names, sha256=digest, meta=read_plan_meta(path, digest))
 

@@ -86,11 +86,6 @@ class WalkDescription:
         if "walk" in data and isinstance(data["walk"], dict):  # optional [walk] table
             nested = data.pop("walk")
             data.update(nested)
-        robot = data.get("robot", cls.robot)
-        if isinstance(robot, str):
-            from walkgen.models.registry import load_robot
-
-            data = {**load_robot(robot).walk_defaults, **data}
         unknown = sorted(set(data) - set(cls.keys()))
         if unknown:
             raise ConfigError(f"{source}: unknown key{'s' if len(unknown) > 1 else ''} "
@@ -133,3 +128,25 @@ class WalkDescription:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def _with_robot_defaults(init):
+    """``WalkDescription.__init__`` taking the keys not given from the robot's walk defaults
+    (``Robot.walk_defaults``, the robot file's ``[walk]`` table): the one place they apply, so
+    ``WalkDescription(robot="talos")`` is Talos's walk."""
+    names = [f.name for f in dataclasses.fields(WalkDescription)]
+
+    def __init__(self, *args, **kwargs):
+        kwargs.update(zip(names, args))
+        robot = kwargs.get("robot", WalkDescription.robot)
+        if isinstance(robot, str):
+            from walkgen.models.registry import load_robot
+
+            kwargs = {**load_robot(robot).walk_defaults, **kwargs}
+        init(self, **kwargs)
+
+    __init__.__doc__ = init.__doc__
+    return __init__
+
+
+WalkDescription.__init__ = _with_robot_defaults(WalkDescription.__init__)

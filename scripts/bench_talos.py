@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import argparse
 import platform
+import re
 import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from dataclasses import replace
@@ -29,7 +31,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import walkgen.validation.robots as robots  # noqa: E402
+from walkgen.models.registry import builtin_files  # noqa: E402
 from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 
@@ -52,13 +54,14 @@ def plan(out: Path) -> Path:
 
 @contextmanager
 def talos_gains(saturation_error: float, derivative_time: float):
-    """Temporarily change the constants of :func:`walkgen.validation.robots.talos_default_gains`."""
-    old = robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME
-    robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME = saturation_error, derivative_time
-    try:
-        yield
-    finally:
-        robots.TALOS_SATURATION_ERROR, robots.TALOS_DERIVATIVE_TIME = old
+    """A copy of Talos's robot file with every gain group at these numbers: its path."""
+    text = builtin_files()["talos"].read_text()
+    text = re.sub(r"saturation_error = [0-9.]+", f"saturation_error = {saturation_error}", text)
+    text = re.sub(r"derivative_time = [0-9.]+", f"derivative_time = {derivative_time}", text)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "talos.toml"
+        path.write_text(text)
+        yield str(path)
 
 
 def run(path: Path, options: ReplayOptions, repeat: int = 1) -> dict:
@@ -93,11 +96,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     out = Path(args.output)
     path = Path(args.plan) if args.plan else plan(out)
-    base = ReplayOptions(robot="talos")
+    base = ReplayOptions(robot="talos").resolved()
     results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),
-                     "plan": str(path), "defaults": {**base.to_dict(),
-                                                     "saturation_error_rad": robots.TALOS_SATURATION_ERROR,
-                                                     "derivative_time_s": robots.TALOS_DERIVATIVE_TIME},
+                     "plan": str(path), "defaults": {**base.to_dict(), "robot_file": str(builtin_files()["talos"])},
                      "replays": {}, "gain_sweep": [], "sweep": []}
     start = time.perf_counter()
     print(f"Talos replays of {path}:")
@@ -110,8 +111,8 @@ def main(argv=None) -> int:
         print("gains (kp = effort / e, kd = T_d kp):")
         for e in (0.03, 0.05, 0.1):
             for td in (0.02, 0.05, 0.1):
-                with talos_gains(e, td):
-                    row = run(path, base)
+                with talos_gains(e, td) as robot_file:
+                    row = run(path, replace(base, robot=robot_file))
                 row.update({"saturation_error_rad": e, "derivative_time_s": td})
                 results["gain_sweep"].append(row)
                 print(f"  e {e:<5g} T_d {td:<5g} {fmt(row)}")

@@ -61,7 +61,7 @@ def standing(table: PlanTable, duration: float) -> PlanTable:
     n = int(round(duration / table.dt)) + 1
     cols = {k: np.full(n, v[0], dtype=float) for k, v in table.columns.items()}
     cols["t"] = np.arange(n) * table.dt
-    return PlanTable(f"{table.path} (standing)", cols, table.coordinate_names)
+    return PlanTable(f"{table.path} (standing)", cols, table.coordinate_names, meta=table.meta)
 
 
 def moved_hip(table: PlanTable, shift: float) -> PlanTable:
@@ -75,7 +75,7 @@ def moved_hip(table: PlanTable, shift: float) -> PlanTable:
         angles = leg_ik(base, feet[:, s, [0, 2]])
         for i, joint in enumerate(("hip", "knee", "ankle")):
             cols[f"{p}_{joint}"] = angles[:, i]
-    moved = PlanTable(f"{table.path} (hip +{shift} m)", cols, table.coordinate_names)
+    moved = PlanTable(f"{table.path} (hip +{shift} m)", cols, table.coordinate_names, meta=table.meta)
     model = load_robot().model
     cols["zmp_x"] = discrete_zmp(BodySet.of(model), *sample_bodies(model, moved.q()), moved.dt)[:, 0]
     return moved
@@ -125,7 +125,7 @@ def test_ten_step_walk_replays_without_falling(ten_step_plan):
 def test_a_plan_sampled_at_10_ms_replays(default_table):
     """Every other sample of the 5 ms plan: a 10 ms plan, recorded at its own sample times."""
     cols = {k: v[::2] for k, v in default_table.columns.items()}
-    r = validate_plan_table(PlanTable("10 ms", cols, default_table.coordinate_names))
+    r = validate_plan_table(PlanTable("10 ms", cols, default_table.coordinate_names, meta=default_table.meta))
     assert r.walked, r.verdict
     assert r.sim.substeps == 10
     np.testing.assert_allclose(r.sim.t[:cols["t"].size], cols["t"], atol=1e-12)
@@ -258,7 +258,7 @@ def test_cli_exit_codes(default_plan, default_table, tmp_path, capsys):
 
     lean = tmp_path / "lean.csv"
     write_plan_table(moved_hip(standing(default_table, 1.0), 0.25), lean)
-    assert walkgen_main(["validate", str(lean), "-q"]) == 1
+    assert walkgen_main(["validate", str(lean), "-q", "--robot", "paper_biped"]) == 1
     assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] == "trunk_pitched_over"
 
     capsys.readouterr()
@@ -267,18 +267,18 @@ def test_cli_exit_codes(default_plan, default_table, tmp_path, capsys):
 
     cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
     write_plan_table(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "nozmp.csv")
-    assert walkgen_main(["validate", str(tmp_path / "nozmp.csv")]) == 2
+    assert walkgen_main(["validate", str(tmp_path / "nozmp.csv"), "--robot", "paper_biped"]) == 2
     assert "zmp_x" in capsys.readouterr().err
 
     cols = dict(default_table.columns)
     cols["t"] = cols["t"].copy()
     cols["t"][100] += 0.002
     write_plan_table(PlanTable("x", cols, default_table.coordinate_names), tmp_path / "jitter.csv")
-    assert walkgen_main(["validate", str(tmp_path / "jitter.csv")]) == 2
+    assert walkgen_main(["validate", str(tmp_path / "jitter.csv"), "--robot", "paper_biped"]) == 2
     assert "uniformly" in capsys.readouterr().err
 
 
 def test_a_table_without_the_zmp_is_refused(default_table):
     cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
     with pytest.raises(PlanFileError, match="zmp_x"):
-        validate_plan_table(PlanTable("x", cols, default_table.coordinate_names))
+        validate_plan_table(PlanTable("x", cols, default_table.coordinate_names, meta=default_table.meta))

@@ -49,7 +49,8 @@ def standing_shifted(table: PlanTable, shift, duration: float = 1.5) -> PlanTabl
         cols[name] = np.full(n, q[i])
     zmp = discrete_zmp(BodySet.of(robot.model), *sample_bodies(robot.model, np.tile(q, (3, 1))), table.dt)[1]
     cols["zmp_x"], cols["zmp_y"] = np.full(n, zmp[0]), np.full(n, zmp[1])
-    return PlanTable(f"{table.path} (standing, base moved {tuple(shift)} m)", cols, table.coordinate_names)
+    return PlanTable(f"{table.path} (standing, base moved {tuple(shift)} m)", cols, table.coordinate_names,
+                     meta={"robot": table.meta["robot"]})
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +66,8 @@ def talos_result(talos_plan):
 @pytest.fixture(scope="module")
 def talos_reference(talos_table):
     rr = replay_robot_for(talos_table)
-    model = rr.load_model(ReplayOptions().contact, 0.001, ReplayOptions(robot="talos").resolved().armature)
+    opts = ReplayOptions(robot="talos").resolved()
+    model = rr.load_model(opts.contact, 0.001, opts.armature)
     return rr, model, build_reference(talos_table, rr, model, 1e-5)
 
 
@@ -207,20 +209,31 @@ def test_talos_outputs_and_cli(talos_plan, talos_result, talos_table, tmp_path, 
 
     lean = tmp_path / "lean.csv"
     write_plan_table(standing_shifted(talos_table, (0.0, 0.20)), lean)
-    assert walkgen_main(["validate", str(lean), "-q"]) == 1
+    capsys.readouterr()
+    assert walkgen_main(["validate", str(lean), "-q"]) == 2  # a CSV alone names no robot
+    assert "does not say which robot" in capsys.readouterr().err
+    assert walkgen_main(["validate", str(lean), "-q", "--robot", "talos"]) == 1
     assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] in ("trunk_rolled_over",
                                                                                        "trunk_too_low")
 
     cols = {k: v for k, v in talos_table.columns.items() if k != "zmp_y"}
     write_plan_table(PlanTable("x", cols, talos_table.coordinate_names), tmp_path / "nozmp.csv")
     capsys.readouterr()
-    assert walkgen_main(["validate", str(tmp_path / "nozmp.csv")]) == 2
+    assert walkgen_main(["validate", str(tmp_path / "nozmp.csv"), "--robot", "talos"]) == 2
     assert "zmp_y" in capsys.readouterr().err
 
 
 def test_a_plan_of_another_robot_is_refused(talos_table):
-    with pytest.raises(PlanFileError, match="3D"):
+    with pytest.raises(PlanFileError, match="missing columns base_pitch, l_hip.* of robot 'paper_biped'"):
         validate_plan_table(talos_table, ReplayOptions(robot="paper_biped"))
+    with pytest.raises(PlanFileError, match="of robot 'g1'"):
+        validate_plan_table(talos_table, ReplayOptions(robot="g1"))
     cols = {k: v for k, v in talos_table.columns.items() if k != "leg_left_4_joint"}
     with pytest.raises(PlanFileError, match="leg_left_4_joint"):
-        validate_plan_table(PlanTable("x", cols, talos_table.coordinate_names))
+        validate_plan_table(PlanTable("x", cols, talos_table.coordinate_names, meta=talos_table.meta))
+
+
+def test_a_table_that_names_no_robot_is_refused(talos_table):
+    """Nothing is guessed from the columns: a table without plan.json and without a robot is bad input."""
+    with pytest.raises(PlanFileError, match="does not say which robot.*--robot"):
+        validate_plan_table(PlanTable("x", dict(talos_table.columns), talos_table.coordinate_names))

@@ -127,8 +127,8 @@ def test_recording_without_validation_defaults_beside_plan(default_plan, tmp_pat
     from walkgen.viz.recording import PLAN_ENTITIES, VALIDATION_ENTITIES, record_plan
 
     plan_csv = tmp_path / "plan.csv"
-    shutil.copy(default_plan[1], plan_csv)  # no plan.json: a plan made elsewhere
-    path = record_plan(plan_csv)
+    shutil.copy(default_plan[1], plan_csv)  # no plan.json: a plan made elsewhere, its robot named
+    path = record_plan(plan_csv, robot="paper_biped")
     assert path == tmp_path / "walk.rrd"
     _, times = _read_rrd(path)
     assert {f"/{p}" for p in PLAN_ENTITIES} <= set(times)
@@ -244,8 +244,11 @@ def test_a_plan_with_only_the_required_columns(default_plan, fake_validation, tm
         writer.writerow(columns)
         writer.writerows(np.column_stack([table.columns[c] for c in columns]))
     minimal = read_plan_csv(tmp_path / "plan.csv")
-    _check_figures(write_figures(minimal, tmp_path, read_validation(fake_validation)), with_validation=True)
-    _, times = _read_rrd(record_plan(tmp_path / "plan.csv", fake_validation))
+    with pytest.raises(PlanFileError, match="does not say which robot"):  # nothing guessed from the columns
+        write_figures(minimal, tmp_path, read_validation(fake_validation))
+    _check_figures(write_figures(minimal, tmp_path, read_validation(fake_validation), robot="paper_biped"),
+                   with_validation=True)
+    _, times = _read_rrd(record_plan(tmp_path / "plan.csv", fake_validation, robot="paper_biped"))
     assert len(times["/world/support/left"]) == len(table.t)
 
 

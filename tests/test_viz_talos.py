@@ -17,7 +17,6 @@ import pytest
 import rerun as rr
 
 from walkgen.models import load_robot
-from walkgen.models.talos import talos_files
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 
@@ -133,7 +132,7 @@ def _urdf_mesh_links():
     """Links of the Talos URDF with a mesh visual, read from the file itself."""
     import xml.etree.ElementTree as ET
 
-    root = ET.parse(talos_files()["urdf"]).getroot()
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
     return {link.get("name") for link in root.iter("link")
             if any(v.find("geometry/mesh") is not None for v in link.findall("visual"))}
 
@@ -148,7 +147,7 @@ def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_tal
     robot = load_robot("talos")
     legs = leg_joints(robot)
     assert [len(legs[s]) for s in ("left", "right")] == [6, 6]
-    tree = rr.urdf.UrdfTree.from_file_path(talos_files()["urdf"])
+    tree = rr.urdf.UrdfTree.from_file_path(load_robot("talos").urdf.urdf)
     links = {tree.root_link().name} | {j.child_link for j in tree.joints()}
     expected = {f"/{p}" for p in (*SPATIAL_ENTITIES, *SPATIAL_VALIDATION_ENTITIES,
                                   *spatial_joint_entities(legs["left"] + legs["right"], sorted(links), True))}
@@ -258,12 +257,16 @@ def test_summary_names_the_robot_and_skips_per_joint_tables(talos_recording):
     assert "peak_torque_Nm: per joint" in text and "130" not in text
 
 
-def test_without_plan_json_the_robot_comes_from_the_columns(short_talos_plan, tmp_path):
+def test_without_plan_json_the_robot_is_named_by_the_caller(short_talos_plan, tmp_path, capsys):
+    from walkgen.cli import main
     from walkgen.viz.recording import record_plan
 
     plan_csv = tmp_path / "plan.csv"
     shutil.copy(short_talos_plan[1], plan_csv)  # no plan.json
-    rrd = _Rrd(record_plan(plan_csv))
+    assert main(["view", str(plan_csv)]) == 2  # nothing is guessed from the columns
+    err = capsys.readouterr().err
+    assert "does not say which robot" in err and "--robot" in err and "Traceback" not in err
+    rrd = _Rrd(record_plan(plan_csv, robot="talos"))
     assert (tmp_path / "walk.rrd").is_file()
     assert "talos" in rrd.static["/summary"]["TextDocument:text"][0]
     assert rrd.under("/world/planned/robot/visual_geometries/") and not rrd.under("/world/simulated")
@@ -291,7 +294,7 @@ def test_a_plan_json_of_another_plan_is_refused(short_talos_plan, tmp_path):
         writer.writerow(cols)
         writer.writerows(np.column_stack([table.columns[c] for c in cols]))
     with pytest.raises(PlanFileError, match="leg_left_4_joint"):
-        robot_for_plan(read_plan_csv(tmp_path / "cut.csv"))
+        robot_for_plan(read_plan_csv(tmp_path / "cut.csv"), "talos")
 
 
 def test_fall_is_an_event_and_the_simulated_robot_stops(short_talos_plan, tmp_path):
@@ -311,16 +314,18 @@ def test_view_command_on_a_talos_plan(short_talos_plan, fake_talos_validation, d
     assert main(["view", str(short_talos_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 0
     assert out.is_file() and "rerun" in capsys.readouterr().out
     # A planar validation on a 3D plan (and the reverse) is bad input, said in one line.
+    from walkgen.planner.plan import PLANAR_REQUIRED
     from walkgen.viz.trace import SIM_REQUIRED
 
     planar = tmp_path / "planar_validation"
     planar.mkdir()
     (planar / "validation.json").write_text(json.dumps({"walked": True}))
-    (planar / "sim.csv").write_text(",".join(SIM_REQUIRED) + "\n" + ",".join("0" * len(SIM_REQUIRED)) + "\n")
+    header = (*PLANAR_REQUIRED[:10], *SIM_REQUIRED[1:])
+    (planar / "sim.csv").write_text(",".join(header) + "\n" + ",".join("0" * len(header)) + "\n")
     assert main(["view", str(short_talos_plan[1]), "--validation", str(planar), "-o", str(out)]) == 2
-    assert "planar run" in capsys.readouterr().err
+    assert "not a run of robot 'talos'" in capsys.readouterr().err
     assert main(["view", str(default_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 2
-    assert "3D run" in capsys.readouterr().err
+    assert "not a run of robot 'paper_biped'" in capsys.readouterr().err
 
 
 def test_recording_of_the_real_replay(short_talos_plan, tmp_path):

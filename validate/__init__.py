@@ -1,8 +1,8 @@
 """Validation of a plan in MuJoCo (issues 3 and 6): the paper's ADAMS check, with foot contact.
 
 The planned joint trajectories are replayed on a MuJoCo model of the same robot (the planar
-paper biped, :mod:`walkgen.models.mjcf`; Talos, :mod:`walkgen.models.talos_mujoco`, detected from the plan's
-columns) by joint PD tracking plus the feed-forward torques of the planned motion
+paper biped, :mod:`walkgen.models.mjcf`; a robot read from a URDF, :mod:`walkgen.models.urdf_mujoco`),
+the robot the plan's ``plan.json`` names or the one given, by joint PD tracking plus the feed-forward torques of the planned motion
 (:mod:`walkgen.validation.reference`); the replay (:mod:`walkgen.validation.replay`) says whether the robot walked
 or fell, and how closely it followed the plan (:mod:`walkgen.validation.metrics`). What differs between
 the robots is in :mod:`walkgen.validation.robots`.

@@ -6,9 +6,9 @@ Entry points: :func:`validate_plan_file` (a ``plan.csv``) and :func:`validate_pl
 missing columns, non-uniform time, a plan of another robot than ``options.robot``) and return a
 :class:`~walkgen.validation.result.ValidationResult` otherwise, whether the robot walked or fell.
 
-The robot is ``options.robot``, or, when None, detected from the plan's columns
-(:func:`walkgen.validation.robots.replay_robot_for`): a plan with ``base_qw`` is a Talos plan, one with
-``base_pitch`` a plan of the planar paper biped.
+The robot is ``options.robot`` (a name or a robot file), or, when None, the one the plan's
+``plan.json`` names (``table.meta``; :func:`walkgen.validation.robots.replay_robot_for`). A table
+that names none and is given none is refused: nothing is guessed from its columns.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-
-from dataclasses import replace
 
 from walkgen.planner.plan import PlanTable, read_plan_csv
 from walkgen.validation.metrics import compute_metrics
@@ -51,7 +49,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     _check_time(table)
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
-    opts = replace(options, robot=rr.name).resolved()
+    opts = options.resolved(rr.robot)
     h = table.dt
     substeps = int(np.ceil(h / opts.timestep - 1e-9))
     start = time.perf_counter()
@@ -66,7 +64,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     metrics = compute_metrics(ref, sim)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
-    options_out = opts.to_dict()
+    options_out = opts.to_dict(rr.robot)
     options_out["gains"] = {j: {"kp": float(p), "kd": float(d)} for j, p, d in zip(sim.actuated, sim.kp, sim.kd)}
     return ValidationResult(
         walked=fall is None,
@@ -74,7 +72,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         fall_reason=None if fall is None else fall.reason,
         fall_message=None if fall is None else fall.message,
         metrics=metrics, sim=sim, options=options_out,
-        plan={"path": str(table.path), "robot": rr.name, "samples": int(table.t.size), "sample_period_s": h,
+        plan={"path": str(table.path), "robot": rr.name, "robot_file": rr.robot.file, "planar": rr.planar,
+              "samples": int(table.t.size), "sample_period_s": h,
               "duration_s": float(table.t[-1] - table.t[0])},
         torque_groups=dict(rr.torque_groups))
 

@@ -21,10 +21,13 @@ Why these defaults (the sweeps behind them are in ``scripts/bench_validate.py`` 
 * Timestep 1 ms, ``implicitfast``, elliptic cones, contact time constant 5 ms: the setting
   checked on this machine (API notes), 10-40 times faster than real time here.
 
-Talos (90 kg, URDF effort limits 100-300 N m at the legs; ``scripts/bench_talos.py``):
+The gains, armature and contact parameters of each robot are in its description (the robot
+file's ``[replay]`` table, ``docs/robots.md``; the paper biped's in :mod:`walkgen.models.paper_biped`);
+the options here override them. Why Talos's are what they are (90 kg, URDF effort limits
+100-300 N m at the legs; ``scripts/bench_talos.py``):
 
 * Gains per joint from the URDF effort limits, ``kp = effort / 0.05 rad`` and ``kd = 0.05 s x kp``
-  (:func:`walkgen.validation.robots.talos_default_gains`): legs 2000-6000 N m/rad, torso 1560, arms
+  (``models/robots/talos.toml``): legs 2000-6000 N m/rad, torso 1560, arms
   20-900, head 80-160. The stance ankle must be stiff against the robot's toppling stiffness
   m g h ~ 650 N m/rad (88 kg, 0.75 m above the ankle): at ``effort / 0.1 rad`` (ankle roll
   1000 N m/rad) the lateral sway grows step after step (CoP y 50 mm RMS). The whole-body sway on
@@ -46,32 +49,26 @@ Talos (90 kg, URDF effort limits 100-300 N m at the legs; ``scripts/bench_talos.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 from walkgen.models.mjcf import ContactParams
+from walkgen.models.paper_biped import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP  # noqa: F401 (re-exported)
 from walkgen.errors import ConfigError
 
-#: [N m/rad] joint stiffness of the PD servo (every leg joint).
-DEFAULT_KP = 1000.0
-#: [N m s/rad] joint damping of the PD servo (every leg joint).
-DEFAULT_KD = 30.0
 #: [s] simulated time after the plan's last sample, holding its last posture.
 DEFAULT_SETTLE = 1.0
-#: [kg m^2] armature (reflected rotor inertia) of each leg joint in the MuJoCo model.
-DEFAULT_ARMATURE = 0.05
 
 
 @dataclass(frozen=True)
 class ReplayOptions:
     """How a plan is replayed in MuJoCo and when the robot is said to have fallen.
 
-    ``kp``, ``kd``, ``settle``, ``armature`` and ``robot`` may be None, meaning the default
-    (the command line passes None when a flag is absent); use :meth:`resolved` for the values
-    in force. The gains' and armature's defaults depend on the robot: the paper biped has
-    :data:`DEFAULT_KP`, :data:`DEFAULT_KD` at every leg joint and :data:`DEFAULT_ARMATURE`;
-    Talos has per-joint gains (:mod:`walkgen.validation.robots`, kept None here and written out with the
-    result) and :data:`walkgen.validation.robots.TALOS_ARMATURE`. A number given for ``kp`` or ``kd``
-    applies to every actuated joint.
+    ``kp``, ``kd``, ``settle``, ``armature``, ``contact`` and ``robot`` may be None, meaning the
+    default (the command line passes None when a flag is absent); use :meth:`resolved` for the
+    values in force. The gains', armature's and contact's defaults are the robot's
+    (``robot.replay``): gains per joint group (kept None here and written out with the result),
+    its armature and its contact parameters. A number given for ``kp`` or ``kd`` applies to every
+    actuated joint.
     """
 
     feedforward: bool = True  #: add the planned motion's joint torques to the PD servo
@@ -80,8 +77,8 @@ class ReplayOptions:
     settle: float | None = None  #: [s] time simulated after the plan; None: DEFAULT_SETTLE
     timestep: float = 0.001  #: [s] largest simulation step; the step used divides the plan period
     armature: float | None = None  #: [kg m^2] rotor inertia at each leg joint; None: the robot's default
-    contact: ContactParams = field(default_factory=ContactParams)
-    robot: str | None = None  #: registered robot the plan was made for; None: detected from the plan's columns
+    contact: ContactParams | None = None  #: None: the robot's (``[replay.contact]``), else ContactParams()
+    robot: str | None = None  #: robot name or file; None: the one the plan's plan.json names
     contact_height: float = 1e-5  #: [m] a planned sole lower than this is on the ground
     fall_drop: float = 0.15  #: [m] fall when the base is this far below its planned height
     fall_pitch: float = 0.5  #: [rad] fall when the trunk pitch is this far from the plan's
@@ -101,20 +98,26 @@ class ReplayOptions:
         if not self.after_fall >= 0:
             raise ConfigError(f"replay option 'after_fall' must not be negative [s], got {self.after_fall!r}")
 
-    def resolved(self) -> "ReplayOptions":
-        """A copy with every robot-independent None replaced by its default, and, once ``robot``
-        is known, the robot's defaults too (Talos keeps ``kp``, ``kd`` None: per-joint gains)."""
+    def resolved(self, robot=None) -> "ReplayOptions":
+        """A copy with every robot-independent None replaced by its default, and, once the robot
+        is known (``robot``, a :class:`~walkgen.models.robot.Robot`, or ``self.robot``), the
+        robot's armature and contact parameters too (``kp``, ``kd`` stay None: the robot's gains
+        per joint group)."""
         from dataclasses import replace
 
         out = replace(self, settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
-        if self.robot is None:
-            return out
-        from walkgen.validation.robots import replay_robot_class
+        if robot is None and self.robot is None:
+            return out if out.contact is not None else replace(out, contact=ContactParams())
+        if robot is None:
+            from walkgen.models.registry import load_robot
 
-        cls = replay_robot_class(self.robot)
-        return replace(out, kp=cls.default_kp if self.kp is None else float(self.kp),
-                       kd=cls.default_kd if self.kd is None else float(self.kd),
-                       armature=cls.default_armature if self.armature is None else float(self.armature))
+            robot = load_robot(self.robot)
+        out = replace(out, robot=robot.name)
+        settings = robot.replay
+        contact = self.contact if self.contact is not None else ContactParams(**settings.contact)
+        return replace(out, contact=contact,
+                       kp=None if self.kp is None else float(self.kp), kd=None if self.kd is None else float(self.kd),
+                       armature=settings.armature if self.armature is None else float(self.armature))
 
-    def to_dict(self) -> dict:
-        return asdict(self.resolved())
+    def to_dict(self, robot=None) -> dict:
+        return asdict(self.resolved(robot))

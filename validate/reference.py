@@ -75,12 +75,12 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float) ->
     """Differentiate the plan and compute its planned ground reaction and feed-forward torques.
 
     ``robot`` is a :class:`~walkgen.validation.robots.ReplayRobot` or the planner's
-    :class:`~walkgen.models.robot.Robot` (its registry name picks the replay robot); ``mj_model`` is
+    :class:`~walkgen.models.robot.Robot`; ``mj_model`` is
     its MuJoCo model (made by that replay robot; contacts are disabled on a copy here).
     """
     import mujoco
 
-    rr = robot if isinstance(robot, ReplayRobot) else replay_robot(robot.name)
+    rr = robot if isinstance(robot, ReplayRobot) else replay_robot(robot)
     t = np.asarray(table.t, dtype=float)
     q = rr.plan_q(table)
     h = table.dt

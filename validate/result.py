@@ -4,7 +4,8 @@
 
     {"walked": bool, "fall": null | {"time_s", "reason", "message"}, "followed_plan": bool,
      "tracking_issue": null | str, "metrics": {...},
-     "options": {...}, "plan": {"path", "samples", "sample_period_s", "duration_s"},
+     "options": {...}, "plan": {"path", "robot", "robot_file", "planar", "samples", "sample_period_s",
+     "duration_s"},
      "files": {"sim_csv": "sim.csv"}, "versions": {...}}
 
 ``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
@@ -55,7 +56,7 @@ class ValidationResult:
     metrics: dict  #: figures of merit, see :func:`walkgen.validation.metrics.compute_metrics`
     sim: SimTrace  #: the simulated run
     options: dict  #: the replay options in force
-    plan: dict = field(default_factory=dict)  #: path, robot, samples, sample period, duration
+    plan: dict = field(default_factory=dict)  #: path, robot, robot_file, planar, samples, sample period, duration
     torque_groups: dict = field(default_factory=dict)  #: label -> joints, for the printed peak torques
 
     @property
@@ -75,7 +76,7 @@ class ValidationResult:
         (per axis for a 3D robot).
         """
         m = self.metrics
-        spatial = "cop_y_rms_error_m" in m
+        spatial = not self.plan["planar"]
         limit = COP_RMS_LIMIT[spatial]
         cop = max(m["cop_x_rms_error_m"], m["cop_y_rms_error_m"]) if spatial else m["cop_rms_error_m"]
         issues = []
@@ -141,7 +142,7 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
     mm = lambda x: "-" if x is None or not np.isfinite(x) else f"{x * 1e3:.1f} mm"  # noqa: E731
     mrad = lambda x: "-" if x is None or not np.isfinite(x) else f"{x * 1e3:.1f} mrad"  # noqa: E731
     peak = m["peak_torque_Nm"]
-    spatial = "final_base_y_error_m" in m
+    spatial = not result.plan["planar"]
     axes = ("x", "y", "z") if spatial else ("x", "z")
     groups = result.torque_groups or {j: (f"l_{j}", f"r_{j}") for j in ("hip", "knee", "ankle")}
     rows = [

@@ -12,39 +12,24 @@ figures of merit (:mod:`walkgen.validation.metrics`) are written once; what diff
   and how what is left of them is reported (:meth:`ReplayRobot.root_residual`);
 * the base's pose for the fall checks and the tracking figures (:meth:`ReplayRobot.base_errors`).
 
-Two robots: the planar paper biped (:class:`PlanarReplayRobot`, plan coordinates are MuJoCo's,
-PX -> PZ -> RY root) and Talos (:class:`TalosReplayRobot`, free-flyer root, conversion by
-:class:`walkgen.models.talos_mujoco.TalosMapping`). :func:`replay_robot_for` picks one from a plan's
-columns.
-
-Talos gains (:func:`talos_default_gains`): every joint has the stiffness at which the PD alone
-would reach the joint's URDF effort limit at a 0.05 rad error, ``kp = effort / 0.05 rad``
-(legs 2000-6000 N m/rad, torso 1560, arms 20-900, head 80-160), because the actuators are sized
-for the loads their joints carry: a stance ankle carries the whole robot though its own inertia is
-0.01 kg m^2, so a bandwidth rule ``kp = I w^2`` would make it limp. The damping has a derivative
-time of 0.05 s, ``kd = 0.05 s x kp``, so that it damps the whole robot swaying on the stance leg,
-not only the joint's own inertia. The reasons and the sweeps: :mod:`walkgen.validation.options`.
+Two kinds of root: a planar biped (:class:`PlanarReplayRobot`, plan coordinates are MuJoCo's,
+PX -> PZ -> RY root) and a robot read from a URDF (:class:`UrdfReplayRobot`, free-flyer root,
+conversion by :class:`walkgen.models.urdf_mujoco.FreeFlyerMapping`). Both take everything else from
+the :class:`~walkgen.models.robot.Robot`: its gains per joint group, armature and contact
+parameters (``robot.replay``, :class:`walkgen.models.robot_file.ReplaySettings`, the robot file's
+``[replay]`` table). :func:`replay_robot_for` takes the robot a plan names (its ``plan.json``) or
+the one given; nothing is inferred from a plan's columns.
 """
 
 from __future__ import annotations
 
-from functools import cached_property
-
 import numpy as np
 
 from walkgen.planner.discrete import rotation_log
-from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable
-from walkgen.validation.options import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP
-from walkgen.errors import ConfigError, PlanFileError
+from walkgen.planner.plan import PlanTable
+from walkgen.errors import PlanFileError
 
 SIDE_ORDER = ("left", "right")
-
-#: [rad] Talos: the joint error at which the PD alone reaches the joint's effort limit.
-TALOS_SATURATION_ERROR = 0.05
-#: [s] Talos: derivative time of each joint's PD, kd = TALOS_DERIVATIVE_TIME kp.
-TALOS_DERIVATIVE_TIME = 0.05
-#: [kg m^2] Talos: default armature at each leg joint (see validate/options.py).
-TALOS_ARMATURE = 0.05
 
 
 class ReplayRobot:
@@ -63,19 +48,19 @@ class ReplayRobot:
     base_z_qpos: int  #: MuJoCo qpos address of the base height
     base_z_dof: int  #: MuJoCo dof address of the vertical translation of the base
     n_root: int  #: number of root dofs in MuJoCo (they come first)
-    default_armature: float  #: [kg m^2] at each leg joint
-    default_kp: float | None  #: [N m/rad] at every actuated joint; None: per joint (default_gains)
-    default_kd: float | None  #: [N m s/rad]; None: per joint
     torque_groups: dict  #: label -> joint names, for the printed peak-torque line
+    leg_joints: tuple  #: the planned joints
     effort_limits: np.ndarray | None = None  #: [N m] per actuated joint, if the model has any
 
-    # ------------------------------------------------------------------ models
-    @cached_property
-    def robot(self):
-        """The planner's :class:`~walkgen.models.robot.Robot` (Pinocchio model)."""
-        from walkgen.models.registry import load_robot
+    def __init__(self, robot):
+        self.robot = robot  #: the planner's :class:`~walkgen.models.robot.Robot` (Pinocchio model)
+        self.name = robot.name
+        self.leg_joints = tuple(robot.planned_joints)
 
-        return load_robot(self.name)
+    @property
+    def default_armature(self) -> float:
+        """[kg m^2] at each planned joint: the robot's ``replay.armature``."""
+        return float(self.robot.replay.armature)
 
     @property
     def model(self):
@@ -92,8 +77,8 @@ class ReplayRobot:
         return np.array([m.joint(n).dofadr[0] for n in self.actuated])
 
     def default_gains(self, m) -> tuple[np.ndarray, np.ndarray]:
-        """(kp, kd) per actuated joint [N m/rad, N m s/rad] for the MuJoCo model ``m``."""
-        raise NotImplementedError
+        """(kp, kd) per actuated joint [N m/rad, N m s/rad]: the robot's gain groups."""
+        return self.robot.replay.gains(self.model, self.actuated)
 
     def gains(self, m, kp: float | None = None, kd: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(kp, kd) per actuated joint: the defaults, or the numbers given at every joint."""
@@ -145,7 +130,7 @@ class ReplayRobot:
 
 # ---------------------------------------------------------------------- planar
 class PlanarReplayRobot(ReplayRobot):
-    """The planar paper biped: MuJoCo's qpos is the plan's q (root PX -> PZ -> RY)."""
+    """A planar biped: MuJoCo's qpos is the plan's q (root PX -> PZ -> RY)."""
 
     planar = True
     zmp_columns = ("zmp_x",)
@@ -153,20 +138,17 @@ class PlanarReplayRobot(ReplayRobot):
     base_z_qpos = 1
     base_z_dof = 1
     effort_limits = None
-    default_armature = DEFAULT_ARMATURE
-    default_kp = DEFAULT_KP
-    default_kd = DEFAULT_KD
 
-    def __init__(self, name: str = "paper_biped"):
+    def __init__(self, robot):
         from walkgen.models.mjcf import FLOOR_GEOM, FOOT_GEOMS, LEG_JOINTS, SOLE_SITES
         from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 
-        self.name = name
+        super().__init__(robot)
         self.coordinate_names = PLANAR_COORDINATES
         self.actuated = LEG_JOINTS
         self.q_index = self.v_index = np.arange(3, 3 + len(LEG_JOINTS))
         self.floor_geom, self.foot_geoms, self.sole_sites = FLOOR_GEOM, dict(FOOT_GEOMS), dict(SOLE_SITES)
-        self.torque_groups = {j: (f"l_{j}", f"r_{j}") for j in ("hip", "knee", "ankle")}
+        self.torque_groups = robot.replay.torque_groups(self.actuated)
 
     def load_model(self, contact, timestep: float, armature: float):
         from walkgen.models.mjcf import load_mujoco
@@ -174,10 +156,6 @@ class PlanarReplayRobot(ReplayRobot):
         if self.robot.description is None:
             raise PlanFileError(f"robot {self.name!r} has no planar description for the MuJoCo model")
         return load_mujoco(self.robot.description, contact, timestep=timestep, armature=armature)
-
-    def default_gains(self, m):
-        n = len(self.actuated)
-        return np.full(n, DEFAULT_KP), np.full(n, DEFAULT_KD)
 
     def plan_zmp(self, table):
         x = np.asarray(table.columns["zmp_x"], dtype=float)
@@ -223,68 +201,43 @@ def _relative_rotation(q: np.ndarray, q_plan: np.ndarray) -> np.ndarray:
     return rotation_log(np.einsum("tij,tkj->tik", R, Rp))
 
 
-def talos_default_gains(pin_model, joint_names: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """(kp, kd) per joint: ``kp = effort / TALOS_SATURATION_ERROR``, ``kd = TALOS_DERIVATIVE_TIME kp``
-    (module docstring), from the URDF effort limits of ``pin_model``."""
-    idx = np.array([pin_model.joints[pin_model.getJointId(n)].idx_v for n in joint_names])
-    kp = np.asarray(pin_model.effortLimit)[idx] / TALOS_SATURATION_ERROR
-    return kp, TALOS_DERIVATIVE_TIME * kp
-
-
-class TalosReplayRobot(ReplayRobot):
-    """Talos: free-flyer plan coordinates, MuJoCo free joint ``root``; every joint actuated."""
+class UrdfReplayRobot(ReplayRobot):
+    """A robot read from a URDF: free-flyer plan coordinates, MuJoCo free joint ``root``; every
+    joint actuated, with the gains of the robot file's ``[[replay.gains]]`` groups."""
 
     planar = False
     zmp_columns = ("zmp_x", "zmp_y")
     n_root = 6
     base_z_qpos = 2
     base_z_dof = 2
-    name = "talos"
-    default_armature = TALOS_ARMATURE
-    default_kp = None  # per joint: talos_default_gains
-    default_kd = None
 
-    def __init__(self):
-        from walkgen.models.talos import LEG_JOINTS
-        from walkgen.models.talos_mujoco import FLOOR_GEOM, FOOT_GEOMS
+    def __init__(self, robot):
+        from walkgen.models.urdf_mujoco import FLOOR_GEOM, foot_geoms, sole_sites
 
-        robot = self.robot
+        super().__init__(robot)
         self.coordinate_names = robot.coordinate_names
-        self.actuated = tuple(robot.model.names[2:])  # Pinocchio order: legs, torso, arms, head
+        self.actuated = tuple(robot.model.names[2:])  # Pinocchio order
         n = len(self.actuated)
         self.q_index = np.arange(7, 7 + n)
         self.v_index = np.arange(6, 6 + n)
-        self.floor_geom, self.foot_geoms = FLOOR_GEOM, dict(FOOT_GEOMS)
-        self.sole_sites = {s: f"{s}_sole" for s in SIDE_ORDER}
-        self.leg_joints = LEG_JOINTS
-        model = robot.model
-        self.effort_limits = np.array([model.effortLimit[model.joints[model.getJointId(j)].idx_v]
-                                       for j in self.actuated])
-        self.torque_groups = {
-            "hip": tuple(f"leg_{s}_{i}_joint" for s in SIDE_ORDER for i in (1, 2, 3)),
-            "knee": tuple(f"leg_{s}_4_joint" for s in SIDE_ORDER),
-            "ankle": tuple(f"leg_{s}_{i}_joint" for s in SIDE_ORDER for i in (5, 6)),
-            "torso": ("torso_1_joint", "torso_2_joint"),
-            "arms": tuple(j for j in self.actuated if j.startswith(("arm_", "gripper_"))),
-        }
+        self.floor_geom, self.foot_geoms, self.sole_sites = FLOOR_GEOM, foot_geoms(), sole_sites()
+        self.effort_limits = robot.replay.effort_limits(robot.model, self.actuated)
+        self.torque_groups = robot.replay.torque_groups(self.actuated)
         self._mapping = None
 
     def load_model(self, contact, timestep: float, armature: float):
-        from walkgen.models.talos_mujoco import TalosMapping, load_talos_mujoco
+        from walkgen.models.urdf_mujoco import ROOT_JOINT, FreeFlyerMapping, load_mujoco_robot
 
-        m = load_talos_mujoco(contact, timestep=timestep, armature=armature)
-        self._mapping = TalosMapping.between(self.model, m)
-        self._base_body = m.body("base_link").id  # the free joint's body
+        m = load_mujoco_robot(self.robot, contact, timestep=timestep, armature=armature)
+        self._mapping = FreeFlyerMapping.between(self.model, m)
+        self._base_body = m.joint(ROOT_JOINT).bodyid[0]  # the free joint's body
         return m
 
     @property
     def mapping(self):
         if self._mapping is None:
-            raise RuntimeError("TalosReplayRobot.load_model has not been called")  # a programming error
+            raise RuntimeError("UrdfReplayRobot.load_model has not been called")  # a programming error
         return self._mapping
-
-    def default_gains(self, m):
-        return talos_default_gains(self.model, self.actuated)
 
     def plan_q(self, table):
         q = super().plan_q(table)
@@ -333,42 +286,36 @@ class TalosReplayRobot(ReplayRobot):
 
 
 # ---------------------------------------------------------------------- choice
-#: registry name -> replay robot class
-REPLAY_ROBOTS = {"paper_biped": PlanarReplayRobot, "talos": TalosReplayRobot}
+def replay_robot(robot) -> ReplayRobot:
+    """A fresh replay robot of ``robot``: a :class:`~walkgen.models.robot.Robot`, a registered name or a
+    robot file (``.toml``)."""
+    from walkgen.models.registry import load_robot
+
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    return PlanarReplayRobot(robot) if robot.planar else UrdfReplayRobot(robot)
 
 
-def replay_robot_class(name: str) -> type:
-    """The :class:`ReplayRobot` subclass of a registry name; unknown names list the valid ones."""
-    if name not in REPLAY_ROBOTS:
-        raise ConfigError(f"the MuJoCo check has no model of robot {name!r}; it replays: "
-                          f"{', '.join(sorted(REPLAY_ROBOTS))}")
-    return REPLAY_ROBOTS[name]
+def replay_robot_for(table: PlanTable, robot=None) -> ReplayRobot:
+    """The replay robot of a plan: ``robot`` (a Robot, a name or a file) if given, else the robot its
+    ``plan.json`` records (:func:`walkgen.models.registry.robot_of_plan`).
 
-
-def replay_robot(name: str) -> ReplayRobot:
-    """A fresh replay robot by registry name; unknown names list the valid ones."""
-    return replay_robot_class(name)()
-
-
-def replay_robot_for(table: PlanTable, name: str | None = None) -> ReplayRobot:
-    """The replay robot of a plan: ``name``, or (None) detected from its columns.
-
-    A plan with ``base_qw`` is 3D (a free-flyer base): Talos, the registry's 3D robot; one with
-    ``base_pitch`` is planar: the paper biped. Raises :class:`PlanFileError` if the plan's
-    columns are not the robot's.
+    Raises :class:`PlanFileError` if neither names a robot, or if the plan lacks one of the
+    robot's configuration or ZMP columns.
     """
-    spatial = "base_qw" in table.columns
-    if name is None:
-        name = "talos" if spatial else "paper_biped"
-    rr = replay_robot(name)
-    if rr.planar == spatial:
-        kind = "3D (base_qw)" if spatial else "planar (no base_qw)"
-        raise PlanFileError(f"plan {table.path!r} is {kind}; robot {name!r} is "
-                            f"{'planar' if rr.planar else '3D'}")
-    required = ("t", *rr.coordinate_names, *rr.zmp_columns) if not rr.planar else PLANAR_REQUIRED
-    missing = [c for c in required if c not in table.columns]
+    from walkgen.models.registry import robot_of_plan
+    from walkgen.models.robot import Robot
+
+    if isinstance(robot, Robot):
+        r = robot
+        missing = [c for c in r.coordinate_names if c not in table.columns]
+        if missing:
+            raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
+                                f"{', '.join(missing)} of robot {r.name!r}")
+    else:
+        r = robot_of_plan(table, robot)
+    rr = replay_robot(r)
+    missing = [c for c in ("t", *rr.zmp_columns) if c not in table.columns]
     if missing:
-        what = "" if rr.planar else f" of robot {name!r}"
         raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
-                            f"{', '.join(missing)}{what} (the MuJoCo check needs the configuration and the ZMP)")
+                            f"{', '.join(missing)} (the MuJoCo check needs the configuration and the ZMP)")
     return rr

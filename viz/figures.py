@@ -67,11 +67,11 @@ def pixel_size(name: str, with_validation: bool = False, planar: bool = True) ->
 class _PlanData:
     """A plan with what its figures need: robot, forward kinematics, contacts, support region."""
 
-    def __init__(self, table):
+    def __init__(self, table, robot=None):
         self.table = table
         self.meta = table.meta or {}
-        self.robot = robot_for_plan(table, self.meta)
-        self.planar = table.planar
+        self.robot = robot_for_plan(table, robot)
+        self.planar = self.robot.planar
         self.t = table.t
         self.pose = stick_pose(self.robot, self.q(table))
         self.contact = contacts(table, self.pose)
@@ -330,10 +330,10 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
 
 
 # ---------------------------------------------------------------------- all at once
-def write_figures(table, out_dir: str | Path, validation: Validation | None = None) -> dict:
+def write_figures(table, out_dir: str | Path, validation: Validation | None = None, robot=None) -> dict:
     """Write every figure that the inputs allow into ``out_dir``; name -> path."""
     out_dir = Path(out_dir)
-    data = _PlanData(table)
+    data = _PlanData(table, robot)
     paths = {
         "fig4": fig4_desired_zmp(table, out_dir / FIGURES["fig4"][0], data=data),
         "fig5": fig5_prescribed_motions(table, out_dir / FIGURES["fig5"][0], data=data),

@@ -187,41 +187,23 @@ def support_interval(robot: Robot, pose: StickPose, contact: dict, axis: int = 0
     return lo, hi
 
 
-def robot_for(meta: dict) -> Robot:
-    """The robot a plan was made for (``plan.json``), or the default robot."""
-    from walkgen.models import DEFAULT_ROBOT, load_robot
+def robot_for_plan(table, robot=None) -> Robot:
+    """The robot of a plan: ``robot`` (a :class:`Robot`, a name or a robot file) if given, else the
+    one its ``plan.json`` names (:func:`walkgen.models.registry.robot_of_plan`).
 
-    name = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot") or DEFAULT_ROBOT
-    return load_robot(name)
-
-
-#: The robot a plan is drawn with when its ``plan.json`` does not say: by the plan's kind.
-DEFAULT_PLANAR_ROBOT = "paper_biped"
-DEFAULT_SPATIAL_ROBOT = "talos"
-
-
-def robot_for_plan(table, meta: dict | None = None) -> Robot:
-    """The robot of a plan: the one ``plan.json`` names if it is of the plan's kind, else the
-    registry's robot of that kind (a plan with ``base_qw`` is 3D: Talos; otherwise planar: the
-    paper biped).
-
-    Raises :class:`~walkgen.errors.PlanFileError` if the plan lacks one of the robot's
-    configuration columns.
+    Raises :class:`~walkgen.errors.PlanFileError` if neither names a robot or if the plan lacks
+    one of the robot's configuration columns.
     """
-    from walkgen.models import load_robot
+    from walkgen.models.registry import robot_of_plan
     from walkgen.errors import PlanFileError
 
-    meta = meta or {}
-    named = (meta.get("robot") or {}).get("name") or (meta.get("walk") or {}).get("robot")
-    default = DEFAULT_PLANAR_ROBOT if table.planar else DEFAULT_SPATIAL_ROBOT
-    robot = load_robot(named) if named else load_robot(default)
-    if robot.planar != table.planar:  # a plan.json left beside another plan: the columns decide
-        robot = load_robot(default)
-    missing = [c for c in robot.coordinate_names if c not in table.columns]
-    if missing:
-        raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
-                            f"{', '.join(missing)} of robot {robot.name!r}")
-    return robot
+    if isinstance(robot, Robot):
+        missing = [c for c in robot.coordinate_names if c not in table.columns]
+        if missing:
+            raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
+                                f"{', '.join(missing)} of robot {robot.name!r}")
+        return robot
+    return robot_of_plan(table, robot)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import rerun as rr
@@ -34,38 +33,20 @@ from walkgen.errors import WalkgenError
 WORLD_FRAME = "tf#/world"
 
 
-@dataclass(frozen=True)
-class UrdfSource:
-    """Where a robot's URDF is and the folder its ``package://`` URIs resolve in."""
-
-    urdf: Path
-    package_dir: Path  #: ``package://<name>/...`` is ``package_dir/<name>/...``
-
-
-def _talos_source() -> UrdfSource:
-    from walkgen.models.talos import talos_files
-
-    files = talos_files()
-    return UrdfSource(Path(files["urdf"]), Path(files["package_dir"]))
-
-
-#: robot name -> its URDF (robots built from a URDF; the planar paper biped has none).
-URDF_SOURCES = {"talos": _talos_source}
-
-
-def urdf_source(robot: Robot) -> UrdfSource:
-    """The URDF of ``robot``; raises :class:`WalkgenError` for a robot without one."""
-    if robot.name not in URDF_SOURCES:
-        raise WalkgenError(f"robot {robot.name!r} has no URDF meshes to draw; robots with meshes: "
-                           f"{', '.join(sorted(URDF_SOURCES))}")
-    return URDF_SOURCES[robot.name]()
+def urdf_source(robot: Robot):
+    """The URDF of ``robot`` (:class:`~walkgen.models.robot_file.UrdfSource`); raises
+    :class:`WalkgenError` for a robot without one."""
+    if robot.urdf is None:
+        raise WalkgenError(f"robot {robot.name!r} has no URDF meshes to draw (it is generated, not read from a "
+                           f"URDF)")
+    return robot.urdf
 
 
 @contextlib.contextmanager
-def _package_path(folder: Path):
-    """``ROS_PACKAGE_PATH`` with ``folder`` first, for as long as Rerun reads the mesh files."""
+def _package_path(folders):
+    """``ROS_PACKAGE_PATH`` with ``folders`` first, for as long as Rerun reads the mesh files."""
     old = os.environ.get("ROS_PACKAGE_PATH")
-    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([str(folder), *([old] if old else [])])
+    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([*(str(f) for f in folders), *([old] if old else [])])
     try:
         yield
     finally:
@@ -105,7 +86,7 @@ def load_meshes(robot: Robot, entity: str, frame_prefix: str) -> UrdfMeshes:
     source = urdf_source(robot)
     if not source.urdf.is_file():
         raise WalkgenError(f"the URDF of robot {robot.name!r} is not at {str(source.urdf)!r}")
-    with _package_path(source.package_dir):
+    with _package_path(source.package_dirs):
         tree = rr.urdf.UrdfTree.from_file_path(source.urdf, frame_prefix=frame_prefix)
         root = f"/{tree.name}"
         stream = tree.stream(include_joint_transforms=False).drop(content=f"{root}/collision_geometries/**")
@@ -120,7 +101,7 @@ def load_meshes(robot: Robot, entity: str, frame_prefix: str) -> UrdfMeshes:
                             if "Asset3D:blob" in c.to_record_batch().schema.names}))
     if not meshes:
         raise WalkgenError(f"no mesh of {str(source.urdf)!r} could be read (package:// resolved in "
-                           f"{str(source.package_dir)!r})")
+                           f"{', '.join(str(d) for d in source.package_dirs)})")
     links = (tree.root_link().name, *(j.child_link for j in tree.joints()))
     return UrdfMeshes(entity=target.lstrip("/"), frame_prefix=frame_prefix, links=links, chunks=chunks,
                       mesh_paths=meshes)

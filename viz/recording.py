@@ -1,6 +1,6 @@
 """A Rerun recording of a plan, and of its simulated replay when there is one.
 
-:func:`record_plan` draws a planar plan as below, a 3D plan (``base_qw`` in its columns: Talos)
+:func:`record_plan` draws a plan of a planar robot as below, a plan of a robot read from a URDF
 with the robot's URDF meshes (:mod:`walkgen.viz.recording3d`). One time line, ``time`` (seconds), with
 one sample per plan sample. Entity paths of a planar plan (see :data:`PLAN_ENTITIES` and
 :data:`VALIDATION_ENTITIES`):
@@ -95,8 +95,11 @@ def joint_entities(joint_names, validation: bool) -> list[str]:
 
 # ---------------------------------------------------------------------- public entry
 def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None, output: str | Path | None = None,
-                spawn: bool = False) -> Path | None:
+                spawn: bool = False, robot=None) -> Path | None:
     """Write the recording of ``plan_path`` (and of the validation in ``validation_dir``).
+
+    The robot is ``robot`` (a name or a robot file) or, when None, the one the ``plan.json``
+    beside the plan names.
 
     Saved headless to ``output`` (default: ``walk.rrd`` beside the plan), atomically, and its
     path returned; with ``spawn`` the Rerun viewer is opened instead and None returned.
@@ -105,7 +108,7 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
     """
     table = read_plan_csv(plan_path)
     validation = read_validation(validation_dir) if validation_dir is not None else None
-    scene = make_scene(table, validation)
+    scene = make_scene(table, validation, robot)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     blueprint = scene.blueprint()
     if spawn:
@@ -125,19 +128,23 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
     return output
 
 
-def make_scene(table, validation: Validation | None = None):
-    """The scene of a plan: drawn as segments (planar plans) or with the robot's meshes (3D plans,
-    :class:`walkgen.viz.recording3d.SpatialScene`). Raises :class:`PlanFileError` when the validation is
-    of the other kind."""
-    if validation is not None and validation.trace.planar != table.planar:
-        kinds = {True: "planar", False: "3D"}
-        raise PlanFileError(f"the validation in {validation.folder!r} is of a {kinds[validation.trace.planar]} run; "
-                            f"plan {table.path!r} is {kinds[table.planar]}")
-    if table.planar:
-        return _Scene(table, validation)
+def make_scene(table, validation: Validation | None = None, robot=None):
+    """The scene of a plan: drawn as segments (a planar robot) or with the robot's meshes (a robot
+    read from a URDF, :class:`walkgen.viz.recording3d.SpatialScene`). The robot is ``robot`` or the
+    one the plan's ``plan.json`` names. Raises :class:`PlanFileError` when there is none, or when
+    the validation's trace lacks the robot's coordinates (the run of another robot)."""
+    robot = robot_for_plan(table, robot)
+    if validation is not None:
+        missing = [c for c in robot.coordinate_names if c not in validation.trace.columns]
+        if missing:
+            raise PlanFileError(f"the validation in {validation.folder!r} is not a run of robot {robot.name!r} "
+                                f"(plan {table.path!r}): its sim.csv lacks {', '.join(missing[:3])}"
+                                f"{' …' if len(missing) > 3 else ''}")
+    if robot.planar:
+        return _Scene(table, validation, robot)
     from walkgen.viz.recording3d import SpatialScene
 
-    return SpatialScene(table, validation)
+    return SpatialScene(table, validation, robot)
 
 
 def viewer_executable() -> str | None:
@@ -197,8 +204,8 @@ class _Scene:
               "Yellow: desired ZMP, blue dot: planned ZMP, orange dot: measured CoP, purple: CoM on the ground, "
               "green: support areas and polygon.")
 
-    def __init__(self, table, validation: Validation | None):
-        self._setup(table, validation)
+    def __init__(self, table, validation: Validation | None, robot):
+        self._setup(table, validation, robot)
         self.pose = stick_pose(self.robot, table.q())
         self.contact = contacts(table, self.pose)
         self.joint_names = list(table.coordinate_names[3:])
@@ -206,7 +213,7 @@ class _Scene:
         if self.sim is not None:
             self.sim_pose = stick_pose(self.robot, np.column_stack([self.sim[n] for n in table.coordinate_names]))
 
-    def _setup(self, table, validation: Validation | None) -> None:
+    def _setup(self, table, validation: Validation | None, robot) -> None:
         """What every scene has: the plan, its robot, and the replay on the plan's time line.
 
         The replay may go on after the plan (settling); the recording keeps the plan's time line,
@@ -215,7 +222,7 @@ class _Scene:
         self.table = table
         self.validation = validation
         self.meta = table.meta or {}
-        self.robot = robot_for_plan(table, self.meta)
+        self.robot = robot
         self.t = table.t
         self.sim = self.sim_keep = None
         if validation is not None:

@@ -1,4 +1,4 @@
-"""The Rerun recording of a 3D plan (Talos): the robot drawn with its URDF meshes.
+"""The Rerun recording of a 3D plan (a robot read from a URDF): the robot drawn with its URDF meshes.
 
 The same time line (``time``, seconds, one sample per plan sample) and layout as the planar
 recording (:mod:`walkgen.viz.recording`). Entity paths (see :data:`SPATIAL_ENTITIES`,
@@ -110,8 +110,8 @@ class SpatialScene(_Scene):
               "the wide blue line under the simulated orange one. Yellow: desired ZMP, blue dot: planned ZMP, "
               "orange dot: measured CoP, purple: CoM on the ground, green: the soles' support areas and polygon.")
 
-    def __init__(self, table, validation: Validation | None):
-        self._setup(table, validation)
+    def __init__(self, table, validation: Validation | None, robot):
+        self._setup(table, validation, robot)
         self.meshes = {"planned": load_meshes(self.robot, "world/planned/robot", "planned/")}
         self.links = self.meshes["planned"].links
         self.pose = link_poses(self.robot, self._q(table.columns), self.links)

@@ -19,11 +19,8 @@ import numpy as np
 
 from walkgen.errors import PlanFileError
 
-SIM_REQUIRED = ("t", "base_x", "base_z", "base_pitch", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee",
-                "r_ankle", "cop_x", "cop_y", "fz_left", "fz_right")
-#: The columns a 3D trace must have (its joints are the plan's, checked where the two meet).
-SPATIAL_SIM_REQUIRED = ("t", "base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw",
-                        "cop_x", "cop_y", "fz_left", "fz_right")
+#: The columns every trace must have; the robot's coordinates are checked where plan and trace meet.
+SIM_REQUIRED = ("t", "cop_x", "cop_y", "fz_left", "fz_right")
 
 
 @dataclass(frozen=True)
@@ -39,10 +36,6 @@ class SimTrace:
 
     def get(self, name: str, default=None):
         return self.columns.get(name, default)
-
-    @property
-    def planar(self) -> bool:
-        return "base_qw" not in self.columns
 
     def q(self, coordinate_names) -> np.ndarray:
         """(T, nq) configuration in ``coordinate_names`` order; a missing column raises PlanFileError."""
@@ -100,8 +93,7 @@ def read_sim_csv(path: str | Path) -> SimTrace:
     if len(rows) < 2:
         raise PlanFileError(f"simulated trace {str(path)!r} has no samples")
     header = [h.strip() for h in rows[0]]
-    required = SPATIAL_SIM_REQUIRED if "base_qw" in header else SIM_REQUIRED
-    missing = [c for c in required if c not in header]
+    missing = [c for c in SIM_REQUIRED if c not in header]
     if missing:
         raise PlanFileError(f"simulated trace {str(path)!r} is missing columns {', '.join(missing)}; "
                             f"it has: {', '.join(header)}")

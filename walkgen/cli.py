@@ -67,7 +67,8 @@ def print_plan_summary(plan) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_file
 
-    options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle)
+    options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle,
+                            robot=args.robot)
     result = validate_plan_file(args.plan, options, progress=_progress(args.quiet))
     path = result.write(args.output)
     print_validation_table(result)
@@ -79,7 +80,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     from walkgen.viz.recording import record_plan
 
-    path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn)
+    path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn,
+                       robot=args.robot)
     if path is not None:
         print(f"wrote {path}; open it with: rerun {path}")
     return 0
@@ -100,13 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step-length", type=float, help="step length [m] (overrides the config)")
     p.add_argument("--first-foot", choices=["left", "right"], help="the foot that swings first")
     p.add_argument("--sample-period", type=float, help="node spacing and plan.csv sampling [s]")
-    p.add_argument("--robot", help="registered robot (default: paper_biped)")
+    p.add_argument("--robot", help="robot: a registered name or a robot file PATH.toml (default: paper_biped)")
     p.add_argument("--keep-partial", action="store_true", help="ivp: write the plan up to divergence")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("validate", help="replay a plan in MuJoCo with foot contact",
-                       description="Replay a plan (planar biped, or Talos for a 3D plan) in MuJoCo with PD "
+                       description="Replay a plan on the robot its plan.json names (or --robot) in MuJoCo with PD "
                                    "tracking and feed-forward; say whether the robot walked, walked off the "
                                    "plan, or fell. Exit 0: did not fall; 1: fell; 2: bad input.")
     p.add_argument("plan", help="plan.csv (any uniform sampling period)")
@@ -116,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PD stiffness [N m/rad] of every joint (default: the robot's, see validate/options.py)")
     p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad] of every joint")
     p.add_argument("--settle", type=float, default=None, help="simulated time after the plan [s]")
+    p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
@@ -124,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validation", default=None, help="folder with validation.json and the simulated run")
     p.add_argument("-o", "--output", default=None, help="recording path (default: walk.rrd beside the plan)")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer instead of saving")
+    p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
     p.set_defaults(func=cmd_view)
     return parser
 

@@ -27,6 +27,10 @@ class UnreachableStepError(WalkgenError):
         self.excess = excess  #: how far out of reach [m]
 
 
+class RobotFileError(ConfigError):
+    """A robot description (TOML) that cannot be used: a missing key, frame, joint or file."""
+
+
 class PlanFileError(WalkgenError):
     """A plan file that cannot be used: missing, missing columns, non-uniform time."""
 

@@ -1,25 +1,29 @@
-"""MuJoCo model of Talos from the same URDF as its Pinocchio model (:mod:`walkgen.models.talos`).
+"""MuJoCo model of any robot described by a URDF (:mod:`walkgen.models.robot_file`), from the same
+URDF as its Pinocchio model.
 
 MuJoCo's URDF import (``MjSpec.from_file``) reads the kinematics, masses and inertias; then,
 through the spec:
 
-* ``package://`` mesh paths are rewritten to example-robot-data's files;
-* a free joint ``root`` is added to ``base_link`` (without it the root link is welded to the
-  world and its 13.5 kg vanish);
-* each foot's mesh collision is replaced by a box matching the sole, 0.21 m x 0.13 m x 0.02 m
-  (the foot collision box of ``talos_reduced_box.urdf``), its bottom face on the sole frame;
+* mesh paths are rewritten to real files (``package://`` resolved in the robot's package
+  folders, relative paths relative to the URDF), ``<transmission>`` tags dropped (MuJoCo cannot
+  read them);
+* a free joint ``root`` is added to the base link (without it the root link is welded to the
+  world and its mass vanishes);
+* the collision geoms of each sole's body are replaced by a box of the sole rectangle
+  (``legs.sole_length`` x ``legs.sole_width`` x ``replay.sole_thickness``), its bottom face on
+  the sole frame, and a site ``<side>_sole`` at the sole's centre;
 * a floor, the contact settings of :class:`walkgen.models.mjcf.ContactParams`, the solver options;
 * only robot-floor contacts (robot geoms do not collide with each other), so a link other
   than a foot touching the floor is seen;
 * a PD + feed-forward actuator per joint (:func:`walkgen.models.mjcf.pd_actuator_parameters` form);
-* optionally an ``armature`` (reflected rotor inertia) at each leg joint, 0 by default (the
-  URDF has none).
+* optionally an ``armature`` (reflected rotor inertia) at each planned joint.
 
-``tests/test_talos.py`` checks masses and forward kinematics against Pinocchio.
+``tests/test_robots.py`` checks masses, centres of mass, inertias and forward kinematics against
+Pinocchio for every built-in robot.
 
 Coordinates differ from Pinocchio's: MuJoCo's free joint is [x y z qw qx qy qz] with the linear
 velocity in the world frame (Pinocchio: [x y z qx qy qz qw], local frame), and joints come in
-the URDF's tree order. :class:`TalosMapping` converts by name.
+the URDF's tree order. :class:`FreeFlyerMapping` converts by name.
 """
 
 from __future__ import annotations
@@ -32,58 +36,86 @@ from pathlib import Path
 import numpy as np
 
 from walkgen.models.mjcf import GRAVITY, ContactParams, checked_settings
-from walkgen.models.talos import LEG_JOINTS, SOLE_SIZE, talos_files
 
-SOLE_THICKNESS = 0.02  #: [m], the foot box's height (talos_reduced_box.urdf)
-SOLE_OFFSET = 0.107  #: [m], sole frame below the ankle-roll joint (leg_*_sole_fix_joint)
-FOOT_BODIES = {"left": "leg_left_6_link", "right": "leg_right_6_link"}
-FOOT_GEOMS = {"left": "left_sole_box", "right": "right_sole_box"}
 FLOOR_GEOM = "floor"
+ROOT_JOINT = "root"
 
 
-def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 0.001, armature: float = 0.0):
-    """The Talos ``MjSpec``: URDF import plus the changes listed in the module docstring.
+def foot_geoms() -> dict:
+    """side -> name of the sole box geom."""
+    return {s: f"{s}_sole_box" for s in ("left", "right")}
 
-    ``armature`` [kg m^2] is added at each of the 12 leg joints (:data:`walkgen.models.talos.LEG_JOINTS`):
-    it enters those joints' own diagonal of the mass matrix only, as in :func:`walkgen.models.mjcf.build_mjcf`.
+
+def sole_sites() -> dict:
+    """side -> name of the site at the sole's centre."""
+    return {s: f"{s}_sole" for s in ("left", "right")}
+
+
+def _urdf_text(robot) -> str:
+    """The robot's URDF with every mesh file an absolute path and no <transmission> tags."""
+    source = robot.urdf
+    text = source.urdf.read_text()
+
+    def absolute(match):
+        return f'{match.group(1)}"{source.resolve_uri(match.group(2))}"'
+
+    text = re.sub(r'(filename\s*=\s*)"([^"]*)"', absolute, text)
+    return re.sub(r"<transmission.*?</transmission>", "", text, flags=re.S)
+
+
+def build_spec(robot, contact: ContactParams | None = None, *, timestep: float = 0.001, armature: float = 0.0):
+    """The ``MjSpec`` of ``robot`` (a :class:`~walkgen.models.robot.Robot` read from a robot file):
+    URDF import plus the changes listed in the module docstring.
+
+    ``armature`` [kg m^2] is added at each planned joint (``robot.planned_joints``): it enters
+    those joints' own diagonal of the mass matrix only, as in :func:`walkgen.models.mjcf.build_mjcf`.
     """
     import mujoco
 
+    if robot.urdf is None:
+        from walkgen.errors import ConfigError
+
+        raise ConfigError(f"robot {robot.name!r} has no URDF to build a MuJoCo model from")
     c = checked_settings(contact, timestep, armature)
-    files = talos_files()
-    text = files["urdf"].read_text().replace("package://", str(files["package_dir"]) + "/")
-    # MuJoCo cannot read the URDF's <transmission> tags; they carry nothing we use.
-    text = re.sub(r"<transmission.*?</transmission>", "", text, flags=re.S)
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "talos.urdf"
-        path.write_text(text)
+        path = Path(tmp) / f"{robot.name}.urdf"
+        path.write_text(_urdf_text(robot))
         spec = mujoco.MjSpec.from_file(str(path))
-    spec.modelname = "talos"
+    spec.modelname = robot.name
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if c.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     spec.option.gravity = [0.0, 0.0, -GRAVITY]
     spec.compiler.autolimits = True
-    spec.body("base_link").add_freejoint(name="root")
+    model = robot.model
+    base_body = _body_of_joint(spec, model, 1) or spec.body(robot.base_frame)
+    base_body.add_freejoint(name=ROOT_JOINT)
     friction = [c.friction, c.torsional_friction, c.rolling_friction]
     for geom in spec.geoms:
         geom.contype, geom.conaffinity = 2, 1  # robot: collides with the floor only
         geom.condim = c.condim
         geom.friction = friction
-    for side, body_name in FOOT_BODIES.items():
-        body = spec.body(body_name)
+    thickness = robot.replay.sole_thickness
+    for side, box_name in foot_geoms().items():
+        frame = model.frames[model.getFrameId(robot.sole_frames[side])]
+        body = _body_of_joint(spec, model, frame.parentJoint)
+        placement = frame.placement  # the sole in its joint's frame = in the MuJoCo body's frame
         for geom in list(body.geoms):
-            spec.delete(geom)
+            if geom.contype or geom.conaffinity:
+                spec.delete(geom)
         box = body.add_geom()
-        box.name = FOOT_GEOMS[side]
+        box.name = box_name
         box.type = mujoco.mjtGeom.mjGEOM_BOX
-        box.size = [SOLE_SIZE[0] / 2, SOLE_SIZE[1] / 2, SOLE_THICKNESS / 2]
-        box.pos = [0.0, 0.0, -SOLE_OFFSET + SOLE_THICKNESS / 2]
+        box.size = [robot.sole_length / 2, robot.sole_width / 2, thickness / 2]
+        R = placement.rotation
+        box.pos = placement.translation + R @ np.array([0.0, 0.0, thickness / 2])
+        box.quat = _quat_wxyz(R)
         box.contype, box.conaffinity, box.condim, box.friction = 2, 1, c.condim, friction
         box.mass = 0.0
         site = body.add_site()
-        site.name = f"{side}_sole"
-        site.pos = [0.0, 0.0, -SOLE_OFFSET]
+        site.name = sole_sites()[side]
+        site.pos = placement.translation
+        site.quat = _quat_wxyz(R)
     floor = spec.worldbody.add_geom()
     floor.name = FLOOR_GEOM
     floor.type = mujoco.mjtGeom.mjGEOM_PLANE
@@ -91,10 +123,11 @@ def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 
     floor.contype, floor.conaffinity, floor.condim, floor.friction = 1, 1, c.condim, friction
     floor.solref = [c.solref_timeconst, c.solref_dampratio]
     floor.solimp = list(c.solimp) + [0.5, 2.0]
+    planned = set(robot.planned_joints)
     for joint in spec.joints:
-        if joint.name == "root":
+        if joint.name == ROOT_JOINT:
             continue
-        if joint.name in LEG_JOINTS:
+        if joint.name in planned:
             joint.armature = armature
         act = spec.add_actuator()
         act.name = joint.name
@@ -107,13 +140,29 @@ def build_talos_spec(contact: ContactParams | None = None, *, timestep: float = 
     return spec
 
 
-def load_talos_mujoco(contact: ContactParams | None = None, *, timestep: float = 0.001, armature: float = 0.0):
-    """Compiled ``mujoco.MjModel`` of Talos (arguments: :func:`build_talos_spec`)."""
-    return build_talos_spec(contact, timestep=timestep, armature=armature).compile()
+def _body_of_joint(spec, model, joint_id: int):
+    """The MuJoCo body a Pinocchio joint moves (the joint's child link, found by the joint's name;
+    the root joint's: the URDF's root link)."""
+    if joint_id == 1:
+        return spec.worldbody.first_body()
+    return spec.joint(model.names[joint_id]).parent
+
+
+def _quat_wxyz(R: np.ndarray) -> list:
+    import pinocchio as pin
+
+    x, y, z, w = pin.Quaternion(R).coeffs()
+    return [float(w), float(x), float(y), float(z)]
+
+
+def load_mujoco_robot(robot, contact: ContactParams | None = None, *, timestep: float = 0.001,
+                      armature: float = 0.0):
+    """Compiled ``mujoco.MjModel`` of ``robot`` (arguments: :func:`build_spec`)."""
+    return build_spec(robot, contact, timestep=timestep, armature=armature).compile()
 
 
 @dataclass(frozen=True)
-class TalosMapping:
+class FreeFlyerMapping:
     """Index maps between Pinocchio's (q, v) and MuJoCo's (qpos, qvel) for the same robot."""
 
     qpos_index: np.ndarray  #: MuJoCo qpos address of each Pinocchio joint's coordinate (joints only)
@@ -121,7 +170,7 @@ class TalosMapping:
     joint_names: tuple  #: Pinocchio joint order (after the free flyer)
 
     @classmethod
-    def between(cls, pin_model, mj_model) -> "TalosMapping":
+    def between(cls, pin_model, mj_model) -> "FreeFlyerMapping":
         names = tuple(pin_model.names[2:])
         qpos = [mj_model.joint(n).qposadr[0] for n in names]
         dof = [mj_model.joint(n).dofadr[0] for n in names]

@@ -1,0 +1,166 @@
+"""Robots are data: every built-in robot file loads, its MuJoCo model is its Pinocchio model, and
+broken files are refused naming what is wrong.
+
+Each MuJoCo model is built from the same URDF as the Pinocchio model; the checks compare the two
+at random configurations: every moving body's mass, centre of mass and rotational inertia (world
+frame), the mass matrix, the body and sole placements.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from walkgen.errors import ConfigError, RobotFileError
+from walkgen.models import load_robot, robot_names
+from walkgen.models.registry import builtin_files
+
+FILE_ROBOTS = sorted(builtin_files())
+
+
+def test_the_registry_holds_the_paper_biped_and_every_robot_file():
+    assert {"paper_biped", "talos", "g1"} <= set(robot_names())
+    assert set(FILE_ROBOTS) == {n for n in robot_names() if n != "paper_biped"}
+    for name, path in builtin_files().items():
+        robot = load_robot(name)
+        assert robot.file == str(path) and len(robot.file_sha256) == 64
+        assert robot.urdf.urdf.is_file()
+    with pytest.raises(ConfigError, match="unknown robot 'asimo'.*g1.*paper_biped.*talos"):
+        load_robot("asimo")
+
+
+@pytest.mark.parametrize("name", FILE_ROBOTS)
+def test_mujoco_model_matches_pinocchio(name):
+    import mujoco
+
+    from walkgen.models.urdf_mujoco import FreeFlyerMapping, load_mujoco_robot
+
+    robot = load_robot(name)
+    pm, pd = robot.model, robot.model.createData()
+    m = load_mujoco_robot(robot)
+    d = mujoco.MjData(m)
+    mp = FreeFlyerMapping.between(pm, m)
+    assert m.nv == pm.nv and m.nu == pm.nv - 6
+    assert sum(m.body_mass) == pytest.approx(pin.computeTotalMass(pm), abs=1e-9)
+    bodies = {j: m.joint(pm.names[j]).bodyid[0] for j in range(2, pm.njoints)}
+    bodies[1] = m.joint("root").bodyid[0]
+    for j, b in bodies.items():
+        assert m.body_mass[b] == pytest.approx(pm.inertias[j].mass, abs=1e-9), pm.names[j]
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        q = pin.neutral(pm)
+        q[:3] = rng.normal(size=3)
+        q[3:7] = pin.Quaternion(pin.exp3(rng.normal(size=3))).coeffs()
+        q[7:] = rng.uniform(-0.5, 0.5, pm.nq - 7)
+        v = rng.normal(size=pm.nv)
+        d.qpos[:], d.qvel[:] = mp.qpos(q), mp.qvel(q, v)
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        pin.framesForwardKinematics(pm, pd, q)
+        for j, b in bodies.items():  # placement, centre of mass and inertia of every moving body
+            oMi = pd.oMi[j]
+            assert np.max(np.abs(d.xpos[b] - oMi.translation)) < 1e-9, pm.names[j]
+            assert np.max(np.abs(d.xipos[b] - oMi.act(pm.inertias[j].lever))) < 1e-9, pm.names[j]
+            R = d.ximat[b].reshape(3, 3)
+            I_mj = R @ np.diag(m.body_inertia[b]) @ R.T
+            I_pin = oMi.rotation @ pm.inertias[j].inertia @ oMi.rotation.T
+            assert np.max(np.abs(I_mj - I_pin)) < 1e-9, pm.names[j]
+        for side in ("left", "right"):
+            frame = pd.oMf[pm.getFrameId(robot.sole_frames[side])]
+            assert np.max(np.abs(d.site(f"{side}_sole").xpos - frame.translation)) < 1e-9
+            assert np.max(np.abs(d.site(f"{side}_sole").xmat.reshape(3, 3) - frame.rotation)) < 1e-9
+        assert np.max(np.abs(d.subtree_com[0] - pin.centerOfMass(pm, pd, q))) < 1e-9
+        pin.computeCentroidalMomentum(pm, pd, q, v)
+        assert np.max(np.abs(d.subtree_linvel[0] * sum(m.body_mass) - pd.hg.linear)) < 1e-9
+        assert np.max(np.abs(mp.q(mp.qpos(q)) - q)) < 1e-15
+        # Mass matrices: v_mj = T v_pin (the free joint's linear velocity in the world frame).
+        M_mj = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M_mj)
+        T = np.zeros((m.nv, pm.nv))
+        T[:3, :3] = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        T[3:6, 3:6] = np.eye(3)
+        T[mp.dof_index, np.arange(6, pm.nv)] = 1.0
+        M_pin = pin.crba(pm, pd, q)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        np.testing.assert_allclose(T.T @ M_mj @ T, M_pin, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", FILE_ROBOTS)
+def test_foot_boxes_sit_on_the_soles(name):
+    """Each box's bottom face is the sole, so a planned sole at z = 0 touches the floor."""
+    import mujoco
+
+    from walkgen.models.urdf_mujoco import FreeFlyerMapping, foot_geoms, load_mujoco_robot
+
+    robot = load_robot(name)
+    m = load_mujoco_robot(robot)
+    d = mujoco.MjData(m)
+    d.qpos[:] = FreeFlyerMapping.between(robot.model, m).qpos(robot.q_neutral)
+    mujoco.mj_kinematics(m, d)
+    for side, geom in foot_geoms().items():
+        g = d.geom(geom)
+        bottom = g.xpos - g.xmat.reshape(3, 3)[:, 2] * m.geom(geom).size[2]
+        assert np.linalg.norm(bottom - d.site(f"{side}_sole").xpos) < 1e-9
+        assert abs(bottom[2]) < 1e-9  # the standing posture has its soles on the ground
+        assert 2 * m.geom(geom).size[0] == pytest.approx(robot.sole_length)
+        assert 2 * m.geom(geom).size[1] == pytest.approx(robot.sole_width)
+
+
+def test_g1_is_described_without_sole_frames_or_srdf():
+    g1 = load_robot("g1")
+    assert g1.total_mass == pytest.approx(33.34, abs=0.01) and g1.model.nq == 7 + 29
+    assert g1.sole_frames == {"left": "left_sole", "right": "right_sole"}  # added from link + offset
+    assert len(g1.planned_joints) == 12 and len(g1.posture_joints) == 17
+    data = g1.model.createData()
+    pin.framesForwardKinematics(g1.model, data, g1.q_neutral)
+    base = data.oMf[g1.model.getFrameId("pelvis")].translation
+    for side in ("left", "right"):
+        sole = data.oMf[g1.model.getFrameId(g1.sole_frames[side])]
+        assert abs(sole.translation[2]) < 1e-12  # on the ground
+        np.testing.assert_allclose(sole.rotation, np.eye(3), atol=1e-12)  # flat
+    assert base[2] == pytest.approx(0.74, abs=1e-9)  # knees bent to the file's base height
+
+
+# ---------------------------------------------------------------------- broken files
+def _copy(tmp_path, name="g1"):
+    path = tmp_path / f"{name}.toml"
+    shutil.copy(builtin_files()[name], path)
+    return path
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (lambda s: s.replace('sole_link = "left_ankle_roll_link"', 'sole_link = "left_foot_link"'),
+     "no link or frame 'left_foot_link'"),
+    (lambda s: s.replace('knees = ["left_knee_joint", "right_knee_joint"]', 'knees = ["left_knee"]'),
+     "no joint 'left_knee'"),
+    (lambda s: s.replace("sole_width = 0.06\n", ""), "missing key 'legs.sole_width'"),
+    (lambda s: s.replace('file = "urdf/g1_29dof_rev_1_0.urdf"', 'file = "urdf/g2.urdf"'), "g2.urdf' does not exist"),
+    (lambda s: s.replace('joints = ["waist_*"]', 'joints = ["torso_*"]'), "no joint of the URDF matches 'torso_*'"),
+    (lambda s: s.replace("[walk]", "[walk]\nstride = 2"), "unknown key 'walk.stride'"),
+    (lambda s: s.replace("base_height = 0.74", "base_height = 0.95"), "higher than the straight-leg"),
+    (lambda s: s.replace("name = \"g1\"", "name = 1"), "key 'name' must be a string"),
+])
+def test_broken_robot_files_name_the_cause(tmp_path, edit, fragment):
+    path = _copy(tmp_path)
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(RobotFileError, match=fragment.replace("(", r"\(").replace("[", r"\[").replace("*", r"\*")):
+        load_robot(str(path))
+
+
+def test_a_user_file_with_a_relative_urdf_path(tmp_path):
+    """A robot file next to its own URDF copy: relative paths resolve relative to the robot file."""
+    src = builtin_files()["g1"]
+    g1 = load_robot("g1")
+    (tmp_path / "urdf").mkdir()
+    urdf_text = g1.urdf.urdf.read_text()
+    (tmp_path / "urdf" / "my_g1.urdf").write_text(urdf_text)
+    text = src.read_text().replace('package = "g1_description"\nfile = "urdf/g1_29dof_rev_1_0.urdf"',
+                                   f'path = "urdf/my_g1.urdf"\npackage_dirs = ["{g1.urdf.package_dirs[0]}"]')
+    text = text.replace('name = "g1"', 'name = "my_g1"')
+    (tmp_path / "my_g1.toml").write_text(text)
+    mine = load_robot(str(tmp_path / "my_g1.toml"))
+    assert mine.name == "my_g1" and mine.urdf.urdf == (tmp_path / "urdf" / "my_g1.urdf").resolve()
+    np.testing.assert_allclose(mine.q_neutral, g1.q_neutral, atol=1e-12)
