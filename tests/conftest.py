@@ -47,3 +47,14 @@ def talos_plan(tmp_path_factory):
     out = tmp_path_factory.mktemp("talos")
     plan.write(out)
     return plan, out / "plan.csv"
+
+
+@pytest.fixture(scope="session")
+def g1_plan(tmp_path_factory):
+    """(Plan, path to plan.csv) of the G1's default walk (6 steps of 0.15 m, bvp planner)."""
+    from walkgen.planner import WalkDescription, plan_walk
+
+    plan = plan_walk(WalkDescription(robot="g1"), "bvp")
+    out = tmp_path_factory.mktemp("g1")
+    plan.write(out)
+    return plan, out / "plan.csv"

@@ -8,6 +8,7 @@ frame), the mass matrix, the body and sole placements.
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -164,3 +165,78 @@ def test_a_user_file_with_a_relative_urdf_path(tmp_path):
     mine = load_robot(str(tmp_path / "my_g1.toml"))
     assert mine.name == "my_g1" and mine.urdf.urdf == (tmp_path / "urdf" / "my_g1.urdf").resolve()
     np.testing.assert_allclose(mine.q_neutral, g1.q_neutral, atol=1e-12)
+
+
+# ---------------------------------------------------------------------- walkgen robot check
+@pytest.mark.parametrize("name", ["paper_biped", *FILE_ROBOTS])
+def test_robot_check_passes_for_every_builtin_robot(name, capsys):
+    from walkgen.cli import main
+
+    assert main(["robot", "check", name]) == 0
+    out = capsys.readouterr().out
+    assert "check passed" in out and "inside the support polygon" in out
+    for key in ("mass", "leg length", "left sole", "right sole", "standing CoM", "step reach"):
+        assert key in out, key
+    assert ("MuJoCo model" in out) == (name != "paper_biped")  # built from the URDF
+
+
+def test_robot_check_measures_what_it_prints():
+    """The check's numbers, recomputed independently: mass from the URDF, margin from the soles."""
+    from walkgen.robot_check import check_robot
+
+    c = check_robot("g1")
+    assert c.robot.total_mass == pytest.approx(33.341, abs=1e-3)
+    # Soles 0.237 m apart, 0.06 m wide; the CoM is over the middle, so the nearest edge is the
+    # front or back one: half the sole length minus the CoM's x offset from the sole centres.
+    x_off = c.com[0] - c.soles["left"][0]
+    assert c.margin == pytest.approx(min(0.085 - abs(x_off), 0.237 / 2 + 0.03 - abs(c.com[1])), abs=1e-6)
+    assert c.walk_step_length < c.step_reach < 2 * c.robot.leg_reach
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (lambda s: s.replace('hip = "left_hip_pitch_link"', 'hip = "left_hip_link"'), "no link or frame 'left_hip_link'"),
+    (lambda s: s.replace("[legs.right]", "[legs.rite]"), "unknown key 'legs.rite'"),
+    (lambda s: s.replace('file = "urdf/g1_29dof_rev_1_0.urdf"', 'file = "urdf/none.urdf"'), "none.urdf' does not exist"),
+    (lambda s: s.replace("step_length = 0.15", "step_length = 0.7"), "out of the legs' reach"),
+    (lambda s: s.replace("sole_offset = [0.035, 0.0, -0.035]", "sole_offset = [0.3, 0.0, -0.035]"),
+     "cannot stand in its posture"),
+])
+def test_robot_check_fails_clearly_on_broken_files(tmp_path, capsys, edit, fragment):
+    from walkgen.cli import main
+
+    path = _copy(tmp_path)
+    path.write_text(edit(path.read_text()))
+    assert main(["robot", "check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_users_robot_file_plans_and_replays_by_path(tmp_path, capsys):
+    """walkgen plan --robot PATH.toml; validate takes the robot from plan.json (file and hash);
+    a robot file edited since the plan is refused unless --robot names the robot again."""
+    from walkgen.cli import main
+
+    robot_file = tmp_path / "my_g1.toml"
+    robot_file.write_text(builtin_files()["g1"].read_text().replace('name = "g1"', 'name = "my_g1"'))
+    out = tmp_path / "plan"
+    assert main(["plan", "--robot", str(robot_file), "--steps", "2", "-o", str(out), "-q"]) == 0
+    meta = json.loads((out / "plan.json").read_text())
+    assert meta["robot"]["name"] == "my_g1" and meta["robot"]["file"] == str(robot_file.resolve())
+    assert meta["walk"]["base_height"] == pytest.approx(0.72)  # the file's walk defaults
+    capsys.readouterr()
+    assert main(["validate", str(out / "plan.csv"), "-q"]) == 0
+    assert json.loads((out / "validation.json").read_text())["plan"]["robot"] == "my_g1"
+    robot_file.write_text(robot_file.read_text().replace("armature = 0.05", "armature = 0.04"))
+    capsys.readouterr()
+    assert main(["validate", str(out / "plan.csv"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "has changed since" in err and "Traceback" not in err
+    assert main(["validate", str(out / "plan.csv"), "-q", "--robot", str(robot_file)]) == 0
+
+
+def test_docs_show_the_g1_file_as_it_is():
+    """docs/robots.md's worked example is the shipped file, byte for byte."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "robots.md").read_text()
+    assert "```toml\n" + builtin_files()["g1"].read_text() + "```" in doc

@@ -106,8 +106,8 @@ class ReplayOptions:
         from dataclasses import replace
 
         out = replace(self, settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
-        if robot is None and self.robot is None:
-            return out if out.contact is not None else replace(out, contact=ContactParams())
+        if robot is None and (self.robot is None or (self.armature is not None and self.contact is not None)):
+            return out if out.contact is not None else replace(out, contact=ContactParams())  # nothing to look up
         if robot is None:
             from walkgen.models.registry import load_robot
 

@@ -1,4 +1,4 @@
-"""Command line: ``walkgen plan | validate | view``.
+"""Command line: ``walkgen plan | validate | view | robot check``.
 
 Exit codes: 0 success (for ``validate``: the robot walked), 1 a computation that ran and failed
 (divergence, no convergence; for ``validate``: the robot fell), 2 bad input. User errors print
@@ -87,6 +87,31 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- robot check
+def cmd_robot_check(args: argparse.Namespace) -> int:
+    from walkgen.robot_check import check_robot
+
+    check = check_robot(args.robot)
+    rows = check.lines()
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    print(f"robot {check.robot.name!r}: check passed")
+    return 0
+
+
+def add_robot_parser(sub) -> None:
+    p = sub.add_parser("robot", help="robot descriptions: check one")
+    rsub = p.add_subparsers(dest="robot_command", required=True)
+    c = rsub.add_parser("check", help="load a robot (name or FILE.toml) and say whether it can stand and step",
+                        description="Load a robot description and print its mass, leg length, soles, the standing "
+                                    "centre of mass over the support polygon and the reach of a step. Exit 0: the "
+                                    "robot is usable; 2: a broken file (the missing key, frame, joint or file is named) "
+                                    "or a robot that cannot stand or take its default step.")
+    c.add_argument("robot", help="a registered robot name or a robot file PATH.toml (see docs/robots.md)")
+    c.set_defaults(func=cmd_robot_check)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="walkgen", description="Biped walking patterns by the DAE method "
                                      "(Kang, Park, Yim 2005): plan, validate in MuJoCo, view in Rerun.")
@@ -129,6 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer instead of saving")
     p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
     p.set_defaults(func=cmd_view)
+
+    add_robot_parser(sub)
     return parser
 
 

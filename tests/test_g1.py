@@ -1,0 +1,58 @@
+"""Unitree G1 (29 DoF, a robot file only): the same planner and the same replay as Talos.
+
+Nothing in the code is about the G1: its URDF, posture, soles, walk and gains are in
+``models/robots/g1.toml``. The plan is the session's ``g1_plan`` (``conftest.py``).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from walkgen.models import load_robot
+from walkgen.planner.evaluate import evaluate
+from walkgen.planner.plan import read_plan_csv
+
+
+def test_g1_bvp_plan(g1_plan):
+    plan, csv_path = g1_plan
+    g1 = load_robot("g1")
+    assert plan.meta["walk"]["steps"] == 6 and plan.meta["walk"]["step_length"] == pytest.approx(0.15)
+    assert plan.meta["walk"]["base_height"] == pytest.approx(0.72)  # the robot file's walk defaults
+    # The multibody ZMP equals the desired ZMP in x and y to the solver's tolerance; constraints hold.
+    assert np.max(np.abs(plan.zmp - plan.zmp_ref)) <= plan.meta["solver"]["tolerance_m"]
+    assert plan.max_constraint_residual() <= 1e-11
+    assert plan.meta["solver"]["newton_iterations"] <= 6
+    assert np.ptp(plan.zmp_ref[:, 1]) > 0.2  # from one foot to the other: 0.237 m apart
+    # Recomputed from the file alone, by the evaluator that knows nothing of the planner.
+    assert evaluate(read_plan_csv(csv_path), g1).max_error() < 1e-6
+    # Waist and arms held at the posture; the pelvis stays level.
+    names = list(g1.coordinate_names)
+    for joint in g1.posture_joints:
+        i = names.index(joint)
+        assert np.max(np.abs(plan.q[:, i] - g1.q_neutral[i])) < 1e-9
+    assert np.max(np.abs(plan.q[:, 3:6])) < 1e-9
+    # plan.json names the robot by its file and the file's hash.
+    meta = json.loads(csv_path.with_name("plan.json").read_text())["robot"]
+    assert meta["name"] == "g1" and meta["file"] == g1.file and meta["sha256"] == g1.file_sha256
+
+
+def test_walkgen_validate_replays_a_g1_plan_as_g1(g1_plan, tmp_path, capsys):
+    """The robot comes from plan.json: the G1 walks the planned walk in MuJoCo, PD + feed-forward."""
+    from walkgen.cli import main
+
+    plan, csv_path = g1_plan
+    assert main(["validate", str(csv_path), "-o", str(tmp_path), "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "g1" in out and "verdict" in out
+    doc = json.loads((tmp_path / "validation.json").read_text())
+    assert doc["plan"]["robot"] == "g1" and doc["walked"] and doc["followed_plan"], doc["tracking_issue"]
+    m = doc["metrics"]
+    assert m["cop_x_rms_error_m"] < 0.005 and m["cop_y_rms_error_m"] < 0.005
+    assert m["final_base_error_m"] < 0.01
+    assert m["distance_walked_m"] == pytest.approx(plan.q[-1, 0] - plan.q[0, 0], abs=0.01)
+    assert m["stance_slip_max_m"] < 0.005
+    assert m["joints_over_effort_limit"] == []
+    assert set(doc["options"]["gains"]) == set(load_robot("g1").coordinate_names[7:])

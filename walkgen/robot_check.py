@@ -1,0 +1,140 @@
+"""``walkgen robot check``: load a robot and say whether it can stand and walk, before planning.
+
+:func:`check_robot` loads a robot (a name or a robot file) and measures, on its standing posture:
+the mass, the leg length (hip-knee-ankle), the sole frames and where they stand, the standing
+centre of mass over the support polygon of both soles (with the margin to its nearest edge), and
+the reach of a step (the longest step the legs reach at the robot's default base height, by the
+planner's own reach check). For a robot read from a URDF it also builds the MuJoCo model, so a
+missing mesh shows here rather than in the replay.
+
+A robot that cannot stand (its standing centre of mass outside the support polygon) or whose
+default step is out of reach fails with :class:`~walkgen.errors.RobotFileError`, as a broken file
+does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from walkgen.errors import RobotFileError, UnreachableStepError
+from walkgen.models.description import SIDES
+
+
+@dataclass
+class RobotCheck:
+    """What :func:`check_robot` measured. Lengths in m, mass in kg."""
+
+    robot: object
+    soles: dict  #: side -> (3,) standing position of the sole frame
+    com: np.ndarray  #: (3,) standing centre of mass
+    margin: float  #: distance of the CoM's ground projection inside the support polygon (< 0: outside)
+    base_height: float  #: standing base height above the soles
+    step_reach: float  #: longest step length the legs reach at the default base height
+    walk_base_height: float
+    walk_step_length: float
+    mujoco: str | None = None  #: a line about the MuJoCo model, None for none built
+    problems: list = field(default_factory=list)
+
+    def lines(self) -> list[tuple[str, str]]:
+        r = self.robot
+        rows = [("robot", f"{r.name} ({r.file or 'generated: ' + r.source})"), ("mass", f"{r.total_mass:.2f} kg")]
+        if r.planned_joints:
+            n = len(r.planned_joints) + len(r.posture_joints)
+            rows.append(("joints", f"{n}: {len(r.planned_joints)} planned, {len(r.posture_joints)} held at the posture"))
+        rows.append(("leg length", f"{r.leg_reach:.3f} m (hip-knee-ankle, the shorter leg)"))
+        for side in SIDES:
+            p = np.round(self.soles[side], 3) + 0.0  # no "-0.000"
+            rows.append((f"{side} sole", f"{r.sole_frames[side]} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m, "
+                                         f"{r.sole_length:.3f} m x {r.sole_width:.3f} m"))
+        rows.append(("standing base height", f"{self.base_height:.3f} m above the soles"))
+        c = np.round(self.com, 3) + 0.0
+        where = "inside" if self.margin >= 0 else "OUTSIDE"
+        rows.append(("standing CoM", f"({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m: {where} the support polygon, "
+                                     f"{abs(self.margin) * 1e3:.0f} mm from its nearest edge"))
+        rows.append(("step reach", f"{self.step_reach:.3f} m at base height {self.walk_base_height:.3f} m "
+                                   f"(default step {self.walk_step_length:.3f} m)"))
+        if self.mujoco:
+            rows.append(("MuJoCo model", self.mujoco))
+        return rows
+
+
+def support_margin(points: np.ndarray, corners: np.ndarray) -> float:
+    """Signed distance [m] of the 2D point ``points`` inside the convex hull of ``corners`` (n, 2):
+    positive inside (to the nearest edge), negative outside."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(corners)
+    # Each facet: normal . x + offset <= 0 inside, with a unit outward normal.
+    return float(-np.max(hull.equations[:, :2] @ points + hull.equations[:, 2]))
+
+
+def sole_corners(robot, placement) -> np.ndarray:
+    """(4, 2) ground corners of a sole rectangle at ``placement`` (a pin.SE3)."""
+    a, b = robot.sole_length / 2, robot.sole_width / 2
+    return np.array([(placement.act(np.array([sx * a, sy * b, 0.0])))[:2]
+                     for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+
+
+def step_reach(robot, walk) -> float:
+    """The longest step length [m] for which the planner's reach check passes (bisection, 1 mm)."""
+    from walkgen.planner.api import make_dae
+    from walkgen.planner.feasibility import check_reach
+
+    def reachable(length: float) -> bool:
+        dae = make_dae(walk.replace(step_length=length), robot)
+        try:
+            check_reach(dae, dae.gait.times())
+        except UnreachableStepError:
+            return False
+        return True
+
+    lo, hi = 0.0, 2.0 * robot.leg_reach
+    if not reachable(lo):
+        return 0.0
+    while hi - lo > 1e-3:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if reachable(mid) else (lo, mid)
+    return lo
+
+
+def check_robot(spec: str) -> RobotCheck:
+    """Load ``spec`` (a registered name or a robot file) and measure it; raises
+    :class:`RobotFileError` for a broken file or a robot that cannot stand or take its step."""
+    from walkgen.models.registry import load_robot
+    from walkgen.planner.walk import WalkDescription
+
+    robot = load_robot(spec)
+    model, data = robot.model, robot.model.createData()
+    q = robot.q_neutral
+    pin.framesForwardKinematics(model, data, q)
+    soles = {s: data.oMf[robot.frame_id(robot.sole_frames[s])] for s in SIDES}
+    com = pin.centerOfMass(model, data, q)
+    corners = np.vstack([sole_corners(robot, soles[s]) for s in SIDES])
+    margin = support_margin(com[:2], corners)
+    floor = float(np.mean([soles[s].translation[2] for s in SIDES]))
+    base_height = float(data.oMf[robot.frame_id(robot.base_frame)].translation[2] - floor)
+    walk = WalkDescription(robot=robot.file or robot.name)
+    reach = step_reach(robot, walk)
+    mj = None
+    if robot.urdf is not None:
+        from walkgen.models.urdf_mujoco import load_mujoco_robot
+
+        try:
+            m = load_mujoco_robot(robot)
+        except ValueError as exc:  # mujoco's compile errors
+            raise RobotFileError(f"robot {robot.name!r}: MuJoCo cannot build its model from "
+                                 f"{str(robot.urdf.urdf)!r}: {str(exc).strip().splitlines()[0]}") from None
+        mass = float(sum(m.body_mass))
+        mj = f"builds: {m.nbody - 1} bodies, {m.nu} actuators, {mass:.2f} kg"
+    check = RobotCheck(robot, {s: soles[s].translation.copy() for s in SIDES}, com, margin, base_height, reach,
+                       walk.base_height, walk.step_length, mj)
+    if margin < 0:
+        raise RobotFileError(f"robot {robot.name!r} cannot stand in its posture: its centre of mass is "
+                             f"{-margin * 1e3:.0f} mm outside the support polygon of its soles")
+    if walk.step_length > reach:
+        raise RobotFileError(f"robot {robot.name!r}: its default step, {walk.step_length:.3f} m, is out of the "
+                             f"legs' reach at base height {walk.base_height:.3f} m (at most {reach:.3f} m)")
+    return check
