@@ -56,3 +56,25 @@ def test_walkgen_validate_replays_a_g1_plan_as_g1(g1_plan, tmp_path, capsys):
     assert m["stance_slip_max_m"] < 0.005
     assert m["joints_over_effort_limit"] == []
     assert set(doc["options"]["gains"]) == set(load_robot("g1").coordinate_names[7:])
+
+
+def test_g1_recording_draws_its_meshes_and_figures_are_made(g1_plan, tmp_path):
+    """The 3D recording and the figures, written for Talos, serve the G1 unchanged: every link with
+    a visual mesh in the URDF is drawn, each placed in its own frame at every sample."""
+    import xml.etree.ElementTree as ET
+
+    from rerun.chunk import RrdReader
+
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.recording import record_plan
+
+    plan, csv_path = g1_plan
+    g1 = load_robot("g1")
+    path = record_plan(csv_path, output=tmp_path / "g1.rrd")  # the robot from plan.json
+    entities = {str(p) for p in RrdReader(path).store().schema().entity_paths()}
+    links = {link.get("name") for link in ET.parse(g1.urdf.urdf).getroot().iter("link") if link.find("visual") is not None}
+    drawn = {p.split("/")[5] for p in entities if p.startswith("/world/planned/robot/visual_geometries/")}
+    assert links <= drawn, sorted(links - drawn)
+    assert "/world/planned/tf/left_ankle_roll_link" in entities
+    figures = write_figures(read_plan_csv(csv_path), tmp_path)
+    assert figures and all(p.is_file() and p.stat().st_size > 10_000 for p in figures.values())
