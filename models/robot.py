@@ -60,6 +60,21 @@ class Robot:
             raise KeyError(f"robot {self.name!r} has no frame {name!r}")
         return self.model.getFrameId(name)
 
+    def joints_beyond_limits(self, q: np.ndarray) -> dict:
+        """joint -> how far [rad or m] configurations ``q`` (T, nq) go beyond its position limits
+        (the URDF's; MuJoCo enforces them), for the joints that do; finite limits only."""
+        q = np.atleast_2d(q)
+        out = {}
+        for j in range(2 if not self.planar else 1, self.model.njoints):
+            i = self.model.joints[j].idx_q
+            lo, hi = float(self.model.lowerPositionLimit[i]), float(self.model.upperPositionLimit[i])
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi and hi - lo < 1e3):
+                continue
+            excess = max(lo - float(q[:, i].min()), float(q[:, i].max()) - hi)
+            if excess > 0:
+                out[self.model.names[j]] = excess
+        return out
+
     def joint_names(self) -> list[str]:
         return list(self.model.names[1:])
 

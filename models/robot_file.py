@@ -83,6 +83,8 @@ class ReplaySettings:
     armature: float = 0.0  #: [kg m^2] at each planned joint
     contact: dict = field(default_factory=dict)  #: :class:`~walkgen.models.mjcf.ContactParams` keys
     sole_thickness: float = DEFAULT_SOLE_THICKNESS  #: [m] height of the MuJoCo sole boxes
+    collisions: str = "urdf"  #: "urdf": the URDF's collision geometry, soles replaced; "soles": sole boxes only
+    balance_inertia: bool = False  #: let MuJoCo fix inertias that violate the triangle inequality
 
     def group_of(self, joint: str) -> GainGroup | None:
         return next((g for g in self.groups if g.matches(joint)), None)
@@ -476,7 +478,10 @@ def _bend_knees(model, q0, base, sole_frames, planned, knees, height, t: _Table)
 
 
 def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
-    t.known(("armature", "sole_thickness", "contact", "gains"))
+    t.known(("armature", "sole_thickness", "collisions", "balance_inertia", "contact", "gains"))
+    collisions = t.get("collisions", str, "urdf")
+    if collisions not in ("urdf", "soles"):
+        raise t.error(f"replay.collisions must be \"urdf\" or \"soles\", got {collisions!r}")
     armature = t.get("armature", float, 0.0)
     if armature < 0:
         raise t.error(f"replay.armature must not be negative [kg m^2], got {armature!r}")
@@ -520,4 +525,5 @@ def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
             raise gt.error(f"replay.gains[{i}] ({name!r}): damping must not be negative")
         out.append(GainGroup(name, pats, kp, kd, sat, td, gt.positive("effort")))
     return ReplaySettings(groups=tuple(out), armature=armature, contact=cdata,
-                          sole_thickness=t.positive("sole_thickness", DEFAULT_SOLE_THICKNESS))
+                          sole_thickness=t.positive("sole_thickness", DEFAULT_SOLE_THICKNESS), collisions=collisions,
+                          balance_inertia=t.get("balance_inertia", bool, False))

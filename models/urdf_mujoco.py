@@ -4,7 +4,9 @@ URDF as its Pinocchio model.
 MuJoCo's URDF import (``MjSpec.from_file``) reads the kinematics, masses and inertias; then,
 through the spec:
 
-* mesh paths are rewritten to real files (``package://`` resolved in the robot's package
+* visuals are dropped (and, with ``replay.collisions = "soles"``, the URDF's collision geometry
+  too: for URDFs whose collision meshes MuJoCo cannot read, e.g. COLLADA); mesh paths are
+  rewritten to real files (``package://`` resolved in the robot's package
   folders, relative paths relative to the URDF), ``<transmission>`` tags dropped (MuJoCo cannot
   read them);
 * a free joint ``root`` is added to the base link (without it the root link is welded to the
@@ -52,9 +54,15 @@ def sole_sites() -> dict:
 
 
 def _urdf_text(robot) -> str:
-    """The robot's URDF with every mesh file an absolute path and no <transmission> tags."""
+    """The robot's URDF for MuJoCo: no visuals (MuJoCo keeps collision geometry only), no
+    <transmission> tags, no collision geometry at all if the robot file says
+    ``replay.collisions = "soles"``, and every remaining mesh file an absolute path."""
     source = robot.urdf
     text = source.urdf.read_text()
+    tags = ("visual", "collision") if robot.replay.collisions == "soles" else ("visual",)
+    for tag in tags:
+        text = re.sub(rf"<{tag}\b[^>]*/>", "", text)
+        text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
 
     def absolute(match):
         return f'{match.group(1)}"{source.resolve_uri(match.group(2))}"'
@@ -87,6 +95,7 @@ def build_spec(robot, contact: ContactParams | None = None, *, timestep: float =
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if c.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     spec.option.gravity = [0.0, 0.0, -GRAVITY]
     spec.compiler.autolimits = True
+    spec.compiler.balanceinertia = bool(robot.replay.balance_inertia)
     model = robot.model
     base_body = _body_of_joint(spec, model, 1) or spec.body(robot.base_frame)
     base_body.add_freejoint(name=ROOT_JOINT)

@@ -150,6 +150,9 @@ def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
         "walk": dae.gait.walk.to_dict(),
         "robot": {**robot.identity(), "mass_kg": dae.mass, "planar": robot.planar, "source": robot.source},
         "solver": solver_meta,
+        # [rad] joint -> how far the plan goes beyond the URDF's position limits (the planner does not
+        # constrain them; MuJoCo does)
+        "joints_beyond_limits": robot.joints_beyond_limits(q),
         "footsteps": [{"side": s, "x": float(xy[0]), "y": float(xy[1])} for s, xy in dae.gait.footprints],
         "phases": [{"kind": p.kind, "t0": p.t0, "t1": p.t1, "stance": list(p.stance), "step": p.step}
                    for p in dae.gait.phases],

@@ -58,6 +58,10 @@ def print_plan_summary(plan) -> None:
         ("newton iterations", iters),
         ("planning time", f"{meta['timings']['total_s']:.2f} s"),
     ]
+    beyond = meta.get("joints_beyond_limits") or {}
+    if beyond:
+        rows.append(("joints beyond their limits", ", ".join(f"{j} by {e:.3f}" for j, e in beyond.items())
+                     + " (the MuJoCo replay enforces the limits)"))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")

@@ -129,8 +129,17 @@ def check_robot(spec: str) -> RobotCheck:
                                  f"{str(robot.urdf.urdf)!r}: {str(exc).strip().splitlines()[0]}") from None
         mass = float(sum(m.body_mass))
         mj = f"builds: {m.nbody - 1} bodies, {m.nu} actuators, {mass:.2f} kg"
+        changed = [n for n in model.names[2:] if not np.allclose(
+            np.sort(m.body_inertia[m.joint(n).bodyid[0]]),
+            np.linalg.eigvalsh(model.inertias[model.getJointId(n)].inertia), rtol=1e-6, atol=1e-12)]
+        if changed:
+            mj += f"; inertia balanced by MuJoCo (differs from the URDF) at the bodies of {', '.join(changed)}"
     check = RobotCheck(robot, {s: soles[s].translation.copy() for s in SIDES}, com, margin, base_height, reach,
                        walk.base_height, walk.step_length, mj)
+    beyond = robot.joints_beyond_limits(q)
+    if beyond:
+        raise RobotFileError(f"robot {robot.name!r}: its standing posture puts joints beyond their URDF limits: "
+                             + ", ".join(f"{j} by {e:.3f}" for j, e in beyond.items()))
     if margin < 0:
         raise RobotFileError(f"robot {robot.name!r} cannot stand in its posture: its centre of mass is "
                              f"{-margin * 1e3:.0f} mm outside the support polygon of its soles")
