@@ -7,9 +7,9 @@ Leaves in the output folder (default ``out/``): ``plan.csv``, ``plan.json``, ``v
 
 Exit codes: 0 the robot walked, 1 it fell (or a computation failed), 2 bad input.
 
-    python scripts/plan_and_validate.py [CONFIG.toml] [-o DIR] [--steps N] [--robot NAME]
+    python scripts/plan_and_validate.py [CONFIG.toml] [-o DIR] [--steps N] [--robot NAME|FILE.toml]
 
-With ``--robot talos`` the same files describe the 3D walk: the ZMP figures and Fig. 6 get a y
+With ``--robot talos`` (or ``g1``, or a robot file) the same files describe the 3D walk: the ZMP figures and Fig. 6 get a y
 panel, and the recording draws the robot with its URDF meshes.
 """
 
@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("config", nargs="?", help="walk description (TOML); defaults to the paper's walk")
     parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     parser.add_argument("--steps", type=int, help="number of steps (overrides the config)")
-    parser.add_argument("--robot", help="registered robot (overrides the config; default: paper_biped); "
+    parser.add_argument("--robot", help="robot: a registered name or a robot file PATH.toml (overrides the config; "
+                                        "default: paper_biped); "
                                         "its own walk defaults apply")
     return parser
 

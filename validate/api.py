@@ -40,7 +40,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     """Replay ``table`` in MuJoCo and judge it.
 
     ``table.columns`` needs ``t``, the robot's coordinates (planar: the nine of
-    :data:`~walkgen.planner.plan.PLANAR_REQUIRED`; Talos: base pose and every joint by URDF name) and
+    :data:`~walkgen.planner.plan.PLANAR_REQUIRED`; a robot read from a URDF: base pose and every joint by URDF name) and
     the planned ZMP (``zmp_x``; 3D also ``zmp_y``); ``t`` uniform with any period.
     ``table.path`` is only used as the default output folder of :meth:`ValidationResult.write`.
     """

@@ -27,7 +27,7 @@ A plan is only a CSV of configurations. From it, at every sample k:
 
   with :math:`J_i` the translational Jacobian (``mj_jac``) of the point where :math:`F_i` acts,
   on foot i, :math:`J^{rot}_i` the foot's rotational Jacobian, and S the selection of the
-  actuated joints (planar: the six leg joints; Talos: every joint). The root rows of the
+  actuated joints (planar: the six leg joints; a robot read from a URDF: every joint). The root rows of the
   bracket are what is left unbalanced (``base_residual``): zero in force (and in yaw) by
   construction, and in pitch (and roll) the moment by which the plan's ZMP misses the motion's
   own, :math:`F_z (x_{ZMP,plan} - x_{ZMP})`.

@@ -1,7 +1,7 @@
 r"""Replay a plan in MuJoCo: joint PD tracking plus feed-forward, foot contact, fall detection.
 
 Control, at every simulation step, for each actuated joint j (references interpolated from the
-plan; the paper biped's six leg joints, every joint of Talos)::
+plan; the paper biped's six leg joints, every joint of a robot read from a URDF)::
 
     tau_j = tau_ff,j + kp (q_ref,j - q_j) + kd (v_ref,j - qdot_j)
 

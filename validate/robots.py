@@ -185,7 +185,7 @@ class PlanarReplayRobot(ReplayRobot):
         return float(q[2] - q_plan[2]), 0.0
 
 
-# ---------------------------------------------------------------------- Talos
+# ---------------------------------------------------------------------- free-flyer robots (URDF)
 def _quat_xyzw_matrix(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of quaternions (..., 4) stored (x, y, z, w)."""
     quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)

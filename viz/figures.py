@@ -9,7 +9,7 @@ figures also work for plans made elsewhere. Figures are built on :class:`matplot
 Paper figures: Fig. 4 desired ZMP, Fig. 5 prescribed motions (hip and feet, x and height),
 Fig. 6 the hip's x1 found by the method, Fig. 7 stick diagram of the walk.
 
-3D plans (Talos) get the same figures: those about the ZMP and the base's independent
+3D plans (robots read from a URDF) get the same figures: those about the ZMP and the base's independent
 coordinates (Figs. 4 and 6, the CoP check) have a y panel under the x one and are taller
 (:func:`figure_size`); Fig. 5, Fig. 7 and the base check are side views (x, height, pitch), the
 base pitch (and, in the base check, the roll) read from the base quaternion.

@@ -16,7 +16,6 @@ Everything here is vectorised over the samples of a plan: arrays are (T, ...).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
