@@ -2,8 +2,8 @@
 
 from walkgen.models.description import Link, PlanarBiped
 from walkgen.models.paper_biped import PAPER_BIPED
-from walkgen.models.registry import DEFAULT_ROBOT, load_robot, robot_names, robot_of_plan
+from walkgen.models.registry import DEFAULT_ROBOT, ROBOTS, load_robot, robot_names, robot_of_plan
 from walkgen.models.robot import Robot, planar_robot
 
-__all__ = ["DEFAULT_ROBOT", "Link", "PAPER_BIPED", "PlanarBiped", "Robot", "load_robot", "planar_robot",
+__all__ = ["DEFAULT_ROBOT", "Link", "PAPER_BIPED", "PlanarBiped", "ROBOTS", "Robot", "load_robot", "planar_robot",
            "robot_names", "robot_of_plan"]

@@ -42,6 +42,10 @@ def robot_names() -> list[str]:
     return sorted({*GENERATED, *builtin_files()})
 
 
+#: name -> a function that builds the robot: every registered robot (as found at import).
+ROBOTS = {name: (lambda name=name: load_robot(name)) for name in robot_names()}
+
+
 def is_robot_file(spec: str) -> bool:
     """A ``--robot`` value that names a file rather than a registered robot."""
     return spec.endswith(".toml") or "/" in spec or "\\" in spec

@@ -403,6 +403,12 @@ def read_robot_file(path: str | Path) -> Robot:
 
     walk.known(tuple(k for k in WalkDescription.keys() if k != "robot"))
     walk_defaults = dict(walk.data)
+    from walkgen.errors import ConfigError
+
+    try:  # the values, checked as a walk would check them (the other keys: the paper's)
+        WalkDescription.from_mapping({**walk_defaults, "robot": "paper_biped"}, source="[walk]")
+    except ConfigError as exc:
+        raise walk.error(str(exc)) from None
 
     replay = _replay_settings(top.table("replay", required=True), joints)
     replay.assign(joints)  # every joint has gains
@@ -491,13 +497,11 @@ def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
     valid = tuple(k for k in ContactParams.__dataclass_fields__ if k not in ("link_radius", "foot_width"))
     contact.known(valid)
     cdata = {k: (tuple(v) if isinstance(v, list) else v) for k, v in contact.data.items()}
+    from walkgen.errors import ConfigError
+
     try:
         ContactParams(**cdata)
-    except (TypeError, ValueError) as exc:
-        raise t.error(f"[replay.contact]: {exc}") from None
-    except RobotFileError:
-        raise
-    except Exception as exc:  # ConfigError: say which file
+    except (TypeError, ValueError, ConfigError) as exc:
         raise t.error(f"[replay.contact]: {exc}") from None
     groups = t.get("gains", list, None)
     if not groups:

@@ -264,3 +264,13 @@ def test_a_robot_file_written_from_the_docs_walks(tmp_path, capsys):
     assert main(["validate", str(out / "plan.csv"), "-q"]) == 0
     doc = json.loads((out / "validation.json").read_text())
     assert doc["plan"]["robot"] == "romeo" and doc["followed_plan"], doc["tracking_issue"]
+
+
+def test_bad_values_in_a_robot_file_are_named_with_the_file(tmp_path):
+    path = _copy(tmp_path)
+    path.write_text(path.read_text().replace("single_support = 0.7", "single_support = -0.7"))
+    with pytest.raises(RobotFileError, match=r"g1.toml'.*single_support.*positive"):
+        load_robot(str(path))
+    path.write_text(_copy(tmp_path).read_text().replace("[replay]", "[replay]\ncontact = { condim = 5 }"))
+    with pytest.raises(RobotFileError, match=r"g1.toml'.*condim must be one of"):
+        load_robot(str(path))

@@ -58,11 +58,6 @@ class ReplayRobot:
         self.leg_joints = tuple(robot.planned_joints)
 
     @property
-    def default_armature(self) -> float:
-        """[kg m^2] at each planned joint: the robot's ``replay.armature``."""
-        return float(self.robot.replay.armature)
-
-    @property
     def model(self):
         return self.robot.model
 

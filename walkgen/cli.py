@@ -144,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default=None, help="output folder (default: beside the plan)")
     p.add_argument("--no-feedforward", action="store_true", help="PD tracking alone")
     p.add_argument("--kp", type=float, default=None,
-                   help="PD stiffness [N m/rad] of every joint (default: the robot's, see validate/options.py)")
+                   help="PD stiffness [N m/rad] of every joint (default: the robot's gains per joint group)")
     p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad] of every joint")
     p.add_argument("--settle", type=float, default=None, help="simulated time after the plan [s]")
     p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
