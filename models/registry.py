@@ -109,17 +109,24 @@ def robot_of_plan(table, robot: str | None = None) -> Robot:
                                 f"beside it naming one; pass --robot NAME or --robot FILE.toml "
                                 f"(robots: {', '.join(robot_names())})")
         name, file, digest = recorded["name"], recorded.get("file"), recorded.get("sha256")
-        spec = name
-        if file and not (name in builtin_files() and Path(file).resolve() == builtin_files()[name].resolve()):
-            spec = file  # a user's robot file: read it again from where it was
-        if file and not Path(file).is_file():
+        builtin = builtin_files().get(name)
+        hint = "re-plan, or pass --robot to replay it on the robot as it is now"
+        if file is None and digest is None:
+            robot = name  # a generated robot (the paper biped): its name is all there is
+        elif builtin is not None and sha256_file(builtin) == digest:
+            robot = name  # a built-in robot, unchanged (wherever the package is installed)
+        elif file and Path(file).is_file():
+            now = sha256_file(file)
+            if now != digest:
+                raise PlanFileError(f"plan {table.path!r} was made for robot {name!r} from {file!r}, which has "
+                                    f"changed since (sha256 {str(digest)[:12]}…, now {now[:12]}…); {hint}")
+            robot = file  # a user's robot file, read again from where it was
+        elif builtin is not None:
+            raise PlanFileError(f"plan {table.path!r} was made for robot {name!r} as it was then (sha256 "
+                                f"{str(digest)[:12]}…); the built-in {name!r} has changed since; {hint}")
+        else:
             raise PlanFileError(f"plan {table.path!r} was made for robot {name!r} from {file!r}, which no longer "
                                 f"exists; pass --robot NAME or --robot FILE.toml")
-        if file and digest and sha256_file(file) != digest:
-            raise PlanFileError(f"plan {table.path!r} was made for robot {name!r} from {file!r}, which has changed "
-                                f"since (sha256 {digest[:12]}…, now {sha256_file(file)[:12]}…); re-plan, or pass "
-                                f"--robot to replay it on the robot as it is now")
-        robot = spec
     r = load_robot(robot)
     missing = [c for c in r.coordinate_names if c not in table.columns]
     if missing:

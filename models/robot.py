@@ -48,8 +48,15 @@ class Robot:
     file_sha256: str | None = None  #: SHA-256 of that file
 
     def identity(self) -> dict:
-        """What ``plan.json`` records about the robot: name, file and the file's SHA-256."""
-        return {"name": self.name, "file": self.file, "sha256": self.file_sha256}
+        """What ``plan.json`` records about the robot: name, file and the file's SHA-256 (checked when
+        the plan is read back), and the URDF with its SHA-256 (recorded only)."""
+        out = {"name": self.name, "file": self.file, "sha256": self.file_sha256}
+        if self.urdf is not None:
+            import hashlib
+
+            out["urdf"] = str(self.urdf.urdf)
+            out["urdf_sha256"] = hashlib.sha256(self.urdf.urdf.read_bytes()).hexdigest()
+        return out
 
     @property
     def total_mass(self) -> float:  # [kg]

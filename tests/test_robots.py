@@ -274,3 +274,20 @@ def test_bad_values_in_a_robot_file_are_named_with_the_file(tmp_path):
     path.write_text(_copy(tmp_path).read_text().replace("[replay]", "[replay]\ncontact = { condim = 5 }"))
     with pytest.raises(RobotFileError, match=r"g1.toml'.*condim must be one of"):
         load_robot(str(path))
+
+
+def test_a_plan_names_its_builtin_robot_wherever_the_package_is(tmp_path):
+    """plan.json of a built-in robot made elsewhere (another checkout): the robot is found by name
+    while its file's hash is the same; a plan of an older version of the robot is refused."""
+    from walkgen.errors import PlanFileError
+    from walkgen.models import robot_of_plan
+    from walkgen.planner.plan import PlanTable
+
+    g1 = load_robot("g1")
+    cols = {c: np.zeros(3) for c in ("t", *g1.coordinate_names)}
+    elsewhere = {**g1.identity(), "file": "/another/checkout/models/robots/g1.toml"}
+    assert robot_of_plan(PlanTable("p", cols, g1.coordinate_names, meta={"robot": elsewhere})) is g1
+    older = {**elsewhere, "sha256": "0" * 64}
+    with pytest.raises(PlanFileError, match="built-in 'g1' has changed since"):
+        robot_of_plan(PlanTable("p", cols, g1.coordinate_names, meta={"robot": older}))
+    assert robot_of_plan(PlanTable("p", cols, g1.coordinate_names, meta={"robot": older}), "g1") is g1
