@@ -291,3 +291,24 @@ def test_a_plan_names_its_builtin_robot_wherever_the_package_is(tmp_path):
     with pytest.raises(PlanFileError, match="built-in 'g1' has changed since"):
         robot_of_plan(PlanTable("p", cols, g1.coordinate_names, meta={"robot": older}))
     assert robot_of_plan(PlanTable("p", cols, g1.coordinate_names, meta={"robot": older}), "g1") is g1
+
+
+def test_replay_options_and_replay_robots_do_not_import_each_other():
+    """The options' defaults come from the robot's description (walkgen.models), not from the
+    replay's robot classes: neither module imports the other (the old options <-> robots cycle)."""
+    import ast
+    from pathlib import Path
+
+    from walkgen.validation.options import ReplayOptions
+
+    folder = Path(__file__).resolve().parents[1] / "validate"
+
+    def imports(name: str) -> set:
+        tree = ast.parse((folder / name).read_text())
+        return {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
+               {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+
+    assert "walkgen.validation.robots" not in imports("options.py")
+    assert "walkgen.validation.options" not in imports("robots.py")
+    o = ReplayOptions(robot="g1").resolved()
+    assert o.armature == load_robot("g1").replay.armature and o.contact.friction == 1.0
