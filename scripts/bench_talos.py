@@ -1,19 +1,21 @@
 #!/usr/bin/env python
-"""Benchmark of the MuJoCo check on Talos (issue 6): speed, figures, PD alone, sensitivity.
+"""Benchmark of the MuJoCo check on a 3D robot (Talos by default): speed, PD alone, sensitivity.
 
-    .venv/bin/python scripts/bench_talos.py [-o out] [--plan PLAN.csv] [--repeat 3] [--no-sweep]
+    .venv/bin/python scripts/bench_talos.py [-o out] [--robot talos|g1|FILE.toml] [--plan PLAN.csv]
+                                            [--repeat 3] [--no-sweep]
 
-Plans Talos' default walk (6 steps of 0.2 m, bvp planner) or reads ``--plan``, then replays it
+Plans the robot's default walk (Talos: 6 steps of 0.2 m, bvp planner) or reads ``--plan``, then replays it
 
 * with the default replay options (PD + feed-forward, per-joint gains), ``--repeat`` times,
   reporting the best real-time factor of the simulation loop (simulated time / wall-clock
   time, one core) and the figures of merit;
 * with PD alone at the same gains;
-* (sweep) for the two gain constants of :mod:`walkgen.validation.robots`: the saturation error
-  (``kp = effort / e``) and the derivative time (``kd = T_d kp``); then for leg armature
+* (sweep) for the two gain constants of the robot file's ``[[replay.gains]]`` groups (all set
+  alike): the saturation error (``kp = effort / e``) and the derivative time (``kd = T_d kp``);
+  then for leg armature
   0 / 0.05 / 0.1 kg m^2 and friction 0.5 / 1.0 (see ``validate/options.py`` for what they show).
 
-Prints the tables and writes every number to ``<out>/bench_talos.json``. A benchmark, not a
+Prints the tables and writes every number to ``<out>/bench_<robot>.json``. A benchmark, not a
 test: nothing here asserts.
 """
 
@@ -31,7 +33,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from walkgen.models.registry import builtin_files  # noqa: E402
+from walkgen.models.registry import load_robot  # noqa: E402
 from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 
@@ -44,23 +46,25 @@ KEYS = ("cop_x_rms_error_m", "cop_x_max_error_m", "cop_y_rms_error_m", "cop_y_ma
         "wall_time_s", "simulated_time_s", "total_time_s")
 
 
-def plan(out: Path) -> Path:
+def plan(out: Path, robot: str) -> Path:
     from walkgen.planner import WalkDescription, plan_walk
 
-    p = plan_walk(WalkDescription.for_robot("talos"), "bvp")
-    csv_path, _ = p.write(out / "plans/talos")
+    walk = WalkDescription.for_robot(robot)
+    p = plan_walk(walk, "bvp")
+    csv_path, _ = p.write(out / "plans" / p.meta["robot"]["name"])
     return csv_path
 
 
 @contextmanager
-def talos_gains(saturation_error: float, derivative_time: float):
-    """A copy of Talos's robot file with every gain group at these numbers: its path."""
-    text = builtin_files()["talos"].read_text()
+def robot_gains(robot_file: Path, saturation_error: float, derivative_time: float):
+    """A copy of the robot file with every gain group at these numbers: its path (beside the
+    original, so that its relative paths still resolve)."""
+    text = robot_file.read_text()
     text = re.sub(r"saturation_error = [0-9.]+", f"saturation_error = {saturation_error}", text)
     text = re.sub(r"derivative_time = [0-9.]+", f"derivative_time = {derivative_time}", text)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "talos.toml"
-        path.write_text(text)
+    with tempfile.TemporaryDirectory(dir=robot_file.parent) as tmp:
+        path = Path(tmp) / robot_file.name
+        path.write_text(re.sub(r'(path = ")(?![/~])', r"\1../", text))  # relative paths: one folder up
         yield str(path)
 
 
@@ -90,18 +94,21 @@ def fmt(row: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
-    parser.add_argument("--plan", help="plan.csv of a Talos walk (default: plan the default walk)")
+    parser.add_argument("--robot", default="talos", help="robot: a name or a robot file (default: talos)")
+    parser.add_argument("--plan", help="plan.csv of a walk of that robot (default: plan its default walk)")
     parser.add_argument("--repeat", type=int, default=3, help="replays for the real-time factor")
     parser.add_argument("--no-sweep", action="store_true", help="skip the gain, armature and friction sweeps")
     args = parser.parse_args(argv)
     out = Path(args.output)
-    path = Path(args.plan) if args.plan else plan(out)
-    base = ReplayOptions(robot="talos").resolved()
+    robot = load_robot(args.robot)
+    robot_file = Path(robot.file)
+    path = Path(args.plan) if args.plan else plan(out, args.robot)
+    base = ReplayOptions(robot=args.robot).resolved()
     results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),
-                     "plan": str(path), "defaults": {**base.to_dict(), "robot_file": str(builtin_files()["talos"])},
+                     "plan": str(path), "defaults": {**base.to_dict(), "robot_file": str(robot_file)},
                      "replays": {}, "gain_sweep": [], "sweep": []}
     start = time.perf_counter()
-    print(f"Talos replays of {path}:")
+    print(f"{robot.name} replays of {path}:")
     for label, opts, repeat in (("PD + feed-forward", base, args.repeat),
                                 ("PD alone", replace(base, feedforward=False), 1)):
         row = run(path, opts, repeat)
@@ -111,8 +118,8 @@ def main(argv=None) -> int:
         print("gains (kp = effort / e, kd = T_d kp):")
         for e in (0.03, 0.05, 0.1):
             for td in (0.02, 0.05, 0.1):
-                with talos_gains(e, td) as robot_file:
-                    row = run(path, replace(base, robot=robot_file))
+                with robot_gains(robot_file, e, td) as copy:
+                    row = run(path, replace(base, robot=copy))
                 row.update({"saturation_error_rad": e, "derivative_time_s": td})
                 results["gain_sweep"].append(row)
                 print(f"  e {e:<5g} T_d {td:<5g} {fmt(row)}")
@@ -123,7 +130,7 @@ def main(argv=None) -> int:
             results["sweep"].append(row)
             print(f"  armature {armature:<5g} friction {friction:<4g} {fmt(row)}")
     results["total_s"] = time.perf_counter() - start
-    json_path = out / "bench_talos.json"
+    json_path = out / f"bench_{robot.name}.json"
     write_json(json_path, results)
     print(f"wrote {json_path} ({results['total_s']:.0f} s)")
     return 0
