@@ -308,22 +308,25 @@ def read_robot_file(path: str | Path) -> Robot:
     sole_frames, hips, knees, ankles = {}, {}, {}, {}
     for side in SIDES:
         leg = legs.table(side, required=True)
-        leg.known(("sole", "sole_link", "sole_offset", "hip", "knee", "ankle"))
+        leg.known(("sole", "sole_link", "sole_offset", "sole_rpy", "hip", "knee", "ankle"))
         if leg.has("sole") == leg.has("sole_link"):
             raise leg.error(f"[legs.{side}] needs either 'sole' (a frame of the URDF at the sole's centre) or "
                             f"'sole_link' and 'sole_offset' (a link and the sole centre in its frame [m])")
         if leg.has("sole"):
+            if leg.has("sole_offset") or leg.has("sole_rpy"):
+                raise leg.error(f"legs.{side}: 'sole_offset' and 'sole_rpy' go with 'sole_link', not with 'sole'")
             sole_frames[side] = frame(leg, "sole")
         else:
             link = frame(leg, "sole_link")
             offset = leg.vector("sole_offset", 3)
             if offset is None:
                 raise leg.error(f"missing key 'legs.{side}.sole_offset' (the sole centre in {link!r}'s frame [m])")
+            rpy = leg.vector("sole_rpy", 3, np.zeros(3))
             parent = model.frames[model.getFrameId(link)]
             sole = f"{side}_sole"
             if model.existFrame(sole):
                 raise leg.error(f"the URDF already has a frame {sole!r}: name it with 'sole' instead")
-            placement = parent.placement * pin.SE3(np.eye(3), offset)
+            placement = parent.placement * pin.SE3(pin.rpy.rpyToMatrix(*rpy), offset)
             model.addFrame(pin.Frame(sole, parent.parentJoint, model.getFrameId(link), placement,
                                      pin.FrameType.OP_FRAME))
             sole_frames[side] = sole
@@ -411,7 +414,10 @@ def read_robot_file(path: str | Path) -> Robot:
         raise walk.error(str(exc)) from None
 
     replay = _replay_settings(top.table("replay", required=True), joints)
-    replay.assign(joints)  # every joint has gains
+    try:
+        replay.gains(model, joints)  # every joint has a group, and each group's gains are defined
+    except RobotFileError as exc:
+        raise top.error(str(exc)) from None
     sha = hashlib.sha256(raw).hexdigest()
     return Robot(
         name=name,

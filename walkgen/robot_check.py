@@ -136,6 +136,12 @@ def check_robot(spec: str) -> RobotCheck:
             mj += f"; inertia balanced by MuJoCo (differs from the URDF) at the bodies of {', '.join(changed)}"
     check = RobotCheck(robot, {s: soles[s].translation.copy() for s in SIDES}, com, margin, base_height, reach,
                        walk.base_height, walk.step_length, mj)
+    for side in SIDES:
+        tilt = float(np.linalg.norm(pin.log3(soles[side].rotation)))
+        if tilt > 0.05:
+            raise RobotFileError(f"robot {robot.name!r}: the {side} sole frame {robot.sole_frames[side]!r} is turned "
+                                 f"{tilt:.2f} rad from the world's axes in the standing posture; a sole frame must "
+                                 f"have x forward and z up (give sole_link, sole_offset and sole_rpy)")
     beyond = robot.joints_beyond_limits(q)
     if beyond:
         raise RobotFileError(f"robot {robot.name!r}: its standing posture puts joints beyond their URDF limits: "
