@@ -271,8 +271,8 @@ def read_robot_file(path: str | Path) -> Robot:
         dirs = tuple((path.parent / d).resolve() for d in urdf_t.strings("package_dirs"))
     elif urdf_t.has("package"):
         dirs = (example_robot_data_root(),)
-    else:
-        dirs = (urdf.parent.parent,)
+    else:  # a ROS package layout, <dir>/<package>/urdf/robot.urdf, or a package in the URDF's own folder
+        dirs = (urdf.parent.parent.parent, urdf.parent.parent, urdf.parent)
     try:
         model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     except (RuntimeError, ValueError) as exc:

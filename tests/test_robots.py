@@ -316,3 +316,24 @@ def test_replay_options_and_replay_robots_do_not_import_each_other():
     assert "walkgen.validation.options" not in imports("robots.py")
     o = ReplayOptions(robot="g1").resolved()
     assert o.armature == load_robot("g1").replay.armature and o.contact.friction == 1.0
+
+
+def test_package_uris_of_a_users_urdf_resolve_in_its_ros_layout(tmp_path, capsys):
+    """ws/my_g1/urdf/my_g1.urdf with package://my_g1/meshes/...: MuJoCo and Rerun find the meshes
+    with no package_dirs given."""
+    from walkgen.cli import main
+    from walkgen.viz.meshes import load_meshes
+
+    g1 = load_robot("g1")
+    pkg = tmp_path / "ws" / "my_g1"
+    (pkg / "urdf").mkdir(parents=True)
+    (pkg / "meshes").symlink_to(g1.urdf.urdf.parents[1] / "meshes")
+    text = g1.urdf.urdf.read_text().replace("package://example-robot-data/robots/g1_description/", "package://my_g1/")
+    (pkg / "urdf" / "my_g1.urdf").write_text(text)
+    robot_file = tmp_path / "my_g1.toml"
+    robot_file.write_text(builtin_files()["g1"].read_text().replace(
+        'package = "g1_description"\nfile = "urdf/g1_29dof_rev_1_0.urdf"', 'path = "ws/my_g1/urdf/my_g1.urdf"'))
+    assert main(["robot", "check", str(robot_file)]) == 0, capsys.readouterr().err  # MuJoCo reads the meshes
+    mine = load_robot(str(robot_file))
+    meshes = load_meshes(mine, "world/planned/robot", "planned/")  # Rerun reads them
+    assert len(meshes.mesh_paths) >= 30
