@@ -17,7 +17,6 @@ import pytest
 import rerun as rr
 
 from walkgen.models import load_robot
-from walkgen.models.talos import talos_files
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
@@ -128,7 +127,7 @@ def _urdf_mesh_links():
     """Links of the Talos URDF with a mesh visual, read from the file itself."""
     import xml.etree.ElementTree as ET
 
-    root = ET.parse(talos_files()["urdf"]).getroot()
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
     return {link.get("name") for link in root.iter("link")
             if any(v.find("geometry/mesh") is not None for v in link.findall("visual"))}
 
@@ -143,7 +142,7 @@ def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_tal
     robot = load_robot("talos")
     legs = leg_joints(robot)
     assert [len(legs[s]) for s in ("left", "right")] == [6, 6]
-    tree = rr.urdf.UrdfTree.from_file_path(talos_files()["urdf"])
+    tree = rr.urdf.UrdfTree.from_file_path(load_robot("talos").urdf.urdf)
     links = {tree.root_link().name} | {j.child_link for j in tree.joints()}
     expected = {f"/{p}" for p in (*SPATIAL_ENTITIES, *SPATIAL_VALIDATION_ENTITIES,
                                   *spatial_joint_entities(legs["left"] + legs["right"], sorted(links), True))}
@@ -253,12 +252,16 @@ def test_summary_names_the_robot_and_skips_per_joint_tables(talos_recording):
     assert "peak_torque_Nm: per joint" in text and "130" not in text
 
 
-def test_without_plan_json_the_robot_comes_from_the_columns(short_talos_plan, tmp_path):
+def test_without_plan_json_the_robot_is_named_by_the_caller(short_talos_plan, tmp_path, capsys):
+    from walkgen.cli import main
     from walkgen.viz.recording import record_plan
 
     plan_csv = tmp_path / "plan.csv"
     shutil.copy(short_talos_plan[1], plan_csv)  # no plan.json
-    rrd = _Rrd(record_plan(plan_csv))
+    assert main(["view", str(plan_csv)]) == 2  # nothing is guessed from the columns
+    err = capsys.readouterr().err
+    assert "does not say which robot" in err and "--robot" in err and "Traceback" not in err
+    rrd = _Rrd(record_plan(plan_csv, robot="talos"))
     assert (tmp_path / "walk.rrd").is_file()
     assert "talos" in rrd.static["/summary"]["TextDocument:text"][0]
     assert rrd.under("/world/planned/robot/visual_geometries/") and not rrd.under("/world/simulated")
@@ -286,7 +289,7 @@ def test_a_plan_json_of_another_plan_is_refused(short_talos_plan, tmp_path):
         writer.writerow(cols)
         writer.writerows(np.column_stack([table.columns[c] for c in cols]))
     with pytest.raises(PlanFileError, match="leg_left_4_joint"):
-        robot_for_plan(read_plan_csv(tmp_path / "cut.csv"))
+        robot_for_plan(read_plan_csv(tmp_path / "cut.csv"), "talos")
 
 
 def test_fall_is_an_event_and_the_simulated_robot_stops(short_talos_plan, tmp_path):
@@ -306,12 +309,14 @@ def test_view_command_on_a_talos_plan(short_talos_plan, fake_talos_validation, d
     assert main(["view", str(short_talos_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 0
     assert out.is_file() and "rerun" in capsys.readouterr().out
     # A planar validation on a 3D plan (and the reverse) is bad input, said in one line.
+    from walkgen.planner.plan import PLANAR_REQUIRED
     from walkgen.viz.trace import SIM_REQUIRED
 
+    header = (*PLANAR_REQUIRED[:10], *SIM_REQUIRED[1:])
     planar = write_validation_folder(tmp_path / "planar_validation", short_talos_plan[1],
-                                     {c: np.zeros(3) for c in SIM_REQUIRED}, {"walked": True})
+                                     {c: np.zeros(3) for c in header}, {"walked": True})
     assert main(["view", str(short_talos_plan[1]), "--validation", str(planar), "-o", str(out)]) == 2
-    assert "planar run" in capsys.readouterr().err
+    assert "not a run of robot 'talos'" in capsys.readouterr().err
     # The validation of another plan is refused by its recorded plan hash, before anything is drawn.
     assert main(["view", str(default_plan[1]), "--validation", str(fake_talos_validation), "-o", str(out)]) == 2
     assert "is of another plan" in capsys.readouterr().err

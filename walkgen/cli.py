@@ -1,4 +1,4 @@
-"""Command line: ``walkgen plan | validate | view``.
+"""Command line: ``walkgen plan | validate | view | robot check``.
 
 Exit codes: 0 success (for ``validate``: the robot walked), 1 a computation that ran and failed
 (divergence, no convergence; for ``validate``: the robot fell), 2 bad input. User errors print
@@ -71,6 +71,10 @@ def print_plan_summary(plan) -> None:
         ("newton iterations", iters),
         ("planning time", f"{meta['timings']['total_s']:.2f} s"),
     ]
+    beyond = meta.get("joints_beyond_limits") or {}
+    if beyond:
+        rows.append(("joints beyond their limits", ", ".join(f"{j} by {e:.3f}" for j, e in beyond.items())
+                     + " (the MuJoCo replay enforces the limits)"))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
@@ -82,7 +86,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
     from walkgen.validation.result import check_validation_folder
 
-    options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle)
+    options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle,
+                            robot=args.robot)
     table = read_plan_csv(args.plan)
     out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
     result = validate_plan_table(table, options, progress=_progress(args.quiet))
@@ -97,10 +102,35 @@ def cmd_view(args: argparse.Namespace) -> int:
     from walkgen.viz.recording import record_plan
 
     path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn,
-                       with_validation=not args.no_validation)
+                       with_validation=not args.no_validation, robot=args.robot)
     if path is not None:
         print(f"wrote {path}; open it with: rerun {path}")
     return 0
+
+
+# ---------------------------------------------------------------------- robot check
+def cmd_robot_check(args: argparse.Namespace) -> int:
+    from walkgen.robot_check import check_robot
+
+    check = check_robot(args.robot)
+    rows = check.lines()
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    print(f"robot {check.robot.name!r}: check passed")
+    return 0
+
+
+def add_robot_parser(sub) -> None:
+    p = sub.add_parser("robot", help="robot descriptions: check one")
+    rsub = p.add_subparsers(dest="robot_command", required=True)
+    c = rsub.add_parser("check", help="load a robot (name or FILE.toml) and say whether it can stand and step",
+                        description="Load a robot description and print its mass, leg length, soles, the standing "
+                                    "centre of mass over the support polygon and the reach of a step. Exit 0: the "
+                                    "robot is usable; 2: a broken file (the missing key, frame, joint or file is named) "
+                                    "or a robot that cannot stand or take its default step.")
+    c.add_argument("robot", help="a registered robot name or a robot file PATH.toml (see docs/robots.md)")
+    c.set_defaults(func=cmd_robot_check)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -119,22 +149,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step-length", type=float, help="step length [m] (overrides the config)")
     p.add_argument("--first-foot", choices=["left", "right"], help="the foot that swings first")
     p.add_argument("--sample-period", type=float, help="node spacing and plan.csv sampling [s]")
-    p.add_argument("--robot", help="registered robot (default: paper_biped)")
+    p.add_argument("--robot", help="robot: a registered name or a robot file PATH.toml (default: paper_biped)")
     p.add_argument("--keep-partial", action="store_true", help="ivp: write the plan up to divergence")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("validate", help="replay a plan in MuJoCo with foot contact",
-                       description="Replay a plan (planar biped, or Talos for a 3D plan) in MuJoCo with PD "
+                       description="Replay a plan on the robot its plan.json names (or --robot) in MuJoCo with PD "
                                    "tracking and feed-forward; say whether the robot walked, walked off the "
                                    "plan, or fell. Exit 0: did not fall; 1: fell; 2: bad input.")
     p.add_argument("plan", help="plan.csv (any uniform sampling period)")
     p.add_argument("-o", "--output", default=None, help="output folder (default: beside the plan)")
     p.add_argument("--no-feedforward", action="store_true", help="PD tracking alone")
     p.add_argument("--kp", type=float, default=None,
-                   help="PD stiffness [N m/rad] of every joint (default: the robot's, see validate/options.py)")
+                   help="PD stiffness [N m/rad] of every joint (default: the robot's gains per joint group)")
     p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad] of every joint")
     p.add_argument("--settle", type=float, default=None, help="simulated time after the plan [s]")
+    p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
@@ -145,7 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-validation", action="store_true", help="draw the plan alone")
     p.add_argument("-o", "--output", default=None, help="recording path (default: walk.rrd beside the plan)")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer instead of saving")
+    p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
     p.set_defaults(func=cmd_view)
+
+    add_robot_parser(sub)
     return parser
 
 
