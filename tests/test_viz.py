@@ -315,3 +315,40 @@ def test_spawn_without_a_display_is_a_clear_error(default_plan, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(WalkgenError, match="no display"):
         record_plan(default_plan[1], spawn=True)
+
+
+# ---------------------------------------------------------------------- module structure
+VIZ_MODULES = ("walkgen.viz", "walkgen.viz.figures", "walkgen.viz.kinematics", "walkgen.viz.meshes",
+               "walkgen.viz.recording", "walkgen.viz.recording3d", "walkgen.viz.scene", "walkgen.viz.trace")
+
+
+def _imports_of(module: str) -> set:
+    """The modules ``module`` names in its import statements (lazy ones in functions included)."""
+    import ast
+    import importlib.util
+
+    tree = ast.parse(open(importlib.util.find_spec(module).origin).read())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    return out
+
+
+def test_the_recordings_do_not_import_each_other_both_ways():
+    """recording3d and the shared scene module never import recording: only recording -> recording3d."""
+    assert "walkgen.viz.recording" not in _imports_of("walkgen.viz.recording3d")
+    assert not {"walkgen.viz.recording", "walkgen.viz.recording3d"} & _imports_of("walkgen.viz.scene")
+    assert "walkgen.viz.recording3d" in _imports_of("walkgen.viz.recording")
+
+
+@pytest.mark.parametrize("module", VIZ_MODULES)
+def test_each_viz_module_imports_alone_in_a_fresh_interpreter(module):
+    """A cycle shows as an ImportError (a partly initialised module) when the import starts at the wrong end."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]

@@ -34,34 +34,21 @@ import rerun.blueprint as rrb
 
 from walkgen.models.description import SIDES
 from walkgen.planner.plan import read_plan_csv
-from walkgen.viz.kinematics import contacts, robot_for_plan, stick_pose, support_rectangle
+from walkgen.viz.kinematics import contacts, stick_pose
+from walkgen.viz.scene import (COLORS, COM_GROUND, COP_MEASURED, GROUND, LIFT, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
+                               ZMP_PLANNED, Scene, on_ground)
 from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
 
-TIMELINE = "time"
 SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
 APPLICATION_ID = "walkgen"
 
-#: RGBA colours; planned and simulated robots must read apart at a glance.
-COLORS = {
-    "planned": {None: (31, 119, 180, 255), "left": (31, 119, 180, 255), "right": (125, 175, 220, 255)},
-    "simulated": {None: (230, 110, 0, 255), "left": (230, 110, 0, 255), "right": (255, 185, 110, 255)},
-}
 # Rerun draws points and lines opaque (alpha is ignored), so where the two robots agree one hides
 # the other: the planned links are the thicker, the simulated joints the larger balls, so both show.
 RADII = {"planned": 0.018, "simulated": 0.010}  # [m] line radius of the links
 JOINT_RADII = {"planned": 0.022, "simulated": 0.030}  # [m] joint balls
-GROUND = (200, 200, 200, 255)
-SUPPORT = {"left": (60, 160, 60, 110), "right": (150, 200, 60, 110)}
-SIDE_SERIES = {"left": (44, 160, 44, 255), "right": (214, 39, 40, 255)}  # per-leg series (torques, forces)
-ZMP_DESIRED = (240, 190, 0, 255)  # yellow: reads on the grey ground and on the viewer's dark plots
-ZMP_PLANNED = (31, 119, 180, 255)
-COP_MEASURED = (230, 110, 0, 255)
-COM_GROUND = (150, 60, 170, 255)
-_LIFT = 0.002  # [m] markers are drawn this far above the ground so that they are not hidden by it
-
 LEG_ENTITIES = {None: "trunk", "left": "left_leg", "right": "right_leg"}
 
 
@@ -157,7 +144,7 @@ def make_scene(table, validation: Validation | None = None):
         raise PlanFileError(f"the validation in {validation.folder!r} is of a {kinds[validation.trace.planar]} run; "
                             f"plan {table.path!r} is {kinds[table.planar]}")
     if table.planar:
-        return _Scene(table, validation)
+        return PlanarScene(table, validation)
     from walkgen.viz.recording3d import SpatialScene
 
     return SpatialScene(table, validation)
@@ -186,33 +173,7 @@ def _spawn_viewer(rec, blueprint) -> None:
 
 
 # ---------------------------------------------------------------------- content
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """2D convex hull (Andrew's monotone chain) of (n, 2) points, counter-clockwise, closed."""
-    pts = sorted(set(map(tuple, np.round(points, 12))))
-    if len(pts) < 3:
-        return np.array(pts + pts[:1])
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    hull = lower[:-1] + upper[:-1]
-    return np.array(hull + hull[:1])
-
-
-def _on_ground(xy: np.ndarray, lift: float = _LIFT) -> np.ndarray:
-    return np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), lift)])
-
-
-class _Scene:
+class PlanarScene(Scene):
     """Everything one recording of a planar plan shows, computed once, logged by :meth:`log`."""
 
     LEGEND = ("Planned robot: blue, thick (right leg lighter); simulated robot: orange, thin, large joint balls; "
@@ -229,34 +190,6 @@ class _Scene:
         if self.sim is not None:
             self.sim_pose = stick_pose(self.robot, np.column_stack([self.sim[n] for n in table.coordinate_names]))
 
-    def _setup(self, table, validation: Validation | None) -> None:
-        """What every scene has: the plan, its robot, and the replay on the plan's time line.
-
-        The replay may go on after the plan (settling); the recording keeps the plan's time line,
-        so only the simulated samples within the plan's horizon (``self.sim_keep``) are shown.
-        """
-        self.table = table
-        self.validation = validation
-        self.meta = table.meta or {}
-        self.robot = robot_for_plan(table, self.meta)
-        self.t = table.t
-        self.sim = self.sim_keep = None
-        if validation is not None:
-            tr = validation.trace
-            self.sim_keep = tr.t <= self.t[-1] + 1e-9
-            self.sim = {name: col[self.sim_keep] for name, col in tr.columns.items()}
-
-    # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _times(t: np.ndarray):
-        # Whole nanoseconds, rounded (Rerun truncates float seconds: 0.015 s would become 14999999 ns).
-        return [rr.TimeColumn(TIMELINE, duration=np.round(np.asarray(t, float) * 1e9).astype(np.int64)
-                              .astype("timedelta64[ns]"))]
-
-    def _series(self, rec, path: str, t, values, color, name: str, width: float = 1.5) -> None:
-        rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[width]), static=True)
-        rec.send_columns(path, indexes=self._times(t), columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
-
     def _robot(self, rec, prefix: str, pose, t) -> None:
         colors = COLORS[prefix]
         for side, entity in LEG_ENTITIES.items():
@@ -272,14 +205,7 @@ class _Scene:
         rec.send_columns(f"world/{prefix}/joints", indexes=self._times(t),
                          columns=rr.Points3D.columns(positions=joints.reshape(-1, 3)).partition([joints.shape[1]] * len(t)))
         self._points(rec, f"world/{prefix}/com", t, pose.com, colors[None], 0.03)
-        self._points(rec, f"world/{prefix}/com_ground", t, _on_ground(pose.com[:, :2], 2 * _LIFT), COM_GROUND, 0.02)
-
-    def _points(self, rec, path: str, t, positions: np.ndarray, color, radius: float) -> None:
-        """One point per sample; samples with a NaN position are logged empty."""
-        valid = np.all(np.isfinite(positions), axis=1)
-        rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[radius]), static=True)
-        rec.send_columns(path, indexes=self._times(t),
-                         columns=rr.Points3D.columns(positions=positions[valid]).partition(valid.astype(int)))
+        self._points(rec, f"world/{prefix}/com_ground", t, on_ground(pose.com[:, :2], 2 * LIFT), COM_GROUND, 0.02)
 
     # ------------------------------------------------------------------ logging
     def log(self, rec) -> None:
@@ -289,11 +215,11 @@ class _Scene:
         self._support(rec)
         self._robot(rec, "planned", self.pose, t)
         y = np.zeros(len(t)) if table.get("zmp_ref_y") is None else table.get("zmp_ref_y")
-        self._points(rec, "world/zmp/desired", t, _on_ground(np.column_stack([table.get("zmp_ref_x"), y]), 3 * _LIFT),
+        self._points(rec, "world/zmp/desired", t, on_ground(np.column_stack([table.get("zmp_ref_x"), y]), 3 * LIFT),
                      ZMP_DESIRED, 0.025)
         y = np.zeros(len(t)) if table.get("zmp_y") is None else table.get("zmp_y")
         zmp_x = table.get("zmp_x", table.get("zmp_ref_x"))
-        self._points(rec, "world/zmp/planned", t, _on_ground(np.column_stack([zmp_x, y]), 4 * _LIFT), ZMP_PLANNED, 0.018)
+        self._points(rec, "world/zmp/planned", t, on_ground(np.column_stack([zmp_x, y]), 4 * LIFT), ZMP_PLANNED, 0.018)
 
         planned, simulated = ZMP_PLANNED, COLORS["simulated"][None]  # opaque colours for the plots
         for name, unit in (("base_x", "m"), ("base_z", "m"), ("base_pitch", "rad")):
@@ -314,41 +240,12 @@ class _Scene:
         rec.log("world/ground", rr.Boxes3D(centers=[center], half_sizes=[[(hi[0] - lo[0]) / 2 + margin, half_y, 0.005]],
                                            colors=[GROUND], fill_mode=rr.components.FillMode.Solid), static=True)
 
-    def _support(self, rec) -> None:
-        t = self.t
-        hulls, rects = [], {}
-        for side in SIDES:
-            rects[side] = support_rectangle(self.robot, self.pose.soles[side], self.pose.sole_rotations[side])
-            on = self.contact[side]
-            r = rects[side][on]
-            center = r.mean(axis=1)
-            center[:, 2] = _LIFT / 2
-            ex = r[:, 1] - r[:, 0]
-            yaw = np.arctan2(ex[:, 1], ex[:, 0])
-            path = f"world/support/{side}"
-            rec.log(path, rr.Boxes3D.from_fields(colors=[SUPPORT[side]], fill_mode=rr.components.FillMode.Solid),
-                    static=True)
-            half = np.tile([self.robot.sole_length / 2, self.robot.sole_width / 2, _LIFT / 2], (len(r), 1))
-            rec.send_columns(path, indexes=self._times(t), columns=rr.Boxes3D.columns(
-                centers=center, half_sizes=half,
-                rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=a) for a in yaw],
-            ).partition(on.astype(int)))
-        for k in range(len(t)):
-            pts = np.concatenate([rects[s][k, :, :2] for s in SIDES if self.contact[s][k]] or [np.zeros((0, 2))])
-            hulls.append(_on_ground(_convex_hull(pts), 1.5 * _LIFT) if len(pts) else np.zeros((0, 3)))
-        rec.log("world/support/polygon", rr.LineStrips3D.from_fields(colors=[(40, 120, 40, 255)], radii=[0.004]),
-                static=True)
-        present = [len(h) > 0 for h in hulls]
-        rec.send_columns("world/support/polygon", indexes=self._times(t),
-                         columns=rr.LineStrips3D.columns(strips=[h for h in hulls if len(h)]).partition(
-                             np.array(present, dtype=int)))
-
     def _log_validation(self, rec, planned, simulated) -> None:
         tr = self.sim
         ts = tr["t"]
         self._robot(rec, "simulated", self.sim_pose, ts)
         cop = np.column_stack([tr.get("cop_x"), tr.get("cop_y")])
-        self._points(rec, "world/cop/measured", ts, _on_ground(cop, 5 * _LIFT), COP_MEASURED, 0.02)
+        self._points(rec, "world/cop/measured", ts, on_ground(cop, 5 * LIFT), COP_MEASURED, 0.02)
         for name, unit in (("base_x", "m"), ("base_z", "m"), ("base_pitch", "rad")):
             self._series(rec, f"plots/{name}/simulated", ts, tr.get(name), simulated, f"{name} simulated [{unit}]")
         self._series(rec, "plots/zmp_x/measured_cop", ts, tr.get("cop_x"), COP_MEASURED, "measured CoP x [m]")
@@ -363,43 +260,7 @@ class _Scene:
                          f"{side} foot Fz [N]")
         self._log_fall(rec)
 
-    def _log_fall(self, rec) -> None:
-        """An error event at the fall, on the plan's nearest sample."""
-        if not self.validation.walked and self.validation.fall_time is not None:
-            fall = self.validation.fall_time
-            reason = self.validation.fall_reason or "fell"
-            # On the plan's nearest sample (a fall while settling is shown at the plan's end).
-            k = min(int(np.searchsorted(self.t, fall)), len(self.t) - 1)
-            rec.set_time(TIMELINE, duration=np.timedelta64(int(round(self.t[k] * 1e9)), "ns"))
-            rec.log("events", rr.TextLog(f"the simulated robot fell at t = {fall:.3f} s: {reason}",
-                                         level=rr.TextLogLevel.ERROR))
-
-    # ------------------------------------------------------------------ text and layout
-    def summary_markdown(self) -> str:
-        s = self.meta.get("summary", {})
-        lines = [f"## Plan `{Path(self.table.path).name}`", "",
-                 f"- robot: {self.robot.name}, {self.robot.total_mass:.1f} kg",
-                 f"- {len(self.t)} samples, {self.t[-1] - self.t[0]:.2f} s at {self.table.dt * 1e3:g} ms"]
-        if "method" in self.meta:
-            lines.append(f"- method: {self.meta['method']}")
-        if "max_zmp_error_m" in s:
-            lines.append(f"- max |planned ZMP - desired ZMP|: {s['max_zmp_error_m']:.2e} m")
-        lines += ["", self.LEGEND]
-        if self.validation is not None:
-            v = self.validation.summary
-            lines += ["", "## Validation (MuJoCo)", "",
-                      f"- walked: **{'yes' if self.validation.walked else 'no'}**"]
-            if not self.validation.walked:
-                val = self.validation
-                lines.append(f"- fell at t = {val.fall_time} s: {val.fall_reason}"
-                             + (f" ({val.fall_message})" if val.fall_message else ""))
-            for key, value in (v.get("metrics") or {}).items():
-                if isinstance(value, dict):  # per joint: too long for the panel
-                    lines.append(f"- {key}: per joint, in validation.json")
-                else:
-                    lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
-        return "\n".join(lines) + "\n"
-
+    # ------------------------------------------------------------------ layout
     def blueprint(self) -> rrb.Blueprint:
         lo, hi = self.pose.extent()
         mid = (lo + hi) / 2

@@ -1,7 +1,7 @@
 """The Rerun recording of a 3D plan (Talos): the robot drawn with its URDF meshes.
 
-The same time line (``time``, seconds, one sample per plan sample) and layout as the planar
-recording (:mod:`walkgen.viz.recording`). Entity paths (see :data:`SPATIAL_ENTITIES`,
+The same time line (``time``, seconds, one sample per plan sample), colours and layout as the
+planar recording (:mod:`walkgen.viz.recording`); what the two share is in :mod:`walkgen.viz.scene`. Entity paths (see :data:`SPATIAL_ENTITIES`,
 :data:`SPATIAL_VALIDATION_ENTITIES` and :func:`spatial_joint_entities`):
 
 - ``world/ground``; ``world/support/left``, ``world/support/right`` (each sole's
@@ -41,8 +41,8 @@ import rerun.blueprint as rrb
 from walkgen.models.description import SIDES
 from walkgen.viz.kinematics import base_rpy, contacts, link_poses
 from walkgen.viz.meshes import link_transform_columns, load_meshes
-from walkgen.viz.recording import (COLORS, COM_GROUND, COP_MEASURED, GROUND, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
-                           ZMP_PLANNED, _LIFT, _on_ground, _Scene)
+from walkgen.viz.scene import (COLORS, COM_GROUND, COP_MEASURED, GROUND, LIFT, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
+                               ZMP_PLANNED, Scene, on_ground)
 from walkgen.viz.trace import Validation
 
 #: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
@@ -102,7 +102,7 @@ def leg_joints(robot) -> dict:
     return out
 
 
-class SpatialScene(_Scene):
+class SpatialScene(Scene):
     """A 3D plan (and its replay): the robot's meshes placed by forward kinematics at every sample."""
 
     LEGEND = ("Planned robot: the URDF's meshes in their own colours; simulated robot: the same meshes, "
@@ -138,8 +138,8 @@ class SpatialScene(_Scene):
         self._robot(rec, "planned", self.pose, t)
         zmp_ref = np.column_stack([table.get("zmp_ref_x"), table.get("zmp_ref_y")])
         zmp = np.column_stack([table.get("zmp_x", zmp_ref[:, 0]), table.get("zmp_y", zmp_ref[:, 1])])
-        self._points(rec, "world/zmp/desired", t, _on_ground(zmp_ref, 3 * _LIFT), ZMP_DESIRED, 0.025)
-        self._points(rec, "world/zmp/planned", t, _on_ground(zmp, 4 * _LIFT), ZMP_PLANNED, 0.018)
+        self._points(rec, "world/zmp/desired", t, on_ground(zmp_ref, 3 * LIFT), ZMP_DESIRED, 0.025)
+        self._points(rec, "world/zmp/planned", t, on_ground(zmp, 4 * LIFT), ZMP_PLANNED, 0.018)
 
         planned = ZMP_PLANNED
         rpy = base_rpy(table)
@@ -173,7 +173,7 @@ class SpatialScene(_Scene):
                              columns=link_transform_columns(meshes, link, pose.translations[:, i],
                                                             pose.quaternions[:, i]))
         self._points(rec, f"world/{prefix}/com", t, pose.com, COLORS[prefix][None], 0.03)
-        self._points(rec, f"world/{prefix}/com_ground", t, _on_ground(pose.com[:, :2], 2 * _LIFT), COM_GROUND, 0.02)
+        self._points(rec, f"world/{prefix}/com_ground", t, on_ground(pose.com[:, :2], 2 * LIFT), COM_GROUND, 0.02)
 
     def _log_validation(self, rec) -> None:
         tr = self.sim
@@ -181,7 +181,7 @@ class SpatialScene(_Scene):
         simulated = COLORS["simulated"][None]
         self._robot(rec, "simulated", self.sim_pose, ts)
         cop = np.column_stack([tr["cop_x"], tr["cop_y"]])
-        self._points(rec, "world/cop/measured", ts, _on_ground(cop, 5 * _LIFT), COP_MEASURED, 0.02)
+        self._points(rec, "world/cop/measured", ts, on_ground(cop, 5 * LIFT), COP_MEASURED, 0.02)
         rpy = base_rpy(tr)
         base = {"base_x": tr["base_x"], "base_y": tr["base_y"], "base_z": tr["base_z"],
                 "base_roll": rpy[:, 0], "base_pitch": rpy[:, 1]}

@@ -1,0 +1,181 @@
+"""What the planar and the 3D Rerun recordings share: the time line, colours, markers, helpers and
+the base of their scenes (:class:`Scene`).
+
+:mod:`walkgen.viz.recording` (planar plans, and the entry point :func:`~walkgen.viz.recording.record_plan`)
+and :mod:`walkgen.viz.recording3d` (3D plans, drawn with the robot's meshes) both build on this
+module; neither imports the other except ``recording`` choosing ``recording3d``'s scene for a 3D plan.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from walkgen.models.description import SIDES
+from walkgen.viz.kinematics import robot_for_plan, support_rectangle
+from walkgen.viz.trace import Validation
+
+#: The recording's one time line (seconds, one sample per plan sample).
+TIMELINE = "time"
+
+#: RGBA colours; planned and simulated robots must read apart at a glance.
+COLORS = {
+    "planned": {None: (31, 119, 180, 255), "left": (31, 119, 180, 255), "right": (125, 175, 220, 255)},
+    "simulated": {None: (230, 110, 0, 255), "left": (230, 110, 0, 255), "right": (255, 185, 110, 255)},
+}
+GROUND = (200, 200, 200, 255)
+SUPPORT = {"left": (60, 160, 60, 110), "right": (150, 200, 60, 110)}
+SUPPORT_POLYGON = (40, 120, 40, 255)
+SIDE_SERIES = {"left": (44, 160, 44, 255), "right": (214, 39, 40, 255)}  # per-leg series (forces)
+ZMP_DESIRED = (240, 190, 0, 255)  # yellow: reads on the grey ground and on the viewer's dark plots
+ZMP_PLANNED = (31, 119, 180, 255)
+COP_MEASURED = (230, 110, 0, 255)
+COM_GROUND = (150, 60, 170, 255)
+#: [m] markers are drawn this far above the ground so that they are not hidden by it
+LIFT = 0.002
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """2D convex hull (Andrew's monotone chain) of (n, 2) points, counter-clockwise, closed."""
+    pts = sorted(set(map(tuple, np.round(points, 12))))
+    if len(pts) < 3:
+        return np.array(pts + pts[:1])
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]
+    return np.array(hull + hull[:1])
+
+
+def on_ground(xy: np.ndarray, lift: float = LIFT) -> np.ndarray:
+    """(n, 3) points ``lift`` above the ground at the (n, 2) ground positions ``xy``."""
+    return np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), lift)])
+
+
+def time_columns(t: np.ndarray) -> list:
+    """The index columns of samples at times ``t`` [s] on :data:`TIMELINE`."""
+    # Whole nanoseconds, rounded (Rerun truncates float seconds: 0.015 s would become 14999999 ns).
+    return [rr.TimeColumn(TIMELINE, duration=np.round(np.asarray(t, float) * 1e9).astype(np.int64)
+                          .astype("timedelta64[ns]"))]
+
+
+class Scene:
+    """What a recording of a plan (and of its replay) logs in the same way for either kind of plan.
+
+    Subclasses compute the robot's poses (``self.pose``, ``self.sim_pose``), ``self.contact`` and
+    ``self.joint_names``, and define ``log``, ``blueprint`` and :attr:`LEGEND`.
+    """
+
+    LEGEND = ""
+
+    def _setup(self, table, validation: Validation | None) -> None:
+        """What every scene has: the plan, its robot, and the replay on the plan's time line.
+
+        The replay may go on after the plan (settling); the recording keeps the plan's time line,
+        so only the simulated samples within the plan's horizon (``self.sim_keep``) are shown.
+        """
+        self.table = table
+        self.validation = validation
+        self.meta = table.meta or {}
+        self.robot = robot_for_plan(table, self.meta)
+        self.t = table.t
+        self.sim = self.sim_keep = None
+        if validation is not None:
+            tr = validation.trace
+            self.sim_keep = tr.t <= self.t[-1] + 1e-9
+            self.sim = {name: col[self.sim_keep] for name, col in tr.columns.items()}
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _times(t: np.ndarray):
+        return time_columns(t)
+
+    def _series(self, rec, path: str, t, values, color, name: str, width: float = 1.5) -> None:
+        rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[width]), static=True)
+        rec.send_columns(path, indexes=self._times(t), columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+
+    def _points(self, rec, path: str, t, positions: np.ndarray, color, radius: float) -> None:
+        """One point per sample; samples with a NaN position are logged empty."""
+        valid = np.all(np.isfinite(positions), axis=1)
+        rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[radius]), static=True)
+        rec.send_columns(path, indexes=self._times(t),
+                         columns=rr.Points3D.columns(positions=positions[valid]).partition(valid.astype(int)))
+
+    # ------------------------------------------------------------------ logging
+    def _support(self, rec) -> None:
+        t = self.t
+        hulls, rects = [], {}
+        for side in SIDES:
+            rects[side] = support_rectangle(self.robot, self.pose.soles[side], self.pose.sole_rotations[side])
+            on = self.contact[side]
+            r = rects[side][on]
+            center = r.mean(axis=1)
+            center[:, 2] = LIFT / 2
+            ex = r[:, 1] - r[:, 0]
+            yaw = np.arctan2(ex[:, 1], ex[:, 0])
+            path = f"world/support/{side}"
+            rec.log(path, rr.Boxes3D.from_fields(colors=[SUPPORT[side]], fill_mode=rr.components.FillMode.Solid),
+                    static=True)
+            half = np.tile([self.robot.sole_length / 2, self.robot.sole_width / 2, LIFT / 2], (len(r), 1))
+            rec.send_columns(path, indexes=self._times(t), columns=rr.Boxes3D.columns(
+                centers=center, half_sizes=half,
+                rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=a) for a in yaw],
+            ).partition(on.astype(int)))
+        for k in range(len(t)):
+            pts = np.concatenate([rects[s][k, :, :2] for s in SIDES if self.contact[s][k]] or [np.zeros((0, 2))])
+            hulls.append(on_ground(convex_hull(pts), 1.5 * LIFT) if len(pts) else np.zeros((0, 3)))
+        rec.log("world/support/polygon", rr.LineStrips3D.from_fields(colors=[SUPPORT_POLYGON], radii=[0.004]),
+                static=True)
+        present = [len(h) > 0 for h in hulls]
+        rec.send_columns("world/support/polygon", indexes=self._times(t),
+                         columns=rr.LineStrips3D.columns(strips=[h for h in hulls if len(h)]).partition(
+                             np.array(present, dtype=int)))
+
+    def _log_fall(self, rec) -> None:
+        """An error event at the fall, on the plan's nearest sample."""
+        if not self.validation.walked and self.validation.fall_time is not None:
+            fall = self.validation.fall_time
+            reason = self.validation.fall_reason or "fell"
+            # On the plan's nearest sample (a fall while settling is shown at the plan's end).
+            k = min(int(np.searchsorted(self.t, fall)), len(self.t) - 1)
+            rec.set_time(TIMELINE, duration=np.timedelta64(int(round(self.t[k] * 1e9)), "ns"))
+            rec.log("events", rr.TextLog(f"the simulated robot fell at t = {fall:.3f} s: {reason}",
+                                         level=rr.TextLogLevel.ERROR))
+
+    # ------------------------------------------------------------------ text
+    def summary_markdown(self) -> str:
+        s = self.meta.get("summary", {})
+        lines = [f"## Plan `{Path(self.table.path).name}`", "",
+                 f"- robot: {self.robot.name}, {self.robot.total_mass:.1f} kg",
+                 f"- {len(self.t)} samples, {self.t[-1] - self.t[0]:.2f} s at {self.table.dt * 1e3:g} ms"]
+        if "method" in self.meta:
+            lines.append(f"- method: {self.meta['method']}")
+        if "max_zmp_error_m" in s:
+            lines.append(f"- max |planned ZMP - desired ZMP|: {s['max_zmp_error_m']:.2e} m")
+        lines += ["", self.LEGEND]
+        if self.validation is not None:
+            v = self.validation.summary
+            lines += ["", "## Validation (MuJoCo)", "",
+                      f"- walked: **{'yes' if self.validation.walked else 'no'}**"]
+            if not self.validation.walked:
+                val = self.validation
+                lines.append(f"- fell at t = {val.fall_time} s: {val.fall_reason}"
+                             + (f" ({val.fall_message})" if val.fall_message else ""))
+            for key, value in (v.get("metrics") or {}).items():
+                if isinstance(value, dict):  # per joint: too long for the panel
+                    lines.append(f"- {key}: per joint, in validation.json")
+                else:
+                    lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
+        return "\n".join(lines) + "\n"
