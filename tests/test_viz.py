@@ -352,3 +352,29 @@ def test_each_viz_module_imports_alone_in_a_fresh_interpreter(module):
 
     proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+# ---------------------------------------------------------------------- what the figures show
+def test_fig5_legends_cover_no_data(default_plan, monkeypatch, tmp_path):
+    from viz_checks import check_fig5_legends, drawn_figures, first_apex
+    from walkgen.viz.figures import _PlanData, fig5_prescribed_motions
+
+    table = read_plan_csv(default_plan[1])
+    [fig] = drawn_figures(monkeypatch, fig5_prescribed_motions, table, tmp_path / "fig5.png")
+    check_fig5_legends(fig, first_apex(table, _PlanData(table).pose))
+
+
+def test_validation_base_shows_the_pitch_in_radians(default_plan, fake_validation, monkeypatch, tmp_path):
+    from viz_checks import drawn_figures
+    from walkgen.viz.figures import validation_base
+    from walkgen.viz.kinematics import base_pitch
+    from walkgen.viz.trace import read_validation
+
+    table, validation = read_plan_csv(default_plan[1]), read_validation(fake_validation)
+    [fig] = drawn_figures(monkeypatch, validation_base, table, validation, tmp_path / "base.png")
+    pitch_axes = fig.axes[1]
+    assert "[rad]" in pitch_axes.get_ylabel() and "deg" not in pitch_axes.get_ylabel()
+    simulated = [ln for ln in pitch_axes.lines if ln.get_label() == "simulated (MuJoCo)"][0]
+    expected = base_pitch(validation.trace)
+    assert np.ptp(expected) > 1e-3  # the fake replay pitches, so degrees would differ
+    assert np.allclose(simulated.get_ydata(), expected)

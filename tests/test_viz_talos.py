@@ -371,3 +371,29 @@ def test_main_job_with_talos(tmp_path):
     rrd = _Rrd(out / "walk.rrd")
     assert rrd.under("/world/planned/robot/visual_geometries/") and rrd.under("/world/simulated/robot/")
     assert "on talos" in proc.stderr
+
+
+def test_talos_fig5_legends_cover_no_data(short_talos_plan, monkeypatch, tmp_path):
+    from viz_checks import check_fig5_legends, drawn_figures, first_apex
+    from walkgen.viz.figures import _PlanData, fig5_prescribed_motions
+
+    table = read_plan_csv(short_talos_plan[1])
+    [fig] = drawn_figures(monkeypatch, fig5_prescribed_motions, table, tmp_path / "fig5.png")
+    check_fig5_legends(fig, first_apex(table, _PlanData(table).pose))
+
+
+def test_talos_validation_base_shows_roll_and_pitch_in_radians(short_talos_plan, fake_talos_validation, monkeypatch,
+                                                               tmp_path):
+    from viz_checks import drawn_figures
+    from walkgen.viz.figures import validation_base
+    from walkgen.viz.kinematics import base_rpy
+    from walkgen.viz.trace import read_validation
+
+    table, validation = read_plan_csv(short_talos_plan[1]), read_validation(fake_talos_validation)
+    [fig] = drawn_figures(monkeypatch, validation_base, table, validation, tmp_path / "base.png")
+    axes = fig.axes[1]
+    assert axes.get_ylabel() == "base roll, pitch [rad]"
+    lines = {ln.get_label(): ln for ln in axes.lines}
+    rpy = base_rpy(validation.trace)
+    assert np.allclose(lines["simulated roll (MuJoCo)"].get_ydata(), rpy[:, 0])
+    assert np.allclose(lines["simulated pitch (MuJoCo)"].get_ydata(), rpy[:, 1])

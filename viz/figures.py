@@ -149,6 +149,13 @@ def _status(validation: Validation) -> str:
     return f"simulation: FELL{when} ({reason})"
 
 
+def _headroom(ax, fraction: float = 0.3) -> None:
+    """Raise the top of the y range so that the data fill only the lower ``1 - fraction`` of the axes,
+    leaving the top band free for the legend."""
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, lo + (hi - lo) / (1.0 - fraction))
+
+
 def _finish(ax, ylabel: str, xlabel: str | None = "time t [s]", legend: bool = True, loc: str = "best") -> None:
     ax.set_ylabel(ylabel)
     if xlabel:
@@ -200,6 +207,7 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
     axes[0, 1].set_title("(b) feet, height")
     axes[1, 0].set_title("(c) hip, height")
     axes[1, 1].set_title("(d) hip and feet, pitch")
+    _headroom(axes[0, 1])  # the legend sits above the swing apexes, not on the first one
     _finish(axes[0, 0], "$x$ [m]", xlabel=None, loc="upper left")
     _finish(axes[0, 1], "height $z$ [m]", xlabel=None, loc="upper left")
     _finish(axes[1, 0], "height $z$ [m]")
@@ -315,17 +323,17 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
     a, b = axes[0, 0], axes[1, 0]
     a.plot(data.t, table.get("base_z"), color=PLANNED, lw=1.8, label="planned")
     a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
-    b.plot(data.t, np.degrees(base_pitch(table)), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
-    b.plot(tr.t, np.degrees(base_pitch(tr)), color=SIMULATED, lw=1.2,
+    b.plot(data.t, base_pitch(table), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
+    b.plot(tr.t, base_pitch(tr), color=SIMULATED, lw=1.2,
            label="simulated (MuJoCo)" if data.planar else "simulated pitch (MuJoCo)")
     if not data.planar:
-        b.plot(data.t, np.degrees(base_rpy(table)[:, 0]), color=PLANNED, lw=1.0, ls="--", label="planned roll")
-        b.plot(tr.t, np.degrees(base_rpy(tr)[:, 0]), color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
+        b.plot(data.t, base_rpy(table)[:, 0], color=PLANNED, lw=1.0, ls="--", label="planned roll")
+        b.plot(tr.t, base_rpy(tr)[:, 0], color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
     _mark_fall(validation, [a, b], data.t[-1])
     what = "base height and pitch" if data.planar else "base height, roll and pitch"
     a.set_title(f"Validation: {what}, planned against simulated  ({_status(validation)})")
     _finish(a, "base height $z$ [m]", xlabel=None)
-    _finish(b, "base pitch $\\theta_1$ [deg]" if data.planar else "base roll, pitch [deg]")
+    _finish(b, "base pitch $\\theta_1$ [rad]" if data.planar else "base roll, pitch [rad]")
     return _save(fig, path)
 
 
