@@ -15,6 +15,7 @@ from walkgen.models.description import SIDES
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
+from viz_checks import check_fig7_size
 
 # ---------------------------------------------------------------------- fixtures
 def _fake_validation(plan_csv, folder, fall_time=None, of=None):
@@ -194,7 +195,10 @@ def _check_figures(paths, with_validation):
 
     for name, path in paths.items():
         width, height, distinct, _ = _png(path)
-        assert (width, height) == pixel_size(name, with_validation), name
+        if name == "fig7":  # the width is fitted to the walk
+            check_fig7_size(width, height, with_validation)
+        else:
+            assert (width, height) == pixel_size(name, with_validation), name
         assert distinct > 50, f"{name}: only {distinct} distinct pixel values, looks blank"
 
 
@@ -378,3 +382,15 @@ def test_validation_base_shows_the_pitch_in_radians(default_plan, fake_validatio
     expected = base_pitch(validation.trace)
     assert np.ptp(expected) > 1e-3  # the fake replay pitches, so degrees would differ
     assert np.allclose(simulated.get_ydata(), expected)
+
+
+def test_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(default_plan, fake_validation, monkeypatch,
+                                                                      tmp_path):
+    from viz_checks import check_fig7_layout, drawn_figures
+    from walkgen.viz.figures import fig7_stick_diagram
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(default_plan[1])
+    for validation in (None, read_validation(fake_validation)):
+        [fig] = drawn_figures(monkeypatch, fig7_stick_diagram, table, tmp_path / "fig7.png", validation)
+        check_fig7_layout(fig)

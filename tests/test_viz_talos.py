@@ -21,6 +21,7 @@ from walkgen.models.talos import talos_files
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
+from viz_checks import check_fig7_size
 
 FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
 
@@ -343,7 +344,10 @@ def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validat
     assert set(paths) == set(FIGURES)
     for name, path in paths.items():
         pixels = matplotlib.image.imread(path)
-        assert pixels.shape[1::-1] == pixel_size(name, True, planar=False), name
+        if name == "fig7":  # the width is fitted to the walk
+            check_fig7_size(pixels.shape[1], pixels.shape[0], True, planar=False)
+        else:
+            assert pixels.shape[1::-1] == pixel_size(name, True, planar=False), name
         rgba = np.round(pixels * 255).astype(np.uint8).reshape(-1, pixels.shape[2])
         packed = rgba[:, :3].astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], np.uint32)
         assert len(np.unique(packed)) > 50, f"{name}: few distinct colours, looks blank"
@@ -397,3 +401,15 @@ def test_talos_validation_base_shows_roll_and_pitch_in_radians(short_talos_plan,
     rpy = base_rpy(validation.trace)
     assert np.allclose(lines["simulated roll (MuJoCo)"].get_ydata(), rpy[:, 0])
     assert np.allclose(lines["simulated pitch (MuJoCo)"].get_ydata(), rpy[:, 1])
+
+
+def test_talos_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(short_talos_plan, fake_talos_validation,
+                                                                            monkeypatch, tmp_path):
+    from viz_checks import check_fig7_layout, drawn_figures
+    from walkgen.viz.figures import fig7_stick_diagram
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(short_talos_plan[1])
+    [fig] = drawn_figures(monkeypatch, fig7_stick_diagram, table, tmp_path / "fig7.png",
+                          read_validation(fake_talos_validation))
+    check_fig7_layout(fig)

@@ -63,3 +63,26 @@ def first_apex(table, pose) -> tuple:
     end = swing[np.flatnonzero(np.diff(swing) > 1)[0]] if np.any(np.diff(swing) > 1) else swing[-1]
     k = swing[0] + int(np.argmax(z[swing[0]:end + 1]))
     return float(t[k]), float(z[k])
+
+
+def check_fig7_size(width: int, height: int, with_validation: bool, planar: bool = True) -> None:
+    """Fig. 7 in pixels: the nominal height, a width within the fitted bounds."""
+    from walkgen.viz.figures import DPI, FIG7_MAX_FACTOR, FIG7_MIN_WIDTH, pixel_size
+
+    nominal_w, nominal_h = pixel_size("fig7", with_validation, planar)
+    assert height == nominal_h
+    assert round(FIG7_MIN_WIDTH * DPI) <= width <= round(FIG7_MAX_FACTOR * nominal_w), width
+
+
+def check_fig7_layout(fig) -> None:
+    """Fig. 7's panels fill the figure's width (cropped to the walk), and its legend covers
+    no panel (so it covers no robot)."""
+    fig_box = fig.bbox
+    panels = [ax for ax in fig.axes if ax.get_aspect() == 1.0]
+    assert panels
+    filled = sum(ax.get_window_extent().width for ax in panels) / fig_box.width
+    assert filled > 0.7, f"the panels fill only {filled:.0%} of the figure's width"
+    [legend] = fig.legends
+    box = legend.get_window_extent()
+    for ax in panels:
+        assert not box.overlaps(ax.get_window_extent()), "the legend lies on a panel"

@@ -39,6 +39,8 @@ FIGURES = {
 }
 #: Figures that need a validation run.
 VALIDATION_FIGURES = ("validation_cop", "validation_base")
+#: Fig. 7's fitted width: at least this [in], at most this factor times its nominal width.
+FIG7_MIN_WIDTH, FIG7_MAX_FACTOR = 4.0, 2.0
 #: Height factor of the figures that get a y panel for 3D plans.
 SPATIAL_HEIGHT = {"fig4": 1.75, "fig6": 1.75, "validation_cop": 1.4}
 
@@ -52,7 +54,11 @@ SINGLE_SUPPORT = "#fff4d6"
 
 def figure_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[float, float]:
     """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation;
-    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller)."""
+    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller).
+
+    Fig. 7 keeps this height, but its width is fitted to the walk's side view (between
+    :data:`FIG7_MIN_WIDTH` inches and :data:`FIG7_MAX_FACTOR` times this width), so that its
+    equal-aspect panels have no empty margins."""
     w, h = FIGURES[name][1]
     return (2 * w if name == "fig7" and with_validation else w), (h if planar else h * SPATIAL_HEIGHT.get(name, 1.0))
 
@@ -276,9 +282,30 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
         hi = max(ax.get_xlim()[1] for ax in axes)
         for ax in axes:  # the same x range, so a fall shows as a shorter walk
             ax.set_xlim(lo, hi)
-    axes[0].legend(loc="upper left", fontsize="small", ncols=3)
+    # Under the panels, off the robot (the trunks fill the top of the panels, the feet the bottom).
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize="small", ncols=3)
     fig.suptitle("Fig. 7  Stick diagram of the biped walking")
+    _fit_width(fig, axes)
     return _save(fig, path)
+
+
+def _fit_width(fig: Figure, axes, max_factor: float = FIG7_MAX_FACTOR, min_width: float = FIG7_MIN_WIDTH) -> None:
+    """Narrow (or widen) ``fig`` so that its equal-aspect panels fill their height: no empty
+    margins beside a tall robot's short walk. The height stays; the width stays within
+    ``min_width`` inches and ``max_factor`` times the nominal width (a long walk then leaves
+    room above and below instead)."""
+    width, height = fig.get_size_inches()
+    for _ in range(2):  # the second pass corrects for the labels the layout moved
+        fig.draw_without_rendering()
+        delta = 0.0
+        for ax in axes:
+            box = ax.get_position(original=True)  # what the layout gives the panel, in figure fractions
+            (x0, x1), (z0, z1) = ax.get_xlim(), ax.get_ylim()
+            needed = box.height * height * (x1 - x0) / (z1 - z0)  # [in] the walk's width at the panel's height
+            delta += needed - box.width * width
+        new = float(np.clip(fig.get_size_inches()[0] + delta, min_width, max_factor * width))
+        fig.set_size_inches(new, height)
+        width = new
 
 
 # ---------------------------------------------------------------------- validation figures
