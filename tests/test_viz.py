@@ -394,3 +394,56 @@ def test_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(default_pla
     for validation in (None, read_validation(fake_validation)):
         [fig] = drawn_figures(monkeypatch, fig7_stick_diagram, table, tmp_path / "fig7.png", validation)
         check_fig7_layout(fig)
+
+
+# ---------------------------------------------------------------------- what the recording shows
+def test_torques_have_one_colour_per_joint(default_plan, fake_validation, tmp_path):
+    from viz_checks import check_torque_colors, read_series
+    from walkgen.viz.recording import record_plan
+    from walkgen.viz.scene import LEG_JOINT_COLORS, SAGITTAL_JOINTS
+
+    _, colors = read_series(record_plan(default_plan[1], fake_validation, tmp_path / "walk.rrd"))
+    legs = {side: [f"{side[0]}_{j}" for j in ("hip", "knee", "ankle")] for side in SIDES}
+    check_torque_colors(colors, legs)
+    # The same colours as a 6-joint leg's hip pitch, knee and ankle pitch (Talos' recording).
+    assert [colors[f"/plots/joint_torques/{j}"][0] for j in legs["left"]] == [LEG_JOINT_COLORS[k]
+                                                                              for k in SAGITTAL_JOINTS]
+
+
+@pytest.mark.parametrize("with_validation", [True, False])
+def test_every_marker_is_explained_and_every_plot_has_labelled_axes(default_plan, fake_validation, tmp_path,
+                                                                   with_validation):
+    from rerun.chunk import RrdReader
+
+    from viz_checks import check_markers_explained, check_plot_views, read_series
+    from walkgen.viz.recording import make_scene, record_plan
+    from walkgen.viz.scene import PLOT_HEIGHT
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(default_plan[1])
+    validation = read_validation(fake_validation) if with_validation else None
+    path = record_plan(default_plan[1], fake_validation, tmp_path / "walk.rrd", with_validation=with_validation)
+    scene = make_scene(table, validation)
+    entities = {str(p) for p in RrdReader(path).store().schema().entity_paths()}
+    summary = scene.summary_markdown()
+    check_markers_explained(scene, entities, summary)
+    values, _ = read_series(path)
+    check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
+
+
+def test_plot_ranges_label_nearly_constant_and_small_series():
+    from viz_checks import labelled_ticks
+    from walkgen.viz.scene import PLOT_HEIGHT, plot_range
+
+    t = np.linspace(0, 9, 901)
+    cases = {"constant base height": np.full_like(t, 0.843), "hip yaw round-off": 2e-17 * np.sin(t),
+             "lateral sway": 0.07 * np.sin(t), "knee": 0.8 + 0.5 * np.sin(t) ** 2, "zero": np.zeros_like(t),
+             "force": 500 * (np.sin(t) > 0)}
+    for name, values in cases.items():
+        lo, hi = plot_range(values, None)
+        assert lo <= values.min() and values.max() <= hi, name
+        assert labelled_ticks(lo, hi, PLOT_HEIGHT) >= 2, (name, lo, hi)
+        assert hi - lo >= 0.02, (name, lo, hi)
+    # Rerun's own fit of a sway of +-0.07 m labels only "0" at this height: the reader's complaint.
+    assert labelled_ticks(-0.07, 0.07, PLOT_HEIGHT) == 1
+    assert plot_range(np.full(3, np.nan)) is None

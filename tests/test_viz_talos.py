@@ -413,3 +413,19 @@ def test_talos_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(short
     [fig] = drawn_figures(monkeypatch, fig7_stick_diagram, table, tmp_path / "fig7.png",
                           read_validation(fake_talos_validation))
     check_fig7_layout(fig)
+
+
+def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_validation, talos_recording):
+    from viz_checks import check_markers_explained, check_plot_views, check_torque_colors, read_series
+    from walkgen.viz.recording import make_scene
+    from walkgen.viz.recording3d import leg_joints
+    from walkgen.viz.scene import PLOT_HEIGHT
+    from walkgen.viz.trace import read_validation
+
+    path, rrd = talos_recording
+    values, colors = read_series(path)
+    check_torque_colors(colors, leg_joints(load_robot("talos")))
+    scene = make_scene(read_plan_csv(short_talos_plan[1]), read_validation(fake_talos_validation))
+    summary = rrd.static["/summary"]["TextDocument:text"][0]
+    check_markers_explained(scene, rrd.entities, summary)
+    check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)

@@ -86,3 +86,99 @@ def check_fig7_layout(fig) -> None:
     box = legend.get_window_extent()
     for ax in panels:
         assert not box.overlaps(ax.get_window_extent()), "the legend lies on a panel"
+
+
+# ---------------------------------------------------------------------- recordings
+def read_series(path) -> tuple[dict, dict]:
+    """(entity -> values of its Scalars, entity -> its static SeriesLines:colors as RGBA tuples)
+    of the recording at ``path``, read back with Rerun's reader."""
+    from rerun.chunk import RrdReader
+
+    values, colors = {}, {}
+    for chunk in RrdReader(path).store().stream().collect().stream():
+        rb = chunk.to_record_batch()
+        entity = str(chunk.entity_path)
+        if chunk.is_static and "SeriesLines:colors" in rb.schema.names:
+            packed = rb.column("SeriesLines:colors")[rb.num_rows - 1].as_py()
+            colors[entity] = [tuple(int(c).to_bytes(4, "big")) for c in packed]
+        elif not chunk.is_static and "Scalars:scalars" in rb.schema.names:
+            rows = [r for r in rb.column("Scalars:scalars").to_pylist() if r]
+            values[entity] = np.concatenate([values.get(entity, np.zeros(0)), np.array(rows, float).ravel()])
+    return values, colors
+
+
+def check_torque_colors(colors: dict, legs: dict) -> None:
+    """Each joint's torque series has its own colour, and the two legs' differ joint by joint."""
+    for side, joints in legs.items():
+        mine = [colors[f"/plots/joint_torques/{j}"][0] for j in joints]
+        assert len(set(mine)) == len(mine), f"{side} leg: joints share a colour: {dict(zip(joints, mine))}"
+    for left, right in zip(legs["left"], legs["right"]):
+        assert colors[f"/plots/joint_torques/{left}"] != colors[f"/plots/joint_torques/{right}"], (left, right)
+
+
+def labelled_ticks(lo: float, hi: float, height: float, spacing: float = 20.0) -> int:
+    """How many y labels Rerun's plot draws on [lo, hi] at ``height`` px: it labels multiples of
+    powers of ten, a power's labels only when they are more than ``spacing`` px apart."""
+    best = 0
+    for k in range(-20, 10):
+        step = 10.0 ** k
+        if height * step / (hi - lo) > spacing:
+            n = int(np.floor(hi / step + 1e-9) - np.ceil(lo / step - 1e-9) + 1)
+            best = max(best, n)
+    return best
+
+
+def time_series_views(blueprint) -> list:
+    """(view, the containers around it, innermost first) for every TimeSeriesView of ``blueprint``."""
+    import rerun.blueprint as rrb
+
+    out = []
+
+    def walk(node, parents):
+        if isinstance(node, rrb.TimeSeriesView):
+            out.append((node, parents))
+        for child in getattr(node, "contents", None) or []:
+            if not isinstance(child, str):
+                walk(child, [node, *parents])
+
+    walk(blueprint.root_container, [])
+    return out
+
+
+def check_plot_views(blueprint, values: dict, height: float) -> None:
+    """Every plot has a y range that holds its series and shows at least two labelled ticks at
+    ``height`` px, and is as wide as its tab (no plots side by side, which hides the time labels)."""
+    import rerun.blueprint as rrb
+
+    views = time_series_views(blueprint)
+    assert views
+    for view, parents in views:
+        name = view.name
+        assert not any(isinstance(p, (rrb.Grid, rrb.Horizontal)) for p in parents[:parents.index(
+            next(p for p in parents if isinstance(p, rrb.Tabs)))]), f"{name}: side by side with another plot"
+        axis = view.properties.get("ScalarAxis")
+        assert axis is not None, f"{name}: no y range"
+        lo, hi = np.asarray(axis.range.as_arrow_array().to_pylist()[0], float)
+        assert labelled_ticks(lo, hi, height) >= 2, f"{name}: [{lo}, {hi}] shows fewer than two y labels"
+        origin = str(view.origin).strip("/")
+        contents = [view.contents] if isinstance(view.contents, str) else list(view.contents)
+        picked = {"/" + c.replace("$origin", origin).strip("/") for c in contents if not c.endswith("/**")}
+        inside = [e for e in values if e.startswith(f"/{origin}/") and (not picked or e in picked)]
+        assert inside, f"{name}: no series under {origin}"
+        for entity in inside:
+            v = values[entity][np.isfinite(values[entity])]
+            assert lo <= v.min() and v.max() <= hi, f"{name}: {entity} leaves the range [{lo}, {hi}]"
+
+
+def check_markers_explained(scene, entities, summary: str) -> None:
+    """Every entity the 3D view draws (under /world) is one the summary text explains, and the
+    centre-of-mass ball is among them."""
+    markers = scene.markers()
+    for entity in entities:
+        if not entity.startswith("/world/"):
+            continue
+        path = entity[1:]
+        explained = [text for paths, text in markers if any(path == p or path.startswith(p + "/") for p in paths)]
+        assert explained, f"{entity} is drawn but the summary does not say what it is"
+        assert all(text in summary for text in explained), entity
+    assert "ball at the height of the centre of mass: the planned centre of mass" in summary

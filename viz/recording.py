@@ -176,16 +176,35 @@ def _spawn_viewer(rec, blueprint) -> None:
 class PlanarScene(Scene):
     """Everything one recording of a planar plan shows, computed once, logged by :meth:`log`."""
 
-    LEGEND = ("Planned robot: blue, thick (right leg lighter); simulated robot: orange, thin, large joint balls; "
-              "in the plots planned is the wide blue line under the simulated orange one. "
-              "Yellow: desired ZMP, blue dot: planned ZMP, orange dot: measured CoP, purple: CoM on the ground, "
-              "green: support areas and polygon.")
+    MARKERS = (
+        (("world/planned/trunk", "world/planned/left_leg", "world/planned/right_leg", "world/planned/joints"),
+         "blue thick links, blue joint balls: the planned robot (its right leg lighter)", False),
+        (("world/planned/com",), "blue ball at the height of the centre of mass: the planned centre of mass (CoM)",
+         False),
+        (("world/planned/com_ground",), "purple dot on the ground: the planned CoM's ground projection", False),
+        (("world/zmp/desired",), "yellow dot on the ground: the desired ZMP", False),
+        (("world/zmp/planned",), "small blue dot on the ground: the planned ZMP", False),
+        (("world/support/left", "world/support/right"),
+         "green areas: each foot's support area while it is on the ground (the right foot's lighter)", False),
+        (("world/support/polygon",), "dark green outline: the support polygon (the hull of the support areas)",
+         False),
+        (("world/ground",), "grey box: the ground", False),
+        (("world/simulated/trunk", "world/simulated/left_leg", "world/simulated/right_leg", "world/simulated/joints"),
+         "orange thin links, large orange joint balls: the simulated robot (MuJoCo; its right leg lighter)", True),
+        (("world/simulated/com",), "orange ball at the height of the centre of mass: the simulated CoM", True),
+        (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
+         "ground projection", True),
+        (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
+    )
+    LEGEND = ("In the plots planned is the wide blue line under the simulated orange one; the joint torques have "
+              "one colour per joint (hip, knee, ankle), the right leg's a lighter shade of the left's.")
 
     def __init__(self, table, validation: Validation | None):
         self._setup(table, validation)
         self.pose = stick_pose(self.robot, table.q())
         self.contact = contacts(table, self.pose)
         self.joint_names = list(table.coordinate_names[3:])
+        self.legs = {side: [j for j in self.joint_names if j.startswith(side[0] + "_")] for side in SIDES}
         self.sim_pose = None
         if self.sim is not None:
             self.sim_pose = stick_pose(self.robot, np.column_stack([self.sim[n] for n in table.coordinate_names]))
@@ -253,8 +272,7 @@ class PlanarScene(Scene):
             self._series(rec, f"plots/joint_angles/{j}/simulated", ts, tr.get(j), simulated, f"{j} simulated [rad]")
             tau = tr.get(f"tau_{j}")
             if tau is not None:
-                color = SIDE_SERIES["left" if j.startswith("l_") else "right"]
-                self._series(rec, f"plots/joint_torques/{j}", ts, tau, color, f"{j} torque [N m]")
+                self._series(rec, f"plots/joint_torques/{j}", ts, tau, self._torque_color(j), f"{j} torque [N m]")
         for side in SIDES:
             self._series(rec, f"plots/contact_force/{side}", ts, tr.get(f"fz_{side}"), SIDE_SERIES[side],
                          f"{side} foot Fz [N]")
@@ -270,19 +288,20 @@ class PlanarScene(Scene):
                                 eye_up=[0.0, 0.0, 1.0])
         scene3d = rrb.Spatial3DView(origin="world", name="walk: planned (blue) and simulated (orange)",
                                     eye_controls=eye)
+        table, sim = self.table, self._sim
         overview = rrb.Vertical(
-            rrb.TimeSeriesView(origin="plots/base_x", name="Fig. 6: base x, x1 [m]"),
-            rrb.TimeSeriesView(origin="plots/zmp_x", name="ZMP x: desired, planned, measured CoP [m]"),
+            self._view("plots/base_x", "Fig. 6: base x, x1 [m]", table.get("base_x"), sim("base_x")),
+            self._view("plots/zmp_x", "ZMP x: desired, planned, measured CoP [m]", table.get("zmp_ref_x"),
+                       table.get("zmp_x"), sim("cop_x")),
             name="base x and ZMP")
-        joints = rrb.Grid(*(rrb.TimeSeriesView(origin=f"plots/joint_angles/{j}", name=f"{j} [rad]")
-                            for j in self.joint_names), grid_columns=2, name="joint angles")
-        tabs = [overview, joints]
+        tabs = [overview, *self._joint_angle_tabs()]
         if self.validation is not None:
-            tabs.append(rrb.TimeSeriesView(origin="plots/joint_torques", name="joint torques (simulated) [N m]"))
+            tabs.append(self._view("plots/joint_torques", "joint torques (simulated) [N m]",
+                                   *(sim(f"tau_{j}") for j in self.joint_names)))
         tabs.append(rrb.Vertical(
-            rrb.TimeSeriesView(origin="plots/base_z", name="base height [m]"),
-            rrb.TimeSeriesView(origin="plots/base_pitch", name="base pitch [rad]"),
-            *([rrb.TimeSeriesView(origin="plots/contact_force", name="foot normal force [N]")]
+            self._view("plots/base_z", "base height [m]", table.get("base_z"), sim("base_z")),
+            self._view("plots/base_pitch", "base pitch [rad]", table.get("base_pitch"), sim("base_pitch")),
+            *([self._view("plots/contact_force", "foot normal force [N]", sim("fz_left"), sim("fz_right"))]
               if self.validation is not None else []),
             name="base and contact"))
         left = rrb.Vertical(scene3d, rrb.TextDocumentView(origin="summary", name="summary"), row_shares=[3, 1])

@@ -47,9 +47,6 @@ from walkgen.viz.trace import Validation
 
 #: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
 SIMULATED_TINT = (230, 110, 0, 110)
-#: One colour per joint of a leg (hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll for Talos).
-LEG_JOINT_COLORS = ((31, 119, 180, 255), (255, 127, 14, 255), (44, 160, 44, 255), (214, 39, 40, 255),
-                    (148, 103, 189, 255), (140, 86, 75, 255))
 #: [m] point radii of the paths in the view of the ground from above (thinner than the markers
 #: of the 3D view, so that the paths drawn over each other stay apart).
 TRAIL_RADII = {"planned/com_ground": 0.006, "zmp/desired": 0.009, "zmp/planned": 0.006, "cop/measured": 0.003,
@@ -105,10 +102,31 @@ def leg_joints(robot) -> dict:
 class SpatialScene(Scene):
     """A 3D plan (and its replay): the robot's meshes placed by forward kinematics at every sample."""
 
-    LEGEND = ("Planned robot: the URDF's meshes in their own colours; simulated robot: the same meshes, "
-              "translucent orange (where the two agree the planned robot shows through). In the plots planned is "
-              "the wide blue line under the simulated orange one. Yellow: desired ZMP, blue dot: planned ZMP, "
-              "orange dot: measured CoP, purple: CoM on the ground, green: the soles' support areas and polygon.")
+    MARKERS = (
+        (("world/planned/robot", "world/planned/tf"), "the URDF's meshes in their own colours: the planned robot",
+         False),
+        (("world/planned/com",), "blue ball at the height of the centre of mass: the planned centre of mass (CoM)",
+         False),
+        (("world/planned/com_ground",), "purple dot on the ground: the planned CoM's ground projection", False),
+        (("world/zmp/desired",), "yellow dot on the ground: the desired ZMP", False),
+        (("world/zmp/planned",), "small blue dot on the ground: the planned ZMP", False),
+        (("world/support/left", "world/support/right"),
+         "green areas: each sole's support area while it is on the ground (the right sole's lighter)", False),
+        (("world/support/polygon",), "dark green outline: the support polygon (the hull of the support areas)",
+         False),
+        (("world/ground",), "grey box: the ground", False),
+        (("world/simulated/robot", "world/simulated/tf"),
+         "the same meshes, translucent orange: the simulated robot (MuJoCo; where the two agree the planned "
+         "robot shows through)", True),
+        (("world/simulated/com",), "orange ball at the height of the centre of mass: the simulated CoM", True),
+        (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
+         "ground projection", True),
+        (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
+    )
+    LEGEND = ("The view of the ground from above leaves the robots out and draws every footprint and the ZMP, "
+              "CoP and CoM paths up to the time cursor. In the plots planned is the wide blue line under the "
+              "simulated orange one; the joint torques have one colour per joint, the right leg's a lighter shade "
+              "of the left's.")
 
     def __init__(self, table, validation: Validation | None):
         self._setup(table, validation)
@@ -191,12 +209,11 @@ class SpatialScene(Scene):
             self._series(rec, f"plots/zmp_{axis}/measured_cop", ts, cop[:, k], COP_MEASURED,
                          f"measured CoP {axis} [m]")
         for side in SIDES:
-            for k, j in enumerate(self.legs[side]):
+            for j in self.legs[side]:
                 self._series(rec, f"plots/joint_angles/{j}/simulated", ts, tr[j], simulated, f"{j} simulated [rad]")
                 tau = tr.get(f"tau_{j}")
                 if tau is not None:
-                    color = LEG_JOINT_COLORS[k % len(LEG_JOINT_COLORS)]
-                    self._series(rec, f"plots/joint_torques/{j}", ts, tau, color, f"{j} torque [N m]")
+                    self._series(rec, f"plots/joint_torques/{j}", ts, tau, self._torque_color(j), f"{j} torque [N m]")
             self._series(rec, f"plots/contact_force/{side}", ts, tr["fz_" + side], SIDE_SERIES[side],
                          f"{side} foot Fz [N]")
         self._log_fall(rec)
@@ -223,25 +240,28 @@ class SpatialScene(Scene):
             eye_controls=above, line_grid=False,
             time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                              end=rrb.TimeRangeBoundary.cursor_relative()))
+        table, sim = self.table, self._sim
+        rpy = base_rpy(table)
+        sim_rpy = base_rpy(self.sim) if self.sim is not None else np.full((1, 3), np.nan)
+        zmp = {a: (table.get(f"zmp_ref_{a}"), table.get(f"zmp_{a}"), sim(f"cop_{a}")) for a in "xy"}
         overview = rrb.Vertical(
-            rrb.TimeSeriesView(origin="plots/base_x", name="base x [m]"),
-            rrb.TimeSeriesView(origin="plots/base_y", name="base y [m]"),
-            rrb.TimeSeriesView(origin="plots/zmp_x", name="ZMP x: desired, planned, measured CoP [m]"),
-            rrb.TimeSeriesView(origin="plots/zmp_y", name="ZMP y: desired, planned, measured CoP [m]"),
+            self._view("plots/base_x", "base x [m]", table.get("base_x"), sim("base_x")),
+            self._view("plots/base_y", "base y [m]", table.get("base_y"), sim("base_y")),
+            self._view("plots/zmp_x", "ZMP x: desired, planned, measured CoP [m]", *zmp["x"]),
+            self._view("plots/zmp_y", "ZMP y: desired, planned, measured CoP [m]", *zmp["y"]),
             name="base and ZMP")
-        joints = rrb.Grid(*(rrb.TimeSeriesView(origin=f"plots/joint_angles/{j}", name=f"{j} [rad]")
-                            for j in self.joint_names), grid_columns=2, name="leg joint angles")
-        tabs = [overview, joints]
+        tabs = [overview, *self._joint_angle_tabs()]
         if self.validation is not None:
             tabs.append(rrb.Vertical(*(
-                rrb.TimeSeriesView(origin="plots/joint_torques", contents=[f"$origin/{j}" for j in self.legs[side]],
-                                   name=f"{side} leg torques (simulated) [N m]") for side in SIDES),
+                self._view("plots/joint_torques", f"{side} leg torques (simulated) [N m]",
+                           *(sim(f"tau_{j}") for j in self.legs[side]),
+                           contents=[f"$origin/{j}" for j in self.legs[side]]) for side in SIDES),
                 name="leg joint torques"))
         tabs.append(rrb.Vertical(
-            rrb.TimeSeriesView(origin="plots/base_z", name="base height [m]"),
-            rrb.TimeSeriesView(origin="plots/base_roll", name="base roll [rad]"),
-            rrb.TimeSeriesView(origin="plots/base_pitch", name="base pitch [rad]"),
-            *([rrb.TimeSeriesView(origin="plots/contact_force", name="foot normal force [N]")]
+            self._view("plots/base_z", "base height [m]", table.get("base_z"), sim("base_z")),
+            self._view("plots/base_roll", "base roll [rad]", rpy[:, 0], sim_rpy[:, 0]),
+            self._view("plots/base_pitch", "base pitch [rad]", rpy[:, 1], sim_rpy[:, 1]),
+            *([self._view("plots/contact_force", "foot normal force [N]", sim("fz_left"), sim("fz_right"))]
               if self.validation is not None else []),
             name="base and contact"))
         left = rrb.Vertical(scene3d, rrb.Horizontal(ground, rrb.TextDocumentView(origin="summary", name="summary")),

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from walkgen.models.description import SIDES
 from walkgen.viz.kinematics import robot_for_plan, support_rectangle
@@ -29,6 +30,15 @@ GROUND = (200, 200, 200, 255)
 SUPPORT = {"left": (60, 160, 60, 110), "right": (150, 200, 60, 110)}
 SUPPORT_POLYGON = (40, 120, 40, 255)
 SIDE_SERIES = {"left": (44, 160, 44, 255), "right": (214, 39, 40, 255)}  # per-leg series (forces)
+#: One colour per joint of a 6-joint leg, root to foot (Talos: hip yaw, hip roll, hip pitch, knee,
+#: ankle pitch, ankle roll); see :func:`leg_joint_color`.
+LEG_JOINT_COLORS = ((148, 103, 189, 255), (255, 127, 14, 255), (31, 119, 180, 255), (214, 39, 40, 255),
+                    (44, 160, 44, 255), (140, 86, 75, 255))
+#: The colours of a 3-joint (planar) leg's hip, knee and ankle: those of the 6-joint leg's
+#: hip pitch, knee and ankle pitch, so that a joint has the same colour in both recordings.
+SAGITTAL_JOINTS = (2, 3, 4)
+#: How far the right leg's series are lightened towards white (the left leg's are the full colour).
+RIGHT_SHADE = 0.5
 ZMP_DESIRED = (240, 190, 0, 255)  # yellow: reads on the grey ground and on the viewer's dark plots
 ZMP_PLANNED = (31, 119, 180, 255)
 COP_MEASURED = (230, 110, 0, 255)
@@ -64,6 +74,60 @@ def on_ground(xy: np.ndarray, lift: float = LIFT) -> np.ndarray:
     return np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), lift)])
 
 
+def leg_joint_color(k: int, n: int, side: str) -> tuple:
+    """RGBA of the series of joint ``k`` (root to foot) of a leg of ``n`` joints on ``side``: one
+    colour per joint (:data:`LEG_JOINT_COLORS`), the right leg's a lighter shade of the left's."""
+    index = SAGITTAL_JOINTS[k] if n == len(SAGITTAL_JOINTS) else k % len(LEG_JOINT_COLORS)
+    rgba = np.array(LEG_JOINT_COLORS[index], float)
+    if side == "right":
+        rgba[:3] += RIGHT_SHADE * (255.0 - rgba[:3])
+    return tuple(int(round(c)) for c in rgba)
+
+
+#: [px] Rerun's plots label the y axis at multiples of powers of ten only, a power's labels only
+#: when they are more than :data:`Y_LABEL_SPACING` px apart; :func:`plot_range` is made for
+#: plots this many pixels high (the leg joint-angle tabs hold six plots one under the other).
+PLOT_HEIGHT = 150.0
+Y_LABEL_SPACING = 20.0
+
+
+def plot_range(*series, min_span: float = 0.02, pad: float = 0.05) -> tuple[float, float] | None:
+    """A y range for a plot of ``series`` (arrays; None and NaNs ignored) on which Rerun labels at
+    least two ticks even when the plot is only :data:`PLOT_HEIGHT` pixels high.
+
+    Rerun's automatic range fits the data, and its labels fall on multiples of powers of ten: a
+    sway of +-0.07 m on a small plot shows the single label "0", and a constant series (a plan's
+    base height, Talos' hip yaw at 1e-17 rad) gets a range of round-off. Here a series flatter
+    than 1e-6 is given ``min_span`` around its value; the range is the data's, padded by ``pad``,
+    and when it holds fewer than two multiples of the finest power of ten whose labels fit, it is
+    extended to the nearest ones. None when there is no finite value.
+    """
+    values = np.concatenate([np.ravel(np.asarray(v, float)) for v in series if v is not None] or [np.zeros(0)])
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return None
+    lo, hi = float(values.min()), float(values.max())
+    if hi - lo < 1e-6:
+        mid = (lo + hi) / 2
+        lo, hi = mid - min_span / 2, mid + min_span / 2
+    margin = pad * (hi - lo)
+    lo, hi = lo - margin, hi + margin
+    most = PLOT_HEIGHT / Y_LABEL_SPACING - 1  # intervals between labels that still fit, with room to spare
+    step = 10.0 ** np.floor(np.log10(hi - lo))
+    while True:
+        first, last = np.ceil(lo / step - 1e-9), np.floor(hi / step + 1e-9)  # multiples of step within
+        if last > first:
+            a, b = lo, hi
+        elif last == first:  # one: add the nearer neighbour
+            t = first * step
+            a, b = (t - step - margin, hi) if lo - (t - step) < (t + step) - hi else (lo, t + step + margin)
+        else:  # none: the two around the data
+            a, b = last * step - margin, first * step + margin
+        if (b - a) / step <= most:
+            return float(a), float(b)
+        step *= 10.0
+
+
 def time_columns(t: np.ndarray) -> list:
     """The index columns of samples at times ``t`` [s] on :data:`TIMELINE`."""
     # Whole nanoseconds, rounded (Rerun truncates float seconds: 0.015 s would become 14999999 ns).
@@ -74,10 +138,14 @@ def time_columns(t: np.ndarray) -> list:
 class Scene:
     """What a recording of a plan (and of its replay) logs in the same way for either kind of plan.
 
-    Subclasses compute the robot's poses (``self.pose``, ``self.sim_pose``), ``self.contact`` and
-    ``self.joint_names``, and define ``log``, ``blueprint`` and :attr:`LEGEND`.
+    Subclasses compute the robot's poses (``self.pose``, ``self.sim_pose``), ``self.contact``,
+    ``self.joint_names`` and ``self.legs`` (side -> that leg's joints, root to foot), and define
+    ``log``, ``blueprint``, :attr:`MARKERS` and :attr:`LEGEND`.
     """
 
+    #: What the 3D view draws, for the summary: (entity paths, what they show, only with a validation).
+    MARKERS: tuple = ()
+    #: How to read the plots, for the summary.
     LEGEND = ""
 
     def _setup(self, table, validation: Validation | None) -> None:
@@ -112,6 +180,14 @@ class Scene:
         rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[radius]), static=True)
         rec.send_columns(path, indexes=self._times(t),
                          columns=rr.Points3D.columns(positions=positions[valid]).partition(valid.astype(int)))
+
+    def _sim(self, name: str):
+        """The replay's column ``name`` within the plan's horizon (None without a validation)."""
+        return None if self.sim is None else self.sim.get(name)
+
+    def _torque_color(self, joint: str) -> tuple:
+        side = next(s for s in SIDES if joint in self.legs[s])
+        return leg_joint_color(self.legs[side].index(joint), len(self.legs[side]), side)
 
     # ------------------------------------------------------------------ logging
     def _support(self, rec) -> None:
@@ -164,7 +240,7 @@ class Scene:
             lines.append(f"- method: {self.meta['method']}")
         if "max_zmp_error_m" in s:
             lines.append(f"- max |planned ZMP - desired ZMP|: {s['max_zmp_error_m']:.2e} m")
-        lines += ["", self.LEGEND]
+        lines += ["", "**In the 3D view**", "", *(f"- {text}" for _, text in self.markers()), "", self.LEGEND]
         if self.validation is not None:
             v = self.validation.summary
             lines += ["", "## Validation (MuJoCo)", "",
@@ -179,3 +255,21 @@ class Scene:
                 else:
                     lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
         return "\n".join(lines) + "\n"
+
+    def markers(self) -> list[tuple[tuple[str, ...], str]]:
+        """(entity paths, what they show) of everything this recording's 3D view draws."""
+        return [(paths, text) for paths, text, with_validation in self.MARKERS
+                if not with_validation or self.validation is not None]
+
+    # ------------------------------------------------------------------ layout
+    def _view(self, origin: str, name: str, *series, **kwargs) -> rrb.TimeSeriesView:
+        """A time-series view whose y range (:func:`plot_range` of ``series``) has labelled ticks."""
+        span = plot_range(*series)
+        return rrb.TimeSeriesView(origin=origin, name=name, axis_y=None if span is None else rrb.ScalarAxis(range=span),
+                                  **kwargs)
+
+    def _joint_angle_tabs(self) -> list:
+        """One tab per leg, its joints' angles one under the other: each plot is as wide as the
+        tab, wide enough for Rerun to label the time axis (a label needs 60 px per tick)."""
+        return [rrb.Vertical(*(self._view(f"plots/joint_angles/{j}", f"{j} [rad]", self.table.get(j), self._sim(j))
+                               for j in self.legs[side]), name=f"{side} leg joint angles") for side in SIDES]
