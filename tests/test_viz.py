@@ -447,3 +447,14 @@ def test_plot_ranges_label_nearly_constant_and_small_series():
     # Rerun's own fit of a sway of +-0.07 m labels only "0" at this height: the reader's complaint.
     assert labelled_ticks(-0.07, 0.07, PLOT_HEIGHT) == 1
     assert plot_range(np.full(3, np.nan)) is None
+
+
+def test_no_legend_covers_data_in_any_figure(default_plan, fell_validation, monkeypatch, tmp_path):
+    from viz_checks import check_no_legend_covers_data, drawn_figures
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.trace import read_validation
+
+    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(default_plan[1]), tmp_path,
+                         read_validation(fell_validation))
+    assert len(figs) == 6
+    check_no_legend_covers_data(figs)

@@ -429,3 +429,14 @@ def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_valida
     summary = rrd.static["/summary"]["TextDocument:text"][0]
     check_markers_explained(scene, rrd.entities, summary)
     check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
+
+
+def test_no_legend_covers_data_in_any_talos_figure(short_talos_plan, fake_talos_validation, monkeypatch, tmp_path):
+    from viz_checks import check_no_legend_covers_data, drawn_figures
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.trace import read_validation
+
+    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(short_talos_plan[1]), tmp_path,
+                         read_validation(fake_talos_validation))
+    assert len(figs) == 6
+    check_no_legend_covers_data(figs)

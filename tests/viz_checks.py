@@ -182,3 +182,13 @@ def check_markers_explained(scene, entities, summary: str) -> None:
         assert explained, f"{entity} is drawn but the summary does not say what it is"
         assert all(text in summary for text in explained), entity
     assert "ball at the height of the centre of mass: the planned centre of mass" in summary
+
+
+def check_no_legend_covers_data(figs) -> None:
+    """No axes legend of any figure covers a point of that axes' lines."""
+    for fig in figs:
+        for ax in fig.axes:
+            hidden = points_under_legend(ax)
+            what = fig.get_suptitle() or fig.axes[0].get_title()
+            assert not len(hidden), f"{what!r}, axes {ax.get_title() or ax.get_ylabel()!r}: the legend covers " \
+                                    f"{len(hidden)} points, e.g. {hidden[0]}"

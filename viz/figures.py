@@ -107,9 +107,43 @@ def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
+    _clear_legends(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
     return path
+
+
+def _legend_covers_data(ax) -> bool:
+    """Whether ``ax``'s legend box covers a point of one of its lines (as laid out last)."""
+    box = ax.get_legend().get_window_extent()
+    for line in ax.lines:
+        xy = np.asarray(line.get_xydata(), float).reshape(-1, 2)
+        px = ax.transData.transform(xy[np.all(np.isfinite(xy), axis=1)])
+        if np.any((px[:, 0] >= box.x0) & (px[:, 0] <= box.x1) & (px[:, 1] >= box.y0) & (px[:, 1] <= box.y1)):
+            return True
+    return False
+
+
+def _clear_legends(fig: Figure, tries: int = 2) -> None:
+    """Move every axes legend off the plotted lines: first by leaving room at the top of the axes
+    (:func:`_headroom`, at most ``tries`` times), then, if it still covers data, outside the axes
+    on the right."""
+    legends = [ax for ax in fig.axes if ax.get_legend() is not None]
+    if not legends:
+        return
+    for _ in range(tries):
+        fig.draw_without_rendering()
+        covering = [ax for ax in legends if _legend_covers_data(ax)]
+        if not covering:
+            return
+        for ax in covering:
+            _headroom(ax, 0.25)
+    fig.draw_without_rendering()
+    for ax in legends:
+        if _legend_covers_data(ax):
+            old = ax.get_legend()
+            ax.legend(old.legend_handles, [t.get_text() for t in old.get_texts()], loc="upper left",
+                      bbox_to_anchor=(1.01, 1.0), fontsize="small", framealpha=0.9)
 
 
 def _spans(mask: np.ndarray, t: np.ndarray):
@@ -295,6 +329,9 @@ def _fit_width(fig: Figure, axes, max_factor: float = FIG7_MAX_FACTOR, min_width
     ``min_width`` inches and ``max_factor`` times the nominal width (a long walk then leaves
     room above and below instead)."""
     width, height = fig.get_size_inches()
+    lines = [line for ax in axes for line in ax.lines if line.get_visible()]
+    for line in lines:  # the layout does not depend on them (the limits are set), and they are many
+        line.set_visible(False)
     for _ in range(2):  # the second pass corrects for the labels the layout moved
         fig.draw_without_rendering()
         delta = 0.0
@@ -306,6 +343,8 @@ def _fit_width(fig: Figure, axes, max_factor: float = FIG7_MAX_FACTOR, min_width
         new = float(np.clip(fig.get_size_inches()[0] + delta, min_width, max_factor * width))
         fig.set_size_inches(new, height)
         width = new
+    for line in lines:
+        line.set_visible(True)
 
 
 # ---------------------------------------------------------------------- validation figures
