@@ -75,13 +75,17 @@ def check_fig7_size(width: int, height: int, with_validation: bool, planar: bool
 
 
 def check_fig7_layout(fig) -> None:
-    """Fig. 7's panels fill the figure's width (cropped to the walk), and its legend covers
-    no panel (so it covers no robot)."""
-    fig_box = fig.bbox
+    """Fig. 7 is cropped to the walk: each equal-aspect panel fills the width it is given, and
+    what is drawn spans the figure's width but for thin margins; its legend covers no panel (so
+    it covers no robot)."""
     panels = [ax for ax in fig.axes if ax.get_aspect() == 1.0]
     assert panels
-    filled = sum(ax.get_window_extent().width for ax in panels) / fig_box.width
-    assert filled > 0.7, f"the panels fill only {filled:.0%} of the figure's width"
+    for ax in panels:
+        given, used = ax.get_position(original=True).width, ax.get_position().width
+        assert used > 0.98 * given, f"{ax.get_title()!r}: the walk fills {used / given:.0%} of its panel's width"
+    drawn = fig.get_tightbbox().width  # [in]
+    width = fig.get_size_inches()[0]
+    assert width - drawn < 0.4, f"{width - drawn:.2f} in of {width:.2f} in are empty margins"
     [legend] = fig.legends
     box = legend.get_window_extent()
     for ax in panels:

@@ -301,7 +301,7 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
     """Fig. 7: stick diagram of the walk, one pose every ``interval`` seconds; with ``validation``
     the simulated walk is drawn beside the planned one."""
     data = data or _PlanData(table)
-    fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI, layout="constrained")
+    fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI)  # laid out by _fit_width
     axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False)[0]
     times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
     _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
@@ -317,34 +317,55 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
         for ax in axes:  # the same x range, so a fall shows as a shorter walk
             ax.set_xlim(lo, hi)
     # Under the panels, off the robot (the trunks fill the top of the panels, the feet the bottom).
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize="small", ncols=3)
-    fig.suptitle("Fig. 7  Stick diagram of the biped walking")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", fontsize="small", ncols=3)
+    fig.suptitle("Fig. 7  Stick diagram of the biped walking", va="top")
     _fit_width(fig, axes)
     return _save(fig, path)
 
 
 def _fit_width(fig: Figure, axes, max_factor: float = FIG7_MAX_FACTOR, min_width: float = FIG7_MIN_WIDTH) -> None:
-    """Narrow (or widen) ``fig`` so that its equal-aspect panels fill their height: no empty
-    margins beside a tall robot's short walk. The height stays; the width stays within
-    ``min_width`` inches and ``max_factor`` times the nominal width (a long walk then leaves
-    room above and below instead)."""
-    width, height = fig.get_size_inches()
-    lines = [line for ax in axes for line in ax.lines if line.get_visible()]
-    for line in lines:  # the layout does not depend on them (the limits are set), and they are many
+    """Lay out ``fig``'s equal-aspect panels side by side at the figure's height, and make the
+    figure as wide as they are: no empty margins beside a tall robot's short walk. The width
+    stays within ``min_width`` inches and ``max_factor`` times the nominal width (a narrower
+    walk then leaves margins at the sides, a longer one above and below).
+
+    By hand, because matplotlib's constrained layout does not settle with equal-aspect axes (the
+    panels' share of the height changes from one draw to the next). The figure's suptitle goes at
+    the top, its one legend at the bottom centre."""
+    nominal, height = fig.get_size_inches()
+    pad = 0.08  # [in]
+    lines = [line for ax in axes for line in ax.lines if line.get_visible() and len(line.get_xdata())]
+    for line in lines:  # the decorations do not depend on them, and they are many
         line.set_visible(False)
-    for _ in range(2):  # the second pass corrects for the labels the layout moved
-        fig.draw_without_rendering()
-        delta = 0.0
-        for ax in axes:
-            box = ax.get_position(original=True)  # what the layout gives the panel, in figure fractions
-            (x0, x1), (z0, z1) = ax.get_xlim(), ax.get_ylim()
-            needed = box.height * height * (x1 - x0) / (z1 - z0)  # [in] the walk's width at the panel's height
-            delta += needed - box.width * width
-        new = float(np.clip(fig.get_size_inches()[0] + delta, min_width, max_factor * width))
-        fig.set_size_inches(new, height)
-        width = new
+    fig.draw_without_rendering()
+    deco = []  # [in] per panel: the tick labels, axis labels and title around the axes box
+    for ax in axes:
+        box, tight = ax.get_window_extent(), ax.get_tightbbox()
+        deco.append(((box.x0 - tight.x0) / DPI, (tight.x1 - box.x1) / DPI, (box.y0 - tight.y0) / DPI,
+                     (tight.y1 - box.y1) / DPI))
     for line in lines:
         line.set_visible(True)
+    [legend] = fig.legends
+    title = fig.get_suptitle() and fig._suptitle.get_window_extent().height / DPI
+    bottom = 2 * pad + legend.get_window_extent().height / DPI + max(d[2] for d in deco)
+    top = 2 * pad + title + max(d[3] for d in deco)
+    panel_h = height - bottom - top
+    widths = [panel_h * np.ptp(ax.get_xlim()) / np.ptp(ax.get_ylim()) for ax in axes]
+    gaps = [deco[k][1] + 2 * pad + deco[k + 1][0] for k in range(len(axes) - 1)]
+    width = pad + deco[0][0] + sum(widths) + sum(gaps) + deco[-1][1] + pad
+    fitted = float(np.clip(width, min_width, max_factor * nominal))
+    scale = min(1.0, (sum(widths) + fitted - width) / sum(widths))  # < 1: a long walk, panels shrink
+    widths = [w * scale for w in widths]
+    bottom += panel_h * (1 - scale) / 2
+    panel_h *= scale
+    x = pad + deco[0][0] + max(0.0, fitted - width) / 2
+    fig.set_size_inches(fitted, height)
+    for k, ax in enumerate(axes):
+        ax.set_position([x / fitted, bottom / height, widths[k] / fitted, panel_h / height])
+        x += widths[k] + (gaps[k] if k < len(gaps) else 0.0)
+    legend.set_bbox_to_anchor((0.5, pad / height), transform=fig.transFigure)
+    if title:
+        fig._suptitle.set_y(1 - pad / height)
 
 
 # ---------------------------------------------------------------------- validation figures
