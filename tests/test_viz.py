@@ -361,6 +361,7 @@ def test_each_viz_module_imports_alone_in_a_fresh_interpreter(module):
 # ---------------------------------------------------------------------- what the figures show
 def test_fig5_legends_cover_no_data(default_plan, monkeypatch, tmp_path):
     from viz_checks import check_fig5_legends, drawn_figures, first_apex
+
     from walkgen.viz.figures import _PlanData, fig5_prescribed_motions
 
     table = read_plan_csv(default_plan[1])
@@ -370,6 +371,7 @@ def test_fig5_legends_cover_no_data(default_plan, monkeypatch, tmp_path):
 
 def test_validation_base_shows_the_pitch_in_radians(default_plan, fake_validation, monkeypatch, tmp_path):
     from viz_checks import drawn_figures
+
     from walkgen.viz.figures import validation_base
     from walkgen.viz.kinematics import base_pitch
     from walkgen.viz.trace import read_validation
@@ -387,6 +389,7 @@ def test_validation_base_shows_the_pitch_in_radians(default_plan, fake_validatio
 def test_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(default_plan, fake_validation, monkeypatch,
                                                                       tmp_path):
     from viz_checks import check_fig7_layout, drawn_figures
+
     from walkgen.viz.figures import fig7_stick_diagram
     from walkgen.viz.trace import read_validation
 
@@ -399,6 +402,7 @@ def test_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(default_pla
 # ---------------------------------------------------------------------- what the recording shows
 def test_torques_have_one_colour_per_joint(default_plan, fake_validation, tmp_path):
     from viz_checks import check_torque_colors, read_series
+
     from walkgen.viz.recording import record_plan
     from walkgen.viz.scene import LEG_JOINT_COLORS, SAGITTAL_JOINTS
 
@@ -414,8 +418,8 @@ def test_torques_have_one_colour_per_joint(default_plan, fake_validation, tmp_pa
 def test_every_marker_is_explained_and_every_plot_has_labelled_axes(default_plan, fake_validation, tmp_path,
                                                                    with_validation):
     from rerun.chunk import RrdReader
-
     from viz_checks import check_markers_explained, check_plot_views, read_series
+
     from walkgen.viz.recording import make_scene, record_plan
     from walkgen.viz.scene import PLOT_HEIGHT
     from walkgen.viz.trace import read_validation
@@ -433,6 +437,7 @@ def test_every_marker_is_explained_and_every_plot_has_labelled_axes(default_plan
 
 def test_plot_ranges_label_nearly_constant_and_small_series():
     from viz_checks import labelled_ticks
+
     from walkgen.viz.scene import PLOT_HEIGHT, plot_range
 
     t = np.linspace(0, 9, 901)
@@ -451,6 +456,7 @@ def test_plot_ranges_label_nearly_constant_and_small_series():
 
 def test_no_legend_covers_data_in_any_figure(default_plan, fell_validation, monkeypatch, tmp_path):
     from viz_checks import check_no_legend_covers_data, drawn_figures
+
     from walkgen.viz.figures import write_figures
     from walkgen.viz.trace import read_validation
 

@@ -379,6 +379,7 @@ def test_main_job_with_talos(tmp_path):
 
 def test_talos_fig5_legends_cover_no_data(short_talos_plan, monkeypatch, tmp_path):
     from viz_checks import check_fig5_legends, drawn_figures, first_apex
+
     from walkgen.viz.figures import _PlanData, fig5_prescribed_motions
 
     table = read_plan_csv(short_talos_plan[1])
@@ -389,6 +390,7 @@ def test_talos_fig5_legends_cover_no_data(short_talos_plan, monkeypatch, tmp_pat
 def test_talos_validation_base_shows_roll_and_pitch_in_radians(short_talos_plan, fake_talos_validation, monkeypatch,
                                                                tmp_path):
     from viz_checks import drawn_figures
+
     from walkgen.viz.figures import validation_base
     from walkgen.viz.kinematics import base_rpy
     from walkgen.viz.trace import read_validation
@@ -406,6 +408,7 @@ def test_talos_validation_base_shows_roll_and_pitch_in_radians(short_talos_plan,
 def test_talos_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(short_talos_plan, fake_talos_validation,
                                                                             monkeypatch, tmp_path):
     from viz_checks import check_fig7_layout, drawn_figures
+
     from walkgen.viz.figures import fig7_stick_diagram
     from walkgen.viz.trace import read_validation
 
@@ -417,6 +420,7 @@ def test_talos_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(short
 
 def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_validation, talos_recording):
     from viz_checks import check_markers_explained, check_plot_views, check_torque_colors, read_series
+
     from walkgen.viz.recording import make_scene
     from walkgen.viz.recording3d import leg_joints
     from walkgen.viz.scene import PLOT_HEIGHT
@@ -433,6 +437,7 @@ def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_valida
 
 def test_no_legend_covers_data_in_any_talos_figure(short_talos_plan, fake_talos_validation, monkeypatch, tmp_path):
     from viz_checks import check_no_legend_covers_data, drawn_figures
+
     from walkgen.viz.figures import write_figures
     from walkgen.viz.trace import read_validation
 

@@ -1,8 +1,9 @@
 """The Rerun recording of a 3D plan (Talos): the robot drawn with its URDF meshes.
 
 The same time line (``time``, seconds, one sample per plan sample), colours and layout as the
-planar recording (:mod:`walkgen.viz.recording`); what the two share is in :mod:`walkgen.viz.scene`. Entity paths (see :data:`SPATIAL_ENTITIES`,
-:data:`SPATIAL_VALIDATION_ENTITIES` and :func:`spatial_joint_entities`):
+planar recording (:mod:`walkgen.viz.recording`); what the two share is in :mod:`walkgen.viz.scene`.
+Entity paths (see :data:`SPATIAL_ENTITIES`, :data:`SPATIAL_VALIDATION_ENTITIES` and
+:func:`spatial_joint_entities`):
 
 - ``world/ground``; ``world/support/left``, ``world/support/right`` (each sole's
   ``sole_length`` x ``sole_width`` support area, turned with the foot, while it is on the ground)
