@@ -15,6 +15,7 @@ from walkgen.models.description import SIDES
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
+from viz_checks import check_fig7_size
 
 # ---------------------------------------------------------------------- fixtures
 def _fake_validation(plan_csv, folder, fall_time=None, of=None):
@@ -194,7 +195,10 @@ def _check_figures(paths, with_validation):
 
     for name, path in paths.items():
         width, height, distinct, _ = _png(path)
-        assert (width, height) == pixel_size(name, with_validation), name
+        if name == "fig7":  # the width is fitted to the walk
+            check_fig7_size(width, height, with_validation)
+        else:
+            assert (width, height) == pixel_size(name, with_validation), name
         assert distinct > 50, f"{name}: only {distinct} distinct pixel values, looks blank"
 
 
@@ -318,3 +322,148 @@ def test_spawn_without_a_display_is_a_clear_error(default_plan, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(WalkgenError, match="no display"):
         record_plan(default_plan[1], spawn=True)
+
+
+# ---------------------------------------------------------------------- module structure
+VIZ_MODULES = ("walkgen.viz", "walkgen.viz.figures", "walkgen.viz.kinematics", "walkgen.viz.meshes",
+               "walkgen.viz.recording", "walkgen.viz.recording3d", "walkgen.viz.scene", "walkgen.viz.trace")
+
+
+def _imports_of(module: str) -> set:
+    """The modules ``module`` names in its import statements (lazy ones in functions included)."""
+    import ast
+    import importlib.util
+
+    tree = ast.parse(open(importlib.util.find_spec(module).origin).read())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    return out
+
+
+def test_the_recordings_do_not_import_each_other_both_ways():
+    """recording3d and the shared scene module never import recording: only recording -> recording3d."""
+    assert "walkgen.viz.recording" not in _imports_of("walkgen.viz.recording3d")
+    assert not {"walkgen.viz.recording", "walkgen.viz.recording3d"} & _imports_of("walkgen.viz.scene")
+    assert "walkgen.viz.recording3d" in _imports_of("walkgen.viz.recording")
+
+
+@pytest.mark.parametrize("module", VIZ_MODULES)
+def test_each_viz_module_imports_alone_in_a_fresh_interpreter(module):
+    """A cycle shows as an ImportError (a partly initialised module) when the import starts at the wrong end."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+# ---------------------------------------------------------------------- what the figures show
+def test_fig5_legends_cover_no_data(default_plan, monkeypatch, tmp_path):
+    from viz_checks import check_fig5_legends, drawn_figures, first_apex
+
+    from walkgen.viz.figures import _PlanData, fig5_prescribed_motions
+
+    table = read_plan_csv(default_plan[1])
+    [fig] = drawn_figures(monkeypatch, fig5_prescribed_motions, table, tmp_path / "fig5.png")
+    check_fig5_legends(fig, first_apex(table, _PlanData(table).pose))
+
+
+def test_validation_base_shows_the_pitch_in_radians(default_plan, fake_validation, monkeypatch, tmp_path):
+    from viz_checks import drawn_figures
+
+    from walkgen.viz.figures import validation_base
+    from walkgen.viz.kinematics import base_pitch
+    from walkgen.viz.trace import read_validation
+
+    table, validation = read_plan_csv(default_plan[1]), read_validation(fake_validation)
+    [fig] = drawn_figures(monkeypatch, validation_base, table, validation, tmp_path / "base.png")
+    pitch_axes = fig.axes[1]
+    assert "[rad]" in pitch_axes.get_ylabel() and "deg" not in pitch_axes.get_ylabel()
+    simulated = [ln for ln in pitch_axes.lines if ln.get_label() == "simulated (MuJoCo)"][0]
+    expected = base_pitch(validation.trace)
+    assert np.ptp(expected) > 1e-3  # the fake replay pitches, so degrees would differ
+    assert np.allclose(simulated.get_ydata(), expected)
+
+
+def test_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(default_plan, fake_validation, monkeypatch,
+                                                                      tmp_path):
+    from viz_checks import check_fig7_layout, drawn_figures
+
+    from walkgen.viz.figures import fig7_stick_diagram
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(default_plan[1])
+    for validation in (None, read_validation(fake_validation)):
+        [fig] = drawn_figures(monkeypatch, fig7_stick_diagram, table, tmp_path / "fig7.png", validation)
+        check_fig7_layout(fig)
+
+
+# ---------------------------------------------------------------------- what the recording shows
+def test_torques_have_one_colour_per_joint(default_plan, fake_validation, tmp_path):
+    from viz_checks import check_torque_colors, read_series
+
+    from walkgen.viz.recording import record_plan
+    from walkgen.viz.scene import LEG_JOINT_COLORS, SAGITTAL_JOINTS
+
+    _, colors = read_series(record_plan(default_plan[1], fake_validation, tmp_path / "walk.rrd"))
+    legs = {side: [f"{side[0]}_{j}" for j in ("hip", "knee", "ankle")] for side in SIDES}
+    check_torque_colors(colors, legs)
+    # The same colours as a 6-joint leg's hip pitch, knee and ankle pitch (Talos' recording).
+    assert [colors[f"/plots/joint_torques/{j}"][0] for j in legs["left"]] == [LEG_JOINT_COLORS[k]
+                                                                              for k in SAGITTAL_JOINTS]
+
+
+@pytest.mark.parametrize("with_validation", [True, False])
+def test_every_marker_is_explained_and_every_plot_has_labelled_axes(default_plan, fake_validation, tmp_path,
+                                                                   with_validation):
+    from rerun.chunk import RrdReader
+    from viz_checks import check_markers_explained, check_plot_views, read_series
+
+    from walkgen.viz.recording import make_scene, record_plan
+    from walkgen.viz.scene import PLOT_HEIGHT
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(default_plan[1])
+    validation = read_validation(fake_validation) if with_validation else None
+    path = record_plan(default_plan[1], fake_validation, tmp_path / "walk.rrd", with_validation=with_validation)
+    scene = make_scene(table, validation)
+    entities = {str(p) for p in RrdReader(path).store().schema().entity_paths()}
+    summary = scene.summary_markdown()
+    check_markers_explained(scene, entities, summary)
+    values, _ = read_series(path)
+    check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
+
+
+def test_plot_ranges_label_nearly_constant_and_small_series():
+    from viz_checks import labelled_ticks
+
+    from walkgen.viz.scene import PLOT_HEIGHT, plot_range
+
+    t = np.linspace(0, 9, 901)
+    cases = {"constant base height": np.full_like(t, 0.843), "hip yaw round-off": 2e-17 * np.sin(t),
+             "lateral sway": 0.07 * np.sin(t), "knee": 0.8 + 0.5 * np.sin(t) ** 2, "zero": np.zeros_like(t),
+             "force": 500 * (np.sin(t) > 0)}
+    for name, values in cases.items():
+        lo, hi = plot_range(values, None)
+        assert lo <= values.min() and values.max() <= hi, name
+        assert labelled_ticks(lo, hi, PLOT_HEIGHT) >= 2, (name, lo, hi)
+        assert hi - lo >= 0.02, (name, lo, hi)
+    # Rerun's own fit of a sway of +-0.07 m labels only "0" at this height: the reader's complaint.
+    assert labelled_ticks(-0.07, 0.07, PLOT_HEIGHT) == 1
+    assert plot_range(np.full(3, np.nan)) is None
+
+
+def test_no_legend_covers_data_in_any_figure(default_plan, fell_validation, monkeypatch, tmp_path):
+    from viz_checks import check_no_legend_covers_data, drawn_figures
+
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.trace import read_validation
+
+    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(default_plan[1]), tmp_path,
+                         read_validation(fell_validation))
+    assert len(figs) == 6
+    check_no_legend_covers_data(figs)

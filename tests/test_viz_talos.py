@@ -20,6 +20,7 @@ from walkgen.models import load_robot
 from walkgen.planner.plan import read_plan_csv
 from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
+from viz_checks import check_fig7_size
 
 FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
 
@@ -348,7 +349,10 @@ def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validat
     assert set(paths) == set(FIGURES)
     for name, path in paths.items():
         pixels = matplotlib.image.imread(path)
-        assert pixels.shape[1::-1] == pixel_size(name, True, planar=False), name
+        if name == "fig7":  # the width is fitted to the walk
+            check_fig7_size(pixels.shape[1], pixels.shape[0], True, planar=False)
+        else:
+            assert pixels.shape[1::-1] == pixel_size(name, True, planar=False), name
         rgba = np.round(pixels * 255).astype(np.uint8).reshape(-1, pixels.shape[2])
         packed = rgba[:, :3].astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], np.uint32)
         assert len(np.unique(packed)) > 50, f"{name}: few distinct colours, looks blank"
@@ -376,3 +380,73 @@ def test_main_job_with_talos(tmp_path):
     rrd = _Rrd(out / "walk.rrd")
     assert rrd.under("/world/planned/robot/visual_geometries/") and rrd.under("/world/simulated/robot/")
     assert "on talos" in proc.stderr
+
+
+def test_talos_fig5_legends_cover_no_data(short_talos_plan, monkeypatch, tmp_path):
+    from viz_checks import check_fig5_legends, drawn_figures, first_apex
+
+    from walkgen.viz.figures import _PlanData, fig5_prescribed_motions
+
+    table = read_plan_csv(short_talos_plan[1])
+    [fig] = drawn_figures(monkeypatch, fig5_prescribed_motions, table, tmp_path / "fig5.png")
+    check_fig5_legends(fig, first_apex(table, _PlanData(table).pose))
+
+
+def test_talos_validation_base_shows_roll_and_pitch_in_radians(short_talos_plan, fake_talos_validation, monkeypatch,
+                                                               tmp_path):
+    from viz_checks import drawn_figures
+
+    from walkgen.viz.figures import validation_base
+    from walkgen.viz.kinematics import base_rpy
+    from walkgen.viz.trace import read_validation
+
+    table, validation = read_plan_csv(short_talos_plan[1]), read_validation(fake_talos_validation)
+    [fig] = drawn_figures(monkeypatch, validation_base, table, validation, tmp_path / "base.png")
+    axes = fig.axes[1]
+    assert axes.get_ylabel() == "base roll, pitch [rad]"
+    lines = {ln.get_label(): ln for ln in axes.lines}
+    rpy = base_rpy(validation.trace)
+    assert np.allclose(lines["simulated roll (MuJoCo)"].get_ydata(), rpy[:, 0])
+    assert np.allclose(lines["simulated pitch (MuJoCo)"].get_ydata(), rpy[:, 1])
+
+
+def test_talos_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(short_talos_plan, fake_talos_validation,
+                                                                            monkeypatch, tmp_path):
+    from viz_checks import check_fig7_layout, drawn_figures
+
+    from walkgen.viz.figures import fig7_stick_diagram
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(short_talos_plan[1])
+    [fig] = drawn_figures(monkeypatch, fig7_stick_diagram, table, tmp_path / "fig7.png",
+                          read_validation(fake_talos_validation))
+    check_fig7_layout(fig)
+
+
+def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_validation, talos_recording):
+    from viz_checks import check_markers_explained, check_plot_views, check_torque_colors, read_series
+
+    from walkgen.viz.recording import make_scene
+    from walkgen.viz.recording3d import leg_joints
+    from walkgen.viz.scene import PLOT_HEIGHT
+    from walkgen.viz.trace import read_validation
+
+    path, rrd = talos_recording
+    values, colors = read_series(path)
+    check_torque_colors(colors, leg_joints(load_robot("talos")))
+    scene = make_scene(read_plan_csv(short_talos_plan[1]), read_validation(fake_talos_validation))
+    summary = rrd.static["/summary"]["TextDocument:text"][0]
+    check_markers_explained(scene, rrd.entities, summary)
+    check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
+
+
+def test_no_legend_covers_data_in_any_talos_figure(short_talos_plan, fake_talos_validation, monkeypatch, tmp_path):
+    from viz_checks import check_no_legend_covers_data, drawn_figures
+
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.trace import read_validation
+
+    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(short_talos_plan[1]), tmp_path,
+                         read_validation(fake_talos_validation))
+    assert len(figs) == 6
+    check_no_legend_covers_data(figs)

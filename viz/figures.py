@@ -39,6 +39,8 @@ FIGURES = {
 }
 #: Figures that need a validation run.
 VALIDATION_FIGURES = ("validation_cop", "validation_base")
+#: Fig. 7's fitted width: at least this [in], at most this factor times its nominal width.
+FIG7_MIN_WIDTH, FIG7_MAX_FACTOR = 4.0, 2.0
 #: Height factor of the figures that get a y panel for 3D plans.
 SPATIAL_HEIGHT = {"fig4": 1.75, "fig6": 1.75, "validation_cop": 1.4}
 
@@ -52,7 +54,11 @@ SINGLE_SUPPORT = "#fff4d6"
 
 def figure_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[float, float]:
     """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation;
-    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller)."""
+    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller).
+
+    Fig. 7 keeps this height, but its width is fitted to the walk's side view (between
+    :data:`FIG7_MIN_WIDTH` inches and :data:`FIG7_MAX_FACTOR` times this width), so that its
+    equal-aspect panels have no empty margins."""
     w, h = FIGURES[name][1]
     return (2 * w if name == "fig7" and with_validation else w), (h if planar else h * SPATIAL_HEIGHT.get(name, 1.0))
 
@@ -101,9 +107,43 @@ def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
+    _clear_legends(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
     return path
+
+
+def _legend_covers_data(ax) -> bool:
+    """Whether ``ax``'s legend box covers a point of one of its lines (as laid out last)."""
+    box = ax.get_legend().get_window_extent()
+    for line in ax.lines:
+        xy = np.asarray(line.get_xydata(), float).reshape(-1, 2)
+        px = ax.transData.transform(xy[np.all(np.isfinite(xy), axis=1)])
+        if np.any((px[:, 0] >= box.x0) & (px[:, 0] <= box.x1) & (px[:, 1] >= box.y0) & (px[:, 1] <= box.y1)):
+            return True
+    return False
+
+
+def _clear_legends(fig: Figure, tries: int = 2) -> None:
+    """Move every axes legend off the plotted lines: first by leaving room at the top of the axes
+    (:func:`_headroom`, at most ``tries`` times), then, if it still covers data, outside the axes
+    on the right."""
+    legends = [ax for ax in fig.axes if ax.get_legend() is not None]
+    if not legends:
+        return
+    for _ in range(tries):
+        fig.draw_without_rendering()
+        covering = [ax for ax in legends if _legend_covers_data(ax)]
+        if not covering:
+            return
+        for ax in covering:
+            _headroom(ax, 0.25)
+    fig.draw_without_rendering()
+    for ax in legends:
+        if _legend_covers_data(ax):
+            old = ax.get_legend()
+            ax.legend(old.legend_handles, [t.get_text() for t in old.get_texts()], loc="upper left",
+                      bbox_to_anchor=(1.01, 1.0), fontsize="small", framealpha=0.9)
 
 
 def _spans(mask: np.ndarray, t: np.ndarray):
@@ -147,6 +187,13 @@ def _status(validation: Validation) -> str:
     reason = validation.fall_reason or "fell"
     when = f" at t = {validation.fall_time:.2f} s" if validation.fall_time is not None else ""
     return f"simulation: FELL{when} ({reason})"
+
+
+def _headroom(ax, fraction: float = 0.3) -> None:
+    """Raise the top of the y range so that the data fill only the lower ``1 - fraction`` of the axes,
+    leaving the top band free for the legend."""
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, lo + (hi - lo) / (1.0 - fraction))
 
 
 def _finish(ax, ylabel: str, xlabel: str | None = "time t [s]", legend: bool = True, loc: str = "best") -> None:
@@ -200,6 +247,7 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
     axes[0, 1].set_title("(b) feet, height")
     axes[1, 0].set_title("(c) hip, height")
     axes[1, 1].set_title("(d) hip and feet, pitch")
+    _headroom(axes[0, 1])  # the legend sits above the swing apexes, not on the first one
     _finish(axes[0, 0], "$x$ [m]", xlabel=None, loc="upper left")
     _finish(axes[0, 1], "height $z$ [m]", xlabel=None, loc="upper left")
     _finish(axes[1, 0], "height $z$ [m]")
@@ -253,7 +301,7 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
     """Fig. 7: stick diagram of the walk, one pose every ``interval`` seconds; with ``validation``
     the simulated walk is drawn beside the planned one."""
     data = data or _PlanData(table)
-    fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI, layout="constrained")
+    fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI)  # laid out by _fit_width
     axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False)[0]
     times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
     _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
@@ -268,9 +316,56 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
         hi = max(ax.get_xlim()[1] for ax in axes)
         for ax in axes:  # the same x range, so a fall shows as a shorter walk
             ax.set_xlim(lo, hi)
-    axes[0].legend(loc="upper left", fontsize="small", ncols=3)
-    fig.suptitle("Fig. 7  Stick diagram of the biped walking")
+    # Under the panels, off the robot (the trunks fill the top of the panels, the feet the bottom).
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", fontsize="small", ncols=3)
+    fig.suptitle("Fig. 7  Stick diagram of the biped walking", va="top")
+    _fit_width(fig, axes)
     return _save(fig, path)
+
+
+def _fit_width(fig: Figure, axes, max_factor: float = FIG7_MAX_FACTOR, min_width: float = FIG7_MIN_WIDTH) -> None:
+    """Lay out ``fig``'s equal-aspect panels side by side at the figure's height, and make the
+    figure as wide as they are: no empty margins beside a tall robot's short walk. The width
+    stays within ``min_width`` inches and ``max_factor`` times the nominal width (a narrower
+    walk then leaves margins at the sides, a longer one above and below).
+
+    By hand, because matplotlib's constrained layout does not settle with equal-aspect axes (the
+    panels' share of the height changes from one draw to the next). The figure's suptitle goes at
+    the top, its one legend at the bottom centre."""
+    nominal, height = fig.get_size_inches()
+    pad = 0.08  # [in]
+    lines = [line for ax in axes for line in ax.lines if line.get_visible() and len(line.get_xdata())]
+    for line in lines:  # the decorations do not depend on them, and they are many
+        line.set_visible(False)
+    fig.draw_without_rendering()
+    deco = []  # [in] per panel: the tick labels, axis labels and title around the axes box
+    for ax in axes:
+        box, tight = ax.get_window_extent(), ax.get_tightbbox()
+        deco.append(((box.x0 - tight.x0) / DPI, (tight.x1 - box.x1) / DPI, (box.y0 - tight.y0) / DPI,
+                     (tight.y1 - box.y1) / DPI))
+    for line in lines:
+        line.set_visible(True)
+    [legend] = fig.legends
+    title = fig.get_suptitle() and fig._suptitle.get_window_extent().height / DPI
+    bottom = 2 * pad + legend.get_window_extent().height / DPI + max(d[2] for d in deco)
+    top = 2 * pad + title + max(d[3] for d in deco)
+    panel_h = height - bottom - top
+    widths = [panel_h * np.ptp(ax.get_xlim()) / np.ptp(ax.get_ylim()) for ax in axes]
+    gaps = [deco[k][1] + 2 * pad + deco[k + 1][0] for k in range(len(axes) - 1)]
+    width = pad + deco[0][0] + sum(widths) + sum(gaps) + deco[-1][1] + pad
+    fitted = float(np.clip(width, min_width, max_factor * nominal))
+    scale = min(1.0, (sum(widths) + fitted - width) / sum(widths))  # < 1: a long walk, panels shrink
+    widths = [w * scale for w in widths]
+    bottom += panel_h * (1 - scale) / 2
+    panel_h *= scale
+    x = pad + deco[0][0] + max(0.0, fitted - width) / 2
+    fig.set_size_inches(fitted, height)
+    for k, ax in enumerate(axes):
+        ax.set_position([x / fitted, bottom / height, widths[k] / fitted, panel_h / height])
+        x += widths[k] + (gaps[k] if k < len(gaps) else 0.0)
+    legend.set_bbox_to_anchor((0.5, pad / height), transform=fig.transFigure)
+    if title:
+        fig._suptitle.set_y(1 - pad / height)
 
 
 # ---------------------------------------------------------------------- validation figures
@@ -315,17 +410,17 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
     a, b = axes[0, 0], axes[1, 0]
     a.plot(data.t, table.get("base_z"), color=PLANNED, lw=1.8, label="planned")
     a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
-    b.plot(data.t, np.degrees(base_pitch(table)), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
-    b.plot(tr.t, np.degrees(base_pitch(tr)), color=SIMULATED, lw=1.2,
+    b.plot(data.t, base_pitch(table), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
+    b.plot(tr.t, base_pitch(tr), color=SIMULATED, lw=1.2,
            label="simulated (MuJoCo)" if data.planar else "simulated pitch (MuJoCo)")
     if not data.planar:
-        b.plot(data.t, np.degrees(base_rpy(table)[:, 0]), color=PLANNED, lw=1.0, ls="--", label="planned roll")
-        b.plot(tr.t, np.degrees(base_rpy(tr)[:, 0]), color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
+        b.plot(data.t, base_rpy(table)[:, 0], color=PLANNED, lw=1.0, ls="--", label="planned roll")
+        b.plot(tr.t, base_rpy(tr)[:, 0], color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
     _mark_fall(validation, [a, b], data.t[-1])
     what = "base height and pitch" if data.planar else "base height, roll and pitch"
     a.set_title(f"Validation: {what}, planned against simulated  ({_status(validation)})")
     _finish(a, "base height $z$ [m]", xlabel=None)
-    _finish(b, "base pitch $\\theta_1$ [deg]" if data.planar else "base roll, pitch [deg]")
+    _finish(b, "base pitch $\\theta_1$ [rad]" if data.planar else "base roll, pitch [rad]")
     return _save(fig, path)
 
 
