@@ -13,7 +13,7 @@ from walkgen.models.robot import Robot
 from walkgen.planner import bvp, ivp
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
-from walkgen.planner.feasibility import check_reach
+from walkgen.planner.feasibility import check_walk
 from walkgen.planner.gait import GaitReference
 from walkgen.planner.plan import Plan
 from walkgen.planner.zmp import GRAVITY
@@ -25,7 +25,7 @@ METHODS = ("bvp", "ivp", "preview", "preview2")
 
 def make_dae(walk: WalkDescription, robot: Robot | None = None) -> DaeSystem:
     robot = robot or load_robot(walk.robot)
-    gait = GaitReference(walk, robot.foot_lateral)
+    gait = GaitReference(walk, robot.foot_lateral, (robot.sole_length, robot.sole_width))
     return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
 
 
@@ -49,7 +49,7 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
     start = time.perf_counter()
     dae = make_dae(walk, robot)
     t = dae.gait.times()
-    check_reach(dae, t)
+    check_walk(dae, t)
     q_stand = standing_guess(dae)
     timings = {}
     if method == "bvp":
@@ -118,7 +118,12 @@ def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray, kind: str 
     lu = spla.splu(A)
     p = g.zmp(t).pos
     x = np.column_stack([lu.solve(-w2 * p[:, i]) for i in range(len(axes))])
-    return x - com[axes] + chi_stand
+    if dae.robot.planar or not np.any(g.base_yaw(t).pos):
+        return x - com[axes] + chi_stand
+    yaw = g.base_yaw(t).pos[:, 0]  # the standing base-CoM offset turns with the base
+    d = com[:2] - chi_stand
+    offset = np.column_stack([np.cos(yaw) * d[0] - np.sin(yaw) * d[1], np.sin(yaw) * d[0] + np.cos(yaw) * d[1]])
+    return x - offset
 
 
 def _reconstruct(dae: DaeSystem, t, chi, q_start):
@@ -137,10 +142,13 @@ def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
     h = float(t[1] - t[0])
     v, a = finite_difference_velocity(model, q, h)
     bodies = BodySet.of(model)
-    zmp = discrete_zmp(bodies, *sample_bodies(model, q, bodies), h)
+    gait = dae.gait
+    plane = None if gait.flat else gait.zmp_plane(t).pos[:, 0]
+    zmp = discrete_zmp(bodies, *sample_bodies(model, q, bodies), h, plane)
     # The same motion's ZMP by Pinocchio's centroidal dynamics (continuous form, at the samples'
     # finite-difference q̇, q̈): agrees with the sampled-motion ZMP to O(h^2).
-    zmp_centroidal = np.array([dae.multibody_zmp(q[k], v[k], a[k]) for k in range(t.size)])
+    zmp_centroidal = np.array([dae.multibody_zmp(q[k], v[k], a[k], 0.0 if plane is None else plane[k])
+                               for k in range(t.size)])
     n = 1 if robot.planar else 2
     solver_meta["max_zmp_error_centroidal_m"] = float(np.max(np.abs(zmp_centroidal[:, :n] - zmp_ref.pos[:, :n])))
     com = np.array([pin.centerOfMass(model, data, q[k]) for k in range(t.size)])
@@ -151,10 +159,20 @@ def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
         "robot": {"name": robot.name, "mass_kg": dae.mass, "planar": robot.planar,
                   "source": robot.source},
         "solver": solver_meta,
-        "footsteps": [{"side": s, "x": float(xy[0]), "y": float(xy[1])} for s, xy in dae.gait.footprints],
+        "footsteps": gait.footstep_records(),
+        "terrain": terrain_record(gait),
         "phases": [{"kind": p.kind, "t0": p.t0, "t1": p.t1, "stance": list(p.stance), "step": p.step}
-                   for p in dae.gait.phases],
+                   for p in gait.phases],
     }
     return Plan(t=t, q=q, v=v, a=a, zmp_ref=zmp_ref.pos, zmp=zmp, com=com, contact=contact,
                 coordinate_names=robot.coordinate_names, planar=robot.planar, method=method,
-                constraint_residual=residual, meta=meta)
+                constraint_residual=residual, meta=meta, zmp_plane=plane)
+
+
+def terrain_record(gait: GaitReference) -> dict:
+    """plan.json's ``terrain``: the floor and one box per raised tread (:mod:`walkgen.planner.terrain`)."""
+    from walkgen.planner.terrain import floor_box
+
+    floor = floor_box(gait.footsteps, [p[:2] for p in gait.start.values()])
+    return {"boxes": [floor.to_dict(), *(b.to_dict() for b in gait.boxes)],
+            "zmp_plane": "horizontal, at the stance tread's height (between the two treads in double support)"}

@@ -75,6 +75,8 @@ class BvpSolver:
         self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this
         self.progress = progress or (lambda msg: None)
         self.ref, self.zmp_ref = dae.references(t)
+        #: heights of the planes the ZMP is taken on (None: the ground, z = 0)
+        self.zmp_plane = None if dae.gait.flat else dae.gait.zmp_plane(t).pos[:, 0]
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
 
@@ -104,7 +106,8 @@ class BvpSolver:
 
     def residual(self, c: np.ndarray, R: np.ndarray) -> np.ndarray:
         """ZMP error at every node (T, n_i) [m]."""
-        return discrete_zmp(self.bodies, c, R, self.h)[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i]
+        return (discrete_zmp(self.bodies, c, R, self.h, self.zmp_plane)[:, :self.n_i]
+                - self.zmp_ref.pos[:, :self.n_i])
 
     # ------------------------------------------------------------------ Jacobian
     def jacobian(self, nodes: Nodes) -> sp.csc_matrix:

@@ -4,8 +4,8 @@ The paper writes the kinematic joints as constraints on Cartesian body coordinat
 and the prescribed motions as driving constraints, eq. (9). In Pinocchio's joint coordinates
 the joints hold by construction, so Φ is the driving part alone:
 
-* base height and orientation (the paper's y1 and θ1),
-* each sole's position and orientation (x4, y4, θ4 and x7, y7, θ7),
+* base height and orientation (the paper's y1 and θ1; in 3D also the base yaw),
+* each sole's position and orientation (x4, y4, θ4 and x7, y7, θ7; in 3D also its yaw),
 * for a humanoid, the joints not used for walking held at their standing posture.
 
 What is left free are the *independent coordinates* χ = s(q): the base's world x (and y in 3D),
@@ -16,6 +16,12 @@ the paper's x1. Eqs. (11)-(13) become
     Φ_q \dot q = -Φ_t, \qquad Φ_q \ddot q = γ = \ddot p_d - \dot J \dot q,
 
 where :math:`\dot J \dot q` is the frame's classical acceleration at zero :math:`\ddot q`.
+
+Orientation rows of a 3D robot hold a frame at :math:`R_d(t) = R_z(ψ(t)) R_y(θ)`; their residual
+is :math:`\log(R_d^T R)` (LOCAL axes). Their references carry (ψ, θ, 0) in ``pos`` (the target
+orientation, not a value to subtract) and, in ``vel`` and ``acc``, the target's angular velocity
+and acceleration in its own axes, :math:`R_d^T \dot ψ e_z` and :math:`R_d^T \ddot ψ e_z`: on the
+solution (:math:`R = R_d`) these are -Φ_t and the γ term of the rows.
 """
 
 from __future__ import annotations
@@ -68,11 +74,13 @@ class DrivingConstraints:
                                 target=(lambda t, s=side: _select(gait.sole(s, t), (0, 2)))))
                 rows.append(Row(f"{frame}.pitch", "pitch", frame, target=gait.foot_pitch))
         else:
-            rows.append(Row("base.rotation", "rotation", base, target=_pitch_matrix(w.base_pitch)))
+            rows.append(Row("base.rotation", "rotation", base,
+                            target=(lambda t: _orientation(gait.base_yaw(t), w.base_pitch))))
             for side, frame in robot.sole_frames.items():
                 rows.append(Row(f"{frame}.xyz", "translation", frame, (0, 1, 2),
                                 target=(lambda t, s=side: _select(gait.sole(s, t), (0, 1, 2)))))
-                rows.append(Row(f"{frame}.rotation", "rotation", frame, target=_pitch_matrix(w.foot_pitch)))
+                rows.append(Row(f"{frame}.rotation", "rotation", frame,
+                                target=(lambda t, s=side: _orientation(gait.sole_yaw(s, t), w.foot_pitch))))
             if posture_joints:
                 idx = tuple((self.model.joints[self.model.getJointId(n)].idx_q,
                              self.model.joints[self.model.getJointId(n)].idx_v) for n in posture_joints)
@@ -87,6 +95,10 @@ class DrivingConstraints:
         self.n_independent = len(self.independent_axes)
         self.base_id = robot.frame_id(robot.base_frame)
         self._compile()
+        # Target orientation of each rotation row, set by residual() (jacobian() uses the last one).
+        ref0 = self.references(np.array([0.0])).pos[0]
+        self._rot_target = {id(r): _target_matrix(ref0[st:st + n]) for st, n, kind, _, _, r in self._ops
+                            if kind == "rotation"}
 
     @staticmethod
     def _size(r: Row) -> int:
@@ -101,13 +113,14 @@ class DrivingConstraints:
     def references(self, t) -> Trajectory:
         """Prescribed values, velocities and accelerations of every row at times ``t``: (T, m) each.
 
-        Rotation rows hold zeros (their target is a fixed orientation); posture rows hold the
+        Rotation rows hold (yaw, pitch, 0) of their target orientation in ``pos`` and its angular
+        velocity and acceleration in its own axes (module docstring); posture rows hold the
         standing joint values.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         pos, vel, acc = [], [], []
         for r, n in zip(self.rows, self.sizes):
-            if r.kind in ("translation", "pitch"):
+            if r.kind in ("translation", "pitch", "rotation"):
                 tr = r.target(t)
                 pos.append(tr.pos), vel.append(tr.vel), acc.append(tr.acc)
             else:
@@ -156,6 +169,8 @@ class DrivingConstraints:
                 ops.append((start, n, "rotation", fid, np.arange(3, 6), r))
             start += n
         self._ops = ops
+        self._rot_rows = np.array([i for st, n, kind, _, _, _ in ops if kind == "rotation" for i in range(st, st + n)],
+                                  dtype=int)
         self._posture_q = {id(r): np.array([iq for iq, _ in r.joints]) for r in self.rows if r.kind == "posture"}
 
     def residual(self, q: np.ndarray, ref_pos: np.ndarray) -> np.ndarray:
@@ -173,7 +188,12 @@ class DrivingConstraints:
             elif kind == "posture":
                 out[start:start + n] = q[self._posture_q[id(r)]]
             else:
-                out[start:start + n] = pin.log3(r.target.T @ oMf[fid].rotation)
+                Rd = _target_matrix(ref_pos[start:start + n])
+                self._rot_target[id(r)] = Rd
+                out[start:start + n] = pin.log3(Rd.T @ oMf[fid].rotation)
+        if self._rot_rows.size:
+            ref_pos = ref_pos.copy()
+            ref_pos[self._rot_rows] = 0.0  # their reference is the target orientation, used above
         return out - ref_pos
 
     def jacobian(self) -> np.ndarray:
@@ -185,7 +205,8 @@ class DrivingConstraints:
                 J[np.arange(start, start + n), sel] = 1.0
             elif kind == "rotation":
                 R = data.oMf[fid].rotation
-                J[start:start + n] = pin.Jlog3(r.target.T @ R) @ pin.getFrameJacobian(model, data, fid, LOCAL)[3:6]
+                J[start:start + n] = (pin.Jlog3(self._rot_target[id(r)].T @ R)
+                                      @ pin.getFrameJacobian(model, data, fid, LOCAL)[3:6])
             else:  # one "frame" block per frame: its rows of the frame Jacobian
                 J[start:start + n] = pin.getFrameJacobian(model, data, fid, LWA)[sel]
         return J
@@ -233,3 +254,22 @@ def _select(traj: Trajectory, axes) -> Trajectory:
 def _pitch_matrix(pitch: float) -> np.ndarray:
     c, s = np.cos(pitch), np.sin(pitch)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _target_matrix(ref: np.ndarray) -> np.ndarray:
+    """R_z(yaw) R_y(pitch) of a rotation row's reference (yaw, pitch, 0)."""
+    Rp = _pitch_matrix(float(ref[1]))
+    return Rp if ref[0] == 0.0 else _yaw_matrix(float(ref[0])) @ Rp
+
+
+def _orientation(yaw: Trajectory, pitch: float) -> Trajectory:
+    """A rotation row's references for the orientation R_z(yaw(t)) R_y(pitch) (module docstring)."""
+    n = yaw.pos.shape[0]
+    axis = np.array([-np.sin(pitch), 0.0, np.cos(pitch)])  # R_d^T e_z
+    pos = np.column_stack([yaw.pos[:, 0], np.full(n, pitch), np.zeros(n)])
+    return Trajectory(pos, yaw.vel[:, :1] * axis, yaw.acc[:, :1] * axis)

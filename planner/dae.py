@@ -159,8 +159,9 @@ class DaeSystem:
 
     # ------------------------------------------------------------------ eqs. (17)-(18)
     def analyse(self, q: np.ndarray, chi_d: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray,
-                zmp_ref: np.ndarray) -> NodeState:
-        """Velocity analysis (eq. 17) and the acceleration terms of eq. (18) at a solved q."""
+                zmp_ref: np.ndarray, zmp_z: float = 0.0) -> NodeState:
+        """Velocity analysis (eq. 17) and the acceleration terms of eq. (18) at a solved q
+        (ZMP on the plane at height ``zmp_z`` [m])."""
         c = self.constraints
         c.at(q)
         M = self.partition_matrix()
@@ -177,11 +178,11 @@ class DaeSystem:
         rhs[m:, -1] = -sigma
         sol = lu(rhs)
         Q_chi, qdd_gamma = sol[:, :self.n_i], sol[:, -1]
-        rows = self.centroidal.rows(q, v, zmp_ref, self.n_i)
+        rows = self.centroidal.rows(q, v, zmp_ref, self.n_i, zmp_z)
         return NodeState(q, v, Q_chi, qdd_gamma, rows.A @ Q_chi, rows.A @ qdd_gamma + rows.b)
 
-    def multibody_zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return self.centroidal.zmp(q, v, a)
+    def multibody_zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, plane_z: float = 0.0) -> np.ndarray:
+        return self.centroidal.zmp(q, v, a, plane_z)
 
     def constraint_residual(self, q: np.ndarray, ref_pos: np.ndarray) -> float:
         """max |Φ(q, t)| [m, rad]."""
@@ -232,12 +233,18 @@ class DaeSystem:
         Rb = _ry(w.base_pitch)
         Rf = _ry(w.foot_pitch)
         z = g.base_height(t).pos[:, 0]
+        planar = self.robot.planar
+        base_yaw = None if planar else g.base_yaw(t).pos[:, 0]
         hips, ankles = {}, {}
         for side in self.robot.sole_frames:
             hip = np.zeros((t.size, 3))
             hip[:, 2] = z
-            hips[side] = hip + Rb @ self._hip_offset[side]
-            ankles[side] = g.sole(side, t).pos + Rf @ self._ankle_offset[side]
+            if planar:
+                hips[side] = hip + Rb @ self._hip_offset[side]
+                ankles[side] = g.sole(side, t).pos + Rf @ self._ankle_offset[side]
+            else:
+                hips[side] = hip + _rz(base_yaw) @ (Rb @ self._hip_offset[side])
+                ankles[side] = g.sole(side, t).pos + _rz(g.sole_yaw(side, t).pos[:, 0]) @ (Rf @ self._ankle_offset[side])
         return hips, ankles
 
     def reach_diagnosis(self, chi: np.ndarray, ref_pos: np.ndarray, t: float) -> str:
@@ -261,6 +268,14 @@ class DaeSystem:
 def _ry(a: float) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rz(yaw: np.ndarray) -> np.ndarray:
+    """Rotations about z, (T, 3, 3), of the angles ``yaw`` (T,)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.zeros((len(yaw), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1], out[:, 2, 2] = c, -s, s, c, 1.0
+    return out
 
 
 def _lu(M: np.ndarray):

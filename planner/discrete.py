@@ -18,7 +18,9 @@ exactly :math:`I_i (θ_{k+1} - 2θ_k + θ_{k-1}) / h^2`). With :math:`f_i = m_i 
     x_{ZMP} = \frac{\sum f_{iz} x_i - \sum f_{ix} z_i - \sum \dot L_{iy}}{\sum f_{iz}}, \qquad
     y_{ZMP} = \frac{\sum f_{iz} y_i - \sum f_{iy} z_i + \sum \dot L_{ix}}{\sum f_{iz}},
 
-which is eq. (2) with the rotational-inertia term. The whole-horizon solver (``walkgen.planner.bvp``)
+which is eq. (2) with the rotational-inertia term, for the ground at z = 0. On a horizontal plane
+at height :math:`z_0` (stairs: the treads' height, ``plane``), :math:`z_i` becomes
+:math:`z_i - z_0`: the ZMP gains :math:`z_0 \sum f_{ix} / \sum f_{iz}` (and the same in y). The whole-horizon solver (``walkgen.planner.bvp``)
 drives exactly this quantity to the desired ZMP, so the samples it writes have that ZMP to
 round-off; as h -> 0 it converges (at second order) to the centroidal ZMP of ``walkgen.planner.zmp``.
 The ends are mirrored (c_{-1} = c_1), which is rest at both ends.
@@ -77,9 +79,11 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
     return skew * scale[..., None]
 
 
-def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float) -> np.ndarray:
+def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float,
+                 plane: np.ndarray | None = None) -> np.ndarray:
     """ZMP (x, y) [m] at every sample of the motion sampled as joint origins p (T, nb, 3) and
-    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`)."""
+    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`), taken on the horizontal plane at
+    height ``plane`` (T,) [m] (None: the ground, z = 0)."""
     c = bodies.centres(p, R)
     cp, Rp = mirrored(c), mirrored(R)
     acc = (cp[2:] - 2 * cp[1:-1] + cp[:-2]) / h**2  # (T, nb, 3)
@@ -94,6 +98,10 @@ def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float) -> np.
     Fz = f[..., 2].sum(axis=1)
     x = (np.sum(f[..., 2] * c[..., 0] - f[..., 0] * c[..., 2], axis=1) - dL[..., 1].sum(axis=1)) / Fz
     y = (np.sum(f[..., 2] * c[..., 1] - f[..., 1] * c[..., 2], axis=1) + dL[..., 0].sum(axis=1)) / Fz
+    if plane is not None:
+        z0 = np.asarray(plane, dtype=float).reshape(-1)
+        x = x + z0 * f[..., 0].sum(axis=1) / Fz
+        y = y + z0 * f[..., 1].sum(axis=1) / Fz
     return np.column_stack([x, y])
 
 

@@ -5,6 +5,9 @@ body's position and orientation, and eq. (2) with the inertia term (:mod:`walkge
 It knows nothing about how the plan was made, so plans of every method (and plans made
 elsewhere) are judged by the same code.
 
+On stairs the ZMP is taken on the horizontal plane whose height the plan gives in its
+``zmp_ref_z`` column (the ground, z = 0, when there is none), as the planner does.
+
 The ends are mirrored, as in :mod:`walkgen.planner.discrete`: a plan is taken to start and end at rest.
 A plan whose last samples still move (preview control's centre of mass has not quite settled
 1 s after the last step) shows that as a ZMP error at its final samples: the acceleration it
@@ -50,7 +53,7 @@ def evaluate(table: PlanTable, robot: Robot) -> ZmpEvaluation:
                             f"{robot.name!r} expects {list(robot.coordinate_names)}")
     bodies = BodySet.of(robot.model)
     c, R = sample_bodies(robot.model, table.q(), bodies)
-    zmp = discrete_zmp(bodies, c, R, table.dt)
+    zmp = discrete_zmp(bodies, c, R, table.dt, table.columns.get("zmp_ref_z"))
     if robot.planar:
         return ZmpEvaluation(table.t, zmp[:, :1], table.columns["zmp_ref_x"][:, None])
     ref = np.column_stack([table.columns["zmp_ref_x"], table.columns["zmp_ref_y"]])

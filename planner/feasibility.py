@@ -1,64 +1,255 @@
-"""Checks a walk before solving: can the legs reach every footstep at the prescribed height?
+"""Checks a walk before solving; each refusal names the footstep and by how much it fails.
 
-At each node both ankles' targets are known (the feet are prescribed) and so is the hip's
-height; only the base x (and y) is free. A leg reaches its ankle while the horizontal distance
-from hip to ankle is at most sqrt(R^2 - dz^2 - dy^2); both legs are satisfiable by one base x
-when the two allowed intervals overlap. The shortfall is reported against the step that put the
-feet there.
+:func:`check_walk` runs, in order:
+
+* **placement** (3D robots): after every footstep the left sole must lie to the left of the
+  right one (in the frame of their mean yaw) with at least :data:`FOOT_GAP` between the soles;
+* **terrain**: a sole resting below a tread keeps :data:`~walkgen.planner.terrain.EDGE_CLEARANCE`
+  from that tread's box, and every swing clears every box by as much
+  (:mod:`walkgen.planner.terrain`);
+* **turn** (3D robots): each foot's yaw relative to the base (the mean of the soles' yaws) stays
+  inside its hip-yaw joint's range, :data:`TURN_MARGIN` to spare. The hip-yaw joint is the leg
+  joint whose axis is nearest the vertical at the standing posture;
+* **reach and knee**: at each node both ankles' targets and the hip's height are known; only
+  the base's horizontal position (x, and y in 3D) is free. A leg reaches its ankle while the
+  hip-ankle distance is between ``d_min`` (the knee bent to its limit, :data:`KNEE_FLEX_MAX`
+  if the model gives none) and :data:`REACH_MARGIN` of the straight leg; both legs are satisfied
+  by one base position when the two annuli around the ankles (one segment pair in the plane of
+  a planar robot) have a common point. A gap between the outer circles is a step out of reach;
+  one inside an inner circle is a rise the knee cannot make.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from walkgen.planner.dae import DaeSystem
+from walkgen.planner.terrain import EDGE_CLEARANCE, polygon_distance, polygon_penetration, sole_polygon
 from walkgen.errors import UnreachableStepError
 
 #: Fraction of the straight-leg reach usable: a straight knee is a kinematic singularity.
 REACH_MARGIN = 0.99
+#: [rad] knee flexion limit used when the model has none (the planar paper biped).
+KNEE_FLEX_MAX = 2.5
+#: [rad] kept from each end of a joint's range (knee, hip yaw).
+TURN_MARGIN = 0.05
+#: [m] smallest distance between the two soles when both are down (3D robots).
+FOOT_GAP = 0.01
+
+
+def check_walk(dae: DaeSystem, t: np.ndarray) -> None:
+    """Raise :class:`UnreachableStepError` (exit 2) for the first footstep the robot cannot make."""
+    check_placement(dae)
+    check_terrain(dae)
+    check_turn(dae, t)
+    check_reach(dae, t)
+
+
+def _label(dae: DaeSystem, k: int) -> str:
+    fs = dae.gait.footsteps[k - 1]
+    pose = f"x = {fs.x:.3f} m"
+    if not dae.robot.planar:
+        pose += f", y = {fs.y:.3f} m, yaw = {fs.yaw:.3f} rad"
+    if fs.z:
+        pose += f", z = {fs.z:.3f} m"
+    return f"footstep {k} ({fs.foot} foot to {pose})"
+
+
+# ---------------------------------------------------------------------- placement
+def check_placement(dae: DaeSystem) -> None:
+    """3D robots: the soles neither overlap nor cross after any footstep."""
+    if dae.robot.planar:
+        return
+    g, size = dae.gait, (dae.robot.sole_length, dae.robot.sole_width)
+    feet = {s: p.copy() for s, p in g.start.items()}
+    for k, fs in enumerate(g.footsteps, start=1):
+        feet[fs.foot] = np.array([fs.x, fs.y, fs.z, fs.yaw])
+        left, right = feet["left"], feet["right"]
+        yaw = 0.5 * (left[3] + right[3])
+        lateral = float((left[:2] - right[:2]) @ np.array([-np.sin(yaw), np.cos(yaw)]))
+        if lateral <= 0:
+            raise UnreachableStepError(
+                f"{_label(dae, k)} crosses the feet: the left sole point ends up {-lateral:.3f} m to the right "
+                f"of the right one (in the frame of their mean yaw); keep the left foot on the left",
+                step=k, excess=-lateral)
+        pl, pr = sole_polygon(left, size), sole_polygon(right, size)
+        depth = polygon_penetration(pl, pr)
+        gap = polygon_distance(pl, pr)
+        if depth > 0 or gap < FOOT_GAP:
+            amount = depth + FOOT_GAP if depth > 0 else FOOT_GAP - gap
+            what = f"overlap by {depth:.3f} m" if depth > 0 else f"are only {gap:.3f} m apart"
+            raise UnreachableStepError(
+                f"{_label(dae, k)}: the soles {what} (they need {FOOT_GAP:.3f} m between them); move the "
+                f"foot {amount:.3f} m further out", step=k, excess=amount)
+
+
+# ---------------------------------------------------------------------- terrain
+def check_terrain(dae: DaeSystem) -> None:
+    """Resting soles keep clear of higher treads; swings clear every tread edge."""
+    g = dae.gait
+    if not g.boxes:
+        return
+    size = g.sole_size
+    poses = [(0, p) for p in g.start.values()] + [(k, np.array([fs.x, fs.y, fs.z, fs.yaw]))
+                                                  for k, fs in enumerate(g.footsteps, start=1)]
+    for k, pose in poses:
+        for box in g.boxes:
+            if box.top <= pose[2] + 1e-9:
+                continue
+            d = polygon_distance(sole_polygon(pose, size), box.corners_xy())
+            if d < EDGE_CLEARANCE:
+                where = _label(dae, k) if k else "a standing foot"
+                steps = ", ".join(str(s) for s in box.steps)
+                raise UnreachableStepError(
+                    f"{where} rests {'under' if d == 0 else f'{d:.3f} m from'} the {box.top:.3f} m tread of "
+                    f"footstep{'s' if len(box.steps) > 1 else ''} {steps}: a sole below a tread needs "
+                    f"{EDGE_CLEARANCE:.3f} m to its edge; move it {EDGE_CLEARANCE - d:.3f} m away or onto the tread",
+                    step=k, excess=EDGE_CLEARANCE - d)
+    for ph in g.phases:
+        if ph.kind == "single" and ph.clearance < EDGE_CLEARANCE:
+            raise UnreachableStepError(
+                f"the swing of {_label(dae, ph.step)} passes {max(ph.clearance, 0.0):.3f} m from a tread edge "
+                f"(it needs {EDGE_CLEARANCE:.3f} m): lengthen the step or move the footstep "
+                f"{EDGE_CLEARANCE - max(ph.clearance, 0.0):.3f} m away from the edge", step=ph.step,
+                excess=EDGE_CLEARANCE - max(ph.clearance, 0.0))
+
+
+# ---------------------------------------------------------------------- turn
+def hip_yaw_joints(dae: DaeSystem) -> dict:
+    """side -> (q index, axis sign, lower, upper) of each leg's hip-yaw joint (finite range), or {}."""
+    model, robot = dae.model, dae.robot
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.q_neutral)
+    out = {}
+    for side, frame in robot.sole_frames.items():
+        j = model.frames[robot.frame_id(frame)].parentJoint
+        best = None
+        while j > 0:
+            joint = model.joints[j]
+            if joint.nv == 1 and joint.idx_v >= 6:
+                J = pin.computeJointJacobian(model, data, robot.q_neutral, j)
+                axis = J[3:6, joint.idx_v]
+                if np.linalg.norm(axis) > 0.5 and (best is None or abs(axis[2]) > abs(best[1])):
+                    best = (joint.idx_q, float(axis[2]))
+            j = model.parents[j]
+        if best is None or abs(best[1]) < 0.9:
+            continue
+        lo, hi = float(model.lowerPositionLimit[best[0]]), float(model.upperPositionLimit[best[0]])
+        if np.isfinite(lo) and np.isfinite(hi) and hi - lo < 2 * np.pi and abs(lo) < 1e10:
+            out[side] = (best[0], float(np.sign(best[1])), lo, hi)
+    return out
+
+
+def check_turn(dae: DaeSystem, t: np.ndarray) -> None:
+    """3D robots: each foot's yaw relative to the base stays within its hip-yaw range."""
+    if dae.robot.planar:
+        return
+    g = dae.gait
+    joints = hip_yaw_joints(dae)
+    base = g.base_yaw(t).pos[:, 0]
+    for side, (iq, sign, lo, hi) in joints.items():
+        q0 = float(dae.robot.q_neutral[iq])
+        need = q0 + sign * (g.sole_yaw(side, t).pos[:, 0] - base)
+        excess = np.maximum(need - (hi - TURN_MARGIN), (lo + TURN_MARGIN) - need)
+        bad = np.flatnonzero(excess > 1e-9)
+        if bad.size:
+            k = int(bad[np.argmax(excess[bad])])
+            step = _responsible_step(g, float(t[k]))
+            raise UnreachableStepError(
+                f"{_label(dae, step) if step else 'the standing pose'} turns the {side} foot "
+                f"{need[k] - q0:+.3f} rad from the base (the soles' mean yaw) at t = {t[k]:.2f} s, beyond the "
+                f"{side} hip's yaw range [{lo:.3f}, {hi:.3f}] rad ({TURN_MARGIN} rad kept) by {excess[k]:.3f} rad; "
+                f"turn in smaller steps", step=step, excess=float(excess[k]))
+
+
+# ---------------------------------------------------------------------- reach and knee
+def leg_limits(dae: DaeSystem) -> dict:
+    """side -> (shortest, longest) usable hip-ankle distance [m]."""
+    model, robot = dae.model, dae.robot
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.q_neutral)
+    out = {}
+    for side in robot.sole_frames:
+        hip = data.oMf[robot.frame_id(robot.hip_frames[side])].translation
+        ankle_frame = model.frames[robot.frame_id(robot.ankle_frames[side])]
+        ankle = data.oMf[robot.frame_id(robot.ankle_frames[side])].translation
+        knee_joint = model.parents[ankle_frame.parentJoint]
+        knee = data.oMi[knee_joint].translation
+        a, b = float(np.linalg.norm(hip - knee)), float(np.linalg.norm(knee - ankle))
+        iq = model.joints[knee_joint].idx_q
+        upper = float(model.upperPositionLimit[iq])
+        flex = KNEE_FLEX_MAX if not np.isfinite(upper) or upper > 1e10 else min(upper - TURN_MARGIN, np.pi)
+        d_min = float(np.sqrt(max(a * a + b * b + 2 * a * b * np.cos(flex), 0.0)))
+        out[side] = (d_min, REACH_MARGIN * robot.leg_reach)
+    return out
 
 
 def check_reach(dae: DaeSystem, t: np.ndarray) -> None:
-    """Raise :class:`UnreachableStepError` naming the first step the legs cannot reach."""
-    reach = REACH_MARGIN * dae.robot.leg_reach
+    """Raise :class:`UnreachableStepError` naming the first footstep the legs cannot make."""
     hips, ankles = dae.hip_ankle_targets(t)
-    lo = np.full(t.size, -np.inf)
-    hi = np.full(t.size, np.inf)
-    deficit = np.zeros(t.size)
-    for side in hips:
-        d = ankles[side] - hips[side]  # hip relative to the base, at base x = 0
-        dx, rest2 = d[:, 0], d[:, 1] ** 2 + d[:, 2] ** 2
-        half = np.sqrt(np.maximum(reach**2 - rest2, 0.0))
-        deficit = np.maximum(deficit, np.sqrt(np.maximum(rest2, 0.0)) - reach)
-        lo, hi = np.maximum(lo, dx - half), np.minimum(hi, dx + half)
-    excess = np.maximum(lo - hi, 0.0) + np.maximum(deficit, 0.0)  # how much too long [m]
-    bad = np.flatnonzero(excess > 1e-9)
-    if bad.size == 0:
-        return
+    limits = leg_limits(dae)
+    planar = dae.robot.planar
+    sides = list(hips)
+    centre, lo, hi, vertical = {}, {}, {}, {}
+    for side in sides:
+        d = ankles[side] - hips[side]  # from the hip (base at the origin) to the ankle
+        d_min, d_max = limits[side]
+        rest2 = d[:, 2] ** 2 + (d[:, 1] ** 2 if planar else 0.0)  # what the free base cannot change
+        vertical[side] = np.sqrt(rest2) - d_max
+        hi[side] = np.sqrt(np.maximum(d_max**2 - rest2, 0.0))
+        lo[side] = np.sqrt(np.maximum(d_min**2 - rest2, 0.0))
+        centre[side] = d[:, 0] if planar else d[:, :2]
+    a, b = sides
+    too_long = np.maximum(np.maximum(vertical[a], vertical[b]), 0.0)
+    if planar:
+        # |x - c| in [lo, hi] for each leg: two segments each; the smallest gap over the four pairs.
+        segs = {s: [(centre[s] - hi[s], centre[s] - lo[s]), (centre[s] + lo[s], centre[s] + hi[s])] for s in sides}
+        gap = np.full(t.size, np.inf)
+        for sa in segs[a]:
+            for sb in segs[b]:
+                gap = np.minimum(gap, np.maximum(sa[0], sb[0]) - np.minimum(sa[1], sb[1]))
+        disc_gap = np.maximum(centre[a] - hi[a], centre[b] - hi[b]) - np.minimum(centre[a] + hi[a], centre[b] + hi[b])
+        too_long = np.maximum(too_long, disc_gap)
+        too_short = np.where(disc_gap > 0, 0.0, np.maximum(gap, 0.0))
+    else:
+        D = np.linalg.norm(centre[a] - centre[b], axis=1)
+        too_long = np.maximum(too_long, D - hi[a] - hi[b])
+        too_short = np.maximum(np.maximum(lo[a] - hi[b] - D, lo[b] - hi[a] - D), 0.0)
+    for excess, kind in ((too_long, "long"), (too_short, "short")):
+        bad = np.flatnonzero(excess > 1e-9)
+        if bad.size:
+            _refuse(dae, t, excess, bad, kind)
+
+
+def _refuse(dae: DaeSystem, t: np.ndarray, excess: np.ndarray, bad: np.ndarray, kind: str) -> None:
     g = dae.gait
     steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
-    step = int(steps[0])  # the first step in trouble; report its worst moment
+    step = int(steps[0])  # the first footstep in trouble; report its worst moment
     same = bad[steps == step]
     k = int(same[np.argmax(excess[same])])
     worst = float(excess[k])
     phase = g.support_phase_at(float(t[k]))
+    reach = f"legs reach {dae.robot.leg_reach:.3f} m, {REACH_MARGIN:.0%} usable"
+    height = float(g.base_height(np.array([t[k]])).pos[0, 0])
     if step == 0:
         raise UnreachableStepError(
-            f"the base height {g.walk.base_height:.3f} m is out of the legs' reach by {worst:.3f} m "
-            f"at t = {t[k]:.2f} s (legs reach {dae.robot.leg_reach:.3f} m, {REACH_MARGIN:.0%} usable)",
-            step=0, excess=worst)
-    side, target = [(s, xy) for s, xy in g.footprints[2:]][step - 1]
+            f"the base height {height:.3f} m is out of the legs' reach by {worst:.3f} m at t = {t[k]:.2f} s "
+            f"({reach})", step=0, excess=worst)
+    if kind == "long":
+        raise UnreachableStepError(
+            f"{_label(dae, step)} is out of reach by {worst:.3f} m (it must be at least that much shorter or "
+            f"lower): at t = {t[k]:.2f} s ({phase.kind} support) no base position lets both legs reach their "
+            f"feet at base height {height:.3f} m ({reach}); shorten the step or lower the base",
+            step=step, excess=worst)
     raise UnreachableStepError(
-        f"step {step} ({side} foot to x = {target[0]:.3f} m) is out of reach by {worst:.3f} m "
-        f"(it must be at least that much shorter): at t = {t[k]:.2f} s ({phase.kind} support) no base "
-        f"position lets both legs reach their feet "
-        f"at base height {g.walk.base_height:.3f} m (legs reach {dae.robot.leg_reach:.3f} m, "
-        f"{REACH_MARGIN:.0%} usable); shorten the step or lower the base",
-        step=step, excess=worst)
+        f"{_label(dae, step)} needs a rise the knee cannot make: at t = {t[k]:.2f} s ({phase.kind} support) a foot "
+        f"comes {worst:.3f} m too close to its hip for the knee's flexion limit at base height {height:.3f} m; "
+        f"lower the foot lift or the step, or raise the base", step=step, excess=worst)
 
 
 def _responsible_step(gait, t: float) -> int:
-    """The step that swings at t, or else the last step that landed before t (0: none yet)."""
+    """The footstep that swings at t, or else the last footstep that landed before t (0: none yet)."""
     step = 0
     for ph in gait.phases:
         if ph.kind == "single" and ph.t0 - 1e-9 <= t:

@@ -3,18 +3,28 @@
 All references are functions of time returning value, first and second derivative, evaluated
 analytically (the paper's driving constraints, eq. (9), with their derivatives for eqs. (11)-(13)).
 
-Timeline of a walk of N steps (``first`` = the foot that swings first)::
+A walk is a list of N footsteps (:meth:`walkgen.planner.walk.WalkDescription.footstep_list`);
+footstep k moves one foot to a sole pose (x, y, yaw) on a tread of height z. Timeline::
 
-    stand | DS transfer | SS 1 | DS | SS 2 | ... | SS N | DS transfer | stand
+    stand | DS | SS 1 | DS 1 | SS 2 | DS 2 | ... | SS N | DS N | stand
 
-Footprints are ``step_length`` apart: step 1 puts the first foot one step ahead, steps 2..N-1
-move the rear foot two step lengths (a stride), step N brings the rear foot alongside.
-The desired ZMP sits at the stance sole's centre in single support, at the midpoint of the
-feet while standing, and moves between them across each double support by a quintic
-smoothstep (C2). Swing feet follow a septic smoothstep forward and a plateau upward (see
-:data:`SWING_FORWARD`), both C3:
-velocity, acceleration and jerk vanish at lift-off and touch-down, so the feet's accelerations
-are continuous and finite differences of the sampled plan converge at second order.
+SS k lasts footstep k's ``single_support``, DS k its ``double_support`` (the first DS, the
+transfer onto the first stance foot, the walk's ``double_support``).
+
+* Desired ZMP: at the stance sole point in single support, at the midpoint of the soles while
+  standing, moved between them across each double support by a quintic smoothstep (C2), in x
+  and y. It is taken on a horizontal plane (:meth:`GaitReference.zmp_plane`) at the stance
+  tread's height, moved with the same smoothstep between the two treads in double support, so
+  the desired ZMP runs on the straight segment between the two sole points.
+* Base height: ``base_height`` above that same plane (constant above the stance tread, moved
+  smoothly in double support). 3D robots: the base yaw is the mean of the two soles' yaws.
+* Swing feet follow a septic smoothstep along the ground (position and yaw) and a plateau
+  upward to ``foot_lift`` above the highest tread under the swing (see :data:`SWING_FORWARD`),
+  both C3: velocity, acceleration and jerk vanish at lift-off and touch-down, so the feet's
+  accelerations are continuous and finite differences of the sampled plan converge at second
+  order. Over terrain, the horizontal motion may start later and end earlier
+  (:attr:`Phase.delay`) so the sole clears every tread edge by :data:`EDGE_CLEARANCE`
+  (:mod:`walkgen.planner.terrain`).
 """
 
 from __future__ import annotations
@@ -23,7 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from walkgen.planner.walk import WalkDescription
+from walkgen.planner.terrain import EDGE_CLEARANCE, Box, swing_clearance, terrain_boxes
+from walkgen.planner.walk import Footstep, WalkDescription
 
 OTHER = {"left": "right", "right": "left"}
 
@@ -94,6 +105,39 @@ SWING_FORWARD = warp(smoothstep7, 0.1)
 SWING_LIFT = plateau(0.35)
 
 
+#: Delays (start, end) tried, in order, for the horizontal swing motion over terrain: the first
+#: pair whose swing clears every box by EDGE_CLEARANCE is used. (0, 0) is the flat-ground swing.
+SWING_DELAYS = tuple(sorted(((a, b) for a in (0.0, 0.1, 0.2, 0.3) for b in (0.0, 0.1, 0.2, 0.3)),
+                            key=lambda ab: (ab[0] + ab[1], max(ab))))
+
+
+def swing_forward(tau: np.ndarray, delay: tuple = (0.0, 0.0)):
+    """:data:`SWING_FORWARD` run over [a, 1 - b] of the swing instead of [0, 1] (``delay`` = (a, b))."""
+    a, b = delay
+    if a == 0.0 and b == 0.0:
+        return SWING_FORWARD(tau)
+    span = 1.0 - a - b
+    s, ds, dds = SWING_FORWARD((np.asarray(tau, dtype=float) - a) / span)
+    return s, ds / span, dds / span**2
+
+
+def swing_lift(tau: np.ndarray, z_from: float, apex: float, z_to: float):
+    """Sole height over a swing: rises from ``z_from`` to ``apex`` as :data:`SWING_LIFT` does, falls
+    from ``apex`` to ``z_to``; returns z, dz/dtau, d2z/dtau2. Equals ``apex * SWING_LIFT`` on flat ground."""
+    tau = np.asarray(tau, dtype=float)
+    ramp = SWING_RAMP
+    up, down = smoothstep7(tau / ramp), smoothstep7((1 - tau) / ramp)
+    rising = tau < 0.5
+    a_up, a_down = apex - z_from, apex - z_to
+    b = np.minimum(up[0], down[0])  # the plateau: 1 in the middle, rounding never above it
+    return (np.where(rising, z_from + a_up * b, z_to + a_down * b),
+            np.where(rising, a_up * (up[1] / ramp), a_down * (-down[1] / ramp)),
+            np.where(rising, a_up * (up[2] / ramp**2), a_down * (down[2] / ramp**2)))
+
+
+SWING_RAMP = 0.35  #: the rise and fall fractions of :data:`SWING_LIFT`
+
+
 @dataclass(frozen=True)
 class Phase:
     """One interval of the timeline."""
@@ -102,12 +146,15 @@ class Phase:
     t0: float  #: [s]
     t1: float  #: [s]
     stance: tuple  #: sides on the ground
-    step: int = 0  #: 1-based step index for single support (and the DS that precedes it), else 0
+    step: int = 0  #: 1-based footstep index for single support (and the DS that precedes it), else 0
     swing: str | None = None  #: swinging side in single support
-    swing_from: np.ndarray | None = None  #: sole centre at lift-off (x, y) [m]
-    swing_to: np.ndarray | None = None  #: sole centre at touch-down (x, y) [m]
-    zmp_from: np.ndarray | None = None  #: desired ZMP (x, y) at t0 [m]
-    zmp_to: np.ndarray | None = None  #: desired ZMP (x, y) at t1 [m]
+    swing_from: np.ndarray | None = None  #: sole pose at lift-off (x, y, z, yaw) [m, rad]
+    swing_to: np.ndarray | None = None  #: sole pose at touch-down (x, y, z, yaw)
+    zmp_from: np.ndarray | None = None  #: desired ZMP (x, y, plane z) at t0 [m]
+    zmp_to: np.ndarray | None = None  #: desired ZMP (x, y, plane z) at t1 [m]
+    apex: float = 0.0  #: [m] swing: sole height at the top of the swing
+    delay: tuple = (0.0, 0.0)  #: swing: fractions (start, end) of the swing with no horizontal motion
+    clearance: float = float("inf")  #: swing: smallest distance [m] of the sole to a tread box
 
     @property
     def duration(self) -> float:
@@ -123,60 +170,101 @@ class Trajectory:
     acc: np.ndarray
 
 
-class GaitReference:
-    """Every reference of a walk as a function of time (vectorised over ``t``)."""
+def _pose(fs: Footstep) -> np.ndarray:
+    return np.array([fs.x, fs.y, fs.z, fs.yaw], dtype=float)
 
-    def __init__(self, walk: WalkDescription, foot_lateral: dict | None = None):
+
+class GaitReference:
+    """Every reference of a walk as a function of time (vectorised over ``t``).
+
+    ``foot_lateral``: each foot's standing lateral offset [m]; ``sole_size``: (length, width) of
+    the soles [m], for the terrain boxes and the swing clearance.
+    """
+
+    def __init__(self, walk: WalkDescription, foot_lateral: dict | None = None, sole_size: tuple | None = None):
         self.walk = walk
         self.foot_lateral = foot_lateral or {"left": 0.0, "right": 0.0}
+        self.sole_size = tuple(sole_size) if sole_size is not None else (0.0, 0.0)
+        self.footsteps: list[Footstep] = walk.footstep_list(self.foot_lateral)
+        self.start = {s: np.array([0.0, self.foot_lateral[s], 0.0, 0.0]) for s in ("left", "right")}
+        self.boxes: list[Box] = terrain_boxes(self.footsteps, self.sole_size)
         self.phases: list[Phase] = []
-        self.footprints: list[tuple[str, np.ndarray]] = []  #: (side, sole centre x, y) in order
         self._build()
 
-    # ------------------------------------------------------------------ timeline
-    def _xy(self, side: str, x: float) -> np.ndarray:
-        return np.array([x, self.foot_lateral[side]])
+    @property
+    def flat(self) -> bool:
+        """Every footstep on the floor (z = 0)."""
+        return all(fs.z == 0.0 for fs in self.footsteps)
 
+    # ------------------------------------------------------------------ timeline
     def _build(self) -> None:
         w = self.walk
-        first, second = w.first_foot, OTHER[w.first_foot]
-        feet = {first: self._xy(first, 0.0), second: self._xy(second, 0.0)}
-        self.footprints = [(first, feet[first].copy()), (second, feet[second].copy())]
-        targets = []  # (swing side, target x)
-        for k in range(1, w.steps + 1):
-            side = first if k % 2 == 1 else second
-            if k == 1:
-                x = w.step_length
-            elif k < w.steps:
-                x = k * w.step_length
-            else:
-                x = (k - 1) * w.step_length
-            targets.append((side, x))
+        feet = {s: p.copy() for s, p in self.start.items()}
+
+        def mid() -> np.ndarray:
+            return 0.5 * (feet["left"][:3] + feet["right"][:3])
+
         t = 0.0
-        mid = 0.5 * (feet["left"] + feet["right"])
-        self.phases.append(Phase("stand", t, t + w.stand_before, ("left", "right"), zmp_from=mid, zmp_to=mid))
+        zmp = mid()
+        self.phases.append(Phase("stand", t, t + w.stand_before, ("left", "right"), zmp_from=zmp, zmp_to=zmp))
         t += w.stand_before
-        zmp = mid
-        for k, (side, x) in enumerate(targets, start=1):
+        ds = w.double_support
+        for k, fs in enumerate(self.footsteps, start=1):
+            side = fs.foot
             stance = OTHER[side]
-            zmp_next = feet[stance].copy()
-            self.phases.append(Phase("double", t, t + w.double_support, ("left", "right"), step=k,
-                                     zmp_from=zmp, zmp_to=zmp_next))
-            t += w.double_support
-            target = self._xy(side, x)
-            self.phases.append(Phase("single", t, t + w.single_support, (stance,), step=k, swing=side,
+            zmp_next = feet[stance][:3].copy()
+            self.phases.append(Phase("double", t, t + ds, ("left", "right"), step=k, zmp_from=zmp, zmp_to=zmp_next))
+            t += ds
+            target = _pose(fs)
+            apex, delay, clearance = self._swing_shape(feet[side], target)
+            self.phases.append(Phase("single", t, t + fs.single_support, (stance,), step=k, swing=side,
                                      swing_from=feet[side].copy(), swing_to=target,
-                                     zmp_from=zmp_next, zmp_to=zmp_next))
-            t += w.single_support
+                                     zmp_from=zmp_next, zmp_to=zmp_next, apex=apex, delay=delay,
+                                     clearance=clearance))
+            t += fs.single_support
             feet[side] = target
-            self.footprints.append((side, target.copy()))
             zmp = zmp_next
-        mid = 0.5 * (feet["left"] + feet["right"])
-        self.phases.append(Phase("double", t, t + w.double_support, ("left", "right"), zmp_from=zmp, zmp_to=mid))
-        t += w.double_support
-        self.phases.append(Phase("stand", t, t + w.stand_after, ("left", "right"), zmp_from=mid, zmp_to=mid))
+            ds = fs.double_support
+        self.phases.append(Phase("double", t, t + ds, ("left", "right"), zmp_from=zmp, zmp_to=mid()))
+        t += ds
+        self.phases.append(Phase("stand", t, t + w.stand_after, ("left", "right"), zmp_from=mid(), zmp_to=mid()))
         self.duration = t + w.stand_after
         self.final_feet = feet
+
+    def _swing_shape(self, pose_from, pose_to) -> tuple[float, tuple, float]:
+        """(apex, delay, clearance) of a swing: ``foot_lift`` above the highest tread under its path,
+        and the first delay of :data:`SWING_DELAYS` that keeps the sole :data:`EDGE_CLEARANCE` from
+        every box (else the last, with the clearance it leaves; the feasibility check refuses it)."""
+        lift = self.walk.foot_lift
+        base = max(pose_from[2], pose_to[2])
+        if not self.boxes:
+            return base + lift, (0.0, 0.0), float("inf")
+        L, W = self.sole_size
+        reach = np.hypot(L, W) / 2
+        lo = np.minimum(pose_from[:2], pose_to[:2]) - reach
+        hi = np.maximum(pose_from[:2], pose_to[:2]) + reach
+        for box in self.boxes:
+            if box.overlaps_xy(lo, hi):
+                base = max(base, box.top)
+        apex = base + lift
+        tau = np.linspace(0.0, 1.0, 201)
+        best = (-np.inf, SWING_DELAYS[-1])
+        for delay in SWING_DELAYS:
+            clearance = swing_clearance(self.swing_poses(tau, pose_from, pose_to, apex, delay), pose_from, pose_to,
+                                        self.boxes, self.sole_size)
+            if clearance >= EDGE_CLEARANCE:
+                return apex, delay, clearance
+            best = max(best, (clearance, delay))
+        return apex, best[1], best[0]
+
+    @staticmethod
+    def swing_poses(tau, pose_from, pose_to, apex, delay) -> np.ndarray:
+        """Sole poses (x, y, z, yaw), (len(tau), 4), along one swing at the fractions ``tau``."""
+        s = swing_forward(tau, delay)[0]
+        z = swing_lift(tau, pose_from[2], apex, pose_to[2])[0]
+        out = pose_from + s[:, None] * (pose_to - pose_from)
+        out[:, 2] = z
+        return out
 
     def times(self) -> np.ndarray:
         """The uniform node grid 0, h, ..., T [s]."""
@@ -199,53 +287,82 @@ class GaitReference:
         return ~(swinging[idx] & inside.reshape(np.shape(idx)))
 
     # ------------------------------------------------------------------ references
-    def zmp(self, t: np.ndarray) -> Trajectory:
-        """Desired ZMP (x, y) [m] with derivatives."""
+    def _support(self, t: np.ndarray, axes) -> Trajectory:
+        """The desired ZMP's coordinates ``axes`` of (x, y, plane z), with derivatives."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        pos, vel, acc = (np.zeros((t.size, 2)) for _ in range(3))
-        for i, ph in zip(range(len(self.phases)), self.phases):
-            mask = self.phase_index(t) == i
+        n = len(axes)
+        pos, vel, acc = (np.zeros((t.size, n)) for _ in range(3))
+        index = self.phase_index(t)
+        for i, ph in enumerate(self.phases):
+            mask = index == i
             if not mask.any():
                 continue
             s, ds, dds = smoothstep((t[mask] - ph.t0) / ph.duration)
-            delta = ph.zmp_to - ph.zmp_from
-            pos[mask] = ph.zmp_from + s[:, None] * delta
+            start = ph.zmp_from[list(axes)]
+            delta = ph.zmp_to[list(axes)] - start
+            pos[mask] = start + s[:, None] * delta
             vel[mask] = (ds / ph.duration)[:, None] * delta
             acc[mask] = (dds / ph.duration**2)[:, None] * delta
         return Trajectory(pos, vel, acc)
 
-    def sole(self, side: str, t: np.ndarray) -> Trajectory:
-        """Sole-centre position (x, y, z) [m] of ``side`` with derivatives."""
+    def zmp(self, t: np.ndarray) -> Trajectory:
+        """Desired ZMP (x, y) [m] with derivatives."""
+        return self._support(t, (0, 1))
+
+    def zmp_plane(self, t: np.ndarray) -> Trajectory:
+        """Height [m] of the horizontal plane on which the ZMP is taken, (T, 1): the stance tread in
+        single support, between the two treads in double support (0 on flat ground)."""
+        return self._support(t, (2,))
+
+    def _foot(self, side: str, t: np.ndarray) -> Trajectory:
+        """Sole pose (x, y, z, yaw) of ``side`` with derivatives, (T, 4) each."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        pos, vel, acc = (np.zeros((t.size, 3)) for _ in range(3))
-        # Start from the initial footprint; each single support of this side moves it.
-        start = next(xy for s, xy in self.footprints if s == side)
-        pos[:, :2] = start
+        pos, vel, acc = (np.zeros((t.size, 4)) for _ in range(3))
+        pos[:] = self.start[side]
         for ph in self.phases:
             if ph.kind != "single" or ph.swing != side:
                 continue
             tau = (t - ph.t0) / ph.duration
             after = tau >= 1.0
-            pos[after, :2] = ph.swing_to
+            pos[after] = ph.swing_to
             inside = (tau > 0.0) & (tau < 1.0)
             if not inside.any():
                 continue
-            s, ds, dds = SWING_FORWARD(tau[inside])
-            b, db, ddb = SWING_LIFT(tau[inside])
+            s, ds, dds = swing_forward(tau[inside], ph.delay)
+            b, db, ddb = swing_lift(tau[inside], ph.swing_from[2], ph.apex, ph.swing_to[2])
             delta = ph.swing_to - ph.swing_from
             T = ph.duration
-            pos[inside, :2] = ph.swing_from + s[:, None] * delta
-            vel[inside, :2] = (ds / T)[:, None] * delta
-            acc[inside, :2] = (dds / T**2)[:, None] * delta
-            pos[inside, 2] = self.walk.foot_lift * b
-            vel[inside, 2] = self.walk.foot_lift * db / T
-            acc[inside, 2] = self.walk.foot_lift * ddb / T**2
+            pos[inside] = ph.swing_from + s[:, None] * delta
+            vel[inside] = (ds / T)[:, None] * delta
+            acc[inside] = (dds / T**2)[:, None] * delta
+            pos[inside, 2] = b
+            vel[inside, 2] = db / T
+            acc[inside, 2] = ddb / T**2
         return Trajectory(pos, vel, acc)
 
+    def sole(self, side: str, t: np.ndarray) -> Trajectory:
+        """Sole-point position (x, y, z) [m] of ``side`` with derivatives."""
+        f = self._foot(side, t)
+        return Trajectory(f.pos[:, :3], f.vel[:, :3], f.acc[:, :3])
+
+    def sole_yaw(self, side: str, t: np.ndarray) -> Trajectory:
+        """Sole yaw [rad] of ``side`` about +z, (T, 1), with derivatives."""
+        f = self._foot(side, t)
+        return Trajectory(f.pos[:, 3:], f.vel[:, 3:], f.acc[:, 3:])
+
+    def base_yaw(self, t: np.ndarray) -> Trajectory:
+        """Base yaw [rad]: the mean of the two soles' yaws, (T, 1), with derivatives."""
+        a, b = self.sole_yaw("left", t), self.sole_yaw("right", t)
+        return Trajectory(0.5 * (a.pos + b.pos), 0.5 * (a.vel + b.vel), 0.5 * (a.acc + b.acc))
+
     def base_height(self, t: np.ndarray) -> Trajectory:
-        """Base height [m] (the paper's y1), constant."""
+        """Base height [m] (the paper's y1): ``base_height`` above the ZMP plane (:meth:`zmp_plane`)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        return Trajectory(np.full((t.size, 1), self.walk.base_height), np.zeros((t.size, 1)), np.zeros((t.size, 1)))
+        if self.flat:
+            return Trajectory(np.full((t.size, 1), self.walk.base_height), np.zeros((t.size, 1)),
+                              np.zeros((t.size, 1)))
+        p = self.zmp_plane(t)
+        return Trajectory(self.walk.base_height + p.pos, p.vel, p.acc)
 
     def base_pitch(self, t: np.ndarray) -> Trajectory:
         """Base pitch [rad] (the paper's theta1), constant."""
@@ -259,3 +376,19 @@ class GaitReference:
 
     def support_phase_at(self, t: float) -> Phase:
         return self.phases[int(self.phase_index(np.array([t]))[0])]
+
+    # ------------------------------------------------------------------ records
+    def footstep_records(self) -> list[dict]:
+        """Every footstep's full pose and timing, for plan.json: the two standing feet (step 0)
+        then footstep 1..N with the times of its swing and of the double support after it."""
+        out = [{"step": 0, "foot": s, "x": float(p[0]), "y": float(p[1]), "z": float(p[2]), "yaw": float(p[3])}
+               for s, p in self.start.items()]
+        singles = [p for p in self.phases if p.kind == "single"]
+        doubles = [p for p in self.phases if p.kind == "double"]
+        for k, (fs, ph) in enumerate(zip(self.footsteps, singles), start=1):
+            after = doubles[k]
+            out.append({"step": k, "foot": fs.foot, "x": fs.x, "y": fs.y, "z": fs.z, "yaw": fs.yaw,
+                        "single_support": fs.single_support, "double_support": fs.double_support,
+                        "lift_off_s": ph.t0, "touch_down_s": ph.t1, "double_support_end_s": after.t1,
+                        "swing_apex_m": ph.apex, "swing_delay": list(ph.delay)})
+        return out

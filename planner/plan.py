@@ -2,8 +2,9 @@
 
 ``plan.csv`` columns: ``t``, the configuration in the robot's coordinate order (planar:
 ``base_x, base_z, base_pitch, l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle``), then
-``zmp_ref_x, zmp_x`` (3D: ``zmp_ref_x, zmp_ref_y, zmp_x, zmp_y``), then extra columns
-(centre of mass, contact flags). SI units: m, rad, s.
+``zmp_ref_x, zmp_x`` (3D: ``zmp_ref_x, zmp_ref_y, zmp_x, zmp_y``), then, when some footstep is
+off the floor, ``zmp_ref_z``: the height of the horizontal plane both ZMPs are taken on; then extra
+columns (centre of mass, contact flags). SI units: m, rad, s.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class Plan:
     method: str
     constraint_residual: np.ndarray  #: max |Φ| per sample [m, rad]
     meta: dict = field(default_factory=dict)  #: walk, robot, solver report, timings
+    zmp_plane: np.ndarray | None = None  #: (T,) height of the ZMP's plane [m]; None: the ground
 
     # ------------------------------------------------------------------ checks
     @property
@@ -65,6 +67,8 @@ class Plan:
     # ------------------------------------------------------------------ output
     def columns(self) -> list[str]:
         zmp_cols = PLANAR_ZMP_COLUMNS if self.planar else SPATIAL_ZMP_COLUMNS
+        if self.zmp_plane is not None:
+            zmp_cols = (*zmp_cols, "zmp_ref_z")
         extra = ["com_x", "com_z"] if self.planar else ["com_x", "com_y", "com_z"]
         return ["t", *self.coordinate_names, *zmp_cols, *extra, "left_contact", "right_contact"]
 
@@ -75,6 +79,8 @@ class Plan:
         else:
             zmp = np.column_stack([self.zmp_ref[:, :2], self.zmp[:, :2]])
             com = self.com
+        if self.zmp_plane is not None:
+            zmp = np.column_stack([zmp, self.zmp_plane])
         return np.column_stack([self.t, self.q, zmp, com, self.contact.astype(float)])
 
     def to_csv_text(self) -> str:

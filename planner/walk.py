@@ -1,5 +1,10 @@
 """Walk description: the few numbers that define a walk, read from TOML and checked.
 
+A walk is a list of footsteps (:class:`Footstep`, TOML ``[[footstep]]`` tables): each moves one
+foot to a sole pose (x, y, yaw) on a tread of height z, with its own swing and double-support
+durations. Without footsteps, the straight-walk keys (``steps``, ``step_length``,
+``first_foot``) generate the list (:meth:`WalkDescription.footstep_list`).
+
 Defaults are the paper's walk (Section 5): step length 0.36 m, base height 0.843 m, zero base
 and foot pitch; and the project's choices where the paper is silent: 4 steps, 0.6 s single
 support, 0.2 s double support, 0.05 m foot lift, 1.0 s standing before and after.
@@ -21,6 +26,72 @@ else:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
 
+FOOTSTEP_KEYS = ("foot", "x", "y", "z", "yaw", "single_support", "double_support")
+SPATIAL_FOOTSTEP_KEYS = ("y", "yaw")
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One foot moved to a new sole pose. Units: metres, radians, seconds.
+
+    ``x``, ``y`` are the world position of the sole point (the sole frame under the ankle), ``z``
+    the height of the tread the foot lands on, ``yaw`` the sole's heading about +z.
+    ``single_support`` is this swing's duration, ``double_support`` the double support that
+    follows it (None: the walk's defaults).
+    """
+
+    foot: str
+    x: float
+    y: float = 0.0
+    z: float = 0.0
+    yaw: float = 0.0
+    single_support: float | None = None
+    double_support: float | None = None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
+    """Footsteps from the TOML ``[[footstep]]`` tables; errors name the footstep (1-based) and key."""
+    if not isinstance(items, list):
+        raise ConfigError(f"{source}: 'footstep' must be a list of tables ([[footstep]]), got {items!r}")
+    out = []
+    for n, item in enumerate(items, start=1):
+        where = f"{source}: footstep {n}"
+        if not isinstance(item, dict):
+            raise ConfigError(f"{where} must be a table with keys {', '.join(FOOTSTEP_KEYS)}, got {item!r}")
+        unknown = sorted(set(item) - set(FOOTSTEP_KEYS))
+        if unknown:
+            raise ConfigError(f"{where}: unknown key{'s' if len(unknown) > 1 else ''} "
+                              f"{', '.join(repr(k) for k in unknown)}; valid keys: {', '.join(FOOTSTEP_KEYS)}")
+        for key in ("foot", "x"):
+            if key not in item:
+                raise ConfigError(f"{where}: missing key {key!r} (every footstep needs 'foot' and 'x')")
+        if planar:
+            given = [k for k in SPATIAL_FOOTSTEP_KEYS if k in item]
+            if given:
+                raise ConfigError(f"{where}: key {given[0]!r} is for 3D robots; robot {robot!r} is planar "
+                                  f"(its footsteps take foot, x, z, single_support, double_support)")
+        if item["foot"] not in ("left", "right"):
+            raise ConfigError(f"{where}: 'foot' must be 'left' or 'right', got {item['foot']!r}")
+        values = {"foot": item["foot"]}
+        for key in FOOTSTEP_KEYS[1:]:
+            if key not in item:
+                continue
+            value = item[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"{where}: key {key!r} must be a finite number, got {value!r}")
+            values[key] = float(value)
+        if values.get("z", 0.0) < 0:
+            raise ConfigError(f"{where}: 'z' = {values['z']} m is below the floor; treads are at z >= 0")
+        for key in ("single_support", "double_support"):
+            if key in values and not values[key] > 0:
+                raise ConfigError(f"{where}: {key!r} must be positive [s], got {values[key]!r}")
+        out.append(values)
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class WalkDescription:
     """A straight walk on flat ground. Units: metres, seconds, radians."""
@@ -38,6 +109,9 @@ class WalkDescription:
     first_foot: str = "left"  #: the foot that swings first
     sample_period: float = 0.005  #: [s] node spacing of the solver and of plan.csv
     robot: str = "paper_biped"
+    #: explicit footsteps (TOML ``[[footstep]]``), each a dict of :data:`FOOTSTEP_KEYS`; when
+    #: given, ``steps``, ``step_length`` and ``first_foot`` are not used
+    footsteps: tuple = ()
 
     _POSITIVE = ("single_support", "double_support", "stand_before", "stand_after", "sample_period")
     _NONNEGATIVE = ("step_length", "foot_lift")
@@ -69,10 +143,49 @@ class WalkDescription:
             if abs(n - round(n)) > 1e-6:
                 raise ConfigError(f"walk key {key!r} = {getattr(self, key)} s is not a whole number of "
                                   f"sample periods ({self.sample_period} s)")
+        for i, fs in enumerate(self.footsteps, start=1):
+            for key in ("single_support", "double_support"):
+                value = fs.get(key) if isinstance(fs, dict) else None
+                if value is None:
+                    continue
+                n = value / self.sample_period
+                if abs(n - round(n)) > 1e-6:
+                    raise ConfigError(f"footstep {i}: {key!r} = {value} s is not a whole number of sample "
+                                      f"periods ({self.sample_period} s)")
+
+    # ------------------------------------------------------------------ footsteps
+    def footstep_list(self, foot_lateral: dict | None = None) -> list[Footstep]:
+        """The walk's footsteps, in order: the explicit ones, or the straight walk's.
+
+        The feet start side by side at x = 0, each at its standing lateral offset
+        ``foot_lateral[side]`` [m] (0 for a planar robot), soles at z = 0, yaw 0. The straight
+        walk: step 1 puts the first foot one ``step_length`` ahead, steps 2..N-1 move the rear
+        foot a stride (two step lengths), step N brings the rear foot alongside. A footstep's
+        missing ``y`` is its foot's standing lateral offset; missing timings are the walk's.
+        """
+        lateral = foot_lateral or {"left": 0.0, "right": 0.0}
+        ss, ds = self.single_support, self.double_support
+        if self.footsteps:
+            return [Footstep(fs["foot"], fs["x"], fs.get("y", lateral[fs["foot"]]), fs.get("z", 0.0),
+                             fs.get("yaw", 0.0), fs.get("single_support", ss), fs.get("double_support", ds))
+                    for fs in self.footsteps]
+        other = {"left": "right", "right": "left"}
+        out = []
+        for k in range(1, self.steps + 1):
+            side = self.first_foot if k % 2 == 1 else other[self.first_foot]
+            x = self.step_length if k == 1 else (k * self.step_length if k < self.steps else (k - 1) * self.step_length)
+            out.append(Footstep(side, x, lateral[side], 0.0, 0.0, ss, ds))
+        return out
+
+    @property
+    def n_steps(self) -> int:
+        """Number of footsteps (swing phases)."""
+        return len(self.footsteps) if self.footsteps else self.steps
 
     @classmethod
     def keys(cls) -> list[str]:
-        return [f.name for f in dataclasses.fields(cls)]
+        """The valid top-level keys of a walk description (``footstep``: the ``[[footstep]]`` tables)."""
+        return [("footstep" if f.name == "footsteps" else f.name) for f in dataclasses.fields(cls)]
 
     @classmethod
     def for_robot(cls, robot: str = "paper_biped", **overrides) -> "WalkDescription":
@@ -87,10 +200,19 @@ class WalkDescription:
             nested = data.pop("walk")
             data.update(nested)
         robot = data.get("robot", cls.robot)
+        planar = True
         if isinstance(robot, str):
             from walkgen.models.registry import load_robot
 
-            data = {**load_robot(robot).walk_defaults, **data}
+            loaded = load_robot(robot)
+            planar = loaded.planar
+            data = {**loaded.walk_defaults, **data}
+        footsteps = ()
+        if "footstep" in data:
+            footsteps = parse_footsteps(data.pop("footstep"), planar, robot, source)
+            if not footsteps:
+                raise ConfigError(f"{source}: 'footstep' lists no footsteps")
+        data.pop("footsteps", None)
         unknown = sorted(set(data) - set(cls.keys()))
         if unknown:
             raise ConfigError(f"{source}: unknown key{'s' if len(unknown) > 1 else ''} "
@@ -107,7 +229,7 @@ class WalkDescription:
             if types[key] == "str" and not isinstance(value, str):
                 raise ConfigError(f"{source}: key {key!r} must be a string, got {value!r}")
             clean[key] = value
-        return cls(**clean)
+        return cls(**clean, footsteps=footsteps)
 
     @classmethod
     def from_toml(cls, path: str | Path, **overrides) -> "WalkDescription":
@@ -132,4 +254,6 @@ class WalkDescription:
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        out["footsteps"] = [dict(fs) for fs in self.footsteps]
+        return out

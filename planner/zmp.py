@@ -19,7 +19,8 @@ residual, in metres,
     ρ_x = (x_{ZMP} - x_{ref}) \frac{F_z}{M g} = a_x \cdot \ddot q + ρ_{0,x},
 
 which is linear in q̈ (the row of eq. 18) and equals the ZMP error when the robot's vertical
-acceleration is zero.
+acceleration is zero. On a horizontal plane at height :math:`z_0` (stairs), :math:`c_z` becomes
+:math:`c_z - z_0` (``plane_z``).
 """
 
 from __future__ import annotations
@@ -61,11 +62,12 @@ class CentroidalZmp:
         self._row_data = model.createData()
         self._zmp_data = model.createData()
 
-    def rows(self, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray, n_rows: int) -> "ZmpRows":
-        return zmp_rows(self.model, self._row_data, q, v, zmp_ref, n_rows)
+    def rows(self, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray, n_rows: int,
+             plane_z: float = 0.0) -> "ZmpRows":
+        return zmp_rows(self.model, self._row_data, q, v, zmp_ref, n_rows, plane_z)
 
-    def zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return multibody_zmp(self.model, self._zmp_data, q, v, a)
+    def zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, plane_z: float = 0.0) -> np.ndarray:
+        return multibody_zmp(self.model, self._zmp_data, q, v, a, plane_z)
 
     def momentum_rate(self) -> np.ndarray:
         """ḣ_g = (ṗ, L̇) of the last :meth:`zmp` call [N, N m]."""
@@ -73,10 +75,11 @@ class CentroidalZmp:
 
 
 def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray,
-             n_rows: int) -> ZmpRows:
+             n_rows: int, plane_z: float = 0.0) -> ZmpRows:
     """The ZMP row(s) of eq. (18) at (q, q̇) for the desired ZMP ``zmp_ref`` = (x, y) [m].
 
-    ``n_rows`` = 1 (sagittal, planar robots) or 2 (sagittal and lateral).
+    ``n_rows`` = 1 (sagittal, planar robots) or 2 (sagittal and lateral); the ZMP is taken on
+    the horizontal plane at height ``plane_z`` [m].
     Uses ``computeCentroidalMapTimeVariation``: ``data.Ag`` and the product dA_g q̇ only (API
     notes). Its return value is dA_g, not A_g, and it leaves ``data.mass`` unset. Give it a
     ``data`` that no other centroidal algorithm uses (:class:`CentroidalZmp` does).
@@ -84,7 +87,8 @@ def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp
     pin.computeCentroidalMapTimeVariation(model, data, q, v)
     Ag = data.Ag
     bias = data.dAg @ v
-    c = data.com[0]
+    c = data.com[0].copy()
+    c[2] -= plane_z
     Mg = total_mass(model) * GRAVITY
     Fz_A, Fz_b = Ag[2], bias[2] + Mg
     rows_A = [((c[0] - zmp_ref[0]) * Fz_A - Ag[4] - c[2] * Ag[0]) / Mg]
@@ -95,15 +99,18 @@ def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp
     return ZmpRows(np.array(rows_A), np.array(rows_b))
 
 
-def multibody_zmp(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Multibody ZMP (x, y) [m] of the motion (q, q̇, q̈) on flat ground at z = 0.
+def multibody_zmp(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                  plane_z: float = 0.0) -> np.ndarray:
+    """Multibody ZMP (x, y) [m] of the motion (q, q̇, q̈) on the horizontal plane z = ``plane_z``
+    (default: flat ground at z = 0).
 
     An independent path from :func:`zmp_rows`: the rate of centroidal momentum from
     ``computeCentroidalMomentumTimeVariation`` (ḣ_g directly).
     """
     pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
     dh = data.dhg
-    c = data.com[0]
+    c = data.com[0].copy()
+    c[2] -= plane_z
     Fz = dh.linear[2] + total_mass(model) * GRAVITY
     x = c[0] - (dh.angular[1] + c[2] * dh.linear[0]) / Fz
     y = c[1] + (dh.angular[0] - c[2] * dh.linear[1]) / Fz

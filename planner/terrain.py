@@ -1,0 +1,195 @@
+"""Terrain of a walk: the floor plus one box per raised tread, and the geometry of soles above it.
+
+The footsteps say where the treads are: a footstep with ``z > 0`` lands on a tread of that
+height. Footsteps at the same height whose sole points are within :data:`TREAD_JOIN` of each
+other (directly or through others) stand on the same tread. Each tread is one box, from the
+floor (z = 0) up to the tread's height, under the whole tread: yawed like its footsteps (their
+mean yaw), covering every sole on it with :data:`TREAD_PAD` to spare on each side. The floor is
+the plane z = 0 (recorded as a thin box under it).
+
+Soles are rectangles (length along the sole's x, width along y) centred at the sole point; the
+swing clearance (:func:`swing_clearance`) is the smallest distance between the swinging sole and
+any box along a swing, the boxes it lifts off from and lands on counted only while the sole is
+below their top (standing on a tread is not touching its edge).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: [m] footsteps at one height closer than this (sole point to sole point) share a tread.
+TREAD_JOIN = 0.6
+#: [m] a tread box reaches this far beyond every sole on it.
+TREAD_PAD = 0.02
+#: [m] the smallest distance a swinging sole keeps to every tread edge.
+EDGE_CLEARANCE = 0.02
+#: [m] half thickness of the floor slab recorded in plan.json (top at z = 0).
+FLOOR_HALF_THICKNESS = 0.05
+#: [m] half extent of the floor slab beyond the footsteps.
+FLOOR_MARGIN = 2.0
+
+
+@dataclass(frozen=True)
+class Box:
+    """An upright box: centre (x, y, z) [m], half sizes (along its own x, y, z) [m], yaw [rad]."""
+
+    center: tuple
+    half_size: tuple
+    yaw: float = 0.0
+    name: str = "tread"
+    steps: tuple = ()  #: the footsteps (1-based) that stand on it
+
+    @property
+    def top(self) -> float:
+        return float(self.center[2] + self.half_size[2])
+
+    def corners_xy(self) -> np.ndarray:
+        """The footprint's corners (4, 2), counter-clockwise."""
+        return rectangle(np.array(self.center[:2]), self.yaw, 2 * self.half_size[0], 2 * self.half_size[1])
+
+    def overlaps_xy(self, lo: np.ndarray, hi: np.ndarray) -> bool:
+        """Whether the footprint meets the axis-aligned rectangle [lo, hi]."""
+        c = self.corners_xy()
+        return bool(np.all(c.max(axis=0) >= lo) and np.all(c.min(axis=0) <= hi)
+                    and polygon_distance(c, np.array([lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]])) == 0.0)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "center": [float(v) for v in self.center],
+                "half_size": [float(v) for v in self.half_size], "yaw": float(self.yaw), "top": self.top,
+                "steps": list(self.steps)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Box":
+        return cls(tuple(d["center"]), tuple(d["half_size"]), float(d.get("yaw", 0.0)), d.get("name", "tread"),
+                   tuple(d.get("steps", ())))
+
+
+def rectangle(center: np.ndarray, yaw: float, length: float, width: float) -> np.ndarray:
+    """Corners (4, 2) of a rectangle centred at ``center``, its length along the heading ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    u, v = np.array([c, s]) * length / 2, np.array([-s, c]) * width / 2
+    return np.array([center - u - v, center + u - v, center + u + v, center - u + v])
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points p (n, 2) to the segment a-b."""
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / max(float(ab @ ab), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def _separated(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test of two convex polygons (corners in order)."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for e in edges:
+            n = np.array([-e[1], e[0]])
+            pa, pb = a @ n, b @ n
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return True
+    return False
+
+
+def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two convex polygons (corners in order, (n, 2)); 0 if they overlap."""
+    if not _separated(a, b):
+        return 0.0
+    d = np.inf
+    for p, q in ((a, b), (b, a)):
+        for i in range(len(q)):
+            d = min(d, float(np.min(_segment_distance(p, q[i], q[(i + 1) % len(q)]))))
+    return d
+
+
+def polygon_penetration(a: np.ndarray, b: np.ndarray) -> float:
+    """How deep two convex polygons overlap [m]: the smallest push along an edge normal that
+    separates them (0 if they do not overlap)."""
+    depth = np.inf
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for e in edges:
+            n = np.array([-e[1], e[0]]) / max(np.linalg.norm(e), 1e-300)
+            pa, pb = a @ n, b @ n
+            overlap = min(pa.max() - pb.min(), pb.max() - pa.min())
+            if overlap <= 0:
+                return 0.0
+            depth = min(depth, overlap)
+    return float(depth)
+
+
+def sole_polygon(pose: np.ndarray, sole_size: tuple) -> np.ndarray:
+    """Footprint (4, 2) of a sole at pose (x, y, z, yaw)."""
+    return rectangle(np.asarray(pose[:2], dtype=float), float(pose[3]), sole_size[0], sole_size[1])
+
+
+def terrain_boxes(footsteps, sole_size: tuple) -> list[Box]:
+    """One box per raised tread (module docstring), in the order of the first footstep on it."""
+    raised = [(k, fs) for k, fs in enumerate(footsteps, start=1) if fs.z > 0.0]
+    parent = list(range(len(raised)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, (_, a) in enumerate(raised):
+        for j in range(i):
+            b = raised[j][1]
+            if abs(a.z - b.z) < 1e-9 and np.hypot(a.x - b.x, a.y - b.y) < TREAD_JOIN:
+                parent[find(i)] = find(j)
+    groups: dict[int, list] = {}
+    for i, item in enumerate(raised):
+        groups.setdefault(find(i), []).append(item)
+    boxes = []
+    for members in groups.values():
+        yaws = np.array([fs.yaw for _, fs in members])
+        yaw = float(np.arctan2(np.mean(np.sin(yaws)), np.mean(np.cos(yaws))))
+        c, s = np.cos(yaw), np.sin(yaw)
+        corners = np.vstack([sole_polygon(np.array([fs.x, fs.y, fs.z, fs.yaw]), sole_size) for _, fs in members])
+        local = corners @ np.array([[c, -s], [s, c]])  # into the tread's axes
+        lo, hi = local.min(axis=0) - TREAD_PAD, local.max(axis=0) + TREAD_PAD
+        mid = 0.5 * (lo + hi)
+        center = np.array([[c, -s], [s, c]]) @ mid
+        z = members[0][1].z
+        boxes.append(Box((float(center[0]), float(center[1]), z / 2), (float((hi - lo)[0] / 2), float((hi - lo)[1] / 2),
+                                                                          z / 2), yaw, f"tread_{len(boxes) + 1}",
+                         tuple(k for k, _ in members)))
+    return boxes
+
+
+def floor_box(footsteps, start_xy) -> Box:
+    """The floor as a thin slab under z = 0 reaching :data:`FLOOR_MARGIN` beyond every footstep."""
+    pts = np.array([[fs.x, fs.y] for fs in footsteps] + [list(p) for p in start_xy])
+    lo, hi = pts.min(axis=0) - FLOOR_MARGIN, pts.max(axis=0) + FLOOR_MARGIN
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    return Box((float(mid[0]), float(mid[1]), -FLOOR_HALF_THICKNESS), (float(half[0]), float(half[1]),
+                                                                       FLOOR_HALF_THICKNESS), 0.0, "floor")
+
+
+def sole_box_distance(pose: np.ndarray, sole_size: tuple, box: Box) -> float:
+    """Distance [m] between a flat sole at pose (x, y, z, yaw) and a box (0 if they touch)."""
+    d = polygon_distance(sole_polygon(pose, sole_size), box.corners_xy())
+    above = float(pose[2]) - box.top
+    if above >= 0:
+        return float(np.hypot(d, above))
+    return d
+
+
+def swing_clearance(poses: np.ndarray, pose_from: np.ndarray, pose_to: np.ndarray, boxes, sole_size: tuple) -> float:
+    """Smallest distance [m] from the swinging sole (poses (n, 4) along the swing) to the boxes.
+
+    The tread the foot lifts off from and the one it lands on are ignored while the sole is at
+    or above their top (the foot stands on them at the ends of the swing).
+    """
+    best = np.inf
+    for box in boxes:
+        home = [abs(p[2] - box.top) < 1e-9 and polygon_distance(sole_polygon(p, sole_size), box.corners_xy()) == 0.0
+                for p in (pose_from, pose_to)]
+        for pose in poses:
+            if any(home) and pose[2] >= box.top - 1e-9:
+                continue
+            best = min(best, sole_box_distance(pose, sole_size, box))
+    return float(best)
