@@ -7,6 +7,8 @@
 * **terrain**: a sole resting below a tread keeps :data:`~walkgen.planner.terrain.EDGE_CLEARANCE`
   from that tread's box, and every swing clears every box by as much
   (:mod:`walkgen.planner.terrain`);
+* **rise**: the base's prescribed vertical acceleration stays under
+  :data:`MAX_VERTICAL_ACCELERATION` of g (faster, the feet would pull on the ground);
 * **turn** (3D robots): each foot's yaw relative to the base (the mean of the soles' yaws) stays
   inside its hip-yaw joint's range, :data:`TURN_MARGIN` to spare. The hip-yaw joint is the leg
   joint whose axis is nearest the vertical at the standing posture;
@@ -16,7 +18,13 @@
   if the model gives none) and :data:`REACH_MARGIN` of the straight leg; both legs are satisfied
   by one base position when the two annuli around the ankles (one segment pair in the plane of
   a planar robot) have a common point. A gap between the outer circles is a step out of reach;
-  one inside an inner circle is a rise the knee cannot make.
+  one inside an inner circle is a rise the knee cannot make;
+* **timing** (:func:`check_pendulum`, once the initial guess is known): the base trajectory of
+  the linear inverted pendulum that tracks the desired ZMP (the solver's starting guess) must
+  keep both legs within reach. The base may reach any position the legs allow, but the ZMP
+  equation decides where it is at each moment: a step too long for its timing needs the base to
+  lag or lead beyond reach. On the paper's biped this predicts the limit to a centimetre (0.38 m
+  steps plan, 0.39 m do not: Newton stalls with the base out of reach).
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ KNEE_FLEX_MAX = 2.5
 TURN_MARGIN = 0.05
 #: [m] smallest distance between the two soles when both are down (3D robots).
 FOOT_GAP = 0.01
+#: Largest prescribed vertical acceleration of the base, as a fraction of g.
+MAX_VERTICAL_ACCELERATION = 0.3
 
 
 def check_walk(dae: DaeSystem, t: np.ndarray) -> None:
@@ -43,7 +53,25 @@ def check_walk(dae: DaeSystem, t: np.ndarray) -> None:
     check_placement(dae)
     check_terrain(dae)
     check_turn(dae, t)
+    check_rise(dae, t)
     check_reach(dae, t)
+
+
+def check_rise(dae: DaeSystem, t: np.ndarray) -> None:
+    """The base's prescribed vertical acceleration stays within :data:`MAX_VERTICAL_ACCELERATION`
+    of g: beyond g downwards the feet would have to pull on the ground."""
+    g = dae.gait
+    acc = g.base_height(t).acc[:, 0]
+    limit = MAX_VERTICAL_ACCELERATION * 9.81
+    bad = np.flatnonzero(np.abs(acc) > limit)
+    if bad.size:
+        k = int(bad[np.argmax(np.abs(acc[bad]))])
+        step = _responsible_step(g, float(t[k]))
+        raise UnreachableStepError(
+            f"{_label(dae, step) if step else 'the walk'} changes height too fast: the base would accelerate "
+            f"vertically at {acc[k]:+.2f} m/s^2 at t = {t[k]:.2f} s, more than {MAX_VERTICAL_ACCELERATION:.0%} of g "
+            f"({limit:.2f} m/s^2) by {abs(acc[k]) - limit:.2f} m/s^2; make the rise lower or the steps slower",
+            step=step, excess=float(abs(acc[k]) - limit))
 
 
 def _label(dae: DaeSystem, k: int) -> str:
@@ -255,3 +283,30 @@ def _responsible_step(gait, t: float) -> int:
         if ph.kind == "single" and ph.t0 - 1e-9 <= t:
             step = ph.step
     return step
+
+
+def check_pendulum(dae: DaeSystem, t: np.ndarray, chi: np.ndarray) -> None:
+    """Refuse a walk whose pendulum base trajectory ``chi`` (T, n_i) takes a leg out of reach."""
+    hips, ankles = dae.hip_ankle_targets(t)
+    limits = leg_limits(dae)
+    n = chi.shape[1]
+    excess = np.full(t.size, -np.inf)
+    for side in hips:
+        d = ankles[side] - hips[side]
+        d[:, :n] -= chi
+        excess = np.maximum(excess, np.linalg.norm(d, axis=1) - limits[side][1])
+    bad = np.flatnonzero(excess > 0.0)
+    if not bad.size:
+        return
+    g = dae.gait
+    steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
+    step = int(steps[0])
+    same = bad[steps == step]
+    k = int(same[np.argmax(excess[same])])
+    phase = g.support_phase_at(float(t[k]))
+    raise UnreachableStepError(
+        f"{_label(dae, step) if step else 'the walk'} is too long for its timing by about {excess[k]:.3f} m: "
+        f"to keep the ZMP on its course the base must be at x = {chi[k, 0]:.3f} m at t = {t[k]:.2f} s "
+        f"({phase.kind} support), where a leg falls {excess[k]:.3f} m short of its foot (linear inverted "
+        f"pendulum estimate); shorten the step, lengthen its single support or lower the base",
+        step=step, excess=float(excess[k]))

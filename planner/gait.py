@@ -16,8 +16,9 @@ transfer onto the first stance foot, the walk's ``double_support``).
   and y. It is taken on a horizontal plane (:meth:`GaitReference.zmp_plane`) at the stance
   tread's height, moved with the same smoothstep between the two treads in double support, so
   the desired ZMP runs on the straight segment between the two sole points.
-* Base height: ``base_height`` above that same plane (constant above the stance tread, moved
-  smoothly in double support). 3D robots: the base yaw is the mean of the two soles' yaws.
+* Base height: ``base_height`` above the stance tread, moved smoothly from one tread's height
+  to the next over each double support and half of the phases around it. 3D robots: the base
+  yaw is the mean of the two soles' yaws.
 * Swing feet follow a septic smoothstep along the ground (position and yaw) and a plateau
   upward to ``foot_lift`` above the highest tread under the swing (see :data:`SWING_FORWARD`),
   both C3: velocity, acceleration and jerk vanish at lift-off and touch-down, so the feet's
@@ -136,6 +137,10 @@ def swing_lift(tau: np.ndarray, z_from: float, apex: float, z_to: float):
 
 
 SWING_RAMP = 0.35  #: the rise and fall fractions of :data:`SWING_LIFT`
+#: Fraction of the phases before and after a double support over which the base also moves
+#: when the support height changes (:meth:`GaitReference.base_height`); at most 0.5, so that
+#: two height changes never overlap.
+BASE_RISE_SPREAD = 0.5
 
 
 @dataclass(frozen=True)
@@ -356,13 +361,31 @@ class GaitReference:
         return Trajectory(0.5 * (a.pos + b.pos), 0.5 * (a.vel + b.vel), 0.5 * (a.acc + b.acc))
 
     def base_height(self, t: np.ndarray) -> Trajectory:
-        """Base height [m] (the paper's y1): ``base_height`` above the ZMP plane (:meth:`zmp_plane`)."""
+        """Base height [m] (the paper's y1): ``base_height`` above the stance tread.
+
+        Where the support height changes (a double support between treads of different
+        heights) the base moves by a quintic smoothstep over the double support and
+        :data:`BASE_RISE_SPREAD` of each neighbouring phase: over the double support alone a
+        0.08 m rise in 0.2 s would need a vertical acceleration beyond g on the way up, i.e.
+        the feet pulling on the ground.
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        pos = np.full((t.size, 1), self.walk.base_height)
+        vel, acc = np.zeros((t.size, 1)), np.zeros((t.size, 1))
         if self.flat:
-            return Trajectory(np.full((t.size, 1), self.walk.base_height), np.zeros((t.size, 1)),
-                              np.zeros((t.size, 1)))
-        p = self.zmp_plane(t)
-        return Trajectory(self.walk.base_height + p.pos, p.vel, p.acc)
+            return Trajectory(pos, vel, acc)
+        pos += self.phases[0].zmp_from[2]
+        for i, ph in enumerate(self.phases):
+            delta = ph.zmp_to[2] - ph.zmp_from[2]
+            if ph.kind != "double" or delta == 0.0:
+                continue
+            w0 = ph.t0 - BASE_RISE_SPREAD * self.phases[i - 1].duration
+            w1 = ph.t1 + BASE_RISE_SPREAD * self.phases[i + 1].duration
+            s, ds, dds = smoothstep((t - w0) / (w1 - w0))
+            pos[:, 0] += delta * s
+            vel[:, 0] += delta * ds / (w1 - w0)
+            acc[:, 0] += delta * dds / (w1 - w0) ** 2
+        return Trajectory(pos, vel, acc)
 
     def base_pitch(self, t: np.ndarray) -> Trajectory:
         """Base pitch [rad] (the paper's theta1), constant."""

@@ -193,3 +193,18 @@ def swing_clearance(poses: np.ndarray, pose_from: np.ndarray, pose_to: np.ndarra
                 continue
             best = min(best, sole_box_distance(pose, sole_size, box))
     return float(best)
+
+
+def ground_height(xy: np.ndarray, boxes) -> np.ndarray:
+    """Height [m] of the terrain under points xy (n, 2): the highest box top over each point, 0 elsewhere."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    out = np.zeros(len(xy))
+    for box in boxes:
+        if box.name == "floor":
+            continue
+        c, s = np.cos(box.yaw), np.sin(box.yaw)
+        d = xy - np.array(box.center[:2])
+        u, v = d @ np.array([c, s]), d @ np.array([-s, c])
+        inside = (np.abs(u) <= box.half_size[0]) & (np.abs(v) <= box.half_size[1])
+        out = np.where(inside, np.maximum(out, box.top), out)
+    return out

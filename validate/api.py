@@ -55,8 +55,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     h = table.dt
     substeps = int(np.ceil(h / opts.timestep - 1e-9))
     start = time.perf_counter()
-    model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature)
-    ref = build_reference(table, rr, model, opts.contact_height)
+    terrain = plan_terrain(table)
+    model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature, terrain=terrain)
+    ref = build_reference(table, rr, model, opts.contact_height, terrain)
     gains = "kp {:g}, kd {:g}".format(opts.kp, opts.kd) if opts.kp is not None and opts.kd is not None \
         else "per-joint gains"
     progress(f"replaying {table.t.size} samples of {rr.name} ({ref.t[-1] - ref.t[0]:.2f} s at {h * 1e3:g} ms) "
@@ -77,6 +78,32 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         plan={"path": str(table.path), "robot": rr.name, "samples": int(table.t.size), "sample_period_s": h,
               "duration_s": float(table.t[-1] - table.t[0])},
         torque_groups=dict(rr.torque_groups))
+
+
+def plan_terrain(table: PlanTable) -> list:
+    """The tread boxes of the plan's terrain, from the ``plan.json`` beside it (``table.meta``).
+
+    A plan on flat ground needs none. A plan off flat ground (a ``zmp_ref_z`` column that is not
+    zero) without a ``plan.json`` recording its terrain cannot be replayed on the ground it was
+    planned for: :class:`PlanFileError`.
+    """
+    from walkgen.models.terrain import tread_boxes
+
+    meta = table.meta or {}
+    boxes = (meta.get("terrain") or {}).get("boxes")
+    plane = table.columns.get("zmp_ref_z")
+    off_flat = plane is not None and bool(np.any(np.asarray(plane) != 0.0))
+    if boxes is None:
+        if off_flat:
+            why = "there is no plan.json beside it" if table.meta is None else "its plan.json records no terrain"
+            raise PlanFileError(f"plan {table.path!r} walks off flat ground (its zmp_ref_z column is not zero) "
+                                f"but {why} to say where the treads are; replay it from the folder the planner "
+                                f"wrote, with its plan.json")
+        return []
+    try:
+        return tread_boxes(boxes)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PlanFileError(f"the terrain in the plan.json beside {table.path!r} is malformed: {exc}") from None
 
 
 def _check_time(table: PlanTable) -> None:

@@ -5,7 +5,8 @@ A plan is only a CSV of configurations. From it, at every sample k:
 * velocities and accelerations by central differences on the configuration manifold
   (:func:`walkgen.planner.discrete.finite_difference_velocity`, ends mirrored, i.e. at rest);
 * which soles are on the ground, from their heights by forward kinematics (a sole lower than
-  ``contact_height`` is down); plans made elsewhere need no contact columns;
+  ``contact_height`` above the terrain under it is down); plans made elsewhere need no contact
+  columns;
 * the planned ground reaction. Its resultant is what the motion needs: with the contact-free
   inverse dynamics :math:`\tau^0 = M(q)\ddot q + b(q, \dot q)` (MuJoCo's ``mj_inverse`` with
   contacts, joint limits and friction loss disabled; equal to Pinocchio's RNEA,
@@ -65,19 +66,26 @@ class ReplayReference:
     base_residual: np.ndarray  #: (T, 3) planar [F_x, F_z, M_y]; (T, 6) 3D [F, M] (world) [N, N m]
     free_moment: np.ndarray = None  #: (T, 2) planned free moment about the vertical on each foot [N m]
     robot: ReplayRobot | None = None  #: the robot-specific parts
+    zmp_plane: np.ndarray | None = None  #: (T,) height of the plane the plan's ZMP is taken on [m] (None: 0)
+    terrain: tuple = ()  #: the tread boxes (:class:`walkgen.planner.terrain.Box`) the plan walks on
 
     @property
     def dt(self) -> float:
         return float(self.t[1] - self.t[0])
 
 
-def build_reference(table: PlanTable, robot, mj_model, contact_height: float) -> ReplayReference:
+def build_reference(table: PlanTable, robot, mj_model, contact_height: float, terrain=()) -> ReplayReference:
     """Differentiate the plan and compute its planned ground reaction and feed-forward torques.
 
     ``robot`` is a :class:`~walkgen.validation.robots.ReplayRobot` or the planner's
     :class:`~walkgen.models.robot.Robot` (its registry name picks the replay robot); ``mj_model`` is
-    its MuJoCo model (made by that replay robot; contacts are disabled on a copy here).
+    its MuJoCo model (made by that replay robot; contacts are disabled on a copy here);
+    ``terrain`` the tread boxes it stands on (:func:`walkgen.models.terrain.tread_boxes`).
     """
+    from walkgen.models.terrain import tread_boxes
+    from walkgen.planner.terrain import ground_height
+
+    terrain = tuple(tread_boxes(terrain))
     import mujoco
 
     rr = robot if isinstance(robot, ReplayRobot) else replay_robot(robot.name)
@@ -106,7 +114,7 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float) ->
         mujoco.mj_inverse(m, d)  # runs kinematics and comPos too, as mj_jac needs
         tau = d.qfrc_inverse.copy()
         sole[k] = [d.site_xpos[i] for i in site]
-        down = sole[k, :, 2] < contact_height
+        down = sole[k, :, 2] - ground_height(sole[k, :, :2], terrain) < contact_height
         share, pts = split_ground_reaction(zmp[k], sole[k], down)
         zmp_point = np.array([zmp[k, 0], zmp[k, 1], float(np.mean(sole[k, :, 2]))])
         force, moment_z = rr.ground_reaction(d, tau, zmp_point)
@@ -122,9 +130,12 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float) ->
                 tau -= jacr[2] * free[k, i]
         tau_ff[k] = tau[dofs]
         residual[k] = rr.root_residual(d, tau)
-    contact = sole[:, :, 2] < contact_height
+    ground = np.column_stack([ground_height(sole[:, i, :2], terrain) for i in range(2)])
+    contact = sole[:, :, 2] - ground < contact_height
+    plane = table.columns.get("zmp_ref_z")
     return ReplayReference(t=t, q=q, v=v, a=a, zmp=zmp, sole=sole, contact=contact, grf=grf,
-                           grf_point=point, tau_ff=tau_ff, base_residual=residual, free_moment=free, robot=rr)
+                           grf_point=point, tau_ff=tau_ff, base_residual=residual, free_moment=free, robot=rr,
+                           zmp_plane=None if plane is None else np.asarray(plane, dtype=float), terrain=terrain)
 
 
 def split_ground_reaction(zmp, sole: np.ndarray, down: np.ndarray) -> tuple[np.ndarray, list]:

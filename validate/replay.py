@@ -28,11 +28,15 @@ Recorded at each sample time t_k: the state (q, q̇), the actuator torques and s
 MuJoCo's forward pass at t_k; the foot contact forces and their centre of pressure are the
 mean over the simulation steps nearest to t_k (a window one sample period wide), what a
 force plate sampled at the plan's rate would report. The contact forces come from
-``mj_contactForce``.
+``mj_contactForce``. The centre of pressure is the point of the plane the plan's ZMP is taken on
+(height z_0: the ``zmp_ref_z`` column on stairs, else the floor) where the contact wrench has no
+horizontal moment: :math:`x = (\sum x_i F_{z,i} - \sum (z_i - z_0) F_{x,i}) / \sum F_{z,i}`, and
+the same in y, over the contact points i.
 
 Fall, first cause wins:
 
-* ``link_touched_ground``: a geom other than a foot in contact with the floor (every step);
+* ``link_touched_ground``: a geom other than a foot in contact with the floor or a tread box,
+  stair edges included (every step);
 * ``trunk_too_low``: base height more than ``fall_drop`` below the plan's (every sample);
 * ``trunk_pitched_over``: trunk pitch more than ``fall_pitch`` from the plan's (every sample);
 * ``trunk_rolled_over``: trunk roll more than ``fall_roll`` from the plan's (3D robots, every sample);
@@ -161,28 +165,33 @@ def set_pd_gains(m, actuator_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) ->
 
 
 class _ContactMeter:
-    """Foot contact forces of one forward pass, and whether a non-foot geom touches the floor."""
+    """Foot contact forces of one forward pass, and whether a non-foot geom touches the ground
+    (the floor or a tread box)."""
 
     def __init__(self, m, rr: ReplayRobot):
+        from walkgen.models.terrain import terrain_geom_ids
+
         self.m = m
         self.floor = m.geom(rr.floor_geom).id
+        self.ground = np.array([self.floor, *terrain_geom_ids(m)])
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
         self.f6 = np.zeros(6)
 
     def measure(self, d):
-        """(fz[2], fx[2], moment[2] = sum fz (x, y), touching[2], intruder geom id or -1)."""
+        """(fz[2], fx[2], moment[4], touching[2], intruder geom id or -1); moment = the sums over
+        foot contacts of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring)."""
         import mujoco
 
-        fz, fx, moment = np.zeros(2), np.zeros(2), np.zeros(2)
+        fz, fx, moment = np.zeros(2), np.zeros(2), np.zeros(4)
         touching = np.zeros(2, dtype=bool)
         if d.ncon == 0:
             return fz, fx, moment, touching, -1
         con = d.contact
         geom = con.geom
-        floor_first = geom[:, 0] == self.floor
-        with_floor = floor_first | (geom[:, 1] == self.floor)
+        floor_first = np.isin(geom[:, 0], self.ground)
+        with_floor = floor_first | np.isin(geom[:, 1], self.ground)
         other = np.where(floor_first, geom[:, 1], geom[:, 0])
         side = self.side_of_geom[other]
         intruders = np.nonzero(with_floor & (side < 0) & (con.dist < 0))[0]
@@ -198,7 +207,8 @@ class _ContactMeter:
             j = side[c]
             fz[j] += world[2]
             fx[j] += world[0]
-            moment += world[2] * con.pos[c, :2]
+            p = con.pos[c]
+            moment += (world[2] * p[0] - world[0] * p[2], world[2] * p[1] - world[1] * p[2], world[0], world[1])
             touching[j] = True
         return fz, fx, moment, touching, intruder
 
@@ -245,7 +255,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     tau_rec = np.full((n_samples, nu), np.nan)
     sole_rec = np.full((n_samples, 2, 3), np.nan)
     # Window sums of the contact forces: sample k collects steps i with round(i / substeps) = k.
-    fz_sum, fx_sum, mom_sum = np.zeros((n_samples, 2)), np.zeros((n_samples, 2)), np.zeros((n_samples, 2))
+    fz_sum, fx_sum, mom_sum = np.zeros((n_samples, 2)), np.zeros((n_samples, 2)), np.zeros((n_samples, 4))
     n_sum = np.zeros(n_samples)
     touch = np.zeros((n_samples, 2), dtype=bool)
     peak = np.zeros(nu)
@@ -299,8 +309,12 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     count = np.maximum(n_sum[:n], 1)[:, None]
     fz_mean, fx_mean = fz_sum[:n] / count, fx_sum[:n] / count
     total = fz_mean.sum(axis=1)
+    plane = np.zeros(n) if ref.zmp_plane is None else \
+        np.concatenate([ref.zmp_plane, np.full(max(n - T_plan, 0), ref.zmp_plane[-1])])[:n]
+    mom = mom_sum[:n] / count
+    moment = mom[:, :2] + plane[:, None] * mom[:, 2:]  # sum F_z x - (z - z0) F_x, and in y
     with np.errstate(invalid="ignore", divide="ignore"):
-        cop = np.where((touch[:n].any(axis=1) & (total > 0))[:, None], (mom_sum[:n] / count) / total[:, None], np.nan)
+        cop = np.where((touch[:n].any(axis=1) & (total > 0))[:, None], moment / total[:, None], np.nan)
     return SimTrace(
         t=t_rec[:n], q=q_rec[:n], qdot=qd_rec[:n], cop=cop,
         fz_left=fz_mean[:, 0], fz_right=fz_mean[:, 1], fx_left=fx_mean[:, 0], fx_right=fx_mean[:, 1],

@@ -81,8 +81,8 @@ class ReplayRobot:
     def model(self):
         return self.robot.model
 
-    def load_model(self, contact, timestep: float, armature: float):
-        """The compiled ``mujoco.MjModel``."""
+    def load_model(self, contact, timestep: float, armature: float, terrain=()):
+        """The compiled ``mujoco.MjModel``, with the tread boxes ``terrain`` (:mod:`walkgen.models.terrain`)."""
         raise NotImplementedError
 
     def actuator_ids(self, m) -> np.ndarray:
@@ -168,12 +168,20 @@ class PlanarReplayRobot(ReplayRobot):
         self.floor_geom, self.foot_geoms, self.sole_sites = FLOOR_GEOM, dict(FOOT_GEOMS), dict(SOLE_SITES)
         self.torque_groups = {j: (f"l_{j}", f"r_{j}") for j in ("hip", "knee", "ankle")}
 
-    def load_model(self, contact, timestep: float, armature: float):
-        from walkgen.models.mjcf import load_mujoco
+    def load_model(self, contact, timestep: float, armature: float, terrain=()):
+        from walkgen.models.mjcf import build_mjcf, load_mujoco
+        from walkgen.models.terrain import add_terrain, tread_boxes
 
         if self.robot.description is None:
             raise PlanFileError(f"robot {self.name!r} has no planar description for the MuJoCo model")
-        return load_mujoco(self.robot.description, contact, timestep=timestep, armature=armature)
+        if not tread_boxes(terrain):
+            return load_mujoco(self.robot.description, contact, timestep=timestep, armature=armature)
+        import mujoco
+
+        spec = mujoco.MjSpec.from_string(build_mjcf(self.robot.description, contact, timestep=timestep,
+                                                    armature=armature))
+        add_terrain(spec, terrain, contact)
+        return spec.compile()
 
     def default_gains(self, m):
         n = len(self.actuated)
@@ -269,10 +277,13 @@ class TalosReplayRobot(ReplayRobot):
         }
         self._mapping = None
 
-    def load_model(self, contact, timestep: float, armature: float):
-        from walkgen.models.talos_mujoco import TalosMapping, load_talos_mujoco
+    def load_model(self, contact, timestep: float, armature: float, terrain=()):
+        from walkgen.models.talos_mujoco import TalosMapping, build_talos_spec
+        from walkgen.models.terrain import add_terrain
 
-        m = load_talos_mujoco(contact, timestep=timestep, armature=armature)
+        spec = build_talos_spec(contact, timestep=timestep, armature=armature)
+        add_terrain(spec, terrain, contact)
+        m = spec.compile()
         self._mapping = TalosMapping.between(self.model, m)
         self._base_body = m.body("base_link").id  # the free joint's body
         return m
