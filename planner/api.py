@@ -13,7 +13,7 @@ from walkgen.models.robot import Robot
 from walkgen.planner import bvp, ivp
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
-from walkgen.planner.feasibility import check_pendulum, check_walk
+from walkgen.planner.feasibility import check_ground_force, check_pendulum, check_walk
 from walkgen.planner.gait import GaitReference
 from walkgen.planner.plan import Plan
 from walkgen.planner.zmp import GRAVITY
@@ -55,7 +55,8 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
     if method == "bvp":
         chi0 = initial_guess(dae, t, q_stand)
         check_pendulum(dae, t, chi0)
-        solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress)
+        solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress,
+                               precheck=lambda nodes: check_ground_force(dae, t, nodes.c, nodes.R))
         nodes, report = solver.solve(chi0)
         solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
                        "residual_history_m": report.residual_history,

@@ -65,7 +65,8 @@ class BvpSolver:
     """Newton on the ZMP error at every node of the grid ``t``."""
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
-                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None):
+                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None,
+                 precheck: Callable[["Nodes"], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
@@ -74,6 +75,7 @@ class BvpSolver:
         self.fd_step = fd_step  #: [m] along ∂q/∂χ
         self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this
         self.progress = progress or (lambda msg: None)
+        self.precheck = precheck  #: called with the initial guess's nodes, before any Newton step
         self.ref, self.zmp_ref = dae.references(t)
         #: heights of the planes the ZMP is taken on (None: the ground, z = 0)
         self.zmp_plane = None if dae.gait.flat else dae.gait.zmp_plane(t).pos[:, 0]
@@ -150,6 +152,8 @@ class BvpSolver:
             nodes = self.solve_nodes(chi0.copy(), None)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
+        if self.precheck is not None:
+            self.precheck(nodes)
         R = self.residual(nodes.c, nodes.R)
         err, worst, lu = np.inf, 0, None
         for it in range(self.max_iter + 1):

@@ -24,7 +24,13 @@
   keep both legs within reach. The base may reach any position the legs allow, but the ZMP
   equation decides where it is at each moment: a step too long for its timing needs the base to
   lag or lead beyond reach. On the paper's biped this predicts the limit to a centimetre (0.38 m
-  steps plan, 0.39 m do not: Newton stalls with the base out of reach).
+  steps plan, 0.39 m do not: Newton stalls with the base out of reach); at that base position
+  no foot may come closer to its hip than the knee's flexion limit allows;
+* **ground force** (:func:`check_ground_force`, on the initial guess's configurations, before
+  the first Newton step): the vertical ground force of the sampled motion, sum m_i (z̈_i + g),
+  must stay above :data:`MIN_GROUND_FORCE` of the weight. The vertical motions are all
+  prescribed (base height, feet), so the guess has nearly the solution's; below zero the feet
+  would have to pull and the ZMP has no meaning (a swing lifted too high too fast).
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ TURN_MARGIN = 0.05
 FOOT_GAP = 0.01
 #: Largest prescribed vertical acceleration of the base, as a fraction of g.
 MAX_VERTICAL_ACCELERATION = 0.3
+#: Smallest vertical ground force of the motion, as a fraction of the weight.
+MIN_GROUND_FORCE = 0.2
 
 
 def check_walk(dae: DaeSystem, t: np.ndarray) -> None:
@@ -127,7 +135,8 @@ def check_terrain(dae: DaeSystem) -> None:
                 continue
             d = polygon_distance(sole_polygon(pose, size), box.corners_xy())
             if d < EDGE_CLEARANCE:
-                where = _label(dae, k) if k else "a standing foot"
+                side = [s for s, p in g.start.items() if p is pose]
+                where = _label(dae, k) if k else f"the standing {side[0] if side else ''} foot"
                 steps = ", ".join(str(s) for s in box.steps)
                 raise UnreachableStepError(
                     f"{where} rests {'under' if d == 0 else f'{d:.3f} m from'} the {box.top:.3f} m tread of "
@@ -291,22 +300,63 @@ def check_pendulum(dae: DaeSystem, t: np.ndarray, chi: np.ndarray) -> None:
     limits = leg_limits(dae)
     n = chi.shape[1]
     excess = np.full(t.size, -np.inf)
+    fold = np.full(t.size, -np.inf)
     for side in hips:
         d = ankles[side] - hips[side]
         d[:, :n] -= chi
-        excess = np.maximum(excess, np.linalg.norm(d, axis=1) - limits[side][1])
+        dist = np.linalg.norm(d, axis=1)
+        excess = np.maximum(excess, dist - limits[side][1])
+        fold = np.maximum(fold, limits[side][0] - dist)
+    g = dae.gait
+    bad = np.flatnonzero(fold > 0.0)
+    if bad.size and not np.any(excess[: bad[0] + 1] > 0.0):
+        steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
+        same = bad[steps == steps[0]]
+        k = int(same[np.argmax(fold[same])])
+        step = int(steps[0])
+        raise UnreachableStepError(
+            f"{_label(dae, step) if step else 'the walk'} needs a rise the knee cannot make: with the base where "
+            f"the ZMP puts it (x = {chi[k, 0]:.3f} m at t = {t[k]:.2f} s, linear inverted pendulum estimate) a "
+            f"foot comes {fold[k]:.3f} m closer to its hip than the knee's flexion limit allows; lower the "
+            f"foot lift or the tread, or raise the base", step=step, excess=float(fold[k]))
     bad = np.flatnonzero(excess > 0.0)
     if not bad.size:
         return
-    g = dae.gait
     steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
     step = int(steps[0])
     same = bad[steps == step]
     k = int(same[np.argmax(excess[same])])
     phase = g.support_phase_at(float(t[k]))
     raise UnreachableStepError(
-        f"{_label(dae, step) if step else 'the walk'} is too long for its timing by about {excess[k]:.3f} m: "
+        f"{_label(dae, step) if step else 'the walk'} is too long for its timing by about {excess[k] * 1e3:.1f} mm: "
         f"to keep the ZMP on its course the base must be at x = {chi[k, 0]:.3f} m at t = {t[k]:.2f} s "
-        f"({phase.kind} support), where a leg falls {excess[k]:.3f} m short of its foot (linear inverted "
+        f"({phase.kind} support), where a leg falls {excess[k] * 1e3:.1f} mm short of its foot (linear inverted "
         f"pendulum estimate); shorten the step, lengthen its single support or lower the base",
         step=step, excess=float(excess[k]))
+
+
+def check_ground_force(dae: DaeSystem, t: np.ndarray, c: np.ndarray, R: np.ndarray) -> None:
+    """Refuse a motion (bodies sampled as in :func:`walkgen.planner.discrete.discrete_zmp`) whose
+    vertical ground force drops below :data:`MIN_GROUND_FORCE` of the weight."""
+    from walkgen.planner.discrete import BodySet, mirrored
+    from walkgen.planner.zmp import GRAVITY
+
+    bodies = BodySet.of(dae.model)
+    com = bodies.centres(c, R)[..., 2]  # (T, nb) heights of the bodies' centres of mass
+    zp = mirrored(com)
+    h = float(t[1] - t[0])
+    fz = np.sum(bodies.mass * ((zp[2:] - 2 * zp[1:-1] + zp[:-2]) / h**2 + GRAVITY), axis=1)
+    weight = float(np.sum(bodies.mass) * GRAVITY)
+    bad = np.flatnonzero(fz < MIN_GROUND_FORCE * weight)
+    if not bad.size:
+        return
+    g = dae.gait
+    steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
+    same = bad[steps == steps[0]]
+    k = int(same[np.argmin(fz[same])])
+    step = int(steps[0])
+    raise UnreachableStepError(
+        f"{_label(dae, step) if step else 'the walk'} needs the ground to pull: its vertical ground force drops "
+        f"to {fz[k]:.0f} N at t = {t[k]:.2f} s, below {MIN_GROUND_FORCE:.0%} of the weight ({weight:.0f} N) by "
+        f"{MIN_GROUND_FORCE * weight - fz[k]:.0f} N, as the feet and the base accelerate; lift the foot less or "
+        f"give the step more time", step=step, excess=float(MIN_GROUND_FORCE * weight - fz[k]))

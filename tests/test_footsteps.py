@@ -1,0 +1,291 @@
+"""Walks as footstep lists (issue 9): the input, the straight walk as one generator of it, the
+shipped examples planned exactly and replayed in MuJoCo on their terrain, swing clearance
+checked against the tread boxes, and infeasible requests refused with exit 2 before solving."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from walkgen.errors import ConfigError, UnreachableStepError
+from walkgen.models.registry import load_robot
+from walkgen.planner import WalkDescription, plan_walk
+from walkgen.planner.evaluate import evaluate
+from walkgen.planner.plan import read_plan_csv
+from walkgen.planner.terrain import EDGE_CLEARANCE, Box, polygon_distance, rectangle
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "walks"
+NAMES = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
+
+
+# ---------------------------------------------------------------------- input
+def _walk(text: str, **kw) -> WalkDescription:
+    import tomllib
+
+    return WalkDescription.from_mapping({**tomllib.loads(text), **kw}, source="test.toml")
+
+
+def test_unknown_footstep_key_names_the_valid_ones():
+    with pytest.raises(ConfigError, match=r"footstep 1: unknown key 'heading'; valid keys: foot, x, y, z, yaw"):
+        _walk('[[footstep]]\nfoot = "left"\nx = 0.2\nheading = 0.1\n')
+
+
+@pytest.mark.parametrize("missing", ["foot", "x"])
+def test_missing_foot_or_x_names_the_footstep(missing):
+    steps = {"foot": '"left"', "x": "0.2"}
+    body = "\n".join(f"{k} = {v}" for k, v in steps.items() if k != missing)
+    text = '[[footstep]]\nfoot = "right"\nx = 0.1\n[[footstep]]\n' + body + "\n"
+    with pytest.raises(ConfigError, match=rf"footstep 2: missing key '{missing}'"):
+        _walk(text)
+
+
+@pytest.mark.parametrize("key", ["y", "yaw"])
+def test_planar_robot_refuses_y_and_yaw(key):
+    with pytest.raises(ConfigError, match=rf"footstep 1: key '{key}' is for 3D robots; robot 'paper_biped' is planar"):
+        _walk(f'[[footstep]]\nfoot = "left"\nx = 0.2\n{key} = 0.1\n')
+
+
+def test_footstep_timing_must_fit_the_grid():
+    with pytest.raises(ConfigError, match=r"footstep 1: 'single_support' = 0.603 s is not a whole number"):
+        _walk('[[footstep]]\nfoot = "left"\nx = 0.2\nsingle_support = 0.603\n')
+
+
+def test_straight_walk_keys_generate_the_equivalent_footstep_list(default_plan):
+    """The generator path and the explicit list of the same footsteps give the same plan."""
+    plan, _ = default_plan
+    w = WalkDescription()
+    xs = [0.36, 0.72, 1.08, 1.08]
+    explicit = WalkDescription(footsteps=tuple({"foot": f, "x": x} for f, x in zip(["left", "right"] * 2, xs)))
+    assert [(f.foot, f.x) for f in w.footstep_list()] == [(f.foot, f.x) for f in explicit.footstep_list()]
+    other = plan_walk(explicit)
+    assert np.max(np.abs(other.q - plan.q)) <= 1e-12
+    assert other.meta["footsteps"] == plan.meta["footsteps"]
+
+
+#: base_x of the default walk at t = 0, 1, ..., 5 s, planned before walks became footstep
+#: lists (commit d6b91e4): the straight walk must still give that plan.
+DEFAULT_BASE_X = (-0.0959525747635152, -0.0931775050282594, 0.194438769486488, 0.620250492763218,
+                  0.968880831231854, 0.983572524738106)
+
+
+def test_straight_walk_plan_is_unchanged(default_plan):
+    plan, _ = default_plan
+    k = [int(round(t / 0.005)) for t in range(6)]
+    assert np.max(np.abs(plan.q[k, 0] - np.array(DEFAULT_BASE_X))) <= 1e-12
+    assert "zmp_ref_z" not in plan.columns()
+
+
+# ---------------------------------------------------------------------- examples
+@pytest.fixture(scope="session")
+def examples(tmp_path_factory):
+    """name -> (Plan, plan.csv path) of every shipped example, planned once per session."""
+    out = {}
+    for name in NAMES:
+        plan = plan_walk(WalkDescription.from_toml(EXAMPLES / f"{name}.toml"))
+        folder = tmp_path_factory.mktemp(name)
+        plan.write(folder)
+        out[name] = (plan, folder / "plan.csv")
+    return out
+
+
+@pytest.fixture(scope="session")
+def replays(examples):
+    from walkgen.validation import validate_plan_file
+
+    return {name: validate_plan_file(path) for name, (_, path) in examples.items()}
+
+
+def test_the_examples_are_the_ones_promised():
+    assert set(NAMES) >= {"planar_stairs_up", "planar_block", "talos_turn", "talos_side_steps", "talos_stairs",
+                          "talos_timing"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_example_plans_exactly(examples, name):
+    plan, path = examples[name]
+    assert plan.max_zmp_error() <= 1e-9  # the planner's own measure
+    assert plan.max_constraint_residual() <= 1e-9
+    table = read_plan_csv(path)
+    robot = load_robot(plan.meta["robot"]["name"])
+    # Independent evaluation from plan.csv alone, on the same plane definition.
+    assert evaluate(table, robot).max_error() <= 1e-9
+    raised = any(fs["z"] != 0 for fs in plan.meta["footsteps"])
+    assert ("zmp_ref_z" in table.columns) == raised
+    # plan.json: every footstep's full pose and timing, and the terrain.
+    meta = table.meta
+    steps = [f for f in meta["footsteps"] if f["step"] > 0]
+    assert len(steps) == len(WalkDescription.from_toml(EXAMPLES / f"{name}.toml").footsteps)
+    assert all({"x", "y", "z", "yaw", "single_support", "double_support", "lift_off_s", "touch_down_s"} <= set(f)
+               for f in steps)
+    boxes = meta["terrain"]["boxes"]
+    assert boxes[0]["name"] == "floor" and boxes[0]["top"] == 0.0
+    assert len(boxes) - 1 == len({f["z"] for f in steps if f["z"] > 0}) or len(boxes) > 1 or not raised
+
+
+def _zmp_on_plane(robot, table):
+    """The ZMP on the plane zmp_ref_z by Pinocchio's centroidal dynamics at the samples' central
+    differences (a second, continuous-time path: agrees to O(h^2))."""
+    from walkgen.planner.discrete import finite_difference_velocity
+    from walkgen.planner.zmp import multibody_zmp
+
+    model = robot.model
+    data = model.createData()
+    q = table.q()
+    if not robot.planar:
+        q[:, 3:7] /= np.linalg.norm(q[:, 3:7], axis=1, keepdims=True)
+    v, a = finite_difference_velocity(model, q, table.dt)
+    plane = table.columns.get("zmp_ref_z", np.zeros(len(q)))
+    return np.array([multibody_zmp(model, data, q[k], v[k], a[k], plane[k]) for k in range(1, len(q) - 1)])
+
+
+@pytest.mark.parametrize("name", ["planar_stairs_up", "talos_stairs"])
+def test_stairs_zmp_is_on_the_treads_plane(examples, name):
+    plan, path = examples[name]
+    table = read_plan_csv(path)
+    robot = load_robot(plan.meta["robot"]["name"])
+    z = table.columns["zmp_ref_z"]
+    assert z.max() == pytest.approx(max(f["z"] for f in plan.meta["footsteps"]))
+    n = 1 if robot.planar else 2
+    ref = np.column_stack([table.columns["zmp_ref_x"], table.columns.get("zmp_ref_y", 0 * z)])[1:-1, :n]
+    zmp = _zmp_on_plane(robot, table)[:, :n]
+    assert np.max(np.abs(zmp - ref)) < 2e-3  # continuous form vs sampled motion, 5 ms steps
+    # On the ground plane instead, the error would be large where the body accelerates.
+    flat = evaluate(type(table)(table.path, {k: v for k, v in table.columns.items() if k != "zmp_ref_z"},
+                                table.coordinate_names), robot)
+    assert flat.max_error() > 1e-4
+
+
+def _sole_polygons(robot, q):
+    """Per side, (T, 4, 3) sole corners and (T,) sole heights by Pinocchio forward kinematics."""
+    model, data = robot.model, robot.model.createData()
+    L, W = robot.sole_length, robot.sole_width
+    local = np.array([[-L / 2, -W / 2, 0], [L / 2, -W / 2, 0], [L / 2, W / 2, 0], [-L / 2, W / 2, 0]])
+    out = {s: np.empty((len(q), 4, 3)) for s in robot.sole_frames}
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        for s, frame in robot.sole_frames.items():
+            M = data.oMf[robot.frame_id(frame)]
+            out[s][k] = (M.rotation @ local.T).T + M.translation
+    return out
+
+
+@pytest.mark.parametrize("name", ["planar_stairs_up", "planar_block", "talos_stairs"])
+def test_swing_soles_clear_the_tread_boxes(examples, name):
+    """Against the geometry: the sole's corners (forward kinematics of plan.csv) below a box's top
+    keep EDGE_CLEARANCE from its footprint; above it, the sole only touches a box it stands on."""
+    plan, path = examples[name]
+    table = read_plan_csv(path)
+    robot = load_robot(plan.meta["robot"]["name"])
+    q = table.q()
+    if not robot.planar:
+        q[:, 3:7] /= np.linalg.norm(q[:, 3:7], axis=1, keepdims=True)
+    boxes = [Box.from_dict(b) for b in table.meta["terrain"]["boxes"] if b["name"] != "floor"]
+    assert boxes
+    corners = _sole_polygons(robot, q)
+    contact = {"left": table.columns["left_contact"] > 0.5, "right": table.columns["right_contact"] > 0.5}
+    worst = np.inf
+    for side, c in corners.items():
+        for k in np.flatnonzero(~contact[side]):
+            poly, z = c[k, :, :2], c[k, :, 2].min()
+            for box in boxes:
+                d = polygon_distance(poly, box.corners_xy())
+                if z < box.top - 1e-6:  # below the top: beside the box, with the margin
+                    worst = min(worst, d)
+                elif d == 0.0:  # above the top and over the box: resting on it, or lifted off
+                    assert z >= box.top - 1e-6
+    assert worst >= EDGE_CLEARANCE - 1e-6
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_example_replays_walked_and_followed(replays, name):
+    r = replays[name]
+    assert r.walked, r.fall_message
+    assert r.followed_plan, r.verdict
+    limit = 0.02 if "planar" in name else 0.03
+    assert r.metrics["cop_rms_error_m"] < limit
+
+
+def test_example_terrain_is_in_mujoco(examples):
+    from walkgen.models.terrain import terrain_geom_ids
+    from walkgen.validation.options import ReplayOptions
+    from walkgen.validation.robots import replay_robot
+
+    plan, path = examples["planar_stairs_up"]
+    boxes = read_plan_csv(path).meta["terrain"]["boxes"]
+    rr = replay_robot("paper_biped")
+    m = rr.load_model(ReplayOptions().contact, 0.001, 0.0, terrain=boxes)
+    ids = terrain_geom_ids(m)
+    assert len(ids) == len(boxes) - 1
+    tops = sorted(float(m.geom_pos[i][2] + m.geom_size[i][2]) for i in ids)
+    assert tops == pytest.approx(sorted(b["top"] for b in boxes[1:]))
+
+
+# ---------------------------------------------------------------------- refusals
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "walkgen.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path):
+    """It used to end in exit 1, 'line search found no decrease', after 14 Newton iterations."""
+    r = _cli("plan", "--step-length", "0.40", "-q", "-o", str(tmp_path / "out"))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "footstep 1" in lines[0] and "too long for its timing" in lines[0]
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+REFUSALS = {
+    "crossing": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = -0.1\n', "crosses the feet"),
+    "overlap": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.0\n', "the soles overlap by 0.045 m"),
+    "turn": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.3\nyaw = -0.7\n',
+             "beyond the left hip's yaw range"),
+    "reach": ('[[footstep]]\nfoot = "left"\nx = 0.3\nz = 0.3\n', "is out of reach by 0.051 m"),
+    "under_tread": ('[[footstep]]\nfoot = "left"\nx = 0.2\nz = 0.05\n', "the standing left foot rests under the 0.050 m tread of footstep 1"),
+    "pulling": ('single_support = 0.3\ndouble_support = 0.1\n[[footstep]]\nfoot = "left"\n'
+                'x = 0.25\nz = 0.1\n', "needs the ground to pull"),
+    "fast_rise": ('single_support = 0.3\ndouble_support = 0.1\nstand_after = 0.1\nfoot_lift = 0.02\n'
+                  '[[footstep]]\nfoot = "left"\nx = 0.25\nz = 0.1\n', "changes height too fast"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSALS))
+def test_infeasible_footsteps_exit_2_with_the_cause(tmp_path, case):
+    text, cause = REFUSALS[case]
+    cfg = tmp_path / "walk.toml"
+    cfg.write_text(text)
+    r = _cli("plan", str(cfg), "-q", "-o", str(tmp_path / "out"))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and cause in lines[0] and "footstep 1" in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_rise_the_knee_cannot_make_exits_2(tmp_path):
+    """A 0.55 m foot lift folds the swing leg beyond the knee's flexion limit where the ZMP puts the base."""
+    r = _cli("plan", "-q", "-o", str(tmp_path / "out"), str(_write(tmp_path, "foot_lift = 0.55\n")))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "footstep 1" in lines[0] and "a rise the knee cannot make" in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def _write(tmp_path, text: str) -> Path:
+    cfg = tmp_path / "walk.toml"
+    cfg.write_text(text)
+    return cfg
+
+
+def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path):
+    _, path = examples["planar_stairs_up"]
+    lone = tmp_path / "plan.csv"
+    lone.write_bytes(path.read_bytes())
+    r = _cli("validate", str(lone), "-q")
+    assert r.returncode == 2
+    assert "walks off flat ground" in r.stderr and "no plan.json" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
