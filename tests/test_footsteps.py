@@ -289,3 +289,36 @@ def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path
     assert r.returncode == 2
     assert "walks off flat ground" in r.stderr and "no plan.json" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------------- files
+@pytest.mark.parametrize("name", ["planar_stairs_up", "talos_turn"])
+def test_figures_show_footsteps_and_treads(examples, tmp_path, name):
+    import matplotlib.image
+
+    from walkgen.viz.figures import FIGURES, VALIDATION_FIGURES, pixel_size, write_figures
+
+    _, path = examples[name]
+    table = read_plan_csv(path)
+    paths = write_figures(table, tmp_path)
+    assert set(paths) == set(FIGURES) - set(VALIDATION_FIGURES)
+    planar = table.planar
+    img = np.round(matplotlib.image.imread(paths["footsteps"])[..., :3] * 255).astype(int)
+    assert img.shape[1::-1] == pixel_size("footsteps", planar=planar)
+    tread = np.array([0xC9, 0xB9, 0xA3])
+    has_tread = np.any(np.all(np.abs(img - tread) <= 2, axis=2))
+    assert has_tread == any(b["name"] != "floor" for b in table.meta["terrain"]["boxes"])
+    red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)  # right soles
+    assert red.sum() > 200
+
+
+def test_recording_draws_terrain_and_every_footstep(examples, tmp_path):
+    from rerun.chunk import RrdReader
+
+    from walkgen.viz.recording import record_plan
+
+    _, path = examples["talos_stairs"]
+    rrd = record_plan(path, output=tmp_path / "walk.rrd")
+    store = RrdReader(str(rrd)).store()
+    entities = {str(e) for e in store.schema().entity_paths()}
+    assert {"/world/terrain", "/world/footsteps", "/world/footsteps/heading"} <= entities

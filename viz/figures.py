@@ -7,7 +7,10 @@ figures also work for plans made elsewhere. Figures are built on :class:`matplot
 (no pyplot), so no display and no global state are involved.
 
 Paper figures: Fig. 4 desired ZMP, Fig. 5 prescribed motions (hip and feet, x and height),
-Fig. 6 the hip's x1 found by the method, Fig. 7 stick diagram of the walk.
+Fig. 6 the hip's x1 found by the method, Fig. 7 stick diagram of the walk. Walks on treads draw
+them (Fig. 5: the tread heights under the feet; Fig. 7: the tread boxes); ``footsteps.png`` shows
+every footstep with its yaw, the treads and the ZMP from above (3D) or from the side (planar),
+from the footsteps and terrain the plan's ``plan.json`` records.
 
 3D plans (Talos) get the same figures: those about the ZMP and the base's independent
 coordinates (Figs. 4 and 6, the CoP check) have a y panel under the x one and are taller
@@ -36,6 +39,7 @@ FIGURES = {
     "fig7": ("fig7_stick_diagram.png", (6.0, 4.8)),  # per panel: two panels side by side with validation
     "validation_cop": ("validation_cop_zmp.png", (10.0, 6.5)),
     "validation_base": ("validation_base.png", (10.0, 6.0)),
+    "footsteps": ("footsteps.png", (8.0, 6.0)),  # top view (3D), side view (planar)
 }
 #: Figures that need a validation run.
 VALIDATION_FIGURES = ("validation_cop", "validation_base")
@@ -190,6 +194,8 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
                         **style[side])
     axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height $y_1$")
     axes[1, 1].plot(data.t, base_pitch(table), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")
+    for k, top in enumerate(sorted({b.top for b in _boxes(data)})):
+        axes[0, 1].axhline(top, color=TREAD, lw=2.0, zorder=0, label="tread heights" if k == 0 else None)
     z = table.get("base_z")
     if np.ptp(z) < 1e-3:  # a constant height: show it with a sensible range rather than round-off
         axes[1, 0].set_ylim(z.mean() - 0.05, z.mean() + 0.05)
@@ -228,7 +234,29 @@ def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
     return _save(fig, path)
 
 
-def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None) -> None:
+TREAD = "#c9b9a3"
+
+
+def _boxes(data: _PlanData) -> list:
+    """The tread boxes of the plan's terrain (none on flat ground or without plan.json)."""
+    from walkgen.planner.terrain import Box
+
+    boxes = (data.meta.get("terrain") or {}).get("boxes") or []
+    return [Box.from_dict(b) for b in boxes if b.get("name") != "floor"]
+
+
+def _draw_treads_side(ax, boxes, label: bool = True) -> None:
+    """Tread boxes seen from the side (x, z): their footprints' x extent up to their tops."""
+    from matplotlib.patches import Rectangle
+
+    for k, box in enumerate(boxes):
+        xs = box.corners_xy()[:, 0]
+        ax.add_patch(Rectangle((xs.min(), 0.0), np.ptp(xs), box.top, facecolor=TREAD, edgecolor="0.35", lw=0.8,
+                               zorder=0, label="treads (plan.json terrain)" if label and k == 0 else None))
+
+
+def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None, boxes=()) -> None:
+    _draw_treads_side(ax, boxes)
     idx = np.unique(np.searchsorted(t, times - 1e-9).clip(0, len(t) - 1))
     for k, i in enumerate(idx):
         alpha = 0.35 + 0.5 * k / max(len(idx) - 1, 1)
@@ -256,12 +284,13 @@ def fig7_stick_diagram(table, path: str | Path, validation: Validation | None = 
     fig = Figure(figsize=figure_size("fig7", validation is not None), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, 2 if validation is not None else 1, squeeze=False)[0]
     times = np.arange(data.t[0], data.t[-1] + 1e-9, interval)
-    _draw_sticks(axes[0], data.pose, times, data.t, data.robot)
+    boxes = _boxes(data)
+    _draw_sticks(axes[0], data.pose, times, data.t, data.robot, boxes=boxes)
     axes[0].set_title(f"planned, every {interval:g} s", fontsize="medium")
     if validation is not None:
         tr = validation.trace
         sim_pose = stick_pose(data.robot, data.q(tr))
-        _draw_sticks(axes[1], sim_pose, times[times <= tr.t[-1] + 1e-9], tr.t, data.robot)
+        _draw_sticks(axes[1], sim_pose, times[times <= tr.t[-1] + 1e-9], tr.t, data.robot, boxes=boxes)
         axes[1].set_title(f"simulated in MuJoCo, every {interval:g} s\n({_status(validation)})", fontsize="medium")
         axes[1].set_ylabel("")
         lo = min(ax.get_xlim()[0] for ax in axes)
@@ -329,6 +358,60 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
     return _save(fig, path)
 
 
+def footsteps_figure(table, path: str | Path, data: _PlanData | None = None) -> Path:
+    """Every footstep with its yaw, the treads and the planned ZMP: from above for a 3D plan
+    (soles as rectangles), from the side for a planar one (x, height). Footsteps and terrain come
+    from ``plan.json``; without it, the soles' paths alone (forward kinematics) are drawn."""
+    from matplotlib.patches import Polygon
+
+    from walkgen.planner.terrain import rectangle
+
+    data = data or _PlanData(table)
+    fig, axes = _new("footsteps")
+    ax = axes[0, 0]
+    boxes = _boxes(data)
+    steps = data.meta.get("footsteps") or []
+    L, W = data.robot.sole_length, data.robot.sole_width
+    if data.planar:
+        _draw_treads_side(ax, boxes)
+        for side in SIDES:
+            ax.plot(data.pose.soles[side][:, 0], data.pose.soles[side][:, 2], color=SIDE_COLORS[side], lw=1.0,
+                    label=f"{side} sole path")
+        for f in steps:
+            ax.plot([f["x"] - L / 2, f["x"] + L / 2], [f["z"], f["z"]], color=SIDE_COLORS[f["foot"]], lw=4,
+                    solid_capstyle="butt", alpha=0.8)
+            if f["step"]:
+                ax.annotate(str(f["step"]), (f["x"], f["z"]), xytext=(0, 6), textcoords="offset points",
+                            ha="center", fontsize="small")
+        zmp_z = table.get("zmp_ref_z", np.zeros_like(data.t))
+        ax.plot(table.get("zmp_x", table.get("zmp_ref_x")), zmp_z, color=PLANNED, lw=1.0, ls="--",
+                label="planned ZMP (on its plane)")
+        ax.set_title("Footsteps (numbered) and treads, side view")
+    else:
+        for box in boxes:
+            ax.add_patch(Polygon(box.corners_xy(), closed=True, facecolor=TREAD, edgecolor="0.35", lw=0.8, zorder=0))
+            c = np.mean(box.corners_xy(), axis=0)
+            ax.annotate(f"{box.top:.2f} m", c, ha="center", va="center", fontsize="x-small", color="0.3")
+        for f in steps:
+            poly = rectangle(np.array([f["x"], f["y"]]), f["yaw"], L, W)
+            ax.add_patch(Polygon(poly, closed=True, fill=False, edgecolor=SIDE_COLORS[f["foot"]], lw=1.2))
+            tip = np.array([f["x"], f["y"]]) + 0.5 * L * np.array([np.cos(f["yaw"]), np.sin(f["yaw"])])
+            ax.plot([f["x"], tip[0]], [f["y"], tip[1]], color=SIDE_COLORS[f["foot"]], lw=1.0)
+            if f["step"]:
+                ax.annotate(str(f["step"]), (f["x"], f["y"]), ha="center", va="center", fontsize="small")
+        for side in SIDES:
+            ax.plot(data.pose.soles[side][:, 0], data.pose.soles[side][:, 1], color=SIDE_COLORS[side], lw=0.6,
+                    alpha=0.6, label=f"{side} sole path")
+        ax.plot(table.get("zmp_x", table.get("zmp_ref_x")), table.get("zmp_y", table.get("zmp_ref_y")),
+                color=PLANNED, lw=1.2, ls="--", label="planned ZMP")
+        ax.plot(table.get("com_x"), table.get("com_y"), color="0.2", lw=0.8, ls=":", label="centre of mass")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title("Footsteps (numbered, heading marked) and treads, top view")
+    ax.autoscale_view()
+    _finish(ax, "height $z$ [m]" if data.planar else "$y$ [m]", xlabel="$x$ [m]", loc="best")
+    return _save(fig, path)
+
+
 # ---------------------------------------------------------------------- all at once
 def write_figures(table, out_dir: str | Path, validation: Validation | None = None) -> dict:
     """Write every figure that the inputs allow into ``out_dir``; name -> path."""
@@ -339,6 +422,7 @@ def write_figures(table, out_dir: str | Path, validation: Validation | None = No
         "fig5": fig5_prescribed_motions(table, out_dir / FIGURES["fig5"][0], data=data),
         "fig6": fig6_hip_x(table, out_dir / FIGURES["fig6"][0], validation, data=data),
         "fig7": fig7_stick_diagram(table, out_dir / FIGURES["fig7"][0], validation, data=data),
+        "footsteps": footsteps_figure(table, out_dir / FIGURES["footsteps"][0], data=data),
     }
     if validation is not None:
         paths["validation_cop"] = validation_cop(table, validation, out_dir / FIGURES["validation_cop"][0], data=data)

@@ -38,6 +38,7 @@ from walkgen.viz.kinematics import contacts, robot_for_plan, stick_pose, support
 from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
+from walkgen.viz.terrain import log_terrain, on_zmp_plane
 
 TIMELINE = "time"
 SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
@@ -263,14 +264,17 @@ class _Scene:
         table, t = self.table, self.t
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._ground(rec)
+        log_terrain(rec, self.meta, self.robot)  # treads and footsteps, from plan.json
         self._support(rec)
         self._robot(rec, "planned", self.pose, t)
         y = np.zeros(len(t)) if table.get("zmp_ref_y") is None else table.get("zmp_ref_y")
-        self._points(rec, "world/zmp/desired", t, _on_ground(np.column_stack([table.get("zmp_ref_x"), y]), 3 * _LIFT),
+        self._points(rec, "world/zmp/desired", t,
+                     on_zmp_plane(_on_ground(np.column_stack([table.get("zmp_ref_x"), y]), 3 * _LIFT), table),
                      ZMP_DESIRED, 0.025)
         y = np.zeros(len(t)) if table.get("zmp_y") is None else table.get("zmp_y")
         zmp_x = table.get("zmp_x", table.get("zmp_ref_x"))
-        self._points(rec, "world/zmp/planned", t, _on_ground(np.column_stack([zmp_x, y]), 4 * _LIFT), ZMP_PLANNED, 0.018)
+        self._points(rec, "world/zmp/planned", t, on_zmp_plane(_on_ground(np.column_stack([zmp_x, y]), 4 * _LIFT), table),
+                     ZMP_PLANNED, 0.018)
 
         planned, simulated = ZMP_PLANNED, COLORS["simulated"][None]  # opaque colours for the plots
         for name, unit in (("base_x", "m"), ("base_z", "m"), ("base_pitch", "rad")):

@@ -44,6 +44,7 @@ from walkgen.viz.meshes import link_transform_columns, load_meshes
 from walkgen.viz.recording import (COLORS, COM_GROUND, COP_MEASURED, GROUND, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
                            ZMP_PLANNED, _LIFT, _on_ground, _Scene)
 from walkgen.viz.trace import Validation
+from walkgen.viz.terrain import log_terrain, on_zmp_plane
 
 #: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
 SIMULATED_TINT = (230, 110, 0, 110)
@@ -134,12 +135,15 @@ class SpatialScene(_Scene):
         table, t = self.table, self.t
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._ground(rec)
+        log_terrain(rec, self.meta, self.robot)  # treads and footsteps, from plan.json
         self._support(rec)
         self._robot(rec, "planned", self.pose, t)
         zmp_ref = np.column_stack([table.get("zmp_ref_x"), table.get("zmp_ref_y")])
         zmp = np.column_stack([table.get("zmp_x", zmp_ref[:, 0]), table.get("zmp_y", zmp_ref[:, 1])])
-        self._points(rec, "world/zmp/desired", t, _on_ground(zmp_ref, 3 * _LIFT), ZMP_DESIRED, 0.025)
-        self._points(rec, "world/zmp/planned", t, _on_ground(zmp, 4 * _LIFT), ZMP_PLANNED, 0.018)
+        self._points(rec, "world/zmp/desired", t, on_zmp_plane(_on_ground(zmp_ref, 3 * _LIFT), table),
+                     ZMP_DESIRED, 0.025)
+        self._points(rec, "world/zmp/planned", t, on_zmp_plane(_on_ground(zmp, 4 * _LIFT), table),
+                     ZMP_PLANNED, 0.018)
 
         planned = ZMP_PLANNED
         rpy = base_rpy(table)
