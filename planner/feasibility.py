@@ -114,10 +114,10 @@ def check_placement(dae: DaeSystem) -> None:
         gap = polygon_distance(pl, pr)
         if depth > 0 or gap < FOOT_GAP:
             amount = depth + FOOT_GAP if depth > 0 else FOOT_GAP - gap
-            what = f"overlap by {depth:.3f} m" if depth > 0 else f"are only {gap:.3f} m apart"
+            what = f"overlap by {depth * 1e3:.1f} mm" if depth > 0 else f"are only {gap * 1e3:.1f} mm apart"
             raise UnreachableStepError(
-                f"{_label(dae, k)}: the soles {what} (they need {FOOT_GAP:.3f} m between them); move the "
-                f"foot {amount:.3f} m further out", step=k, excess=amount)
+                f"{_label(dae, k)}: the soles {what} (they need {FOOT_GAP * 1e3:.0f} mm between them); move the "
+                f"foot {amount * 1e3:.1f} mm further out", step=k, excess=amount)
 
 
 # ---------------------------------------------------------------------- terrain

@@ -242,7 +242,7 @@ def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path):
 
 REFUSALS = {
     "crossing": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = -0.1\n', "crosses the feet"),
-    "overlap": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.0\n', "the soles overlap by 0.045 m"),
+    "overlap": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.0\n', "the soles overlap by 44.8 mm"),
     "turn": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.3\nyaw = -0.7\n',
              "beyond the left hip's yaw range"),
     "reach": ('[[footstep]]\nfoot = "left"\nx = 0.3\nz = 0.3\n', "is out of reach by 0.051 m"),
