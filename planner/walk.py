@@ -27,6 +27,8 @@ else:  # pragma: no cover
 
 
 FOOTSTEP_KEYS = ("foot", "x", "y", "z", "yaw", "single_support", "double_support")
+#: The keys that generate a straight walk's footsteps (meaningless beside explicit footsteps).
+STRAIGHT_WALK_KEYS = ("steps", "step_length", "first_foot")
 SPATIAL_FOOTSTEP_KEYS = ("y", "yaw")
 
 
@@ -199,6 +201,12 @@ class WalkDescription:
         if "walk" in data and isinstance(data["walk"], dict):  # optional [walk] table
             nested = data.pop("walk")
             data.update(nested)
+        if "footstep" in data:
+            generator = [k for k in STRAIGHT_WALK_KEYS if k in data]
+            if generator:
+                raise ConfigError(f"{source}: {', '.join(repr(k) for k in generator)} generate{'s' if len(generator) == 1 else ''} "
+                                  f"a straight walk; a walk with [[footstep]] tables has no use for "
+                                  f"{'it' if len(generator) == 1 else 'them'}: remove {'it' if len(generator) == 1 else 'them'}")
         robot = data.get("robot", cls.robot)
         planar = True
         if isinstance(robot, str):

@@ -51,6 +51,11 @@ def test_planar_robot_refuses_y_and_yaw(key):
         _walk(f'[[footstep]]\nfoot = "left"\nx = 0.2\n{key} = 0.1\n')
 
 
+def test_straight_walk_keys_beside_footsteps_are_an_error():
+    with pytest.raises(ConfigError, match=r"'steps' generates a straight walk"):
+        _walk('steps = 3\n[[footstep]]\nfoot = "left"\nx = 0.2\n')
+
+
 def test_footstep_timing_must_fit_the_grid():
     with pytest.raises(ConfigError, match=r"footstep 1: 'single_support' = 0.603 s is not a whole number"):
         _walk('[[footstep]]\nfoot = "left"\nx = 0.2\nsingle_support = 0.603\n')
@@ -126,6 +131,16 @@ def test_example_plans_exactly(examples, name):
     boxes = meta["terrain"]["boxes"]
     assert boxes[0]["name"] == "floor" and boxes[0]["top"] == 0.0
     assert len(boxes) - 1 == len({f["z"] for f in steps if f["z"] > 0}) or len(boxes) > 1 or not raised
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_knees_keep_their_branch(examples, name):
+    """Bent like a human's knee (positive angle) at every sample, with a margin from straight."""
+    plan, _ = examples[name]
+    names = plan.coordinate_names
+    knees = [i for i, n in enumerate(names) if n in ("l_knee", "r_knee", "leg_left_4_joint", "leg_right_4_joint")]
+    assert len(knees) == 2
+    assert np.min(plan.q[:, knees]) > 0.1
 
 
 def _zmp_on_plane(robot, table):

@@ -31,7 +31,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     walk = WalkDescription.from_mapping({**data, **flags}, source=args.config or "command line")
     out = Path(args.output)
     progress = _progress(args.quiet)
-    progress(f"planning {walk.steps} steps of {walk.step_length} m on {walk.robot} by {args.method} ...")
+    what = f"{walk.n_steps} footsteps" if walk.footsteps else f"{walk.steps} steps of {walk.step_length} m"
+    progress(f"planning {what} on {walk.robot} by {args.method} ...")
     try:
         plan = plan_walk(walk, args.method, progress=progress)
     except DivergenceError as exc:
@@ -51,7 +52,7 @@ def print_plan_summary(plan) -> None:
     iters = meta["solver"].get("newton_iterations", "-")
     rows = [
         ("method", plan.method),
-        ("steps", meta["walk"]["steps"]),
+        ("steps", len(meta["walk"]["footsteps"]) or meta["walk"]["steps"]),
         ("duration", f"{s['duration_s']:.3f} s ({s['samples']} samples at {s['sample_period_s'] * 1e3:g} ms)"),
         ("max |zmp_x - zmp_ref_x|", f"{s['max_zmp_error_m']:.3e} m"),
         ("max constraint residual", f"{s['max_constraint_residual']:.3e}"),
