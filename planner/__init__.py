@@ -3,6 +3,8 @@
 from walkgen.planner.api import METHODS, make_dae, plan_walk
 from walkgen.planner.gait import GaitReference, Phase, Trajectory
 from walkgen.planner.plan import Plan
-from walkgen.planner.walk import WalkDescription
+from walkgen.planner.terrain import Box
+from walkgen.planner.walk import Footstep, WalkDescription
 
-__all__ = ["GaitReference", "METHODS", "Phase", "Plan", "Trajectory", "WalkDescription", "make_dae", "plan_walk"]
+__all__ = ["Box", "Footstep", "GaitReference", "METHODS", "Phase", "Plan", "Trajectory", "WalkDescription", "make_dae",
+           "plan_walk"]

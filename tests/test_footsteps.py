@@ -243,7 +243,21 @@ def test_example_terrain_is_in_mujoco(examples):
 
 # ---------------------------------------------------------------------- refusals
 def _cli(*args, cwd=None):
+    """The real command line in a process of its own: exit code and output."""
     return subprocess.run([sys.executable, "-m", "walkgen.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def _main(*args):
+    """The command line's entry point in this process (cheaper than a process per case)."""
+    import contextlib
+    import io
+
+    from walkgen.cli import main
+
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        code = main(list(args))
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path):
@@ -274,7 +288,7 @@ def test_infeasible_footsteps_exit_2_with_the_cause(tmp_path, case):
     text, cause = REFUSALS[case]
     cfg = tmp_path / "walk.toml"
     cfg.write_text(text)
-    r = _cli("plan", str(cfg), "-q", "-o", str(tmp_path / "out"))
+    r = _main("plan", str(cfg), "-q", "-o", str(tmp_path / "out"))
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and cause in lines[0] and "footstep 1" in lines[0]
@@ -283,7 +297,7 @@ def test_infeasible_footsteps_exit_2_with_the_cause(tmp_path, case):
 
 def test_a_rise_the_knee_cannot_make_exits_2(tmp_path):
     """A 0.55 m foot lift folds the swing leg beyond the knee's flexion limit where the ZMP puts the base."""
-    r = _cli("plan", "-q", "-o", str(tmp_path / "out"), str(_write(tmp_path, "foot_lift = 0.55\n")))
+    r = _main("plan", "-q", "-o", str(tmp_path / "out"), str(_write(tmp_path, "foot_lift = 0.55\n")))
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "footstep 1" in lines[0] and "a rise the knee cannot make" in lines[0]
@@ -300,7 +314,7 @@ def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path
     _, path = examples["planar_stairs_up"]
     lone = tmp_path / "plan.csv"
     lone.write_bytes(path.read_bytes())
-    r = _cli("validate", str(lone), "-q")
+    r = _main("validate", str(lone), "-q")
     assert r.returncode == 2
     assert "walks off flat ground" in r.stderr and "no plan.json" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
@@ -337,3 +351,38 @@ def test_recording_draws_terrain_and_every_footstep(examples, tmp_path):
     store = RrdReader(str(rrd)).store()
     entities = {str(e) for e in store.schema().entity_paths()}
     assert {"/world/terrain", "/world/footsteps", "/world/footsteps/heading"} <= entities
+
+
+def test_a_link_on_a_tread_edge_is_a_link_on_the_ground():
+    """The replay's contact meter counts tread boxes as ground: a shank resting on a stair edge is
+    reported (a fall), a foot on a tread is a foot contact."""
+    import mujoco
+
+    from walkgen.models.terrain import terrain_geom_ids
+    from walkgen.planner.terrain import Box
+    from walkgen.validation.options import ReplayOptions
+    from walkgen.validation.replay import _ContactMeter
+    from walkgen.validation.robots import replay_robot
+
+    rr = replay_robot("paper_biped")
+    # A tread under the left foot (x = 0) and ahead a 0.65 m block that the right shank leans
+    # on when the right hip is swung forward (shank from x = 0.37 m, z = 0.72 m down to 0.69, 0.47).
+    boxes = [Box((0.0, 0.0, 0.025), (0.15, 0.1, 0.025), 0.0, "tread_1"),
+             Box((0.55, 0.0, 0.325), (0.1, 0.1, 0.325), 0.0, "tread_2")]
+    m = rr.load_model(ReplayOptions().contact, 0.001, 0.0, terrain=boxes)
+    assert len(terrain_geom_ids(m)) == 2
+    d = mujoco.MjData(m)
+    q = load_robot("paper_biped").q_neutral.copy()
+    q[1] += 0.05  # the left sole on the 0.05 m tread
+    q[6], q[7] = -1.2, 0.3  # right hip forward, knee a little bent: the shank reaches the block
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    meter = _ContactMeter(m, rr)
+    fz, fx, moment, touching, intruder = meter.measure(d)
+    assert intruder >= 0 and m.body(m.geom_bodyid[intruder]).name.startswith("r_")
+    d.qpos[:] = q
+    d.qpos[6], d.qpos[7] = -0.3, 0.6  # right leg back down: only the left foot on the tread
+    d.qpos[1] -= 0.0005
+    mujoco.mj_forward(m, d)
+    fz, fx, moment, touching, intruder = meter.measure(d)
+    assert intruder == -1 and touching[0]
