@@ -13,12 +13,12 @@ from walkgen.models.robot import Robot
 from walkgen.planner import bvp, ivp
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
-from walkgen.planner.feasibility import check_ground_force, check_pendulum, check_walk
+from walkgen.planner.feasibility import check_ground_force, check_pendulum, check_walk, refuse_blocked_by_reach
 from walkgen.planner.gait import GaitReference
 from walkgen.planner.plan import Plan
 from walkgen.planner.zmp import GRAVITY
 from walkgen.planner.walk import WalkDescription
-from walkgen.errors import ConfigError, DivergenceError
+from walkgen.errors import ConfigError, ConvergenceError, DivergenceError
 
 METHODS = ("bvp", "ivp", "preview", "preview2")
 
@@ -57,7 +57,12 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
         check_pendulum(dae, t, chi0)
         solver = bvp.BvpSolver(dae, t, tol=tol, progress=progress,
                                precheck=lambda nodes: check_ground_force(dae, t, nodes.c, nodes.R))
-        nodes, report = solver.solve(chi0)
+        try:
+            nodes, report = solver.solve(chi0)
+        except ConvergenceError as exc:
+            if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
+                refuse_blocked_by_reach(dae, exc)
+            raise
         solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
                        "residual_history_m": report.residual_history,
                        "line_search_steps": report.step_history, "tolerance_m": tol,

@@ -176,14 +176,15 @@ class BvpSolver:
                 report.jacobians += 1
             delta = lu.solve(-R.ravel()).reshape(nodes.chi.shape)
             merit = float(np.sum(R**2))
-            alpha, accepted = 1.0, False
+            alpha, accepted, blocked = 1.0, False, None
             while alpha >= 1.0 / 1024:
                 trial_chi = nodes.chi + alpha * delta
                 guess = np.array([pin.integrate(self.dae.model, nodes.q[k], alpha * nodes.tangent[k] @ delta[k])
                                   for k in range(len(self.t))])
                 try:
                     trial = self.solve_nodes(trial_chi, guess)
-                except PositionAnalysisError:
+                except PositionAnalysisError as exc:
+                    blocked = exc  # this step would take a leg out of reach
                     alpha *= 0.5
                     continue
                 R_trial = self.residual(trial.c, trial.R)
@@ -194,7 +195,8 @@ class BvpSolver:
             if not accepted:
                 raise ConvergenceError(
                     f"bvp: the line search found no decrease at iteration {it}: max ZMP error {err:.3e} m "
-                    f"at t = {self.t[worst]:.3f} s", it, err)
+                    f"at t = {self.t[worst]:.3f} s", it, err,
+                    reach=None if blocked is None else (blocked.time, blocked.cause))
             report.step_history.append(alpha)
             nodes, R = trial, R_trial
         raise ConvergenceError(

@@ -43,9 +43,10 @@ class PositionAnalysisError(WalkgenError):
 
     exit_code = 1
 
-    def __init__(self, message: str, cause: str):
+    def __init__(self, message: str, cause: str, time: float = float("nan")):
         super().__init__(message)
         self.cause = cause
+        self.time = time  #: [s] the node that failed
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,7 @@ class DaeSystem:
         cause = self.reach_diagnosis(chi, ref_pos, t)
         raise PositionAnalysisError(
             f"position analysis failed at t = {t:.3f} s (max |Φ| = {err:.2e} after {self.max_iter} "
-            f"iterations): {cause}", cause)
+            f"iterations): {cause}", cause, t)
 
     def partition_matrix(self) -> np.ndarray:
         """M = [Φ_q; S] of eqs. (15) and (17), after ``constraints.at(q)``."""

@@ -21,11 +21,13 @@
   one inside an inner circle is a rise the knee cannot make;
 * **timing** (:func:`check_pendulum`, once the initial guess is known): the base trajectory of
   the linear inverted pendulum that tracks the desired ZMP (the solver's starting guess) must
-  keep both legs within reach. The base may reach any position the legs allow, but the ZMP
+  keep both legs within :data:`PENDULUM_REACH` of their reach. The base may reach any position the legs allow, but the ZMP
   equation decides where it is at each moment: a step too long for its timing needs the base to
   lag or lead beyond reach. On the paper's biped this predicts the limit to a centimetre (0.38 m
   steps plan, 0.39 m do not: Newton stalls with the base out of reach); at that base position
   no foot may come closer to its hip than the knee's flexion limit allows;
+* **blocked by reach** (:func:`refuse_blocked_by_reach`): should Newton still stall because
+  every step it tries takes a leg out of reach, the walk is refused as an input error too;
 * **ground force** (:func:`check_ground_force`, on the initial guess's configurations, before
   the first Newton step): the vertical ground force of the sampled motion, sum m_i (z̈_i + g),
   must stay above :data:`MIN_GROUND_FORCE` of the weight. The vertical motions are all
@@ -52,6 +54,13 @@ TURN_MARGIN = 0.05
 FOOT_GAP = 0.01
 #: Largest prescribed vertical acceleration of the base, as a fraction of g.
 MAX_VERTICAL_ACCELERATION = 0.3
+#: Fraction of the straight-leg reach the pendulum's base may ask for (:func:`check_pendulum`),
+#: the same as the static check's. The pendulum is an estimate, so near the limit it errs both
+#: ways: the paper biped plans 0.38 m steps and stalls at 0.385 m (refused here, the pendulum at
+#: 99.06 % of the reach), but Talos plans 0.42 m steps that are refused here (99.4 %). Walks the
+#: estimate lets through and Newton cannot solve for the same reason are refused by
+#: :func:`refuse_blocked_by_reach`.
+PENDULUM_REACH = REACH_MARGIN
 #: Smallest vertical ground force of the motion, as a fraction of the weight.
 MIN_GROUND_FORCE = 0.2
 
@@ -305,7 +314,7 @@ def check_pendulum(dae: DaeSystem, t: np.ndarray, chi: np.ndarray) -> None:
         d = ankles[side] - hips[side]
         d[:, :n] -= chi
         dist = np.linalg.norm(d, axis=1)
-        excess = np.maximum(excess, dist - limits[side][1])
+        excess = np.maximum(excess, dist - PENDULUM_REACH * dae.robot.leg_reach)
         fold = np.maximum(fold, limits[side][0] - dist)
     g = dae.gait
     bad = np.flatnonzero(fold > 0.0)
@@ -360,3 +369,17 @@ def check_ground_force(dae: DaeSystem, t: np.ndarray, c: np.ndarray, R: np.ndarr
         f"to {fz[k]:.0f} N at t = {t[k]:.2f} s, below {MIN_GROUND_FORCE:.0%} of the weight ({weight:.0f} N) by "
         f"{MIN_GROUND_FORCE * weight - fz[k]:.0f} N, as the feet and the base accelerate; lift the foot less or "
         f"give the step more time", step=step, excess=float(MIN_GROUND_FORCE * weight - fz[k]))
+
+
+def refuse_blocked_by_reach(dae: DaeSystem, exc) -> None:
+    """Newton stalled because every shorter step it tried took a leg out of reach
+    (``exc``: the solver's :class:`~walkgen.errors.ConvergenceError` with ``reach`` set): the
+    walk asks the base to be where the legs cannot follow. Refuse it as an input error, naming
+    the footstep at the node that blocked the solver."""
+    t_block, cause = exc.reach
+    step = _responsible_step(dae.gait, float(t_block))
+    raise UnreachableStepError(
+        f"{_label(dae, step) if step else 'the walk'} is too long for its timing: the ZMP's course needs the base "
+        f"where the legs cannot follow (at t = {t_block:.2f} s {cause}; the solver stalled at iteration "
+        f"{exc.iterations} with the ZMP {exc.residual:.3f} m off its course); shorten the step, lengthen its "
+        f"single support or lower the base", step=step, excess=float(exc.residual))

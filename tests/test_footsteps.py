@@ -269,6 +269,18 @@ def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path):
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
 
 
+def test_newton_blocked_by_reach_is_refused_as_bad_input(monkeypatch):
+    """Should the pendulum estimate let a too-long step through, Newton stalls because every
+    step it tries takes a leg out of reach: that too is refused (exit 2), naming the footstep."""
+    import walkgen.planner.api as api
+
+    monkeypatch.setattr(api, "check_pendulum", lambda *args: None)  # as if the estimate had passed it
+    with pytest.raises(UnreachableStepError, match=r"footstep 2 \(right foot to x = 0.780 m\) is too long for its "
+                                                   r"timing: .* the right leg is out of reach") as info:
+        plan_walk(WalkDescription(step_length=0.39))
+    assert info.value.exit_code == 2
+
+
 REFUSALS = {
     "crossing": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = -0.1\n', "crosses the feet"),
     "overlap": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.0\n', "the soles overlap by 44.8 mm"),
