@@ -46,7 +46,8 @@ def integrate(dae: DaeSystem, t_grid: np.ndarray, q_start: np.ndarray, *, rtol: 
         q = dae.position_analysis(chi, ref.pos[0], state["q"], t)
         _check_reach(dae, q, t, reach_limit)
         state["q"] = q
-        node = dae.analyse(q, chi_d, ref.vel[0], ref.acc[0], zmp.pos[0])
+        plane = 0.0 if dae.gait.flat else float(dae.gait.zmp_plane(t).pos[0, 0])
+        node = dae.analyse(q, chi_d, ref.vel[0], ref.acc[0], zmp.pos[0], plane)
         return np.concatenate([chi_d, node.chi_dd()])
 
     solver = LSODA(rhs, t_grid[0], y0, t_grid[-1], rtol=rtol, atol=atol, max_step=t_grid[1] - t_grid[0])
