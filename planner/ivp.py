@@ -8,8 +8,8 @@ problems, as the paper's Shampine-Gordon DE code).
 The ZMP equation has an unstable mode: near an inverted pendulum the error in x1 grows like
 e^{ωt}, ω ≈ √(g / z_com). Integrated forward, any hip motion not exactly on the one bounded
 solution runs away, and within about a second the legs can no longer reach their feet. That is
-physics, not a bug; the integration detects it (position analysis fails, or a leg is straight)
-and reports the time and cause.
+physics, not a bug; the integration detects it (position analysis fails, a leg is straight, or
+the base runs faster than :data:`MAX_BASE_SPEED`) and reports the time and cause.
 """
 
 from __future__ import annotations
@@ -19,6 +19,11 @@ import pinocchio as pin
 from scipy.integrate import LSODA
 
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+
+
+#: [m/s] a base faster than this has run away (on stairs the legs can stay within reach while the
+#: integrator creeps on with ever smaller steps: 5e6 m/s after 90 s of computing, seen).
+MAX_BASE_SPEED = 10.0
 
 
 class IvpDiverged(Exception):
@@ -48,6 +53,9 @@ def integrate(dae: DaeSystem, t_grid: np.ndarray, q_start: np.ndarray, *, rtol: 
         state["q"] = q
         plane = 0.0 if dae.gait.flat else float(dae.gait.zmp_plane(t).pos[0, 0])
         node = dae.analyse(q, chi_d, ref.vel[0], ref.acc[0], zmp.pos[0], plane)
+        if np.max(np.abs(chi_d)) > MAX_BASE_SPEED:
+            raise IvpDiverged(t, f"the base runs away at {np.max(np.abs(chi_d)):.3g} m/s (more than "
+                                 f"{MAX_BASE_SPEED:g} m/s): the integrator is following the unstable mode")
         return np.concatenate([chi_d, node.chi_dd()])
 
     solver = LSODA(rhs, t_grid[0], y0, t_grid[-1], rtol=rtol, atol=atol, max_step=t_grid[1] - t_grid[0])
