@@ -377,12 +377,15 @@ def footsteps_figure(table, path: str | Path, data: _PlanData | None = None) -> 
         for side in SIDES:
             ax.plot(data.pose.soles[side][:, 0], data.pose.soles[side][:, 2], color=SIDE_COLORS[side], lw=1.0,
                     label=f"{side} sole path")
+        labels: dict = {}  # both feet share the plane: one label per place, "1, 2"
         for f in steps:
             ax.plot([f["x"] - L / 2, f["x"] + L / 2], [f["z"], f["z"]], color=SIDE_COLORS[f["foot"]], lw=4,
                     solid_capstyle="butt", alpha=0.8)
             if f["step"]:
-                ax.annotate(str(f["step"]), (f["x"], f["z"]), xytext=(0, 6), textcoords="offset points",
-                            ha="center", fontsize="small")
+                labels.setdefault((round(f["x"], 4), round(f["z"], 4)), []).append(f"{f['step']}{f['foot'][0].upper()}")
+        for (x, z), names in labels.items():
+            ax.annotate(", ".join(names), (x, z), xytext=(0, 6), textcoords="offset points", ha="center",
+                        fontsize="small")
         zmp_z = table.get("zmp_ref_z", np.zeros_like(data.t))
         ax.plot(table.get("zmp_x", table.get("zmp_ref_x")), zmp_z, color=PLANNED, lw=1.0, ls="--",
                 label="planned ZMP (on its plane)")
