@@ -86,6 +86,21 @@ def test_straight_walk_plan_is_unchanged(default_plan):
     assert "zmp_ref_z" not in plan.columns()
 
 
+#: Talos's default walk (6 steps of 0.2 m) before walks became footstep lists: base x and y at
+#: t = 0, 2, 4, 6, 8 s.
+TALOS_BASE_XY = ((-0.000636637723445575, 0.00959678953180171, 0.386925648271259, 0.786348655031591,
+                  0.998250487111886),
+                 (-0.00223934519877119, -0.0728767195916145, -0.0603044684823859, -0.0599940658341927,
+                  0.0114926932489646))
+
+
+def test_talos_straight_walk_plan_is_unchanged(talos_plan):
+    plan, _ = talos_plan
+    k = [int(round(t / 0.005)) for t in (0, 2, 4, 6, 8)]
+    assert np.max(np.abs(plan.q[k, :2].T - np.array(TALOS_BASE_XY))) <= 1e-12
+    assert "zmp_ref_z" not in plan.columns()
+
+
 # ---------------------------------------------------------------------- examples
 @pytest.fixture(scope="session")
 def examples(tmp_path_factory):
