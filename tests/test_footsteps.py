@@ -292,7 +292,7 @@ def test_newton_blocked_by_reach_is_refused_as_bad_input(monkeypatch):
     monkeypatch.setattr(api, "check_pendulum", lambda *args: None)  # as if the estimate had passed it
     with pytest.raises(UnreachableStepError, match=r"footstep 2 \(right foot to x = 0.780 m\) is too long for its "
                                                    r"timing: .* the right leg is out of reach") as info:
-        plan_walk(WalkDescription(step_length=0.39))
+        plan_walk(WalkDescription(step_length=0.39, steps=3, sample_period=0.01))  # 3 steps, 10 ms: cheaper
     assert info.value.exit_code == 2
 
 
