@@ -73,6 +73,18 @@ def test_straight_walk_keys_generate_the_equivalent_footstep_list(default_plan):
     assert other.meta["footsteps"] == plan.meta["footsteps"]
 
 
+def test_feet_need_not_alternate():
+    """Two steps of the left foot, then the right: the ZMP stays on the right sole through the
+    double support between the two left swings, and the plan is exact."""
+    walk = WalkDescription(footsteps=({"foot": "left", "x": 0.15}, {"foot": "left", "x": 0.30},
+                                      {"foot": "right", "x": 0.30}))
+    plan = plan_walk(walk)
+    assert plan.max_zmp_error() <= 1e-9
+    steps = [f for f in plan.meta["footsteps"] if f["step"]]
+    between = (plan.t > steps[0]["touch_down_s"]) & (plan.t < steps[1]["lift_off_s"])
+    assert between.any() and np.allclose(plan.zmp_ref[between, 0], 0.0)  # the right sole, at x = 0
+
+
 #: base_x of the default walk at t = 0, 1, ..., 5 s, planned before walks became footstep
 #: lists (commit d6b91e4): the straight walk must still give that plan.
 DEFAULT_BASE_X = (-0.0959525747635152, -0.0931775050282594, 0.194438769486488, 0.620250492763218,
