@@ -65,7 +65,8 @@ class BvpSolver:
     """Newton on the ZMP error at every node of the grid ``t``."""
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
-                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None):
+                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None,
+                 precheck: Callable[["Nodes"], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
@@ -74,7 +75,10 @@ class BvpSolver:
         self.fd_step = fd_step  #: [m] along ∂q/∂χ
         self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this
         self.progress = progress or (lambda msg: None)
+        self.precheck = precheck  #: called with the initial guess's nodes, before any Newton step
         self.ref, self.zmp_ref = dae.references(t)
+        #: heights of the planes the ZMP is taken on (None: the ground, z = 0)
+        self.zmp_plane = None if dae.gait.flat else dae.gait.zmp_plane(t).pos[:, 0]
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
 
@@ -104,7 +108,8 @@ class BvpSolver:
 
     def residual(self, c: np.ndarray, R: np.ndarray) -> np.ndarray:
         """ZMP error at every node (T, n_i) [m]."""
-        return discrete_zmp(self.bodies, c, R, self.h)[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i]
+        return (discrete_zmp(self.bodies, c, R, self.h, self.zmp_plane)[:, :self.n_i]
+                - self.zmp_ref.pos[:, :self.n_i])
 
     # ------------------------------------------------------------------ Jacobian
     def jacobian(self, nodes: Nodes) -> sp.csc_matrix:
@@ -147,6 +152,8 @@ class BvpSolver:
             nodes = self.solve_nodes(chi0.copy(), None)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
+        if self.precheck is not None:
+            self.precheck(nodes)
         R = self.residual(nodes.c, nodes.R)
         err, worst, lu = np.inf, 0, None
         for it in range(self.max_iter + 1):
@@ -169,14 +176,15 @@ class BvpSolver:
                 report.jacobians += 1
             delta = lu.solve(-R.ravel()).reshape(nodes.chi.shape)
             merit = float(np.sum(R**2))
-            alpha, accepted = 1.0, False
+            alpha, accepted, blocked = 1.0, False, None
             while alpha >= 1.0 / 1024:
                 trial_chi = nodes.chi + alpha * delta
                 guess = np.array([pin.integrate(self.dae.model, nodes.q[k], alpha * nodes.tangent[k] @ delta[k])
                                   for k in range(len(self.t))])
                 try:
                     trial = self.solve_nodes(trial_chi, guess)
-                except PositionAnalysisError:
+                except PositionAnalysisError as exc:
+                    blocked = exc  # this step would take a leg out of reach
                     alpha *= 0.5
                     continue
                 R_trial = self.residual(trial.c, trial.R)
@@ -187,7 +195,8 @@ class BvpSolver:
             if not accepted:
                 raise ConvergenceError(
                     f"bvp: the line search found no decrease at iteration {it}: max ZMP error {err:.3e} m "
-                    f"at t = {self.t[worst]:.3f} s", it, err)
+                    f"at t = {self.t[worst]:.3f} s", it, err,
+                    reach=None if blocked is None else (blocked.time, blocked.cause))
             report.step_history.append(alpha)
             nodes, R = trial, R_trial
         raise ConvergenceError(

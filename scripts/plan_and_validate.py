@@ -30,6 +30,7 @@ FILES = {
     "fig5_prescribed_motions.png": "Fig. 5: prescribed motions of the hip and feet, x, height and pitch",
     "fig6_hip_x.png": "Fig. 6: the hip's x1 found by the DAE method (and as simulated)",
     "fig7_stick_diagram.png": "Fig. 7: stick diagram of the walk, planned and simulated",
+    "footsteps.png": "the footsteps: every sole's pose and the treads (top view for a 3D robot)",
     "validation_cop_zmp.png": "measured CoP against the planned ZMP, support region shaded",
     "validation_base.png": "base height and pitch, planned against simulated",
     "walk.rrd": "Rerun recording: 3D planned and simulated robot, ZMP, CoP, CoM, plots (open: rerun walk.rrd)",

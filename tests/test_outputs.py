@@ -172,3 +172,12 @@ def test_fake_validation_helper_matches_what_validate_writes(validated, tmp_path
     trace = read_validation(validated, _sha(validated / "plan.csv")).trace
     folder = write_validation_folder(tmp_path / "v", validated / "plan.csv", trace.columns, summary)
     assert read_validation(folder, _sha(validated / "plan.csv")).walked
+
+
+def test_every_figure_is_a_derived_file_of_its_plan():
+    """A new plan removes every figure of the old one: each figure's file name is listed."""
+    from walkgen.outputs import DERIVED_FILES, FIGURE_FILES
+    from walkgen.viz.figures import FIGURES
+
+    assert sorted(name for name, _ in FIGURES.values()) == sorted(FIGURE_FILES)
+    assert set(FIGURE_FILES) <= set(DERIVED_FILES)

@@ -465,5 +465,7 @@ def test_no_legend_covers_data_in_any_figure(default_plan, fell_validation, monk
 
     figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(default_plan[1]), tmp_path,
                          read_validation(fell_validation))
-    assert len(figs) == 6
+    from walkgen.viz.figures import FIGURES
+
+    assert len(figs) == len(FIGURES)  # every figure, the footsteps' too
     check_no_legend_covers_data(figs)

@@ -448,5 +448,7 @@ def test_no_legend_covers_data_in_any_talos_figure(short_talos_plan, fake_talos_
 
     figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(short_talos_plan[1]), tmp_path,
                          read_validation(fake_talos_validation))
-    assert len(figs) == 6
+    from walkgen.viz.figures import FIGURES
+
+    assert len(figs) == len(FIGURES)  # every figure, the footsteps' too
     check_no_legend_covers_data(figs)

@@ -61,8 +61,8 @@ class ReplayRobot:
     def model(self):
         return self.robot.model
 
-    def load_model(self, contact, timestep: float, armature: float):
-        """The compiled ``mujoco.MjModel``."""
+    def load_model(self, contact, timestep: float, armature: float, terrain=()):
+        """The compiled ``mujoco.MjModel``, with the tread boxes ``terrain`` (:mod:`walkgen.models.terrain`)."""
         raise NotImplementedError
 
     def actuator_ids(self, m) -> np.ndarray:
@@ -145,12 +145,20 @@ class PlanarReplayRobot(ReplayRobot):
         self.floor_geom, self.foot_geoms, self.sole_sites = FLOOR_GEOM, dict(FOOT_GEOMS), dict(SOLE_SITES)
         self.torque_groups = robot.replay.torque_groups(self.actuated)
 
-    def load_model(self, contact, timestep: float, armature: float):
-        from walkgen.models.mjcf import load_mujoco
+    def load_model(self, contact, timestep: float, armature: float, terrain=()):
+        from walkgen.models.mjcf import build_mjcf, load_mujoco
+        from walkgen.models.terrain import add_terrain, tread_boxes
 
         if self.robot.description is None:
             raise PlanFileError(f"robot {self.name!r} has no planar description for the MuJoCo model")
-        return load_mujoco(self.robot.description, contact, timestep=timestep, armature=armature)
+        if not tread_boxes(terrain):
+            return load_mujoco(self.robot.description, contact, timestep=timestep, armature=armature)
+        import mujoco
+
+        spec = mujoco.MjSpec.from_string(build_mjcf(self.robot.description, contact, timestep=timestep,
+                                                    armature=armature))
+        add_terrain(spec, terrain, contact)
+        return spec.compile()
 
     def plan_zmp(self, table):
         x = np.asarray(table.columns["zmp_x"], dtype=float)
@@ -220,10 +228,13 @@ class UrdfReplayRobot(ReplayRobot):
         self.torque_groups = robot.replay.torque_groups(self.actuated)
         self._mapping = None
 
-    def load_model(self, contact, timestep: float, armature: float):
-        from walkgen.models.urdf_mujoco import ROOT_JOINT, FreeFlyerMapping, load_mujoco_robot
+    def load_model(self, contact, timestep: float, armature: float, terrain=()):
+        from walkgen.models.terrain import add_terrain
+        from walkgen.models.urdf_mujoco import ROOT_JOINT, FreeFlyerMapping, build_spec
 
-        m = load_mujoco_robot(self.robot, contact, timestep=timestep, armature=armature)
+        spec = build_spec(self.robot, contact, timestep=timestep, armature=armature)
+        add_terrain(spec, terrain, contact)
+        m = spec.compile()
         self._mapping = FreeFlyerMapping.between(self.model, m)
         self._base_body = m.joint(ROOT_JOINT).bodyid[0]  # the free joint's body
         return m

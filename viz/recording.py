@@ -41,6 +41,7 @@ from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
+from walkgen.viz.terrain import TERRAIN_MARKERS, log_terrain, on_zmp_plane
 
 SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
 APPLICATION_ID = "walkgen"
@@ -201,7 +202,7 @@ class PlanarScene(Scene):
         (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
          "ground projection", True),
         (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
-    )
+    ) + TERRAIN_MARKERS
     LEGEND = ("In the plots planned is the wide blue line under the simulated orange one; the joint torques have "
               "one colour per joint (hip, knee, ankle), the right leg's a lighter shade of the left's.")
 
@@ -237,14 +238,17 @@ class PlanarScene(Scene):
         table, t = self.table, self.t
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._ground(rec)
+        log_terrain(rec, self.meta, self.robot)  # treads and footsteps, from plan.json
         self._support(rec)
         self._robot(rec, "planned", self.pose, t)
         y = np.zeros(len(t)) if table.get("zmp_ref_y") is None else table.get("zmp_ref_y")
-        self._points(rec, "world/zmp/desired", t, on_ground(np.column_stack([table.get("zmp_ref_x"), y]), 3 * LIFT),
+        self._points(rec, "world/zmp/desired", t,
+                     on_zmp_plane(on_ground(np.column_stack([table.get("zmp_ref_x"), y]), 3 * LIFT), table),
                      ZMP_DESIRED, 0.025)
         y = np.zeros(len(t)) if table.get("zmp_y") is None else table.get("zmp_y")
         zmp_x = table.get("zmp_x", table.get("zmp_ref_x"))
-        self._points(rec, "world/zmp/planned", t, on_ground(np.column_stack([zmp_x, y]), 4 * LIFT), ZMP_PLANNED, 0.018)
+        self._points(rec, "world/zmp/planned", t, on_zmp_plane(on_ground(np.column_stack([zmp_x, y]), 4 * LIFT), table),
+                     ZMP_PLANNED, 0.018)
 
         planned, simulated = ZMP_PLANNED, COLORS["simulated"][None]  # opaque colours for the plots
         for name, unit in (("base_x", "m"), ("base_z", "m"), ("base_pitch", "rad")):

@@ -45,6 +45,7 @@ from walkgen.viz.meshes import link_transform_columns, load_meshes
 from walkgen.viz.scene import (COLORS, COM_GROUND, COP_MEASURED, GROUND, LIFT, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
                                ZMP_PLANNED, Scene, on_ground)
 from walkgen.viz.trace import Validation
+from walkgen.viz.terrain import TERRAIN_MARKERS, log_terrain, on_zmp_plane
 
 #: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
 SIMULATED_TINT = (230, 110, 0, 110)
@@ -123,7 +124,7 @@ class SpatialScene(Scene):
         (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
          "ground projection", True),
         (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
-    )
+    ) + TERRAIN_MARKERS
     LEGEND = ("The view of the ground from above leaves the robots out and draws every footprint and the ZMP, "
               "CoP and CoM paths up to the time cursor. In the plots planned is the wide blue line under the "
               "simulated orange one; the joint torques have one colour per joint, the right leg's a lighter shade "
@@ -153,12 +154,15 @@ class SpatialScene(Scene):
         table, t = self.table, self.t
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._ground(rec)
+        log_terrain(rec, self.meta, self.robot)  # treads and footsteps, from plan.json
         self._support(rec)
         self._robot(rec, "planned", self.pose, t)
         zmp_ref = np.column_stack([table.get("zmp_ref_x"), table.get("zmp_ref_y")])
         zmp = np.column_stack([table.get("zmp_x", zmp_ref[:, 0]), table.get("zmp_y", zmp_ref[:, 1])])
-        self._points(rec, "world/zmp/desired", t, on_ground(zmp_ref, 3 * LIFT), ZMP_DESIRED, 0.025)
-        self._points(rec, "world/zmp/planned", t, on_ground(zmp, 4 * LIFT), ZMP_PLANNED, 0.018)
+        self._points(rec, "world/zmp/desired", t, on_zmp_plane(on_ground(zmp_ref, 3 * LIFT), table),
+                     ZMP_DESIRED, 0.025)
+        self._points(rec, "world/zmp/planned", t, on_zmp_plane(on_ground(zmp, 4 * LIFT), table),
+                     ZMP_PLANNED, 0.018)
 
         planned = ZMP_PLANNED
         rpy = base_rpy(table)

@@ -26,7 +26,7 @@ SIM_CSV = "sim.csv"
 RECORDING = "walk.rrd"
 #: The figures :func:`walkgen.viz.write_figures` can write (the paper's Figs. 4-7, validation).
 FIGURE_FILES = ("fig4_desired_zmp.png", "fig5_prescribed_motions.png", "fig6_hip_x.png", "fig7_stick_diagram.png",
-                "validation_cop_zmp.png", "validation_base.png")
+                "footsteps.png", "validation_cop_zmp.png", "validation_base.png")
 #: Files made from a plan.csv; stale once another plan is written into their folder.
 DERIVED_FILES = (VALIDATION_JSON, SIM_CSV, RECORDING, *FIGURE_FILES)
 
