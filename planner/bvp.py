@@ -4,19 +4,31 @@ Forward integration of the ZMP equation diverges (its unstable mode grows like e
 ω ≈ √(g/z_com); see ``walkgen.planner.ivp``). Imposed at every node of a time grid at once, with the
 robot at rest at both ends, the same equations form a well-posed boundary-value problem.
 
-Unknowns: the independent coordinates χ_k (base x, and y in 3D; the paper's x1) at the nodes
-t_k = k h, k = 0..N. At each node the dependent coordinates follow from position analysis
-(eqs. 15-16), so every driving constraint holds to round-off. The residual is the ZMP equation
-at every node, written for the sampled motion (:mod:`walkgen.planner.discrete`): eq. (2) with the
-inertia term, on central differences of the bodies' positions and orientations, mirrored at
-the ends (rest at both ends). So the plan's samples have the desired ZMP exactly, as anyone
-recomputing it from ``plan.csv`` finds.
+**Full-space Newton.** The unknowns are the configurations q_k at all nodes t_k = k h, k = 0..N.
+The residuals at node k are the driving constraints Φ(q_k, t_k) (m rows) and the ZMP equation
+of the sampled motion (:mod:`walkgen.planner.discrete`; n_i rows: x, and y in 3D): eq. (2) with
+the inertia term, on central differences of the bodies' positions and orientations, mirrored at
+the ends (rest at both ends). m + n_i = nv, so the system is square. The plan's samples then
+have the desired ZMP exactly, as anyone recomputing it from ``plan.csv`` finds.
 
-Newton on R(χ) = [ZMP_k - ZMP_ref,k]: node k depends on χ_{k-1}, χ_k, χ_{k+1} only, so the
-Jacobian is block-tridiagonal. Its columns are central differences along the position
-analysis' tangent ∂q/∂χ (eq. 17), three colours at a time (column grouping: no position
-analysis needed), solved by SuperLU (``scipy.sparse.linalg.splu``). A backtracking line search
-rejects steps that take a leg out of reach (from the crude midpoint guess the full first step does).
+The Jacobian is analytic: Φ_q from the frame Jacobians (:class:`DrivingConstraints`), and the ZMP
+rows' derivatives with respect to q_{k-1}, q_k, q_{k+1} from each body's centre and orientation
+(:func:`~walkgen.planner.discrete.discrete_zmp_derivatives`) times Pinocchio's joint Jacobians.
+One Pinocchio sweep over the nodes per iteration; no position analysis inside the loop.
+
+The Newton system is banded: Φ rows are block-diagonal, ZMP rows couple neighbours. It is
+solved by eliminating the constraint rows node by node, exactly (a Schur complement, not an
+approximation): with M_k = [Φ_q; S] (S = ∂χ/∂q, χ the base's x and y, the paper's x1),
+Δq_k = a_k + N_k Δχ_k where M_k a_k = [-Φ_k; 0] and M_k N_k = [0; I] (batched LAPACK over the
+nodes), and the ZMP rows become a block-tridiagonal (N+1) n_i system in Δχ, factored by SuperLU.
+The matrix is formed at every iteration: it is cheap now, and Newton's quadratic convergence
+(4 iterations on the default walk) beats chord steps with a kept factorisation (7 iterations,
+more time). A backtracking line search on |Φ|² + |ZMP error|² rejects
+steps that overshoot (from a crude start such as the base over the feet' midpoint the full
+first step does).
+
+The starting configurations come from the paper's position analysis (eqs. 15-16) at the
+initial guess of χ, node by node, to a loose tolerance: Newton finishes the constraints too.
 """
 
 from __future__ import annotations
@@ -31,7 +43,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import BodySet, discrete_zmp
+from walkgen.planner.discrete import BodySet, discrete_zmp, discrete_zmp_derivatives, zmp_configuration_jacobian
 from walkgen.errors import ConvergenceError
 
 
@@ -41,8 +53,10 @@ class BvpReport:
 
     iterations: int = 0
     residual_history: list = field(default_factory=list)  #: ``max |ZMP error|`` [m] before each step
+    constraint_history: list = field(default_factory=list)  #: ``max |Φ|`` [m, rad] before each step
     step_history: list = field(default_factory=list)  #: accepted line-search fractions
-    jacobians: int = 0  #: Newton matrices formed (the others were chord steps)
+    jacobians: int = 0  #: Newton matrices formed
+    sweeps: int = 0  #: Pinocchio sweeps over all nodes (one per iteration, more if the line search cuts)
     seconds: float = 0.0
 
     @property
@@ -52,135 +66,158 @@ class BvpReport:
 
 @dataclass
 class Nodes:
-    """The solved configurations at every node, with what the Jacobian needs."""
+    """The configurations at every node, their residuals, and (after a Jacobian sweep) their
+    Jacobians."""
 
-    chi: np.ndarray  #: (T, n_i)
     q: np.ndarray  #: (T, nq)
-    tangent: np.ndarray  #: (T, nv, n_i) ∂q/∂χ
-    c: np.ndarray  #: (T, nb, 3) body joint-frame origins (BodySet.sample)
+    chi: np.ndarray  #: (T, n_i) independent coordinates χ(q)
+    phi: np.ndarray  #: (T, m) Φ(q_k, t_k)
+    zmp_error: np.ndarray  #: (T, n_i) [m]
+    c: np.ndarray  #: (T, nb, 3) body centres of mass
     R: np.ndarray  #: (T, nb, 3, 3) body orientations
+    M: np.ndarray | None = None  #: (T, nv, nv) [Φ_q; S]
+    J: np.ndarray | None = None  #: (T, 6, nv) joint Jacobians (world, ``data.J``)
+
+    def merit(self) -> float:
+        return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
 
 
 class BvpSolver:
-    """Newton on the ZMP error at every node of the grid ``t``."""
+    """Full-space Newton on [Φ; ZMP error] at every node of the grid ``t``."""
 
-    def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
-                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None):
+    def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
+                 max_iter: int = 40, start_tol: float = 1e-6,
+                 progress: Callable[[str], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
         self.tol = tol  #: on ``max |ZMP - ZMP_ref|`` [m]
+        self.constraint_tol = constraint_tol  #: on ``max |Φ|`` [m, rad]
         self.max_iter = max_iter
-        self.fd_step = fd_step  #: [m] along ∂q/∂χ
-        self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this
+        self.start_tol = start_tol  #: position analysis tolerance of the starting configurations
         self.progress = progress or (lambda msg: None)
         self.ref, self.zmp_ref = dae.references(t)
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
+        gait = dae.gait
+        #: ZMP plane height per node (stairs), None on flat ground
+        self.zmp_plane = None if getattr(gait, "flat", True) else gait.zmp_plane(t).pos[:, 0]
 
     # ------------------------------------------------------------------ nodes
-    def solve_nodes(self, chi: np.ndarray, q_guess: np.ndarray | None) -> Nodes:
-        """Position analysis at every node; raises PositionAnalysisError at the first failure.
-
-        ``q_guess`` (T, nq) starts each node's Newton iteration; ``None`` continues from the
-        previous node instead (the first node starts at the robot's neutral posture).
-        """
+    def start(self, chi: np.ndarray) -> np.ndarray:
+        """Starting configurations: position analysis (eqs. 15-16) at χ_k, node after node, each
+        from the previous one (the first from the neutral posture), to ``start_tol``."""
         dae = self.dae
-        T = len(self.t)
-        q = np.empty((T, dae.model.nq))
-        tangent = np.empty((T, dae.model.nv, self.n_i))
-        c = np.empty((T, len(self.bodies.mass), 3))
-        R = np.empty((T, len(self.bodies.mass), 3, 3))
+        q = np.empty((len(self.t), dae.model.nq))
+        guess = dae.robot.q_neutral
+        tol, dae.tol = dae.tol, self.start_tol
+        try:
+            for k in range(len(self.t)):
+                q[k] = guess = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
+        finally:
+            dae.tol = tol
+        return q
+
+    def sweep(self, q: np.ndarray, jacobians: bool) -> Nodes:
+        """One Pinocchio pass over the nodes: Φ, χ, body poses, and (``jacobians``) [Φ_q; S] and J."""
+        c, data, bodies = self.dae.constraints, self.dae.constraints.data, self.bodies
+        T, nv, m = len(self.t), self.dae.model.nv, c.m
+        phi = np.empty((T, m))
+        chi = np.empty((T, self.n_i))
+        nb = len(bodies.mass)
+        p, R = np.empty((T, nb, 3)), np.empty((T, nb, 3, 3))
+        M = np.empty((T, nv, nv)) if jacobians else None
+        J = np.empty((T, 6, nv)) if jacobians else None
+        ref = self.ref.pos
         for k in range(T):
-            if q_guess is not None:
-                guess = q_guess[k]
-            elif k == 0:
-                guess = dae.robot.q_neutral
-            else:
-                guess = pin.integrate(dae.model, q[k - 1], tangent[k - 1] @ (chi[k] - chi[k - 1]))
-            q[k], tangent[k] = dae.position_and_tangent(chi[k], self.ref.pos[k], guess, self.t[k])
-            c[k], R[k] = self.bodies.sample(dae.data)
-        return Nodes(chi, q, tangent, c, R)
+            qk = q[k]
+            c.at(qk)
+            phi[k] = c.residual(qk, ref[k])
+            chi[k] = c.independent()
+            p[k], R[k] = bodies.sample(data)
+            if jacobians:
+                M[k, :m] = c.jacobian()
+                M[k, m:] = c.independent_jacobian()
+                J[k] = data.J
+        centres = bodies.centres(p, R)
+        zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
+        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J)
 
-    def residual(self, c: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """ZMP error at every node (T, n_i) [m]."""
-        return discrete_zmp(self.bodies, c, R, self.h)[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i]
+    # ------------------------------------------------------------------ Newton matrix
+    def factor(self, nodes: Nodes):
+        """Eliminate Φ's rows node by node and factor the block-tridiagonal system in Δχ.
 
-    # ------------------------------------------------------------------ Jacobian
-    def jacobian(self, nodes: Nodes) -> sp.csc_matrix:
-        """Block-tridiagonal ∂R/∂χ, (T n_i) square, by coloured central differences.
-
-        Central, not forward: the matrix is a discrete (d²/dt² - ω²) whose smallest eigenvalue
-        is ~ω² h² of its largest, so the O(ε) bias of forward differences (4e-4 relative here)
-        is enough to make Newton stall.
+        Returns ``solve(nodes) -> Δq`` (T, nv), the Newton step from ``nodes``' residuals.
         """
-        model, data, bodies = self.dae.model, self.dae.model.createData(), self.bodies
-        T, ni, e = len(self.t), self.n_i, self.fd_step
-        rows, cols, vals = [], [], []
-        for colour in range(3):
-            members = np.arange(colour, T, 3)
-            for j in range(ni):
-                diffs = []
-                for sign in (1.0, -1.0):
-                    c, R = nodes.c.copy(), nodes.R.copy()
-                    for k in members:
-                        qk = pin.integrate(model, nodes.q[k], sign * e * nodes.tangent[k, :, j])
-                        pin.forwardKinematics(model, data, qk)
-                        c[k], R[k] = bodies.sample(data)
-                    diffs.append(self.residual(c, R))
-                dR = (diffs[0] - diffs[1]) / (2 * e)  # (T, ni)
-                for k in members:
-                    for r in (k - 1, k, k + 1):
-                        if 0 <= r < T:
-                            rows.append(r * ni + np.arange(ni))
-                            cols.append(np.full(ni, k * ni + j))
-                            vals.append(dR[r])
-        return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(T * ni, T * ni))
+        T, ni, m = len(self.t), self.n_i, self.dae.constraints.m
+        try:
+            Minv = np.linalg.inv(nodes.M)  # (T, nv, nv): nv <= ~40, batched LAPACK
+        except np.linalg.LinAlgError:
+            raise PositionAnalysisError("singular [Φ_q; S] at some node: a leg is straight", "singular") from None
+        Nk = Minv[:, :, m:]  # (T, nv, ni): ∂q/∂χ along Φ = const
+        _, Gc, Gr = discrete_zmp_derivatives(self.bodies, nodes.c, nodes.R, self.h, self.zmp_plane)
+        G = zmp_configuration_jacobian(self.bodies, Gc, Gr, nodes.c, nodes.J)[:, :, :ni]  # (T, 3, ni, nv)
+        idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)
+        B = G @ Nk[idx]  # (T, 3, ni, ni): ∂zmp_k/∂χ_{k+s-1}
+        rows = np.broadcast_to((np.arange(T)[:, None, None, None] * ni + np.arange(ni)[None, None, :, None]),
+                               B.shape)
+        cols = np.broadcast_to(idx[:, :, None, None] * ni + np.arange(ni)[None, None, None, :], B.shape)
+        keep = np.ones((T, 3), bool)
+        keep[0, 0] = keep[-1, 2] = False  # folded ghosts (zero blocks that would duplicate a column)
+        A = sp.csc_matrix((B[keep].ravel(), (rows[keep].ravel(), cols[keep].ravel())), shape=(T * ni, T * ni))
+        try:
+            lu = spla.splu(A)
+        except RuntimeError as exc:
+            raise PositionAnalysisError(f"singular Newton matrix ({exc})", "singular") from None
+
+        def solve(at: Nodes) -> np.ndarray:
+            a = -(Minv[:, :, :m] @ at.phi[:, :, None])[..., 0]  # (T, nv): Φ_q a = -Φ, S a = 0
+            rhs = -at.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
+            dchi = lu.solve(rhs.ravel()).reshape(T, ni)
+            return a + (Nk @ dchi[:, :, None])[..., 0]
+
+        return solve
 
     # ------------------------------------------------------------------ Newton
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
-        """Newton from χ = ``chi0`` (T, n_i)."""
+        """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
         report = BvpReport()
+        model = self.dae.model
         try:
-            nodes = self.solve_nodes(chi0.copy(), None)
+            q0 = self.start(chi0)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
-        R = self.residual(nodes.c, nodes.R)
-        err, worst, lu = np.inf, 0, None
+        nodes = self.sweep(q0, jacobians=True)
+        report.sweeps += 1
+        err, worst = np.inf, 0
         for it in range(self.max_iter + 1):
-            err = float(np.max(np.abs(R)))
-            worst = int(np.argmax(np.max(np.abs(R), axis=1)))
+            err = float(np.max(np.abs(nodes.zmp_error)))
+            err_phi = float(np.max(np.abs(nodes.phi)))
+            worst = int(np.argmax(np.max(np.abs(nodes.zmp_error), axis=1)))
             report.residual_history.append(err)
-            self.progress(f"  newton {it:2d}: max |zmp - zmp_ref| = {err:.3e} m (worst at t = {self.t[worst]:.3f} s)")
-            if err <= self.tol:
+            report.constraint_history.append(err_phi)
+            self.progress(f"  newton {it:2d}: max |zmp - zmp_ref| = {err:.3e} m (worst at t = {self.t[worst]:.3f} s), "
+                          f"max |Φ| = {err_phi:.1e}")
+            if err <= self.tol and err_phi <= self.constraint_tol:
                 report.iterations = it
                 report.seconds = time.perf_counter() - start
                 return nodes, report
             if it == self.max_iter:
                 break
-            # Chord steps: keep the factorised Newton matrix while the error keeps falling fast.
-            if lu is None or err > self.reuse_ratio * report.residual_history[-2]:
-                try:
-                    lu = spla.splu(self.jacobian(nodes))
-                except RuntimeError as exc:  # singular factor
-                    raise ConvergenceError(f"bvp: singular Newton matrix at iteration {it} ({exc})", it, err) from None
-                report.jacobians += 1
-            delta = lu.solve(-R.ravel()).reshape(nodes.chi.shape)
-            merit = float(np.sum(R**2))
+            try:
+                dq = self.factor(nodes)(nodes)
+            except PositionAnalysisError as exc:
+                raise ConvergenceError(f"bvp: {exc} at iteration {it}", it, err) from None
+            report.jacobians += 1
+            merit = nodes.merit()
             alpha, accepted = 1.0, False
             while alpha >= 1.0 / 1024:
-                trial_chi = nodes.chi + alpha * delta
-                guess = np.array([pin.integrate(self.dae.model, nodes.q[k], alpha * nodes.tangent[k] @ delta[k])
-                                  for k in range(len(self.t))])
-                try:
-                    trial = self.solve_nodes(trial_chi, guess)
-                except PositionAnalysisError:
-                    alpha *= 0.5
-                    continue
-                R_trial = self.residual(trial.c, trial.R)
-                if float(np.sum(R_trial**2)) <= (1 - 1e-4 * alpha) * merit:
+                q = np.array([pin.integrate(model, qk, alpha * d) for qk, d in zip(nodes.q, dq)])
+                trial = self.sweep(q, jacobians=True)
+                report.sweeps += 1
+                tm = trial.merit()
+                if np.isfinite(tm) and tm <= (1 - 1e-4 * alpha) * merit:
                     accepted = True
                     break
                 alpha *= 0.5
@@ -189,7 +226,7 @@ class BvpSolver:
                     f"bvp: the line search found no decrease at iteration {it}: max ZMP error {err:.3e} m "
                     f"at t = {self.t[worst]:.3f} s", it, err)
             report.step_history.append(alpha)
-            nodes, R = trial, R_trial
+            nodes = trial
         raise ConvergenceError(
             f"bvp: no convergence in {self.max_iter} Newton iterations: max ZMP error {err:.3e} m at "
             f"t = {self.t[worst]:.3f} s (tolerance {self.tol:.1e} m)", self.max_iter, err)

@@ -42,20 +42,26 @@ class BodySet:
     mass: np.ndarray  #: (nb,) [kg]
     lever: np.ndarray  #: (nb, 3) centre of mass in the joint frame [m]
     inertia: np.ndarray  #: (nb, 3, 3) about the centre of mass, joint-frame axes [kg m^2]
+    support: np.ndarray  #: (nb, nv) 1 where velocity coordinate v moves body i (its supporting joints)
 
     @classmethod
     def of(cls, model: pin.Model) -> "BodySet":
         ids = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+        support = np.zeros((len(ids), model.nv))
+        for i, j in enumerate(ids):
+            for s in model.supports[j]:
+                if s > 0:
+                    support[i, model.joints[s].idx_v:model.joints[s].idx_v + model.joints[s].nv] = 1.0
         return cls(tuple(int(j) for j in ids), np.array([model.inertias[j].mass for j in ids]),
                    np.array([model.inertias[j].lever for j in ids]),
-                   np.array([model.inertias[j].inertia for j in ids]))
+                   np.array([model.inertias[j].inertia for j in ids]), support)
 
     def sample(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         """(p, R): every body's joint-frame origin and orientation from ``data.oMi`` after forward
         kinematics, (nb, 3) and (nb, 3, 3). :meth:`centres` turns stacks of them into centres of mass."""
         oMi = data.oMi
-        return (np.array([oMi[j].translation for j in self.joint_ids]),
-                np.array([oMi[j].rotation for j in self.joint_ids]))
+        H = np.array([oMi[j].homogeneous for j in self.joint_ids])  # one accessor a body: 3x faster
+        return H[:, :3, 3], H[:, :3, :3]
 
     def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
@@ -77,24 +83,124 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
     return skew * scale[..., None]
 
 
-def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float) -> np.ndarray:
+def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float,
+                 plane: np.ndarray | None = None) -> np.ndarray:
     """ZMP (x, y) [m] at every sample of the motion sampled as joint origins p (T, nb, 3) and
-    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`)."""
-    c = bodies.centres(p, R)
+    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`), on the ground (z = 0) or, if ``plane``
+    (T,) is given, on the horizontal plane z = plane[k] at sample k (x += z0 Σf_x / Σf_z, and y)."""
+    return _zmp_terms(bodies, bodies.centres(p, R), R, h, plane)[0]
+
+
+def _zmp_terms(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float, plane: np.ndarray | None):
+    """The ZMP and the intermediate terms its derivative needs, from centres of mass c (T, nb, 3)."""
     cp, Rp = mirrored(c), mirrored(R)
     acc = (cp[2:] - 2 * cp[1:-1] + cp[:-2]) / h**2  # (T, nb, 3)
     # Spin momentum at half steps j + 1/2, j = -1 .. N.
     dR = Rp[1:] @ np.swapaxes(Rp[:-1], -1, -2)  # R_{j+1} R_j^T
-    omega = rotation_log(dR) / h  # world angular velocity
+    phi = rotation_log(dR)
+    omega = phi / h  # world angular velocity
     I_world = Rp @ bodies.inertia @ np.swapaxes(Rp, -1, -2)
     I_half = 0.5 * (I_world[1:] + I_world[:-1])
     L_half = (I_half @ omega[..., None])[..., 0]
     dL = (L_half[1:] - L_half[:-1]) / h  # (T, nb, 3)
     f = bodies.mass[None, :, None] * (acc + np.array([0.0, 0.0, GRAVITY]))
     Fz = f[..., 2].sum(axis=1)
-    x = (np.sum(f[..., 2] * c[..., 0] - f[..., 0] * c[..., 2], axis=1) - dL[..., 1].sum(axis=1)) / Fz
-    y = (np.sum(f[..., 2] * c[..., 1] - f[..., 1] * c[..., 2], axis=1) + dL[..., 0].sum(axis=1)) / Fz
-    return np.column_stack([x, y])
+    z_rel = c[..., 2] if plane is None else c[..., 2] - np.asarray(plane, dtype=float)[:, None]
+    x = (np.sum(f[..., 2] * c[..., 0] - f[..., 0] * z_rel, axis=1) - dL[..., 1].sum(axis=1)) / Fz
+    y = (np.sum(f[..., 2] * c[..., 1] - f[..., 1] * z_rel, axis=1) + dL[..., 0].sum(axis=1)) / Fz
+    return np.column_stack([x, y]), (f, Fz, z_rel, dR, phi, omega, I_world, I_half)
+
+
+def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float,
+                             plane: np.ndarray | None = None):
+    r"""The ZMP of :func:`discrete_zmp` and its derivatives with respect to every body's samples.
+
+    Takes centres of mass c (T, nb, 3) (:meth:`BodySet.centres`) and orientations R. Returns
+    ``(zmp, Gc, Gr)``: zmp (T, 2); ``Gc[k, s, r, i]`` (3,) is ∂zmp_{k,r}/∂c_{i,k+s-1} and
+    ``Gr[k, s, r, i]`` (3,) the derivative with respect to a world-frame rotation δ of body i at
+    sample k+s-1 (R -> exp([δ]) R), s = 0, 1, 2; both (T, 3, 2, nb, 3). The mirrored ends are
+    folded in: a ghost sample's entries are added to the sample it mirrors, so the entries for
+    samples -1 and T are zero.
+
+    With :math:`f_i = m_i (\ddot c_i + g e_z)`, :math:`N_x = \sum f_{iz} c_{ix} - f_{ix} (c_{iz} - z_0)
+    - \sum \dot L_{iy}` and :math:`x = N_x / F_z`, the centre terms are
+    :math:`\partial x/\partial c_{i,k+s-1} = [m_i w_s (-(c_{iz}-z_0), 0, c_{ix} - x) + [s = 1] (f_{iz}, 0, -f_{ix})] / F_z`
+    with w = (1, -2, 1)/h². The spin terms differentiate :math:`L_{j+1/2} = \bar I_{j+1/2} \log(R_{j+1} R_j^T)/h`:
+    the log through its right Jacobian inverse (``pin.Jlog3``), the world inertia
+    :math:`R I R^T` through :math:`\partial (R I R^T ω)/\partial δ = I_w [ω]_\times - [I_w ω]_\times`.
+    """
+    zmp, (f, Fz, z_rel, A, phi, omega, Iw, Ih) = _zmp_terms(bodies, c, R, h, plane)
+    T, nb = c.shape[:2]
+    m = bodies.mass[None, :]
+    w = np.array([1.0, -2.0, 1.0]) / h**2
+    Gc = np.zeros((T, 3, 2, nb, 3))
+    inv = (1.0 / Fz)[:, None]
+    for s in range(3):
+        mw = m * w[s] * inv  # (T, nb)
+        Gc[:, s, 0, :, 0] = -mw * z_rel
+        Gc[:, s, 0, :, 2] = mw * (c[..., 0] - zmp[:, 0:1])
+        Gc[:, s, 1, :, 1] = -mw * z_rel
+        Gc[:, s, 1, :, 2] = mw * (c[..., 1] - zmp[:, 1:2])
+    Gc[:, 1, 0, :, 0] += f[..., 2] * inv
+    Gc[:, 1, 0, :, 2] -= f[..., 0] * inv
+    Gc[:, 1, 1, :, 1] += f[..., 2] * inv
+    Gc[:, 1, 1, :, 2] -= f[..., 1] * inv
+    # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1}.
+    JL = jlog3(phi)  # (T+1, nb, 3, 3)
+    IhJ = Ih @ JL / h
+    D0 = 0.5 * (Iw[:-1] @ skew(omega) - skew((Iw[:-1] @ omega[..., None])[..., 0])) - IhJ
+    D1 = 0.5 * (Iw[1:] @ skew(omega) - skew((Iw[1:] @ omega[..., None])[..., 0])) + IhJ @ np.swapaxes(A, -1, -2)
+    dLd = np.stack([-D0[:-1], D0[1:] - D1[:-1], D1[1:]], axis=1) / h  # (T, 3, nb, 3, 3): ∂dL_k/∂δ_{k+s-1}
+    Gr = np.empty((T, 3, 2, nb, 3))
+    Gr[:, :, 0] = -dLd[:, :, :, 1, :] / Fz[:, None, None, None]
+    Gr[:, :, 1] = dLd[:, :, :, 0, :] / Fz[:, None, None, None]
+    for G in (Gc, Gr):  # fold the ghosts: sample -1 is sample 1, sample T is sample T-2
+        G[0, 2] += G[0, 0]
+        G[0, 0] = 0.0
+        G[-1, 0] += G[-1, 2]
+        G[-1, 2] = 0.0
+    return zmp, Gc, Gr
+
+
+def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, c: np.ndarray,
+                               J: np.ndarray) -> np.ndarray:
+    """∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv), s = 0, 1, 2, in the tangent space of each sample's
+    configuration (``pin.integrate``), from :func:`discrete_zmp_derivatives`' Gc, Gr, the centres c
+    (T, nb, 3) and each sample's joint Jacobians J (T, 6, nv): ``data.J`` after
+    ``pin.computeJointJacobians``, world axes, about the world origin.
+
+    A body's centre moves by (J_lin - [c]x J_ang) q̇ and turns by J_ang q̇ over the columns of its
+    supporting joints, so a row gradient (g_c, g_δ) on body i becomes the 6-vector
+    (g_c, g_δ + c × g_c) applied to J's columns: summed over bodies before touching J.
+    """
+    T = c.shape[0]
+    idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)  # folded entries are 0
+    cs = c[idx][:, :, None]  # (T, 3, 1, nb, 3)
+    w = np.concatenate([Gc, Gr + np.cross(cs, Gc)], axis=-1)  # (T, 3, 2, nb, 6)
+    W = np.swapaxes(w, -1, -2) @ bodies.support  # (T, 3, 2, 6, nv)
+    return np.einsum("ksrev,ksev->ksrv", W, J[idx])
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]x (..., 3, 3) of vectors v (..., 3)."""
+    out = np.zeros(v.shape + (3,))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def jlog3(phi: np.ndarray) -> np.ndarray:
+    """Vectorised ``pin.Jlog3`` at rotation vectors phi (..., 3): the right Jacobian's inverse,
+    d log(R exp([ε])) / dε = I + [φ]/2 + (1/θ² - (1 + cos θ) / (2 θ sin θ)) [φ]²."""
+    theta2 = np.sum(phi * phi, axis=-1)
+    theta = np.sqrt(theta2)
+    small = theta < 1e-4
+    ts = np.where(small, 1.0, theta)
+    coef = np.where(small, 1.0 / 12.0 + theta2 / 720.0,
+                    1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    K = skew(phi)
+    return np.eye(3) + 0.5 * K + coef[..., None, None] * (K @ K)
 
 
 def sample_bodies(model: pin.Model, q: np.ndarray, bodies: BodySet | None = None):

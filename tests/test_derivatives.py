@@ -8,7 +8,9 @@ configuration manifold, checks for each registered robot:
 - γ = p̈_d − J̇q̇ (eq. 13) of every row, including the rotation rows' angular acceleration;
 - dA_g·q̇, the centroidal momentum's time variation that the ZMP rows use;
 - the ZMP rows (x, and y for a 3D robot): a·q̈ − r is the ZMP error times F_z / (M g), with the
-  ZMP taken from the momentum rate directly.
+  ZMP taken from the momentum rate directly;
+- the sampled-motion ZMP's derivative with respect to the samples' configurations, which the
+  whole-horizon Newton's matrix is made of (with a ZMP plane above the ground, as on stairs).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from helpers import fd_along_curve, fd_jacobian, random_state
 from walkgen.models.registry import ROBOTS, load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
+from walkgen.planner.discrete import (BodySet, discrete_zmp, discrete_zmp_derivatives, jlog3, sample_bodies,
+                                      zmp_configuration_jacobian)
 from walkgen.planner.zmp import CentroidalZmp
 
 G = 9.81
@@ -131,3 +135,50 @@ def test_every_registered_robot_is_checked():
     assert {"paper_biped", "talos"} <= set(ROBOTS)
     for name in ROBOTS:
         assert load_robot(name).model.nv > 0
+
+
+def test_jlog3_matches_pinocchio():
+    rng = np.random.default_rng(5)
+    phis = np.vstack([rng.normal(size=(20, 3)), 1e-6 * rng.normal(size=(3, 3)), np.zeros((1, 3))])
+    ours = jlog3(phis)
+    for phi, J in zip(phis, ours):
+        assert np.max(np.abs(J - pin.Jlog3(pin.exp3(phi)))) < 1e-12
+
+
+def test_discrete_zmp_derivative(dae):
+    """∂zmp_k/∂q_j of the sampled-motion ZMP (with a ZMP plane) against central differences of
+    discrete_zmp, for a sample at each end and one inside, on a short random motion."""
+    model, data = dae.model, dae.model.createData()
+    bodies = BodySet.of(model)
+    rng = _rng(dae, 6)
+    T, h = 6, 0.005
+    q0, v, _ = random_state(dae.robot, rng)
+    q = np.array([pin.integrate(model, q0, 0.01 * k * v + rng.uniform(-0.01, 0.01, model.nv)) for k in range(T)])
+    plane = rng.uniform(-0.1, 0.1, T)
+
+    def zmp_of(qs):
+        return discrete_zmp(bodies, *sample_bodies(model, qs, bodies), h, plane)
+
+    p, R = sample_bodies(model, q, bodies)
+    J = []
+    for qk in q:
+        pin.computeJointJacobians(model, data, qk)
+        J.append(data.J.copy())
+    c = bodies.centres(p, R)
+    zmp, Gc, Gr = discrete_zmp_derivatives(bodies, c, R, h, plane)
+    assert np.max(np.abs(zmp - zmp_of(q))) < 1e-14
+    G = zmp_configuration_jacobian(bodies, Gc, Gr, c, np.array(J))
+    for j in (0, 2, T - 1):
+        def f(qj, j=j):
+            qs = q.copy()
+            qs[j] = qj
+            return zmp_of(qs).ravel()
+
+        numeric = fd_jacobian(model, f, q[j], eps=1e-6)  # (T*2, nv), rows (k, x/y)
+        analytic = np.zeros((T, 2, model.nv))
+        for k in range(T):
+            for s in range(3):
+                if k + s - 1 == j:
+                    analytic[k] += G[k, s]
+        scale = max(1.0, np.max(np.abs(numeric)))
+        assert np.max(np.abs(analytic.reshape(T * 2, -1) - numeric)) < 1e-6 * scale  # achieved ~1e-9

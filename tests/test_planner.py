@@ -139,18 +139,21 @@ def test_bvp_plan_physics(which, request, paper_robot):
     assert plan.meta["solver"]["newton_iterations"] <= 8
 
 
-def test_bvp_converges_from_the_midpoint_guess_with_line_search():
-    """The crude midpoint guess: the full first step overshoots; backtracking still converges."""
+def test_bvp_converges_from_crude_guesses():
+    """The crude midpoint guess, and one 0.15 m further off mid-walk: the full-space Newton has no
+    inner position analysis to fail, so it takes full steps from both (the old reduced Newton
+    needed its line search from the midpoint guess)."""
     from walkgen.planner.api import initial_guess
     from walkgen.planner.bvp import BvpSolver
 
     dae = make_dae(WalkDescription())
     t = dae.gait.times()
-    chi0 = initial_guess(dae, t, standing_guess(dae), kind="midpoint")
-    nodes, report = BvpSolver(dae, t).solve(chi0)
-    assert report.final_residual <= 1e-10
-    assert report.iterations <= 12
-    assert min(report.step_history) < 1.0  # the line search did cut a step
+    mid = initial_guess(dae, t, standing_guess(dae), kind="midpoint")
+    for chi0 in (mid, mid + 0.15 * np.sin(np.pi * t / t[-1])[:, None]):
+        nodes, report = BvpSolver(dae, t).solve(chi0)
+        assert report.final_residual <= 1e-10
+        assert report.constraint_history[-1] <= 1e-13
+        assert report.iterations <= 8  # achieved 5 and 6
 
 
 def test_other_foot_first_swaps_left_and_right(default_plan):
