@@ -14,7 +14,8 @@ have the desired ZMP exactly, as anyone recomputing it from ``plan.csv`` finds.
 The Jacobian is analytic: Φ_q from the frame Jacobians (:class:`DrivingConstraints`), and the ZMP
 rows' derivatives with respect to q_{k-1}, q_k, q_{k+1} from each body's centre and orientation
 (:func:`~walkgen.planner.discrete.discrete_zmp_derivatives`) times Pinocchio's joint Jacobians.
-One Pinocchio sweep over the nodes per iteration; no position analysis inside the loop.
+One kinematics sweep over all nodes per iteration, vectorised over the nodes
+(:mod:`walkgen.planner.kinematics`); no position analysis inside the loop.
 
 The Newton system is banded: Φ rows are block-diagonal, ZMP rows couple neighbours. It is
 solved by eliminating the constraint rows node by node, exactly (a Schur complement, not an
@@ -43,6 +44,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.discrete import BodySet, discrete_zmp, discrete_zmp_derivatives, zmp_configuration_jacobian
 from walkgen.errors import ConvergenceError
 
@@ -99,6 +101,7 @@ class BvpSolver:
         self.ref, self.zmp_ref = dae.references(t)
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
+        self.kinematics = BatchKinematics(dae.model)
         gait = dae.gait
         #: ZMP plane height per node (stairs), None on flat ground
         self.zmp_plane = None if getattr(gait, "flat", True) else gait.zmp_plane(t).pos[:, 0]
@@ -119,42 +122,33 @@ class BvpSolver:
         return q
 
     def sweep(self, q: np.ndarray, jacobians: bool) -> Nodes:
-        """One Pinocchio pass over the nodes: Φ, χ, body poses, and (``jacobians``) [Φ_q; S] and J."""
-        c, data, bodies = self.dae.constraints, self.dae.constraints.data, self.bodies
-        T, nv, m = len(self.t), self.dae.model.nv, c.m
-        phi = np.empty((T, m))
-        chi = np.empty((T, self.n_i))
-        nb = len(bodies.mass)
-        p, R = np.empty((T, nb, 3)), np.empty((T, nb, 3, 3))
-        M = np.empty((T, nv, nv)) if jacobians else None
-        J = np.empty((T, 6, nv)) if jacobians else None
-        ref = self.ref.pos
-        for k in range(T):
-            qk = q[k]
-            c.at(qk)
-            phi[k] = c.residual(qk, ref[k])
-            chi[k] = c.independent()
-            p[k], R[k] = bodies.sample(data)
-            if jacobians:
-                M[k, :m] = c.jacobian()
-                M[k, m:] = c.independent_jacobian()
-                J[k] = data.J
-        centres = bodies.centres(p, R)
+        """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
+        then Φ, χ, body poses and (``jacobians``) [Φ_q; S], also for all nodes at once."""
+        c, bodies = self.dae.constraints, self.bodies
+        H, J = self.kinematics(q, jacobians)
+        phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+        ids = list(bodies.joint_ids)
+        Hb = H[:, ids]
+        p, R = Hb[..., :3, 3], Hb[..., :3, :3]
         zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
-        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J)
+        M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
+        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], bodies.centres(p, R), R, M, J)
 
     # ------------------------------------------------------------------ Newton matrix
-    def factor(self, nodes: Nodes):
+    def newton_step(self, nodes: Nodes) -> np.ndarray:
         """Eliminate Φ's rows node by node and factor the block-tridiagonal system in Δχ.
 
-        Returns ``solve(nodes) -> Δq`` (T, nv), the Newton step from ``nodes``' residuals.
+        Returns Δq (T, nv), the Newton step.
         """
         T, ni, m = len(self.t), self.n_i, self.dae.constraints.m
+        rhs = np.zeros((T, self.dae.model.nv, 1 + ni))
+        rhs[:, :m, 0] = -nodes.phi
+        rhs[:, m:, 1:] = np.eye(ni)
         try:
-            Minv = np.linalg.inv(nodes.M)  # (T, nv, nv): nv <= ~40, batched LAPACK
+            X = np.linalg.solve(nodes.M, rhs)  # (T, nv, 1 + ni): batched LAPACK, nv <= ~40
         except np.linalg.LinAlgError:
             raise PositionAnalysisError("singular [Φ_q; S] at some node: a leg is straight", "singular") from None
-        Nk = Minv[:, :, m:]  # (T, nv, ni): ∂q/∂χ along Φ = const
+        a, Nk = X[:, :, 0], X[:, :, 1:]  # Φ_q a = -Φ, S a = 0; Nk = ∂q/∂χ along Φ = const
         _, Gc, Gr = discrete_zmp_derivatives(self.bodies, nodes.c, nodes.R, self.h, self.zmp_plane)
         G = zmp_configuration_jacobian(self.bodies, Gc, Gr, nodes.c, nodes.J)[:, :, :ni]  # (T, 3, ni, nv)
         idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)
@@ -170,13 +164,9 @@ class BvpSolver:
         except RuntimeError as exc:
             raise PositionAnalysisError(f"singular Newton matrix ({exc})", "singular") from None
 
-        def solve(at: Nodes) -> np.ndarray:
-            a = -(Minv[:, :, :m] @ at.phi[:, :, None])[..., 0]  # (T, nv): Φ_q a = -Φ, S a = 0
-            rhs = -at.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
-            dchi = lu.solve(rhs.ravel()).reshape(T, ni)
-            return a + (Nk @ dchi[:, :, None])[..., 0]
-
-        return solve
+        rhs = -nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
+        dchi = lu.solve(rhs.ravel()).reshape(T, ni)
+        return a + (Nk @ dchi[:, :, None])[..., 0]
 
     # ------------------------------------------------------------------ Newton
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
@@ -206,7 +196,7 @@ class BvpSolver:
             if it == self.max_iter:
                 break
             try:
-                dq = self.factor(nodes)(nodes)
+                dq = self.newton_step(nodes)
             except PositionAnalysisError as exc:
                 raise ConvergenceError(f"bvp: {exc} at iteration {it}", it, err) from None
             report.jacobians += 1

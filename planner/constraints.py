@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.models.robot import Robot
+from walkgen.planner.discrete import jlog3, rotation_log, skew
 from walkgen.planner.gait import GaitReference, Trajectory
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -87,6 +88,7 @@ class DrivingConstraints:
         self.n_independent = len(self.independent_axes)
         self.base_id = robot.frame_id(robot.base_frame)
         self._compile()
+        self._frame_tables()
 
     @staticmethod
     def _size(r: Row) -> int:
@@ -209,6 +211,75 @@ class DrivingConstraints:
             else:
                 out.append(pin.getFrameClassicalAcceleration(m, d, fid, LWA).angular[1:2])
         return ref_acc - np.concatenate(out)
+
+    # ------------------------------------------------------------------ all nodes at once
+    def evaluate(self, q: np.ndarray, H: np.ndarray, ref_pos: np.ndarray, J: np.ndarray | None = None,
+                 t: np.ndarray | None = None):
+        """Φ, χ and (if J is given) Φ_q and S = ∂χ/∂q at T configurations at once.
+
+        ``q`` (T, nq); ``H`` (T, njoints, 4, 4) every joint's placement ``data.oMi[j].homogeneous``
+        after forward kinematics of q_k; ``ref_pos`` (T, m) = ``references(t).pos``; ``J`` (T, 6, nv)
+        ``data.J`` after ``computeJointJacobians`` (world axes, about the world origin). Rotation
+        targets may be one matrix or one per node (T, 3, 3), or a function of ``t``.
+        The same numbers as :meth:`residual`, :meth:`jacobian`, :meth:`independent` and
+        :meth:`independent_jacobian` node by node (``tests/test_derivatives.py``), without a Python
+        call per row and node. Returns ``(phi (T, m), chi (T, n_i), Phi_q (T, m, nv) | None,
+        S (T, n_i, nv) | None)``.
+        """
+        T, nv = q.shape[0], self.model.nv
+        phi = np.empty((T, self.m))
+        Jq = np.zeros((T, self.m, nv)) if J is not None else None
+        frames = {}
+
+        def frame(fid):  # placement (p, R) and, with J, the LOCAL_WORLD_ALIGNED Jacobian (T, 6, nv)
+            if fid not in frames:
+                parent, Mf, mask = self._frame_info[fid]
+                Hf = H[:, parent] @ Mf
+                pf, Rf = Hf[:, :3, 3], Hf[:, :3, :3]
+                Jf = None
+                if J is not None:
+                    ang = J[:, 3:] * mask
+                    lin = J[:, :3] * mask - skew(pf) @ ang
+                    Jf = np.concatenate([lin, ang], axis=1)
+                frames[fid] = (pf, Rf, Jf)
+            return frames[fid]
+
+        for start, n, kind, fid, sel, r in self._ops:
+            rows = slice(start, start + n)
+            if kind == "frame":
+                pf, Rf, Jf = frame(fid)
+                n_t, pitch = r
+                phi[:, start:start + n_t] = pf[:, sel[:n_t]]
+                if pitch:
+                    phi[:, start + n_t] = np.arctan2(Rf[:, 0, 2], Rf[:, 0, 0])
+                if Jf is not None:
+                    Jq[:, rows] = Jf[:, sel]
+            elif kind == "posture":
+                phi[:, rows] = q[:, self._posture_q[id(r)]]
+                if Jq is not None:
+                    Jq[:, np.arange(start, start + n), sel] = 1.0
+            else:
+                pf, Rf, Jf = frame(fid)
+                target = r.target(t) if callable(r.target) else r.target
+                err = rotation_log(np.swapaxes(target, -1, -2) @ Rf)
+                phi[:, rows] = err
+                if Jf is not None:  # Jlog3 times the LOCAL angular Jacobian R^T J_ang
+                    Jq[:, rows] = jlog3(err) @ (np.swapaxes(Rf, -1, -2) @ Jf[:, 3:])
+        pb, _, Jb = frame(self.base_id)
+        axes = list(self.independent_axes)
+        return phi - ref_pos, pb[:, axes].copy(), Jq, (Jb[:, axes] if Jb is not None else None)
+
+    def _frame_tables(self) -> None:
+        """Per constrained frame: parent joint, placement in it (4x4), support mask over v."""
+        model = self.model
+        self._frame_info = {}
+        for fid in set(self.frame_ids.values()) | {self.base_id}:
+            f = model.frames[fid]
+            mask = np.zeros(model.nv)
+            for s in model.supports[f.parentJoint]:
+                if s > 0:
+                    mask[model.joints[s].idx_v:model.joints[s].idx_v + model.joints[s].nv] = 1.0
+            self._frame_info[fid] = (f.parentJoint, f.placement.homogeneous, mask)
 
     # ------------------------------------------------------------------ χ = s(q)
     def independent(self) -> np.ndarray:

@@ -145,15 +145,19 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
     Gc[:, 1, 0, :, 2] -= f[..., 0] * inv
     Gc[:, 1, 1, :, 1] += f[..., 2] * inv
     Gc[:, 1, 1, :, 2] -= f[..., 1] * inv
-    # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1}.
+    # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1},
+    # rows x and y only (the ZMP uses dL_x and dL_y).
     JL = jlog3(phi)  # (T+1, nb, 3, 3)
-    IhJ = Ih @ JL / h
-    D0 = 0.5 * (Iw[:-1] @ skew(omega) - skew((Iw[:-1] @ omega[..., None])[..., 0])) - IhJ
-    D1 = 0.5 * (Iw[1:] @ skew(omega) - skew((Iw[1:] @ omega[..., None])[..., 0])) + IhJ @ np.swapaxes(A, -1, -2)
-    dLd = np.stack([-D0[:-1], D0[1:] - D1[:-1], D1[1:]], axis=1) / h  # (T, 3, nb, 3, 3): ∂dL_k/∂δ_{k+s-1}
+    IhJ = Ih[..., :2, :] @ JL / h
+    W = skew(omega)
+    D0 = 0.5 * (Iw[:-1, :, :2] @ W - skew((Iw[:-1] @ omega[..., None])[..., 0])[..., :2, :]) - IhJ
+    D1 = 0.5 * (Iw[1:, :, :2] @ W - skew((Iw[1:] @ omega[..., None])[..., 0])[..., :2, :]) + IhJ @ np.swapaxes(A, -1, -2)
+    # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
+    scale = (1.0 / (h * Fz))[:, None, None]
     Gr = np.empty((T, 3, 2, nb, 3))
-    Gr[:, :, 0] = -dLd[:, :, :, 1, :] / Fz[:, None, None, None]
-    Gr[:, :, 1] = dLd[:, :, :, 0, :] / Fz[:, None, None, None]
+    for s, D in enumerate((-D0[:-1], D0[1:] - D1[:-1], D1[1:])):
+        Gr[:, s, 0] = -D[:, :, 1] * scale
+        Gr[:, s, 1] = D[:, :, 0] * scale
     for G in (Gc, Gr):  # fold the ghosts: sample -1 is sample 1, sample T is sample T-2
         G[0, 2] += G[0, 0]
         G[0, 0] = 0.0
@@ -199,8 +203,11 @@ def jlog3(phi: np.ndarray) -> np.ndarray:
     ts = np.where(small, 1.0, theta)
     coef = np.where(small, 1.0 / 12.0 + theta2 / 720.0,
                     1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
-    K = skew(phi)
-    return np.eye(3) + 0.5 * K + coef[..., None, None] * (K @ K)
+    out = 0.5 * skew(phi) + coef[..., None, None] * (phi[..., :, None] * phi[..., None, :])  # [φ]² = φφᵀ - θ² I
+    diag = 1.0 - coef * theta2
+    for i in range(3):
+        out[..., i, i] += diag
+    return out
 
 
 def sample_bodies(model: pin.Model, q: np.ndarray, bodies: BodySet | None = None):

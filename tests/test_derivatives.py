@@ -152,8 +152,8 @@ def test_discrete_zmp_derivative(dae):
     bodies = BodySet.of(model)
     rng = _rng(dae, 6)
     T, h = 6, 0.005
-    q0, v, _ = random_state(dae.robot, rng)
-    q = np.array([pin.integrate(model, q0, 0.01 * k * v + rng.uniform(-0.01, 0.01, model.nv)) for k in range(T)])
+    q0, v, a = random_state(dae.robot, rng)  # a smooth motion: |q̈| ~ 1 rad/s², as in a walk
+    q = np.array([pin.integrate(model, q0, k * h * v + 0.5 * (k * h) ** 2 * a) for k in range(T)])
     plane = rng.uniform(-0.1, 0.1, T)
 
     def zmp_of(qs):
@@ -174,11 +174,54 @@ def test_discrete_zmp_derivative(dae):
             qs[j] = qj
             return zmp_of(qs).ravel()
 
-        numeric = fd_jacobian(model, f, q[j], eps=1e-6)  # (T*2, nv), rows (k, x/y)
+        # ε small: the ZMP's curvature in q_j is ~(m/(h² F_z))² ~ 1e7 /rad², so ε = 1e-6 would
+        # already bias central differences by ~1e-5 relative.
+        numeric = fd_jacobian(model, f, q[j], eps=1e-8)  # (T*2, nv), rows (k, x/y)
         analytic = np.zeros((T, 2, model.nv))
         for k in range(T):
             for s in range(3):
                 if k + s - 1 == j:
                     analytic[k] += G[k, s]
         scale = max(1.0, np.max(np.abs(numeric)))
-        assert np.max(np.abs(analytic.reshape(T * 2, -1) - numeric)) < 1e-6 * scale  # achieved ~1e-9
+        assert np.max(np.abs(analytic.reshape(T * 2, -1) - numeric)) < 1e-6 * scale  # achieved 5e-10 .. 1e-8
+
+
+def test_batched_constraints_match_node_by_node(dae):
+    """DrivingConstraints.evaluate (all nodes at once, from joint placements and data.J) gives
+    the per-node residual, Jacobian, χ and S."""
+    c, model = dae.constraints, dae.model
+    rng = _rng(dae, 7)
+    qs = np.array([random_state(dae.robot, rng)[0] for _ in range(4)])
+    ref = rng.normal(scale=0.1, size=(4, c.m))
+    H, J = [], []
+    for q in qs:
+        c.at(q)
+        H.append([M.homogeneous for M in c.data.oMi])
+        J.append(c.data.J.copy())
+    phi, chi, Jq, S = c.evaluate(qs, np.array(H), ref, np.array(J))
+    for k, q in enumerate(qs):
+        c.at(q)
+        assert np.max(np.abs(phi[k] - c.residual(q, ref[k]))) < 1e-13
+        assert np.max(np.abs(Jq[k] - c.jacobian())) < 1e-12
+        assert np.max(np.abs(chi[k] - c.independent())) < 1e-15
+        assert np.max(np.abs(S[k] - c.independent_jacobian())) < 1e-12
+
+
+def test_batch_kinematics_is_pinocchios(dae):
+    """BatchKinematics (numpy over all nodes) gives data.oMi and data.J of computeJointJacobians,
+    and so does its Pinocchio fallback."""
+    from walkgen.planner.kinematics import BatchKinematics
+
+    model, data = dae.model, dae.model.createData()
+    rng = _rng(dae, 8)
+    qs = np.array([random_state(dae.robot, rng, spread=1.0)[0] for _ in range(5)])
+    kin = BatchKinematics(model)
+    assert kin.vectorised
+    H, J = kin(qs)
+    Hp, Jp = kin._pinocchio(qs, True)
+    for k, q in enumerate(qs):
+        pin.computeJointJacobians(model, data, q)
+        for j in range(model.njoints):
+            assert np.max(np.abs(H[k, j] - data.oMi[j].homogeneous)) < 1e-13
+        assert np.max(np.abs(J[k] - data.J)) < 1e-13
+    assert np.max(np.abs(H - Hp)) < 1e-13 and np.max(np.abs(J - Jp)) < 1e-13
