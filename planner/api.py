@@ -12,7 +12,8 @@ from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
 from walkgen.planner import bvp, ivp
 from walkgen.planner.dae import DaeSystem
-from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity, sample_bodies
+from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity
+from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.feasibility import check_reach
 from walkgen.planner.gait import GaitReference
 from walkgen.planner.plan import Plan
@@ -132,19 +133,22 @@ def _reconstruct(dae: DaeSystem, t, chi, q_start):
 
 def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
     """Velocities, accelerations and the ZMP of the sampled motion, as anyone would recompute them."""
-    model, data, robot = dae.model, dae.data, dae.robot
+    model, robot = dae.model, dae.robot
     ref, zmp_ref = dae.references(t)
     h = float(t[1] - t[0])
     v, a = finite_difference_velocity(model, q, h)
     bodies = BodySet.of(model)
-    zmp = discrete_zmp(bodies, *sample_bodies(model, q, bodies), h)
+    H, _ = BatchKinematics(model)(q, jacobians=False)
+    Hb = H[:, list(bodies.joint_ids)]
+    p, R = Hb[..., :3, 3], Hb[..., :3, :3]
+    zmp = discrete_zmp(bodies, p, R, h)
     # The same motion's ZMP by Pinocchio's centroidal dynamics (continuous form, at the samples'
     # finite-difference q̇, q̈): agrees with the sampled-motion ZMP to O(h^2).
     zmp_centroidal = np.array([dae.multibody_zmp(q[k], v[k], a[k]) for k in range(t.size)])
     n = 1 if robot.planar else 2
     solver_meta["max_zmp_error_centroidal_m"] = float(np.max(np.abs(zmp_centroidal[:, :n] - zmp_ref.pos[:, :n])))
-    com = np.array([pin.centerOfMass(model, data, q[k]) for k in range(t.size)])
-    residual = np.array([dae.constraint_residual(q[k], ref.pos[k]) for k in range(t.size)])
+    com = np.einsum("i,kij->kj", bodies.mass, bodies.centres(p, R)) / bodies.mass.sum()
+    residual = np.max(np.abs(dae.constraints.evaluate(q, H, ref.pos, t=t)[0]), axis=1)
     contact = np.column_stack([dae.gait.in_contact(s, t) for s in ("left", "right")])
     meta = {
         "walk": dae.gait.walk.to_dict(),

@@ -29,7 +29,8 @@ steps that overshoot (from a crude start such as the base over the feet' midpoin
 first step does).
 
 The starting configurations come from the paper's position analysis (eqs. 15-16) at the
-initial guess of χ, node by node, to a loose tolerance: Newton finishes the constraints too.
+initial guess of χ: node after node at every 8th node, interpolated, then at all nodes at once;
+to a loose tolerance, as the full-space Newton finishes the constraints too.
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ class BvpSolver:
     """Full-space Newton on [Φ; ZMP error] at every node of the grid ``t``."""
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
-                 max_iter: int = 40, start_tol: float = 1e-6,
+                 max_iter: int = 40, start_tol: float = 1e-6, stride: int = 8,
                  progress: Callable[[str], None] | None = None):
         self.dae = dae
         self.t = t
@@ -97,6 +98,7 @@ class BvpSolver:
         self.constraint_tol = constraint_tol  #: on ``max |Φ|`` [m, rad]
         self.max_iter = max_iter
         self.start_tol = start_tol  #: position analysis tolerance of the starting configurations
+        self.stride = stride  #: nodes between the starting configurations solved one by one
         self.progress = progress or (lambda msg: None)
         self.ref, self.zmp_ref = dae.references(t)
         self.bodies = BodySet.of(dae.model)
@@ -108,18 +110,43 @@ class BvpSolver:
 
     # ------------------------------------------------------------------ nodes
     def start(self, chi: np.ndarray) -> np.ndarray:
-        """Starting configurations: position analysis (eqs. 15-16) at χ_k, node after node, each
-        from the previous one (the first from the neutral posture), to ``start_tol``."""
-        dae = self.dae
-        q = np.empty((len(self.t), dae.model.nq))
+        """Starting configurations at χ = ``chi`` (T, n_i), to ``start_tol``.
+
+        The paper's position analysis (eqs. 15-16), node after node from the previous one (the
+        first from the neutral posture), at every ``stride``-th node only; interpolated on the
+        configuration manifold in between; then Newton on [Φ; χ(q) - χ] at all nodes at once.
+        """
+        dae, model, c = self.dae, self.dae.model, self.dae.constraints
+        T = len(self.t)
+        coarse = np.unique(np.r_[np.arange(0, T, self.stride), T - 1])
+        qc = np.empty((coarse.size, model.nq))
         guess = dae.robot.q_neutral
         tol, dae.tol = dae.tol, self.start_tol
         try:
-            for k in range(len(self.t)):
-                q[k] = guess = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
+            for i, k in enumerate(coarse):
+                qc[i] = guess = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
         finally:
             dae.tol = tol
-        return q
+        seg = np.clip(np.searchsorted(coarse, np.arange(T), side="right") - 1, 0, coarse.size - 2)
+        u = (np.arange(T) - coarse[seg]) / (coarse[seg + 1] - coarse[seg])
+        q = np.array([pin.interpolate(model, qc[i], qc[i + 1], ui) for i, ui in zip(seg, u)])
+        for _ in range(dae.max_iter):
+            H, J = self.kinematics(q, True)
+            phi, chi_q, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+            F = np.concatenate([phi, chi_q - chi], axis=1)
+            err = np.max(np.abs(F), axis=1)
+            if np.max(err) <= self.start_tol:
+                return q
+            try:
+                dq = np.linalg.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+                break
+            q = np.array([pin.integrate(model, qk, d) for qk, d in zip(q, dq)])
+        k = int(np.argmax(err))
+        cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
+        raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
 
     def sweep(self, q: np.ndarray, jacobians: bool) -> Nodes:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),

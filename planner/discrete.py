@@ -212,14 +212,12 @@ def jlog3(phi: np.ndarray) -> np.ndarray:
 
 def sample_bodies(model: pin.Model, q: np.ndarray, bodies: BodySet | None = None):
     """Forward kinematics of every row of q: (p, R) arrays for :func:`discrete_zmp`."""
+    from walkgen.planner.kinematics import BatchKinematics
+
     bodies = bodies or BodySet.of(model)
-    data = model.createData()
-    cs, Rs = [], []
-    for qk in q:
-        pin.forwardKinematics(model, data, qk)
-        c, R = bodies.sample(data)
-        cs.append(c), Rs.append(R)
-    return np.array(cs), np.array(Rs)
+    H, _ = BatchKinematics(model)(np.atleast_2d(q), jacobians=False)
+    Hb = H[:, list(bodies.joint_ids)]
+    return Hb[..., :3, 3], Hb[..., :3, :3]
 
 
 def finite_difference_velocity(model: pin.Model, q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
