@@ -58,41 +58,44 @@ class BatchKinematics:
             return self._pinocchio(q, jacobians)
         model = self.model
         T = q.shape[0]
-        H = np.empty((T, model.njoints, 4, 4))
-        H[:, 0] = np.eye(4)
-        J = np.zeros((T, 6, model.nv)) if jacobians else None
-        X = np.zeros((T, 4, 4))
-        X[:, 3, 3] = 1.0
+        R = np.empty((model.njoints, T, 3, 3))  # joint-major: each joint's stack is contiguous
+        p = np.empty((model.njoints, T, 3))
+        R[0], p[0] = np.eye(3), 0.0
+        Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
         for j, parent, placement, kind, axis, iq, iv in self.joints:
-            X[:] = 0.0
-            X[:, 3, 3] = 1.0
+            PR, Pt = placement[:3, :3], placement[:3, 3]
+            Rp, pp = R[parent], p[parent]
             if kind in ("revolute", "revolute_unbounded"):
                 if kind == "revolute":
                     c, s = np.cos(q[:, iq]), np.sin(q[:, iq])
                 else:
                     c, s = q[:, iq], q[:, iq + 1]
                 K = _skew(axis)
-                X[:, :3, :3] = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
+                # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
+                local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
+                R[j] = Rp @ local
+                p[j] = pp + Rp @ Pt
             elif kind == "prismatic":
-                X[:, :3, :3] = np.eye(3)
-                X[:, :3, 3] = q[:, iq, None] * axis
+                R[j] = Rp @ PR
+                p[j] = pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
             else:  # free-flyer: xyz, quaternion (x, y, z, w)
-                X[:, :3, 3] = q[:, iq:iq + 3]
-                X[:, :3, :3] = _quaternion_matrix(q[:, iq + 3:iq + 7])
-            H[:, j] = H[:, parent] @ (placement @ X)
+                R[j] = Rp @ (PR @ _quaternion_matrix(q[:, iq + 3:iq + 7]))
+                p[j] = pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0]
             if jacobians:
-                R, p = H[:, j, :3, :3], H[:, j, :3, 3]
+                Rj, pj = R[j], p[j]
                 if kind in ("revolute", "revolute_unbounded"):
-                    w = R @ axis
-                    J[:, 3:, iv] = w
-                    J[:, :3, iv] = np.cross(p, w)
+                    w = Rj @ axis
+                    Jt[iv, 3:] = w.T
+                    Jt[iv, :3] = _cross(pj, w).T
                 elif kind == "prismatic":
-                    J[:, :3, iv] = R @ axis
+                    Jt[iv, :3] = (Rj @ axis).T
                 else:
-                    J[:, :3, iv:iv + 3] = R
-                    J[:, 3:, iv + 3:iv + 6] = R
-                    J[:, :3, iv + 3:iv + 6] = np.cross(p[:, :, None], R, axis=1)
-        return H, J
+                    for i in range(3):
+                        Jt[iv + i, :3] = Jt[iv + 3 + i, 3:] = Rj[:, :, i].T
+                        Jt[iv + 3 + i, :3] = _cross(pj, Rj[:, :, i]).T
+        H = np.zeros((T, model.njoints, 4, 4))
+        H[..., :3, :3], H[..., :3, 3], H[..., 3, 3] = np.swapaxes(R, 0, 1), np.swapaxes(p, 0, 1), 1.0
+        return H, (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
 
     def _pinocchio(self, q: np.ndarray, jacobians: bool):
         model, data = self.model, self._data
@@ -105,6 +108,15 @@ class BatchKinematics:
             if jacobians:
                 J[k] = data.J
         return H, J
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (T, 3) arrays (np.cross costs more than the arithmetic at this size)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def _quaternion_matrix(quat: np.ndarray) -> np.ndarray:
