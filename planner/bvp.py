@@ -80,6 +80,7 @@ class Nodes:
     R: np.ndarray  #: (T, nb, 3, 3) body orientations
     M: np.ndarray | None = None  #: (T, nv, nv) [Φ_q; S]
     J: np.ndarray | None = None  #: (T, 6, nv) joint Jacobians (world, ``data.J``)
+    G: np.ndarray | None = None  #: (T, 3, n_i, nv) ∂(ZMP_k)/∂q_{k+s-1}, s = 0, 1, 2
 
     def merit(self) -> float:
         return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
@@ -157,9 +158,15 @@ class BvpSolver:
         ids = list(bodies.joint_ids)
         Hb = H[:, ids]
         p, R = Hb[..., :3, 3], Hb[..., :3, :3]
-        zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
+        centres = bodies.centres(p, R)
+        G = None
+        if jacobians:
+            zmp, Gc, Gr = discrete_zmp_derivatives(bodies, centres, R, self.h, self.zmp_plane)
+            G = zmp_configuration_jacobian(bodies, Gc, Gr, centres, J)[:, :, :self.n_i]
+        else:
+            zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
         M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
-        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], bodies.centres(p, R), R, M, J)
+        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J, G)
 
     # ------------------------------------------------------------------ Newton matrix
     def newton_step(self, nodes: Nodes) -> np.ndarray:
@@ -176,8 +183,7 @@ class BvpSolver:
         except np.linalg.LinAlgError:
             raise PositionAnalysisError("singular [Φ_q; S] at some node: a leg is straight", "singular") from None
         a, Nk = X[:, :, 0], X[:, :, 1:]  # Φ_q a = -Φ, S a = 0; Nk = ∂q/∂χ along Φ = const
-        _, Gc, Gr = discrete_zmp_derivatives(self.bodies, nodes.c, nodes.R, self.h, self.zmp_plane)
-        G = zmp_configuration_jacobian(self.bodies, Gc, Gr, nodes.c, nodes.J)[:, :, :ni]  # (T, 3, ni, nv)
+        G = nodes.G  # (T, 3, ni, nv)
         idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)
         B = G @ Nk[idx]  # (T, 3, ni, ni): ∂zmp_k/∂χ_{k+s-1}
         rows = np.broadcast_to((np.arange(T)[:, None, None, None] * ni + np.arange(ni)[None, None, :, None]),

@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.models.robot import Robot
-from walkgen.planner.discrete import jlog3, rotation_log, skew
+from walkgen.planner.discrete import jlog3, rotation_log
 from walkgen.planner.gait import GaitReference, Trajectory
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -238,9 +238,11 @@ class DrivingConstraints:
                 pf, Rf = Hf[:, :3, 3], Hf[:, :3, :3]
                 Jf = None
                 if J is not None:
-                    ang = J[:, 3:] * mask
-                    lin = J[:, :3] * mask - skew(pf) @ ang
-                    Jf = np.concatenate([lin, ang], axis=1)
+                    Jf = J * mask  # (T, 6, nv); linear rows about the frame's origin: v_O - p × ω
+                    w, px, py, pz = Jf[:, 3:], pf[:, 0, None], pf[:, 1, None], pf[:, 2, None]
+                    Jf[:, 0] -= py * w[:, 2] - pz * w[:, 1]
+                    Jf[:, 1] -= pz * w[:, 0] - px * w[:, 2]
+                    Jf[:, 2] -= px * w[:, 1] - py * w[:, 0]
                 frames[fid] = (pf, Rf, Jf)
             return frames[fid]
 
