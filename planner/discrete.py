@@ -124,8 +124,9 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
 
     With :math:`f_i = m_i (\ddot c_i + g e_z)`, :math:`N_x = \sum f_{iz} c_{ix} - f_{ix} (c_{iz} - z_0)
     - \sum \dot L_{iy}` and :math:`x = N_x / F_z`, the centre terms are
-    :math:`\partial x/\partial c_{i,k+s-1} = [m_i w_s (-(c_{iz}-z_0), 0, c_{ix} - x) + [s = 1] (f_{iz}, 0, -f_{ix})] / F_z`
-    with w = (1, -2, 1)/h². The spin terms differentiate :math:`L_{j+1/2} = \bar I_{j+1/2} \log(R_{j+1} R_j^T)/h`:
+    :math:`\partial x/\partial c_{i,k+s-1} = [m_i w_s (-(c_{iz}-z_0), 0, c_{ix} - x)
+    + [s = 1] (f_{iz}, 0, -f_{ix})] / F_z` with w = (1, -2, 1)/h². The spin terms differentiate
+    :math:`L_{j+1/2} = \bar I_{j+1/2} \log(R_{j+1} R_j^T)/h`:
     the log through its right Jacobian inverse (``pin.Jlog3``), the world inertia
     :math:`R I R^T` through :math:`\partial (R I R^T ω)/\partial δ = I_w [ω]_\times - [I_w ω]_\times`.
     """
@@ -151,7 +152,8 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
     IhJ = Ih[..., :2, :] @ JL / h
     W = skew(omega)
     D0 = 0.5 * (Iw[:-1, :, :2] @ W - skew((Iw[:-1] @ omega[..., None])[..., 0])[..., :2, :]) - IhJ
-    D1 = 0.5 * (Iw[1:, :, :2] @ W - skew((Iw[1:] @ omega[..., None])[..., 0])[..., :2, :]) + IhJ @ np.swapaxes(A, -1, -2)
+    D1 = (0.5 * (Iw[1:, :, :2] @ W - skew((Iw[1:] @ omega[..., None])[..., 0])[..., :2, :])
+          + IhJ @ np.swapaxes(A, -1, -2))
     # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
     scale = (1.0 / (h * Fz))[:, None, None]
     Gr = np.empty((T, 3, 2, nb, 3))

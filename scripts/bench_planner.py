@@ -1,10 +1,16 @@
 #!/usr/bin/env python
-"""Benchmark (not a test): planning time, Newton iterations and ZMP error of the bvp planner.
+"""Benchmark (not a test): planning time, Newton iterations, residuals and memory of the bvp planner.
 
-    .venv/bin/python scripts/bench_planner.py [--steps 4 10 20] [--repeat 3] [-o bench_out]
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_planner.py [--repeat 3] [--quick] [-o bench_out]
 
-Prints a table and writes ``bench_planner.json``. Times are the best of ``--repeat`` runs on one
-core (planning is single-threaded Python + Pinocchio).
+For each walk (planar 4/10/20 steps, planar 10 steps at a 2 ms sample period, Talos 6 and 10
+steps): CPU time of ``plan_walk`` (best of ``--repeat``; ``time.process_time``, so other load on
+the machine inflates it less than wall-clock time), time per node, Newton iterations, the largest
+ZMP error and constraint residual, and, from one extra run with Pinocchio's functions timed, the
+share of the time spent inside Pinocchio against the rest (Python and numpy). Then the peak resident
+memory of planning the 20- and 100-step planar walks, each in a fresh process. Prints a table and
+writes ``bench_planner.json``. Run single-threaded (``OPENBLAS_NUM_THREADS=1``): planning uses one
+core.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,35 +29,111 @@ from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.plan import library_versions  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
 
+WALKS = [  # (label, robot, steps, sample period [s] or None for the default)
+    ("planar, 4 steps", "paper_biped", 4, None),
+    ("planar, 10 steps", "paper_biped", 10, None),
+    ("planar, 20 steps", "paper_biped", 20, None),
+    ("planar, 10 steps, 2 ms", "paper_biped", 10, 0.002),
+    ("Talos, 6 steps", "talos", 6, None),
+    ("Talos, 10 steps", "talos", 10, None),
+]
+
+_RSS_CHILD = """
+import resource, sys
+from walkgen.planner import WalkDescription, plan_walk
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+plan = plan_walk(WalkDescription.for_robot(sys.argv[1], steps=int(sys.argv[2])), "bvp")
+print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, len(plan.t))
+"""
+
+
+def walk_of(robot: str, steps: int, period: float | None) -> WalkDescription:
+    walk = WalkDescription.for_robot(robot, steps=steps)
+    return walk.replace(sample_period=period) if period else walk
+
+
+def pinocchio_share(walk: WalkDescription) -> float:
+    """Fraction of one run's time spent inside Pinocchio's functions.
+
+    Every function of the ``pinocchio`` module is wrapped with a timer for the run (cProfile does
+    not see Boost.Python functions); reading results back (``data.oMi[j]`` ...) counts as Python.
+    """
+    import pinocchio as pin
+
+    function = type(pin.computeJointJacobians)
+    spent = [0.0]
+
+    def timed(f):
+        def call(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[0] += time.perf_counter() - t0
+        return call
+
+    originals = {name: getattr(pin, name) for name in dir(pin) if type(getattr(pin, name)) is function}
+    try:
+        for name, f in originals.items():
+            setattr(pin, name, timed(f))
+        start = time.perf_counter()
+        plan_walk(walk, "bvp")
+        total = time.perf_counter() - start
+    finally:
+        for name, f in originals.items():
+            setattr(pin, name, f)
+    return spent[0] / total
+
+
+def peak_rss(robot: str, steps: int) -> dict:
+    out = subprocess.run([sys.executable, "-c", _RSS_CHILD, robot, str(steps)], capture_output=True, text=True,
+                         check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"}).stdout.split()
+    base, peak, nodes = (int(x) for x in out[-3:])
+    return {"robot": robot, "steps": steps, "nodes": nodes, "rss_after_imports_mb": base / 1024,
+            "peak_rss_mb": peak / 1024, "planning_mb": (peak - base) / 1024}
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, nargs="+", default=[4, 10, 20])
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--robot", default="paper_biped")
-    parser.add_argument("--step-length", type=float, default=None)
+    parser.add_argument("--quick", action="store_true", help="planar 4 and 10 steps and Talos 6 steps, no memory runs")
     parser.add_argument("-o", "--output", default="bench_out")
     args = parser.parse_args()
+    walks = [w for w in WALKS if not args.quick or w[0] in ("planar, 4 steps", "planar, 10 steps", "Talos, 6 steps")]
     rows = []
-    print(f"{'steps':>5} {'nodes':>6} {'time [s]':>9} {'per node [ms]':>13} {'newton':>6} {'max zmp err [m]':>16}")
-    for n in args.steps:
-        walk = WalkDescription.for_robot(args.robot, steps=n).replace(step_length=args.step_length)
+    print(f"{'walk':24} {'nodes':>6} {'CPU [s]':>8} {'per node [ms]':>13} {'newton':>6} {'max zmp err [m]':>15} "
+          f"{'max |Φ|':>8} {'pinocchio':>9}")
+    for label, robot, steps, period in walks:
+        walk = walk_of(robot, steps, period)
         best, plan = float("inf"), None
         for _ in range(args.repeat):
-            start = time.perf_counter()
+            start = time.process_time()
             plan = plan_walk(walk, "bvp")
-            best = min(best, time.perf_counter() - start)
+            best = min(best, time.process_time() - start)
         nodes = len(plan.t)
-        row = {"steps": n, "nodes": nodes, "duration_s": plan.duration, "planning_time_s": best,
-               "time_per_node_ms": 1e3 * best / nodes, "newton_iterations": plan.meta["solver"]["newton_iterations"],
-               "max_zmp_error_m": plan.max_zmp_error(),
-               "max_constraint_residual": plan.max_constraint_residual()}
+        solver = plan.meta["solver"]
+        row = {"walk": label, "robot": robot, "steps": steps, "sample_period_s": float(plan.t[1] - plan.t[0]),
+               "nodes": nodes, "duration_s": plan.duration, "cpu_time_s": best, "time_per_node_ms": 1e3 * best / nodes,
+               "newton_iterations": solver["newton_iterations"], "max_zmp_error_m": plan.max_zmp_error(),
+               "max_constraint_residual": plan.max_constraint_residual(),
+               "pinocchio_share": pinocchio_share(walk)}
         rows.append(row)
-        print(f"{n:>5} {nodes:>6} {best:>9.2f} {row['time_per_node_ms']:>13.3f} {row['newton_iterations']:>6} "
-              f"{row['max_zmp_error_m']:>16.2e}", flush=True)
-    out = Path(args.output) / f"bench_planner_{args.robot}.json"
-    write_json(out, {"robot": args.robot, "repeat": args.repeat, "results": rows, "versions": library_versions(),
-                     "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()}})
+        print(f"{label:24} {nodes:>6} {best:>8.3f} {row['time_per_node_ms']:>13.3f} {row['newton_iterations']:>6} "
+              f"{row['max_zmp_error_m']:>15.1e} {row['max_constraint_residual']:>8.0e} "
+              f"{100 * row['pinocchio_share']:>8.0f}%", flush=True)
+    memory = []
+    if not args.quick:
+        for steps in (20, 100):
+            m = peak_rss("paper_biped", steps)
+            memory.append(m)
+            print(f"peak RSS, planar {steps} steps ({m['nodes']} nodes): {m['peak_rss_mb']:.0f} MB "
+                  f"({m['planning_mb']:.0f} MB above the {m['rss_after_imports_mb']:.0f} MB after imports)", flush=True)
+    out = Path(args.output) / "bench_planner.json"
+    write_json(out, {"repeat": args.repeat, "clock": "time.process_time (CPU), best of repeat", "results": rows,
+                     "memory": memory, "versions": library_versions(),
+                     "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
+                                 "load_average": os.getloadavg()},
+                     "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}})
     print(f"wrote {out}")
     return 0
 

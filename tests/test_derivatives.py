@@ -189,7 +189,7 @@ def test_discrete_zmp_derivative(dae):
 def test_batched_constraints_match_node_by_node(dae):
     """DrivingConstraints.evaluate (all nodes at once, from joint placements and data.J) gives
     the per-node residual, Jacobian, χ and S."""
-    c, model = dae.constraints, dae.model
+    c = dae.constraints
     rng = _rng(dae, 7)
     qs = np.array([random_state(dae.robot, rng)[0] for _ in range(4)])
     ref = rng.normal(scale=0.1, size=(4, c.m))
