@@ -47,6 +47,7 @@ class ReplayOptions:
     fall_pitch: float = 0.5  #: [rad] fall when the trunk pitch is this far from the plan's
     fall_roll: float = 0.5  #: [rad] fall when the trunk roll is this far from the plan's (3D robots)
     after_fall: float = 0.5  #: [s] keep simulating this long after a fall (for the recording)
+    cop_window: float = 0.005  #: [s] least width of the force-plate window a CoP sample averages over
 
     def __post_init__(self) -> None:
         for key in ("kp", "kd", "settle"):
@@ -55,7 +56,7 @@ class ReplayOptions:
                 raise ConfigError(f"replay option {key!r} must be a non-negative number, got {value!r}")
         if self.armature is not None and not self.armature >= 0:
             raise ConfigError(f"replay option 'armature' must not be negative [kg m^2], got {self.armature!r}")
-        for key in ("timestep", "contact_height", "fall_drop", "fall_pitch", "fall_roll"):
+        for key in ("timestep", "contact_height", "fall_drop", "fall_pitch", "fall_roll", "cop_window"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"replay option {key!r} must be positive, got {getattr(self, key)!r}")
         if not self.after_fall >= 0:

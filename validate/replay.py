@@ -26,9 +26,12 @@ sample times (5 ms plan, 1 ms step: 5 sub-steps; 10 ms: 10).
 
 Recorded at each sample time t_k: the state (q, q̇), the actuator torques and sole positions of
 MuJoCo's forward pass at t_k; the foot contact forces and their centre of pressure are the
-mean over the simulation steps nearest to t_k (a window one sample period wide), what a
-force plate sampled at the plan's rate would report. The contact forces come from
-``mj_contactForce``.
+mean over the simulation steps nearest to t_k, in a window one sample period wide but at least
+``options.cop_window`` (5 ms), what a force plate sampled at the plan's rate would report. The
+fixed minimum keeps the meter's bandwidth independent of the plan's sampling: MuJoCo's soft
+contact forces chatter at the simulation step, and a 2 ms window (a 2 ms plan) let twice the
+5 ms window's CoP error through (10.7 mm RMS against 5.1 mm on the same replay measured at
+10 ms). The contact forces come from ``mj_contactForce``.
 
 Fall, first cause wins:
 
@@ -244,15 +247,16 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     qd_rec = np.full((n_samples, nv), np.nan)
     tau_rec = np.full((n_samples, nu), np.nan)
     sole_rec = np.full((n_samples, 2, 3), np.nan)
-    # Window sums of the contact forces: sample k collects steps i with round(i / substeps) = k.
-    fz_sum, fx_sum, mom_sum = np.zeros((n_samples, 2)), np.zeros((n_samples, 2)), np.zeros((n_samples, 2))
-    n_sum = np.zeros(n_samples)
-    touch = np.zeros((n_samples, 2), dtype=bool)
+    # Contact forces of every step; sample k averages the `width` steps centred on step k substeps.
+    n_steps = (n_samples - 1) * substeps + 1
+    fz_step, fx_step, mom_step = np.zeros((n_steps, 2)), np.zeros((n_steps, 2)), np.zeros((n_steps, 2))
+    touch_step = np.zeros((n_steps, 2), dtype=bool)
+    width = max(substeps, int(round(opts.cop_window / m.opt.timestep)))
+    steps_done = 0
     peak = np.zeros(nu)
     fall: FallEvent | None = None
     stop_sample = n_samples
     walk_steps = (T_plan - 1) * substeps
-    half = substeps // 2
     report_every = max(1, n_samples // 10)
     start = time.perf_counter()
     k = 0
@@ -266,12 +270,8 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             mujoco.mj_step(m, d)
             # mj_step's forward pass ran at the state of t_step: its contacts and forces belong there.
             fz, fx, mom, touching, intruder = meter.measure(d)
-            b = min((i + half) // substeps, n_samples - 1)
-            fz_sum[b] += fz
-            fx_sum[b] += fx
-            mom_sum[b] += mom
-            n_sum[b] += 1
-            touch[b] |= touching
+            fz_step[i], fx_step[i], mom_step[i], touch_step[i] = fz, fx, mom, touching
+            steps_done = i + 1
             force = d.actuator_force[act]
             if fall is None and i <= walk_steps:
                 np.maximum(peak, np.abs(force), out=peak)
@@ -296,15 +296,23 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             break
     wall = time.perf_counter() - start
     n = k + 1
-    count = np.maximum(n_sum[:n], 1)[:, None]
-    fz_mean, fx_mean = fz_sum[:n] / count, fx_sum[:n] / count
+    centre = np.arange(n) * substeps - width // 2
+    lo, hi = np.clip(centre, 0, steps_done), np.clip(centre + width, 0, steps_done)
+
+    def window_sum(x):
+        c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x[:steps_done], axis=0)])
+        return c[hi] - c[lo]
+
+    count = np.maximum(hi - lo, 1)[:, None]
+    fz_mean, fx_mean, mom_mean = window_sum(fz_step) / count, window_sum(fx_step) / count, window_sum(mom_step) / count
+    touch = window_sum(touch_step.astype(float)) > 0
     total = fz_mean.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cop = np.where((touch[:n].any(axis=1) & (total > 0))[:, None], (mom_sum[:n] / count) / total[:, None], np.nan)
+        cop = np.where((touch.any(axis=1) & (total > 0))[:, None], mom_mean / total[:, None], np.nan)
     return SimTrace(
         t=t_rec[:n], q=q_rec[:n], qdot=qd_rec[:n], cop=cop,
         fz_left=fz_mean[:, 0], fz_right=fz_mean[:, 1], fx_left=fx_mean[:, 0], fx_right=fx_mean[:, 1],
-        torque=tau_rec[:n], sole=sole_rec[:n], foot_contact=touch[:n],
+        torque=tau_rec[:n], sole=sole_rec[:n], foot_contact=touch,
         timestep=float(m.opt.timestep), substeps=substeps, base_offset=float(offset), peak_torque=peak,
         wall_time=wall, simulated_time=float(d.time - ref.t[0]), walk_samples=min(T_plan, n), fall=fall,
         coordinate_names=tuple(rr.coordinate_names), actuated=tuple(rr.actuated), kp=kp, kd=kd)
