@@ -46,7 +46,7 @@ import scipy.sparse.linalg as spla
 
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.kinematics import BatchKinematics
-from walkgen.planner.discrete import BodySet, discrete_zmp, discrete_zmp_derivatives, zmp_configuration_jacobian
+from walkgen.planner.discrete import BodySet, discrete_zmp, zmp_and_configuration_jacobian
 from walkgen.errors import ConvergenceError
 
 
@@ -161,8 +161,8 @@ class BvpSolver:
         centres = bodies.centres(p, R)
         G = None
         if jacobians:
-            zmp, Gc, Gr = discrete_zmp_derivatives(bodies, centres, R, self.h, self.zmp_plane)
-            G = zmp_configuration_jacobian(bodies, Gc, Gr, centres, J)[:, :, :self.n_i]
+            zmp, G = zmp_and_configuration_jacobian(bodies, centres, R, J, self.h, self.zmp_plane)
+            G = G[:, :, :self.n_i]
         else:
             zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
         M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
@@ -228,16 +228,24 @@ class BvpSolver:
                 return nodes, report
             if it == self.max_iter:
                 break
+            if nodes.M is None:  # the last trial was predicted to converge and did not
+                nodes = self.sweep(nodes.q, jacobians=True)
+                report.sweeps += 1
             try:
                 dq = self.newton_step(nodes)
             except PositionAnalysisError as exc:
                 raise ConvergenceError(f"bvp: {exc} at iteration {it}", it, err) from None
             report.jacobians += 1
             merit = nodes.merit()
+            # Newton converges quadratically, e' ≈ (e / e_prev²) e²: if that predicts convergence
+            # with a 10× margin, the trial's Jacobians would not be used (saves ~40% of a sweep).
+            h = report.residual_history, report.constraint_history
+            final = len(h[0]) > 1 and all(e * (e / max(ep, 1e-300)) ** 2 <= tol / 10 for e, ep, tol in
+                                          ((h[0][-1], h[0][-2], self.tol), (h[1][-1], h[1][-2], self.constraint_tol)))
             alpha, accepted = 1.0, False
             while alpha >= 1.0 / 1024:
                 q = np.array([pin.integrate(model, qk, alpha * d) for qk, d in zip(nodes.q, dq)])
-                trial = self.sweep(q, jacobians=True)
+                trial = self.sweep(q, jacobians=not (final and alpha == 1.0))
                 report.sweeps += 1
                 tm = trial.merit()
                 if np.isfinite(tm) and tm <= (1 - 1e-4 * alpha) * merit:

@@ -42,19 +42,19 @@ class BodySet:
     mass: np.ndarray  #: (nb,) [kg]
     lever: np.ndarray  #: (nb, 3) centre of mass in the joint frame [m]
     inertia: np.ndarray  #: (nb, 3, 3) about the centre of mass, joint-frame axes [kg m^2]
-    support: np.ndarray  #: (nb, nv) 1 where velocity coordinate v moves body i (its supporting joints)
+    parents: tuple = ()  #: parent joint of every joint (the kinematic tree; index 0 the universe)
+    joint_of_v: np.ndarray | None = None  #: (nv,) the joint each velocity coordinate belongs to
 
     @classmethod
     def of(cls, model: pin.Model) -> "BodySet":
         ids = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
-        support = np.zeros((len(ids), model.nv))
-        for i, j in enumerate(ids):
-            for s in model.supports[j]:
-                if s > 0:
-                    support[i, model.joints[s].idx_v:model.joints[s].idx_v + model.joints[s].nv] = 1.0
+        joint_of_v = np.zeros(model.nv, dtype=int)
+        for j in range(1, model.njoints):
+            joint_of_v[model.joints[j].idx_v:model.joints[j].idx_v + model.joints[j].nv] = j
         return cls(tuple(int(j) for j in ids), np.array([model.inertias[j].mass for j in ids]),
                    np.array([model.inertias[j].lever for j in ids]),
-                   np.array([model.inertias[j].inertia for j in ids]), support)
+                   np.array([model.inertias[j].inertia for j in ids]),
+                   tuple(int(p) for p in model.parents), joint_of_v)
 
     def sample(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         """(p, R): every body's joint-frame origin and orientation from ``data.oMi`` after forward
@@ -130,46 +130,71 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
     the log through its right Jacobian inverse (``pin.Jlog3``), the world inertia
     :math:`R I R^T` through :math:`\partial (R I R^T ω)/\partial δ = I_w [ω]_\times - [I_w ω]_\times`.
     """
-    zmp, (f, Fz, z_rel, A, phi, omega, Iw, Ih) = _zmp_terms(bodies, c, R, h, plane)
+    zmp, terms = _zmp_terms(bodies, c, R, h, plane)
+    return (zmp, *_derivative_chunk(bodies, c, zmp, terms, h, 0, c.shape[0]))
+
+
+def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int):
+    """Gc, Gr of :func:`discrete_zmp_derivatives` for the nodes lo..hi-1, from the ZMP's terms."""
+    f, Fz, z_rel, A, phi, omega, Iw, Ih = terms
     T, nb = c.shape[:2]
+    n = hi - lo
+    cc, zz, zr, ff, Fzc = c[lo:hi], zmp[lo:hi], z_rel[lo:hi], f[lo:hi], Fz[lo:hi]
     m = bodies.mass[None, :]
     w = np.array([1.0, -2.0, 1.0]) / h**2
-    Gc = np.zeros((T, 3, 2, nb, 3))
-    inv = (1.0 / Fz)[:, None]
+    Gc = np.zeros((n, 3, 2, nb, 3))
+    inv = (1.0 / Fzc)[:, None]
     for s in range(3):
-        mw = m * w[s] * inv  # (T, nb)
-        Gc[:, s, 0, :, 0] = -mw * z_rel
-        Gc[:, s, 0, :, 2] = mw * (c[..., 0] - zmp[:, 0:1])
-        Gc[:, s, 1, :, 1] = -mw * z_rel
-        Gc[:, s, 1, :, 2] = mw * (c[..., 1] - zmp[:, 1:2])
-    Gc[:, 1, 0, :, 0] += f[..., 2] * inv
-    Gc[:, 1, 0, :, 2] -= f[..., 0] * inv
-    Gc[:, 1, 1, :, 1] += f[..., 2] * inv
-    Gc[:, 1, 1, :, 2] -= f[..., 1] * inv
+        mw = m * w[s] * inv  # (n, nb)
+        Gc[:, s, 0, :, 0] = -mw * zr
+        Gc[:, s, 0, :, 2] = mw * (cc[..., 0] - zz[:, 0:1])
+        Gc[:, s, 1, :, 1] = -mw * zr
+        Gc[:, s, 1, :, 2] = mw * (cc[..., 1] - zz[:, 1:2])
+    Gc[:, 1, 0, :, 0] += ff[..., 2] * inv
+    Gc[:, 1, 0, :, 2] -= ff[..., 0] * inv
+    Gc[:, 1, 1, :, 1] += ff[..., 2] * inv
+    Gc[:, 1, 1, :, 2] -= ff[..., 1] * inv
     # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1},
-    # rows x and y only (the ZMP uses dL_x and dL_y).
-    JL = jlog3(phi)  # (T+1, nb, 3, 3)
-    IhJ = Ih[..., :2, :] @ JL / h
-    W = skew(omega)
-    D0 = 0.5 * (Iw[:-1, :, :2] @ W - skew((Iw[:-1] @ omega[..., None])[..., 0])[..., :2, :]) - IhJ
-    D1 = (0.5 * (Iw[1:, :, :2] @ W - skew((Iw[1:] @ omega[..., None])[..., 0])[..., :2, :])
-          + IhJ @ np.swapaxes(A, -1, -2))
+    # rows x and y only (the ZMP uses dL_x and dL_y); node k uses the half steps j = k, k+1.
+    j = slice(lo, hi + 1)
+    om, Iw0, Iw1 = omega[j], Iw[lo:hi + 1], Iw[lo + 1:hi + 2]
+    IhJ = Ih[j][..., :2, :] @ jlog3(phi[j]) / h
+    W = skew(om)
+    D0 = 0.5 * (Iw0[:, :, :2] @ W - skew((Iw0 @ om[..., None])[..., 0])[..., :2, :]) - IhJ
+    D1 = (0.5 * (Iw1[:, :, :2] @ W - skew((Iw1 @ om[..., None])[..., 0])[..., :2, :])
+          + IhJ @ np.swapaxes(A[j], -1, -2))
     # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
-    scale = (1.0 / (h * Fz))[:, None, None]
-    Gr = np.empty((T, 3, 2, nb, 3))
+    scale = (1.0 / (h * Fzc))[:, None, None]
+    Gr = np.empty((n, 3, 2, nb, 3))
     for s, D in enumerate((-D0[:-1], D0[1:] - D1[:-1], D1[1:])):
         Gr[:, s, 0] = -D[:, :, 1] * scale
         Gr[:, s, 1] = D[:, :, 0] * scale
     for G in (Gc, Gr):  # fold the ghosts: sample -1 is sample 1, sample T is sample T-2
-        G[0, 2] += G[0, 0]
-        G[0, 0] = 0.0
-        G[-1, 0] += G[-1, 2]
-        G[-1, 2] = 0.0
-    return zmp, Gc, Gr
+        if lo == 0:
+            G[0, 2] += G[0, 0]
+            G[0, 0] = 0.0
+        if hi == T:
+            G[-1, 0] += G[-1, 2]
+            G[-1, 2] = 0.0
+    return Gc, Gr
+
+
+def zmp_and_configuration_jacobian(bodies: BodySet, c: np.ndarray, R: np.ndarray, J: np.ndarray, h: float,
+                                   plane: np.ndarray | None = None, chunk: int = 128):
+    """The ZMP (T, 2) and ∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv): :func:`discrete_zmp_derivatives` then
+    :func:`zmp_configuration_jacobian`, a chunk of nodes at a time (temporaries that stay in cache)."""
+    zmp, terms = _zmp_terms(bodies, c, R, h, plane)
+    T = c.shape[0]
+    out = np.empty((T, 3, 2, J.shape[2]))
+    for lo in range(0, T, chunk):
+        hi = min(T, lo + chunk)
+        Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi)
+        out[lo:hi] = _configuration_chunk(bodies, Gc, Gr, c, J, np.arange(lo, hi))
+    return zmp, out
 
 
 def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, c: np.ndarray,
-                               J: np.ndarray) -> np.ndarray:
+                               J: np.ndarray, chunk: int = 128) -> np.ndarray:
     """∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv), s = 0, 1, 2, in the tangent space of each sample's
     configuration (``pin.integrate``), from :func:`discrete_zmp_derivatives`' Gc, Gr, the centres c
     (T, nb, 3) and each sample's joint Jacobians J (T, 6, nv): ``data.J`` after
@@ -177,14 +202,32 @@ def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, 
 
     A body's centre moves by (J_lin - [c]x J_ang) q̇ and turns by J_ang q̇ over the columns of its
     supporting joints, so a row gradient (g_c, g_δ) on body i becomes the 6-vector
-    (g_c, g_δ + c × g_c) applied to J's columns: summed over bodies before touching J.
+    (g_c, g_δ + c × g_c) applied to J's columns. Column v moves every body in the subtree of its
+    joint: the 6-vectors are summed over subtrees (leaves to root, one pass) before touching J.
     """
     T = c.shape[0]
-    idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)  # folded entries are 0
-    cs = c[idx][:, :, None]  # (T, 3, 1, nb, 3)
-    w = np.concatenate([Gc, Gr + np.cross(cs, Gc)], axis=-1)  # (T, 3, 2, nb, 6)
-    W = np.swapaxes(w, -1, -2) @ bodies.support  # (T, 3, 2, 6, nv)
-    return np.einsum("ksrev,ksev->ksrv", W, J[idx])
+    out = np.empty((T, 3, Gc.shape[2], J.shape[2]))
+    for lo in range(0, T, chunk):  # chunks of nodes: temporaries that stay in cache
+        hi = min(T, lo + chunk)
+        out[lo:hi] = _configuration_chunk(bodies, Gc[lo:hi], Gr[lo:hi], c, J, np.arange(lo, hi))
+    return out
+
+
+def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
+    T = c.shape[0]
+    idx = np.clip(nodes[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)  # folded entries are 0
+    cs = c[idx][:, :, None]  # (n, 3, 1, nb, 3)
+    cx, cy, cz = cs[..., 0], cs[..., 1], cs[..., 2]
+    gx, gy, gz = Gc[..., 0], Gc[..., 1], Gc[..., 2]
+    w = np.zeros((len(bodies.parents),) + Gc.shape[:3] + (6,))  # per joint: its body's 6-vector, its subtree's sum
+    ids = list(bodies.joint_ids)
+    for e, value in enumerate((gx, gy, gz, Gr[..., 0] + cy * gz - cz * gy, Gr[..., 1] + cz * gx - cx * gz,
+                               Gr[..., 2] + cx * gy - cy * gx)):
+        w[ids, ..., e] = np.moveaxis(value, -1, 0)
+    for j in range(len(bodies.parents) - 1, 0, -1):  # children have larger indices than their parents
+        if bodies.parents[j] > 0:
+            w[bodies.parents[j]] += w[j]
+    return np.einsum("vksre,ksev->ksrv", w[bodies.joint_of_v], J[idx])
 
 
 def skew(v: np.ndarray) -> np.ndarray:

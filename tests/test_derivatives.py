@@ -24,6 +24,7 @@ from walkgen.models.registry import ROBOTS, load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
 from walkgen.planner.discrete import (BodySet, discrete_zmp, discrete_zmp_derivatives, jlog3, sample_bodies,
+                                      zmp_and_configuration_jacobian,
                                       zmp_configuration_jacobian)
 from walkgen.planner.zmp import CentroidalZmp
 
@@ -225,3 +226,29 @@ def test_batch_kinematics_is_pinocchios(dae):
             assert np.max(np.abs(H[k, j] - data.oMi[j].homogeneous)) < 1e-13
         assert np.max(np.abs(J[k] - data.J)) < 1e-13
     assert np.max(np.abs(H - Hp)) < 1e-13 and np.max(np.abs(J - Jp)) < 1e-13
+
+
+def test_chunked_zmp_jacobian_is_the_whole():
+    """zmp_and_configuration_jacobian (chunks of nodes, as the solver uses it) equals the
+    derivatives computed over all nodes at once, chunk borders and folded ends included."""
+    robot = load_robot("talos")
+    model = robot.model
+    bodies = BodySet.of(model)
+    rng = np.random.default_rng(9)
+    q0, v, a = random_state(robot, rng)
+    T, h = 11, 0.005
+    q = np.array([pin.integrate(model, q0, k * h * v + 0.5 * (k * h) ** 2 * a) for k in range(T)])
+    p, R = sample_bodies(model, q, bodies)
+    c = bodies.centres(p, R)
+    J = []
+    data = model.createData()
+    for qk in q:
+        pin.computeJointJacobians(model, data, qk)
+        J.append(data.J.copy())
+    J = np.array(J)
+    plane = rng.uniform(-0.1, 0.1, T)
+    zmp, Gc, Gr = discrete_zmp_derivatives(bodies, c, R, h, plane)
+    whole = zmp_configuration_jacobian(bodies, Gc, Gr, c, J, chunk=T)
+    zmp2, chunked = zmp_and_configuration_jacobian(bodies, c, R, J, h, plane, chunk=4)
+    assert np.array_equal(zmp, zmp2)
+    assert np.max(np.abs(chunked - whole)) <= 1e-12 * np.max(np.abs(whole))
