@@ -90,7 +90,7 @@ class BvpSolver:
     """Full-space Newton on [Φ; ZMP error] at every node of the grid ``t``."""
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
-                 max_iter: int = 40, start_tol: float = 1e-6, stride: int = 8,
+                 max_iter: int = 40, start_tol: float = 1e-5, stride: int = 8,
                  progress: Callable[[str], None] | None = None):
         self.dae = dae
         self.t = t

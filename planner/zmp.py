@@ -60,12 +60,13 @@ class CentroidalZmp:
         self.model = model
         self._row_data = model.createData()
         self._zmp_data = model.createData()
+        self.mass = total_mass(model)
 
     def rows(self, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray, n_rows: int) -> "ZmpRows":
-        return zmp_rows(self.model, self._row_data, q, v, zmp_ref, n_rows)
+        return zmp_rows(self.model, self._row_data, q, v, zmp_ref, n_rows, self.mass)
 
     def zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return multibody_zmp(self.model, self._zmp_data, q, v, a)
+        return multibody_zmp(self.model, self._zmp_data, q, v, a, self.mass)
 
     def momentum_rate(self) -> np.ndarray:
         """ḣ_g = (ṗ, L̇) of the last :meth:`zmp` call [N, N m]."""
@@ -73,10 +74,11 @@ class CentroidalZmp:
 
 
 def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray,
-             n_rows: int) -> ZmpRows:
+             n_rows: int, mass: float | None = None) -> ZmpRows:
     """The ZMP row(s) of eq. (18) at (q, q̇) for the desired ZMP ``zmp_ref`` = (x, y) [m].
 
-    ``n_rows`` = 1 (sagittal, planar robots) or 2 (sagittal and lateral).
+    ``n_rows`` = 1 (sagittal, planar robots) or 2 (sagittal and lateral); ``mass`` the model's
+    total mass if known (:func:`total_mass` sums it otherwise, at every call).
     Uses ``computeCentroidalMapTimeVariation``: ``data.Ag`` and the product dA_g q̇ only (API
     notes). Its return value is dA_g, not A_g, and it leaves ``data.mass`` unset. Give it a
     ``data`` that no other centroidal algorithm uses (:class:`CentroidalZmp` does).
@@ -85,7 +87,7 @@ def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp
     Ag = data.Ag
     bias = data.dAg @ v
     c = data.com[0]
-    Mg = total_mass(model) * GRAVITY
+    Mg = (total_mass(model) if mass is None else mass) * GRAVITY
     Fz_A, Fz_b = Ag[2], bias[2] + Mg
     rows_A = [((c[0] - zmp_ref[0]) * Fz_A - Ag[4] - c[2] * Ag[0]) / Mg]
     rows_b = [((c[0] - zmp_ref[0]) * Fz_b - bias[4] - c[2] * bias[0]) / Mg]
@@ -95,7 +97,8 @@ def zmp_rows(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, zmp
     return ZmpRows(np.array(rows_A), np.array(rows_b))
 
 
-def multibody_zmp(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+def multibody_zmp(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                  mass: float | None = None) -> np.ndarray:
     """Multibody ZMP (x, y) [m] of the motion (q, q̇, q̈) on flat ground at z = 0.
 
     An independent path from :func:`zmp_rows`: the rate of centroidal momentum from
@@ -104,7 +107,7 @@ def multibody_zmp(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray
     pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
     dh = data.dhg
     c = data.com[0]
-    Fz = dh.linear[2] + total_mass(model) * GRAVITY
+    Fz = dh.linear[2] + (total_mass(model) if mass is None else mass) * GRAVITY
     x = c[0] - (dh.angular[1] + c[2] * dh.linear[0]) / Fz
     y = c[1] + (dh.angular[0] - c[2] * dh.linear[1]) / Fz
     return np.array([x, y])
