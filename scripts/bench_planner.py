@@ -7,8 +7,8 @@ For each walk (planar 4/10/20 steps, planar 10 steps at a 2 ms sample period, Ta
 steps): CPU time of ``plan_walk`` (best of ``--repeat``; ``time.process_time``, so other load on
 the machine inflates it less than wall-clock time), time per node, Newton iterations, the largest
 ZMP error and constraint residual, and, from one extra run with Pinocchio's functions timed, the
-share of the time spent inside Pinocchio against the rest (Python and numpy). Then the peak resident
-memory of planning the 20- and 100-step planar walks, each in a fresh process. Prints a table and
+share of the time spent inside Pinocchio against the rest (Python and numpy). Then the peak memory
+of planning the 20- and 100-step planar walks and the 10-step Talos walk, each in a fresh process. Prints a table and
 writes ``bench_planner.json``. Run single-threaded (``OPENBLAS_NUM_THREADS=1``): planning uses one
 core.
 """
@@ -39,11 +39,19 @@ WALKS = [  # (label, robot, steps, sample period [s] or None for the default)
 ]
 
 _RSS_CHILD = """
-import resource, sys
+import sys, tracemalloc
 from walkgen.planner import WalkDescription, plan_walk
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+def hwm():  # peak RSS [kB] of this process image (ru_maxrss would include the parent's, across exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+
+base = hwm()
+tracemalloc.start()
 plan = plan_walk(WalkDescription.for_robot(sys.argv[1], steps=int(sys.argv[2])), "bvp")
-print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, len(plan.t))
+peak_alloc = tracemalloc.get_traced_memory()[1]
+print(base, hwm(), peak_alloc, len(plan.t))
 """
 
 
@@ -86,11 +94,14 @@ def pinocchio_share(walk: WalkDescription) -> float:
 
 
 def peak_rss(robot: str, steps: int) -> dict:
+    """Peak memory of planning in a fresh process: its peak RSS (VmHWM; the imports alone take
+    ~150 MB) and the peak of Python's and numpy's allocations during ``plan_walk`` (tracemalloc),
+    which is what grows with the walk."""
     out = subprocess.run([sys.executable, "-c", _RSS_CHILD, robot, str(steps)], capture_output=True, text=True,
                          check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"}).stdout.split()
-    base, peak, nodes = (int(x) for x in out[-3:])
+    base, peak, alloc, nodes = (int(x) for x in out[-4:])
     return {"robot": robot, "steps": steps, "nodes": nodes, "rss_after_imports_mb": base / 1024,
-            "peak_rss_mb": peak / 1024, "planning_mb": (peak - base) / 1024}
+            "peak_rss_mb": peak / 1024, "planning_peak_allocation_mb": alloc / 2**20}
 
 
 def main() -> int:
@@ -123,11 +134,12 @@ def main() -> int:
               f"{100 * row['pinocchio_share']:>8.0f}%", flush=True)
     memory = []
     if not args.quick:
-        for steps in (20, 100):
-            m = peak_rss("paper_biped", steps)
+        for robot, steps in (("paper_biped", 20), ("paper_biped", 100), ("talos", 10)):
+            m = peak_rss(robot, steps)
             memory.append(m)
-            print(f"peak RSS, planar {steps} steps ({m['nodes']} nodes): {m['peak_rss_mb']:.0f} MB "
-                  f"({m['planning_mb']:.0f} MB above the {m['rss_after_imports_mb']:.0f} MB after imports)", flush=True)
+            print(f"{robot} {steps} steps ({m['nodes']} nodes): planning allocates at most "
+                  f"{m['planning_peak_allocation_mb']:.0f} MB; process peak RSS {m['peak_rss_mb']:.0f} MB "
+                  f"({m['rss_after_imports_mb']:.0f} MB after imports)", flush=True)
     out = Path(args.output) / "bench_planner.json"
     write_json(out, {"repeat": args.repeat, "clock": "time.process_time (CPU), best of repeat", "results": rows,
                      "memory": memory, "versions": library_versions(),
