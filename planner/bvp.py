@@ -24,9 +24,8 @@ approximation): with M_k = [Φ_q; S] (S = ∂χ/∂q, χ the base's x and y, the
 nodes), and the ZMP rows become a block-tridiagonal (N+1) n_i system in Δχ, factored by SuperLU.
 The matrix is formed at every iteration: it is cheap now, and Newton's quadratic convergence
 (4 iterations on the default walk) beats chord steps with a kept factorisation (7 iterations,
-more time). A backtracking line search on |Φ|² + |ZMP error|² rejects
-steps that overshoot (from a crude start such as the base over the feet' midpoint the full
-first step does).
+more time). A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cuts
+none on the walks tested, even from the crude start "base over the feet's midpoint").
 
 The starting configurations come from the paper's position analysis (eqs. 15-16) at the
 initial guess of χ: node after node at every 8th node, interpolated, then at all nodes at once;
