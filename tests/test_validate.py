@@ -282,3 +282,24 @@ def test_a_table_without_the_zmp_is_refused(default_table):
     cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
     with pytest.raises(PlanFileError, match="zmp_x"):
         validate_plan_table(PlanTable("x", cols, default_table.coordinate_names))
+
+
+def test_cop_window_is_at_least_5_ms_whatever_the_sample_period():
+    """A CoP sample averages the simulation steps around its time: one sample period at 5 ms
+    and coarser (each step counted once, as before), but never fewer than 5 ms of steps: at a 2 ms
+    sample period MuJoCo's contact chatter got through a 2-step window (CoP error 10.7 mm RMS
+    against 6.6 mm with the 5 ms window, on the same replay)."""
+    from walkgen.validation.options import ReplayOptions
+    from walkgen.validation.replay import cop_windows
+
+    dt = ReplayOptions().timestep
+    width = lambda substeps: max(substeps, int(round(ReplayOptions().cop_window / dt)))  # noqa: E731
+    # 5 ms plan, 1 ms steps: windows tile the steps, each step in exactly one window.
+    lo, hi = cop_windows(6, 5, width(5), 26)
+    assert (lo.tolist(), hi.tolist()) == ([0, 3, 8, 13, 18, 23], [3, 8, 13, 18, 23, 26])
+    # 10 ms plan: the sample period (10 steps) is the wider.
+    lo, hi = cop_windows(3, 10, width(10), 21)
+    assert (hi - lo).tolist() == [5, 10, 6]
+    # 2 ms plan: 5 steps around each sample, overlapping.
+    lo, hi = cop_windows(5, 2, width(2), 9)
+    assert (lo.tolist(), hi.tolist()) == ([0, 0, 2, 4, 6], [3, 5, 7, 9, 9])

@@ -124,6 +124,13 @@ def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: 
     return q_ref, v_ref, tau
 
 
+def cop_windows(n: int, substeps: int, width: int, steps_done: int) -> tuple[np.ndarray, np.ndarray]:
+    """Simulation steps [lo, hi) averaged into each of the n recorded samples: ``width`` steps
+    centred on the sample's step k·substeps, cut to the steps simulated (0 .. steps_done-1)."""
+    centre = np.arange(n) * substeps - width // 2
+    return np.clip(centre, 0, steps_done), np.clip(centre + width, 0, steps_done)
+
+
 def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
     """Base-height offset [m] at which the robot in posture qpos0 (MuJoCo) rests on the floor (<= 0: sinks in).
 
@@ -296,8 +303,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             break
     wall = time.perf_counter() - start
     n = k + 1
-    centre = np.arange(n) * substeps - width // 2
-    lo, hi = np.clip(centre, 0, steps_done), np.clip(centre + width, 0, steps_done)
+    lo, hi = cop_windows(n, substeps, width, steps_done)
 
     def window_sum(x):
         c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x[:steps_done], axis=0)])
