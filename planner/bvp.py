@@ -35,18 +35,18 @@ to a loose tolerance, as the full-space Newton finishes the constraints too.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.kinematics import BatchKinematics
-from walkgen.planner.discrete import BodySet, discrete_zmp, zmp_and_configuration_jacobian
 from walkgen.errors import ConvergenceError
+from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.discrete import BodySet, discrete_zmp, zmp_and_configuration_jacobian
+from walkgen.planner.kinematics import BatchKinematics
 
 
 @dataclass

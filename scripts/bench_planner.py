@@ -25,9 +25,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from walkgen.atomic import write_json  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.plan import library_versions  # noqa: E402
-from walkgen.atomic import write_json  # noqa: E402
 
 WALKS = [  # (label, robot, steps, sample period [s] or None for the default)
     ("planar, 4 steps", "paper_biped", 4, None),
