@@ -4,35 +4,49 @@ Forward integration of the ZMP equation diverges (its unstable mode grows like e
 ω ≈ √(g/z_com); see ``walkgen.planner.ivp``). Imposed at every node of a time grid at once, with the
 robot at rest at both ends, the same equations form a well-posed boundary-value problem.
 
-Unknowns: the independent coordinates χ_k (base x, and y in 3D; the paper's x1) at the nodes
-t_k = k h, k = 0..N. At each node the dependent coordinates follow from position analysis
-(eqs. 15-16), so every driving constraint holds to round-off. The residual is the ZMP equation
-at every node, written for the sampled motion (:mod:`walkgen.planner.discrete`): eq. (2) with the
-inertia term, on central differences of the bodies' positions and orientations, mirrored at
-the ends (rest at both ends). So the plan's samples have the desired ZMP exactly, as anyone
-recomputing it from ``plan.csv`` finds.
+**Full-space Newton.** The unknowns are the configurations q_k at all nodes t_k = k h, k = 0..N.
+The residuals at node k are the driving constraints Φ(q_k, t_k) (m rows) and the ZMP equation
+of the sampled motion (:mod:`walkgen.planner.discrete`; n_i rows: x, and y in 3D): eq. (2) with
+the inertia term, on central differences of the bodies' positions and orientations, mirrored at
+the ends (rest at both ends). m + n_i = nv, so the system is square. The plan's samples then
+have the desired ZMP exactly, as anyone recomputing it from ``plan.csv`` finds.
 
-Newton on R(χ) = [ZMP_k - ZMP_ref,k]: node k depends on χ_{k-1}, χ_k, χ_{k+1} only, so the
-Jacobian is block-tridiagonal. Its columns are central differences along the position
-analysis' tangent ∂q/∂χ (eq. 17), three colours at a time (column grouping: no position
-analysis needed), solved by SuperLU (``scipy.sparse.linalg.splu``). A backtracking line search
-rejects steps that take a leg out of reach (from the crude midpoint guess the full first step does).
+The Jacobian is analytic: Φ_q from the frame Jacobians (:class:`DrivingConstraints`), and the ZMP
+rows' derivatives with respect to q_{k-1}, q_k, q_{k+1} from each body's centre and orientation
+(:func:`~walkgen.planner.discrete.discrete_zmp_derivatives`) times Pinocchio's joint Jacobians.
+One kinematics sweep over all nodes per iteration, vectorised over the nodes
+(:mod:`walkgen.planner.kinematics`); no position analysis inside the loop.
+
+The Newton system is banded: Φ rows are block-diagonal, ZMP rows couple neighbours. It is
+solved by eliminating the constraint rows node by node, exactly (a Schur complement, not an
+approximation): with M_k = [Φ_q; S] (S = ∂χ/∂q, χ the base's x and y, the paper's x1),
+Δq_k = a_k + N_k Δχ_k where M_k a_k = [-Φ_k; 0] and M_k N_k = [0; I] (batched LAPACK over the
+nodes), and the ZMP rows become a block-tridiagonal (N+1) n_i system in Δχ, factored by SuperLU.
+The matrix is formed at every iteration: it is cheap now, and Newton's quadratic convergence
+(4 iterations on the default walk) beats chord steps with a kept factorisation (7 iterations,
+more time). A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cuts
+none on the walks tested, even from the crude start "base over the feet's midpoint").
+
+The starting configurations come from the paper's position analysis (eqs. 15-16) at the
+initial guess of χ: node after node at every 8th node, interpolated, then at all nodes at once;
+to a loose tolerance, as the full-space Newton finishes the constraints too.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import BodySet, discrete_zmp
 from walkgen.errors import ConvergenceError
+from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.discrete import BodySet, discrete_zmp, zmp_and_configuration_jacobian
+from walkgen.planner.kinematics import BatchKinematics
 
 
 @dataclass
@@ -41,8 +55,10 @@ class BvpReport:
 
     iterations: int = 0
     residual_history: list = field(default_factory=list)  #: ``max |ZMP error|`` [m] before each step
+    constraint_history: list = field(default_factory=list)  #: ``max |Φ|`` [m, rad] before each step
     step_history: list = field(default_factory=list)  #: accepted line-search fractions
-    jacobians: int = 0  #: Newton matrices formed (the others were chord steps)
+    jacobians: int = 0  #: Newton matrices formed
+    sweeps: int = 0  #: Pinocchio sweeps over all nodes (one per iteration, more if the line search cuts)
     seconds: float = 0.0
 
     @property
@@ -52,143 +68,205 @@ class BvpReport:
 
 @dataclass
 class Nodes:
-    """The solved configurations at every node, with what the Jacobian needs."""
+    """The configurations at every node, their residuals, and (after a Jacobian sweep) their
+    Jacobians."""
 
-    chi: np.ndarray  #: (T, n_i)
     q: np.ndarray  #: (T, nq)
-    tangent: np.ndarray  #: (T, nv, n_i) ∂q/∂χ
-    c: np.ndarray  #: (T, nb, 3) body joint-frame origins (BodySet.sample)
+    chi: np.ndarray  #: (T, n_i) independent coordinates χ(q)
+    phi: np.ndarray  #: (T, m) Φ(q_k, t_k)
+    zmp_error: np.ndarray  #: (T, n_i) [m]
+    c: np.ndarray  #: (T, nb, 3) body centres of mass
     R: np.ndarray  #: (T, nb, 3, 3) body orientations
+    M: np.ndarray | None = None  #: (T, nv, nv) [Φ_q; S]
+    J: np.ndarray | None = None  #: (T, 6, nv) joint Jacobians (world, ``data.J``)
+    G: np.ndarray | None = None  #: (T, 3, n_i, nv) ∂(ZMP_k)/∂q_{k+s-1}, s = 0, 1, 2
+
+    def merit(self) -> float:
+        return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
 
 
 class BvpSolver:
-    """Newton on the ZMP error at every node of the grid ``t``."""
+    """Full-space Newton on [Φ; ZMP error] at every node of the grid ``t``."""
 
-    def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
-                 fd_step: float = 1e-6, reuse_ratio: float = 0.05, progress: Callable[[str], None] | None = None,
-                 precheck: Callable[["Nodes"], None] | None = None):
+    def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
+                 max_iter: int = 40, start_tol: float = 1e-5, stride: int = 8,
+                 progress: Callable[[str], None] | None = None, precheck: Callable[["Nodes"], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
         self.tol = tol  #: on ``max |ZMP - ZMP_ref|`` [m]
+        self.constraint_tol = constraint_tol  #: on ``max |Φ|`` [m, rad]
         self.max_iter = max_iter
-        self.fd_step = fd_step  #: [m] along ∂q/∂χ
-        self.reuse_ratio = reuse_ratio  #: keep the Newton matrix while each step cuts the error by this
+        self.start_tol = start_tol  #: position analysis tolerance of the starting configurations
+        self.stride = stride  #: nodes between the starting configurations solved one by one
         self.progress = progress or (lambda msg: None)
         self.precheck = precheck  #: called with the initial guess's nodes, before any Newton step
         self.ref, self.zmp_ref = dae.references(t)
-        #: heights of the planes the ZMP is taken on (None: the ground, z = 0)
-        self.zmp_plane = None if dae.gait.flat else dae.gait.zmp_plane(t).pos[:, 0]
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
+        self.kinematics = BatchKinematics(dae.model)
+        gait = dae.gait
+        #: ZMP plane height per node (stairs), None on flat ground
+        self.zmp_plane = None if gait.flat else gait.zmp_plane(t).pos[:, 0]
 
     # ------------------------------------------------------------------ nodes
-    def solve_nodes(self, chi: np.ndarray, q_guess: np.ndarray | None) -> Nodes:
-        """Position analysis at every node; raises PositionAnalysisError at the first failure.
+    def start(self, chi: np.ndarray) -> np.ndarray:
+        """Starting configurations at χ = ``chi`` (T, n_i), to ``start_tol``.
 
-        ``q_guess`` (T, nq) starts each node's Newton iteration; ``None`` continues from the
-        previous node instead (the first node starts at the robot's neutral posture).
+        The paper's position analysis (eqs. 15-16), node after node from the previous one (the
+        first from the neutral posture), at every ``stride``-th node only; interpolated on the
+        configuration manifold in between; then Newton on [Φ; χ(q) - χ] at all nodes at once.
         """
-        dae = self.dae
+        dae, model, c = self.dae, self.dae.model, self.dae.constraints
         T = len(self.t)
-        q = np.empty((T, dae.model.nq))
-        tangent = np.empty((T, dae.model.nv, self.n_i))
-        c = np.empty((T, len(self.bodies.mass), 3))
-        R = np.empty((T, len(self.bodies.mass), 3, 3))
-        for k in range(T):
-            if q_guess is not None:
-                guess = q_guess[k]
-            elif k == 0:
-                guess = dae.robot.q_neutral
-            else:
-                guess = pin.integrate(dae.model, q[k - 1], tangent[k - 1] @ (chi[k] - chi[k - 1]))
-            q[k], tangent[k] = dae.position_and_tangent(chi[k], self.ref.pos[k], guess, self.t[k])
-            c[k], R[k] = self.bodies.sample(dae.data)
-        return Nodes(chi, q, tangent, c, R)
+        coarse = np.unique(np.r_[np.arange(0, T, self.stride), T - 1])
+        qc = np.empty((coarse.size, model.nq))
+        guess = dae.robot.q_neutral
+        tol, dae.tol = dae.tol, self.start_tol
+        try:
+            for i, k in enumerate(coarse):
+                qc[i] = guess = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
+        finally:
+            dae.tol = tol
+        seg = np.clip(np.searchsorted(coarse, np.arange(T), side="right") - 1, 0, coarse.size - 2)
+        u = (np.arange(T) - coarse[seg]) / (coarse[seg + 1] - coarse[seg])
+        q = np.array([pin.interpolate(model, qc[i], qc[i + 1], ui) for i, ui in zip(seg, u)])
+        for _ in range(dae.max_iter):
+            H, J = self.kinematics(q, True)
+            phi, chi_q, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+            F = np.concatenate([phi, chi_q - chi], axis=1)
+            err = np.max(np.abs(F), axis=1)
+            if np.max(err) <= self.start_tol:
+                return q
+            try:
+                dq = np.linalg.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+                break
+            q = np.array([pin.integrate(model, qk, d) for qk, d in zip(q, dq)])
+        k = int(np.argmax(err))
+        cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
+        raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
 
-    def residual(self, c: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """ZMP error at every node (T, n_i) [m]."""
-        return (discrete_zmp(self.bodies, c, R, self.h, self.zmp_plane)[:, :self.n_i]
-                - self.zmp_ref.pos[:, :self.n_i])
+    def sweep(self, q: np.ndarray, jacobians: bool) -> Nodes:
+        """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
+        then Φ, χ, body poses and (``jacobians``) [Φ_q; S], also for all nodes at once."""
+        c, bodies = self.dae.constraints, self.bodies
+        H, J = self.kinematics(q, jacobians)
+        phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+        ids = list(bodies.joint_ids)
+        Hb = H[:, ids]
+        p, R = Hb[..., :3, 3], Hb[..., :3, :3]
+        centres = bodies.centres(p, R)
+        G = None
+        if jacobians:
+            zmp, G = zmp_and_configuration_jacobian(bodies, centres, R, J, self.h, self.zmp_plane)
+            G = G[:, :, :self.n_i]
+        else:
+            zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
+        M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
+        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J, G)
 
-    # ------------------------------------------------------------------ Jacobian
-    def jacobian(self, nodes: Nodes) -> sp.csc_matrix:
-        """Block-tridiagonal ∂R/∂χ, (T n_i) square, by coloured central differences.
+    def out_of_reach(self, chi: np.ndarray) -> tuple | None:
+        """(time [s], cause) of the node where the base at χ = ``chi`` (T, n_i) puts a foot
+        farthest beyond its leg's reach, or None if every leg reaches its foot."""
+        hips, ankles = self.dae.hip_ankle_targets(self.t)
+        excess = np.full(len(self.t), -np.inf)
+        for side in hips:
+            hip = hips[side].copy()
+            hip[:, :self.n_i] += chi
+            excess = np.maximum(excess, np.linalg.norm(hip - ankles[side], axis=1) - self.dae.robot.leg_reach)
+        k = int(np.argmax(excess))
+        if not excess[k] > 0:
+            return None
+        return float(self.t[k]), self.dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
 
-        Central, not forward: the matrix is a discrete (d²/dt² - ω²) whose smallest eigenvalue
-        is ~ω² h² of its largest, so the O(ε) bias of forward differences (4e-4 relative here)
-        is enough to make Newton stall.
+    # ------------------------------------------------------------------ Newton matrix
+    def newton_step(self, nodes: Nodes) -> np.ndarray:
+        """Eliminate Φ's rows node by node and factor the block-tridiagonal system in Δχ.
+
+        Returns Δq (T, nv), the Newton step.
         """
-        model, data, bodies = self.dae.model, self.dae.model.createData(), self.bodies
-        T, ni, e = len(self.t), self.n_i, self.fd_step
-        rows, cols, vals = [], [], []
-        for colour in range(3):
-            members = np.arange(colour, T, 3)
-            for j in range(ni):
-                diffs = []
-                for sign in (1.0, -1.0):
-                    c, R = nodes.c.copy(), nodes.R.copy()
-                    for k in members:
-                        qk = pin.integrate(model, nodes.q[k], sign * e * nodes.tangent[k, :, j])
-                        pin.forwardKinematics(model, data, qk)
-                        c[k], R[k] = bodies.sample(data)
-                    diffs.append(self.residual(c, R))
-                dR = (diffs[0] - diffs[1]) / (2 * e)  # (T, ni)
-                for k in members:
-                    for r in (k - 1, k, k + 1):
-                        if 0 <= r < T:
-                            rows.append(r * ni + np.arange(ni))
-                            cols.append(np.full(ni, k * ni + j))
-                            vals.append(dR[r])
-        return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(T * ni, T * ni))
+        T, ni, m = len(self.t), self.n_i, self.dae.constraints.m
+        rhs = np.zeros((T, self.dae.model.nv, 1 + ni))
+        rhs[:, :m, 0] = -nodes.phi
+        rhs[:, m:, 1:] = np.eye(ni)
+        try:
+            X = np.linalg.solve(nodes.M, rhs)  # (T, nv, 1 + ni): batched LAPACK, nv <= ~40
+        except np.linalg.LinAlgError:
+            raise PositionAnalysisError("singular [Φ_q; S] at some node: a leg is straight", "singular") from None
+        a, Nk = X[:, :, 0], X[:, :, 1:]  # Φ_q a = -Φ, S a = 0; Nk = ∂q/∂χ along Φ = const
+        G = nodes.G  # (T, 3, ni, nv)
+        idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)
+        B = G @ Nk[idx]  # (T, 3, ni, ni): ∂zmp_k/∂χ_{k+s-1}
+        rows = np.broadcast_to((np.arange(T)[:, None, None, None] * ni + np.arange(ni)[None, None, :, None]),
+                               B.shape)
+        cols = np.broadcast_to(idx[:, :, None, None] * ni + np.arange(ni)[None, None, None, :], B.shape)
+        keep = np.ones((T, 3), bool)
+        keep[0, 0] = keep[-1, 2] = False  # folded ghosts (zero blocks that would duplicate a column)
+        A = sp.csc_matrix((B[keep].ravel(), (rows[keep].ravel(), cols[keep].ravel())), shape=(T * ni, T * ni))
+        try:
+            lu = spla.splu(A)
+        except RuntimeError as exc:
+            raise PositionAnalysisError(f"singular Newton matrix ({exc})", "singular") from None
+
+        rhs = -nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
+        dchi = lu.solve(rhs.ravel()).reshape(T, ni)
+        return a + (Nk @ dchi[:, :, None])[..., 0]
 
     # ------------------------------------------------------------------ Newton
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
-        """Newton from χ = ``chi0`` (T, n_i)."""
+        """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
         report = BvpReport()
+        model = self.dae.model
         try:
-            nodes = self.solve_nodes(chi0.copy(), None)
+            q0 = self.start(chi0)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
+        nodes = self.sweep(q0, jacobians=True)
+        report.sweeps += 1
         if self.precheck is not None:
             self.precheck(nodes)
-        R = self.residual(nodes.c, nodes.R)
-        err, worst, lu = np.inf, 0, None
+        err, worst = np.inf, 0
         for it in range(self.max_iter + 1):
-            err = float(np.max(np.abs(R)))
-            worst = int(np.argmax(np.max(np.abs(R), axis=1)))
+            err = float(np.max(np.abs(nodes.zmp_error)))
+            err_phi = float(np.max(np.abs(nodes.phi)))
+            worst = int(np.argmax(np.max(np.abs(nodes.zmp_error), axis=1)))
             report.residual_history.append(err)
-            self.progress(f"  newton {it:2d}: max |zmp - zmp_ref| = {err:.3e} m (worst at t = {self.t[worst]:.3f} s)")
-            if err <= self.tol:
+            report.constraint_history.append(err_phi)
+            self.progress(f"  newton {it:2d}: max |zmp - zmp_ref| = {err:.3e} m (worst at t = {self.t[worst]:.3f} s), "
+                          f"max |Φ| = {err_phi:.1e}")
+            if err <= self.tol and err_phi <= self.constraint_tol:
                 report.iterations = it
                 report.seconds = time.perf_counter() - start
                 return nodes, report
             if it == self.max_iter:
                 break
-            # Chord steps: keep the factorised Newton matrix while the error keeps falling fast.
-            if lu is None or err > self.reuse_ratio * report.residual_history[-2]:
-                try:
-                    lu = spla.splu(self.jacobian(nodes))
-                except RuntimeError as exc:  # singular factor
-                    raise ConvergenceError(f"bvp: singular Newton matrix at iteration {it} ({exc})", it, err) from None
-                report.jacobians += 1
-            delta = lu.solve(-R.ravel()).reshape(nodes.chi.shape)
-            merit = float(np.sum(R**2))
-            alpha, accepted, blocked = 1.0, False, None
+            if nodes.M is None:  # the last trial was predicted to converge and did not
+                nodes = self.sweep(nodes.q, jacobians=True)
+                report.sweeps += 1
+            try:
+                dq = self.newton_step(nodes)
+            except PositionAnalysisError as exc:
+                raise ConvergenceError(f"bvp: {exc} at iteration {it}", it, err) from None
+            report.jacobians += 1
+            merit = nodes.merit()
+            # Newton converges quadratically, e' ≈ (e / e_prev²) e²: if that predicts convergence
+            # with a 10× margin, the trial's Jacobians would not be used (saves ~40% of a sweep).
+            h = report.residual_history, report.constraint_history
+            final = len(h[0]) > 1 and all(e * (e / max(ep, 1e-300)) ** 2 <= tol / 10 for e, ep, tol in
+                                          ((h[0][-1], h[0][-2], self.tol), (h[1][-1], h[1][-2], self.constraint_tol)))
+            alpha, accepted, full_step_chi = 1.0, False, None
             while alpha >= 1.0 / 1024:
-                trial_chi = nodes.chi + alpha * delta
-                guess = np.array([pin.integrate(self.dae.model, nodes.q[k], alpha * nodes.tangent[k] @ delta[k])
-                                  for k in range(len(self.t))])
-                try:
-                    trial = self.solve_nodes(trial_chi, guess)
-                except PositionAnalysisError as exc:
-                    blocked = exc  # this step would take a leg out of reach
-                    alpha *= 0.5
-                    continue
-                R_trial = self.residual(trial.c, trial.R)
-                if float(np.sum(R_trial**2)) <= (1 - 1e-4 * alpha) * merit:
+                q = np.array([pin.integrate(model, qk, alpha * d) for qk, d in zip(nodes.q, dq)])
+                trial = self.sweep(q, jacobians=not (final and alpha == 1.0))
+                report.sweeps += 1
+                tm = trial.merit()
+                if full_step_chi is None:
+                    full_step_chi = trial.chi
+                if np.isfinite(tm) and tm <= (1 - 1e-4 * alpha) * merit:
                     accepted = True
                     break
                 alpha *= 0.5
@@ -196,9 +274,9 @@ class BvpSolver:
                 raise ConvergenceError(
                     f"bvp: the line search found no decrease at iteration {it}: max ZMP error {err:.3e} m "
                     f"at t = {self.t[worst]:.3f} s", it, err,
-                    reach=None if blocked is None else (blocked.time, blocked.cause))
+                    reach=None if full_step_chi is None else self.out_of_reach(full_step_chi))
             report.step_history.append(alpha)
-            nodes, R = trial, R_trial
+            nodes = trial
         raise ConvergenceError(
             f"bvp: no convergence in {self.max_iter} Newton iterations: max ZMP error {err:.3e} m at "
             f"t = {self.t[worst]:.3f} s (tolerance {self.tol:.1e} m)", self.max_iter, err)

@@ -44,20 +44,26 @@ class BodySet:
     mass: np.ndarray  #: (nb,) [kg]
     lever: np.ndarray  #: (nb, 3) centre of mass in the joint frame [m]
     inertia: np.ndarray  #: (nb, 3, 3) about the centre of mass, joint-frame axes [kg m^2]
+    parents: tuple = ()  #: parent joint of every joint (the kinematic tree; index 0 the universe)
+    joint_of_v: np.ndarray | None = None  #: (nv,) the joint each velocity coordinate belongs to
 
     @classmethod
     def of(cls, model: pin.Model) -> "BodySet":
         ids = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+        joint_of_v = np.zeros(model.nv, dtype=int)
+        for j in range(1, model.njoints):
+            joint_of_v[model.joints[j].idx_v:model.joints[j].idx_v + model.joints[j].nv] = j
         return cls(tuple(int(j) for j in ids), np.array([model.inertias[j].mass for j in ids]),
                    np.array([model.inertias[j].lever for j in ids]),
-                   np.array([model.inertias[j].inertia for j in ids]))
+                   np.array([model.inertias[j].inertia for j in ids]),
+                   tuple(int(p) for p in model.parents), joint_of_v)
 
     def sample(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         """(p, R): every body's joint-frame origin and orientation from ``data.oMi`` after forward
         kinematics, (nb, 3) and (nb, 3, 3). :meth:`centres` turns stacks of them into centres of mass."""
         oMi = data.oMi
-        return (np.array([oMi[j].translation for j in self.joint_ids]),
-                np.array([oMi[j].rotation for j in self.joint_ids]))
+        H = np.array([oMi[j].homogeneous for j in self.joint_ids])  # one accessor a body: 3x faster
+        return H[:, :3, 3], H[:, :3, :3]
 
     def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
@@ -82,39 +88,183 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
 def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float,
                  plane: np.ndarray | None = None) -> np.ndarray:
     """ZMP (x, y) [m] at every sample of the motion sampled as joint origins p (T, nb, 3) and
-    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`), taken on the horizontal plane at
-    height ``plane`` (T,) [m] (None: the ground, z = 0)."""
-    c = bodies.centres(p, R)
+    orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`), on the ground (z = 0) or, if ``plane``
+    (T,) is given, on the horizontal plane z = plane[k] at sample k (x += z0 Σf_x / Σf_z, and y)."""
+    return _zmp_terms(bodies, bodies.centres(p, R), R, h, plane)[0]
+
+
+def _zmp_terms(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float, plane: np.ndarray | None):
+    """The ZMP and the intermediate terms its derivative needs, from centres of mass c (T, nb, 3)."""
     cp, Rp = mirrored(c), mirrored(R)
     acc = (cp[2:] - 2 * cp[1:-1] + cp[:-2]) / h**2  # (T, nb, 3)
     # Spin momentum at half steps j + 1/2, j = -1 .. N.
     dR = Rp[1:] @ np.swapaxes(Rp[:-1], -1, -2)  # R_{j+1} R_j^T
-    omega = rotation_log(dR) / h  # world angular velocity
+    phi = rotation_log(dR)
+    omega = phi / h  # world angular velocity
     I_world = Rp @ bodies.inertia @ np.swapaxes(Rp, -1, -2)
     I_half = 0.5 * (I_world[1:] + I_world[:-1])
     L_half = (I_half @ omega[..., None])[..., 0]
     dL = (L_half[1:] - L_half[:-1]) / h  # (T, nb, 3)
     f = bodies.mass[None, :, None] * (acc + np.array([0.0, 0.0, GRAVITY]))
     Fz = f[..., 2].sum(axis=1)
-    x = (np.sum(f[..., 2] * c[..., 0] - f[..., 0] * c[..., 2], axis=1) - dL[..., 1].sum(axis=1)) / Fz
-    y = (np.sum(f[..., 2] * c[..., 1] - f[..., 1] * c[..., 2], axis=1) + dL[..., 0].sum(axis=1)) / Fz
-    if plane is not None:
-        z0 = np.asarray(plane, dtype=float).reshape(-1)
-        x = x + z0 * f[..., 0].sum(axis=1) / Fz
-        y = y + z0 * f[..., 1].sum(axis=1) / Fz
-    return np.column_stack([x, y])
+    z_rel = c[..., 2] if plane is None else c[..., 2] - np.asarray(plane, dtype=float)[:, None]
+    x = (np.sum(f[..., 2] * c[..., 0] - f[..., 0] * z_rel, axis=1) - dL[..., 1].sum(axis=1)) / Fz
+    y = (np.sum(f[..., 2] * c[..., 1] - f[..., 1] * z_rel, axis=1) + dL[..., 0].sum(axis=1)) / Fz
+    return np.column_stack([x, y]), (f, Fz, z_rel, dR, phi, omega, I_world, I_half)
+
+
+def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float,
+                             plane: np.ndarray | None = None):
+    r"""The ZMP of :func:`discrete_zmp` and its derivatives with respect to every body's samples.
+
+    Takes centres of mass c (T, nb, 3) (:meth:`BodySet.centres`) and orientations R. Returns
+    ``(zmp, Gc, Gr)``: zmp (T, 2); ``Gc[k, s, r, i]`` (3,) is ∂zmp_{k,r}/∂c_{i,k+s-1} and
+    ``Gr[k, s, r, i]`` (3,) the derivative with respect to a world-frame rotation δ of body i at
+    sample k+s-1 (R -> exp([δ]) R), s = 0, 1, 2; both (T, 3, 2, nb, 3). The mirrored ends are
+    folded in: a ghost sample's entries are added to the sample it mirrors, so the entries for
+    samples -1 and T are zero.
+
+    With :math:`f_i = m_i (\ddot c_i + g e_z)`, :math:`N_x = \sum f_{iz} c_{ix} - f_{ix} (c_{iz} - z_0)
+    - \sum \dot L_{iy}` and :math:`x = N_x / F_z`, the centre terms are
+    :math:`\partial x/\partial c_{i,k+s-1} = [m_i w_s (-(c_{iz}-z_0), 0, c_{ix} - x)
+    + [s = 1] (f_{iz}, 0, -f_{ix})] / F_z` with w = (1, -2, 1)/h². The spin terms differentiate
+    :math:`L_{j+1/2} = \bar I_{j+1/2} \log(R_{j+1} R_j^T)/h`:
+    the log through its right Jacobian inverse (``pin.Jlog3``), the world inertia
+    :math:`R I R^T` through :math:`\partial (R I R^T ω)/\partial δ = I_w [ω]_\times - [I_w ω]_\times`.
+    """
+    zmp, terms = _zmp_terms(bodies, c, R, h, plane)
+    return (zmp, *_derivative_chunk(bodies, c, zmp, terms, h, 0, c.shape[0]))
+
+
+def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int):
+    """Gc, Gr of :func:`discrete_zmp_derivatives` for the nodes lo..hi-1, from the ZMP's terms."""
+    f, Fz, z_rel, A, phi, omega, Iw, Ih = terms
+    T, nb = c.shape[:2]
+    n = hi - lo
+    cc, zz, zr, ff, Fzc = c[lo:hi], zmp[lo:hi], z_rel[lo:hi], f[lo:hi], Fz[lo:hi]
+    m = bodies.mass[None, :]
+    w = np.array([1.0, -2.0, 1.0]) / h**2
+    Gc = np.zeros((n, 3, 2, nb, 3))
+    inv = (1.0 / Fzc)[:, None]
+    for s in range(3):
+        mw = m * w[s] * inv  # (n, nb)
+        Gc[:, s, 0, :, 0] = -mw * zr
+        Gc[:, s, 0, :, 2] = mw * (cc[..., 0] - zz[:, 0:1])
+        Gc[:, s, 1, :, 1] = -mw * zr
+        Gc[:, s, 1, :, 2] = mw * (cc[..., 1] - zz[:, 1:2])
+    Gc[:, 1, 0, :, 0] += ff[..., 2] * inv
+    Gc[:, 1, 0, :, 2] -= ff[..., 0] * inv
+    Gc[:, 1, 1, :, 1] += ff[..., 2] * inv
+    Gc[:, 1, 1, :, 2] -= ff[..., 1] * inv
+    # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1},
+    # rows x and y only (the ZMP uses dL_x and dL_y); node k uses the half steps j = k, k+1.
+    j = slice(lo, hi + 1)
+    om, Iw0, Iw1 = omega[j], Iw[lo:hi + 1], Iw[lo + 1:hi + 2]
+    IhJ = Ih[j][..., :2, :] @ jlog3(phi[j]) / h
+    W = skew(om)
+    D0 = 0.5 * (Iw0[:, :, :2] @ W - skew((Iw0 @ om[..., None])[..., 0])[..., :2, :]) - IhJ
+    D1 = (0.5 * (Iw1[:, :, :2] @ W - skew((Iw1 @ om[..., None])[..., 0])[..., :2, :])
+          + IhJ @ np.swapaxes(A[j], -1, -2))
+    # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
+    scale = (1.0 / (h * Fzc))[:, None, None]
+    Gr = np.empty((n, 3, 2, nb, 3))
+    for s, D in enumerate((-D0[:-1], D0[1:] - D1[:-1], D1[1:])):
+        Gr[:, s, 0] = -D[:, :, 1] * scale
+        Gr[:, s, 1] = D[:, :, 0] * scale
+    for G in (Gc, Gr):  # fold the ghosts: sample -1 is sample 1, sample T is sample T-2
+        if lo == 0:
+            G[0, 2] += G[0, 0]
+            G[0, 0] = 0.0
+        if hi == T:
+            G[-1, 0] += G[-1, 2]
+            G[-1, 2] = 0.0
+    return Gc, Gr
+
+
+def zmp_and_configuration_jacobian(bodies: BodySet, c: np.ndarray, R: np.ndarray, J: np.ndarray, h: float,
+                                   plane: np.ndarray | None = None, chunk: int = 128):
+    """The ZMP (T, 2) and ∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv): :func:`discrete_zmp_derivatives` then
+    :func:`zmp_configuration_jacobian`, a chunk of nodes at a time (temporaries that stay in cache)."""
+    zmp, terms = _zmp_terms(bodies, c, R, h, plane)
+    T = c.shape[0]
+    out = np.empty((T, 3, 2, J.shape[2]))
+    for lo in range(0, T, chunk):
+        hi = min(T, lo + chunk)
+        Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi)
+        out[lo:hi] = _configuration_chunk(bodies, Gc, Gr, c, J, np.arange(lo, hi))
+    return zmp, out
+
+
+def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, c: np.ndarray,
+                               J: np.ndarray, chunk: int = 128) -> np.ndarray:
+    """∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv), s = 0, 1, 2, in the tangent space of each sample's
+    configuration (``pin.integrate``), from :func:`discrete_zmp_derivatives`' Gc, Gr, the centres c
+    (T, nb, 3) and each sample's joint Jacobians J (T, 6, nv): ``data.J`` after
+    ``pin.computeJointJacobians``, world axes, about the world origin.
+
+    A body's centre moves by (J_lin - [c]x J_ang) q̇ and turns by J_ang q̇ over the columns of its
+    supporting joints, so a row gradient (g_c, g_δ) on body i becomes the 6-vector
+    (g_c, g_δ + c × g_c) applied to J's columns. Column v moves every body in the subtree of its
+    joint: the 6-vectors are summed over subtrees (leaves to root, one pass) before touching J.
+    """
+    T = c.shape[0]
+    out = np.empty((T, 3, Gc.shape[2], J.shape[2]))
+    for lo in range(0, T, chunk):  # chunks of nodes: temporaries that stay in cache
+        hi = min(T, lo + chunk)
+        out[lo:hi] = _configuration_chunk(bodies, Gc[lo:hi], Gr[lo:hi], c, J, np.arange(lo, hi))
+    return out
+
+
+def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
+    T = c.shape[0]
+    idx = np.clip(nodes[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)  # folded entries are 0
+    cs = c[idx][:, :, None]  # (n, 3, 1, nb, 3)
+    cx, cy, cz = cs[..., 0], cs[..., 1], cs[..., 2]
+    gx, gy, gz = Gc[..., 0], Gc[..., 1], Gc[..., 2]
+    w = np.zeros((len(bodies.parents),) + Gc.shape[:3] + (6,))  # per joint: its body's 6-vector, its subtree's sum
+    ids = list(bodies.joint_ids)
+    for e, value in enumerate((gx, gy, gz, Gr[..., 0] + cy * gz - cz * gy, Gr[..., 1] + cz * gx - cx * gz,
+                               Gr[..., 2] + cx * gy - cy * gx)):
+        w[ids, ..., e] = np.moveaxis(value, -1, 0)
+    for j in range(len(bodies.parents) - 1, 0, -1):  # children have larger indices than their parents
+        if bodies.parents[j] > 0:
+            w[bodies.parents[j]] += w[j]
+    return np.einsum("vksre,ksev->ksrv", w[bodies.joint_of_v], J[idx])
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]x (..., 3, 3) of vectors v (..., 3)."""
+    out = np.zeros(v.shape + (3,))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def jlog3(phi: np.ndarray) -> np.ndarray:
+    """Vectorised ``pin.Jlog3`` at rotation vectors phi (..., 3): the right Jacobian's inverse,
+    d log(R exp([ε])) / dε = I + [φ]/2 + (1/θ² - (1 + cos θ) / (2 θ sin θ)) [φ]²."""
+    theta2 = np.sum(phi * phi, axis=-1)
+    theta = np.sqrt(theta2)
+    small = theta < 1e-4
+    ts = np.where(small, 1.0, theta)
+    coef = np.where(small, 1.0 / 12.0 + theta2 / 720.0,
+                    1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    out = 0.5 * skew(phi) + coef[..., None, None] * (phi[..., :, None] * phi[..., None, :])  # [φ]² = φφᵀ - θ² I
+    diag = 1.0 - coef * theta2
+    for i in range(3):
+        out[..., i, i] += diag
+    return out
 
 
 def sample_bodies(model: pin.Model, q: np.ndarray, bodies: BodySet | None = None):
     """Forward kinematics of every row of q: (p, R) arrays for :func:`discrete_zmp`."""
+    from walkgen.planner.kinematics import BatchKinematics
+
     bodies = bodies or BodySet.of(model)
-    data = model.createData()
-    cs, Rs = [], []
-    for qk in q:
-        pin.forwardKinematics(model, data, qk)
-        c, R = bodies.sample(data)
-        cs.append(c), Rs.append(R)
-    return np.array(cs), np.array(Rs)
+    H, _ = BatchKinematics(model)(np.atleast_2d(q), jacobians=False)
+    Hb = H[:, list(bodies.joint_ids)]
+    return Hb[..., :3, 3], Hb[..., :3, :3]
 
 
 def finite_difference_velocity(model: pin.Model, q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:

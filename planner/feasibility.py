@@ -344,14 +344,15 @@ def check_pendulum(dae: DaeSystem, t: np.ndarray, chi: np.ndarray) -> None:
         step=step, excess=float(excess[k]))
 
 
-def check_ground_force(dae: DaeSystem, t: np.ndarray, c: np.ndarray, R: np.ndarray) -> None:
-    """Refuse a motion (bodies sampled as in :func:`walkgen.planner.discrete.discrete_zmp`) whose
-    vertical ground force drops below :data:`MIN_GROUND_FORCE` of the weight."""
+def check_ground_force(dae: DaeSystem, t: np.ndarray, centres: np.ndarray) -> None:
+    """Refuse a motion whose vertical ground force drops below :data:`MIN_GROUND_FORCE` of the
+    weight; ``centres`` (T, nb, 3) are the bodies' centres of mass at every node
+    (:meth:`walkgen.planner.discrete.BodySet.centres`)."""
     from walkgen.planner.discrete import BodySet, mirrored
     from walkgen.planner.zmp import GRAVITY
 
     bodies = BodySet.of(dae.model)
-    com = bodies.centres(c, R)[..., 2]  # (T, nb) heights of the bodies' centres of mass
+    com = centres[..., 2]  # (T, nb) heights of the bodies' centres of mass
     zp = mirrored(com)
     h = float(t[1] - t[0])
     fz = np.sum(bodies.mass * ((zp[2:] - 2 * zp[1:-1] + zp[:-2]) / h**2 + GRAVITY), axis=1)

@@ -8,7 +8,9 @@ configuration manifold, checks for each registered robot:
 - γ = p̈_d − J̇q̇ (eq. 13) of every row, including the rotation rows' angular acceleration;
 - dA_g·q̇, the centroidal momentum's time variation that the ZMP rows use;
 - the ZMP rows (x, and y for a 3D robot): a·q̈ − r is the ZMP error times F_z / (M g), with the
-  ZMP taken from the momentum rate directly.
+  ZMP taken from the momentum rate directly;
+- the sampled-motion ZMP's derivative with respect to the samples' configurations, which the
+  whole-horizon Newton's matrix is made of (with a ZMP plane above the ground, as on stairs).
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from helpers import fd_along_curve, fd_jacobian, random_state
 from walkgen.models.registry import ROBOTS, load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
+from walkgen.planner.discrete import (BodySet, discrete_zmp, discrete_zmp_derivatives, jlog3, sample_bodies,
+                                      zmp_and_configuration_jacobian,
+                                      zmp_configuration_jacobian)
 from walkgen.planner.zmp import CentroidalZmp
 
 G = 9.81
@@ -131,3 +136,119 @@ def test_every_registered_robot_is_checked():
     assert {"paper_biped", "talos"} <= set(ROBOTS)
     for name in ROBOTS:
         assert load_robot(name).model.nv > 0
+
+
+def test_jlog3_matches_pinocchio():
+    rng = np.random.default_rng(5)
+    phis = np.vstack([rng.normal(size=(20, 3)), 1e-6 * rng.normal(size=(3, 3)), np.zeros((1, 3))])
+    ours = jlog3(phis)
+    for phi, J in zip(phis, ours):
+        assert np.max(np.abs(J - pin.Jlog3(pin.exp3(phi)))) < 1e-12
+
+
+def test_discrete_zmp_derivative(dae):
+    """∂zmp_k/∂q_j of the sampled-motion ZMP (with a ZMP plane) against central differences of
+    discrete_zmp, for a sample at each end and one inside, on a short random motion."""
+    model, data = dae.model, dae.model.createData()
+    bodies = BodySet.of(model)
+    rng = _rng(dae, 6)
+    T, h = 6, 0.005
+    q0, v, a = random_state(dae.robot, rng)  # a smooth motion: |q̈| ~ 1 rad/s², as in a walk
+    q = np.array([pin.integrate(model, q0, k * h * v + 0.5 * (k * h) ** 2 * a) for k in range(T)])
+    plane = rng.uniform(-0.1, 0.1, T)
+
+    def zmp_of(qs):
+        return discrete_zmp(bodies, *sample_bodies(model, qs, bodies), h, plane)
+
+    p, R = sample_bodies(model, q, bodies)
+    J = []
+    for qk in q:
+        pin.computeJointJacobians(model, data, qk)
+        J.append(data.J.copy())
+    c = bodies.centres(p, R)
+    zmp, Gc, Gr = discrete_zmp_derivatives(bodies, c, R, h, plane)
+    assert np.max(np.abs(zmp - zmp_of(q))) < 1e-14
+    G = zmp_configuration_jacobian(bodies, Gc, Gr, c, np.array(J))
+    for j in (0, 2, T - 1):
+        def f(qj, j=j):
+            qs = q.copy()
+            qs[j] = qj
+            return zmp_of(qs).ravel()
+
+        # ε small: the ZMP's curvature in q_j is ~(m/(h² F_z))² ~ 1e7 /rad², so ε = 1e-6 would
+        # already bias central differences by ~1e-5 relative.
+        numeric = fd_jacobian(model, f, q[j], eps=1e-8)  # (T*2, nv), rows (k, x/y)
+        analytic = np.zeros((T, 2, model.nv))
+        for k in range(T):
+            for s in range(3):
+                if k + s - 1 == j:
+                    analytic[k] += G[k, s]
+        scale = max(1.0, np.max(np.abs(numeric)))
+        assert np.max(np.abs(analytic.reshape(T * 2, -1) - numeric)) < 1e-6 * scale  # achieved 5e-10 .. 1e-8
+
+
+def test_batched_constraints_match_node_by_node(dae):
+    """DrivingConstraints.evaluate (all nodes at once, from joint placements and data.J) gives
+    the per-node residual, Jacobian, χ and S."""
+    c = dae.constraints
+    rng = _rng(dae, 7)
+    qs = np.array([random_state(dae.robot, rng)[0] for _ in range(4)])
+    ref = rng.normal(scale=0.1, size=(4, c.m))
+    H, J = [], []
+    for q in qs:
+        c.at(q)
+        H.append([M.homogeneous for M in c.data.oMi])
+        J.append(c.data.J.copy())
+    phi, chi, Jq, S = c.evaluate(qs, np.array(H), ref, np.array(J))
+    for k, q in enumerate(qs):
+        c.at(q)
+        assert np.max(np.abs(phi[k] - c.residual(q, ref[k]))) < 1e-13
+        assert np.max(np.abs(Jq[k] - c.jacobian())) < 1e-12
+        assert np.max(np.abs(chi[k] - c.independent())) < 1e-15
+        assert np.max(np.abs(S[k] - c.independent_jacobian())) < 1e-12
+
+
+def test_batch_kinematics_is_pinocchios(dae):
+    """BatchKinematics (numpy over all nodes) gives data.oMi and data.J of computeJointJacobians,
+    and so does its Pinocchio fallback."""
+    from walkgen.planner.kinematics import BatchKinematics
+
+    model, data = dae.model, dae.model.createData()
+    rng = _rng(dae, 8)
+    qs = np.array([random_state(dae.robot, rng, spread=1.0)[0] for _ in range(5)])
+    kin = BatchKinematics(model)
+    assert kin.vectorised
+    H, J = kin(qs)
+    Hp, Jp = kin._pinocchio(qs, True)
+    for k, q in enumerate(qs):
+        pin.computeJointJacobians(model, data, q)
+        for j in range(model.njoints):
+            assert np.max(np.abs(H[k, j] - data.oMi[j].homogeneous)) < 1e-13
+        assert np.max(np.abs(J[k] - data.J)) < 1e-13
+    assert np.max(np.abs(H - Hp)) < 1e-13 and np.max(np.abs(J - Jp)) < 1e-13
+
+
+def test_chunked_zmp_jacobian_is_the_whole():
+    """zmp_and_configuration_jacobian (chunks of nodes, as the solver uses it) equals the
+    derivatives computed over all nodes at once, chunk borders and folded ends included."""
+    robot = load_robot("talos")
+    model = robot.model
+    bodies = BodySet.of(model)
+    rng = np.random.default_rng(9)
+    q0, v, a = random_state(robot, rng)
+    T, h = 11, 0.005
+    q = np.array([pin.integrate(model, q0, k * h * v + 0.5 * (k * h) ** 2 * a) for k in range(T)])
+    p, R = sample_bodies(model, q, bodies)
+    c = bodies.centres(p, R)
+    J = []
+    data = model.createData()
+    for qk in q:
+        pin.computeJointJacobians(model, data, qk)
+        J.append(data.J.copy())
+    J = np.array(J)
+    plane = rng.uniform(-0.1, 0.1, T)
+    zmp, Gc, Gr = discrete_zmp_derivatives(bodies, c, R, h, plane)
+    whole = zmp_configuration_jacobian(bodies, Gc, Gr, c, J, chunk=T)
+    zmp2, chunked = zmp_and_configuration_jacobian(bodies, c, R, J, h, plane, chunk=4)
+    assert np.array_equal(zmp, zmp2)
+    assert np.max(np.abs(chunked - whole)) <= 1e-12 * np.max(np.abs(whole))

@@ -86,7 +86,10 @@ def test_feet_need_not_alternate():
 
 
 #: base_x of the default walk at t = 0, 1, ..., 5 s, planned before walks became footstep
-#: lists (commit d6b91e4): the straight walk must still give that plan.
+#: lists (commit d6b91e4) by the reduced Newton solver of that time: the straight walk must still
+#: give that plan. The full-space solver that replaced it converges to the same solution within
+#: the two solvers' tolerances (1.6e-12 m apart here; joints within 5e-11 rad), hence 1e-10 m.
+#: That the generator changes nothing is checked to 1e-12 m by the same solver above.
 DEFAULT_BASE_X = (-0.0959525747635152, -0.0931775050282594, 0.194438769486488, 0.620250492763218,
                   0.968880831231854, 0.983572524738106)
 
@@ -94,12 +97,12 @@ DEFAULT_BASE_X = (-0.0959525747635152, -0.0931775050282594, 0.194438769486488, 0
 def test_straight_walk_plan_is_unchanged(default_plan):
     plan, _ = default_plan
     k = [int(round(t / 0.005)) for t in range(6)]
-    assert np.max(np.abs(plan.q[k, 0] - np.array(DEFAULT_BASE_X))) <= 1e-12
+    assert np.max(np.abs(plan.q[k, 0] - np.array(DEFAULT_BASE_X))) <= 1e-10
     assert "zmp_ref_z" not in plan.columns()
 
 
 #: Talos's default walk (6 steps of 0.2 m) before walks became footstep lists: base x and y at
-#: t = 0, 2, 4, 6, 8 s.
+#: t = 0, 2, 4, 6, 8 s (the previous solver's; the same bound as above).
 TALOS_BASE_XY = ((-0.000636637723445575, 0.00959678953180171, 0.386925648271259, 0.786348655031591,
                   0.998250487111886),
                  (-0.00223934519877119, -0.0728767195916145, -0.0603044684823859, -0.0599940658341927,
@@ -109,7 +112,7 @@ TALOS_BASE_XY = ((-0.000636637723445575, 0.00959678953180171, 0.386925648271259,
 def test_talos_straight_walk_plan_is_unchanged(talos_plan):
     plan, _ = talos_plan
     k = [int(round(t / 0.005)) for t in (0, 2, 4, 6, 8)]
-    assert np.max(np.abs(plan.q[k, :2].T - np.array(TALOS_BASE_XY))) <= 1e-12
+    assert np.max(np.abs(plan.q[k, :2].T - np.array(TALOS_BASE_XY))) <= 1e-10
     assert "zmp_ref_z" not in plan.columns()
 
 

@@ -1,0 +1,129 @@
+"""Forward kinematics and joint Jacobians of many configurations at once, in numpy.
+
+The whole-horizon solver needs every joint's placement and the joint Jacobians at all nodes,
+every iteration. Called node by node from Python, Pinocchio's own work is ~2 µs a node but
+reading the placements back costs ~0.5 µs a joint; here the same recursion,
+oMi[j] = oMi[parent] · jointPlacement[j] · X_j(q_j), runs joint by joint over all nodes at
+once. The numbers are Pinocchio's (``tests/test_derivatives.py`` compares them on every robot):
+``H[:, j]`` is ``data.oMi[j].homogeneous`` and ``J`` is ``data.J`` after
+``pin.computeJointJacobians`` (world axes, about the world origin).
+
+Joint types: revolute (RX, RY, RZ, unaligned, unbounded), prismatic (PX, PY, PZ, unaligned) and
+free-flyer. A model with any other joint falls back to Pinocchio node by node.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+class BatchKinematics:
+    """``kin(q)`` -> (H (T, njoints, 4, 4), J (T, 6, nv) or None) for configurations q (T, nq)."""
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self._data = model.createData()
+        self.joints = []  # (j, parent, placement 4x4, kind, axis, idx_q, idx_v)
+        self.vectorised = True
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            name = jm.shortname()
+            kind, axis = None, None
+            if name in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+                kind, axis = "revolute", _AXES[name[-1]]
+            elif name in ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ"):
+                kind, axis = "revolute_unbounded", _AXES[name[-1]]
+            elif name == "JointModelRevoluteUnaligned":
+                kind, axis = "revolute", np.array(jm.extract().axis, dtype=float)
+            elif name in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+                kind, axis = "prismatic", _AXES[name[-1]]
+            elif name == "JointModelPrismaticUnaligned":
+                kind, axis = "prismatic", np.array(jm.extract().axis, dtype=float)
+            elif name == "JointModelFreeFlyer":
+                kind = "freeflyer"
+            else:
+                self.vectorised = False
+            self.joints.append((j, model.parents[j], model.jointPlacements[j].homogeneous, kind, axis,
+                                jm.idx_q, jm.idx_v))
+
+    def __call__(self, q: np.ndarray, jacobians: bool = True):
+        if not self.vectorised:
+            return self._pinocchio(q, jacobians)
+        model = self.model
+        T = q.shape[0]
+        R = np.empty((model.njoints, T, 3, 3))  # joint-major: each joint's stack is contiguous
+        p = np.empty((model.njoints, T, 3))
+        R[0], p[0] = np.eye(3), 0.0
+        Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
+        for j, parent, placement, kind, axis, iq, iv in self.joints:
+            PR, Pt = placement[:3, :3], placement[:3, 3]
+            Rp, pp = R[parent], p[parent]
+            if kind in ("revolute", "revolute_unbounded"):
+                if kind == "revolute":
+                    c, s = np.cos(q[:, iq]), np.sin(q[:, iq])
+                else:
+                    c, s = q[:, iq], q[:, iq + 1]
+                K = _skew(axis)
+                # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
+                local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
+                R[j] = Rp @ local
+                p[j] = pp + Rp @ Pt
+            elif kind == "prismatic":
+                R[j] = Rp @ PR
+                p[j] = pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
+            else:  # free-flyer: xyz, quaternion (x, y, z, w)
+                R[j] = Rp @ (PR @ _quaternion_matrix(q[:, iq + 3:iq + 7]))
+                p[j] = pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0]
+            if jacobians:
+                Rj, pj = R[j], p[j]
+                if kind in ("revolute", "revolute_unbounded"):
+                    w = Rj @ axis
+                    Jt[iv, 3:] = w.T
+                    Jt[iv, :3] = _cross(pj, w).T
+                elif kind == "prismatic":
+                    Jt[iv, :3] = (Rj @ axis).T
+                else:
+                    for i in range(3):
+                        Jt[iv + i, :3] = Jt[iv + 3 + i, 3:] = Rj[:, :, i].T
+                        Jt[iv + 3 + i, :3] = _cross(pj, Rj[:, :, i]).T
+        H = np.zeros((T, model.njoints, 4, 4))
+        H[..., :3, :3], H[..., :3, 3], H[..., 3, 3] = np.swapaxes(R, 0, 1), np.swapaxes(p, 0, 1), 1.0
+        return H, (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
+
+    def _pinocchio(self, q: np.ndarray, jacobians: bool):
+        model, data = self.model, self._data
+        T = q.shape[0]
+        H = np.empty((T, model.njoints, 4, 4))
+        J = np.empty((T, 6, model.nv)) if jacobians else None
+        for k in range(T):
+            pin.computeJointJacobians(model, data, q[k])
+            H[k] = [M.homogeneous for M in data.oMi]
+            if jacobians:
+                J[k] = data.J
+        return H, J
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (T, 3) arrays (np.cross costs more than the arithmetic at this size)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _quaternion_matrix(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (T, 3, 3) of quaternions (T, 4) as (x, y, z, w), Pinocchio's order."""
+    x, y, z, w = quat.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
