@@ -11,7 +11,7 @@ Plans record the robot they were made for (``plan.json``: name, file, SHA-256 of
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from walkgen.models.robot import Robot
@@ -78,12 +78,12 @@ def load_robot(spec: str = DEFAULT_ROBOT) -> Robot:
     return _load_file(str(files[spec]), sha256_file(files[spec]))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _generated(name: str) -> Robot:
     return GENERATED[name]()
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_file(path: str, sha256: str) -> Robot:  # the hash in the key: an edited file is read again
     from walkgen.models.robot_file import read_robot_file
 

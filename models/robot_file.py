@@ -186,7 +186,7 @@ class _Table:
             raise self.error(f"key {self._name(key)!r} must be positive, got {value!r}")
         return value
 
-    def table(self, key: str, required: bool = False) -> "_Table":
+    def table(self, key: str, required: bool = False) -> _Table:
         return _Table(self.get(key, dict, {}, required), self._name(key), self.file)
 
     def strings(self, key: str, default=()) -> tuple:

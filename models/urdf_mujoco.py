@@ -179,7 +179,7 @@ class FreeFlyerMapping:
     joint_names: tuple  #: Pinocchio joint order (after the free flyer)
 
     @classmethod
-    def between(cls, pin_model, mj_model) -> "FreeFlyerMapping":
+    def between(cls, pin_model, mj_model) -> FreeFlyerMapping:
         names = tuple(pin_model.names[2:])
         qpos = [mj_model.joint(n).qposadr[0] for n in names]
         dof = [mj_model.joint(n).dofadr[0] for n in names]

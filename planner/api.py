@@ -3,23 +3,23 @@
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 
+from walkgen.errors import ConfigError, ConvergenceError, DivergenceError
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
 from walkgen.planner import bvp, ivp
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity
 from walkgen.planner.feasibility import check_ground_force, check_pendulum, check_walk, refuse_blocked_by_reach
-from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.gait import GaitReference
+from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.plan import Plan
-from walkgen.planner.zmp import GRAVITY
 from walkgen.planner.walk import WalkDescription
-from walkgen.errors import ConfigError, ConvergenceError, DivergenceError
+from walkgen.planner.zmp import GRAVITY
 
 METHODS = ("bvp", "ivp", "preview", "preview2")
 

@@ -90,7 +90,7 @@ class BvpSolver:
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
                  max_iter: int = 40, start_tol: float = 1e-5, stride: int = 8,
-                 progress: Callable[[str], None] | None = None, precheck: Callable[["Nodes"], None] | None = None):
+                 progress: Callable[[str], None] | None = None, precheck: Callable[[Nodes], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])

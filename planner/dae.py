@@ -31,11 +31,11 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
+from walkgen.errors import WalkgenError
 from walkgen.models.robot import Robot
 from walkgen.planner.constraints import DrivingConstraints
 from walkgen.planner.gait import GaitReference
 from walkgen.planner.zmp import GRAVITY, CentroidalZmp, total_mass
-from walkgen.errors import WalkgenError
 
 
 class PositionAnalysisError(WalkgenError):
@@ -245,7 +245,8 @@ class DaeSystem:
                 ankles[side] = g.sole(side, t).pos + Rf @ self._ankle_offset[side]
             else:
                 hips[side] = hip + _rz(base_yaw) @ (Rb @ self._hip_offset[side])
-                ankles[side] = g.sole(side, t).pos + _rz(g.sole_yaw(side, t).pos[:, 0]) @ (Rf @ self._ankle_offset[side])
+                sole_yaw = g.sole_yaw(side, t).pos[:, 0]
+                ankles[side] = g.sole(side, t).pos + _rz(sole_yaw) @ (Rf @ self._ankle_offset[side])
         return hips, ankles
 
     def reach_diagnosis(self, chi: np.ndarray, ref_pos: np.ndarray, t: float) -> str:

@@ -20,7 +20,8 @@ exactly :math:`I_i (θ_{k+1} - 2θ_k + θ_{k-1}) / h^2`). With :math:`f_i = m_i 
 
 which is eq. (2) with the rotational-inertia term, for the ground at z = 0. On a horizontal plane
 at height :math:`z_0` (stairs: the treads' height, ``plane``), :math:`z_i` becomes
-:math:`z_i - z_0`: the ZMP gains :math:`z_0 \sum f_{ix} / \sum f_{iz}` (and the same in y). The whole-horizon solver (``walkgen.planner.bvp``)
+:math:`z_i - z_0`: the ZMP gains :math:`z_0 \sum f_{ix} / \sum f_{iz}` (and the same in y).
+The whole-horizon solver (``walkgen.planner.bvp``)
 drives exactly this quantity to the desired ZMP, so the samples it writes have that ZMP to
 round-off; as h -> 0 it converges (at second order) to the centroidal ZMP of ``walkgen.planner.zmp``.
 The ends are mirrored (c_{-1} = c_1), which is rest at both ends.
@@ -48,7 +49,7 @@ class BodySet:
     joint_of_v: np.ndarray | None = None  #: (nv,) the joint each velocity coordinate belongs to
 
     @classmethod
-    def of(cls, model: pin.Model) -> "BodySet":
+    def of(cls, model: pin.Model) -> BodySet:
         ids = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
         joint_of_v = np.zeros(model.nv, dtype=int)
         for j in range(1, model.njoints):

@@ -21,7 +21,8 @@
   one inside an inner circle is a rise the knee cannot make;
 * **timing** (:func:`check_pendulum`, once the initial guess is known): the base trajectory of
   the linear inverted pendulum that tracks the desired ZMP (the solver's starting guess) must
-  keep both legs within :data:`PENDULUM_REACH` of their reach. The base may reach any position the legs allow, but the ZMP
+  keep both legs within :data:`PENDULUM_REACH` of their reach. The base may reach any position
+  the legs allow, but the ZMP
   equation decides where it is at each moment: a step too long for its timing needs the base to
   lag or lead beyond reach. On the paper's biped this predicts the limit to a centimetre (0.38 m
   steps plan, 0.39 m do not: Newton stalls with the base out of reach); at that base position
@@ -40,9 +41,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from walkgen.errors import UnreachableStepError
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.terrain import EDGE_CLEARANCE, polygon_distance, polygon_penetration, sole_polygon
-from walkgen.errors import UnreachableStepError
 
 #: Fraction of the straight-leg reach usable: a straight knee is a kinematic singularity.
 REACH_MARGIN = 0.99

@@ -15,10 +15,9 @@ import json
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
-
-from typing import NamedTuple
 
 from walkgen.atomic import write_json, write_text
 from walkgen.outputs import PLAN_CSV, PLAN_JSON, remove_stale, sha256_file, sha256_text
@@ -136,7 +135,7 @@ class Plan:
         removed = () if same_plan else tuple(remove_stale(out_dir))
         return PlanFiles(csv_path, json_path, removed)
 
-    def to_table(self) -> "PlanTable":
+    def to_table(self) -> PlanTable:
         """This plan as :func:`read_plan_csv` would read it back from :meth:`write`'s files."""
         text = self.to_csv_text()
         rows = list(csv.reader(io.StringIO(text)))
@@ -182,7 +181,7 @@ class PlanTable:
         return self.columns.get(name, default)
 
 
-def write_plan_table(table: "PlanTable", path: str | Path) -> Path:
+def write_plan_table(table: PlanTable, path: str | Path) -> Path:
     """Write a (possibly edited) plan table back to a CSV file, atomically, at full precision."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")

@@ -84,17 +84,17 @@ behind the first).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
+from walkgen.errors import ConfigError, ConvergenceError, UnreachableStepError
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
 from walkgen.planner.zmp import GRAVITY
-from walkgen.errors import ConfigError, ConvergenceError, UnreachableStepError
 
 #: Kajita 2003: Q_e = 1, Q_x = 0, R = 1e-6, preview 1.6 s.
 Q_E = 1.0
@@ -361,7 +361,7 @@ def _out_of_reach(dae: DaeSystem, t: float, ref_pos: np.ndarray, target: np.ndar
     if lo > hi:
         return None  # no base at all: check_reach reports that before planning
     x = float(target[0])
-    for label, chi, side in (("behind", lo, lo_side), ("ahead", hi, hi_side)):
+    for label, chi, _side in (("behind", lo, lo_side), ("ahead", hi, hi_side)):
         try:
             q = dae.position_analysis(np.array([chi]), ref_pos, q_near, t)
         except PositionAnalysisError:

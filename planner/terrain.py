@@ -61,7 +61,7 @@ class Box:
                 "steps": list(self.steps)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Box":
+    def from_dict(cls, d: dict) -> Box:
         return cls(tuple(d["center"]), tuple(d["half_size"]), float(d.get("yaw", 0.0)), d.get("name", "tread"),
                    tuple(d.get("steps", ())))
 

@@ -190,12 +190,12 @@ class WalkDescription:
         return [("footstep" if f.name == "footsteps" else f.name) for f in dataclasses.fields(cls)]
 
     @classmethod
-    def for_robot(cls, robot: str = "paper_biped", **overrides) -> "WalkDescription":
+    def for_robot(cls, robot: str = "paper_biped", **overrides) -> WalkDescription:
         """The registered robot's default walk (the paper's for its biped), with ``overrides``."""
         return cls.from_mapping({"robot": robot, **overrides})
 
     @classmethod
-    def from_mapping(cls, data: dict, source: str = "walk description") -> "WalkDescription":
+    def from_mapping(cls, data: dict, source: str = "walk description") -> WalkDescription:
         """Keys not given take the robot's defaults (``Robot.walk_defaults``), then the class's."""
         data = dict(data)
         if "walk" in data and isinstance(data["walk"], dict):  # optional [walk] table
@@ -204,9 +204,10 @@ class WalkDescription:
         if "footstep" in data:
             generator = [k for k in STRAIGHT_WALK_KEYS if k in data]
             if generator:
-                raise ConfigError(f"{source}: {', '.join(repr(k) for k in generator)} generate{'s' if len(generator) == 1 else ''} "
+                one = len(generator) == 1
+                raise ConfigError(f"{source}: {', '.join(repr(k) for k in generator)} generate{'s' if one else ''} "
                                   f"a straight walk; a walk with [[footstep]] tables has no use for "
-                                  f"{'it' if len(generator) == 1 else 'them'}: remove {'it' if len(generator) == 1 else 'them'}")
+                                  f"{'it' if one else 'them'}: remove {'it' if one else 'them'}")
         robot = data.get("robot", cls.robot)
         planar = True
         if isinstance(robot, str):
@@ -239,7 +240,7 @@ class WalkDescription:
         return cls(**clean, footsteps=footsteps)
 
     @classmethod
-    def from_toml(cls, path: str | Path, **overrides) -> "WalkDescription":
+    def from_toml(cls, path: str | Path, **overrides) -> WalkDescription:
         """Read a TOML walk description; ``overrides`` (not None) win over the file."""
         data = cls.read_toml(path)
         data.update({k: v for k, v in overrides.items() if v is not None})
@@ -257,7 +258,7 @@ class WalkDescription:
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"walk description {str(path)!r} is not valid TOML: {exc}") from None
 
-    def replace(self, **changes) -> "WalkDescription":
+    def replace(self, **changes) -> WalkDescription:
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
 
     def to_dict(self) -> dict:

@@ -64,7 +64,7 @@ class CentroidalZmp:
         self.mass = total_mass(model)
 
     def rows(self, q: np.ndarray, v: np.ndarray, zmp_ref: np.ndarray, n_rows: int,
-             plane_z: float = 0.0) -> "ZmpRows":
+             plane_z: float = 0.0) -> ZmpRows:
         return zmp_rows(self.model, self._row_data, q, v, zmp_ref, n_rows, plane_z, self.mass)
 
     def zmp(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, plane_z: float = 0.0) -> np.ndarray:

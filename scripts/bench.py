@@ -38,12 +38,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from walkgen.atomic import write_json, write_text  # noqa: E402
+from walkgen.errors import WalkgenError  # noqa: E402
 from walkgen.models import load_robot  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.evaluate import evaluate  # noqa: E402
 from walkgen.planner.plan import library_versions, read_plan_csv  # noqa: E402
-from walkgen.atomic import write_json, write_text  # noqa: E402
-from walkgen.errors import WalkgenError  # noqa: E402
 
 METHODS = ("bvp", "preview", "preview2")
 DIAGNOSTIC = ("preview-base", "preview2-base")
@@ -379,7 +379,8 @@ def main(argv: list[str] | None = None) -> int:
           f"git {revision})",
           "", "ZMP error: multibody ZMP of each `plan.csv` against the desired ZMP, by `walkgen.planner.evaluate` "
           "(the same code for every method). MuJoCo: `validate` replays the plan's joints (PD + feed-forward) "
-          "with foot contact; 'walked' = no fall by its criteria; 'followed the plan' = walked, base ends within 5 cm of plan and CoP within 2 cm RMS of the plan's ZMP. CoP: the simulated centre of pressure, "
+          "with foot contact; 'walked' = no fall by its criteria; 'followed the plan' = walked, base ends "
+          "within 5 cm of plan and CoP within 2 cm RMS of the plan's ZMP. CoP: the simulated centre of pressure, "
           "during the walk (up to a fall), against the desired ZMP and against the plan's own `zmp_x` "
           "(validate's metric). Least knee bend: the plan's smallest knee angle (0 = straight, singular).",
           "", summary_table(rows, methods), "", "Every walk:", "", results_table(rows), "",

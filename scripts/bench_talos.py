@@ -33,9 +33,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from walkgen.atomic import write_json  # noqa: E402
 from walkgen.models.registry import load_robot  # noqa: E402
 from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
-from walkgen.atomic import write_json  # noqa: E402
 
 KEYS = ("cop_x_rms_error_m", "cop_x_max_error_m", "cop_y_rms_error_m", "cop_y_max_error_m", "final_base_error_m",
         "base_x_rms_error_m", "base_y_rms_error_m", "base_z_rms_error_m", "base_roll_max_error_rad",

@@ -27,8 +27,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from walkgen.validation import DEFAULT_KP, ReplayOptions, validate_plan_file  # noqa: E402
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.validation import DEFAULT_KP, ReplayOptions, validate_plan_file  # noqa: E402
 
 KEYS = ("cop_rms_error_m", "cop_max_error_m", "final_base_error_m", "base_x_rms_error_m", "base_z_rms_error_m",
         "base_pitch_rms_error_rad", "joint_rms_error_rad", "joint_max_error_rad", "stance_slip_max_m",
@@ -57,7 +57,8 @@ def run(path: Path, options: ReplayOptions, repeat: int = 1) -> dict:
 
 def fmt(row: dict) -> str:
     verdict = "walked" if row["walked"] else f"FELL {row['fall_time_s']:.2f} s {row['fall_reason']}"
-    return (f"{verdict:<36} CoP rms {row['cop_rms_error_m'] * 1e3:6.1f} mm  max {row['cop_max_error_m'] * 1e3:6.1f} mm  "
+    return (f"{verdict:<36} CoP rms {row['cop_rms_error_m'] * 1e3:6.1f} mm  "
+            f"max {row['cop_max_error_m'] * 1e3:6.1f} mm  "
             f"final {row['final_base_error_m'] * 1e3:7.1f} mm  joint rms {row['joint_rms_error_rad'] * 1e3:5.1f} mrad  "
             f"peak {row['peak_torque_max_Nm']:6.1f} N m  RTF {row['real_time_factor_x']:5.1f}x")
 

@@ -9,7 +9,8 @@ Exit codes: 0 the robot walked, 1 it fell (or a computation failed), 2 bad input
 
     python scripts/plan_and_validate.py [CONFIG.toml] [-o DIR] [--steps N] [--robot NAME|FILE.toml]
 
-With ``--robot talos`` (or ``g1``, or a robot file) the same files describe the 3D walk: the ZMP figures and Fig. 6 get a y
+With ``--robot talos`` (or ``g1``, or a robot file) the same files describe the 3D walk: the ZMP
+figures and Fig. 6 get a y
 panel, and the recording draws the robot with its URDF meshes.
 """
 

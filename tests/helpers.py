@@ -22,7 +22,8 @@ def write_validation_folder(folder: Path, plan_csv: Path, cols: dict, summary: d
     text = buf.getvalue()
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "sim.csv").write_text(text)
-    summary = {**summary, "plan": {"path": str(plan_csv), "sha256": hashlib.sha256(Path(plan_csv).read_bytes()).hexdigest()},
+    plan_sha = hashlib.sha256(Path(plan_csv).read_bytes()).hexdigest()
+    summary = {**summary, "plan": {"path": str(plan_csv), "sha256": plan_sha},
                "files": {"sim_csv": "sim.csv", "sim_csv_sha256": hashlib.sha256(text.encode()).hexdigest()}}
     (folder / "validation.json").write_text(json.dumps(summary))
     return folder

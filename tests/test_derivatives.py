@@ -18,14 +18,20 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from helpers import fd_along_curve, fd_jacobian, random_state
+
 from walkgen.models.registry import ROBOTS, load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
-from walkgen.planner.discrete import (BodySet, discrete_zmp, discrete_zmp_derivatives, jlog3, sample_bodies,
-                                      zmp_and_configuration_jacobian,
-                                      zmp_configuration_jacobian)
+from walkgen.planner.discrete import (
+    BodySet,
+    discrete_zmp,
+    discrete_zmp_derivatives,
+    jlog3,
+    sample_bodies,
+    zmp_and_configuration_jacobian,
+    zmp_configuration_jacobian,
+)
 from walkgen.planner.zmp import CentroidalZmp
 
 G = 9.81
@@ -57,7 +63,8 @@ def test_constraint_jacobian(dae):
         J = c.jacobian()
         numeric = fd_jacobian(dae.model, phi, q, eps=1e-6)
         scale = max(1.0, np.max(np.abs(numeric)))
-        assert np.max(np.abs(J - numeric)) < 1e-8 * scale  # achieved 2e-10, c.row_labels()[int(np.argmax(np.max(np.abs(J - numeric), 1)))]
+        worst = c.row_labels()[int(np.argmax(np.max(np.abs(J - numeric), 1)))]
+        assert np.max(np.abs(J - numeric)) < 1e-8 * scale, worst  # achieved 2e-10
 
 
 def test_gamma(dae):
@@ -72,7 +79,7 @@ def test_gamma(dae):
         c.at(q0)
         R0 = {r.frame: c.data.oMf[c.frame_ids[r.frame]].rotation.copy() for r in c.rows if r.kind == "rotation"}
 
-        def features(q, s):
+        def features(q, s, R0=R0):
             c.at(q)
             out = c.residual(q, zero)
             start = 0
@@ -95,7 +102,7 @@ def test_gamma(dae):
         first, second = fd_along_curve(dae.model, features, q0, v, a)
         assert np.max(np.abs(J @ v - first)) < 1e-6 * max(1.0, np.max(np.abs(first)))  # achieved 2e-8
         err = np.abs(J @ a + bias - second)
-        assert np.max(err) < 1e-6 * max(1.0, np.max(np.abs(second)))  # achieved 2e-8, c.row_labels()[int(np.argmax(err))]
+        assert np.max(err) < 1e-6 * max(1.0, np.max(np.abs(second))), c.row_labels()[int(np.argmax(err))]  # 2e-8
 
 
 def test_centroidal_time_variation(dae):
@@ -106,7 +113,9 @@ def test_centroidal_time_variation(dae):
         q, v, a = random_state(dae.robot, rng)
         pin.computeCentroidalMapTimeVariation(model, data, q, v)
         analytic = data.Ag @ a + data.dAg @ v
-        h = lambda qs, s: pin.computeCentroidalMap(model, model.createData(), qs) @ (v + s * a)  # noqa: E731
+        def h(qs, s, v=v, a=a):
+            return pin.computeCentroidalMap(model, model.createData(), qs) @ (v + s * a)
+
         first, _ = fd_along_curve(model, h, q, v, a, eps=1e-6)
         assert np.max(np.abs(analytic - first)) < 2e-8 * max(1.0, np.max(np.abs(first)))  # achieved 5e-10
 

@@ -13,9 +13,8 @@ import pinocchio as pin
 import pytest
 
 from walkgen.errors import ConfigError, UnreachableStepError
-from walkgen.models.registry import load_robot
+from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.planner import WalkDescription, plan_walk
-from walkgen.models.registry import robot_of_plan
 from walkgen.planner.evaluate import evaluate
 from walkgen.planner.plan import read_plan_csv
 from walkgen.planner.terrain import EDGE_CLEARANCE, Box, polygon_distance
@@ -317,7 +316,8 @@ REFUSALS = {
     "turn": ('robot = "talos"\n[[footstep]]\nfoot = "left"\nx = 0.1\ny = 0.3\nyaw = -0.7\n',
              "beyond the left hip's yaw range"),
     "reach": ('[[footstep]]\nfoot = "left"\nx = 0.3\nz = 0.3\n', "is out of reach by 0.051 m"),
-    "under_tread": ('[[footstep]]\nfoot = "left"\nx = 0.2\nz = 0.05\n', "the standing left foot rests under the 0.050 m tread of footstep 1"),
+    "under_tread": ('[[footstep]]\nfoot = "left"\nx = 0.2\nz = 0.05\n',
+                    "the standing left foot rests under the 0.050 m tread of footstep 1"),
     "pulling": ('single_support = 0.3\ndouble_support = 0.1\n[[footstep]]\nfoot = "left"\n'
                 'x = 0.25\nz = 0.1\n', "needs the ground to pull"),
     "fast_rise": ('single_support = 0.3\ndouble_support = 0.1\nstand_after = 0.1\nfoot_lift = 0.02\n'

@@ -72,7 +72,8 @@ def test_g1_recording_draws_its_meshes_and_figures_are_made(g1_plan, tmp_path):
     g1 = load_robot("g1")
     path = record_plan(csv_path, output=tmp_path / "g1.rrd")  # the robot from plan.json
     entities = {str(p) for p in RrdReader(path).store().schema().entity_paths()}
-    links = {link.get("name") for link in ET.parse(g1.urdf.urdf).getroot().iter("link") if link.find("visual") is not None}
+    links = {link.get("name") for link in ET.parse(g1.urdf.urdf).getroot().iter("link")
+             if link.find("visual") is not None}
     drawn = {p.split("/")[5] for p in entities if p.startswith("/world/planned/robot/visual_geometries/")}
     assert links <= drawn, sorted(links - drawn)
     assert "/world/planned/tf/left_ankle_roll_link" in entities

@@ -57,8 +57,8 @@ def test_installs_beside_unrelated_models_and_planner_packages(tmp_path):
     assert {t for t in top if not t.endswith(".dist-info")} == {"walkgen"}  # nothing generic is installed
     assert (site / "walkgen" / "validation" / "replay.py").is_file() and (site / "walkgen" / "models").is_dir()
     code = ("import models, planner, walkgen, walkgen.planner, walkgen.validation, walkgen.viz; "
-            "assert walkgen.__file__.startswith(%r), walkgen.__file__; print(models.WHO, '|', planner.WHO); "
-            "print(walkgen.plan(steps=2).max_zmp_error())" % str(site))
+            f"assert walkgen.__file__.startswith({str(site)!r}), walkgen.__file__; "
+            "print(models.WHO, '|', planner.WHO); print(walkgen.plan(steps=2).max_zmp_error())")
     # Run away from the source tree, with the wheel's copy first on the path.
     r = _run(["-c", code], cwd=tmp_path, env={"PYTHONPATH": str(site)})
     assert r.returncode == 0, r.stderr[-2000:]

@@ -11,11 +11,20 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from walkgen.models import PAPER_BIPED, load_robot
-from walkgen.models.mjcf import (BODIES, FLOOR_GEOM, FOOT_GEOMS, GRAVITY, LEG_JOINTS, SOLE_SITES, ContactParams,
-                         build_mjcf, load_mujoco)
-from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 from walkgen.errors import ConfigError
+from walkgen.models import PAPER_BIPED, load_robot
+from walkgen.models.mjcf import (
+    BODIES,
+    FLOOR_GEOM,
+    FOOT_GEOMS,
+    GRAVITY,
+    LEG_JOINTS,
+    SOLE_SITES,
+    ContactParams,
+    build_mjcf,
+    load_mujoco,
+)
+from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 
 TOL = 1e-9
 #: MuJoCo body -> Pinocchio joint whose body it is (trunk = base_pitch, the last root joint).

@@ -13,8 +13,8 @@ import shutil
 import time
 
 import pytest
-
 from helpers import write_validation_folder
+
 from walkgen.cli import main
 from walkgen.errors import PlanFileError
 from walkgen.planner.plan import read_plan_csv

@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from walkgen.errors import DivergenceError
 from walkgen.planner import WalkDescription, plan_walk
 from walkgen.planner.api import make_dae, standing_guess
 from walkgen.planner.plan import read_plan_csv
-from walkgen.errors import DivergenceError
 
 RNG = np.random.default_rng(11)
 G = 9.81

@@ -12,13 +12,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from walkgen.errors import UnreachableStepError
 from walkgen.models import load_robot
 from walkgen.planner import WalkDescription, plan_walk
 from walkgen.planner.api import make_dae, standing_guess
 from walkgen.planner.evaluate import evaluate
 from walkgen.planner.plan import read_plan_csv
 from walkgen.planner.preview import HORIZON, Q_E, R_JERK, CartTable, preview_gains, track
-from walkgen.errors import UnreachableStepError
 
 #: Steps short enough for preview control's base to stay within the legs' reach (0.36 m is not).
 SHORT = dict(step_length=0.25)

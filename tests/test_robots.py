@@ -196,13 +196,16 @@ def test_robot_check_measures_what_it_prints():
 @pytest.mark.parametrize("edit, fragment", [
     (lambda s: s.replace('hip = "left_hip_pitch_link"', 'hip = "left_hip_link"'), "no link or frame 'left_hip_link'"),
     (lambda s: s.replace("[legs.right]", "[legs.rite]"), "unknown key 'legs.rite'"),
-    (lambda s: s.replace('file = "urdf/g1_29dof_rev_1_0.urdf"', 'file = "urdf/none.urdf"'), "none.urdf' does not exist"),
+    (lambda s: s.replace('file = "urdf/g1_29dof_rev_1_0.urdf"', 'file = "urdf/none.urdf"'),
+     "none.urdf' does not exist"),
     (lambda s: s.replace("step_length = 0.15", "step_length = 0.7"), "out of the legs' reach"),
     (lambda s: s.replace("sole_offset = [0.035, 0.0, -0.035]", "sole_offset = [0.3, 0.0, -0.035]"),
      "cannot stand in its posture"),
-    (lambda s: s.replace("sole_offset = [0.035, 0.0, -0.035]", "sole_offset = [0.035, 0.0, -0.035]\nsole_rpy = [0, 0, 1.57]"),
+    (lambda s: s.replace("sole_offset = [0.035, 0.0, -0.035]",
+                         "sole_offset = [0.035, 0.0, -0.035]\nsole_rpy = [0, 0, 1.57]"),
      "is turned 1.57 rad from the world's axes"),
-    (lambda s: s.replace('joints = ["waist_*"]\nsaturation_error = 0.05', 'joints = ["waist_*"]\nsaturation_error = 0.05\neffort = -1'),
+    (lambda s: s.replace('joints = ["waist_*"]\nsaturation_error = 0.05',
+                         'joints = ["waist_*"]\nsaturation_error = 0.05\neffort = -1'),
      "'replay.gains[3].effort' must be positive"),
 ])
 def test_robot_check_fails_clearly_on_broken_files(tmp_path, capsys, edit, fragment):

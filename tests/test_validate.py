@@ -15,15 +15,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from walkgen.cli import main as walkgen_main
+from walkgen.errors import PlanFileError
 from walkgen.models import PAPER_BIPED, load_robot
 from walkgen.models.mjcf import load_mujoco
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
 from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
-from walkgen.validation import (DEFAULT_KP, SIM_COLUMNS, ReplayOptions, print_validation_table, validate_plan_file,
-                      validate_plan_table)
+from walkgen.validation import (
+    DEFAULT_KP,
+    SIM_COLUMNS,
+    ReplayOptions,
+    print_validation_table,
+    validate_plan_file,
+    validate_plan_table,
+)
 from walkgen.validation.reference import build_reference, split_ground_reaction
-from walkgen.cli import main as walkgen_main
-from walkgen.errors import PlanFileError
 
 GRAVITY = 9.81
 
@@ -178,8 +184,8 @@ def test_standing_with_the_zmp_inside_the_feet_stands(default_table):
 
 
 def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path):
-    from walkgen.planner import WalkDescription, plan_walk
     from walkgen.errors import DivergenceError
+    from walkgen.planner import WalkDescription, plan_walk
 
     with pytest.raises(DivergenceError) as info:
         plan_walk(WalkDescription(), "ivp")

@@ -16,16 +16,22 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from walkgen.cli import main as walkgen_main
+from walkgen.errors import PlanFileError
 from walkgen.models import load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
 from walkgen.planner.plan import PlanTable, read_plan_csv, write_plan_table
-from walkgen.validation import ReplayOptions, print_validation_table, sim_columns, validate_plan_file, validate_plan_table
+from walkgen.validation import (
+    ReplayOptions,
+    print_validation_table,
+    sim_columns,
+    validate_plan_file,
+    validate_plan_table,
+)
 from walkgen.validation.reference import build_reference, split_ground_reaction
 from walkgen.validation.robots import replay_robot, replay_robot_for
-from walkgen.cli import main as walkgen_main
-from walkgen.errors import PlanFileError
 
 GRAVITY = 9.81
 

@@ -10,12 +10,13 @@ import struct
 
 import numpy as np
 import pytest
-
-from walkgen.models.description import SIDES
-from walkgen.planner.plan import read_plan_csv
-from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
 from viz_checks import check_fig7_size
+
+from walkgen.errors import PlanFileError
+from walkgen.models.description import SIDES
+from walkgen.planner.plan import read_plan_csv
+
 
 # ---------------------------------------------------------------------- fixtures
 def _fake_validation(plan_csv, folder, fall_time=None, of=None):
@@ -313,8 +314,8 @@ def test_main_job_bad_input_exits_2_without_traceback(tmp_path):
 def test_spawn_without_a_display_is_a_clear_error(default_plan, monkeypatch):
     import sys
 
-    from walkgen.viz.recording import record_plan
     from walkgen.errors import WalkgenError
+    from walkgen.viz.recording import record_plan
 
     if not sys.platform.startswith("linux"):
         pytest.skip("the display check is for Linux")

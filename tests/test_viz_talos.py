@@ -15,12 +15,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import rerun as rr
-
-from walkgen.models import load_robot
-from walkgen.planner.plan import read_plan_csv
-from walkgen.errors import PlanFileError
 from helpers import write_validation_folder
 from viz_checks import check_fig7_size
+
+from walkgen.errors import PlanFileError
+from walkgen.models import load_robot
+from walkgen.planner.plan import read_plan_csv
 
 FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
 
@@ -135,7 +135,12 @@ def _urdf_mesh_links():
 
 # ---------------------------------------------------------------------- the recording
 def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_talos_plan, talos_recording):
-    from walkgen.viz.recording3d import SPATIAL_ENTITIES, SPATIAL_VALIDATION_ENTITIES, leg_joints, spatial_joint_entities
+    from walkgen.viz.recording3d import (
+        SPATIAL_ENTITIES,
+        SPATIAL_VALIDATION_ENTITIES,
+        leg_joints,
+        spatial_joint_entities,
+    )
 
     plan, plan_csv = short_talos_plan
     path, rrd = talos_recording

@@ -2,7 +2,8 @@
 
 The planned joint trajectories are replayed on a MuJoCo model of the same robot (the planar
 paper biped, :mod:`walkgen.models.mjcf`; a robot read from a URDF, :mod:`walkgen.models.urdf_mujoco`),
-the robot the plan's ``plan.json`` names or the one given, by joint PD tracking plus the feed-forward torques of the planned motion
+the robot the plan's ``plan.json`` names or the one given, by joint PD tracking plus the
+feed-forward torques of the planned motion
 (:mod:`walkgen.validation.reference`); the replay (:mod:`walkgen.validation.replay`) says whether the robot walked
 or fell, and how closely it followed the plan (:mod:`walkgen.validation.metrics`). What differs between
 the robots is in :mod:`walkgen.validation.robots`.

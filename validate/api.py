@@ -14,11 +14,12 @@ that names none and is given none is refused: nothing is guessed from its column
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
+from walkgen.errors import PlanFileError
 from walkgen.planner.plan import PlanTable, read_plan_csv
 from walkgen.validation.metrics import compute_metrics
 from walkgen.validation.options import ReplayOptions
@@ -26,12 +27,12 @@ from walkgen.validation.reference import build_reference
 from walkgen.validation.replay import simulate
 from walkgen.validation.result import ValidationResult
 from walkgen.validation.robots import replay_robot_for
-from walkgen.errors import PlanFileError
 
 
 def validate_plan_file(path: str | Path, options: ReplayOptions | None = None,
                        progress: Callable[[str], None] | None = None) -> ValidationResult:
-    """Read ``path`` (every required column, uniform time; see :func:`walkgen.planner.plan.read_plan_csv`) and validate it."""
+    """Read ``path`` (every required column, uniform time; see
+    :func:`walkgen.planner.plan.read_plan_csv`) and validate it."""
     return validate_plan_table(read_plan_csv(path), options, progress)
 
 
@@ -56,7 +57,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     terrain = plan_terrain(table)
     model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature, terrain=terrain)
     ref = build_reference(table, rr, model, opts.contact_height, terrain)
-    gains = "kp {:g}, kd {:g}".format(opts.kp, opts.kd) if opts.kp is not None and opts.kd is not None \
+    gains = f"kp {opts.kp:g}, kd {opts.kd:g}" if opts.kp is not None and opts.kd is not None \
         else "per-joint gains"
     progress(f"replaying {table.t.size} samples of {rr.name} ({ref.t[-1] - ref.t[0]:.2f} s at {h * 1e3:g} ms) "
              f"in MuJoCo, step {h / substeps * 1e3:g} ms, "

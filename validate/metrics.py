@@ -93,7 +93,7 @@ def compute_metrics(ref: ReplayReference, sim: SimTrace) -> dict:
         for a, b in _intervals(planned & touching):
             xy = sim.sole[a:b, s, :2]
             slip.append(float(np.hypot(*np.ptp(xy, axis=0))))
-        for a, b in _intervals(planned):
+        for _a, b in _intervals(planned):
             step_error.append(float(np.hypot(*(sim.sole[b - 1, s, :2] - ref.sole[b - 1, s, :2]))))
     out["stance_slip_max_m"] = max(slip) if slip else 0.0
     out["footstep_max_error_m"] = max(step_error) if step_error else 0.0

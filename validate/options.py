@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from walkgen.errors import ConfigError
 from walkgen.models.mjcf import ContactParams
 from walkgen.models.paper_biped import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP  # noqa: F401 (re-exported)
-from walkgen.errors import ConfigError
 
 #: [s] simulated time after the plan's last sample, holding its last posture.
 DEFAULT_SETTLE = 1.0
@@ -58,7 +58,7 @@ class ReplayOptions:
         if not self.after_fall >= 0:
             raise ConfigError(f"replay option 'after_fall' must not be negative [s], got {self.after_fall!r}")
 
-    def resolved(self, robot=None) -> "ReplayOptions":
+    def resolved(self, robot=None) -> ReplayOptions:
         """A copy with every robot-independent None replaced by its default, and, once the robot
         is known (``robot``, a :class:`~walkgen.models.robot.Robot`, or ``self.robot``), the
         robot's armature and contact parameters too (``kp``, ``kd`` stay None: the robot's gains

@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from walkgen.models.mjcf import LEG_JOINTS
-from walkgen.models.pinocchio_model import PLANAR_COORDINATES
-from walkgen.validation.replay import SimTrace
 from walkgen.atomic import write_json, write_text
 from walkgen.errors import OutputError
+from walkgen.models.mjcf import LEG_JOINTS
+from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 from walkgen.outputs import PLAN_CSV, SIM_CSV, VALIDATION_JSON, check_output_dir, sha256_file, sha256_text
+from walkgen.validation.replay import SimTrace
 
 
 def sim_columns(coordinate_names: tuple, actuated: tuple) -> tuple:
@@ -83,7 +83,8 @@ class ValidationResult:
         cop = max(m["cop_x_rms_error_m"], m["cop_y_rms_error_m"]) if spatial else m["cop_rms_error_m"]
         issues = []
         if not m["final_base_error_m"] <= FINAL_BASE_LIMIT:
-            issues.append(f"base ends {m['final_base_error_m'] * 1e3:.0f} mm from plan, limit {FINAL_BASE_LIMIT * 1e3:.0f} mm")
+            issues.append(f"base ends {m['final_base_error_m'] * 1e3:.0f} mm from plan, "
+                          f"limit {FINAL_BASE_LIMIT * 1e3:.0f} mm")
         if not cop <= limit:
             issues.append(f"CoP {cop * 1e3:.0f} mm RMS from the planned ZMP, limit {limit * 1e3:.0f} mm")
         return "; ".join(issues) or None
@@ -179,7 +180,8 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         (f"final base error ({', '.join(axes)})", ", ".join(mm(m[f"final_base_{a}_error_m"]) for a in axes)),
     ]
     for a in axes:
-        rows.append((f"base {a} error rms / max", f"{mm(m[f'base_{a}_rms_error_m'])} / {mm(m[f'base_{a}_max_error_m'])}"))
+        rows.append((f"base {a} error rms / max",
+                     f"{mm(m[f'base_{a}_rms_error_m'])} / {mm(m[f'base_{a}_max_error_m'])}"))
     for a in (("roll", "pitch", "yaw") if spatial else ("pitch",)):
         rows.append((f"base {a} error rms / max",
                      f"{mrad(m[f'base_{a}_rms_error_rad'])} / {mrad(m[f'base_{a}_max_error_rad'])}"))

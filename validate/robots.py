@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from walkgen.errors import PlanFileError
 from walkgen.planner.discrete import rotation_log
 from walkgen.planner.plan import PlanTable
-from walkgen.errors import PlanFileError
 
 SIDE_ORDER = ("left", "right")
 

@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from walkgen.atomic import atomic_path
 from walkgen.models.description import SIDES
 from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, robot_for_plan, stick_pose, support_interval
 from walkgen.viz.trace import SimTrace, Validation
-from walkgen.atomic import atomic_path
 
 DPI = 100
 #: name -> (file name, size in inches); the PNG is size * DPI pixels.
@@ -237,7 +237,8 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
     for side in SIDES:
         axes[0, 0].plot(data.t, pose.soles[side][:, 0], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
         axes[0, 1].plot(data.t, pose.soles[side][:, 2], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
-        axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot $\\theta_{{{4 if side == 'left' else 7}}}$",
+        theta = 4 if side == "left" else 7
+        axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot $\\theta_{{{theta}}}$",
                         **style[side])
     axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height $y_1$")
     axes[1, 1].plot(data.t, base_pitch(table), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")

@@ -193,8 +193,8 @@ def robot_for_plan(table, robot=None) -> Robot:
     Raises :class:`~walkgen.errors.PlanFileError` if neither names a robot or if the plan lacks
     one of the robot's configuration columns.
     """
-    from walkgen.models.registry import robot_of_plan
     from walkgen.errors import PlanFileError
+    from walkgen.models.registry import robot_of_plan
 
     if isinstance(robot, Robot):
         missing = [c for c in robot.coordinate_names if c not in table.columns]

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
-from walkgen.models.robot import Robot
 from walkgen.errors import WalkgenError
+from walkgen.models.robot import Robot
 
 #: The transform frame the link frames are placed in: the implicit frame of entity ``world``,
 #: the origin of the recording's 3D view.

@@ -32,16 +32,27 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from walkgen.models.description import SIDES
-from walkgen.planner.plan import read_plan_csv
-from walkgen.viz.kinematics import contacts, robot_for_plan, stick_pose
-from walkgen.viz.scene import (COLORS, COM_GROUND, COP_MEASURED, GROUND, LIFT, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
-                               ZMP_PLANNED, Scene, on_ground)
-from walkgen.viz.trace import Validation, read_validation
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
+from walkgen.models.description import SIDES
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
+from walkgen.planner.plan import read_plan_csv
+from walkgen.viz.kinematics import contacts, robot_for_plan, stick_pose
+from walkgen.viz.scene import (
+    COLORS,
+    COM_GROUND,
+    COP_MEASURED,
+    GROUND,
+    LIFT,
+    SIDE_SERIES,
+    TIMELINE,
+    ZMP_DESIRED,
+    ZMP_PLANNED,
+    Scene,
+    on_ground,
+)
 from walkgen.viz.terrain import TERRAIN_MARKERS, log_terrain, on_zmp_plane
+from walkgen.viz.trace import Validation, read_validation
 
 SPAWN_FLUSH_TIMEOUT = 60.0  # [s] to hand the data to a spawned viewer
 APPLICATION_ID = "walkgen"
@@ -229,7 +240,8 @@ class PlanarScene(Scene):
         rec.log(f"world/{prefix}/joints", rr.Points3D.from_fields(colors=[colors[None]], radii=[JOINT_RADII[prefix]]),
                 static=True)
         rec.send_columns(f"world/{prefix}/joints", indexes=self._times(t),
-                         columns=rr.Points3D.columns(positions=joints.reshape(-1, 3)).partition([joints.shape[1]] * len(t)))
+                         columns=rr.Points3D.columns(positions=joints.reshape(-1, 3))
+                         .partition([joints.shape[1]] * len(t)))
         self._points(rec, f"world/{prefix}/com", t, pose.com, colors[None], 0.03)
         self._points(rec, f"world/{prefix}/com_ground", t, on_ground(pose.com[:, :2], 2 * LIFT), COM_GROUND, 0.02)
 

@@ -42,10 +42,21 @@ import rerun.blueprint as rrb
 from walkgen.models.description import SIDES
 from walkgen.viz.kinematics import base_rpy, contacts, link_poses
 from walkgen.viz.meshes import link_transform_columns, load_meshes
-from walkgen.viz.scene import (COLORS, COM_GROUND, COP_MEASURED, GROUND, LIFT, SIDE_SERIES, TIMELINE, ZMP_DESIRED,
-                               ZMP_PLANNED, Scene, on_ground)
-from walkgen.viz.trace import Validation
+from walkgen.viz.scene import (
+    COLORS,
+    COM_GROUND,
+    COP_MEASURED,
+    GROUND,
+    LIFT,
+    SIDE_SERIES,
+    TIMELINE,
+    ZMP_DESIRED,
+    ZMP_PLANNED,
+    Scene,
+    on_ground,
+)
 from walkgen.viz.terrain import TERRAIN_MARKERS, log_terrain, on_zmp_plane
+from walkgen.viz.trace import Validation
 
 #: RGBA tint of the simulated robot's meshes (translucent: the planned robot shows through).
 SIMULATED_TINT = (230, 110, 0, 110)
@@ -171,7 +182,8 @@ class SpatialScene(Scene):
         for name, unit in BASE_SERIES:
             self._series(rec, f"plots/{name}/planned", t, base[name], planned, f"{name} planned [{unit}]", 3.5)
         for k, axis in enumerate("xy"):
-            self._series(rec, f"plots/zmp_{axis}/desired", t, zmp_ref[:, k], ZMP_DESIRED, f"desired ZMP {axis} [m]", 1.0)
+            self._series(rec, f"plots/zmp_{axis}/desired", t, zmp_ref[:, k], ZMP_DESIRED, f"desired ZMP {axis} [m]",
+                         1.0)
             self._series(rec, f"plots/zmp_{axis}/planned", t, zmp[:, k], planned, f"planned ZMP {axis} [m]", 3.5)
         for j in self.joint_names:
             self._series(rec, f"plots/joint_angles/{j}/planned", t, table.get(j), planned, f"{j} planned [rad]", 3.5)
@@ -241,7 +253,8 @@ class SpatialScene(Scene):
             origin="world", name="ground from above: footprints, ZMP, CoP, CoM up to now",
             contents=["+ $origin/ground", "+ $origin/support/left", "+ $origin/support/right", "+ $origin/zmp/**",
                       "+ $origin/cop/**", "+ $origin/planned/com_ground", "+ $origin/simulated/com_ground"],
-            overrides={f"/world/{path}": rr.Points3D.from_fields(radii=[radius]) for path, radius in TRAIL_RADII.items()},
+            overrides={f"/world/{path}": rr.Points3D.from_fields(radii=[radius])
+                       for path, radius in TRAIL_RADII.items()},
             eye_controls=above, line_grid=False,
             time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                              end=rrb.TimeRangeBoundary.cursor_relative()))

@@ -41,14 +41,16 @@ def log_terrain(rec, meta: dict, robot) -> None:
         return
     L, W = robot.sole_length, robot.sole_width
     centers = [[f["x"], f["y"], f.get("z", 0.0) + FOOTSTEP_THICKNESS] for f in steps]
-    rec.log("world/footsteps", rr.Boxes3D(centers=centers, half_sizes=[[L / 2, W / 2, FOOTSTEP_THICKNESS / 2]] * len(steps),
+    half = [[L / 2, W / 2, FOOTSTEP_THICKNESS / 2]] * len(steps)
+    rec.log("world/footsteps", rr.Boxes3D(centers=centers, half_sizes=half,
                                           quaternions=[_yaw_quaternion(f.get("yaw", 0.0)) for f in steps],
                                           colors=[FOOT_COLORS.get(f["foot"], (90, 90, 90, 255)) for f in steps],
                                           labels=[f"{f['step']} {f['foot']}" if f["step"] else f"start {f['foot']}"
                                                   for f in steps]), static=True)
     heading = [[0.5 * L * np.cos(f.get("yaw", 0.0)), 0.5 * L * np.sin(f.get("yaw", 0.0)), 0.0] for f in steps]
     rec.log("world/footsteps/heading", rr.Arrows3D(origins=centers, vectors=heading,
-                                                   colors=[FOOT_COLORS.get(f["foot"], (90, 90, 90, 255)) for f in steps]),
+                                                   colors=[FOOT_COLORS.get(f["foot"], (90, 90, 90, 255))
+                                                           for f in steps]),
             static=True)
 
 

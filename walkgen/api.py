@@ -17,8 +17,7 @@ names its cause.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
-from typing import Callable
+from collections.abc import Callable, Mapping
 
 from walkgen.errors import ConfigError
 from walkgen.planner import Plan, WalkDescription, plan_walk

@@ -128,7 +128,8 @@ def add_robot_parser(sub) -> None:
     c = rsub.add_parser("check", help="load a robot (name or FILE.toml) and say whether it can stand and step",
                         description="Load a robot description and print its mass, leg length, soles, the standing "
                                     "centre of mass over the support polygon and the reach of a step. Exit 0: the "
-                                    "robot is usable; 2: a broken file (the missing key, frame, joint or file is named) "
+                                    "robot is usable; 2: a broken file (the missing key, frame, joint or file is "
+                                    "named) "
                                     "or a robot that cannot stand or take its default step.")
     c.add_argument("robot", help="a registered robot name or a robot file PATH.toml (see docs/robots.md)")
     c.set_defaults(func=cmd_robot_check)

@@ -43,7 +43,8 @@ class RobotCheck:
         rows = [("robot", f"{r.name} ({r.file or 'generated: ' + r.source})"), ("mass", f"{r.total_mass:.2f} kg")]
         if r.planned_joints:
             n = len(r.planned_joints) + len(r.posture_joints)
-            rows.append(("joints", f"{n}: {len(r.planned_joints)} planned, {len(r.posture_joints)} held at the posture"))
+            rows.append(("joints", f"{n}: {len(r.planned_joints)} planned, "
+                                    f"{len(r.posture_joints)} held at the posture"))
         rows.append(("leg length", f"{r.leg_reach:.3f} m (hip-knee-ankle, the shorter leg)"))
         for side in SIDES:
             p = np.round(self.soles[side], 3) + 0.0  # no "-0.000"
