@@ -58,3 +58,17 @@ def g1_plan(tmp_path_factory):
     out = tmp_path_factory.mktemp("g1")
     plan.write(out)
     return plan, out / "plan.csv"
+
+
+@pytest.fixture(scope="session")
+def ivp_divergence():
+    """The DivergenceError of the ivp planner on the default walk (computed once: it takes seconds).
+
+    Tests that use it are in the xdist group "ivp", so that one worker computes it once.
+    """
+    from walkgen.errors import DivergenceError
+    from walkgen.planner import WalkDescription, plan_walk
+
+    with pytest.raises(DivergenceError) as info:
+        plan_walk(WalkDescription(), "ivp")
+    return info.value

@@ -66,3 +66,18 @@ def random_state(robot, rng, spread: float = 0.3):
     model = robot.model
     q = pin.integrate(model, robot.q_neutral, rng.uniform(-spread, spread, model.nv))
     return q, rng.normal(size=model.nv), rng.normal(size=model.nv)
+
+
+# ---------------------------------------------------------------------- the command line
+def run_main(*args):
+    """``walkgen ARGS`` through its entry point, ``walkgen.cli.main``, in this process (a process of
+    its own re-imports Pinocchio each time): exit code and output, as ``subprocess.run`` gives them."""
+    import contextlib
+    import subprocess
+
+    from walkgen.cli import main
+
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        code = main([str(a) for a in args])
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())

@@ -7,18 +7,24 @@ import subprocess
 import sys
 
 import pytest
+from helpers import run_main
 
 from walkgen.planner.plan import PLANAR_REQUIRED
 
 
-def walkgen(*args, cwd=None):
+def walkgen_process(*args, cwd=None):
+    """The real command line, ``python -m walkgen.cli``, in a process of its own."""
     return subprocess.run([sys.executable, "-m", "walkgen.cli", *args], capture_output=True, text=True, cwd=cwd,
                           timeout=600)
 
 
+#: The other cases call the same entry point in this process (a process each re-imports Pinocchio).
+walkgen = run_main
+
+
 def test_plan_writes_csv_and_json(tmp_path):
     out = tmp_path / "out"
-    r = walkgen("plan", "--steps", "2", "-o", str(out))
+    r = walkgen_process("plan", "--steps", "2", "-o", str(out))
     assert r.returncode == 0, r.stderr
     header = (out / "plan.csv").read_text().splitlines()[0].split(",")
     assert tuple(header[: len(PLANAR_REQUIRED)]) == PLANAR_REQUIRED
@@ -73,7 +79,18 @@ def test_missing_config(tmp_path):
     _assert_user_error(walkgen("plan", str(tmp_path / "nope.toml"), "-o", str(out)), out, "does not exist")
 
 
-def test_ivp_divergence_exits_1_with_time_and_cause(tmp_path):
+@pytest.mark.xdist_group("ivp")
+def test_ivp_divergence_exits_1_with_time_and_cause(tmp_path, ivp_divergence, monkeypatch):
+    """The planner's answer on this walk is the session's ivp divergence (computed once, checked in
+    test_planner); here the command line asks for exactly that walk and reports it."""
+    import walkgen.planner as planner_api
+    from walkgen.planner import WalkDescription
+
+    def plan_walk(walk, method, progress=None):
+        assert (walk, method) == (WalkDescription(), "ivp")
+        raise ivp_divergence
+
+    monkeypatch.setattr(planner_api, "plan_walk", plan_walk)
     out = tmp_path / "o"
     r = walkgen("plan", "--method", "ivp", "-o", str(out))
     assert r.returncode == 1

@@ -166,11 +166,11 @@ def test_other_foot_first_swaps_left_and_right(default_plan):
 
 
 # ---------------------------------------------------------------------- ivp
-def test_ivp_agrees_with_bvp_while_standing_and_then_diverges(default_plan):
+@pytest.mark.xdist_group("ivp")
+def test_ivp_agrees_with_bvp_while_standing_and_then_diverges(default_plan, ivp_divergence):
     plan, _ = default_plan
-    with pytest.raises(DivergenceError) as info:
-        plan_walk(WalkDescription(), "ivp")
-    exc = info.value
+    exc = ivp_divergence
+    assert isinstance(exc, DivergenceError)
     # It runs away within the first step (single support 1.2 s - 1.8 s) because a leg straightens.
     assert 1.0 < exc.time < 1.9
     assert "leg" in exc.cause

@@ -183,19 +183,16 @@ def test_standing_with_the_zmp_inside_the_feet_stands(default_table):
     assert r.metrics["cop_rms_error_m"] < 2e-3
 
 
-def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path):
-    from walkgen.errors import DivergenceError
-    from walkgen.planner import WalkDescription, plan_walk
-
-    with pytest.raises(DivergenceError) as info:
-        plan_walk(WalkDescription(), "ivp")
-    csv_path = info.value.partial.write(tmp_path).csv
+@pytest.mark.xdist_group("ivp")
+def test_the_ivp_plan_up_to_its_divergence_falls(tmp_path, ivp_divergence):
+    partial = ivp_divergence.partial
+    csv_path = partial.write(tmp_path).csv
     r = validate_plan_file(csv_path)
     assert not r.walked
     # The cut plan ends with the hip running backwards off the feet: the trunk goes down. Which
     # of its two thresholds (height, pitch) trips first depends on the swing profile's details.
     assert r.fall_reason in ("trunk_too_low", "trunk_pitched_over")
-    assert r.fall_time > info.value.partial.t[-1] - 0.5
+    assert r.fall_time > partial.t[-1] - 0.5
 
 
 # ---------------------------------------------------------------------- the feed-forward
