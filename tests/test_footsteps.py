@@ -19,6 +19,9 @@ from walkgen.planner.evaluate import evaluate
 from walkgen.planner.plan import read_plan_csv
 from walkgen.planner.terrain import EDGE_CLEARANCE, Box, polygon_distance
 
+#: The examples are planned and replayed once per worker: on one worker, once (pytest-xdist).
+pytestmark = pytest.mark.xdist_group("footsteps")
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "walks"
 NAMES = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
 

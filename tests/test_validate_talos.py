@@ -33,6 +33,9 @@ from walkgen.validation import (
 from walkgen.validation.reference import build_reference, split_ground_reaction
 from walkgen.validation.robots import replay_robot, replay_robot_for
 
+#: Talos' replay and reference are module fixtures: on one worker, computed once (pytest-xdist).
+pytestmark = pytest.mark.xdist_group("validate_talos")
+
 GRAVITY = 9.81
 
 

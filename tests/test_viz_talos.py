@@ -134,6 +134,7 @@ def _urdf_mesh_links():
 
 
 # ---------------------------------------------------------------------- the recording
+@pytest.mark.xdist_group("talos_recording")
 def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_talos_plan, talos_recording):
     from walkgen.viz.recording3d import (
         SPATIAL_ENTITIES,
@@ -174,6 +175,7 @@ def test_talos_recording_has_the_meshes_and_one_sample_per_plan_sample(short_tal
     assert not rrd.under("/plots/joint_angles/arm_left_1_joint")
 
 
+@pytest.mark.xdist_group("talos_recording")
 def test_meshes_sit_in_the_frames_the_transforms_place(talos_recording):
     """Each mesh's CoordinateFrame is a frame that a transform places in the world."""
     from walkgen.viz.meshes import WORLD_FRAME
@@ -193,6 +195,7 @@ def test_meshes_sit_in_the_frames_the_transforms_place(talos_recording):
             assert frame in frames, f"{entity} is in frame {frame!r}, which nothing places"
 
 
+@pytest.mark.xdist_group("talos_recording")
 def test_link_transforms_are_the_plans_forward_kinematics(short_talos_plan, talos_recording):
     """The soles' logged placements equal Pinocchio's sole frames, and rest on the ground in contact."""
     _, plan_csv = short_talos_plan
@@ -221,6 +224,7 @@ def test_link_transforms_are_the_plans_forward_kinematics(short_talos_plan, talo
     assert np.max(np.abs(base - q[:, :3])) < FLOAT32
 
 
+@pytest.mark.xdist_group("talos_recording")
 def test_support_areas_turn_with_the_foot_and_cover_the_sole(short_talos_plan, talos_recording):
     _, plan_csv = short_talos_plan
     _, rrd = talos_recording
@@ -236,6 +240,7 @@ def test_support_areas_turn_with_the_foot_and_cover_the_sole(short_talos_plan, t
         assert np.max(np.abs(centers[:, :2] - sole[idx, :2])) < 1e-6
 
 
+@pytest.mark.xdist_group("talos_recording")
 def test_simulated_robot_is_a_translucent_copy(talos_recording):
     from walkgen.viz.recording3d import SIMULATED_TINT
 
@@ -251,6 +256,7 @@ def test_simulated_robot_is_a_translucent_copy(talos_recording):
     assert int.from_bytes(bytes(SIMULATED_TINT), "big") not in colours, "the planned robot keeps the URDF colours"
 
 
+@pytest.mark.xdist_group("talos_recording")
 def test_summary_names_the_robot_and_skips_per_joint_tables(talos_recording):
     _, rrd = talos_recording
     text = rrd.static["/summary"]["TextDocument:text"][0]
@@ -428,6 +434,7 @@ def test_talos_fig7_is_cropped_to_the_walk_and_its_legend_is_off_the_robot(short
     check_fig7_layout(fig)
 
 
+@pytest.mark.xdist_group("talos_recording")
 def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_validation, talos_recording):
     from viz_checks import check_markers_explained, check_plot_views, check_torque_colors, read_series
 
