@@ -89,8 +89,18 @@ def _png(path):
     width, height = struct.unpack(">II", raw[16:24])
     pixels = matplotlib.image.imread(path)
     assert pixels.shape[:2] == (height, width)
-    distinct = len(np.unique(pixels.reshape(-1, pixels.shape[2]), axis=0))
-    return width, height, distinct, pixels
+    return width, height, _distinct_values(pixels), pixels
+
+
+def _distinct_values(pixels):
+    """How many distinct pixel values (rows of channels) an image has. An 8-bit PNG's channels are
+    k/255: packed into one integer per pixel they sort ~10x faster than np.unique(axis=0) on rows."""
+    flat = pixels.reshape(-1, pixels.shape[2])
+    levels = np.round(flat * 255)
+    if flat.shape[1] > 4 or not np.array_equal((levels / 255).astype(flat.dtype), flat):
+        return len(np.unique(flat, axis=0))  # not 8-bit: row by row
+    packed = levels.astype(np.uint32) @ (np.uint32(1) << np.arange(0, 8 * flat.shape[1], 8, dtype=np.uint32))
+    return len(np.unique(packed))
 
 
 def _plan_times_ns(plan_csv):
