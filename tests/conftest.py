@@ -8,6 +8,11 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One BLAS thread per xdist worker: the workers already fill the cores, and OpenBLAS threads
+    # spinning against the other worker made numpy-heavy tests (ivp, preview) 5-20x slower.
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 
 def _plan(tmp_path_factory, name: str, **walk):
