@@ -81,3 +81,17 @@ def run_main(*args):
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
         code = main([str(a) for a in args])
     return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+def run_script_main(script: Path, *args):
+    """``python SCRIPT ARGS`` through the script's ``main(argv)``, in this process and the current
+    directory: exit code and output, as ``subprocess.run`` gives them."""
+    import contextlib
+    import runpy
+    import subprocess
+
+    main = runpy.run_path(str(script), run_name=Path(script).stem)["main"]
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        code = main([str(a) for a in args])
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())

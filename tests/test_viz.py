@@ -312,12 +312,22 @@ def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path):
     assert not list(out.glob(".*.tmp"))
 
 
-def test_main_job_bad_input_exits_2_without_traceback(tmp_path):
-    proc = _run_demo("--steps", "1", "-o", "out", cwd=tmp_path)
+def _run_demo_here(*args, cwd, monkeypatch):
+    """The main job through its ``main(argv)`` in this process (the real process is run above)."""
+    from pathlib import Path
+
+    from helpers import run_script_main
+
+    monkeypatch.chdir(cwd)
+    return run_script_main(Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py", *args)
+
+
+def test_main_job_bad_input_exits_2_without_traceback(tmp_path, monkeypatch):
+    proc = _run_demo_here("--steps", "1", "-o", "out", cwd=tmp_path, monkeypatch=monkeypatch)
     assert proc.returncode == 2
     assert "steps" in proc.stderr and "Traceback" not in proc.stderr
     (tmp_path / "walk.toml").write_text("stride = 1\n")
-    proc = _run_demo("walk.toml", cwd=tmp_path)
+    proc = _run_demo_here("walk.toml", cwd=tmp_path, monkeypatch=monkeypatch)
     assert proc.returncode == 2 and "stride" in proc.stderr and "Traceback" not in proc.stderr
 
 

@@ -371,17 +371,17 @@ def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validat
         assert pixel_size(name, True, planar=False)[1] > pixel_size(name, True)[1]
 
 
-def test_main_job_with_talos(tmp_path):
-    """scripts/plan_and_validate.py --robot talos: plan, replay, figures and recording of a 3D walk."""
-    import os
-    import subprocess
-    import sys
+def test_main_job_with_talos(tmp_path, monkeypatch):
+    """scripts/plan_and_validate.py --robot talos: plan, replay, figures and recording of a 3D walk.
+
+    Through the script's main(argv) in this process; test_viz runs the script in a process of its own."""
     from pathlib import Path
 
+    from helpers import run_script_main
+
     script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
-    env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
-    proc = subprocess.run([sys.executable, str(script), "--robot", "talos", "--steps", "2", "-o", "out"],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    monkeypatch.chdir(tmp_path)
+    proc = run_script_main(script, "--robot", "talos", "--steps", "2", "-o", "out")
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = tmp_path / "out"
     for name in ("plan.csv", "validation.json", "sim.csv", "walk.rrd", "fig4_desired_zmp.png",
