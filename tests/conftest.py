@@ -8,6 +8,11 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One BLAS thread per xdist worker: the workers already fill the cores, and OpenBLAS threads
+    # spinning against the other worker made numpy-heavy tests (ivp, preview) 5-20x slower.
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 
 def _plan(tmp_path_factory, name: str, **walk):
@@ -58,3 +63,17 @@ def g1_plan(tmp_path_factory):
     out = tmp_path_factory.mktemp("g1")
     plan.write(out)
     return plan, out / "plan.csv"
+
+
+@pytest.fixture(scope="session")
+def ivp_divergence():
+    """The DivergenceError of the ivp planner on the default walk (computed once: it takes seconds).
+
+    Tests that use it are in the xdist group "ivp", so that one worker computes it once.
+    """
+    from walkgen.errors import DivergenceError
+    from walkgen.planner import WalkDescription, plan_walk
+
+    with pytest.raises(DivergenceError) as info:
+        plan_walk(WalkDescription(), "ivp")
+    return info.value
