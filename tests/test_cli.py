@@ -80,17 +80,8 @@ def test_missing_config(tmp_path):
 
 
 @pytest.mark.xdist_group("ivp")
-def test_ivp_divergence_exits_1_with_time_and_cause(tmp_path, ivp_divergence, monkeypatch):
-    """The planner's answer on this walk is the session's ivp divergence (computed once, checked in
-    test_planner); here the command line asks for exactly that walk and reports it."""
-    import walkgen.planner as planner_api
-    from walkgen.planner import WalkDescription
-
-    def plan_walk(walk, method, progress=None):
-        assert (walk, method) == (WalkDescription(), "ivp")
-        raise ivp_divergence
-
-    monkeypatch.setattr(planner_api, "plan_walk", plan_walk)
+def test_ivp_divergence_exits_1_with_time_and_cause(tmp_path):
+    """The command line runs the real forward integration (no stand-in) and reports its runaway."""
     out = tmp_path / "o"
     r = walkgen("plan", "--method", "ivp", "-o", str(out))
     assert r.returncode == 1
