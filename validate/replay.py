@@ -58,6 +58,7 @@ import numpy as np
 from walkgen.models.mjcf import LEG_JOINTS
 from walkgen.models.pinocchio_model import PLANAR_COORDINATES
 from walkgen.validation.options import ReplayOptions
+from walkgen.validation.perturbations import apply_pushes
 from walkgen.validation.reference import ReplayReference
 from walkgen.validation.robots import SIDE_ORDER, ReplayRobot
 
@@ -224,10 +225,12 @@ class _ContactMeter:
         return fz, fx, moment, touching, intruder
 
 
-def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None) -> SimTrace:
+def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None, pushes=()) -> SimTrace:
     """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period).
 
     ``mj_model`` is the model ``ref.robot`` built (:meth:`~walkgen.validation.robots.ReplayRobot.load_model`).
+    ``pushes``: :class:`~walkgen.validation.perturbations.Push` forces applied through ``xfrc_applied``
+    at the steps whose start time lies in their window (none: the nominal loop).
     """
     import mujoco
 
@@ -285,6 +288,8 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             i = k * substeps + j
             d.ctrl[act] = ctrl[i]
             t_step = d.time
+            if pushes:
+                apply_pushes(d, pushes, t_step)
             mujoco.mj_step(m, d)
             # mj_step's forward pass ran at the state of t_step: its contacts and forces belong there.
             fz, fx, mom, touching, intruder = meter.measure(d)

@@ -98,6 +98,32 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0 if result.walked else 1
 
 
+# ---------------------------------------------------------------------- sweep
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from walkgen.validation.sweep import FIGURE_FILE, ROBUSTNESS_FILE, TRIALS_FILE, load_sweep, run_sweep
+
+    if args.jobs is not None and args.jobs < 1:
+        from walkgen.errors import ConfigError
+
+        raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
+    sweep = load_sweep(args.sweep)
+    out = check_output_dir(args.output)
+    result = run_sweep(sweep, out, jobs=args.jobs, max_trials=args.max_trials, show_progress=not args.quiet)
+    print(f"{result['done']} trials run, {result['skipped']} already in {out / TRIALS_FILE}, "
+          f"{result['remaining']} left")
+    for label, plan in result["robustness"]["plans"].items():
+        for direction, phases in plan["largest_push"].items():
+            for phase, r in phases.items():
+                s = r["largest_survived_Ns"]
+                more = " (no fall on the grid)" if r["no_fall_on_grid"] else f", first fall {r['first_fall_Ns']:g} N s"
+                print(f"  {label}: largest push survived {direction}, {phase}: "
+                      f"{'none' if s is None else f'{s:g} N s'}{more}")
+    print(f"wrote {out / TRIALS_FILE}, {out / ROBUSTNESS_FILE} and {out / FIGURE_FILE}")
+    if result["remaining"]:
+        print(f"{result['remaining']} trials not run yet: run the same command again to resume")
+    return 0
+
+
 # ---------------------------------------------------------------------- view
 def cmd_view(args: argparse.Namespace) -> int:
     from walkgen.viz.recording import record_plan
@@ -170,6 +196,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("sweep", help="replay plans over a grid of perturbations (pushes, model errors, friction)",
+                       description="Replay every (plan, perturbation) trial of a sweep file in MuJoCo, in separate "
+                                   "processes; append each result to DIR/trials.jsonl (an interrupted sweep "
+                                   "resumes, skipping the trials there); write DIR/robustness.json and "
+                                   "DIR/robustness.png. Exit 0: the sweep ran; 2: a bad sweep file (nothing run).")
+    p.add_argument("sweep", help="sweep file (TOML; see walkgen.validation.sweep)")
+    p.add_argument("-o", "--output", default="sweep", help="output folder (default: sweep)")
+    p.add_argument("--jobs", type=int, default=None, help="processes at a time (default: every core)")
+    p.add_argument("--max-trials", type=int, default=None, help="run at most this many new trials, then stop")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("view", help="write (or show) a Rerun recording of a plan")
     p.add_argument("plan", help="plan.csv")

@@ -1,0 +1,194 @@
+"""Robustness sweeps: perturbations with their physical effect, sweep files, the runner (resume,
+determinism), the largest push survived. Real MuJoCo replays of a short (2-step) paper walk."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from walkgen.cli import main
+from walkgen.errors import ConfigError
+from walkgen.validation.perturbations import Perturbation, apply_pushes, apply_to_model, base_body, pushes_for
+from walkgen.validation.sweep import largest_survived, load_sweep, read_trials
+
+
+@pytest.fixture(scope="module")
+def short_plan(tmp_path_factory):
+    from walkgen.planner import WalkDescription, plan_walk
+
+    out = tmp_path_factory.mktemp("short")
+    plan_walk(WalkDescription(steps=2), "bvp").write(out)
+    return out / "plan.csv"
+
+
+@pytest.fixture(scope="module")
+def replay_model(short_plan):
+    """(table, replay robot, MuJoCo model) of the short walk, as the replay builds them."""
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation import ReplayOptions
+    from walkgen.validation.robots import replay_robot_for
+
+    table = read_plan_csv(short_plan)
+    rr = replay_robot_for(table)
+    opts = ReplayOptions().resolved(rr.robot)
+    return table, rr, lambda: rr.load_model(opts.contact, timestep=0.001, armature=opts.armature)
+
+
+def _sweep_file(tmp_path, plan, body: str) -> str:
+    path = tmp_path / "sweep.toml"
+    path.write_text(f'seed = 0\nplans = ["{plan}"]\n' + body)
+    return str(path)
+
+
+# ---------------------------------------------------------------------- perturbations
+def test_push_changes_momentum_by_the_impulse(replay_model):
+    """Free-floating, no gravity, no contact: the loop's push changes the centre-of-mass velocity
+    by impulse / total mass, along its direction, over its window only."""
+    table, rr, load = replay_model
+    m = load()
+    m.opt.gravity[:] = 0.0
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    push = Perturbation.make("push", impulse=6.0, direction="backward")
+    pushes = pushes_for(m, [push], table.meta)
+    (p,) = pushes
+    assert p.body == base_body(m) and m.body(p.body).name == "trunk"
+    assert p.t1 - p.t0 == pytest.approx(0.1)
+    d = mujoco.MjData(m)
+    d.time = p.t0 - 0.05
+    mujoco.mj_forward(m, d)
+    mujoco.mj_subtreeVel(m, d)  # centre-of-mass velocities (not part of mj_forward)
+    v0 = d.subtree_linvel[0].copy()
+    while d.time < p.t1 + 0.05:
+        apply_pushes(d, pushes, d.time)
+        mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)
+    mujoco.mj_subtreeVel(m, d)
+    dv = d.subtree_linvel[0] - v0
+    total = mujoco.mj_getTotalmass(m)
+    assert dv[0] == pytest.approx(-6.0 / total, rel=1e-3)
+    assert abs(dv[2]) < 0.01 * abs(dv[0])  # the joints' armature couples the axes a little
+
+
+def test_push_times_come_from_the_plan_phases(replay_model):
+    table, _, load = replay_model
+    m = load()
+    single = next(ph for ph in table.meta["phases"] if ph["kind"] == "single" and ph["step"] == 1)
+    mid = pushes_for(m, [Perturbation.make("push", impulse=1, direction="forward", step=1)], table.meta)[0]
+    assert 0.5 * (mid.t0 + mid.t1) == pytest.approx(0.5 * (single["t0"] + single["t1"]))
+    ds = pushes_for(m, [Perturbation.make("push", impulse=1, direction="forward", phase="start_double_support")],
+                    table.meta)[0]
+    assert ds.t0 == pytest.approx(single["t1"])
+    with pytest.raises(ConfigError, match="footsteps are 1, 2"):
+        pushes_for(m, [Perturbation.make("push", impulse=1, direction="forward", step=7)], table.meta)
+
+
+def test_model_errors_change_the_model_only(replay_model):
+    _, rr, load = replay_model
+    nominal, m = load(), load()
+    trunk = base_body(m)
+    apply_to_model(m, [Perturbation.make("mass", group="trunk", scale=1.2),
+                       Perturbation.make("mass", group="legs", scale=0.9),
+                       Perturbation.make("com_offset", x=0.02),
+                       Perturbation.make("friction", mu=0.4),
+                       Perturbation.make("joint_friction", torque=0.5)], rr)
+    trunk_mass = nominal.body_mass[trunk]
+    legs_mass = mujoco.mj_getTotalmass(nominal) - trunk_mass
+    assert mujoco.mj_getTotalmass(m) == pytest.approx(1.2 * trunk_mass + 0.9 * legs_mass)
+    np.testing.assert_allclose(m.body_inertia[trunk], 1.2 * nominal.body_inertia[trunk])
+    assert m.body_ipos[trunk][0] == pytest.approx(nominal.body_ipos[trunk][0] + 0.02)
+    assert np.all(m.geom_friction[:, 0] == 0.4)
+    assert np.all(m.dof_frictionloss[rr.actuated_dofs(m)] == 0.5)
+    with pytest.raises(ConfigError, match="no effort limit"):
+        apply_to_model(load(), [Perturbation.make("torque_limit")], rr)
+
+
+def test_a_big_push_fells_the_paper_biped_and_none_walks(short_plan):
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation import validate_plan_table
+
+    table = read_plan_csv(short_plan)
+    nominal = validate_plan_table(table)
+    assert nominal.followed_plan
+    pushed = validate_plan_table(table, perturbations=[Perturbation.make("push", impulse=40, direction="backward")])
+    assert not pushed.walked and pushed.fall_reason in ("trunk_pitched_over", "link_touched_ground")
+    assert pushed.options["perturbations"][0]["impulse"] == 40
+
+
+def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
+    r = largest_survived([(0, False), (4, False), (8, True), (12, False), (16, True)])
+    assert r["largest_survived_Ns"] == 4 and r["first_fall_Ns"] == 8 and r["survived_above_first_fall_Ns"] == [12]
+    assert largest_survived([(0, False), (5, False)])["no_fall_on_grid"]
+    assert largest_survived([(2, True)])["largest_survived_Ns"] is None
+
+
+# ---------------------------------------------------------------------- bad sweep files
+@pytest.mark.parametrize("body, cause", [
+    ("[[shove]]\nimpulse = 1\n", "unknown key 'shove'"),
+    ("[[push]]\nimpulse = 1\ndirection = 'forward'\nangle = 3\n", "no parameter 'angle'"),
+    ("[[push]]\nimpulse = 1\ndirection = 'up'\n", "direction must be one of forward, backward, left, right"),
+    ("[[push]]\nimpulse = [1, -2]\ndirection = 'forward'\n", "impulse must be >= 0"),
+    ("[[push]]\nimpulse = 1\ndirection = 'left'\n", "planar robot"),
+    ("[[friction]]\nmu = -0.5\n", "mu must be > 0"),
+    ("[[mass]]\ngroup = 'trunk'\nscale = 0\n", "scale must be > 0"),
+    ("[[mass]]\ngroup = 'arms'\nscale = 1.1\n", "group must be one of trunk, legs"),
+    ("[[mass]]\nscale = 1.1\n", "needs 'group'"),
+])
+def test_bad_sweep_files_exit_2_before_any_trial(tmp_path, short_plan, capsys, body, cause):
+    sweep = _sweep_file(tmp_path, short_plan, body)
+    assert main(["sweep", sweep, "-o", str(tmp_path / "out"), "-q"]) == 2
+    assert cause in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_plan_that_does_not_exist_exits_2(tmp_path, capsys):
+    sweep = _sweep_file(tmp_path, tmp_path / "nowhere" / "plan.csv", "")
+    assert main(["sweep", sweep, "-o", str(tmp_path / "out"), "-q"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["sweep", str(tmp_path / "missing.toml"), "-q"]) == 2
+
+
+# ---------------------------------------------------------------------- running, resuming
+SMALL = "[[push]]\nimpulse = [0, 40]\ndirection = 'backward'\n"
+
+
+def _records(out):
+    return sorted(({k: v for k, v in r.items() if k != "wall_s"} for r in read_trials(out)), key=lambda r: r["id"])
+
+
+def test_small_sweep_resumes_and_is_deterministic(tmp_path, short_plan, capsys):
+    sweep = _sweep_file(tmp_path, short_plan, SMALL)
+    assert len(load_sweep(sweep).trials) == 3  # nominal + 2 pushes
+    part = tmp_path / "part"
+    assert main(["sweep", sweep, "-o", str(part), "--jobs", "2", "--max-trials", "1", "-q"]) == 0
+    assert "2 trials not run yet" in capsys.readouterr().out
+    first = read_trials(part)
+    assert len(first) == 1
+    with (part / "trials.jsonl").open("a") as f:  # an interruption in the middle of a line
+        f.write('{"id": "cut sh')
+    assert main(["sweep", sweep, "-o", str(part), "--jobs", "2", "-q"]) == 0
+    assert "2 trials run, 1 already in" in capsys.readouterr().out
+    records = read_trials(part)
+    assert len(records) == 3 and records[0] == first[0]  # the finished trial was not redone
+    assert len({r["id"] for r in records}) == 3
+
+    by_class = {(r["class"], (r["perturbation"] or {}).get("impulse")): r for r in records}
+    assert by_class[("nominal", None)]["verdict"] == "walked"
+    assert by_class[("push", 40.0)]["verdict"] == "fell"
+    assert by_class[("push", 0.0)]["walked"]
+    for r in records:
+        assert r["plan_sha256"] and "cop_rms_error_m" in r and "final_base_error_m" in r
+
+    summary = json.loads((part / "robustness.json").read_text())
+    (plan,) = summary["plans"].values()
+    push = plan["largest_push"]["backward"]["mid_single_support, step 1"]
+    assert push["largest_survived_Ns"] == 0 and push["first_fall_Ns"] == 40
+    assert plan["pass_rate"]["push"]["pass_rate"] == 0.5 and plan["pass_rate"]["nominal"]["pass_rate"] == 1.0
+    assert (part / "robustness.png").stat().st_size > 0
+
+    fresh = tmp_path / "fresh"  # the same sweep at once, in one process: the same records
+    assert main(["sweep", sweep, "-o", str(fresh), "--jobs", "1", "-q"]) == 0
+    assert _records(fresh) == _records(part)
+    assert json.loads((fresh / "robustness.json").read_text())["plans"] == summary["plans"]

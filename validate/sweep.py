@@ -1,0 +1,338 @@
+"""Robustness sweeps: replay plans over a grid of perturbations, trial by trial, resumably.
+
+A sweep file (TOML)::
+
+    seed = 0                                  # recorded with every trial
+    plans = ["bvp/plan.csv", "preview/plan.csv"]   # relative to the sweep file
+
+    [[push]]                                  # one table per grid; a list is an axis of the grid
+    impulse = [0, 2, 4, 6, 8]                 # [N s]
+    direction = ["forward", "backward"]
+    phase = ["mid_single_support", "start_double_support"]
+    step = 1
+
+    [[mass]]
+    group = ["trunk", "legs"]
+    scale = [0.9, 1.1]
+
+    [[friction]]
+    mu = [0.3, 0.6]
+
+The tables are the perturbation kinds of :mod:`walkgen.validation.perturbations`; every plan also
+gets one nominal trial (no perturbation). Everything is checked before any trial runs
+(:func:`load_sweep`): an unknown key or kind, a value out of range, a plan that does not exist,
+a sideways push on a planar robot, a push at a footstep the plan does not have: :class:`ConfigError`.
+
+Each trial has a stable id (a hash of the plan's SHA-256, the perturbation and the seed). The
+runner (:func:`run_sweep`) replays the trials not yet in ``DIR/trials.jsonl`` in separate
+processes and appends each result as one JSON line as it finishes; an interrupted sweep resumes
+from that file. A replay is deterministic (MuJoCo on one thread, no random draw), so a trial
+gives the same record every time, except its ``wall_s``; the seed is recorded for perturbations
+drawn at random, of which there are none yet.
+
+:func:`robustness` then finds, per plan, direction and phase, the largest push survived: the
+largest impulse of the grid *below the first fall* (falls are not monotonic in the impulse, so a
+bisection bound can overstate it), and the pass rate (did not fall) per perturbation class.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from walkgen.errors import ConfigError, WalkgenError
+from walkgen.planner.walk import tomllib
+from walkgen.validation.perturbations import KINDS, Perturbation
+
+TRIALS_FILE = "trials.jsonl"
+ROBUSTNESS_FILE = "robustness.json"
+FIGURE_FILE = "robustness.png"
+TOP_KEYS = ("seed", "plans", *KINDS)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One replay of the sweep: a plan and a perturbation (None: nominal)."""
+
+    id: str
+    plan: str  #: path of the plan.csv
+    plan_label: str  #: as the sweep file names it
+    plan_sha256: str
+    perturbation: Perturbation | None
+    seed: int
+
+    @property
+    def kind(self) -> str:
+        return "nominal" if self.perturbation is None else self.perturbation.kind
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A checked sweep file: its plans and its trials, in the file's order."""
+
+    path: Path
+    seed: int
+    plans: dict  #: label -> (path, sha256)
+    trials: tuple
+
+
+def trial_id(plan_sha256: str, perturbation: Perturbation | None, seed: int) -> str:
+    text = json.dumps([plan_sha256, None if perturbation is None else perturbation.to_dict(), seed], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def grid(kind: str, table: dict) -> list[Perturbation]:
+    """Every perturbation of one grid table: the Cartesian product of its list values."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"sweep: [[{kind}]] must be a table of parameters")
+    keys = list(table)
+    axes = [v if isinstance(v, list) else [v] for v in table.values()]
+    for key, axis in zip(keys, axes):
+        if not axis:
+            raise ConfigError(f"sweep: [[{kind}]] {key} is an empty list")
+    return [Perturbation.make(kind, **dict(zip(keys, combo))) for combo in itertools.product(*axes)]
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read and check a sweep file (module docstring); nothing is replayed."""
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.robots import replay_robot_for
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"sweep file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"sweep file {str(path)!r} cannot be read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - set(TOP_KEYS))
+    if unknown:
+        raise ConfigError(f"sweep file {str(path)!r}: unknown key {', '.join(map(repr, unknown))}; the keys are "
+                          f"seed, plans and the perturbations {', '.join(KINDS)}")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"sweep file {str(path)!r}: seed must be a non-negative whole number, got {seed!r}")
+    plans = data.get("plans")
+    if isinstance(plans, str):
+        plans = [plans]
+    if not plans or not isinstance(plans, list) or not all(isinstance(p, str) for p in plans):
+        raise ConfigError(f"sweep file {str(path)!r}: plans must be a list of plan.csv paths")
+    perturbations = []
+    for kind in KINDS:
+        tables = data.get(kind, [])
+        for table in tables if isinstance(tables, list) else [tables]:
+            perturbations.extend(grid(kind, table))
+    loaded = {}
+    trials = []
+    for label in plans:
+        p = Path(label) if Path(label).is_absolute() else path.parent / label
+        if not p.is_file():
+            raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} does not exist ({str(p)!r})")
+        try:
+            table = read_plan_csv(p)
+            rr = replay_robot_for(table)
+        except WalkgenError as exc:
+            raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} cannot be replayed: {exc}") from None
+        for pert in perturbations:
+            try:
+                pert.check_for(rr.planar, table.meta)
+            except ConfigError as exc:
+                raise ConfigError(f"sweep file {str(path)!r}, plan {label!r}: {exc}") from None
+        if label in loaded:
+            raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} is listed twice")
+        loaded[label] = (str(p), table.sha256)
+        for pert in (None, *perturbations):
+            trials.append(Trial(trial_id(table.sha256, pert, seed), str(p), label, table.sha256, pert, seed))
+    return Sweep(path, seed, loaded, tuple(trials))
+
+
+# ---------------------------------------------------------------------- one trial
+def run_trial(trial: Trial) -> dict:
+    """Replay one trial; its record (one line of trials.jsonl)."""
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.api import validate_plan_table
+
+    start = time.perf_counter()
+    record = {"id": trial.id, "plan": trial.plan_label, "plan_sha256": trial.plan_sha256, "seed": trial.seed,
+              "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict()}
+    try:
+        result = validate_plan_table(read_plan_csv(trial.plan),
+                                     perturbations=() if trial.perturbation is None else (trial.perturbation,))
+    except WalkgenError as exc:
+        return {**record, "verdict": "error", "error": str(exc), "wall_s": time.perf_counter() - start}
+    m = result.metrics
+    cop = {k: m[k] for k in ("cop_rms_error_m", "cop_x_rms_error_m", "cop_y_rms_error_m") if k in m}
+    verdict = "fell" if not result.walked else ("walked" if result.followed_plan else "off the plan")
+    return {**record, "verdict": verdict, "walked": result.walked, "followed_plan": result.followed_plan,
+            "fall": None if result.walked else {"time_s": result.fall_time, "reason": result.fall_reason,
+                                                "message": result.fall_message},
+            "tracking_issue": result.tracking_issue if result.walked else None,
+            **cop, "final_base_error_m": m["final_base_error_m"], "wall_s": time.perf_counter() - start}
+
+
+# ---------------------------------------------------------------------- the results file
+def read_trials(out_dir: str | os.PathLike) -> list[dict]:
+    """The records of ``DIR/trials.jsonl``; a last line cut short by an interruption is dropped
+    (and removed from the file, so that appending goes on cleanly)."""
+    path = Path(out_dir) / TRIALS_FILE
+    if not path.exists():
+        return []
+    text = path.read_text()
+    records, good = [], []
+    for line in text.splitlines(keepends=True):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if not line.endswith("\n") or not isinstance(rec, dict) or "id" not in rec:
+            continue
+        records.append(rec)
+        good.append(line)
+    if "".join(good) != text:
+        from walkgen.atomic import write_text
+
+        write_text(path, "".join(good))
+    return records
+
+
+def _pool(jobs: int, ray_address=None):
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=jobs)
+
+
+def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None, max_trials: int | None = None,
+              show_progress: bool = True) -> dict:
+    """Run the trials of ``sweep`` not yet in ``DIR/trials.jsonl`` (at most ``max_trials`` of them),
+    ``jobs`` processes at a time (default: every core), appending each record as it finishes; then
+    write robustness.json and robustness.png from every record of this sweep. Returns
+    ``{"done": n run now, "skipped": n already there, "remaining": n, "robustness": ...}``."""
+    from concurrent.futures import as_completed
+
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    done = {r["id"] for r in read_trials(out)}
+    pending = [t for t in sweep.trials if t.id not in done]
+    skipped = len(sweep.trials) - len(pending)
+    if max_trials is not None:
+        pending = pending[:max_trials]
+    jobs = jobs or os.cpu_count() or 1
+    passed = 0
+    bar = tqdm(total=len(pending), desc="trials", unit="trial", disable=not show_progress, dynamic_ncols=True)
+    with (out / TRIALS_FILE).open("a") as f, _pool(min(jobs, max(1, len(pending)))) as pool:
+        futures = [pool.submit(run_trial, t) for t in pending]
+        for n, fut in enumerate(as_completed(futures), start=1):
+            rec = fut.result()
+            f.write(json.dumps(rec, sort_keys=True) + "\n")
+            f.flush()
+            passed += rec.get("walked", False)
+            bar.update(1)
+            bar.set_postfix_str(f"pass rate {passed / n:.0%}")
+    bar.close()
+    ids = {t.id for t in sweep.trials}
+    records = [r for r in read_trials(out) if r["id"] in ids]
+    remaining = len(ids - {r["id"] for r in records})
+    summary = robustness(sweep, records)
+    from walkgen.atomic import write_json
+
+    write_json(out / ROBUSTNESS_FILE, summary)
+    plot_robustness(summary, out / FIGURE_FILE)
+    return {"done": len(pending), "skipped": skipped, "remaining": remaining, "robustness": summary}
+
+
+# ---------------------------------------------------------------------- analysis
+def largest_survived(impulses_fell: list[tuple[float, bool]]) -> dict:
+    """Largest impulse below the first fall on a grid of (impulse, fell) pairs."""
+    grid_ = sorted(impulses_fell)
+    largest, first_fall = None, None
+    for impulse, fell in grid_:
+        if fell:
+            first_fall = impulse
+            break
+        largest = impulse
+    survived_above = [i for i, fell in grid_ if not fell and first_fall is not None and i > first_fall]
+    return {"largest_survived_Ns": largest, "first_fall_Ns": first_fall, "no_fall_on_grid": first_fall is None,
+            "survived_above_first_fall_Ns": survived_above, "grid_Ns": [i for i, _ in grid_]}
+
+
+def robustness(sweep: Sweep, records: list[dict]) -> dict:
+    """robustness.json: per plan, the largest push survived per direction and phase, and the pass
+    rate per perturbation class, from the records (``trials.jsonl``) of this sweep's trials."""
+    by_id = {r["id"]: r for r in records}
+    plans = {}
+    for label, (path, sha) in sweep.plans.items():
+        trials = [(t, by_id[t.id]) for t in sweep.trials if t.plan_label == label and t.id in by_id]
+        classes: dict = {}
+        pushes: dict = {}
+        for t, r in trials:
+            c = classes.setdefault(t.kind, {"trials": 0, "walked": 0, "followed_plan": 0, "fell": 0, "errors": 0})
+            c["trials"] += 1
+            c["walked"] += bool(r.get("walked"))
+            c["followed_plan"] += bool(r.get("followed_plan"))
+            c["fell"] += r["verdict"] == "fell"
+            c["errors"] += r["verdict"] == "error"
+            if t.kind == "push" and r["verdict"] != "error":
+                a = t.perturbation.params
+                key = (a["direction"], f"{a['phase']}, step {a['step']}", a["duration"])
+                pushes.setdefault(key, []).append((a["impulse"], r["verdict"] == "fell"))
+        for c in classes.values():
+            c["pass_rate"] = c["walked"] / c["trials"]
+        largest: dict = {}
+        for (direction, phase, duration), pairs in sorted(pushes.items()):
+            largest.setdefault(direction, {})[phase] = {**largest_survived(pairs), "duration_s": duration}
+        plans[label] = {"path": path, "sha256": sha, "trials": len(trials), "largest_push": largest,
+                        "pass_rate": dict(sorted(classes.items()))}
+    return {"sweep": str(sweep.path), "seed": sweep.seed, "trials": len(sweep.trials),
+            "trials_done": sum(p["trials"] for p in plans.values()), "plans": plans}
+
+
+def plot_robustness(summary: dict, path: str | os.PathLike) -> None:
+    """robustness.png: the largest push survived per direction and phase, and the pass rate per
+    class, the plans side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    plans = summary["plans"]
+    labels = list(plans)
+    cases = sorted({(d, ph) for p in plans.values() for d, phases in p["largest_push"].items() for ph in phases})
+    classes = sorted({c for p in plans.values() for c in p["pass_rate"]})
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5),
+                             gridspec_kw={"width_ratios": [max(len(cases), 1), max(len(classes), 1)]})
+    width = 0.8 / max(len(labels), 1)
+    ax = axes[0]
+    for i, label in enumerate(labels):
+        lp = plans[label]["largest_push"]
+        values = [(lp.get(d, {}).get(ph, {}).get("largest_survived_Ns") or 0.0) for d, ph in cases]
+        ax.bar(np.arange(len(cases)) + (i - (len(labels) - 1) / 2) * width, values, width, label=label)
+    ticks = [f"{d}\n" + ph.replace("_", " ").replace(", ", "\n") for d, ph in cases]
+    ax.set_xticks(range(len(cases)), ticks, fontsize=7)
+    ax.set_ylabel("largest push survived [N s]\n(below the first fall on the grid)")
+    ax.set_title("pushes on the trunk")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    for i, label in enumerate(labels):
+        pr = plans[label]["pass_rate"]
+        values = [pr[c]["pass_rate"] if c in pr else 0.0 for c in classes]
+        ax.bar(np.arange(len(classes)) + (i - (len(labels) - 1) / 2) * width, values, width, label=label)
+    ax.set_xticks(range(len(classes)), classes, fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("pass rate (did not fall)")
+    ax.set_title("per perturbation class")
+    fig.tight_layout()
+    from walkgen.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
