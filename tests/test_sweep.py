@@ -105,6 +105,25 @@ def test_model_errors_change_the_model_only(replay_model):
         apply_to_model(load(), [Perturbation.make("torque_limit")], rr)
 
 
+@pytest.mark.parametrize("pitch, roll", [(3.0, 0.0), (0.0, 2.0), (-1.5, 1.0)])
+def test_floor_tilt_turns_the_floor_plane(replay_model, pitch, roll):
+    _, rr, load = replay_model
+    m = load()
+    apply_to_model(m, [Perturbation.make("floor_tilt", pitch=pitch, roll=roll)], rr)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    normal = d.geom_xmat[m.geom(rr.floor_geom).id].reshape(3, 3)[:, 2]
+    # the plane z = x tan(pitch) + y tan(roll) has the normal (-tan(pitch), -tan(roll), 1), normalised
+    expected = np.array([-np.tan(np.radians(pitch)), -np.tan(np.radians(roll)) / np.cos(np.radians(pitch)), 1.0])
+    expected /= np.linalg.norm(expected)
+    if roll == 0.0:
+        np.testing.assert_allclose(normal, expected, atol=1e-12)
+    assert np.sign(normal[0]) == -np.sign(pitch) or pitch == 0.0
+    assert np.sign(normal[1]) == -np.sign(roll) or roll == 0.0
+    assert np.degrees(np.arccos(normal[2])) == pytest.approx(np.degrees(np.arccos(
+        np.cos(np.radians(pitch)) * np.cos(np.radians(roll)))), abs=1e-9)
+
+
 def test_a_big_push_fells_the_paper_biped_and_none_walks(short_plan):
     from walkgen.planner.plan import read_plan_csv
     from walkgen.validation import validate_plan_table
@@ -135,6 +154,8 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     ("[[mass]]\ngroup = 'trunk'\nscale = 0\n", "scale must be > 0"),
     ("[[mass]]\ngroup = 'arms'\nscale = 1.1\n", "group must be one of trunk, legs"),
     ("[[mass]]\nscale = 1.1\n", "needs 'group'"),
+    ("[[floor_tilt]]\nroll = 2\n", "planar robot"),
+    ("[[floor_tilt]]\npitch = 45\n", "pitch must be <= 10"),
 ])
 def test_bad_sweep_files_exit_2_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)

@@ -22,6 +22,9 @@ Kinds (:data:`KINDS`, each parameter with its unit and range):
 * ``friction``: the sliding friction coefficient ``mu`` of every geom (floor, treads, feet; MuJoCo
   takes the larger of a pair's).
 * ``joint_friction``: a dry friction loss ``torque`` [N m] at every actuated joint.
+* ``floor_tilt``: the floor plane turned about the world origin (where the walk starts) by
+  ``pitch`` degrees (> 0: uphill in +x) and ``roll`` degrees (> 0: rising towards +y; 3D robots
+  only); the plan still expects level ground, and the treads of a plan on stairs are not tilted.
 * ``torque_limit``: the actuators saturate at ``scale`` times the URDF effort limits (robots
   whose URDF has them).
 """
@@ -76,6 +79,7 @@ KINDS: dict[str, dict] = {
     "com_offset": {"x": (_number(-0.2, 0.2), 0.0), "y": (_number(-0.2, 0.2), 0.0), "z": (_number(-0.2, 0.2), 0.0)},
     "friction": {"mu": (_number(0.0, 5.0, lo_open=True), None)},
     "joint_friction": {"torque": (_number(0.0, 1e3), None)},
+    "floor_tilt": {"pitch": (_number(-10.0, 10.0), 0.0), "roll": (_number(-10.0, 10.0), 0.0)},
     "torque_limit": {"scale": (_number(0.0, 10.0, lo_open=True), 1.0)},
 }
 
@@ -118,6 +122,8 @@ class Perturbation:
     def check_for(self, planar: bool, meta: dict | None) -> None:
         """Refuse what this robot or plan cannot take: sideways pushes on a planar robot, a push at a
         footstep the plan does not have."""
+        if self.kind == "floor_tilt" and planar and self.params["roll"] != 0.0:
+            raise ConfigError("floor_tilt roll on a planar robot: it walks in the x-z plane; tilt its pitch")
         if self.kind != "push":
             return
         if planar and DIRECTIONS[self.params["direction"]][1] != 0.0:
@@ -178,6 +184,10 @@ def apply_to_model(m, perturbations, rr) -> None:
             m.geom_friction[:, 0] = a["mu"]
         elif k == "joint_friction":
             m.dof_frictionloss[rr.actuated_dofs(m)] = a["torque"]
+        elif k == "floor_tilt":
+            floor = m.geom(rr.floor_geom).id
+            m.geom_quat[floor] = floor_quaternion(a["pitch"], a["roll"])
+            m.geom_sameframe[floor] = 0  # else MuJoCo keeps the world frame and ignores geom_quat
         elif k == "torque_limit":
             limits = rr.effort_limits
             if limits is None or not np.all(np.isfinite(limits)):
@@ -185,6 +195,18 @@ def apply_to_model(m, perturbations, rr) -> None:
             act = rr.actuator_ids(m)
             m.actuator_forcelimited[act] = 1
             m.actuator_forcerange[act] = np.column_stack([-limits, limits]) * a["scale"]
+
+
+def floor_quaternion(pitch_deg: float, roll_deg: float) -> np.ndarray:
+    """(w, x, y, z) of the floor: a turn about world x by ``roll``, then about y by ``-pitch``
+    (so that a positive pitch rises along +x)."""
+    p, r = math.radians(-pitch_deg) / 2, math.radians(roll_deg) / 2
+    qy = np.array([math.cos(p), 0.0, math.sin(p), 0.0])
+    qx = np.array([math.cos(r), math.sin(r), 0.0, 0.0])
+    w1, x1, y1, z1 = qy
+    w2, x2, y2, z2 = qx
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
 def pushes_for(m, perturbations, meta: dict | None) -> list[Push]:
