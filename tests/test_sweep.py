@@ -124,6 +124,24 @@ def test_floor_tilt_turns_the_floor_plane(replay_model, pitch, roll):
         np.cos(np.radians(pitch)) * np.cos(np.radians(roll)))), abs=1e-9)
 
 
+def test_a_bump_under_a_footstep_is_where_the_foot_lands(short_plan):
+    """A 1 cm box under footstep 1, in the MuJoCo model only: that foot comes to rest on top of it."""
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation import validate_plan_table
+    from walkgen.validation.robots import SIDE_ORDER
+
+    table = read_plan_csv(short_plan)
+    step = next(f for f in table.meta["footsteps"] if f["step"] == 1)
+    side = SIDE_ORDER.index(step["foot"])
+    result = validate_plan_table(table, perturbations=[Perturbation.make("bump", height=0.01, step=1)])
+    k = int(np.searchsorted(result.sim.t, step["touch_down_s"] + 0.1))
+    assert result.sim.foot_contact[k, side]
+    assert result.sim.sole[k, side, 0] == pytest.approx(step["x"], abs=0.02)
+    assert 0.008 < result.sim.sole[k, side, 2] < 0.016  # on the bump, not on the floor
+    with pytest.raises(ConfigError, match="footsteps are 1, 2"):
+        validate_plan_table(table, perturbations=[Perturbation.make("bump", height=0.01, step=3)])
+
+
 def test_a_big_push_fells_the_paper_biped_and_none_walks(short_plan):
     from walkgen.planner.plan import read_plan_csv
     from walkgen.validation import validate_plan_table

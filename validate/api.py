@@ -58,7 +58,12 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     substeps = int(np.ceil(h / opts.timestep - 1e-9))
     start = time.perf_counter()
     terrain = plan_terrain(table)
-    model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature, terrain=terrain)
+    unseen = []
+    if perturbations:
+        from walkgen.validation.perturbations import ground_boxes
+
+        unseen = ground_boxes(perturbations, table.meta)  # in the MuJoCo model only, not in the reference
+    model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature, terrain=[*terrain, *unseen])
     ref = build_reference(table, rr, model, opts.contact_height, terrain)
     pushes = ()
     if perturbations:

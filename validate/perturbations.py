@@ -22,6 +22,9 @@ Kinds (:data:`KINDS`, each parameter with its unit and range):
 * ``friction``: the sliding friction coefficient ``mu`` of every geom (floor, treads, feet; MuJoCo
   takes the larger of a pair's).
 * ``joint_friction``: a dry friction loss ``torque`` [N m] at every actuated joint.
+* ``bump``: unseen ground, a box ``height`` [m] high, ``length`` x ``width`` [m], centred under
+  footstep ``step`` (the planned footprint, turned with it) and added to the MuJoCo model only:
+  the foot lands early on it. (A dip, ground below the floor, is not modelled.)
 * ``floor_tilt``: the floor plane turned about the world origin (where the walk starts) by
   ``pitch`` degrees (> 0: uphill in +x) and ``roll`` degrees (> 0: rising towards +y; 3D robots
   only); the plan still expects level ground, and the treads of a plan on stairs are not tilted.
@@ -79,6 +82,8 @@ KINDS: dict[str, dict] = {
     "com_offset": {"x": (_number(-0.2, 0.2), 0.0), "y": (_number(-0.2, 0.2), 0.0), "z": (_number(-0.2, 0.2), 0.0)},
     "friction": {"mu": (_number(0.0, 5.0, lo_open=True), None)},
     "joint_friction": {"torque": (_number(0.0, 1e3), None)},
+    "bump": {"height": (_number(0.0, 0.1, lo_open=True), None), "step": (_number(1, integer=True), 1),
+             "length": (_number(0.0, 1.0, lo_open=True), 0.2), "width": (_number(0.0, 1.0, lo_open=True), 0.2)},
     "floor_tilt": {"pitch": (_number(-10.0, 10.0), 0.0), "roll": (_number(-10.0, 10.0), 0.0)},
     "torque_limit": {"scale": (_number(0.0, 10.0, lo_open=True), 1.0)},
 }
@@ -124,6 +129,8 @@ class Perturbation:
         footstep the plan does not have."""
         if self.kind == "floor_tilt" and planar and self.params["roll"] != 0.0:
             raise ConfigError("floor_tilt roll on a planar robot: it walks in the x-z plane; tilt its pitch")
+        if self.kind == "bump":
+            ground_boxes([self], meta)
         if self.kind != "push":
             return
         if planar and DIRECTIONS[self.params["direction"]][1] != 0.0:
@@ -195,6 +202,26 @@ def apply_to_model(m, perturbations, rr) -> None:
             act = rr.actuator_ids(m)
             m.actuator_forcelimited[act] = 1
             m.actuator_forcerange[act] = np.column_stack([-limits, limits]) * a["scale"]
+
+
+def ground_boxes(perturbations, meta: dict | None) -> list:
+    """The unseen ground boxes (:class:`walkgen.planner.terrain.Box`) of the ``bump`` perturbations,
+    under the footsteps of the plan's ``plan.json`` (``meta``)."""
+    from walkgen.planner.terrain import Box
+
+    out = []
+    steps = [f for f in (meta or {}).get("footsteps") or [] if f.get("step", 0) >= 1]
+    for i, p in enumerate(q for q in perturbations if q.kind == "bump"):
+        a = p.params
+        foot = [f for f in steps if f["step"] == a["step"]]
+        if not foot:
+            raise ConfigError(f"bump under footstep {a['step']}: the plan's footsteps are "
+                              f"{', '.join(str(f['step']) for f in steps) or 'none (no footsteps in its plan.json)'}")
+        f = foot[0]
+        out.append(Box(center=(f["x"], f["y"], f["z"] + a["height"] / 2),
+                       half_size=(a["length"] / 2, a["width"] / 2, a["height"] / 2), yaw=f.get("yaw", 0.0),
+                       name=f"bump{i}", steps=(a["step"],)))
+    return out
 
 
 def floor_quaternion(pitch_deg: float, roll_deg: float) -> np.ndarray:
