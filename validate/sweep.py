@@ -316,7 +316,7 @@ def plot_robustness(summary: dict, path: str | os.PathLike) -> None:
         lp = plans[label]["largest_push"]
         values = [(lp.get(d, {}).get(ph, {}).get("largest_survived_Ns") or 0.0) for d, ph in cases]
         ax.bar(np.arange(len(cases)) + (i - (len(labels) - 1) / 2) * width, values, width, label=label)
-    ticks = [f"{d}\n" + ph.replace("_", " ").replace(", ", "\n") for d, ph in cases]
+    ticks = [f"{d}\n" + ph.replace("_support", "\nsupport").replace("_", " ").replace(", ", "\n") for d, ph in cases]
     ax.set_xticks(range(len(cases)), ticks, fontsize=7)
     ax.set_ylabel("largest push survived [N s]\n(below the first fall on the grid)")
     ax.set_title("pushes on the trunk")
