@@ -174,6 +174,8 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     ("[[mass]]\nscale = 1.1\n", "needs 'group'"),
     ("[[floor_tilt]]\nroll = 2\n", "planar robot"),
     ("[[floor_tilt]]\npitch = 45\n", "pitch must be <= 10"),
+    ("[[torque_limit]]\n", "torque_limit needs an effort limit"),
+    ("[[bump]]\nheight = 0.01\nstep = 5\n", "footsteps are 1, 2"),
 ])
 def test_bad_sweep_files_exit_2_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)

@@ -40,6 +40,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -140,7 +141,11 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             rr = replay_robot_for(table)
         except WalkgenError as exc:
             raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} cannot be replayed: {exc}") from None
+        limits = rr.effort_limits
         for pert in perturbations:
+            if pert.kind == "torque_limit" and (limits is None or not all(map(math.isfinite, limits))):
+                raise ConfigError(f"sweep file {str(path)!r}, plan {label!r}: torque_limit needs an effort limit "
+                                  f"for every actuated joint, and robot {rr.name!r} has none")
             try:
                 pert.check_for(rr.planar, table.meta)
             except ConfigError as exc:

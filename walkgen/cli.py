@@ -106,6 +106,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         from walkgen.errors import ConfigError
 
         raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.max_trials is not None and args.max_trials < 0:
+        from walkgen.errors import ConfigError
+
+        raise ConfigError(f"--max-trials must not be negative, got {args.max_trials}")
     sweep = load_sweep(args.sweep)
     out = check_output_dir(args.output)
     result = run_sweep(sweep, out, jobs=args.jobs, max_trials=args.max_trials, show_progress=not args.quiet)
