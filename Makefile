@@ -13,7 +13,7 @@ export MPLBACKEND ?= Agg
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,docs,lint]'
+	$(PY) -m pip install --quiet -e '.[test,docs,lint,cluster]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -233,3 +233,20 @@ def test_small_sweep_resumes_and_is_deterministic(tmp_path, short_plan, capsys):
     assert main(["sweep", sweep, "-o", str(fresh), "--jobs", "1", "-q"]) == 0
     assert _records(fresh) == _records(part)
     assert json.loads((fresh / "robustness.json").read_text())["plans"] == summary["plans"]
+
+
+def test_a_sweep_on_a_local_ray_instance_gives_the_local_records(tmp_path, short_plan):
+    """A real Ray instance started here (two CPUs), the trials as its tasks: the same records."""
+    ray = pytest.importorskip("ray")
+    from walkgen.validation.sweep import run_sweep
+
+    sweep = load_sweep(_sweep_file(tmp_path, short_plan, SMALL))
+    local, remote = tmp_path / "local", tmp_path / "ray"
+    run_sweep(sweep, local, jobs=2, show_progress=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        run_sweep(sweep, remote, show_progress=False, ray_address="auto")
+    finally:
+        ray.shutdown()
+    assert len(_records(remote)) == 3
+    assert _records(remote) == _records(local)

@@ -25,10 +25,10 @@ a sideways push on a planar robot, a push at a footstep the plan does not have: 
 
 Each trial has a stable id (a hash of the plan's SHA-256, the perturbation and the seed). The
 runner (:func:`run_sweep`) replays the trials not yet in ``DIR/trials.jsonl`` in separate
-processes and appends each result as one JSON line as it finishes; an interrupted sweep resumes
-from that file. A replay is deterministic (MuJoCo on one thread, no random draw), so a trial
-gives the same record every time, except its ``wall_s``; the seed is recorded for perturbations
-drawn at random, of which there are none yet.
+processes (or as tasks on a Ray cluster) and appends each result as one JSON line as it
+finishes; an interrupted sweep resumes from that file. A replay is deterministic (MuJoCo on
+one thread, no random draw), so a trial gives the same record every time, except its
+``wall_s``; the seed is recorded for perturbations drawn at random, of which there are none yet.
 
 :func:`robustness` then finds, per plan, direction and phase, the largest push survived: the
 largest impulse of the grid *below the first fall* (falls are not monotonic in the impulse, so a
@@ -207,20 +207,43 @@ def read_trials(out_dir: str | os.PathLike) -> list[dict]:
     return records
 
 
-def _pool(jobs: int, ray_address=None):
-    from concurrent.futures import ProcessPoolExecutor
+def _local_results(pending: list, jobs: int):
+    """Records of ``pending`` as they finish, ``jobs`` processes at a time."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    return ProcessPoolExecutor(max_workers=jobs)
+    with ProcessPoolExecutor(max_workers=min(jobs, max(1, len(pending)))) as pool:
+        for fut in as_completed([pool.submit(run_trial, t) for t in pending]):
+            yield fut.result()
+
+
+def _ray_results(pending: list, address: str):
+    """Records of ``pending`` as they finish, each trial a Ray task (retried up to 3 times when its
+    worker dies). Uses the Ray instance this process is connected to, else ``ray.init(address)``
+    (``auto``: the cluster on this machine; ``ray://HOST:PORT``: a remote one, whose workers need
+    walkgen installed)."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--ray needs Ray: pip install 'walkgen[cluster]'") from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
+    task = ray.remote(max_retries=3, retry_exceptions=False)(run_trial)
+    refs = [task.remote(t) for t in pending]
+    while refs:
+        done, refs = ray.wait(refs, num_returns=1)
+        yield ray.get(done[0])
 
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None, max_trials: int | None = None,
-              show_progress: bool = True) -> dict:
+              show_progress: bool = True, ray_address: str | None = None) -> dict:
     """Run the trials of ``sweep`` not yet in ``DIR/trials.jsonl`` (at most ``max_trials`` of them),
     ``jobs`` processes at a time (default: every core), appending each record as it finishes; then
-    write robustness.json and robustness.png from every record of this sweep. Returns
+    write robustness.json and robustness.png from every record of this sweep. ``ray_address``: run
+    the trials as Ray tasks instead (:func:`_ray_results`); the records are the same. Returns
     ``{"done": n run now, "skipped": n already there, "remaining": n, "robustness": ...}``."""
-    from concurrent.futures import as_completed
-
     from tqdm import tqdm
 
     out = Path(out_dir)
@@ -233,10 +256,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     jobs = jobs or os.cpu_count() or 1
     passed = 0
     bar = tqdm(total=len(pending), desc="trials", unit="trial", disable=not show_progress, dynamic_ncols=True)
-    with (out / TRIALS_FILE).open("a") as f, _pool(min(jobs, max(1, len(pending)))) as pool:
-        futures = [pool.submit(run_trial, t) for t in pending]
-        for n, fut in enumerate(as_completed(futures), start=1):
-            rec = fut.result()
+    results = _ray_results(pending, ray_address) if ray_address else _local_results(pending, jobs)
+    with (out / TRIALS_FILE).open("a") as f:
+        for n, rec in enumerate(results, start=1):
             f.write(json.dumps(rec, sort_keys=True) + "\n")
             f.flush()
             passed += rec.get("walked", False)

@@ -112,7 +112,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-trials must not be negative, got {args.max_trials}")
     sweep = load_sweep(args.sweep)
     out = check_output_dir(args.output)
-    result = run_sweep(sweep, out, jobs=args.jobs, max_trials=args.max_trials, show_progress=not args.quiet)
+    result = run_sweep(sweep, out, jobs=args.jobs, max_trials=args.max_trials, show_progress=not args.quiet,
+                       ray_address=args.ray)
     print(f"{result['done']} trials run, {result['skipped']} already in {out / TRIALS_FILE}, "
           f"{result['remaining']} left")
     for label, plan in result["robustness"]["plans"].items():
@@ -210,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="sweep", help="output folder (default: sweep)")
     p.add_argument("--jobs", type=int, default=None, help="processes at a time (default: every core)")
     p.add_argument("--max-trials", type=int, default=None, help="run at most this many new trials, then stop")
+    p.add_argument("--ray", default=None, metavar="ADDRESS|auto",
+                   help="run the trials as tasks on a Ray cluster (pip install 'walkgen[cluster]')")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
