@@ -142,6 +142,24 @@ def test_a_bump_under_a_footstep_is_where_the_foot_lands(short_plan):
         validate_plan_table(table, perturbations=[Perturbation.make("bump", height=0.01, step=3)])
 
 
+def test_torque_limit_saturates_the_actuators_at_the_urdf_effort_limits():
+    from walkgen.models import load_robot
+    from walkgen.validation import ReplayOptions
+    from walkgen.validation.robots import replay_robot
+
+    rr = replay_robot(load_robot("talos"))
+    opts = ReplayOptions().resolved(rr.robot)
+    m = rr.load_model(opts.contact, timestep=0.001, armature=opts.armature)
+    apply_to_model(m, [Perturbation.make("torque_limit", scale=0.5)], rr)
+    act = rr.actuator_ids(m)
+    assert np.all(m.actuator_forcelimited[act] == 1)
+    np.testing.assert_allclose(m.actuator_forcerange[act, 1], 0.5 * rr.effort_limits)
+    d = mujoco.MjData(m)
+    d.ctrl[act] = 1e5  # far beyond any limit: the force is clamped
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.actuator_force[act], 0.5 * rr.effort_limits)
+
+
 def test_a_big_push_fells_the_paper_biped_and_none_walks(short_plan):
     from walkgen.planner.plan import read_plan_csv
     from walkgen.validation import validate_plan_table
