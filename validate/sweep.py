@@ -216,11 +216,8 @@ def _local_results(pending: list, jobs: int):
             yield fut.result()
 
 
-def _ray_results(pending: list, address: str):
-    """Records of ``pending`` as they finish, each trial a Ray task (retried up to 3 times when its
-    worker dies). Uses the Ray instance this process is connected to, else ``ray.init(address)``
-    (``auto``: the cluster on this machine; ``ray://HOST:PORT``: a remote one, whose workers need
-    walkgen installed)."""
+def _connect_ray(address: str) -> None:
+    """Connect to the Ray cluster at ``address`` unless this process already is (before any output)."""
     try:
         import ray
     except ImportError:
@@ -230,6 +227,15 @@ def _ray_results(pending: list, address: str):
             ray.init(address=address, log_to_driver=False)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
+
+
+def _ray_results(pending: list, address: str):
+    """Records of ``pending`` as they finish, each trial a Ray task (retried up to 3 times when its
+    worker dies). Uses the Ray instance this process is connected to, else ``ray.init(address)``
+    (``auto``: the cluster on this machine; ``ray://HOST:PORT``: a remote one, whose workers need
+    walkgen installed)."""
+    import ray
+
     task = ray.remote(max_retries=3, retry_exceptions=False)(run_trial)
     refs = [task.remote(t) for t in pending]
     while refs:
@@ -246,6 +252,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     ``{"done": n run now, "skipped": n already there, "remaining": n, "robustness": ...}``."""
     from tqdm import tqdm
 
+    if ray_address:
+        _connect_ray(ray_address)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     done = {r["id"] for r in read_trials(out)}
