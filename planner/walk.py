@@ -14,17 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from walkgen.errors import ConfigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[no-redef]
-
+from walkgen.inputs import read_toml
 
 FOOTSTEP_KEYS = ("foot", "x", "y", "z", "yaw", "single_support", "double_support")
 #: The keys that generate a straight walk's footsteps (meaningless beside explicit footsteps).
@@ -248,15 +242,7 @@ class WalkDescription:
 
     @staticmethod
     def read_toml(path: str | Path) -> dict:
-        path = Path(path)
-        try:
-            return tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"walk description {str(path)!r} does not exist") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"cannot read walk description {str(path)!r}: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"walk description {str(path)!r} is not valid TOML: {exc}") from None
+        return read_toml(path, "walk description")
 
     def replace(self, **changes) -> WalkDescription:
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from walkgen.errors import ConfigError, WalkgenError
-from walkgen.planner.walk import tomllib
+from walkgen.inputs import read_toml
 from walkgen.validation.perturbations import KINDS, Perturbation
 
 TRIALS_FILE = "trials.jsonl"
@@ -105,14 +105,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     from walkgen.validation.robots import replay_robot_for
 
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"sweep file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"sweep file {str(path)!r} cannot be read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "sweep file")
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
         raise ConfigError(f"sweep file {str(path)!r}: unknown key {', '.join(map(repr, unknown))}; the keys are "

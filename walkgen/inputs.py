@@ -1,0 +1,31 @@
+"""Reading the TOML files a user writes (walk descriptions, sweep files), with one error each.
+
+Every problem is a :class:`~walkgen.errors.ConfigError` naming the file: missing, unreadable,
+not valid TOML (with the parser's line and column).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib  # type: ignore[no-redef]
+
+from walkgen.errors import ConfigError
+
+
+def read_toml(path: str | os.PathLike, what: str) -> dict:
+    """The TOML file at ``path`` as a dict; ``what`` names it in messages ("walk description")."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {what} {str(path)!r}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
