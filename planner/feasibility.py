@@ -271,10 +271,7 @@ def check_reach(dae: DaeSystem, t: np.ndarray) -> None:
 
 def _refuse(dae: DaeSystem, t: np.ndarray, excess: np.ndarray, bad: np.ndarray, kind: str) -> None:
     g = dae.gait
-    steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
-    step = int(steps[0])  # the first footstep in trouble; report its worst moment
-    same = bad[steps == step]
-    k = int(same[np.argmax(excess[same])])
+    step, k = _first_step_worst_node(g, t, bad, excess)
     worst = float(excess[k])
     phase = g.support_phase_at(float(t[k]))
     reach = f"legs reach {dae.robot.leg_reach:.3f} m, {REACH_MARGIN:.0%} usable"
@@ -293,6 +290,14 @@ def _refuse(dae: DaeSystem, t: np.ndarray, excess: np.ndarray, bad: np.ndarray, 
         f"{_label(dae, step)} needs a rise the knee cannot make: at t = {t[k]:.2f} s ({phase.kind} support) a foot "
         f"comes {worst:.3f} m too close to its hip for the knee's flexion limit at base height {height:.3f} m; "
         f"lower the foot lift or the step, or raise the base", step=step, excess=worst)
+
+
+def _first_step_worst_node(gait, t: np.ndarray, bad: np.ndarray, badness: np.ndarray) -> tuple[int, int]:
+    """Among the nodes ``bad`` (increasing), the first footstep in trouble
+    (:func:`_responsible_step`) and its worst node, where ``badness`` is largest."""
+    steps = np.array([_responsible_step(gait, float(tt)) for tt in t[bad]])
+    same = bad[steps == steps[0]]
+    return int(steps[0]), int(same[np.argmax(badness[same])])
 
 
 def _responsible_step(gait, t: float) -> int:
@@ -320,10 +325,7 @@ def check_pendulum(dae: DaeSystem, t: np.ndarray, chi: np.ndarray) -> None:
     g = dae.gait
     bad = np.flatnonzero(fold > 0.0)
     if bad.size and not np.any(excess[: bad[0] + 1] > 0.0):
-        steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
-        same = bad[steps == steps[0]]
-        k = int(same[np.argmax(fold[same])])
-        step = int(steps[0])
+        step, k = _first_step_worst_node(g, t, bad, fold)
         raise UnreachableStepError(
             f"{_label(dae, step) if step else 'the walk'} needs a rise the knee cannot make: with the base where "
             f"the ZMP puts it (x = {chi[k, 0]:.3f} m at t = {t[k]:.2f} s, linear inverted pendulum estimate) a "
@@ -332,10 +334,7 @@ def check_pendulum(dae: DaeSystem, t: np.ndarray, chi: np.ndarray) -> None:
     bad = np.flatnonzero(excess > 0.0)
     if not bad.size:
         return
-    steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
-    step = int(steps[0])
-    same = bad[steps == step]
-    k = int(same[np.argmax(excess[same])])
+    step, k = _first_step_worst_node(g, t, bad, excess)
     phase = g.support_phase_at(float(t[k]))
     raise UnreachableStepError(
         f"{_label(dae, step) if step else 'the walk'} is too long for its timing by about {excess[k] * 1e3:.1f} mm: "
@@ -362,10 +361,7 @@ def check_ground_force(dae: DaeSystem, t: np.ndarray, centres: np.ndarray) -> No
     if not bad.size:
         return
     g = dae.gait
-    steps = np.array([_responsible_step(g, float(tt)) for tt in t[bad]])
-    same = bad[steps == steps[0]]
-    k = int(same[np.argmin(fz[same])])
-    step = int(steps[0])
+    step, k = _first_step_worst_node(g, t, bad, -fz)
     raise UnreachableStepError(
         f"{_label(dae, step) if step else 'the walk'} needs the ground to pull: its vertical ground force drops "
         f"to {fz[k]:.0f} N at t = {t[k]:.2f} s, below {MIN_GROUND_FORCE:.0%} of the weight ({weight:.0f} N) by "
