@@ -58,7 +58,7 @@ def load_robot(spec: str = DEFAULT_ROBOT) -> Robot:
     :class:`~walkgen.errors.RobotFileError` naming what is wrong.
     """
     from walkgen.errors import ConfigError
-    from walkgen.planner.plan import sha256_file
+    from walkgen.outputs import sha256_file
 
     if not isinstance(spec, str):
         raise ConfigError(f"a robot is a name or a .toml file, got {spec!r}")
@@ -99,7 +99,7 @@ def robot_of_plan(table, robot: str | None = None) -> Robot:
     robot's configuration columns.
     """
     from walkgen.errors import PlanFileError
-    from walkgen.planner.plan import sha256_file
+    from walkgen.outputs import sha256_file
 
     if robot is None:
         meta = table.meta or {}
