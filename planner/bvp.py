@@ -45,7 +45,7 @@ import scipy.sparse.linalg as spla
 
 from walkgen.errors import ConvergenceError
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import BodySet, discrete_zmp, zmp_and_configuration_jacobian
+from walkgen.planner.discrete import BodySet, zmp_configuration_jacobian_of_terms, zmp_terms
 from walkgen.planner.kinematics import BatchKinematics
 
 
@@ -58,6 +58,7 @@ class BvpReport:
     constraint_history: list = field(default_factory=list)  #: ``max |Φ|`` [m, rad] before each step
     step_history: list = field(default_factory=list)  #: accepted line-search fractions
     jacobians: int = 0  #: Newton matrices formed
+    zmp_jacobians: int = 0  #: ZMP Jacobians G computed (the last step may reuse the previous one)
     sweeps: int = 0  #: Pinocchio sweeps over all nodes (one per iteration, more if the line search cuts)
     seconds: float = 0.0
 
@@ -80,6 +81,8 @@ class Nodes:
     M: np.ndarray | None = None  #: (T, nv, nv) [Φ_q; S]
     J: np.ndarray | None = None  #: (T, 6, nv) joint Jacobians (world, ``data.J``)
     G: np.ndarray | None = None  #: (T, 3, n_i, nv) ∂(ZMP_k)/∂q_{k+s-1}, s = 0, 1, 2
+    zmp: np.ndarray | None = None  #: (T, 2) the ZMP of the sampled motion [m]
+    terms: tuple | None = None  #: the ZMP's intermediate terms, for G
 
     def merit(self) -> float:
         return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
@@ -151,7 +154,9 @@ class BvpSolver:
 
     def sweep(self, q: np.ndarray, jacobians: bool) -> Nodes:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
-        then Φ, χ, body poses and (``jacobians``) [Φ_q; S], also for all nodes at once."""
+        then Φ, χ, body poses, the ZMP and (``jacobians``) [Φ_q; S] and the joint Jacobians, also for
+        all nodes at once. The ZMP's Jacobian G is left to :meth:`zmp_jacobian`: only a point Newton
+        steps from needs it."""
         c, bodies = self.dae.constraints, self.bodies
         H, J = self.kinematics(q, jacobians)
         phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
@@ -159,14 +164,16 @@ class BvpSolver:
         Hb = H[:, ids]
         p, R = Hb[..., :3, 3], Hb[..., :3, :3]
         centres = bodies.centres(p, R)
-        G = None
-        if jacobians:
-            zmp, G = zmp_and_configuration_jacobian(bodies, centres, R, J, self.h, self.zmp_plane)
-            G = G[:, :, :self.n_i]
-        else:
-            zmp = discrete_zmp(bodies, p, R, self.h, self.zmp_plane)
+        zmp, terms = zmp_terms(bodies, centres, R, self.h, self.zmp_plane)
         M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
-        return Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J, G)
+        nodes = Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J)
+        nodes.zmp, nodes.terms = zmp, terms
+        return nodes
+
+    def zmp_jacobian(self, nodes: Nodes) -> np.ndarray:
+        """G (T, 3, n_i, nv) = ∂(ZMP_k)/∂q_{k+s-1} at ``nodes`` (a sweep with ``jacobians``)."""
+        G = zmp_configuration_jacobian_of_terms(self.bodies, nodes.c, nodes.zmp, nodes.terms, nodes.J, self.h)
+        return G[:, :, :self.n_i]
 
     def out_of_reach(self, chi: np.ndarray) -> tuple | None:
         """(time [s], cause) of the node where the base at χ = ``chi`` (T, n_i) puts a foot
@@ -229,7 +236,7 @@ class BvpSolver:
         report.sweeps += 1
         if self.precheck is not None:
             self.precheck(nodes)
-        err, worst = np.inf, 0
+        err, worst, fresh_G = np.inf, 0, None
         for it in range(self.max_iter + 1):
             err = float(np.max(np.abs(nodes.zmp_error)))
             err_phi = float(np.max(np.abs(nodes.phi)))
@@ -247,17 +254,29 @@ class BvpSolver:
             if nodes.M is None:  # the last trial was predicted to converge and did not
                 nodes = self.sweep(nodes.q, jacobians=True)
                 report.sweeps += 1
+            h = report.residual_history, report.constraint_history
+            # Newton converges quadratically, e' ≈ (e / e_prev²) e². A step with the previous point's
+            # ZMP Jacobian G instead (Φ's rows and the elimination still exact) converges about as
+            # e' ≈ (e / e_prev) e: if that predicts convergence with a 10× margin, G is kept (G is
+            # most of a sweep's time). Only a G computed at the previous point, once.
+            stale = (fresh_G is not None and len(h[0]) > 1
+                     and h[0][-1] * (h[0][-1] / max(h[0][-2], 1e-300)) <= self.tol / 10)
+            if stale:
+                nodes.G, fresh_G = fresh_G, None
+            else:
+                nodes.G = fresh_G = self.zmp_jacobian(nodes)
+                report.zmp_jacobians += 1
             try:
                 dq = self.newton_step(nodes)
             except PositionAnalysisError as exc:
                 raise ConvergenceError(f"bvp: {exc} at iteration {it}", it, err) from None
             report.jacobians += 1
             merit = nodes.merit()
-            # Newton converges quadratically, e' ≈ (e / e_prev²) e²: if that predicts convergence
-            # with a 10× margin, the trial's Jacobians would not be used (saves ~40% of a sweep).
-            h = report.residual_history, report.constraint_history
-            final = len(h[0]) > 1 and all(e * (e / max(ep, 1e-300)) ** 2 <= tol / 10 for e, ep, tol in
-                                          ((h[0][-1], h[0][-2], self.tol), (h[1][-1], h[1][-2], self.constraint_tol)))
+            # If the step is predicted to converge with a 10× margin, the trial's Jacobians would not
+            # be used (saves ~40% of a sweep).
+            final = len(h[0]) > 1 and all(
+                e * (e / max(ep, 1e-300)) ** p <= tol / 10 for e, ep, tol, p in
+                ((h[0][-1], h[0][-2], self.tol, 1 if stale else 2), (h[1][-1], h[1][-2], self.constraint_tol, 2)))
             alpha, accepted, full_step_chi = 1.0, False, None
             while alpha >= 1.0 / 1024:
                 q = np.array([pin.integrate(model, qk, alpha * d) for qk, d in zip(nodes.q, dq)])

@@ -91,11 +91,12 @@ def discrete_zmp(bodies: BodySet, p: np.ndarray, R: np.ndarray, h: float,
     """ZMP (x, y) [m] at every sample of the motion sampled as joint origins p (T, nb, 3) and
     orientations R (T, nb, 3, 3) (:meth:`BodySet.sample`), on the ground (z = 0) or, if ``plane``
     (T,) is given, on the horizontal plane z = plane[k] at sample k (x += z0 Σf_x / Σf_z, and y)."""
-    return _zmp_terms(bodies, bodies.centres(p, R), R, h, plane)[0]
+    return zmp_terms(bodies, bodies.centres(p, R), R, h, plane)[0]
 
 
-def _zmp_terms(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float, plane: np.ndarray | None):
-    """The ZMP and the intermediate terms its derivative needs, from centres of mass c (T, nb, 3)."""
+def zmp_terms(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: float, plane: np.ndarray | None = None):
+    """The ZMP (T, 2) and the intermediate terms its derivative needs, from centres of mass c
+    (T, nb, 3) and orientations R (T, nb, 3, 3)."""
     cp, Rp = mirrored(c), mirrored(R)
     acc = (cp[2:] - 2 * cp[1:-1] + cp[:-2]) / h**2  # (T, nb, 3)
     # Spin momentum at half steps j + 1/2, j = -1 .. N.
@@ -133,7 +134,7 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
     the log through its right Jacobian inverse (``pin.Jlog3``), the world inertia
     :math:`R I R^T` through :math:`\partial (R I R^T ω)/\partial δ = I_w [ω]_\times - [I_w ω]_\times`.
     """
-    zmp, terms = _zmp_terms(bodies, c, R, h, plane)
+    zmp, terms = zmp_terms(bodies, c, R, h, plane)
     return (zmp, *_derivative_chunk(bodies, c, zmp, terms, h, 0, c.shape[0]))
 
 
@@ -186,14 +187,20 @@ def zmp_and_configuration_jacobian(bodies: BodySet, c: np.ndarray, R: np.ndarray
                                    plane: np.ndarray | None = None, chunk: int = 128):
     """The ZMP (T, 2) and ∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv): :func:`discrete_zmp_derivatives` then
     :func:`zmp_configuration_jacobian`, a chunk of nodes at a time (temporaries that stay in cache)."""
-    zmp, terms = _zmp_terms(bodies, c, R, h, plane)
+    zmp, terms = zmp_terms(bodies, c, R, h, plane)
+    return zmp, zmp_configuration_jacobian_of_terms(bodies, c, zmp, terms, J, h, chunk)
+
+
+def zmp_configuration_jacobian_of_terms(bodies: BodySet, c: np.ndarray, zmp: np.ndarray, terms: tuple,
+                                        J: np.ndarray, h: float, chunk: int = 128) -> np.ndarray:
+    """∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv) from the ZMP and its terms (:func:`zmp_terms`) at centres c."""
     T = c.shape[0]
     out = np.empty((T, 3, 2, J.shape[2]))
     for lo in range(0, T, chunk):
         hi = min(T, lo + chunk)
         Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi)
         out[lo:hi] = _configuration_chunk(bodies, Gc, Gr, c, J, np.arange(lo, hi))
-    return zmp, out
+    return out
 
 
 def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, c: np.ndarray,
