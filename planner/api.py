@@ -70,7 +70,7 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
                        "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
                        "(walkgen.planner.discrete)"}
         timings["newton_s"] = report.seconds
-        plan = _assemble(dae, t, nodes.q, "bvp", solver_meta)
+        plan = _assemble(dae, t, nodes.q, "bvp", solver_meta, solved=nodes)
     elif method in ("preview", "preview2"):
         from walkgen.planner.preview import plan_preview
 
@@ -143,8 +143,11 @@ def _reconstruct(dae: DaeSystem, t, chi, q_start):
     return np.array(out[1:])
 
 
-def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
-    """Velocities, accelerations and the ZMP of the sampled motion, as anyone would recompute them."""
+def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict, solved: bvp.Nodes | None = None) -> Plan:
+    """Velocities, accelerations and the ZMP of the sampled motion, as anyone would recompute them.
+
+    ``solved``: the bvp solver's last sweep at ``q``, whose ZMP, centres of mass and Φ are those
+    numbers already (the same functions of the same q); without it they are computed here."""
     model, robot = dae.model, dae.robot
     ref, zmp_ref = dae.references(t)
     h = float(t[1] - t[0])
@@ -152,18 +155,22 @@ def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict) -> Plan:
     bodies = BodySet.of(model)
     gait = dae.gait
     plane = None if gait.flat else gait.zmp_plane(t).pos[:, 0]
-    H, _ = BatchKinematics(model)(q, jacobians=False)
-    Hb = H[:, list(bodies.joint_ids)]
-    p, R = Hb[..., :3, 3], Hb[..., :3, :3]
-    zmp = discrete_zmp(bodies, p, R, h, plane)
+    if solved is None:
+        H, _ = BatchKinematics(model)(q, jacobians=False)
+        Hb = H[:, list(bodies.joint_ids)]
+        p, R = Hb[..., :3, 3], Hb[..., :3, :3]
+        zmp, centres = discrete_zmp(bodies, p, R, h, plane), bodies.centres(p, R)
+        phi = dae.constraints.evaluate(q, H, ref.pos, t=t)[0]
+    else:
+        zmp, centres, phi = solved.zmp, solved.c, solved.phi
     # The same motion's ZMP by Pinocchio's centroidal dynamics (continuous form, at the samples'
     # finite-difference q̇, q̈): agrees with the sampled-motion ZMP to O(h^2).
     zmp_centroidal = np.array([dae.multibody_zmp(q[k], v[k], a[k], 0.0 if plane is None else plane[k])
                                for k in range(t.size)])
     n = 1 if robot.planar else 2
     solver_meta["max_zmp_error_centroidal_m"] = float(np.max(np.abs(zmp_centroidal[:, :n] - zmp_ref.pos[:, :n])))
-    com = np.einsum("i,kij->kj", bodies.mass, bodies.centres(p, R)) / bodies.mass.sum()
-    residual = np.max(np.abs(dae.constraints.evaluate(q, H, ref.pos, t=t)[0]), axis=1)
+    com = np.einsum("i,kij->kj", bodies.mass, centres) / bodies.mass.sum()
+    residual = np.max(np.abs(phi), axis=1)
     contact = np.column_stack([dae.gait.in_contact(s, t) for s in ("left", "right")])
     meta = {
         "walk": dae.gait.walk.to_dict(),
