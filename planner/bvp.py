@@ -20,11 +20,13 @@ One kinematics sweep over all nodes per iteration, vectorised over the nodes
 The Newton system is banded: Φ rows are block-diagonal, ZMP rows couple neighbours. It is
 solved by eliminating the constraint rows node by node, exactly (a Schur complement, not an
 approximation): with M_k = [Φ_q; S] (S = ∂χ/∂q, χ the base's x and y, the paper's x1),
-Δq_k = a_k + N_k Δχ_k where M_k a_k = [-Φ_k; 0] and M_k N_k = [0; I] (batched LAPACK over the
-nodes), and the ZMP rows become a block-tridiagonal (N+1) n_i system in Δχ, factored by SuperLU.
+Δq_k = a_k + N_k Δχ_k where M_k a_k = [-Φ_k; 0] and M_k N_k = [0; I] (all nodes at once, block by
+block: :class:`BlockSolver`), and the ZMP rows become a block-tridiagonal (N+1) n_i system in
+Δχ, factored by SuperLU.
 The matrix is formed at every iteration: it is cheap now, and Newton's quadratic convergence
 (4 iterations on the default walk) beats chord steps with a kept factorisation (7 iterations,
-more time). A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cuts
+more time). Only the step predicted to be the last one may keep the previous point's ZMP
+Jacobian G (most of a sweep's time), when the error history predicts it converges all the same. A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cuts
 none on the walks tested, even from the crude start "base over the feet's midpoint").
 
 The starting configurations come from the paper's position analysis (eqs. 15-16) at the
@@ -42,6 +44,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
 from walkgen.errors import ConvergenceError
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
@@ -108,6 +111,7 @@ class BvpSolver:
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
         self.kinematics = BatchKinematics(dae.model)
+        self.blocks = BlockSolver(dae.constraints.jacobian_pattern())  #: [Φ_q; S] x = r, block by block
         gait = dae.gait
         #: ZMP plane height per node (stairs), None on flat ground
         self.zmp_plane = None if gait.flat else gait.zmp_plane(t).pos[:, 0]
@@ -142,7 +146,7 @@ class BvpSolver:
             if np.max(err) <= self.start_tol:
                 return q
             try:
-                dq = np.linalg.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+                dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
             except np.linalg.LinAlgError:
                 break
             if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
@@ -200,7 +204,7 @@ class BvpSolver:
         rhs[:, :m, 0] = -nodes.phi
         rhs[:, m:, 1:] = np.eye(ni)
         try:
-            X = np.linalg.solve(nodes.M, rhs)  # (T, nv, 1 + ni): batched LAPACK, nv <= ~40
+            X = self.blocks.solve(nodes.M, rhs)  # (T, nv, 1 + ni): block by block
         except np.linalg.LinAlgError:
             raise PositionAnalysisError("singular [Φ_q; S] at some node: a leg is straight", "singular") from None
         a, Nk = X[:, :, 0], X[:, :, 1:]  # Φ_q a = -Φ, S a = 0; Nk = ∂q/∂χ along Φ = const
@@ -299,3 +303,87 @@ class BvpSolver:
         raise ConvergenceError(
             f"bvp: no convergence in {self.max_iter} Newton iterations: max ZMP error {err:.3e} m at "
             f"t = {self.t[worst]:.3f} s (tolerance {self.tol:.1e} m)", self.max_iter, err)
+
+
+class BlockSolver:
+    """``solve(M, R)``: X with M[k] @ X[k] = R[k] for stacks M (T, n, n), R (T, n, r), with one
+    sparsity pattern.
+
+    At every node the full-space Newton solves M_k X_k = R_k with M_k = [Φ_q; S] (nv x nv, nv up to
+    ~40). The rows of a sole's constraints touch only the base's and that leg's joints, a held
+    joint's posture row only that joint, the base's rows only the base: permuted to block lower
+    triangular form (Dulmage-Mendelsohn: a perfect matching of rows to columns, then the strongly
+    connected components of the resulting graph) M is the base's 6 x 6 block, then one 6 x 6 block
+    per leg and 1 x 1 blocks for the held joints on Talos. Batched LAPACK pays ~10-20 µs per matrix
+    at nv = 18-38 against ~1 µs at 6: solving the blocks in order, those of equal size at the same
+    depth stacked into one call, is the same solution for a fraction of the time (exact elimination,
+    not an approximation; round-off differs).
+
+    The pattern is structural (:meth:`~walkgen.planner.constraints.DrivingConstraints.jacobian_pattern`:
+    a frame's rows are zero outside its supporting joints' columns, by construction); entries outside
+    it are not read. Below :attr:`SMALL` rows the matrices are solved whole: gathering the blocks
+    costs more than it saves there (the planar robot's 9 x 9)."""
+
+    SMALL = 12  #: matrices up to this size are solved whole
+
+    def __init__(self, pattern: np.ndarray):
+        """``pattern`` (n, n) bool: where the matrices may be nonzero."""
+        self.pattern = np.asarray(pattern, dtype=bool)
+        self.levels = []  # per depth: [(rows (b, s), cols (b, s), earlier cols (e,)) per block size s]
+        self._analyse(self.pattern)
+
+    def solve(self, M: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """Raises ``np.linalg.LinAlgError`` if a diagonal block is singular at some node."""
+        T = M.shape[0]
+        X = np.empty((T, M.shape[2], R.shape[2]))
+        for level in self.levels:
+            for rows, cols, known in level:
+                b, s = rows.shape
+                A = M[:, rows[:, :, None], cols[:, None, :]]  # (T, b, s, s)
+                rhs = R[:, rows]  # (T, b, s, r)
+                if known.size:
+                    rhs = rhs - M[:, rows[:, :, None], known[None, None, :]] @ X[:, known][:, None]
+                if s == 1:
+                    if not np.all(A):
+                        raise np.linalg.LinAlgError("singular matrix")
+                    x = rhs / A
+                else:
+                    x = np.linalg.solve(A, rhs)
+                X[:, cols] = x
+        return X
+
+    def _analyse(self, pattern: np.ndarray) -> None:
+        n = pattern.shape[0]
+        match = maximum_bipartite_matching(sp.csr_matrix(pattern.astype(np.int8)), perm_type="column")
+        # Structurally singular: one block, LAPACK reports it. Small: one block too, as gathering
+        # the blocks costs more than one LAPACK call saves below ~12 x 12 (the planar robot's 9 x 9).
+        if np.any(match < 0) or n <= self.SMALL:
+            self.levels = [[(np.arange(n)[None], np.arange(n)[None], np.arange(0))]]
+            return
+        # Row i is matched to column match[i]; node i depends on node j if row i uses column match[j].
+        dep = pattern[:, match]  # dep[i, j]: row i uses the column matched to row j
+        ncomp, label = connected_components(sp.csr_matrix(dep.astype(np.int8)), directed=True, connection="strong")
+        members = [np.flatnonzero(label == c) for c in range(ncomp)]
+        depth = np.full(ncomp, -1)
+
+        def depth_of(c):  # longest chain of components c depends on
+            if depth[c] < 0:
+                others = {int(label[j]) for i in members[c] for j in np.flatnonzero(dep[i])} - {c}
+                depth[c] = 1 + max((depth_of(o) for o in others), default=-1)
+            return depth[c]
+
+        for c in range(ncomp):
+            depth_of(c)
+        self.levels = []
+        for d in range(int(depth.max()) + 1):
+            groups = {}
+            for c in np.flatnonzero(depth == d):
+                groups.setdefault(members[c].size, []).append(members[c])
+            level = []
+            for _size, blocks in sorted(groups.items()):
+                rows = np.array(blocks)  # (b, s) row indices
+                cols = match[rows]
+                used = np.flatnonzero(np.any(pattern[rows.ravel()], axis=0))
+                known = np.setdiff1d(used, cols.ravel())
+                level.append((rows, cols, known))
+            self.levels.append(level)

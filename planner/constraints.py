@@ -106,6 +106,18 @@ class DrivingConstraints:
     def _size(r: Row) -> int:
         return {"translation": len(r.axes), "pitch": 1, "rotation": 3, "posture": len(r.joints)}[r.kind]
 
+    def jacobian_pattern(self) -> np.ndarray:
+        """Where [Φ_q; S] (m + n_i, nv) can be nonzero, as :meth:`evaluate` forms it: a frame's rows
+        on its supporting joints' columns, a posture row on its joint's column (bool)."""
+        out = np.zeros((self.m + self.n_independent, self.model.nv), dtype=bool)
+        for start, n, kind, fid, sel, _ in self._ops:
+            if kind == "posture":
+                out[np.arange(start, start + n), sel] = True
+            else:
+                out[start:start + n] = self._frame_info[fid][2] > 0
+        out[self.m:] = self._frame_info[self.base_id][2] > 0
+        return out
+
     def row_labels(self) -> list[str]:
         out = []
         for r, n in zip(self.rows, self.sizes):
