@@ -26,8 +26,9 @@ block: :class:`BlockSolver`), and the ZMP rows become a block-tridiagonal (N+1) 
 The matrix is formed at every iteration: it is cheap now, and Newton's quadratic convergence
 (4 iterations on the default walk) beats chord steps with a kept factorisation (7 iterations,
 more time). Only the step predicted to be the last one may keep the previous point's ZMP
-Jacobian G (most of a sweep's time), when the error history predicts it converges all the same. A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cuts
-none on the walks tested, even from the crude start "base over the feet's midpoint").
+Jacobian G (most of a sweep's time), when the error history predicts it converges all the same.
+A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cuts none on the walks
+tested, even from the crude start "base over the feet's midpoint").
 
 The starting configurations come from the paper's position analysis (eqs. 15-16) at the
 initial guess of χ: node after node at every 8th node, interpolated, then at all nodes at once;
@@ -151,7 +152,7 @@ class BvpSolver:
                 break
             if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
                 break
-            q = np.array([pin.integrate(model, qk, d) for qk, d in zip(q, dq)])
+            q = self.kinematics.integrate(q, dq)
         k = int(np.argmax(err))
         cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
         raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
@@ -231,7 +232,6 @@ class BvpSolver:
         """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
         report = BvpReport()
-        model = self.dae.model
         try:
             q0 = self.start(chi0)
         except PositionAnalysisError as exc:
@@ -283,7 +283,7 @@ class BvpSolver:
                 ((h[0][-1], h[0][-2], self.tol, 1 if stale else 2), (h[1][-1], h[1][-2], self.constraint_tol, 2)))
             alpha, accepted, full_step_chi = 1.0, False, None
             while alpha >= 1.0 / 1024:
-                q = np.array([pin.integrate(model, qk, alpha * d) for qk, d in zip(nodes.q, dq)])
+                q = self.kinematics.integrate(nodes.q, alpha * dq)
                 trial = self.sweep(q, jacobians=not (final and alpha == 1.0))
                 report.sweeps += 1
                 tm = trial.merit()

@@ -97,6 +97,55 @@ class BatchKinematics:
         H[..., :3, :3], H[..., :3, 3], H[..., 3, 3] = np.swapaxes(R, 0, 1), np.swapaxes(p, 0, 1), 1.0
         return H, (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
 
+    def integrate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``pin.integrate(model, q_k, v_k)`` at every row of q (T, nq), v (T, nv) at once.
+
+        Revolute and prismatic joints add v; unbounded revolute joints turn their (cos, sin) by v;
+        a free-flyer moves by exp6(v) in its own frame: the translation by R V(ω) v_lin, the
+        quaternion by the quaternion of exp3(ω) on the right. Pinocchio's formulas, so Pinocchio's
+        numbers to round-off (``tests/test_batched.py``)."""
+        if not self.vectorised:
+            return np.array([pin.integrate(self.model, qk, vk) for qk, vk in zip(q, v)])
+        out = q.copy()
+        for _, _, _, kind, _, iq, iv in self.joints:
+            if kind in ("revolute", "prismatic"):
+                out[:, iq] += v[:, iv]
+            elif kind == "revolute_unbounded":
+                c, s, w = q[:, iq], q[:, iq + 1], v[:, iv]
+                cw, sw = np.cos(w), np.sin(w)
+                c1, s1 = cw * c - sw * s, sw * c + cw * s
+                k = (3.0 - (c1 * c1 + s1 * s1)) / 2.0  # Pinocchio's first-order renormalisation
+                out[:, iq], out[:, iq + 1] = k * c1, k * s1
+            else:  # free-flyer
+                quat = q[:, iq + 3:iq + 7]
+                lin, w = v[:, iv:iv + 3], v[:, iv + 3:iv + 6]
+                theta2 = np.sum(w * w, axis=1)
+                theta = np.sqrt(theta2)
+                small = theta < 1e-4
+                ts = np.where(small, 1.0, theta)
+                # V(ω) = I + b [ω] + c [ω]², exp3(ω)'s left Jacobian (series below 1e-4 rad)
+                b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+                cc = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (ts - np.sin(ts)) / ts**3)
+                wxl = _cross(w, lin)
+                t_local = lin + b[:, None] * wxl + cc[:, None] * _cross(w, wxl)
+                out[:, iq:iq + 3] = q[:, iq:iq + 3] + (_quaternion_matrix(quat) @ t_local[:, :, None])[:, :, 0]
+                half = np.where(small, 0.5 - theta2 / 48.0, np.sin(ts / 2.0) / ts)  # sin(θ/2) / θ
+                dq = np.column_stack([half[:, None] * w, np.cos(theta / 2.0)])
+                out[:, iq + 3:iq + 7] = _normalised(_quaternion_product(quat, dq))
+        return out
+
+    def normalize(self, q: np.ndarray) -> np.ndarray:
+        """``pin.normalize`` at every row of q (T, nq): unit quaternions and (cos, sin) pairs."""
+        if not self.vectorised:
+            return np.array([pin.normalize(self.model, qk) for qk in q])
+        out = q.copy()
+        for _, _, _, kind, _, iq, _ in self.joints:
+            if kind == "revolute_unbounded":
+                out[:, iq:iq + 2] = _normalised(q[:, iq:iq + 2])
+            elif kind == "freeflyer":
+                out[:, iq + 3:iq + 7] = _normalised(q[:, iq + 3:iq + 7])
+        return out
+
     def _pinocchio(self, q: np.ndarray, jacobians: bool):
         model, data = self.model, self._data
         T = q.shape[0]
@@ -117,6 +166,16 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
     out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
     return out
+
+
+def _normalised(x: np.ndarray) -> np.ndarray:
+    return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a ⊗ b of quaternions (T, 4) as (x, y, z, w)."""
+    av, aw, bv, bw = a[:, :3], a[:, 3:], b[:, :3], b[:, 3:]
+    return np.column_stack([aw * bv + bw * av + _cross(av, bv), aw * bw - np.sum(av * bv, axis=1, keepdims=True)])
 
 
 def _quaternion_matrix(quat: np.ndarray) -> np.ndarray:

@@ -1,4 +1,6 @@
-"""The block-by-block solve of the nodes' [Φ_q; S] systems (walkgen.planner.bvp.BlockSolver)."""
+"""Batched helpers of the whole-horizon solver: the block-by-block solve of the nodes' [Φ_q; S]
+systems (walkgen.planner.bvp.BlockSolver) and BatchKinematics.integrate and normalize against
+Pinocchio's."""
 
 from __future__ import annotations
 
@@ -57,3 +59,23 @@ def test_jacobian_pattern_holds_every_nonzero_and_the_block_solve_agrees(robot):
     R = rng.normal(size=(6, dae.model.nv, 3))
     X = BlockSolver(pattern).solve(M, R)
     assert np.max(np.abs(X - np.linalg.solve(M, R))) < 1e-9 * max(1.0, np.max(np.abs(X)))
+
+
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
+def test_batched_integrate_and_normalize_are_pinocchios(robot):
+    import pinocchio as pin
+
+    dae = make_dae(WalkDescription.for_robot(robot))
+    model, rng = dae.model, np.random.default_rng(5)
+    kin = BatchKinematics(model)
+    q = np.array([random_state(dae.robot, rng)[0] for _ in range(8)])
+    v = rng.normal(scale=0.5, size=(8, model.nv))
+    v[0] *= 1e-7  # the small-angle series
+    v[1] = 0.0
+    out = kin.integrate(q, v)
+    for k in range(8):
+        assert np.max(np.abs(out[k] - pin.integrate(model, q[k], v[k]))) < 1e-14
+    raw = q + rng.normal(scale=0.05, size=q.shape)
+    normal = kin.normalize(raw)
+    for k in range(8):
+        assert np.max(np.abs(normal[k] - pin.normalize(model, raw[k]))) < 1e-15
