@@ -237,7 +237,14 @@ def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
     for j in range(len(bodies.parents) - 1, 0, -1):  # children have larger indices than their parents
         if bodies.parents[j] > 0:
             w[bodies.parents[j]] += w[j]
-    return np.einsum("vksre,ksev->ksrv", w[bodies.joint_of_v], J[idx])
+    # out[k, s, r, v] = Σ_e w[joint of v][k, s, r, e] J[k+s-1][e, v]: six multiply-adds over
+    # contiguous (n, 3, 2, nv) arrays (3x faster than the same einsum)
+    W = np.moveaxis(w, 0, -1)[..., bodies.joint_of_v]  # (n, 3, 2, 6, nv)
+    Jn = J[idx][:, :, None]  # (n, 3, 1, 6, nv)
+    out = W[..., 0, :] * Jn[..., 0, :]
+    for e in range(1, 6):
+        out += W[..., e, :] * Jn[..., e, :]
+    return out
 
 
 def skew(v: np.ndarray) -> np.ndarray:
