@@ -118,8 +118,9 @@ class BvpSolver:
         self.zmp_plane = None if gait.flat else gait.zmp_plane(t).pos[:, 0]
 
     # ------------------------------------------------------------------ nodes
-    def start(self, chi: np.ndarray) -> np.ndarray:
-        """Starting configurations at χ = ``chi`` (T, n_i), to ``start_tol``.
+    def start(self, chi: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """Starting configurations at χ = ``chi`` (T, n_i), to ``start_tol``, and their kinematics
+        and constraints (H, J, Φ, χ(q), Φ_q, S) for :meth:`sweep`.
 
         The paper's position analysis (eqs. 15-16), node after node from the previous one (the
         first from the neutral posture), at every ``stride``-th node only; a cubic spline in
@@ -146,7 +147,7 @@ class BvpSolver:
             F = np.concatenate([phi, chi_q - chi], axis=1)
             err = np.max(np.abs(F), axis=1)
             if np.max(err) <= self.start_tol:
-                return q
+                return q, (H, J, phi, chi_q, Phi_q, S)
             try:
                 dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
             except np.linalg.LinAlgError:
@@ -158,14 +159,17 @@ class BvpSolver:
         cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
         raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
 
-    def sweep(self, q: np.ndarray, jacobians: bool) -> Nodes:
+    def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
         then Φ, χ, body poses, the ZMP and (``jacobians``) [Φ_q; S] and the joint Jacobians, also for
         all nodes at once. The ZMP's Jacobian G is left to :meth:`zmp_jacobian`: only a point Newton
-        steps from needs it."""
+        steps from needs it. ``known``: (H, J, Φ, χ, Φ_q, S) at q already (:meth:`start`'s)."""
         c, bodies = self.dae.constraints, self.bodies
-        H, J = self.kinematics(q, jacobians)
-        phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+        if known is None:
+            H, J = self.kinematics(q, jacobians)
+            phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+        else:
+            H, J, phi, chi, Phi_q, S = known
         ids = list(bodies.joint_ids)
         Hb = H[:, ids]
         p, R = Hb[..., :3, 3], Hb[..., :3, :3]
@@ -234,10 +238,10 @@ class BvpSolver:
         start = time.perf_counter()
         report = BvpReport()
         try:
-            q0 = self.start(chi0)
+            q0, known = self.start(chi0)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
-        nodes = self.sweep(q0, jacobians=True)
+        nodes = self.sweep(q0, jacobians=True, known=known)  # the start's last kinematics, not again
         report.sweeps += 1
         if self.precheck is not None:
             self.precheck(nodes)
