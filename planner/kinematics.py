@@ -58,9 +58,11 @@ class BatchKinematics:
             return self._pinocchio(q, jacobians)
         model = self.model
         T = q.shape[0]
-        R = np.empty((model.njoints, T, 3, 3))  # joint-major: each joint's stack is contiguous
-        p = np.empty((model.njoints, T, 3))
-        R[0], p[0] = np.eye(3), 0.0
+        # Joint-major (each joint's stack of placements together), written in place: H is a view.
+        Hj = np.zeros((model.njoints, T, 4, 4))
+        Hj[..., 3, 3] = 1.0
+        R, p = Hj[..., :3, :3], Hj[..., :3, 3]
+        R[0] = np.eye(3)
         Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
         for j, parent, placement, kind, axis, iq, iv in self.joints:
             PR, Pt = placement[:3, :3], placement[:3, 3]
@@ -93,9 +95,7 @@ class BatchKinematics:
                     for i in range(3):
                         Jt[iv + i, :3] = Jt[iv + 3 + i, 3:] = Rj[:, :, i].T
                         Jt[iv + 3 + i, :3] = _cross(pj, Rj[:, :, i]).T
-        H = np.zeros((T, model.njoints, 4, 4))
-        H[..., :3, :3], H[..., :3, 3], H[..., 3, 3] = np.swapaxes(R, 0, 1), np.swapaxes(p, 0, 1), 1.0
-        return H, (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
+        return np.swapaxes(Hj, 0, 1), (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
 
     def integrate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``pin.integrate(model, q_k, v_k)`` at every row of q (T, nq), v (T, nv) at once.
