@@ -264,14 +264,14 @@ class DrivingConstraints:
         Jq = np.zeros((T, self.m, nv)) if J is not None else None
         frames = {}
 
-        def frame(fid):  # placement (p, R) and, with J, the LOCAL_WORLD_ALIGNED Jacobian (T, 6, nv)
-            if fid not in frames:
+        def frame(fid):  # placement (p, R) and, with J, the LOCAL_WORLD_ALIGNED Jacobian (T, 6, nc)
+            if fid not in frames:  # on the frame's supporting columns only (the others are zero)
                 parent, Mf, mask = self._frame_info[fid]
                 Hf = H[:, parent] @ Mf
                 pf, Rf = Hf[:, :3, 3], Hf[:, :3, :3]
                 Jf = None
                 if J is not None:
-                    Jf = J * mask  # (T, 6, nv); linear rows about the frame's origin: v_O - p × ω
+                    Jf = J[:, :, mask > 0]  # (T, 6, nc); linear rows about the frame's origin: v_O - p × ω
                     w, px, py, pz = Jf[:, 3:], pf[:, 0, None], pf[:, 1, None], pf[:, 2, None]
                     Jf[:, 0] -= py * w[:, 2] - pz * w[:, 1]
                     Jf[:, 1] -= pz * w[:, 0] - px * w[:, 2]
@@ -288,7 +288,7 @@ class DrivingConstraints:
                 if pitch:
                     phi[:, start + n_t] = np.arctan2(Rf[:, 0, 2], Rf[:, 0, 0])
                 if Jf is not None:
-                    Jq[:, rows] = Jf[:, sel]
+                    Jq[:, rows, self._frame_info[fid][2] > 0] = Jf[:, sel]
             elif kind == "posture":
                 phi[:, rows] = q[:, self._posture_q[id(r)]]
                 if Jq is not None:
@@ -299,13 +299,17 @@ class DrivingConstraints:
                 err = rotation_log(np.swapaxes(target, -1, -2) @ Rf)
                 phi[:, rows] = err
                 if Jf is not None:  # Jlog3 times the LOCAL angular Jacobian R^T J_ang
-                    Jq[:, rows] = jlog3(err) @ (np.swapaxes(Rf, -1, -2) @ Jf[:, 3:])
+                    Jq[:, rows, self._frame_info[fid][2] > 0] = jlog3(err) @ (np.swapaxes(Rf, -1, -2) @ Jf[:, 3:])
         pb, _, Jb = frame(self.base_id)
+        S = None
+        if Jb is not None:
+            S = np.zeros((T, self.n_independent, nv))
+            S[:, :, self._frame_info[self.base_id][2] > 0] = Jb[:, self.independent_axes]
         axes = list(self.independent_axes)
         if self._rot_rows.size:
             ref_pos = ref_pos.copy()
             ref_pos[:, self._rot_rows] = 0.0  # their reference is the target orientation, used above
-        return phi - ref_pos, pb[:, axes].copy(), Jq, (Jb[:, axes] if Jb is not None else None)
+        return phi - ref_pos, pb[:, axes].copy(), Jq, S
 
     def _frame_tables(self) -> None:
         """Per constrained frame: parent joint, placement in it (4x4), support mask over v."""
