@@ -31,8 +31,9 @@ A backtracking line search on Σ Φ² + Σ (ZMP error)² guards each step (it cu
 tested, even from the crude start "base over the feet's midpoint").
 
 The starting configurations come from the paper's position analysis (eqs. 15-16) at the
-initial guess of χ: node after node at every 8th node, interpolated, then at all nodes at once;
-to a loose tolerance, as the full-space Newton finishes the constraints too.
+initial guess of χ: node after node at every 64th node, then by batched Newton from cubic splines,
+at every 4th node, then at all nodes at once; to a loose tolerance, as the full-space Newton
+finishes the constraints too.
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ class BvpSolver:
     """Full-space Newton on [Φ; ZMP error] at every node of the grid ``t``."""
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
-                 max_iter: int = 40, start_tol: float = 1e-5, stride: int = 8,
+                 max_iter: int = 40, start_tol: float = 1e-5, stride: int = 4, top_stride: int = 64,
                  progress: Callable[[str], None] | None = None, precheck: Callable[[Nodes], None] | None = None):
         self.dae = dae
         self.t = t
@@ -105,7 +106,8 @@ class BvpSolver:
         self.constraint_tol = constraint_tol  #: on ``max |Φ|`` [m, rad]
         self.max_iter = max_iter
         self.start_tol = start_tol  #: position analysis tolerance of the starting configurations
-        self.stride = stride  #: nodes between the starting configurations solved one by one
+        self.stride = stride  #: nodes between the starting configurations projected first
+        self.top_stride = top_stride  #: nodes between those solved one by one
         self.progress = progress or (lambda msg: None)
         self.precheck = precheck  #: called with the initial guess's nodes, before any Newton step
         self.ref, self.zmp_ref = dae.references(t)
@@ -123,27 +125,51 @@ class BvpSolver:
         and constraints (H, J, Φ, χ(q), Φ_q, S) for :meth:`sweep`.
 
         The paper's position analysis (eqs. 15-16), node after node from the previous one (the
-        first from the neutral posture), at every ``stride``-th node only; a cubic spline in
-        between; then Newton on [Φ; χ(q) - χ] at all nodes at once.
+        first from the neutral posture), at every ``top_stride``-th node only; a cubic spline
+        through them to every ``stride``-th node, there Newton on [Φ; χ(q) - χ] at those nodes at
+        once; a cubic spline through those to every node, and the same Newton at all nodes at once
+        (Talos: 29, 461 and 1841 nodes; the last Newton is done at its first check there). If the
+        Newton at every ``stride``-th node fails (a leg near its reach between the top nodes), the
+        position analysis solves those nodes one by one instead.
         """
-        dae, model, c = self.dae, self.dae.model, self.dae.constraints
         T = len(self.t)
-        coarse = np.unique(np.r_[np.arange(0, T, self.stride), T - 1])
-        qc = np.empty((coarse.size, model.nq))
+
+        def grid(step):
+            return np.unique(np.r_[np.arange(0, T, step), T - 1])
+
+        top, mid = grid(self.top_stride), grid(self.stride)
+        # Cubic splines, coordinate by coordinate, back onto the manifold (unit quaternions): at
+        # every node from every 8th, 12-25x closer to Φ = 0 than geodesics between neighbours
+        # (Talos 4.4e-5 against 1.1e-3), from every 4th under start_tol on Talos (no step there).
+        try:
+            q_mid = self._project(self._spline(top, self._one_by_one(top, chi), mid), mid, chi)[0]
+        except PositionAnalysisError:  # a leg near its reach between top nodes: every mid node, one by one
+            q_mid = self._one_by_one(mid, chi)
+        return self._project(self._spline(mid, q_mid, np.arange(T)), np.arange(T), chi)
+
+    def _one_by_one(self, nodes: np.ndarray, chi: np.ndarray) -> np.ndarray:
+        """The paper's position analysis at ``nodes``, each from the previous one's solution."""
+        dae = self.dae
+        out = np.empty((nodes.size, dae.model.nq))
         guess = dae.robot.q_neutral
         tol, dae.tol = dae.tol, self.start_tol
         try:
-            for i, k in enumerate(coarse):
-                qc[i] = guess = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
+            for i, k in enumerate(nodes):
+                out[i] = guess = dae.position_analysis(chi[k], self.ref.pos[k], guess, self.t[k])
         finally:
             dae.tol = tol
-        # A cubic spline through them, coordinate by coordinate, back onto the manifold (unit
-        # quaternions): 12-25x closer to Φ = 0 than interpolating along geodesics between
-        # neighbours (planar 10 steps 2.8e-4 against 3.3e-3 m), one projection step fewer there.
-        q = self.kinematics.normalize(CubicSpline(coarse, qc, axis=0)(np.arange(T)))
+        return out
+
+    def _spline(self, nodes: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
+        return self.kinematics.normalize(CubicSpline(nodes, q, axis=0)(at))
+
+    def _project(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` at once from q (len(nodes), nq), to ``start_tol``."""
+        dae, c = self.dae, self.dae.constraints
+        ref, t, chi = self.ref.pos[nodes], self.t[nodes], chi[nodes]
         for _ in range(dae.max_iter):
             H, J = self.kinematics(q, True)
-            phi, chi_q, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+            phi, chi_q, Phi_q, S = c.evaluate(q, H, ref, J, t)
             F = np.concatenate([phi, chi_q - chi], axis=1)
             err = np.max(np.abs(F), axis=1)
             if np.max(err) <= self.start_tol:
@@ -156,8 +182,8 @@ class BvpSolver:
                 break
             q = self.kinematics.integrate(q, dq)
         k = int(np.argmax(err))
-        cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
-        raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
+        cause = dae.reach_diagnosis(chi[k], ref[k], t[k])
+        raise PositionAnalysisError(f"position analysis failed at t = {t[k]:.3f} s: {cause}", cause)
 
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
