@@ -5,7 +5,8 @@
 
 For each walk (planar 4/10/20 steps, planar 10 steps at a 2 ms sample period, Talos 6 and 10
 steps): CPU time of ``plan_walk`` (best of ``--repeat``; ``time.process_time``, so other load on
-the machine inflates it less than wall-clock time), time per node, Newton iterations, the largest
+the machine inflates it less than wall-clock time) and its wall-clock time (best of the same
+runs), time per node, Newton iterations, the largest
 ZMP error and constraint residual, and, from one extra run with Pinocchio's functions timed, the
 share of the time spent inside Pinocchio against the rest (Python and numpy). Then the peak memory
 of planning the 20- and 100-step planar walks and the 10-step Talos walk, each in a fresh process. Prints a table and
@@ -112,24 +113,28 @@ def main() -> int:
     args = parser.parse_args()
     walks = [w for w in WALKS if not args.quick or w[0] in ("planar, 4 steps", "planar, 10 steps", "Talos, 6 steps")]
     rows = []
-    print(f"{'walk':24} {'nodes':>6} {'CPU [s]':>8} {'per node [ms]':>13} {'newton':>6} {'max zmp err [m]':>15} "
-          f"{'max |Φ|':>8} {'pinocchio':>9}")
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"{'walk':24} {'nodes':>6} {'CPU [s]':>8} {'wall [s]':>8} {'per node [ms]':>13} {'newton':>6} "
+          f"{'max zmp err [m]':>15} {'max |Φ|':>8} {'pinocchio':>9}")
     for label, robot, steps, period in walks:
         walk = walk_of(robot, steps, period)
-        best, plan = float("inf"), None
+        best, wall, plan = float("inf"), float("inf"), None
         for _ in range(args.repeat):
-            start = time.process_time()
+            start, start_wall = time.process_time(), time.perf_counter()
             plan = plan_walk(walk, "bvp")
             best = min(best, time.process_time() - start)
+            wall = min(wall, time.perf_counter() - start_wall)
         nodes = len(plan.t)
         solver = plan.meta["solver"]
         row = {"walk": label, "robot": robot, "steps": steps, "sample_period_s": float(plan.t[1] - plan.t[0]),
-               "nodes": nodes, "duration_s": plan.duration, "cpu_time_s": best, "time_per_node_ms": 1e3 * best / nodes,
+               "nodes": nodes, "duration_s": plan.duration, "cpu_time_s": best, "wall_time_s": wall,
+               "time_per_node_ms": 1e3 * best / nodes,
                "newton_iterations": solver["newton_iterations"], "max_zmp_error_m": plan.max_zmp_error(),
                "max_constraint_residual": plan.max_constraint_residual(),
                "pinocchio_share": pinocchio_share(walk)}
         rows.append(row)
-        print(f"{label:24} {nodes:>6} {best:>8.3f} {row['time_per_node_ms']:>13.3f} {row['newton_iterations']:>6} "
+        print(f"{label:24} {nodes:>6} {best:>8.3f} {wall:>8.3f} {row['time_per_node_ms']:>13.3f} "
+              f"{row['newton_iterations']:>6} "
               f"{row['max_zmp_error_m']:>15.1e} {row['max_constraint_residual']:>8.0e} "
               f"{100 * row['pinocchio_share']:>8.0f}%", flush=True)
     memory = []
@@ -141,7 +146,9 @@ def main() -> int:
                   f"{m['planning_peak_allocation_mb']:.0f} MB; process peak RSS {m['peak_rss_mb']:.0f} MB "
                   f"({m['rss_after_imports_mb']:.0f} MB after imports)", flush=True)
     out = Path(args.output) / "bench_planner.json"
-    write_json(out, {"repeat": args.repeat, "clock": "time.process_time (CPU), best of repeat", "results": rows,
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    write_json(out, {"repeat": args.repeat, "clock": "time.process_time (CPU) and time.perf_counter (wall), best of "
+                     "repeat", "results": rows,
                      "memory": memory, "versions": library_versions(),
                      "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                                  "load_average": os.getloadavg()},
