@@ -268,6 +268,7 @@ class BvpSolver:
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
         nodes = self.sweep(q0, jacobians=True, known=known)  # the start's last kinematics, not again
+        del known  # (memory: the start's kinematics and constraint Jacobians)
         report.sweeps += 1
         if self.precheck is not None:
             self.precheck(nodes)
@@ -300,6 +301,7 @@ class BvpSolver:
                 nodes.G, fresh_G = fresh_G, None
             else:
                 nodes.G = fresh_G = self.zmp_jacobian(nodes)
+                nodes.terms = None  # only G needed them (memory)
                 report.zmp_jacobians += 1
             try:
                 dq = self.newton_step(nodes)
