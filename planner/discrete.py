@@ -166,10 +166,8 @@ def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int
     j = slice(lo, hi + 1)
     om, Iw0, Iw1 = omega[j], Iw[lo:hi + 1], Iw[lo + 1:hi + 2]
     IhJ = Ih[j][..., :2, :] @ jlog3(phi[j]) / h
-    W = skew(om)
-    D0 = 0.5 * (Iw0[:, :, :2] @ W - skew((Iw0 @ om[..., None])[..., 0])[..., :2, :]) - IhJ
-    D1 = (0.5 * (Iw1[:, :, :2] @ W - skew((Iw1 @ om[..., None])[..., 0])[..., :2, :])
-          + IhJ @ np.swapaxes(A[j], -1, -2))
+    D0 = 0.5 * _inertia_turn_rows(Iw0, om) - IhJ
+    D1 = 0.5 * _inertia_turn_rows(Iw1, om) + IhJ @ np.swapaxes(A[j], -1, -2)
     # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
     scale = (1.0 / (h * Fzc))[:, None, None]
     Gr = np.empty((n, 3, 2, nb, 3))
@@ -184,6 +182,23 @@ def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int
             G[-1, 0] += G[-1, 2]
             G[-1, 2] = 0.0
     return Gc, Gr
+
+
+def _inertia_turn_rows(Iw: np.ndarray, om: np.ndarray) -> np.ndarray:
+    """Rows x, y of I_w [ω]x - [I_w ω]x (..., 2, 3) for inertias I_w (..., 3, 3) and ω (..., 3):
+    row r of I_w [ω]x is (row r of I_w) × ω. Component by component (~2x faster than the 3x3
+    products on these stacks)."""
+    wx, wy, wz = om[..., 0], om[..., 1], om[..., 2]
+    u = Iw[..., 0] * wx[..., None] + Iw[..., 1] * wy[..., None] + Iw[..., 2] * wz[..., None]  # I_w ω
+    a, b = Iw[..., 0, :], Iw[..., 1, :]
+    out = np.empty(Iw.shape[:-2] + (2, 3))
+    out[..., 0, 0] = a[..., 1] * wz - a[..., 2] * wy
+    out[..., 0, 1] = a[..., 2] * wx - a[..., 0] * wz + u[..., 2]
+    out[..., 0, 2] = a[..., 0] * wy - a[..., 1] * wx - u[..., 1]
+    out[..., 1, 0] = b[..., 1] * wz - b[..., 2] * wy - u[..., 2]
+    out[..., 1, 1] = b[..., 2] * wx - b[..., 0] * wz
+    out[..., 1, 2] = b[..., 0] * wy - b[..., 1] * wx + u[..., 0]
+    return out
 
 
 def zmp_and_configuration_jacobian(bodies: BodySet, c: np.ndarray, R: np.ndarray, J: np.ndarray, h: float,
