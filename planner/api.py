@@ -70,7 +70,7 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
                        "nodes": int(t.size), "zmp_definition": "sampled motion, central differences "
                        "(walkgen.planner.discrete)"}
         timings["newton_s"] = report.seconds
-        plan = _assemble(dae, t, nodes.q, "bvp", solver_meta, solved=nodes)
+        plan = _assemble(dae, t, nodes.q, "bvp", solver_meta, solved=nodes, references=(solver.ref, solver.zmp_ref))
     elif method in ("preview", "preview2"):
         from walkgen.planner.preview import plan_preview
 
@@ -143,13 +143,15 @@ def _reconstruct(dae: DaeSystem, t, chi, q_start):
     return np.array(out[1:])
 
 
-def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict, solved: bvp.Nodes | None = None) -> Plan:
+def _assemble(dae: DaeSystem, t, q, method: str, solver_meta: dict, solved: bvp.Nodes | None = None,
+              references: tuple | None = None) -> Plan:
     """Velocities, accelerations and the ZMP of the sampled motion, as anyone would recompute them.
 
     ``solved``: the bvp solver's last sweep at ``q``, whose ZMP, centres of mass and Φ are those
-    numbers already (the same functions of the same q); without it they are computed here."""
+    numbers already (the same functions of the same q); without it they are computed here.
+    ``references``: ``dae.references(t)`` if already computed."""
     model, robot = dae.model, dae.robot
-    ref, zmp_ref = dae.references(t)
+    ref, zmp_ref = dae.references(t) if references is None else references
     h = float(t[1] - t[0])
     v, a = finite_difference_velocity(model, q, h)
     bodies = BodySet.of(model)
