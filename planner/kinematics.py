@@ -52,6 +52,10 @@ class BatchKinematics:
                 self.vectorised = False
             self.joints.append((j, model.parents[j], model.jointPlacements[j].homogeneous, kind, axis,
                                 jm.idx_q, jm.idx_v))
+        #: revolute joints about a coordinate axis: joint id -> (axis index, the two others in cyclic order)
+        self._aligned = {j: (a, (a + 1) % 3, (a + 2) % 3) for j, _, _, kind, axis, _, _ in self.joints
+                         if kind in ("revolute", "revolute_unbounded")
+                         for a in [int(np.argmax(np.abs(axis)))] if np.array_equal(axis, np.eye(3)[a])}
 
     def __call__(self, q: np.ndarray, jacobians: bool = True):
         if not self.vectorised:
@@ -72,10 +76,19 @@ class BatchKinematics:
                     c, s = np.cos(q[:, iq]), np.sin(q[:, iq])
                 else:
                     c, s = q[:, iq], q[:, iq + 1]
-                K = _skew(axis)
-                # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
-                local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
-                R[j] = Rp @ local
+                if j in self._aligned:  # (Rp P) R_a(θ): columns i, k turn by θ, column a stays
+                    a, i, k = self._aligned[j]
+                    X = Rp @ PR
+                    Xi, Xk = X[..., i], X[..., k]
+                    Rj = R[j]
+                    Rj[..., a] = X[..., a]
+                    Rj[..., i] = c[:, None] * Xi + s[:, None] * Xk
+                    Rj[..., k] = c[:, None] * Xk - s[:, None] * Xi
+                else:
+                    K = _skew(axis)
+                    # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
+                    local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
+                    R[j] = Rp @ local
                 p[j] = pp + Rp @ Pt
             elif kind == "prismatic":
                 R[j] = Rp @ PR
@@ -86,7 +99,7 @@ class BatchKinematics:
             if jacobians:
                 Rj, pj = R[j], p[j]
                 if kind in ("revolute", "revolute_unbounded"):
-                    w = Rj @ axis
+                    w = Rj[..., self._aligned[j][0]] if j in self._aligned else Rj @ axis
                     Jt[iv, 3:] = w.T
                     Jt[iv, :3] = _cross(pj, w).T
                 elif kind == "prismatic":
