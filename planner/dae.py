@@ -228,7 +228,18 @@ class DaeSystem:
             self._ankle_offset[side] = (oMs.inverse() * data.oMf[r.frame_id(r.ankle_frames[side])]).translation
 
     def hip_ankle_targets(self, t: np.ndarray):
-        """Hip positions relative to the base's (x, y) and ankle target positions, per side, (T, 3)."""
+        """Hip positions relative to the base's (x, y) and ankle target positions, per side, (T, 3).
+
+        The last grid's answer is kept: the reach and pendulum checks and the solver ask for the
+        same ``t`` (the same array object). Callers do not change the arrays returned."""
+        cached = getattr(self, "_hip_ankle_cache", None)
+        if cached is not None and cached[0] is t:
+            return cached[1]
+        out = self._hip_ankle_targets(t)
+        self._hip_ankle_cache = (t, out)
+        return out
+
+    def _hip_ankle_targets(self, t: np.ndarray):
         t = np.atleast_1d(t)
         g, w = self.gait, self.gait.walk
         Rb = _ry(w.base_pitch)

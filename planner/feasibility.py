@@ -38,6 +38,8 @@
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import pinocchio as pin
 
@@ -211,8 +213,18 @@ def check_turn(dae: DaeSystem, t: np.ndarray) -> None:
 
 
 # ---------------------------------------------------------------------- reach and knee
+_LEG_LIMITS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def leg_limits(dae: DaeSystem) -> dict:
-    """side -> (shortest, longest) usable hip-ankle distance [m]."""
+    """side -> (shortest, longest) usable hip-ankle distance [m] (computed once per DaeSystem:
+    the reach and the pendulum checks both ask)."""
+    if dae not in _LEG_LIMITS:
+        _LEG_LIMITS[dae] = _leg_limits(dae)
+    return dict(_LEG_LIMITS[dae])
+
+
+def _leg_limits(dae: DaeSystem) -> dict:
     model, robot = dae.model, dae.robot
     data = model.createData()
     pin.framesForwardKinematics(model, data, robot.q_neutral)
