@@ -85,6 +85,9 @@ class ReplaySettings:
     sole_thickness: float = DEFAULT_SOLE_THICKNESS  #: [m] height of the MuJoCo sole boxes
     collisions: str = "urdf"  #: "urdf": the URDF's collision geometry, soles replaced; "soles": sole boxes only
     balance_inertia: bool = False  #: let MuJoCo fix inertias that violate the triangle inequality
+    #: the walking stabilizer's gains for this robot (``[replay.stabilizer]``; names and meaning:
+    #: :class:`walkgen.validation.stabilizer.StabilizerGains`); the rest keep their defaults
+    stabilizer: dict = field(default_factory=dict)
 
     def group_of(self, joint: str) -> GainGroup | None:
         return next((g for g in self.groups if g.matches(joint)), None)
@@ -490,7 +493,7 @@ def _bend_knees(model, q0, base, sole_frames, planned, knees, height, t: _Table)
 
 
 def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
-    t.known(("armature", "sole_thickness", "collisions", "balance_inertia", "contact", "gains"))
+    t.known(("armature", "sole_thickness", "collisions", "balance_inertia", "contact", "gains", "stabilizer"))
     collisions = t.get("collisions", str, "urdf")
     if collisions not in ("urdf", "soles"):
         raise t.error(f"replay.collisions must be \"urdf\" or \"soles\", got {collisions!r}")
@@ -509,6 +512,10 @@ def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
         ContactParams(**cdata)
     except (TypeError, ValueError, ConfigError) as exc:
         raise t.error(f"[replay.contact]: {exc}") from None
+    stabilizer = t.table("stabilizer")
+    for key, value in stabilizer.data.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise stabilizer.error(f"replay.stabilizer.{key} must be a non-negative number, got {value!r}")
     groups = t.get("gains", list, None)
     if not groups:
         raise t.error("missing [[replay.gains]]: at least one group of joints with its PD gains")
@@ -536,4 +543,5 @@ def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
         out.append(GainGroup(name, pats, kp, kd, sat, td, gt.positive("effort")))
     return ReplaySettings(groups=tuple(out), armature=armature, contact=cdata,
                           sole_thickness=t.positive("sole_thickness", DEFAULT_SOLE_THICKNESS), collisions=collisions,
-                          balance_inertia=t.get("balance_inertia", bool, False))
+                          balance_inertia=t.get("balance_inertia", bool, False),
+                          stabilizer={k: float(v) for k, v in stabilizer.data.items()})

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 from walkgen.errors import ConfigError
 from walkgen.models.mjcf import ContactParams
 from walkgen.models.paper_biped import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP  # noqa: F401 (re-exported)
+from walkgen.validation.stabilizer import StabilizerGains
 
 #: [s] simulated time after the plan's last sample, holding its last posture.
 DEFAULT_SETTLE = 1.0
@@ -44,8 +45,20 @@ class ReplayOptions:
     fall_roll: float = 0.5  #: [rad] fall when the trunk roll is this far from the plan's (3D robots)
     after_fall: float = 0.5  #: [s] keep simulating this long after a fall (for the recording)
     cop_window: float = 0.005  #: [s] least width of the force-plate window a CoP sample averages over
+    #: run the walking stabilizer (:mod:`walkgen.validation.stabilizer`): True: with the robot's gains
+    #: (its ``[replay.stabilizer]``, else the defaults); a dict: those gains over the robot's;
+    #: :class:`~walkgen.validation.stabilizer.StabilizerGains`: exactly these. None or False: open loop
+    stabilizer: StabilizerGains | dict | bool | None = None
 
     def __post_init__(self) -> None:
+        stab = self.stabilizer
+        if stab is False:
+            object.__setattr__(self, "stabilizer", None)
+        elif isinstance(stab, dict):
+            StabilizerGains.from_dict(stab)  # names and ranges, before any work
+        elif stab is not None and stab is not True and not isinstance(stab, StabilizerGains):
+            raise ConfigError(f"replay option 'stabilizer' must be true, false, a table of gains or "
+                              f"StabilizerGains, got {stab!r}")
         for key in ("kp", "kd", "settle"):
             value = getattr(self, key)
             if value is not None and not (value >= 0 and value < float("inf")):
@@ -66,7 +79,10 @@ class ReplayOptions:
         from dataclasses import replace
 
         out = replace(self, settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
-        if robot is None and (self.robot is None or (self.armature is not None and self.contact is not None)):
+        if robot is None and (self.robot is None or (self.armature is not None and self.contact is not None
+                                                     and not isinstance(self.stabilizer, (bool, dict)))):
+            if isinstance(out.stabilizer, (bool, dict)):  # no robot to take gains from: the defaults
+                out = replace(out, stabilizer=stabilizer_gains({}, out.stabilizer))
             return out if out.contact is not None else replace(out, contact=ContactParams())  # nothing to look up
         if robot is None:
             from walkgen.models.registry import load_robot
@@ -75,9 +91,22 @@ class ReplayOptions:
         out = replace(out, robot=robot.name)
         settings = robot.replay
         contact = self.contact if self.contact is not None else ContactParams(**settings.contact)
+        if isinstance(out.stabilizer, (bool, dict)):
+            where = robot.file or robot.name
+            out = replace(out, stabilizer=stabilizer_gains(settings.stabilizer, out.stabilizer, where))
         return replace(out, contact=contact,
                        kp=None if self.kp is None else float(self.kp), kd=None if self.kd is None else float(self.kd),
                        armature=settings.armature if self.armature is None else float(self.armature))
 
     def to_dict(self, robot=None) -> dict:
         return asdict(self.resolved(robot))
+
+
+def stabilizer_gains(robot_gains: dict, setting, where: str | None = None) -> StabilizerGains:
+    """The stabilizer's gains: the defaults, then the robot's (``robot_gains``, its
+    ``[replay.stabilizer]``), then ``setting`` when it is a dict of gains."""
+    try:
+        robot = StabilizerGains.from_dict(robot_gains).to_dict()
+    except ConfigError as exc:
+        raise ConfigError(f"robot {where!r}, [replay.stabilizer]: {exc}") from None
+    return StabilizerGains.from_dict({**robot, **(setting if isinstance(setting, dict) else {})})

@@ -24,7 +24,14 @@ Kinds (:data:`KINDS`, each parameter with its unit and range):
 * ``joint_friction``: a dry friction loss ``torque`` [N m] at every actuated joint.
 * ``bump``: unseen ground, a box ``height`` [m] high, ``length`` x ``width`` [m], centred under
   footstep ``step`` (the planned footprint, turned with it) and added to the MuJoCo model only:
-  the foot lands early on it. (A dip, ground below the floor, is not modelled.)
+  the foot lands early on it.
+* ``dip``: unseen ground below the floor, a hole ``depth`` [m] deep, ``length`` x ``width`` [m],
+  centred under footstep ``step`` (turned with it): the floor plane is lowered by ``depth`` and
+  four boxes with their tops at z = 0 frame the hole, so the ground is where it was everywhere
+  else and the foot lands late. Plans on flat ground only; one dip per replay.
+* ``delay``: the walking controller's commands (the plan's references and feed-forward, and the
+  stabilizer's offsets) reach the joints ``time`` [s] late (:func:`walkgen.validation.replay.simulate`);
+  the joint servo's own PD on the encoders runs in the drives and is not delayed.
 * ``floor_tilt``: the floor plane turned about the world origin (where the walk starts) by
   ``pitch`` degrees (> 0: uphill in +x) and ``roll`` degrees (> 0: rising towards +y; 3D robots
   only); the plan still expects level ground, and the treads of a plan on stairs are not tilted.
@@ -84,6 +91,9 @@ KINDS: dict[str, dict] = {
     "joint_friction": {"torque": (_number(0.0, 1e3), None)},
     "bump": {"height": (_number(0.0, 0.1, lo_open=True), None), "step": (_number(1, integer=True), 1),
              "length": (_number(0.0, 1.0, lo_open=True), 0.2), "width": (_number(0.0, 1.0, lo_open=True), 0.2)},
+    "dip": {"depth": (_number(0.0, 0.1, lo_open=True), None), "step": (_number(1, integer=True), 1),
+            "length": (_number(0.0, 1.0, lo_open=True), 0.3), "width": (_number(0.0, 1.0, lo_open=True), 0.2)},
+    "delay": {"time": (_number(0.0, 0.05), None)},
     "floor_tilt": {"pitch": (_number(-10.0, 10.0), 0.0), "roll": (_number(-10.0, 10.0), 0.0)},
     "torque_limit": {"scale": (_number(0.0, 10.0, lo_open=True), 1.0)},
 }
@@ -129,7 +139,7 @@ class Perturbation:
         footstep the plan does not have."""
         if self.kind == "floor_tilt" and planar and self.params["roll"] != 0.0:
             raise ConfigError("floor_tilt roll on a planar robot: it walks in the x-z plane; tilt its pitch")
-        if self.kind == "bump":
+        if self.kind in ("bump", "dip"):
             ground_boxes([self], meta)
         if self.kind != "push":
             return
@@ -187,6 +197,10 @@ def apply_to_model(m, perturbations, rr) -> None:
                 m.body_inertia[b] *= a["scale"]
         elif k == "com_offset":
             m.body_ipos[trunk] += np.array([a["x"], a["y"], a["z"]])
+        elif k == "dip":
+            floor = m.geom(rr.floor_geom).id
+            m.geom_pos[floor, 2] = -a["depth"]
+            m.geom_sameframe[floor] = 0  # else MuJoCo keeps the world frame and ignores geom_pos
         elif k == "friction":
             m.geom_friction[:, 0] = a["mu"]
         elif k == "joint_friction":
@@ -204,23 +218,46 @@ def apply_to_model(m, perturbations, rr) -> None:
             m.actuator_forcerange[act] = np.column_stack([-limits, limits]) * a["scale"]
 
 
+#: [m] half extent of the boxes that frame a dip
+DIP_EXTENT = 20.0
+
+
 def ground_boxes(perturbations, meta: dict | None) -> list:
-    """The unseen ground boxes (:class:`walkgen.planner.terrain.Box`) of the ``bump`` perturbations,
-    under the footsteps of the plan's ``plan.json`` (``meta``)."""
+    """The unseen ground boxes (:class:`walkgen.planner.terrain.Box`) of the ``bump`` and ``dip``
+    perturbations, under the footsteps of the plan's ``plan.json`` (``meta``)."""
     from walkgen.planner.terrain import Box
 
     out = []
     steps = [f for f in (meta or {}).get("footsteps") or [] if f.get("step", 0) >= 1]
-    for i, p in enumerate(q for q in perturbations if q.kind == "bump"):
+    dips = [p for p in perturbations if p.kind == "dip"]
+    if len(dips) > 1:
+        raise ConfigError(f"{len(dips)} dips in one replay: the floor is lowered once; give one dip per replay")
+    for i, p in enumerate(q for q in perturbations if q.kind in ("bump", "dip")):
         a = p.params
         foot = [f for f in steps if f["step"] == a["step"]]
         if not foot:
-            raise ConfigError(f"bump under footstep {a['step']}: the plan's footsteps are "
+            raise ConfigError(f"{p.kind} under footstep {a['step']}: the plan's footsteps are "
                               f"{', '.join(str(f['step']) for f in steps) or 'none (no footsteps in its plan.json)'}")
         f = foot[0]
-        out.append(Box(center=(f["x"], f["y"], f["z"] + a["height"] / 2),
-                       half_size=(a["length"] / 2, a["width"] / 2, a["height"] / 2), yaw=f.get("yaw", 0.0),
-                       name=f"bump{i}", steps=(a["step"],)))
+        yaw = f.get("yaw", 0.0)
+        if p.kind == "bump":
+            out.append(Box(center=(f["x"], f["y"], f["z"] + a["height"] / 2),
+                           half_size=(a["length"] / 2, a["width"] / 2, a["height"] / 2), yaw=yaw,
+                           name=f"bump{i}", steps=(a["step"],)))
+            continue
+        raised = [b for b in ((meta or {}).get("terrain") or {}).get("boxes") or [] if b.get("name") != "floor"]
+        if raised or f["z"] != 0.0:
+            raise ConfigError(f"dip under footstep {a['step']}: the plan walks on raised treads; a dip lowers "
+                              f"the floor and needs a plan on flat ground")
+        L, W, E, depth = a["length"] / 2, a["width"] / 2, DIP_EXTENT, a["depth"]
+        c, s = math.cos(yaw), math.sin(yaw)
+        # four boxes around the hole, in the footstep's frame: (centre x, centre y, half x, half y)
+        for name, (x, y, hx, hy) in {"front": ((L + E) / 2, 0.0, (E - L) / 2, E),
+                                     "back": (-(L + E) / 2, 0.0, (E - L) / 2, E),
+                                     "left": (0.0, (W + E) / 2, L, (E - W) / 2),
+                                     "right": (0.0, -(W + E) / 2, L, (E - W) / 2)}.items():
+            out.append(Box(center=(f["x"] + c * x - s * y, f["y"] + s * x + c * y, -depth / 2),
+                           half_size=(hx, hy, depth / 2), yaw=yaw, name=f"dip{i}_{name}", steps=()))
     return out
 
 
@@ -234,6 +271,11 @@ def floor_quaternion(pitch_deg: float, roll_deg: float) -> np.ndarray:
     w2, x2, y2, z2 = qx
     return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def command_delay(perturbations) -> float:
+    """[s] the delay of the commands: the sum of the ``delay`` perturbations."""
+    return float(sum(p.params["time"] for p in perturbations if p.kind == "delay"))
 
 
 def pushes_for(m, perturbations, meta: dict | None) -> list[Push]:

@@ -192,11 +192,11 @@ class _ContactMeter:
         self.f6 = np.zeros(6)
 
     def measure(self, d):
-        """(fz[2], fx[2], moment[4], touching[2], intruder geom id or -1); moment = the sums over
-        foot contacts of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring)."""
+        """(fz[2], fx[2], moment[2, 4], touching[2], intruder geom id or -1); moment[j] = the sums over
+        the contacts of foot j of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring)."""
         import mujoco
 
-        fz, fx, moment = np.zeros(2), np.zeros(2), np.zeros(4)
+        fz, fx, moment = np.zeros(2), np.zeros(2), np.zeros((2, 4))
         touching = np.zeros(2, dtype=bool)
         if d.ncon == 0:
             return fz, fx, moment, touching, -1
@@ -220,19 +220,30 @@ class _ContactMeter:
             fz[j] += world[2]
             fx[j] += world[0]
             p = con.pos[c]
-            moment += (world[2] * p[0] - world[0] * p[2], world[2] * p[1] - world[1] * p[2], world[0], world[1])
+            moment[j] += (world[2] * p[0] - world[0] * p[2], world[2] * p[1] - world[1] * p[2], world[0], world[1])
             touching[j] = True
         return fz, fx, moment, touching, intruder
 
 
-def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None, pushes=()) -> SimTrace:
+def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None, pushes=(),
+             command_delay: float = 0.0) -> SimTrace:
     """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period).
 
     ``mj_model`` is the model ``ref.robot`` built (:meth:`~walkgen.validation.robots.ReplayRobot.load_model`).
     ``pushes``: :class:`~walkgen.validation.perturbations.Push` forces applied through ``xfrc_applied``
     at the steps whose start time lies in their window (none: the nominal loop).
+    ``options.stabilizer``: gains of the :class:`~walkgen.validation.stabilizer.Stabilizer` that
+    offsets the position references every ``control_period`` from the robot's sensors (None: open loop).
+    ``command_delay`` [s]: the servo's commands (references, feed-forward and the stabilizer's
+    offsets, computed from the state at t) reach the joints at t + delay, rounded to whole
+    simulation steps; before the first command arrives the joints hold the plan's first one. The
+    servo's own PD on the joint encoders runs in the drives and is not delayed.
     """
+    import collections
+
     import mujoco
+
+    from walkgen.validation.stabilizer import Stabilizer, read_sensors
 
     rr = ref.robot
     opts = options.resolved()
@@ -264,6 +275,15 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
 
     meter = _ContactMeter(m, rr)
     sites = [m.site(rr.sole_sites[s]).id for s in SIDE_ORDER]
+    stabilizer = None if opts.stabilizer is None else Stabilizer(ref, kp, opts.stabilizer)
+    if stabilizer is not None:
+        mujoco.mj_forward(m, d)
+        fz0, _, mom0, _, _ = meter.measure(d)
+        sensed_sum, sensed_n = np.column_stack([fz0, mom0[:, 2:], mom0[:, :2]]), 1  # (2, 5) per foot
+        stabilize_every = max(1, int(round(opts.stabilizer.control_period / m.opt.timestep)))
+        ref_offset = np.zeros(nu)
+    delay_steps = int(round(command_delay / m.opt.timestep))
+    queue = collections.deque([ctrl[0]] * delay_steps)
     q_rec = np.full((n_samples, nq), np.nan)
     qd_rec = np.full((n_samples, nv), np.nan)
     tau_rec = np.full((n_samples, nu), np.nan)
@@ -286,14 +306,28 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
         last = k == n_samples - 1 or k == stop_sample - 1
         for j in range(1 if last else substeps):
             i = k * substeps + j
-            d.ctrl[act] = ctrl[i]
             t_step = d.time
+            command = ctrl[i]
+            if stabilizer is not None:
+                if i % stabilize_every == 0:  # the foot sensors: their mean since the last tick
+                    f = sensed_sum / max(sensed_n, 1)
+                    ref_offset = kp * stabilizer.update(read_sensors(rr, d, f[:, 0], f[:, 1:3], f[:, 3:5], sites),
+                                                        t_step)
+                    sensed_sum, sensed_n = np.zeros((2, 5)), 0
+                command = command + ref_offset
+            if delay_steps:
+                queue.append(command)
+                command = queue.popleft()
+            d.ctrl[act] = command
             if pushes:
                 apply_pushes(d, pushes, t_step)
             mujoco.mj_step(m, d)
             # mj_step's forward pass ran at the state of t_step: its contacts and forces belong there.
             fz, fx, mom, touching, intruder = meter.measure(d)
-            fz_step[i], fx_step[i], mom_step[i], touch_step[i] = fz, fx, mom, touching
+            fz_step[i], fx_step[i], mom_step[i], touch_step[i] = fz, fx, mom.sum(axis=0), touching
+            if stabilizer is not None:
+                sensed_sum += np.column_stack([fz, mom[:, 2:], mom[:, :2]])
+                sensed_n += 1
             steps_done = i + 1
             force = d.actuator_force[act]
             if fall is None and i <= walk_steps:

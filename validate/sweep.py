@@ -4,6 +4,10 @@ A sweep file (TOML)::
 
     seed = 0                                  # recorded with every trial
     plans = ["bvp/plan.csv", "preview/plan.csv"]   # relative to the sweep file
+    stabilizer = [false, true]                # open loop, with the stabilizer, or both (default false)
+
+    [stabilizer_gains]                        # optional: gains other than the defaults
+    dcm = 2.5
 
     [[push]]                                  # one table per grid; a list is an axis of the grid
     impulse = [0, 2, 4, 6, 8]                 # [N s]
@@ -19,7 +23,9 @@ A sweep file (TOML)::
     mu = [0.3, 0.6]
 
 The tables are the perturbation kinds of :mod:`walkgen.validation.perturbations`; every plan also
-gets one nominal trial (no perturbation). Everything is checked before any trial runs
+gets one nominal trial (no perturbation). With ``stabilizer = [false, true]`` every trial runs
+twice, open loop and with the stabilizer (:mod:`walkgen.validation.stabilizer`); the results
+name the second ``"<plan> + stabilizer"``. Everything is checked before any trial runs
 (:func:`load_sweep`): an unknown key or kind, a value out of range, a plan that does not exist,
 a sideways push on a planar robot, a push at a footstep the plan does not have: :class:`ConfigError`.
 
@@ -48,12 +54,15 @@ from pathlib import Path
 
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
+from walkgen.validation.options import stabilizer_gains
 from walkgen.validation.perturbations import KINDS, Perturbation
+from walkgen.validation.stabilizer import StabilizerGains
 
 TRIALS_FILE = "trials.jsonl"
 ROBUSTNESS_FILE = "robustness.json"
 FIGURE_FILE = "robustness.png"
-TOP_KEYS = ("seed", "plans", *KINDS)
+TOP_KEYS = ("seed", "plans", "stabilizer", "stabilizer_gains", *KINDS)
+STABILIZED = " + stabilizer"
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,12 @@ class Trial:
     plan_sha256: str
     perturbation: Perturbation | None
     seed: int
+    stabilizer: StabilizerGains | None = None  #: None: open loop
+
+    @property
+    def label(self) -> str:
+        """The plan's label, with `` + stabilizer`` when the stabilizer runs."""
+        return self.plan_label + ("" if self.stabilizer is None else STABILIZED)
 
     @property
     def kind(self) -> str:
@@ -80,10 +95,15 @@ class Sweep:
     seed: int
     plans: dict  #: label -> (path, sha256)
     trials: tuple
+    stabilizer: tuple = (False,)  #: the settings each trial runs with, open loop and/or stabilized
 
 
-def trial_id(plan_sha256: str, perturbation: Perturbation | None, seed: int) -> str:
-    text = json.dumps([plan_sha256, None if perturbation is None else perturbation.to_dict(), seed], sort_keys=True)
+def trial_id(plan_sha256: str, perturbation: Perturbation | None, seed: int,
+             stabilizer: StabilizerGains | None = None) -> str:
+    key = [plan_sha256, None if perturbation is None else perturbation.to_dict(), seed]
+    if stabilizer is not None:
+        key.append(stabilizer.to_dict())
+    text = json.dumps(key, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -118,6 +138,18 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         plans = [plans]
     if not plans or not isinstance(plans, list) or not all(isinstance(p, str) for p in plans):
         raise ConfigError(f"sweep file {str(path)!r}: plans must be a list of plan.csv paths")
+    settings = data.get("stabilizer", False)
+    settings = settings if isinstance(settings, list) else [settings]
+    if not settings or not all(isinstance(v, bool) for v in settings) or len(set(settings)) != len(settings):
+        raise ConfigError(f"sweep file {str(path)!r}: stabilizer must be true, false or [false, true], "
+                          f"got {data.get('stabilizer')!r}")
+    gains_table = data.get("stabilizer_gains", {})
+    if not isinstance(gains_table, dict):
+        raise ConfigError(f"sweep file {str(path)!r}: [stabilizer_gains] must be a table of gains")
+    try:
+        StabilizerGains.from_dict(gains_table)
+    except ConfigError as exc:
+        raise ConfigError(f"sweep file {str(path)!r}: [stabilizer_gains]: {exc}") from None
     perturbations = []
     for kind in KINDS:
         tables = data.get(kind, [])
@@ -146,9 +178,13 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         if label in loaded:
             raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} is listed twice")
         loaded[label] = (str(p), table.sha256)
-        for pert in (None, *perturbations):
-            trials.append(Trial(trial_id(table.sha256, pert, seed), str(p), label, table.sha256, pert, seed))
-    return Sweep(path, seed, loaded, tuple(trials))
+        gains = stabilizer_gains(rr.robot.replay.stabilizer, gains_table, rr.robot.file or rr.name)
+        for on in settings:
+            stab = gains if on else None
+            for pert in (None, *perturbations):
+                trials.append(Trial(trial_id(table.sha256, pert, seed, stab), str(p), label, table.sha256, pert,
+                                    seed, stab))
+    return Sweep(path, seed, loaded, tuple(trials), tuple(settings))
 
 
 # ---------------------------------------------------------------------- one trial
@@ -156,12 +192,14 @@ def run_trial(trial: Trial) -> dict:
     """Replay one trial; its record (one line of trials.jsonl)."""
     from walkgen.planner.plan import read_plan_csv
     from walkgen.validation.api import validate_plan_table
+    from walkgen.validation.options import ReplayOptions
 
     start = time.perf_counter()
     record = {"id": trial.id, "plan": trial.plan_label, "plan_sha256": trial.plan_sha256, "seed": trial.seed,
-              "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict()}
+              "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict(),
+              "stabilizer": None if trial.stabilizer is None else trial.stabilizer.to_dict()}
     try:
-        result = validate_plan_table(read_plan_csv(trial.plan),
+        result = validate_plan_table(read_plan_csv(trial.plan), ReplayOptions(stabilizer=trial.stabilizer),
                                      perturbations=() if trial.perturbation is None else (trial.perturbation,))
     except WalkgenError as exc:
         return {**record, "verdict": "error", "error": str(exc), "wall_s": time.perf_counter() - start}
@@ -297,8 +335,11 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
     rate per perturbation class, from the records (``trials.jsonl``) of this sweep's trials."""
     by_id = {r["id"]: r for r in records}
     plans = {}
-    for label, (path, sha) in sweep.plans.items():
-        trials = [(t, by_id[t.id]) for t in sweep.trials if t.plan_label == label and t.id in by_id]
+    runs = [(label, on) for label in sweep.plans for on in sweep.stabilizer]
+    for plan_label, on in runs:
+        path, sha = sweep.plans[plan_label]
+        label = plan_label + (STABILIZED if on else "")
+        trials = [(t, by_id[t.id]) for t in sweep.trials if t.label == label and t.id in by_id]
         classes: dict = {}
         pushes: dict = {}
         for t, r in trials:
@@ -317,7 +358,7 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
         largest: dict = {}
         for (direction, phase, duration), pairs in sorted(pushes.items()):
             largest.setdefault(direction, {})[phase] = {**largest_survived(pairs), "duration_s": duration}
-        plans[label] = {"path": path, "sha256": sha, "trials": len(trials), "largest_push": largest,
+        plans[label] = {"path": path, "sha256": sha, "stabilizer": on, "trials": len(trials), "largest_push": largest,
                         "pass_rate": dict(sorted(classes.items()))}
     return {"sweep": str(sweep.path), "seed": sweep.seed, "trials": len(sweep.trials),
             "trials_done": sum(p["trials"] for p in plans.values()), "plans": plans}

@@ -87,8 +87,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
     from walkgen.validation.result import check_validation_folder
 
+    stabilizer = None
+    if args.stabilizer or args.stabilizer_gain:
+        from walkgen.validation.stabilizer import StabilizerGains
+
+        stabilizer = StabilizerGains.from_dict(dict(_gain(g) for g in args.stabilizer_gain or ()))
     options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle,
-                            robot=args.robot)
+                            robot=args.robot, stabilizer=stabilizer)
     table = read_plan_csv(args.plan)
     out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
     result = validate_plan_table(table, options, progress=_progress(args.quiet))
@@ -96,6 +101,19 @@ def cmd_validate(args: argparse.Namespace) -> int:
     print_validation_table(result)
     print(f"wrote {path}")
     return 0 if result.walked else 1
+
+
+def _gain(text: str) -> tuple[str, float]:
+    """NAME=VALUE of --stabilizer-gain."""
+    from walkgen.errors import ConfigError
+
+    name, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise ConfigError(f"--stabilizer-gain {text!r}: expected NAME=NUMBER, e.g. dcm=2.5") from None
 
 
 # ---------------------------------------------------------------------- sweep
@@ -199,6 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kd", type=float, default=None, help="PD damping [N m s/rad] of every joint")
     p.add_argument("--settle", type=float, default=None, help="simulated time after the plan [s]")
     p.add_argument("--robot", default=None, help="robot (name or PATH.toml); default: the one plan.json names")
+    p.add_argument("--stabilizer", action="store_true",
+                   help="run the walking stabilizer (DCM feedback, CoM admittance, foot damping, step adjustment) "
+                        "on top of the plan, from encoders, IMU and foot force sensors")
+    p.add_argument("--stabilizer-gain", action="append", metavar="NAME=VALUE",
+                   help="a stabilizer gain (implies --stabilizer; see walkgen.validation.stabilizer)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 

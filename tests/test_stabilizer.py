@@ -1,0 +1,127 @@
+"""The walking stabilizer (what it measures, that nominal walks stay walked and followed, that it
+saves a push the open loop does not survive), the command delay and the unseen dip. Real MuJoCo
+replays of the paper biped and Talos."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from walkgen.errors import ConfigError
+from walkgen.validation.perturbations import Perturbation
+
+pytestmark = pytest.mark.xdist_group("stabilizer")
+
+
+@pytest.fixture(scope="module")
+def short_table(tmp_path_factory):
+    """The paper biped's 2-step walk of 0.25 m steps, read back from its files."""
+    from walkgen.planner import WalkDescription, plan_walk
+    from walkgen.planner.plan import read_plan_csv
+
+    out = tmp_path_factory.mktemp("stab_short")
+    plan_walk(WalkDescription(steps=2, step_length=0.25), "bvp").write(out)
+    return read_plan_csv(out / "plan.csv")
+
+
+def _validate(table, stabilizer=None, perturbations=()):
+    from walkgen.validation import ReplayOptions, validate_plan_table
+
+    return validate_plan_table(table, ReplayOptions(stabilizer=stabilizer), perturbations=perturbations)
+
+
+# ---------------------------------------------------------------------- what it measures
+@pytest.mark.parametrize("robot", ["paper", "talos"])
+def test_the_sensors_give_the_com_relative_to_the_feet_without_the_base_position(short_table, talos_plan, robot):
+    """From encoders and IMU alone (the base put at the origin), the CoM and the soles relative to
+    the anchor are the true ones, wherever the base really is: checked on the plan's configurations
+    with the base moved by up to a metre, against Pinocchio on the full configuration."""
+    import pinocchio as pin
+
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.reference import build_reference
+    from walkgen.validation.robots import replay_robot_for
+    from walkgen.validation.stabilizer import Sensors, Stabilizer
+
+    table = short_table if robot == "paper" else read_plan_csv(talos_plan[1])
+    rr = replay_robot_for(table)
+    ref = build_reference(table, rr, rr.load_model(None, timestep=0.001, armature=0.0), 1e-5)
+    stab = Stabilizer(ref, np.full(len(rr.actuated), 1000.0))
+    data = rr.model.createData()
+    rng = np.random.default_rng(0)
+    for k in range(0, ref.t.size, 97):
+        q = ref.q[k].copy()
+        q[:2 if rr.planar else 3] += rng.uniform(-1.0, 1.0, 2 if rr.planar else 3)  # where the base really is
+        orientation = q[2:3] if rr.planar else q[3:7]
+        s = Sensors(joints=q[rr.q_index], orientation=orientation, force=np.zeros((2, 3)), cop=np.zeros((2, 2)))
+        w = rng.dirichlet([1.0, 1.0])
+        r, rel, _, _, _ = stab._relative(stab.estimated_configuration(s), w)
+        c = pin.centerOfMass(rr.model, data, q)
+        pin.updateFramePlacements(rr.model, data)
+        soles = np.array([data.oMf[stab.sole_ids[j]].translation for j in range(2)])
+        a = w @ soles
+        np.testing.assert_allclose(r, (c - a)[:stab.dim], atol=1e-12)
+        np.testing.assert_allclose(rel, (soles - a)[:, :stab.dim], atol=1e-12)
+
+
+def test_bad_stabilizer_gains_are_named():
+    from walkgen.validation import ReplayOptions
+    from walkgen.validation.stabilizer import StabilizerGains
+
+    with pytest.raises(ConfigError, match="unknown stabilizer gain 'gain'"):
+        ReplayOptions(stabilizer={"gain": 1.0})
+    with pytest.raises(ConfigError, match="'dcm' must be at least 1"):
+        StabilizerGains(dcm=0.5)
+    with pytest.raises(ConfigError, match="'cop_time' must be positive"):
+        StabilizerGains(cop_time=0.0)
+
+
+# ---------------------------------------------------------------------- nominal walks
+def test_nominal_walks_stay_walked_and_followed_with_the_stabilizer(short_table, default_plan, talos_plan):
+    """The paper's walk, a 0.25 m-step walk and Talos's: walked, followed, and the CoP no further
+    from the plan's ZMP than open loop by more than 1 mm RMS."""
+    from walkgen.planner.plan import read_plan_csv
+
+    for table in (short_table, read_plan_csv(default_plan[1]), read_plan_csv(talos_plan[1])):
+        closed = _validate(table, stabilizer=True)
+        assert closed.walked and closed.followed_plan, closed.tracking_issue
+        open_loop = _validate(table)
+        assert closed.metrics["cop_rms_error_m"] < open_loop.metrics["cop_rms_error_m"] + 1e-3
+        assert closed.options["stabilizer"]["dcm"] >= 1.0  # recorded with the result
+
+
+# ---------------------------------------------------------------------- pushes
+def test_the_stabilizer_survives_a_push_that_fells_the_open_loop(short_table):
+    push = [Perturbation.make("push", impulse=12, direction="backward", phase="mid_single_support", step=1)]
+    open_loop = _validate(short_table, perturbations=push)
+    assert not open_loop.walked
+    closed = _validate(short_table, stabilizer=True, perturbations=push)
+    assert closed.walked, closed.fall_message
+
+
+# ---------------------------------------------------------------------- delay, dip
+def test_a_command_delay_delays_the_motion(short_table):
+    """The walk starts from rest, so a 20 ms delay of the commands shifts the whole replay by 20 ms."""
+    delayed = _validate(short_table, perturbations=[Perturbation.make("delay", time=0.02)])
+    nominal = _validate(short_table)
+    shift = int(round(0.02 / short_table.dt))
+    n = nominal.sim.walk_samples - shift
+    x, xd = nominal.sim.q[:n, 0], delayed.sim.q[shift:shift + n, 0]
+    assert np.max(np.abs(xd - x)) < 2e-4  # the same motion, 20 ms later
+    assert np.max(np.abs(delayed.sim.q[:n, 0] - x)) > 5e-3  # and not the same at the same time
+
+
+def test_a_dip_under_a_footstep_is_where_the_foot_lands(short_table):
+    from walkgen.validation.robots import SIDE_ORDER
+
+    step = next(f for f in short_table.meta["footsteps"] if f["step"] == 1)
+    side = SIDE_ORDER.index(step["foot"])
+    result = _validate(short_table, perturbations=[Perturbation.make("dip", depth=0.01, step=1)])
+    k = int(np.searchsorted(result.sim.t, step["touch_down_s"] + 0.3))  # it lands late, 1 cm lower
+    assert result.sim.foot_contact[k, side]
+    assert -0.012 < result.sim.sole[k, side, 2] < -0.008  # in the dip, 1 cm below the floor
+    before = int(np.searchsorted(result.sim.t, step["lift_off_s"]))
+    assert np.all(result.sim.foot_contact[before]) and np.all(np.abs(result.sim.sole[before, :, 2]) < 1e-3)
+    with pytest.raises(ConfigError, match="one dip per replay"):
+        _validate(short_table, perturbations=[Perturbation.make("dip", depth=0.01, step=1),
+                                              Perturbation.make("dip", depth=0.01, step=2)])

@@ -1,0 +1,345 @@
+r"""A walking stabilizer on top of the plan, from what a robot measures: DCM feedback, ZMP control
+by CoM admittance, foot damping (Kajita et al. 2010, "Biped walking stabilization based on linear
+inverted pendulum tracking", IROS; Caron et al. 2019, "Stair climbing stabilization of the HRP-4
+humanoid robot using whole-body admittance control", ICRA).
+
+The replay's joint servo is ``tau = tau_ff + kp (q_ref - q) + kd (v_ref - qdot)``
+(:mod:`walkgen.validation.replay`). The stabilizer changes only the position references:
+``q_ref + dq``, at every control tick (every simulation step). It reads only
+
+* **joint encoders**: the actuated joints' angles;
+* **an IMU on the base**: the base's orientation (an attitude estimate: pitch for a planar robot,
+  the quaternion in 3D);
+* **a force-torque sensor in each foot**: the ground force on that foot and its centre of pressure
+  in the foot (:class:`Sensors`, filled by :func:`read_sensors`).
+
+It never sees the base's position or velocity in the world, nor the contact state of the
+simulator. Everything is measured *relative to the feet*: the estimated configuration puts the
+base at the origin, turned by the IMU, with the encoders' angles; forward kinematics (Pinocchio)
+then gives the centre of mass c and the sole centres s_L, s_R in world axes up to a translation,
+which cancels in every difference below. The plan gives the same quantities on its own
+configurations.
+
+**Anchor.** :math:`a = w_L s_L + w_R s_R`, with :math:`w` the plan's share of the vertical
+ground force on each foot at that time (1/0 in single support, moving across in double support),
+so that it moves continuously from foot to foot. Horizontal components only (x for a planar
+robot; x, y in 3D).
+
+**DCM error** (:math:`\omega = \sqrt{g / h}`, h the plan's mean CoM height above the soles)::
+
+    r = c - a,   r_dot  = first-order filtered finite difference of r (time constant T_v)
+    xi_err = (r - r_plan) + (r_dot - r_dot_plan) / omega                           [m]
+
+**DCM feedback** (Englsberger, Kajita): the ZMP that drives the error back, since
+:math:`\dot\xi = \omega(\xi - p)`, gives :math:`\dot\xi_{err} = \omega (1 - k_\xi)\,\xi_{err}`::
+
+    p_d = p_plan + k_xi xi_err,   clipped to the stance soles (shrunk by ``margin``)  [m]
+
+**ZMP control by CoM admittance**: with p the ZMP measured by the foot sensors
+(:math:`p = \sum_j F_{z,j} (s_j + cop_j) / \sum_j F_{z,j} - a`), the base is moved by a horizontal
+offset :math:`\Delta x` that accelerates the CoM so as to move the ZMP towards :math:`p_d`
+(:math:`p = c - \ddot c/\omega^2`: a ZMP behind the desired one asks the CoM back)::
+
+    d(dx)/dt = -K_z (p_d - p) - dx / T_c,   |dx| <= dx_max                           [m/s]
+
+**Foot damping** (ankle admittance, per foot j carrying more than ``contact_share`` of the
+weight): its centre of pressure is driven to its planned one shifted by :math:`p_d - p_{plan}`
+(clipped to the sole) by turning the foot by :math:`\theta_j` (roll, pitch)::
+
+    d(theta_pitch)/dt =  K_f F_z (cop_d,x - cop_x) - theta_pitch / T_f
+    d(theta_roll)/dt  = -K_f F_z (cop_d,y - cop_y) - theta_roll / T_f              [rad/s]
+
+(a foot turned toe-down by a positive pitch presses its toe: the CoP moves forward). A foot in
+the air lets its angles decay with T_f. :math:`K_f = 1 / (\bar k_p T_{cop})`, with
+:math:`\bar k_p` the mean servo stiffness of that leg's joints, so that the CoP loop has the time
+constant :math:`T_{cop}` whatever the robot.
+
+**To joints** (differential inverse kinematics, Pinocchio frame Jacobians at the estimated
+configuration, world-aligned axes): each leg's joints move by the least-squares solution of
+:math:`J_{leg}\,\Delta q = (-\Delta x, 0, \theta_j)`: the sole moves by :math:`-\Delta x` relative to
+the base (the base moves by :math:`\Delta x` over feet that stay put) and turns by
+:math:`\theta_j`. A planar robot uses the rows (x, z, pitch), a 3D one all six. Every other joint
+keeps its plan reference.
+
+Gains: :class:`StabilizerGains`; the values were chosen on the paper biped and Talos (notes in
+the repository's ``docs/notes/stabilizer.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from walkgen.errors import ConfigError
+from walkgen.validation.robots import SIDE_ORDER
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class StabilizerGains:
+    """Gains of :class:`Stabilizer` (module docstring for the equations)."""
+
+    dcm: float = 3.0  #: k_xi [-], > 1: DCM feedback gain
+    com_admittance: float = 3.0  #: K_z [1/s]: CoM admittance of the ZMP error
+    com_leak: float = 1.0  #: T_c [s]: the base offset returns to zero with this time constant
+    com_limit: float = 0.1  #: dx_max [m]: largest base offset
+    cop_time: float = 0.02  #: T_cop [s]: time constant of the foot-damping CoP loop
+    foot_leak: float = 0.5  #: T_f [s]: the foot angles return to zero with this time constant
+    foot_limit: float = 0.15  #: [rad] largest foot angle
+    velocity_filter: float = 0.01  #: T_v [s]: low-pass of the differentiated CoM offset
+    margin: float = 0.01  #: [m] the desired CoP stays this far inside the sole edges
+    contact_share: float = 0.05  #: a foot carrying less than this share of the weight is in the air
+    control_period: float = 0.005  #: [s] the stabilizer runs every this long (rounded to simulation steps)
+    step_adjustment: float = 0.5  #: k_s [-]: share of the predicted DCM error the swing foot steps by (0: off)
+    step_limit: float = 0.15  #: [m] largest step adjustment along each axis
+    step_inward: float = 0.02  #: [m] largest step adjustment towards the stance foot, sideways (3D)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"stabilizer gain {f.name!r} must be a number, got {value!r}")
+            if value < 0 or (value == 0 and f.name in ("com_leak", "cop_time", "foot_leak", "velocity_filter",
+                                                           "control_period")):
+                raise ConfigError(f"stabilizer gain {f.name!r} must be {'positive' if value == 0 else 'non-negative'}, "
+                                  f"got {value!r}")
+        if self.dcm < 1.0:
+            raise ConfigError(f"stabilizer gain 'dcm' must be at least 1 (below 1 the DCM error grows), "
+                              f"got {self.dcm!r}")
+
+    @classmethod
+    def from_dict(cls, data: dict) -> StabilizerGains:
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"unknown stabilizer gain {', '.join(map(repr, unknown))}; the gains are "
+                              f"{', '.join(sorted(names))}")
+        return cls(**data)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Sensors:
+    """What the stabilizer reads at one tick: encoders, IMU, foot force-torque sensors."""
+
+    joints: np.ndarray  #: (nu,) actuated joint angles [rad], the replay's ``actuated`` order
+    orientation: np.ndarray  #: planar: (1,) base pitch [rad]; 3D: (4,) base quaternion (x, y, z, w)
+    force: np.ndarray  #: (2, 3) ground force on the left and right foot, world axes [N]
+    cop: np.ndarray  #: (2, 2) centre of pressure in each foot, from its sole centre, world axes (x, y) [m]
+
+
+def read_sensors(rr, d, fz: np.ndarray, f_xy: np.ndarray, moment: np.ndarray, sole_sites) -> Sensors:
+    """The sensor readings of MuJoCo data ``d``: encoders and IMU from the state, and the foot
+    sensors from one contact measurement (the replay's contact meter: per foot vertical force
+    ``fz`` (2,), horizontal force ``f_xy`` (2, 2) and moment sums ``moment`` (2, 2) =
+    (sum F_z x - F_x z, sum F_z y - F_y z) over the foot's contact points, world frame).
+
+    The centre of pressure of each foot is taken on its sole plane and expressed from its sole
+    centre (``sole_sites``: MuJoCo site ids, left and right), which is what a sensor fixed in the
+    foot reports; the foot's position in the world is not passed on.
+    """
+    q, _ = rr.from_mujoco(d.qpos, d.qvel)
+    orientation = q[2:3].copy() if rr.planar else q[3:7].copy()
+    cop = np.zeros((2, 2))
+    for j in range(2):
+        if fz[j] > 1e-9:
+            z0 = d.site_xpos[sole_sites[j]][2]
+            point = (moment[j] + z0 * f_xy[j]) / fz[j]
+            cop[j] = point - d.site_xpos[sole_sites[j]][:2]
+    force = np.column_stack([f_xy, fz])
+    return Sensors(joints=q[rr.q_index].copy(), orientation=orientation, force=force, cop=cop)
+
+
+class Stabilizer:
+    """The stabilizer of one replay (module docstring): built on the plan's reference, then
+    :meth:`update` once per control tick."""
+
+    def __init__(self, ref, kp: np.ndarray, gains: StabilizerGains | None = None):
+        import pinocchio as pin
+
+        self.gains = gains or StabilizerGains()
+        self.rr = rr = ref.robot
+        robot = rr.robot
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.pin = pin
+        self.dim = 1 if rr.planar else 2
+        self.n_root_v = 3 if rr.planar else 6
+        self.sole_ids = [self.model.getFrameId(robot.sole_frames[s]) for s in SIDE_ORDER]
+        self.base_id = self.model.getFrameId(robot.base_frame)
+        self.half = np.array([robot.sole_length / 2, robot.sole_width / 2])
+        self.rows = np.array([0, 2, 4]) if rr.planar else np.arange(6)
+        self.v_index = np.asarray(rr.v_index)
+        # each leg's actuated dofs (Pinocchio v indices): joints supporting its sole frame
+        self.leg_dofs = []
+        self.k_f = np.zeros(2)
+        for j, fid in enumerate(self.sole_ids):
+            joint = self.model.frames[fid].parentJoint
+            dofs = []
+            for jid in self.model.supports[joint]:
+                if jid == 0:
+                    continue
+                iv, nv = self.model.joints[jid].idx_v, self.model.joints[jid].nv
+                dofs.extend(i for i in range(iv, iv + nv) if i >= self.n_root_v)
+            self.leg_dofs.append(np.array(dofs, dtype=int))
+            act = [int(np.nonzero(self.v_index == i)[0][0]) for i in dofs]
+            self.k_f[j] = 1.0 / (float(np.mean(kp[act])) * self.gains.cop_time)
+        self.weight = float(pin.computeTotalMass(self.model)) * GRAVITY
+        self._plan(ref)
+        self.dx = np.zeros(self.dim)
+        self.theta = np.zeros((2, 2))  # per foot (roll, pitch)
+        self.offset = np.zeros((2, self.dim))  # per foot, horizontal placement offset from the plan
+        self.offset_lift = np.zeros((2, self.dim))
+        self.swinging = [False, False]
+        self.r_prev = None
+        self.r_dot = np.zeros(self.dim)
+        self.t_prev = None
+
+    # ------------------------------------------------------------------ the plan's side
+    def _relative(self, q: np.ndarray, w: np.ndarray):
+        """Horizontal (c - a, soles - a (2, dim), base - a), and c, soles (2, 3) of configuration q with
+        anchor weights w."""
+        pin, dim = self.pin, self.dim
+        c = pin.centerOfMass(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        soles = np.array([self.data.oMf[i].translation for i in self.sole_ids])
+        base = self.data.oMf[self.base_id].translation
+        a = w[0] * soles[0] + w[1] * soles[1]
+        return (c - a)[:dim].copy(), (soles - a)[:, :dim].copy(), (base - a)[:dim].copy(), c, soles
+
+    def _plan(self, ref) -> None:
+        T = ref.t.size
+        fz = ref.grf[:, :, 2]
+        total = fz.sum(axis=1)
+        w = np.where(total[:, None] > 0, fz / np.where(total > 0, total, 1.0)[:, None], 0.5)
+        r = np.zeros((T, self.dim))
+        p = np.zeros((T, self.dim))
+        base = np.zeros((T, self.dim))
+        heights = np.zeros(T)
+        for k in range(T):
+            r[k], _, base[k], c, soles = self._relative(ref.q[k], w[k])
+            p[k] = ref.zmp[k, :self.dim] - (w[k] @ soles)[:self.dim]
+            heights[k] = c[2] - float(w[k] @ soles[:, 2])
+        offset = np.where(np.isfinite(ref.grf_point[:, :, :2]), ref.grf_point[:, :, :2] - ref.sole[:, :, :2], 0.0)
+        self.t0, self.dt, self.T = float(ref.t[0]), ref.dt, T
+        self.w, self.r_plan, self.p_plan, self.cop_plan, self.base_plan = w, r, p, offset, base
+        self.omega = math.sqrt(GRAVITY / float(np.mean(heights)))
+        # each foot's planned swings: [lift-off, touchdown) times [s]
+        self.swings = []
+        for j in range(2):
+            air = ~ref.contact[:, j]
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], air.astype(int), [0]])))
+            self.swings.append([(float(ref.t[max(a - 1, 0)]), float(ref.t[min(b, T - 1)]))
+                                for a, b in zip(edges[::2], edges[1::2])])
+
+    def _at(self, x: np.ndarray, t: float) -> np.ndarray:
+        s = min(max((t - self.t0) / self.dt, 0.0), self.T - 1.0)
+        k = min(int(s), self.T - 2)
+        f = s - k
+        return (1 - f) * x[k] + f * x[k + 1]
+
+    def _swing(self, j: int, t: float):
+        for t0, t1 in self.swings[j]:
+            if t0 <= t < t1:
+                return t0, t1
+        return None
+
+    # ------------------------------------------------------------------ one tick
+    def estimated_configuration(self, s: Sensors) -> np.ndarray:
+        """The configuration the sensors give: base at the origin, turned by the IMU, joints from the
+        encoders (Pinocchio order)."""
+        q = np.zeros(self.model.nq)
+        if self.rr.planar:
+            q[2] = s.orientation[0]
+        else:
+            q[3:7] = s.orientation
+        q[self.rr.q_index] = s.joints
+        return q
+
+    def update(self, s: Sensors, t: float) -> np.ndarray:
+        """The position-reference offsets dq (nu,) [rad] of the actuated joints at time t [s]."""
+        g, pin, dim = self.gains, self.pin, self.dim
+        dt = 0.0 if self.t_prev is None else t - self.t_prev
+        self.t_prev = t
+        q = self.estimated_configuration(s)
+        w = self._at(self.w, t)
+        r, rel, base, _, _ = self._relative(q, w)
+        err = r - self._at(self.r_plan, t)
+        if self.r_prev is not None and dt > 0:
+            alpha = dt / (g.velocity_filter + dt)
+            self.r_dot += alpha * ((err - self.r_prev) / dt - self.r_dot)
+        self.r_prev = err
+        xi_err = err + self.r_dot / self.omega
+
+        # DCM feedback and CoM admittance
+        fz = s.force[:, 2]
+        stance = fz > g.contact_share * self.weight
+        p_plan = self._at(self.p_plan, t)
+        p_d = p_plan + g.dcm * xi_err
+        if stance.any():
+            lo = np.min(rel[stance] - self.half[:dim] + g.margin, axis=0)
+            hi = np.max(rel[stance] + self.half[:dim] - g.margin, axis=0)
+            p_meas = (fz[stance] @ (rel[stance] + s.cop[stance, :dim])) / fz[stance].sum()
+            self.dx += dt * (-g.com_admittance * (p_d - p_meas) - self.dx / g.com_leak)
+            p_d = np.clip(p_d, lo, hi)
+        else:
+            self.dx -= dt * self.dx / g.com_leak
+        self.dx = np.clip(self.dx, -g.com_limit, g.com_limit)
+
+        # foot damping
+        cop_plan = self._at(self.cop_plan, t)
+        for j in range(2):
+            if stance[j]:
+                cop_d = np.clip(cop_plan[j, :dim] + (p_d - p_plan), -self.half[:dim] + g.margin,
+                                self.half[:dim] - g.margin)
+                e = fz[j] * (cop_d - s.cop[j, :dim])
+                self.theta[j, 1] += dt * (self.k_f[j] * e[0] - self.theta[j, 1] / g.foot_leak)
+                if dim == 2:
+                    self.theta[j, 0] += dt * (-self.k_f[j] * e[1] - self.theta[j, 0] / g.foot_leak)
+            else:
+                self.theta[j] -= dt * self.theta[j] / g.foot_leak
+        np.clip(self.theta, -g.foot_limit, g.foot_limit, out=self.theta)
+
+        # step adjustment: the swing foot lands where the DCM error will be at touchdown
+        for j in range(2):
+            swing = self._swing(j, t) if g.step_adjustment > 0 else None
+            if swing is None:
+                self.swinging[j] = False
+                continue
+            t0, t1 = swing
+            if not self.swinging[j]:
+                self.swinging[j] = True
+                self.offset_lift[j] = self.offset[j]
+            other = 1 - j
+            dp = p_d - p_plan
+            xi_td = (xi_err - dp) * math.exp(self.omega * max(t1 - t, 0.0)) + dp
+            step = np.clip(g.step_adjustment * xi_td, -g.step_limit, g.step_limit)
+            if dim == 2:  # not across the stance foot: at most step_inward towards it
+                inward = -1.0 if j == 0 else 1.0
+                step[1] = min(step[1] * inward, g.step_inward) * inward
+            target = self.offset[other] + step
+            tau = min((t - t0) / max(t1 - t0, 1e-9) / 0.9, 1.0)
+            beta = tau * tau * (3.0 - 2.0 * tau)
+            self.offset[j] = self.offset_lift[j] + beta * (target - self.offset_lift[j])
+
+        self._dbg = (*xi_err, *p_plan, *p_d, *self.dx, *self.theta.ravel(), *self.offset.ravel(), *stance)
+        pin.computeJointJacobians(self.model, self.data, q)
+        dv = np.zeros(self.model.nv)
+        for j, fid in enumerate(self.sole_ids):
+            J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+            target = np.zeros(6)
+            target[:dim] = self.offset[j] - self.dx
+            target[3:5] = self.theta[j]
+            cols = self.leg_dofs[j]
+            sol, *_ = np.linalg.lstsq(J[np.ix_(self.rows, cols)], target[self.rows], rcond=None)
+            dv[cols] += sol
+        return dv[self.v_index]
+
+    def state(self) -> dict:
+        """The controller's internal offsets now (for traces and tests)."""
+        return {"base_offset": self.dx.copy(), "foot_angles": self.theta.copy(), "foot_offsets": self.offset.copy()}
