@@ -90,15 +90,6 @@ def test_nominal_walks_stay_walked_and_followed_with_the_stabilizer(short_table,
         assert closed.options["stabilizer"]["dcm"] >= 1.0  # recorded with the result
 
 
-# ---------------------------------------------------------------------- pushes
-def test_the_stabilizer_survives_a_push_that_fells_the_open_loop(short_table):
-    push = [Perturbation.make("push", impulse=12, direction="backward", phase="mid_single_support", step=1)]
-    open_loop = _validate(short_table, perturbations=push)
-    assert not open_loop.walked
-    closed = _validate(short_table, stabilizer=True, perturbations=push)
-    assert closed.walked, closed.fall_message
-
-
 # ---------------------------------------------------------------------- delay, dip
 def test_a_command_delay_delays_the_motion(short_table):
     """The walk starts from rest, so a 20 ms delay of the commands shifts the whole replay by 20 ms."""

@@ -194,6 +194,11 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     ("[[floor_tilt]]\npitch = 45\n", "pitch must be <= 10"),
     ("[[torque_limit]]\n", "torque_limit needs an effort limit"),
     ("[[bump]]\nheight = 0.01\nstep = 5\n", "footsteps are 1, 2"),
+    ("[[dip]]\ndepth = 0\n", "depth must be > 0"),
+    ("[[delay]]\ntime = -0.002\n", "time must be >= 0"),
+    ("stabilizer = 'yes'\n", "stabilizer must be true, false or [false, true]"),
+    ("stabilizer = true\n[stabilizer_gains]\ngain = 2\n", "unknown stabilizer gain 'gain'"),
+    ("stabilizer = true\n[stabilizer_gains]\ndcm = 0.5\n", "'dcm' must be at least 1"),
 ])
 def test_bad_sweep_files_exit_2_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)
@@ -268,3 +273,23 @@ def test_a_sweep_on_a_local_ray_instance_gives_the_local_records(tmp_path, short
         ray.shutdown()
     assert len(_records(remote)) == 3
     assert _records(remote) == _records(local)
+
+
+def test_a_sweep_with_and_without_the_stabilizer(tmp_path, short_plan):
+    """Every trial twice, open loop and stabilized: a 12 N s backward push in mid single support
+    fells the open loop and not the stabilized replay; the summary has both, side by side."""
+    from walkgen.validation.sweep import run_sweep
+
+    sweep = load_sweep(_sweep_file(tmp_path, short_plan, "stabilizer = [false, true]\n"
+                                   "[[push]]\nimpulse = 12\ndirection = 'backward'\n"))
+    assert len(sweep.trials) == 4 and len({t.id for t in sweep.trials}) == 4
+    out = run_sweep(sweep, tmp_path / "out", jobs=2, show_progress=False)
+    records = {(r["stabilizer"] is not None, r["class"]): r for r in read_trials(tmp_path / "out")}
+    assert records[(False, "push")]["verdict"] == "fell" and records[(True, "push")]["walked"]
+    assert records[(False, "nominal")]["followed_plan"] and records[(True, "nominal")]["followed_plan"]
+    assert records[(True, "push")]["stabilizer"]["step_adjustment"] == 0.0  # the paper biped's own gains
+    plans = out["robustness"]["plans"]
+    label = next(iter(sweep.plans))
+    assert set(plans) == {label, label + " + stabilizer"} and plans[label + " + stabilizer"]["stabilizer"]
+    push = plans[label + " + stabilizer"]["largest_push"]["backward"]["mid_single_support, step 1"]
+    assert push["largest_survived_Ns"] == 12 and plans[label]["pass_rate"]["push"]["pass_rate"] == 0.0

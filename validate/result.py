@@ -209,6 +209,7 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("real-time factor", f"{m['real_time_factor_x']:.1f}x ({m['simulated_time_s']:.2f} s simulated in "
                              f"{m['wall_time_s']:.2f} s, step {m['timestep_s'] * 1e3:g} ms)"),
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
+        ("stabilizer", "on (encoders, IMU, foot force sensors)" if result.options.get("stabilizer") else "off"),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:

@@ -90,6 +90,10 @@ class StabilizerGains:
     foot_leak: float = 0.5  #: T_f [s]: the foot angles return to zero with this time constant
     foot_limit: float = 0.15  #: [rad] largest foot angle
     velocity_filter: float = 0.01  #: T_v [s]: low-pass of the differentiated CoM offset
+    zmp_filter: float = 0.005  #: T_z [s]: low-pass of the ZMP error the CoM admittance acts on
+    #: [m] in double support the CoM admittance acts only on the ZMP error beyond this (the
+    #: touchdowns' transients are not errors to correct)
+    zmp_deadband: float = 0.04
     margin: float = 0.01  #: [m] the desired CoP stays this far inside the sole edges
     contact_share: float = 0.05  #: a foot carrying less than this share of the weight is in the air
     control_period: float = 0.005  #: [s] the stabilizer runs every this long (rounded to simulation steps)
@@ -103,7 +107,7 @@ class StabilizerGains:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"stabilizer gain {f.name!r} must be a number, got {value!r}")
             if value < 0 or (value == 0 and f.name in ("com_leak", "cop_time", "foot_leak", "velocity_filter",
-                                                           "control_period")):
+                                                           "control_period", "zmp_filter")):
                 raise ConfigError(f"stabilizer gain {f.name!r} must be {'positive' if value == 0 else 'non-negative'}, "
                                   f"got {value!r}")
         if self.dcm < 1.0:
@@ -192,6 +196,7 @@ class Stabilizer:
         self.weight = float(pin.computeTotalMass(self.model)) * GRAVITY
         self._plan(ref)
         self.dx = np.zeros(self.dim)
+        self.zmp_err = np.zeros(self.dim)  # filtered p_d - p
         self.theta = np.zeros((2, 2))  # per foot (roll, pitch)
         self.offset = np.zeros((2, self.dim))  # per foot, horizontal placement offset from the plan
         self.offset_lift = np.zeros((2, self.dim))
@@ -285,7 +290,13 @@ class Stabilizer:
             lo = np.min(rel[stance] - self.half[:dim] + g.margin, axis=0)
             hi = np.max(rel[stance] + self.half[:dim] - g.margin, axis=0)
             p_meas = (fz[stance] @ (rel[stance] + s.cop[stance, :dim])) / fz[stance].sum()
-            self.dx += dt * (-g.com_admittance * (p_d - p_meas) - self.dx / g.com_leak)
+            zmp_err = p_d - p_meas
+            if dt > 0:
+                self.zmp_err += dt / (g.zmp_filter + dt) * (zmp_err - self.zmp_err)
+            acting = self.zmp_err
+            if not (stance.sum() == 1 and min(w) == 0.0):  # double support: only errors beyond the dead band
+                acting = np.sign(acting) * np.maximum(np.abs(acting) - g.zmp_deadband, 0.0)
+            self.dx += dt * (-g.com_admittance * acting - self.dx / g.com_leak)
             p_d = np.clip(p_d, lo, hi)
         else:
             self.dx -= dt * self.dx / g.com_leak
@@ -327,7 +338,7 @@ class Stabilizer:
             beta = tau * tau * (3.0 - 2.0 * tau)
             self.offset[j] = self.offset_lift[j] + beta * (target - self.offset_lift[j])
 
-        self._dbg = (*xi_err, *p_plan, *p_d, *self.dx, *self.theta.ravel(), *self.offset.ravel(), *stance)
+        self._dbg = (*xi_err, *p_plan, *p_d, *self.zmp_err, *self.dx, *self.theta.ravel(), *self.offset.ravel(), *stance)
         pin.computeJointJacobians(self.model, self.data, q)
         dv = np.zeros(self.model.nv)
         for j, fid in enumerate(self.sole_ids):
