@@ -55,7 +55,7 @@ def test_the_sensors_give_the_com_relative_to_the_feet_without_the_base_position
         orientation = q[2:3] if rr.planar else q[3:7]
         s = Sensors(joints=q[rr.q_index], orientation=orientation, force=np.zeros((2, 3)), cop=np.zeros((2, 2)))
         w = rng.dirichlet([1.0, 1.0])
-        r, rel, _, _, _ = stab._relative(stab.estimated_configuration(s), w)
+        r, rel, _, _ = stab._relative(stab.estimated_configuration(s), w)
         c = pin.centerOfMass(rr.model, data, q)
         pin.updateFramePlacements(rr.model, data)
         soles = np.array([data.oMf[stab.sole_ids[j]].translation for j in range(2)])
@@ -116,3 +116,19 @@ def test_a_dip_under_a_footstep_is_where_the_foot_lands(short_table):
     with pytest.raises(ConfigError, match="one dip per replay"):
         _validate(short_table, perturbations=[Perturbation.make("dip", depth=0.01, step=1),
                                               Perturbation.make("dip", depth=0.01, step=2)])
+
+
+def test_sensor_noise_is_drawn_from_the_seed(short_table):
+    """The same seed, the same noisy replay; another seed, another; an open loop reads no sensor."""
+    noise = [Perturbation.make("sensor_noise", encoder=0.002, imu=0.005, force=20.0, cop=0.005)]
+    a = _validate(short_table, stabilizer=True, perturbations=noise)
+    b = _validate(short_table, stabilizer=True, perturbations=noise)
+    from walkgen.validation import ReplayOptions, validate_plan_table
+
+    c = validate_plan_table(short_table, ReplayOptions(stabilizer=True), perturbations=noise, seed=1)
+    quiet = _validate(short_table, stabilizer=True)
+    np.testing.assert_array_equal(a.sim.q, b.sim.q)
+    assert np.max(np.abs(c.sim.q - a.sim.q)) > 1e-6 and np.max(np.abs(quiet.sim.q - a.sim.q)) > 1e-6
+    assert a.walked and c.walked  # noise of this size does not make it fall
+    open_loop = _validate(short_table, perturbations=noise)
+    np.testing.assert_array_equal(open_loop.sim.q, _validate(short_table).sim.q)

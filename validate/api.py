@@ -37,7 +37,8 @@ def validate_plan_file(path: str | Path, options: ReplayOptions | None = None,
 
 
 def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
-                        progress: Callable[[str], None] | None = None, perturbations=()) -> ValidationResult:
+                        progress: Callable[[str], None] | None = None, perturbations=(),
+                        seed: int = 0) -> ValidationResult:
     """Replay ``table`` in MuJoCo and judge it.
 
     ``table.columns`` needs ``t``, the robot's coordinates (planar: the nine of
@@ -46,7 +47,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     ``table.path`` is only used as the default output folder of :meth:`ValidationResult.write`.
     ``perturbations``: :class:`~walkgen.validation.perturbations.Perturbation` s applied to the
     MuJoCo model after the reference (and its feed-forward) is built on the nominal one, and pushes
-    during the replay; they are recorded in the result's options.
+    during the replay; they are recorded in the result's options. ``seed`` seeds what is drawn at
+    random (the ``sensor_noise`` perturbation's noise): the same seed, the same replay.
     """
     options = options or ReplayOptions()
     progress = progress or (lambda msg: None)
@@ -65,28 +67,30 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         unseen = ground_boxes(perturbations, table.meta)  # in the MuJoCo model only, not in the reference
     model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature, terrain=[*terrain, *unseen])
     ref = build_reference(table, rr, model, opts.contact_height, terrain)
-    pushes, delay = (), 0.0
+    pushes, delay, noise = (), 0.0, None
     if perturbations:
-        from walkgen.validation.perturbations import apply_to_model, command_delay, pushes_for
+        from walkgen.validation.perturbations import apply_to_model, command_delay, noise_levels, pushes_for
 
         for p in perturbations:
             p.check_for(rr.planar, table.meta)
         apply_to_model(model, perturbations, rr)
         pushes = pushes_for(model, perturbations, table.meta)
         delay = command_delay(perturbations)
+        noise = noise_levels(perturbations)
     gains = f"kp {opts.kp:g}, kd {opts.kd:g}" if opts.kp is not None and opts.kd is not None \
         else "per-joint gains"
     progress(f"replaying {table.t.size} samples of {rr.name} ({ref.t[-1] - ref.t[0]:.2f} s at {h * 1e3:g} ms) "
              f"in MuJoCo, step {h / substeps * 1e3:g} ms, "
              f"{'PD + feed-forward' if opts.feedforward else 'PD alone'} ({gains})"
              f"{', with the stabilizer' if opts.stabilizer is not None else ''} ...")
-    sim = simulate(ref, model, opts, progress, pushes=pushes, command_delay=delay)
+    sim = simulate(ref, model, opts, progress, pushes=pushes, command_delay=delay, sensor_noise=noise, seed=seed)
     metrics = compute_metrics(ref, sim)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)
     if perturbations:
         options_out["perturbations"] = [p.to_dict() for p in perturbations]
+        options_out["seed"] = int(seed)
     options_out["gains"] = {j: {"kp": float(p), "kd": float(d)} for j, p, d in zip(sim.actuated, sim.kp, sim.kd)}
     return ValidationResult(
         walked=fall is None,

@@ -226,7 +226,7 @@ class _ContactMeter:
 
 
 def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None, pushes=(),
-             command_delay: float = 0.0) -> SimTrace:
+             command_delay: float = 0.0, sensor_noise: dict | None = None, seed: int = 0) -> SimTrace:
     """Run the replay of ``ref`` on ``mj_model`` (whose timestep divides the plan period).
 
     ``mj_model`` is the model ``ref.robot`` built (:meth:`~walkgen.validation.robots.ReplayRobot.load_model`).
@@ -238,12 +238,14 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     offsets, computed from the state at t) reach the joints at t + delay, rounded to whole
     simulation steps; before the first command arrives the joints hold the plan's first one. The
     servo's own PD on the joint encoders runs in the drives and is not delayed.
+    ``sensor_noise``: standard deviations of the noise on what the stabilizer reads
+    (:func:`~walkgen.validation.stabilizer.add_noise`), drawn from a generator seeded with ``seed``.
     """
     import collections
 
     import mujoco
 
-    from walkgen.validation.stabilizer import Stabilizer, read_sensors
+    from walkgen.validation.stabilizer import Stabilizer, add_noise, read_sensors
 
     rr = ref.robot
     opts = options.resolved()
@@ -282,6 +284,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
         sensed_sum, sensed_n = np.column_stack([fz0, mom0[:, 2:], mom0[:, :2]]), 1  # (2, 5) per foot
         stabilize_every = max(1, int(round(opts.stabilizer.control_period / m.opt.timestep)))
         ref_offset = np.zeros(nu)
+        rng = np.random.default_rng(seed)
     delay_steps = int(round(command_delay / m.opt.timestep))
     queue = collections.deque([ctrl[0]] * delay_steps)
     q_rec = np.full((n_samples, nq), np.nan)
@@ -311,8 +314,10 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             if stabilizer is not None:
                 if i % stabilize_every == 0:  # the foot sensors: their mean since the last tick
                     f = sensed_sum / max(sensed_n, 1)
-                    ref_offset = kp * stabilizer.update(read_sensors(rr, d, f[:, 0], f[:, 1:3], f[:, 3:5], sites),
-                                                        t_step)
+                    sensors = read_sensors(rr, d, f[:, 0], f[:, 1:3], f[:, 3:5], sites)
+                    if sensor_noise:
+                        sensors = add_noise(sensors, sensor_noise, rng)
+                    ref_offset = kp * stabilizer.update(sensors, t_step)
                     sensed_sum, sensed_n = np.zeros((2, 5)), 0
                 command = command + ref_offset
             if delay_steps:

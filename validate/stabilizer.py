@@ -159,6 +159,27 @@ def read_sensors(rr, d, fz: np.ndarray, f_xy: np.ndarray, moment: np.ndarray, so
     return Sensors(joints=q[rr.q_index].copy(), orientation=orientation, force=force, cop=cop)
 
 
+def add_noise(s: Sensors, levels: dict, rng) -> Sensors:
+    """``s`` with white noise of standard deviations ``levels`` (``encoder`` [rad], ``imu`` [rad],
+    ``force`` [N], ``cop`` [m]; :mod:`walkgen.validation.perturbations` ``sensor_noise``) drawn from ``rng``."""
+    joints = s.joints + rng.normal(0.0, levels["encoder"], s.joints.shape)
+    turn = rng.normal(0.0, levels["imu"], 3)
+    if s.orientation.size == 1:
+        orientation = s.orientation + turn[1]
+    else:  # the attitude turned by a small rotation: q <- q * exp(turn / 2), (x, y, z, w) storage
+        angle = float(np.linalg.norm(turn))
+        axis = turn / angle if angle > 0 else turn
+        dx, dy, dz = np.sin(angle / 2) * axis
+        dw = np.cos(angle / 2)
+        x, y, z, w = s.orientation
+        orientation = np.array([w * dx + x * dw + y * dz - z * dy, w * dy - x * dz + y * dw + z * dx,
+                                w * dz + x * dy - y * dx + z * dw, w * dw - x * dx - y * dy - z * dz])
+    force = s.force.copy()
+    force[:, 2] += rng.normal(0.0, levels["force"], 2)
+    cop = s.cop + rng.normal(0.0, levels["cop"], s.cop.shape)
+    return Sensors(joints=joints, orientation=orientation, force=force, cop=cop)
+
+
 class Stabilizer:
     """The stabilizer of one replay (module docstring): built on the plan's reference, then
     :meth:`update` once per control tick."""
@@ -175,7 +196,6 @@ class Stabilizer:
         self.dim = 1 if rr.planar else 2
         self.n_root_v = 3 if rr.planar else 6
         self.sole_ids = [self.model.getFrameId(robot.sole_frames[s]) for s in SIDE_ORDER]
-        self.base_id = self.model.getFrameId(robot.base_frame)
         self.half = np.array([robot.sole_length / 2, robot.sole_width / 2])
         self.rows = np.array([0, 2, 4]) if rr.planar else np.arange(6)
         self.v_index = np.asarray(rr.v_index)
@@ -207,15 +227,14 @@ class Stabilizer:
 
     # ------------------------------------------------------------------ the plan's side
     def _relative(self, q: np.ndarray, w: np.ndarray):
-        """Horizontal (c - a, soles - a (2, dim), base - a), and c, soles (2, 3) of configuration q with
-        anchor weights w."""
+        """Horizontal (c - a, soles - a (2, dim)), and c, soles (2, 3) of configuration q with anchor
+        weights w."""
         pin, dim = self.pin, self.dim
         c = pin.centerOfMass(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         soles = np.array([self.data.oMf[i].translation for i in self.sole_ids])
-        base = self.data.oMf[self.base_id].translation
         a = w[0] * soles[0] + w[1] * soles[1]
-        return (c - a)[:dim].copy(), (soles - a)[:, :dim].copy(), (base - a)[:dim].copy(), c, soles
+        return (c - a)[:dim].copy(), (soles - a)[:, :dim].copy(), c, soles
 
     def _plan(self, ref) -> None:
         T = ref.t.size
@@ -224,15 +243,14 @@ class Stabilizer:
         w = np.where(total[:, None] > 0, fz / np.where(total > 0, total, 1.0)[:, None], 0.5)
         r = np.zeros((T, self.dim))
         p = np.zeros((T, self.dim))
-        base = np.zeros((T, self.dim))
         heights = np.zeros(T)
         for k in range(T):
-            r[k], _, base[k], c, soles = self._relative(ref.q[k], w[k])
+            r[k], _, c, soles = self._relative(ref.q[k], w[k])
             p[k] = ref.zmp[k, :self.dim] - (w[k] @ soles)[:self.dim]
             heights[k] = c[2] - float(w[k] @ soles[:, 2])
         offset = np.where(np.isfinite(ref.grf_point[:, :, :2]), ref.grf_point[:, :, :2] - ref.sole[:, :, :2], 0.0)
         self.t0, self.dt, self.T = float(ref.t[0]), ref.dt, T
-        self.w, self.r_plan, self.p_plan, self.cop_plan, self.base_plan = w, r, p, offset, base
+        self.w, self.r_plan, self.p_plan, self.cop_plan = w, r, p, offset
         self.omega = math.sqrt(GRAVITY / float(np.mean(heights)))
         # each foot's planned swings: [lift-off, touchdown) times [s]
         self.swings = []
@@ -273,7 +291,7 @@ class Stabilizer:
         self.t_prev = t
         q = self.estimated_configuration(s)
         w = self._at(self.w, t)
-        r, rel, base, _, _ = self._relative(q, w)
+        r, rel, _, _ = self._relative(q, w)
         err = r - self._at(self.r_plan, t)
         if self.r_prev is not None and dt > 0:
             alpha = dt / (g.velocity_filter + dt)
@@ -338,7 +356,6 @@ class Stabilizer:
             beta = tau * tau * (3.0 - 2.0 * tau)
             self.offset[j] = self.offset_lift[j] + beta * (target - self.offset_lift[j])
 
-        self._dbg = (*xi_err, *p_plan, *p_d, *self.zmp_err, *self.dx, *self.theta.ravel(), *self.offset.ravel(), *stance)
         pin.computeJointJacobians(self.model, self.data, q)
         dv = np.zeros(self.model.nv)
         for j, fid in enumerate(self.sole_ids):

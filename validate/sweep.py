@@ -33,8 +33,9 @@ Each trial has a stable id (a hash of the plan's SHA-256, the perturbation and t
 runner (:func:`run_sweep`) replays the trials not yet in ``DIR/trials.jsonl`` in separate
 processes (or as tasks on a Ray cluster) and appends each result as one JSON line as it
 finishes; an interrupted sweep resumes from that file. A replay is deterministic (MuJoCo on
-one thread, no random draw), so a trial gives the same record every time, except its
-``wall_s``; the seed is recorded for perturbations drawn at random, of which there are none yet.
+one thread; what is drawn at random, the ``sensor_noise`` perturbation's noise, comes from a
+generator seeded with the sweep's ``seed``), so a trial gives the same record every time, except
+its ``wall_s``, and another seed draws other noise.
 
 :func:`robustness` then finds, per plan, direction and phase, the largest push survived: the
 largest impulse of the grid *below the first fall* (falls are not monotonic in the impulse, so a
@@ -200,7 +201,8 @@ def run_trial(trial: Trial) -> dict:
               "stabilizer": None if trial.stabilizer is None else trial.stabilizer.to_dict()}
     try:
         result = validate_plan_table(read_plan_csv(trial.plan), ReplayOptions(stabilizer=trial.stabilizer),
-                                     perturbations=() if trial.perturbation is None else (trial.perturbation,))
+                                     perturbations=() if trial.perturbation is None else (trial.perturbation,),
+                                     seed=trial.seed)
     except WalkgenError as exc:
         return {**record, "verdict": "error", "error": str(exc), "wall_s": time.perf_counter() - start}
     m = result.metrics
