@@ -293,3 +293,22 @@ def test_a_sweep_with_and_without_the_stabilizer(tmp_path, short_plan):
     assert set(plans) == {label, label + " + stabilizer"} and plans[label + " + stabilizer"]["stabilizer"]
     push = plans[label + " + stabilizer"]["largest_push"]["backward"]["mid_single_support, step 1"]
     assert push["largest_survived_Ns"] == 12 and plans[label]["pass_rate"]["push"]["pass_rate"] == 0.0
+
+
+def test_the_example_sweep_files_are_valid():
+    """Every examples/sweeps/*.toml has known keys and perturbations in range (their plans are made by
+    the commands in their comments, not here)."""
+    from pathlib import Path
+
+    from walkgen.inputs import read_toml
+    from walkgen.validation.perturbations import KINDS
+    from walkgen.validation.sweep import TOP_KEYS, grid
+
+    files = sorted((Path(__file__).resolve().parents[1] / "examples" / "sweeps").glob("*.toml"))
+    assert len(files) >= 3
+    for path in files:
+        data = read_toml(path, "sweep file")
+        assert set(data) <= set(TOP_KEYS), path.name
+        assert data["stabilizer"] == [False, True], path.name  # each compares open loop and stabilized
+        n = sum(len(grid(kind, t)) for kind in KINDS for t in data.get(kind, []))
+        assert n > 10, path.name
