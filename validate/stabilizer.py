@@ -1,17 +1,18 @@
 r"""A walking stabilizer on top of the plan, from what a robot measures: DCM feedback, ZMP control
-by CoM admittance, foot damping (Kajita et al. 2010, "Biped walking stabilization based on linear
+by CoM admittance, foot damping, step adjustment (Kajita et al. 2010, "Biped walking stabilization based on linear
 inverted pendulum tracking", IROS; Caron et al. 2019, "Stair climbing stabilization of the HRP-4
 humanoid robot using whole-body admittance control", ICRA).
 
 The replay's joint servo is ``tau = tau_ff + kp (q_ref - q) + kd (v_ref - qdot)``
 (:mod:`walkgen.validation.replay`). The stabilizer changes only the position references:
-``q_ref + dq``, at every control tick (every simulation step). It reads only
+``q_ref + dq``, at every control tick (every ``control_period``, 5 ms: 200 Hz). It reads only
 
 * **joint encoders**: the actuated joints' angles;
 * **an IMU on the base**: the base's orientation (an attitude estimate: pitch for a planar robot,
   the quaternion in 3D);
 * **a force-torque sensor in each foot**: the ground force on that foot and its centre of pressure
-  in the foot (:class:`Sensors`, filled by :func:`read_sensors`).
+  in the foot, averaged over the control period (:class:`Sensors`, filled by :func:`read_sensors`;
+  :func:`add_noise` for the ``sensor_noise`` perturbation).
 
 It never sees the base's position or velocity in the world, nor the contact state of the
 simulator. Everything is measured *relative to the feet*: the estimated configuration puts the
@@ -27,8 +28,11 @@ robot; x, y in 3D).
 
 **DCM error** (:math:`\omega = \sqrt{g / h}`, h the plan's mean CoM height above the soles)::
 
-    r = c - a,   r_dot  = first-order filtered finite difference of r (time constant T_v)
-    xi_err = (r - r_plan) + (r_dot - r_dot_plan) / omega                           [m]
+    e = (c - a) - (c - a)_plan,   e_dot = first-order filtered finite difference of e (T_v)
+    xi_err = e + e_dot / omega                                                       [m]
+
+(the error is differentiated, not c - a itself: the anchor moves fast in double support, and a
+filtered derivative of it would lag by centimetres of DCM).
 
 **DCM feedback** (Englsberger, Kajita): the ZMP that drives the error back, since
 :math:`\dot\xi = \omega(\xi - p)`, gives :math:`\dot\xi_{err} = \omega (1 - k_\xi)\,\xi_{err}`::
@@ -40,7 +44,12 @@ robot; x, y in 3D).
 offset :math:`\Delta x` that accelerates the CoM so as to move the ZMP towards :math:`p_d`
 (:math:`p = c - \ddot c/\omega^2`: a ZMP behind the desired one asks the CoM back)::
 
-    d(dx)/dt = -K_z (p_d - p) - dx / T_c,   |dx| <= dx_max                           [m/s]
+    d(dx)/dt = -K_z F(p_d - p) - dx / T_c,   |dx| <= dx_max                          [m/s]
+
+on the desired ZMP *before* it is clipped to the soles (when the ankles saturate the base keeps
+moving against the push: a hip strategy); F is a first-order low-pass (T_z), and in double
+support only the part beyond a dead band (``zmp_deadband``) acts: the measured ZMP jumps by
+centimetres at each touchdown, which is not an error to correct.
 
 **Foot damping** (ankle admittance, per foot j carrying more than ``contact_share`` of the
 weight): its centre of pressure is driven to its planned one shifted by :math:`p_d - p_{plan}`
@@ -54,10 +63,20 @@ the air lets its angles decay with T_f. :math:`K_f = 1 / (\bar k_p T_{cop})`, wi
 :math:`\bar k_p` the mean servo stiffness of that leg's joints, so that the CoP loop has the time
 constant :math:`T_{cop}` whatever the robot.
 
+**Step adjustment** (gain k_s, ``step_adjustment``; 0 turns it off): during the swing of foot j
+(the plan's contact schedule, lift-off t_0 to touchdown t_1), its horizontal offset o_j from the
+plan blends (smoothstep, complete at 90 % of the swing) from its offset at lift-off to where the
+DCM error will be at touchdown if the ZMP offset stays as it is::
+
+    o_target = o_stance + clip(k_s ((xi_err - dp) exp(omega (t_1 - t)) + dp))      [m]
+
+with dp = p_d - p_plan, each axis at most ``step_limit``, and sideways at most ``step_inward``
+towards the stance foot (no crossing). A foot keeps its offset while it stands.
+
 **To joints** (differential inverse kinematics, Pinocchio frame Jacobians at the estimated
 configuration, world-aligned axes): each leg's joints move by the least-squares solution of
-:math:`J_{leg}\,\Delta q = (-\Delta x, 0, \theta_j)`: the sole moves by :math:`-\Delta x` relative to
-the base (the base moves by :math:`\Delta x` over feet that stay put) and turns by
+:math:`J_{leg}\,\Delta q = (o_j - \Delta x, 0, \theta_j)`: the sole moves by :math:`o_j - \Delta x`
+relative to the base (the base moves by :math:`\Delta x` over feet that stay put) and turns by
 :math:`\theta_j`. A planar robot uses the rows (x, z, pitch), a 3D one all six. Every other joint
 keeps its plan reference.
 
