@@ -10,8 +10,6 @@ import pytest
 from walkgen.errors import ConfigError
 from walkgen.validation.perturbations import Perturbation
 
-pytestmark = pytest.mark.xdist_group("stabilizer")
-
 
 @pytest.fixture(scope="module")
 def short_table(tmp_path_factory):
@@ -77,17 +75,19 @@ def test_bad_stabilizer_gains_are_named():
 
 
 # ---------------------------------------------------------------------- nominal walks
-def test_nominal_walks_stay_walked_and_followed_with_the_stabilizer(short_table, default_plan, talos_plan):
+@pytest.mark.parametrize("walk", ["short", "paper", "talos"])
+def test_nominal_walks_stay_walked_and_followed_with_the_stabilizer(short_table, default_plan, talos_plan, walk):
     """The paper's walk, a 0.25 m-step walk and Talos's: walked, followed, and the CoP no further
     from the plan's ZMP than open loop by more than 1 mm RMS."""
     from walkgen.planner.plan import read_plan_csv
 
-    for table in (short_table, read_plan_csv(default_plan[1]), read_plan_csv(talos_plan[1])):
-        closed = _validate(table, stabilizer=True)
-        assert closed.walked and closed.followed_plan, closed.tracking_issue
-        open_loop = _validate(table)
-        assert closed.metrics["cop_rms_error_m"] < open_loop.metrics["cop_rms_error_m"] + 1e-3
-        assert closed.options["stabilizer"]["dcm"] >= 1.0  # recorded with the result
+    table = {"short": lambda: short_table, "paper": lambda: read_plan_csv(default_plan[1]),
+             "talos": lambda: read_plan_csv(talos_plan[1])}[walk]()
+    closed = _validate(table, stabilizer=True)
+    assert closed.walked and closed.followed_plan, closed.tracking_issue
+    open_loop = _validate(table)
+    assert closed.metrics["cop_rms_error_m"] < open_loop.metrics["cop_rms_error_m"] + 1e-3
+    assert closed.options["stabilizer"]["dcm"] >= 1.0  # recorded with the result
 
 
 # ---------------------------------------------------------------------- delay, dip
@@ -126,9 +126,8 @@ def test_sensor_noise_is_drawn_from_the_seed(short_table):
     from walkgen.validation import ReplayOptions, validate_plan_table
 
     c = validate_plan_table(short_table, ReplayOptions(stabilizer=True), perturbations=noise, seed=1)
-    quiet = _validate(short_table, stabilizer=True)
     np.testing.assert_array_equal(a.sim.q, b.sim.q)
-    assert np.max(np.abs(c.sim.q - a.sim.q)) > 1e-6 and np.max(np.abs(quiet.sim.q - a.sim.q)) > 1e-6
+    assert np.max(np.abs(c.sim.q - a.sim.q)) > 1e-6  # the noise is drawn from the seed, and acts
     assert a.walked and c.walked  # noise of this size does not make it fall
     open_loop = _validate(short_table, perturbations=noise)
     np.testing.assert_array_equal(open_loop.sim.q, _validate(short_table).sim.q)
