@@ -186,6 +186,9 @@ class _ContactMeter:
         self.m = m
         self.floor = m.geom(rr.floor_geom).id
         self.ground = np.array([self.floor, *terrain_geom_ids(m)])
+        # geom id -> whether it is ground: a table look-up per contact instead of np.isin at every step
+        self.is_ground = np.zeros(m.ngeom, dtype=bool)
+        self.is_ground[self.ground] = True
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
@@ -196,33 +199,39 @@ class _ContactMeter:
         foot contacts of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring)."""
         import mujoco
 
-        fz, fx, moment = np.zeros(2), np.zeros(2), np.zeros(4)
         touching = np.zeros(2, dtype=bool)
         if d.ncon == 0:
-            return fz, fx, moment, touching, -1
+            return np.zeros(2), np.zeros(2), np.zeros(4), touching, -1
         con = d.contact
         geom = con.geom
-        floor_first = np.isin(geom[:, 0], self.ground)
-        with_floor = floor_first | np.isin(geom[:, 1], self.ground)
+        floor_first = self.is_ground[geom[:, 0]]
+        with_floor = floor_first | self.is_ground[geom[:, 1]]
         other = np.where(floor_first, geom[:, 1], geom[:, 0])
         side = self.side_of_geom[other]
         intruders = np.nonzero(with_floor & (side < 0) & (con.dist < 0))[0]
         intruder = int(other[intruders[0]]) if intruders.size else -1
-        frames = con.frame
-        for c in np.nonzero(with_floor & (side >= 0))[0]:
+        frames, pos, f3 = con.frame, con.pos, self.f6[:3]
+        # Sums in Python floats: the same double arithmetic in the same order as numpy's, without
+        # its per-call overhead on 2- and 4-element arrays (this runs at every simulation step).
+        fz, fx, moment = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0, 0.0, 0.0]
+        for c in np.nonzero(with_floor & (side >= 0))[0].tolist():
             # Force in the contact frame (row 0 of frame = normal, from geom1 to geom2), acting on
             # geom2; in world axes frame.T @ f. Negated when the foot is geom1.
-            mujoco.mj_contactForce(self.m, d, int(c), self.f6)
-            world = frames[c].reshape(3, 3).T @ self.f6[:3]
+            mujoco.mj_contactForce(self.m, d, c, self.f6)
+            world = frames[c].reshape(3, 3).T @ f3
             if not floor_first[c]:
                 world = -world
-            j = side[c]
-            fz[j] += world[2]
-            fx[j] += world[0]
-            p = con.pos[c]
-            moment += (world[2] * p[0] - world[0] * p[2], world[2] * p[1] - world[1] * p[2], world[0], world[1])
+            wx, wy, wz = world.tolist()
+            px, py, pz = pos[c].tolist()
+            j = int(side[c])
+            fz[j] += wz
+            fx[j] += wx
+            moment[0] += wz * px - wx * pz
+            moment[1] += wz * py - wy * pz
+            moment[2] += wx
+            moment[3] += wy
             touching[j] = True
-        return fz, fx, moment, touching, intruder
+        return np.array(fz), np.array(fx), np.array(moment), touching, intruder
 
 
 def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None, pushes=()) -> SimTrace:
