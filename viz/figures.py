@@ -128,6 +128,16 @@ def _legend_covers_data(ax) -> bool:
     return False
 
 
+def _lay_out(fig: Figure) -> None:
+    """Place the axes as a draw of ``fig`` would (its layout engine), without drawing the artists:
+    enough for the legends' boxes and the lines' display coordinates."""
+    engine = fig.get_layout_engine()
+    if engine is None:
+        fig.draw_without_rendering()
+    else:
+        engine.execute(fig)
+
+
 def _clear_legends(fig: Figure, tries: int = 2) -> None:
     """Move every axes legend off the plotted lines: first by leaving room at the top of the axes
     (:func:`_headroom`, at most ``tries`` times), then, if it still covers data, outside the axes
@@ -136,13 +146,13 @@ def _clear_legends(fig: Figure, tries: int = 2) -> None:
     if not legends:
         return
     for _ in range(tries):
-        fig.draw_without_rendering()
+        _lay_out(fig)
         covering = [ax for ax in legends if _legend_covers_data(ax)]
         if not covering:
             return
         for ax in covering:
             _headroom(ax, 0.25)
-    fig.draw_without_rendering()
+    _lay_out(fig)
     for ax in legends:
         if _legend_covers_data(ax):
             old = ax.get_legend()
@@ -306,12 +316,15 @@ def _draw_treads_side(ax, boxes, label: bool = True) -> None:
 
 def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None, boxes=()) -> None:
     _draw_treads_side(ax, boxes)
+    from matplotlib.lines import Line2D
+
     idx = np.unique(np.searchsorted(t, times - 1e-9).clip(0, len(t) - 1))
     for k, i in enumerate(idx):
         alpha = 0.35 + 0.5 * k / max(len(idx) - 1, 1)
         for seg, (a, b) in zip(pose.segments, pose.points[i]):
-            ax.plot([a[0], b[0]], [a[2], b[2]], color=SIDE_COLORS[seg.side], lw=1.0, alpha=alpha,
-                    solid_capstyle="round")
+            # The line ax.plot would make, without its argument parsing: a Talos walk has thousands.
+            ax.add_line(Line2D([a[0], b[0]], [a[2], b[2]], color=SIDE_COLORS[seg.side], lw=1.0, alpha=alpha,
+                               solid_capstyle="round"))
     lo, hi = pose.extent()
     ax.axhline(0.0, color="0.3", lw=1.0)
     ax.set_aspect("equal")
