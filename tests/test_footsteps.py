@@ -19,11 +19,22 @@ from walkgen.planner.evaluate import evaluate
 from walkgen.planner.plan import read_plan_csv
 from walkgen.planner.terrain import EDGE_CLEARANCE, Box, polygon_distance
 
-#: The examples are planned and replayed once per worker: on one worker, once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("footsteps")
-
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "walks"
 NAMES = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
+
+
+def on_example(name: str):
+    """``name`` as a parameter whose test runs in the example's xdist group: each example is planned
+    and replayed on one worker, once, and the six examples spread over the workers."""
+    return pytest.param(name, marks=pytest.mark.xdist_group(f"example_{name}"))
+
+
+def uses_example(name: str):
+    """The xdist group of the tests that use example ``name`` (see :func:`on_example`)."""
+    return pytest.mark.xdist_group(f"example_{name}")
+
+
+EXAMPLE_PARAMS = [on_example(n) for n in NAMES]
 
 
 # ---------------------------------------------------------------------- input
@@ -111,6 +122,7 @@ TALOS_BASE_XY = ((-0.000636637723445575, 0.00959678953180171, 0.386925648271259,
                   0.0114926932489646))
 
 
+@pytest.mark.xdist_group("validate_talos")  # talos_plan: computed by the worker that replays it
 def test_talos_straight_walk_plan_is_unchanged(talos_plan):
     plan, _ = talos_plan
     k = [int(round(t / 0.005)) for t in (0, 2, 4, 6, 8)]
@@ -119,23 +131,37 @@ def test_talos_straight_walk_plan_is_unchanged(talos_plan):
 
 
 # ---------------------------------------------------------------------- examples
+class _OnFirstUse(dict):
+    """name -> make(name), computed the first time a test asks for it."""
+
+    def __init__(self, make):
+        super().__init__()
+        self.make = make
+
+    def __missing__(self, name):
+        self[name] = value = self.make(name)
+        return value
+
+
 @pytest.fixture(scope="session")
 def examples(tmp_path_factory):
-    """name -> (Plan, plan.csv path) of every shipped example, planned once per session."""
-    out = {}
-    for name in NAMES:
+    """name -> (Plan, plan.csv path) of every shipped example, each planned once per session, when
+    a test first needs it (a worker plans only the examples of the groups it runs)."""
+    def make(name):
         plan = plan_walk(WalkDescription.from_toml(EXAMPLES / f"{name}.toml"))
         folder = tmp_path_factory.mktemp(name)
         plan.write(folder)
-        out[name] = (plan, folder / "plan.csv")
-    return out
+        return plan, folder / "plan.csv"
+
+    return _OnFirstUse(make)
 
 
 @pytest.fixture(scope="session")
 def replays(examples):
+    """name -> the MuJoCo replay of example ``name`` (validate_plan_file), once per session, on first use."""
     from walkgen.validation import validate_plan_file
 
-    return {name: validate_plan_file(path) for name, (_, path) in examples.items()}
+    return _OnFirstUse(lambda name: validate_plan_file(examples[name][1]))
 
 
 def test_the_examples_are_the_ones_promised():
@@ -143,7 +169,7 @@ def test_the_examples_are_the_ones_promised():
                           "talos_timing"}
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", EXAMPLE_PARAMS)
 def test_example_plans_exactly(examples, name):
     plan, path = examples[name]
     assert plan.max_zmp_error() <= 1e-9  # the planner's own measure
@@ -165,7 +191,7 @@ def test_example_plans_exactly(examples, name):
     assert len(boxes) - 1 == len({f["z"] for f in steps if f["z"] > 0}) or len(boxes) > 1 or not raised
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", EXAMPLE_PARAMS)
 def test_knees_keep_their_branch(examples, name):
     """Bent like a human's knee (positive angle) at every sample, with a margin from straight."""
     plan, _ = examples[name]
@@ -191,7 +217,7 @@ def _zmp_on_plane(robot, table):
     return np.array([multibody_zmp(model, data, q[k], v[k], a[k], plane[k]) for k in range(1, len(q) - 1)])
 
 
-@pytest.mark.parametrize("name", ["planar_stairs_up", "talos_stairs"])
+@pytest.mark.parametrize("name", [on_example("planar_stairs_up"), on_example("talos_stairs")])
 def test_stairs_zmp_is_on_the_treads_plane(examples, name):
     plan, path = examples[name]
     table = read_plan_csv(path)
@@ -222,7 +248,7 @@ def _sole_polygons(robot, q):
     return out
 
 
-@pytest.mark.parametrize("name", ["planar_stairs_up", "planar_block", "talos_stairs"])
+@pytest.mark.parametrize("name", [on_example(n) for n in ("planar_stairs_up", "planar_block", "talos_stairs")])
 def test_swing_soles_clear_the_tread_boxes(examples, name):
     """Against the geometry: the sole's corners (forward kinematics of plan.csv) below a box's top
     keep EDGE_CLEARANCE from its footprint; above it, the sole only touches a box it stands on."""
@@ -249,7 +275,7 @@ def test_swing_soles_clear_the_tread_boxes(examples, name):
     assert worst >= EDGE_CLEARANCE - 1e-6
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", EXAMPLE_PARAMS)
 def test_example_replays_walked_and_followed(replays, name):
     r = replays[name]
     assert r.walked, r.fall_message
@@ -258,6 +284,7 @@ def test_example_replays_walked_and_followed(replays, name):
     assert r.metrics["cop_rms_error_m"] < limit
 
 
+@uses_example("planar_stairs_up")
 def test_example_terrain_is_in_mujoco(examples):
     from walkgen.models.terrain import terrain_geom_ids
     from walkgen.validation.options import ReplayOptions
@@ -355,6 +382,7 @@ def _write(tmp_path, text: str) -> Path:
     return cfg
 
 
+@uses_example("planar_stairs_up")
 def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path):
     _, path = examples["planar_stairs_up"]
     lone = tmp_path / "plan.csv"
@@ -368,7 +396,7 @@ def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path
 
 
 # ---------------------------------------------------------------------- files
-@pytest.mark.parametrize("name", ["planar_stairs_up", "talos_turn"])
+@pytest.mark.parametrize("name", [on_example("planar_stairs_up"), on_example("talos_turn")])
 def test_figures_show_footsteps_and_treads(examples, tmp_path, name):
     import matplotlib.image
 
@@ -388,6 +416,7 @@ def test_figures_show_footsteps_and_treads(examples, tmp_path, name):
     assert red.sum() > 200
 
 
+@uses_example("talos_stairs")
 def test_recording_draws_terrain_and_every_footstep(examples, tmp_path):
     from rerun.chunk import RrdReader
 
