@@ -222,11 +222,30 @@ def test_figures_without_validation(default_plan, tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-def test_figures_with_validation(default_plan, fell_validation, tmp_path):
-    from walkgen.viz.figures import FIGURES, write_figures
+@pytest.fixture(scope="module")
+def fell_figures(default_plan, fell_validation, tmp_path_factory):
+    """(name -> PNG path, the Figures as saved) of write_figures on the default plan with the fake
+    validation of a fall: made once, checked as files and as matplotlib figures by two tests."""
+    from viz_checks import drawn_figures
+
+    from walkgen.viz.figures import write_figures
     from walkgen.viz.trace import read_validation
 
-    paths = write_figures(read_plan_csv(default_plan[1]), tmp_path, read_validation(fell_validation))
+    out, made = tmp_path_factory.mktemp("fell_figures"), {}
+
+    def make(*args):
+        made.update(write_figures(*args))
+
+    with pytest.MonkeyPatch.context() as mp:
+        figs = drawn_figures(mp, make, read_plan_csv(default_plan[1]), out, read_validation(fell_validation))
+    return made, figs
+
+
+@pytest.mark.xdist_group("fell_figures")
+def test_figures_with_validation(fell_figures):
+    from walkgen.viz.figures import FIGURES
+
+    paths, _ = fell_figures
     assert set(paths) == set(FIGURES)
     assert all(p.name == FIGURES[n][0] for n, p in paths.items())
     _check_figures(paths, with_validation=True)
@@ -478,14 +497,11 @@ def test_plot_ranges_label_nearly_constant_and_small_series():
     assert plot_range(np.full(3, np.nan)) is None
 
 
-def test_no_legend_covers_data_in_any_figure(default_plan, fell_validation, monkeypatch, tmp_path):
-    from viz_checks import check_no_legend_covers_data, drawn_figures
+@pytest.mark.xdist_group("fell_figures")
+def test_no_legend_covers_data_in_any_figure(fell_figures):
+    from viz_checks import check_no_legend_covers_data
 
-    from walkgen.viz.figures import write_figures
-    from walkgen.viz.trace import read_validation
-
-    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(default_plan[1]), tmp_path,
-                         read_validation(fell_validation))
+    _, figs = fell_figures
     from walkgen.viz.figures import FIGURES
 
     assert len(figs) == len(FIGURES)  # every figure, the footsteps' too

@@ -350,13 +350,32 @@ def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
 
 
 # ---------------------------------------------------------------------- figures and the main job
-def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validation, tmp_path):
-    import matplotlib.image
+@pytest.fixture(scope="module")
+def talos_figures(short_talos_plan, fake_talos_validation, tmp_path_factory):
+    """(name -> PNG path, the Figures as saved) of write_figures on the short walk with its fake
+    validation: made once, checked as files and as matplotlib figures by the two tests below."""
+    from viz_checks import drawn_figures
 
-    from walkgen.viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size, write_figures
+    from walkgen.viz.figures import write_figures
     from walkgen.viz.trace import read_validation
 
-    paths = write_figures(read_plan_csv(short_talos_plan[1]), tmp_path, read_validation(fake_talos_validation))
+    out, made = tmp_path_factory.mktemp("talos_figures"), {}
+
+    def make(*args):
+        made.update(write_figures(*args))
+
+    with pytest.MonkeyPatch.context() as mp:
+        figs = drawn_figures(mp, make, read_plan_csv(short_talos_plan[1]), out, read_validation(fake_talos_validation))
+    return made, figs
+
+
+@pytest.mark.xdist_group("talos_figures")
+def test_figures_of_a_3d_plan_have_y_panels(talos_figures):
+    import matplotlib.image
+
+    from walkgen.viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size
+
+    paths, _ = talos_figures
     assert set(paths) == set(FIGURES)
     for name, path in paths.items():
         pixels = matplotlib.image.imread(path)
@@ -452,14 +471,11 @@ def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_valida
     check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
 
 
-def test_no_legend_covers_data_in_any_talos_figure(short_talos_plan, fake_talos_validation, monkeypatch, tmp_path):
-    from viz_checks import check_no_legend_covers_data, drawn_figures
+@pytest.mark.xdist_group("talos_figures")
+def test_no_legend_covers_data_in_any_talos_figure(talos_figures):
+    from viz_checks import check_no_legend_covers_data
 
-    from walkgen.viz.figures import write_figures
-    from walkgen.viz.trace import read_validation
-
-    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(short_talos_plan[1]), tmp_path,
-                         read_validation(fake_talos_validation))
+    _, figs = talos_figures
     from walkgen.viz.figures import FIGURES
 
     assert len(figs) == len(FIGURES)  # every figure, the footsteps' too
