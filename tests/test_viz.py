@@ -391,14 +391,54 @@ def test_the_recordings_do_not_import_each_other_both_ways():
     assert "walkgen.viz.recording3d" in _imports_of("walkgen.viz.recording")
 
 
-@pytest.mark.parametrize("module", VIZ_MODULES)
-def test_each_viz_module_imports_alone_in_a_fresh_interpreter(module):
-    """A cycle shows as an ImportError (a partly initialised module) when the import starts at the wrong end."""
+#: Run in a fresh interpreter: the third-party libraries the viz modules import are loaded once,
+#: then each module is imported in a forked child of its own, in which no walkgen module is loaded
+#: yet (the part of a fresh interpreter that matters to an import cycle). Prints module -> the
+#: child's traceback ("" when the import succeeded) as JSON.
+_FRESH_IMPORTS = """
+import importlib, json, os, sys, traceback
+import numpy, scipy, matplotlib.figure, pinocchio, rerun, rerun.blueprint
+out = {}
+for module in sys.argv[1:]:
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        try:
+            assert not [m for m in sys.modules if m.split(".")[0] == "walkgen"], "walkgen already imported"
+            importlib.import_module(module)
+            msg = ""
+        except BaseException:
+            msg = traceback.format_exc() or "failed"
+        with os.fdopen(w, "w") as f:
+            f.write(msg)
+        os._exit(0)
+    os.close(w)
+    with os.fdopen(r) as f:
+        msg = f.read()
+    _, status = os.waitpid(pid, 0)
+    out[module] = msg if status == 0 else msg + f"child exited with status {status}"
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def fresh_imports():
+    """module -> traceback ("" if fine) of importing each of VIZ_MODULES first (see _FRESH_IMPORTS)."""
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", _FRESH_IMPORTS, *VIZ_MODULES], capture_output=True, text=True,
+                          timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.xdist_group("fresh_imports")
+@pytest.mark.parametrize("module", VIZ_MODULES)
+def test_each_viz_module_imports_alone_in_a_fresh_interpreter(fresh_imports, module):
+    """A cycle shows as an ImportError (a partly initialised module) when the import starts at the wrong end."""
+    assert fresh_imports[module] == "", fresh_imports[module][-2000:]
 
 
 # ---------------------------------------------------------------------- what the figures show
