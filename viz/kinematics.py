@@ -246,12 +246,13 @@ def link_poses(robot: Robot, q: np.ndarray, links) -> LinkPoses:
     sole_pos = {s: np.zeros((n, 3)) for s in SIDES}
     sole_rot = {s: np.zeros((n, 3, 3)) for s in SIDES}
     com = np.zeros((n, 3))
+    oMf = data.oMf
     for k in range(n):
         com[k] = pin.centerOfMass(model, data, q[k], False)  # also runs the forward kinematics
         pin.updateFramePlacements(model, data)
-        for i, f in enumerate(frame_ids):
-            pos[k, i] = data.oMf[f].translation
-            rot[k, i] = data.oMf[f].rotation
+        H = np.array([oMf[f].homogeneous for f in frame_ids]).reshape(-1, 4, 4)  # one accessor a frame: faster
+        pos[k] = H[:, :3, 3]
+        rot[k] = H[:, :3, :3]
         for s, f in sole_ids.items():
             sole_pos[s][k] = data.oMf[f].translation
             sole_rot[s][k] = data.oMf[f].rotation
