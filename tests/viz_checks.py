@@ -7,7 +7,11 @@ import numpy as np
 
 
 def drawn_figures(monkeypatch, make, *args, **kwargs) -> list:
-    """The matplotlib Figures that ``make(*args, **kwargs)`` saves, laid out as saved."""
+    """The matplotlib Figures that ``make(*args, **kwargs)`` saves, laid out as saved.
+
+    savefig leaves each figure with the axes positions it drew the PNG with (its layout pass, or
+    Fig. 7's own placement); drawing again would lay the figure out anew, which takes as long as
+    the save and need not give the saved positions."""
     import walkgen.viz.figures as figures
 
     saved, save = [], figures._save
@@ -18,8 +22,6 @@ def drawn_figures(monkeypatch, make, *args, **kwargs) -> list:
 
     monkeypatch.setattr(figures, "_save", keep)
     make(*args, **kwargs)
-    for fig in saved:
-        fig.draw_without_rendering()
     return saved
 
 
