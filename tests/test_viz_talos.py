@@ -82,18 +82,39 @@ def talos_recording(short_talos_plan, fake_talos_validation, tmp_path_factory):
 
 # ---------------------------------------------------------------------- reading back
 class _Rrd:
-    """A recording read back with Rerun's reader: per entity, its times and component columns."""
+    """A recording read back with Rerun's reader: its entities at once; per entity, its times and
+    component columns when first asked for (reading every chunk takes about a second)."""
 
     def __init__(self, path):
         from rerun.chunk import RrdReader
 
         self.reader = RrdReader(path)
-        store = self.reader.store()
-        self.entities = {str(p) for p in store.schema().entity_paths()}
-        self.times: dict = {}  # entity -> sorted unique times [ns] on the time line
-        self.static: dict = {}  # entity -> {component: last static value (a list of instances)}
-        self.temporal: dict = {}  # entity -> {component: (times [ns], values)}
-        for chunk in store.stream().collect().stream():
+        self.store = self.reader.store()
+        self.entities = {str(p) for p in self.store.schema().entity_paths()}
+        self._read = None
+
+    @property
+    def times(self) -> dict:
+        """entity -> sorted unique times [ns] on the time line."""
+        return self._chunks()[0]
+
+    @property
+    def static(self) -> dict:
+        """entity -> {component: last static value (a list of instances)}."""
+        return self._chunks()[1]
+
+    @property
+    def temporal(self) -> dict:
+        """entity -> {component: (times [ns], values)}."""
+        return self._chunks()[2]
+
+    def _chunks(self):
+        if self._read is not None:
+            return self._read
+        times: dict = {}
+        static: dict = {}
+        temporal: dict = {}
+        for chunk in self.store.stream().collect().stream():
             rb = chunk.to_record_batch()
             path = str(chunk.entity_path)
             comps = [n for n in rb.schema.names if ":" in n]
@@ -102,13 +123,15 @@ class _Rrd:
                     last = rb.column(name)[rb.num_rows - 1]
                     # Mesh files: their sizes in bytes, not the bytes.
                     value = [len(blob) for blob in last.values] if name.endswith(":blob") else last.as_py()
-                    self.static.setdefault(path, {})[name] = value
+                    static.setdefault(path, {})[name] = value
                 continue
             t = rb.column("time").cast("int64").to_numpy()
-            self.times[path] = np.unique(np.concatenate([self.times.get(path, t[:0]), t]))
+            times[path] = np.unique(np.concatenate([times.get(path, t[:0]), t]))
             for name in comps:
-                prev_t, prev_v = self.temporal.setdefault(path, {}).get(name, (t[:0], []))
-                self.temporal[path][name] = (np.concatenate([prev_t, t]), prev_v + rb.column(name).to_pylist())
+                prev_t, prev_v = temporal.setdefault(path, {}).get(name, (t[:0], []))
+                temporal[path][name] = (np.concatenate([prev_t, t]), prev_v + rb.column(name).to_pylist())
+        self._read = times, static, temporal
+        return self._read
 
     def column(self, entity: str, component: str):
         """(times [ns], (T, ...) array) of one single-instance component; empty rows left out."""
