@@ -15,6 +15,19 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
         os.environ.setdefault(_var, "1")
 
 
+#: Modules of quick tests, run after the others. pytest-xdist's loadgroup hands out the xdist
+#: groups first (largest first), then the other tests in collection order as workers free up:
+#: with the quick ones last, the long tests start early and the quick ones fill in at the end,
+#: so that both workers finish at about the same time instead of one waiting on a long last test.
+QUICK_MODULES = frozenset({"test_atomic.py", "test_cli.py", "test_derivatives.py", "test_mjcf.py", "test_model.py",
+                           "test_outputs.py", "test_planner.py", "test_preview.py", "test_validate.py"})
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Collect QUICK_MODULES last (a stable sort: the order within each part is unchanged)."""
+    items.sort(key=lambda item: item.path.name in QUICK_MODULES)
+
+
 def _plan(tmp_path_factory, name: str, **walk):
     from walkgen.planner import WalkDescription, plan_walk
 
