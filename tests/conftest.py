@@ -90,3 +90,14 @@ def ivp_divergence():
     with pytest.raises(DivergenceError) as info:
         plan_walk(WalkDescription(), "ivp")
     return info.value
+
+
+@pytest.fixture(scope="session")
+def preloaded_python(tmp_path_factory):
+    """:class:`helpers.PreloadedPython`: scripts run in processes of their own, without loading the
+    heavy libraries each time. Its tests share the xdist group "preloaded_python" (one per session)."""
+    from helpers import PreloadedPython
+
+    py = PreloadedPython(tmp_path_factory.mktemp("preloaded_python"))
+    yield py
+    py.close()

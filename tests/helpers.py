@@ -95,3 +95,79 @@ def run_script_main(script: Path, *args):
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
         code = main([str(a) for a in args])
     return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+#: A Python that runs ``python ARGS`` requests (one JSON line each on its stdin) in forked children.
+#: It loads only third-party libraries, so every child still imports walkgen afresh, as a new
+#: interpreter would; what it saves is loading numpy, SciPy, Pinocchio, MuJoCo, matplotlib and Rerun
+#: (about a second) for each script a test runs.
+_PRELOADED = r"""
+import json, os, runpy, sys
+import numpy, scipy, scipy.sparse, matplotlib, matplotlib.figure, pinocchio, mujoco, rerun, rerun.blueprint
+assert not [m for m in sys.modules if m.split(".")[0] == "walkgen"]
+for line in sys.stdin:
+    req = json.loads(line)
+    sys.stdout.flush(); sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:
+        null = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(null, 0)
+        for fd, name in ((1, "stdout"), (2, "stderr")):
+            os.dup2(os.open(req[name], os.O_WRONLY | os.O_CREAT | os.O_TRUNC), fd)
+        os.chdir(req["cwd"])
+        os.environ.clear()
+        os.environ.update(req["env"])
+        args = req["args"]
+        code = 0
+        try:
+            if args[0] == "-c":
+                sys.argv, sys.path[0] = ["-c", *args[2:]], ""
+                exec(compile(args[1], "<string>", "exec"), {"__name__": "__main__", "__builtins__": __builtins__})
+            else:
+                sys.argv, sys.path[0] = list(args), os.path.dirname(os.path.abspath(args[0]))
+                runpy.run_path(args[0], run_name="__main__")
+        except SystemExit as exc:
+            code = exc.code
+        except BaseException:
+            import traceback
+            traceback.print_exc()
+            code = 1
+        raise SystemExit(code)  # as the interpreter exits: atexit handlers run, streams are flushed
+    _, status = os.waitpid(pid, 0)
+    print(json.dumps(os.waitstatus_to_exitcode(status)), flush=True)
+"""
+
+
+class PreloadedPython:
+    """``run(args, cwd, env)``: ``python ARGS`` (a script and its arguments, or ``-c CODE``) in a
+    process of its own, as :func:`subprocess.run` with ``capture_output=True, text=True`` gives it,
+    forked from one interpreter that has the heavy third-party libraries loaded (``_PRELOADED``)."""
+
+    def __init__(self, folder: Path):
+        import os
+        import subprocess
+        import sys
+
+        self.folder = Path(folder)
+        self.count = 0
+        self.proc = subprocess.Popen([sys.executable, "-c", _PRELOADED], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     text=True, env=dict(os.environ))
+
+    def run(self, args, cwd, env=None):
+        import os
+        import subprocess
+
+        self.count += 1
+        out, err = self.folder / f"{self.count}.out", self.folder / f"{self.count}.err"
+        req = {"args": [str(a) for a in args], "cwd": str(cwd), "env": {**os.environ, **(env or {})},
+               "stdout": str(out), "stderr": str(err)}
+        self.proc.stdin.write(json.dumps(req) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the preloaded Python exited with {self.proc.wait()}")
+        return subprocess.CompletedProcess(list(args), json.loads(line), out.read_text(), err.read_text())
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)

@@ -67,18 +67,20 @@ def test_installs_beside_unrelated_models_and_planner_packages(tmp_path):
     assert float(err) < 1e-9
 
 
-def test_the_readme_api_example_runs_as_written(tmp_path):
+@pytest.mark.xdist_group("preloaded_python")
+def test_the_readme_api_example_runs_as_written(tmp_path, preloaded_python):
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     example = next(b for b in blocks if "walkgen.validate(" in b)
-    r = _run(["-c", example], cwd=tmp_path)
+    r = preloaded_python.run(["-c", example], cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     assert {p.name for p in (tmp_path / "out").iterdir()} == {"plan.csv", "plan.json", "validation.json", "sim.csv"}
 
 
+@pytest.mark.xdist_group("preloaded_python")
 @pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("*.py")))
-def test_example_runs(script, tmp_path):
-    r = _run([str(ROOT / "examples" / script), str(tmp_path / "out")], cwd=tmp_path)
+def test_example_runs(script, tmp_path, preloaded_python):
+    r = preloaded_python.run([str(ROOT / "examples" / script), str(tmp_path / "out")], cwd=tmp_path)
     assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-2000:])
     assert "Traceback" not in r.stderr
 

@@ -305,20 +305,16 @@ def test_recording_and_figures_of_the_real_validation(default_plan, real_validat
 
 
 # ---------------------------------------------------------------------- the main job
-def _run_demo(*args, cwd):
-    import os
-    import subprocess
-    import sys
+def _run_demo(python, *args, cwd):
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
-    env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
-    return subprocess.run([sys.executable, str(script), *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=300)
+    return python.run([str(script), *args], cwd=cwd, env={"MUJOCO_GL": "egl", "MPLBACKEND": "Agg"})
 
 
-def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path):
-    proc = _run_demo("-o", "out", cwd=tmp_path)
+@pytest.mark.xdist_group("preloaded_python")
+def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path, preloaded_python):
+    proc = _run_demo(preloaded_python, "-o", "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = tmp_path / "out"
     for name in ("plan.csv", "plan.json", "validation.json", "sim.csv", "walk.rrd", "fig4_desired_zmp.png",
