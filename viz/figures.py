@@ -110,10 +110,14 @@ def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG; should an axes legend cover data in the saved layout, move it
+    (:func:`_clear_legends`) and write the figure again."""
     path = Path(path)
-    _clear_legends(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
+    if _clear_legends(fig):
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=DPI)
     return path
 
 
@@ -138,26 +142,29 @@ def _lay_out(fig: Figure) -> None:
         engine.execute(fig)
 
 
-def _clear_legends(fig: Figure, tries: int = 2) -> None:
-    """Move every axes legend off the plotted lines: first by leaving room at the top of the axes
-    (:func:`_headroom`, at most ``tries`` times), then, if it still covers data, outside the axes
-    on the right."""
+def _clear_legends(fig: Figure, tries: int = 2) -> bool:
+    """Move every axes legend off the plotted lines of ``fig`` as last laid out (by savefig): first
+    by leaving room at the top of the axes (:func:`_headroom`, at most ``tries`` times), then, if
+    it still covers data, outside the axes on the right. Returns whether anything was moved (the
+    figure is then to be saved again)."""
     legends = [ax for ax in fig.axes if ax.get_legend() is not None]
-    if not legends:
-        return
-    for _ in range(tries):
-        _lay_out(fig)
+    changed = False
+    for k in range(tries):
+        if k:
+            _lay_out(fig)
         covering = [ax for ax in legends if _legend_covers_data(ax)]
         if not covering:
-            return
+            return changed
         for ax in covering:
             _headroom(ax, 0.25)
+        changed = True
     _lay_out(fig)
     for ax in legends:
         if _legend_covers_data(ax):
             old = ax.get_legend()
             ax.legend(old.legend_handles, [t.get_text() for t in old.get_texts()], loc="upper left",
                       bbox_to_anchor=(1.01, 1.0), fontsize="small", framealpha=0.9)
+    return changed
 
 
 def _spans(mask: np.ndarray, t: np.ndarray):
