@@ -222,11 +222,30 @@ def test_figures_without_validation(default_plan, tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-def test_figures_with_validation(default_plan, fell_validation, tmp_path):
-    from walkgen.viz.figures import FIGURES, write_figures
+@pytest.fixture(scope="module")
+def fell_figures(default_plan, fell_validation, tmp_path_factory):
+    """(name -> PNG path, the Figures as saved) of write_figures on the default plan with the fake
+    validation of a fall: made once, checked as files and as matplotlib figures by two tests."""
+    from viz_checks import drawn_figures
+
+    from walkgen.viz.figures import write_figures
     from walkgen.viz.trace import read_validation
 
-    paths = write_figures(read_plan_csv(default_plan[1]), tmp_path, read_validation(fell_validation))
+    out, made = tmp_path_factory.mktemp("fell_figures"), {}
+
+    def make(*args):
+        made.update(write_figures(*args))
+
+    with pytest.MonkeyPatch.context() as mp:
+        figs = drawn_figures(mp, make, read_plan_csv(default_plan[1]), out, read_validation(fell_validation))
+    return made, figs
+
+
+@pytest.mark.xdist_group("fell_figures")
+def test_figures_with_validation(fell_figures):
+    from walkgen.viz.figures import FIGURES
+
+    paths, _ = fell_figures
     assert set(paths) == set(FIGURES)
     assert all(p.name == FIGURES[n][0] for n, p in paths.items())
     _check_figures(paths, with_validation=True)
@@ -286,20 +305,16 @@ def test_recording_and_figures_of_the_real_validation(default_plan, real_validat
 
 
 # ---------------------------------------------------------------------- the main job
-def _run_demo(*args, cwd):
-    import os
-    import subprocess
-    import sys
+def _run_demo(python, *args, cwd):
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "plan_and_validate.py"
-    env = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg"}
-    return subprocess.run([sys.executable, str(script), *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=300)
+    return python.run([str(script), *args], cwd=cwd, env={"MUJOCO_GL": "egl", "MPLBACKEND": "Agg"})
 
 
-def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path):
-    proc = _run_demo("-o", "out", cwd=tmp_path)
+@pytest.mark.xdist_group("preloaded_python")
+def test_main_job_leaves_every_file_and_exits_0_when_walked(tmp_path, preloaded_python):
+    proc = _run_demo(preloaded_python, "-o", "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = tmp_path / "out"
     for name in ("plan.csv", "plan.json", "validation.json", "sim.csv", "walk.rrd", "fig4_desired_zmp.png",
@@ -372,14 +387,54 @@ def test_the_recordings_do_not_import_each_other_both_ways():
     assert "walkgen.viz.recording3d" in _imports_of("walkgen.viz.recording")
 
 
-@pytest.mark.parametrize("module", VIZ_MODULES)
-def test_each_viz_module_imports_alone_in_a_fresh_interpreter(module):
-    """A cycle shows as an ImportError (a partly initialised module) when the import starts at the wrong end."""
+#: Run in a fresh interpreter: the third-party libraries the viz modules import are loaded once,
+#: then each module is imported in a forked child of its own, in which no walkgen module is loaded
+#: yet (the part of a fresh interpreter that matters to an import cycle). Prints module -> the
+#: child's traceback ("" when the import succeeded) as JSON.
+_FRESH_IMPORTS = """
+import importlib, json, os, sys, traceback
+import numpy, scipy, matplotlib.figure, pinocchio, rerun, rerun.blueprint
+out = {}
+for module in sys.argv[1:]:
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        try:
+            assert not [m for m in sys.modules if m.split(".")[0] == "walkgen"], "walkgen already imported"
+            importlib.import_module(module)
+            msg = ""
+        except BaseException:
+            msg = traceback.format_exc() or "failed"
+        with os.fdopen(w, "w") as f:
+            f.write(msg)
+        os._exit(0)
+    os.close(w)
+    with os.fdopen(r) as f:
+        msg = f.read()
+    _, status = os.waitpid(pid, 0)
+    out[module] = msg if status == 0 else msg + f"child exited with status {status}"
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def fresh_imports():
+    """module -> traceback ("" if fine) of importing each of VIZ_MODULES first (see _FRESH_IMPORTS)."""
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", _FRESH_IMPORTS, *VIZ_MODULES], capture_output=True, text=True,
+                          timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.xdist_group("fresh_imports")
+@pytest.mark.parametrize("module", VIZ_MODULES)
+def test_each_viz_module_imports_alone_in_a_fresh_interpreter(fresh_imports, module):
+    """A cycle shows as an ImportError (a partly initialised module) when the import starts at the wrong end."""
+    assert fresh_imports[module] == "", fresh_imports[module][-2000:]
 
 
 # ---------------------------------------------------------------------- what the figures show
@@ -478,14 +533,11 @@ def test_plot_ranges_label_nearly_constant_and_small_series():
     assert plot_range(np.full(3, np.nan)) is None
 
 
-def test_no_legend_covers_data_in_any_figure(default_plan, fell_validation, monkeypatch, tmp_path):
-    from viz_checks import check_no_legend_covers_data, drawn_figures
+@pytest.mark.xdist_group("fell_figures")
+def test_no_legend_covers_data_in_any_figure(fell_figures):
+    from viz_checks import check_no_legend_covers_data
 
-    from walkgen.viz.figures import write_figures
-    from walkgen.viz.trace import read_validation
-
-    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(default_plan[1]), tmp_path,
-                         read_validation(fell_validation))
+    _, figs = fell_figures
     from walkgen.viz.figures import FIGURES
 
     assert len(figs) == len(FIGURES)  # every figure, the footsteps' too

@@ -82,18 +82,39 @@ def talos_recording(short_talos_plan, fake_talos_validation, tmp_path_factory):
 
 # ---------------------------------------------------------------------- reading back
 class _Rrd:
-    """A recording read back with Rerun's reader: per entity, its times and component columns."""
+    """A recording read back with Rerun's reader: its entities at once; per entity, its times and
+    component columns when first asked for (reading every chunk takes about a second)."""
 
     def __init__(self, path):
         from rerun.chunk import RrdReader
 
         self.reader = RrdReader(path)
-        store = self.reader.store()
-        self.entities = {str(p) for p in store.schema().entity_paths()}
-        self.times: dict = {}  # entity -> sorted unique times [ns] on the time line
-        self.static: dict = {}  # entity -> {component: last static value (a list of instances)}
-        self.temporal: dict = {}  # entity -> {component: (times [ns], values)}
-        for chunk in store.stream().collect().stream():
+        self.store = self.reader.store()
+        self.entities = {str(p) for p in self.store.schema().entity_paths()}
+        self._read = None
+
+    @property
+    def times(self) -> dict:
+        """entity -> sorted unique times [ns] on the time line."""
+        return self._chunks()[0]
+
+    @property
+    def static(self) -> dict:
+        """entity -> {component: last static value (a list of instances)}."""
+        return self._chunks()[1]
+
+    @property
+    def temporal(self) -> dict:
+        """entity -> {component: (times [ns], values)}."""
+        return self._chunks()[2]
+
+    def _chunks(self):
+        if self._read is not None:
+            return self._read
+        times: dict = {}
+        static: dict = {}
+        temporal: dict = {}
+        for chunk in self.store.stream().collect().stream():
             rb = chunk.to_record_batch()
             path = str(chunk.entity_path)
             comps = [n for n in rb.schema.names if ":" in n]
@@ -102,13 +123,15 @@ class _Rrd:
                     last = rb.column(name)[rb.num_rows - 1]
                     # Mesh files: their sizes in bytes, not the bytes.
                     value = [len(blob) for blob in last.values] if name.endswith(":blob") else last.as_py()
-                    self.static.setdefault(path, {})[name] = value
+                    static.setdefault(path, {})[name] = value
                 continue
             t = rb.column("time").cast("int64").to_numpy()
-            self.times[path] = np.unique(np.concatenate([self.times.get(path, t[:0]), t]))
+            times[path] = np.unique(np.concatenate([times.get(path, t[:0]), t]))
             for name in comps:
-                prev_t, prev_v = self.temporal.setdefault(path, {}).get(name, (t[:0], []))
-                self.temporal[path][name] = (np.concatenate([prev_t, t]), prev_v + rb.column(name).to_pylist())
+                prev_t, prev_v = temporal.setdefault(path, {}).get(name, (t[:0], []))
+                temporal[path][name] = (np.concatenate([prev_t, t]), prev_v + rb.column(name).to_pylist())
+        self._read = times, static, temporal
+        return self._read
 
     def column(self, entity: str, component: str):
         """(times [ns], (T, ...) array) of one single-instance component; empty rows left out."""
@@ -350,13 +373,32 @@ def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
 
 
 # ---------------------------------------------------------------------- figures and the main job
-def test_figures_of_a_3d_plan_have_y_panels(short_talos_plan, fake_talos_validation, tmp_path):
-    import matplotlib.image
+@pytest.fixture(scope="module")
+def talos_figures(short_talos_plan, fake_talos_validation, tmp_path_factory):
+    """(name -> PNG path, the Figures as saved) of write_figures on the short walk with its fake
+    validation: made once, checked as files and as matplotlib figures by the two tests below."""
+    from viz_checks import drawn_figures
 
-    from walkgen.viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size, write_figures
+    from walkgen.viz.figures import write_figures
     from walkgen.viz.trace import read_validation
 
-    paths = write_figures(read_plan_csv(short_talos_plan[1]), tmp_path, read_validation(fake_talos_validation))
+    out, made = tmp_path_factory.mktemp("talos_figures"), {}
+
+    def make(*args):
+        made.update(write_figures(*args))
+
+    with pytest.MonkeyPatch.context() as mp:
+        figs = drawn_figures(mp, make, read_plan_csv(short_talos_plan[1]), out, read_validation(fake_talos_validation))
+    return made, figs
+
+
+@pytest.mark.xdist_group("talos_figures")
+def test_figures_of_a_3d_plan_have_y_panels(talos_figures):
+    import matplotlib.image
+
+    from walkgen.viz.figures import FIGURES, SPATIAL_HEIGHT, pixel_size
+
+    paths, _ = talos_figures
     assert set(paths) == set(FIGURES)
     for name, path in paths.items():
         pixels = matplotlib.image.imread(path)
@@ -452,14 +494,11 @@ def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_valida
     check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
 
 
-def test_no_legend_covers_data_in_any_talos_figure(short_talos_plan, fake_talos_validation, monkeypatch, tmp_path):
-    from viz_checks import check_no_legend_covers_data, drawn_figures
+@pytest.mark.xdist_group("talos_figures")
+def test_no_legend_covers_data_in_any_talos_figure(talos_figures):
+    from viz_checks import check_no_legend_covers_data
 
-    from walkgen.viz.figures import write_figures
-    from walkgen.viz.trace import read_validation
-
-    figs = drawn_figures(monkeypatch, write_figures, read_plan_csv(short_talos_plan[1]), tmp_path,
-                         read_validation(fake_talos_validation))
+    _, figs = talos_figures
     from walkgen.viz.figures import FIGURES
 
     assert len(figs) == len(FIGURES)  # every figure, the footsteps' too
