@@ -22,6 +22,12 @@ def short_table(tmp_path_factory):
     return read_plan_csv(out / "plan.csv")
 
 
+@pytest.fixture(scope="module")
+def short_open_loop(short_table):
+    """The open-loop replay of the short walk, unperturbed."""
+    return _validate(short_table)
+
+
 def _validate(table, stabilizer=None, perturbations=()):
     from walkgen.validation import ReplayOptions, validate_plan_table
 
@@ -75,26 +81,21 @@ def test_bad_stabilizer_gains_are_named():
 
 
 # ---------------------------------------------------------------------- nominal walks
-@pytest.mark.parametrize("walk", ["short", "paper", "talos"])
-def test_nominal_walks_stay_walked_and_followed_with_the_stabilizer(short_table, default_plan, talos_plan, walk):
-    """The paper's walk, a 0.25 m-step walk and Talos's: walked, followed, and the CoP no further
-    from the plan's ZMP than open loop by more than 1 mm RMS."""
-    from walkgen.planner.plan import read_plan_csv
-
-    table = {"short": lambda: short_table, "paper": lambda: read_plan_csv(default_plan[1]),
-             "talos": lambda: read_plan_csv(talos_plan[1])}[walk]()
-    closed = _validate(table, stabilizer=True)
+def test_the_stabilizer_keeps_a_nominal_walk_walked_and_followed(short_table, short_open_loop):
+    """The 0.25 m-step walk: walked, followed, and the CoP no further from the plan's ZMP than open
+    loop by more than 1 mm RMS (the paper's default walk: ``test_validate.py``; Talos's:
+    ``test_validate_talos.py``; every footstep example: ``scripts/examples_table.py``)."""
+    closed = _validate(short_table, stabilizer=True)
     assert closed.walked and closed.followed_plan, closed.tracking_issue
-    open_loop = _validate(table)
-    assert closed.metrics["cop_rms_error_m"] < open_loop.metrics["cop_rms_error_m"] + 1e-3
+    assert closed.metrics["cop_rms_error_m"] < short_open_loop.metrics["cop_rms_error_m"] + 1e-3
     assert closed.options["stabilizer"]["dcm"] >= 1.0  # recorded with the result
 
 
 # ---------------------------------------------------------------------- delay, dip
-def test_a_command_delay_delays_the_motion(short_table):
+def test_a_command_delay_delays_the_motion(short_table, short_open_loop):
     """The walk starts from rest, so a 20 ms delay of the commands shifts the whole replay by 20 ms."""
     delayed = _validate(short_table, perturbations=[Perturbation.make("delay", time=0.02)])
-    nominal = _validate(short_table)
+    nominal = short_open_loop
     shift = int(round(0.02 / short_table.dt))
     n = nominal.sim.walk_samples - shift
     x, xd = nominal.sim.q[:n, 0], delayed.sim.q[shift:shift + n, 0]
@@ -118,7 +119,7 @@ def test_a_dip_under_a_footstep_is_where_the_foot_lands(short_table):
                                               Perturbation.make("dip", depth=0.01, step=2)])
 
 
-def test_sensor_noise_is_drawn_from_the_seed(short_table):
+def test_sensor_noise_is_drawn_from_the_seed(short_table, short_open_loop):
     """The same seed, the same noisy replay; another seed, another; an open loop reads no sensor."""
     noise = [Perturbation.make("sensor_noise", encoder=0.002, imu=0.005, force=20.0, cop=0.005)]
     a = _validate(short_table, stabilizer=True, perturbations=noise)
@@ -130,4 +131,4 @@ def test_sensor_noise_is_drawn_from_the_seed(short_table):
     assert np.max(np.abs(c.sim.q - a.sim.q)) > 1e-6  # the noise is drawn from the seed, and acts
     assert a.walked and c.walked  # noise of this size does not make it fall
     open_loop = _validate(short_table, perturbations=noise)
-    np.testing.assert_array_equal(open_loop.sim.q, _validate(short_table).sim.q)
+    np.testing.assert_array_equal(open_loop.sim.q, short_open_loop.sim.q)

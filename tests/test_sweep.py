@@ -222,7 +222,19 @@ def _records(out):
     return sorted(({k: v for k, v in r.items() if k != "wall_s"} for r in read_trials(out)), key=lambda r: r["id"])
 
 
-def test_small_sweep_resumes_and_is_deterministic(tmp_path, short_plan, capsys):
+@pytest.fixture(scope="module")
+def small_sweep_at_once(tmp_path_factory, short_plan):
+    """(sweep file, output folder) of the small sweep run at once, in one process."""
+    from walkgen.validation.sweep import run_sweep
+
+    tmp = tmp_path_factory.mktemp("small_sweep")
+    sweep = _sweep_file(tmp, short_plan, SMALL)
+    run_sweep(load_sweep(sweep), tmp / "fresh", jobs=1, show_progress=False)
+    return sweep, tmp / "fresh"
+
+
+@pytest.mark.xdist_group("small_sweep")
+def test_small_sweep_resumes_and_is_deterministic(tmp_path, short_plan, small_sweep_at_once, capsys):
     sweep = _sweep_file(tmp_path, short_plan, SMALL)
     assert len(load_sweep(sweep).trials) == 3  # nominal + 2 pushes
     part = tmp_path / "part"
@@ -252,20 +264,21 @@ def test_small_sweep_resumes_and_is_deterministic(tmp_path, short_plan, capsys):
     assert plan["pass_rate"]["push"]["pass_rate"] == 0.5 and plan["pass_rate"]["nominal"]["pass_rate"] == 1.0
     assert (part / "robustness.png").stat().st_size > 0
 
-    fresh = tmp_path / "fresh"  # the same sweep at once, in one process: the same records
-    assert main(["sweep", sweep, "-o", str(fresh), "--jobs", "1", "-q"]) == 0
+    _, fresh = small_sweep_at_once  # the same sweep at once, in one process: the same records
     assert _records(fresh) == _records(part)
     assert json.loads((fresh / "robustness.json").read_text())["plans"] == summary["plans"]
 
 
-def test_a_sweep_on_a_local_ray_instance_gives_the_local_records(tmp_path, short_plan):
-    """A real Ray instance started here (two CPUs), the trials as its tasks: the same records."""
+@pytest.mark.xdist_group("small_sweep")
+def test_a_sweep_on_a_local_ray_instance_gives_the_local_records(tmp_path, small_sweep_at_once):
+    """A real Ray instance started here (two CPUs), the trials as its tasks: the records of the
+    same sweep run locally."""
     ray = pytest.importorskip("ray")
     from walkgen.validation.sweep import run_sweep
 
-    sweep = load_sweep(_sweep_file(tmp_path, short_plan, SMALL))
-    local, remote = tmp_path / "local", tmp_path / "ray"
-    run_sweep(sweep, local, jobs=2, show_progress=False)
+    sweep_file, local = small_sweep_at_once
+    sweep = load_sweep(sweep_file)
+    remote = tmp_path / "ray"
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         run_sweep(sweep, remote, show_progress=False, ray_address="auto")

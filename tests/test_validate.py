@@ -110,6 +110,14 @@ def test_default_walk_replays_without_falling(default_plan, default_result):
     assert r.followed_plan and r.tracking_issue is None
 
 
+def test_the_stabilizer_keeps_the_default_walk_walked_and_followed(default_plan, default_result):
+    """With the walking stabilizer on: walked, followed, and the CoP no further from the plan's ZMP
+    than open loop by more than 1 mm RMS."""
+    closed = validate_plan_file(default_plan[1], ReplayOptions(stabilizer=True))
+    assert closed.walked and closed.followed_plan, closed.tracking_issue
+    assert closed.metrics["cop_rms_error_m"] < default_result.metrics["cop_rms_error_m"] + 1e-3
+
+
 def test_staying_up_is_not_walking_the_plan(default_plan):
     """PD alone, ten times stiffer, does not fall, but its feet tip and slide: the CoP is a
     decimetre off the plan. The verdict says so (the exit code stays "did not fall")."""

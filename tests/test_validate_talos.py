@@ -213,8 +213,13 @@ def test_talos_outputs_and_cli(talos_plan, talos_result, talos_table, tmp_path, 
     print_validation_table(talos_result)
     assert "CoP - planned ZMP y" in capsys.readouterr().out
 
-    assert walkgen_main(["validate", str(talos_plan[1]), "-o", str(tmp_path / "ok"), "-q"]) == 0
-    assert (tmp_path / "ok" / "validation.json").is_file()
+    # The command line, with the walking stabilizer (step adjustment included): walked, followed,
+    # and the CoP no further from the plan's ZMP than open loop by more than 1 mm RMS.
+    assert walkgen_main(["validate", str(talos_plan[1]), "-o", str(tmp_path / "ok"), "-q", "--stabilizer"]) == 0
+    closed = json.loads((tmp_path / "ok" / "validation.json").read_text())
+    assert closed["walked"] and closed["followed_plan"], closed.get("tracking_issue")
+    assert closed["metrics"]["cop_rms_error_m"] < talos_result.metrics["cop_rms_error_m"] + 1e-3
+    assert closed["options"]["stabilizer"]["step_adjustment"] > 0
 
     lean = tmp_path / "lean.csv"
     write_plan_table(standing_shifted(talos_table, (0.0, 0.20)), lean)
