@@ -110,12 +110,21 @@ def test_default_walk_replays_without_falling(default_plan, default_result):
     assert r.followed_plan and r.tracking_issue is None
 
 
-def test_the_stabilizer_keeps_the_default_walk_walked_and_followed(default_plan, default_result):
-    """With the walking stabilizer on: walked, followed, and the CoP no further from the plan's ZMP
-    than open loop by more than 1 mm RMS."""
-    closed = validate_plan_file(default_plan[1], ReplayOptions(stabilizer=True))
-    assert closed.walked and closed.followed_plan, closed.tracking_issue
-    assert closed.metrics["cop_rms_error_m"] < default_result.metrics["cop_rms_error_m"] + 1e-3
+def test_the_stabilizer_keeps_the_default_walk_walked_and_followed(default_plan, default_result, tmp_path):
+    """``walkgen validate --stabilizer``: walked, followed, the CoP no further from the plan's ZMP
+    than open loop by more than 1 mm RMS, with the robot's own gains (the paper biped adjusts no
+    step) and a gain given on the command line over them."""
+    assert walkgen_main(["validate", str(default_plan[1]), "-o", str(tmp_path), "-q", "--stabilizer",
+                         "--stabilizer-gain", "dcm=2.5"]) == 0
+    closed = json.loads((tmp_path / "validation.json").read_text())
+    assert closed["walked"] and closed["followed_plan"], closed.get("tracking_issue")
+    assert closed["metrics"]["cop_rms_error_m"] < default_result.metrics["cop_rms_error_m"] + 1e-3
+    gains = closed["options"]["stabilizer"]
+    assert gains["step_adjustment"] == 0.0 and gains["dcm"] == 2.5
+    assert closed["metrics"]["stabilizer_max_step_adjustment_m"] == 0.0
+    assert 0 < closed["metrics"]["stabilizer_max_dcm_error_m"] < 0.01  # it measured a small error
+    assert walkgen_main(["validate", str(default_plan[1]), "-o", str(tmp_path / "bad"), "-q",
+                         "--stabilizer-gain", "dcm"]) == 2
 
 
 def test_staying_up_is_not_walking_the_plan(default_plan):

@@ -56,6 +56,9 @@ def compute_metrics(ref: ReplayReference, sim: SimTrace) -> dict:
             out[f"final_base_{ax}_error_m"] = float(final[i])
     out["final_base_error_m"] = float(np.linalg.norm([out[f"final_base_{ax}_error_m"] for ax in axes]))
 
+    if sim.stabilizer_effort is not None:  # how hard the stabilizer worked
+        out.update({f"stabilizer_max_{k}": float(v) for k, v in sim.stabilizer_effort.items()})
+
     # Tracking.
     for name, (err, unit) in rr.base_errors(sim.q[:n_walk], ref.q[:n_walk]).items():
         out[f"{name}_rms_error_{unit}"] = _rms(err)

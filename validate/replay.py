@@ -105,6 +105,8 @@ class SimTrace:
     actuated: tuple = LEG_JOINTS  #: names of the columns of torque
     kp: np.ndarray | None = None  #: (nu,) PD stiffness used [N m/rad]
     kd: np.ndarray | None = None  #: (nu,) PD damping used [N m s/rad]
+    #: the stabilizer's largest DCM error, base offset, foot angle and step adjustment (None: open loop)
+    stabilizer_effort: dict | None = None
 
 
 def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: int, q=None, v=None):
@@ -389,7 +391,8 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
         torque=tau_rec[:n], sole=sole_rec[:n], foot_contact=touch,
         timestep=float(m.opt.timestep), substeps=substeps, base_offset=float(offset), peak_torque=peak,
         wall_time=wall, simulated_time=float(d.time - ref.t[0]), walk_samples=min(T_plan, n), fall=fall,
-        coordinate_names=tuple(rr.coordinate_names), actuated=tuple(rr.actuated), kp=kp, kd=kd)
+        coordinate_names=tuple(rr.coordinate_names), actuated=tuple(rr.actuated), kp=kp, kd=kd,
+        stabilizer_effort=None if stabilizer is None else stabilizer.effort())
 
 
 def _check_state(d, q: np.ndarray, q_plan: np.ndarray, t: float, opts: ReplayOptions,

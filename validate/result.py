@@ -209,8 +209,17 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("real-time factor", f"{m['real_time_factor_x']:.1f}x ({m['simulated_time_s']:.2f} s simulated in "
                              f"{m['wall_time_s']:.2f} s, step {m['timestep_s'] * 1e3:g} ms)"),
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
-        ("stabilizer", "on (encoders, IMU, foot force sensors)" if result.options.get("stabilizer") else "off"),
+        ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}", file=file)
+
+
+def _stabilizer_line(m: dict) -> str:
+    if "stabilizer_max_dcm_error_m" not in m:
+        return "on"
+    return (f"on; largest DCM error {m['stabilizer_max_dcm_error_m'] * 1e3:.1f} mm, base offset "
+            f"{m['stabilizer_max_base_offset_m'] * 1e3:.1f} mm, foot angle "
+            f"{m['stabilizer_max_foot_angle_rad']:.3f} rad, step adjustment "
+            f"{m['stabilizer_max_step_adjustment_m'] * 1e3:.1f} mm")

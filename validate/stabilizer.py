@@ -240,6 +240,7 @@ class Stabilizer:
         self.offset = np.zeros((2, self.dim))  # per foot, horizontal placement offset from the plan
         self.offset_lift = np.zeros((2, self.dim))
         self.swinging = [False, False]
+        self.peaks = {"dcm_error_m": 0.0, "base_offset_m": 0.0, "foot_angle_rad": 0.0, "step_adjustment_m": 0.0}
         self.r_prev = None
         self.r_dot = np.zeros(self.dim)
         self.t_prev = None
@@ -375,6 +376,7 @@ class Stabilizer:
             beta = tau * tau * (3.0 - 2.0 * tau)
             self.offset[j] = self.offset_lift[j] + beta * (target - self.offset_lift[j])
 
+        self._track(xi_err)
         pin.computeJointJacobians(self.model, self.data, q)
         dv = np.zeros(self.model.nv)
         for j, fid in enumerate(self.sole_ids):
@@ -390,3 +392,16 @@ class Stabilizer:
     def state(self) -> dict:
         """The controller's internal offsets now (for traces and tests)."""
         return {"base_offset": self.dx.copy(), "foot_angles": self.theta.copy(), "foot_offsets": self.offset.copy()}
+
+    def _track(self, xi_err: np.ndarray) -> None:
+        """Keep the largest magnitudes of the tick (:meth:`effort`)."""
+        peaks = self.peaks
+        peaks["dcm_error_m"] = max(peaks["dcm_error_m"], float(np.max(np.abs(xi_err))))
+        peaks["base_offset_m"] = max(peaks["base_offset_m"], float(np.max(np.abs(self.dx))))
+        peaks["foot_angle_rad"] = max(peaks["foot_angle_rad"], float(np.max(np.abs(self.theta))))
+        peaks["step_adjustment_m"] = max(peaks["step_adjustment_m"], float(np.max(np.abs(self.offset))))
+
+    def effort(self) -> dict:
+        """How hard it worked: the largest |DCM error| [m], |base offset| [m], |foot angle| [rad] and
+        |step adjustment| [m] (each axis) over the replay, until now."""
+        return dict(self.peaks)

@@ -87,11 +87,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
     from walkgen.validation.result import check_validation_folder
 
-    stabilizer = None
+    stabilizer = None  # open loop; True: the robot's gains; a dict: these over the robot's
     if args.stabilizer or args.stabilizer_gain:
-        from walkgen.validation.stabilizer import StabilizerGains
-
-        stabilizer = StabilizerGains.from_dict(dict(_gain(g) for g in args.stabilizer_gain or ()))
+        stabilizer = dict(_gain(g) for g in args.stabilizer_gain or ()) or True
     options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle,
                             robot=args.robot, stabilizer=stabilizer)
     table = read_plan_csv(args.plan)
