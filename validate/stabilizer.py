@@ -402,6 +402,6 @@ class Stabilizer:
         peaks["step_adjustment_m"] = max(peaks["step_adjustment_m"], float(np.max(np.abs(self.offset))))
 
     def effort(self) -> dict:
-        """How hard it worked: the largest |DCM error| [m], |base offset| [m], |foot angle| [rad] and
-        |step adjustment| [m] (each axis) over the replay, until now."""
+        """How hard it worked: the largest magnitudes of the DCM error [m], the base offset [m], the
+        foot angles [rad] and the step adjustments [m] (any axis) over the replay, until now."""
         return dict(self.peaks)
