@@ -231,7 +231,7 @@ DIP_EXTENT = 20.0
 
 
 def ground_boxes(perturbations, meta: dict | None) -> list:
-    """The unseen ground boxes (:class:`walkgen.planner.terrain.Box`) of the ``bump`` and ``dip``
+    """The unseen ground boxes (:class:`walkgen.models.terrain.Box`) of the ``bump`` and ``dip``
     perturbations, under the footsteps of the plan's ``plan.json`` (``meta``)."""
     from walkgen.planner.terrain import Box
 

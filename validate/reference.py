@@ -67,7 +67,7 @@ class ReplayReference:
     free_moment: np.ndarray = None  #: (T, 2) planned free moment about the vertical on each foot [N m]
     robot: ReplayRobot | None = None  #: the robot-specific parts
     zmp_plane: np.ndarray | None = None  #: (T,) height of the plane the plan's ZMP is taken on [m] (None: 0)
-    terrain: tuple = ()  #: the tread boxes (:class:`walkgen.planner.terrain.Box`) the plan walks on
+    terrain: tuple = ()  #: the tread boxes (:class:`walkgen.models.terrain.Box`) the plan walks on
 
     @property
     def dt(self) -> float:
