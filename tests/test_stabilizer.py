@@ -13,12 +13,13 @@ from walkgen.validation.perturbations import Perturbation
 
 @pytest.fixture(scope="module")
 def short_table(tmp_path_factory):
-    """The paper biped's 2-step walk of 0.25 m steps, read back from its files."""
+    """The paper biped's 2-step walk of 0.25 m steps, half a second of standing at each end, read
+    back from its files."""
     from walkgen.planner import WalkDescription, plan_walk
     from walkgen.planner.plan import read_plan_csv
 
     out = tmp_path_factory.mktemp("stab_short")
-    plan_walk(WalkDescription(steps=2, step_length=0.25), "bvp").write(out)
+    plan_walk(WalkDescription(steps=2, step_length=0.25, stand_before=0.5, stand_after=0.5), "bvp").write(out)
     return read_plan_csv(out / "plan.csv")
 
 
@@ -28,10 +29,12 @@ def short_open_loop(short_table):
     return _validate(short_table)
 
 
-def _validate(table, stabilizer=None, perturbations=()):
+def _validate(table, stabilizer=None, perturbations=(), seed=0):
+    """The replay, settling 0.3 s after the plan (the walk is what these tests look at)."""
     from walkgen.validation import ReplayOptions, validate_plan_table
 
-    return validate_plan_table(table, ReplayOptions(stabilizer=stabilizer), perturbations=perturbations)
+    return validate_plan_table(table, ReplayOptions(stabilizer=stabilizer, settle=0.3), perturbations=perturbations,
+                               seed=seed)
 
 
 # ---------------------------------------------------------------------- what it measures
@@ -124,9 +127,7 @@ def test_sensor_noise_is_drawn_from_the_seed(short_table, short_open_loop):
     noise = [Perturbation.make("sensor_noise", encoder=0.002, imu=0.005, force=20.0, cop=0.005)]
     a = _validate(short_table, stabilizer=True, perturbations=noise)
     b = _validate(short_table, stabilizer=True, perturbations=noise)
-    from walkgen.validation import ReplayOptions, validate_plan_table
-
-    c = validate_plan_table(short_table, ReplayOptions(stabilizer=True), perturbations=noise, seed=1)
+    c = _validate(short_table, stabilizer=True, perturbations=noise, seed=1)
     np.testing.assert_array_equal(a.sim.q, b.sim.q)
     assert np.max(np.abs(c.sim.q - a.sim.q)) > 1e-6  # the noise is drawn from the seed, and acts
     assert a.walked and c.walked  # noise of this size does not make it fall
