@@ -226,19 +226,9 @@ def test_figures_without_validation(default_plan, tmp_path):
 def fell_figures(default_plan, fell_validation, tmp_path_factory):
     """(name -> PNG path, the Figures as saved) of write_figures on the default plan with the fake
     validation of a fall: made once, checked as files and as matplotlib figures by two tests."""
-    from viz_checks import drawn_figures
+    from viz_checks import written_and_drawn_figures
 
-    from walkgen.viz.figures import write_figures
-    from walkgen.viz.trace import read_validation
-
-    out, made = tmp_path_factory.mktemp("fell_figures"), {}
-
-    def make(*args):
-        made.update(write_figures(*args))
-
-    with pytest.MonkeyPatch.context() as mp:
-        figs = drawn_figures(mp, make, read_plan_csv(default_plan[1]), out, read_validation(fell_validation))
-    return made, figs
+    return written_and_drawn_figures(tmp_path_factory.mktemp("fell_figures"), default_plan[1], fell_validation)
 
 
 @pytest.mark.xdist_group("fell_figures")

@@ -377,19 +377,10 @@ def test_recording_of_the_real_replay(short_talos_plan, tmp_path):
 def talos_figures(short_talos_plan, fake_talos_validation, tmp_path_factory):
     """(name -> PNG path, the Figures as saved) of write_figures on the short walk with its fake
     validation: made once, checked as files and as matplotlib figures by the two tests below."""
-    from viz_checks import drawn_figures
+    from viz_checks import written_and_drawn_figures
 
-    from walkgen.viz.figures import write_figures
-    from walkgen.viz.trace import read_validation
-
-    out, made = tmp_path_factory.mktemp("talos_figures"), {}
-
-    def make(*args):
-        made.update(write_figures(*args))
-
-    with pytest.MonkeyPatch.context() as mp:
-        figs = drawn_figures(mp, make, read_plan_csv(short_talos_plan[1]), out, read_validation(fake_talos_validation))
-    return made, figs
+    out = tmp_path_factory.mktemp("talos_figures")
+    return written_and_drawn_figures(out, short_talos_plan[1], fake_talos_validation)
 
 
 @pytest.mark.xdist_group("talos_figures")

@@ -25,6 +25,26 @@ def drawn_figures(monkeypatch, make, *args, **kwargs) -> list:
     return saved
 
 
+def written_and_drawn_figures(out, plan_csv, validation_dir) -> tuple[dict, list]:
+    """(name -> PNG path, the Figures as saved) of ``write_figures`` on the plan at ``plan_csv``
+    and the validation in ``validation_dir``, written into ``out``: made once, checked both as files
+    and as matplotlib figures."""
+    import pytest
+
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.viz.figures import write_figures
+    from walkgen.viz.trace import read_validation
+
+    made = {}
+
+    def make(*args):
+        made.update(write_figures(*args))
+
+    with pytest.MonkeyPatch.context() as mp:
+        figs = drawn_figures(mp, make, read_plan_csv(plan_csv), out, read_validation(validation_dir))
+    return made, figs
+
+
 def points_under_legend(ax) -> np.ndarray:
     """(n, 2) data points of ``ax``'s lines that its legend's box covers (display coordinates)."""
     legend = ax.get_legend()
