@@ -292,8 +292,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     stabilizer = None if opts.stabilizer is None else Stabilizer(ref, kp, opts.stabilizer)
     if stabilizer is not None:
         mujoco.mj_forward(m, d)
-        fz0, _, mom0, _, _ = meter.measure(d)
-        sensed_sum, sensed_n = np.column_stack([fz0, mom0[:, 2:], mom0[:, :2]]), 1  # (2, 5) per foot
+        fz0, _, mom0, _, _ = meter.measure(d)  # what the foot sensors read before the first step
         stabilize_every = max(1, int(round(opts.stabilizer.control_period / m.opt.timestep)))
         ref_offset = np.zeros(nu)
         rng = np.random.default_rng(seed)
@@ -305,7 +304,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
     sole_rec = np.full((n_samples, 2, 3), np.nan)
     # Contact forces of every step; sample k averages the `width` steps centred on step k substeps.
     n_steps = (n_samples - 1) * substeps + 1
-    fz_step, fx_step, mom_step = np.zeros((n_steps, 2)), np.zeros((n_steps, 2)), np.zeros((n_steps, 4))
+    fz_step, fx_step, mom_step = np.zeros((n_steps, 2)), np.zeros((n_steps, 2)), np.zeros((n_steps, 2, 4))
     touch_step = np.zeros((n_steps, 2), dtype=bool)
     width = max(substeps, int(round(opts.cop_window / m.opt.timestep)))
     steps_done = 0
@@ -324,13 +323,13 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             t_step = d.time
             command = ctrl[i]
             if stabilizer is not None:
-                if i % stabilize_every == 0:  # the foot sensors: their mean since the last tick
-                    f = sensed_sum / max(sensed_n, 1)
-                    sensors = read_sensors(rr, d, f[:, 0], f[:, 1:3], f[:, 3:5], sites)
+                if i % stabilize_every == 0:  # the foot sensors: their mean over the steps since the last tick
+                    fz_s, mom_s = (fz0, mom0) if i == 0 else \
+                        (fz_step[i - stabilize_every:i].mean(axis=0), mom_step[i - stabilize_every:i].mean(axis=0))
+                    sensors = read_sensors(rr, d, fz_s, mom_s[:, 2:], mom_s[:, :2], sites)
                     if sensor_noise:
                         sensors = add_noise(sensors, sensor_noise, rng)
                     ref_offset = kp * stabilizer.update(sensors, t_step)
-                    sensed_sum, sensed_n = np.zeros((2, 5)), 0
                 command = command + ref_offset
             if delay_steps:
                 queue.append(command)
@@ -341,10 +340,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
             mujoco.mj_step(m, d)
             # mj_step's forward pass ran at the state of t_step: its contacts and forces belong there.
             fz, fx, mom, touching, intruder = meter.measure(d)
-            fz_step[i], fx_step[i], mom_step[i], touch_step[i] = fz, fx, mom.sum(axis=0), touching
-            if stabilizer is not None:
-                sensed_sum += np.column_stack([fz, mom[:, 2:], mom[:, :2]])
-                sensed_n += 1
+            fz_step[i], fx_step[i], mom_step[i], touch_step[i] = fz, fx, mom, touching
             steps_done = i + 1
             force = d.actuator_force[act]
             if fall is None and i <= walk_steps:
@@ -377,7 +373,8 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
         return c[hi] - c[lo]
 
     count = np.maximum(hi - lo, 1)[:, None]
-    fz_mean, fx_mean, mom_mean = window_sum(fz_step) / count, window_sum(fx_step) / count, window_sum(mom_step) / count
+    fz_mean, fx_mean = window_sum(fz_step) / count, window_sum(fx_step) / count
+    mom_mean = window_sum(mom_step.sum(axis=1)) / count  # both feet
     touch = window_sum(touch_step.astype(float)) > 0
     total = fz_mean.sum(axis=1)
     plane = np.zeros(n) if ref.zmp_plane is None else \

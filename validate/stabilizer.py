@@ -389,10 +389,6 @@ class Stabilizer:
             dv[cols] += sol
         return dv[self.v_index]
 
-    def state(self) -> dict:
-        """The controller's internal offsets now (for traces and tests)."""
-        return {"base_offset": self.dx.copy(), "foot_angles": self.theta.copy(), "foot_offsets": self.offset.copy()}
-
     def _track(self, xi_err: np.ndarray) -> None:
         """Keep the largest magnitudes of the tick (:meth:`effort`)."""
         peaks = self.peaks
