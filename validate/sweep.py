@@ -61,19 +61,17 @@ the pass rate (did not fall) per perturbation class.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import itertools
 import json
 import math
 import os
-import signal
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from walkgen.batch import BatchInterrupted, connect_ray, read_records, run_batch
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
 from walkgen.validation.options import DEFAULT_SETTLE, simulation_step, stabilizer_gains
@@ -292,196 +290,15 @@ def run_trial(trial: Trial) -> dict:
 # ---------------------------------------------------------------------- the results file
 def read_trials(out_dir: str | os.PathLike) -> list[dict]:
     """The records of ``DIR/trials.jsonl``; a last line cut short by an interruption is dropped
-    (and removed from the file, so that appending goes on cleanly)."""
-    path = Path(out_dir) / TRIALS_FILE
-    if not path.exists():
-        return []
-    text = path.read_text()
-    records, good = [], []
-    for line in text.splitlines(keepends=True):
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if not line.endswith("\n") or not isinstance(rec, dict) or "id" not in rec:
-            continue
-        records.append(rec)
-        good.append(line)
-    if "".join(good) != text:
-        from walkgen.atomic import write_text
-
-        write_text(path, "".join(good))
-    return records
+    (and removed from the file, so that appending goes on cleanly): :func:`walkgen.batch.read_records`."""
+    return read_records(Path(out_dir) / TRIALS_FILE)
 
 
 # ---------------------------------------------------------------------- running the trials
-class SweepInterrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM during :func:`run_sweep`: the trials not finished were cancelled and their
-    workers ended; the records of the finished ones are in ``trials.jsonl`` (``recorded`` of them
-    in this run). The command line exits 130."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-        self.recorded = 0
-
-
-def _worker_signals() -> None:
-    """A local worker's signals: a Ctrl-C to the terminal's process group is the sweep's to handle
-    (it ends the workers itself); SIGTERM ends a worker at once, as by default."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-class _LocalTrials:
-    """Records of ``pending`` as they finish, ``jobs`` worker processes at a time."""
-
-    def __init__(self, pending: list, jobs: int):
-        from concurrent.futures import ProcessPoolExecutor
-
-        self.pool = ProcessPoolExecutor(max_workers=min(jobs, max(1, len(pending))), initializer=_worker_signals)
-        self.futures = []
-        try:
-            for t in pending:  # (the workers start with the first submissions)
-                self.futures.append(self.pool.submit(run_trial, t))
-        except BaseException:  # a signal while submitting: no worker is left behind
-            self.stop()
-            raise
-
-    def __iter__(self):
-        from concurrent.futures import as_completed
-        from concurrent.futures.process import BrokenProcessPool
-
-        for fut in as_completed(self.futures):
-            try:
-                yield fut.result()
-            except BrokenProcessPool:
-                raise WalkgenError("a worker process of the sweep died (killed from outside?); the finished "
-                                   "trials are recorded: run the same command again to resume") from None
-
-    def stop(self) -> None:
-        """Cancel what has not started and end the workers now (their trials are lost, not recorded)."""
-        procs = list((getattr(self.pool, "_processes", None) or {}).values())
-        self.pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            if p.is_alive():
-                p.kill()
-        for p in procs:
-            p.join(timeout=5)
-
-    def close(self) -> None:
-        self.pool.shutdown(wait=True)
-
-
-#: [s] how long a Ray address may take to accept a TCP connection
-RAY_CONNECT_TIMEOUT = 10.0
-#: [s] how long ``ray.init`` may take to connect to it (tried first in a process of its own)
-RAY_INIT_TIMEOUT = 30.0
-
-
-def _connect_ray(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
-    """Connect to the Ray cluster at ``address`` unless this process already is (before any output).
-
-    A ``HOST:PORT`` or ``ray://HOST:PORT`` address is first probed with a TCP connection of at most
-    ``timeout`` seconds, then connected to by ``ray.init`` in a process of its own that is given
-    :data:`RAY_INIT_TIMEOUT` (Ray itself waits for an address where nothing listens, or where
-    something that is not Ray does, for as long as one lets it). Every failure is a
-    :class:`ConfigError` naming the address."""
-    import socket
-
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--ray needs Ray: pip install 'walkgen[cluster]'") from None
-    if ray.is_initialized():
-        return
-    host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if address != "auto" and sep:
-        try:
-            socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
-        except (OSError, ValueError) as exc:
-            why = "timed out" if isinstance(exc, TimeoutError) else (getattr(exc, "strerror", None) or exc)
-            raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: {why} "
-                              f"(waited at most {timeout:g} s)") from None
-    if address != "auto":  # something may listen there that is not Ray, and ray.init waits for it forever
-        _probe_ray(address, RAY_INIT_TIMEOUT)
-    try:
-        ray.init(address=address, log_to_driver=False)
-    except (ConnectionError, ValueError, RuntimeError, TimeoutError) as exc:
-        raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
-
-
-def _probe_ray(address: str, timeout: float) -> None:
-    """``ray.init(address)`` in a process of its own, given at most ``timeout`` seconds."""
-    import subprocess
-    import sys
-
-    code = ("import sys, ray\nray.init(address=sys.argv[1], log_to_driver=False, logging_level='ERROR')\n"
-            "ray.shutdown()\n")
-    try:
-        proc = subprocess.run([sys.executable, "-c", code, address], capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: no Ray answered there within "
-                          f"{timeout:g} s") from None
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
-        raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: {last}")
-
-
-class _RayTrials:
-    """Records of ``pending`` as they finish, each trial a Ray task (retried up to 3 times when its
-    worker dies). Uses the Ray instance this process is connected to (:func:`_connect_ray`;
-    ``auto``: the cluster on this machine; ``ray://HOST:PORT``: a remote one, whose workers need
-    walkgen installed)."""
-
-    def __init__(self, pending: list):
-        import ray
-
-        task = ray.remote(max_retries=3, retry_exceptions=False)(run_trial)
-        self.refs = [task.remote(t) for t in pending]
-
-    def __iter__(self):
-        import ray
-
-        while self.refs:
-            done, self.refs = ray.wait(self.refs, num_returns=1, timeout=0.5)  # short waits: signals get in
-            if done:
-                yield ray.get(done[0])
-
-    def stop(self) -> None:
-        import ray
-
-        for ref in self.refs:
-            ray.cancel(ref, force=True)  # force: the worker process running it is ended
-        self.refs = []
-
-    def close(self) -> None:
-        pass
-
-
-@contextlib.contextmanager
-def _interruptible(stop):
-    """SIGINT and SIGTERM raise :class:`SweepInterrupted` (the caller calls ``stop()`` and lets it
-    out); a second one calls ``stop()`` and ends the process at once (exit 130). Only in the main
-    thread (where Python delivers signals); elsewhere nothing changes."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    seen = []
-
-    def handler(signum, frame):
-        if seen:
-            stop()
-            os._exit(130)
-        seen.append(signum)
-        raise SweepInterrupted(signum)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+#: SIGINT or SIGTERM during :func:`run_sweep` (:class:`walkgen.batch.BatchInterrupted`): the trials
+#: not finished were cancelled and their workers ended; the records of the finished ones are in
+#: ``trials.jsonl`` (``recorded`` of them in this run). The command line exits 130.
+SweepInterrupted = BatchInterrupted
 
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None, max_trials: int | None = None,
@@ -490,47 +307,23 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     ``jobs`` processes at a time (default: every core), appending each record as it finishes; then
     write robustness.json from every record of this sweep (the figure:
     :func:`walkgen.viz.robustness.plot_robustness`). ``ray_address``: run the trials as Ray tasks
-    instead (:class:`_RayTrials`); the records are the same. Returns ``{"done": n run now,
-    "skipped": n already there, "remaining": n, "robustness": ...}``.
+    instead; the records are the same. The runner is :func:`walkgen.batch.run_batch`. Returns
+    ``{"done": n run now, "skipped": n already there, "remaining": n, "robustness": ...}``.
 
     SIGINT or SIGTERM (in the main thread) cancels the trials not finished, ends the workers and
     raises :class:`SweepInterrupted`; the finished trials' records stay, and the same sweep run
     again resumes from them. A second signal ends the process at once."""
-    from tqdm import tqdm
-
     if ray_address:
-        _connect_ray(ray_address)
+        connect_ray(ray_address)  # before the output folder is made: a bad address leaves nothing
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pending = _pending(sweep, out)
     skipped = len(sweep.trials) - len(pending)
     if max_trials is not None:
         pending = pending[:max_trials]
-    jobs = jobs or os.cpu_count() or 1
-    passed = n = 0
-    runner = None
-    with _interruptible(lambda: runner is not None and runner.stop()):
-        bar = tqdm(total=len(pending), desc="trials", unit="trial", disable=not show_progress, dynamic_ncols=True)
-        try:
-            runner = _RayTrials(pending) if ray_address else _LocalTrials(pending, jobs)
-            with (out / TRIALS_FILE).open("a") as f:
-                for rec in runner:
-                    f.write(json.dumps(rec, sort_keys=True) + "\n")
-                    f.flush()
-                    n += 1
-                    passed += rec.get("walked", False)
-                    bar.update(1)
-                    bar.set_postfix_str(f"pass rate {passed / n:.0%}")
-        except BaseException as exc:
-            if runner is not None:
-                runner.stop()
-            if isinstance(exc, SweepInterrupted):
-                exc.recorded = n
-            raise
-        else:
-            runner.close()
-        finally:
-            bar.close()
+    pass_rate = lambda records: f"pass rate {sum(r.get('walked', False) for r in records) / len(records):.0%}"
+    run_batch(run_trial, pending, out / TRIALS_FILE, jobs=jobs, ray_address=ray_address,
+              show_progress=show_progress, desc="trials", unit="trial", postfix=pass_rate)
     ids = {t.id for t in sweep.trials}
     records = [r for r in read_trials(out) if r["id"] in ids]
     remaining = len(ids - {r["id"] for r in records})
