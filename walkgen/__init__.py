@@ -35,6 +35,7 @@ _LAZY = {
     "Plan": "walkgen.planner", "WalkDescription": "walkgen.planner", "PlanTable": "walkgen.planner.plan",
     "ReplayOptions": "walkgen.validation", "ValidationResult": "walkgen.validation",
     "Command": "walkgen.planner.commands", "CommandSchedule": "walkgen.planner.commands",
+    "dataset": "walkgen.api", "DatasetDescription": "walkgen.planner.dataset",
 }
 
 

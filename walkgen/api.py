@@ -1,4 +1,5 @@
-"""The Python API in three calls: :func:`plan`, :func:`validate`, :func:`read_plan` (and :func:`replan`).
+"""The Python API in three calls: :func:`plan`, :func:`validate`, :func:`read_plan` (and :func:`replan`,
+:func:`dataset`).
 
 .. code-block:: python
 
@@ -116,3 +117,27 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
         raise ConfigError(f"walkgen.replan(): warm_start is True or False, got {warm_start!r}")
     return replan_walk(plan, t, state, footsteps, horizon=horizon, settle=settle, warm_start=warm_start,
                        progress=progress)
+
+
+def dataset(spec, out_dir: str | os.PathLike = "dataset", *, jobs: int | None = None, ray: str | None = None,
+            max_entries: int | None = None, retry_failed: bool = False, progress: bool = False):
+    """Plan a grid of velocity commands into a folder of reference motions
+    (:mod:`walkgen.planner.dataset`, ``docs/dataset.md``) and return the
+    :class:`~walkgen.planner.dataset.DatasetRun`.
+
+    ``spec``: a dataset file path, a mapping of its keys or a
+    :class:`~walkgen.planner.dataset.DatasetDescription`; every entry is checked before any is
+    planned. ``jobs`` processes at a time (default: every core), or ``ray="auto"`` / an address
+    for Ray tasks; ``max_entries`` new entries at most; ``retry_failed`` plans the failed ones
+    again; ``progress`` shows a progress bar. Resumes from the folder's ``entries.jsonl``."""
+    from walkgen.outputs import check_output_dir
+    from walkgen.planner.dataset import load_dataset, run_dataset
+
+    if not isinstance(retry_failed, bool) or not isinstance(progress, bool):
+        raise ConfigError(f"walkgen.dataset(): retry_failed and progress are True or False, got "
+                          f"{retry_failed!r}, {progress!r}")
+    if ray is not None and not isinstance(ray, str):
+        raise ConfigError(f"walkgen.dataset(): ray is an address ('auto', 'HOST:PORT'), got {ray!r}")
+    checked = load_dataset(spec)
+    return run_dataset(checked, check_output_dir(out_dir), jobs=jobs, ray_address=ray, max_entries=max_entries,
+                       retry_failed=retry_failed, show_progress=progress)

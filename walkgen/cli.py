@@ -1,4 +1,4 @@
-"""Command line: ``walkgen plan | validate | view | robot check``.
+"""Command line: ``walkgen plan | validate | sweep | dataset | view | robot check``.
 
 Exit codes: 0 success (for ``validate``: the robot walked), 1 a computation that ran and failed
 (divergence, no convergence; for ``validate``: the robot fell), 2 bad input. User errors print
@@ -216,6 +216,41 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- dataset
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from walkgen.batch import BatchInterrupted
+    from walkgen.errors import ConfigError
+    from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_dataset, run_dataset
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.max_entries is not None and args.max_entries < 0:
+        raise ConfigError(f"--max-entries must not be negative, got {args.max_entries}")
+    dataset = load_dataset(args.file)  # every entry checked: nothing is planned for a bad file
+    out = check_output_dir(args.output)
+    try:
+        run = run_dataset(dataset, out, jobs=args.jobs, ray_address=args.ray, max_entries=args.max_entries,
+                          retry_failed=args.retry_failed, show_progress=not args.quiet)
+    except BatchInterrupted as exc:
+        print(f"walkgen dataset: interrupted ({exc}): the unfinished plans were cancelled; {exc.recorded} plans "
+              f"of this run are recorded in {out / ENTRIES_FILE}: run the same command again to resume",
+              file=sys.stderr, flush=True)
+        return 130
+    print(f"{run.planned} plans run, {run.skipped} already in {out / ENTRIES_FILE}; {run.ok} of {run.entries} "
+          f"entries planned, {run.failed} failed, {run.pending} not run yet")
+    for e in run.index["entries"]:
+        if e["status"] == "failed":
+            print(f"  failed: {e['name']} ({e['id']}): {e['message']}")
+    print(f"wrote {out / INDEX_JSON} and {out / INDEX_CSV}")
+    if run.pending:
+        print(f"{run.pending} entries not run yet: run the same command again to resume")
+    if run.failed:
+        print(f"walkgen dataset: {run.failed} of {run.entries} plans failed (listed in {out / INDEX_JSON} with "
+              f"their messages)", file=sys.stderr)
+        return 1
+    return 0
+
+
 # ---------------------------------------------------------------------- view
 def cmd_view(args: argparse.Namespace) -> int:
     from walkgen.outputs import SIM_CSV, VALIDATION_JSON
@@ -342,6 +377,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the trials as tasks on a Ray cluster (pip install 'walkgen[cluster]')")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("dataset", help="plan a grid of velocity commands into a folder of reference motions",
+                       description="Plan every entry of a dataset file (a grid of velocity commands and/or command "
+                                   "schedules) and write each as DIR/plans/ID.npz (named arrays at the file's rate, "
+                                   "numpy-loadable), DIR/index.json and DIR/index.csv; resumable from "
+                                   "DIR/entries.jsonl (docs/dataset.md). Exit 0: every entry planned; 1: some plans "
+                                   "failed (listed in the index); 2: a bad dataset file (nothing planned).")
+    p.add_argument("file", help="dataset file (TOML; see docs/dataset.md)")
+    p.add_argument("-o", "--output", default="dataset", help="output folder (default: dataset)")
+    p.add_argument("--jobs", type=int, default=None, help="processes at a time (default: every core)")
+    p.add_argument("--max-entries", type=int, default=None, help="plan at most this many new entries, then stop")
+    p.add_argument("--retry-failed", action="store_true", help="plan the entries recorded as failed again")
+    p.add_argument("--ray", default=None, metavar="ADDRESS|auto",
+                   help="plan the entries as tasks on a Ray cluster (pip install 'walkgen[cluster]')")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_dataset)
 
     p = sub.add_parser("view", help="write (or show) a Rerun recording of a plan")
     p.add_argument("plan", help="plan.csv")

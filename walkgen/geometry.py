@@ -161,6 +161,16 @@ def matrix_quaternion(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(R.shape[:-2] + (4,))
 
 
+def continuous_quaternions(quat: np.ndarray) -> np.ndarray:
+    """A sequence of quaternions (T, 4) with each one's sign chosen nearest the one before
+    (q and -q are the same rotation): no jump of sign along a motion, the first kept as given."""
+    quat = np.array(quat, dtype=float)
+    if len(quat) > 1:
+        flips = np.einsum("ij,ij->i", quat[1:], quat[:-1]) < 0
+        quat[1:] *= np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)[:, None]
+    return quat
+
+
 def quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a ⊗ b (..., 4) of quaternions (x, y, z, w): the rotation b, then a (matrix ``R(a) R(b)``)."""
     av, aw, bv, bw = a[..., :3], a[..., 3:], b[..., :3], b[..., 3:]
