@@ -361,14 +361,15 @@ def run_entry(entry: Entry) -> dict:
     solver = plan.meta["solver"]
     summary = {"max_zmp_error_m": plan.max_zmp_error(), "max_constraint_residual": plan.max_constraint_residual(),
                "newton_iterations": solver.get("newton_iterations"),
-               "horizons": len(plan.meta["receding_horizon"]["horizons"]) if plan.meta.get("receding_horizon") else 0,
-               "planning_s": plan.meta["timings"]["total_s"]}
+               "horizons": len(plan.meta["receding_horizon"]["horizons"]) if plan.meta.get("receding_horizon") else 0}
+    # (no timing in the file: the same inputs give the same bytes)
     head = header(arrays, robot.identity(), entry.rate, walk.sample_period, entry.stride,
                   {"name": entry.name, "inputs_sha256": entry.inputs_sha256, "commands": entry.schedule,
                    "walk": plan.meta["walk"], "footsteps": plan.meta["footsteps"], "plan": summary})
     data = npz_bytes(arrays, head)
     return {"record": {**record, "status": "ok", "file": entry.file, "samples": int(arrays["t"].size),
-                       "duration_s": round(plan.duration, 9), **summary, "wall_s": time.perf_counter() - start},
+                       "duration_s": round(plan.duration, 9), **summary,
+                       "planning_s": plan.meta["timings"]["total_s"], "wall_s": time.perf_counter() - start},
             "npz": data}
 
 
