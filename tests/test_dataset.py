@@ -448,3 +448,18 @@ def test_continuous_quaternions_flip_only_the_jumps():
     out = continuous_quaternions(q)
     np.testing.assert_array_equal(out, [[0, 0, 0, 1.0], [0, 0, 0.1, 0.995], [0, 0, 0.2, 0.98], [0, 0, 0.3, 0.954]])
     assert continuous_quaternions(q[:1]).tolist() == q[:1].tolist()
+
+
+def test_the_docs_loading_example_runs_with_numpy_alone(tiny):
+    """docs/dataset.md's loading example, on the tiny dataset, in a Python of its own: it runs, and
+    imports neither walkgen nor Pinocchio; the docs' array table lists every array of the format."""
+    _, out = tiny
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "dataset.md").read_text()
+    code = doc.split("Loading, with numpy alone:\n\n```python\n", 1)[1].split("```", 1)[0]
+    code = code.replace('Path("out/dataset_talos")', f"Path({str(out)!r})")
+    code += "import sys\nassert not [m for m in sys.modules if m.split('.')[0] in ('walkgen', 'pinocchio')]\n"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count(" 50.0 (") == 3 and "l_hip" in r.stdout
+    for name in ARRAYS:
+        assert f"| `{name}` |" in doc
