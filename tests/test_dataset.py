@@ -208,6 +208,9 @@ def test_a_talos_entry_turns_as_commanded(talos_turn):
     assert (run.entries, run.ok, run.failed, run.planned) == (1, 1, 0, 1) and run.complete
     assert head["robot"]["name"] == "talos" and arrays["q"].shape[1] == 39 and arrays["v"].shape[1] == 38
     assert len(arrays["joint_names"]) == 32 and arrays["joint_names"][0] == "leg_left_1_joint"
+    np.testing.assert_array_equal(arrays["joint_positions"], arrays["q"][:, 7:])
+    np.testing.assert_array_equal(arrays["joint_velocities"], arrays["v"][:, 6:])
+    np.testing.assert_array_equal(arrays["base_position"], arrays["q"][:, :3])
     w = arrays["base_angular_velocity"]
     yaw = np.sum(0.5 * (w[1:, 2] + w[:-1, 2]) * 0.005)  # the yaw rate integrated over the walk
     assert yaw == pytest.approx(0.15 * 2.0, abs=1e-9)  # commanded: 0.15 rad/s for 2 s
