@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import once_per_session
 from helpers import run_main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -65,16 +66,20 @@ def _files(folder: Path) -> dict:
     return {p.name: p.read_bytes() for p in sorted((folder / "plans").glob("*.npz"))}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def tiny(tmp_path_factory):
-    """(dataset file, folder) of the tiny dataset, planned by the command line with --jobs 2."""
-    tmp = tmp_path_factory.mktemp("dataset")
-    path = tmp / "tiny.toml"
-    path.write_text(TINY)
-    r = run_main("dataset", path, "-o", tmp / "out", "--jobs", "2", "-q")
-    assert r.returncode == 0, r.stderr
-    assert "3 plans run, 0 already in" in r.stdout and "3 of 3 entries planned, 0 failed" in r.stdout
-    return path, tmp / "out"
+    """(dataset file, folder) of the tiny dataset, planned by the command line with --jobs 2 (once
+    per session: the tests that change a folder work on a copy)."""
+    def make():
+        tmp = tmp_path_factory.mktemp("dataset")
+        path = tmp / "tiny.toml"
+        path.write_text(TINY)
+        r = run_main("dataset", path, "-o", tmp / "out", "--jobs", "2", "-q")
+        assert r.returncode == 0, r.stderr
+        assert "3 plans run, 0 already in" in r.stdout and "3 of 3 entries planned, 0 failed" in r.stdout
+        return path, tmp / "out"
+
+    return once_per_session(tmp_path_factory, "dataset_tiny", make)
 
 
 # ---------------------------------------------------------------------- the arrays against the plans
@@ -157,13 +162,16 @@ def test_contacts_and_phases_follow_the_footsteps_and_the_command_its_schedule(t
             np.testing.assert_array_equal(arrays["command"][k], want)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def talos_turn(tmp_path_factory):
     """(DatasetRun, arrays, header) of one Talos walk turning left at 200 Hz (every plan sample)."""
-    out = tmp_path_factory.mktemp("talos_dataset") / "out"
-    run = walkgen.dataset({"robot": "talos", "rate": 200, "walk": {"stand_before": 0.4, "stand_after": 0.4},
-                           "grid": {"vx": 0.1, "wz": 0.15, "duration": 2.0}}, out, jobs=1)
-    return (run, *_load(out / run.index["entries"][0]["file"]))
+    def make():
+        out = tmp_path_factory.mktemp("talos_dataset") / "out"
+        run = walkgen.dataset({"robot": "talos", "rate": 200, "walk": {"stand_before": 0.4, "stand_after": 0.4},
+                               "grid": {"vx": 0.1, "wz": 0.15, "duration": 2.0}}, out, jobs=1)
+        return (run, *_load(out / run.index["entries"][0]["file"]))
+
+    return once_per_session(tmp_path_factory, "dataset_talos_turn", make)
 
 
 def _twist_errors(m: dict, h: float) -> tuple[float, float]:
