@@ -444,7 +444,8 @@ def run_dataset(dataset, out_dir: str | os.PathLike, *, jobs: int | None = None,
                 max_entries: int | None = None, retry_failed: bool = False, show_progress: bool = True) -> DatasetRun:
     """Plan the entries of ``dataset`` (a :class:`Dataset`, or what :func:`load_dataset` takes)
     not yet done in ``out_dir`` (at most ``max_entries``), ``jobs`` processes at a time (default:
-    every core) or as Ray tasks at ``ray_address``; then write the index (module docstring).
+    every core) or as Ray tasks at ``ray_address`` (then ``jobs`` is refused: the cluster decides);
+    then write the index (module docstring).
     SIGINT or SIGTERM raise :class:`walkgen.batch.BatchInterrupted`, the finished entries kept
     (the index is not rewritten then: run again to resume)."""
     from walkgen.batch import connect_ray, read_records, run_batch
@@ -455,6 +456,9 @@ def run_dataset(dataset, out_dir: str | os.PathLike, *, jobs: int | None = None,
     if max_entries is not None and (isinstance(max_entries, bool) or not isinstance(max_entries, int)
                                     or max_entries < 0):
         raise ConfigError(f"max_entries must be a whole number >= 0, got {max_entries!r}")
+    if ray_address and jobs is not None:
+        raise ConfigError(f"jobs = {jobs} with Ray would change nothing: the cluster runs as many plans at a time "
+                          f"as it has CPUs; leave out jobs (--jobs) or Ray (--ray)")
     if ray_address:
         connect_ray(ray_address)  # before the folder is made: a bad address leaves nothing
     folder = Path(out_dir)

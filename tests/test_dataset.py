@@ -387,7 +387,10 @@ def test_bad_options_exit_2(tiny, tmp_path):
     r = run_main("dataset", path, "-o", tmp_path / "o", "--ray", "127.0.0.1:1")
     assert r.returncode == 2 and "cannot connect to the Ray cluster at '127.0.0.1:1'" in r.stderr
     assert not (tmp_path / "o").exists()
-    for kwargs in ({"jobs": 0}, {"jobs": 1.5}, {"max_entries": -1}, {"ray": 3}, {"retry_failed": "yes"}):
+    r = run_main("dataset", path, "-o", tmp_path / "o", "--ray", "auto", "--jobs", "2")
+    assert r.returncode == 2 and "jobs = 2 with Ray would change nothing" in r.stderr
+    for kwargs in ({"jobs": 0}, {"jobs": 1.5}, {"max_entries": -1}, {"ray": 3}, {"retry_failed": "yes"},
+                   {"ray": "auto", "jobs": 1}):
         with pytest.raises(ConfigError):
             walkgen.dataset(path, tmp_path / "o", **kwargs)
     with pytest.raises(ConfigError, match="not int"):
@@ -415,6 +418,31 @@ def test_any_dataset_mapping_is_checked_or_a_walkgen_error(top, grid):
         description = DatasetDescription.from_mapping(data)
         assert DatasetDescription.from_mapping(description.to_dict()) == description
         description.check()
+    except WalkgenError as exc:
+        assert str(exc)
+
+
+toml_value = st.sampled_from(["50", "0", "-3", "30", "1e9", "nan", "inf", "true", '"x"', '"talos"', '"g1"', "[]",
+                              "[0.1, 0.2]", "[0.1, 0.1]", '["a"]', "{}", "3", "1.6", "0.005", "0.0033"])
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_dataset_file_loads_or_is_a_walkgen_error(tmp_path_factory, data):
+    """Dataset files made of plausible and implausible lines, read as the command line reads them."""
+    text = "".join(f"{k} = {data.draw(toml_value)}\n" for k in data.draw(
+        st.lists(st.sampled_from(["rate", "robot", "horizon", "junk"]), unique=True, max_size=3)))
+    for table, keys in (("[walk]", ["stand_after", "sample_period", "steps", "x"]),
+                        ("[grid]", ["vx", "vy", "wz", "duration", "x"]),
+                        ("[[schedule]]", ["name", "duration", "command", "x"])):
+        if data.draw(st.booleans()):
+            text += table + "\n" + "".join(f"{k} = {data.draw(toml_value)}\n" for k in data.draw(
+                st.lists(st.sampled_from(keys), unique=True, max_size=4)))
+    path = tmp_path_factory.mktemp("dataset_file") / "d.toml"
+    path.write_text(text)
+    try:
+        load_dataset(path)
     except WalkgenError as exc:
         assert str(exc)
 
