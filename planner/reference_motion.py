@@ -109,8 +109,8 @@ def _nth(k: int) -> str:
 
 
 def _sample_period_for(rate: float, current: float, walk) -> float | None:
-    """The sample period closest to ``current`` that divides both ``1 / rate`` and the walk's
-    phase durations (every step's own timing too), or None within 1/40 of the output period."""
+    """The sample period closest to ``current`` that divides both ``1 / rate`` (into at most 40)
+    and the walk's phase durations (single and double support, the stands); None if none does."""
     durations = [walk.single_support, walk.double_support, walk.stand_before, walk.stand_after]
     for k in sorted(range(1, 41), key=lambda k: abs(1 / (rate * k) - current)):
         h = 1.0 / (rate * k)

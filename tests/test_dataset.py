@@ -502,3 +502,14 @@ def test_the_docs_loading_example_runs_with_numpy_alone(tiny):
     assert r.stdout.count(" 50.0 (") == 3 and "l_hip" in r.stdout
     for name in ARRAYS:
         assert f"| `{name}` |" in doc
+
+
+@pytest.mark.parametrize("name, entries, horizons", [("paper_biped_grid", 9, 3), ("talos_grid", 27, 0),
+                                                     ("g1_schedules", 2, 2)])
+def test_the_example_datasets_pass_every_check(name, entries, horizons):
+    """examples/datasets/*.toml as far as the checks made before planning (planning them is the
+    measurement in docs/dataset.md)."""
+    path = Path(__file__).resolve().parents[1] / "examples" / "datasets" / f"{name}.toml"
+    dataset = load_dataset(path)
+    assert len(dataset.entries) == entries and sum(e.horizon is not None for e in dataset.entries) == horizons
+    assert len({e.id for e in dataset.entries}) == entries
