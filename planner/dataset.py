@@ -30,7 +30,8 @@ motion (:mod:`walkgen.planner.reference_motion`) at ``rate``.
 rate (it must divide the plans' sample rate: the message names the nearest rates that do), and
 every entry's walk, as :func:`~walkgen.planner.plan_walk` checks it before solving: a command
 beyond the robot's limits, a footstep the legs cannot reach or too long for its timing (the
-inverted pendulum's estimate), a walk that would not fit in memory: a
+inverted pendulum's estimate, for walks planned whole: receding horizons check each horizon's
+when they plan it), a walk that would not fit in memory: a
 :class:`~walkgen.errors.WalkgenError` (exit 2) naming the entry. A ``horizon`` that acts on no
 entry is refused too (every walk has at most that many footsteps).
 
@@ -224,17 +225,18 @@ class DatasetDescription:
                     raise ConfigError(f"{self.source}: {exc}") from None
             dae = make_dae(walk, robot)
             t = dae.gait.times()
+            horizon = None
+            if self.horizon is not None and self.horizon < walk.n_steps:
+                horizon = check_horizon(self.horizon, walk.n_steps)
             try:
-                check_walk(dae, t)  # the checks plan_walk makes before solving, the pendulum's too
-                check_pendulum(dae, t, initial_guess(dae, t, standing_guess(dae)))
+                check_walk(dae, t)  # the checks plan_walk makes before solving
+                if horizon is None:  # (receding horizons check each horizon's pendulum themselves)
+                    check_pendulum(dae, t, initial_guess(dae, t, standing_guess(dae)))
             except UnreachableStepError as exc:
                 origin = walk.commands.origin(exc.step, walk.single_support + walk.double_support) if exc.step else ""
                 raise UnreachableStepError(f"{where}: {exc}" + (f"; {origin}" if origin else ""), step=exc.step,
                                            excess=exc.excess) from None
-            horizon = None
-            if self.horizon is not None and self.horizon < walk.n_steps:
-                horizon = check_horizon(self.horizon, walk.n_steps)
-            else:
+            if horizon is None:
                 try:
                     check_memory(dae, t)
                 except WalkgenError as exc:
