@@ -39,9 +39,11 @@ from walkgen.planner.dataset import (
 from walkgen.planner.reference_motion import ARRAYS, output_stride, reference_motion
 
 WALKGEN = str(Path(sys.executable).parent / "walkgen")
-#: two forward speeds and a schedule that changes speed mid-walk, short stands: three ~3 s walks
+#: two forward speeds and a schedule that changes speed mid-walk, short stands: three ~3 s walks,
+#: the schedule's (4 footsteps) by receding horizons of 3
 TINY = """robot = "paper_biped"
 rate = 50
+horizon = 3
 [walk]
 stand_before = 0.4
 stand_after = 0.4
@@ -90,6 +92,7 @@ def test_the_arrays_are_the_plans_at_the_output_rate(tiny):
     _, out = tiny
     index = json.loads((out / INDEX_JSON).read_text())
     assert [e["status"] for e in index["entries"]] == ["ok"] * 3
+    assert [e["horizon"] for e in index["entries"]] == [None, None, 3]
     for e in index["entries"]:
         path = out / e["file"]
         assert hashlib.sha256(path.read_bytes()).hexdigest() == e["file_sha256"]
@@ -98,7 +101,7 @@ def test_the_arrays_are_the_plans_at_the_output_rate(tiny):
         assert head["rate_hz"] == 50 and head["stride"] == 4 and head["inputs_sha256"] == e["inputs_sha256"]
         for name, info in head["arrays"].items():
             assert info["shape"] == list(arrays[name].shape) and info["units"]
-        plan = plan_walk(WalkDescription.from_record(head["walk"]), "bvp")  # the same walk, planned here
+        plan = plan_walk(WalkDescription.from_record(head["walk"]), "bvp", horizon=e["horizon"])  # planned here
         np.testing.assert_array_equal(arrays["t"], plan.t[::4])
         np.testing.assert_allclose(np.diff(arrays["t"]), 0.02, atol=1e-12)
         np.testing.assert_array_equal(arrays["q"], plan.q[::4])
