@@ -41,9 +41,10 @@ URDF's SHA-256, the rate and the horizon (not the folder or the entry's name). I
 ``plans/<id>.npz``.
 
 **Running** (:func:`run_dataset`, on :func:`walkgen.batch.run_batch`): each entry not yet done
-is planned in a worker process (``jobs`` at a time) or as a Ray task; the worker returns the
-file's bytes and this process writes it atomically, then appends the entry's record to
-``entries.jsonl``: an interrupted run resumes from there (an entry whose file is missing or of
+is planned in a worker process (``jobs`` at a time), which writes its file atomically, or as a
+Ray task, whose file's bytes come back to this process to be written (the workers of a cluster
+need no shared file system); then the entry's record is appended to ``entries.jsonl``: an
+interrupted run resumes from there (an entry whose file is missing or of
 another size is planned again). A plan that fails (Newton not converging, a joint beyond its
 limit) is recorded as ``failed`` with its message and not retried (planning is deterministic)
 unless ``retry_failed``. At the end ``index.json`` and ``index.csv`` list every entry of the
@@ -375,21 +376,44 @@ def run_entry(entry: Entry) -> dict:
             "npz": data}
 
 
-def _writer(folder: Path):
-    """``finish`` of :func:`walkgen.batch.run_batch`: writes an entry's file atomically (in this
-    process) before its record is kept, and records the file's SHA-256 and size."""
+def _write_file(folder: Path, result: dict) -> dict:
+    """The entry's record, its file written atomically first (when it has one) and its SHA-256 and
+    size recorded."""
     from walkgen.atomic import atomic_path
 
-    def finish(result: dict) -> dict:
-        rec = dict(result["record"])
-        if "npz" in result:
-            with atomic_path(folder / rec["file"]) as tmp:
-                tmp.write_bytes(result["npz"])
-            rec["file_sha256"] = hashlib.sha256(result["npz"]).hexdigest()
-            rec["bytes"] = len(result["npz"])
-        return rec
+    rec = dict(result["record"])
+    if "npz" in result:
+        with atomic_path(folder / rec["file"]) as tmp:
+            tmp.write_bytes(result["npz"])
+        rec["file_sha256"] = hashlib.sha256(result["npz"]).hexdigest()
+        rec["bytes"] = len(result["npz"])
+    return rec
 
-    return finish
+
+def plan_entry_into(job: tuple) -> dict:
+    """Plan ``job = (entry, folder)`` in a local worker and write its file there: the record only
+    goes back to the command. (A file's bytes sent back through the worker pool's pipe could be cut
+    short by a worker ended mid-send on an interruption, leaving the pool's reader waiting for the
+    rest of the message forever; a record is small.)"""
+    entry, folder = job
+    return _write_file(folder, run_entry(entry))
+
+
+def _finish(folder: Path):
+    """``finish`` of :func:`walkgen.batch.run_batch`: a Ray task's file (its bytes come back
+    through Ray's object store) is written here, before its record is kept; a local worker's
+    record is kept as it is (:func:`plan_entry_into` wrote the file)."""
+    return lambda result: _write_file(folder, result) if "record" in result else result
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """The temporary files (``.NAME.PID.XXXX.tmp``) in ``folder`` of writes whose process is gone
+    (a worker ended by an interruption before its rename): :func:`walkgen.atomic.remove_stale_temporaries`
+    for each of their names."""
+    from walkgen.atomic import remove_stale_temporaries as remove
+
+    names = {tmp.name[1:].rsplit(".", 3)[0] for tmp in folder.glob(".*.tmp") if tmp.name.count(".") >= 4}
+    return [p for name in sorted(names) for p in remove(folder / name)]
 
 
 # ---------------------------------------------------------------------- the run
@@ -469,8 +493,10 @@ def run_dataset(dataset, out_dir: str | os.PathLike, *, jobs: int | None = None,
     skipped = len(dataset.entries) - len(pending)
     if max_entries is not None:
         pending = pending[:max_entries]
+    remove_stale_temporaries(folder / PLANS_FOLDER)
     failed = lambda records: f"{sum(r['status'] == 'failed' for r in records)} failed"
-    run_batch(run_entry, pending, folder / ENTRIES_FILE, jobs=jobs, ray_address=ray_address, finish=_writer(folder),
+    task, items = (run_entry, pending) if ray_address else (plan_entry_into, [(e, folder) for e in pending])
+    run_batch(task, items, folder / ENTRIES_FILE, jobs=jobs, ray_address=ray_address, finish=_finish(folder),
               show_progress=show_progress, desc="plans", unit="plan", postfix=failed)
     latest = _latest(read_records(folder / ENTRIES_FILE))
     index = write_index(dataset, folder, {i: latest[i] for i in _done(dataset, folder, False)})

@@ -241,10 +241,16 @@ def test_resuming_plans_only_what_is_missing(tiny, tmp_path):
     with (part / ENTRIES_FILE).open("a") as f:
         f.write('{"id": "cut sh')  # an interruption in the middle of a line
     stamps = {p: p.stat().st_mtime_ns for p in (part / "plans").glob("*.npz")}
+    gone = subprocess.Popen(["true"])  # a worker's temporary, the worker gone
+    gone.wait()
+    dead = gone.pid
+    stale = part / "plans" / f".{Path(records[0]['file']).name}.{dead}.x1y2.tmp"
+    stale.write_bytes(b"half a file")
     r = run_main("dataset", path, "-o", part, "-q")
     assert r.returncode == 0, r.stderr
     assert "1 plans run, 2 already in" in r.stdout
     assert _files(part) == before  # the same bytes again
+    assert not stale.exists()
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # the others untouched
     assert all(line.endswith("}") for line in (part / ENTRIES_FILE).read_text().splitlines())
     r = run_main("dataset", path, "-o", part, "-q")
@@ -285,7 +291,9 @@ def test_a_dataset_on_a_local_ray_instance_gives_the_local_files(tiny, tmp_path)
 
 def test_a_signal_stops_the_run_at_once_and_keeps_whole_files(tmp_path):
     """SIGINT to the process group (a terminal's Ctrl-C) while both workers plan: exit 130 within
-    2 s, no traceback, every recorded file whole, no temporary file left; resumed, it goes on."""
+    2 s (it hung at exit, 1 run in 2, while the workers sent the files' bytes back through the
+    pool's pipe), no traceback, every file whole; resumed, it goes on and the ended workers'
+    temporaries are removed."""
     path = tmp_path / "big.toml"
     speeds = ", ".join(f"{0.1 + 0.003 * i:.3f}" for i in range(100))
     path.write_text(f"rate = 50\n[walk]\nstand_before = 0.4\nstand_after = 0.4\n[grid]\nvx = [{speeds}]\n"
@@ -315,9 +323,11 @@ def test_a_signal_stops_the_run_at_once_and_keeps_whole_files(tmp_path):
     assert 1 <= len(records) < 100
     for rec in records:
         _load(out / rec["file"])  # whole
-    assert not list((out / "plans").glob(".*.tmp"))
+    for p in (out / "plans").iterdir():  # every file under its own name is whole (a temporary is hidden)
+        assert p.name.startswith(".") and p.suffix == ".tmp" or _load(p)
     run = walkgen.dataset(path, out, max_entries=1, jobs=1)
     assert run.planned == 1 and run.ok == len(records) + 1
+    assert not list((out / "plans").glob(".*.tmp"))  # the ended workers' temporaries are gone
 
 
 # ---------------------------------------------------------------------- failures
