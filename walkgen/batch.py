@@ -17,6 +17,12 @@ line, each with an ``"id"``). :func:`run_batch`
   finished records kept; a second signal ends the process at once (exit 130).
 
 Which items are still to run is the caller's business (the ids not in the record file).
+
+A local task's result should be small (a record): a worker ended on an interruption while it
+sends a large result back through the pool's pipe leaves the message cut short, and the pool's
+reader thread waits for the rest of it forever when the process exits. A task that makes files
+writes them itself (atomically) and returns their record; Ray tasks may return large results
+(they travel through Ray's object store).
 """
 
 from __future__ import annotations
