@@ -429,19 +429,26 @@ class Stepper:
     def footsteps(self, schedule: CommandSchedule, first_foot: str = "left") -> list[Placement]:
         """Every footstep of the schedule from standing (feet side by side at x = 0, yaw 0), then
         the trailing foot brought alongside."""
-        feet = {s: (0.0, self.lateral[s], 0.0) for s in ("left", "right")}
-        swing = self.leading_foot(schedule, first_foot)
+        stance = OTHER[self.leading_foot(schedule, first_foot)]
+        return self.footsteps_from(schedule, stance, (0.0, self.lateral[stance], 0.0), 0.0)
+
+    def footsteps_from(self, schedule: CommandSchedule, stance: str, stance_pose: tuple, t: float) -> list[Placement]:
+        """The footsteps from the touchdown of the ``stance`` foot (its sole at ``stance_pose`` =
+        (x, y, yaw)) at command time ``t`` [s] on: one per step period that starts before the
+        schedule's ``duration``, the feet alternating, then the trailing foot brought alongside
+        (only that when the schedule has ended by ``t``). A replanner that changes the schedule
+        mid-walk regenerates the remaining footsteps by it (``walkgen.validation.commanded``)."""
         out = []
-        for k in range(schedule.periods(self.period)):
-            step = self.next_footstep(schedule, OTHER[swing], feet[OTHER[swing]], k * self.period)
+        remaining = max(math.ceil((schedule.duration - t) / self.period - 1e-9), 0)
+        for i in range(remaining):
+            step = self.next_footstep(schedule, stance, stance_pose, t + i * self.period)
             out.append(step)
-            feet[swing] = (step.x, step.y, step.yaw)
-            swing = OTHER[swing]
-        x, y, yaw = feet[OTHER[swing]]  # the last foot placed: the other comes one stance width beside it
-        side = _se2(x, y, yaw) * pin.SE3(np.eye(3), np.array([0.0, self.lateral[swing] - self.lateral[OTHER[swing]],
-                                                               0.0]))
+            stance, stance_pose = step.foot, (step.x, step.y, step.yaw)
+        swing = OTHER[stance]
+        x, y, yaw = stance_pose  # the last foot placed: the other comes one stance width beside it
+        side = _se2(x, y, yaw) * pin.SE3(np.eye(3), np.array([0.0, self.lateral[swing] - self.lateral[stance], 0.0]))
         out.append(Placement(swing, float(side.translation[0]), float(side.translation[1]), yaw,
-                             out[-1].t + self.period))
+                             (out[-1].t if out else t) + self.period))
         return out
 
 
@@ -465,8 +472,20 @@ def _se2(x: float, y: float, yaw: float) -> pin.SE3:
 def command_footsteps(schedule: CommandSchedule, walk, foot_lateral: Mapping) -> list:
     """The walk's :class:`~walkgen.planner.walk.Footstep` list from its schedule (the walk's
     timing, ``first_foot`` when the first command neither side-steps nor turns)."""
+    stepper = HolonomicStepper(foot_lateral, walk.single_support + walk.double_support)
+    return _footsteps(stepper.footsteps(schedule, walk.first_foot), walk)
+
+
+def command_footsteps_from(schedule: CommandSchedule, walk, foot_lateral: Mapping, stance: str, stance_pose: tuple,
+                           t: float) -> list:
+    """The remaining :class:`~walkgen.planner.walk.Footstep` s of ``schedule`` from the touchdown of
+    the ``stance`` foot at ``stance_pose`` (x, y, yaw) at command time ``t`` [s]
+    (:meth:`Stepper.footsteps_from`), by the stepper and timing that plan a walk from commands."""
+    stepper = HolonomicStepper(foot_lateral, walk.single_support + walk.double_support)
+    return _footsteps(stepper.footsteps_from(schedule, stance, stance_pose, t), walk)
+
+
+def _footsteps(placements: list, walk) -> list:
     from walkgen.planner.walk import Footstep
 
-    stepper = HolonomicStepper(foot_lateral, walk.single_support + walk.double_support)
-    return [Footstep(p.foot, p.x, p.y, 0.0, p.yaw, walk.single_support, walk.double_support)
-            for p in stepper.footsteps(schedule, walk.first_foot)]
+    return [Footstep(p.foot, p.x, p.y, 0.0, p.yaw, walk.single_support, walk.double_support) for p in placements]
