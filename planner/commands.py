@@ -156,6 +156,24 @@ class CommandSchedule:
                 out.append((c, hi - lo))
         return out
 
+    def path(self, times, start: tuple = (0.0, 0.0, 0.0)) -> np.ndarray:
+        """(T, 3) the path's pose (x, y [m], yaw [rad], yaw unwrapped) at command ``times`` [s] from
+        ``start`` at t = 0, the commanded twist integrated exactly (as :class:`HolonomicStepper`
+        moves it); it stands after ``duration``."""
+        out = []
+        for t in np.atleast_1d(np.asarray(times, dtype=float)):
+            pose, yaw = _se2(*start), start[2]
+            for c, dt in self.pieces(0.0, float(t)):
+                pose = pose * pin.exp6(pin.Motion(np.array([c.vx, c.vy, 0.0, 0.0, 0.0, c.wz]) * dt))
+                yaw += c.wz * dt
+            out.append((pose.translation[0], pose.translation[1], yaw))
+        return np.array(out, dtype=float).reshape(-1, 3)
+
+    def known_at(self, t: float) -> CommandSchedule:
+        """The schedule as a teleoperator has sent it by command time ``t`` [s]: the commands that
+        started by then, the last of them held to ``duration``."""
+        return CommandSchedule(tuple(c for c in self.commands if c.t <= t + 1e-9), self.duration)
+
     def periods(self, period: float) -> int:
         """Number of step periods the schedule drives (the last may end after ``duration``)."""
         return max(math.ceil(self.duration / period - 1e-9), 1)

@@ -79,8 +79,14 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
 
         from walkgen.validation.replanning import ReplanningControl
 
-        controller = ReplanningControl(table, copy.deepcopy(model), budget=opts.replan_budget,
-                                       state_source=opts.replan_state)
+        kwargs = {"budget": opts.replan_budget, "state_source": opts.replan_state}
+        if opts.commands is not None:
+            from walkgen.validation.commanded import CommandedReplanning, CommandSource
+
+            source = CommandSource.of(opts.commands, table, rr.robot)
+            controller = CommandedReplanning(table, copy.deepcopy(model), source, **kwargs)
+        else:
+            controller = ReplanningControl(table, copy.deepcopy(model), **kwargs)
     apply_to_model(model, perturbations, rr)
     gains = f"kp {opts.kp:g}, kd {opts.kd:g}" if opts.kp is not None and opts.kd is not None \
         else "per-joint gains"
@@ -91,7 +97,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
              f"{', replanning' if opts.replan else ''} ...")
     sim = simulate(ref, model, opts, progress, perturbations=perturbations, meta=table.meta, seed=seed,
                    controller=controller)
-    metrics = compute_metrics(ref, sim, saturation)
+    # commands in the loop change the walk on purpose: it is judged against the plans it tracked
+    tracked = controller.ref if opts.commands is not None else ref
+    metrics = compute_metrics(tracked, sim, saturation)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)
@@ -111,7 +119,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
               "samples": int(table.t.size), "sample_period_s": h,
               "duration_s": float(table.t[-1] - table.t[0])},
         torque_groups=dict(rr.torque_groups),
-        replans=None if controller is None else controller.replans())
+        replans=None if controller is None else controller.replans(),
+        command_changes=getattr(controller, "command_changes", lambda: None)())
 
 
 def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:

@@ -67,6 +67,12 @@ class ReplayOptions:
     #: where the replanner's state comes from (:data:`walkgen.validation.replanning.STATE_SOURCES`);
     #: None: the default (only with ``replan``)
     replan_state: str | None = None
+    #: a velocity command schedule the plan did not know, followed in the loop
+    #: (:mod:`walkgen.validation.commanded`: the remaining footsteps regenerated at the next
+    #: touchdown after each command): a command file path, a table ``{command = [...], duration =
+    #: ...}``, a list of command tables or a CommandSchedule, kept in the canonical form of
+    #: :func:`~walkgen.validation.commanded.commands_option`. Only with ``replan``
+    commands: object = None
 
     def __post_init__(self) -> None:
         stab = self.stabilizer
@@ -113,10 +119,15 @@ class ReplayOptions:
 
         if not isinstance(self.replan, bool):
             raise ConfigError(f"replay option 'replan' must be true or false, got {self.replan!r}")
+        if self.commands is not None:
+            from walkgen.validation.commanded import commands_option
+
+            object.__setattr__(self, "commands", commands_option(self.commands))
         if not self.replan:
-            for key in ("replan_budget", "replan_state"):
+            for key in ("replan_budget", "replan_state", "commands"):
                 if getattr(self, key) is not None:
-                    raise ConfigError(f"replay option {key!r} = {getattr(self, key)!r} acts only when the loop "
+                    shown = "given" if key == "commands" else f"= {getattr(self, key)!r}"
+                    raise ConfigError(f"replay option {key!r} {shown} acts only when the loop "
                                       f"replans: give replan = true too, or leave {key!r} out")
             return
         if self.stabilizer is None:

@@ -317,7 +317,8 @@ class ReplanningControl:
         started = time.perf_counter()
         try:
             state = self.states.state(self.current, t, dc, dcdot)
-            plan = replan_walk(self.current, t, state, horizon=self.horizon, robot=self.rr.robot)
+            plan = replan_walk(self.current, t, state, self._footsteps_for(t, reason), horizon=self.horizon,
+                               robot=self.rr.robot)
             loop = self.loop
             new_ref = plan_reference(plan, self.rr, self.nominal_model, loop.opts.contact_height, self.ref.terrain)
         except WalkgenError as exc:
@@ -339,6 +340,11 @@ class ReplanningControl:
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
         loop = self.loop
         self.pending = (k_effect * loop.substeps, new_ref, plan, record, k_effect)
+
+    def _footsteps_for(self, t: float, reason: str):
+        """The footsteps a replan at ``t`` (for ``reason``) plans over; None: the tracked plan's own
+        (a command source regenerates them: :mod:`walkgen.validation.commanded`)."""
+        return None
 
     def _take_effect(self, step: int) -> None:
         """The pending plan becomes the tracked one from sample ``k_effect`` on: the servo references,

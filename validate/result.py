@@ -7,6 +7,7 @@
      "options": {...}, "plan": {"path", "sha256", "robot", "robot_file", "planar", "samples",
      "sample_period_s", "duration_s"},
      "replans": [...] (only when the loop replans: walkgen.validation.replanning.ReplanRecord),
+     "command_changes": [...] (only with commands in the loop: walkgen.validation.commanded.CommandChange),
      "files": {"sim_csv": "sim.csv", "sim_csv_sha256"}, "versions": {...}}
 
 ``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
@@ -86,6 +87,9 @@ class ValidationResult:
     torque_groups: dict = field(default_factory=dict)  #: label -> joints, for the printed peak torques
     #: every replan of the loop (:class:`walkgen.validation.replanning.ReplanRecord`), None: not replanning
     replans: list | None = None
+    #: every change of the commands in the loop (:class:`walkgen.validation.commanded.CommandChange`),
+    #: None: no commands
+    command_changes: list | None = None
 
     @property
     def verdict(self) -> str:
@@ -163,6 +167,7 @@ class ValidationResult:
                 "saturation": self.saturation_note,
                 "metrics": _finite(self.metrics), "options": self.options,
                 "plan": self.plan, **({} if self.replans is None else {"replans": _finite(self.replans)}),
+                **({} if self.command_changes is None else {"command_changes": _finite(self.command_changes)}),
                 "versions": _versions()}
 
     def sim_csv_text(self) -> str:

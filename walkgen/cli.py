@@ -133,7 +133,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle,
                             robot=args.robot, stabilizer=stabilizer,
                             torque_limits=False if args.no_torque_limits else None,
-                            replan=args.replan, replan_budget=args.replan_budget, replan_state=args.replan_state)
+                            replan=args.replan, replan_budget=args.replan_budget, replan_state=args.replan_state,
+                            commands=args.commands)
     table = read_plan_csv(args.plan)
     out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
     result = validate_plan_table(table, options, progress=_progress(args.quiet))
@@ -326,6 +327,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replan-state", default=None, metavar="SOURCE",
                    help="where the replanner's state comes from (with --replan): estimator (the state estimated "
                         "from the sensors, the default) or simulation (MuJoCo's state)")
+    p.add_argument("--commands", default=None, metavar="FILE.toml",
+                   help="a velocity command schedule ([[command]] tables, optional duration) followed in the loop: "
+                        "the remaining footsteps regenerated at the next touchdown after each command (with "
+                        "--replan; see walkgen.validation.commanded)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
