@@ -106,6 +106,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     if perturbations:
         options_out["perturbations"] = [p.to_dict() for p in perturbations]
         options_out["seed"] = int(seed)
+    if opts.commands is not None:  # the schedule in force (its duration resolved) and the walked path against it
+        options_out["commands"] = {**opts.commands, **controller.source.schedule.to_dict()}
+        metrics.update(controller.source.path_metrics(sim, rr.coordinate_names))
     options_out["effort_limits_Nm"] = saturation  # the actuators that saturated at these [N m]
     options_out["gains"] = {j: {"kp": float(p), "kd": float(d)} for j, p, d in zip(sim.actuated, sim.kp, sim.kd)}
     return ValidationResult(

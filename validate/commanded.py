@@ -285,6 +285,33 @@ class CommandSource:
         return CommandSchedule(tuple(out), self.schedule.duration)
 
 
+    def path_metrics(self, sim, coordinate_names) -> dict:
+        """The walked base path (MuJoCo's, from the start of walking to the end of the replay)
+        against the commanded one (:func:`base_path_errors`), as ``validation.json``'s metrics
+        ``command_path_rms_m``, ``command_path_max_m``, ``command_end_position_m`` and
+        ``command_end_heading_rad``."""
+        names = list(coordinate_names)
+        if "base_qx" not in names:  # a planar robot walks along x
+            xy = np.column_stack([sim.q[:, names.index("base_x")], np.zeros(len(sim.t))])
+            yaw = np.zeros(len(sim.t))
+        else:
+            xy = sim.q[:, [names.index("base_x"), names.index("base_y")]]
+            yaw = base_yaw(sim.q[:, [names.index(f"base_q{c}") for c in "xyzw"]])
+        n = len(sim.t) if sim.fall is None else int(np.searchsorted(sim.t, sim.fall.time))
+        walking = (sim.t >= self.stand_before) & (np.arange(len(sim.t)) < n)
+        if not np.any(walking):
+            return {}
+        errors = base_path_errors(self.schedule, xy[walking], yaw[walking])
+        return {f"command_{k}": v for k, v in errors.items()}
+
+
+def base_yaw(quaternions: np.ndarray) -> np.ndarray:
+    """(T,) [rad] the unwrapped heading (Z-Y-X yaw) of base quaternions (T, 4) (x, y, z, w)."""
+    from scipy.spatial.transform import Rotation
+
+    return np.unwrap(Rotation.from_quat(quaternions).as_euler("ZYX")[:, 0])
+
+
 def _planned_remaining(meta: dict, t: float) -> list:
     """The tracked plan's footsteps still to land after ``t``: its own (without the step that only
     closes a receding horizon) and those beyond its horizon (``meta["replan"]``)."""
@@ -336,11 +363,12 @@ class CommandedReplanning(ReplanningControl):
 def base_path_errors(schedule: CommandSchedule, t_cmd: np.ndarray, base_xy: np.ndarray, base_yaw: np.ndarray,
                      step: float = 0.01) -> dict:
     """How far a walked base path is from a commanded one: the distance [m] of each base position
-    (N, 2) to the commanded path (sampled every ``step`` seconds; its RMS and largest, which
-    ignore timing), and the end's position [m] and heading [rad] errors against the path's end."""
-    end = schedule.duration + 2 * 1.0
-    samples = schedule.path(np.arange(0.0, end, step))
-    d = np.min(np.linalg.norm(base_xy[:, None, :] - samples[None, :, :2], axis=2), axis=1)
+    (N, 2) to the nearest point of the commanded path (sampled every ``step`` seconds: its RMS and
+    largest, which ignore timing), and the end's position [m] and heading [rad] errors against the path's end."""
+    samples = schedule.path(np.arange(0.0, schedule.duration + step, step))
+    from scipy.spatial import cKDTree
+
+    d = cKDTree(samples[:, :2]).query(base_xy)[0]
     last = samples[-1]
     return {"path_rms_m": float(np.sqrt(np.mean(d**2))), "path_max_m": float(np.max(d)),
             "end_position_m": float(np.linalg.norm(base_xy[-1] - last[:2])),
