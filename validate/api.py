@@ -57,6 +57,11 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
     opts = options.resolved(rr.robot)
+    commands = None
+    if opts.commands is not None:  # checked before any model is built or replay run
+        from walkgen.validation.commanded import CommandSource
+
+        commands = CommandSource.of(opts.commands, table, rr.robot)
     h = table.dt
     substeps = int(np.ceil(h / opts.timestep - 1e-9))
     start = time.perf_counter()
@@ -80,11 +85,10 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         from walkgen.validation.replanning import ReplanningControl
 
         kwargs = {"budget": opts.replan_budget, "state_source": opts.replan_state}
-        if opts.commands is not None:
-            from walkgen.validation.commanded import CommandedReplanning, CommandSource
+        if commands is not None:
+            from walkgen.validation.commanded import CommandedReplanning
 
-            source = CommandSource.of(opts.commands, table, rr.robot)
-            controller = CommandedReplanning(table, copy.deepcopy(model), source, **kwargs)
+            controller = CommandedReplanning(table, copy.deepcopy(model), commands, **kwargs)
         else:
             controller = ReplanningControl(table, copy.deepcopy(model), **kwargs)
     apply_to_model(model, perturbations, rr)
@@ -108,7 +112,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         options_out["seed"] = int(seed)
     if opts.commands is not None:  # the schedule in force (its duration resolved) and the walked path against it
         options_out["commands"] = {**opts.commands, **controller.source.schedule.to_dict()}
-        metrics.update(controller.source.path_metrics(sim, rr.coordinate_names))
+        metrics.update(controller.source.path_metrics(sim, rr.coordinate_names, controller.command_changes()))
     options_out["effort_limits_Nm"] = saturation  # the actuators that saturated at these [N m]
     options_out["gains"] = {j: {"kp": float(p), "kd": float(d)} for j, p, d in zip(sim.actuated, sim.kp, sim.kd)}
     return ValidationResult(

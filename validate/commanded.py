@@ -142,6 +142,8 @@ class CommandSource:
         self.period = walk.single_support + walk.double_support
         self.acted = 0  #: commands (in order) whose footsteps have been regenerated
         self.predicted: list = []  #: the commanded footsteps of the unperturbed walk (:meth:`of`)
+        #: [m] (2,) the base's horizontal offset from the path's start (the feet's midpoint) standing, in its frame
+        self.base_offset = np.zeros(2)
 
     @classmethod
     def of(cls, option: dict, table, robot) -> CommandSource:
@@ -174,6 +176,8 @@ class CommandSource:
         schedule = CommandSchedule.from_input(option["command"], duration, where)
         schedule.check(walk, robot)
         out = cls(schedule, walk, robot, option)
+        names = [n for n in ("base_x", "base_y") if n in table.columns]
+        out.base_offset = np.array([float(table.columns[n][0]) for n in names] + [0.0] * (2 - len(names)))
         out.predicted = out._predict(table.meta, steps[-1]["touch_down_s"], where)
         return out
 
@@ -193,6 +197,8 @@ class CommandSource:
         while k < len(steps):
             tau = touchdowns[k - 1] - self.stand_before
             arrived = [c for c in commands[acted:] if c.t <= tau + TIME_TOLERANCE]
+            if arrived and tau >= self.schedule.duration - TIME_TOLERANCE:
+                break  # the schedule drives no footstep after this touchdown
             if arrived:
                 known = self.schedule.known_at(tau)
                 fs = steps[k - 1]
@@ -212,10 +218,11 @@ class CommandSource:
             k += 1
         if acted < len(commands):
             c = commands[acted]
-            t = touchdowns[-2] if len(touchdowns) > 1 else touchdowns[-1]
-            raise ConfigError(f"{where}: {c.label(acted + 1)} comes after the walk's last touchdown that has "
-                              f"footsteps after it (t = {t - self.stand_before:g} s on the commands' clock, "
-                              f"{t:g} s on the plan's): it could not act")
+            last = max((t for t in touchdowns if t - self.stand_before < self.schedule.duration - TIME_TOLERANCE),
+                       default=self.stand_before)
+            raise ConfigError(f"{where}: {c.label(acted + 1)} comes after the last touchdown at which the commands "
+                              f"still drive a footstep (t = {last - self.stand_before:g} s on the commands' clock, "
+                              f"{last:g} s on the plan's; a change acts at the next touchdown): it could not act")
         end = touchdowns[-1]
         if end > last_touchdown + 1e-6:
             raise ConfigError(f"{where}: its footsteps land until t = {end:g} s, after the plan's last touchdown "
@@ -272,24 +279,29 @@ class CommandSource:
                              footsteps_after=footstep_dicts(steps, stance["step"] + 1, t, stance["double_support"]),
                              replan=None), steps, len(arrived)
 
-    def effective_schedule(self, changes: list) -> CommandSchedule:
-        """The schedule as the loop applied it: each command from the touchdown at which its
-        footsteps were regenerated (``changes``: the :class:`CommandChange` s that took effect)."""
+    def stepped_schedule(self, changes: list) -> CommandSchedule:
+        """The schedule the loop walked: the plan's own (its ``[[command]]`` tables; for a plan of
+        footsteps the teleoperator's first command) up to the first change, then each change's
+        command from the touchdown at which its footsteps were regenerated (``changes``:
+        :meth:`CommandedReplanning.command_changes`, those replanned)."""
         from walkgen.planner.commands import Command
 
         acted = [c for c in changes if c.get("outcome") == "replanned"]
-        out = [self.schedule.commands[0]] if not acted or acted[0]["command_time_s"] > 0 else []
+        own = self.walk.commands.commands if self.walk.commands is not None else self.schedule.commands[:1]
+        first = acted[0]["command_time_s"] if acted else float("inf")
+        out = [c for c in own if c.t < first - TIME_TOLERANCE]
         for ch in acted:
             c = ch["command"]
             out.append(Command(ch["command_time_s"] if out else 0.0, c["vx"], c["vy"], c["wz"]))
         return CommandSchedule(tuple(out), self.schedule.duration)
 
-
-    def path_metrics(self, sim, coordinate_names) -> dict:
-        """The walked base path (MuJoCo's, from the start of walking to the end of the replay)
-        against the commanded one (:func:`base_path_errors`), as ``validation.json``'s metrics
-        ``command_path_rms_m``, ``command_path_max_m``, ``command_end_position_m`` and
-        ``command_end_heading_rad``."""
+    def path_metrics(self, sim, coordinate_names, changes: list) -> dict:
+        """The walked path (MuJoCo's base less its standing offset, :func:`path_point`, from the
+        start of walking to the end of the replay) against the commands as sent (``command_``)
+        and as the loop stepped them (``stepped_``: :meth:`stepped_schedule`; the difference is
+        each command's wait for the next touchdown), by :func:`base_path_errors`: as
+        ``validation.json``'s metrics ``command_path_rms_m``, ``command_path_max_m``,
+        ``command_end_position_m``, ``command_end_heading_rad`` and the same ``stepped_``."""
         names = list(coordinate_names)
         if "base_qx" not in names:  # a planar robot walks along x
             xy = np.column_stack([sim.q[:, names.index("base_x")], np.zeros(len(sim.t))])
@@ -301,8 +313,19 @@ class CommandSource:
         walking = (sim.t >= self.stand_before) & (np.arange(len(sim.t)) < n)
         if not np.any(walking):
             return {}
-        errors = base_path_errors(self.schedule, xy[walking], yaw[walking])
-        return {f"command_{k}": v for k, v in errors.items()}
+        point = path_point(xy, yaw, self.base_offset)[walking]
+        out = {}
+        for prefix, schedule in (("command", self.schedule), ("stepped", self.stepped_schedule(changes))):
+            out.update({f"{prefix}_{k}": v for k, v in base_path_errors(schedule, point, yaw[walking]).items()})
+        return out
+
+
+def path_point(base_xy: np.ndarray, yaw: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """(T, 2) [m] the walked path's point: the base's position (T, 2) less its standing ``offset``
+    (2,) from the feet's midpoint, turned with the base's heading ``yaw`` (T,) [rad] (the G1's
+    pelvis stands 51 mm behind its ankles' midpoint)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return base_xy - np.column_stack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]])
 
 
 def base_yaw(quaternions: np.ndarray) -> np.ndarray:
@@ -360,7 +383,7 @@ class CommandedReplanning(ReplanningControl):
         return [c.to_dict() for c in self.changes]
 
 
-def base_path_errors(schedule: CommandSchedule, t_cmd: np.ndarray, base_xy: np.ndarray, base_yaw: np.ndarray,
+def base_path_errors(schedule: CommandSchedule, base_xy: np.ndarray, base_yaw: np.ndarray,
                      step: float = 0.01) -> dict:
     """How far a walked base path is from a commanded one: the distance [m] of each base position
     (N, 2) to the nearest point of the commanded path (sampled every ``step`` seconds: its RMS and

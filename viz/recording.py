@@ -52,6 +52,7 @@ from walkgen.errors import PlanFileError, WalkgenError
 from walkgen.models.description import SIDES
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
 from walkgen.planner.plan import read_plan_csv
+from walkgen.viz.commands import COMMAND_MARKERS
 from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, link_poses, robot_for_plan
 from walkgen.viz.meshes import link_transform_columns, load_meshes
 from walkgen.viz.scene import (
@@ -252,7 +253,7 @@ class RobotScene(Scene):
         (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
          "ground projection", True),
         (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
-    ) + TERRAIN_MARKERS + REPLAN_MARKERS
+    ) + TERRAIN_MARKERS + REPLAN_MARKERS + COMMAND_MARKERS
     LEGEND = ("The view of the ground from above leaves the robots out and draws every footprint and the ZMP, "
               "CoP and CoM paths up to the time cursor. In the plots planned is the wide blue line under the "
               "simulated orange one; the joint torques have one colour per joint, the right leg's a lighter shade "

@@ -221,6 +221,11 @@ class Scene:
         from walkgen.viz.terrain import log_replans
 
         log_replans(rec, self.validation.summary.get("replans"), self.robot, TIMELINE)
+        if self.validation.summary.get("command_changes") is not None:  # a walk on command (walkgen.viz.commands)
+            from walkgen.viz.commands import log_commands
+
+            stand = float((self.meta.get("walk") or {}).get("stand_before", 0.0))
+            log_commands(rec, self.validation, self.robot, stand, TIMELINE)
 
     def _log_fall(self, rec) -> None:
         """An error event at the fall, on the plan's nearest sample."""
