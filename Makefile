@@ -8,7 +8,7 @@ export MUJOCO_GL ?= egl
 export MESA_SHADER_CACHE_DISABLE ?= true
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test docs lint bench install clean
+.PHONY: demo test test-long docs lint bench install clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# the long examples (the 30 s walks on command of Talos and the G1, minutes each), deselected by `make test`
+test-long: $(STAMP)
+	$(PY) -m pytest -q -m long
 
 docs: $(STAMP)
 	$(VENV)/bin/sphinx-build -E -q -W --keep-going -b html docs/api docs/_build/html
