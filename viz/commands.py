@@ -74,19 +74,26 @@ def draw_paths(ax, table, validation: Validation, robot, title: str) -> None:
     every = max(len(x) // 12, 1)
     ax.quiver(x[::every], y[::every], np.cos(yaw[::every]), np.sin(yaw[::every]), color="tab:orange",
               scale=25, width=0.004, zorder=5)
-    for ch in validation.summary.get("command_changes") or ():
+    lines = []
+    for n, ch in enumerate(validation.summary.get("command_changes") or (), start=1):
         c = ch["command"]
         p = schedule.path([ch["command_time_s"]])[0]
         ax.plot(*p[:2], "ko", ms=4, zorder=6)
-        ax.annotate(f"t = {ch['command_time_s']:g} s: vx {c['vx']:g}, vy {c['vy']:g}, wz {c['wz']:g}",
-                    p[:2], textcoords="offset points", xytext=(6, -10), fontsize=7)
+        ax.annotate(str(n), p[:2], textcoords="offset points", xytext=(4, -10), fontsize=8, weight="bold")
+        lines.append(f"{n}: sent at {c['t']:g} s, stepped from {ch['command_time_s']:g} s: vx {c['vx']:g} m/s, "
+                     f"vy {c['vy']:g} m/s, wz {c['wz']:g} rad/s ({ch['outcome']})")
     m = validation.summary.get("metrics") or {}
     status = "walked" if validation.walked else "fell"
-    ax.set_title(f"{title}: {status}; base {m.get('command_path_rms_m', float('nan')) * 1e3:.0f} mm RMS "
-                 f"from the commanded path, ends {m.get('command_end_position_m', float('nan')) * 1e3:.0f} mm, "
-                 f"{np.degrees(m.get('command_end_heading_rad', float('nan'))):.1f}° off", fontsize=9)
+
+    def errors(prefix: str) -> str:
+        return (f"{m.get(prefix + '_path_rms_m', float('nan')) * 1e3:.0f} mm RMS, ends "
+                f"{m.get(prefix + '_end_position_m', float('nan')) * 1e3:.0f} mm and "
+                f"{np.degrees(m.get(prefix + '_end_heading_rad', float('nan'))):.1f}° off")
+
+    ax.set_title(f"{title}: {status}; walked path from the commands as sent: {errors('command')};\n"
+                 f"as stepped (each from its touchdown): {errors('stepped')}", fontsize=8.5)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
+    ax.set_xlabel("\n".join(["x [m]", *lines]), fontsize=8)
     ax.set_ylabel("y [m]")
     ax.grid(True, lw=0.3)
 
