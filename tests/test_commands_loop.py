@@ -47,6 +47,11 @@ def short_run(request, tmp_path_factory):
     return request.param, *_short_run(tmp_path_factory, request.param)
 
 
+@pytest.fixture(scope="module")
+def talos_run(tmp_path_factory):
+    return "talos", *_short_run(tmp_path_factory, "talos")
+
+
 def _mirror(fs: dict, lateral: dict) -> np.ndarray:
     """The path point of a footstep: its sole moved across by minus its standing lateral offset."""
     yaw = fs["yaw"]
@@ -120,15 +125,16 @@ def test_the_record_lists_every_change_in_validation_json(short_run):
     assert ch["stance"]["step"] == 1 and ch["effect_t_s"] is not None
 
 
-def test_the_recording_shows_the_command_and_the_replanned_footsteps(short_run, tmp_path):
-    """walk.rrd of the replay: the command arrow at the base from the start of walking, the
-    commanded footsteps from the touchdown of each change, the replanned ones from each replan."""
+def test_the_recording_shows_the_command_and_the_replanned_footsteps(talos_run, tmp_path):
+    """walk.rrd of the replay (Talos's: the drawing is the robots' same code): the command arrow at
+    the base from the start of walking, the commanded footsteps from the touchdown of each change,
+    the replanned ones from each replan."""
     from test_viz import _read_rrd
 
     from walkgen.viz.commands import ARROW_PERIOD
     from walkgen.viz.recording import record_plan
 
-    _, plan, result, out = short_run
+    _, plan, result, out = talos_run
     _, times = _read_rrd(record_plan(out / "plan.csv", out, tmp_path / "walk.rrd"))
     changes = np.round(np.array([c["t_s"] for c in result.command_changes]) * 1e9).astype(np.int64)
     assert np.array_equal(times["/world/commanded/footsteps"], changes)
@@ -138,13 +144,13 @@ def test_the_recording_shows_the_command_and_the_replanned_footsteps(short_run, 
     assert times["/world/replans/footsteps"] is not None
 
 
-def test_the_paths_figure_draws_commanded_against_walked(short_run, tmp_path):
+def test_the_paths_figure_draws_commanded_against_walked(talos_run, tmp_path):
     from walkgen.models.registry import load_robot
     from walkgen.planner.plan import read_plan_csv
     from walkgen.viz.commands import paths_figure
     from walkgen.viz.trace import read_validation
 
-    robot_name, _, _, out = short_run
+    robot_name, _, _, out = talos_run
     table = read_plan_csv(out / "plan.csv")
     path = paths_figure([(robot_name, table, read_validation(out, table.sha256), load_robot(robot_name))],
                         tmp_path / "paths.png")
@@ -153,8 +159,8 @@ def test_the_paths_figure_draws_commanded_against_walked(short_run, tmp_path):
 
 # ---------------------------------------------------------------------- refused
 @pytest.fixture(scope="module")
-def talos_short(tmp_path_factory):
-    plan, _, out = _short_run(tmp_path_factory, "talos")
+def talos_short(talos_run):
+    _, plan, _, out = talos_run
     return plan, out
 
 
