@@ -123,6 +123,15 @@ def test_the_record_lists_every_change_in_validation_json(short_run):
     assert [(fs["step"], fs["x"], fs["y"]) for fs in ch["footsteps_before"]] == \
         [(fs["step"], fs["x"], fs["y"]) for fs in landing]
     assert ch["stance"]["step"] == 1 and ch["effect_t_s"] is not None
+    import io
+    import re
+
+    from walkgen.validation import print_validation_table
+
+    text = io.StringIO()
+    print_validation_table(result, file=text)
+    assert re.search(r"command changes +1 \(1 replanned\); the walk ends [0-9.]+ mm from where the stepped",
+                     text.getvalue())
 
 
 def test_the_recording_shows_the_command_and_the_replanned_footsteps(talos_run, tmp_path):

@@ -292,6 +292,12 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
         ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
+    if result.command_changes is not None:  # a walk on command (walkgen.validation.commanded)
+        done = sum(c["outcome"] == "replanned" for c in result.command_changes)
+        rows.append(("command changes", f"{len(result.command_changes)} ({done} replanned)"
+                     + ("" if "stepped_end_position_m" not in m else
+                        f"; the walk ends {mm(m['stepped_end_position_m'])} from where the stepped commands lead, "
+                        f"{mm(m['command_end_position_m'])} from the commands as sent")))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}", file=file)
