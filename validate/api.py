@@ -57,6 +57,11 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
     opts = options.resolved(rr.robot)
+    commands = None
+    if opts.commands is not None:  # checked before any model is built or replay run
+        from walkgen.validation.commanded import CommandSource
+
+        commands = CommandSource.of(opts.commands, table, rr.robot)
     h = table.dt
     substeps = int(np.ceil(h / opts.timestep - 1e-9))
     start = time.perf_counter()
@@ -79,8 +84,13 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
 
         from walkgen.validation.replanning import ReplanningControl
 
-        controller = ReplanningControl(table, copy.deepcopy(model), budget=opts.replan_budget,
-                                       state_source=opts.replan_state)
+        kwargs = {"budget": opts.replan_budget, "state_source": opts.replan_state}
+        if commands is not None:
+            from walkgen.validation.commanded import CommandedReplanning
+
+            controller = CommandedReplanning(table, copy.deepcopy(model), commands, **kwargs)
+        else:
+            controller = ReplanningControl(table, copy.deepcopy(model), **kwargs)
     apply_to_model(model, perturbations, rr)
     gains = f"kp {opts.kp:g}, kd {opts.kd:g}" if opts.kp is not None and opts.kd is not None \
         else "per-joint gains"
@@ -91,13 +101,18 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
              f"{', replanning' if opts.replan else ''} ...")
     sim = simulate(ref, model, opts, progress, perturbations=perturbations, meta=table.meta, seed=seed,
                    controller=controller)
-    metrics = compute_metrics(ref, sim, saturation)
+    # commands in the loop change the walk on purpose: it is judged against the plans it tracked
+    tracked = controller.ref if opts.commands is not None else ref
+    metrics = compute_metrics(tracked, sim, saturation)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)
     if perturbations:
         options_out["perturbations"] = [p.to_dict() for p in perturbations]
         options_out["seed"] = int(seed)
+    if opts.commands is not None:  # the schedule in force (its duration resolved) and the walked path against it
+        options_out["commands"] = {**opts.commands, **controller.source.schedule.to_dict()}
+        metrics.update(controller.source.path_metrics(sim, rr.coordinate_names, controller.command_changes()))
     options_out["effort_limits_Nm"] = saturation  # the actuators that saturated at these [N m]
     options_out["gains"] = {j: {"kp": float(p), "kd": float(d)} for j, p, d in zip(sim.actuated, sim.kp, sim.kd)}
     return ValidationResult(
@@ -111,7 +126,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
               "samples": int(table.t.size), "sample_period_s": h,
               "duration_s": float(table.t[-1] - table.t[0])},
         torque_groups=dict(rr.torque_groups),
-        replans=None if controller is None else controller.replans())
+        replans=None if controller is None else controller.replans(),
+        command_changes=getattr(controller, "command_changes", lambda: None)())
 
 
 def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:
