@@ -95,18 +95,34 @@ class BatchKinematics:
                 R[j] = Rp @ (PR @ quaternion_matrix(q[:, iq + 3:iq + 7]))
                 p[j] = pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0]
             if jacobians:
-                Rj, pj = R[j], p[j]
-                if kind in ("revolute", "revolute_unbounded"):
-                    w = Rj[..., self._aligned[j][0]] if j in self._aligned else Rj @ axis
-                    Jt[iv, 3:] = w.T
-                    Jt[iv, :3] = cross(pj, w).T
-                elif kind == "prismatic":
-                    Jt[iv, :3] = (Rj @ axis).T
-                else:
-                    for i in range(3):
-                        Jt[iv + i, :3] = Jt[iv + 3 + i, 3:] = Rj[:, :, i].T
-                        Jt[iv + 3 + i, :3] = cross(pj, Rj[:, :, i]).T
+                self._jacobian_columns(Jt, j, kind, axis, iv, R[j], p[j])
         return np.swapaxes(Hj, 0, 1), (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
+
+    def jacobians(self, H: np.ndarray) -> np.ndarray:
+        """J (T, 6, nv) from placements H (T, njoints, 4, 4) of ``kin(q, False)``: the same numbers as
+        ``kin(q, True)``'s J, without the placements again (a sweep that turns out to need them)."""
+        if not self.vectorised:
+            raise NotImplementedError("joint Jacobians from placements need the vectorised joint types")
+        T = H.shape[0]
+        Jt = np.zeros((self.model.nv, 6, T))
+        R, p = H[..., :3, :3], H[..., :3, 3]
+        for j, _, _, kind, axis, _, iv in self.joints:
+            self._jacobian_columns(Jt, j, kind, axis, iv, R[:, j], p[:, j])
+        return np.ascontiguousarray(Jt.transpose(2, 1, 0))
+
+    def _jacobian_columns(self, Jt: np.ndarray, j: int, kind: str, axis, iv: int, Rj: np.ndarray,
+                          pj: np.ndarray) -> None:
+        """Joint j's columns of J (column-major Jt (nv, 6, T)) from its placements Rj (T, 3, 3), pj (T, 3)."""
+        if kind in ("revolute", "revolute_unbounded"):
+            w = Rj[..., self._aligned[j][0]] if j in self._aligned else Rj @ axis
+            Jt[iv, 3:] = w.T
+            Jt[iv, :3] = cross(pj, w).T
+        elif kind == "prismatic":
+            Jt[iv, :3] = (Rj @ axis).T
+        else:
+            for i in range(3):
+                Jt[iv + i, :3] = Jt[iv + 3 + i, 3:] = Rj[:, :, i].T
+                Jt[iv + 3 + i, :3] = cross(pj, Rj[:, :, i]).T
 
     def integrate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``pin.integrate(model, q_k, v_k)`` at every row of q (T, nq), v (T, nv) at once.
