@@ -64,7 +64,6 @@ class BvpReport:
     jacobians: int = 0  #: Newton matrices formed
     zmp_jacobians: int = 0  #: ZMP Jacobians G computed (the last step may reuse the previous one)
     sweeps: int = 0  #: Pinocchio sweeps over all nodes (one per iteration, more if the line search cuts)
-    chord_steps: int = 0  #: steps on a kept Newton matrix (``chord``), counted in ``iterations`` too
     seconds: float = 0.0
 
     @property
@@ -88,7 +87,7 @@ class Nodes:
     G: np.ndarray | None = None  #: (T, 3, n_i, nv) ∂(ZMP_k)/∂q_{k+s-1}, s = 0, 1, 2
     zmp: np.ndarray | None = None  #: (T, 2) the ZMP of the sampled motion [m]
     terms: tuple | None = None  #: the ZMP's intermediate terms, for G
-    H: np.ndarray | None = None  #: (T, njoints, 4, 4) joint placements, for Jacobians added later
+    H: np.ndarray | None = None  #: (T, njoints, 4, 4) joint placements of a sweep without Jacobians
 
     def merit(self) -> float:
         return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
@@ -99,8 +98,7 @@ class BvpSolver:
 
     def __init__(self, dae: DaeSystem, t: np.ndarray, *, tol: float = 1e-10, constraint_tol: float = 1e-13,
                  max_iter: int = 40, start_tol: float = 1e-5, stride: int = 4, top_stride: int = 64,
-                 progress: Callable[[str], None] | None = None, precheck: Callable[[Nodes], None] | None = None,
-                 chord: bool = False):
+                 progress: Callable[[str], None] | None = None, precheck: Callable[[Nodes], None] | None = None):
         self.dae = dae
         self.t = t
         self.h = float(t[1] - t[0])
@@ -112,10 +110,6 @@ class BvpSolver:
         self.top_stride = top_stride  #: nodes between those solved one by one
         self.progress = progress or (lambda msg: None)
         self.precheck = precheck  #: called with the initial guess's nodes, before any Newton step
-        #: simplified Newton: steps on the last Newton matrix while it contracts the error by
-        #: :attr:`CHORD_RATIO` a step (:meth:`solve`); off for plans from rest (measured slower there)
-        self.chord = chord
-        self._linear = None  #: the kept Newton matrix (:meth:`chord_step`), set by :meth:`newton_step`
         self.ref, self.zmp_ref = dae.references(t)
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
@@ -214,14 +208,15 @@ class BvpSolver:
 
     def add_jacobians(self, nodes: Nodes) -> None:
         """[Φ_q; S] and the joint Jacobians at ``nodes`` swept without them: the same numbers as a
-        sweep with them, from the placements kept (:meth:`BatchKinematics.jacobians`)."""
+        sweep with them, from the placements kept (:meth:`BatchKinematics.jacobians`), without the
+        placements, the body poses and the ZMP again."""
         if nodes.H is None or not self.kinematics.vectorised:
             fresh = self.sweep(nodes.q, jacobians=True)
             nodes.M, nodes.J = fresh.M, fresh.J
             return
         J = self.kinematics.jacobians(nodes.H)
         _, _, Phi_q, S = self.dae.constraints.evaluate(nodes.q, nodes.H, self.ref.pos, J, self.t)
-        nodes.M, nodes.J = np.concatenate([Phi_q, S], axis=1), J
+        nodes.M, nodes.J, nodes.H = np.concatenate([Phi_q, S], axis=1), J, None
 
     def zmp_jacobian(self, nodes: Nodes) -> np.ndarray:
         """G (T, 3, n_i, nv) = ∂(ZMP_k)/∂q_{k+s-1} at ``nodes`` (a sweep with ``jacobians``)."""
@@ -273,20 +268,6 @@ class BvpSolver:
 
         rhs = -nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
         dchi = lu.solve(rhs.ravel()).reshape(T, ni)
-        if self.chord:
-            self._linear = (nodes.M, Nk, G, idx, lu)
-        return a + (Nk @ dchi[:, :, None])[..., 0]
-
-    def chord_step(self, nodes: Nodes) -> np.ndarray:
-        """The Newton step (T, nv) at ``nodes`` with the Newton matrix of an earlier point (the last
-        :meth:`newton_step`'s: its [Φ_q; S], N_k, G and factorisation), on this point's residuals."""
-        M, Nk, G, idx, lu = self._linear
-        T, m = len(self.t), self.dae.constraints.m
-        rhs = np.zeros((T, self.dae.model.nv, 1))
-        rhs[:, :m, 0] = -nodes.phi
-        a = self.blocks.solve(M, rhs)[:, :, 0]
-        f = -nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
-        dchi = lu.solve(f.ravel()).reshape(T, self.n_i)
         return a + (Nk @ dchi[:, :, None])[..., 0]
 
     def trial(self, nodes: Nodes, dq: np.ndarray, alpha: float, jacobians: bool) -> Nodes:
@@ -294,21 +275,7 @@ class BvpSolver:
         (a subclass with unknowns besides q, :mod:`walkgen.planner.replan`, moves those too)."""
         return self.sweep(self.kinematics.integrate(nodes.q, alpha * dq), jacobians=jacobians)
 
-    def reject_trial(self) -> None:
-        """Undo what :meth:`trial` moved besides q (nothing here; a subclass's other unknowns)."""
-
     # ------------------------------------------------------------------ Newton
-    #: a chord step follows a step that cut the ZMP error (and the constraints', unless converged)
-    #: at least this much: a chord step contracts about as the step before it did
-    CHORD_RATIO = 0.1
-
-    def _contracts(self, before: Nodes, after: Nodes) -> tuple[bool, bool]:
-        """Whether the step from ``before`` to ``after`` cut the ZMP error by :attr:`CHORD_RATIO`, and
-        the constraints' too (or they are within tolerance)."""
-        e0, e1 = np.max(np.abs(before.zmp_error)), np.max(np.abs(after.zmp_error))
-        c0, c1 = np.max(np.abs(before.phi)), np.max(np.abs(after.phi))
-        return bool(e1 <= self.CHORD_RATIO * e0), bool(c1 <= self.constraint_tol or c1 <= self.CHORD_RATIO * c0)
-
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
         """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
@@ -317,13 +284,12 @@ class BvpSolver:
             q0, known = self.start(chi0)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
-        # the start's last kinematics, not again; without them, the Jacobians only when a step needs them
-        nodes = self.sweep(q0, jacobians=known is not None or not self.chord, known=known)
+        nodes = self.sweep(q0, jacobians=True, known=known)  # the start's last kinematics, not again
         del known  # (memory: the start's kinematics and constraint Jacobians)
         report.sweeps += 1
         if self.precheck is not None:
             self.precheck(nodes)
-        err, worst, fresh_G, chord = np.inf, 0, None, False
+        err, worst, fresh_G = np.inf, 0, None
         for it in range(self.max_iter + 1):
             err = float(np.max(np.abs(nodes.zmp_error)))
             err_phi = float(np.max(np.abs(nodes.phi)))
@@ -338,23 +304,9 @@ class BvpSolver:
                 return nodes, report
             if it == self.max_iter:
                 break
-            h = report.residual_history, report.constraint_history
-            if chord:  # the kept Newton matrix contracted the last step's error enough: again
-                dq = self.chord_step(nodes)
-                trial = self.trial(nodes, dq, 1.0, jacobians=False)
-                report.sweeps += 1
-                # Accepted if it contracts the error as a chord step should, else a Newton step from here
-                if np.isfinite(trial.merit()) and trial.merit() <= (1 - 1e-4) * nodes.merit():
-                    report.chord_steps += 1
-                    report.step_history.append(1.0)
-                    chord, fresh_G = all(self._contracts(nodes, trial)), None
-                    nodes = trial
-                    continue
-                self.reject_trial()
-            chord = False
-            if nodes.M is None:  # swept without Jacobians (a chord step, or a trial predicted to converge)
+            if nodes.M is None:  # the last trial was predicted to converge and did not: its Jacobians now
                 self.add_jacobians(nodes)
-                report.sweeps += 1
+            h = report.residual_history, report.constraint_history
             # Newton converges quadratically, e' ≈ (e / e_prev²) e². A step with the previous point's
             # ZMP Jacobian G instead (Φ's rows and the elimination still exact) converges about as
             # e' ≈ (e / e_prev) e: if that predicts convergence with a 10× margin, G is kept (G is
@@ -380,7 +332,7 @@ class BvpSolver:
                 ((h[0][-1], h[0][-2], self.tol, 1 if stale else 2), (h[1][-1], h[1][-2], self.constraint_tol, 2)))
             alpha, accepted, full_step_chi = 1.0, False, None
             while alpha >= 1.0 / 1024:
-                trial = self.trial(nodes, dq, alpha, jacobians=not (self.chord or (final and alpha == 1.0)))
+                trial = self.trial(nodes, dq, alpha, jacobians=not (final and alpha == 1.0))
                 report.sweeps += 1
                 tm = trial.merit()
                 if full_step_chi is None:
@@ -395,7 +347,6 @@ class BvpSolver:
                     f"at t = {self.t[worst]:.3f} s", it, err,
                     reach=None if full_step_chi is None else self.out_of_reach(full_step_chi))
             report.step_history.append(alpha)
-            chord = self.chord and alpha == 1.0 and all(self._contracts(nodes, trial))
             nodes = trial
         raise ConvergenceError(
             f"bvp: no convergence in {self.max_iter} Newton iterations: max ZMP error {err:.3e} m at "

@@ -72,9 +72,9 @@ CAPTURE_ROUNDS = 3
 PENDULUM_LOOKBACK = 3.0
 #: [m, rad] tolerance of the warm start's projection onto the constraints. A node off by δ moves
 #: the ZMP of the sampled motion by about δ z / (g h²) (3700 δ on Talos at h = 5 ms): the plans
-#: from rest's 1e-5 put 3 cm of noise into the first ZMP error, and Newton then took as many steps
-#: as from a cold start. 1e-7 keeps it below 0.4 mm, usually at no extra projection step (Newton
-#: on the projection converges quadratically: 1e-4 -> 5e-8 -> 1e-14).
+#: from rest's 1e-5 let up to 4 cm of that noise into the first ZMP error, and a pushed state's
+#: replan took 3 Newton steps instead of 2. 1e-7 keeps it below 0.4 mm, mostly at no extra
+#: projection step (Newton on the projection converges quadratically: 1e-4 -> 5e-8 -> 1e-14).
 WARM_START_TOL = 1e-7
 
 
@@ -393,9 +393,6 @@ class JunctionSolver(BvpSolver):
         self.bump = self._from_bump + alpha * self._dbump
         return super().trial(nodes, dq, alpha, jacobians)
 
-    def reject_trial(self) -> None:
-        self.bump = self._from_bump.copy()
-
     # ------------------------------------------------------------------ start
     def start(self, chi: np.ndarray) -> tuple[np.ndarray, None]:
         """The warm start (:meth:`_warm`), else (or if it fails) the cold start of
@@ -509,27 +506,6 @@ class JunctionSolver(BvpSolver):
         y0, Yc = Y[:, 0], Y[:, 1:]
         S = d - r @ Yc
         dbump = np.linalg.solve(S, rhs_all[:ni] - r @ y0)
-        dchi = (y0 - Yc @ dbump).reshape(T - 2, ni)
-        dq = np.zeros((T, nv))
-        dq[2:] = a[2:] + (Nk[2:] @ dchi[:, :, None])[..., 0]
-        self._from_bump, self._dbump = self.bump.copy(), dbump
-        if self.chord:
-            self._linear = (nodes.M[2:], Nk, Jg, G, idx, lu, Yc, S, r)
-        return dq
-
-    def chord_step(self, nodes: Nodes) -> np.ndarray:
-        """The step of :meth:`newton_step` at ``nodes`` on the kept Newton matrix of an earlier point
-        (its [Φ_q; S], N_k, ghost Jacobian, G, factorisation and Schur complement), this point's residuals."""
-        M, Nk, Jg, G, idx, lu, Yc, S, r = self._linear
-        T, ni, m, nv = len(self.t), self.n_i, self.dae.constraints.m, self.dae.model.nv
-        rhs = np.zeros((T - 2, nv, 1))
-        rhs[:, :m, 0] = -nodes.phi[2:]
-        a = np.zeros((T, nv))
-        a[2:] = self.blocks.solve(M, rhs)[:, :, 0]
-        a[0] = Jg @ a[2]
-        f = (-nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx]))[1:].ravel()
-        y0 = lu.solve(f[ni:])
-        dbump = np.linalg.solve(S, f[:ni] - r @ y0)
         dchi = (y0 - Yc @ dbump).reshape(T - 2, ni)
         dq = np.zeros((T, nv))
         dq[2:] = a[2:] + (Nk[2:] @ dchi[:, :, None])[..., 0]
@@ -861,7 +837,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         solver = JunctionSolver(dae, t_grid, state, basis,
                                 lambda d=dae, tf=full_t: _pendulum_guess(d, tf, node, state),
                                 warm=warm, zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
-                                progress=progress, chord=True,
+                                progress=progress,
                                 previous=source.q[k_old - 1] if hold_previous else None)
         try:
             nodes, report = solver.solve(np.zeros((len(t_grid), dae.n_i)))
@@ -904,9 +880,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "state_constraint_residual": float(np.max(np.abs(_state_phi(dae, state, t_j)))),
     }
     solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
-                   "residual_history_m": report.residual_history,
-                   "constraint_history": report.constraint_history, "chord_steps": report.chord_steps,
-                   "line_search_steps": report.step_history,
+                   "residual_history_m": report.residual_history, "line_search_steps": report.step_history,
                    "tolerance_m": zmp_tol, "tolerance_requested_m": tol, "constraint_tolerance": constraint_tol,
                    "nodes": int(len(t_grid) - 1),
                    "zmp_definition": "sampled motion, central differences (walkgen.planner.discrete); the first "

@@ -1,7 +1,8 @@
 #!/usr/bin/env python
-"""Benchmark (not a test): replanning time, cold and warm, at several times of a walk.
+"""Benchmark (not a test): replanning time, cold and warm, at several times of a walk, against issue 21's aims.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_replan.py [--repeat 3] [--robots NAMES] [-o DIR]
+        [--baseline OLD.json]
 
 For each robot's default walk (the paper biped's 4 steps, Talos's 6) and each junction time
 (standing, mid single support, the touchdown that starts a double support, mid double support),
@@ -13,11 +14,19 @@ making the whole joint trajectory of:
 * ``full warm, pushed``: the rest of the walk from the state pushed by 0.1 m/s forward,
   Newton from the plan;
 * ``horizon N cold`` / ``horizon N warm``: the next N footsteps then rest (N = 2, 3), from the
-  plan's own state, Newton from the pendulum / from the full plan;
+  plan's own state, Newton from the pendulum / from the full plan (which walks on where the
+  horizon stops: a changed motion);
 * ``horizon 2 warm, settle 0.5 s``: the same standing 0.5 s at the end instead of the walk's
   ``stand_after`` (the part of a horizon the next replan replaces anyway);
-* ``horizon 2 warm, chained``: the same from the horizon-2 plan made at the previous junction
-  time (what a loop replanning at every touchdown does).
+* ``horizon N warm, chained``: the same from the horizon-N plan made at the previous junction
+  time (what a loop replanning at every touchdown does: at a touchdown the horizon takes one
+  more footstep, between touchdowns it is the plan's own motion).
+
+The aims (issue 21: Talos 100 ms, the paper biped 30 ms, on one core) apply to the warm receding
+horizons; each row says whether it is met, and the summary splits them into replans of the plan's
+own motion (no Newton step needed) and replans whose motion changes (a new footstep in the
+horizon, a push). ``--baseline`` takes an earlier run's ``bench_replan.json`` (e.g. of the main
+branch, run just before in the same conditions) and prints its CPU time beside each row.
 
 Prints a table and writes ``bench_replan.json`` with the load average before and after (the
 machine may be shared: say so when quoting the numbers).
@@ -26,6 +35,7 @@ machine may be shared: say so when quoting the numbers).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -42,6 +52,7 @@ from walkgen.planner.plan import library_versions  # noqa: E402
 from walkgen.planner.replan import pushed_state, replan_walk  # noqa: E402
 
 AIMS_MS = {"paper_biped": 30.0, "talos": 100.0}  #: issue 21's aims for a replan, one core
+MOONSHOTS_MS = {"paper_biped": 10.0, "talos": 20.0}  #: and its moonshots
 
 
 def junction_times(plan) -> dict:
@@ -70,20 +81,50 @@ def timed(repeat: int, call):
     return out, best, wall
 
 
+def load_baseline(path: str | None) -> dict:
+    if not path:
+        return {}
+    rows = json.loads(Path(path).read_text())["results"]
+    return {(r["robot"], r["phase"], r["case"]): r for r in rows}
+
+
+def summary(rows: list) -> dict:
+    """Per robot: the slowest warm receding horizon of the plan's own motion and of a changed one, against the aims."""
+    out = {}
+    for robot in dict.fromkeys(r["robot"] for r in rows):
+        mine = [r for r in rows if r["robot"] == robot and r["aim_ms"] is not None]
+        entry = {"aim_ms": AIMS_MS.get(robot), "moonshot_ms": MOONSHOTS_MS.get(robot)}
+        for kind, pick in (("own motion", lambda r: r["newton_iterations"] == 0),
+                           ("changed motion", lambda r: r["newton_iterations"] > 0)):
+            sel = [r for r in mine if pick(r)]
+            if not sel:
+                continue
+            cpu = [r["cpu_time_ms"] for r in sel]
+            entry[kind] = {"cases": len(sel), "cpu_ms_min": min(cpu), "cpu_ms_max": max(cpu),
+                           "met": sum(r["aim_met"] for r in sel),
+                           "moonshot_met": sum(r["cpu_time_ms"] <= entry["moonshot_ms"] for r in sel),
+                           "nodes": [min(r["nodes"] for r in sel), max(r["nodes"] for r in sel)],
+                           "newton_matrices": sorted({r["newton_matrices"] for r in sel})}
+        out[robot] = entry
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--robots", default="paper_biped,talos")
+    parser.add_argument("--baseline", help="an earlier run's bench_replan.json, printed beside (CPU time)")
     parser.add_argument("-o", "--output", default="bench_out")
     args = parser.parse_args()
+    baseline = load_baseline(args.baseline)
     load_before = os.getloadavg()
     print(f"load average {' '.join(f'{x:.2f}' for x in load_before)} (the machine may be shared)")
-    print(f"{'robot':12} {'t [s]':>6} {'phase':15} {'case':30} {'nodes':>6} {'newton':>6} {'CPU [ms]':>9} "
-          f"{'wall [ms]':>9} {'aim':>5}")
+    print(f"{'robot':12} {'t [s]':>6} {'phase':15} {'case':30} {'nodes':>6} {'steps':>5} {'mat':>4} {'CPU [ms]':>9} "
+          f"{'wall [ms]':>9} {'aim':>5} {'met':>4}" + (f" {'old CPU':>8} {'old/new':>7}" if baseline else ""))
     rows = []
     for robot in args.robots.split(","):
         plan = plan_walk(WalkDescription.for_robot(robot), "bvp")
-        chained = None
+        chained = {2: None, 3: None}
         for phase, t in junction_times(plan).items():
             push = pushed_state(plan, t, [0.1] + [0.0] * (1 - plan.planar))
             cases = [
@@ -94,8 +135,9 @@ def main() -> int:
                 ("horizon 3 warm", dict(horizon=3)),
                 ("horizon 2 warm, settle 0.5 s", dict(horizon=2, settle=0.5)),
             ]
-            if chained is not None:
-                cases.append(("horizon 2 warm, chained", dict(horizon=2, source=chained)))
+            for n, source in chained.items():
+                if source is not None:
+                    cases.append((f"horizon {n} warm, chained", dict(horizon=n, source=source)))
             for case, kw in cases:
                 source = kw.pop("source", plan)
                 new, cpu, wall = timed(args.repeat, lambda s=source, k=kw, tt=t: replan_walk(s, tt, **k))
@@ -103,19 +145,42 @@ def main() -> int:
                 n = 1 if new.planar else 2
                 aim = AIMS_MS.get(robot) if case.startswith("horizon") and "warm" in case else None
                 row = {"robot": robot, "t_s": t, "phase": phase, "case": case, "nodes": len(new.t),
-                       "newton_iterations": solver["newton_iterations"], "start": record["start"],
+                       "newton_iterations": solver["newton_iterations"],
+                       "newton_matrices": solver["newton_matrices"], "chord_steps": solver.get("chord_steps", 0),
+                       "pendulum_steps": solver.get("pendulum_steps", 0), "start": record["start"],
                        "cpu_time_ms": 1e3 * cpu, "wall_time_ms": 1e3 * wall, "aim_ms": aim,
+                       "aim_met": None if aim is None else bool(1e3 * cpu <= aim),
                        "max_zmp_error_m": float(np.max(np.abs(new.zmp[1:, :n] - new.zmp_ref[1:, :n]))),
                        "zmp_amplitude_m": record["zmp_amplitude_m"]}
+                old = baseline.get((robot, phase, case))
+                if old is not None:
+                    row["baseline_cpu_time_ms"] = old["cpu_time_ms"]
+                    row["baseline_newton_iterations"] = old["newton_iterations"]
                 rows.append(row)
-                print(f"{robot:12} {t:>6.3f} {phase:15} {case:30} {row['nodes']:>6} {row['newton_iterations']:>6} "
-                      f"{row['cpu_time_ms']:>9.0f} {row['wall_time_ms']:>9.0f} {aim or '':>5}", flush=True)
-            chained = replan_walk(plan if chained is None else chained, t, horizon=2)
+                met = "" if aim is None else ("yes" if row["aim_met"] else "no")
+                line = (f"{robot:12} {t:>6.3f} {phase:15} {case:30} {row['nodes']:>6} {row['newton_iterations']:>5} "
+                        f"{row['newton_matrices']:>4} {row['cpu_time_ms']:>9.0f} {row['wall_time_ms']:>9.0f} "
+                        f"{aim or '':>5} {met:>4}")
+                if old is not None:
+                    line += f" {old['cpu_time_ms']:>8.0f} {old['cpu_time_ms'] / row['cpu_time_ms']:>7.2f}"
+                print(line, flush=True)
+            for n in chained:
+                chained[n] = replan_walk(plan if chained[n] is None else chained[n], t, horizon=n)
     load_after = os.getloadavg()
     print(f"load average {' '.join(f'{x:.2f}' for x in load_after)}")
+    table = summary(rows)
+    for robot, entry in table.items():
+        for kind in ("own motion", "changed motion"):
+            if kind in entry:
+                e = entry[kind]
+                print(f"{robot:12} warm horizons, {kind:15}: {e['cpu_ms_min']:.0f}-{e['cpu_ms_max']:.0f} ms CPU "
+                      f"({e['cases']} cases, {e['nodes'][0]}-{e['nodes'][1]} nodes, Newton matrices "
+                      f"{e['newton_matrices']}); aim {entry['aim_ms']:.0f} ms met by {e['met']}/{e['cases']}, "
+                      f"moonshot {entry['moonshot_ms']:.0f} ms by {e['moonshot_met']}/{e['cases']}")
     out = Path(args.output) / "bench_replan.json"
     write_json(out, {"repeat": args.repeat, "clock": "time.process_time (CPU) and time.perf_counter (wall), best of "
-                     "repeat", "aims_ms": AIMS_MS, "results": rows, "versions": library_versions(),
+                     "repeat", "aims_ms": AIMS_MS, "moonshots_ms": MOONSHOTS_MS, "summary": table, "results": rows,
+                     "baseline": args.baseline, "versions": library_versions(),
                      "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                                  "load_average_before": load_before, "load_average_after": load_after,
                                  "shared": "the machine runs other jobs; the load average says how many"},

@@ -78,6 +78,19 @@ def test_warm_replan_of_the_unperturbed_walk_needs_no_newton_step(talos_plan, ta
     assert np.max(np.abs(new.q - plan.q[k:])) <= 1e-12
 
 
+def test_warm_start_error_is_the_push_not_the_projection(talos_plan, talos):
+    """The warm start is projected onto the constraints tightly enough (WARM_START_TOL) that its
+    first ZMP error is the push's (2.6 mm measured), not the projection's sampling noise (37 mm
+    at the plans-from-rest tolerance of 1e-5, which then took 3 Newton steps)."""
+    plan, _ = talos_plan
+    state = pushed_state(plan, TALOS_SS, (0.1, 0.0))
+    new = replan_walk(plan, TALOS_SS, state)
+    check_junction(new, state, talos)
+    solver = new.meta["solver"]
+    assert new.meta["replan"]["start"] == "warm"
+    assert solver["residual_history_m"][0] <= 5e-3 and solver["newton_iterations"] <= 2
+
+
 @pytest.mark.parametrize("push", [(0.1, 0.0), (0.0, 0.1)], ids=["forward", "outward"])
 def test_pushed_talos_is_replanned_exactly_and_brought_to_rest(talos_plan, talos, push):
     """0.1 m/s added to the base in mid single support (the left foot in the air, the robot on its
