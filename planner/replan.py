@@ -436,12 +436,40 @@ class JunctionSolver(BvpSolver):
         off[:2] = False
         nodes = np.flatnonzero(off)
         if nodes.size:
-            start_tol, self.start_tol = self.start_tol, tol
-            try:
-                q[nodes] = self._project(q[nodes], nodes, target)[0]
-            finally:
-                self.start_tol = start_tol
+            q[nodes] = self._project_each(q[nodes], nodes, target, tol)
         return q
+
+    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray, tol: float) -> np.ndarray:
+        """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` from q (len(nodes), nq), each node to ``tol`` and
+        then left alone (:meth:`BvpSolver._project` iterates them all until the last is done): the nodes
+        the earlier plan gives converge in 2-3 steps, the held ones, 7 cm off, in 4-5. Jacobians only
+        of the nodes not done."""
+        dae, c = self.dae, self.dae.constraints
+        q = np.array(q, copy=True)
+        active = np.arange(len(nodes))
+        err = np.zeros(0)
+        for _ in range(dae.max_iter):
+            at = nodes[active]
+            H, _ = self.kinematics(q[active], False)
+            phi, chi_q, _, _ = c.evaluate(q[active], H, self.ref.pos[at], None, self.t[at])
+            F = np.concatenate([phi, chi_q - chi[at]], axis=1)
+            err = np.max(np.abs(F), axis=1)
+            left = err > tol
+            if not left.any():
+                return q
+            active, at, H, F = active[left], at[left], H[left], F[left]
+            J = self.kinematics.jacobians(H)
+            _, _, Phi_q, S = c.evaluate(q[active], H, self.ref.pos[at], J, self.t[at])
+            try:
+                dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+                break
+            q[active] = self.kinematics.integrate(q[active], dq)
+        k = int(nodes[active][int(np.argmax(err[err > tol]))]) if np.any(err > tol) else int(nodes[active][0])
+        cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
+        raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
 
     def omega(self) -> float:
         """[1/s] √(g / z_com) of the state: the pendulum's rate."""
