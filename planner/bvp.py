@@ -184,14 +184,19 @@ class BvpSolver:
         cause = dae.reach_diagnosis(chi[k], ref[k], t[k])
         raise PositionAnalysisError(f"position analysis failed at t = {t[k]:.3f} s: {cause}", cause)
 
-    def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
+    def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None,
+              placements: np.ndarray | None = None) -> Nodes:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
         then Φ, χ, body poses, the ZMP and (``jacobians``) [Φ_q; S] and the joint Jacobians, also for
         all nodes at once. The ZMP's Jacobian G is left to :meth:`zmp_jacobian`: only a point Newton
-        steps from needs it. ``known``: (H, J, Φ, χ, Φ_q, S) at q already (:meth:`start`'s)."""
+        steps from needs it. ``known``: (H, J, Φ, χ, Φ_q, S) at q already (:meth:`start`'s);
+        ``placements``: H at q already (the rest is computed)."""
         c, bodies = self.dae.constraints, self.bodies
         if known is None:
-            H, J = self.kinematics(q, jacobians)
+            if placements is None:
+                H, J = self.kinematics(q, jacobians)
+            else:
+                H, J = placements, self.kinematics.jacobians(placements) if jacobians else None
             phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
         else:
             H, J, phi, chi, Phi_q, S = known
@@ -276,6 +281,10 @@ class BvpSolver:
         return self.sweep(self.kinematics.integrate(nodes.q, alpha * dq), jacobians=jacobians)
 
     # ------------------------------------------------------------------ Newton
+    #: the first sweep without Jacobians (added by :meth:`add_jacobians` if a step needs them): for a
+    #: start that is often the solution already (a replan's warm start: the plan's own motion)
+    lazy_jacobians = False
+
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
         """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
@@ -284,7 +293,9 @@ class BvpSolver:
             q0, known = self.start(chi0)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
-        nodes = self.sweep(q0, jacobians=True, known=known)  # the start's last kinematics, not again
+        # the start's last kinematics, not again; a start likely to be the solution leaves the
+        # Jacobians until a step needs them (:attr:`lazy_jacobians`)
+        nodes = self.sweep(q0, jacobians=known is not None or not self.lazy_jacobians, known=known)
         del known  # (memory: the start's kinematics and constraint Jacobians)
         report.sweeps += 1
         if self.precheck is not None:

@@ -357,6 +357,9 @@ class JunctionSolver(BvpSolver):
         self.bump = np.zeros(self.n_i)  #: [m] α at the point last swept
         self._from_bump, self._dbump = self.bump, np.zeros(self.n_i)
         self.started = "cold"  #: how :meth:`start` found the starting configurations
+        #: the warm start's placements (T, njoints, 4, 4) at its configurations, the ghost's row not
+        #: (the first :meth:`sweep` takes them instead of a kinematics sweep)
+        self._start_placements = None
 
     # ------------------------------------------------------------------ junction
     def ghost(self, q_next: np.ndarray) -> np.ndarray:
@@ -376,13 +379,19 @@ class JunctionSolver(BvpSolver):
         return (pin.dIntegrate(model, q0, w, pin.ArgumentPosition.ARG1)
                 @ pin.dDifference(model, q0, q_next, pin.ArgumentPosition.ARG1))
 
+    lazy_jacobians = True  # a warm start is often the solution (0 Newton steps)
+
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """:meth:`BvpSolver.sweep` with the junction and the ghost put in, the profile's amplitude
-        taken off the ZMP error, and the rows not imposed (the ghost's, the junction's Φ) zeroed."""
+        taken off the ZMP error, and the rows not imposed (the ghost's, the junction's Φ) zeroed.
+        The first sweep after a warm start reuses its placements (only the ghost's computed)."""
         q = np.array(q, copy=True)
         q[1] = self.state.q
         q[0] = self.ghost(q[2])
-        nodes = super().sweep(q, jacobians)
+        placements, self._start_placements = self._start_placements, None
+        if placements is not None:
+            placements[0] = self.kinematics(q[:1], False)[0][0]
+        nodes = super().sweep(q, jacobians, placements=placements)
         nodes.zmp_error = nodes.zmp_error - self.basis[:, None] * self.bump[None, :]
         nodes.zmp_error[0] = 0.0
         nodes.phi = nodes.phi.copy()
@@ -420,6 +429,7 @@ class JunctionSolver(BvpSolver):
         last = int(np.flatnonzero(have)[-1])
         q[~have] = q[last]
         H, _ = self.kinematics(q, False)
+        H = np.ascontiguousarray(H)
         phi, chi_old, _, _ = self.dae.constraints.evaluate(q, H, self.ref.pos, None, self.t)
         c = self.dae.constraints
         c.at(self.state.q)
@@ -436,16 +446,19 @@ class JunctionSolver(BvpSolver):
         off[:2] = False
         nodes = np.flatnonzero(off)
         if nodes.size:
-            q[nodes] = self._project_each(q[nodes], nodes, target, tol)
+            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
+        self._start_placements = H  # at q (the held and projected nodes: the projection's last)
         return q
 
-    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray, tol: float) -> np.ndarray:
+    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray,
+                      tol: float) -> tuple[np.ndarray, np.ndarray]:
         """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` from q (len(nodes), nq), each node to ``tol`` and
         then left alone (:meth:`BvpSolver._project` iterates them all until the last is done): the nodes
         the earlier plan gives converge in 2-3 steps, the held ones, 7 cm off, in 4-5. Jacobians only
-        of the nodes not done."""
+        of the nodes not done. Returns q and the placements (len(nodes), njoints, 4, 4) there."""
         dae, c = self.dae, self.dae.constraints
         q = np.array(q, copy=True)
+        placements = np.empty((len(nodes), dae.model.njoints, 4, 4))
         active = np.arange(len(nodes))
         err = np.zeros(0)
         for _ in range(dae.max_iter):
@@ -455,8 +468,9 @@ class JunctionSolver(BvpSolver):
             F = np.concatenate([phi, chi_q - chi[at]], axis=1)
             err = np.max(np.abs(F), axis=1)
             left = err > tol
+            placements[active[~left]] = H[~left]
             if not left.any():
-                return q
+                return q, placements
             active, at, H, F = active[left], at[left], H[left], F[left]
             J = self.kinematics.jacobians(H)
             _, _, Phi_q, S = c.evaluate(q[active], H, self.ref.pos[at], J, self.t[at])
