@@ -284,6 +284,9 @@ class BvpSolver:
     #: the first sweep without Jacobians (added by :meth:`add_jacobians` if a step needs them): for a
     #: start that is often the solution already (a replan's warm start: the plan's own motion)
     lazy_jacobians = False
+    #: G is kept for a step predicted to converge with this margin (the prediction is rough: up to
+    #: 25× optimistic measured)
+    stale_margin = 10.0
 
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
         """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
@@ -323,7 +326,7 @@ class BvpSolver:
             # e' ≈ (e / e_prev) e: if that predicts convergence with a 10× margin, G is kept (G is
             # most of a sweep's time). Only a G computed at the previous point, once.
             stale = (fresh_G is not None and len(h[0]) > 1
-                     and h[0][-1] * (h[0][-1] / max(h[0][-2], 1e-300)) <= self.tol / 10)
+                     and h[0][-1] * (h[0][-1] / max(h[0][-2], 1e-300)) <= self.tol / self.stale_margin)
             if stale:
                 nodes.G, fresh_G = fresh_G, None
             else:

@@ -380,6 +380,10 @@ class JunctionSolver(BvpSolver):
                 @ pin.dDifference(model, q0, q_next, pin.ArgumentPosition.ARG1))
 
     lazy_jacobians = True  # a warm start is often the solution (0 Newton steps)
+    #: a warm start's second step typically leaves 2e-8 m from 4e-5 m: the stale-G prediction 1.1e-11 m
+    #: missed the plans from rest's 10× margin by a hair, and G kept gives 2.4e-11 m (tolerance 1e-10):
+    #: Talos's warm horizons 1.07-1.12× faster, the rest unchanged (measured, best of 3 interleaved)
+    stale_margin = 3.0
 
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """:meth:`BvpSolver.sweep` with the junction and the ghost put in, the profile's amplitude
