@@ -2,7 +2,7 @@
 """Benchmark (not a test): replanning time, cold and warm, at several times of a walk, against issue 21's aims.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_replan.py [--repeat 3] [--robots NAMES] [-o DIR]
-        [--baseline OLD.json]
+        [--baseline OLD.json | --side-by-side OTHER_CHECKOUT]
 
 For each robot's default walk (the paper biped's 4 steps, Talos's 6) and each junction time
 (standing, mid single support, the touchdown that starts a double support, mid double support),
@@ -28,6 +28,11 @@ own motion (no Newton step needed) and replans whose motion changes (a new foots
 horizon, a push). ``--baseline`` takes an earlier run's ``bench_replan.json`` (e.g. of the main
 branch, run just before in the same conditions) and prints its CPU time beside each row.
 
+``--side-by-side OTHER_CHECKOUT`` (a checkout of another version with its own ``.venv``, e.g. a
+worktree of the main branch) times the same cases in two worker processes, this version's and the
+other's, one case after the other, alternating within each repeat: on a shared machine the load
+then weighs on both alike (``bench_replan_side_by_side.json``).
+
 Prints a table and writes ``bench_replan.json`` with the load average before and after (the
 machine may be shared: say so when quoting the numbers).
 """
@@ -42,7 +47,9 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# ``--root`` (a worker of --side-by-side): import walkgen from that checkout instead of this one
+ROOT = sys.argv[sys.argv.index("--root") + 1] if "--root" in sys.argv else str(Path(__file__).resolve().parents[1])
+sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
@@ -109,13 +116,104 @@ def summary(rows: list) -> dict:
     return out
 
 
+CASES = ("full cold", "full warm, pushed", "horizon 2 cold", "horizon 2 warm", "horizon 3 warm",
+         "horizon 2 warm, settle 0.5 s", "horizon 2 warm, chained", "horizon 3 warm, chained")
+
+
+def worker(robot: str) -> int:
+    """--side-by-side's worker: plans ``robot``'s walk, then times the case named on each stdin line."""
+    plan = plan_walk(WalkDescription.for_robot(robot), "bvp")
+    times = junction_times(plan)
+    chained, last = {}, {2: None, 3: None}
+    for phase, t in times.items():
+        for n in last:
+            chained[n, phase] = last[n]
+            last[n] = replan_walk(plan if last[n] is None else last[n], t, horizon=n)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        phase, case = json.loads(line)
+        t = times[phase]
+        kw = {"full cold": dict(warm_start=False),
+              "full warm, pushed": dict(state=pushed_state(plan, t, [0.1] + [0.0] * (1 - plan.planar))),
+              "horizon 2 cold": dict(horizon=2, warm_start=False), "horizon 2 warm": dict(horizon=2),
+              "horizon 3 warm": dict(horizon=3), "horizon 2 warm, settle 0.5 s": dict(horizon=2, settle=0.5),
+              "horizon 2 warm, chained": dict(horizon=2), "horizon 3 warm, chained": dict(horizon=3)}[case]
+        source = chained[int(case[8]), phase] if "chained" in case else plan
+        if source is None:
+            print("null", flush=True)
+            continue
+        c0 = time.process_time()
+        new = replan_walk(source, t, **kw)
+        print(json.dumps([time.process_time() - c0, new.meta["solver"]["newton_iterations"], len(new.t)]), flush=True)
+    return 0
+
+
+def side_by_side(args) -> int:
+    """This version and the one at ``args.side_by_side``, case by case, alternating (best of --repeat)."""
+    import subprocess
+
+    other = Path(args.side_by_side).resolve()
+    env = dict(os.environ, OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
+    load_before, rows = os.getloadavg(), []
+    print(f"load average {' '.join(f'{x:.2f}' for x in load_before)} (the machine may be shared); "
+          f"'other' is {other}")
+    for robot in args.robots.split(","):
+        cmds = {"this": [sys.executable, __file__, "--worker", robot],
+                "other": [str(other / ".venv" / "bin" / "python"), __file__, "--worker", robot, "--root", str(other)]}
+        procs = {k: subprocess.Popen(c, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+                 for k, c in cmds.items()}
+        for p in procs.values():
+            if p.stdout.readline().strip() != "ready":
+                raise SystemExit(f"a worker for {robot} did not start")
+        for phase in ("standing", "single support", "touchdown", "double support"):
+            for case in CASES:
+                best, info = {"this": float("inf"), "other": float("inf")}, {}
+                for _ in range(args.repeat):
+                    for k, p in procs.items():
+                        p.stdin.write(json.dumps([phase, case]) + "\n")
+                        p.stdin.flush()
+                        info[k] = json.loads(p.stdout.readline())
+                        if info[k] is not None:
+                            best[k] = min(best[k], info[k][0])
+                if info["this"] is None:
+                    continue
+                aim = AIMS_MS.get(robot) if case.startswith("horizon") and "warm" in case else None
+                row = {"robot": robot, "phase": phase, "case": case, "nodes": info["this"][2],
+                       "cpu_time_ms": 1e3 * best["this"], "newton_iterations": info["this"][1],
+                       "other_cpu_time_ms": 1e3 * best["other"], "other_newton_iterations": info["other"][1],
+                       "aim_ms": aim, "aim_met": None if aim is None else bool(1e3 * best["this"] <= aim)}
+                rows.append(row)
+                print(f"{robot:12} {phase:15} {case:30} {row['nodes']:>6} this {row['cpu_time_ms']:>6.0f} ms "
+                      f"({row['newton_iterations']})  other {row['other_cpu_time_ms']:>6.0f} ms "
+                      f"({row['other_newton_iterations']})  other/this {best['other'] / best['this']:.2f}", flush=True)
+        for p in procs.values():
+            p.stdin.close()
+            p.wait()
+    load_after = os.getloadavg()
+    print(f"load average {' '.join(f'{x:.2f}' for x in load_after)}")
+    out = Path(args.output) / "bench_replan_side_by_side.json"
+    write_json(out, {"repeat": args.repeat, "clock": "time.process_time (CPU), best of repeat, alternating",
+                     "other": str(other), "aims_ms": AIMS_MS, "results": rows,
+                     "machine": {"cpu_count": os.cpu_count(), "load_average_before": load_before,
+                                 "load_average_after": load_after}})
+    print(f"wrote {out}")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--robots", default="paper_biped,talos")
     parser.add_argument("--baseline", help="an earlier run's bench_replan.json, printed beside (CPU time)")
+    parser.add_argument("--side-by-side", help="another checkout (with its .venv): time both, alternating")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--root", help=argparse.SUPPRESS)
     parser.add_argument("-o", "--output", default="bench_out")
     args = parser.parse_args()
+    if args.worker:
+        return worker(args.worker)
+    if args.side_by_side:
+        return side_by_side(args)
     baseline = load_baseline(args.baseline)
     load_before = os.getloadavg()
     print(f"load average {' '.join(f'{x:.2f}' for x in load_before)} (the machine may be shared)")
