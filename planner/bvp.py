@@ -87,6 +87,7 @@ class Nodes:
     G: np.ndarray | None = None  #: (T, 3, n_i, nv) ∂(ZMP_k)/∂q_{k+s-1}, s = 0, 1, 2
     zmp: np.ndarray | None = None  #: (T, 2) the ZMP of the sampled motion [m]
     terms: tuple | None = None  #: the ZMP's intermediate terms, for G
+    H: np.ndarray | None = None  #: (T, njoints, 4, 4) joint placements of a sweep without Jacobians
 
     def merit(self) -> float:
         return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
@@ -183,14 +184,19 @@ class BvpSolver:
         cause = dae.reach_diagnosis(chi[k], ref[k], t[k])
         raise PositionAnalysisError(f"position analysis failed at t = {t[k]:.3f} s: {cause}", cause)
 
-    def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
+    def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None,
+              placements: np.ndarray | None = None) -> Nodes:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
         then Φ, χ, body poses, the ZMP and (``jacobians``) [Φ_q; S] and the joint Jacobians, also for
         all nodes at once. The ZMP's Jacobian G is left to :meth:`zmp_jacobian`: only a point Newton
-        steps from needs it. ``known``: (H, J, Φ, χ, Φ_q, S) at q already (:meth:`start`'s)."""
+        steps from needs it. ``known``: (H, J, Φ, χ, Φ_q, S) at q already (:meth:`start`'s);
+        ``placements``: H at q already (the rest is computed)."""
         c, bodies = self.dae.constraints, self.bodies
         if known is None:
-            H, J = self.kinematics(q, jacobians)
+            if placements is None:
+                H, J = self.kinematics(q, jacobians)
+            else:
+                H, J = placements, self.kinematics.jacobians(placements) if jacobians else None
             phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
         else:
             H, J, phi, chi, Phi_q, S = known
@@ -202,7 +208,20 @@ class BvpSolver:
         M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
         nodes = Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J)
         nodes.zmp, nodes.terms = zmp, terms
+        nodes.H = None if jacobians else H  # (memory: kept only for Jacobians added later)
         return nodes
+
+    def add_jacobians(self, nodes: Nodes) -> None:
+        """[Φ_q; S] and the joint Jacobians at ``nodes`` swept without them: the same numbers as a
+        sweep with them, from the placements kept (:meth:`BatchKinematics.jacobians`), without the
+        placements, the body poses and the ZMP again."""
+        if nodes.H is None or not self.kinematics.vectorised:
+            fresh = self.sweep(nodes.q, jacobians=True)
+            nodes.M, nodes.J = fresh.M, fresh.J
+            return
+        J = self.kinematics.jacobians(nodes.H)
+        _, _, Phi_q, S = self.dae.constraints.evaluate(nodes.q, nodes.H, self.ref.pos, J, self.t)
+        nodes.M, nodes.J, nodes.H = np.concatenate([Phi_q, S], axis=1), J, None
 
     def zmp_jacobian(self, nodes: Nodes) -> np.ndarray:
         """G (T, 3, n_i, nv) = ∂(ZMP_k)/∂q_{k+s-1} at ``nodes`` (a sweep with ``jacobians``)."""
@@ -262,6 +281,13 @@ class BvpSolver:
         return self.sweep(self.kinematics.integrate(nodes.q, alpha * dq), jacobians=jacobians)
 
     # ------------------------------------------------------------------ Newton
+    #: the first sweep without Jacobians (added by :meth:`add_jacobians` if a step needs them): for a
+    #: start that is often the solution already (a replan's warm start: the plan's own motion)
+    lazy_jacobians = False
+    #: G is kept for a step predicted to converge with this margin (the prediction is rough: up to
+    #: 25× optimistic measured)
+    stale_margin = 10.0
+
     def solve(self, chi0: np.ndarray) -> tuple[Nodes, BvpReport]:
         """Newton from the configurations at χ = ``chi0`` (T, n_i)."""
         start = time.perf_counter()
@@ -270,7 +296,9 @@ class BvpSolver:
             q0, known = self.start(chi0)
         except PositionAnalysisError as exc:
             raise ConvergenceError(f"bvp: the initial guess is not feasible: {exc}", 0, float("nan")) from None
-        nodes = self.sweep(q0, jacobians=True, known=known)  # the start's last kinematics, not again
+        # the start's last kinematics, not again; a start likely to be the solution leaves the
+        # Jacobians until a step needs them (:attr:`lazy_jacobians`)
+        nodes = self.sweep(q0, jacobians=known is not None or not self.lazy_jacobians, known=known)
         del known  # (memory: the start's kinematics and constraint Jacobians)
         report.sweeps += 1
         if self.precheck is not None:
@@ -290,16 +318,15 @@ class BvpSolver:
                 return nodes, report
             if it == self.max_iter:
                 break
-            if nodes.M is None:  # the last trial was predicted to converge and did not
-                nodes = self.sweep(nodes.q, jacobians=True)
-                report.sweeps += 1
+            if nodes.M is None:  # the last trial was predicted to converge and did not: its Jacobians now
+                self.add_jacobians(nodes)
             h = report.residual_history, report.constraint_history
             # Newton converges quadratically, e' ≈ (e / e_prev²) e². A step with the previous point's
             # ZMP Jacobian G instead (Φ's rows and the elimination still exact) converges about as
             # e' ≈ (e / e_prev) e: if that predicts convergence with a 10× margin, G is kept (G is
             # most of a sweep's time). Only a G computed at the previous point, once.
             stale = (fresh_G is not None and len(h[0]) > 1
-                     and h[0][-1] * (h[0][-1] / max(h[0][-2], 1e-300)) <= self.tol / 10)
+                     and h[0][-1] * (h[0][-1] / max(h[0][-2], 1e-300)) <= self.tol / self.stale_margin)
             if stale:
                 nodes.G, fresh_G = fresh_G, None
             else:

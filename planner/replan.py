@@ -70,6 +70,12 @@ CAPTURE_ROUNDS = 3
 #: junction, not at the walk's start: its cost does not grow with the walk behind the junction, and
 #: the rest it starts from fades as e^{-ω t} (below 1e-4 of the offset after 3 s at ω ≈ 3.5/s).
 PENDULUM_LOOKBACK = 3.0
+#: [m, rad] tolerance of the warm start's projection onto the constraints. A node off by δ moves
+#: the ZMP of the sampled motion by about δ z / (g h²) (3700 δ on Talos at h = 5 ms): the plans
+#: from rest's 1e-5 let up to 4 cm of that noise into the first ZMP error, and a pushed state's
+#: replan took 3 Newton steps instead of 2. 1e-7 keeps it below 0.4 mm, mostly at no extra
+#: projection step (Newton on the projection converges quadratically: 1e-4 -> 5e-8 -> 1e-14).
+WARM_START_TOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -351,6 +357,9 @@ class JunctionSolver(BvpSolver):
         self.bump = np.zeros(self.n_i)  #: [m] α at the point last swept
         self._from_bump, self._dbump = self.bump, np.zeros(self.n_i)
         self.started = "cold"  #: how :meth:`start` found the starting configurations
+        #: the warm start's placements (T, njoints, 4, 4) at its configurations, the ghost's row not
+        #: (the first :meth:`sweep` takes them instead of a kinematics sweep)
+        self._start_placements = None
 
     # ------------------------------------------------------------------ junction
     def ghost(self, q_next: np.ndarray) -> np.ndarray:
@@ -370,13 +379,23 @@ class JunctionSolver(BvpSolver):
         return (pin.dIntegrate(model, q0, w, pin.ArgumentPosition.ARG1)
                 @ pin.dDifference(model, q0, q_next, pin.ArgumentPosition.ARG1))
 
+    lazy_jacobians = True  # a warm start is often the solution (0 Newton steps)
+    #: a warm start's second step typically leaves 2e-8 m from 4e-5 m: the stale-G prediction 1.1e-11 m
+    #: missed the plans from rest's 10× margin by a hair, and G kept gives 2.4e-11 m (tolerance 1e-10):
+    #: Talos's warm horizons 1.07-1.12× faster, the rest unchanged (measured, best of 3 interleaved)
+    stale_margin = 3.0
+
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """:meth:`BvpSolver.sweep` with the junction and the ghost put in, the profile's amplitude
-        taken off the ZMP error, and the rows not imposed (the ghost's, the junction's Φ) zeroed."""
+        taken off the ZMP error, and the rows not imposed (the ghost's, the junction's Φ) zeroed.
+        The first sweep after a warm start reuses its placements (only the ghost's computed)."""
         q = np.array(q, copy=True)
         q[1] = self.state.q
         q[0] = self.ghost(q[2])
-        nodes = super().sweep(q, jacobians)
+        placements, self._start_placements = self._start_placements, None
+        if placements is not None:
+            placements[0] = self.kinematics(q[:1], False)[0][0]
+        nodes = super().sweep(q, jacobians, placements=placements)
         nodes.zmp_error = nodes.zmp_error - self.basis[:, None] * self.bump[None, :]
         nodes.zmp_error[0] = 0.0
         nodes.phi = nodes.phi.copy()
@@ -414,6 +433,7 @@ class JunctionSolver(BvpSolver):
         last = int(np.flatnonzero(have)[-1])
         q[~have] = q[last]
         H, _ = self.kinematics(q, False)
+        H = np.ascontiguousarray(H)
         phi, chi_old, _, _ = self.dae.constraints.evaluate(q, H, self.ref.pos, None, self.t)
         c = self.dae.constraints
         c.at(self.state.q)
@@ -425,12 +445,49 @@ class JunctionSolver(BvpSolver):
         hold = ~warm.given
         hold[:2] = False
         q[hold] = q[int(np.flatnonzero(~hold)[-1])] if hold.any() else q[hold]
-        off = hold | (np.max(np.abs(phi), axis=1) > self.start_tol) | (np.max(np.abs(dchi), axis=1) > self.start_tol)
+        tol = WARM_START_TOL
+        off = hold | (np.max(np.abs(phi), axis=1) > tol) | (np.max(np.abs(dchi), axis=1) > tol)
         off[:2] = False
         nodes = np.flatnonzero(off)
         if nodes.size:
-            q[nodes] = self._project(q[nodes], nodes, target)[0]
+            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
+        self._start_placements = H  # at q (the held and projected nodes: the projection's last)
         return q
+
+    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray,
+                      tol: float) -> tuple[np.ndarray, np.ndarray]:
+        """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` from q (len(nodes), nq), each node to ``tol`` and
+        then left alone (:meth:`BvpSolver._project` iterates them all until the last is done): the nodes
+        the earlier plan gives converge in 2-3 steps, the held ones, 7 cm off, in 4-5. Jacobians only
+        of the nodes not done. Returns q and the placements (len(nodes), njoints, 4, 4) there."""
+        dae, c = self.dae, self.dae.constraints
+        q = np.array(q, copy=True)
+        placements = np.empty((len(nodes), dae.model.njoints, 4, 4))
+        active = np.arange(len(nodes))
+        err = np.zeros(0)
+        for _ in range(dae.max_iter):
+            at = nodes[active]
+            H, _ = self.kinematics(q[active], False)
+            phi, chi_q, _, _ = c.evaluate(q[active], H, self.ref.pos[at], None, self.t[at])
+            F = np.concatenate([phi, chi_q - chi[at]], axis=1)
+            err = np.max(np.abs(F), axis=1)
+            left = err > tol
+            placements[active[~left]] = H[~left]
+            if not left.any():
+                return q, placements
+            active, at, H, F = active[left], at[left], H[left], F[left]
+            J = self.kinematics.jacobians(H)
+            _, _, Phi_q, S = c.evaluate(q[active], H, self.ref.pos[at], J, self.t[at])
+            try:
+                dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+                break
+            q[active] = self.kinematics.integrate(q[active], dq)
+        k = int(nodes[active][int(np.argmax(err[err > tol]))]) if np.any(err > tol) else int(nodes[active][0])
+        cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
+        raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
 
     def omega(self) -> float:
         """[1/s] √(g / z_com) of the state: the pendulum's rate."""
