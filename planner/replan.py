@@ -149,6 +149,8 @@ class PlanSource:
             steps = [dict(fs) for fs in walks[0].footsteps]
             x, y, z, yaw = r["from"]
             steps[r["step"] - 1].update(x=x, y=y, z=z, yaw=yaw)
+            if "single_support_from" in r:  # the swing was retimed too
+                steps[r["step"] - 1]["single_support"] = r["single_support_from"]
             walks.insert(0, walks[0].copy_with(footsteps=tuple(steps)))
         gait = GaitReference(walks[0], robot.foot_lateral, size)
         for walk, r in zip(walks[1:], self.retargets):
@@ -176,40 +178,48 @@ def walk_of_meta(meta: Mapping, source: str) -> WalkDescription:
 
 # ---------------------------------------------------------------------- references
 class RetargetedGait(GaitReference):
-    """The gait of a walk whose swing in progress at ``t_junction`` lands elsewhere than first planned.
+    """The gait of a walk whose swing in progress at ``t_junction`` lands elsewhere, or at another
+    time, than first planned.
 
-    Before the junction the swinging sole follows its old path (``old``'s); from the junction to
-    touch-down the move to the new target is added by a septic smoothstep, whose velocity,
-    acceleration and jerk vanish at both ends, so the swing's references stay C3 at the junction.
-    Every other reference is the new walk's."""
+    Before ``t_junction`` the swinging sole follows its old path (``old``'s); from it to touch-down
+    the move to the new target is added by a septic smoothstep s7, whose velocity, acceleration and
+    jerk vanish at both ends, so the swing's references stay C3 at the junction. A swing that lands
+    at t1' instead of t1 (the capture rule's timing, ``docs/replanning.md``) runs the rest of its old
+    path on the warped clock τ(t) = t + (t1 - t1') s7((t - t_j) / (t1' - t_j)): τ(t_j) = t_j and
+    τ(t1') = t1, with dτ/dt = 1 and its first two derivatives 0 at both ends, so the path stays C3 at
+    the junction and touches down as the old one did. Every other reference is the new walk's."""
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, old: GaitReference,
                  t_junction: float, step: int):
         super().__init__(walk, foot_lateral, sole_size)
         self.old, self.t_junction = old, t_junction
-        self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw))
+        self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw), old touch-down t1 [s])
         phase = next(p for p in self.phases if p.kind == "single" and p.step == step)
         before = next(p for p in old.phases if p.kind == "single" and p.step == step)
         delta = phase.swing_to - before.swing_to
+        retimed = abs(phase.t1 - before.t1) > 1e-9
         bent = getattr(old, "retarget", None)  # the old swing already bent at an earlier junction: it keeps
-        if np.any(delta) or (bent is not None and bent[1].step == step):  # its path, moved by delta (maybe 0)
-            self.retarget = (phase.swing, phase, delta)
+        if np.any(delta) or retimed or (bent is not None and bent[1].step == step):  # its path, moved (maybe 0)
+            self.retarget = (phase.swing, phase, delta, before.t1)
 
     def _foot(self, side: str, t: np.ndarray) -> Trajectory:
         out = super()._foot(side, t)
         if self.retarget is None or side != self.retarget[0]:
             return out
-        _, ph, delta = self.retarget
+        _, ph, delta, t1_old = self.retarget
         t = np.atleast_1d(np.asarray(t, dtype=float))
         inside = (t > ph.t0) & (t < ph.t1)
         if not inside.any():
             return out
-        old = self.old._foot(side, t[inside])
         span = ph.t1 - self.t_junction
         s, ds, dds = smoothstep7((t[inside] - self.t_junction) / span)
+        shift = t1_old - ph.t1  # the warped clock τ = t + shift s7 (0 if the timing stays)
+        tau, dtau, ddtau = t[inside] + shift * s, 1.0 + shift * ds / span, shift * dds / span**2
+        old = self.old._foot(side, tau)
         out.pos[inside] = old.pos + s[:, None] * delta
-        out.vel[inside] = old.vel + (ds / span)[:, None] * delta
-        out.acc[inside] = old.acc + (dds / span**2)[:, None] * delta
+        out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * delta
+        out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
+                           + (dds / span**2)[:, None] * delta)
         return out
 
 
@@ -673,11 +683,120 @@ def capture_step(capture: CaptureModel, basis: np.ndarray, allowed: np.ndarray, 
     return (capture.needed - B_alpha * allowed) / B_step
 
 
+# ---------------------------------------------------------------------- capture: the step's timing
+#: [s] spacing of the touch-down times the timing rule tries for the swing under way
+TIMING_STEP = 0.05
+#: [s] the latest the timing rule may put off a swing's touch-down
+MAX_SWING_DELAY = 0.2
+#: share of each swing-leg joint's velocity limit (the URDF's) a retimed swing may ask for: the
+#: rest is the servos' and the stabilizer's room (a swing that already asks more keeps its timing)
+SWING_SPEED_SHARE = 0.5
+
+
+def swing_times(phase: Phase, t_bend: float, h: float) -> list[float]:
+    """Single-support durations [s] the timing rule tries for the swing under way in ``phase``, by
+    least change: the planned one, then landing :data:`TIMING_STEP` sooner, later, 2 steps sooner,
+    ... (sooner first), no later than :data:`MAX_SWING_DELAY`, and leaving at least :data:`MIN_WINDOW`
+    of swing after ``t_bend`` (when the new plan takes effect). On the sample grid (h)."""
+    nominal = phase.duration
+    out = [nominal]
+    n = 1
+    while True:
+        sooner, later = nominal - n * TIMING_STEP, nominal + n * TIMING_STEP
+        ok_sooner = phase.t0 + sooner - t_bend >= MIN_WINDOW - 1e-9
+        ok_later = n * TIMING_STEP <= MAX_SWING_DELAY + 1e-9
+        if not (ok_sooner or ok_later):
+            return [round(x / h) * h for x in out]
+        out += ([sooner] if ok_sooner else []) + ([later] if ok_later else [])
+        n += 1
+
+
+def leg_velocity_indices(robot: Robot, side: str) -> np.ndarray:
+    """Velocity indices of the 1-dof joints between the ``side`` sole and the free-flyer."""
+    model = robot.model
+    j = model.frames[robot.frame_id(robot.sole_frames[side])].parentJoint
+    out = []
+    while j > 0:
+        joint = model.joints[j]
+        if joint.nv == 1 and joint.idx_v >= 6:
+            out.append(joint.idx_v)
+        j = model.parents[j]
+    return np.array(sorted(out), dtype=int)
+
+
+def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side: str, t0: float, t1: float,
+                      h: float) -> float:
+    """Largest |q̇_i| / q̇max_i over the ``side`` leg's joints that the swing's references ask for
+    between ``t0`` and ``t1`` [s]: q̇ = J_leg⁺ (v_sole - J_base v_base), J the sole's 6-D Jacobian
+    (world-aligned) at the state's configuration, v_sole the reference's (x, y, z) velocity and yaw
+    rate (roll and pitch held), v_base the state's base velocity (the leg's configuration changes
+    little over the rest of a swing; this is the estimate the timing rule uses)."""
+    model = robot.model
+    data = model.createData()
+    pin.computeJointJacobians(model, data, state.q)
+    pin.updateFramePlacements(model, data)
+    J = pin.getFrameJacobian(model, data, robot.frame_id(robot.sole_frames[side]), pin.LOCAL_WORLD_ALIGNED)
+    cols = leg_velocity_indices(robot, side)
+    ts = np.arange(t0, t1 + h / 2, h)
+    f = gait._foot(side, ts)
+    v6 = np.zeros((ts.size, 6))
+    v6[:, :3], v6[:, 5] = f.vel[:, :3], f.vel[:, 3]
+    free = v6 - (J[:, :6] @ state.v[:6])[None, :]
+    qd = np.linalg.lstsq(J[:, cols], free.T, rcond=None)[0]
+    limit = model.velocityLimit[cols]
+    return float(np.max(np.abs(qd) / np.where(limit > 0, limit, np.inf)[:, None]))
+
+
+@dataclass
+class TimingChoice:
+    """The timing rule's answer (:func:`capture_timing`)."""
+
+    result: tuple | None  #: the capture rule's answer at the chosen timing (moved steps, move, walk, frame)
+    refusal: UnreachableStepError | None  #: why the planned timing's step was refused (if none worked)
+    tried: list  #: (single support [s], "ok" | "refused" | "too fast") in the order tried
+
+    def describe(self) -> str:
+        return ", ".join(f"{ss:.2f} s ({why})" for ss, why in self.tried)
+
+
+def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], phase: Phase, t_bend: float,
+                   h: float, robot: Robot, state: RobotState) -> TimingChoice:
+    """The capture rule with the touch-down time of the swing under way (``phase``) as an unknown:
+    the first of :func:`swing_times` (the least change of timing) whose capture step passes the
+    footstep checks (``attempt``: see :func:`replan_walk`), skipping a changed timing whose swing
+    asks more than :data:`SWING_SPEED_SHARE` of a leg joint's velocity limit
+    (:func:`swing_speed_share`) and more than the planned swing does."""
+    tried, refusal = [], None
+    planned_share = None
+    for ss in swing_times(phase, t_bend, h):
+        steps = [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
+        if abs(ss - phase.duration) > 1e-9:
+            gait = build(steps).gait
+            if planned_share is None:
+                planned_share = swing_speed_share(build(ahead).gait, robot, state, phase.swing, t_bend,
+                                                  phase.t1, h)
+            share = swing_speed_share(gait, robot, state, phase.swing, t_bend, phase.t0 + ss, h)
+            if share > max(SWING_SPEED_SHARE, planned_share):
+                tried.append((ss, "too fast"))
+                continue
+        try:
+            result = attempt(steps)
+        except UnreachableStepError as exc:
+            tried.append((ss, "refused"))
+            refusal = refusal or exc
+            continue
+        if result is None:
+            return TimingChoice(None, None, tried)
+        tried.append((ss, "ok"))
+        return TimingChoice(result, None, tried)
+    return TimingChoice(None, refusal, tried)
+
+
 # ---------------------------------------------------------------------- replanning
 def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *, horizon: int | None = None,
                 settle: float | None = None, warm_start: bool = True, robot: Robot | None = None,
                 tol: float = 1e-10, progress: Callable[[str], None] | None = None,
-                hold_previous: bool = False) -> Plan:
+                hold_previous: bool = False, latency: float = 0.0) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, starting at ``state`` (default: the plan's own at
     t), over ``footsteps`` (default: the plan's remaining ones), ending at rest.
 
@@ -691,6 +810,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     sample there instead of the ghost, so that the plan up to t_j followed by the new one is one
     sampled motion whose ZMP is exact at t_j too (:mod:`walkgen.planner.receding`); the new plan's
     velocity at t_j is then its own central difference, not the old plan's.
+    ``latency`` [s]: the new plan takes effect this long after t (the loop's compute budget), the old
+    one being followed until then: a swing under way is bent (moved, retimed) only from then on, and
+    lands no sooner than its minimum swing time after it (:func:`capture_timing`).
 
     The new plan's samples run from t_j to the end; q and the central-difference velocity at t_j
     are the state's, and its desired ZMP (``zmp_ref``) includes the solved amplitude over the
@@ -732,6 +854,12 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     if not landed and not given:
         raise ReplanError("replan: no footsteps: a walk needs at least one")
     ahead = given if horizon is None else given[:horizon]
+    if not (isinstance(latency, (int, float)) and not isinstance(latency, bool) and 0.0 <= latency < 10.0):
+        raise ReplanError(f"replan: latency is a time >= 0 [s], got {latency!r}")
+    # the swing under way is bent from the time the new plan takes effect, if enough of it is left then
+    t_bend = t_j
+    if junction.phase.kind == "single" and junction.phase.t1 - (t_j + latency) >= MIN_WINDOW - 1e-9:
+        t_bend = t_j + round(latency / h) * h
 
     cut = horizon is not None and len(given) > horizon  # the horizon stops before the walk does
 
@@ -740,7 +868,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         if cut and settle is not None:
             new_walk = new_walk.copy_with(stand_after=float(settle))
         if junction.phase.kind == "single":
-            gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_j, junction.next_step)
+            gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step)
         else:
             gait = GaitReference(new_walk, robot.foot_lateral, size)
         return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
@@ -766,33 +894,71 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         from walkgen.planner.feasibility import check_walk
 
         check_walk(dae, t_grid[1:])
-    basis, window_end = bump_basis(dae.gait, t_grid, t_j)
     # far from the origin round-off bounds how exactly the ZMP can be computed (docs/long-walks.md)
     from walkgen.planner.api import CONSTRAINT_TOL, walk_extent
     from walkgen.planner.tolerance import tolerances
 
     zmp_tol, constraint_tol = tolerances(tol, CONSTRAINT_TOL, walk_extent(dae), walk.base_height, h)
-    # The shift an earlier replan gave the desired ZMP (its amplitude over its window) is kept:
-    # the new amplitude adds to it, so a plan replanned again from its own state needs no change.
-    carried = source_zmp(source, t_grid, old_gait, 2) - old_gait.zmp(t_grid).pos[:, :2]
+
+    def frame(d: DaeSystem):
+        """What depends on the walk's grid (a retimed swing changes it): the grid, the ZMP's
+        profile and window, the shift an earlier replan gave the desired ZMP (kept: the new
+        amplitude adds to it, so a plan replanned again from its own state needs no change) and
+        the pendulum's capture model."""
+        tf = d.gait.times()
+        tg = tf[node - 1:] if node >= 1 else np.r_[-h, tf]
+        b, end = bump_basis(d.gait, tg, t_j)
+        car = source_zmp(source, tg, old_gait, 2) - old_gait.zmp(tg).pos[:, :2]
+        return tg, b, end, car, capture_model(d, source, k_old, state, tg, d.gait.zmp(tg).pos + car, old_gait)
+
+    t_grid, basis, window_end, carried, capture = frame(dae)
 
     def nominal(d: DaeSystem) -> np.ndarray:
         return d.gait.zmp(t_grid).pos + carried
 
-    capture = capture_model(dae, source, k_old, state, t_grid, nominal(dae), old_gait)
+    def warm_for(d: DaeSystem):
+        if not warm_start:
+            return None
+        d.constraints.at(source.q[k_old])
+        rate_old = d.constraints.independent_jacobian() @ source.v[k_old]  # the source's χ̇ at t_j
+        k_end = k_old + len(t_grid) - 2
+        rate_end = np.zeros(d.n_i)
+        if k_end < len(source.t):  # the source still moves at the horizon's end
+            d.constraints.at(source.q[k_end])
+            rate_end = d.constraints.independent_jacobian() @ source.v[k_end]
+        return _warm_configurations(source, t_grid, old_gait, d.gait, d.n_i, rate_old, rate_end)
+
+    def attempt(steps: list[Footstep]):
+        """The capture rule's step for the walk over ``steps``: (moved steps, move, walk, frame);
+        UnreachableStepError if the moved walk fails the footstep checks, None if no step remains."""
+        from walkgen.planner.feasibility import check_walk
+
+        d = build(steps)
+        fr = frame(d)
+        tg, b, _, car, cap = fr
+        zr = d.gait.zmp(tg).pos[:, :d.n_i] + car[:, :d.n_i]
+        want = cap.amplitude(b)
+        lam_ = _polygon_fraction(d.gait, tg, b, zr, robot.planar)(want, ZMP_MARGIN)
+        shift = np.zeros(d.n_i)
+        if lam_ < 1.0:
+            shift = _capture_move(d, cap, b, want, lam_, zr, tg, steps, build, car)
+            if shift is None:
+                return None
+        out = _moved(steps, shift)
+        if closing:
+            out[-1] = closing_step(out[-2], robot, walk)
+        d = build(out)
+        try:
+            check_walk(d, tg[1:])
+        except UnreachableStepError as exc:
+            exc.moved, exc.steps = shift, out  # for the refusal's message
+            raise
+        return out, shift, d, fr
 
     moved = np.zeros(dae.n_i)  # the capture rule's move of the next footstep [m]
+    timing = None  # the capture rule's change of the swing under way: {"from_s", "to_s"} of its single support
     rounds = []
-    warm = None
-    if warm_start:
-        dae.constraints.at(source.q[k_old])
-        rate_old = dae.constraints.independent_jacobian() @ source.v[k_old]  # the source's χ̇ at t_j
-        k_end = k_old + len(t_grid) - 2
-        rate_end = np.zeros(dae.n_i)
-        if k_end < len(source.t):  # the source still moves at the horizon's end
-            dae.constraints.at(source.q[k_end])
-            rate_end = dae.constraints.independent_jacobian() @ source.v[k_end]
-        warm = _warm_configurations(source, t_grid, old_gait, dae.gait, dae.n_i, rate_old, rate_end)
+    warm = warm_for(dae)
     solution = None
     for round_ in range(CAPTURE_ROUNDS + 1):
         zmp_ref = nominal(dae)[:, :dae.n_i]
@@ -804,7 +970,24 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             if fraction(wanted, ZMP_MARGIN / 2) >= 1.0 or round_ == CAPTURE_ROUNDS:
                 break
         lam = fraction(wanted, ZMP_MARGIN)
-        if lam < 1.0:  # the ZMP can go only lam of the way: the next footstep takes the rest
+        if lam < 1.0 and solution is None and junction.phase.kind == "single":
+            # the pendulum's step: where, and when the swing under way lands (capture_timing)
+            chosen = capture_timing(attempt, build, ahead, junction.phase, t_bend, h, robot, state)
+            if chosen.result is None:
+                exc = chosen.refusal
+                if exc is None:
+                    raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
+                raise _not_capturable(capture, t_j, exc.moved, exc.steps,
+                                      f"{exc} (nor with the swing landing at any of {chosen.describe()})") from None
+            ahead, moved, dae, (t_grid, basis, window_end, carried, capture) = chosen.result
+            if abs(ahead[0].single_support - junction.phase.duration) > 1e-9:
+                timing = {"single_support_from_s": float(junction.phase.duration),
+                          "single_support_s": float(ahead[0].single_support),
+                          "touch_down_from_s": float(junction.phase.t1),
+                          "touch_down_s": float(junction.phase.t0 + ahead[0].single_support)}
+            warm = warm_for(dae)
+            rounds.append([float(x) for x in moved])
+        elif lam < 1.0:  # the ZMP can go only lam of the way: the next footstep takes the rest
             shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried)
             if shift is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
@@ -861,8 +1044,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "zmp_carried_m": float(np.max(np.abs(carried))),
         "dcm_offset_m": [float(x) for x in capture.dcm_offset], "omega_1_s": capture.omega,
         "capture_step_moved_m": [float(x) for x in moved] if np.any(moved) else None,
-        "capture_rounds": rounds, "start": solver.started,
-        "retargets": list(source.retargets) + _retarget_record(dae.gait, t_j),
+        "capture_rounds": rounds, "capture_timing": timing, "start": solver.started,
+        "retargets": list(source.retargets) + _retarget_record(dae.gait, t_bend),
         "footsteps_after_horizon": [fs.to_dict() for fs in given[horizon:]] if horizon is not None else [],
         "closing_step": closing,
         "junction_previous_node": "the plan's own sample (held)" if hold_previous else "ghost (the state's velocity)",
@@ -890,11 +1073,17 @@ def _polygon_fraction(gait: GaitReference, t: np.ndarray, basis: np.ndarray, zmp
                                                       basis[window, None] * amplitude[None, :], margin)
 
 
-def _retarget_record(gait: GaitReference, t_j: float) -> list:
-    if not isinstance(gait, RetargetedGait) or gait.retarget is None or not np.any(gait.retarget[2]):
+def _retarget_record(gait: GaitReference, t_bend: float) -> list:
+    if not isinstance(gait, RetargetedGait) or gait.retarget is None:
         return []
-    _, ph, delta = gait.retarget
-    return [{"step": ph.step, "t_s": t_j, "from": [float(x) for x in ph.swing_to - delta]}]
+    _, ph, delta, t1_old = gait.retarget
+    retimed = abs(t1_old - ph.t1) > 1e-9
+    if not (np.any(delta) or retimed):
+        return []
+    out = {"step": ph.step, "t_s": t_bend, "from": [float(x) for x in ph.swing_to - delta]}
+    if retimed:
+        out["single_support_from"] = float(t1_old - ph.t0)
+    return [out]
 
 
 def _state_phi(dae: DaeSystem, state: RobotState, t_j: float) -> np.ndarray:

@@ -130,6 +130,36 @@ def test_uncapturable_state_is_refused(talos_plan, push, why):
     assert info.value.exit_code == 1
 
 
+def test_the_capture_rule_retimes_the_swing_when_no_place_captures(talos_plan, talos):
+    """Pushed 0.2 m/s inward (towards the stance foot) in mid single support, the swing landing as
+    planned would have to cross the feet; landing later (the timing rule, least change of timing
+    first) lets the ankle hold the rest: the swing stays in the air past its planned touch-down,
+    lands at the new time, the plan is exact, and a later replan rebuilds the retimed swing from
+    its record."""
+    plan, _ = talos_plan
+    state = pushed_state(plan, TALOS_SS, [0.0, -0.2])
+    new = replan_walk(plan, TALOS_SS, state, horizon=2)
+    check_junction(new, state, talos)
+    timing = new.meta["replan"]["capture_timing"]
+    assert timing["touch_down_from_s"] == pytest.approx(2.5) and timing["touch_down_s"] > 2.5 + 0.04
+    model, data = talos.model, talos.model.createData()
+
+    def left_height(t):
+        pin.framesForwardKinematics(model, data, new.q[int(round((t - new.t[0]) / 0.005))])
+        return data.oMf[talos.frame_id(talos.sole_frames["left"])].translation[2]
+
+    assert left_height(2.5) > 0.005  # still in the air at the planned touch-down
+    assert abs(left_height(timing["touch_down_s"])) < 1e-6  # down at the new one
+    assert np.min(sole_margin(new, talos)) >= 0.005
+    # a later replan rebuilds the retimed swing from the record: the same references as the plan's soles
+    from walkgen.planner.replan import PlanSource
+
+    rebuilt = PlanSource.of(new, talos).gait().sole("left", new.t[::10]).pos
+    for k, row in zip(range(0, len(new.t), 10), rebuilt):
+        pin.framesForwardKinematics(model, data, new.q[k])
+        assert np.max(np.abs(data.oMf[talos.frame_id(talos.sole_frames["left"])].translation - row)) < 1e-8
+
+
 def test_a_push_after_the_last_footstep_is_refused_as_uncapturable(default_plan):
     """In the final double support no footstep remains: a push the ankle cannot hold is refused."""
     plan, _ = default_plan

@@ -89,6 +89,9 @@ class ReplanRecord:
     state_source: str = DEFAULT_STATE_SOURCE
     message: str | None = None  #: why the last plan was kept
     capture_step_moved_m: list | None = None  #: the capture rule's move of the next footstep [m]
+    #: the capture rule's change of the swing under way's timing (None: as planned): its single support
+    #: and touch-down time before and after [s]
+    capture_timing: dict | None = None
     newton_iterations: int | None = None
     footsteps_after_horizon: int = 0  #: footsteps planned later (beyond the horizon)
 
@@ -317,7 +320,8 @@ class ReplanningControl:
         started = time.perf_counter()
         try:
             state = self.states.state(self.current, t, dc, dcdot)
-            plan = replan_walk(self.current, t, state, horizon=self.horizon, robot=self.rr.robot)
+            plan = replan_walk(self.current, t, state, horizon=self.horizon, robot=self.rr.robot,
+                               latency=self.budget)
             loop = self.loop
             new_ref = plan_reference(plan, self.rr, self.nominal_model, loop.opts.contact_height, self.ref.terrain)
         except WalkgenError as exc:
@@ -335,6 +339,7 @@ class ReplanningControl:
         info = plan.meta["replan"]
         record.footsteps_after = remaining_footsteps(plan.meta, t)
         record.capture_step_moved_m = info.get("capture_step_moved_m")
+        record.capture_timing = info.get("capture_timing")
         record.newton_iterations = int(plan.meta["solver"]["newton_iterations"])
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
         loop = self.loop
