@@ -352,3 +352,15 @@ def test_a_swing_sole_below_its_planned_height_over_the_stance_sole_is_lifted(st
     np.testing.assert_allclose(low[1, 2] - planned[1, 2], stab.gains.swing_pose * 1e-3, atol=2e-5)
     np.testing.assert_allclose(low[0], planned[0], atol=1e-9)  # the stance sole: not moved
     np.testing.assert_allclose(high, planned, atol=1e-9)
+
+
+def test_single_support_is_told_by_a_threshold_not_by_round_off():
+    """One foot in contact and the plan's share of the other's vertical force 0 to round-off (an
+    interpolated or spliced plan): single support; a share that carries weight: double support."""
+    from walkgen.validation.stabilizer import SWING_SHARE, in_double_support
+
+    one = np.array([True, False])
+    assert not in_double_support(one, np.array([1.0, 0.0]))
+    assert not in_double_support(one, np.array([1.0 - 1e-9, 1e-9]))
+    assert in_double_support(one, np.array([1.0 - 10 * SWING_SHARE, 10 * SWING_SHARE]))
+    assert in_double_support(np.array([True, True]), np.array([1.0, 0.0]))

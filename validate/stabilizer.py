@@ -120,6 +120,17 @@ from walkgen.errors import ConfigError
 from walkgen.geometry import GRAVITY
 from walkgen.validation.robots import SIDE_ORDER
 
+#: a foot whose planned share of the vertical ground force is at most this is the swing foot: the
+#: shares come from the plan's sampled forces, interpolated between samples and spliced across
+#: replans, so a swing foot's share is 0 only to round-off (1e-9 flipped the exact test 0.0)
+SWING_SHARE = 1e-6
+
+
+def in_double_support(stance: np.ndarray, w: np.ndarray) -> bool:
+    """Whether the CoM admittance treats the tick as double support: not when one foot is measured
+    in contact and the plan gives the other at most :data:`SWING_SHARE` of the vertical force."""
+    return not (int(np.sum(stance)) == 1 and float(np.min(w)) <= SWING_SHARE)
+
 
 @dataclass(frozen=True)
 class StabilizerGains:
@@ -508,7 +519,7 @@ class Stabilizer:
             lo, hi = laws.support(o.rel[stance])
             p_meas = laws.measured_zmp(o.fz[stance], o.rel[stance], o.cop[stance])
             self.zmp_err = laws.zmp_error_filter(self.zmp_err, p_d - p_meas, dt)
-            double_support = not (stance.sum() == 1 and min(w) == 0.0)
+            double_support = in_double_support(stance, w)
             self.dx = laws.com_admittance(self.dx, laws.deadband(self.zmp_err, double_support), dt)
             p_d = np.clip(p_d, lo, hi)
         else:
