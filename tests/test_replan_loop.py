@@ -84,6 +84,10 @@ def test_a_push_that_fells_the_stabilized_g1_is_recovered_by_replanning(g1_plan)
     assert band and band[0]["capture_step_moved_m"][1] > 0.03  # the swing lands further out (left)
     moved = band[0]["footsteps_after"][0]
     assert moved["foot"] == "right" and moved["y"] > band[0]["footsteps_before"][0]["y"] + 0.03
+    # against the plan it tracked (the splice) its footsteps land where the replans put them
+    tracked = replanned.metrics["against_tracked_plan"]
+    assert tracked["replans_in_effect"] >= 2
+    assert tracked["footstep_max_error_m"] < 0.5 * replanned.metrics["footstep_max_error_m"]
 
 
 def test_options_that_cannot_act_are_refused(default_plan, tmp_path, capsys):

@@ -92,6 +92,10 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     sim = simulate(ref, model, opts, progress, perturbations=perturbations, meta=table.meta, seed=seed,
                    controller=controller)
     metrics = compute_metrics(ref, sim, saturation)
+    if controller is not None:  # the walk replanned: its figures of merit against the plan it tracked too
+        from walkgen.validation.replanning import tracked_metrics
+
+        metrics["against_tracked_plan"] = tracked_metrics(controller, sim, saturation)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)

@@ -166,6 +166,20 @@ def plan_reference(plan, rr, mj_model, contact_height: float, terrain) -> Replay
     return ReplayReference(robot=ref.robot, terrain=ref.terrain, **cut)
 
 
+def tracked_metrics(control: ReplanningControl, sim, saturation: dict | None = None) -> dict:
+    """The replay's error figures of merit (every ``*_error_*`` of
+    :func:`~walkgen.validation.metrics.compute_metrics`: CoP, base, joints, footsteps) against the
+    plan the loop actually tracked, the original spliced with every replan that took effect
+    (``validation.json``'s ``metrics.against_tracked_plan``; ``metrics`` itself stays against the
+    plan given), and how many replans took effect (``replans_in_effect``)."""
+    from walkgen.validation.metrics import compute_metrics
+
+    full = compute_metrics(control.ref, sim, saturation)
+    out = {k: v for k, v in full.items() if "_error_" in k and not k.startswith("estimator_")}
+    out["replans_in_effect"] = len(control.plans)
+    return out
+
+
 class StateFromOffsets:
     """The state handed to the planner (module docstring): the tracked plan's at t_j with the
     measured CoM offset from the soles, and its velocity."""
