@@ -214,6 +214,43 @@ def check_terrain(dae: DaeSystem) -> None:
                 excess=EDGE_CLEARANCE - max(ph.clearance, 0.0))
 
 
+def check_treads(dae: DaeSystem, boxes: list) -> None:
+    """A replanned walk stays on the terrain it was planned on (``boxes``: the first plan's treads,
+    :attr:`~walkgen.planner.gait.GaitReference.boxes`; a walk's treads are built from its own
+    footsteps, so a footstep moved by the capture rule would otherwise carry its tread along):
+    a raised footstep's sole lies inside a tread of its height, a floor footstep's sole keeps
+    :data:`~walkgen.planner.terrain.EDGE_CLEARANCE` from every tread."""
+    if not boxes:
+        return
+    g = dae.gait
+    for k, fs in enumerate(g.footsteps, start=1):
+        sole = sole_polygon(np.array([fs.x, fs.y, fs.z, fs.yaw]), g.sole_size)
+        if fs.z > 0.0:
+            inside = [b for b in boxes if abs(b.top - fs.z) < 1e-9]
+            depth = [_inside_by(sole, b.corners_xy()) for b in inside]
+            if not depth or max(depth) < 0.0:
+                off = -max(depth) if depth else float("inf")
+                raise UnreachableStepError(
+                    f"{_label(dae, k)} would land off its {fs.z:.3f} m tread"
+                    + (f" by {off * 1e3:.1f} mm" if depth else " (no tread of that height)"), step=k,
+                    excess=off if depth else 0.0)
+            continue
+        for b in boxes:
+            d = polygon_distance(sole, b.corners_xy())
+            if d < EDGE_CLEARANCE:
+                raise UnreachableStepError(
+                    f"{_label(dae, k)} would land {d:.3f} m from the {b.top:.3f} m tread (a floor sole keeps "
+                    f"{EDGE_CLEARANCE:.3f} m from it)", step=k, excess=EDGE_CLEARANCE - d)
+
+
+def _inside_by(points: np.ndarray, polygon: np.ndarray) -> float:
+    """Smallest distance [m] of ``points`` (n, 2) inside the convex ``polygon`` (m, 2) (< 0: outside)."""
+    from scipy.spatial import ConvexHull
+
+    eq = ConvexHull(polygon).equations  # n . p + d <= 0 inside
+    return float(np.min(-(points @ eq[:, :2].T + eq[:, 2])))
+
+
 # ---------------------------------------------------------------------- turn
 def hip_yaw_joints(dae: DaeSystem) -> dict:
     """side -> (q index, axis sign, lower, upper) of each leg's hip-yaw joint (finite range), or {}."""

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import types
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -177,7 +178,32 @@ def walk_of_meta(meta: Mapping, source: str) -> WalkDescription:
 
 
 # ---------------------------------------------------------------------- references
-class RetargetedGait(GaitReference):
+class CachedShapesGait(GaitReference):
+    """A :class:`GaitReference` on given treads (``boxes``: the first plan's, the terrain the robot
+    walks on; None: built from the walk's footsteps, as a plan from rest does) that takes its swings'
+    shapes (apex, delay, clearance: the costly part over terrain) from ``shapes``, a dict shared by
+    the walks one replan tries, keyed on the swing's end poses, the foot lift and the treads."""
+
+    def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, shapes: dict | None = None,
+                 boxes: list | None = None):
+        self._shapes = {} if shapes is None else shapes
+        self._given_boxes = boxes
+        super().__init__(walk, foot_lateral, sole_size)
+
+    def _build(self) -> None:
+        if self._given_boxes is not None:
+            self.boxes = list(self._given_boxes)
+        super()._build()
+
+    def _swing_shape(self, pose_from, pose_to) -> tuple[float, tuple, float]:
+        key = (np.asarray(pose_from, dtype=float).tobytes(), np.asarray(pose_to, dtype=float).tobytes(),
+               self.walk.foot_lift, repr(self.boxes))
+        if key not in self._shapes:
+            self._shapes[key] = super()._swing_shape(pose_from, pose_to)
+        return self._shapes[key]
+
+
+class RetargetedGait(CachedShapesGait):
     """The gait of a walk whose swing in progress at ``t_junction`` lands elsewhere, or at another
     time, than first planned.
 
@@ -187,12 +213,14 @@ class RetargetedGait(GaitReference):
     at t1' instead of t1 (the capture rule's timing, ``docs/replanning.md``) runs the rest of its old
     path on the warped clock τ(t) = t + (t1 - t1') s7((t - t_j) / (t1' - t_j)): τ(t_j) = t_j and
     τ(t1') = t1, with dτ/dt = 1 and its first two derivatives 0 at both ends, so the path stays C3 at
-    the junction and touches down as the old one did. Every other reference is the new walk's."""
+    the junction and touches down as the old one did. Every other reference is the new walk's. The
+    bent swing keeps the old one's apex and delay, and its clearance from the treads is that of the
+    bent path itself."""
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, old: GaitReference,
-                 t_junction: float, step: int):
-        super().__init__(walk, foot_lateral, sole_size)
-        self.old, self.t_junction = old, t_junction
+                 t_junction: float, step: int, shapes: dict | None = None, boxes: list | None = None):
+        self.old, self.t_junction, self._step, self._swings = old, t_junction, step, 0
+        super().__init__(walk, foot_lateral, sole_size, shapes, boxes)
         self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw), old touch-down t1 [s])
         phase = next(p for p in self.phases if p.kind == "single" and p.step == step)
         before = next(p for p in old.phases if p.kind == "single" and p.step == step)
@@ -201,6 +229,22 @@ class RetargetedGait(GaitReference):
         bent = getattr(old, "retarget", None)  # the old swing already bent at an earlier junction: it keeps
         if np.any(delta) or retimed or (bent is not None and bent[1].step == step):  # its path, moved (maybe 0)
             self.retarget = (phase.swing, phase, delta, before.t1)
+        if self.boxes and self.retarget is not None:  # the bent path's own clearance
+            from walkgen.planner.terrain import swing_clearance
+
+            ts = np.linspace(phase.t0, phase.t1, 201)
+            clear = swing_clearance(self._foot(phase.swing, ts).pos, phase.swing_from, phase.swing_to, self.boxes,
+                                    self.sole_size)
+            i = self.phases.index(phase)
+            self.phases[i] = dataclasses.replace(phase, clearance=clear)
+            self.retarget = (phase.swing, self.phases[i], delta, before.t1)
+
+    def _swing_shape(self, pose_from, pose_to) -> tuple[float, tuple, float]:
+        self._swings += 1
+        if self._swings != self._step:
+            return super()._swing_shape(pose_from, pose_to)
+        ph = next(p for p in self.old.phases if p.kind == "single" and p.step == self._step)
+        return ph.apex, ph.delay, float("inf")  # the bent swing: the old path's shape (its clearance: above)
 
     def _foot(self, side: str, t: np.ndarray) -> Trajectory:
         out = super()._foot(side, t)
@@ -749,46 +793,56 @@ def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side
 
 @dataclass
 class TimingChoice:
-    """The timing rule's answer (:func:`capture_timing`)."""
+    """The capture rule's answer (:func:`capture_timing`)."""
 
     result: tuple | None  #: the capture rule's answer at the chosen timing (moved steps, move, walk, frame)
     refusal: UnreachableStepError | None  #: why the planned timing's step was refused (if none worked)
-    tried: list  #: (single support [s], "ok" | "refused" | "too fast") in the order tried
+    tried: list  #: (single support [s] or None, footsteps moved, "ok" | "refused" | "too fast") in order
+    follow: bool = False  #: the footsteps after the next one move with it
 
     def describe(self) -> str:
-        return ", ".join(f"{ss:.2f} s ({why})" for ss, why in self.tried)
+        return ", ".join(f"{'the planned timing' if ss is None else f'{ss:.2f} s'} moving "
+                         f"{'every footstep' if n else 'one footstep'} ({why})" for ss, n, why in self.tried)
 
 
 def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], phase: Phase, t_bend: float,
-                   h: float, robot: Robot, state: RobotState) -> TimingChoice:
-    """The capture rule with the touch-down time of the swing under way (``phase``) as an unknown:
-    the first of :func:`swing_times` (the least change of timing) whose capture step passes the
-    footstep checks (``attempt``: see :func:`replan_walk`), skipping a changed timing whose swing
-    asks more than :data:`SWING_SPEED_SHARE` of a leg joint's velocity limit
+                   h: float, robot: Robot, state: RobotState, closing: bool = False) -> TimingChoice:
+    """The capture rule's choice of step (``docs/replanning.md``), by least change: first the next
+    footstep alone, then the next footstep and every later one of the horizon moved with it (the
+    walk displaced: for a push outward, the swing lands near the stance foot and the stance foot
+    steps out after it); for each, the touch-down time of a swing under way (``phase`` in single
+    support) as an unknown, the first of :func:`swing_times` (least change of timing) whose step
+    passes the footstep checks (``attempt``, see :func:`replan_walk`), skipping a changed timing
+    whose swing asks more than :data:`SWING_SPEED_SHARE` of a leg joint's velocity limit
     (:func:`swing_speed_share`) and more than the planned swing does."""
     tried, refusal = [], None
-    planned_share = None
-    for ss in swing_times(phase, t_bend, h):
-        steps = [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
-        if abs(ss - phase.duration) > 1e-9:
-            gait = build(steps).gait
-            if planned_share is None:
-                planned_share = swing_speed_share(build(ahead).gait, robot, state, phase.swing, t_bend,
-                                                  phase.t1, h)
-            share = swing_speed_share(gait, robot, state, phase.swing, t_bend, phase.t0 + ss, h)
-            if share > max(SWING_SPEED_SHARE, planned_share):
-                tried.append((ss, "too fast"))
+    planned_share, too_fast = None, set()
+    single = phase.kind == "single"
+    times = swing_times(phase, t_bend, h) if single else [None]
+    modes = (False, True) if len(ahead) - int(closing) > 1 else (False,)
+    for follow in modes:
+        for ss in times:
+            steps = list(ahead) if ss is None else [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
+            if ss is not None and abs(ss - phase.duration) > 1e-9:
+                if planned_share is None:
+                    planned_share = swing_speed_share(build(ahead, True).gait, robot, state, phase.swing, t_bend,
+                                                      phase.t1, h)
+                share = swing_speed_share(build(steps, True).gait, robot, state, phase.swing, t_bend,
+                                          phase.t0 + ss, h)
+                if ss in too_fast or share > max(SWING_SPEED_SHARE, planned_share):
+                    too_fast.add(ss)  # (the same timing moving more footsteps is as fast)
+                    tried.append((ss, follow, "too fast"))
+                    continue
+            try:
+                result = attempt(steps, follow)
+            except UnreachableStepError as exc:
+                tried.append((ss, follow, "refused"))
+                refusal = refusal or exc
                 continue
-        try:
-            result = attempt(steps)
-        except UnreachableStepError as exc:
-            tried.append((ss, "refused"))
-            refusal = refusal or exc
-            continue
-        if result is None:
-            return TimingChoice(None, None, tried)
-        tried.append((ss, "ok"))
-        return TimingChoice(result, None, tried)
+            if result is None:
+                return TimingChoice(None, None, tried)
+            tried.append((ss, follow, "ok"))
+            return TimingChoice(result, None, tried, follow)
     return TimingChoice(None, refusal, tried)
 
 
@@ -863,14 +917,24 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
 
     cut = horizon is not None and len(given) > horizon  # the horizon stops before the walk does
 
-    def build(steps: list[Footstep]):
+    shapes: dict = {}  # the swings' shapes, shared by the walks this replan tries
+    flat: dict = {}
+
+    def build(steps: list[Footstep], light: bool = False):
+        """The DaeSystem of the walk over ``steps``; ``light``: only its gait (as ``.gait``), without
+        treads (the capture rule's probes: the desired ZMP and the swing under way do not depend on
+        them, its path being the old plan's; the swings' shapes over terrain are the costly part)."""
         new_walk = walk.copy_with(footsteps=tuple(landed + steps))
         if cut and settle is not None:
             new_walk = new_walk.copy_with(stand_after=float(settle))
+        boxes, cache = ([], flat) if light else (old_gait.boxes, shapes)
         if junction.phase.kind == "single":
-            gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step)
+            gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step, cache,
+                                  boxes)
         else:
-            gait = GaitReference(new_walk, robot.foot_lateral, size)
+            gait = CachedShapesGait(new_walk, robot.foot_lateral, size, cache, boxes)
+        if light:
+            return types.SimpleNamespace(gait=gait)
         return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
 
     dae = build(ahead)
@@ -928,38 +992,70 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             rate_end = d.constraints.independent_jacobian() @ source.v[k_end]
         return _warm_configurations(source, t_grid, old_gait, d.gait, d.n_i, rate_old, rate_end)
 
-    def attempt(steps: list[Footstep]):
-        """The capture rule's step for the walk over ``steps``: (moved steps, move, walk, frame);
-        UnreachableStepError if the moved walk fails the footstep checks, None if no step remains."""
-        from walkgen.planner.feasibility import check_walk
+    def attempt(steps: list[Footstep], follow: bool = False, bias=0.0):
+        """The capture rule's step for the walk over ``steps``: (moved steps, move, walk, frame, the
+        amplitude the pendulum expects) for the pendulum's amplitude plus ``bias`` [m] (the exact
+        solve's correction, in later rounds); UnreachableStepError if the moved walk fails the
+        footstep checks, None if no step remains."""
+        from walkgen.planner.feasibility import check_treads, check_walk
 
         d = build(steps)
         fr = frame(d)
         tg, b, _, car, cap = fr
         zr = d.gait.zmp(tg).pos[:, :d.n_i] + car[:, :d.n_i]
-        want = cap.amplitude(b)
+        want = cap.amplitude(b) + bias
         lam_ = _polygon_fraction(d.gait, tg, b, zr, robot.planar)(want, ZMP_MARGIN)
         shift = np.zeros(d.n_i)
         if lam_ < 1.0:
-            shift = _capture_move(d, cap, b, want, lam_, zr, tg, steps, build, car)
+            shift = _capture_move(d, cap, b, want, lam_, zr, tg, steps, build, car, follow)
             if shift is None:
                 return None
-        out = _moved(steps, shift)
+        out = _moved(steps, shift, follow)
         if closing:
             out[-1] = closing_step(out[-2], robot, walk)
         d = build(out)
         try:
             check_walk(d, tg[1:])
+            check_treads(d, old_gait.boxes)
         except UnreachableStepError as exc:
             exc.moved, exc.steps = shift, out  # for the refusal's message
             raise
-        return out, shift, d, fr
+        return out, shift, d, fr, min(lam_, 1.0) * want
 
     moved = np.zeros(dae.n_i)  # the capture rule's move of the next footstep [m]
+    follow = False  # the capture rule moves the footsteps after the next one with it
     timing = None  # the capture rule's change of the swing under way: {"from_s", "to_s"} of its single support
     rounds = []
     warm = warm_for(dae)
     solution = None
+    ahead_given = list(ahead)  # before the capture rule's moves
+    expected = capture.amplitude(basis)  # the amplitude the pendulum expects of the walk being solved
+    tried = []  # what the capture rule tried, each time it chose (capture_timing)
+    rechosen = False  # the choice made again with the exact solve's correction (at most once)
+
+    def choose(bias):
+        """capture_timing over the footsteps as given; adopts its answer or refuses the state."""
+        nonlocal ahead, moved, dae, t_grid, basis, window_end, carried, capture, follow, timing, warm, expected
+        chosen = capture_timing(lambda st, fo: attempt(st, fo, bias), build, ahead_given, junction.phase, t_bend,
+                                h, robot, state, closing)
+        if chosen.result is None:
+            exc = chosen.refusal
+            if exc is None:
+                raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
+            raise _not_capturable(capture, t_j, exc.moved, exc.steps,
+                                  f"{exc} (tried: {chosen.describe()})") from None
+        ahead, moved, dae, (t_grid, basis, window_end, carried, capture), expected = chosen.result
+        tried.append(chosen.describe())
+        follow = chosen.follow
+        timing = None
+        if junction.phase.kind == "single" and abs(ahead[0].single_support - junction.phase.duration) > 1e-9:
+            timing = {"single_support_from_s": float(junction.phase.duration),
+                      "single_support_s": float(ahead[0].single_support),
+                      "touch_down_from_s": float(junction.phase.t1),
+                      "touch_down_s": float(junction.phase.t0 + ahead[0].single_support)}
+        warm = warm_for(dae)
+        rounds.append([float(x) for x in moved])
+
     for round_ in range(CAPTURE_ROUNDS + 1):
         zmp_ref = nominal(dae)[:, :dae.n_i]
         fraction = _polygon_fraction(dae.gait, t_grid, basis, zmp_ref, robot.planar)
@@ -970,39 +1066,31 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             if fraction(wanted, ZMP_MARGIN / 2) >= 1.0 or round_ == CAPTURE_ROUNDS:
                 break
         lam = fraction(wanted, ZMP_MARGIN)
-        if lam < 1.0 and solution is None and junction.phase.kind == "single":
-            # the pendulum's step: where, and when the swing under way lands (capture_timing)
-            chosen = capture_timing(attempt, build, ahead, junction.phase, t_bend, h, robot, state)
-            if chosen.result is None:
-                exc = chosen.refusal
-                if exc is None:
-                    raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
-                raise _not_capturable(capture, t_j, exc.moved, exc.steps,
-                                      f"{exc} (nor with the swing landing at any of {chosen.describe()})") from None
-            ahead, moved, dae, (t_grid, basis, window_end, carried, capture) = chosen.result
-            if abs(ahead[0].single_support - junction.phase.duration) > 1e-9:
-                timing = {"single_support_from_s": float(junction.phase.duration),
-                          "single_support_s": float(ahead[0].single_support),
-                          "touch_down_from_s": float(junction.phase.t1),
-                          "touch_down_s": float(junction.phase.t0 + ahead[0].single_support)}
-            warm = warm_for(dae)
-            rounds.append([float(x) for x in moved])
+        if lam < 1.0 and solution is None:
+            # the pendulum's step: where, when the swing under way lands, and whether the footsteps
+            # after it follow (capture_timing)
+            choose(0.0)
         elif lam < 1.0:  # the ZMP can go only lam of the way: the next footstep takes the rest
-            shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried)
+            shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried, follow)
             if shift is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
             moved = moved + shift
-            ahead = _moved(ahead, shift)
+            ahead = _moved(ahead, shift, follow)
             if closing:
                 ahead[-1] = closing_step(ahead[-2], robot, walk)
             dae = build(ahead)
             try:
-                from walkgen.planner.feasibility import check_walk
+                from walkgen.planner.feasibility import check_treads, check_walk
 
                 check_walk(dae, t_grid[1:])
+                check_treads(dae, old_gait.boxes)
+                rounds.append([float(x) for x in moved])
             except UnreachableStepError as exc:
-                raise _not_capturable(capture, t_j, moved, ahead, str(exc)) from None
-            rounds.append([float(x) for x in moved])
+                if rechosen:
+                    raise _not_capturable(capture, t_j, moved, ahead, str(exc)) from None
+                # the exact amplitude asks more than the pendulum said: choose again with its correction
+                rechosen = True
+                choose(solution[1] - expected)
         elif solution is not None:
             break
         full_t = dae.gait.times()
@@ -1044,7 +1132,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "zmp_carried_m": float(np.max(np.abs(carried))),
         "dcm_offset_m": [float(x) for x in capture.dcm_offset], "omega_1_s": capture.omega,
         "capture_step_moved_m": [float(x) for x in moved] if np.any(moved) else None,
-        "capture_rounds": rounds, "capture_timing": timing, "start": solver.started,
+        "capture_rounds": rounds, "capture_timing": timing, "capture_tried": tried,
+        "capture_steps_moved": 0 if not np.any(moved) else (len(ahead) - int(closing) if follow else 1),
+        "start": solver.started,
         "retargets": list(source.retargets) + _retarget_record(dae.gait, t_bend),
         "footsteps_after_horizon": [fs.to_dict() for fs in given[horizon:]] if horizon is not None else [],
         "closing_step": closing,
@@ -1176,20 +1266,21 @@ def closing_step(last: Footstep, robot: Robot, walk: WalkDescription) -> Footste
                     last.yaw, walk.single_support, walk.double_support)
 
 
-def _moved(steps: list[Footstep], shift: np.ndarray) -> list[Footstep]:
-    first = steps[0]
-    dy = float(shift[1]) if len(shift) > 1 else 0.0
-    return [dataclasses.replace(first, x=first.x + float(shift[0]), y=first.y + dy), *steps[1:]]
+def _moved(steps: list[Footstep], shift: np.ndarray, follow: bool = False) -> list[Footstep]:
+    """``steps`` with the first moved by ``shift`` (x, y) [m]; ``follow``: every later one too."""
+    dx, dy = float(shift[0]), float(shift[1]) if len(shift) > 1 else 0.0
+    n = len(steps) if follow else 1
+    return [dataclasses.replace(fs, x=fs.x + dx, y=fs.y + dy) for fs in steps[:n]] + list(steps[n:])
 
 
 def _capture_move(dae, capture: CaptureModel, basis, wanted, lam, zmp_ref, t, ahead, build,
-                  carried) -> np.ndarray | None:
+                  carried, follow: bool = False) -> np.ndarray | None:
     """:func:`capture_step` for what the amplitude ``wanted`` asks beyond the fraction ``lam`` the
     polygon allows; None if no footstep remains."""
     if not ahead:
         return None
     probe = 0.01
-    probed = build(_moved(ahead, np.r_[probe, np.zeros(dae.n_i - 1)]))
+    probed = build(_moved(ahead, np.r_[probe, np.zeros(dae.n_i - 1)], follow), True)
     moved_zmp = probed.gait.zmp(t).pos[:, :dae.n_i] + carried[:, :dae.n_i]
     B_alpha = float(capture.weights @ basis)
     excess = dataclasses.replace(capture, needed=B_alpha * (1.0 - lam) * wanted)

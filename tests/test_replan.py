@@ -317,3 +317,37 @@ def test_paper_biped_horizon_closes_with_the_rear_foot_alongside(default_plan, p
     # Footsteps after the walk's end are refused while it stands.
     with pytest.raises(ReplanError, match="stands after its last footstep"):
         walkgen.replan(plan, 5.0, footsteps=[{"foot": "left", "x": 1.3}])
+
+
+def test_the_capture_rule_keeps_each_footstep_on_its_tread():
+    """The paper's biped climbing stairs (examples/walks/planar_stairs_up.toml), pushed forward in mid
+    single support of footstep 2 (onto the 0.10 m tread): the step the planned timing needs lands
+    13 mm off the tread (a walk's treads are built from its footsteps: moved, it would carry its
+    tread along), so it is not chosen; landing sooner, on the tread, is. Moved 50 mm, the footstep is
+    refused by the tread check."""
+    from pathlib import Path
+
+    from walkgen.errors import UnreachableStepError
+    from walkgen.planner.dae import DaeSystem
+    from walkgen.planner.feasibility import check_treads
+    from walkgen.planner.gait import GaitReference
+    from walkgen.planner.walk import WalkDescription
+
+    walk = Path(__file__).resolve().parents[1] / "examples" / "walks" / "planar_stairs_up.toml"
+    plan = walkgen.plan(str(walk))
+    t = 2.55  # footstep 2 swings 2.3-3.0 s
+    new = replan_walk(plan, t, pushed_state(plan, t, [0.36]))
+    record = new.meta["replan"]
+    assert record["capture_tried"][0].startswith("0.70 s moving one footstep (refused)")
+    assert record["capture_timing"]["touch_down_s"] < 3.0 - 0.05  # it lands sooner
+    robot = load_robot("paper_biped")
+    size = (robot.sole_length, robot.sole_width)
+    old = GaitReference(WalkDescription.from_record(plan.meta["walk"], "plan"), robot.foot_lateral, size)
+    new_walk = WalkDescription.from_record(new.meta["walk"], "replan")
+    check_treads(DaeSystem(robot, GaitReference(new_walk, robot.foot_lateral, size)), old.boxes)
+    ev = evaluate(new.to_table(), robot)
+    assert np.max(np.abs(ev.error[1:])) <= 1e-10
+    moved = old.walk.copy_with(footsteps=tuple(
+        {**fs.to_dict(), "x": fs.x + (0.05 if k == 1 else 0.0)} for k, fs in enumerate(old.footsteps)))
+    with pytest.raises(UnreachableStepError, match="footstep 2 .* off its 0.100 m tread by"):
+        check_treads(DaeSystem(robot, GaitReference(moved, robot.foot_lateral, size)), old.boxes)
