@@ -319,6 +319,24 @@ def test_paper_biped_horizon_closes_with_the_rear_foot_alongside(default_plan, p
         walkgen.replan(plan, 5.0, footsteps=[{"foot": "left", "x": 1.3}])
 
 
+def test_the_capture_rule_moves_the_next_footsteps_too_when_one_cannot_capture(talos_plan, talos):
+    """Pushed 0.25 m/s inward, no place and no timing of the swing alone captures (it would cross the
+    feet); with the footsteps after it moved by the same amount (the walk displaced: the stance foot
+    steps further out after the swing lands near it) the state is brought to rest, exactly."""
+    plan, _ = talos_plan
+    state = pushed_state(plan, TALOS_SS, [0.0, -0.25])
+    new = replan_walk(plan, TALOS_SS, state, horizon=2)
+    check_junction(new, state, talos)
+    record = new.meta["replan"]
+    assert record["capture_steps_moved"] == 2
+    assert "moving one footstep (ok)" not in record["capture_tried"][0]
+    before = {fs["step"]: fs for fs in plan.meta["footsteps"]}
+    after = {fs["step"]: fs for fs in new.meta["footsteps"]}
+    shift = [after[1]["y"] - before[1]["y"], after[2]["y"] - before[2]["y"]]
+    assert shift[0] < -0.05 and shift[1] == pytest.approx(shift[0], abs=1e-9)
+    assert np.min(sole_margin(new, talos)) >= 0.005
+
+
 def test_the_capture_rule_keeps_each_footstep_on_its_tread():
     """The paper's biped climbing stairs (examples/walks/planar_stairs_up.toml), pushed forward in mid
     single support of footstep 2 (onto the 0.10 m tread): the step the planned timing needs lands
