@@ -251,6 +251,87 @@ def _inside_by(points: np.ndarray, polygon: np.ndarray) -> float:
     return float(np.min(-(points @ eq[:, :2].T + eq[:, 2])))
 
 
+# ---------------------------------------------------------------------- legs
+#: [m] smallest distance between a link of one leg and a link of the other (their URDF collision
+#: geometries, as convex hulls) along a replanned walk whose footsteps the capture rule moved
+LEG_CLEARANCE = 0.002
+_LEGS: dict = {}
+
+
+def leg_geometry(robot):
+    """(GeometryModel, GeometryData, [(left object, right object)]) of the legs' collision geometries
+    (the URDF's, each mesh as its convex hull: coal's GJK distance), one pair per link of the left
+    leg (the joints between its sole and the free-flyer) and link of the right; pairs already
+    within :data:`LEG_CLEARANCE` at the standing posture (links that touch by design) are left out.
+    None for a robot without a URDF or without collision geometry on both legs. Built once per robot."""
+    key = (robot.name, str(getattr(robot.urdf, "urdf", "")))
+    if key in _LEGS:
+        return _LEGS[key]
+    out = None
+    if robot.urdf is not None:
+        import coal
+
+        model = robot.model
+        try:
+            geom = pin.buildGeomFromUrdf(model, str(robot.urdf.urdf), pin.COLLISION,
+                                         package_dirs=[str(d) for d in robot.urdf.package_dirs])
+        except (RuntimeError, ValueError):
+            geom = None
+        if geom is not None:
+            def chain(side):
+                j, joints = model.frames[robot.frame_id(robot.sole_frames[side])].parentJoint, set()
+                while j > 0 and model.joints[j].idx_v >= 6:
+                    joints.add(j)
+                    j = model.parents[j]
+                return joints
+
+            sides = list(robot.sole_frames)
+            legs = [chain(side) for side in sides]
+            objects = [[i for i, o in enumerate(geom.geometryObjects) if o.parentJoint in leg] for leg in legs]
+            for o in geom.geometryObjects:
+                if isinstance(o.geometry, coal.BVHModelBase):
+                    o.geometry.buildConvexRepresentation(False)
+                    o.geometry = o.geometry.convex
+            for i in objects[0]:
+                for j in objects[1]:
+                    geom.addCollisionPair(pin.CollisionPair(i, j))
+            if len(geom.collisionPairs):
+                gdata = pin.GeometryData(geom)
+                data = model.createData()
+                pin.updateGeometryPlacements(model, data, geom, gdata, robot.q_neutral)
+                pin.computeDistances(geom, gdata)
+                keep = [(p.first, p.second) for p, r in zip(geom.collisionPairs, gdata.distanceResults)
+                        if r.min_distance >= LEG_CLEARANCE]
+                geom.removeAllCollisionPairs()
+                for a, b in keep:
+                    geom.addCollisionPair(pin.CollisionPair(a, b))
+                if keep:
+                    out = (geom, pin.GeometryData(geom), keep)
+    _LEGS[key] = out
+    return out
+
+
+def check_leg_clearance(robot, t: np.ndarray, q: np.ndarray, what: str = "the walk", step: int = 0) -> None:
+    """Refuse a motion (configurations ``q`` (T, nq) at times ``t``) in which a link of one leg
+    comes within :data:`LEG_CLEARANCE` of a link of the other (:func:`leg_geometry`)."""
+    legs = leg_geometry(robot)
+    if legs is None:
+        return
+    geom, gdata, pairs = legs
+    model = robot.model
+    data = model.createData()
+    for k in range(len(q)):
+        pin.updateGeometryPlacements(model, data, geom, gdata, q[k])
+        pin.computeDistances(geom, gdata)
+        d = np.array([r.min_distance for r in gdata.distanceResults])
+        worst = int(np.argmin(d))
+        if d[worst] < LEG_CLEARANCE:
+            a, b = (geom.geometryObjects[i].name for i in pairs[worst])
+            raise UnreachableStepError(
+                f"{what} brings the legs together: at t = {t[k]:.3f} s {a} and {b} are {d[worst] * 1e3:.1f} mm "
+                f"apart (they need {LEG_CLEARANCE * 1e3:.0f} mm)", step=step, excess=float(LEG_CLEARANCE - d[worst]))
+
+
 # ---------------------------------------------------------------------- turn
 def hip_yaw_joints(dae: DaeSystem) -> dict:
     """side -> (q index, axis sign, lower, upper) of each leg's hip-yaw joint (finite range), or {}."""

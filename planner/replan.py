@@ -65,6 +65,8 @@ ZMP_MARGIN = 0.01
 #: [m, rad] largest driving-constraint residual of a given state: the next node holds the
 #: prescribed motions exactly, so a state off them by d jumps by d in one sample period.
 STATE_TOLERANCE = 1e-4
+#: the legs' clearance of a plan whose footsteps the capture rule moved is checked every this many samples
+LEG_CHECK_EVERY = 4
 #: exact solves the capture rule may take to bring the ZMP inside the support polygon.
 CAPTURE_ROUNDS = 3
 #: [s] the pendulum's starting guess (:func:`_pendulum_guess`) starts from rest this long before the
@@ -1114,6 +1116,17 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         warm = WarmStart(nodes.q, np.ones(len(t_grid), dtype=bool), nominal(dae)[:, :dae.n_i],
                          solution[1], c.independent_jacobian() @ state.v, np.zeros(dae.n_i))
     nodes, bump, solver, report = solution
+    if np.any(moved) or timing is not None:  # the capture rule moved or retimed a step: the legs keep clear
+        from walkgen.planner.feasibility import check_leg_clearance
+
+        try:
+            check_leg_clearance(robot, t_grid[1::LEG_CHECK_EVERY], nodes.q[1::LEG_CHECK_EVERY],
+                                f"the capture step ({ahead[0].foot} foot moved by "
+                                + ", ".join(f"{a} {x * 1e3:+.0f} mm" for a, x in zip("xy", moved)) + ")",
+                                junction.next_step)
+        except UnreachableStepError as exc:
+            chose = f" (the capture rule's choice, after: {tried[-1]})" if tried else ""
+            raise _not_capturable(capture, t_j, moved, ahead, f"{exc}{chose}") from None
     zmp_ref = nominal(dae)
     zmp_ref[:, :dae.n_i] += basis[:, None] * bump[None, :]
     index, regions = support_regions(dae.gait, t_grid, robot.planar)

@@ -319,22 +319,32 @@ def test_paper_biped_horizon_closes_with_the_rear_foot_alongside(default_plan, p
         walkgen.replan(plan, 5.0, footsteps=[{"foot": "left", "x": 1.3}])
 
 
-def test_the_capture_rule_moves_the_next_footsteps_too_when_one_cannot_capture(talos_plan, talos):
+def test_the_second_step_that_brings_the_knees_together_is_refused(talos_plan):
     """Pushed 0.25 m/s inward, no place and no timing of the swing alone captures (it would cross the
-    feet); with the footsteps after it moved by the same amount (the walk displaced: the stance foot
-    steps further out after the swing lands near it) the state is brought to rest, exactly."""
+    feet); the rule then moves the footsteps after it by the same amount (a second step), which
+    lands the swinging foot in front of the stance foot: along that motion the knees' collision
+    hulls (the URDF's) touch, so the state is refused, naming the links."""
     plan, _ = talos_plan
-    state = pushed_state(plan, TALOS_SS, [0.0, -0.25])
-    new = replan_walk(plan, TALOS_SS, state, horizon=2)
-    check_junction(new, state, talos)
-    record = new.meta["replan"]
-    assert record["capture_steps_moved"] == 2
-    assert "moving one footstep (ok)" not in record["capture_tried"][0]
-    before = {fs["step"]: fs for fs in plan.meta["footsteps"]}
-    after = {fs["step"]: fs for fs in new.meta["footsteps"]}
-    shift = [after[1]["y"] - before[1]["y"], after[2]["y"] - before[2]["y"]]
-    assert shift[0] < -0.05 and shift[1] == pytest.approx(shift[0], abs=1e-9)
-    assert np.min(sole_margin(new, talos)) >= 0.005
+    with pytest.raises(NotCapturableError, match="brings the legs together") as info:
+        replan_walk(plan, TALOS_SS, pushed_state(plan, TALOS_SS, [0.0, -0.25]), horizon=2)
+    message = str(info.value)
+    assert "leg_left_4_link" in message and "leg_right_4_link" in message
+    assert "moving one footstep (refused)" in message and "moving every footstep (ok)" in message
+
+
+def test_leg_clearance_sees_the_legs_touch():
+    """The standing Talos is clear; with the left hip rolled 0.3 rad inward its leg meets the right."""
+    from walkgen.errors import UnreachableStepError
+    from walkgen.planner.feasibility import check_leg_clearance
+
+    robot = load_robot("talos")
+    q = robot.q_neutral.copy()
+    check_leg_clearance(robot, np.array([0.0]), q[None, :])
+    model = robot.model
+    roll = model.joints[model.getJointId("leg_left_2_joint")].idx_q
+    q[roll] -= 0.3
+    with pytest.raises(UnreachableStepError, match="brings the legs together"):
+        check_leg_clearance(robot, np.array([0.0]), q[None, :])
 
 
 def test_the_capture_rule_keeps_each_footstep_on_its_tread():
