@@ -2,12 +2,18 @@
 """The robustness tables of docs/benchmarks.md, from a sweep's ``robustness.json`` (``walkgen sweep ... -o DIR``).
 
     .venv/bin/python scripts/robustness_table.py out/sweep [--transpose]
+    .venv/bin/python scripts/robustness_table.py out/sweep --columns
 
 One Markdown table: a row per push direction and phase (the largest push survived below the
 first fall on the grid, N·s; ">= X" when nothing fell on the grid) and per perturbation class
 (trials walked / trials), a column per plan (its folder's name; ``<plan> + stabilizer`` for the
 stabilized replays). ``--transpose``: a row per plan instead (for sweeps of many plans).
-A report, not a test.
+``--columns``: the three-column robustness table of docs/benchmarks.md from every trial recorded
+in the folder's ``trials.jsonl`` (all the sweep files run into it, on perfect sensors): a row per
+plan, push direction and phase, the columns open loop / stabilizer / stabilizer + replanning, each
+cell the largest push survived below the first fall [N·s] and the first fall in brackets (">= X"
+when nothing fell on its grid), then the grid each column ran and a row for the nominal walk
+(verdict and CoP RMS from the planned ZMP). A report, not a test.
 """
 
 from __future__ import annotations
@@ -20,7 +26,73 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from walkgen.validation.sweep import display_name  # noqa: E402
+from walkgen.validation.sweep import display_name, largest_survived  # noqa: E402
+
+COLUMNS = (("open loop", lambda r: r.get("stabilizer") is None),
+           ("stabilizer", lambda r: r.get("stabilizer") is not None and not r.get("replan")),
+           ("stabilizer + replanning", lambda r: bool(r.get("replan"))))
+
+
+def _grid(values: list) -> str:
+    """A sorted grid of impulses as runs: 0, 5-25 by 5, 26-30 by 1."""
+    v = sorted(set(values))
+    out, i = [], 0
+    while i < len(v):
+        j = i
+        while j + 2 < len(v) and abs((v[j + 2] - v[j + 1]) - (v[j + 1] - v[j])) < 1e-9:
+            j += 1
+        if j > i:
+            step = v[i + 1] - v[i]
+            out.append(f"{v[i]:g}-{v[j + 1]:g} by {step:g}")
+            i = j + 2
+        else:
+            out.append(f"{v[i]:g}")
+            i += 1
+    return ", ".join(out)
+
+
+def column_rows(trials: list[dict]) -> list[str]:
+    """The three-column table (module docstring) of the trial records ``trials``."""
+    clean = [r for r in trials if not r.get("sensor_noise_scale") and "error" not in r]
+    cases = {}
+    nominal = {}
+    for r in clean:
+        col = next(name for name, test in COLUMNS if test(r))
+        pert = r.get("perturbation") or {}
+        if r.get("class") == "nominal" or not pert:
+            nominal[(r["plan"], col)] = r
+            continue
+        if pert.get("kind", r.get("class")) != "push":
+            continue
+        params = pert.get("params", pert)
+        key = (r["plan"], params["direction"], params["phase"], params.get("step"))
+        cases.setdefault(key, {}).setdefault(col, []).append((float(params["impulse"]), not r["walked"]))
+    lines = ["| plan, push | " + " | ".join(name for name, _ in COLUMNS) + " | grids [N·s] |",
+             "|---" * (len(COLUMNS) + 2) + "|"]
+    for (plan, direction, phase, step), cols in sorted(cases.items()):
+        cells, grids = [], []
+        for name, _ in COLUMNS:
+            pairs = list(cols.get(name, []))
+            for key, r in nominal.items():  # the nominal walk is the push of 0 N·s
+                if key == (plan, name):
+                    pairs.append((0.0, not r["walked"]))
+            if not pairs:
+                cells.append("-")
+                grids.append("-")
+                continue
+            res = largest_survived(pairs)
+            best = "fell at the smallest" if res["largest_survived_Ns"] is None else f"{res['largest_survived_Ns']:g}"
+            cells.append(f">= {best}" if res["no_fall_on_grid"] else f"{best} ({res['first_fall_Ns']:g})")
+            grids.append(_grid(res["grid_Ns"]))
+        label = f"{Path(plan).parent.name}, {direction}, {phase.replace('_', ' ')} of footstep {step}"
+        lines.append(f"| {label} | " + " | ".join(cells) + " | " + "; ".join(grids) + " |")
+    for plan in sorted({p for p, _ in nominal}):
+        cells = []
+        for name, _ in COLUMNS:
+            r = nominal.get((plan, name))
+            cells.append("-" if r is None else f"{r['verdict']}, CoP {r['cop_rms_error_m'] * 1e3:.2f} mm RMS")
+        lines.append(f"| {Path(plan).parent.name}, nominal | " + " | ".join(cells) + " | |")
+    return lines
 
 
 def _push(cell: dict | None) -> str:
@@ -53,7 +125,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sweep_dir", help="the sweep's output folder (with robustness.json)")
     parser.add_argument("--transpose", action="store_true", help="a row per plan")
+    parser.add_argument("--columns", action="store_true",
+                        help="the three-column table (open loop / stabilizer / + replanning) of trials.jsonl")
     args = parser.parse_args()
+    if args.columns:
+        path = Path(args.sweep_dir) / "trials.jsonl"
+        trials = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        print("\n".join(column_rows(trials)))
+        return 0
     summary = json.loads((Path(args.sweep_dir) / "robustness.json").read_text())
     labels, table = rows(summary)
     if args.transpose:
