@@ -53,7 +53,7 @@ def _grid(values: list) -> str:
 
 def column_rows(trials: list[dict]) -> list[str]:
     """The three-column table (module docstring) of the trial records ``trials``."""
-    clean = [r for r in trials if not r.get("sensor_noise_scale") and "error" not in r]
+    clean = [r for r in trials if not r.get("sensor_noise") and "error" not in r]
     cases = {}
     nominal = {}
     for r in clean:
