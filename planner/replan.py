@@ -772,7 +772,8 @@ def leg_velocity_indices(robot: Robot, side: str) -> np.ndarray:
 
 def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side: str, t0: float, t1: float,
                       h: float) -> float:
-    """Largest |q̇_i| / q̇max_i over the ``side`` leg's joints that the swing's references ask for
+    """Largest ratio of joint speed to its limit, max_i abs(q̇_i) / q̇max_i, over the ``side`` leg's
+    joints, that the swing's references ask for
     between ``t0`` and ``t1`` [s]: q̇ = J_leg⁺ (v_sole - J_base v_base), J the sole's 6-D Jacobian
     (world-aligned) at the state's configuration, v_sole the reference's (x, y, z) velocity and yaw
     rate (roll and pitch held), v_base the state's base velocity (the leg's configuration changes
