@@ -280,13 +280,14 @@ def leg_geometry(robot):
         if geom is not None:
             def chain(side):
                 j, joints = model.frames[robot.frame_id(robot.sole_frames[side])].parentJoint, set()
-                while j > 0 and model.joints[j].idx_v >= 6:
+                while j > 0:
                     joints.add(j)
                     j = model.parents[j]
                 return joints
 
             sides = list(robot.sole_frames)
-            legs = [chain(side) for side in sides]
+            chains = [chain(side) for side in sides]
+            legs = [chains[0] - chains[1], chains[1] - chains[0]]  # less the joints both share (the base's)
             objects = [[i for i, o in enumerate(geom.geometryObjects) if o.parentJoint in leg] for leg in legs]
             for o in geom.geometryObjects:
                 if isinstance(o.geometry, coal.BVHModelBase):

@@ -758,16 +758,21 @@ def swing_times(phase: Phase, t_bend: float, h: float) -> list[float]:
 
 
 def leg_velocity_indices(robot: Robot, side: str) -> np.ndarray:
-    """Velocity indices of the 1-dof joints between the ``side`` sole and the free-flyer."""
+    """Velocity indices of the joints of the ``side`` leg: between its sole and the joints both legs
+    share (the base's, whatever the robot's root: a free-flyer, or the planar x, z, pitch)."""
     model = robot.model
-    j = model.frames[robot.frame_id(robot.sole_frames[side])].parentJoint
-    out = []
-    while j > 0:
-        joint = model.joints[j]
-        if joint.nv == 1 and joint.idx_v >= 6:
-            out.append(joint.idx_v)
-        j = model.parents[j]
-    return np.array(sorted(out), dtype=int)
+
+    def chain(s: str) -> set:
+        j, out = model.frames[robot.frame_id(robot.sole_frames[s])].parentJoint, set()
+        while j > 0:
+            out.add(j)
+            j = model.parents[j]
+        return out
+
+    other = [s for s in robot.sole_frames if s != side]
+    own = chain(side) - (chain(other[0]) if other else set())
+    return np.array(sorted(i for j in own for i in range(model.joints[j].idx_v,
+                                                         model.joints[j].idx_v + model.joints[j].nv)), dtype=int)
 
 
 def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side: str, t0: float, t1: float,
@@ -784,11 +789,15 @@ def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side
     pin.updateFramePlacements(model, data)
     J = pin.getFrameJacobian(model, data, robot.frame_id(robot.sole_frames[side]), pin.LOCAL_WORLD_ALIGNED)
     cols = leg_velocity_indices(robot, side)
+    legs = np.concatenate([leg_velocity_indices(robot, s) for s in robot.sole_frames])
+    base = np.setdiff1d(np.arange(model.nv), legs)  # the base's (and the arms', held) velocities
     ts = np.arange(t0, t1 + h / 2, h)
+    if not cols.size or not ts.size:
+        return 0.0
     f = gait._foot(side, ts)
     v6 = np.zeros((ts.size, 6))
     v6[:, :3], v6[:, 5] = f.vel[:, :3], f.vel[:, 3]
-    free = v6 - (J[:, :6] @ state.v[:6])[None, :]
+    free = v6 - (J[:, base] @ state.v[base])[None, :]
     qd = np.linalg.lstsq(J[:, cols], free.T, rcond=None)[0]
     limit = model.velocityLimit[cols]
     return float(np.max(np.abs(qd) / np.where(limit > 0, limit, np.inf)[:, None]))

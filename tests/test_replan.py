@@ -379,3 +379,18 @@ def test_the_capture_rule_keeps_each_footstep_on_its_tread():
         {**fs.to_dict(), "x": fs.x + (0.05 if k == 1 else 0.0)} for k, fs in enumerate(old.footsteps)))
     with pytest.raises(UnreachableStepError, match="footstep 2 .* off its 0.100 m tread by"):
         check_treads(DaeSystem(robot, GaitReference(moved, robot.foot_lateral, size)), old.boxes)
+
+
+def test_the_swing_speed_is_measured_on_each_leg_of_any_root(default_plan, paper_robot):
+    """The timing rule's joint-speed share of a swing, on the paper biped (a planar root of three
+    joints): each leg's own joints, the base's shared ones left out (a crash before)."""
+    from walkgen.planner.replan import PlanSource, leg_velocity_indices, swing_speed_share
+
+    left, right = (set(leg_velocity_indices(paper_robot, s)) for s in ("left", "right"))
+    assert len(left) == len(right) == 3 and not left & right and min(left | right) >= 3
+    plan, _ = default_plan
+    source = PlanSource.of(plan, paper_robot)
+    t = PAPER_TIMES["single support"]
+    state = source.state(int(round(t / source.h)))
+    share = swing_speed_share(source.gait(), paper_robot, state, "left", t, 1.8, source.h)
+    assert 0.0 < share < 1.0
