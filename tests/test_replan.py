@@ -151,6 +151,18 @@ def test_the_capture_rule_retimes_the_swing_when_no_place_captures(talos_plan, t
     assert left_height(2.5) > 0.005  # still in the air at the planned touch-down
     assert abs(left_height(timing["touch_down_s"])) < 1e-6  # down at the new one
     assert np.min(sole_margin(new, talos)) >= 0.005
+    # with a latency (the loop's budget) the swing follows the old plan until the new one takes effect
+    late = replan_walk(plan, TALOS_SS, state, horizon=2, latency=0.1)
+    assert late.meta["replan"]["retargets"][-1]["t_s"] == pytest.approx(TALOS_SS + 0.1)
+    k0 = int(round(TALOS_SS / 0.005))
+
+    def left_sole(q):
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[talos.frame_id(talos.sole_frames["left"])].translation.copy()
+
+    for k in (10, 20):  # 50 and 100 ms after the junction: on the old path; 150 ms: bent
+        assert np.max(np.abs(left_sole(late.q[k]) - left_sole(plan.q[k0 + k]))) < 1e-8
+    assert np.max(np.abs(left_sole(late.q[30]) - left_sole(plan.q[k0 + 30]))) > 1e-4
     # a later replan rebuilds the retimed swing from the record: the same references as the plan's soles
     from walkgen.planner.replan import PlanSource
 
