@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import types
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -64,6 +65,8 @@ ZMP_MARGIN = 0.01
 #: [m, rad] largest driving-constraint residual of a given state: the next node holds the
 #: prescribed motions exactly, so a state off them by d jumps by d in one sample period.
 STATE_TOLERANCE = 1e-4
+#: the legs' clearance of a plan whose footsteps the capture rule moved is checked every this many samples
+LEG_CHECK_EVERY = 4
 #: exact solves the capture rule may take to bring the ZMP inside the support polygon.
 CAPTURE_ROUNDS = 3
 #: [s] the pendulum's starting guess (:func:`_pendulum_guess`) starts from rest this long before the
@@ -155,6 +158,8 @@ class PlanSource:
             steps = [dict(fs) for fs in walks[0].footsteps]
             x, y, z, yaw = r["from"]
             steps[r["step"] - 1].update(x=x, y=y, z=z, yaw=yaw)
+            if "single_support_from" in r:  # the swing was retimed too
+                steps[r["step"] - 1]["single_support"] = r["single_support_from"]
             walks.insert(0, walks[0].copy_with(footsteps=tuple(steps)))
         gait = GaitReference(walks[0], robot.foot_lateral, size)
         for walk, r in zip(walks[1:], self.retargets):
@@ -181,41 +186,92 @@ def walk_of_meta(meta: Mapping, source: str) -> WalkDescription:
 
 
 # ---------------------------------------------------------------------- references
-class RetargetedGait(GaitReference):
-    """The gait of a walk whose swing in progress at ``t_junction`` lands elsewhere than first planned.
+class CachedShapesGait(GaitReference):
+    """A :class:`GaitReference` on given treads (``boxes``: the first plan's, the terrain the robot
+    walks on; None: built from the walk's footsteps, as a plan from rest does) that takes its swings'
+    shapes (apex, delay, clearance: the costly part over terrain) from ``shapes``, a dict shared by
+    the walks one replan tries, keyed on the swing's end poses, the foot lift and the treads."""
 
-    Before the junction the swinging sole follows its old path (``old``'s); from the junction to
-    touch-down the move to the new target is added by a septic smoothstep, whose velocity,
-    acceleration and jerk vanish at both ends, so the swing's references stay C3 at the junction.
-    Every other reference is the new walk's."""
+    def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, shapes: dict | None = None,
+                 boxes: list | None = None):
+        self._shapes = {} if shapes is None else shapes
+        self._given_boxes = boxes
+        super().__init__(walk, foot_lateral, sole_size)
+
+    def _build(self) -> None:
+        if self._given_boxes is not None:
+            self.boxes = list(self._given_boxes)
+        super()._build()
+
+    def _swing_shape(self, pose_from, pose_to) -> tuple[float, tuple, float]:
+        key = (np.asarray(pose_from, dtype=float).tobytes(), np.asarray(pose_to, dtype=float).tobytes(),
+               self.walk.foot_lift, repr(self.boxes))
+        if key not in self._shapes:
+            self._shapes[key] = super()._swing_shape(pose_from, pose_to)
+        return self._shapes[key]
+
+
+class RetargetedGait(CachedShapesGait):
+    """The gait of a walk whose swing in progress at ``t_junction`` lands elsewhere, or at another
+    time, than first planned.
+
+    Before ``t_junction`` the swinging sole follows its old path (``old``'s); from it to touch-down
+    the move to the new target is added by a septic smoothstep s7, whose velocity, acceleration and
+    jerk vanish at both ends, so the swing's references stay C3 at the junction. A swing that lands
+    at t1' instead of t1 (the capture rule's timing, ``docs/replanning.md``) runs the rest of its old
+    path on the warped clock τ(t) = t + (t1 - t1') s7((t - t_j) / (t1' - t_j)): τ(t_j) = t_j and
+    τ(t1') = t1, with dτ/dt = 1 and its first two derivatives 0 at both ends, so the path stays C3 at
+    the junction and touches down as the old one did. Every other reference is the new walk's. The
+    bent swing keeps the old one's apex and delay, and its clearance from the treads is that of the
+    bent path itself."""
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, old: GaitReference,
-                 t_junction: float, step: int):
-        super().__init__(walk, foot_lateral, sole_size)
-        self.old, self.t_junction = old, t_junction
-        self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw))
+                 t_junction: float, step: int, shapes: dict | None = None, boxes: list | None = None):
+        self.old, self.t_junction, self._step, self._swings = old, t_junction, step, 0
+        super().__init__(walk, foot_lateral, sole_size, shapes, boxes)
+        self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw), old touch-down t1 [s])
         phase = next(p for p in self.phases if p.kind == "single" and p.step == step)
         before = next(p for p in old.phases if p.kind == "single" and p.step == step)
         delta = phase.swing_to - before.swing_to
+        retimed = abs(phase.t1 - before.t1) > 1e-9
         bent = getattr(old, "retarget", None)  # the old swing already bent at an earlier junction: it keeps
-        if np.any(delta) or (bent is not None and bent[1].step == step):  # its path, moved by delta (maybe 0)
-            self.retarget = (phase.swing, phase, delta)
+        if np.any(delta) or retimed or (bent is not None and bent[1].step == step):  # its path, moved (maybe 0)
+            self.retarget = (phase.swing, phase, delta, before.t1)
+        if self.boxes and self.retarget is not None:  # the bent path's own clearance
+            from walkgen.planner.terrain import swing_clearance
+
+            ts = np.linspace(phase.t0, phase.t1, 201)
+            clear = swing_clearance(self._foot(phase.swing, ts).pos, phase.swing_from, phase.swing_to, self.boxes,
+                                    self.sole_size)
+            i = self.phases.index(phase)
+            self.phases[i] = dataclasses.replace(phase, clearance=clear)
+            self.retarget = (phase.swing, self.phases[i], delta, before.t1)
+
+    def _swing_shape(self, pose_from, pose_to) -> tuple[float, tuple, float]:
+        self._swings += 1
+        if self._swings != self._step:
+            return super()._swing_shape(pose_from, pose_to)
+        ph = next(p for p in self.old.phases if p.kind == "single" and p.step == self._step)
+        return ph.apex, ph.delay, float("inf")  # the bent swing: the old path's shape (its clearance: above)
 
     def _foot(self, side: str, t: np.ndarray) -> Trajectory:
         out = super()._foot(side, t)
         if self.retarget is None or side != self.retarget[0]:
             return out
-        _, ph, delta = self.retarget
+        _, ph, delta, t1_old = self.retarget
         t = np.atleast_1d(np.asarray(t, dtype=float))
         inside = (t > ph.t0) & (t < ph.t1)
         if not inside.any():
             return out
-        old = self.old._foot(side, t[inside])
         span = ph.t1 - self.t_junction
         s, ds, dds = smoothstep7((t[inside] - self.t_junction) / span)
+        shift = t1_old - ph.t1  # the warped clock τ = t + shift s7 (0 if the timing stays)
+        tau, dtau, ddtau = t[inside] + shift * s, 1.0 + shift * ds / span, shift * dds / span**2
+        old = self.old._foot(side, tau)
         out.pos[inside] = old.pos + s[:, None] * delta
-        out.vel[inside] = old.vel + (ds / span)[:, None] * delta
-        out.acc[inside] = old.acc + (dds / span**2)[:, None] * delta
+        out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * delta
+        out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
+                           + (dds / span**2)[:, None] * delta)
         return out
 
 
@@ -730,11 +786,140 @@ def capture_step(capture: CaptureModel, basis: np.ndarray, allowed: np.ndarray, 
     return (capture.needed - B_alpha * allowed) / B_step
 
 
+# ---------------------------------------------------------------------- capture: the step's timing
+#: [s] spacing of the touch-down times the timing rule tries for the swing under way
+TIMING_STEP = 0.05
+#: [s] the latest the timing rule may put off a swing's touch-down
+MAX_SWING_DELAY = 0.2
+#: share of each swing-leg joint's velocity limit (the URDF's) a retimed swing may ask for: the
+#: rest is the servos' and the stabilizer's room (a swing that already asks more keeps its timing)
+SWING_SPEED_SHARE = 0.5
+
+
+def swing_times(phase: Phase, t_bend: float, h: float) -> list[float]:
+    """Single-support durations [s] the timing rule tries for the swing under way in ``phase``, by
+    least change: the planned one, then landing :data:`TIMING_STEP` sooner, later, 2 steps sooner,
+    ... (sooner first), no later than :data:`MAX_SWING_DELAY`, and leaving at least :data:`MIN_WINDOW`
+    of swing after ``t_bend`` (when the new plan takes effect). On the sample grid (h)."""
+    nominal = phase.duration
+    out = [nominal]
+    n = 1
+    while True:
+        sooner, later = nominal - n * TIMING_STEP, nominal + n * TIMING_STEP
+        ok_sooner = phase.t0 + sooner - t_bend >= MIN_WINDOW - 1e-9
+        ok_later = n * TIMING_STEP <= MAX_SWING_DELAY + 1e-9
+        if not (ok_sooner or ok_later):
+            return [round(x / h) * h for x in out]
+        out += ([sooner] if ok_sooner else []) + ([later] if ok_later else [])
+        n += 1
+
+
+def leg_velocity_indices(robot: Robot, side: str) -> np.ndarray:
+    """Velocity indices of the joints of the ``side`` leg: between its sole and the joints both legs
+    share (the base's, whatever the robot's root: a free-flyer, or the planar x, z, pitch)."""
+    model = robot.model
+
+    def chain(s: str) -> set:
+        j, out = model.frames[robot.frame_id(robot.sole_frames[s])].parentJoint, set()
+        while j > 0:
+            out.add(j)
+            j = model.parents[j]
+        return out
+
+    other = [s for s in robot.sole_frames if s != side]
+    own = chain(side) - (chain(other[0]) if other else set())
+    return np.array(sorted(i for j in own for i in range(model.joints[j].idx_v,
+                                                         model.joints[j].idx_v + model.joints[j].nv)), dtype=int)
+
+
+def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side: str, t0: float, t1: float,
+                      h: float) -> float:
+    """Largest ratio of joint speed to its limit, max_i abs(q̇_i) / q̇max_i, over the ``side`` leg's
+    joints, that the swing's references ask for
+    between ``t0`` and ``t1`` [s]: q̇ = J_leg⁺ (v_sole - J_base v_base), J the sole's 6-D Jacobian
+    (world-aligned) at the state's configuration, v_sole the reference's (x, y, z) velocity and yaw
+    rate (roll and pitch held), v_base the state's base velocity (the leg's configuration changes
+    little over the rest of a swing; this is the estimate the timing rule uses)."""
+    model = robot.model
+    data = model.createData()
+    pin.computeJointJacobians(model, data, state.q)
+    pin.updateFramePlacements(model, data)
+    J = pin.getFrameJacobian(model, data, robot.frame_id(robot.sole_frames[side]), pin.LOCAL_WORLD_ALIGNED)
+    cols = leg_velocity_indices(robot, side)
+    legs = np.concatenate([leg_velocity_indices(robot, s) for s in robot.sole_frames])
+    base = np.setdiff1d(np.arange(model.nv), legs)  # the base's (and the arms', held) velocities
+    ts = np.arange(t0, t1 + h / 2, h)
+    if not cols.size or not ts.size:
+        return 0.0
+    f = gait._foot(side, ts)
+    v6 = np.zeros((ts.size, 6))
+    v6[:, :3], v6[:, 5] = f.vel[:, :3], f.vel[:, 3]
+    free = v6 - (J[:, base] @ state.v[base])[None, :]
+    qd = np.linalg.lstsq(J[:, cols], free.T, rcond=None)[0]
+    limit = model.velocityLimit[cols]
+    return float(np.max(np.abs(qd) / np.where(limit > 0, limit, np.inf)[:, None]))
+
+
+@dataclass
+class TimingChoice:
+    """The capture rule's answer (:func:`capture_timing`)."""
+
+    result: tuple | None  #: the capture rule's answer at the chosen timing (moved steps, move, walk, frame)
+    refusal: UnreachableStepError | None  #: why the planned timing's step was refused (if none worked)
+    tried: list  #: (single support [s] or None, footsteps moved, "ok" | "refused" | "too fast") in order
+    follow: bool = False  #: the footsteps after the next one move with it
+
+    def describe(self) -> str:
+        return ", ".join(f"{'the planned timing' if ss is None else f'{ss:.2f} s'} moving "
+                         f"{'every footstep' if n else 'one footstep'} ({why})" for ss, n, why in self.tried)
+
+
+def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], phase: Phase, t_bend: float,
+                   h: float, robot: Robot, state: RobotState, closing: bool = False) -> TimingChoice:
+    """The capture rule's choice of step (``docs/replanning.md``), by least change: first the next
+    footstep alone, then the next footstep and every later one of the horizon moved with it (the
+    walk displaced: for a push outward, the swing lands near the stance foot and the stance foot
+    steps out after it); for each, the touch-down time of a swing under way (``phase`` in single
+    support) as an unknown, the first of :func:`swing_times` (least change of timing) whose step
+    passes the footstep checks (``attempt``, see :func:`replan_walk`), skipping a changed timing
+    whose swing asks more than :data:`SWING_SPEED_SHARE` of a leg joint's velocity limit
+    (:func:`swing_speed_share`) and more than the planned swing does."""
+    tried, refusal = [], None
+    planned_share, too_fast = None, set()
+    single = phase.kind == "single"
+    times = swing_times(phase, t_bend, h) if single else [None]
+    modes = (False, True) if len(ahead) - int(closing) > 1 else (False,)
+    for follow in modes:
+        for ss in times:
+            steps = list(ahead) if ss is None else [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
+            if ss is not None and abs(ss - phase.duration) > 1e-9:
+                if planned_share is None:
+                    planned_share = swing_speed_share(build(ahead, True).gait, robot, state, phase.swing, t_bend,
+                                                      phase.t1, h)
+                share = swing_speed_share(build(steps, True).gait, robot, state, phase.swing, t_bend,
+                                          phase.t0 + ss, h)
+                if ss in too_fast or share > max(SWING_SPEED_SHARE, planned_share):
+                    too_fast.add(ss)  # (the same timing moving more footsteps is as fast)
+                    tried.append((ss, follow, "too fast"))
+                    continue
+            try:
+                result = attempt(steps, follow)
+            except UnreachableStepError as exc:
+                tried.append((ss, follow, "refused"))
+                refusal = refusal or exc
+                continue
+            if result is None:
+                return TimingChoice(None, None, tried)
+            tried.append((ss, follow, "ok"))
+            return TimingChoice(result, None, tried, follow)
+    return TimingChoice(None, refusal, tried)
+
+
 # ---------------------------------------------------------------------- replanning
 def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *, horizon: int | None = None,
                 settle: float | None = None, warm_start: bool = True, robot: Robot | None = None,
                 tol: float = 1e-10, progress: Callable[[str], None] | None = None,
-                hold_previous: bool = False) -> Plan:
+                hold_previous: bool = False, latency: float = 0.0) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, starting at ``state`` (default: the plan's own at
     t), over ``footsteps`` (default: the plan's remaining ones), ending at rest.
 
@@ -748,6 +933,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     sample there instead of the ghost, so that the plan up to t_j followed by the new one is one
     sampled motion whose ZMP is exact at t_j too (:mod:`walkgen.planner.receding`); the new plan's
     velocity at t_j is then its own central difference, not the old plan's.
+    ``latency`` [s]: the new plan takes effect this long after t (the loop's compute budget), the old
+    one being followed until then: a swing under way is bent (moved, retimed) only from then on, and
+    lands no sooner than its minimum swing time after it (:func:`capture_timing`).
 
     The new plan's samples run from t_j to the end; q and the central-difference velocity at t_j
     are the state's, and its desired ZMP (``zmp_ref``) includes the solved amplitude over the
@@ -789,17 +977,33 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     if not landed and not given:
         raise ReplanError("replan: no footsteps: a walk needs at least one")
     ahead = given if horizon is None else given[:horizon]
+    if not (isinstance(latency, (int, float)) and not isinstance(latency, bool) and 0.0 <= latency < 10.0):
+        raise ReplanError(f"replan: latency is a time >= 0 [s], got {latency!r}")
+    # the swing under way is bent from the time the new plan takes effect, if enough of it is left then
+    t_bend = t_j
+    if junction.phase.kind == "single" and junction.phase.t1 - (t_j + latency) >= MIN_WINDOW - 1e-9:
+        t_bend = t_j + round(latency / h) * h
 
     cut = horizon is not None and len(given) > horizon  # the horizon stops before the walk does
 
-    def build(steps: list[Footstep]):
+    shapes: dict = {}  # the swings' shapes, shared by the walks this replan tries
+    flat: dict = {}
+
+    def build(steps: list[Footstep], light: bool = False):
+        """The DaeSystem of the walk over ``steps``; ``light``: only its gait (as ``.gait``), without
+        treads (the capture rule's probes: the desired ZMP and the swing under way do not depend on
+        them, its path being the old plan's; the swings' shapes over terrain are the costly part)."""
         new_walk = walk.copy_with(footsteps=tuple(landed + steps))
         if cut and settle is not None:
             new_walk = new_walk.copy_with(stand_after=float(settle))
+        boxes, cache = ([], flat) if light else (old_gait.boxes, shapes)
         if junction.phase.kind == "single":
-            gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_j, junction.next_step)
+            gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step, cache,
+                                  boxes)
         else:
-            gait = GaitReference(new_walk, robot.foot_lateral, size)
+            gait = CachedShapesGait(new_walk, robot.foot_lateral, size, cache, boxes)
+        if light:
+            return types.SimpleNamespace(gait=gait)
         return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
 
     dae = build(ahead)
@@ -823,34 +1027,104 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         from walkgen.planner.feasibility import check_walk
 
         check_walk(dae, t_grid[1:])
-    basis, window_end = bump_basis(dae.gait, t_grid, t_j)
     # far from the origin round-off bounds how exactly the ZMP can be computed (docs/long-walks.md)
     from walkgen.planner.api import CONSTRAINT_TOL, walk_extent
     from walkgen.planner.tolerance import tolerances
 
     zmp_tol, constraint_tol = tolerances(tol, CONSTRAINT_TOL, walk_extent(dae), walk.base_height, h)
-    # The shift an earlier replan gave the desired ZMP (its amplitude over its window) is kept:
-    # the new amplitude adds to it, so a plan replanned again from its own state needs no change.
-    carried = source_zmp(source, t_grid, old_gait, 2) - old_gait.zmp(t_grid).pos[:, :2]
+
+    def frame(d: DaeSystem):
+        """What depends on the walk's grid (a retimed swing changes it): the grid, the ZMP's
+        profile and window, the shift an earlier replan gave the desired ZMP (kept: the new
+        amplitude adds to it, so a plan replanned again from its own state needs no change) and
+        the pendulum's capture model."""
+        tf = d.gait.times()
+        tg = tf[node - 1:] if node >= 1 else np.r_[-h, tf]
+        b, end = bump_basis(d.gait, tg, t_j)
+        car = source_zmp(source, tg, old_gait, 2) - old_gait.zmp(tg).pos[:, :2]
+        return tg, b, end, car, capture_model(d, source, k_old, state, tg, d.gait.zmp(tg).pos + car, old_gait)
+
+    t_grid, basis, window_end, carried, capture = frame(dae)
 
     def nominal(d: DaeSystem) -> np.ndarray:
         return d.gait.zmp(t_grid).pos + carried
 
-    capture = capture_model(dae, source, k_old, state, t_grid, nominal(dae), old_gait)
+    def warm_for(d: DaeSystem):
+        if not warm_start:
+            return None
+        d.constraints.at(source.q[k_old])
+        rate_old = d.constraints.independent_jacobian() @ source.v[k_old]  # the source's χ̇ at t_j
+        k_end = k_old + len(t_grid) - 2
+        rate_end = np.zeros(d.n_i)
+        if k_end < len(source.t):  # the source still moves at the horizon's end
+            d.constraints.at(source.q[k_end])
+            rate_end = d.constraints.independent_jacobian() @ source.v[k_end]
+        return _warm_configurations(source, t_grid, old_gait, d.gait, d.n_i, rate_old, rate_end)
+
+    def attempt(steps: list[Footstep], follow: bool = False, bias=0.0):
+        """The capture rule's step for the walk over ``steps``: (moved steps, move, walk, frame, the
+        amplitude the pendulum expects) for the pendulum's amplitude plus ``bias`` [m] (the exact
+        solve's correction, in later rounds); UnreachableStepError if the moved walk fails the
+        footstep checks, None if no step remains."""
+        from walkgen.planner.feasibility import check_treads, check_walk
+
+        d = build(steps)
+        fr = frame(d)
+        tg, b, _, car, cap = fr
+        zr = d.gait.zmp(tg).pos[:, :d.n_i] + car[:, :d.n_i]
+        want = cap.amplitude(b) + bias
+        lam_ = _polygon_fraction(d.gait, tg, b, zr, robot.planar)(want, ZMP_MARGIN)
+        shift = np.zeros(d.n_i)
+        if lam_ < 1.0:
+            shift = _capture_move(d, cap, b, want, lam_, zr, tg, steps, build, car, follow)
+            if shift is None:
+                return None
+        out = _moved(steps, shift, follow)
+        if closing:
+            out[-1] = closing_step(out[-2], robot, walk)
+        d = build(out)
+        try:
+            check_walk(d, tg[1:])
+            check_treads(d, old_gait.boxes)
+        except UnreachableStepError as exc:
+            exc.moved, exc.steps = shift, out  # for the refusal's message
+            raise
+        return out, shift, d, fr, min(lam_, 1.0) * want
 
     moved = np.zeros(dae.n_i)  # the capture rule's move of the next footstep [m]
+    follow = False  # the capture rule moves the footsteps after the next one with it
+    timing = None  # the capture rule's change of the swing under way: {"from_s", "to_s"} of its single support
     rounds = []
-    warm = None
-    if warm_start:
-        dae.constraints.at(source.q[k_old])
-        rate_old = dae.constraints.independent_jacobian() @ source.v[k_old]  # the source's χ̇ at t_j
-        k_end = k_old + len(t_grid) - 2
-        rate_end = np.zeros(dae.n_i)
-        if k_end < len(source.t):  # the source still moves at the horizon's end
-            dae.constraints.at(source.q[k_end])
-            rate_end = dae.constraints.independent_jacobian() @ source.v[k_end]
-        warm = _warm_configurations(source, t_grid, old_gait, dae.gait, dae.n_i, rate_old, rate_end)
+    warm = warm_for(dae)
     solution = None
+    ahead_given = list(ahead)  # before the capture rule's moves
+    expected = capture.amplitude(basis)  # the amplitude the pendulum expects of the walk being solved
+    tried = []  # what the capture rule tried, each time it chose (capture_timing)
+    rechosen = False  # the choice made again with the exact solve's correction (at most once)
+
+    def choose(bias):
+        """capture_timing over the footsteps as given; adopts its answer or refuses the state."""
+        nonlocal ahead, moved, dae, t_grid, basis, window_end, carried, capture, follow, timing, warm, expected
+        chosen = capture_timing(lambda st, fo: attempt(st, fo, bias), build, ahead_given, junction.phase, t_bend,
+                                h, robot, state, closing)
+        if chosen.result is None:
+            exc = chosen.refusal
+            if exc is None:
+                raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
+            raise _not_capturable(capture, t_j, exc.moved, exc.steps,
+                                  f"{exc} (tried: {chosen.describe()})") from None
+        ahead, moved, dae, (t_grid, basis, window_end, carried, capture), expected = chosen.result
+        tried.append(chosen.describe())
+        follow = chosen.follow
+        timing = None
+        if junction.phase.kind == "single" and abs(ahead[0].single_support - junction.phase.duration) > 1e-9:
+            timing = {"single_support_from_s": float(junction.phase.duration),
+                      "single_support_s": float(ahead[0].single_support),
+                      "touch_down_from_s": float(junction.phase.t1),
+                      "touch_down_s": float(junction.phase.t0 + ahead[0].single_support)}
+        warm = warm_for(dae)
+        rounds.append([float(x) for x in moved])
+
     for round_ in range(CAPTURE_ROUNDS + 1):
         zmp_ref = nominal(dae)[:, :dae.n_i]
         fraction = _polygon_fraction(dae.gait, t_grid, basis, zmp_ref, robot.planar)
@@ -861,22 +1135,31 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             if fraction(wanted, ZMP_MARGIN / 2) >= 1.0 or round_ == CAPTURE_ROUNDS:
                 break
         lam = fraction(wanted, ZMP_MARGIN)
-        if lam < 1.0:  # the ZMP can go only lam of the way: the next footstep takes the rest
-            shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried)
+        if lam < 1.0 and solution is None:
+            # the pendulum's step: where, when the swing under way lands, and whether the footsteps
+            # after it follow (capture_timing)
+            choose(0.0)
+        elif lam < 1.0:  # the ZMP can go only lam of the way: the next footstep takes the rest
+            shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried, follow)
             if shift is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
             moved = moved + shift
-            ahead = _moved(ahead, shift)
+            ahead = _moved(ahead, shift, follow)
             if closing:
                 ahead[-1] = closing_step(ahead[-2], robot, walk)
             dae = build(ahead)
             try:
-                from walkgen.planner.feasibility import check_walk
+                from walkgen.planner.feasibility import check_treads, check_walk
 
                 check_walk(dae, t_grid[1:])
+                check_treads(dae, old_gait.boxes)
+                rounds.append([float(x) for x in moved])
             except UnreachableStepError as exc:
-                raise _not_capturable(capture, t_j, moved, ahead, str(exc)) from None
-            rounds.append([float(x) for x in moved])
+                if rechosen:
+                    raise _not_capturable(capture, t_j, moved, ahead, str(exc)) from None
+                # the exact amplitude asks more than the pendulum said: choose again with its correction
+                rechosen = True
+                choose(solution[1] - expected)
         elif solution is not None:
             break
         full_t = dae.gait.times()
@@ -900,6 +1183,17 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         warm = WarmStart(nodes.q, np.ones(len(t_grid), dtype=bool), nominal(dae)[:, :dae.n_i],
                          solution[1], c.independent_jacobian() @ state.v, np.zeros(dae.n_i))
     nodes, bump, solver, report = solution
+    if np.any(moved) or timing is not None:  # the capture rule moved or retimed a step: the legs keep clear
+        from walkgen.planner.feasibility import check_leg_clearance
+
+        try:
+            check_leg_clearance(robot, t_grid[1::LEG_CHECK_EVERY], nodes.q[1::LEG_CHECK_EVERY],
+                                f"the capture step ({ahead[0].foot} foot moved by "
+                                + ", ".join(f"{a} {x * 1e3:+.0f} mm" for a, x in zip("xy", moved)) + ")",
+                                junction.next_step)
+        except UnreachableStepError as exc:
+            chose = f" (the capture rule's choice, after: {tried[-1]})" if tried else ""
+            raise _not_capturable(capture, t_j, moved, ahead, f"{exc}{chose}") from None
     zmp_ref = nominal(dae)
     zmp_ref[:, :dae.n_i] += basis[:, None] * bump[None, :]
     index, regions = support_regions(dae.gait, t_grid, robot.planar)
@@ -918,8 +1212,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "zmp_carried_m": float(np.max(np.abs(carried))),
         "dcm_offset_m": [float(x) for x in capture.dcm_offset], "omega_1_s": capture.omega,
         "capture_step_moved_m": [float(x) for x in moved] if np.any(moved) else None,
-        "capture_rounds": rounds, "start": solver.started,
-        "retargets": list(source.retargets) + _retarget_record(dae.gait, t_j),
+        "capture_rounds": rounds, "capture_timing": timing, "capture_tried": tried,
+        "capture_steps_moved": 0 if not np.any(moved) else (len(ahead) - int(closing) if follow else 1),
+        "start": solver.started,
+        "retargets": list(source.retargets) + _retarget_record(dae.gait, t_bend),
         "footsteps_after_horizon": [fs.to_dict() for fs in given[horizon:]] if horizon is not None else [],
         "closing_step": closing,
         "junction_previous_node": "the plan's own sample (held)" if hold_previous else "ghost (the state's velocity)",
@@ -947,11 +1243,17 @@ def _polygon_fraction(gait: GaitReference, t: np.ndarray, basis: np.ndarray, zmp
                                                       basis[window, None] * amplitude[None, :], margin)
 
 
-def _retarget_record(gait: GaitReference, t_j: float) -> list:
-    if not isinstance(gait, RetargetedGait) or gait.retarget is None or not np.any(gait.retarget[2]):
+def _retarget_record(gait: GaitReference, t_bend: float) -> list:
+    if not isinstance(gait, RetargetedGait) or gait.retarget is None:
         return []
-    _, ph, delta = gait.retarget
-    return [{"step": ph.step, "t_s": t_j, "from": [float(x) for x in ph.swing_to - delta]}]
+    _, ph, delta, t1_old = gait.retarget
+    retimed = abs(t1_old - ph.t1) > 1e-9
+    if not (np.any(delta) or retimed):
+        return []
+    out = {"step": ph.step, "t_s": t_bend, "from": [float(x) for x in ph.swing_to - delta]}
+    if retimed:
+        out["single_support_from"] = float(t1_old - ph.t0)
+    return [out]
 
 
 def _state_phi(dae: DaeSystem, state: RobotState, t_j: float) -> np.ndarray:
@@ -1044,20 +1346,21 @@ def closing_step(last: Footstep, robot: Robot, walk: WalkDescription) -> Footste
                     last.yaw, walk.single_support, walk.double_support)
 
 
-def _moved(steps: list[Footstep], shift: np.ndarray) -> list[Footstep]:
-    first = steps[0]
-    dy = float(shift[1]) if len(shift) > 1 else 0.0
-    return [dataclasses.replace(first, x=first.x + float(shift[0]), y=first.y + dy), *steps[1:]]
+def _moved(steps: list[Footstep], shift: np.ndarray, follow: bool = False) -> list[Footstep]:
+    """``steps`` with the first moved by ``shift`` (x, y) [m]; ``follow``: every later one too."""
+    dx, dy = float(shift[0]), float(shift[1]) if len(shift) > 1 else 0.0
+    n = len(steps) if follow else 1
+    return [dataclasses.replace(fs, x=fs.x + dx, y=fs.y + dy) for fs in steps[:n]] + list(steps[n:])
 
 
 def _capture_move(dae, capture: CaptureModel, basis, wanted, lam, zmp_ref, t, ahead, build,
-                  carried) -> np.ndarray | None:
+                  carried, follow: bool = False) -> np.ndarray | None:
     """:func:`capture_step` for what the amplitude ``wanted`` asks beyond the fraction ``lam`` the
     polygon allows; None if no footstep remains."""
     if not ahead:
         return None
     probe = 0.01
-    probed = build(_moved(ahead, np.r_[probe, np.zeros(dae.n_i - 1)]))
+    probed = build(_moved(ahead, np.r_[probe, np.zeros(dae.n_i - 1)], follow), True)
     moved_zmp = probed.gait.zmp(t).pos[:, :dae.n_i] + carried[:, :dae.n_i]
     B_alpha = float(capture.weights @ basis)
     excess = dataclasses.replace(capture, needed=B_alpha * (1.0 - lam) * wanted)

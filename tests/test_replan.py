@@ -143,6 +143,48 @@ def test_uncapturable_state_is_refused(talos_plan, push, why):
     assert info.value.exit_code == 1
 
 
+def test_the_capture_rule_retimes_the_swing_when_no_place_captures(talos_plan, talos):
+    """Pushed 0.2 m/s inward (towards the stance foot) in mid single support, the swing landing as
+    planned would have to cross the feet; landing later (the timing rule, least change of timing
+    first) lets the ankle hold the rest: the swing stays in the air past its planned touch-down,
+    lands at the new time, the plan is exact, and a later replan rebuilds the retimed swing from
+    its record."""
+    plan, _ = talos_plan
+    state = pushed_state(plan, TALOS_SS, [0.0, -0.2])
+    new = replan_walk(plan, TALOS_SS, state, horizon=2)
+    check_junction(new, state, talos)
+    timing = new.meta["replan"]["capture_timing"]
+    assert timing["touch_down_from_s"] == pytest.approx(2.5) and timing["touch_down_s"] > 2.5 + 0.04
+    model, data = talos.model, talos.model.createData()
+
+    def left_height(t):
+        pin.framesForwardKinematics(model, data, new.q[int(round((t - new.t[0]) / 0.005))])
+        return data.oMf[talos.frame_id(talos.sole_frames["left"])].translation[2]
+
+    assert left_height(2.5) > 0.005  # still in the air at the planned touch-down
+    assert abs(left_height(timing["touch_down_s"])) < 1e-6  # down at the new one
+    assert np.min(sole_margin(new, talos)) >= 0.005
+    # with a latency (the loop's budget) the swing follows the old plan until the new one takes effect
+    late = replan_walk(plan, TALOS_SS, state, horizon=2, latency=0.1)
+    assert late.meta["replan"]["retargets"][-1]["t_s"] == pytest.approx(TALOS_SS + 0.1)
+    k0 = int(round(TALOS_SS / 0.005))
+
+    def left_sole(q):
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[talos.frame_id(talos.sole_frames["left"])].translation.copy()
+
+    for k in (10, 20):  # 50 and 100 ms after the junction: on the old path; 150 ms: bent
+        assert np.max(np.abs(left_sole(late.q[k]) - left_sole(plan.q[k0 + k]))) < 1e-8
+    assert np.max(np.abs(left_sole(late.q[30]) - left_sole(plan.q[k0 + 30]))) > 1e-4
+    # a later replan rebuilds the retimed swing from the record: the same references as the plan's soles
+    from walkgen.planner.replan import PlanSource
+
+    rebuilt = PlanSource.of(new, talos).gait().sole("left", new.t[::10]).pos
+    for k, row in zip(range(0, len(new.t), 10), rebuilt):
+        pin.framesForwardKinematics(model, data, new.q[k])
+        assert np.max(np.abs(data.oMf[talos.frame_id(talos.sole_frames["left"])].translation - row)) < 1e-8
+
+
 def test_a_push_after_the_last_footstep_is_refused_as_uncapturable(default_plan):
     """In the final double support no footstep remains: a push the ankle cannot hold is refused."""
     plan, _ = default_plan
@@ -300,3 +342,80 @@ def test_paper_biped_horizon_closes_with_the_rear_foot_alongside(default_plan, p
     # Footsteps after the walk's end are refused while it stands.
     with pytest.raises(ReplanError, match="stands after its last footstep"):
         walkgen.replan(plan, 5.0, footsteps=[{"foot": "left", "x": 1.3}])
+
+
+def test_the_second_step_that_brings_the_knees_together_is_refused(talos_plan):
+    """Pushed 0.25 m/s inward, no place and no timing of the swing alone captures (it would cross the
+    feet); the rule then moves the footsteps after it by the same amount (a second step), which
+    lands the swinging foot in front of the stance foot: along that motion the knees' collision
+    hulls (the URDF's) touch, so the state is refused, naming the links."""
+    plan, _ = talos_plan
+    with pytest.raises(NotCapturableError, match="brings the legs together") as info:
+        replan_walk(plan, TALOS_SS, pushed_state(plan, TALOS_SS, [0.0, -0.25]), horizon=2)
+    message = str(info.value)
+    assert "leg_left_4_link" in message and "leg_right_4_link" in message
+    assert "moving one footstep (refused)" in message and "moving every footstep (ok)" in message
+
+
+def test_leg_clearance_sees_the_legs_touch():
+    """The standing Talos is clear; with the left hip rolled 0.3 rad inward its leg meets the right."""
+    from walkgen.errors import UnreachableStepError
+    from walkgen.planner.feasibility import check_leg_clearance
+
+    robot = load_robot("talos")
+    q = robot.q_neutral.copy()
+    check_leg_clearance(robot, np.array([0.0]), q[None, :])
+    model = robot.model
+    roll = model.joints[model.getJointId("leg_left_2_joint")].idx_q
+    q[roll] -= 0.3
+    with pytest.raises(UnreachableStepError, match="brings the legs together"):
+        check_leg_clearance(robot, np.array([0.0]), q[None, :])
+
+
+def test_the_capture_rule_keeps_each_footstep_on_its_tread():
+    """The paper's biped climbing stairs (examples/walks/planar_stairs_up.toml), pushed forward in mid
+    single support of footstep 2 (onto the 0.10 m tread): the step the planned timing needs lands
+    13 mm off the tread (a walk's treads are built from its footsteps: moved, it would carry its
+    tread along), so it is not chosen; landing sooner, on the tread, is. Moved 50 mm, the footstep is
+    refused by the tread check."""
+    from pathlib import Path
+
+    from walkgen.errors import UnreachableStepError
+    from walkgen.planner.dae import DaeSystem
+    from walkgen.planner.feasibility import check_treads
+    from walkgen.planner.gait import GaitReference
+    from walkgen.planner.walk import WalkDescription
+
+    walk = Path(__file__).resolve().parents[1] / "examples" / "walks" / "planar_stairs_up.toml"
+    plan = walkgen.plan(str(walk))
+    t = 2.55  # footstep 2 swings 2.3-3.0 s
+    new = replan_walk(plan, t, pushed_state(plan, t, [0.36]))
+    record = new.meta["replan"]
+    assert record["capture_tried"][0].startswith("0.70 s moving one footstep (refused)")
+    assert record["capture_timing"]["touch_down_s"] < 3.0 - 0.05  # it lands sooner
+    robot = load_robot("paper_biped")
+    size = (robot.sole_length, robot.sole_width)
+    old = GaitReference(WalkDescription.from_record(plan.meta["walk"], "plan"), robot.foot_lateral, size)
+    new_walk = WalkDescription.from_record(new.meta["walk"], "replan")
+    check_treads(DaeSystem(robot, GaitReference(new_walk, robot.foot_lateral, size)), old.boxes)
+    ev = evaluate(new.to_table(), robot)
+    assert np.max(np.abs(ev.error[1:])) <= 1e-10
+    moved = old.walk.copy_with(footsteps=tuple(
+        {**fs.to_dict(), "x": fs.x + (0.05 if k == 1 else 0.0)} for k, fs in enumerate(old.footsteps)))
+    with pytest.raises(UnreachableStepError, match="footstep 2 .* off its 0.100 m tread by"):
+        check_treads(DaeSystem(robot, GaitReference(moved, robot.foot_lateral, size)), old.boxes)
+
+
+def test_the_swing_speed_is_measured_on_each_leg_of_any_root(default_plan, paper_robot):
+    """The timing rule's joint-speed share of a swing, on the paper biped (a planar root of three
+    joints): each leg's own joints, the base's shared ones left out (a crash before)."""
+    from walkgen.planner.replan import PlanSource, leg_velocity_indices, swing_speed_share
+
+    left, right = (set(leg_velocity_indices(paper_robot, s)) for s in ("left", "right"))
+    assert len(left) == len(right) == 3 and not left & right and min(left | right) >= 3
+    plan, _ = default_plan
+    source = PlanSource.of(plan, paper_robot)
+    t = PAPER_TIMES["single support"]
+    state = source.state(int(round(t / source.h)))
+    share = swing_speed_share(source.gait(), paper_robot, state, "left", t, 1.8, source.h)
+    assert 0.0 < share < 1.0

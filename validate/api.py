@@ -13,6 +13,7 @@ that names none and is given none is refused: nothing is guessed from its column
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,10 +22,12 @@ import numpy as np
 
 from walkgen.errors import PlanFileError
 from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.validation.commanded import CommandedReplanning
 from walkgen.validation.metrics import compute_metrics
 from walkgen.validation.options import ReplayOptions
 from walkgen.validation.perturbations import apply_to_model, ground_boxes
 from walkgen.validation.reference import build_reference
+from walkgen.validation.replanning import ReplanningControl, tracked_metrics
 from walkgen.validation.replay import simulate
 from walkgen.validation.result import ValidationResult
 from walkgen.validation.robots import replay_robot_for
@@ -80,14 +83,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
                  + ("; the drives saturate there" if saturation else ""))
     controller = None
     if opts.replan:  # the replanned references are built on the nominal model, as the first one is
-        import copy
-
-        from walkgen.validation.replanning import ReplanningControl
-
         kwargs = {"budget": opts.replan_budget, "state_source": opts.replan_state}
         if commands is not None:
-            from walkgen.validation.commanded import CommandedReplanning
-
             controller = CommandedReplanning(table, copy.deepcopy(model), commands, **kwargs)
         else:
             controller = ReplanningControl(table, copy.deepcopy(model), **kwargs)
@@ -104,6 +101,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     # commands in the loop change the walk on purpose: it is judged against the plans it tracked
     tracked = controller.ref if opts.commands is not None else ref
     metrics = compute_metrics(tracked, sim, saturation)
+    if controller is not None:  # the walk replanned: its figures of merit against the plan it tracked too
+        metrics["against_tracked_plan"] = tracked_metrics(controller, sim, saturation)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)

@@ -89,6 +89,9 @@ class ReplanRecord:
     state_source: str = DEFAULT_STATE_SOURCE
     message: str | None = None  #: why the last plan was kept
     capture_step_moved_m: list | None = None  #: the capture rule's move of the next footstep [m]
+    #: the capture rule's change of the swing under way's timing (None: as planned): its single support
+    #: and touch-down time before and after [s]
+    capture_timing: dict | None = None
     newton_iterations: int | None = None
     footsteps_after_horizon: int = 0  #: footsteps planned later (beyond the horizon)
 
@@ -161,6 +164,20 @@ def plan_reference(plan, rr, mj_model, contact_height: float, terrain) -> Replay
            for name in ("t", "q", "v", "a", "zmp", "sole", "contact", "grf", "grf_point", "tau_ff", "base_residual",
                         "free_moment", "zmp_plane")}
     return ReplayReference(robot=ref.robot, terrain=ref.terrain, **cut)
+
+
+def tracked_metrics(control: ReplanningControl, sim, saturation: dict | None = None) -> dict:
+    """The replay's error figures of merit (every ``*_error_*`` of
+    :func:`~walkgen.validation.metrics.compute_metrics`: CoP, base, joints, footsteps) against the
+    plan the loop actually tracked, the original spliced with every replan that took effect
+    (``validation.json``'s ``metrics.against_tracked_plan``; ``metrics`` itself stays against the
+    plan given), and how many replans took effect (``replans_in_effect``)."""
+    from walkgen.validation.metrics import compute_metrics
+
+    full = compute_metrics(control.ref, sim, saturation)
+    out = {k: v for k, v in full.items() if "_error_" in k and not k.startswith("estimator_")}
+    out["replans_in_effect"] = len(control.plans)
+    return out
 
 
 class StateFromOffsets:
@@ -318,7 +335,7 @@ class ReplanningControl:
         try:
             state = self.states.state(self.current, t, dc, dcdot)
             plan = replan_walk(self.current, t, state, self._footsteps_for(t, reason), horizon=self.horizon,
-                               robot=self.rr.robot)
+                               robot=self.rr.robot, latency=self.budget)
             loop = self.loop
             new_ref = plan_reference(plan, self.rr, self.nominal_model, loop.opts.contact_height, self.ref.terrain)
         except WalkgenError as exc:
@@ -336,6 +353,7 @@ class ReplanningControl:
         info = plan.meta["replan"]
         record.footsteps_after = remaining_footsteps(plan.meta, t)
         record.capture_step_moved_m = info.get("capture_step_moved_m")
+        record.capture_timing = info.get("capture_timing")
         record.newton_iterations = int(plan.meta["solver"]["newton_iterations"])
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
         loop = self.loop
