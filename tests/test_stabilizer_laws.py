@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from walkgen.geometry import rotation_z
 from walkgen.validation.stabilizer import ControlLaws, Observation, StabilizerGains
 
 DT = 0.005  #: [s] the default control period
@@ -352,3 +353,109 @@ def test_a_swing_sole_below_its_planned_height_over_the_stance_sole_is_lifted(st
     np.testing.assert_allclose(low[1, 2] - planned[1, 2], stab.gains.swing_pose * 1e-3, atol=2e-5)
     np.testing.assert_allclose(low[0], planned[0], atol=1e-9)  # the stance sole: not moved
     np.testing.assert_allclose(high, planned, atol=1e-9)
+
+
+# ---------------------------------------------------------------------- turned feet: each in its own axes
+def test_a_turned_sole_clips_its_desired_cop_and_the_support_box_in_its_own_axes(laws):
+    """The desired CoP is clipped to the sole in the sole's own axes: a sole turned by 90 degrees
+    (its x along world +y) is half its length long along world y and half its width wide along
+    world x; a desired ZMP offset along world x is across it. The support box of a turned sole spans
+    its turned extent."""
+    m = laws.gains.margin
+    inner = HALF - m
+    big = np.array([1.0, 0.0])  # world +x: across a sole facing +y, to its right (its -y)
+    np.testing.assert_allclose(laws.desired_cop(np.zeros(2), big, 0.0), [inner[0], 0.0], atol=1e-15)
+    np.testing.assert_allclose(laws.desired_cop(np.zeros(2), big, math.pi / 2), [0.0, -inner[1]], atol=1e-15)
+    np.testing.assert_allclose(laws.desired_cop(np.zeros(2), big, math.pi), [-inner[0], 0.0], atol=1e-15)
+    # a small offset is only turned: 2 cm along world y is 2 cm forward on a sole facing +y
+    np.testing.assert_allclose(laws.desired_cop(np.array([0.01, 0.0]), np.array([0.0, 0.02]), math.pi / 2),
+                               [0.03, 0.0], atol=1e-15)
+    rel = np.array([[0.0, 0.1], [0.2, -0.1]])
+    lo, hi = laws.support(rel, np.array([math.pi / 2, 0.0]))  # the left sole turned, the right not
+    np.testing.assert_allclose(lo, [min(0.0 - inner[1], 0.2 - inner[0]), -0.1 - inner[1]], atol=1e-15)
+    np.testing.assert_allclose(hi, [max(0.0 + inner[1], 0.2 + inner[0]), 0.1 + inner[0]], atol=1e-15)
+
+
+@pytest.mark.parametrize("yaw", [math.pi / 2, math.pi])
+def test_a_turned_sole_steps_within_its_own_limits(laws, yaw):
+    """The step adjustment's limits act along and across the stance sole: turned by 90 or 180
+    degrees, the step is the unturned step turned with it (the inward limit is across the sole,
+    not along world y)."""
+    axes = rotation_z(yaw)[:2, :2]
+    for xi in (np.array([0.02, -1.0]), np.array([-1.0, 1.0]), np.array([0.01, 0.004])):
+        for side in (0, 1):
+            np.testing.assert_allclose(laws.step_adjustment(axes @ xi, np.zeros(2), 0.1, side, yaw),
+                                       axes @ laws.step_adjustment(xi, np.zeros(2), 0.1, side), atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def g1_on_plan(g1_plan):
+    """The G1's default walk's reference (a 3D robot: its soles have a heading)."""
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.reference import build_reference
+    from walkgen.validation.robots import replay_robot_for
+
+    table = read_plan_csv(g1_plan[1])
+    rr = replay_robot_for(table)
+    return build_reference(table, rr, rr.load_model(None, timestep=0.001, armature=0.0), 1e-5)
+
+
+def _turned(ref, yaw):
+    """The same reference walked in a world turned by ``yaw`` about +z (the base's position and
+    attitude, the soles, the ZMP and the forces' points turned; the vertical forces unchanged)."""
+    import dataclasses
+
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_euler("z", yaw)
+    R = turn.as_matrix()
+    q = ref.q.copy()
+    q[:, :3] = q[:, :3] @ R.T
+    q[:, 3:7] = (turn * Rotation.from_quat(q[:, 3:7])).as_quat()  # Pinocchio's (x, y, z, w)
+    point = np.where(np.isfinite(ref.grf_point), ref.grf_point @ R.T, np.nan)
+    return dataclasses.replace(ref, q=q, sole=ref.sole @ R.T, zmp=ref.zmp @ R[:2, :2].T, grf=ref.grf @ R.T,
+                               grf_point=point)
+
+
+@pytest.mark.parametrize("yaw", [math.pi / 2, math.pi])
+def test_a_turned_walk_gets_the_same_joint_offsets_and_foot_angles_as_the_unturned_one(g1_on_plan, yaw):
+    """The G1 in single support with its right foot swinging, a DCM error of 2 cm forward (its
+    desired CoP goes past its sole's half width, within its half length), its stance CoP 1 cm behind
+    the planned one along the sole's own x, the swing sole rolled 0.01 rad off its planned tilt:
+    the same walk in a world turned by 90 or 180 degrees (plan and estimate both) gets the same joint
+    offsets, and the same foot angles about each sole's own axes (a CoP error along the sole's own x
+    gives the same toe-down pitch however the foot is turned). With each foot's CoP in world axes
+    and the sole's clip taken as if world axes were the sole's (the code before), the turned walk's
+    clip binds across the sole instead of along it, its foot angles are in world axes (at 90
+    degrees a pitch becomes a roll; at 180 degrees it changes sign) and the swing tilt is turned
+    by the heading."""
+    from walkgen.validation.stabilizer import Stabilizer
+
+    ref = g1_on_plan
+    kp = np.full(len(ref.robot.actuated), 1000.0)
+    refs = [ref, _turned(ref, yaw)]
+    k = next(i for i in range(ref.t.size) if ref.contact[i, 0] and not ref.contact[i, 1] and float(ref.t[i]) > 2.0)
+    t = float(ref.t[k])
+    outputs = []
+    for walk, R in zip(refs, (np.eye(2), rotation_z(yaw)[:2, :2])):
+        stab = Stabilizer(walk, kp)
+        assert stab._swing(1, t) is not None
+        q = walk.q[k].copy()
+        q[:3] = 0.0  # the estimate's base at the origin, its attitude turned with the walk
+        _, rel, _, _ = stab._relative(q, stab.w[k])
+        soles_yaw = stab._sole_yaw()
+        cop = np.zeros((2, 2))  # world axes, as the estimator gives it
+        cop[0] = rotation_z(soles_yaw[0])[:2, :2] @ (stab.cop_plan[k, 0] + [-0.01, 0.0])  # 1 cm behind, own x
+        pose = stab._at(stab.sole_pose_plan, t).copy()
+        pose[1, 1] += 0.01  # the swing sole rolled off its plan
+        for n in range(3):
+            o = Observation(q=q, rel=rel, xi_err=R @ [0.02, 0.0], fz=np.array([stab.weight, 0.0]), cop=cop,
+                            stance=np.array([True, False]), sole_pose=pose, yaw=soles_yaw)
+            dq = stab.control(o, t + n * DT, DT if n else 0.0)
+        outputs.append((dq, stab.theta.copy(), stab.offset.copy()))
+    axes = rotation_z(yaw)[:2, :2]
+    (dq0, theta0, off0), (dq1, theta1, off1) = outputs
+    assert theta0[0, 1] > 1e-3  # toe down: the CoP is asked forward
+    np.testing.assert_allclose(theta1, theta0, atol=1e-9)
+    np.testing.assert_allclose(off1, off0 @ axes.T, atol=1e-9)
+    np.testing.assert_allclose(dq1, dq0, atol=1e-7 * np.max(np.abs(dq0)))

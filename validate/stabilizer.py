@@ -117,7 +117,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from walkgen.errors import ConfigError
-from walkgen.geometry import GRAVITY
+from walkgen.geometry import GRAVITY, rotation_z
 from walkgen.validation.robots import SIDE_ORDER
 
 
@@ -213,12 +213,24 @@ class ControlLaws:
         """
         return p_plan + self.gains.dcm * xi_err
 
-    def support(self, rel_stance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The box (lo, hi) (dim,) [m] the desired ZMP is clipped to: around the stance soles
-        (their centres ``rel_stance`` (n, dim), from the anchor), shrunk by ``margin``."""
+    def sole_axes(self, yaw: float) -> np.ndarray:
+        """(dim, dim): the columns are a sole's own horizontal axes (x forward along the sole, y to
+        its left) in world axes, for the sole's heading ``yaw`` [rad] about +z; a vector in world axes
+        is ``axes.T @ v`` in the sole's. The identity for a planar robot."""
+        if self.dim == 1:
+            return np.eye(1)
+        return rotation_z(float(yaw))[:2, :2]
+
+    def support(self, rel_stance: np.ndarray, yaw_stance=None) -> tuple[np.ndarray, np.ndarray]:
+        """The box (lo, hi) (dim,) [m] in world axes the desired ZMP is clipped to: the smallest
+        one around the stance soles (their centres ``rel_stance`` (n, dim), from the anchor, their
+        headings ``yaw_stance`` (n,) [rad], None: 0), each shrunk by ``margin`` in its own axes: a
+        sole turned by psi spans ``|R(psi)| (half - margin)`` about its centre in world axes."""
         g = self.gains
-        return (np.min(rel_stance - self.half + g.margin, axis=0),
-                np.max(rel_stance + self.half - g.margin, axis=0))
+        yaws = np.zeros(len(rel_stance)) if yaw_stance is None else np.asarray(yaw_stance, dtype=float)
+        reach = np.array([np.abs(self.sole_axes(y)) @ (self.half - g.margin) for y in yaws])
+        return (np.min(rel_stance - reach, axis=0),
+                np.max(rel_stance + reach, axis=0))
 
     @staticmethod
     def measured_zmp(fz: np.ndarray, rel: np.ndarray, cop: np.ndarray) -> np.ndarray:
@@ -263,15 +275,23 @@ class ControlLaws:
         return np.clip(dx, -g.com_limit, g.com_limit)
 
     # ------------------------------------------------------------------ foot damping
-    def desired_cop(self, cop_plan: np.ndarray, dp: np.ndarray) -> np.ndarray:
-        """A foot's desired centre of pressure [m] from its sole centre: its planned one shifted by
-        the desired ZMP's offset ``dp = p_d - p_plan``, clipped to the sole shrunk by ``margin``."""
+    def desired_cop(self, cop_plan: np.ndarray, dp: np.ndarray, yaw: float = 0.0) -> np.ndarray:
+        """A foot's desired centre of pressure [m] from its sole centre, in the sole's own axes: its
+        planned one ``cop_plan`` (sole axes) shifted by the desired ZMP's offset ``dp = p_d - p_plan``
+        (world axes, turned into the sole's by its heading ``yaw`` [rad]), clipped to the sole shrunk by
+        ``margin`` (half its length along its x, half its width along its y)::
+
+            cop_d = clip(cop_plan + R(yaw)^T dp, -(half - margin), half - margin)
+        """
         g = self.gains
-        return np.clip(cop_plan + dp, -self.half + g.margin, self.half - g.margin)
+        shift = self.sole_axes(yaw).T @ dp
+        return np.clip(cop_plan + shift, -self.half + g.margin, self.half - g.margin)
 
     def foot_damping(self, theta: np.ndarray, fz: float | None, cop_d: np.ndarray, cop: np.ndarray,
                      k_f: float, dt: float) -> np.ndarray:
-        """A foot's angles (roll, pitch) [rad] after ``dt``, clipped to ``foot_limit``::
+        """A foot's angles (roll, pitch) [rad] about its sole's own axes after ``dt``, clipped to
+        ``foot_limit``; ``cop_d`` and ``cop`` are in the sole's own axes too (:meth:`desired_cop`, and the
+        measured one turned by the sole's heading: :meth:`Stabilizer.control`)::
 
             d(theta_pitch)/dt =  K_f F_z (cop_d,x - cop_x) - theta_pitch / T_f
             d(theta_roll)/dt  = -K_f F_z (cop_d,y - cop_y) - theta_roll / T_f     (3D only)
@@ -294,7 +314,8 @@ class ControlLaws:
         return np.clip(theta, -g.foot_limit, g.foot_limit)
 
     # ------------------------------------------------------------------ step adjustment
-    def step_adjustment(self, xi_err: np.ndarray, dp: np.ndarray, time_left: float, side: int) -> np.ndarray:
+    def step_adjustment(self, xi_err: np.ndarray, dp: np.ndarray, time_left: float, side: int,
+                        yaw: float = 0.0) -> np.ndarray:
         """How far [m] the swing foot ``side`` (0 left, 1 right) should land from where the stance
         foot's offset puts it: the DCM error predicted at touchdown, ``time_left`` [s] from now,
         if the ZMP offset ``dp = p_d - p_plan`` stays as it is, times k_s::
@@ -303,22 +324,33 @@ class ControlLaws:
             step = clip(k_s xi_td, -step_limit, step_limit)
 
         and sideways (3D) at most ``step_inward`` towards the stance foot (the left foot's inward
-        is -y, the right's +y): no crossing.
+        is -y, the right's +y): no crossing. ``xi_err`` and ``dp`` are in world axes, and so is the
+        step returned; the limits act in the stance sole's own axes (its heading ``yaw`` [rad]: along
+        it and across it).
         """
         g = self.gains
-        xi_td = (xi_err - dp) * math.exp(self.omega * max(time_left, 0.0)) + dp
+        axes = self.sole_axes(yaw)
+        xi_td = axes.T @ ((xi_err - dp) * math.exp(self.omega * max(time_left, 0.0)) + dp)
         step = np.clip(g.step_adjustment * xi_td, -g.step_limit, g.step_limit)
         if self.dim == 2:  # not across the stance foot: at most step_inward towards it
             inward = -1.0 if side == 0 else 1.0
             step[1] = min(step[1] * inward, g.step_inward) * inward
-        return step
+        return axes @ step
+
+    def sole_turn(self, yaw: float, turn: np.ndarray) -> np.ndarray:
+        """A turn (roll, pitch) [rad] about the own axes of a sole of heading ``yaw`` [rad], in world
+        axes (the rows the legs' Jacobians are taken in, :meth:`Stabilizer.joint_offsets`):
+        ``R(yaw) (roll, pitch)`` (a small turn's axis, horizontal part)."""
+        if self.dim == 1:
+            return np.asarray(turn, dtype=float)
+        return self.sole_axes(yaw) @ turn
 
     def swing_pose(self, height_plan: float, height: float, tilt_plan: np.ndarray,
                    tilt: np.ndarray) -> tuple[float, np.ndarray]:
-        r"""The swing sole's vertical move [m] and turn (roll, pitch) [rad] relative to the base that
-        give it back its planned pose relative to the stance sole: ``height`` = z_swing - z_stance and
-        ``tilt`` = its (roll, pitch) less the stance sole's, from the estimate; ``*_plan`` the
-        plan's::
+        r"""The swing sole's vertical move [m] and turn (roll, pitch, about the stance sole's own
+        axes) [rad] relative to the base that give it back its planned pose relative to the stance
+        sole: ``height`` = z_swing - z_stance and ``tilt`` = its (roll, pitch) in the stance sole's
+        frame, from the estimate; ``*_plan`` the plan's::
 
             dz = k_h (height_plan - height),   dtheta = k_h (tilt_plan - tilt)
 
@@ -350,11 +382,14 @@ class Observation:
     rel: np.ndarray  #: (2, dim) sole centres from the anchor [m]
     xi_err: np.ndarray  #: (dim,) DCM error [m]
     fz: np.ndarray  #: (2,) vertical ground force on each foot [N]
-    cop: np.ndarray  #: (2, dim) centre of pressure in each foot, from its sole centre [m]
+    cop: np.ndarray  #: (2, dim) centre of pressure in each foot, from its sole centre, world axes [m]
     stance: np.ndarray  #: (2,) bool: the foot is in contact (the estimator's)
     #: (2, 3) each sole's height [m] and (roll, pitch) [rad] in world axes (the estimated attitude);
     #: None: not observed (the swing-pose correction then does nothing)
     sole_pose: np.ndarray | None = None
+    #: (2,) each sole's heading [rad] about +z in the estimate's world axes (the axes of ``rel``,
+    #: ``xi_err`` and ``cop``); None: 0 (a planar robot's)
+    yaw: np.ndarray | None = None
 
 
 class Stabilizer:
@@ -417,6 +452,14 @@ class Stabilizer:
             out[j, 1:] = pin.rpy.matrixToRpy(m.rotation)[:2]
         return out
 
+    def _sole_yaw(self) -> np.ndarray:
+        """(2,): each sole's heading [rad] about +z, from the last forward kinematics (0 for a planar
+        robot)."""
+        if self.dim == 1:
+            return np.zeros(2)
+        return np.array([math.atan2(self.data.oMf[f].rotation[1, 0], self.data.oMf[f].rotation[0, 0])
+                         for f in self.sole_ids])
+
     def _relative(self, q: np.ndarray, w: np.ndarray):
         """Horizontal (c - a, soles - a (2, dim)), and c, soles (2, 3) of configuration q with anchor
         weights w."""
@@ -436,12 +479,18 @@ class Stabilizer:
         p = np.zeros((T, self.dim))
         heights = np.zeros(T)
         self.sole_pose_plan = np.zeros((T, 2, 3))
+        yaw = np.zeros((T, 2))
         for k in range(T):
             r[k], _, c, soles = self._relative(ref.q[k], w[k])
             self.sole_pose_plan[k] = self._sole_pose()
+            yaw[k] = self._sole_yaw()
             p[k] = ref.zmp[k, :self.dim] - (w[k] @ soles)[:self.dim]
             heights[k] = c[2] - float(w[k] @ soles[:, 2])
         offset = np.where(np.isfinite(ref.grf_point[:, :, :2]), ref.grf_point[:, :, :2] - ref.sole[:, :, :2], 0.0)
+        if self.dim == 2:  # each foot's planned CoP in its planned sole's own axes
+            c, s = np.cos(yaw), np.sin(yaw)
+            offset = np.stack([c * offset[..., 0] + s * offset[..., 1], -s * offset[..., 0] + c * offset[..., 1]],
+                              axis=-1)
         self.t0, self.dt, self.T = float(ref.t[0]), ref.dt, T
         self.w, self.r_plan, self.p_plan, self.cop_plan = w, r, p, offset
         self.w_dot = np.gradient(w, ref.dt, axis=0)  # [1/s]
@@ -494,18 +543,20 @@ class Stabilizer:
         err_rate = (est.com_velocity - a_dot)[:self.dim] - self._at(self.r_plan_dot, t)
         xi_err, self.r_dot = self.laws.dcm_error(err, err_rate, self.r_dot, dt)
         return Observation(q=q, rel=rel, xi_err=xi_err, fz=est.force[:, 2].copy(), cop=est.cop[:, :self.dim],
-                           stance=np.asarray(est.contact, dtype=bool), sole_pose=self._sole_pose())
+                           stance=np.asarray(est.contact, dtype=bool), sole_pose=self._sole_pose(),
+                           yaw=self._sole_yaw())
 
     def control(self, o: Observation, t: float, dt: float) -> np.ndarray:
         """The control laws on the observation ``o`` at t [s], ``dt`` [s] after the last tick; the
         joints' position-reference offsets dq (nu,) [rad]."""
         laws, stance = self.laws, o.stance
+        yaw = np.zeros(2) if o.yaw is None else np.asarray(o.yaw, dtype=float)
         w = self._at(self.w, t)
         # DCM feedback and CoM admittance
         p_plan = self._at(self.p_plan, t)
         p_d = laws.dcm_feedback(p_plan, o.xi_err)
         if stance.any():
-            lo, hi = laws.support(o.rel[stance])
+            lo, hi = laws.support(o.rel[stance], yaw[stance])
             p_meas = laws.measured_zmp(o.fz[stance], o.rel[stance], o.cop[stance])
             self.zmp_err = laws.zmp_error_filter(self.zmp_err, p_d - p_meas, dt)
             double_support = not (stance.sum() == 1 and min(w) == 0.0)
@@ -515,11 +566,12 @@ class Stabilizer:
             self.dx = laws.com_admittance(self.dx, None, dt)
         dp = p_d - p_plan
 
-        # foot damping
+        # foot damping, each foot in its sole's own axes
         cop_plan = self._at(self.cop_plan, t)
         for j in range(2):
-            cop_d = laws.desired_cop(cop_plan[j, :self.dim], dp) if stance[j] else None
-            self.theta[j] = laws.foot_damping(self.theta[j], o.fz[j] if stance[j] else None, cop_d, o.cop[j],
+            cop_d = laws.desired_cop(cop_plan[j, :self.dim], dp, yaw[j]) if stance[j] else None
+            cop = laws.sole_axes(yaw[j]).T @ o.cop[j]
+            self.theta[j] = laws.foot_damping(self.theta[j], o.fz[j] if stance[j] else None, cop_d, cop,
                                               self.k_f[j], dt)
 
         # step adjustment: the swing foot lands where the DCM error will be at touchdown
@@ -532,17 +584,19 @@ class Stabilizer:
             if not self.swinging[j]:
                 self.swinging[j] = True
                 self.offset_lift[j] = self.offset[j]
-            target = self.offset[1 - j] + laws.step_adjustment(o.xi_err, dp, t1 - t, j)
+            target = self.offset[1 - j] + laws.step_adjustment(o.xi_err, dp, t1 - t, j, yaw[1 - j])
             self.offset[j] = laws.swing_offset(self.offset_lift[j], target, t, t0, t1)
 
         # swing pose: the swing sole keeps its planned height and tilt relative to the stance sole
-        lifts, turns = np.zeros(2), self.theta.copy()
+        # (turns in world axes: the foot angles about each sole's axes, the tilt about the stance sole's)
+        lifts = np.zeros(2)
+        turns = np.array([laws.sole_turn(yaw[j], self.theta[j]) for j in range(2)])
         swinging = [self._swing(j, t) is not None for j in range(2)]
         if o.sole_pose is not None and self.gains.swing_pose > 0 and sum(swinging) == 1:
             j = swinging.index(True)
             plan = self._at(self.sole_pose_plan, t)
             lifts[j], tilt = laws.swing_pose(plan[j, 0], o.sole_pose[j, 0], plan[j, 1:], o.sole_pose[j, 1:])
-            turns[j] = turns[j] + tilt
+            turns[j] = turns[j] + laws.sole_turn(yaw[1 - j], tilt)
 
         self._track(o.xi_err)
         return self.joint_offsets(o.q, self.offset - self.dx, turns, lifts)
