@@ -445,7 +445,8 @@ def test_a_turned_walk_gets_the_same_joint_offsets_and_foot_angles_as_the_unturn
         _, rel, _, _ = stab._relative(q, stab.w[k])
         soles_yaw = stab._sole_yaw()
         cop = np.zeros((2, 2))  # world axes, as the estimator gives it
-        cop[0] = rotation_z(soles_yaw[0])[:2, :2] @ (stab.cop_plan[k, 0] + [-0.01, 0.0])  # 1 cm behind, own x
+        planned = walk.grf_point[k, 0, :2] - walk.sole[k, 0, :2]  # the plan's CoP, world axes
+        cop[0] = planned + rotation_z(soles_yaw[0])[:2, :2] @ [-0.01, 0.0]  # 1 cm behind it, own x
         pose = stab._at(stab.sole_pose_plan, t).copy()
         pose[1, 1] += 0.01  # the swing sole rolled off its plan
         for n in range(3):

@@ -15,9 +15,19 @@ signal nor the simulator's state:
   centres s_L, s_R in world axes up to a translation, which cancels in every difference below;
 * the estimated CoM velocity and sole velocities, for the DCM error's rate;
 * which feet are in contact (the estimator's thresholds with hysteresis) and each foot's ground
-  force and centre of pressure (the foot sensors, low-passed, in world axes).
+  force and centre of pressure (the foot sensors, low-passed, in world axes);
+* each sole's heading :math:`\psi_j` (its yaw about +z, from the same kinematics).
 
 The plan gives the same quantities on its own configurations.
+
+**Axes.** The DCM, the ZMPs (planned, desired, measured), the support box, the base offset and
+the step offsets are horizontal vectors in world axes (the estimate's). A foot's own quantities
+are in its sole's axes (x forward along the sole, y to its left): its centre of pressure, desired
+and measured, the clip to the sole, its angles :math:`\theta_j` (roll about the sole's x, pitch
+about its y), and the step adjustment's limits (along and across the stance sole). A world-axis
+vector v is :math:`R(\psi_j)^T v` in sole j's axes, with :math:`R(\psi)` the rotation by
+:math:`\psi` about +z (its 2 x 2 horizontal block); on a straight walk :math:`\psi_j = 0` and the
+two coincide.
 
 **Anchor.** :math:`a = w_L s_L + w_R s_R`, with :math:`w` the plan's share of the vertical
 ground force on each foot at that time (1/0 in single support, moving across in double support),
@@ -40,6 +50,9 @@ time constant T_v (``velocity_filter``; its phase cost against what it removes:
 
     p_d = p_plan + k_xi xi_err,   clipped to the stance soles (shrunk by ``margin``)  [m]
 
+(the smallest world-axis box around the stance soles, each spanning :math:`|R(\psi_j)|`
+(half-size - margin) about its centre).
+
 **ZMP control by CoM admittance**: with p the ZMP measured by the foot sensors
 (:math:`p = \sum_j F_{z,j} (s_j + cop_j) / \sum_j F_{z,j} - a`), the base is moved by a horizontal
 offset :math:`\Delta x` that accelerates the CoM so as to move the ZMP towards :math:`p_d`
@@ -52,12 +65,17 @@ moving against the push: a hip strategy); F is a first-order low-pass (T_z), and
 support only the part beyond a dead band (``zmp_deadband``) acts: the measured ZMP jumps by
 centimetres at each touchdown, which is not an error to correct.
 
-**Foot damping** (ankle admittance, per foot j the estimator has in contact): its centre of
-pressure is driven to its planned one shifted by :math:`p_d - p_{plan}`
-(clipped to the sole) by turning the foot by :math:`\theta_j` (roll, pitch)::
+**Foot damping** (ankle admittance, per foot j the estimator has in contact), in the sole's own
+axes: its centre of pressure is driven to its planned one shifted by :math:`p_d - p_{plan}`
+(clipped to the sole) by turning the foot by :math:`\theta_j` (roll, pitch about the sole's axes)::
 
+    cop_d = clip(cop_plan + R(psi_j)^T (p_d - p_plan), -(half - margin), half - margin)
+    cop   = R(psi_j)^T cop_world                                   (the measured one)
     d(theta_pitch)/dt =  K_f F_z (cop_d,x - cop_x) - theta_pitch / T_f
     d(theta_roll)/dt  = -K_f F_z (cop_d,y - cop_y) - theta_roll / T_f              [rad/s]
+
+(cop_plan: the plan's CoP from its sole centre turned by the plan's sole heading; half: half the
+sole's length along its x, half its width along its y).
 
 (a foot turned toe-down by a positive pitch presses its toe: the CoP moves forward). A foot in
 the air lets its angles decay with T_f. :math:`K_f = 1 / (\bar k_p T_{cop})`, with
@@ -71,8 +89,9 @@ DCM error will be at touchdown if the ZMP offset stays as it is::
 
     o_target = o_stance + clip(k_s ((xi_err - dp) exp(omega (t_1 - t)) + dp))      [m]
 
-with dp = p_d - p_plan, each axis at most ``step_limit``, and sideways at most ``step_inward``
-towards the stance foot (no crossing). A foot keeps its offset while it stands.
+with dp = p_d - p_plan, at most ``step_limit`` along and across the stance sole (its axes), and
+across it at most ``step_inward`` towards the stance foot (no crossing). A foot keeps its offset
+while it stands.
 
 **Swing pose** (gain k_h, ``swing_pose``; 0 turns it off): the laws above turn the robot about
 its stance ankle (the stance foot's damping turns the leg over a foot that lies on the ground; the
@@ -86,16 +105,17 @@ on the ground, so no attitude estimate enters) are driven back to the plan's::
 
     dz = k_h max(h_plan - h, 0),   dtheta = k_h (tilt_plan - tilt)                   [m, rad]
 
-a sole higher than planned is not pushed down (it may be on the ground already, and pressing it
-would load it early). The correction is proportional and recomputed each tick, against a servo
-that follows it only in part, so k_h is above 1.
+(the tilt about the stance sole's axes); a sole higher than planned is not pushed down (it may
+be on the ground already, and pressing it would load it early). The correction is proportional
+and recomputed each tick, against a servo that follows it only in part, so k_h is above 1.
 
 **To joints** (differential inverse kinematics, Pinocchio frame Jacobians at the estimated
 configuration, world-aligned axes): each leg's joints move by the least-squares solution of
 :math:`J_{leg}\,\Delta q = (o_j - \Delta x, dz_j, \theta_j + d\theta_j)`: the sole moves by
 :math:`o_j - \Delta x` relative to the base (the base moves by :math:`\Delta x` over feet that
 stay put), by the swing pose's dz vertically (0 for a stance foot) and turns by
-:math:`\theta_j` (plus the swing pose's turn). A planar robot uses the rows (x, z, pitch), a 3D
+:math:`R(\psi_j)\,\theta_j` (plus the swing pose's turn, :math:`R(\psi_{stance})\,d\theta`):
+the angles about the soles' axes turned into the Jacobians' world axes. A planar robot uses the rows (x, z, pitch), a 3D
 one all six. Every other joint keeps its plan reference.
 
 **Code.** Each law above is one method of :class:`ControlLaws`, a function of explicit inputs
