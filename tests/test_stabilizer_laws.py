@@ -420,19 +420,25 @@ def _turned(ref, yaw):
 @pytest.mark.parametrize("yaw", [math.pi / 2, math.pi])
 def test_a_turned_walk_gets_the_same_joint_offsets_and_foot_angles_as_the_unturned_one(g1_on_plan, yaw):
     """The G1 in single support with its right foot swinging, a DCM error of 2 cm forward (its
-    desired CoP goes past its sole's half width, within its half length), its stance CoP 1 cm behind
-    the planned one along the sole's own x, the swing sole rolled 0.01 rad off its planned tilt:
-    the same walk in a world turned by 90 or 180 degrees (plan and estimate both) gets the same joint
-    offsets, and the same foot angles about each sole's own axes (a CoP error along the sole's own x
-    gives the same toe-down pitch however the foot is turned). With each foot's CoP in world axes
-    and the sole's clip taken as if world axes were the sole's (the code before), the turned walk's
-    clip binds across the sole instead of along it, its foot angles are in world axes (at 90
-    degrees a pitch becomes a roll; at 180 degrees it changes sign) and the swing tilt is turned
-    by the heading."""
+    desired CoP goes past its sole's half width, within its half length), its stance CoP 1 cm
+    behind the planned one along the sole's own x, the swing sole rolled 0.01 rad off its
+    planned tilt, the planned CoP off the sole's centre: the same walk in a world turned by 90
+    or 180 degrees (plan and estimate both) gets the same joint offsets, and the same foot
+    angles about each sole's own axes (a CoP error along the sole's own x gives the same
+    toe-down pitch however the foot is turned). With each foot's CoP in world axes and the sole's
+    clip taken as if world axes were the sole's (the code before), the turned walk's clip binds
+    across the sole instead of along it, its foot angles are in world axes (at 90 degrees a
+    pitch becomes a roll; at 180 degrees it changes sign) and the swing tilt is turned by the
+    heading."""
+    import dataclasses
+
     from walkgen.validation.stabilizer import Stabilizer
 
     ref = g1_on_plan
     kp = np.full(len(ref.robot.actuated), 1000.0)
+    # a planned CoP off each sole's centre (1 cm forward, 4 mm to the left of it), as a plan may have
+    ref = dataclasses.replace(ref, grf_point=np.where(np.isfinite(ref.grf_point), ref.sole + [0.01, 0.004, 0.0],
+                                                      np.nan))
     refs = [ref, _turned(ref, yaw)]
     k = next(i for i in range(ref.t.size) if ref.contact[i, 0] and not ref.contact[i, 1] and float(ref.t[i]) > 2.0)
     t = float(ref.t[k])

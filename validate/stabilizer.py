@@ -507,10 +507,8 @@ class Stabilizer:
             p[k] = ref.zmp[k, :self.dim] - (w[k] @ soles)[:self.dim]
             heights[k] = c[2] - float(w[k] @ soles[:, 2])
         offset = np.where(np.isfinite(ref.grf_point[:, :, :2]), ref.grf_point[:, :, :2] - ref.sole[:, :, :2], 0.0)
-        if self.dim == 2:  # each foot's planned CoP in its planned sole's own axes
-            c, s = np.cos(yaw), np.sin(yaw)
-            offset = np.stack([c * offset[..., 0] + s * offset[..., 1], -s * offset[..., 0] + c * offset[..., 1]],
-                              axis=-1)
+        if self.dim == 2:  # each foot's planned CoP in its planned sole's own axes: R(psi)^T offset
+            offset = np.einsum("tjab,tja->tjb", rotation_z(yaw)[..., :2, :2], offset)
         self.t0, self.dt, self.T = float(ref.t[0]), ref.dt, T
         self.w, self.r_plan, self.p_plan, self.cop_plan = w, r, p, offset
         self.w_dot = np.gradient(w, ref.dt, axis=0)  # [1/s]
