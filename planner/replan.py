@@ -52,6 +52,7 @@ from walkgen.models.robot import Robot
 from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.discrete import finite_difference_velocity
+from walkgen.planner.feasibility import check_joint_limits
 from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7
 from walkgen.planner.plan import Plan, PlanTable
 from walkgen.planner.walk import Footstep, WalkDescription, parse_footsteps
@@ -1228,6 +1229,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                    "zmp_definition": "sampled motion, central differences (walkgen.planner.discrete); the first "
                                      "sample's uses the ghost node of the state's velocity"}
     out = assemble(dae, solver, nodes, zmp_ref, solver_meta)
+    # as a plan from rest is: a replan that takes a joint past its limits is refused (the junction's
+    # sample is the state's own, not the replan's doing)
+    check_joint_limits(robot, out.t[1:], out.q[1:], out.v[1:])
     record["seconds"] = time.perf_counter() - started
     out.meta["replan"] = record
     out.meta["timings"] = {"newton_s": report.seconds, "total_s": record["seconds"]}

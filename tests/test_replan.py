@@ -419,3 +419,23 @@ def test_the_swing_speed_is_measured_on_each_leg_of_any_root(default_plan, paper
     state = source.state(int(round(t / source.h)))
     share = swing_speed_share(source.gait(), paper_robot, state, "left", t, 1.8, source.h)
     assert 0.0 < share < 1.0
+
+
+def test_a_replan_past_a_joint_limit_is_refused_as_a_plan_is(talos_plan, talos):
+    """A replan is held to the robot's joint limits as a plan from rest is: the same walk replanned
+    on a Talos whose left knee may bend 0.01 rad less than the rest of the walk asks is refused,
+    naming the knee; on the real Talos it is not."""
+    import dataclasses
+
+    from walkgen.errors import JointLimitError
+    from walkgen.planner.feasibility import JOINT_LIMIT_MARGIN
+
+    plan, _ = talos_plan
+    k = int(round(TALOS_SS / 0.005))
+    model = talos.model.copy()
+    i = model.joints[model.getJointId("leg_left_4_joint")].idx_q
+    model.upperPositionLimit[i] = float(np.max(plan.q[k + 1:, i])) - 0.01 + JOINT_LIMIT_MARGIN
+    tight = dataclasses.replace(talos, model=model)
+    with pytest.raises(JointLimitError, match="leg_left_4_joint"):
+        replan_walk(plan, TALOS_SS, robot=tight)
+    replan_walk(plan, TALOS_SS, robot=talos)
