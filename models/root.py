@@ -20,6 +20,7 @@ and what they mean (:meth:`Root.ground_reaction`), how the base's pose is read f
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,7 +191,9 @@ class FreeFlyerRoot(Root):
                 "base_roll": (w[:, 0], "rad"), "base_pitch": (w[:, 1], "rad"), "base_yaw": (w[:, 2], "rad")}
 
     def tilt(self, q, q_plan):
-        w = self._relative_rotation(q[None], q_plan[None])[0]
+        # one configuration each (a replay's fall check, at every sample): 3x3 products, not stacks
+        R, Rp = (quaternion_matrix(x / math.sqrt(float(x @ x))) for x in (q[3:7], q_plan[3:7]))
+        w = log3(R @ Rp.T)
         return float(w[1]), float(w[0])
 
     def normalized(self, q):

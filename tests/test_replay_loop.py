@@ -168,3 +168,50 @@ def test_the_loop_takes_any_controller_once_per_step(replay_parts):
     assert logging.loop.plates.steps_done == n_steps
     bent = ReplayLoop(ref, load(), opts, controller=_KneeBend(0.05)).run()
     assert np.max(np.abs(bent.q - nominal.q)) > 1e-3
+
+
+@pytest.mark.parametrize("cone, condim", [("elliptic", 3), ("pyramidal", 3), ("pyramidal", 4), ("elliptic", 1),
+                                          ("pyramidal", 1)])
+def test_the_meter_reads_the_contact_forces_mujoco_reports(replay_parts, cone, condim):
+    """The meter's contact forces, read for all contacts at once from MuJoCo's constraint forces,
+    are ``mj_contactForce``'s (normal and two tangential, contact frame) for either friction cone;
+    their per-foot sums are those of the contacts, computed one by one here."""
+    from walkgen.models.urdf_mujoco import ContactParams
+    from walkgen.validation.replay import ContactMeter, resting_offset
+
+    opts, ref, _ = replay_parts
+    rr = ref.robot
+    m = rr.load_model(ContactParams(cone=cone, condim=condim), timestep=0.001, armature=opts.armature)
+    d = mujoco.MjData(m)
+    qpos, _ = rr.to_mujoco(ref.q[0], ref.v[0])
+    d.qpos[:] = qpos
+    d.qpos[rr.base_z_qpos] += resting_offset(m, d, qpos, rr) - 2e-4  # pressed in: every contact loaded
+    d.qvel[0] = 0.002  # base_x of the planar root: slipping a little, friction forces inside the cone
+    mujoco.mj_forward(m, d)
+    meter = ContactMeter(m, rr)
+    contacts = np.arange(d.ncon)
+    assert d.ncon >= 4 and np.all(d.contact.efc_address >= 0)
+    got = meter.contact_forces(d, contacts)
+    f6 = np.zeros(6)
+    expected = np.zeros((d.ncon, 3))
+    for c in range(d.ncon):
+        mujoco.mj_contactForce(m, d, c, f6)
+        expected[c] = f6[:3]
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    assert np.all(expected[:, 0] > 1.0)  # pressed: each carries weight
+    if condim > 1:
+        assert np.abs(expected[:, 1:]).max() > 0.1  # sliding: friction in the tangent plane
+    fz, fx, moment, touching, intruder = meter.measure(d)
+    world = np.array([d.contact.frame[c].reshape(3, 3).T @ expected[c] for c in range(d.ncon)])
+    world *= np.where(meter.is_ground[d.contact.geom[:, 0]], 1.0, -1.0)[:, None]
+    side = meter.side_of_geom[np.where(meter.is_ground[d.contact.geom[:, 0]], d.contact.geom[:, 1],
+                                       d.contact.geom[:, 0])]
+    for j in (0, 1):
+        mine = side == j
+        np.testing.assert_allclose(fz[j], world[mine, 2].sum(), rtol=1e-12)
+        np.testing.assert_allclose(fx[j], world[mine, 0].sum(), rtol=1e-12, atol=1e-12)
+        p = d.contact.pos[mine]
+        np.testing.assert_allclose(moment[j, :2], [(world[mine, 2] * p[:, 0] - world[mine, 0] * p[:, 2]).sum(),
+                                                   (world[mine, 2] * p[:, 1] - world[mine, 1] * p[:, 2]).sum()],
+                                   rtol=1e-12, atol=1e-12)
+    assert touching.all() and intruder == -1

@@ -201,13 +201,14 @@ class ContactMeter:
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
-        self.f6 = np.zeros(6)
+        import mujoco
+
+        self.pyramidal = m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+        self._first3 = np.arange(3)
 
     def measure(self, d):
         """(fz[2], fx[2], moment[2, 4], touching[2], intruder geom id or -1); moment[j] = the sums over
         the contacts of foot j of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring)."""
-        import mujoco
-
         touching = np.zeros(2, dtype=bool)
         if d.ncon == 0:
             return np.zeros(2), np.zeros(2), np.zeros((2, 4)), touching, -1
@@ -219,29 +220,54 @@ class ContactMeter:
         side = self.side_of_geom[other]
         intruders = np.nonzero(with_floor & (side < 0) & (con.dist < 0))[0]
         intruder = int(other[intruders[0]]) if intruders.size else -1
-        frames, pos, f3 = con.frame, con.pos, self.f6[:3]
-        # Sums in Python floats: the same double arithmetic in the same order as numpy's, without
-        # its per-call overhead on 2- and 4-element arrays (this runs at every simulation step).
+        feet = np.nonzero(with_floor & (side >= 0))[0]
         fz, fx, moment = [0.0, 0.0], [0.0, 0.0], [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
-        for c in np.nonzero(with_floor & (side >= 0))[0].tolist():
+        if feet.size:
             # Force in the contact frame (row 0 of frame = normal, from geom1 to geom2), acting on
-            # geom2; in world axes frame.T @ f. Negated when the foot is geom1.
-            mujoco.mj_contactForce(self.m, d, c, self.f6)
-            world = frames[c].reshape(3, 3).T @ f3
-            if not floor_first[c]:
-                world = -world
-            wx, wy, wz = world.tolist()
-            px, py, pz = pos[c].tolist()
-            j = int(side[c])
-            fz[j] += wz
-            fx[j] += wx
-            mj = moment[j]
-            mj[0] += wz * px - wx * pz
-            mj[1] += wz * py - wy * pz
-            mj[2] += wx
-            mj[3] += wy
-            touching[j] = True
+            # geom2; in world axes frame.T @ f, negated when the foot is geom1: for all the feet's
+            # contacts at once.
+            f = self.contact_forces(d, feet)
+            world = (f[:, None, :] @ con.frame[feet].reshape(-1, 3, 3))[:, 0]
+            world[~floor_first[feet]] *= -1.0
+            # Sums in Python floats, contact by contact: the same double arithmetic in the same
+            # order as numpy's, without its per-call overhead on 2- and 4-element arrays.
+            for (wx, wy, wz), (px, py, pz), j in zip(world.tolist(), con.pos[feet].tolist(), side[feet].tolist()):
+                fz[j] += wz
+                fx[j] += wx
+                mj = moment[j]
+                mj[0] += wz * px - wx * pz
+                mj[1] += wz * py - wy * pz
+                mj[2] += wx
+                mj[3] += wy
+                touching[j] = True
         return np.array(fz), np.array(fx), np.array(moment), touching, intruder
+
+
+    def contact_forces(self, d, contacts: np.ndarray) -> np.ndarray:
+        """(n, 3) normal and two tangential forces [N] of ``contacts`` (indices into ``d.contact``) in
+        their contact frames: the first three components of ``mujoco.mj_contactForce``, for all of
+        them at once, read from the constraint forces ``d.efc_force``. An elliptic cone stores them
+        as they are; a pyramidal one as its 2 (dim - 1) edge forces, decoded as MuJoCo's
+        ``mju_decodePyramid`` does (normal = their sum, tangent i = (edge 2i - edge 2i+1) mu_i).
+        A contact outside the constraints (``efc_address`` < 0) carries none."""
+        con = d.contact
+        adr, dims = con.efc_address[contacts], con.dim[contacts]
+        efc = d.efc_force
+        if not self.pyramidal and adr.min() >= 0 and dims.min() >= 3:  # every step of a walk: one read
+            return efc[adr[:, None] + self._first3]
+        out = np.zeros((contacts.size, 3))
+        for k, (a, dim) in enumerate(zip(adr.tolist(), dims.tolist())):
+            if a < 0:
+                continue
+            if not self.pyramidal or dim == 1:
+                out[k, :min(dim, 3)] = efc[a:a + min(dim, 3)]
+                continue
+            edges = efc[a:a + 2 * (dim - 1)]
+            mu = con.friction[contacts[k]]
+            out[k, 0] = sum(edges.tolist())
+            for i in range(min(dim - 1, 2)):
+                out[k, 1 + i] = (edges[2 * i] - edges[2 * i + 1]) * mu[i]
+        return out
 
 
 class ForcePlates:

@@ -143,7 +143,14 @@ def quaternion_matrix(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) stored (x, y, z, w)
     (``pin.Quaternion(w, x, y, z).toRotationMatrix()`` batched). Not normalised here: a caller with
     quaternions off the unit sphere (a simulator's, a perturbed one) divides by the norm first."""
-    x, y, z, w = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
+    quat = np.asarray(quat, dtype=float)
+    if quat.size == 4:  # one quaternion (a replay's, at each sample): the same arithmetic on floats
+        x, y, z, w = quat.ravel().tolist()
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        return R.reshape(quat.shape[:-1] + (3, 3))
+    x, y, z, w = np.moveaxis(quat, -1, 0)
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
         np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
