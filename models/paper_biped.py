@@ -26,12 +26,8 @@ LEG_JOINTS = tuple(f"{SIDE_PREFIX[s]}_{j}" for s in SIDES for j in ("hip", "knee
 #: Its configuration vector's coordinates, which are also its plan.csv columns.
 PLANAR_COORDINATES = (*PLANAR_BASE, *LEG_JOINTS)
 
-#: [N m/rad] joint stiffness of the PD servo of the paper biped's MuJoCo replay (every leg joint).
-DEFAULT_KP = 1000.0
-#: [N m s/rad] joint damping of that servo.
-DEFAULT_KD = 30.0
-#: [kg m^2] armature (reflected rotor inertia) of each leg joint in its MuJoCo model.
-DEFAULT_ARMATURE = 0.05
+# The replay's gains, armature and stabilizer settings are the robot file's [replay] table
+# (models/robots/paper_biped.toml), as any robot's: one source, read by the robot file reader.
 #: [N m] effort limits of the paper biped's drives, per leg joint (the paper gives none; the
 #: MuJoCo replay saturates each actuator at its limit). Chosen from the robot's class, an electric
 #: humanoid of 36 kg on 0.8 m legs, between two such robots with published limits: the Unitree G1
@@ -41,7 +37,3 @@ DEFAULT_ARMATURE = 0.05
 #: at the sole's tip (353 N x 0.10 m). The paper's walk (4 x 0.36 m) asks at most 0.75 of these
 #: (hip 113 N m in the replay).
 DEFAULT_EFFORT = {"hip": 150.0, "knee": 200.0, "ankle": 50.0}
-#: Gains of the walking stabilizer for the paper biped that differ from the defaults
-#: (``walkgen.validation.stabilizer.StabilizerGains``): no step adjustment (why:
-#: ``docs/notes/stabilizer.md``).
-DEFAULT_STABILIZER = {"step_adjustment": 0.0}

@@ -28,7 +28,16 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from walkgen.atomic import write_json  # noqa: E402
-from walkgen.validation import DEFAULT_KP, ReplayOptions, validate_plan_file  # noqa: E402
+from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
+
+
+def paper_kp() -> float:
+    """The paper biped's PD stiffness [N m/rad], the one of every gain group of its robot file."""
+    from walkgen.models import load_robot
+
+    [kp] = {g.kp for g in load_robot("paper_biped").replay.groups}
+    return kp
+
 
 KEYS = ("cop_rms_error_m", "cop_max_error_m", "final_base_error_m", "base_x_rms_error_m", "base_z_rms_error_m",
         "base_pitch_rms_error_rad", "joint_rms_error_rad", "joint_max_error_rad", "stance_slip_max_m",
@@ -76,7 +85,7 @@ def main(argv=None) -> int:
              "10 steps": Path(args.plan10) if args.plan10 else plan(out, 10)}
     base = ReplayOptions(robot="paper_biped").resolved()  # the defaults in force, armature included
     variants = {"PD + feed-forward": base, "PD alone": replace(base, feedforward=False),
-                "PD alone, kp x10": replace(base, feedforward=False, kp=10 * DEFAULT_KP)}
+                "PD alone, kp x10": replace(base, feedforward=False, kp=10 * paper_kp())}
     results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),
                      "defaults": base.record(), "plans": {k: str(v) for k, v in plans.items()}, "replays": {},
                      "sweep": []}

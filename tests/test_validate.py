@@ -22,7 +22,6 @@ from walkgen.models import PAPER_BIPED, load_robot
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
 from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
 from walkgen.validation import (
-    DEFAULT_KP,
     SIM_COLUMNS,
     ReplayOptions,
     print_validation_table,
@@ -129,7 +128,8 @@ def test_the_stabilizer_keeps_the_default_walk_walked_and_followed(default_plan,
 def test_staying_up_is_not_walking_the_plan(default_plan):
     """PD alone, ten times stiffer, does not fall, but its feet tip and slide: the CoP is a
     decimetre off the plan. The verdict says so (the exit code stays "did not fall")."""
-    r = validate_plan_file(default_plan[1], ReplayOptions(feedforward=False, kp=10 * DEFAULT_KP))
+    [kp] = {g.kp for g in load_robot().replay.groups}  # the robot file's, one for every leg joint
+    r = validate_plan_file(default_plan[1], ReplayOptions(feedforward=False, kp=10 * kp))
     assert r.walked
     assert not r.followed_plan
     assert "CoP" in r.tracking_issue and "off the plan" in r.verdict

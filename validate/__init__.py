@@ -11,12 +11,12 @@ the robots is in :mod:`walkgen.validation.robots`.
 
 from walkgen.models.urdf_mujoco import ContactParams
 from walkgen.validation.api import validate_plan_file, validate_plan_table
-from walkgen.validation.options import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP, DEFAULT_SETTLE, ReplayOptions
+from walkgen.validation.options import DEFAULT_SETTLE, ReplayOptions
 from walkgen.validation.replay import FALL_REASONS, FallEvent, SimTrace
 from walkgen.validation.result import SIM_COLUMNS, ValidationResult, print_validation_table, sim_columns
 from walkgen.validation.robots import ReplayRobot, replay_robot, replay_robot_for
 
-__all__ = ["ContactParams", "DEFAULT_ARMATURE", "DEFAULT_KD", "DEFAULT_KP", "DEFAULT_SETTLE", "FALL_REASONS",
+__all__ = ["ContactParams", "DEFAULT_SETTLE", "FALL_REASONS",
            "FallEvent", "ReplayOptions", "ReplayRobot", "SIM_COLUMNS", "SimTrace", "ValidationResult",
            "print_validation_table", "replay_robot", "replay_robot_for", "sim_columns", "validate_plan_file",
            "validate_plan_table"]

@@ -3,7 +3,7 @@
 The measurements behind each default (armature, gains, timestep, contact) are in the
 repository's ``docs/notes/replay-settings.md``. The gains, armature and contact parameters of each
 robot are in its description (the robot file's ``[replay]`` table, ``docs/robots.md``; the paper
-biped's in :mod:`walkgen.models.paper_biped`); the options here override them.
+biped's in ``models/robots/paper_biped.toml`` too); the options here override them.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import math
 from dataclasses import asdict, dataclass
 
 from walkgen.errors import ConfigError
-from walkgen.models.paper_biped import DEFAULT_ARMATURE, DEFAULT_KD, DEFAULT_KP  # noqa: F401 (re-exported)
 from walkgen.models.robot import Robot
 from walkgen.models.urdf_mujoco import ContactParams
 from walkgen.validation.stabilizer import StabilizerGains
