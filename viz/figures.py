@@ -112,14 +112,15 @@ def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
-    """Write ``fig`` as a PNG; should an axes legend cover data in the saved layout, move it
-    (:func:`_clear_legends`) and write the figure again."""
+    """Write ``fig`` as a PNG, once: should an axes legend cover data in the figure as laid out
+    (:func:`_lay_out`, what savefig lays out, without rasterising it), it is moved first
+    (:func:`_clear_legends`)."""
     path = Path(path)
+    if any(ax.get_legend() is not None for ax in fig.axes):
+        _lay_out(fig)
+        _clear_legends(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
-    if _clear_legends(fig):
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=DPI)
     return path
 
 
@@ -145,7 +146,7 @@ def _lay_out(fig: Figure) -> None:
 
 
 def _clear_legends(fig: Figure, tries: int = 2) -> bool:
-    """Move every axes legend off the plotted lines of ``fig`` as last laid out (by savefig): first
+    """Move every axes legend off the plotted lines of ``fig`` as last laid out: first
     by leaving room at the top of the axes (:func:`_headroom`, at most ``tries`` times), then, if
     it still covers data, outside the axes on the right. Returns whether anything was moved (the
     figure is then to be saved again)."""
