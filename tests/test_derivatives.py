@@ -107,6 +107,30 @@ def test_gamma(dae):
         assert np.max(err) < 1e-6 * max(1.0, np.max(np.abs(second))), c.row_labels()[int(np.argmax(err))]  # 2e-8
 
 
+def test_the_pitch_rows_bias_is_zero_by_construction(dae):
+    """J̇q̇ of a pitch row (planar robots: the base's and the soles' pitch) is identically zero: every
+    joint between the world and a planar robot's link turns about y or slides in x-z, so the
+    link's angular velocity about y is a sum of joint rates with constant coefficients (its
+    Jacobian row is constant) and no velocity product enters its angular acceleration. That is
+    why flipping the row's bias term changes nothing (γ of test_gamma holds either way); here it
+    is zero exactly at random states, and the Jacobian row the same at each."""
+    c = dae.constraints
+    pitch = [r for r in c.rows if isinstance(r, PitchRow)]
+    assert bool(pitch) == dae.robot.planar  # the 3D robots constrain orientations by RotationRow
+    rng = _rng(dae, 6)
+    rows = []
+    for _ in range(3):
+        q, v, _ = random_state(dae.robot, rng)
+        c.at(q, v)
+        assert np.max(np.abs(v)) > 0.1
+        for r in pitch:
+            assert np.all(r.bias(dae.model, c.data) == 0.0), r.label
+        c.at(q)
+        rows.append(c.jacobian()[[k for k, label in enumerate(c.row_labels()) if label.endswith(".pitch")]])
+    for J in rows[1:]:
+        np.testing.assert_array_equal(J, rows[0])
+
+
 def test_centroidal_time_variation(dae):
     """dA_g q̇ equals d/ds (A_g(q(s)) q̇(s)) − A_g q̈ along the curve (q̇(s) = v + s a to O(s²))."""
     model, data = dae.model, dae.model.createData()
