@@ -72,6 +72,7 @@ class Root:
     nq: int
     nv: int
     horizontal: tuple  #: the ground axes the robot moves along (ZMP and CoP components)
+    rotations: tuple  #: the base's rotations, by name: ("pitch",) in the plane, else roll, pitch and yaw
     base_z_q: int  #: q (= MuJoCo qpos) index of the base height
     base_z_v: int  #: v (= MuJoCo dof) index of the base's vertical translation
 
@@ -136,6 +137,7 @@ class FreeFlyerRoot(Root):
     coordinates, n_joints, nq, nv = SPATIAL_BASE, 1, 7, 6
     mujoco_joints = (FREE_JOINT,)
     horizontal = ("x", "y")
+    rotations = ("roll", "pitch", "yaw")
     base_z_q = base_z_v = 2
 
     def build_model(self, text):
@@ -218,6 +220,7 @@ class PlanarRoot(Root):
     coordinates, n_joints, nq, nv = PLANAR_BASE, 3, 3, 3
     mujoco_joints = PLANAR_BASE
     horizontal = ("x",)
+    rotations = ("pitch",)
     base_z_q = base_z_v = 1
 
     def build_model(self, text):

@@ -461,9 +461,8 @@ def test_figures_show_footsteps_and_treads(examples, tmp_path, name):
     table = read_plan_csv(path)
     paths = write_figures(table, tmp_path)
     assert set(paths) == set(FIGURES) - set(VALIDATION_FIGURES)
-    planar = robot_of_plan(table).planar
     img = np.round(matplotlib.image.imread(paths["footsteps"])[..., :3] * 255).astype(int)
-    assert img.shape[1::-1] == pixel_size("footsteps", planar=planar)
+    assert img.shape[1::-1] == pixel_size("footsteps", horizontal=robot_of_plan(table).root.horizontal)
     tread = np.array([0xC9, 0xB9, 0xA3])
     has_tread = np.any(np.all(np.abs(img - tread) <= 2, axis=2))
     assert has_tread == any(b["name"] != "floor" for b in table.meta["terrain"]["boxes"])

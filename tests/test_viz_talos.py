@@ -392,14 +392,14 @@ def test_figures_of_a_3d_plan_have_y_panels(talos_figures):
     for name, path in paths.items():
         pixels = matplotlib.image.imread(path)
         if name == "fig7":  # the width is fitted to the walk
-            check_fig7_size(pixels.shape[1], pixels.shape[0], True, planar=False)
+            check_fig7_size(pixels.shape[1], pixels.shape[0], True, horizontal=("x", "y"))
         else:
-            assert pixels.shape[1::-1] == pixel_size(name, True, planar=False), name
+            assert pixels.shape[1::-1] == pixel_size(name, True, horizontal=("x", "y")), name
         rgba = np.round(pixels * 255).astype(np.uint8).reshape(-1, pixels.shape[2])
         packed = rgba[:, :3].astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], np.uint32)
         assert len(np.unique(packed)) > 50, f"{name}: few distinct colours, looks blank"
     for name in SPATIAL_HEIGHT:  # the figures with a y panel are taller than the planar ones
-        assert pixel_size(name, True, planar=False)[1] > pixel_size(name, True)[1]
+        assert pixel_size(name, True, horizontal=("x", "y"))[1] > pixel_size(name, True)[1]
 
 
 @pytest.fixture(scope="module")

@@ -87,11 +87,11 @@ def first_apex(table, pose) -> tuple:
     return float(t[k]), float(z[k])
 
 
-def check_fig7_size(width: int, height: int, with_validation: bool, planar: bool = True) -> None:
+def check_fig7_size(width: int, height: int, with_validation: bool, horizontal: tuple = ("x",)) -> None:
     """Fig. 7 in pixels: the nominal height, a width within the fitted bounds."""
     from walkgen.viz.figures import DPI, FIG7_MAX_FACTOR, FIG7_MIN_WIDTH, pixel_size
 
-    nominal_w, nominal_h = pixel_size("fig7", with_validation, planar)
+    nominal_w, nominal_h = pixel_size("fig7", with_validation, horizontal)
     assert height == nominal_h
     assert round(FIG7_MIN_WIDTH * DPI) <= width <= round(FIG7_MAX_FACTOR * nominal_w), width
 

@@ -59,20 +59,23 @@ SUPPORT = "0.85"
 SINGLE_SUPPORT = "#fff4d6"
 
 
-def figure_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[float, float]:
-    """(width, height) in inches of figure ``name`` (Fig. 7 is twice as wide with a validation;
-    for a 3D plan the figures with a y panel are :data:`SPATIAL_HEIGHT` times taller).
+def figure_size(name: str, with_validation: bool = False, horizontal: tuple = ("x",)) -> tuple[float, float]:
+    """(width, height) in inches of figure ``name`` for a robot moving along the ground axes
+    ``horizontal`` (its root's, :attr:`walkgen.models.root.Root.horizontal`): Fig. 7 is twice as
+    wide with a validation; the figures with a panel per axis are :data:`SPATIAL_HEIGHT` times
+    taller for a robot that moves along y too.
 
     Fig. 7 keeps this height, but its width is fitted to the walk's side view (between
     :data:`FIG7_MIN_WIDTH` inches and :data:`FIG7_MAX_FACTOR` times this width), so that its
     equal-aspect panels have no empty margins."""
     w, h = FIGURES[name][1]
-    return (2 * w if name == "fig7" and with_validation else w), (h if planar else h * SPATIAL_HEIGHT.get(name, 1.0))
+    return (2 * w if name == "fig7" and with_validation else w), \
+        (h * SPATIAL_HEIGHT.get(name, 1.0) if len(horizontal) > 1 else h)
 
 
-def pixel_size(name: str, with_validation: bool = False, planar: bool = True) -> tuple[int, int]:
-    """(width, height) in pixels of figure ``name``."""
-    w, h = figure_size(name, with_validation, planar)
+def pixel_size(name: str, with_validation: bool = False, horizontal: tuple = ("x",)) -> tuple[int, int]:
+    """(width, height) in pixels of figure ``name`` (:func:`figure_size`)."""
+    w, h = figure_size(name, with_validation, horizontal)
     return int(round(w * DPI)), int(round(h * DPI))
 
 
@@ -84,7 +87,6 @@ class _PlanData:
         self.table = table
         self.meta = table.meta or {}
         self.robot = robot_for_plan(table, robot)
-        self.planar = self.robot.planar
         self.t = table.t
         self.pose = stick_pose(self.robot, self.q(table))
         self.contact = contacts(table, self.pose)
@@ -105,8 +107,8 @@ class _PlanData:
         return np.column_stack([columns.get(n) for n in self.robot.coordinate_names])
 
 
-def _new(name: str, nrows: int = 1, ncols: int = 1, planar: bool = True, **kw):
-    fig = Figure(figsize=figure_size(name, planar=planar), dpi=DPI, layout="constrained")
+def _new(name: str, nrows: int = 1, ncols: int = 1, horizontal: tuple = ("x",), **kw):
+    fig = Figure(figsize=figure_size(name, horizontal=horizontal), dpi=DPI, layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
@@ -233,7 +235,7 @@ def _finish(ax, ylabel: str, xlabel: str | None = "time t [s]", legend: bool = T
 def fig4_desired_zmp(table, path: str | Path, data: _PlanData | None = None) -> Path:
     """Fig. 4: the desired ZMP x over time, with the planned ZMP and the support region."""
     data = data or _PlanData(table)
-    fig, axes = _new("fig4", len(data.axes), 1, planar=data.planar, sharex=True)
+    fig, axes = _new("fig4", len(data.axes), 1, horizontal=data.axes, sharex=True)
     for k, a in enumerate(data.axes):
         ax = axes[k, 0]
         _shade_single_support(ax, data)
@@ -287,7 +289,7 @@ def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
                data: _PlanData | None = None) -> Path:
     """Fig. 6: the hip's forward position x1 (base x) that satisfies the ZMP equation."""
     data = data or _PlanData(table)
-    fig, axes = _new("fig6", len(data.axes), 1, planar=data.planar, sharex=True)
+    fig, axes = _new("fig6", len(data.axes), 1, horizontal=data.axes, sharex=True)
     for k, a in enumerate(data.axes):
         ax = axes[k, 0]
         sym = f"{a}_1"
@@ -298,8 +300,7 @@ def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
             ax.plot(tr.t, tr.get(f"base_{a}"), color=SIMULATED, lw=1.2, ls="--", label=f"${sym}$ simulated (MuJoCo)")
             _mark_fall(validation, [ax], data.t[-1])
         _finish(ax, f"${sym}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
-    axes[0, 0].set_title("Fig. 6  $x_1$ of the hip (base x)" if data.planar
-                         else "Fig. 6  $x_1$, $y_1$ of the hip (base x, y)")
+    axes[0, 0].set_title(f"Fig. 6  {', '.join(f'${a}_1$' for a in data.axes)} of the hip (base {', '.join(data.axes)})")
     return _save(fig, path)
 
 
@@ -428,7 +429,7 @@ def validation_cop(table, validation: Validation, path: str | Path, data: _PlanD
     data = data or _PlanData(table)
     tr = validation.trace
     rows = len(data.axes)
-    fig, axes = _new("validation_cop", rows + 1, 1, planar=data.planar, sharex=True, height_ratios=[2] * rows + [1])
+    fig, axes = _new("validation_cop", rows + 1, 1, horizontal=data.axes, sharex=True, height_ratios=[2] * rows + [1])
     zmp = {}
     for k, a in enumerate(data.axes):
         ax = axes[k, 0]
@@ -449,7 +450,7 @@ def validation_cop(table, validation: Validation, path: str | Path, data: _PlanD
         err = 1e3 * (tr.get(f"cop_{a}")[:n] - zmp[a][:n])
         finite = np.isfinite(err)
         rms = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
-        what = "CoP $-$ planned ZMP" if data.planar else f"CoP ${a}$ $-$ planned ZMP ${a}$"
+        what = "CoP $-$ planned ZMP" if rows == 1 else f"CoP ${a}$ $-$ planned ZMP ${a}$"  # the axis, if several
         ax2.plot(tr.t[:n], err, color=color, lw=1.0, label=f"{what} (RMS {rms:.1f} mm)")
     _finish(ax2, "error [mm]", loc="upper left")
     return _save(fig, path)
@@ -463,17 +464,18 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
     a, b = axes[0, 0], axes[1, 0]
     a.plot(data.t, table.get("base_z"), color=PLANNED, lw=1.8, label="planned")
     a.plot(tr.t, tr.get("base_z"), color=SIMULATED, lw=1.2, label="simulated (MuJoCo)")
-    b.plot(data.t, base_pitch(table), color=PLANNED, lw=1.8, label="planned" if data.planar else "planned pitch")
+    rolls = "roll" in data.robot.root.rotations  # the base's tilts drawn: pitch, and roll if it can
+    b.plot(data.t, base_pitch(table), color=PLANNED, lw=1.8, label="planned pitch" if rolls else "planned")
     b.plot(tr.t, base_pitch(tr), color=SIMULATED, lw=1.2,
-           label="simulated (MuJoCo)" if data.planar else "simulated pitch (MuJoCo)")
-    if not data.planar:
+           label="simulated pitch (MuJoCo)" if rolls else "simulated (MuJoCo)")
+    if rolls:
         b.plot(data.t, base_rpy(table)[:, 0], color=PLANNED, lw=1.0, ls="--", label="planned roll")
         b.plot(tr.t, base_rpy(tr)[:, 0], color="tab:purple", lw=1.0, label="simulated roll (MuJoCo)")
     _mark_fall(validation, [a, b], data.t[-1])
-    what = "base height and pitch" if data.planar else "base height, roll and pitch"
+    what = "base height, roll and pitch" if rolls else "base height and pitch"
     a.set_title(f"Validation: {what}, planned against simulated  ({_status(validation)})")
     _finish(a, "base height $z$ [m]", xlabel=None)
-    _finish(b, "base pitch $\\theta_1$ [rad]" if data.planar else "base roll, pitch [rad]")
+    _finish(b, "base roll, pitch [rad]" if rolls else "base pitch $\\theta_1$ [rad]")
     return _save(fig, path)
 
 
@@ -491,7 +493,8 @@ def footsteps_figure(table, path: str | Path, data: _PlanData | None = None) -> 
     boxes = _boxes(data)
     steps = data.meta.get("footsteps") or []
     L, W = data.robot.sole_length, data.robot.sole_width
-    if data.planar:
+    top_view = "y" in data.axes  # a robot that moves along y too is seen from above, else from the side
+    if not top_view:
         _draw_treads_side(ax, boxes)
         for side in SIDES:
             ax.plot(data.pose.soles[side][:, 0], data.pose.soles[side][:, 2], color=SIDE_COLORS[side], lw=1.0,
@@ -530,7 +533,7 @@ def footsteps_figure(table, path: str | Path, data: _PlanData | None = None) -> 
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title("Footsteps (numbered, heading marked) and treads, top view")
     ax.autoscale_view()
-    _finish(ax, "height $z$ [m]" if data.planar else "$y$ [m]", xlabel="$x$ [m]", loc="best")
+    _finish(ax, "$y$ [m]" if top_view else "height $z$ [m]", xlabel="$x$ [m]", loc="best")
     return _save(fig, path)
 
 
