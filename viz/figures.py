@@ -327,15 +327,15 @@ def _draw_treads_side(ax, boxes, label: bool = True) -> None:
 
 def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None, boxes=()) -> None:
     _draw_treads_side(ax, boxes)
-    from matplotlib.lines import Line2D
+    from matplotlib.collections import LineCollection
 
     idx = np.unique(np.searchsorted(t, times - 1e-9).clip(0, len(t) - 1))
+    colors = [SIDE_COLORS[seg.side] for seg in pose.segments]
     for k, i in enumerate(idx):
         alpha = 0.35 + 0.5 * k / max(len(idx) - 1, 1)
-        for seg, (a, b) in zip(pose.segments, pose.points[i]):
-            # The line ax.plot would make, without its argument parsing: a Talos walk has thousands.
-            ax.add_line(Line2D([a[0], b[0]], [a[2], b[2]], color=SIDE_COLORS[seg.side], lw=1.0, alpha=alpha,
-                               solid_capstyle="round"))
+        # One collection per pose, its segments drawn in order: a Talos walk has thousands.
+        ax.add_collection(LineCollection(pose.points[i][:, :, [0, 2]], colors=colors, linewidths=1.0, alpha=alpha,
+                                         capstyle="round"), autolim=False)
     lo, hi = pose.extent()
     ax.axhline(0.0, color="0.3", lw=1.0)
     ax.set_aspect("equal")
@@ -388,8 +388,11 @@ def _fit_width(fig: Figure, axes, max_factor: float = FIG7_MAX_FACTOR, min_width
     the top, its one legend at the bottom centre."""
     nominal, height = fig.get_size_inches()
     pad = 0.08  # [in]
+    from matplotlib.collections import LineCollection
+
     lines = [line for ax in axes for line in ax.lines if line.get_visible() and len(line.get_xdata())]
-    for line in lines:  # the decorations do not depend on them, and they are many
+    lines += [c for ax in axes for c in ax.collections if isinstance(c, LineCollection) and c.get_visible()]
+    for line in lines:  # the sticks: the decorations do not depend on them, and they are many
         line.set_visible(False)
     fig.draw_without_rendering()
     deco = []  # [in] per panel: the tick labels, axis labels and title around the axes box
