@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -24,8 +25,19 @@ QUICK_MODULES = frozenset({"test_atomic.py", "test_cli.py", "test_derivatives.py
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """Collect QUICK_MODULES last (a stable sort: the order within each part is unchanged)."""
+    """Collect QUICK_MODULES last (a stable sort: the order within each part is unchanged), and put
+    the tests of a module that use one of its module-scoped fixtures in one xdist group (unless
+    they are in a group already): a module fixture is computed once per worker that runs a test
+    using it, and split between the two workers, a replay or a plan made for a module's tests
+    was made twice."""
     items.sort(key=lambda item: item.path.name in QUICK_MODULES)
+    for item in items:
+        if next(item.iter_markers("xdist_group"), None) is not None or not hasattr(item, "_fixtureinfo"):
+            continue
+        defs = item._fixtureinfo.name2fixturedefs
+        if any(d.scope == "module" and Path(d.baseid.split("::")[0]).name == item.path.name
+               for name in item.fixturenames for d in defs.get(name, ())):
+            item.add_marker(pytest.mark.xdist_group(f"module:{item.path.stem}"))
 
 
 def once_per_session(tmp_path_factory, name: str, make):
