@@ -21,7 +21,7 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 #: with the quick ones last, the long tests start early and the quick ones fill in at the end,
 #: so that both workers finish at about the same time instead of one waiting on a long last test.
 QUICK_MODULES = frozenset({"test_atomic.py", "test_cli.py", "test_derivatives.py", "test_mjcf.py", "test_model.py",
-                           "test_outputs.py", "test_planner.py", "test_preview.py", "test_validate.py"})
+                           "test_outputs.py", "test_planner.py", "test_preview.py"})
 
 
 def pytest_collection_modifyitems(session, config, items):

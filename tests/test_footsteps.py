@@ -122,7 +122,7 @@ TALOS_BASE_XY = ((-0.000636637723445575, 0.00959678953180171, 0.386925648271259,
                   0.0114926932489646))
 
 
-@pytest.mark.xdist_group("validate_talos")  # talos_plan: computed by the worker that replays it
+@pytest.mark.xdist_group("talos_plan")  # one worker reads the session's Talos plan
 def test_talos_straight_walk_plan_is_unchanged(talos_plan):
     plan, _ = talos_plan
     k = [int(round(t / 0.005)) for t in (0, 2, 4, 6, 8)]

@@ -88,8 +88,8 @@ def test_bad_stabilizer_gains_are_named():
 # ---------------------------------------------------------------------- nominal walks
 def test_the_stabilizer_keeps_a_nominal_walk_walked_and_followed(short_table, short_open_loop):
     """The 0.25 m-step walk: walked, followed, and the CoP no further from the plan's ZMP than open
-    loop by more than 1 mm RMS (the paper's default walk: ``test_validate.py``; Talos's:
-    ``test_validate_talos.py``; every footstep example: ``scripts/examples_table.py``)."""
+    loop by more than 1 mm RMS (the paper's default walk and Talos': ``test_validate.py``; every
+    footstep example: ``scripts/examples_table.py``)."""
     closed = _validate(short_table, stabilizer=True)
     assert closed.walked and closed.followed_plan, closed.tracking_issue
     assert closed.metrics["cop_rms_error_m"] < short_open_loop.metrics["cop_rms_error_m"] + 1e-3

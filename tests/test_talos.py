@@ -15,7 +15,7 @@ def talos():
     return load_robot("talos")
 
 
-@pytest.mark.xdist_group("validate_talos")  # talos_plan: computed by the worker that replays it
+@pytest.mark.xdist_group("talos_plan")  # one worker reads the session's Talos plan
 def test_talos_bvp_plan(talos_plan, talos):
     plan, csv_path = talos_plan
     assert plan.meta["walk"]["steps"] >= 6 and plan.meta["walk"]["step_length"] == pytest.approx(0.2)

@@ -1,9 +1,13 @@
-"""The MuJoCo check: planned walks replay without falling, and physically wrong plans fall.
+"""The MuJoCo check, on the paper's planar biped and on Talos (3D): planned walks replay without
+falling, and physically wrong plans fall.
 
 Every test here runs the physics; none mocks it. Plans come from the session fixtures of
-``conftest.py`` (bvp planner) or are derived from them: a plan whose hip is moved forward with
-its legs re-solved by inverse kinematics, so that its ZMP (recomputed from the motion) is
-inside or beyond the toes; and the ivp planner's plan up to its divergence.
+``conftest.py`` (bvp planner: the default walk, Talos' 6 steps of 0.2 m) or are derived from
+them: a standing plan whose base is moved with the soles held, its joints re-solved (the paper
+biped's legs by inverse kinematics, Talos' by the planner's own position analysis, eqs. 15-16),
+so that its ZMP (recomputed from the motion: at rest, the centre of mass) is inside or beyond
+the feet; and the ivp planner's plan up to its divergence. The checks that are the same for
+every robot are parametrized by robot; a robot's own checks are tests of their own.
 """
 
 from __future__ import annotations
@@ -19,17 +23,23 @@ from walkgen.cli import main as walkgen_main
 from walkgen.errors import PlanFileError
 from walkgen.geometry import GRAVITY
 from walkgen.models import PAPER_BIPED, load_robot
+from walkgen.planner import WalkDescription
+from walkgen.planner.api import make_dae
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
 from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
 from walkgen.validation import (
-    SIM_COLUMNS,
     ReplayOptions,
     print_validation_table,
+    sim_columns,
     validate_plan_file,
     validate_plan_table,
 )
 from walkgen.validation.reference import build_reference, split_ground_reaction
-from walkgen.validation.robots import replay_robot_for
+from walkgen.validation.robots import replay_robot, replay_robot_for
+
+#: robot -> the session fixture (conftest.py) of its default plan
+PLANS = {"paper_biped": "default_plan", "talos": "talos_plan"}
+ROBOT_NAMES = sorted(PLANS)
 
 
 # ---------------------------------------------------------------------- helpers
@@ -85,6 +95,28 @@ def moved_hip(table: PlanTable, shift: float) -> PlanTable:
     return moved
 
 
+def standing_shifted(table: PlanTable, shift, duration: float = 1.5) -> PlanTable:
+    """The first sample of ``table`` with the base moved by ``shift`` = (dx, dy) [m], joint
+    angles re-solved by position analysis, held still for ``duration`` [s]; ZMP recomputed."""
+    robot = load_robot("talos")
+    dae = make_dae(WalkDescription.for_robot("talos"), robot)
+    names = robot.coordinate_names
+    q0 = np.array([table.columns[n][0] for n in names])
+    dae.constraints.at(q0)
+    chi = dae.constraints.independent() + np.asarray(shift, dtype=float)
+    ref = dae.constraints.references(np.array([0.0]))
+    q = dae.position_analysis(chi, ref.pos[0], q0, 0.0)
+    n = int(round(duration / table.dt)) + 1
+    cols = {k: np.full(n, v[0], dtype=float) for k, v in table.columns.items()}
+    cols["t"] = np.arange(n) * table.dt
+    for i, name in enumerate(names):
+        cols[name] = np.full(n, q[i])
+    zmp = discrete_zmp(BodySet.of(robot.model), *sample_bodies(robot.model, np.tile(q, (3, 1))), table.dt)[1]
+    cols["zmp_x"], cols["zmp_y"] = np.full(n, zmp[0]), np.full(n, zmp[1])
+    return PlanTable(f"{table.path} (standing, base moved {tuple(shift)} m)", cols, table.coordinate_names,
+                     meta={"robot": table.meta["robot"]})
+
+
 @pytest.fixture(scope="module")
 def default_table(default_plan):
     return read_plan_csv(default_plan[1], PLANAR_REQUIRED)
@@ -95,17 +127,53 @@ def default_result(default_plan):
     return validate_plan_file(default_plan[1])
 
 
+@pytest.fixture(scope="module")
+def talos_table(talos_plan):
+    return read_plan_csv(talos_plan[1])
+
+
+@pytest.fixture(scope="module")
+def talos_result(talos_plan):
+    return validate_plan_file(talos_plan[1])
+
+
+@pytest.fixture(params=ROBOT_NAMES)
+def walk(request):
+    """(robot name, its default Plan, plan.csv, the replay of it) for each robot."""
+    name = request.param
+    plan, csv_path = request.getfixturevalue(PLANS[name])
+    result = request.getfixturevalue("default_result" if name == "paper_biped" else "talos_result")
+    return name, plan, csv_path, result
+
+
 # ---------------------------------------------------------------------- the walks
-def test_default_walk_replays_without_falling(default_plan, default_result):
-    plan, _ = default_plan
-    r = default_result
+#: robot -> the CoP's RMS distance to the planned ZMP [m] its default walk stays under, per axis
+COP_RMS = {"paper_biped": {"cop_rms_error_m": 0.02}, "talos": {"cop_x_rms_error_m": 0.03, "cop_y_rms_error_m": 0.03}}
+
+
+def test_default_walk_replays_without_falling(walk):
+    name, plan, _, r = walk
     assert r.walked, r.verdict
+    assert r.plan["robot"] == name
     m = r.metrics
-    assert m["cop_rms_error_m"] < 0.02
+    for key, bound in COP_RMS[name].items():
+        assert m[key] < bound, key
     assert m["final_base_error_m"] < 0.05
     assert m["distance_walked_m"] == pytest.approx(plan.q[-1, 0] - plan.q[0, 0], abs=0.05)
     assert m["stance_slip_max_m"] < 0.01
     assert r.followed_plan and r.tracking_issue is None
+
+
+def test_talos_walk_sways_its_cop_between_the_feet_within_its_torque_limits(talos_plan, talos_result):
+    plan, _ = talos_plan
+    r = talos_result
+    assert plan.meta["walk"]["steps"] >= 6 and plan.meta["walk"]["step_length"] == pytest.approx(0.2)
+    m = r.metrics
+    assert m["joints_over_effort_limit"] == []  # the plan is within the URDF's torque limits
+    assert m["real_time_factor_x"] > 0  # measured and recorded; its speed is scripts/bench_talos.py's to judge
+    # The CoP moves laterally between the feet as planned: over 0.15 m from one foot to the other.
+    cop_y = r.sim.cop[:r.sim.walk_samples, 1]
+    assert np.nanmax(cop_y) - np.nanmin(cop_y) > 0.15
 
 
 def test_the_stabilizer_keeps_the_default_walk_walked_and_followed(default_plan, default_result, tmp_path):
@@ -123,6 +191,16 @@ def test_the_stabilizer_keeps_the_default_walk_walked_and_followed(default_plan,
     assert 0 < closed["metrics"]["stabilizer_max_dcm_error_m"] < 0.01  # it measured a small error
     assert walkgen_main(["validate", str(default_plan[1]), "-o", str(tmp_path / "bad"), "-q",
                          "--stabilizer-gain", "dcm"]) == 2
+
+
+def test_the_stabilizer_keeps_talos_walked_and_followed_adjusting_its_steps(talos_plan, talos_result, tmp_path):
+    """``walkgen validate --stabilizer`` on Talos (step adjustment included): walked, followed, and
+    the CoP no further from the plan's ZMP than open loop by more than 1 mm RMS."""
+    assert walkgen_main(["validate", str(talos_plan[1]), "-o", str(tmp_path / "ok"), "-q", "--stabilizer"]) == 0
+    closed = json.loads((tmp_path / "ok" / "validation.json").read_text())
+    assert closed["walked"] and closed["followed_plan"], closed.get("tracking_issue")
+    assert closed["metrics"]["cop_rms_error_m"] < talos_result.metrics["cop_rms_error_m"] + 1e-3
+    assert closed["options"]["stabilizer"]["step_adjustment"] > 0
 
 
 def test_staying_up_is_not_walking_the_plan(default_plan):
@@ -183,19 +261,52 @@ def test_each_fall_reason_is_reported(default_table, shift, options, reason):
     assert r.fall_reason == reason, r.verdict
 
 
-def test_standing_with_the_zmp_inside_the_feet_stands(default_table):
-    """The same lean at 0.10 m keeps the ZMP 5 cm inside the toes: the robot stands, and the
-    measured centre of pressure is the centre of mass (static balance), within 1 mm."""
-    lean = moved_hip(standing(default_table, 1.0), 0.10)
-    r = validate_plan_table(lean, ReplayOptions(settle=0.5))
+#: robot -> (a standing lean that keeps the ZMP inside the feet, the smallest CoM offset from the
+#: feet's centre it gives per horizontal axis [m], the CoP's RMS error bound [m]): the paper biped's
+#: hip 0.10 m forward (the ZMP 5 cm inside the toes); Talos' base 4 cm forward and 3 cm left (the
+#: PD gives a little under the lean: ~2 mm).
+INSIDE_LEANS = {"paper_biped": (lambda table: moved_hip(standing(table, 1.0), 0.10), (0.04,), 2e-3),
+                "talos": (lambda table: standing_shifted(table, (0.04, 0.03), duration=1.0), (0.02, 0.015), 5e-3)}
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_standing_with_the_zmp_inside_the_feet_stands(request, name):
+    """A lean that keeps the ZMP inside the support polygon: the robot stands, and the measured
+    centre of pressure is the centre of mass (static balance), within 1 mm, carrying the weight."""
+    plan_csv = request.getfixturevalue(PLANS[name])[1]
+    lean, away, cop_rms = INSIDE_LEANS[name]
+    r = validate_plan_table(lean(read_plan_csv(plan_csv)), ReplayOptions(settle=0.5))
     assert r.walked, r.verdict
-    model = load_robot().model
-    com_x = pin.centerOfMass(model, model.createData(), r.sim.q[-1])[0]
-    assert com_x > 0.04  # well away from the sole centres: the test sees sign and weighting
-    assert r.sim.cop[-1, 0] == pytest.approx(com_x, abs=1e-3)
-    weight = PAPER_BIPED.total_mass * GRAVITY
+    robot = load_robot(name)
+    com = pin.centerOfMass(robot.model, robot.model.createData(), r.sim.q[-1])
+    axes = len(robot.root.horizontal)
+    assert np.all(com[:axes] > away)  # away from the feet's centre: the test sees sign and weighting
+    np.testing.assert_allclose(r.sim.cop[-1, :axes], com[:axes], atol=1e-3)
+    weight = robot.total_mass * GRAVITY
     assert r.sim.fz_left[-1] + r.sim.fz_right[-1] == pytest.approx(weight, rel=2e-3)
-    assert r.metrics["cop_rms_error_m"] < 2e-3
+    assert r.metrics["cop_rms_error_m"] < cop_rms
+
+
+# Falling sideways about the sole's edge, the base drops 0.15 m at a roll of ~0.55 rad, so the
+# height and roll thresholds (0.15 m, 0.5 rad) trip within a few ms of each other: either is the
+# right verdict, and the direction of the fall is checked below.
+@pytest.mark.parametrize("shift, reasons, axis, sign", [
+    ((0.15, 0.0), ("trunk_pitched_over",), 0, +1),  # CoM 2 cm beyond the toes: falls forward
+    ((0.0, 0.20), ("trunk_rolled_over", "trunk_too_low"), 1, +1),  # CoM beyond the left sole's outer edge
+])
+def test_talos_standing_with_the_zmp_outside_the_feet_falls(talos_table, shift, reasons, axis, sign):
+    lean = standing_shifted(talos_table, shift)
+    robot = load_robot("talos")
+    edge = (robot.sole_length / 2, robot.foot_lateral["left"] + robot.sole_width / 2)[axis]
+    assert sign * lean.columns[("zmp_x", "zmp_y")[axis]][0] > edge + 0.01
+    r = validate_plan_table(lean)
+    assert not r.walked
+    assert r.fall_reason in reasons, r.verdict
+    assert r.fall_time < 1.5
+    # It fell that way: the trunk's z axis leans towards +x (forward) or +y (left).
+    quat = r.sim.q[-1, 3:7]
+    up = pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).toRotationMatrix()[:, 2]
+    assert sign * up[axis] > 0.4
 
 
 @pytest.mark.xdist_group("ivp")
@@ -220,6 +331,21 @@ def test_planned_ground_reaction_has_its_centre_of_pressure_at_the_zmp():
     share, pts = split_ground_reaction(0.3, sole, np.array([False, True]))
     np.testing.assert_allclose(share, [0.0, 1.0])
     assert pts[1][0] == pytest.approx(0.3)
+
+
+def test_planned_ground_reaction_has_its_centre_of_pressure_at_the_zmp_in_x_and_y():
+    sole = np.array([[0.0, 0.085, 0.0], [0.2, -0.085, 0.0]])
+    down = np.array([True, True])
+    for zmp in ([0.0, 0.085], [0.1, 0.0], [0.2, -0.085], [0.05, 0.03], [0.3, 0.1], [-0.02, -0.1]):
+        share, pts = split_ground_reaction(np.array(zmp), sole, down)
+        assert share.sum() == pytest.approx(1.0) and np.all(share >= 0)
+        np.testing.assert_allclose(share @ np.array([p[:2] for p in pts]), zmp, atol=1e-12)
+        np.testing.assert_allclose([p[2] for p in pts], 0.0)
+    share, _ = split_ground_reaction(np.array([0.1, 0.0]), sole, down)
+    np.testing.assert_allclose(share, [0.5, 0.5])  # halfway between the feet: half each
+    share, pts = split_ground_reaction(np.array([0.21, -0.08]), sole, np.array([False, True]))
+    np.testing.assert_allclose(share, [0.0, 1.0])
+    np.testing.assert_allclose(pts[1][:2], [0.21, -0.08])
 
 
 #: robot -> (the session fixture of its default plan, atol of tau_ff [N m], bound of Pinocchio's
@@ -276,20 +402,51 @@ def test_contact_phases_come_from_the_sole_heights(reference_of):
     assert np.mean(ref.contact == plan.contact) > 0.95
 
 
+@pytest.mark.parametrize("reference_of", ["talos"], indirect=True)
+def test_feedforward_base_rows_vanish_for_the_planned_motion(reference_of):
+    """A free flyer's planned ground wrench balances the contact-free inverse dynamics: the force
+    and yaw rows by construction, the roll and pitch rows because the plan's ZMP is its motion's
+    (to 0.1 mm)."""
+    name, _, _, _, ref = reference_of
+    weight = load_robot(name).total_mass * GRAVITY
+    assert np.max(np.abs(ref.base_residual[:, :3])) < 1e-6  # N
+    assert np.max(np.abs(ref.base_residual[:, 5])) < 1e-6  # N m, yaw
+    assert np.max(np.abs(ref.base_residual[:, 3:5])) / weight < 1e-4  # m: the ZMP discrepancy
+    # The total planned force is the weight plus the centroidal momentum rate: about m g vertically.
+    fz = ref.grf[:, :, 2].sum(axis=1)
+    assert np.all(np.abs(fz / weight - 1.0) < 0.2)
+
+
 # ---------------------------------------------------------------------- outputs and the command line
-def test_write_gives_validation_json_and_sim_csv(default_result, default_plan, tmp_path):
-    path = default_result.write(tmp_path)
+def test_write_gives_validation_json_and_sim_csv(walk, tmp_path, capsys):
+    name, plan, _, result = walk
+    path = result.write(tmp_path)
     assert path == tmp_path / "validation.json"
     doc = json.loads(path.read_text())
-    assert doc["walked"] is True and doc["fall"] is None
-    assert doc["metrics"]["cop_rms_error_m"] == pytest.approx(default_result.metrics["cop_rms_error_m"])
+    assert doc["walked"] is True and doc["fall"] is None and doc["plan"]["robot"] == name
+    assert doc["metrics"]["cop_rms_error_m"] == pytest.approx(result.metrics["cop_rms_error_m"])
+    rr = replay_robot(name)
+    assert set(doc["options"]["gains"]) == set(rr.actuated)
     with open(tmp_path / "sim.csv") as fh:
         rows = list(csv.reader(fh))
-    assert tuple(rows[0]) == SIM_COLUMNS
-    assert len(rows) - 1 == default_result.sim.t.size
-    t_plan = default_plan[0].t
-    np.testing.assert_allclose([float(r[0]) for r in rows[1:t_plan.size + 1]], t_plan, atol=1e-9)
-    print_validation_table(default_result)
+    header = tuple(rows[0])
+    assert header == sim_columns(rr.coordinate_names, rr.actuated)
+    assert header[1:1 + len(rr.coordinate_names)] == load_robot(name).coordinate_names
+    assert {f"cop_{a}" for a in rr.root.horizontal} | {"fz_left", "fz_right"} <= set(header)
+    assert len(rows) - 1 == result.sim.t.size
+    np.testing.assert_allclose([float(r[0]) for r in rows[1:plan.t.size + 1]], plan.t, atol=1e-9)
+    print_validation_table(result)
+    assert "CoP - planned ZMP" in capsys.readouterr().out
+
+
+def test_talos_sim_csv_has_every_joints_torque_and_the_table_the_y_error(talos_result, tmp_path, capsys):
+    talos_result.write(tmp_path)
+    with open(tmp_path / "sim.csv") as fh:
+        header = next(csv.reader(fh))
+    assert header[1:40] == list(load_robot("talos").coordinate_names)
+    assert {"cop_x", "cop_y", "tau_leg_left_4_joint", "tau_arm_right_2_joint"} <= set(header)
+    print_validation_table(talos_result)
+    assert "CoP - planned ZMP y" in capsys.readouterr().out
 
 
 def test_cli_exit_codes(default_plan, default_table, tmp_path, capsys):
@@ -322,6 +479,39 @@ def test_a_table_without_the_zmp_is_refused(default_table):
     cols = {k: v for k, v in default_table.columns.items() if k != "zmp_x"}
     with pytest.raises(PlanFileError, match="zmp_x"):
         validate_plan_table(PlanTable("x", cols, default_table.coordinate_names, meta=default_table.meta))
+
+
+def test_talos_cli_exit_codes(talos_table, tmp_path, capsys):
+    lean = tmp_path / "lean.csv"
+    write_plan_table(standing_shifted(talos_table, (0.0, 0.20)), lean)
+    capsys.readouterr()
+    assert walkgen_main(["validate", str(lean), "-q"]) == 2  # a CSV alone names no robot
+    assert "does not say which robot" in capsys.readouterr().err
+    assert walkgen_main(["validate", str(lean), "-q", "--robot", "talos"]) == 1
+    assert json.loads((tmp_path / "validation.json").read_text())["fall"]["reason"] in ("trunk_rolled_over",
+                                                                                       "trunk_too_low")
+
+    cols = {k: v for k, v in talos_table.columns.items() if k != "zmp_y"}
+    write_plan_table(PlanTable("x", cols, talos_table.coordinate_names), tmp_path / "nozmp.csv")
+    capsys.readouterr()
+    assert walkgen_main(["validate", str(tmp_path / "nozmp.csv"), "--robot", "talos"]) == 2
+    assert "zmp_y" in capsys.readouterr().err
+
+
+def test_a_plan_of_another_robot_is_refused(talos_table):
+    with pytest.raises(PlanFileError, match="missing columns base_pitch, l_hip.* of robot 'paper_biped'"):
+        validate_plan_table(talos_table, ReplayOptions(robot="paper_biped"))
+    with pytest.raises(PlanFileError, match="of robot 'g1'"):
+        validate_plan_table(talos_table, ReplayOptions(robot="g1"))
+    cols = {k: v for k, v in talos_table.columns.items() if k != "leg_left_4_joint"}
+    with pytest.raises(PlanFileError, match="leg_left_4_joint"):
+        validate_plan_table(PlanTable("x", cols, talos_table.coordinate_names, meta=talos_table.meta))
+
+
+def test_a_table_that_names_no_robot_is_refused(talos_table):
+    """Nothing is guessed from the columns: a table without plan.json and without a robot is bad input."""
+    with pytest.raises(PlanFileError, match="does not say which robot.*--robot"):
+        validate_plan_table(PlanTable("x", dict(talos_table.columns), talos_table.coordinate_names))
 
 
 def test_cop_window_is_at_least_5_ms_whatever_the_sample_period():

@@ -10,7 +10,7 @@ A plan is only a CSV of configurations. From it, at every sample k:
 * the planned ground reaction. Its resultant is what the motion needs: with the contact-free
   inverse dynamics :math:`\tau^0 = M(q)\ddot q + b(q, \dot q)` (MuJoCo's ``mj_inverse`` with
   contacts, joint limits and friction loss disabled; equal to Pinocchio's RNEA,
-  ``tests/test_mjcf.py``, ``tests/test_validate_talos.py``), the root rows are exactly the
+  ``tests/test_mjcf.py``, ``tests/test_validate.py``), the root rows are exactly the
   wrench the ground must supply (the rate of the centroidal momentum plus the weight). Its force
   F (planar root PX -> PZ -> RY: :math:`(\tau^0_x, 0, \tau^0_z)`; free joint: the first three
   rows, world frame) acts at the plan's ZMP (columns ``zmp_x``, and ``zmp_y`` in 3D): all of it
