@@ -1,4 +1,4 @@
-"""Checks of what the figures and recordings show, shared by test_viz and test_viz_talos
+"""Checks of what the figures and recordings show, shared by the tests of test_viz for every robot
 (imported as ``viz_checks``; pytest puts tests/ on sys.path)."""
 
 from __future__ import annotations
