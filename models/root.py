@@ -20,6 +20,7 @@ and what they mean (:meth:`Root.ground_reaction`), how the base's pose is read f
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +72,7 @@ class Root:
     nq: int
     nv: int
     horizontal: tuple  #: the ground axes the robot moves along (ZMP and CoP components)
+    rotations: tuple  #: the base's rotations, by name: ("pitch",) in the plane, else roll, pitch and yaw
     base_z_q: int  #: q (= MuJoCo qpos) index of the base height
     base_z_v: int  #: v (= MuJoCo dof) index of the base's vertical translation
 
@@ -135,6 +137,7 @@ class FreeFlyerRoot(Root):
     coordinates, n_joints, nq, nv = SPATIAL_BASE, 1, 7, 6
     mujoco_joints = (FREE_JOINT,)
     horizontal = ("x", "y")
+    rotations = ("roll", "pitch", "yaw")
     base_z_q = base_z_v = 2
 
     def build_model(self, text):
@@ -190,7 +193,9 @@ class FreeFlyerRoot(Root):
                 "base_roll": (w[:, 0], "rad"), "base_pitch": (w[:, 1], "rad"), "base_yaw": (w[:, 2], "rad")}
 
     def tilt(self, q, q_plan):
-        w = self._relative_rotation(q[None], q_plan[None])[0]
+        # one configuration each (a replay's fall check, at every sample): 3x3 products, not stacks
+        R, Rp = (quaternion_matrix(x / math.sqrt(float(x @ x))) for x in (q[3:7], q_plan[3:7]))
+        w = log3(R @ Rp.T)
         return float(w[1]), float(w[0])
 
     def normalized(self, q):
@@ -215,6 +220,7 @@ class PlanarRoot(Root):
     coordinates, n_joints, nq, nv = PLANAR_BASE, 3, 3, 3
     mujoco_joints = PLANAR_BASE
     horizontal = ("x",)
+    rotations = ("pitch",)
     base_z_q = base_z_v = 1
 
     def build_model(self, text):

@@ -122,7 +122,7 @@ TALOS_BASE_XY = ((-0.000636637723445575, 0.00959678953180171, 0.386925648271259,
                   0.0114926932489646))
 
 
-@pytest.mark.xdist_group("validate_talos")  # talos_plan: computed by the worker that replays it
+@pytest.mark.xdist_group("talos_plan")  # one worker reads the session's Talos plan
 def test_talos_straight_walk_plan_is_unchanged(talos_plan):
     plan, _ = talos_plan
     k = [int(round(t / 0.005)) for t in (0, 2, 4, 6, 8)]
@@ -461,9 +461,8 @@ def test_figures_show_footsteps_and_treads(examples, tmp_path, name):
     table = read_plan_csv(path)
     paths = write_figures(table, tmp_path)
     assert set(paths) == set(FIGURES) - set(VALIDATION_FIGURES)
-    planar = robot_of_plan(table).planar
     img = np.round(matplotlib.image.imread(paths["footsteps"])[..., :3] * 255).astype(int)
-    assert img.shape[1::-1] == pixel_size("footsteps", planar=planar)
+    assert img.shape[1::-1] == pixel_size("footsteps", horizontal=robot_of_plan(table).root.horizontal)
     tread = np.array([0xC9, 0xB9, 0xA3])
     has_tread = np.any(np.all(np.abs(img - tread) <= 2, axis=2))
     assert has_tread == any(b["name"] != "floor" for b in table.meta["terrain"]["boxes"])
