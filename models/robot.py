@@ -7,6 +7,7 @@ which coordinates are independent and how many ZMP rows there are.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,8 +65,6 @@ class Robot:
         the plan is read back), and the URDF with its SHA-256 (recorded only)."""
         out = {"name": self.name, "file": self.file, "sha256": self.file_sha256}
         if self.urdf is not None:
-            import hashlib
-
             out["urdf"] = str(self.urdf.urdf)
             out["urdf_sha256"] = hashlib.sha256(self.urdf.urdf.read_bytes()).hexdigest()
         return out

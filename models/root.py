@@ -237,6 +237,7 @@ class PlanarRoot(Root):
         return model
 
     def add_mujoco_joints(self, body):
+        # lazy: MuJoCo is loaded only by the code that needs it
         import mujoco
 
         for name, kind, axis in (("base_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),

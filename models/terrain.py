@@ -117,6 +117,7 @@ def tread_boxes(boxes) -> list:
 
 def add_terrain(spec, boxes, contact: ContactParams | None = None) -> list[str]:
     """Add the tread boxes (not the floor) to the ``mujoco.MjSpec`` ``spec``; returns their geom names."""
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
 
     c = contact or ContactParams()

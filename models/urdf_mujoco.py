@@ -155,6 +155,7 @@ def build_spec(robot, contact: ContactParams | None = None, *, timestep: float =
     the root rows (the ground reaction and the ZMP; ``tests/test_mjcf.py``).
     ``effort_limits``: joint -> [N m], the actuators that saturate and where (None: none do).
     """
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
 
     if robot.urdf is None:

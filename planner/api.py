@@ -11,7 +11,7 @@ import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from walkgen.errors import ConfigError, ConvergenceError, DivergenceError
+from walkgen.errors import ConfigError, ConvergenceError, DivergenceError, ResourceError, RobotFileError
 from walkgen.geometry import GRAVITY
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
@@ -46,7 +46,6 @@ def check_two_legs(robot: Robot) -> None:
     is set up (whose row count would not match)."""
     if robot.planar:
         return
-    from walkgen.errors import RobotFileError
 
     model = robot.model
     where = f"robot file {robot.file!r}" if robot.file else f"robot {robot.name!r}"
@@ -116,8 +115,6 @@ def available_memory() -> float | None:
 def check_memory(dae: DaeSystem, t: np.ndarray) -> None:
     """Refuse, before solving, a walk whose solve would not fit in the memory available
     (:class:`~walkgen.errors.ResourceError` with the estimate)."""
-    from walkgen.errors import ResourceError
-
     need, have = memory_estimate(dae, t.size), available_memory()
     if have is not None and need > have:
         raise ResourceError(f"this walk has {t.size} nodes; planning it needs about {need / 1e9:.1f} GB "
@@ -158,6 +155,7 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
         raise ConfigError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
     progress = progress or (lambda msg: None)
     if horizon is not None:
+        # here, not at the top: an import cycle (planner -> planner.api)
         from walkgen.planner.receding import plan_receding
 
         return plan_receding(walk, horizon, robot=robot, method=method, tol=tol, progress=progress)

@@ -35,6 +35,7 @@ combinations (an arc, a step too long for its timing).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -42,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from walkgen.errors import ConfigError
+from walkgen.errors import ConfigError, UnreachableStepError
 from walkgen.inputs import unknown_keys
 from walkgen.models.robot_file import COMMAND_LIMIT_KEYS
 
@@ -212,10 +213,6 @@ class CommandSchedule:
 def names_the_command(plan_walk):
     """Decorate ``plan_walk(walk, ...)``: a footstep of a command walk refused by a footstep check
     (:class:`~walkgen.errors.UnreachableStepError`) is also named by the command that made it."""
-    import functools
-
-    from walkgen.errors import UnreachableStepError
-
     @functools.wraps(plan_walk)
     def wrapper(walk, *args, **kwargs):
         try:
@@ -296,6 +293,7 @@ class StepLimits:
 
     @classmethod
     def _derive(cls, robot, walk) -> StepLimits:
+        # here, not at the top: an import cycle (planner -> planner.api -> planner.commands)
         from walkgen.planner.feasibility import FOOT_GAP, TURN_MARGIN, hip_yaw_joints, leg_limits
 
         given = check_limit_keys(robot.command_limits, f"robot file {robot.file!r} [walk]")
@@ -380,6 +378,7 @@ def splay_limit(clearance: float, length: float, gap: float) -> float:
 def check_limit_keys(values: Mapping, where: str) -> dict:
     """The robot file's ``[walk]`` limit keys, each a positive number (``min_foot_gap`` at least the
     placement check's :data:`~walkgen.planner.feasibility.FOOT_GAP`)."""
+    # here, not at the top: an import cycle (planner -> planner.api -> planner.commands)
     from walkgen.planner.feasibility import FOOT_GAP
 
     out = {}
@@ -504,6 +503,7 @@ def command_footsteps_from(schedule: CommandSchedule, walk, foot_lateral: Mappin
 
 
 def _footsteps(placements: list, walk) -> list:
+    # here, not at the top: an import cycle (planner -> planner.api -> planner.commands)
     from walkgen.planner.walk import Footstep
 
     return [Footstep(p.foot, p.x, p.y, 0.0, p.yaw, walk.single_support, walk.double_support) for p in placements]

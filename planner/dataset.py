@@ -65,8 +65,25 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from walkgen.atomic import atomic_files, atomic_path, json_text
+from walkgen.atomic import remove_stale_temporaries as remove_atomic_temporaries
+from walkgen.batch import connect_ray, read_records, run_batch
 from walkgen.errors import ConfigError, UnreachableStepError, WalkgenError
 from walkgen.inputs import read_toml, unknown_keys
+from walkgen.models.registry import is_robot_file, load_robot
+from walkgen.planner.api import check_memory, initial_guess, make_dae, plan_walk, standing_guess
+from walkgen.planner.commands import CommandSchedule
+from walkgen.planner.feasibility import check_pendulum, check_walk
+from walkgen.planner.receding import check_horizon
+from walkgen.planner.reference_motion import (
+    FORMAT_VERSION,
+    check_joints,
+    header,
+    npz_bytes,
+    output_stride,
+    reference_motion,
+)
+from walkgen.planner.walk import WalkDescription
 
 DATASET_KEYS = ("robot", "rate", "horizon", "walk", "grid", "schedule")
 GRID_KEYS = ("vx", "vy", "wz", "duration")
@@ -109,9 +126,6 @@ class DatasetDescription:
     def from_mapping(cls, data, source: str = "dataset", base: str | os.PathLike | None = None) -> DatasetDescription:
         """From a dataset file's keys (a mapping); ``base``: the folder a relative robot file path
         is taken from (None: as it is, from the working folder)."""
-        from walkgen.models.registry import is_robot_file
-        from walkgen.planner.commands import CommandSchedule
-
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: a dataset is a table of keys ({', '.join(DATASET_KEYS)}), got "
                               f"{type(data).__name__}")
@@ -197,13 +211,6 @@ class DatasetDescription:
     def check(self) -> Dataset:
         """Every entry checked as far as it can be before planning (module docstring): the
         :class:`Dataset` to run, or the first :class:`~walkgen.errors.WalkgenError`, naming its entry."""
-        from walkgen.models.registry import load_robot
-        from walkgen.planner.api import check_memory, initial_guess, make_dae, standing_guess
-        from walkgen.planner.feasibility import check_pendulum, check_walk
-        from walkgen.planner.receding import check_horizon
-        from walkgen.planner.reference_motion import check_joints, output_stride
-        from walkgen.planner.walk import WalkDescription
-
         try:
             robot = load_robot(self.robot)
             check_joints(robot)
@@ -292,8 +299,6 @@ def inputs_sha256(walk, robot_identity: dict, rate: float, horizon: int | None) 
     """SHA-256 of what makes an entry's file: every value of the walk (the robot's defaults
     included; not the robot's path), the robot file's and its URDF's SHA-256, the rate and the
     horizon, and the reference-motion format's version."""
-    from walkgen.planner.reference_motion import FORMAT_VERSION
-
     record = {k: v for k, v in walk.record().items() if k not in ("robot", "given")}
     robot = {k: robot_identity.get(k) for k in ("name", "sha256", "urdf_sha256")}
     text = json.dumps({"walk": record, "robot": robot, "rate_hz": rate, "horizon": horizon,
@@ -346,11 +351,6 @@ def load_dataset(spec) -> Dataset:
 def run_entry(entry: Entry) -> dict:
     """Plan one entry (in a worker): ``{"record": ..., "npz": bytes}``, or ``{"record": ...}`` with
     status ``failed`` and the error's message when the plan failed."""
-    from walkgen.models.registry import load_robot
-    from walkgen.planner.api import plan_walk
-    from walkgen.planner.reference_motion import header, npz_bytes, reference_motion
-    from walkgen.planner.walk import WalkDescription
-
     start = time.perf_counter()
     record = {"id": entry.id, "name": entry.name, "inputs_sha256": entry.inputs_sha256}
     try:
@@ -379,8 +379,6 @@ def run_entry(entry: Entry) -> dict:
 def _write_file(folder: Path, result: dict) -> dict:
     """The entry's record, its file written atomically first (when it has one) and its SHA-256 and
     size recorded."""
-    from walkgen.atomic import atomic_path
-
     rec = dict(result["record"])
     if "npz" in result:
         with atomic_path(folder / rec["file"]) as tmp:
@@ -410,10 +408,8 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
     """The temporary files (``.NAME.PID.XXXX.tmp``) in ``folder`` of writes whose process is gone
     (a worker ended by an interruption before its rename): :func:`walkgen.atomic.remove_stale_temporaries`
     for each of their names."""
-    from walkgen.atomic import remove_stale_temporaries as remove
-
     names = {tmp.name[1:].rsplit(".", 3)[0] for tmp in folder.glob(".*.tmp") if tmp.name.count(".") >= 4}
-    return [p for name in sorted(names) for p in remove(folder / name)]
+    return [p for name in sorted(names) for p in remove_atomic_temporaries(folder / name)]
 
 
 # ---------------------------------------------------------------------- the run
@@ -444,8 +440,6 @@ def _latest(records: list[dict]) -> dict:
 def _done(dataset: Dataset, folder: Path, retry_failed: bool) -> dict:
     """id -> record of the entries that need no new run: ok with their file there (of the size
     recorded), or failed (unless ``retry_failed``)."""
-    from walkgen.batch import read_records
-
     ids = {e.id for e in dataset.entries}
     out = {}
     for i, rec in _latest(read_records(folder / ENTRIES_FILE)).items():
@@ -474,8 +468,6 @@ def run_dataset(dataset, out_dir: str | os.PathLike, *, jobs: int | None = None,
     then write the index (module docstring).
     SIGINT or SIGTERM raise :class:`walkgen.batch.BatchInterrupted`, the finished entries kept
     (the index is not rewritten then: run again to resume)."""
-    from walkgen.batch import connect_ray, read_records, run_batch
-
     dataset = load_dataset(dataset)
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise ConfigError(f"jobs must be a whole number >= 1, got {jobs!r}")
@@ -509,8 +501,6 @@ def run_dataset(dataset, out_dir: str | os.PathLike, *, jobs: int | None = None,
 def write_index(dataset: Dataset, folder: Path, records: dict) -> dict:
     """Write ``index.json`` and ``index.csv`` (atomically, together, index.json last) listing every
     entry of ``dataset`` with its record (``records``: id -> the entry's record; none: pending)."""
-    from walkgen.atomic import atomic_files, json_text
-
     rows = []
     for e in dataset.entries:
         rec = records.get(e.id, {})

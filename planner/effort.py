@@ -72,6 +72,7 @@ def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp:
     shared by the soles that are down: within :data:`CONTACT_HEIGHT` of the tread boxes
     ``terrain`` (:mod:`walkgen.planner.terrain`) or the floor. ``armature`` [kg m^2] is added at
     ``robot.planned_joints``."""
+    # here, not at the top: an import cycle (planner -> planner.api -> planner.effort)
     from walkgen.planner.terrain import ground_height
 
     model = robot.model

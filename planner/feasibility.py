@@ -245,6 +245,7 @@ def check_treads(dae: DaeSystem, boxes: list) -> None:
 
 def _inside_by(points: np.ndarray, polygon: np.ndarray) -> float:
     """Smallest distance [m] of ``points`` (n, 2) inside the convex ``polygon`` (m, 2) (< 0: outside)."""
+    # lazy: scipy is loaded only by the code that needs it
     from scipy.spatial import ConvexHull
 
     eq = ConvexHull(polygon).equations  # n . p + d <= 0 inside
@@ -269,6 +270,7 @@ def leg_geometry(robot):
         return _LEGS[key]
     out = None
     if robot.urdf is not None:
+        # lazy: coal is loaded only by the code that needs it
         import coal
 
         model = robot.model
@@ -529,6 +531,7 @@ def check_ground_force(dae: DaeSystem, t: np.ndarray, centres: np.ndarray) -> No
     """Refuse a motion whose vertical ground force drops below :data:`MIN_GROUND_FORCE` of the
     weight; ``centres`` (T, nb, 3) are the bodies' centres of mass at every node
     (:meth:`walkgen.planner.discrete.BodySet.centres`)."""
+    # here, not at the top: an import cycle (planner -> planner.api -> planner.feasibility)
     from walkgen.planner.discrete import BodySet, mirrored
 
     bodies = BodySet.of(dae.model)

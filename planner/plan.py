@@ -17,9 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy
 import numpy as np
+import pinocchio
+import scipy
 
 from walkgen.atomic import atomic_files, json_text, write_text
+from walkgen.errors import PlanFileError
 from walkgen.outputs import PLAN_CSV, PLAN_JSON, remove_stale, sha256_file, sha256_text
 
 
@@ -151,10 +155,6 @@ class Plan:
 
 
 def library_versions() -> dict:
-    import numpy
-    import pinocchio
-    import scipy
-
     return {"python": platform.python_version(), "pinocchio": pinocchio.__version__,
             "numpy": numpy.__version__, "scipy": scipy.__version__}
 
@@ -211,8 +211,6 @@ def read_plan_csv(path: str | Path, required: tuple = ("t",)) -> PlanTable:
     file), and checked against the robot's coordinates where the two meet
     (:func:`walkgen.models.registry.robot_of_plan`).
     """
-    from walkgen.errors import PlanFileError
-
     path = Path(path)
     if not path.is_file():
         raise PlanFileError(f"plan file {str(path)!r} does not exist")
@@ -269,8 +267,6 @@ def read_plan_meta(csv_path: str | Path, digest: str) -> dict | None:
     ``plan_csv_sha256`` differs from ``digest`` (or that records none) describes another plan:
     :class:`PlanFileError`, since combining the two would silently mix two walks.
     """
-    from walkgen.errors import PlanFileError
-
     path = Path(csv_path).with_name(PLAN_JSON)
     if not path.is_file():
         return None

@@ -39,15 +39,27 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+import pinocchio as pin
 
 from walkgen.errors import ConfigError, UnreachableStepError
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
+from walkgen.planner.api import check_two_legs, initial_guess, make_dae, plan_walk, standing_guess, terrain_record
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.discrete import finite_difference_velocity
+from walkgen.planner.effort import effort_report, feedforward_torques
+from walkgen.planner.feasibility import (
+    check_joint_limits,
+    check_pendulum,
+    check_placement,
+    check_reach,
+    check_rise,
+    check_terrain,
+    check_turn,
+)
 from walkgen.planner.gait import GaitReference
 from walkgen.planner.plan import Plan
-from walkgen.planner.replan import PENDULUM_LOOKBACK, closing_step, replan_walk
+from walkgen.planner.replan import PENDULUM_LOOKBACK, closing_step, replan_walk, walk_of_meta
 from walkgen.planner.walk import Footstep, WalkDescription
 
 #: [s] footsteps that touched down at least this long before a junction are dropped from the next
@@ -103,10 +115,6 @@ def plan_receding(walk: WalkDescription, horizon: int, *, robot: Robot | None = 
     ends with the walk's ``stand_after``. Raises what :func:`~walkgen.planner.plan_walk` and
     :func:`~walkgen.planner.replan.replan_walk` raise; the walk's footsteps are checked before
     any horizon is solved."""
-    from walkgen.planner.api import check_two_legs, plan_walk
-    from walkgen.planner.effort import effort_report
-    from walkgen.planner.feasibility import check_joint_limits
-
     started = time.perf_counter()
     progress = progress or (lambda msg: None)
     robot = robot or load_robot(walk.robot)
@@ -171,8 +179,6 @@ def plan_receding(walk: WalkDescription, horizon: int, *, robot: Robot | None = 
 def _check_footsteps(dae: DaeSystem) -> None:
     """The whole walk's footstep checks (:func:`~walkgen.planner.feasibility.check_walk`), before any
     horizon is solved, on chunks of the grid (memory bounded)."""
-    from walkgen.planner.feasibility import check_placement, check_reach, check_rise, check_terrain, check_turn
-
     t = dae.gait.times()
     for i in range(0, t.size, CHECK_CHUNK):
         check_turn(dae, t[i:i + CHECK_CHUNK])
@@ -186,9 +192,6 @@ def _check_footsteps(dae: DaeSystem) -> None:
 def _first_horizon(walk, steps, n, robot, plan_walk, tol, progress) -> tuple[Plan, bool]:
     """The first n footsteps from rest, closed by a step bringing the rear foot alongside if the
     pendulum says the robot cannot stop in the last stride (as a replanned horizon closes)."""
-    from walkgen.planner.api import initial_guess, make_dae, standing_guess
-    from walkgen.planner.feasibility import check_pendulum
-
     first = walk.copy_with(footsteps=tuple(steps[:n]))
     dae = make_dae(first, robot)
     t = dae.gait.times()
@@ -212,8 +215,6 @@ def _anchored(cur: Plan, walk: WalkDescription, pending: list[Footstep], t_j: fl
     """``cur`` with the gait it records cut to what a replan at ``t_j`` reads: the footsteps landed in
     the :data:`HISTORY` before it, and the next footsteps beyond its horizon (``pending``, two: one
     for the next horizon and one to say it stops before the walk does)."""
-    from walkgen.planner.replan import walk_of_meta
-
     own = walk_of_meta(cur.meta, "the current horizon")
     gait = GaitReference(own)  # the timeline alone
     singles = [p for p in gait.phases if p.kind == "single"]
@@ -239,8 +240,6 @@ def _record(plan: Plan, t_j: float, footsteps: list, closing: bool, alpha, kept:
 
 def _continuity(cur: Plan, new: Plan, j: int, robot: Robot, h: float) -> dict:
     """How the next horizon ``new`` joins ``cur`` at its sample ``j`` (:class:`HorizonRecord`)."""
-    import pinocchio as pin
-
     v_splice = pin.difference(robot.model, cur.q[j - 1], new.q[1]) / (2 * h)
     return {"junction_position_jump": float(np.max(np.abs(new.q[0] - cur.q[j]))),
             "junction_velocity_mismatch": float(np.max(np.abs(new.v[0] - v_splice))),
@@ -250,8 +249,6 @@ def _continuity(cur: Plan, new: Plan, j: int, robot: Robot, h: float) -> dict:
 def _peak(peak, plan: Plan, j: int, robot: Robot, boxes) -> np.ndarray:
     """The running peak |τ_ff| per joint (:func:`~walkgen.planner.effort.feedforward_torques`) over
     the first ``j`` samples of ``plan``, the part the walk keeps: the walk's effort report."""
-    from walkgen.planner.effort import feedforward_torques
-
     tau = feedforward_torques(robot, plan.q[:j], plan.v[:j], plan.a[:j], plan.zmp[:j], boxes,
                               getattr(robot.replay, "armature", 0.0))
     here = np.max(np.abs(tau), axis=0)
@@ -285,8 +282,6 @@ class _Splice:
 
     def plan(self, t: np.ndarray, robot: Robot, whole: GaitReference, walk: WalkDescription, h: float,
              n_i: int) -> Plan:
-        from walkgen.planner.api import terrain_record
-
         v, a = finite_difference_velocity(robot.model, self.q, h)
         meta = {
             "walk": walk.record(),

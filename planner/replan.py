@@ -48,13 +48,24 @@ from walkgen.errors import (
     ReplanError,
     UnreachableStepError,
 )
+from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
+from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, terrain_record, walk_extent
 from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.discrete import finite_difference_velocity
-from walkgen.planner.feasibility import check_joint_limits
+from walkgen.planner.feasibility import (
+    check_joint_limits,
+    check_leg_clearance,
+    check_pendulum,
+    check_treads,
+    check_walk,
+    refuse_blocked_by_reach,
+)
 from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7
 from walkgen.planner.plan import Plan, PlanTable
+from walkgen.planner.terrain import sole_polygon, swing_clearance
+from walkgen.planner.tolerance import tolerances
 from walkgen.planner.walk import Footstep, WalkDescription, parse_footsteps
 from walkgen.planner.zmp import GRAVITY
 
@@ -119,8 +130,6 @@ class PlanSource:
     def of(cls, plan: Plan | PlanTable, robot: Robot | None = None) -> PlanSource:
         """From a :class:`Plan` (in memory) or a :class:`PlanTable` (a ``plan.csv`` with its
         ``plan.json``)."""
-        from walkgen.models.registry import load_robot, robot_of_plan
-
         if isinstance(plan, Plan):
             walk = walk_of_meta(plan.meta, "the plan")
             return cls(plan.t, plan.q, plan.v, walk, robot or load_robot(walk.robot), plan.zmp_ref[:, :2],
@@ -239,7 +248,6 @@ class RetargetedGait(CachedShapesGait):
         if np.any(delta) or retimed or (bent is not None and bent[1].step == step):  # its path, moved (maybe 0)
             self.retarget = (phase.swing, phase, delta, before.t1)
         if self.boxes and self.retarget is not None:  # the bent path's own clearance
-            from walkgen.planner.terrain import swing_clearance
 
             ts = np.linspace(phase.t0, phase.t1, 201)
             clear = swing_clearance(self._foot(phase.swing, ts).pos, phase.swing_from, phase.swing_to, self.boxes,
@@ -306,7 +314,6 @@ def support_regions(gait: GaitReference, t: np.ndarray, planar: bool) -> tuple[n
             hi = max(p[0] for p in poses) + L / 2
             regions[int(i)] = (np.array([[1.0], [-1.0]]), np.array([hi, -lo]))
             continue
-        from walkgen.planner.terrain import sole_polygon
 
         corners = np.vstack([sole_polygon(p, (L, W)) for p in poses])
         eq = ConvexHull(corners).equations  # n . p + d <= 0 inside, |n| = 1
@@ -1012,7 +1019,6 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     t_grid = t_full[node - 1:] if node >= 1 else np.r_[-h, t_full]
     closing = False
     if len(ahead) < len(given) and ahead:  # a receding horizon: can the robot stop in its last stride?
-        from walkgen.planner.feasibility import check_pendulum
 
         try:
             check_pendulum(dae, t_grid[1:], _pendulum_guess(dae, t_full, node, state)[0][1:])
@@ -1025,13 +1031,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         raise ReplanError(f"replan: t = {t_j:.3f} s leaves {len(t_grid) - 2} samples to plan; at least 3 are needed")
     _check_state_on_references(dae, state, t_j, robot)
     if user_steps:
-        from walkgen.planner.feasibility import check_walk
-
         check_walk(dae, t_grid[1:])
     # far from the origin round-off bounds how exactly the ZMP can be computed (docs/long-walks.md)
-    from walkgen.planner.api import CONSTRAINT_TOL, walk_extent
-    from walkgen.planner.tolerance import tolerances
-
     zmp_tol, constraint_tol = tolerances(tol, CONSTRAINT_TOL, walk_extent(dae), walk.base_height, h)
 
     def frame(d: DaeSystem):
@@ -1067,8 +1068,6 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         amplitude the pendulum expects) for the pendulum's amplitude plus ``bias`` [m] (the exact
         solve's correction, in later rounds); UnreachableStepError if the moved walk fails the
         footstep checks, None if no step remains."""
-        from walkgen.planner.feasibility import check_treads, check_walk
-
         d = build(steps)
         fr = frame(d)
         tg, b, _, car, cap = fr
@@ -1150,8 +1149,6 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                 ahead[-1] = closing_step(ahead[-2], robot, walk)
             dae = build(ahead)
             try:
-                from walkgen.planner.feasibility import check_treads, check_walk
-
                 check_walk(dae, t_grid[1:])
                 check_treads(dae, old_gait.boxes)
                 rounds.append([float(x) for x in moved])
@@ -1173,7 +1170,6 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             nodes, report = solver.solve(np.zeros((len(t_grid), dae.n_i)))
         except ConvergenceError as exc:
             if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
-                from walkgen.planner.feasibility import refuse_blocked_by_reach
 
                 refuse_blocked_by_reach(dae, exc)
             raise ConvergenceError(f"replan at t = {t_j:.3f} s: {exc}", exc.iterations, exc.residual,
@@ -1185,7 +1181,6 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                          solution[1], c.independent_jacobian() @ state.v, np.zeros(dae.n_i))
     nodes, bump, solver, report = solution
     if np.any(moved) or timing is not None:  # the capture rule moved or retimed a step: the legs keep clear
-        from walkgen.planner.feasibility import check_leg_clearance
 
         try:
             check_leg_clearance(robot, t_grid[1::LEG_CHECK_EVERY], nodes.q[1::LEG_CHECK_EVERY],
@@ -1327,8 +1322,6 @@ def _pendulum_guess(dae: DaeSystem, t_full: np.ndarray, node: int, state: RobotS
     and χ̇ at the junction (:func:`bend`); α = 0. (The
     pendulum's own junction problem, :func:`pendulum_change`, is no better a start here: its χ
     differs from the multibody robot's by the swing leg's share, which it reads as a DCM offset.)"""
-    from walkgen.planner.api import initial_guess, standing_guess
-
     q_stand = standing_guess(dae)
     h = float(t_full[1] - t_full[0])
     first = max(node - 1 - int(round(PENDULUM_LOOKBACK / h)), 0)
@@ -1387,8 +1380,6 @@ def _not_capturable(capture: CaptureModel, t_j, moved, ahead, reason: str) -> No
 
 def assemble(dae: DaeSystem, solver: JunctionSolver, nodes: Nodes, zmp_ref: np.ndarray, solver_meta: dict) -> Plan:
     """The :class:`Plan` of the solved nodes from the junction on (the ghost dropped)."""
-    from walkgen.planner.api import terrain_record
-
     robot, model, gait = dae.robot, dae.model, dae.gait
     t = solver.t[1:]
     v, a = finite_difference_velocity(model, nodes.q, solver.h)

@@ -19,8 +19,8 @@ from pathlib import Path
 
 from walkgen.errors import ConfigError
 from walkgen.inputs import read_toml, unknown_keys
-from walkgen.models.registry import is_robot_file
-from walkgen.planner.commands import CommandSchedule, pop_schedule
+from walkgen.models.registry import is_robot_file, load_robot
+from walkgen.planner.commands import CommandSchedule, command_footsteps, pop_schedule
 
 FOOTSTEP_KEYS = ("foot", "x", "y", "z", "yaw", "single_support", "double_support")
 #: The keys that generate a straight walk's footsteps (meaningless beside explicit footsteps).
@@ -155,7 +155,6 @@ class WalkDescription:
             raise ConfigError(f"walk key 'footsteps' must be a list of footsteps (dicts of "
                               f"{', '.join(FOOTSTEP_KEYS)}), got {self.footsteps!r}")
         if self.footsteps:  # the same checks as a [[footstep]] table's, for a description built directly
-            from walkgen.models.registry import load_robot
 
             planar = load_robot(self.robot).planar
             items = [fs.given() if isinstance(fs, Footstep) else fs for fs in self.footsteps]
@@ -178,7 +177,6 @@ class WalkDescription:
                 raise ConfigError(f"walk key 'commands' must be a CommandSchedule, got {self.commands!r}")
             if self.footsteps:
                 raise ConfigError("a walk has either footsteps or commands, not both")
-            from walkgen.models.registry import load_robot
 
             self.commands.check(self, load_robot(self.robot))
 
@@ -195,8 +193,6 @@ class WalkDescription:
         lateral = foot_lateral or {"left": 0.0, "right": 0.0}
         ss, ds = self.single_support, self.double_support
         if self.commands is not None:
-            from walkgen.planner.commands import command_footsteps
-
             return command_footsteps(self.commands, self, lateral)
         if self.footsteps:
             return [Footstep(fs["foot"], fs["x"], fs.get("y", lateral[fs["foot"]]), fs.get("z", 0.0),
@@ -245,8 +241,6 @@ class WalkDescription:
         robot = data.get("robot", cls.robot)
         planar = True
         if isinstance(robot, str):
-            from walkgen.models.registry import load_robot
-
             loaded = load_robot(robot)
             planar = loaded.planar
         footsteps = ()
@@ -343,8 +337,6 @@ class WalkDescription:
         values.update(changes)
         given = set(self.given) | set(changes)
         if "footsteps" in changes:
-            from walkgen.models.registry import load_robot
-
             planar = load_robot(values["robot"]).planar
             steps = [fs.given() if isinstance(fs, Footstep) else dict(fs) for fs in changes["footsteps"]]
             values["footsteps"] = tuple({k: v for k, v in fs.items() if not (planar and k in SPATIAL_FOOTSTEP_KEYS)}
@@ -399,8 +391,6 @@ def _with_robot_defaults(init):
         object.__setattr__(self, "_given", frozenset(kwargs))  # before __post_init__, which reads it
         robot = kwargs.get("robot", WalkDescription.robot)
         if isinstance(robot, str):
-            from walkgen.models.registry import load_robot
-
             loaded = load_robot(robot)
             if loaded.walk_defaults:  # the robot file's [walk] values, checked alone: errors name the file
                 try:

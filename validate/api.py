@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from walkgen.errors import PlanFileError
+from walkgen.errors import ConfigError, PlanFileError
+from walkgen.models.terrain import tread_boxes
 from walkgen.planner.plan import PlanTable, read_plan_csv
-from walkgen.validation.commanded import CommandedReplanning
+from walkgen.validation.commanded import CommandedReplanning, CommandSource
 from walkgen.validation.metrics import compute_metrics
 from walkgen.validation.options import ReplayOptions
 from walkgen.validation.perturbations import apply_to_model, ground_boxes
@@ -62,7 +63,6 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     opts = options.resolved(rr.robot)
     commands = None
     if opts.commands is not None:  # checked before any model is built or replay run
-        from walkgen.validation.commanded import CommandSource
 
         commands = CommandSource.of(opts.commands, table, rr.robot)
     h = table.dt
@@ -139,8 +139,6 @@ def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:
     limits = rr.saturation()
     missing = [j for j in rr.actuated if j not in limits]
     if torque_limits is True and missing:
-        from walkgen.errors import ConfigError
-
         raise ConfigError(f"torque_limits = true, but robot {rr.name!r} has no effort limit for "
                           f"{', '.join(missing[:6])}{' …' if len(missing) > 6 else ''} ({len(missing)} joints): "
                           f"give them an effort in the robot file's [[replay.gains]] or leave torque_limits unset")
@@ -164,8 +162,6 @@ def plan_terrain(table: PlanTable) -> list:
     zero) without a ``plan.json`` recording its terrain cannot be replayed on the ground it was
     planned for: :class:`PlanFileError`.
     """
-    from walkgen.models.terrain import tread_boxes
-
     meta = table.meta or {}
     boxes = (meta.get("terrain") or {}).get("boxes")
     plane = table.columns.get("zmp_ref_z")

@@ -47,7 +47,11 @@ import numpy as np
 
 from walkgen.errors import ConfigError, PlanFileError, UnreachableStepError
 from walkgen.inputs import read_toml, unknown_keys
-from walkgen.planner.commands import CommandSchedule, command_footsteps_from
+from walkgen.planner.api import make_dae
+from walkgen.planner.commands import Command, CommandSchedule, command_footsteps_from
+from walkgen.planner.feasibility import check_walk
+from walkgen.planner.replan import walk_of_meta
+from walkgen.planner.walk import Footstep
 from walkgen.validation.replanning import ReplanningControl, remaining_footsteps
 
 #: the keys of a command file (``walkgen validate --commands FILE.toml``)
@@ -149,8 +153,6 @@ class CommandSource:
     def of(cls, option: dict, table, robot) -> CommandSource:
         """The schedule of ``option`` (:func:`commands_option`'s form) for the plan ``table`` (with
         its ``plan.json``) of ``robot``, every check of the module docstring made."""
-        from walkgen.planner.replan import walk_of_meta
-
         if not table.meta:
             raise PlanFileError(f"plan {table.path!r} has no plan.json beside it: commands in the loop need the walk "
                                 f"it follows (its footsteps and timing)")
@@ -186,8 +188,6 @@ class CommandSource:
         """The footsteps the loop makes of the plan's when nothing pushes the robot: at each touchdown
         after a command, regenerated from that footstep. Refuses commands that arrive too late to
         act, a schedule that walks longer than the plan and footsteps the robot cannot make."""
-        from walkgen.planner.walk import Footstep
-
         steps = [Footstep(fs["foot"], fs["x"], fs["y"], fs.get("z", 0.0), fs.get("yaw", 0.0), fs["single_support"],
                           fs["double_support"]) for fs in meta["footsteps"] if fs.get("step", 0) >= 1]
         touchdowns = [fs["touch_down_s"] for fs in meta["footsteps"] if fs.get("step", 0) >= 1]
@@ -236,9 +236,6 @@ class CommandSource:
 
     def _check(self, steps, origin) -> None:
         """The footstep checks of planning on the commanded walk (a refused footstep named with its command)."""
-        from walkgen.planner.api import make_dae
-        from walkgen.planner.feasibility import check_walk
-
         dae = make_dae(self.walk.copy_with(footsteps=tuple(steps)), self.robot)
         try:
             check_walk(dae, dae.gait.times())
@@ -284,8 +281,6 @@ class CommandSource:
         footsteps the teleoperator's first command) up to the first change, then each change's
         command from the touchdown at which its footsteps were regenerated (``changes``:
         :meth:`CommandedReplanning.command_changes`, those replanned)."""
-        from walkgen.planner.commands import Command
-
         acted = [c for c in changes if c.get("outcome") == "replanned"]
         own = self.walk.commands.commands if self.walk.commands is not None else self.schedule.commands[:1]
         first = acted[0]["command_time_s"] if acted else float("inf")
@@ -330,6 +325,7 @@ def path_point(base_xy: np.ndarray, yaw: np.ndarray, offset: np.ndarray) -> np.n
 
 def base_yaw(quaternions: np.ndarray) -> np.ndarray:
     """(T,) [rad] the unwrapped heading (Z-Y-X yaw) of base quaternions (T, 4) (x, y, z, w)."""
+    # lazy: scipy is loaded only by the code that needs it
     from scipy.spatial.transform import Rotation
 
     return np.unwrap(Rotation.from_quat(quaternions).as_euler("ZYX")[:, 0])
@@ -389,6 +385,7 @@ def base_path_errors(schedule: CommandSchedule, base_xy: np.ndarray, base_yaw: n
     (N, 2) to the nearest point of the commanded path (sampled every ``step`` seconds: its RMS and
     largest, which ignore timing), and the end's position [m] and heading [rad] errors against the path's end."""
     samples = schedule.path(np.arange(0.0, schedule.duration + step, step))
+    # lazy: scipy is loaded only by the code that needs it
     from scipy.spatial import cKDTree
 
     d = cKDTree(samples[:, :2]).query(base_xy)[0]

@@ -68,6 +68,7 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+import pinocchio as pin
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import GRAVITY, matrix_quaternion, rotation_y
@@ -131,8 +132,6 @@ class StateEstimator:
     which it starts), run every ``period`` [s] by :meth:`update`."""
 
     def __init__(self, ref, omega: float, period: float, settings: EstimatorSettings | None = None):
-        import pinocchio as pin
-
         self.pin = pin
         self.s = settings or EstimatorSettings()
         self.rr = rr = ref.robot
@@ -322,8 +321,6 @@ class EstimateErrors:
     """The estimate against MuJoCo's true state, tick by tick: :meth:`add`, then :meth:`summary`."""
 
     def __init__(self, rr, omega: float):
-        import pinocchio as pin
-
         self.pin, self.rr, self.omega0 = pin, rr, omega
         self.model = rr.robot.model
         self.data = self.model.createData()

@@ -9,9 +9,10 @@ biped's in ``models/robots/paper_biped.toml`` too); the options here override th
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from walkgen.errors import ConfigError
+from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
 from walkgen.models.urdf_mujoco import ContactParams
 from walkgen.validation.stabilizer import StabilizerGains
@@ -114,11 +115,13 @@ class ReplayOptions:
         self._check_replan()
 
     def _check_replan(self) -> None:
+        # here, not at the top: an import cycle (validation.replanning -> validation -> validation.options)
         from walkgen.validation.replanning import STATE_SOURCES
 
         if not isinstance(self.replan, bool):
             raise ConfigError(f"replay option 'replan' must be true or false, got {self.replan!r}")
         if self.commands is not None:
+            # here, not at the top: an import cycle (validation -> validation.options)
             from walkgen.validation.commanded import commands_option
 
             object.__setattr__(self, "commands", commands_option(self.commands))
@@ -145,10 +148,9 @@ class ReplayOptions:
         is known (``robot``, a :class:`~walkgen.models.robot.Robot`, or ``self.robot``), the
         robot's armature and contact parameters too (``kp``, ``kd`` stay None: the robot's gains
         per joint group)."""
-        from dataclasses import replace
-
         out = replace(self, settle=DEFAULT_SETTLE if self.settle is None else float(self.settle))
         if self.replan:
+            # here, not at the top: an import cycle (validation.replanning -> validation -> validation.options)
             from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET, DEFAULT_STATE_SOURCE
 
             out = replace(out, replan_budget=float(DEFAULT_REPLAN_BUDGET if self.replan_budget is None
@@ -160,8 +162,6 @@ class ReplayOptions:
                 out = replace(out, stabilizer=stabilizer_gains({}, out.stabilizer))
             return out if out.contact is not None else replace(out, contact=ContactParams())  # nothing to look up
         if robot is None:
-            from walkgen.models.registry import load_robot
-
             robot = load_robot(self.robot)
         out = replace(out, robot=robot.name)
         settings = robot.replay

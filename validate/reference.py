@@ -43,13 +43,16 @@ carries no force, so it would put the whole body weight on the joints.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 
+from walkgen.models.terrain import tread_boxes
 from walkgen.planner.discrete import finite_difference_velocity
 from walkgen.planner.effort import split_ground_reaction  # the same law as plan.json's feed-forward
 from walkgen.planner.plan import PlanTable
+from walkgen.planner.terrain import ground_height
 from walkgen.validation.robots import SIDE_ORDER, ReplayRobot, replay_robot
 
 
@@ -86,10 +89,8 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float, te
     its MuJoCo model (made by that replay robot; contacts are disabled on a copy here);
     ``terrain`` the tread boxes it stands on (:func:`walkgen.models.terrain.tread_boxes`).
     """
-    from walkgen.models.terrain import tread_boxes
-    from walkgen.planner.terrain import ground_height
-
     terrain = tuple(tread_boxes(terrain))
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
 
     rr = robot if isinstance(robot, ReplayRobot) else replay_robot(robot)
@@ -146,8 +147,7 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float, te
 def _copy_for_inverse_dynamics(mj_model):
     """A copy of ``mj_model`` without contacts, joint limits and friction loss: the contact-free
     rigid-body inverse dynamics (passive damping stays: the servo must overcome it too)."""
-    import copy
-
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
 
     m = copy.deepcopy(mj_model)

@@ -54,8 +54,12 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from walkgen.errors import WalkgenError
+from walkgen.planner.dae import DaeSystem, PositionAnalysisError
+from walkgen.planner.plan import PlanTable
+from walkgen.planner.replan import PlanSource, RobotState, replan_walk
 from walkgen.validation.reference import ReplayReference, build_reference
 from walkgen.validation.robots import SIDE_ORDER
 
@@ -135,10 +139,6 @@ def plan_reference(plan, rr, mj_model, contact_height: float, terrain) -> Replay
     :class:`~walkgen.planner.Plan` from its first sample (the junction) on: built on the plan with
     two ghost samples before it, q_{-1} = q_0 ⊕ (q_1 ⊖ q_0 - 2 h v_0) and q_{-2} likewise, so that
     the central differences at the junction are the state's velocity, not a start at rest."""
-    import pinocchio as pin
-
-    from walkgen.planner.plan import PlanTable
-
     table = plan.to_table()
     model = rr.robot.model
     h = table.dt
@@ -172,6 +172,7 @@ def tracked_metrics(control: ReplanningControl, sim, saturation: dict | None = N
     plan the loop actually tracked, the original spliced with every replan that took effect
     (``validation.json``'s ``metrics.against_tracked_plan``; ``metrics`` itself stays against the
     plan given), and how many replans took effect (``replans_in_effect``)."""
+    # here, not at the top: an import cycle (metrics -> validation -> validation.api -> replanning)
     from walkgen.validation.metrics import compute_metrics
 
     full = compute_metrics(control.ref, sim, saturation)
@@ -188,7 +189,6 @@ class StateFromOffsets:
         self.robot = robot
         self.model = robot.model
         self.data = self.model.createData()
-        import pinocchio as pin
 
         self.pin = pin
         self.sole_ids = [self.model.getFrameId(robot.sole_frames[s]) for s in SIDE_ORDER]
@@ -205,9 +205,6 @@ class StateFromOffsets:
         """The :class:`~walkgen.planner.replan.RobotState` at ``t`` of ``plan`` (a Plan or PlanTable)
         whose CoM is off the plan's by ``dc`` and ``dcdot`` (n_i,) horizontally."""
         pin = self.pin
-        from walkgen.planner.dae import DaeSystem
-        from walkgen.planner.replan import PlanSource, RobotState
-
         source = PlanSource.of(plan, self.robot)
         k = source.node(t)
         dae = DaeSystem(self.robot, source.gait(), posture_joints=self.robot.posture_joints)
@@ -247,6 +244,7 @@ class ReplanningControl:
 
     # ------------------------------------------------------------------ Controller
     def start(self, loop) -> None:
+        # here, not at the top: an import cycle (validation -> validation.api -> validation.replanning)
         from walkgen.validation.replay import StabilizedControl, controller_for
 
         self.loop = loop
@@ -324,9 +322,6 @@ class ReplanningControl:
         self._replan(k, float(ref.t[k]), reason, dc, dcdot, dxi)
 
     def _replan(self, k: int, t: float, reason: str, dc, dcdot, dxi) -> None:
-        from walkgen.planner.dae import PositionAnalysisError
-        from walkgen.planner.replan import replan_walk
-
         before = remaining_footsteps(self._meta(self.current), t)
         record = ReplanRecord(t_s=t, reason=reason, outcome="replanned", budget_s=self.budget, compute_s=0.0,
                               effect_t_s=None, dcm_offset_m=[float(x) for x in dxi], footsteps_before=before,
@@ -367,6 +362,7 @@ class ReplanningControl:
     def _take_effect(self, step: int) -> None:
         """The pending plan becomes the tracked one from sample ``k_effect`` on: the servo references,
         the stabilizer's plan and the fall checks switch to it."""
+        # here, not at the top: an import cycle (validation -> validation.api -> validation.replanning)
         from walkgen.validation.replay import interpolate_references
 
         _, new_ref, plan, record, k = self.pending

@@ -154,7 +154,10 @@ def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
     Solves, with ``mj_inverse`` at zero velocity and acceleration, for the height at which the
     floor's soft contact carries the robot's weight: the vertical root-row force is zero.
     """
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
+
+    # lazy: scipy is loaded only by the code that needs it
     from scipy.optimize import brentq
 
     def vertical_imbalance(dz: float) -> float:
@@ -201,6 +204,7 @@ class ContactMeter:
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
+        # lazy: MuJoCo is loaded only by the code that needs it
         import mujoco
 
         self.pyramidal = m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
@@ -427,6 +431,7 @@ class StabilizedControl:
         self.noise_scale, self.seed = float(noise_scale), seed
 
     def start(self, loop: ReplayLoop) -> None:
+        # lazy: MuJoCo is loaded only by the code that needs it
         import mujoco
 
         self.loop, self.rr, self.kp = loop, loop.rr, loop.kp
@@ -528,6 +533,7 @@ class ReplayLoop:
 
     def __init__(self, ref: ReplayReference, mj_model, options: ReplayOptions, controller: Controller | None = None,
                  progress=None, seed: int = 0):
+        # lazy: MuJoCo is loaded only by the code that needs it
         import mujoco
 
         self.ref, self.rr, self.m = ref, ref.robot, mj_model
@@ -569,6 +575,7 @@ class ReplayLoop:
     def step(self, i: int) -> tuple[float, int]:
         """Simulation step ``i`` (class docstring) up to the meter; (its start time t [s], the geom id
         of a non-foot geom touching the ground or -1)."""
+        # lazy: MuJoCo is loaded only by the code that needs it
         import mujoco
 
         d = self.d
@@ -673,6 +680,7 @@ def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=No
 
 def _check_state(d, q: np.ndarray, q_plan: np.ndarray, t: float, opts: ReplayOptions,
                  rr: ReplayRobot) -> FallEvent | None:
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
 
     if not np.all(np.isfinite(q)) or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:

@@ -229,6 +229,7 @@ def _finite(obj):
 
 
 def _versions() -> dict:
+    # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
 
     return {"python": platform.python_version(), "mujoco": mujoco.__version__, "numpy": np.__version__}

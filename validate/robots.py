@@ -27,6 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from walkgen.errors import PlanFileError
+from walkgen.models.registry import load_robot, robot_of_plan
+from walkgen.models.robot import Robot
 from walkgen.models.root import JointMapping
 from walkgen.models.terrain import add_terrain
 from walkgen.models.urdf_mujoco import FLOOR_GEOM, build_spec, foot_geoms, sole_sites
@@ -168,8 +170,6 @@ class ReplayRobot:
 def replay_robot(robot) -> ReplayRobot:
     """A fresh replay robot of ``robot``: a :class:`~walkgen.models.robot.Robot`, a registered name or a
     robot file (``.toml``)."""
-    from walkgen.models.registry import load_robot
-
     robot = load_robot(robot) if isinstance(robot, str) else robot
     return ReplayRobot(robot)
 
@@ -181,9 +181,6 @@ def replay_robot_for(table: PlanTable, robot=None) -> ReplayRobot:
     Raises :class:`PlanFileError` if neither names a robot, or if the plan lacks one of the
     robot's configuration or ZMP columns.
     """
-    from walkgen.models.registry import robot_of_plan
-    from walkgen.models.robot import Robot
-
     if isinstance(robot, Robot):
         r = robot
         missing = [c for c in r.coordinate_names if c not in table.columns]

@@ -161,6 +161,7 @@ class SimulatedSensors:
         return out + self.rng.normal(0.0, 1.0, q.shape) * e.noise
 
     def _imu(self, d):
+        # lazy: MuJoCo is loaded only by the code that needs it
         import mujoco
 
         mujoco.mj_rnePostConstraint(self.m, d)

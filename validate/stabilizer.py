@@ -135,6 +135,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
+import pinocchio as pin
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import GRAVITY, rotation_z
@@ -429,8 +430,6 @@ class Stabilizer:
     :class:`ControlLaws` (:meth:`control`)."""
 
     def __init__(self, ref, kp: np.ndarray, gains: StabilizerGains | None = None):
-        import pinocchio as pin
-
         self.gains = gains or StabilizerGains()
         self.rr = rr = ref.robot
         robot = rr.robot

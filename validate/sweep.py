@@ -71,11 +71,15 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from walkgen.atomic import write_json
 from walkgen.batch import BatchInterrupted, connect_ray, read_records, run_batch
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
-from walkgen.validation.options import DEFAULT_SETTLE, simulation_step, stabilizer_gains
-from walkgen.validation.perturbations import KINDS, Perturbation, check_push_steps
+from walkgen.planner.plan import read_plan_csv
+from walkgen.validation.api import validate_plan_table
+from walkgen.validation.options import DEFAULT_SETTLE, ReplayOptions, simulation_step, stabilizer_gains
+from walkgen.validation.perturbations import KINDS, PUSH_DURATION, Perturbation, check_push_steps
+from walkgen.validation.robots import replay_robot_for
 from walkgen.validation.stabilizer import StabilizerGains
 
 TRIALS_FILE = "trials.jsonl"
@@ -157,10 +161,6 @@ def grid(kind: str, table: dict) -> list[Perturbation]:
 
 def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read and check a sweep file (module docstring); nothing is replayed."""
-    from walkgen.planner.plan import read_plan_csv
-    from walkgen.validation.options import ReplayOptions
-    from walkgen.validation.robots import replay_robot_for
-
     path = Path(path)
     data = read_toml(path, "sweep file")
     unknown = sorted(set(data) - set(TOP_KEYS))
@@ -256,10 +256,6 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
 # ---------------------------------------------------------------------- one trial
 def run_trial(trial: Trial) -> dict:
     """Replay one trial; its record (one line of trials.jsonl)."""
-    from walkgen.planner.plan import read_plan_csv
-    from walkgen.validation.api import validate_plan_table
-    from walkgen.validation.options import ReplayOptions
-
     start = time.perf_counter()
     record = {"id": trial.id, "plan": trial.plan_label, "plan_sha256": trial.plan_sha256, "seed": trial.seed,
               "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict(),
@@ -328,7 +324,6 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     records = [r for r in read_trials(out) if r["id"] in ids]
     remaining = len(ids - {r["id"] for r in records})
     summary = robustness(sweep, records)
-    from walkgen.atomic import write_json
 
     write_json(out / ROBUSTNESS_FILE, summary)
     return {"done": len(pending), "skipped": skipped, "remaining": remaining, "robustness": summary}
@@ -375,8 +370,6 @@ def push_case(params: dict) -> str:
     """The case a push's largest impulse survived is found for: every push parameter but the
     impulse (the grid's axis). ``"mid_single_support, step 2"``; a push of another duration than
     the default adds it: ``"mid_single_support, step 2, 0.05 s"``."""
-    from walkgen.validation.perturbations import PUSH_DURATION
-
     case = f"{params['phase']}, step {params['step']}"
     return case if params["duration"] == PUSH_DURATION else f"{case}, {params['duration']:g} s"
 

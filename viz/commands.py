@@ -129,8 +129,10 @@ def log_commands(rec, validation: Validation, robot, stand_before: float, timeli
     :data:`ARROW_PERIOD`, an arrow and text at MuJoCo's base for the command in force then (as
     sent: the schedule at that time), an event when each command is sent and when its footsteps
     are regenerated (``command_changes``), and the regenerated footsteps from that touchdown."""
+    # lazy: Rerun is loaded only by the code that needs it
     import rerun as rr
 
+    # here, not at the top: an import cycle (viz.terrain -> viz -> viz.recording -> viz.commands)
     from walkgen.viz.terrain import FOOTSTEP_THICKNESS, yaw_quaternion
 
     option = (validation.summary.get("options") or {}).get("commands")

@@ -28,6 +28,7 @@ from matplotlib.figure import Figure
 from walkgen.atomic import atomic_path
 from walkgen.models.description import SIDES
 from walkgen.outputs import FIGURE_FILES
+from walkgen.planner.terrain import Box, rectangle
 from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, robot_for_plan, stick_pose, support_interval
 from walkgen.viz.trace import SimTrace, Validation
 
@@ -309,14 +310,13 @@ TREAD = "#c9b9a3"
 
 def _boxes(data: _PlanData) -> list:
     """The tread boxes of the plan's terrain (none on flat ground or without plan.json)."""
-    from walkgen.planner.terrain import Box
-
     boxes = (data.meta.get("terrain") or {}).get("boxes") or []
     return [Box.from_dict(b) for b in boxes if b.get("name") != "floor"]
 
 
 def _draw_treads_side(ax, boxes, label: bool = True) -> None:
     """Tread boxes seen from the side (x, z): their footprints' x extent up to their tops."""
+    # lazy: matplotlib is loaded only by the code that needs it
     from matplotlib.patches import Rectangle
 
     for k, box in enumerate(boxes):
@@ -327,6 +327,7 @@ def _draw_treads_side(ax, boxes, label: bool = True) -> None:
 
 def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None, boxes=()) -> None:
     _draw_treads_side(ax, boxes)
+    # lazy: matplotlib is loaded only by the code that needs it
     from matplotlib.collections import LineCollection
 
     idx = np.unique(np.searchsorted(t, times - 1e-9).clip(0, len(t) - 1))
@@ -486,9 +487,8 @@ def footsteps_figure(table, path: str | Path, data: _PlanData | None = None) -> 
     """Every footstep with its yaw, the treads and the planned ZMP: from above for a 3D plan
     (soles as rectangles), from the side for a planar one (x, height). Footsteps and terrain come
     from ``plan.json``; without it, the soles' paths alone (forward kinematics) are drawn."""
+    # lazy: matplotlib is loaded only by the code that needs it
     from matplotlib.patches import Polygon
-
-    from walkgen.planner.terrain import rectangle
 
     data = data or _PlanData(table)
     fig, axes = _new("footsteps")

@@ -20,8 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from walkgen.errors import PlanFileError
 from walkgen.geometry import matrix_quaternion, pitch_angle, quaternion_rpy
 from walkgen.models.description import SIDES
+from walkgen.models.registry import robot_of_plan
 from walkgen.models.robot import Robot
 
 _EPS = 1e-9  # [m] below this, two points are the same point
@@ -194,9 +196,6 @@ def robot_for_plan(table, robot=None) -> Robot:
     Raises :class:`~walkgen.errors.PlanFileError` if neither names a robot or if the plan lacks
     one of the robot's configuration columns.
     """
-    from walkgen.errors import PlanFileError
-    from walkgen.models.registry import robot_of_plan
-
     if isinstance(robot, Robot):
         missing = [c for c in robot.coordinate_names if c not in table.columns]
         if missing:

@@ -5,18 +5,21 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
+from walkgen.atomic import atomic_path
 from walkgen.validation.sweep import REPLANNED, STABILIZED, display_name
 
 
 def plot_robustness(summary: dict, path: str | os.PathLike) -> None:
     """robustness.png: the largest push survived per direction and phase, and the pass rate per
     class, the plans side by side, each plan's stabilized replays (hatched) beside its open-loop ones."""
+    # lazy: matplotlib is loaded only by the code that needs it
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: matplotlib is loaded only by the code that needs it
     import matplotlib.pyplot as plt
-    import numpy as np
-
     plans = summary["plans"]
     labels = list(plans)
     cases = sorted({(d, ph) for p in plans.values() for d, phases in p["largest_push"].items() for ph in phases})
@@ -62,7 +65,6 @@ def plot_robustness(summary: dict, path: str | os.PathLike) -> None:
     rows = -(-len(labels) // 3)
     fig.legend(handles, names, loc="lower center", ncol=min(len(labels), 3), fontsize=8)  # below the axes
     fig.tight_layout(rect=(0, 0.06 * rows + 0.02, 1, 1))
-    from walkgen.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")

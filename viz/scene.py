@@ -218,10 +218,12 @@ class Scene:
 
     def _log_replans(self, rec) -> None:
         """The replans of the loop, if the validation replanned (:func:`walkgen.viz.terrain.log_replans`)."""
+        # here, not at the top: an import cycle (viz.terrain -> viz -> viz.recording -> viz.scene)
         from walkgen.viz.terrain import log_replans
 
         log_replans(rec, self.validation.summary.get("replans"), self.robot, TIMELINE)
         if self.validation.summary.get("command_changes") is not None:  # a walk on command (walkgen.viz.commands)
+            # here, not at the top: an import cycle (viz.commands -> viz -> viz.recording -> viz.scene)
             from walkgen.viz.commands import log_commands
 
             stand = float((self.meta.get("walk") or {}).get("stand_before", 0.0))

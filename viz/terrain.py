@@ -14,6 +14,7 @@ import numpy as np
 import rerun as rr
 
 from walkgen.geometry import yaw_quaternion
+from walkgen.planner.terrain import Box
 
 TREAD_COLOR = (201, 185, 163, 255)
 FOOT_COLORS = {"left": (31, 119, 180, 255), "right": (214, 39, 40, 255)}
@@ -34,8 +35,6 @@ FOOTSTEP_THICKNESS = 0.004
 
 def log_terrain(rec, meta: dict, robot) -> None:
     """Log the tread boxes and every footstep's pose (static) from ``meta`` (plan.json)."""
-    from walkgen.planner.terrain import Box
-
     boxes = [Box.from_dict(b) for b in ((meta.get("terrain") or {}).get("boxes") or []) if b.get("name") != "floor"]
     if boxes:
         rec.log("world/terrain", rr.Boxes3D(centers=[b.center for b in boxes], half_sizes=[b.half_size for b in boxes],

@@ -19,10 +19,14 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 
 from walkgen.errors import ConfigError
+from walkgen.outputs import check_output_dir
 from walkgen.planner import Plan, WalkDescription, plan_walk
+from walkgen.planner.dataset import load_dataset, run_dataset
 from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.planner.replan import replan_walk
 from walkgen.validation import ReplayOptions, ValidationResult, validate_plan_table
 
 WalkLike = "str | os.PathLike | WalkDescription | Mapping | None"
@@ -70,8 +74,6 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
     :class:`~walkgen.validation.ReplayOptions` (e.g. ``feedforward=False``, ``kp=2000``).
     """
     if option_overrides:
-        from dataclasses import replace
-
         try:
             options = replace(options or ReplayOptions(), **option_overrides)
         except TypeError as exc:
@@ -106,8 +108,6 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
     standing ``settle`` seconds at the end (default: the walk's ``stand_after``).
     ``warm_start=False`` starts Newton from the pendulum instead of ``plan``'s configurations.
     """
-    from walkgen.planner.replan import replan_walk
-
     if not isinstance(plan, (Plan, PlanTable)):
         if not isinstance(plan, (str, os.PathLike)):
             raise ConfigError(f"walkgen.replan(): a plan is a Plan, a PlanTable or a plan.csv path, not "
@@ -130,9 +130,6 @@ def dataset(spec, out_dir: str | os.PathLike = "dataset", *, jobs: int | None = 
     planned. ``jobs`` processes at a time (default: every core), or ``ray="auto"`` / an address
     for Ray tasks; ``max_entries`` new entries at most; ``retry_failed`` plans the failed ones
     again; ``progress`` shows a progress bar. Resumes from the folder's ``entries.jsonl``."""
-    from walkgen.outputs import check_output_dir
-    from walkgen.planner.dataset import load_dataset, run_dataset
-
     if not isinstance(retry_failed, bool) or not isinstance(progress, bool):
         raise ConfigError(f"walkgen.dataset(): retry_failed and progress are True or False, got "
                           f"{retry_failed!r}, {progress!r}")

@@ -31,10 +31,15 @@ import contextlib
 import json
 import os
 import signal
+import socket
+import subprocess
+import sys
 import threading
 from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from walkgen.atomic import write_text
 from walkgen.errors import ConfigError, WalkgenError
 
 #: [s] how long a Ray address may take to accept a TCP connection
@@ -74,8 +79,6 @@ def read_records(path: str | os.PathLike) -> list[dict]:
         records.append(rec)
         good.append(line)
     if "".join(good) != text:
-        from walkgen.atomic import write_text
-
         write_text(path, "".join(good))
     return records
 
@@ -92,8 +95,6 @@ class LocalTasks:
     """Results of ``task(item)`` for each of ``items`` as they finish, ``jobs`` worker processes at a time."""
 
     def __init__(self, task: Callable, items: list, jobs: int):
-        from concurrent.futures import ProcessPoolExecutor
-
         self.pool = ProcessPoolExecutor(max_workers=min(jobs, max(1, len(items))), initializer=_worker_signals)
         self.futures = []
         try:
@@ -104,7 +105,6 @@ class LocalTasks:
             raise
 
     def __iter__(self):
-        from concurrent.futures import as_completed
         from concurrent.futures.process import BrokenProcessPool
 
         for fut in as_completed(self.futures):
@@ -137,9 +137,8 @@ def connect_ray(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
     :data:`RAY_INIT_TIMEOUT` (Ray itself waits for an address where nothing listens, or where
     something that is not Ray does, for as long as one lets it). Every failure is a
     :class:`~walkgen.errors.ConfigError` naming the address."""
-    import socket
-
     try:
+        # lazy: Ray is loaded only by the code that needs it
         import ray
     except ImportError:
         raise ConfigError("--ray needs Ray: pip install 'walkgen[cluster]'") from None
@@ -163,9 +162,6 @@ def connect_ray(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
 
 def _probe_ray(address: str, timeout: float) -> None:
     """``ray.init(address)`` in a process of its own, given at most ``timeout`` seconds."""
-    import subprocess
-    import sys
-
     code = ("import sys, ray\nray.init(address=sys.argv[1], log_to_driver=False, logging_level='ERROR')\n"
             "ray.shutdown()\n")
     try:
@@ -185,12 +181,14 @@ class RayTasks:
     whose workers need walkgen installed)."""
 
     def __init__(self, task: Callable, items: list):
+        # lazy: Ray is loaded only by the code that needs it
         import ray
 
         remote = ray.remote(max_retries=3, retry_exceptions=False)(task)
         self.refs = [remote.remote(item) for item in items]
 
     def __iter__(self):
+        # lazy: Ray is loaded only by the code that needs it
         import ray
 
         while self.refs:
@@ -199,6 +197,7 @@ class RayTasks:
                 yield ray.get(done[0])
 
     def stop(self) -> None:
+        # lazy: Ray is loaded only by the code that needs it
         import ray
 
         for ref in self.refs:
@@ -246,6 +245,7 @@ def run_batch(task: Callable, items: Iterable, records_path: str | os.PathLike, 
     finishes. ``postfix(records so far)``: a short text beside the progress bar. Returns the
     records of this run; raises :class:`BatchInterrupted` on SIGINT or SIGTERM (its ``recorded``:
     how many were kept)."""
+    # lazy: tqdm is loaded only by the code that needs it
     from tqdm import tqdm
 
     items = list(items)

@@ -9,18 +9,37 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from walkgen.errors import DivergenceError, WalkgenError
-from walkgen.outputs import check_output_dir
+from walkgen.batch import BatchInterrupted
+from walkgen.errors import ConfigError, DivergenceError, WalkgenError
+from walkgen.outputs import SIM_CSV, VALIDATION_JSON, check_output_dir
+from walkgen.planner import WalkDescription, plan_walk
 from walkgen.planner.api import METHODS
+from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_dataset, run_dataset
+from walkgen.planner.plan import read_plan_csv
+from walkgen.robot_check import check_robot
+from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
+from walkgen.validation.result import check_validation_folder
+from walkgen.validation.sweep import (
+    FIGURE_FILE,
+    ROBUSTNESS_FILE,
+    TRIALS_FILE,
+    SweepInterrupted,
+    estimated_seconds,
+    load_sweep,
+    pending_trials,
+    run_sweep,
+)
+from walkgen.viz.recording import record_plan, viewer_executable
+from walkgen.viz.robustness import plot_robustness
 
 
 def package_version() -> str:
     """The installed walkgen's version (from the package metadata)."""
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version("walkgen")
     except PackageNotFoundError:  # run from a source tree that was never installed
@@ -35,8 +54,6 @@ def _progress(quiet: bool):
 
 # ---------------------------------------------------------------------- plan
 def cmd_plan(args: argparse.Namespace) -> int:
-    from walkgen.planner import WalkDescription, plan_walk
-
     flags = {"steps": args.steps, "step_length": args.step_length, "first_foot": args.first_foot,
              "sample_period": args.sample_period, "robot": args.robot}
     flags = {k: v for k, v in flags.items() if v is not None}
@@ -65,8 +82,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _velocity_flags(args: argparse.Namespace, data: dict) -> dict:
     """``--velocity VX,VY,WZ`` (one command from t = 0, replacing the file's) and ``--duration T``."""
-    from walkgen.errors import ConfigError
-
     out = {}
     if args.velocity is not None:
         parts = args.velocity.split(",")
@@ -123,10 +138,6 @@ def print_plan_summary(plan) -> None:
 
 # ---------------------------------------------------------------------- validate
 def cmd_validate(args: argparse.Namespace) -> int:
-    from walkgen.planner.plan import read_plan_csv
-    from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
-    from walkgen.validation.result import check_validation_folder
-
     stabilizer = None  # open loop; True: the robot's gains; a dict: these over the robot's
     if args.stabilizer or args.stabilizer_gain:
         stabilizer = dict(_gain(g) for g in args.stabilizer_gain or ()) or True
@@ -146,8 +157,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def _gain(text: str) -> tuple[str, float]:
     """NAME=VALUE of --stabilizer-gain."""
-    from walkgen.errors import ConfigError
-
     name, sep, value = text.partition("=")
     try:
         if not sep:
@@ -163,24 +172,9 @@ LONG_SWEEP_S = 3600.0
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from walkgen.validation.sweep import (
-        FIGURE_FILE,
-        ROBUSTNESS_FILE,
-        TRIALS_FILE,
-        SweepInterrupted,
-        estimated_seconds,
-        load_sweep,
-        pending_trials,
-        run_sweep,
-    )
-
     if args.jobs is not None and args.jobs < 1:
-        from walkgen.errors import ConfigError
-
         raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
     if args.max_trials is not None and args.max_trials < 0:
-        from walkgen.errors import ConfigError
-
         raise ConfigError(f"--max-trials must not be negative, got {args.max_trials}")
     sweep = load_sweep(args.sweep)
     out = check_output_dir(args.output)
@@ -199,7 +193,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
               f"{exc.recorded} trials of this run are recorded in {out / TRIALS_FILE}: run the same command "
               f"again to resume", file=sys.stderr, flush=True)
         return 130
-    from walkgen.viz.robustness import plot_robustness
 
     plot_robustness(result["robustness"], out / FIGURE_FILE)
     print(f"{result['done']} trials run, {result['skipped']} already in {out / TRIALS_FILE}, "
@@ -219,10 +212,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- dataset
 def cmd_dataset(args: argparse.Namespace) -> int:
-    from walkgen.batch import BatchInterrupted
-    from walkgen.errors import ConfigError
-    from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_dataset, run_dataset
-
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
     if args.max_entries is not None and args.max_entries < 0:
@@ -254,9 +243,6 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- view
 def cmd_view(args: argparse.Namespace) -> int:
-    from walkgen.outputs import SIM_CSV, VALIDATION_JSON
-    from walkgen.viz.recording import record_plan, viewer_executable
-
     path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn,
                        with_validation=not args.no_validation, robot=args.robot)
     folder = Path(args.plan).parent
@@ -273,8 +259,6 @@ def cmd_view(args: argparse.Namespace) -> int:
 def command(name: str) -> str:
     """How to run this installation's ``name`` (walkgen, rerun): bare when it is on PATH, else its
     path beside this Python (a virtual environment that is not activated)."""
-    import shutil
-
     beside = Path(sys.executable).parent / name
     on_path = shutil.which(name)
     if on_path and (not beside.is_file() or Path(on_path).resolve() == beside.resolve()):
@@ -284,8 +268,6 @@ def command(name: str) -> str:
 
 # ---------------------------------------------------------------------- robot check
 def cmd_robot_check(args: argparse.Namespace) -> int:
-    from walkgen.robot_check import check_robot
-
     check = check_robot(args.robot)
     rows = check.lines()
     width = max(len(k) for k, _ in rows)

@@ -13,6 +13,7 @@ computation, so that a bad ``-o`` costs nothing and leaves nothing behind.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -105,8 +106,6 @@ def remove_stale(folder: str | os.PathLike, keep: tuple = (), plan_sha256: str |
 
 def _validation_of(folder: Path, plan_sha256: str) -> bool:
     """Whether ``folder/validation.json`` is a validation of the plan with SHA-256 ``plan_sha256``."""
-    import json
-
     try:
         summary = json.loads((folder / VALIDATION_JSON).read_text())
     except (OSError, ValueError):

@@ -25,6 +25,11 @@ import pinocchio as pin
 
 from walkgen.errors import RobotFileError, UnreachableStepError
 from walkgen.models.description import SIDES
+from walkgen.models.registry import load_robot
+from walkgen.models.urdf_mujoco import load_mujoco_robot
+from walkgen.planner.api import make_dae
+from walkgen.planner.feasibility import check_reach
+from walkgen.planner.walk import WalkDescription
 
 
 @dataclass
@@ -103,6 +108,7 @@ def _sole_tilt_message(robot, side: str, R: np.ndarray) -> str:
 def support_margin(points: np.ndarray, corners: np.ndarray) -> float:
     """Signed distance [m] of the 2D point ``points`` inside the convex hull of ``corners`` (n, 2):
     positive inside (to the nearest edge), negative outside."""
+    # lazy: scipy is loaded only by the code that needs it
     from scipy.spatial import ConvexHull
 
     hull = ConvexHull(corners)
@@ -119,9 +125,6 @@ def sole_corners(robot, placement) -> np.ndarray:
 
 def step_reach(robot, walk) -> float:
     """The longest step length [m] for which the planner's reach check passes (bisection, 1 mm)."""
-    from walkgen.planner.api import make_dae
-    from walkgen.planner.feasibility import check_reach
-
     def reachable(length: float) -> bool:
         dae = make_dae(walk.replace(step_length=length), robot)
         try:
@@ -142,9 +145,6 @@ def step_reach(robot, walk) -> float:
 def check_robot(spec: str) -> RobotCheck:
     """Load ``spec`` (a registered name or a robot file) and measure it; raises
     :class:`RobotFileError` for a broken file or a robot that cannot stand or take its step."""
-    from walkgen.models.registry import load_robot
-    from walkgen.planner.walk import WalkDescription
-
     robot = load_robot(spec)
     model, data = robot.model, robot.model.createData()
     q = robot.q_neutral
@@ -159,8 +159,6 @@ def check_robot(spec: str) -> RobotCheck:
     reach = step_reach(robot, walk)
     mj = None
     if robot.urdf is not None:
-        from walkgen.models.urdf_mujoco import load_mujoco_robot
-
         try:
             m = load_mujoco_robot(robot)
         except ValueError as exc:  # mujoco's compile errors
