@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from walkgen.errors import ConfigError
-from walkgen.inputs import read_toml, unknown_keys
+from walkgen.inputs import read_toml, refuse_unknown_keys, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
 from walkgen.planner.commands import CommandSchedule, command_footsteps, pop_schedule
 
@@ -63,9 +63,7 @@ def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
         where = f"{source}: footstep {n}"
         if not isinstance(item, dict):
             raise ConfigError(f"{where} must be a table with keys {', '.join(FOOTSTEP_KEYS)}, got {item!r}")
-        unknown = unknown_keys(item, FOOTSTEP_KEYS)
-        if unknown:
-            raise ConfigError(f"{where}: {unknown}; valid keys: {', '.join(FOOTSTEP_KEYS)}")
+        refuse_unknown_keys(item, FOOTSTEP_KEYS, where)
         for key in ("foot", "x"):
             if key not in item:
                 raise ConfigError(f"{where}: missing key {key!r} (every footstep needs 'foot' and 'x')")
@@ -385,9 +383,7 @@ def _with_robot_defaults(init):
         if len(args) > len(names):
             raise ConfigError(f"WalkDescription takes at most {len(names)} positional values, got {len(args)}")
         kwargs.update(zip(names, args))
-        unknown = unknown_keys(kwargs, names)
-        if unknown:
-            raise ConfigError(f"walk description: {unknown}; valid keys: {', '.join(names)}")
+        refuse_unknown_keys(kwargs, names, "walk description")
         object.__setattr__(self, "_given", frozenset(kwargs))  # before __post_init__, which reads it
         robot = kwargs.get("robot", WalkDescription.robot)
         if isinstance(robot, str):

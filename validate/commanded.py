@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from walkgen.errors import ConfigError, PlanFileError, UnreachableStepError
-from walkgen.inputs import read_toml, unknown_keys
+from walkgen.inputs import read_toml, refuse_unknown_keys
 from walkgen.planner.api import make_dae
 from walkgen.planner.commands import Command, CommandSchedule, command_footsteps_from
 from walkgen.planner.feasibility import check_walk
@@ -83,9 +83,7 @@ def commands_option(value) -> dict | None:
     if not isinstance(value, Mapping):
         raise ConfigError(f"{where}: commands are a command file path, a table {{command = [...], duration = ...}}, "
                           f"a list of command tables or a CommandSchedule, got {type(value).__name__} {value!r}")
-    unknown = unknown_keys(value, FILE_KEYS)
-    if unknown:
-        raise ConfigError(f"{where}: {unknown}; valid keys: {', '.join(FILE_KEYS)}")
+    refuse_unknown_keys(value, FILE_KEYS, where)
     if "command" not in value:
         raise ConfigError(f"{where}: no commands ([[command]] tables)")
     duration = value.get("duration")

@@ -31,6 +31,14 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
         raise ConfigError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
 
 
+def refuse_unknown_keys(data, valid, where: str) -> None:
+    """Raise :class:`~walkgen.errors.ConfigError` ``"WHERE: unknown key 'x'; valid keys: a, b"`` if
+    ``data`` has a key not in ``valid``."""
+    unknown = unknown_keys(data, valid)
+    if unknown:
+        raise ConfigError(f"{where}: {unknown}; valid keys: {', '.join(valid)}")
+
+
 def unknown_keys(data, valid, name=repr) -> str | None:
     """``"unknown key 'x'"`` / ``"unknown keys 'x', 'y'"`` for the keys of ``data`` not in ``valid``
     (each shown by ``name``), or None: the first half of every unknown-key message, which goes on
