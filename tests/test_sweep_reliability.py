@@ -183,3 +183,12 @@ def test_the_sweep_summary_is_json(tmp_path, short_plan):
     run_sweep(sweep, tmp_path / "out", jobs=1, show_progress=False)
     assert json.loads((tmp_path / "out" / "robustness.json").read_text())["trials_done"] == 1
     assert not (tmp_path / "out" / "robustness.png").exists()
+
+
+def test_jobs_with_ray_is_refused_as_an_option_that_cannot_act(tmp_path, short_plan, capsys):
+    """`--jobs` beside `--ray`: the cluster decides how many trials run at a time, so the option
+    would be ignored; it is refused before anything runs or is written."""
+    sweep_file = _sweep_file(tmp_path, short_plan, "[[push]]\nimpulse = 1\ndirection = 'forward'\n")
+    assert main(["sweep", str(sweep_file), "-o", str(tmp_path / "out"), "--jobs", "2", "--ray", "auto", "-q"]) == 2
+    assert "jobs = 2 with Ray would change nothing" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
