@@ -192,3 +192,33 @@ def test_jobs_with_ray_is_refused_as_an_option_that_cannot_act(tmp_path, short_p
     assert main(["sweep", str(sweep_file), "-o", str(tmp_path / "out"), "--jobs", "2", "--ray", "auto", "-q"]) == 2
     assert "jobs = 2 with Ray would change nothing" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_replan_budgets_are_an_axis_of_the_replanned_trials_and_act(tmp_path, short_plan):
+    """`replan_budget = [0.1, 0.35]`: every replanned trial once per budget, apart in ids and
+    labels (the other trials as without it), and a replanned trial's plans take effect a budget
+    after their junction; a budget without replanning, or not a positive number, is refused."""
+    head = "stabilizer = [false, true]\nreplan = [false, true]\n"
+    push = "[[push]]\nimpulse = 2\ndirection = 'forward'\n"
+    plain = load_sweep(_sweep_file(tmp_path, short_plan, head + push))
+    sweep = load_sweep(_sweep_file(tmp_path, short_plan, head + "replan_budget = [0.1, 0.35]\n" + push))
+    assert len(sweep.trials) == len(plain.trials) + 2  # the 2 replanned trials (nominal, push) once more
+    assert len({t.id for t in sweep.trials}) == len(sweep.trials)
+    unreplanned = {t.id for t in plain.trials if not t.replan}
+    assert unreplanned <= {t.id for t in sweep.trials}
+    labels = {t.label for t in sweep.trials if t.replan}
+    assert labels == {f"{short_plan} + stabilizer + replanning, budget 0.1 s",
+                      f"{short_plan} + stabilizer + replanning, budget 0.35 s"}
+    trial = next(t for t in sweep.trials if t.replan_budget == 0.35 and t.perturbation is None)
+    record = run_trial(trial)
+    assert record["walked"] and record["replan_budget_s"] == 0.35 and record["replans"]
+    for r in record["replans"]:
+        assert r["budget_s"] == 0.35
+        if r["effect_t_s"] is not None:
+            assert r["effect_t_s"] - r["t_s"] >= 0.35 - 1e-9
+    for bad, why in (("replan_budget = 0.35\n", "without replanning would change nothing"),
+                     ("replan = true\nstabilizer = true\nreplan_budget = 0\n", "above 0"),
+                     ("replan = true\nstabilizer = true\nreplan_budget = [0.1, 0.1]\n", "distinct"),
+                     ("replan = true\nstabilizer = true\nreplan_budget = true\n", "compute budget")):
+        with pytest.raises(ConfigError, match=why):
+            load_sweep(_sweep_file(tmp_path, short_plan, bad + push))

@@ -6,6 +6,7 @@ A sweep file (TOML)::
     plans = ["bvp/plan.csv", "preview/plan.csv"]   # relative to the sweep file
     stabilizer = [false, true]                # open loop, with the stabilizer, or both (default false)
     replan = [false, true]                    # the stabilized trials also with replanning (default false)
+    replan_budget = [0.1, 0.35]               # [s] replanned trials at each compute budget (default: the replay's)
     sensor_noise_scales = [0, 1]              # stabilized trials on perfect and on the robot's own sensors
 
     [stabilizer_gains]                        # optional: gains other than the defaults
@@ -30,7 +31,10 @@ twice, open loop and with the stabilizer (:mod:`walkgen.validation.stabilizer`);
 name the second ``"<plan> + stabilizer"``. With ``replan = [false, true]`` every stabilized trial
 also runs with the walk replanned in the loop (:mod:`walkgen.validation.replanning`), named
 ``"<plan> + stabilizer + replanning"``; replanning needs the stabilizer, so ``replan = true``
-without ``stabilizer = true`` is refused, and open-loop trials are not replanned. With
+without ``stabilizer = true`` is refused, and open-loop trials are not replanned.
+``replan_budget`` (a number or a list, [s]; needs ``replan = true``) runs every replanned trial
+once per compute budget (:data:`~walkgen.validation.replanning.DEFAULT_REPLAN_BUDGET` without it),
+named ``"<plan> + stabilizer + replanning, budget B s"``. With
 ``sensor_noise_scales = [0, 1]`` (scales of the robot's
 sensor noise, :mod:`walkgen.models.sensors`; default ``[0]``) every stabilized trial runs once per
 scale, on the robot's sensors with every noise times it (the ``sensor_noise`` perturbation, drawn
@@ -85,7 +89,8 @@ from walkgen.validation.stabilizer import StabilizerGains
 TRIALS_FILE = "trials.jsonl"
 ROBUSTNESS_FILE = "robustness.json"
 FIGURE_FILE = "robustness.png"
-TOP_KEYS = ("seed", "plans", "stabilizer", "stabilizer_gains", "replan", "sensor_noise_scales", *KINDS)
+TOP_KEYS = ("seed", "plans", "stabilizer", "stabilizer_gains", "replan", "replan_budget", "sensor_noise_scales",
+            *KINDS)
 STABILIZED = " + stabilizer"
 REPLANNED = " + replanning"  #: after STABILIZED in the label of a trial that replans
 #: replays' real-time factors on one core of the 2-core development machine (README: the paper
@@ -108,14 +113,16 @@ class Trial:
     stabilizer: StabilizerGains | None = None  #: None: open loop
     replan: bool = False  #: the walk replanned in the loop (with the stabilizer)
     sensor_noise: float = 0.0  #: the robot's sensor noise times this (stabilized trials; 0: perfect sensors)
+    replan_budget: float | None = None  #: [s] the replanner's compute budget (None: the replay's default)
 
     @property
     def label(self) -> str:
         """The plan's label, with `` + stabilizer`` when the stabilizer runs, `` + replanning`` when
         the loop replans and ``, sensors xK`` when its sensors are noisy."""
         noise = f", sensors x{self.sensor_noise:g}" if self.sensor_noise else ""
+        budget = f", budget {self.replan_budget:g} s" if self.replan_budget is not None else ""
         return (self.plan_label + ("" if self.stabilizer is None else STABILIZED)
-                + (REPLANNED if self.replan else "") + ("" if self.stabilizer is None else noise))
+                + (REPLANNED + budget if self.replan else "") + ("" if self.stabilizer is None else noise))
 
     @property
     def kind(self) -> str:
@@ -135,7 +142,8 @@ class Sweep:
 
 
 def trial_id(plan_sha256: str, perturbation: Perturbation | None, seed: int,
-             stabilizer: StabilizerGains | None = None, sensor_noise: float = 0.0, replan: bool = False) -> str:
+             stabilizer: StabilizerGains | None = None, sensor_noise: float = 0.0, replan: bool = False,
+             replan_budget: float | None = None) -> str:
     key = [plan_sha256, None if perturbation is None else perturbation.to_dict(), seed]
     if stabilizer is not None:
         key.append(stabilizer.to_dict())
@@ -143,6 +151,8 @@ def trial_id(plan_sha256: str, perturbation: Perturbation | None, seed: int,
         key.append({"sensor_noise": float(sensor_noise)})
     if replan:  # only then: the ids of trials that do not replan stay as they were
         key.append("replan")
+    if replan_budget is not None:  # only then, likewise
+        key.append({"replan_budget": float(replan_budget)})
     text = json.dumps(key, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -196,6 +206,17 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     if True in replans and True not in settings:
         raise ConfigError(f"sweep file {str(path)!r}: replan = {data.get('replan')!r} needs the stabilizer (it "
                           f"tracks each replanned walk); add stabilizer = [true] (or [false, true])")
+    budgets = data.get("replan_budget")
+    if budgets is not None:
+        budgets = budgets if isinstance(budgets, list) else [budgets]
+        fine = all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= 10 for v in budgets)
+        if not budgets or not fine or len(set(budgets)) != len(budgets):
+            raise ConfigError(f"sweep file {str(path)!r}: replan_budget must be a compute budget [s] or a list of "
+                              f"distinct ones, each above 0 and at most 10 s, got {data.get('replan_budget')!r}")
+        if True not in replans:
+            raise ConfigError(f"sweep file {str(path)!r}: replan_budget {data.get('replan_budget')!r} without "
+                              f"replanning would change nothing; add replan = [true] (or [false, true])")
+    budgets = [None] if budgets is None else [float(b) for b in budgets]
     try:
         StabilizerGains.from_dict(gains_table)
     except ConfigError as exc:
@@ -247,9 +268,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         for on, replan in [(s, rp) for s in settings for rp in (replans if s else (False,))]:
             stab = gains if on else None
             for noise in (scales if on else [0]):
-                for pert in (None, *perturbations):
-                    trials.append(Trial(trial_id(table.sha256, pert, seed, stab, noise, replan), str(p), label,
-                                        table.sha256, pert, seed, stab, replan, float(noise)))
+                for budget in (budgets if replan else [None]):
+                    for pert in (None, *perturbations):
+                        trials.append(Trial(trial_id(table.sha256, pert, seed, stab, noise, replan, budget), str(p),
+                                            label, table.sha256, pert, seed, stab, replan, float(noise), budget))
     return Sweep(path, seed, loaded, tuple(trials), tuple(settings), costs)
 
 
@@ -260,13 +282,17 @@ def run_trial(trial: Trial) -> dict:
     record = {"id": trial.id, "plan": trial.plan_label, "plan_sha256": trial.plan_sha256, "seed": trial.seed,
               "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict(),
               "stabilizer": None if trial.stabilizer is None else trial.stabilizer.to_dict(), "replan": trial.replan}
+    if trial.replan_budget is not None:
+        record["replan_budget_s"] = trial.replan_budget
     perturbations = () if trial.perturbation is None else (trial.perturbation,)
     if trial.sensor_noise:
         record["sensor_noise"] = trial.sensor_noise
         perturbations += (Perturbation.make("sensor_noise", scale=trial.sensor_noise),)
     try:
         result = validate_plan_table(read_plan_csv(trial.plan),
-                                     ReplayOptions(stabilizer=trial.stabilizer, replan=trial.replan),
+                                     ReplayOptions(stabilizer=trial.stabilizer, replan=trial.replan,
+                                                   **({} if trial.replan_budget is None
+                                                      else {"replan_budget": trial.replan_budget})),
                                      perturbations=perturbations, seed=trial.seed)
     except WalkgenError as exc:
         return {**record, "verdict": "error", "error": str(exc), "wall_s": time.perf_counter() - start}
@@ -279,7 +305,8 @@ def run_trial(trial: Trial) -> dict:
             "tracking_issue": result.tracking_issue if result.walked else None,
             **cop, "final_base_error_m": m["final_base_error_m"], "wall_s": time.perf_counter() - start,
             **({} if result.replans is None else {"replans": [
-                {k: r[k] for k in ("t_s", "reason", "outcome", "compute_s", "capture_step_moved_m")}
+                {k: r[k] for k in ("t_s", "reason", "outcome", "budget_s", "effect_t_s", "compute_s",
+                                   "capture_step_moved_m")}
                 for r in result.replans]})}
 
 
@@ -406,6 +433,7 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
         for (direction, case, duration), pairs in sorted(pushes.items()):
             largest.setdefault(direction, {})[case] = {**largest_survived(pairs), "duration_s": duration}
         plans[label] = {"path": path, "sha256": sha, "stabilizer": on, "replan": first.replan,
+                        "replan_budget_s": first.replan_budget,
                         "sensor_noise": first.sensor_noise, "trials": len(trials), "largest_push": largest,
                         "pass_rate": dict(sorted(classes.items()))}
     return {"sweep": str(sweep.path), "seed": sweep.seed, "trials": len(sweep.trials),
