@@ -162,6 +162,18 @@ class BvpSolver:
     def _spline(self, nodes: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
         return self.kinematics.normalize(CubicSpline(nodes, q, axis=0)(at))
 
+    def _projection_step(self, q: np.ndarray, Phi_q: np.ndarray, S: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+        """One Newton step on [Φ; χ(q) - χ] = 0 at every node at once (F its residual, (n, nq), with
+        the Jacobians Φ_q and S): the nodes' new configurations, or None where Newton must stop (a
+        singular block, a non-finite step or one over 10 rad/m: the position analysis failed)."""
+        try:
+            dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
+            return None
+        return self.kinematics.integrate(q, dq)
+
     def _project(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray) -> tuple[np.ndarray, tuple]:
         """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` at once from q (len(nodes), nq), to ``start_tol``."""
         dae, c = self.dae, self.dae.constraints
@@ -173,13 +185,9 @@ class BvpSolver:
             err = np.max(np.abs(F), axis=1)
             if np.max(err) <= self.start_tol:
                 return q, (H, J, phi, chi_q, Phi_q, S)
-            try:
-                dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
-            except np.linalg.LinAlgError:
+            q = self._projection_step(q, Phi_q, S, F)
+            if q is None:
                 break
-            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
-                break
-            q = self.kinematics.integrate(q, dq)
         k = int(np.argmax(err))
         cause = dae.reach_diagnosis(chi[k], ref[k], t[k])
         raise PositionAnalysisError(f"position analysis failed at t = {t[k]:.3f} s: {cause}", cause)

@@ -542,13 +542,10 @@ class JunctionSolver(BvpSolver):
             active, at, H, F = active[left], at[left], H[left], F[left]
             J = self.kinematics.jacobians(H)
             _, _, Phi_q, S = c.evaluate(q[active], H, self.ref.pos[at], J, self.t[at])
-            try:
-                dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
-            except np.linalg.LinAlgError:
+            stepped = self._projection_step(q[active], Phi_q, S, F)
+            if stepped is None:
                 break
-            if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
-                break
-            q[active] = self.kinematics.integrate(q[active], dq)
+            q[active] = stepped
         k = int(nodes[active][int(np.argmax(err[err > tol]))]) if np.any(err > tol) else int(nodes[active][0])
         cause = dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
         raise PositionAnalysisError(f"position analysis failed at t = {self.t[k]:.3f} s: {cause}", cause)
