@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.errors import ConfigError, UnreachableStepError
-from walkgen.inputs import refuse_unknown_keys
+from walkgen.inputs import check_table
 from walkgen.models.robot_file import COMMAND_LIMIT_KEYS
 
 COMMAND_KEYS = ("t", "vx", "vy", "wz")
@@ -128,9 +128,7 @@ class CommandSchedule:
             where = f"{source}: command {n}"
             if isinstance(item, Command):
                 item = item.to_dict()
-            if not isinstance(item, Mapping):
-                raise ConfigError(f"{where} must be a table with keys {', '.join(COMMAND_KEYS)}, got {item!r}")
-            refuse_unknown_keys(item, COMMAND_KEYS, where)
+            check_table(item, COMMAND_KEYS, where)
             if "t" not in item and n > 1:
                 raise ConfigError(f"{where}: missing key 't' (the time [s] it starts; only the first command "
                                   f"may leave it out, starting at 0)")

@@ -69,7 +69,7 @@ from walkgen.atomic import atomic_files, atomic_path, json_text
 from walkgen.atomic import remove_stale_temporaries as remove_atomic_temporaries
 from walkgen.batch import connect_ray, read_records, run_batch
 from walkgen.errors import ConfigError, UnreachableStepError, WalkgenError
-from walkgen.inputs import read_toml, refuse_unknown_keys, unknown_keys
+from walkgen.inputs import check_table, read_toml, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
 from walkgen.planner.api import check_memory, initial_guess, make_dae, plan_walk, standing_guess
 from walkgen.planner.commands import CommandSchedule
@@ -164,9 +164,7 @@ class DatasetDescription:
         schedules = []
         for n, item in enumerate(items, start=1):
             where = f"{source}: schedule {n}"
-            if not isinstance(item, Mapping):
-                raise ConfigError(f"{where} must be a table with keys {', '.join(SCHEDULE_KEYS)}, got {item!r}")
-            refuse_unknown_keys(item, SCHEDULE_KEYS, where)
+            check_table(item, SCHEDULE_KEYS, where)
             name = item.get("name", f"schedule {n}")
             if not isinstance(name, str) or not name.strip():
                 raise ConfigError(f"{where}: 'name' must be a non-empty string, got {name!r}")

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from walkgen.errors import ConfigError
-from walkgen.inputs import read_toml, refuse_unknown_keys, unknown_keys
+from walkgen.inputs import check_table, read_toml, refuse_unknown_keys, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
 from walkgen.planner.commands import CommandSchedule, command_footsteps, pop_schedule
 
@@ -61,9 +61,7 @@ def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
     out = []
     for n, item in enumerate(items, start=1):
         where = f"{source}: footstep {n}"
-        if not isinstance(item, dict):
-            raise ConfigError(f"{where} must be a table with keys {', '.join(FOOTSTEP_KEYS)}, got {item!r}")
-        refuse_unknown_keys(item, FOOTSTEP_KEYS, where)
+        check_table(item, FOOTSTEP_KEYS, where, dict)
         for key in ("foot", "x"):
             if key not in item:
                 raise ConfigError(f"{where}: missing key {key!r} (every footstep needs 'foot' and 'x')")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
@@ -29,6 +30,15 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
         raise ConfigError(f"cannot read {what} {str(path)!r}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def check_table(item, valid, where: str, kind: type = Mapping) -> None:
+    """Raise :class:`~walkgen.errors.ConfigError` unless ``item`` is a table (a ``kind``) whose keys
+    are all in ``valid``: ``"WHERE must be a table with keys a, b, got ..."`` or the unknown-key
+    message of :func:`refuse_unknown_keys`; the check of each table of a ``[[...]]`` list."""
+    if not isinstance(item, kind):
+        raise ConfigError(f"{where} must be a table with keys {', '.join(valid)}, got {item!r}")
+    refuse_unknown_keys(item, valid, where)
 
 
 def refuse_unknown_keys(data, valid, where: str) -> None:
