@@ -1060,6 +1060,20 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             rate_end = d.constraints.independent_jacobian() @ source.v[k_end]
         return _warm_configurations(source, t_grid, old_gait, d.gait, d.n_i, rate_old, rate_end)
 
+    def moved_walk(steps: list[Footstep], shift: np.ndarray, follow: bool, tg: np.ndarray):
+        """(the footsteps moved by the capture rule's ``shift`` [m], the walk over them, the
+        UnreachableStepError of the footstep checks or of a step off its tread, or None)."""
+        out = _moved(steps, shift, follow)
+        if closing:
+            out[-1] = closing_step(out[-2], robot, walk)
+        d = build(out)
+        try:
+            check_walk(d, tg[1:])
+            check_treads(d, old_gait.boxes)
+        except UnreachableStepError as exc:
+            return out, d, exc
+        return out, d, None
+
     def attempt(steps: list[Footstep], follow: bool = False, bias=0.0):
         """The capture rule's step for the walk over ``steps``: (moved steps, move, walk, frame, the
         amplitude the pendulum expects) for the pendulum's amplitude plus ``bias`` [m] (the exact
@@ -1076,16 +1090,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             shift = _capture_move(d, cap, b, want, lam_, zr, tg, steps, build, car, follow)
             if shift is None:
                 return None
-        out = _moved(steps, shift, follow)
-        if closing:
-            out[-1] = closing_step(out[-2], robot, walk)
-        d = build(out)
-        try:
-            check_walk(d, tg[1:])
-            check_treads(d, old_gait.boxes)
-        except UnreachableStepError as exc:
-            exc.moved, exc.steps = shift, out  # for the refusal's message
-            raise
+        out, d, refusal = moved_walk(steps, shift, follow, tg)
+        if refusal is not None:
+            refusal.moved, refusal.steps = shift, out  # for the refusal's message
+            raise refusal
         return out, shift, d, fr, min(lam_, 1.0) * want
 
     moved = np.zeros(dae.n_i)  # the capture rule's move of the next footstep [m]
@@ -1141,18 +1149,12 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             if shift is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
             moved = moved + shift
-            ahead = _moved(ahead, shift, follow)
-            if closing:
-                ahead[-1] = closing_step(ahead[-2], robot, walk)
-            dae = build(ahead)
-            try:
-                check_walk(dae, t_grid[1:])
-                check_treads(dae, old_gait.boxes)
+            ahead, dae, refusal = moved_walk(ahead, shift, follow, t_grid)
+            if refusal is None:
                 rounds.append([float(x) for x in moved])
-            except UnreachableStepError as exc:
-                if rechosen:
-                    raise _not_capturable(capture, t_j, moved, ahead, str(exc)) from None
-                # the exact amplitude asks more than the pendulum said: choose again with its correction
+            elif rechosen:
+                raise _not_capturable(capture, t_j, moved, ahead, str(refusal))
+            else:  # the exact amplitude asks more than the pendulum said: choose again with its correction
                 rechosen = True
                 choose(solution[1] - expected)
         elif solution is not None:
