@@ -67,7 +67,7 @@ from pathlib import Path
 
 from walkgen.atomic import atomic_files, atomic_path, json_text
 from walkgen.atomic import remove_stale_temporaries as remove_atomic_temporaries
-from walkgen.batch import connect_ray, read_records, run_batch
+from walkgen.batch import connect_runner, read_records, run_batch
 from walkgen.errors import ConfigError, UnreachableStepError, WalkgenError
 from walkgen.inputs import check_table, read_toml, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
@@ -465,16 +465,10 @@ def run_dataset(dataset, out_dir: str | os.PathLike, *, jobs: int | None = None,
     SIGINT or SIGTERM raise :class:`walkgen.batch.BatchInterrupted`, the finished entries kept
     (the index is not rewritten then: run again to resume)."""
     dataset = load_dataset(dataset)
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise ConfigError(f"jobs must be a whole number >= 1, got {jobs!r}")
     if max_entries is not None and (isinstance(max_entries, bool) or not isinstance(max_entries, int)
                                     or max_entries < 0):
         raise ConfigError(f"max_entries must be a whole number >= 0, got {max_entries!r}")
-    if ray_address and jobs is not None:
-        raise ConfigError(f"jobs = {jobs} with Ray would change nothing: the cluster runs as many plans at a time "
-                          f"as it has CPUs; leave out jobs (--jobs) or Ray (--ray)")
-    if ray_address:
-        connect_ray(ray_address)  # before the folder is made: a bad address leaves nothing
+    connect_runner(jobs, ray_address, "plans")  # before the folder is made: a bad address leaves nothing
     folder = Path(out_dir)
     (folder / PLANS_FOLDER).mkdir(parents=True, exist_ok=True)
     pending = pending_entries(dataset, folder, retry_failed)

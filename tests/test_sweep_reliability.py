@@ -222,3 +222,14 @@ def test_replan_budgets_are_an_axis_of_the_replanned_trials_and_act(tmp_path, sh
                      ("replan = true\nstabilizer = true\nreplan_budget = true\n", "compute budget")):
         with pytest.raises(ConfigError, match=why):
             load_sweep(_sweep_file(tmp_path, short_plan, bad + push))
+
+
+def test_jobs_that_are_not_a_count_are_refused_through_the_api(tmp_path, short_plan):
+    """`run_sweep(jobs=0)` would have run on every core (0 read as 'the default'): refused, nothing written."""
+    from walkgen.validation.sweep import run_sweep
+
+    sweep = load_sweep(_sweep_file(tmp_path, short_plan, "[[push]]\nimpulse = 1\ndirection = 'forward'\n"))
+    for jobs in (0, -1, 1.5, True):
+        with pytest.raises(ConfigError, match="jobs must be a whole number >= 1"):
+            run_sweep(sweep, tmp_path / "out", jobs=jobs, show_progress=False)
+    assert not (tmp_path / "out").exists()

@@ -76,7 +76,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from walkgen.atomic import write_json
-from walkgen.batch import BatchInterrupted, connect_ray, read_records, run_batch
+from walkgen.batch import BatchInterrupted, connect_runner, read_records, run_batch
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
 from walkgen.planner.plan import read_plan_csv
@@ -336,11 +336,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     SIGINT or SIGTERM (in the main thread) cancels the trials not finished, ends the workers and
     raises :class:`SweepInterrupted`; the finished trials' records stay, and the same sweep run
     again resumes from them. A second signal ends the process at once."""
-    if ray_address and jobs is not None:  # an option that cannot act is refused, as the dataset's is
-        raise ConfigError(f"jobs = {jobs} with Ray would change nothing: the cluster runs as many trials at a "
-                          f"time as it has CPUs; leave out jobs (--jobs) or Ray (--ray)")
-    if ray_address:
-        connect_ray(ray_address)  # before the output folder is made: a bad address leaves nothing
+    connect_runner(jobs, ray_address, "trials")  # before the output folder is made: a bad address leaves nothing
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pending = _pending(sweep, out)

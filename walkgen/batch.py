@@ -129,6 +129,20 @@ class LocalTasks:
 
 
 # ---------------------------------------------------------------------- Ray
+def connect_runner(jobs: int | None, ray_address: str | None, what: str) -> None:
+    """The runner's options checked before anything runs or is written, then Ray connected to if
+    asked (:func:`connect_ray`): ``jobs`` a whole number >= 1 or None (every core), and not given
+    beside ``ray_address``, where it could not act (the cluster runs as many of ``what`` at a time
+    as it has CPUs)."""
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ConfigError(f"jobs must be a whole number >= 1, got {jobs!r}")
+    if ray_address and jobs is not None:
+        raise ConfigError(f"jobs = {jobs} with Ray would change nothing: the cluster runs as many {what} at a "
+                          f"time as it has CPUs; leave out jobs (--jobs) or Ray (--ray)")
+    if ray_address:
+        connect_ray(ray_address)
+
+
 def connect_ray(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
     """Connect to the Ray cluster at ``address`` unless this process already is (before any output).
 
