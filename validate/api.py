@@ -98,11 +98,11 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
              f"{', replanning' if opts.replan else ''} ...")
     sim = simulate(ref, model, opts, progress, perturbations=perturbations, meta=table.meta, seed=seed,
                    controller=controller)
+    on_tracked = None if controller is None else compute_metrics(controller.ref, sim, saturation)
     # commands in the loop change the walk on purpose: it is judged against the plans it tracked
-    tracked = controller.ref if opts.commands is not None else ref
-    metrics = compute_metrics(tracked, sim, saturation)
+    metrics = on_tracked if opts.commands is not None else compute_metrics(ref, sim, saturation)
     if controller is not None:  # the walk replanned: its figures of merit against the plan it tracked too
-        metrics["against_tracked_plan"] = tracked_metrics(controller, sim, saturation)
+        metrics["against_tracked_plan"] = tracked_metrics(controller, on_tracked)
     metrics["total_time_s"] = time.perf_counter() - start
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)

@@ -166,16 +166,13 @@ def plan_reference(plan, rr, mj_model, contact_height: float, terrain) -> Replay
     return ReplayReference(robot=ref.robot, terrain=ref.terrain, **cut)
 
 
-def tracked_metrics(control: ReplanningControl, sim, saturation: dict | None = None) -> dict:
-    """The replay's error figures of merit (every ``*_error_*`` of
-    :func:`~walkgen.validation.metrics.compute_metrics`: CoP, base, joints, footsteps) against the
-    plan the loop actually tracked, the original spliced with every replan that took effect
-    (``validation.json``'s ``metrics.against_tracked_plan``; ``metrics`` itself stays against the
-    plan given), and how many replans took effect (``replans_in_effect``)."""
-    # here, not at the top: an import cycle (metrics -> validation -> validation.api -> replanning)
-    from walkgen.validation.metrics import compute_metrics
-
-    full = compute_metrics(control.ref, sim, saturation)
+def tracked_metrics(control: ReplanningControl, full: dict) -> dict:
+    """The replay's error figures of merit (every ``*_error_*`` of ``full``, the
+    :func:`~walkgen.validation.metrics.compute_metrics` of the replay against ``control.ref``: CoP,
+    base, joints, footsteps) against the plan the loop actually tracked, the original spliced with
+    every replan that took effect (``validation.json``'s ``metrics.against_tracked_plan``;
+    ``metrics`` itself stays against the plan given), and how many replans took effect
+    (``replans_in_effect``)."""
     out = {k: v for k, v in full.items() if "_error_" in k and not k.startswith("estimator_")}
     out["replans_in_effect"] = len(control.plans)
     return out
