@@ -57,39 +57,58 @@ class Box:
 
 def rectangle(center: np.ndarray, yaw: float, length: float, width: float) -> np.ndarray:
     """Corners (4, 2) of a rectangle centred at ``center``, its length along the heading ``yaw``."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    u, v = np.array([c, s]) * length / 2, np.array([-s, c]) * width / 2
-    return np.array([center - u - v, center + u - v, center + u + v, center - u + v])
+    return rectangles(np.asarray(center, dtype=float)[None], np.array([yaw]), length, width)[0]
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points p (n, 2) to the segment a-b."""
-    ab = b - a
-    t = np.clip(((p - a) @ ab) / max(float(ab @ ab), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+def rectangles(centers: np.ndarray, yaws: np.ndarray, length: float, width: float) -> np.ndarray:
+    """Corners (n, 4, 2) of n rectangles centred at ``centers`` (n, 2), their lengths along the
+    headings ``yaws`` (n,) [rad], counter-clockwise."""
+    c, s = np.cos(yaws), np.sin(yaws)
+    u = np.stack([c, s], axis=-1) * (length / 2)
+    v = np.stack([-s, c], axis=-1) * (width / 2)
+    centers = np.asarray(centers, dtype=float)
+    return np.stack([centers - u - v, centers + u - v, centers + u + v, centers - u + v], axis=1)
 
 
-def _separated(a: np.ndarray, b: np.ndarray) -> bool:
-    """Separating-axis test of two convex polygons (corners in order)."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        for e in edges:
-            n = np.array([-e[1], e[0]])
-            pa, pb = a @ n, b @ n
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return True
-    return False
+def _edge_normals(polys: np.ndarray) -> np.ndarray:
+    """Normals (..., k, 2) of the k edges of polygons (..., k, 2), unnormalised (a zero-length
+    edge has a zero normal, which separates nothing)."""
+    e = np.roll(polys, -1, axis=-2) - polys
+    return np.stack([-e[..., 1], e[..., 0]], axis=-1)
+
+
+def _separated_on(normals: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether polygons a (n, k, 2) and b (n, m, 2) are apart along any of ``normals`` (n, j, 2): (n,)."""
+    pa = np.einsum("njd,nkd->njk", normals, a)
+    pb = np.einsum("njd,nmd->njm", normals, b)
+    return ((pa.max(axis=-1) < pb.min(axis=-1)) | (pb.max(axis=-1) < pa.min(axis=-1))).any(axis=-1)
+
+
+def _point_segment_distances(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Smallest distance (n,) of the points p (n, P, 2) to the edges of the polygons poly (n, k, 2)."""
+    a, ab = poly, np.roll(poly, -1, axis=-2) - poly  # segments a -> a + ab, (n, k, 2)
+    ap = p[:, :, None, :] - a[:, None, :, :]  # (n, P, k, 2)
+    t = np.clip(np.einsum("npkd,nkd->npk", ap, ab) / np.maximum(np.einsum("nkd,nkd->nk", ab, ab), 1e-300)[:, None],
+                0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab[:, None], axis=-1).min(axis=(1, 2))
+
+
+def polygon_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (n,) between convex polygons a (n, k, 2) and b (n, m, 2) or (m, 2) (corners in
+    order), pair by pair; 0 where they overlap (separating-axis test on the edge normals of both)."""
+    a = np.asarray(a, dtype=float)
+    b = np.broadcast_to(np.asarray(b, dtype=float), (a.shape[0],) + np.shape(b)[-2:])
+    apart = _separated_on(_edge_normals(a), a, b) | _separated_on(_edge_normals(b), a, b)
+    out = np.zeros(a.shape[0])
+    if apart.any():
+        a, b = a[apart], b[apart]
+        out[apart] = np.minimum(_point_segment_distances(a, b), _point_segment_distances(b, a))
+    return out
 
 
 def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Distance between two convex polygons (corners in order, (n, 2)); 0 if they overlap."""
-    if not _separated(a, b):
-        return 0.0
-    d = np.inf
-    for p, q in ((a, b), (b, a)):
-        for i in range(len(q)):
-            d = min(d, float(np.min(_segment_distance(p, q[i], q[(i + 1) % len(q)]))))
-    return d
+    return float(polygon_distances(np.asarray(a, dtype=float)[None], b)[0])
 
 
 def polygon_penetration(a: np.ndarray, b: np.ndarray) -> float:

@@ -21,11 +21,11 @@ import numpy as np
 # the planner uses them under these names too.
 from walkgen.models.terrain import (  # noqa: F401
     Box,
-    _segment_distance,
-    _separated,
     polygon_distance,
+    polygon_distances,
     polygon_penetration,
     rectangle,
+    rectangles,
 )
 
 #: [m] footsteps at one height closer than this (sole point to sole point) share a tread.
@@ -105,14 +105,19 @@ def swing_clearance(poses: np.ndarray, pose_from: np.ndarray, pose_to: np.ndarra
     The tread the foot lifts off from and the one it lands on are ignored while the sole is at
     or above their top (the foot stands on them at the ends of the swing).
     """
+    poses = np.asarray(poses, dtype=float)
+    soles = rectangles(poses[:, :2], poses[:, 3], sole_size[0], sole_size[1])
     best = np.inf
     for box in boxes:
-        home = [abs(p[2] - box.top) < 1e-9 and polygon_distance(sole_polygon(p, sole_size), box.corners_xy()) == 0.0
-                for p in (pose_from, pose_to)]
-        for pose in poses:
-            if any(home) and pose[2] >= box.top - 1e-9:
-                continue
-            best = min(best, sole_box_distance(pose, sole_size, box))
+        corners = box.corners_xy()
+        home = any(abs(p[2] - box.top) < 1e-9 and polygon_distance(sole_polygon(p, sole_size), corners) == 0.0
+                   for p in (pose_from, pose_to))
+        counted = poses[:, 2] < box.top - 1e-9 if home else np.ones(len(poses), dtype=bool)
+        if not counted.any():
+            continue
+        d = polygon_distances(soles[counted], corners)
+        above = poses[counted, 2] - box.top
+        best = min(best, float(np.where(above >= 0, np.hypot(d, above), d).min()))
     return float(best)
 
 

@@ -4,12 +4,14 @@ libraries' own."""
 
 from __future__ import annotations
 
+import coal
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from walkgen import geometry as geo
+from walkgen.models.terrain import polygon_distance, polygon_distances, rectangles
 
 RNG = np.random.default_rng(17)
 # Rotation vectors: generic angles below 3 rad (log3 answers in [0, pi]), small ones (the series
@@ -119,3 +121,41 @@ def test_yaw_quaternion_and_rpy():
     assert np.max(np.abs(geo.quaternion_rpy(quats) - rpy)) < 1e-12
     for q, r in zip(quats, geo.quaternion_rpy(quats)):
         assert np.max(np.abs(r - pin.rpy.matrixToRpy(pin.Quaternion(q).toRotationMatrix()))) < 1e-12
+
+
+def _coal_footprint_distance(center_a, yaw_a, size_a, center_b, yaw_b, size_b) -> float:
+    """Distance between two rectangles (footprints) as coal's between two boxes standing on them,
+    the same height and at the same level (their distance is the footprints')."""
+    shapes = []
+    for center, yaw, (length, width) in ((center_a, yaw_a, size_a), (center_b, yaw_b, size_b)):
+        pose = coal.Transform3s()
+        pose.setRotation(geo.rotation_z(float(yaw)))
+        pose.setTranslation(np.array([center[0], center[1], 0.0]))
+        shapes.append((coal.Box(length, width, 1.0), pose))
+    result = coal.DistanceResult()
+    coal.distance(*shapes[0], *shapes[1], coal.DistanceRequest(), result)
+    return max(result.min_distance, 0.0)
+
+
+def test_polygon_distances_are_coals_box_distances():
+    """The batched separating-axis distance of soles and tread footprints (swing clearance) equals
+    coal's GJK distance of the boxes over them, pair by pair, for rectangles apart, touching at a
+    corner and overlapping; and the batched answer is each pair's alone."""
+    n = 200
+    rng = np.random.default_rng(3)
+    ca, cb = rng.uniform(-0.4, 0.4, (n, 2)), rng.uniform(-0.4, 0.4, (n, 2))
+    ya, yb = rng.uniform(-3.2, 3.2, n), rng.uniform(-3.2, 3.2, n)
+    size_a, size_b = (0.22, 0.12), (0.5, 0.3)
+    a, b = rectangles(ca, ya, *size_a), rectangles(cb, yb, *size_b)
+    batched = polygon_distances(a, b)
+    expected = np.array([_coal_footprint_distance(ca[i], ya[i], size_a, cb[i], yb[i], size_b) for i in range(n)])
+    apart = expected > 1e-6
+    assert 40 < apart.sum() < n - 40  # both cases drawn
+    assert np.all(batched[~apart] < 1e-6) and np.all(batched[~apart] >= 0.0)
+    assert np.max(np.abs(batched[apart] - expected[apart])) < 1e-9
+    # Corner to corner (the nearest points are two corners, not a corner and an edge): the diagonal.
+    square = rectangles(np.zeros((1, 2)), np.zeros(1), 1.0, 1.0)
+    assert abs(polygon_distance(square[0], square[0] + [1.3, 1.4]) - np.hypot(0.3, 0.4)) < 1e-15
+    assert np.array_equal(batched, [polygon_distance(a[i], b[i]) for i in range(n)])
+    # One polygon against many (the swing's soles against one tread): the same answers.
+    assert np.array_equal(polygon_distances(a, b[0]), [polygon_distance(a[i], b[0]) for i in range(n)])
