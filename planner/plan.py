@@ -216,19 +216,62 @@ def read_plan_csv(path: str | Path, required: tuple = ("t",)) -> PlanTable:
         raise PlanFileError(f"plan file {str(path)!r} does not exist")
     try:
         with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
+            text = fh.read()
     except (OSError, UnicodeDecodeError) as exc:
         raise PlanFileError(f"cannot read plan file {str(path)!r}: {exc}") from None
-    if not rows:
+    lines = text.splitlines()
+    if not lines:
         raise PlanFileError(f"plan file {str(path)!r} is empty")
-    header = [h.strip() for h in rows[0]]
-    body = [(i + 2, r) for i, r in enumerate(rows[1:]) if r and any(c.strip() for c in r)]
+    header = [h.strip() for h in next(csv.reader(lines[:1]), [])]
     missing = [c for c in required if c not in header]
     if missing:
         raise PlanFileError(f"plan file {str(path)!r} is missing column{'s' if len(missing) > 1 else ''} "
                             f"{', '.join(missing)}; it has: {', '.join(header)}")
-    if len(body) < 3:
-        raise PlanFileError(f"plan file {str(path)!r} has {len(body)} samples; at least 3 are needed")
+    data, line_of = _fast_values(lines, len(header))
+    if data is None:  # blank or quoted lines, a short row, a cell that is not a number: row by row, cell by cell
+        body = [(i + 2, r) for i, r in enumerate(csv.reader(lines[1:])) if r and any(c.strip() for c in r)]
+        if len(body) < 3:
+            raise PlanFileError(f"plan file {str(path)!r} has {len(body)} samples; at least 3 are needed")
+        data, line_of = _cells(path, header, body), [line for line, _ in body]
+    if not np.all(np.isfinite(data)):
+        k, j = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
+        raise PlanFileError(f"plan file {str(path)!r}, line {line_of[k]}, column {header[j]!r}: "
+                            f"non-finite value {data[k, j]}")
+    cols = {name: data[:, i] for i, name in enumerate(header)}
+    t = cols["t"]
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise PlanFileError(f"plan file {str(path)!r}, line {line_of[k + 1]}: time does not increase "
+                            f"(t = {t[k + 1]} s after {t[k]} s)")
+    if np.max(np.abs(dt - dt.mean())) > 1e-6 * max(dt.mean(), 1e-9) + 1e-9:
+        k = int(np.argmax(np.abs(dt - dt.mean())))
+        raise PlanFileError(f"plan file {str(path)!r}, line {line_of[k + 1]}: time is not uniformly sampled "
+                            f"(step {dt[k]:.6g} s, mean {dt.mean():.6g} s)")
+    names = tuple(h for h in header if h != "t" and not _is_extra(h))
+    digest = sha256_file(path)
+    return PlanTable(str(path), cols, names, sha256=digest, meta=read_plan_meta(path, digest))
+
+
+def _fast_values(lines: list, width: int) -> tuple[np.ndarray | None, list]:
+    """(values (n, width), the file line of each row) of a plan file's ``lines`` after the header
+    when every one is a row of ``width`` plain numbers and there are at least 3 (numpy's parser,
+    in one call); (None, []) otherwise, for the row-by-row reading that names what is wrong."""
+    body = lines[1:]
+    if len(body) < 3 or not all(line.strip() and '"' not in line for line in body):
+        return None, []
+    try:
+        data = np.loadtxt(body, delimiter=",", ndmin=2, dtype=float)
+    except ValueError:
+        return None, []
+    if data.shape != (len(body), width):
+        return None, []
+    return data, list(range(2, len(lines) + 1))
+
+
+def _cells(path: Path, header: list, body: list) -> np.ndarray:
+    """The values of ``body`` ((line, row) pairs), cell by cell: :class:`PlanFileError` names the
+    first row of the wrong length or cell that is not a number."""
     data = np.empty((len(body), len(header)))
     for k, (line, r) in enumerate(body):
         if len(r) != len(header):
@@ -240,25 +283,7 @@ def read_plan_csv(path: str | Path, required: tuple = ("t",)) -> PlanTable:
             except ValueError:
                 raise PlanFileError(f"plan file {str(path)!r}, line {line}, column {header[j]!r}: "
                                     f"{c!r} is not a number") from None
-    if not np.all(np.isfinite(data)):
-        k, j = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
-        raise PlanFileError(f"plan file {str(path)!r}, line {body[k][0]}, column {header[j]!r}: "
-                            f"non-finite value {data[k, j]}")
-    cols = {name: data[:, i] for i, name in enumerate(header)}
-    t = cols["t"]
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        k = int(np.argmax(dt <= 0))
-        raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time does not increase "
-                            f"(t = {t[k + 1]} s after {t[k]} s)")
-    if np.max(np.abs(dt - dt.mean())) > 1e-6 * max(dt.mean(), 1e-9) + 1e-9:
-        k = int(np.argmax(np.abs(dt - dt.mean())))
-        raise PlanFileError(f"plan file {str(path)!r}, line {body[k + 1][0]}: time is not uniformly sampled "
-                            f"(step {dt[k]:.6g} s, mean {dt.mean():.6g} s)")
-    names = tuple(h for h in header if h != "t" and not _is_extra(h))
-    digest = sha256_file(path)
-    return PlanTable(str(path), cols, names, sha256=digest, meta=read_plan_meta(path, digest))
-
+    return data
 
 def read_plan_meta(csv_path: str | Path, digest: str) -> dict | None:
     """The ``plan.json`` beside ``csv_path`` if there is one, checked to belong to it.

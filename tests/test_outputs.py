@@ -12,6 +12,7 @@ import json
 import shutil
 import time
 
+import numpy as np
 import pytest
 from helpers import write_validation_folder
 
@@ -162,6 +163,34 @@ def test_a_csv_cut_mid_row_names_the_line(default_plan, tmp_path, capsys):
     assert main(["validate", str(tmp_path / "plan.csv"), "-q"]) == 2
     header = lines[0].split(",")
     _user_error(capsys, "line 11", f"column {header[3]!r}", "'1.2.3' is not a number")
+
+
+def test_a_plan_csv_reads_the_same_with_blank_lines_quotes_and_crlf(default_plan, tmp_path):
+    """The one-call reading of plain rows and the row-by-row reading of any other CSV give the same
+    table; each later check names the file line of its row, blank lines counted."""
+    plain = default_plan[1].read_text().splitlines()
+    expected = read_plan_csv(default_plan[1])
+    header, rows = plain[0], plain[1:]
+    for name, text in (("blank", "\n".join([header, rows[0], "", *rows[1:]]) + "\n\n"),
+                       ("quoted", "\n".join([header, '"' + rows[0].replace(",", '","') + '"', *rows[1:]])),
+                       ("crlf", "\r\n".join(plain) + "\r\n")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "plan.csv").write_bytes(text.encode())
+        table = read_plan_csv(tmp_path / name / "plan.csv")
+        assert list(table.columns) == list(expected.columns), name
+        assert all(np.array_equal(table.columns[c], expected.columns[c]) for c in expected.columns), name
+    cells = rows[20].split(",")
+    cells[0] = rows[18].split(",")[0]  # t goes back
+    (tmp_path / "back").mkdir()
+    (tmp_path / "back" / "plan.csv").write_text("\n".join([header, *rows[:3], "", *rows[3:20], ",".join(cells),
+                                                            *rows[21:]]))
+    with pytest.raises(PlanFileError, match="line 23: time does not increase"):
+        read_plan_csv(tmp_path / "back" / "plan.csv")
+    cells = rows[5].split(",")
+    cells[2] = "nan"
+    (tmp_path / "back" / "plan.csv").write_text("\n".join([header, *rows[:5], ",".join(cells), *rows[6:]]))
+    with pytest.raises(PlanFileError, match=f"line 7, column {header.split(',')[2]!r}: non-finite"):
+        read_plan_csv(tmp_path / "back" / "plan.csv")
 
 
 def test_fake_validation_helper_matches_what_validate_writes(validated, tmp_path):
