@@ -15,6 +15,10 @@ through the spec:
 * the collision geoms of each sole's body are replaced by a box of the sole rectangle
   (``legs.sole_length`` x ``legs.sole_width`` x ``replay.sole_thickness``), its bottom face on
   the sole frame, and a site ``<side>_sole`` at the sole's centre;
+* per sole box a MuJoCo contact sensor ``<side>_sole_contact`` (:func:`foot_contact_sensors`):
+  the number of the box's contacts and their net wrench (``reduce="netforce"``: force and torque
+  in world axes at the force-weighted centroid of the contacts, as the box pushes on the ground),
+  which the replay's force plates read;
 * a floor, the contact settings of :class:`ContactParams`, the solver options;
 * only robot-floor contacts (robot geoms do not collide with each other), so a link other
   than a foot touching the floor is seen;
@@ -122,6 +126,17 @@ def foot_geoms() -> dict:
     return {s: f"{s}_sole_box" for s in ("left", "right")}
 
 
+def foot_contact_sensors() -> dict:
+    """side -> name of the contact sensor of the sole box (module docstring)."""
+    return {s: f"{s}_sole_contact" for s in ("left", "right")}
+
+
+#: What each foot contact sensor reports, in its order: found (1), force (3), torque (3), pos (3);
+#: MuJoCo's ``mjtConDataField`` bits of them, and the ``netforce`` reduction (one synthetic contact).
+FOOT_SENSOR_FIELDS = ("found", "force", "torque", "pos")
+_NETFORCE = 3  # the sensor's reduce values: none, mindist, maxforce, netforce (no enum in the bindings)
+
+
 def sole_sites() -> dict:
     """side -> name of the site at the sole's centre."""
     return {s: f"{s}_sole" for s in ("left", "right")}
@@ -197,6 +212,12 @@ def build_spec(robot, contact: ContactParams | None = None, *, timestep: float =
         box.quat = xyzw_to_wxyz(matrix_quaternion(R)).tolist()
         box.contype, box.conaffinity, box.condim, box.friction = 2, 1, c.condim, friction
         box.mass = 0.0
+        sensor = spec.add_sensor()
+        sensor.name = foot_contact_sensors()[side]
+        sensor.type = mujoco.mjtSensor.mjSENS_CONTACT
+        sensor.objtype, sensor.objname = mujoco.mjtObj.mjOBJ_GEOM, box_name
+        fields = sum(1 << int(getattr(mujoco.mjtConDataField, f"mjCONDATA_{f.upper()}")) for f in FOOT_SENSOR_FIELDS)
+        sensor.intprm[:3] = [fields, _NETFORCE, 1]  # data, reduce, num
         site = body.add_site()
         site.name = sole_sites()[side]
         site.pos = placement.translation

@@ -170,34 +170,42 @@ def test_the_loop_takes_any_controller_once_per_step(replay_parts):
     assert np.max(np.abs(bent.q - nominal.q)) > 1e-3
 
 
+#: robot -> the base velocity (MuJoCo's qvel of its root) that makes its feet slip a little and
+#: roll about the soles: friction forces inside the cone, unequal, so that the contact wrench has a
+#: torque about the contacts' centroid (planar root x, z, pitch; free joint linear then angular).
+SLIPPING = {"paper_biped": {0: 0.002, 2: 0.05}, "talos": {0: 0.002, 1: 0.001, 3: 0.05, 4: 0.03}}
+
+
+@pytest.mark.parametrize("robot", sorted(SLIPPING))
 @pytest.mark.parametrize("cone, condim", [("elliptic", 3), ("pyramidal", 3), ("pyramidal", 4), ("elliptic", 1),
                                           ("pyramidal", 1)])
-def test_the_meter_reads_the_contact_forces_mujoco_reports(replay_parts, cone, condim):
-    """The meter's contact forces, read for all contacts at once from MuJoCo's constraint forces,
-    are ``mj_contactForce``'s (normal and two tangential, contact frame) for either friction cone;
-    their per-foot sums are those of the contacts, computed one by one here."""
+def test_the_meter_reads_the_contact_forces_mujoco_reports(robot, cone, condim):
+    """The meter's per-foot sums, read from the feet's MuJoCo contact sensors, are those of the
+    contacts' ``mj_contactForce`` (normal and two tangential, contact frame), computed one by one
+    here, for either friction cone and any contact dimension, standing pressed in and slipping."""
+    from walkgen.models.registry import load_robot
     from walkgen.models.urdf_mujoco import ContactParams
     from walkgen.validation.replay import ContactMeter, resting_offset
+    from walkgen.validation.robots import replay_robot
 
-    opts, ref, _ = replay_parts
-    rr = ref.robot
-    m = rr.load_model(ContactParams(cone=cone, condim=condim), timestep=0.001, armature=opts.armature)
+    rr = replay_robot(robot)
+    m = rr.load_model(ContactParams(cone=cone, condim=condim), timestep=0.001, armature=0.0)
     d = mujoco.MjData(m)
-    qpos, _ = rr.to_mujoco(ref.q[0], ref.v[0])
+    model = load_robot(robot)
+    qpos, _ = rr.to_mujoco(model.q_neutral, np.zeros(model.model.nv))
     d.qpos[:] = qpos
     d.qpos[rr.base_z_qpos] += resting_offset(m, d, qpos, rr) - 2e-4  # pressed in: every contact loaded
-    d.qvel[0] = 0.002  # base_x of the planar root: slipping a little, friction forces inside the cone
+    for i, v in SLIPPING[robot].items():
+        d.qvel[i] = v
     mujoco.mj_forward(m, d)
     meter = ContactMeter(m, rr)
     contacts = np.arange(d.ncon)
-    assert d.ncon >= 4 and np.all(d.contact.efc_address >= 0)
-    got = meter.contact_forces(d, contacts)
+    assert d.ncon >= 8 and np.all(d.contact.efc_address >= 0)
     f6 = np.zeros(6)
-    expected = np.zeros((d.ncon, 3))
-    for c in range(d.ncon):
+    expected = np.zeros((contacts.size, 3))
+    for c in contacts:
         mujoco.mj_contactForce(m, d, c, f6)
         expected[c] = f6[:3]
-    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
     assert np.all(expected[:, 0] > 1.0)  # pressed: each carries weight
     if condim > 1:
         assert np.abs(expected[:, 1:]).max() > 0.1  # sliding: friction in the tangent plane
@@ -208,10 +216,10 @@ def test_the_meter_reads_the_contact_forces_mujoco_reports(replay_parts, cone, c
                                        d.contact.geom[:, 0])]
     for j in (0, 1):
         mine = side == j
-        np.testing.assert_allclose(fz[j], world[mine, 2].sum(), rtol=1e-12)
-        np.testing.assert_allclose(fx[j], world[mine, 0].sum(), rtol=1e-12, atol=1e-12)
-        p = d.contact.pos[mine]
-        np.testing.assert_allclose(moment[j, :2], [(world[mine, 2] * p[:, 0] - world[mine, 0] * p[:, 2]).sum(),
-                                                   (world[mine, 2] * p[:, 1] - world[mine, 1] * p[:, 2]).sum()],
-                                   rtol=1e-12, atol=1e-12)
+        f, p = world[mine], d.contact.pos[mine]
+        np.testing.assert_allclose(fz[j], f[:, 2].sum(), rtol=1e-12)
+        np.testing.assert_allclose(fx[j], f[:, 0].sum(), rtol=1e-12, atol=1e-12)
+        sums = [(f[:, 2] * p[:, 0] - f[:, 0] * p[:, 2]).sum(), (f[:, 2] * p[:, 1] - f[:, 1] * p[:, 2]).sum(),
+                f[:, 0].sum(), f[:, 1].sum()]
+        np.testing.assert_allclose(moment[j], sums, rtol=1e-12, atol=1e-12)
     assert touching.all() and intruder == -1

@@ -166,6 +166,11 @@ class StateEstimator:
         self.m_f = None
         self.acc_world = np.zeros(3)
         self.t_prev = None
+        self.H = _measurement_model()
+        foot = [self.s.kinematic_noise] * 3 + [self.s.velocity_noise] * 3 + [self.s.height_noise]
+        self._contact_noise = np.array(foot + foot)  # H's rows of a foot in contact [m, m/s, m]
+        self._eye12 = np.eye(12)
+        self._F, self._F_dt = np.eye(12), None
 
     def _rotation_of(self, q: np.ndarray) -> np.ndarray:
         if self.planar:
@@ -250,8 +255,11 @@ class StateEstimator:
 
         # Kalman filter: predict with the accelerometer
         a = self.R @ r.accel + np.array([0.0, 0.0, -GRAVITY]) if not first else np.zeros(3)
-        F = np.eye(12)
-        F[0:3, 3:6] = dt * np.eye(3)
+        if dt != self._F_dt:
+            self._F = np.eye(12)
+            self._F[0:3, 3:6] = dt * np.eye(3)
+            self._F_dt = dt
+        F = self._F
         self.x = F @ self.x
         self.x[0:3] += 0.5 * dt * dt * a
         self.x[3:6] += dt * a
@@ -259,29 +267,16 @@ class StateEstimator:
         Q = np.diag([1e-8] * 3 + [s.acceleration_process ** 2 * dt] * 3 +
                     [q_feet[0] ** 2 * dt] * 3 + [q_feet[1] ** 2 * dt] * 3)
         self.P = F @ self.P @ F.T + Q
-        # ... and correct with each foot's kinematics, velocity and height
-        H = np.zeros((14, 12))
-        y = np.zeros(14)
-        noise = np.zeros(14)
-        for j in range(2):
-            rows = slice(7 * j, 7 * j + 3)
-            H[rows, 0:3] = np.eye(3)
-            H[rows, 6 + 3 * j:9 + 3 * j] = -np.eye(3)
-            y[rows] = -rel[j]
-            vrows = slice(7 * j + 3, 7 * j + 6)
-            H[vrows, 3:6] = np.eye(3)
-            y[vrows] = -rel_v[j]
-            H[7 * j + 6, 8 + 3 * j] = 1.0
-            y[7 * j + 6] = self.sole_heights[k, j]
-            on = self.contact[j]
-            noise[rows] = s.kinematic_noise if on else s.swing_noise
-            noise[vrows] = s.velocity_noise if on else s.swing_noise
-            noise[7 * j + 6] = s.height_noise if on else s.swing_noise
+        # ... and correct with each foot's kinematics, velocity and height (H: _measurement_model)
+        H = self.H
+        y = np.concatenate([-rel[0], -rel_v[0], self.sole_heights[k, :1], -rel[1], -rel_v[1], self.sole_heights[k, 1:]])
+        on = np.repeat(self.contact, 7)  # rows 0-6 the left foot's, 7-13 the right's
+        noise = np.where(on, self._contact_noise, s.swing_noise)
         S = H @ self.P @ H.T + np.diag(noise ** 2)
         K = np.linalg.solve(S, H @ self.P).T
         v_before = self.x[3:6].copy()
         self.x = self.x + K @ (y - H @ self.x)
-        self.P = (np.eye(12) - K @ H) @ self.P
+        self.P = (self._eye12 - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         # the base's acceleration, for the next tilt correction: low-passed over 20 ms
         self.acc_world += dt / (0.02 + dt) * ((self.x[3:6] - v_before) / dt + a - self.acc_world)
@@ -310,6 +305,21 @@ class StateEstimator:
 
     def _plan_index(self, t: float) -> int:
         return int(min(max(round((t - self.t0) / self.dt_plan), 0), self.sole_heights.shape[0] - 1))
+
+
+def _measurement_model() -> np.ndarray:
+    """H (14, 12) of the filter's state x = (base position, base velocity,
+    left sole, right sole) [m, m/s]: per foot j, 7 rows: the sole from the base (base - sole =
+    -kinematic sole position, 3), the base velocity (= -kinematic sole velocity of a still foot, 3)
+    and the sole's height (its planned one, 1)."""
+    H = np.zeros((14, 12))
+    for j in range(2):
+        rows = slice(7 * j, 7 * j + 3)
+        H[rows, 0:3] = np.eye(3)
+        H[rows, 6 + 3 * j:9 + 3 * j] = -np.eye(3)
+        H[7 * j + 3:7 * j + 6, 3:6] = np.eye(3)
+        H[7 * j + 6, 8 + 3 * j] = 1.0
+    return H
 
 
 #: the quantities whose estimation errors are reported, and their units

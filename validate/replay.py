@@ -33,7 +33,8 @@ mean over the simulation steps nearest to t_k, in a window one sample period wid
 ``options.cop_window`` (5 ms), what a force plate sampled at the plan's rate would report. The
 fixed minimum keeps the meter's bandwidth independent of the plan's sampling: MuJoCo's soft
 contact forces chatter at the simulation step (the measurement: docs/notes/replay-settings.md).
-The contact forces come from ``mj_contactForce``. The centre of pressure is the point of
+The contact forces are MuJoCo's, summed per foot by its contact sensors (the sole boxes' net
+contact wrench, :class:`ContactMeter`). The centre of pressure is the point of
 the plane the plan's ZMP is taken on (height z_0: the ``zmp_ref_z`` column on stairs, else the
 floor) where the contact wrench has no horizontal moment:
 :math:`x = (\sum x_i F_{z,i} - \sum (z_i - z_0) F_{x,i}) / \sum F_{z,i}`, and the same in y, over
@@ -61,6 +62,7 @@ import numpy as np
 
 from walkgen.models.paper_biped import LEG_JOINTS, PLANAR_COORDINATES
 from walkgen.models.terrain import terrain_geom_ids
+from walkgen.models.urdf_mujoco import foot_contact_sensors
 from walkgen.validation.estimator import EstimateErrors, StateEstimator
 from walkgen.validation.options import ReplayOptions
 from walkgen.validation.reference import ReplayReference
@@ -191,8 +193,10 @@ def set_pd_gains(m, actuator_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) ->
 
 
 class ContactMeter:
-    """Foot contact forces of one forward pass, and whether a non-foot geom touches the ground
-    (the floor or a tread box)."""
+    """Foot contact forces of one forward pass, read from the sole boxes' MuJoCo contact sensors
+    (:func:`walkgen.models.urdf_mujoco.foot_contact_sensors`: the number of each box's contacts and
+    their net wrench, MuJoCo's own sums of its contact forces for either friction cone), and whether
+    a non-foot geom touches the ground (the floor or a tread box)."""
 
     def __init__(self, m, rr: ReplayRobot):
         self.m = m
@@ -204,74 +208,48 @@ class ContactMeter:
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
-        # lazy: MuJoCo is loaded only by the code that needs it
-        import mujoco
-
-        self.pyramidal = m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
-        self._first3 = np.arange(3)
+        width = 10  # found, force (3), torque (3), pos (3): FOOT_SENSOR_FIELDS
+        self.sensor_rows = []
+        for s in SIDE_ORDER:
+            sensor = m.sensor(foot_contact_sensors()[s])
+            if int(sensor.dim[0]) != width:
+                raise ValueError(f"foot contact sensor {sensor.name!r} has {int(sensor.dim[0])} values, not {width}")
+            adr = int(sensor.adr[0])
+            self.sensor_rows.append(slice(adr, adr + width))
 
     def measure(self, d):
         """(fz[2], fx[2], moment[2, 4], touching[2], intruder geom id or -1); moment[j] = the sums over
-        the contacts of foot j of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring)."""
-        touching = np.zeros(2, dtype=bool)
-        if d.ncon == 0:
-            return np.zeros(2), np.zeros(2), np.zeros((2, 4)), touching, -1
+        the contacts of foot j of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring).
+
+        From foot j's sensor: the wrench the box exerts on the ground (force f, torque tau at the
+        contacts' centroid p, world axes); the ground's on the foot is its opposite, F = -f, and its
+        moment about the world origin M = p x F - tau, whose y and x components are the first two
+        sums: sum (F_z x - F_x z) = -M_y and sum (F_z y - F_y z) = M_x."""
+        sd = d.sensordata
+        fz, fx, moment, touching = [0.0, 0.0], [0.0, 0.0], [], [False, False]
+        found = 0
+        for j, rows in enumerate(self.sensor_rows):
+            n, fxw, fyw, fzw, tx, ty, _, px, py, pz = sd[rows].tolist()
+            Fx, Fy, Fz = -fxw, -fyw, -fzw
+            Mx = py * Fz - pz * Fy - tx
+            My = pz * Fx - px * Fz - ty
+            fz[j], fx[j] = Fz, Fx
+            moment.append([-My, Mx, Fx, Fy])
+            touching[j] = n > 0
+            found += int(n)
+        intruder = self._intruder(d) if d.ncon > found else -1
+        return np.array(fz), np.array(fx), np.array(moment), np.array(touching), intruder
+
+    def _intruder(self, d) -> int:
+        """The geom id of a non-foot geom touching the ground (penetrating: distance < 0) in ``d``'s
+        contacts, or -1."""
         con = d.contact
         geom = con.geom
         floor_first = self.is_ground[geom[:, 0]]
         with_floor = floor_first | self.is_ground[geom[:, 1]]
         other = np.where(floor_first, geom[:, 1], geom[:, 0])
-        side = self.side_of_geom[other]
-        intruders = np.nonzero(with_floor & (side < 0) & (con.dist < 0))[0]
-        intruder = int(other[intruders[0]]) if intruders.size else -1
-        feet = np.nonzero(with_floor & (side >= 0))[0]
-        fz, fx, moment = [0.0, 0.0], [0.0, 0.0], [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
-        if feet.size:
-            # Force in the contact frame (row 0 of frame = normal, from geom1 to geom2), acting on
-            # geom2; in world axes frame.T @ f, negated when the foot is geom1: for all the feet's
-            # contacts at once.
-            f = self.contact_forces(d, feet)
-            world = (f[:, None, :] @ con.frame[feet].reshape(-1, 3, 3))[:, 0]
-            world[~floor_first[feet]] *= -1.0
-            # Sums in Python floats, contact by contact: the same double arithmetic in the same
-            # order as numpy's, without its per-call overhead on 2- and 4-element arrays.
-            for (wx, wy, wz), (px, py, pz), j in zip(world.tolist(), con.pos[feet].tolist(), side[feet].tolist()):
-                fz[j] += wz
-                fx[j] += wx
-                mj = moment[j]
-                mj[0] += wz * px - wx * pz
-                mj[1] += wz * py - wy * pz
-                mj[2] += wx
-                mj[3] += wy
-                touching[j] = True
-        return np.array(fz), np.array(fx), np.array(moment), touching, intruder
-
-
-    def contact_forces(self, d, contacts: np.ndarray) -> np.ndarray:
-        """(n, 3) normal and two tangential forces [N] of ``contacts`` (indices into ``d.contact``) in
-        their contact frames: the first three components of ``mujoco.mj_contactForce``, for all of
-        them at once, read from the constraint forces ``d.efc_force``. An elliptic cone stores them
-        as they are; a pyramidal one as its 2 (dim - 1) edge forces, decoded as MuJoCo's
-        ``mju_decodePyramid`` does (normal = their sum, tangent i = (edge 2i - edge 2i+1) mu_i).
-        A contact outside the constraints (``efc_address`` < 0) carries none."""
-        con = d.contact
-        adr, dims = con.efc_address[contacts], con.dim[contacts]
-        efc = d.efc_force
-        if not self.pyramidal and adr.min() >= 0 and dims.min() >= 3:  # every step of a walk: one read
-            return efc[adr[:, None] + self._first3]
-        out = np.zeros((contacts.size, 3))
-        for k, (a, dim) in enumerate(zip(adr.tolist(), dims.tolist())):
-            if a < 0:
-                continue
-            if not self.pyramidal or dim == 1:
-                out[k, :min(dim, 3)] = efc[a:a + min(dim, 3)]
-                continue
-            edges = efc[a:a + 2 * (dim - 1)]
-            mu = con.friction[contacts[k]]
-            out[k, 0] = sum(edges.tolist())
-            for i in range(min(dim - 1, 2)):
-                out[k, 1 + i] = (edges[2 * i] - edges[2 * i + 1]) * mu[i]
-        return out
+        intruders = np.nonzero(with_floor & (self.side_of_geom[other] < 0) & (con.dist < 0))[0]
+        return int(other[intruders[0]]) if intruders.size else -1
 
 
 class ForcePlates:
