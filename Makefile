@@ -24,7 +24,8 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-# the long examples (the 30 s walks on command of Talos and the G1, minutes each), deselected by `make test`
+# the long tests, deselected by `make test`: the 30 s walks on command of Talos and the G1 (minutes each) and
+# the whole-process ones (Ray instances, signals to a process group, a pip install); CI runs them
 test-long: $(STAMP)
 	$(PY) -m pytest -q -m long
 

@@ -269,6 +269,7 @@ def test_max_entries_leaves_the_rest_pending(tiny, tmp_path):
     assert [r["status"] for r in rows] == statuses and rows[0]["vx"] == "0.2" and rows[2]["commands"]
 
 
+@pytest.mark.long  # starts a Ray instance (make test-long)
 @pytest.mark.xdist_group("small_sweep")  # with the sweep's Ray test: one Ray instance at a time
 def test_a_dataset_on_a_local_ray_instance_gives_the_local_files(tiny, tmp_path):
     """A real Ray instance started here, one entry planned as its task (the other two recorded by
@@ -289,6 +290,7 @@ def test_a_dataset_on_a_local_ray_instance_gives_the_local_files(tiny, tmp_path)
     assert _files(remote) == _files(out)
 
 
+@pytest.mark.long  # signals a process group and waits for it (make test-long)
 def test_a_signal_stops_the_run_at_once_and_keeps_whole_files(tmp_path):
     """SIGINT to the process group (a terminal's Ctrl-C) while both workers plan: exit 130 within
     2 s (it hung at exit, 1 run in 2, while the workers sent the files' bytes back through the

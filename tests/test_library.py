@@ -36,6 +36,7 @@ def test_import_walkgen_is_light_and_the_api_is_lazy():
     assert r.stdout.strip() == "[]"  # __all__ names only what exists
 
 
+@pytest.mark.long  # a pip install into a fresh virtual environment (make test-long)
 def test_installs_beside_unrelated_models_and_planner_packages(tmp_path):
     """A wheel of walkgen, installed into a folder that already has top-level ``models`` and
     ``planner`` packages of someone else's, leaves both importable and walkgen working."""

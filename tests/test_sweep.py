@@ -273,6 +273,7 @@ def test_small_sweep_resumes_and_is_deterministic(tmp_path, short_plan, small_sw
     assert json.loads((fresh / "robustness.json").read_text())["plans"] == summary["plans"]
 
 
+@pytest.mark.long  # starts a Ray instance (make test-long)
 @pytest.mark.xdist_group("small_sweep")
 def test_a_sweep_on_a_local_ray_instance_gives_the_local_records(tmp_path, small_sweep_at_once):
     """A real Ray instance started here, the trial as its task: the record of the same sweep run

@@ -70,6 +70,7 @@ def _alive(procs) -> list[int]:
     return out
 
 
+@pytest.mark.long  # signals a process group and waits for it (make test-long)
 @pytest.mark.parametrize("signals", [(signal.SIGINT,), (signal.SIGTERM, signal.SIGINT)],
                          ids=["SIGINT", "SIGTERM+SIGINT"])
 def test_a_signal_to_the_process_group_stops_the_sweep_at_once_and_keeps_the_records(tmp_path, short_plan, signals):
