@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from walkgen.geometry import log3, quaternion_matrix, wxyz_to_xyzw
+from walkgen.geometry import cross, log3, quaternion_matrix, wxyz_to_xyzw
 
 #: plan.csv names of the free-flyer coordinates (Pinocchio order: position, quaternion xyzw).
 SPATIAL_BASE = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")
@@ -156,7 +156,7 @@ class FreeFlyerRoot(Root):
             return qpos, qvel
         # Pinocchio's free-flyer acceleration is the derivative of the local twist; MuJoCo's linear
         # part that of the world velocity R v_lin: R (a_lin + omega x v_lin)
-        qacc = mp._joints(np.concatenate([R @ (a[:3] + np.cross(v[3:6], v[:3])), a[3:6]]), a[6:], mp.dof_index)
+        qacc = mp._joints(np.concatenate([R @ (a[:3] + cross(v[3:6], v[:3])), a[3:6]]), a[6:], mp.dof_index)
         return qpos, qvel, qacc
 
     def from_mujoco(self, mp, qpos, qvel):
@@ -169,7 +169,7 @@ class FreeFlyerRoot(Root):
         # rows 0-2: the world force; rows 3-5: the moment about the base origin in the base
         # frame. Moved to `point`: M_p = R tau_rot + (o - p) x F.
         F = np.array(tau0[:3], dtype=float)
-        moment = R @ tau0[3:6] + np.cross(o - point, F)
+        moment = R @ tau0[3:6] + cross(o - point, F)
         return F, float(moment[2])
 
     def root_residual(self, tau, R):

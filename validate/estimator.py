@@ -71,7 +71,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.errors import ConfigError
-from walkgen.geometry import GRAVITY, matrix_quaternion, rotation_y
+from walkgen.geometry import GRAVITY, cross, matrix_quaternion, rotation_y
 
 
 @dataclass(frozen=True)
@@ -233,7 +233,7 @@ class StateEstimator:
         norm = float(np.linalg.norm(g_body))
         correction = np.zeros(3)
         if norm > 0.5 * GRAVITY:
-            correction = np.cross(g_body / norm, self.R.T @ np.array([0.0, 0.0, 1.0])) / s.attitude_time
+            correction = cross(g_body / norm, self.R.T @ np.array([0.0, 0.0, 1.0])) / s.attitude_time
         if not first:
             self.R = self.R @ pin.exp3((omega + correction) * dt)
 

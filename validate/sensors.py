@@ -145,7 +145,11 @@ class SimulatedSensors:
             self.imu.store(step, self._imu(d))
         if self.ft.needed[step]:
             lo = max(step + 1 - self.ft.period, 0)
-            self.ft.store(step, self._feet(d, fz_steps[lo:step + 1].mean(axis=0), mom_steps[lo:step + 1].mean(axis=0)))
+            if lo == step:  # sampled at every step: the step's own reading (the mean of one)
+                fz, mom = fz_steps[step], mom_steps[step]
+            else:
+                fz, mom = fz_steps[lo:step + 1].mean(axis=0), mom_steps[lo:step + 1].mean(axis=0)
+            self.ft.store(step, self._feet(d, fz, mom))
 
     def read(self, step: int) -> SensorReading:
         """What the controller gets at the tick of simulation step ``step``."""

@@ -456,6 +456,7 @@ class Stabilizer:
             self.leg_dofs.append(np.array(dofs, dtype=int))
             act = [int(np.nonzero(self.v_index == i)[0][0]) for i in dofs]
             self.k_f[j] = 1.0 / (float(np.mean(kp[act])) * self.gains.cop_time)
+        self._leg_block = [np.ix_(self.rows, cols) for cols in self.leg_dofs]  # each leg's block of J
         self.weight = float(pin.computeTotalMass(self.model)) * GRAVITY
         self._plan(ref)
         self.laws = ControlLaws(self.gains, self.omega, self.dim, self.half)
@@ -646,9 +647,8 @@ class Stabilizer:
             target[3:5] = turns[j]
             if lifts is not None:
                 target[2] = lifts[j]
-            cols = self.leg_dofs[j]
-            sol, *_ = np.linalg.lstsq(J[np.ix_(self.rows, cols)], target[self.rows], rcond=None)
-            dv[cols] += sol
+            sol, *_ = np.linalg.lstsq(J[self._leg_block[j]], target[self.rows], rcond=None)
+            dv[self.leg_dofs[j]] += sol
         return dv[self.v_index]
 
     def _track(self, xi_err: np.ndarray) -> None:
