@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     path = Path(args.plan) if args.plan else plan(out, args.robot)
     base = ReplayOptions(robot=args.robot).resolved()
     results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),
-                     "plan": str(path), "defaults": {**base.record(), "robot_file": str(robot_file)},
+                     "plan": str(path), "defaults": {**base.to_dict(), "robot_file": str(robot_file)},
                      "replays": {}, "gain_sweep": [], "sweep": []}
     start = time.perf_counter()
     print(f"{robot.name} replays of {path}:")

@@ -9,6 +9,7 @@ Plans the default 4-step walk and a 10-step walk with the bvp planner (or reads 
 * with the default replay options (PD + feed-forward), ``--repeat`` times, reporting the best
   real-time factor of the simulation loop (simulated time / wall-clock time, one core);
 * with PD alone at the same gains, and with PD alone at 10x the stiffness;
+* with the stabilizer on its simulated sensors (default noise), ``--repeat`` times;
 * (sweep) at the default gains for friction 0.5 / 0.8 / 1.0 and joint armature 0 / 0.05 kg m^2,
   the two settings the replay is sensitive to (see ``validate/options.py``).
 
@@ -85,15 +86,16 @@ def main(argv=None) -> int:
              "10 steps": Path(args.plan10) if args.plan10 else plan(out, 10)}
     base = ReplayOptions(robot="paper_biped").resolved()  # the defaults in force, armature included
     variants = {"PD + feed-forward": base, "PD alone": replace(base, feedforward=False),
-                "PD alone, kp x10": replace(base, feedforward=False, kp=10 * paper_kp())}
+                "PD alone, kp x10": replace(base, feedforward=False, kp=10 * paper_kp()),
+                "stabilizer": ReplayOptions(robot="paper_biped", stabilizer=True).resolved()}
     results: dict = {"command": " ".join(sys.argv), "machine": platform.platform(), "python": platform.python_version(),
-                     "defaults": base.record(), "plans": {k: str(v) for k, v in plans.items()}, "replays": {},
+                     "defaults": base.to_dict(), "plans": {k: str(v) for k, v in plans.items()}, "replays": {},
                      "sweep": []}
     start = time.perf_counter()
     print("replays (default options unless stated):")
     for walk, path in plans.items():
         for label, opts in variants.items():
-            row = run(path, opts, args.repeat if label == "PD + feed-forward" else 1)
+            row = run(path, opts, args.repeat if label in ("PD + feed-forward", "stabilizer") else 1)
             results["replays"][f"{walk} / {label}"] = row
             print(f"  {walk:<9} {label:<18} {fmt(row)}")
     if not args.no_sweep:
