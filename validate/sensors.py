@@ -183,14 +183,16 @@ class SimulatedSensors:
         f = self.models.feet
         force = np.zeros((2, 3))
         moment = np.zeros((2, 2))
+        xmat, xpos = d.site_xmat, d.site_xpos
         for j, site in enumerate(self.sites):
-            R = d.site_xmat[site].reshape(3, 3)
-            world = np.array([mom[j, 2], mom[j, 3], fz[j]])
-            force[j] = R.T @ world
-            if fz[j] > 1e-9:
-                s = d.site_xpos[site]
-                point = (mom[j, :2] + s[2] * mom[j, 2:]) / fz[j]  # the CoP on the sole's plane, world
-                moment[j] = fz[j] * (R[:2, :2].T @ (point - s[:2]))
+            R = xmat[site].reshape(3, 3)
+            fz_j = float(fz[j])
+            mx, my, fx_w, fy_w = mom[j].tolist()
+            force[j] = R.T @ (fx_w, fy_w, fz_j)
+            if fz_j > 1e-9:
+                sx, sy, sz = xpos[site].tolist()
+                # the CoP on the sole's plane (world), from the sole centre, in the sole's axes, times F_z
+                moment[j] = fz_j * (R[:2, :2].T @ ((mx + sz * fx_w) / fz_j - sx, (my + sz * fy_w) / fz_j - sy))
         n = self.rng.normal(0.0, 1.0, (2, 3)) * f.force_noise
         nm = self.rng.normal(0.0, 1.0, (2, 2)) * f.torque_noise
         force = (force + self.force_bias + n) * self.foot_axes
