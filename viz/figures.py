@@ -121,7 +121,8 @@ def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     if any(ax.get_legend() is not None for ax in fig.axes):
         _lay_out(fig)
-        _clear_legends(fig)
+        if not _clear_legends(fig) and fig.get_layout_engine() is not None:
+            fig.set_layout_engine("none")  # laid out as it will be drawn: savefig need not lay it out again
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
     return path
