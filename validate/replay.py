@@ -196,7 +196,12 @@ class ContactMeter:
     """Foot contact forces of one forward pass, read from the sole boxes' MuJoCo contact sensors
     (:func:`walkgen.models.urdf_mujoco.foot_contact_sensors`: the number of each box's contacts and
     their net wrench, MuJoCo's own sums of its contact forces for either friction cone), and whether
-    a non-foot geom touches the ground (the floor or a tread box)."""
+    a non-foot geom touches the ground (the floor or a tread box).
+
+    Robot geoms do not collide with each other (:mod:`walkgen.models.urdf_mujoco`), so every contact
+    of a sole box is with the ground, and a foot touches while its box has a contact (carrying force
+    or not). Contacts beyond the feet's are looked at only when there are some: ``d.ncon`` above the
+    feet's count."""
 
     def __init__(self, m, rr: ReplayRobot):
         self.m = m

@@ -139,7 +139,7 @@ class SimulatedSensors:
         """Take the IMU's and foot sensors' samples of simulation step ``step`` that some tick will
         read, from MuJoCo data ``d`` right after its ``mj_step`` (whose forward pass ran at the
         step's start state): ``fz_steps`` (n, 2) and ``mom_steps`` (n, 2, 4) the contact meter's
-        per-foot records of every step so far (:meth:`walkgen.validation.replay._ContactMeter.measure`);
+        per-foot records of every step so far (:meth:`walkgen.validation.replay.ContactMeter.measure`);
         a foot sensor's sample is their mean over its sample period."""
         if self.imu.needed[step]:
             self.imu.store(step, self._imu(d))
