@@ -29,6 +29,7 @@ The ends are mirrored (c_{-1} = c_1), which is rest at both ends.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +49,9 @@ class BodySet:
     inertia: np.ndarray  #: (nb, 3, 3) about the centre of mass, joint-frame axes [kg m^2]
     parents: tuple = ()  #: parent joint of every joint (the kinematic tree; index 0 the universe)
     joint_of_v: np.ndarray | None = None  #: (nv,) the joint each velocity coordinate belongs to
+    #: the joints made rigid (:meth:`lumped`): they carry no body and move none, their velocity
+    #: columns of the ZMP's Jacobian are zero
+    rigid: frozenset = frozenset()
 
     @classmethod
     def of(cls, model: pin.Model) -> BodySet:
@@ -59,6 +63,92 @@ class BodySet:
                    np.array([model.inertias[j].lever for j in ids]),
                    np.array([model.inertias[j].inertia for j in ids]),
                    tuple(int(p) for p in model.parents), joint_of_v)
+
+    @classmethod
+    def lumped(cls, model: pin.Model, held: Sequence[int], q_ref: np.ndarray) -> BodySet:
+        r"""The bodies of ``model`` with the subtree of every joint in ``held`` (joint ids, each
+        with its whole subtree held) rigid at ``q_ref`` and carried by its first joint not held:
+        each such joint's own body and the held subtrees it carries become four equivalent bodies.
+
+        The sampled ZMP (:func:`zmp_terms`) and its derivatives are sums over bodies of terms
+        that, for bodies rigidly attached to one joint frame (c_i = p + R l_i, R_i = R R_i0), are
+        linear in m_i, m_i l_i, m_i l_i l_iᵀ and R_i0 I_i R_i0ᵀ: the central differences are
+        linear in c_i, f_i c_iᵀ is quadratic in l_i, and every member turns with the carrier
+        (one ω). Any bodies with the same mass m, first moment m l̄, second moment S about the
+        joint and summed spin inertia give the same ZMP, exactly (round-off). Four equal masses
+        m/4 at l̄ + √(3/m) S_c^{1/2} v_j, v_j the unit vertices of a regular tetrahedron
+        (Σ v_j = 0, Σ v_j v_jᵀ = 4/3 I), S_c = S - m l̄ l̄ᵀ, each with a quarter of the spin
+        inertia, have them. Talos (20 joints held: torso, arms, head): 33 bodies -> 16."""
+        rigid = cls.rigid_joints(model, held)
+        data = model.createData()
+        pin.forwardKinematics(model, data, q_ref)
+        carrier = {0: 0}  # joint -> the joint that carries its body
+        for j in range(1, model.njoints):
+            carrier[j] = carrier[model.parents[j]] if j in rigid else j
+        groups: dict = {}
+        for j in range(1, model.njoints):
+            if model.inertias[j].mass > 0:
+                groups.setdefault(carrier[j], []).append(j)
+        tetra = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / np.sqrt(3.0)
+        ids, mass, lever, inertia = [], [], [], []
+        for a in sorted(groups):
+            members = groups[a]
+            if members == [a]:
+                ids.append(a)
+                mass.append(model.inertias[a].mass)
+                lever.append(np.array(model.inertias[a].lever))
+                inertia.append(np.array(model.inertias[a].inertia))
+                continue
+            m, first, S, spin = 0.0, np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))
+            for i in members:
+                aMi = data.oMi[a].actInv(data.oMi[i])
+                Ii = model.inertias[i]
+                c = aMi.act(np.array(Ii.lever))
+                m += Ii.mass
+                first += Ii.mass * c
+                S += Ii.mass * np.outer(c, c)
+                spin += aMi.rotation @ np.array(Ii.inertia) @ aMi.rotation.T
+            bar = first / m
+            w, V = np.linalg.eigh(S - m * np.outer(bar, bar))
+            root = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T  # S_c^{1/2}
+            for v in tetra:
+                ids.append(a)
+                mass.append(m / 4)
+                lever.append(bar + np.sqrt(3.0 / m) * root @ v)
+                inertia.append(spin / 4)
+        base = cls.of(model)
+        return cls(tuple(ids), np.array(mass), np.array(lever), np.array(inertia), base.parents, base.joint_of_v,
+                   rigid)
+
+    @staticmethod
+    def rigid_joints(model: pin.Model, held: Sequence[int]) -> frozenset:
+        """The joints of ``held`` whose whole subtree is held and whose chain to the root reaches a
+        joint not held (not the universe): those :meth:`lumped` makes rigid."""
+        held = {int(j) for j in held}
+        parents = [int(p) for p in model.parents]
+        free_below = set()  # joints with a joint not held in their subtree (itself included)
+        for j in range(model.njoints - 1, 0, -1):  # children have larger indices than their parents
+            if j not in held or j in free_below:
+                free_below.add(j)
+                free_below.add(parents[j])
+        out = set()
+        for j in range(1, model.njoints):
+            if j in held and j not in free_below and (parents[j] in out or parents[j] not in held) and parents[j] != 0:
+                out.add(j)
+        return frozenset(out)
+
+    @property
+    def moving_columns(self) -> np.ndarray:
+        """The velocity columns whose joint is not :attr:`rigid` (all of them for :meth:`of`)."""
+        return np.flatnonzero(~np.isin(self.joint_of_v, list(self.rigid)))
+
+    @property
+    def joint_runs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the distinct joint ids carrying bodies, in order; the index of each one's first body):
+        a lumped set (:meth:`lumped`) has four bodies on one joint, next to each other."""
+        ids = np.asarray(self.joint_ids)
+        starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+        return ids[starts], starts
 
     def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
@@ -232,20 +322,27 @@ def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
     cx, cy, cz = cs[..., 0], cs[..., 1], cs[..., 2]
     gx, gy, gz = Gc[..., 0], Gc[..., 1], Gc[..., 2]
     w = np.zeros((len(bodies.parents),) + Gc.shape[:3] + (6,))  # per joint: its body's 6-vector, its subtree's sum
-    ids = list(bodies.joint_ids)
+    ids, starts = bodies.joint_runs
+    single = len(ids) == len(bodies.joint_ids)
     for e, value in enumerate((gx, gy, gz, Gr[..., 0] + cy * gz - cz * gy, Gr[..., 1] + cz * gx - cx * gz,
                                Gr[..., 2] + cx * gy - cy * gx)):
-        w[ids, ..., e] = np.moveaxis(value, -1, 0)
+        value = np.moveaxis(value, -1, 0)
+        w[ids, ..., e] = value if single else np.add.reduceat(value, starts, axis=0)
     for j in range(len(bodies.parents) - 1, 0, -1):  # children have larger indices than their parents
-        if bodies.parents[j] > 0:
+        if bodies.parents[j] > 0 and j not in bodies.rigid:
             w[bodies.parents[j]] += w[j]
     # out[k, s, r, v] = Σ_e w[joint of v][k, s, r, e] J[k+s-1][e, v]: six multiply-adds over
-    # contiguous (n, 3, 2, nv) arrays (3x faster than the same einsum)
-    W = np.moveaxis(w, 0, -1)[..., bodies.joint_of_v]  # (n, 3, 2, 6, nv)
-    Jn = J[idx][:, :, None]  # (n, 3, 1, 6, nv)
-    out = W[..., 0, :] * Jn[..., 0, :]
+    # contiguous (n, 3, 2, nv) arrays (3x faster than the same einsum); a rigid joint's columns are 0
+    cols = bodies.moving_columns
+    W = np.moveaxis(w, 0, -1)[..., bodies.joint_of_v[cols]]  # (n, 3, 2, 6, nc)
+    Jn = J[idx][..., cols][:, :, None]  # (n, 3, 1, 6, nc)
+    part = W[..., 0, :] * Jn[..., 0, :]
     for e in range(1, 6):
-        out += W[..., e, :] * Jn[..., e, :]
+        part += W[..., e, :] * Jn[..., e, :]
+    if cols.size == J.shape[2]:
+        return part
+    out = np.zeros(part.shape[:-1] + (J.shape[2],))
+    out[..., cols] = part
     return out
 
 

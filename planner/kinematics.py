@@ -25,8 +25,15 @@ _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np
 class BatchKinematics:
     """``kin(q)`` -> (H (T, njoints, 4, 4), J (T, 6, nv) or None) for configurations q (T, nq)."""
 
-    def __init__(self, model: pin.Model):
+    def __init__(self, model: pin.Model, skip: frozenset = frozenset()):
+        """``skip``: joints whose placements are not computed (NaN in H, zero columns in J): joints
+        made rigid, whose subtree no constraint reads (:meth:`BodySet.rigid_joints
+        <walkgen.planner.discrete.BodySet.rigid_joints>`). Children come after their parents in
+        Pinocchio's order, so a skipped joint's subtree must be skipped too."""
         self.model = model
+        self.skip = frozenset(int(j) for j in skip)
+        if any(int(model.parents[j]) in self.skip and j not in self.skip for j in range(1, model.njoints)):
+            raise ValueError("BatchKinematics: a skipped joint's children must be skipped too")
         self._data = model.createData()
         self.joints = []  # (j, parent, placement 4x4, kind, axis, idx_q, idx_v)
         self.vectorised = True
@@ -66,7 +73,11 @@ class BatchKinematics:
         R, p = Hj[..., :3, :3], Hj[..., :3, 3]
         R[0] = np.eye(3)
         Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
+        if self.skip:
+            Hj[list(self.skip)] = np.nan
         for j, parent, placement, kind, axis, iq, iv in self.joints:
+            if j in self.skip:
+                continue
             PR, Pt = placement[:3, :3], placement[:3, 3]
             Rp, pp = R[parent], p[parent]
             if kind in ("revolute", "revolute_unbounded"):
@@ -107,7 +118,8 @@ class BatchKinematics:
         Jt = np.zeros((self.model.nv, 6, T))
         R, p = H[..., :3, :3], H[..., :3, 3]
         for j, _, _, kind, axis, _, iv in self.joints:
-            self._jacobian_columns(Jt, j, kind, axis, iv, R[:, j], p[:, j])
+            if j not in self.skip:
+                self._jacobian_columns(Jt, j, kind, axis, iv, R[:, j], p[:, j])
         return np.ascontiguousarray(Jt.transpose(2, 1, 0))
 
     def _jacobian_columns(self, Jt: np.ndarray, j: int, kind: str, axis, iv: int, Rj: np.ndarray,

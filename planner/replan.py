@@ -52,8 +52,9 @@ from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, terrain_record, walk_extent
 from walkgen.planner.bvp import BvpSolver, Nodes
+from walkgen.planner.constraints import PostureRow
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import finite_difference_velocity
+from walkgen.planner.discrete import BodySet, finite_difference_velocity
 from walkgen.planner.feasibility import (
     check_joint_limits,
     check_leg_clearance,
@@ -63,6 +64,7 @@ from walkgen.planner.feasibility import (
     refuse_blocked_by_reach,
 )
 from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7
+from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.plan import Plan, PlanTable
 from walkgen.planner.terrain import sole_polygon, swing_clearance
 from walkgen.planner.tolerance import tolerances
@@ -91,6 +93,10 @@ PENDULUM_LOOKBACK = 3.0
 #: replan took 3 Newton steps instead of 2. 1e-7 keeps it below 0.4 mm, mostly at no extra
 #: projection step (Newton on the projection converges quadratically: 1e-4 -> 5e-8 -> 1e-14).
 WARM_START_TOL = 1e-7
+#: [rad] the held joints of a state within this of their posture (and their velocity within this / h)
+#: stay exactly there: a node off by δ moves the sampled ZMP by about δ z / (g h²) (Talos 3700 δ m/rad),
+#: 4e-11 m at this
+RIGID_TOL = 1e-14
 
 
 @dataclass(frozen=True)
@@ -424,6 +430,37 @@ class JunctionSolver(BvpSolver):
         #: the warm start's placements (T, njoints, 4, 4) at its configurations, the ghost's row not
         #: (the first :meth:`sweep` takes them instead of a kinematics sweep)
         self._start_placements = None
+        #: the held joints made rigid (:meth:`_make_held_joints_rigid`): their q indices and values
+        self.rigid_q, self.rigid_values = None, None
+        self._make_held_joints_rigid()
+
+    def _make_held_joints_rigid(self) -> None:
+        """If the state (and the held previous sample) has the held joints at their posture, to
+        round-off (:data:`RIGID_TOL` rad, :data:`RIGID_TOL` / h rad/s), they stay there at every
+        node: the held subtrees are rigid bodies on the joints that carry them. The ZMP and its
+        Jacobian are then those of the lumped bodies (:meth:`BodySet.lumped
+        <walkgen.planner.discrete.BodySet.lumped>`: the same numbers to round-off, over fewer
+        bodies), and the kinematics skips the rigid joints (no constraint reads them). Talos: 33
+        bodies -> 16, 34 joints -> 14."""
+        posture = next((r for r in self.dae.constraints.rows if isinstance(r, PostureRow)), None)
+        if posture is None or not self.kinematics.vectorised:
+            return
+        model = self.dae.model
+        held = self.bodies.joint_of_v[posture.v_index]
+        rigid = BodySet.rigid_joints(model, held)
+        keep = np.isin(held, list(rigid))
+        if not keep.any():
+            return
+        iq, iv, values = posture.q_index[keep], posture.v_index[keep], posture.values[keep]
+        samples = [self.state.q] + ([] if self.previous is None else [self.previous])
+        if (max(float(np.max(np.abs(q[iq] - values))) for q in samples) > RIGID_TOL
+                or float(np.max(np.abs(self.state.v[iv]))) > RIGID_TOL / self.h):
+            return
+        q_ref = self.dae.robot.q_neutral.copy()
+        q_ref[iq] = values
+        self.bodies = BodySet.lumped(model, held, q_ref)
+        self.kinematics = BatchKinematics(model, skip=rigid)
+        self.rigid_q, self.rigid_values = iq, values
 
     # ------------------------------------------------------------------ junction
     def ghost(self, q_next: np.ndarray) -> np.ndarray:
@@ -456,6 +493,8 @@ class JunctionSolver(BvpSolver):
         q = np.array(q, copy=True)
         q[1] = self.state.q
         q[0] = self.ghost(q[2])
+        if self.rigid_q is not None:  # exactly at the posture (they are to round-off): rigid
+            q[:, self.rigid_q] = self.rigid_values
         placements, self._start_placements = self._start_placements, None
         if placements is not None:
             placements[0] = self.kinematics(q[:1], False)[0][0]
