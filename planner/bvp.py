@@ -122,7 +122,7 @@ class BvpSolver:
     # ------------------------------------------------------------------ nodes
     def start(self, chi: np.ndarray) -> tuple[np.ndarray, tuple]:
         """Starting configurations at χ = ``chi`` (T, n_i), to ``start_tol``, and their kinematics
-        and constraints (H, J, Φ, χ(q), Φ_q, S) for :meth:`sweep`.
+        and constraints (H, J, Φ, χ(q), [Φ_q; S]) for :meth:`sweep`.
 
         The paper's position analysis (eqs. 15-16), node after node from the previous one (the
         first from the neutral posture), at every ``top_stride``-th node only; a cubic spline
@@ -162,12 +162,12 @@ class BvpSolver:
     def _spline(self, nodes: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
         return self.kinematics.normalize(CubicSpline(nodes, q, axis=0)(at))
 
-    def _projection_step(self, q: np.ndarray, Phi_q: np.ndarray, S: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+    def _projection_step(self, q: np.ndarray, M: np.ndarray, F: np.ndarray) -> np.ndarray | None:
         """One Newton step on [Φ; χ(q) - χ] = 0 at every node at once (F its residual, (n, nq), with
-        the Jacobians Φ_q and S): the nodes' new configurations, or None where Newton must stop (a
+        the Jacobians M = [Φ_q; S]): the nodes' new configurations, or None where Newton must stop (a
         singular block, a non-finite step or one over 10 rad/m: the position analysis failed)."""
         try:
-            dq = self.blocks.solve(np.concatenate([Phi_q, S], axis=1), -F[:, :, None])[..., 0]
+            dq = self.blocks.solve(M, -F[:, :, None])[..., 0]
         except np.linalg.LinAlgError:
             return None
         if not np.all(np.isfinite(dq)) or np.max(np.abs(dq)) > 10.0:
@@ -180,12 +180,12 @@ class BvpSolver:
         ref, t, chi = self.ref.pos[nodes], self.t[nodes], chi[nodes]
         for _ in range(dae.max_iter):
             H, J = self.kinematics(q, True)
-            phi, chi_q, Phi_q, S = c.evaluate(q, H, ref, J, t)
+            phi, chi_q, M = c.evaluate_stacked(q, H, ref, J, t)
             F = np.concatenate([phi, chi_q - chi], axis=1)
             err = np.max(np.abs(F), axis=1)
             if np.max(err) <= self.start_tol:
-                return q, (H, J, phi, chi_q, Phi_q, S)
-            q = self._projection_step(q, Phi_q, S, F)
+                return q, (H, J, phi, chi_q, M)
+            q = self._projection_step(q, M, F)
             if q is None:
                 break
         k = int(np.argmax(err))
@@ -197,7 +197,7 @@ class BvpSolver:
         """Kinematics of all nodes at once (:class:`~walkgen.planner.kinematics.BatchKinematics`),
         then Φ, χ, body poses, the ZMP and (``jacobians``) [Φ_q; S] and the joint Jacobians, also for
         all nodes at once. The ZMP's Jacobian G is left to :meth:`zmp_jacobian`: only a point Newton
-        steps from needs it. ``known``: (H, J, Φ, χ, Φ_q, S) at q already (:meth:`start`'s);
+        steps from needs it. ``known``: (H, J, Φ, χ, [Φ_q; S]) at q already (:meth:`start`'s);
         ``placements``: H at q already (the rest is computed)."""
         c, bodies = self.dae.constraints, self.bodies
         if known is None:
@@ -205,15 +205,15 @@ class BvpSolver:
                 H, J = self.kinematics(q, jacobians)
             else:
                 H, J = placements, self.kinematics.jacobians(placements) if jacobians else None
-            phi, chi, Phi_q, S = c.evaluate(q, H, self.ref.pos, J, self.t)
+            phi, chi, M = c.evaluate_stacked(q, H, self.ref.pos, J, self.t)
         else:
-            H, J, phi, chi, Phi_q, S = known
+            H, J, phi, chi, M = known
         ids = list(bodies.joint_ids)
         Hb = H[:, ids]
         p, R = Hb[..., :3, 3], Hb[..., :3, :3]
         centres = bodies.centres(p, R)
         zmp, terms = zmp_terms(bodies, centres, R, self.h, self.zmp_plane)
-        M = np.concatenate([Phi_q, S], axis=1) if jacobians else None
+        M = M if jacobians else None
         nodes = Nodes(q, chi, phi, zmp[:, :self.n_i] - self.zmp_ref.pos[:, :self.n_i], centres, R, M, J)
         nodes.zmp, nodes.terms = zmp, terms
         nodes.H = None if jacobians else H  # (memory: kept only for Jacobians added later)
@@ -228,8 +228,8 @@ class BvpSolver:
             nodes.M, nodes.J = fresh.M, fresh.J
             return
         J = self.kinematics.jacobians(nodes.H)
-        _, _, Phi_q, S = self.dae.constraints.evaluate(nodes.q, nodes.H, self.ref.pos, J, self.t)
-        nodes.M, nodes.J, nodes.H = np.concatenate([Phi_q, S], axis=1), J, None
+        _, _, M = self.dae.constraints.evaluate_stacked(nodes.q, nodes.H, self.ref.pos, J, self.t)
+        nodes.M, nodes.J, nodes.H = M, J, None
 
     def zmp_jacobian(self, nodes: Nodes) -> np.ndarray:
         """G (T, 3, n_i, nv) = ∂(ZMP_k)/∂q_{k+s-1} at ``nodes`` (a sweep with ``jacobians``)."""

@@ -371,18 +371,26 @@ class DrivingConstraints:
         call per row and node. Returns ``(phi (T, m), chi (T, n_i), Phi_q (T, m, nv) | None,
         S (T, n_i, nv) | None)``.
         """
+        phi, chi, M = self.evaluate_stacked(q, H, ref_pos, J, t)
+        if M is None:
+            return phi, chi, None, None
+        return phi, chi, M[:, :self.m], M[:, self.m:]
+
+    def evaluate_stacked(self, q: np.ndarray, H: np.ndarray, ref_pos: np.ndarray, J: np.ndarray | None = None,
+                         t: np.ndarray | None = None):
+        """:meth:`evaluate` with Φ_q and S written into one array: ``(phi, chi, M)``, M = [Φ_q; S]
+        (T, m + n_i, nv) (None without J), the Newton matrices of the nodes as they are solved (no
+        copy of T x nv x nv numbers to stack them: 8 MB on Talos' 740 nodes)."""
         T, nv = q.shape[0], self.model.nv
         phi = np.empty((T, self.m))
-        Jq = np.zeros((T, self.m, nv)) if J is not None else None
+        M = np.zeros((T, self.m + self.n_independent, nv)) if J is not None else None
         nodes = NodeStack(H, J, self._frame_info)
         for r, rows in zip(self.rows, self._slices):
-            r.evaluate(nodes, q, ref_pos[:, rows], phi[:, rows], None if Jq is None else Jq[:, rows])
+            r.evaluate(nodes, q, ref_pos[:, rows], phi[:, rows], None if M is None else M[:, rows])
         pb, _, Jb = nodes.frame(self.base_id)
-        S = None
         if Jb is not None:
-            S = np.zeros((T, self.n_independent, nv))
-            S[:, :, nodes.columns(self.base_id)] = Jb[:, self.independent_axes]
-        return phi, pb[:, list(self.independent_axes)].copy(), Jq, S
+            M[:, self.m:, nodes.columns(self.base_id)] = Jb[:, self.independent_axes]
+        return phi, pb[:, list(self.independent_axes)].copy(), M
 
     def _frame_tables(self) -> None:
         """Per constrained frame: parent joint, placement in it (4x4), support mask over v."""

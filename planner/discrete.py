@@ -138,6 +138,15 @@ class BodySet:
         return frozenset(out)
 
     @property
+    def moving_joints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(the joints not :attr:`rigid`, universe first, in order; each joint's index among them
+        (-1 if rigid); each one's parent's index among them)."""
+        joints = np.array([j for j in range(len(self.parents)) if j not in self.rigid])
+        slot = np.full(len(self.parents), -1)
+        slot[joints] = np.arange(len(joints))
+        return joints, slot, slot[np.asarray(self.parents)[joints]]
+
+    @property
     def moving_columns(self) -> np.ndarray:
         """The velocity columns whose joint is not :attr:`rigid` (all of them for :meth:`of`)."""
         return np.flatnonzero(~np.isin(self.joint_of_v, list(self.rigid)))
@@ -321,20 +330,22 @@ def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
     cs = c[idx][:, :, None]  # (n, 3, 1, nb, 3)
     cx, cy, cz = cs[..., 0], cs[..., 1], cs[..., 2]
     gx, gy, gz = Gc[..., 0], Gc[..., 1], Gc[..., 2]
-    w = np.zeros((len(bodies.parents),) + Gc.shape[:3] + (6,))  # per joint: its body's 6-vector, its subtree's sum
+    # per joint not rigid (slot: ``slot[j]``): its bodies' 6-vector, then its subtree's sum
+    joints, slot, parent_slot = bodies.moving_joints
+    w = np.zeros((len(joints),) + Gc.shape[:3] + (6,))
     ids, starts = bodies.joint_runs
     single = len(ids) == len(bodies.joint_ids)
     for e, value in enumerate((gx, gy, gz, Gr[..., 0] + cy * gz - cz * gy, Gr[..., 1] + cz * gx - cx * gz,
                                Gr[..., 2] + cx * gy - cy * gx)):
         value = np.moveaxis(value, -1, 0)
-        w[ids, ..., e] = value if single else np.add.reduceat(value, starts, axis=0)
-    for j in range(len(bodies.parents) - 1, 0, -1):  # children have larger indices than their parents
-        if bodies.parents[j] > 0 and j not in bodies.rigid:
-            w[bodies.parents[j]] += w[j]
+        w[slot[ids], ..., e] = value if single else np.add.reduceat(value, starts, axis=0)
+    for i in range(len(joints) - 1, 0, -1):  # children have larger indices than their parents
+        if parent_slot[i] > 0:
+            w[parent_slot[i]] += w[i]
     # out[k, s, r, v] = Σ_e w[joint of v][k, s, r, e] J[k+s-1][e, v]: six multiply-adds over
     # contiguous (n, 3, 2, nv) arrays (3x faster than the same einsum); a rigid joint's columns are 0
     cols = bodies.moving_columns
-    W = np.moveaxis(w, 0, -1)[..., bodies.joint_of_v[cols]]  # (n, 3, 2, 6, nc)
+    W = np.moveaxis(w, 0, -1)[..., slot[bodies.joint_of_v[cols]]]  # (n, 3, 2, 6, nc)
     Jn = J[idx][..., cols][:, :, None]  # (n, 3, 1, 6, nc)
     part = W[..., 0, :] * Jn[..., 0, :]
     for e in range(1, 6):

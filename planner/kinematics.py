@@ -68,10 +68,11 @@ class BatchKinematics:
         model = self.model
         T = q.shape[0]
         # Joint-major (each joint's stack of placements together), written in place: H is a view.
-        Hj = np.zeros((model.njoints, T, 4, 4))
+        Hj = np.empty((model.njoints, T, 4, 4))  # every entry written below (the skipped joints: NaN)
+        Hj[..., 3, :3] = 0.0
         Hj[..., 3, 3] = 1.0
         R, p = Hj[..., :3, :3], Hj[..., :3, 3]
-        R[0] = np.eye(3)
+        R[0], p[0] = np.eye(3), 0.0
         Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
         if self.skip:
             Hj[list(self.skip)] = np.nan

@@ -580,8 +580,8 @@ class JunctionSolver(BvpSolver):
                 return q, placements
             active, at, H, F = active[left], at[left], H[left], F[left]
             J = self.kinematics.jacobians(H)
-            _, _, Phi_q, S = c.evaluate(q[active], H, self.ref.pos[at], J, self.t[at])
-            stepped = self._projection_step(q[active], Phi_q, S, F)
+            _, _, M = c.evaluate_stacked(q[active], H, self.ref.pos[at], J, self.t[at])
+            stepped = self._projection_step(q[active], M, F)
             if stepped is None:
                 break
             q[active] = stepped
