@@ -97,6 +97,7 @@ WARM_START_TOL = 1e-7
 #: stay exactly there: a node off by δ moves the sampled ZMP by about δ z / (g h²) (Talos 3700 δ m/rad),
 #: 4e-11 m at this
 RIGID_TOL = 1e-14
+HELD_STRIDE = 8
 
 
 @dataclass(frozen=True)
@@ -551,6 +552,14 @@ class JunctionSolver(BvpSolver):
         tol = WARM_START_TOL
         off = hold | (np.max(np.abs(phi), axis=1) > tol) | (np.max(np.abs(dchi), axis=1) > tol)
         off[:2] = False
+        held = np.flatnonzero(hold)
+        if HELD_STRIDE and held.size > 2 * HELD_STRIDE:
+            # the held posture is far from the new motion (a foot a stride away): projected first at
+            # every HELD_STRIDE-th held node (and the last node before them), then a cubic spline
+            # through those starts the held nodes closer than the posture does
+            knots = np.unique(np.r_[held[0] - 1, held[::HELD_STRIDE], held[-1]])
+            q[knots] = self._project_each(q[knots], knots, target, tol)[0]
+            q[held] = self._spline(knots, q[knots], held)
         nodes = np.flatnonzero(off)
         if nodes.size:
             q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
