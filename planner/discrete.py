@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -137,27 +138,24 @@ class BodySet:
                 out.add(j)
         return frozenset(out)
 
-    @property
-    def moving_joints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(the joints not :attr:`rigid`, universe first, in order; each joint's index among them
-        (-1 if rigid); each one's parent's index among them)."""
-        joints = np.array([j for j in range(len(self.parents)) if j not in self.rigid])
-        slot = np.full(len(self.parents), -1)
-        slot[joints] = np.arange(len(joints))
-        return joints, slot, slot[np.asarray(self.parents)[joints]]
+    @cached_property
+    def subtree_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the velocity columns not :attr:`rigid` (nc,); (nb, nc) 1.0 where the column's joint is
+        the body's joint or one of its ancestors: the column moves the body)."""
+        cols = self.moving_columns
+        out = np.zeros((len(self.joint_ids), cols.size))
+        for b, j in enumerate(self.joint_ids):
+            chain = set()
+            while j > 0:
+                chain.add(j)
+                j = self.parents[j]
+            out[b] = np.isin(self.joint_of_v[cols], list(chain))
+        return cols, out
 
     @property
     def moving_columns(self) -> np.ndarray:
         """The velocity columns whose joint is not :attr:`rigid` (all of them for :meth:`of`)."""
         return np.flatnonzero(~np.isin(self.joint_of_v, list(self.rigid)))
-
-    @property
-    def joint_runs(self) -> tuple[np.ndarray, np.ndarray]:
-        """(the distinct joint ids carrying bodies, in order; the index of each one's first body):
-        a lumped set (:meth:`lumped`) has four bodies on one joint, next to each other."""
-        ids = np.asarray(self.joint_ids)
-        starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-        return ids[starts], starts
 
     def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
@@ -314,7 +312,7 @@ def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, 
     A body's centre moves by (J_lin - [c]x J_ang) q̇ and turns by J_ang q̇ over the columns of its
     supporting joints, so a row gradient (g_c, g_δ) on body i becomes the 6-vector
     (g_c, g_δ + c × g_c) applied to J's columns. Column v moves every body in the subtree of its
-    joint: the 6-vectors are summed over subtrees (leaves to root, one pass) before touching J.
+    joint: the 6-vectors are summed over subtrees (a product with a 0/1 matrix) before touching J.
     """
     T = c.shape[0]
     out = np.empty((T, 3, Gc.shape[2], J.shape[2]))
@@ -330,26 +328,16 @@ def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
     cs = c[idx][:, :, None]  # (n, 3, 1, nb, 3)
     cx, cy, cz = cs[..., 0], cs[..., 1], cs[..., 2]
     gx, gy, gz = Gc[..., 0], Gc[..., 1], Gc[..., 2]
-    # per joint not rigid (slot: ``slot[j]``): its bodies' 6-vector, then its subtree's sum
-    joints, slot, parent_slot = bodies.moving_joints
-    w = np.zeros((len(joints),) + Gc.shape[:3] + (6,))
-    ids, starts = bodies.joint_runs
-    single = len(ids) == len(bodies.joint_ids)
+    # Column v moves every body in its joint's subtree: the bodies' 6-vectors summed over each
+    # column's subtree by one product with the 0/1 matrix ``subtree`` (nb, nc), component by component
+    cols, subtree = bodies.subtree_columns
+    Jn = J[idx][..., cols][:, :, None]  # (n, 3, 1, 6, nc)
+    part = None
     for e, value in enumerate((gx, gy, gz, Gr[..., 0] + cy * gz - cz * gy, Gr[..., 1] + cz * gx - cx * gz,
                                Gr[..., 2] + cx * gy - cy * gx)):
-        value = np.moveaxis(value, -1, 0)
-        w[slot[ids], ..., e] = value if single else np.add.reduceat(value, starts, axis=0)
-    for i in range(len(joints) - 1, 0, -1):  # children have larger indices than their parents
-        if parent_slot[i] > 0:
-            w[parent_slot[i]] += w[i]
-    # out[k, s, r, v] = Σ_e w[joint of v][k, s, r, e] J[k+s-1][e, v]: six multiply-adds over
-    # contiguous (n, 3, 2, nv) arrays (3x faster than the same einsum); a rigid joint's columns are 0
-    cols = bodies.moving_columns
-    W = np.moveaxis(w, 0, -1)[..., slot[bodies.joint_of_v[cols]]]  # (n, 3, 2, 6, nc)
-    Jn = J[idx][..., cols][:, :, None]  # (n, 3, 1, 6, nc)
-    part = W[..., 0, :] * Jn[..., 0, :]
-    for e in range(1, 6):
-        part += W[..., e, :] * Jn[..., e, :]
+        # out[k, s, r, v] = Σ_e W_e[k, s, r, v] J[k+s-1][e, v], W_e the subtree sums of component e
+        term = (value @ subtree) * Jn[..., e, :]
+        part = term if part is None else part + term
     if cols.size == J.shape[2]:
         return part
     out = np.zeros(part.shape[:-1] + (J.shape[2],))
