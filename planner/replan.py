@@ -94,9 +94,10 @@ PENDULUM_LOOKBACK = 3.0
 #: projection step (Newton on the projection converges quadratically: 1e-4 -> 5e-8 -> 1e-14).
 WARM_START_TOL = 1e-7
 #: [rad] the held joints of a state within this of their posture (and their velocity within this / h)
-#: stay exactly there: a node off by δ moves the sampled ZMP by about δ z / (g h²) (Talos 3700 δ m/rad),
-#: 4e-11 m at this
-RIGID_TOL = 1e-14
+#: are taken as rigid (:meth:`JunctionSolver._make_held_joints_rigid`): a node off by δ moves the
+#: sampled ZMP by about δ z / (g h²) (Talos 3700 δ m/rad), 4e-12 m at this. A plan's own states have
+#: them exactly at the posture; an estimated state does not (then every body is solved for)
+RIGID_TOL = 1e-15
 HELD_STRIDE = 8
 
 
@@ -494,8 +495,8 @@ class JunctionSolver(BvpSolver):
         q = np.array(q, copy=True)
         q[1] = self.state.q
         q[0] = self.ghost(q[2])
-        if self.rigid_q is not None:  # exactly at the posture (they are to round-off): rigid
-            q[:, self.rigid_q] = self.rigid_values
+        if self.rigid_q is not None:  # exactly at the posture after the junction (they are to round-off): rigid
+            q[2:, self.rigid_q] = self.rigid_values
         placements, self._start_placements = self._start_placements, None
         if placements is not None:
             placements[0] = self.kinematics(q[:1], False)[0][0]
@@ -1268,6 +1269,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                    "residual_history_m": report.residual_history, "line_search_steps": report.step_history,
                    "tolerance_m": zmp_tol, "tolerance_requested_m": tol, "constraint_tolerance": constraint_tol,
                    "nodes": int(len(t_grid) - 1),
+                   "rigid_joints": 0 if solver.rigid_q is None else int(len(solver.rigid_q)),
                    "zmp_definition": "sampled motion, central differences (walkgen.planner.discrete); the first "
                                      "sample's uses the ghost node of the state's velocity"}
     out = assemble(dae, solver, nodes, zmp_ref, solver_meta)

@@ -279,3 +279,43 @@ def test_chunked_zmp_jacobian_is_the_whole():
     zmp2, chunked = zmp_and_configuration_jacobian(bodies, c, R, J, h, plane, chunk=4)
     assert np.array_equal(zmp, zmp2)
     assert np.max(np.abs(chunked - whole)) <= 1e-12 * np.max(np.abs(whole))
+
+
+def test_lumped_bodies_are_the_same_sampled_zmp_and_jacobian(dae):
+    """With the held joints at their posture, BodySet.lumped (each held subtree as four bodies on
+    the joint that carries it) gives the ZMP of discrete_zmp and its configuration Jacobian on the
+    columns that move bodies, the held joints' columns zero, and BatchKinematics skipping the
+    rigid joints gives every other joint's placement and Jacobian column bit for bit."""
+    from walkgen.planner.kinematics import BatchKinematics
+
+    robot, model = dae.robot, dae.model
+    held = [model.getJointId(n) for n in robot.posture_joints]
+    full, lumped = BodySet.of(model), BodySet.lumped(model, held, robot.q_neutral)
+    rigid = BodySet.rigid_joints(model, held)
+    rng = _rng(dae, 10)
+    T, h = 6, 0.005
+    q0, v, a = random_state(robot, rng)
+    q = np.array([pin.integrate(model, q0, k * h * v + 0.5 * (k * h) ** 2 * a) for k in range(T)])
+    iq = [model.joints[j].idx_q for j in rigid]
+    q[:, iq] = robot.q_neutral[iq]
+    plane = rng.uniform(-0.1, 0.1, T)
+    H, J = BatchKinematics(model)(q)
+    Hs, Js = BatchKinematics(model, skip=rigid)(q)
+    kept = [j for j in range(model.njoints) if j not in rigid]
+    assert np.array_equal(Hs[:, kept], H[:, kept]) and np.all(np.isnan(Hs[:, list(rigid)]))
+    cols = lumped.moving_columns
+    assert np.array_equal(Js[..., cols], J[..., cols])
+    out = []
+    for bodies, Hb_all, Jb in ((full, H, J), (lumped, Hs, Js)):
+        Hb = Hb_all[:, list(bodies.joint_ids)]
+        out.append(zmp_and_configuration_jacobian(bodies, bodies.centres(Hb[..., :3, 3], Hb[..., :3, :3]),
+                                                  Hb[..., :3, :3], Jb, h, plane))
+    (zmp, G), (zmp_l, G_l) = out
+    # round-off of central differences / h²: 1e-13 achieved where the ZMP is under the robot, 3e-13
+    # relative at the random motion's mirrored ends (ZMP 10 m away)
+    assert np.max(np.abs(zmp_l - zmp)) <= 1e-12 * max(1.0, np.max(np.abs(zmp)))
+    scale = np.max(np.abs(G))
+    assert np.max(np.abs(G_l[..., cols] - G[..., cols])) <= 1e-12 * scale
+    assert not np.any(G_l[..., np.setdiff1d(np.arange(model.nv), cols)])
+    assert len(lumped.mass) == len(full.mass) - (len(rigid) + 1 - 4 if rigid else 0)  # Talos 33 -> 16
+    assert np.isclose(lumped.mass.sum(), full.mass.sum(), rtol=1e-14)

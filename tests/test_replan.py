@@ -101,6 +101,8 @@ def test_pushed_talos_is_replanned_exactly_and_brought_to_rest(talos_plan, talos
     check_junction(new, state, talos)
     record = new.meta["replan"]
     assert record["start"] == "warm" and new.meta["solver"]["newton_iterations"] <= 4
+    # the push moves the legs only: the held joints (torso, arms, head) solved as rigid bodies
+    assert new.meta["solver"]["rigid_joints"] == len(talos.posture_joints) == 20
     # The push shows as a DCM offset along it, absorbed by a ZMP shift along it.
     axis = int(np.argmax(push))
     assert record["dcm_offset_m"][axis] > 0.01
@@ -114,6 +116,22 @@ def test_pushed_talos_is_replanned_exactly_and_brought_to_rest(talos_plan, talos
         assert landed["step"] == 1 and landed["y"] > plan.meta["footsteps"][2]["y"] + 0.01
     else:
         assert record["capture_step_moved_m"] is None
+
+
+def test_a_state_with_a_held_joint_off_its_posture_is_solved_with_every_body(talos_plan, talos):
+    """An estimated state has the arms off their posture (here by 5e-5 rad, within the state's
+    tolerance): the held joints are not rigid at the junction, so the replan does not lump them
+    (JunctionSolver._make_held_joints_rigid), and is exact from that state, arm and all (lumped,
+    the ZMP of the junction's sample would be 1.6 mm off)."""
+    plan, _ = talos_plan
+    k = int(round(TALOS_SS / 0.005))
+    q = plan.q[k].copy()
+    joint = talos.model.joints[talos.model.getJointId("arm_left_4_joint")]
+    q[joint.idx_q] += 5e-5
+    state = RobotState(q, plan.v[k].copy())
+    new = replan_walk(plan, TALOS_SS, state, horizon=2)
+    assert new.meta["solver"]["rigid_joints"] == 0
+    check_junction(new, state, talos)
 
 
 def test_a_state_pushed_naively_is_replanned_from_exactly(default_plan, paper_robot):
