@@ -233,8 +233,8 @@ class BvpSolver:
 
     def zmp_jacobian(self, nodes: Nodes) -> np.ndarray:
         """G (T, 3, n_i, nv) = ∂(ZMP_k)/∂q_{k+s-1} at ``nodes`` (a sweep with ``jacobians``)."""
-        G = zmp_configuration_jacobian_of_terms(self.bodies, nodes.c, nodes.zmp, nodes.terms, nodes.J, self.h)
-        return G[:, :, :self.n_i]
+        return zmp_configuration_jacobian_of_terms(self.bodies, nodes.c, nodes.zmp, nodes.terms, nodes.J, self.h,
+                                                   rows=self.n_i)
 
     def out_of_reach(self, chi: np.ndarray) -> tuple | None:
         """(time [s], cause) of the node where the base at χ = ``chi`` (T, n_i) puts a foot

@@ -222,26 +222,29 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
     return (zmp, *_derivative_chunk(bodies, c, zmp, terms, h, 0, c.shape[0]))
 
 
-def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int):
-    """Gc, Gr of :func:`discrete_zmp_derivatives` for the nodes lo..hi-1, from the ZMP's terms."""
+def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int, rows: int = 2):
+    """Gc, Gr of :func:`discrete_zmp_derivatives` for the nodes lo..hi-1, from the ZMP's terms;
+    ``rows`` = 1: the x row only (a planar robot's, whose y row the solver does not use)."""
     f, Fz, z_rel, A, phi, omega, Iw, Ih = terms
     T, nb = c.shape[:2]
     n = hi - lo
     cc, zz, zr, ff, Fzc = c[lo:hi], zmp[lo:hi], z_rel[lo:hi], f[lo:hi], Fz[lo:hi]
     m = bodies.mass[None, :]
     w = np.array([1.0, -2.0, 1.0]) / h**2
-    Gc = np.zeros((n, 3, 2, nb, 3))
+    Gc = np.zeros((n, 3, rows, nb, 3))
     inv = (1.0 / Fzc)[:, None]
     for s in range(3):
         mw = m * w[s] * inv  # (n, nb)
         Gc[:, s, 0, :, 0] = -mw * zr
         Gc[:, s, 0, :, 2] = mw * (cc[..., 0] - zz[:, 0:1])
-        Gc[:, s, 1, :, 1] = -mw * zr
-        Gc[:, s, 1, :, 2] = mw * (cc[..., 1] - zz[:, 1:2])
+        if rows == 2:
+            Gc[:, s, 1, :, 1] = -mw * zr
+            Gc[:, s, 1, :, 2] = mw * (cc[..., 1] - zz[:, 1:2])
     Gc[:, 1, 0, :, 0] += ff[..., 2] * inv
     Gc[:, 1, 0, :, 2] -= ff[..., 0] * inv
-    Gc[:, 1, 1, :, 1] += ff[..., 2] * inv
-    Gc[:, 1, 1, :, 2] -= ff[..., 1] * inv
+    if rows == 2:
+        Gc[:, 1, 1, :, 1] += ff[..., 2] * inv
+        Gc[:, 1, 1, :, 2] -= ff[..., 1] * inv
     # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1},
     # rows x and y only (the ZMP uses dL_x and dL_y); node k uses the half steps j = k, k+1.
     j = slice(lo, hi + 1)
@@ -251,10 +254,11 @@ def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int
     D1 = 0.5 * _inertia_turn_rows(Iw1, om) + IhJ @ np.swapaxes(A[j], -1, -2)
     # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
     scale = (1.0 / (h * Fzc))[:, None, None]
-    Gr = np.empty((n, 3, 2, nb, 3))
+    Gr = np.empty((n, 3, rows, nb, 3))
     for s, D in enumerate((-D0[:-1], D0[1:] - D1[:-1], D1[1:])):
         Gr[:, s, 0] = -D[:, :, 1] * scale
-        Gr[:, s, 1] = D[:, :, 0] * scale
+        if rows == 2:
+            Gr[:, s, 1] = D[:, :, 0] * scale
     for G in (Gc, Gr):  # fold the ghosts: sample -1 is sample 1, sample T is sample T-2
         if lo == 0:
             G[0, 2] += G[0, 0]
@@ -291,13 +295,14 @@ def zmp_and_configuration_jacobian(bodies: BodySet, c: np.ndarray, R: np.ndarray
 
 
 def zmp_configuration_jacobian_of_terms(bodies: BodySet, c: np.ndarray, zmp: np.ndarray, terms: tuple,
-                                        J: np.ndarray, h: float, chunk: int = 128) -> np.ndarray:
-    """∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv) from the ZMP and its terms (:func:`zmp_terms`) at centres c."""
+                                        J: np.ndarray, h: float, chunk: int = 128, rows: int = 2) -> np.ndarray:
+    """∂zmp_k/∂q_{k+s-1} (T, 3, rows, nv) from the ZMP and its terms (:func:`zmp_terms`) at centres c:
+    x and y (``rows`` = 2) or x only (1)."""
     T = c.shape[0]
-    out = np.empty((T, 3, 2, J.shape[2]))
+    out = np.empty((T, 3, rows, J.shape[2]))
     for lo in range(0, T, chunk):
         hi = min(T, lo + chunk)
-        Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi)
+        Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi, rows)
         out[lo:hi] = _configuration_chunk(bodies, Gc, Gr, c, J, np.arange(lo, hi))
     return out
 
