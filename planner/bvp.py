@@ -114,7 +114,7 @@ class BvpSolver:
         self.bodies = BodySet.of(dae.model)
         self.n_i = dae.n_i
         self.kinematics = BatchKinematics(dae.model)
-        self.blocks = BlockSolver(dae.constraints.jacobian_pattern())  #: [Φ_q; S] x = r, block by block
+        self.blocks = BlockSolver.of(dae.constraints.jacobian_pattern())  #: [Φ_q; S] x = r, block by block
         gait = dae.gait
         #: ZMP plane height per node (stairs), None on flat ground
         self.zmp_plane = None if gait.flat else gait.zmp_plane(t).pos[:, 0]
@@ -395,6 +395,20 @@ class BlockSolver:
     costs more than it saves there (the planar robot's 9 x 9)."""
 
     SMALL = 12  #: matrices up to this size are solved whole
+    _analysed: dict = {}  #: pattern (shape, bytes) -> levels: a replan makes a solver per walk it tries
+
+    @classmethod
+    def of(cls, pattern: np.ndarray) -> BlockSolver:
+        """The solver of ``pattern``, its analysis (a function of the pattern alone) done once per
+        pattern in a process."""
+        pattern = np.asarray(pattern, dtype=bool)
+        key = (pattern.shape, pattern.tobytes())
+        out = cls.__new__(cls)
+        out.pattern = pattern
+        if key not in cls._analysed:
+            cls._analysed[key] = cls(pattern).levels
+        out.levels = cls._analysed[key]
+        return out
 
     def __init__(self, pattern: np.ndarray):
         """``pattern`` (n, n) bool: where the matrices may be nonzero."""

@@ -406,6 +406,11 @@ def pendulum_change(t: np.ndarray, omega: float, dp: np.ndarray, basis: np.ndarr
 
 
 # ---------------------------------------------------------------------- the solver
+#: (model id, rigid joints, posture) -> (model, lumped BodySet, BatchKinematics skipping the rigid
+#: joints): made once per robot and posture in a process (3 ms on Talos), not at every replan
+_RIGID_BODIES: dict = {}
+
+
 class JunctionSolver(BvpSolver):
     """The full-space Newton of :class:`~walkgen.planner.bvp.BvpSolver` on the grid ``t`` = (t_j - h,
     t_j, ..., t_N): node 0 is the ghost, node 1 the junction (q = ``state.q``), nodes 2.. unknown;
@@ -460,8 +465,12 @@ class JunctionSolver(BvpSolver):
             return
         q_ref = self.dae.robot.q_neutral.copy()
         q_ref[iq] = values
-        self.bodies = BodySet.lumped(model, held, q_ref)
-        self.kinematics = BatchKinematics(model, skip=rigid)
+        key = (id(model), rigid, q_ref.tobytes())
+        entry = _RIGID_BODIES.get(key)
+        if entry is None or entry[0] is not model:  # (a model at a reused id is another model)
+            entry = _RIGID_BODIES[key] = (model, BodySet.lumped(model, held, q_ref),
+                                          BatchKinematics(model, skip=rigid))
+        _, self.bodies, self.kinematics = entry
         self.rigid_q, self.rigid_values = iq, values
 
     # ------------------------------------------------------------------ junction
