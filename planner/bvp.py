@@ -359,7 +359,11 @@ class BvpSolver:
                 tm = trial.merit()
                 if full_step_chi is None:
                     full_step_chi = trial.chi
-                if np.isfinite(tm) and tm <= (1 - 1e-4 * alpha) * merit:
+                # a trial within both tolerances is the answer, decrease or not: at the round-off
+                # floor (the ZMP's 1e-12 m, Φ's last 1e-13 to go) the merit may not decrease
+                done = (float(np.max(np.abs(trial.zmp_error))) <= self.tol
+                        and float(np.max(np.abs(trial.phi))) <= self.constraint_tol)
+                if np.isfinite(tm) and (tm <= (1 - 1e-4 * alpha) * merit or done):
                     accepted = True
                     break
                 alpha *= 0.5
