@@ -33,6 +33,9 @@ worktree of the main branch) times the same cases in two worker processes, this 
 other's, one case after the other, alternating within each repeat: on a shared machine the load
 then weighs on both alike (``bench_replan_side_by_side.json``).
 
+There a case that one version refuses (a ``WalkgenError``: the G1 pushed forward in mid double
+support puts a leg out of reach) is printed with its cause instead of a time, and the run goes on.
+
 Prints a table and writes ``bench_replan.json`` with the load average before and after (the
 machine may be shared: say so when quoting the numbers).
 """
@@ -54,6 +57,7 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.errors import WalkgenError  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.plan import library_versions  # noqa: E402
 from walkgen.planner.replan import pushed_state, replan_walk  # noqa: E402
@@ -143,7 +147,11 @@ def worker(robot: str) -> int:
             print("null", flush=True)
             continue
         c0 = time.process_time()
-        new = replan_walk(source, t, **kw)
+        try:
+            new = replan_walk(source, t, **kw)
+        except WalkgenError as exc:  # a case this version refuses (e.g. a leg out of reach): said, not timed
+            print(json.dumps({"refused": str(exc)}), flush=True)
+            continue
         print(json.dumps([time.process_time() - c0, new.meta["solver"]["newton_iterations"], len(new.t)]), flush=True)
     return 0
 
@@ -173,9 +181,15 @@ def side_by_side(args) -> int:
                         p.stdin.write(json.dumps([phase, case]) + "\n")
                         p.stdin.flush()
                         info[k] = json.loads(p.stdout.readline())
-                        if info[k] is not None:
+                        if isinstance(info[k], list):
                             best[k] = min(best[k], info[k][0])
                 if info["this"] is None:
+                    continue
+                refused = {k: v["refused"] for k, v in info.items() if isinstance(v, dict)}
+                if refused:
+                    rows.append({"robot": robot, "phase": phase, "case": case, "refused": refused})
+                    print(f"{robot:12} {phase:15} {case:30} refused by {', '.join(refused)}: "
+                          f"{next(iter(refused.values()))[:120]}", flush=True)
                     continue
                 aim = AIMS_MS.get(robot) if case.startswith("horizon") and "warm" in case else None
                 row = {"robot": robot, "phase": phase, "case": case, "nodes": info["this"][2],
