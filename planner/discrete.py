@@ -29,7 +29,9 @@ The ends are mirrored (c_{-1} = c_1), which is rest at both ends.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -48,6 +50,9 @@ class BodySet:
     inertia: np.ndarray  #: (nb, 3, 3) about the centre of mass, joint-frame axes [kg m^2]
     parents: tuple = ()  #: parent joint of every joint (the kinematic tree; index 0 the universe)
     joint_of_v: np.ndarray | None = None  #: (nv,) the joint each velocity coordinate belongs to
+    #: the joints made rigid (:meth:`lumped`): they carry no body and move none, their velocity
+    #: columns of the ZMP's Jacobian are zero
+    rigid: frozenset = frozenset()
 
     @classmethod
     def of(cls, model: pin.Model) -> BodySet:
@@ -59,6 +64,98 @@ class BodySet:
                    np.array([model.inertias[j].lever for j in ids]),
                    np.array([model.inertias[j].inertia for j in ids]),
                    tuple(int(p) for p in model.parents), joint_of_v)
+
+    @classmethod
+    def lumped(cls, model: pin.Model, held: Sequence[int], q_ref: np.ndarray) -> BodySet:
+        r"""The bodies of ``model`` with the subtree of every joint in ``held`` (joint ids, each
+        with its whole subtree held) rigid at ``q_ref`` and carried by its first joint not held:
+        each such joint's own body and the held subtrees it carries become four equivalent bodies.
+
+        The sampled ZMP (:func:`zmp_terms`) and its derivatives are sums over bodies of terms
+        that, for bodies rigidly attached to one joint frame (c_i = p + R l_i, R_i = R R_i0), are
+        linear in m_i, m_i l_i, m_i l_i l_iᵀ and R_i0 I_i R_i0ᵀ: the central differences are
+        linear in c_i, f_i c_iᵀ is quadratic in l_i, and every member turns with the carrier
+        (one ω). Any bodies with the same mass m, first moment m l̄, second moment S about the
+        joint and summed spin inertia give the same ZMP, exactly (round-off). Four equal masses
+        m/4 at l̄ + √(3/m) S_c^{1/2} v_j, v_j the unit vertices of a regular tetrahedron
+        (Σ v_j = 0, Σ v_j v_jᵀ = 4/3 I), S_c = S - m l̄ l̄ᵀ, each with a quarter of the spin
+        inertia, have them. Talos (20 joints held: torso, arms, head): 33 bodies -> 16."""
+        rigid = cls.rigid_joints(model, held)
+        data = model.createData()
+        pin.forwardKinematics(model, data, q_ref)
+        carrier = {0: 0}  # joint -> the joint that carries its body
+        for j in range(1, model.njoints):
+            carrier[j] = carrier[model.parents[j]] if j in rigid else j
+        groups: dict = {}
+        for j in range(1, model.njoints):
+            if model.inertias[j].mass > 0:
+                groups.setdefault(carrier[j], []).append(j)
+        tetra = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / np.sqrt(3.0)
+        ids, mass, lever, inertia = [], [], [], []
+        for a in sorted(groups):
+            members = groups[a]
+            if members == [a]:
+                ids.append(a)
+                mass.append(model.inertias[a].mass)
+                lever.append(np.array(model.inertias[a].lever))
+                inertia.append(np.array(model.inertias[a].inertia))
+                continue
+            m, first, S, spin = 0.0, np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))
+            for i in members:
+                aMi = data.oMi[a].actInv(data.oMi[i])
+                Ii = model.inertias[i]
+                c = aMi.act(np.array(Ii.lever))
+                m += Ii.mass
+                first += Ii.mass * c
+                S += Ii.mass * np.outer(c, c)
+                spin += aMi.rotation @ np.array(Ii.inertia) @ aMi.rotation.T
+            bar = first / m
+            w, V = np.linalg.eigh(S - m * np.outer(bar, bar))
+            root = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T  # S_c^{1/2}
+            for v in tetra:
+                ids.append(a)
+                mass.append(m / 4)
+                lever.append(bar + np.sqrt(3.0 / m) * root @ v)
+                inertia.append(spin / 4)
+        base = cls.of(model)
+        return cls(tuple(ids), np.array(mass), np.array(lever), np.array(inertia), base.parents, base.joint_of_v,
+                   rigid)
+
+    @staticmethod
+    def rigid_joints(model: pin.Model, held: Sequence[int]) -> frozenset:
+        """The joints of ``held`` whose whole subtree is held and whose chain to the root reaches a
+        joint not held (not the universe): those :meth:`lumped` makes rigid."""
+        held = {int(j) for j in held}
+        parents = [int(p) for p in model.parents]
+        free_below = set()  # joints with a joint not held in their subtree (itself included)
+        for j in range(model.njoints - 1, 0, -1):  # children have larger indices than their parents
+            if j not in held or j in free_below:
+                free_below.add(j)
+                free_below.add(parents[j])
+        out = set()
+        for j in range(1, model.njoints):
+            if j in held and j not in free_below and (parents[j] in out or parents[j] not in held) and parents[j] != 0:
+                out.add(j)
+        return frozenset(out)
+
+    @cached_property
+    def subtree_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the velocity columns not :attr:`rigid` (nc,); (nb, nc) 1.0 where the column's joint is
+        the body's joint or one of its ancestors: the column moves the body)."""
+        cols = self.moving_columns
+        out = np.zeros((len(self.joint_ids), cols.size))
+        for b, j in enumerate(self.joint_ids):
+            chain = set()
+            while j > 0:
+                chain.add(j)
+                j = self.parents[j]
+            out[b] = np.isin(self.joint_of_v[cols], list(chain))
+        return cols, out
+
+    @property
+    def moving_columns(self) -> np.ndarray:
+        """The velocity columns whose joint is not :attr:`rigid` (all of them for :meth:`of`)."""
+        return np.flatnonzero(~np.isin(self.joint_of_v, list(self.rigid)))
 
     def centres(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Centres of mass (..., nb, 3) from joint origins p (..., nb, 3) and orientations R."""
@@ -125,26 +222,29 @@ def discrete_zmp_derivatives(bodies: BodySet, c: np.ndarray, R: np.ndarray, h: f
     return (zmp, *_derivative_chunk(bodies, c, zmp, terms, h, 0, c.shape[0]))
 
 
-def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int):
-    """Gc, Gr of :func:`discrete_zmp_derivatives` for the nodes lo..hi-1, from the ZMP's terms."""
+def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int, rows: int = 2):
+    """Gc, Gr of :func:`discrete_zmp_derivatives` for the nodes lo..hi-1, from the ZMP's terms;
+    ``rows`` = 1: the x row only (a planar robot's, whose y row the solver does not use)."""
     f, Fz, z_rel, A, phi, omega, Iw, Ih = terms
     T, nb = c.shape[:2]
     n = hi - lo
     cc, zz, zr, ff, Fzc = c[lo:hi], zmp[lo:hi], z_rel[lo:hi], f[lo:hi], Fz[lo:hi]
     m = bodies.mass[None, :]
     w = np.array([1.0, -2.0, 1.0]) / h**2
-    Gc = np.zeros((n, 3, 2, nb, 3))
+    Gc = np.zeros((n, 3, rows, nb, 3))
     inv = (1.0 / Fzc)[:, None]
     for s in range(3):
         mw = m * w[s] * inv  # (n, nb)
         Gc[:, s, 0, :, 0] = -mw * zr
         Gc[:, s, 0, :, 2] = mw * (cc[..., 0] - zz[:, 0:1])
-        Gc[:, s, 1, :, 1] = -mw * zr
-        Gc[:, s, 1, :, 2] = mw * (cc[..., 1] - zz[:, 1:2])
+        if rows == 2:
+            Gc[:, s, 1, :, 1] = -mw * zr
+            Gc[:, s, 1, :, 2] = mw * (cc[..., 1] - zz[:, 1:2])
     Gc[:, 1, 0, :, 0] += ff[..., 2] * inv
     Gc[:, 1, 0, :, 2] -= ff[..., 0] * inv
-    Gc[:, 1, 1, :, 1] += ff[..., 2] * inv
-    Gc[:, 1, 1, :, 2] -= ff[..., 1] * inv
+    if rows == 2:
+        Gc[:, 1, 1, :, 1] += ff[..., 2] * inv
+        Gc[:, 1, 1, :, 2] -= ff[..., 1] * inv
     # Spin momentum L_j (half step between padded samples j and j+1): D0 = ∂L_j/∂δ_j, D1 = ∂L_j/∂δ_{j+1},
     # rows x and y only (the ZMP uses dL_x and dL_y); node k uses the half steps j = k, k+1.
     j = slice(lo, hi + 1)
@@ -154,10 +254,11 @@ def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int
     D1 = 0.5 * _inertia_turn_rows(Iw1, om) + IhJ @ np.swapaxes(A[j], -1, -2)
     # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
     scale = (1.0 / (h * Fzc))[:, None, None]
-    Gr = np.empty((n, 3, 2, nb, 3))
+    Gr = np.empty((n, 3, rows, nb, 3))
     for s, D in enumerate((-D0[:-1], D0[1:] - D1[:-1], D1[1:])):
         Gr[:, s, 0] = -D[:, :, 1] * scale
-        Gr[:, s, 1] = D[:, :, 0] * scale
+        if rows == 2:
+            Gr[:, s, 1] = D[:, :, 0] * scale
     for G in (Gc, Gr):  # fold the ghosts: sample -1 is sample 1, sample T is sample T-2
         if lo == 0:
             G[0, 2] += G[0, 0]
@@ -194,13 +295,14 @@ def zmp_and_configuration_jacobian(bodies: BodySet, c: np.ndarray, R: np.ndarray
 
 
 def zmp_configuration_jacobian_of_terms(bodies: BodySet, c: np.ndarray, zmp: np.ndarray, terms: tuple,
-                                        J: np.ndarray, h: float, chunk: int = 128) -> np.ndarray:
-    """∂zmp_k/∂q_{k+s-1} (T, 3, 2, nv) from the ZMP and its terms (:func:`zmp_terms`) at centres c."""
+                                        J: np.ndarray, h: float, chunk: int = 128, rows: int = 2) -> np.ndarray:
+    """∂zmp_k/∂q_{k+s-1} (T, 3, rows, nv) from the ZMP and its terms (:func:`zmp_terms`) at centres c:
+    x and y (``rows`` = 2) or x only (1)."""
     T = c.shape[0]
-    out = np.empty((T, 3, 2, J.shape[2]))
+    out = np.empty((T, 3, rows, J.shape[2]))
     for lo in range(0, T, chunk):
         hi = min(T, lo + chunk)
-        Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi)
+        Gc, Gr = _derivative_chunk(bodies, c, zmp, terms, h, lo, hi, rows)
         out[lo:hi] = _configuration_chunk(bodies, Gc, Gr, c, J, np.arange(lo, hi))
     return out
 
@@ -215,7 +317,7 @@ def zmp_configuration_jacobian(bodies: BodySet, Gc: np.ndarray, Gr: np.ndarray, 
     A body's centre moves by (J_lin - [c]x J_ang) q̇ and turns by J_ang q̇ over the columns of its
     supporting joints, so a row gradient (g_c, g_δ) on body i becomes the 6-vector
     (g_c, g_δ + c × g_c) applied to J's columns. Column v moves every body in the subtree of its
-    joint: the 6-vectors are summed over subtrees (leaves to root, one pass) before touching J.
+    joint: the 6-vectors are summed over subtrees (a product with a 0/1 matrix) before touching J.
     """
     T = c.shape[0]
     out = np.empty((T, 3, Gc.shape[2], J.shape[2]))
@@ -231,21 +333,20 @@ def _configuration_chunk(bodies: BodySet, Gc, Gr, c, J, nodes) -> np.ndarray:
     cs = c[idx][:, :, None]  # (n, 3, 1, nb, 3)
     cx, cy, cz = cs[..., 0], cs[..., 1], cs[..., 2]
     gx, gy, gz = Gc[..., 0], Gc[..., 1], Gc[..., 2]
-    w = np.zeros((len(bodies.parents),) + Gc.shape[:3] + (6,))  # per joint: its body's 6-vector, its subtree's sum
-    ids = list(bodies.joint_ids)
+    # Column v moves every body in its joint's subtree: the bodies' 6-vectors summed over each
+    # column's subtree by one product with the 0/1 matrix ``subtree`` (nb, nc), component by component
+    cols, subtree = bodies.subtree_columns
+    Jn = J[idx][..., cols][:, :, None]  # (n, 3, 1, 6, nc)
+    part = None
     for e, value in enumerate((gx, gy, gz, Gr[..., 0] + cy * gz - cz * gy, Gr[..., 1] + cz * gx - cx * gz,
                                Gr[..., 2] + cx * gy - cy * gx)):
-        w[ids, ..., e] = np.moveaxis(value, -1, 0)
-    for j in range(len(bodies.parents) - 1, 0, -1):  # children have larger indices than their parents
-        if bodies.parents[j] > 0:
-            w[bodies.parents[j]] += w[j]
-    # out[k, s, r, v] = Σ_e w[joint of v][k, s, r, e] J[k+s-1][e, v]: six multiply-adds over
-    # contiguous (n, 3, 2, nv) arrays (3x faster than the same einsum)
-    W = np.moveaxis(w, 0, -1)[..., bodies.joint_of_v]  # (n, 3, 2, 6, nv)
-    Jn = J[idx][:, :, None]  # (n, 3, 1, 6, nv)
-    out = W[..., 0, :] * Jn[..., 0, :]
-    for e in range(1, 6):
-        out += W[..., e, :] * Jn[..., e, :]
+        # out[k, s, r, v] = Σ_e W_e[k, s, r, v] J[k+s-1][e, v], W_e the subtree sums of component e
+        term = (value @ subtree) * Jn[..., e, :]
+        part = term if part is None else part + term
+    if cols.size == J.shape[2]:
+        return part
+    out = np.zeros(part.shape[:-1] + (J.shape[2],))
+    out[..., cols] = part
     return out
 
 

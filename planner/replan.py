@@ -52,8 +52,9 @@ from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, terrain_record, walk_extent
 from walkgen.planner.bvp import BvpSolver, Nodes
+from walkgen.planner.constraints import PostureRow
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import finite_difference_velocity
+from walkgen.planner.discrete import BodySet, finite_difference_velocity
 from walkgen.planner.feasibility import (
     check_joint_limits,
     check_leg_clearance,
@@ -63,6 +64,7 @@ from walkgen.planner.feasibility import (
     refuse_blocked_by_reach,
 )
 from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7
+from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.plan import Plan, PlanTable
 from walkgen.planner.terrain import sole_polygon, swing_clearance
 from walkgen.planner.tolerance import tolerances
@@ -91,6 +93,12 @@ PENDULUM_LOOKBACK = 3.0
 #: replan took 3 Newton steps instead of 2. 1e-7 keeps it below 0.4 mm, mostly at no extra
 #: projection step (Newton on the projection converges quadratically: 1e-4 -> 5e-8 -> 1e-14).
 WARM_START_TOL = 1e-7
+#: [rad] the held joints of a state within this of their posture (and their velocity within this / h)
+#: are taken as rigid (:meth:`JunctionSolver._make_held_joints_rigid`): a node off by δ moves the
+#: sampled ZMP by about δ z / (g h²) (Talos 3700 δ m/rad), 4e-12 m at this. A plan's own states have
+#: them exactly at the posture; an estimated state does not (then every body is solved for)
+RIGID_TOL = 1e-15
+HELD_STRIDE = 8
 
 
 @dataclass(frozen=True)
@@ -398,6 +406,11 @@ def pendulum_change(t: np.ndarray, omega: float, dp: np.ndarray, basis: np.ndarr
 
 
 # ---------------------------------------------------------------------- the solver
+#: (model id, rigid joints, posture) -> (model, lumped BodySet, BatchKinematics skipping the rigid
+#: joints): made once per robot and posture in a process (3 ms on Talos), not at every replan
+_RIGID_BODIES: dict = {}
+
+
 class JunctionSolver(BvpSolver):
     """The full-space Newton of :class:`~walkgen.planner.bvp.BvpSolver` on the grid ``t`` = (t_j - h,
     t_j, ..., t_N): node 0 is the ghost, node 1 the junction (q = ``state.q``), nodes 2.. unknown;
@@ -424,6 +437,41 @@ class JunctionSolver(BvpSolver):
         #: the warm start's placements (T, njoints, 4, 4) at its configurations, the ghost's row not
         #: (the first :meth:`sweep` takes them instead of a kinematics sweep)
         self._start_placements = None
+        #: the held joints made rigid (:meth:`_make_held_joints_rigid`): their q indices and values
+        self.rigid_q, self.rigid_values = None, None
+        self._make_held_joints_rigid()
+
+    def _make_held_joints_rigid(self) -> None:
+        """If the state (and the held previous sample) has the held joints at their posture, to
+        round-off (:data:`RIGID_TOL` rad, :data:`RIGID_TOL` / h rad/s), they stay there at every
+        node: the held subtrees are rigid bodies on the joints that carry them. The ZMP and its
+        Jacobian are then those of the lumped bodies (:meth:`BodySet.lumped
+        <walkgen.planner.discrete.BodySet.lumped>`: the same numbers to round-off, over fewer
+        bodies), and the kinematics skips the rigid joints (no constraint reads them). Talos: 33
+        bodies -> 16, 34 joints -> 14."""
+        posture = next((r for r in self.dae.constraints.rows if isinstance(r, PostureRow)), None)
+        if posture is None or not self.kinematics.vectorised:
+            return
+        model = self.dae.model
+        held = self.bodies.joint_of_v[posture.v_index]
+        rigid = BodySet.rigid_joints(model, held)
+        keep = np.isin(held, list(rigid))
+        if not keep.any():
+            return
+        iq, iv, values = posture.q_index[keep], posture.v_index[keep], posture.values[keep]
+        samples = [self.state.q] + ([] if self.previous is None else [self.previous])
+        if (max(float(np.max(np.abs(q[iq] - values))) for q in samples) > RIGID_TOL
+                or float(np.max(np.abs(self.state.v[iv]))) > RIGID_TOL / self.h):
+            return
+        q_ref = self.dae.robot.q_neutral.copy()
+        q_ref[iq] = values
+        key = (id(model), rigid, q_ref.tobytes())
+        entry = _RIGID_BODIES.get(key)
+        if entry is None or entry[0] is not model:  # (a model at a reused id is another model)
+            entry = _RIGID_BODIES[key] = (model, BodySet.lumped(model, held, q_ref),
+                                          BatchKinematics(model, skip=rigid))
+        _, self.bodies, self.kinematics = entry
+        self.rigid_q, self.rigid_values = iq, values
 
     # ------------------------------------------------------------------ junction
     def ghost(self, q_next: np.ndarray) -> np.ndarray:
@@ -456,6 +504,8 @@ class JunctionSolver(BvpSolver):
         q = np.array(q, copy=True)
         q[1] = self.state.q
         q[0] = self.ghost(q[2])
+        if self.rigid_q is not None:  # exactly at the posture after the junction (they are to round-off): rigid
+            q[2:, self.rigid_q] = self.rigid_values
         placements, self._start_placements = self._start_placements, None
         if placements is not None:
             placements[0] = self.kinematics(q[:1], False)[0][0]
@@ -512,6 +562,14 @@ class JunctionSolver(BvpSolver):
         tol = WARM_START_TOL
         off = hold | (np.max(np.abs(phi), axis=1) > tol) | (np.max(np.abs(dchi), axis=1) > tol)
         off[:2] = False
+        held = np.flatnonzero(hold)
+        if HELD_STRIDE and held.size > 2 * HELD_STRIDE:
+            # the held posture is far from the new motion (a foot a stride away): projected first at
+            # every HELD_STRIDE-th held node (and the last node before them), then a cubic spline
+            # through those starts the held nodes closer than the posture does
+            knots = np.unique(np.r_[held[0] - 1, held[::HELD_STRIDE], held[-1]])
+            q[knots] = self._project_each(q[knots], knots, target, tol)[0]
+            q[held] = self._spline(knots, q[knots], held)
         nodes = np.flatnonzero(off)
         if nodes.size:
             q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
@@ -541,8 +599,8 @@ class JunctionSolver(BvpSolver):
                 return q, placements
             active, at, H, F = active[left], at[left], H[left], F[left]
             J = self.kinematics.jacobians(H)
-            _, _, Phi_q, S = c.evaluate(q[active], H, self.ref.pos[at], J, self.t[at])
-            stepped = self._projection_step(q[active], Phi_q, S, F)
+            _, _, M = c.evaluate_stacked(q[active], H, self.ref.pos[at], J, self.t[at])
+            stepped = self._projection_step(q[active], M, F)
             if stepped is None:
                 break
             q[active] = stepped
@@ -1220,6 +1278,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                    "residual_history_m": report.residual_history, "line_search_steps": report.step_history,
                    "tolerance_m": zmp_tol, "tolerance_requested_m": tol, "constraint_tolerance": constraint_tol,
                    "nodes": int(len(t_grid) - 1),
+                   "rigid_joints": 0 if solver.rigid_q is None else int(len(solver.rigid_q)),
                    "zmp_definition": "sampled motion, central differences (walkgen.planner.discrete); the first "
                                      "sample's uses the ghost node of the state's velocity"}
     out = assemble(dae, solver, nodes, zmp_ref, solver_meta)
