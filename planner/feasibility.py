@@ -118,10 +118,12 @@ def check_joint_limits(robot, t: np.ndarray, q: np.ndarray, v: np.ndarray) -> No
         f"the foot pitch", joint=name, time=float(t[k]), excess=excess)
 
 
-def check_walk(dae: DaeSystem, t: np.ndarray) -> None:
-    """Raise :class:`UnreachableStepError` (exit 2) for the first footstep the robot cannot make."""
+def check_walk(dae: DaeSystem, t: np.ndarray, crossing: int | tuple = 0) -> None:
+    """Raise :class:`UnreachableStepError` (exit 2) for the first footstep the robot cannot make.
+    ``crossing``: the footsteps (1-based) a replan's capture rule lets land across the stance foot
+    (:func:`check_placement`); 0 (every walk a user gives): none."""
     check_turn(dae, t)  # first: a foot turned too far also looks like crossed feet
-    check_placement(dae)
+    check_placement(dae, crossing)
     check_terrain(dae)
     check_rise(dae, t)
     check_reach(dae, t)
@@ -155,18 +157,26 @@ def _label(dae: DaeSystem, k: int) -> str:
 
 
 # ---------------------------------------------------------------------- placement
-def check_placement(dae: DaeSystem) -> None:
-    """3D robots: the soles neither overlap nor cross after any footstep."""
+def check_placement(dae: DaeSystem, crossing: int | tuple = 0) -> None:
+    """3D robots: the soles neither overlap nor cross after any footstep. ``crossing`` (1-based; 0:
+    none; or a tuple of them): footsteps that may land across the other foot (the replan's crossing
+    step, ``docs/replanning.md``); the soles still keep :data:`FOOT_GAP` apart, and a walk may not
+    end crossed: the footstep after a crossing one must uncross the feet (unless it crosses too)."""
     if dae.robot.planar:
         return
     g, size = dae.gait, (dae.robot.sole_length, dae.robot.sole_width)
     feet = {s: p.copy() for s, p in g.start.items()}
+    crossing = {crossing} if isinstance(crossing, int) else set(crossing)
+    if len(g.footsteps) in crossing:
+        raise UnreachableStepError(
+            f"{_label(dae, len(g.footsteps))} crosses the feet and no footstep after it uncrosses them: a walk may "
+            f"not end with the feet crossed", step=len(g.footsteps), excess=0.0)
     for k, fs in enumerate(g.footsteps, start=1):
         feet[fs.foot] = np.array([fs.x, fs.y, fs.z, fs.yaw])
         left, right = feet["left"], feet["right"]
         yaw = 0.5 * (left[3] + right[3])
         lateral = float((left[:2] - right[:2]) @ np.array([-np.sin(yaw), np.cos(yaw)]))
-        if lateral <= 0:
+        if lateral <= 0 and k not in crossing:
             raise UnreachableStepError(
                 f"{_label(dae, k)} crosses the feet: the left sole point ends up {-lateral:.3f} m to the right "
                 f"of the right one (in the frame of their mean yaw); keep the left foot on the left",

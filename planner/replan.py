@@ -43,6 +43,7 @@ from scipy.spatial import ConvexHull
 from walkgen.errors import (
     ConfigError,
     ConvergenceError,
+    JointLimitError,
     NotCapturableError,
     PlanFileError,
     ReplanError,
@@ -55,6 +56,7 @@ from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.discrete import finite_difference_velocity
 from walkgen.planner.feasibility import (
+    FOOT_GAP,
     check_joint_limits,
     check_leg_clearance,
     check_pendulum,
@@ -62,7 +64,7 @@ from walkgen.planner.feasibility import (
     check_walk,
     refuse_blocked_by_reach,
 )
-from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7
+from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7, swing_forward
 from walkgen.planner.plan import Plan, PlanTable
 from walkgen.planner.terrain import sole_polygon, swing_clearance
 from walkgen.planner.tolerance import tolerances
@@ -81,6 +83,15 @@ STATE_TOLERANCE = 1e-4
 LEG_CHECK_EVERY = 4
 #: exact solves the capture rule may take to bring the ZMP inside the support polygon.
 CAPTURE_ROUNDS = 3
+#: share of the rest of a crossing swing (from the bend to touch-down) spent moving forward only: the
+#: move across the stance foot starts after it (:class:`RetargetedGait`, ``docs/replanning.md``)
+CROSSING_FORWARD_SHARE = 0.3
+#: shares of the swing after a crossing step (the old stance foot's) over which it moves across its
+#: heading (the first) and along it (the last): it steps out behind the crossed foot, then forward
+UNCROSSING_ACROSS = 0.4
+UNCROSSING_ALONG = 0.8
+#: [m] a crossing step lands this much further ahead of the stance sole than the soles' gap needs
+CROSSING_AHEAD = 0.02
 #: [s] the pendulum's starting guess (:func:`_pendulum_guess`) starts from rest this long before the
 #: junction, not at the walk's start: its cost does not grow with the walk behind the junction, and
 #: the rest it starts from fades as e^{-ω t} (below 1e-4 of the offset after 3 s at ω ≈ 3.5/s).
@@ -173,7 +184,8 @@ class PlanSource:
             walks.insert(0, walks[0].copy_with(footsteps=tuple(steps)))
         gait = GaitReference(walks[0], robot.foot_lateral, size)
         for walk, r in zip(walks[1:], self.retargets):
-            gait = RetargetedGait(walk, robot.foot_lateral, size, gait, r["t_s"], r["step"])
+            gait = RetargetedGait(walk, robot.foot_lateral, size, gait, r["t_s"], r["step"],
+                                  crossing=bool(r.get("crossing", False)))
         return gait
 
 
@@ -236,8 +248,12 @@ class RetargetedGait(CachedShapesGait):
     bent path itself."""
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, old: GaitReference,
-                 t_junction: float, step: int, shapes: dict | None = None, boxes: list | None = None):
+                 t_junction: float, step: int, shapes: dict | None = None, boxes: list | None = None,
+                 crossing: bool = False):
         self.old, self.t_junction, self._step, self._swings = old, t_junction, step, 0
+        #: a crossing step (the capture rule's): the move's part across the swing's heading waits until
+        #: :data:`CROSSING_FORWARD_SHARE` of the rest of the swing is over (forward first, then across)
+        self.crossing = crossing
         super().__init__(walk, foot_lateral, sole_size, shapes, boxes)
         self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw), old touch-down t1 [s])
         phase = next(p for p in self.phases if p.kind == "single" and p.step == step)
@@ -265,6 +281,8 @@ class RetargetedGait(CachedShapesGait):
 
     def _foot(self, side: str, t: np.ndarray) -> Trajectory:
         out = super()._foot(side, t)
+        if self.retarget is not None and self.crossing and side != self.retarget[0]:
+            return self._uncrossing(side, np.atleast_1d(np.asarray(t, dtype=float)), out)
         if self.retarget is None or side != self.retarget[0]:
             return out
         _, ph, delta, t1_old = self.retarget
@@ -277,10 +295,51 @@ class RetargetedGait(CachedShapesGait):
         shift = t1_old - ph.t1  # the warped clock τ = t + shift s7 (0 if the timing stays)
         tau, dtau, ddtau = t[inside] + shift * s, 1.0 + shift * ds / span, shift * dds / span**2
         old = self.old._foot(side, tau)
-        out.pos[inside] = old.pos + s[:, None] * delta
-        out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * delta
+        if not self.crossing:
+            out.pos[inside] = old.pos + s[:, None] * delta
+            out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * delta
+            out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
+                               + (dds / span**2)[:, None] * delta)
+            return out
+        # a crossing step: the move along the swing's heading (and in z, yaw) by s7 over the rest of the
+        # swing, the move across it by s7 over the last (1 - CROSSING_FORWARD_SHARE) of it only
+        heading = np.array([np.cos(ph.swing_to[3]), np.sin(ph.swing_to[3])])
+        ahead = delta.copy()
+        ahead[:2] = heading * float(delta[:2] @ heading)
+        across = delta - ahead
+        t_c = self.t_junction + CROSSING_FORWARD_SHARE * span
+        late = ph.t1 - t_c
+        c, dc, ddc = smoothstep7(np.clip((t[inside] - t_c) / late, 0.0, 1.0))
+        dc, ddc = dc / late, ddc / late**2
+        out.pos[inside] = old.pos + s[:, None] * ahead + c[:, None] * across
+        out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * ahead + dc[:, None] * across
         out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
-                           + (dds / span**2)[:, None] * delta)
+                           + (dds / span**2)[:, None] * ahead + ddc[:, None] * across)
+        return out
+
+
+    def _uncrossing(self, side: str, t: np.ndarray, out: Trajectory) -> Trajectory:
+        """The swing after a crossing step (the old stance foot's, uncrossing the feet): across its
+        heading over the first :data:`UNCROSSING_ACROSS` of the swing (behind the crossed foot), along
+        it over the last :data:`UNCROSSING_ALONG` (each by the gait's own forward profile)."""
+        ph = next((p for p in self.phases if p.kind == "single" and p.step == self._step + 1 and p.swing == side),
+                  None)
+        if ph is None:
+            return out
+        tau = (t - ph.t0) / ph.duration
+        inside = (tau > 0.0) & (tau < 1.0)
+        if not inside.any():
+            return out
+        delta = ph.swing_to - ph.swing_from
+        heading = np.array([np.cos(ph.swing_to[3]), np.sin(ph.swing_to[3])])
+        along = heading * float(delta[:2] @ heading)
+        across = delta[:2] - along
+        a, f, T = UNCROSSING_ACROSS, UNCROSSING_ALONG, ph.duration
+        sa, dsa, ddsa = swing_forward(np.clip(tau[inside] / a, 0.0, 1.0), ph.delay)
+        sf, dsf, ddsf = swing_forward(np.clip((tau[inside] - (1 - f)) / f, 0.0, 1.0), ph.delay)
+        out.pos[inside, :2] = ph.swing_from[:2] + sa[:, None] * across + sf[:, None] * along
+        out.vel[inside, :2] = (dsa / (a * T))[:, None] * across + (dsf / (f * T))[:, None] * along
+        out.acc[inside, :2] = (ddsa / (a * T) ** 2)[:, None] * across + (ddsf / (f * T) ** 2)[:, None] * along
         return out
 
 
@@ -871,16 +930,20 @@ class TimingChoice:
 
     result: tuple | None  #: the capture rule's answer at the chosen timing (moved steps, move, walk, frame)
     refusal: UnreachableStepError | None  #: why the planned timing's step was refused (if none worked)
-    tried: list  #: (single support [s] or None, footsteps moved, "ok" | "refused" | "too fast") in order
+    tried: list  #: (single support [s] or None, (follow, crossing), "ok" | "refused" | "too fast") in order
     follow: bool = False  #: the footsteps after the next one move with it
+    crossing: bool = False  #: the next footstep lands ahead of the stance foot, across it if need be
 
     def describe(self) -> str:
+        kinds = {(False, False): "one footstep", (True, False): "every footstep",
+                 (True, True): "every footstep, crossing"}
         return ", ".join(f"{'the planned timing' if ss is None else f'{ss:.2f} s'} moving "
-                         f"{'every footstep' if n else 'one footstep'} ({why})" for ss, n, why in self.tried)
+                         f"{kinds[mode]} ({why})" for ss, mode, why in self.tried)
 
 
 def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], phase: Phase, t_bend: float,
-                   h: float, robot: Robot, state: RobotState, closing: bool = False) -> TimingChoice:
+                   h: float, robot: Robot, state: RobotState, closing: bool = False,
+                   crossing: bool = False) -> TimingChoice:
     """The capture rule's choice of step (``docs/replanning.md``), by least change: first the next
     footstep alone, then the next footstep and every later one of the horizon moved with it (the
     walk displaced: for a push outward, the swing lands near the stance foot and the stance foot
@@ -888,34 +951,59 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
     support) as an unknown, the first of :func:`swing_times` (least change of timing) whose step
     passes the footstep checks (``attempt``, see :func:`replan_walk`), skipping a changed timing
     whose swing asks more than :data:`SWING_SPEED_SHARE` of a leg joint's velocity limit
-    (:func:`swing_speed_share`) and more than the planned swing does."""
+    (:func:`swing_speed_share`) and more than the planned swing does.
+
+    ``crossing`` (a swing under way only, with a footstep after it): last, a crossing step, the
+    footsteps moved as in the second choice with the next one landing ahead of the stance sole, across
+    the stance foot if need be (``attempt(..., crossing=True)``), its path forward first, then across
+    (:class:`RetargetedGait`), each timing's speed checked since its path changes."""
     tried, refusal = [], None
     planned_share, too_fast = None, set()
     single = phase.kind == "single"
     times = swing_times(phase, t_bend, h) if single else [None]
-    modes = (False, True) if len(ahead) - int(closing) > 1 else (False,)
-    for follow in modes:
+    modes = [(False, False)]
+    if len(ahead) - int(closing) > 1:
+        modes.append((True, False))
+        if crossing and single:
+            modes.append((True, True))
+    for mode in modes:
+        follow, cross = mode
         for ss in times:
             steps = list(ahead) if ss is None else [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
-            if ss is not None and abs(ss - phase.duration) > 1e-9:
+            if ss is not None and (abs(ss - phase.duration) > 1e-9 or cross):
                 if planned_share is None:
                     planned_share = swing_speed_share(build(ahead, True).gait, robot, state, phase.swing, t_bend,
                                                       phase.t1, h)
+                if cross:  # the path goes round the stance foot: its speed depends on the move, known after it
+                    try:
+                        result = attempt(steps, follow, crossing=True)
+                    except UnreachableStepError as exc:
+                        tried.append((ss, mode, "refused"))
+                        refusal = refusal or exc
+                        continue
+                    if result is None:
+                        return TimingChoice(None, None, tried)
+                    share = swing_speed_share(result[2].gait, robot, state, phase.swing, t_bend, phase.t0 + ss, h)
+                    if share > max(SWING_SPEED_SHARE, planned_share):
+                        tried.append((ss, mode, "too fast"))
+                        continue
+                    tried.append((ss, mode, "ok"))
+                    return TimingChoice(result, None, tried, follow, True)
                 share = swing_speed_share(build(steps, True).gait, robot, state, phase.swing, t_bend,
                                           phase.t0 + ss, h)
                 if ss in too_fast or share > max(SWING_SPEED_SHARE, planned_share):
                     too_fast.add(ss)  # (the same timing moving more footsteps is as fast)
-                    tried.append((ss, follow, "too fast"))
+                    tried.append((ss, mode, "too fast"))
                     continue
             try:
                 result = attempt(steps, follow)
             except UnreachableStepError as exc:
-                tried.append((ss, follow, "refused"))
+                tried.append((ss, mode, "refused"))
                 refusal = refusal or exc
                 continue
             if result is None:
                 return TimingChoice(None, None, tried)
-            tried.append((ss, follow, "ok"))
+            tried.append((ss, mode, "ok"))
             return TimingChoice(result, None, tried, follow)
     return TimingChoice(None, refusal, tried)
 
@@ -991,20 +1079,25 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
 
     cut = horizon is not None and len(given) > horizon  # the horizon stops before the walk does
 
+    # a crossing step that has landed (an earlier replan's) stays allowed: the footstep after it uncrosses
+    crossed_landed = tuple(r["step"] for r in source.retargets if r.get("crossing") and r["step"] < junction.next_step)
+    # an earlier replan's crossing swing still under way keeps its shape and the uncrossing swing after it
+    crossing_under_way = any(r.get("crossing") and r["step"] == junction.next_step for r in source.retargets)
     shapes: dict = {}  # the swings' shapes, shared by the walks this replan tries
     flat: dict = {}
 
-    def build(steps: list[Footstep], light: bool = False):
+    def build(steps: list[Footstep], light: bool = False, crossing: bool = False):
         """The DaeSystem of the walk over ``steps``; ``light``: only its gait (as ``.gait``), without
         treads (the capture rule's probes: the desired ZMP and the swing under way do not depend on
-        them, its path being the old plan's; the swings' shapes over terrain are the costly part)."""
+        them, its path being the old plan's; the swings' shapes over terrain are the costly part);
+        ``crossing``: the swing under way is a crossing step (forward first, then across)."""
         new_walk = walk.copy_with(footsteps=tuple(landed + steps))
         if cut and settle is not None:
             new_walk = new_walk.copy_with(stand_after=float(settle))
         boxes, cache = ([], flat) if light else (old_gait.boxes, shapes)
         if junction.phase.kind == "single":
             gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step, cache,
-                                  boxes)
+                                  boxes, crossing or crossing_under_way)
         else:
             gait = CachedShapesGait(new_walk, robot.foot_lateral, size, cache, boxes)
         if light:
@@ -1028,7 +1121,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         raise ReplanError(f"replan: t = {t_j:.3f} s leaves {len(t_grid) - 2} samples to plan; at least 3 are needed")
     _check_state_on_references(dae, state, t_j, robot)
     if user_steps:
-        check_walk(dae, t_grid[1:])
+        check_walk(dae, t_grid[1:], crossed_landed)
     # far from the origin round-off bounds how exactly the ZMP can be computed (docs/long-walks.md)
     zmp_tol, constraint_tol = tolerances(tol, CONSTRAINT_TOL, walk_extent(dae), walk.base_height, h)
 
@@ -1060,26 +1153,31 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             rate_end = d.constraints.independent_jacobian() @ source.v[k_end]
         return _warm_configurations(source, t_grid, old_gait, d.gait, d.n_i, rate_old, rate_end)
 
-    def moved_walk(steps: list[Footstep], shift: np.ndarray, follow: bool, tg: np.ndarray):
+    def moved_walk(steps: list[Footstep], shift: np.ndarray, follow: bool, tg: np.ndarray, crossing: bool = False):
         """(the footsteps moved by the capture rule's ``shift`` [m], the walk over them, the
-        UnreachableStepError of the footstep checks or of a step off its tread, or None)."""
+        UnreachableStepError of the footstep checks or of a step off its tread, or None);
+        ``crossing``: the next footstep may land across the stance foot (the footstep after it uncrossing)."""
         out = _moved(steps, shift, follow)
+        if crossing:  # ahead of the stance sole, the footsteps after it with it
+            out = _moved(out, crossing_ahead(old_gait, out[0], junction.next_step, size), True)
         if closing:
             out[-1] = closing_step(out[-2], robot, walk)
-        d = build(out)
+        d = build(out, crossing=crossing)
         try:
-            check_walk(d, tg[1:])
+            check_walk(d, tg[1:], crossed_landed + ((junction.next_step,) if crossing else ()))
             check_treads(d, old_gait.boxes)
         except UnreachableStepError as exc:
             return out, d, exc
         return out, d, None
 
-    def attempt(steps: list[Footstep], follow: bool = False, bias=0.0):
+    def attempt(steps: list[Footstep], follow: bool = False, bias=0.0, crossing: bool = False):
         """The capture rule's step for the walk over ``steps``: (moved steps, move, walk, frame, the
         amplitude the pendulum expects) for the pendulum's amplitude plus ``bias`` [m] (the exact
         solve's correction, in later rounds); UnreachableStepError if the moved walk fails the
-        footstep checks, None if no step remains."""
-        d = build(steps)
+        footstep checks, None if no step remains. ``crossing``: the moved footsteps are then put
+        ahead of the stance sole (:func:`crossing_ahead`), and the next one may land across the stance
+        foot."""
+        d = build(steps, crossing=crossing)
         fr = frame(d)
         tg, b, _, car, cap = fr
         zr = d.gait.zmp(tg).pos[:, :d.n_i] + car[:, :d.n_i]
@@ -1090,7 +1188,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             shift = _capture_move(d, cap, b, want, lam_, zr, tg, steps, build, car, follow)
             if shift is None:
                 return None
-        out, d, refusal = moved_walk(steps, shift, follow, tg)
+        out, d, refusal = moved_walk(steps, shift, follow, tg, crossing)
         if refusal is not None:
             refusal.moved, refusal.steps = shift, out  # for the refusal's message
             raise refusal
@@ -1098,6 +1196,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
 
     moved = np.zeros(dae.n_i)  # the capture rule's move of the next footstep [m]
     follow = False  # the capture rule moves the footsteps after the next one with it
+    crossing = False  # the capture rule's step is a crossing step (docs/replanning.md)
     timing = None  # the capture rule's change of the swing under way: {"from_s", "to_s"} of its single support
     rounds = []
     warm = warm_for(dae)
@@ -1110,8 +1209,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     def choose(bias):
         """capture_timing over the footsteps as given; adopts its answer or refuses the state."""
         nonlocal ahead, moved, dae, t_grid, basis, window_end, carried, capture, follow, timing, warm, expected
-        chosen = capture_timing(lambda st, fo: attempt(st, fo, bias), build, ahead_given, junction.phase, t_bend,
-                                h, robot, state, closing)
+        nonlocal crossing
+        chosen = capture_timing(lambda st, fo, crossing=False: attempt(st, fo, bias, crossing), build, ahead_given,
+                                junction.phase, t_bend, h, robot, state, closing, crossing=not robot.planar)
         if chosen.result is None:
             exc = chosen.refusal
             if exc is None:
@@ -1120,7 +1220,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                                   f"{exc} (tried: {chosen.describe()})") from None
         ahead, moved, dae, (t_grid, basis, window_end, carried, capture), expected = chosen.result
         tried.append(chosen.describe())
-        follow = chosen.follow
+        follow, crossing = chosen.follow, chosen.crossing
+        if crossing:  # the move counts from the footsteps as given: the step ahead of the stance sole is part of it
+            moved = np.array([ahead[0].x - ahead_given[0].x, ahead[0].y - ahead_given[0].y])[:dae.n_i]
         timing = None
         if junction.phase.kind == "single" and abs(ahead[0].single_support - junction.phase.duration) > 1e-9:
             timing = {"single_support_from_s": float(junction.phase.duration),
@@ -1149,7 +1251,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             if shift is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
             moved = moved + shift
-            ahead, dae, refusal = moved_walk(ahead, shift, follow, t_grid)
+            before = ahead[0]
+            ahead, dae, refusal = moved_walk(ahead, shift, follow, t_grid, crossing)
+            if crossing:
+                moved = moved - shift + np.array([ahead[0].x - before.x, ahead[0].y - before.y])[:dae.n_i]
             if refusal is None:
                 rounds.append([float(x) for x in moved])
             elif rechosen:
@@ -1168,9 +1273,15 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         try:
             nodes, report = solver.solve(np.zeros((len(t_grid), dae.n_i)))
         except ConvergenceError as exc:
-            if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
+            try:
+                if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
 
-                refuse_blocked_by_reach(dae, exc)
+                    refuse_blocked_by_reach(dae, exc)
+            except UnreachableStepError as refusal:
+                if crossing:  # the crossing step is the rule's last choice: a step it cannot make refuses the state
+                    raise _not_capturable(capture, t_j, moved, ahead,
+                                          f"the crossing step, after: {tried[-1]}: {refusal}") from None
+                raise
             raise ConvergenceError(f"replan at t = {t_j:.3f} s: {exc}", exc.iterations, exc.residual,
                                    reach=exc.reach) from None
         solution = (nodes, solver.bump.copy(), solver, report)
@@ -1179,7 +1290,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         warm = WarmStart(nodes.q, np.ones(len(t_grid), dtype=bool), nominal(dae)[:, :dae.n_i],
                          solution[1], c.independent_jacobian() @ state.v, np.zeros(dae.n_i))
     nodes, bump, solver, report = solution
-    if np.any(moved) or timing is not None:  # the capture rule moved or retimed a step: the legs keep clear
+    # the capture rule moved or retimed a step, or a crossing step has landed: the legs keep clear
+    if np.any(moved) or timing is not None or crossed_landed:
 
         try:
             check_leg_clearance(robot, t_grid[1::LEG_CHECK_EVERY], nodes.q[1::LEG_CHECK_EVERY],
@@ -1207,7 +1319,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "zmp_carried_m": float(np.max(np.abs(carried))),
         "dcm_offset_m": [float(x) for x in capture.dcm_offset], "omega_1_s": capture.omega,
         "capture_step_moved_m": [float(x) for x in moved] if np.any(moved) else None,
-        "capture_rounds": rounds, "capture_timing": timing, "capture_tried": tried,
+        "capture_rounds": rounds, "capture_timing": timing, "capture_tried": tried, "capture_crossing": crossing,
         "capture_steps_moved": 0 if not np.any(moved) else (len(ahead) - int(closing) if follow else 1),
         "start": solver.started,
         "retargets": list(source.retargets) + _retarget_record(dae.gait, t_bend),
@@ -1225,7 +1337,13 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     out = assemble(dae, solver, nodes, zmp_ref, solver_meta)
     # as a plan from rest is: a replan that takes a joint past its limits is refused (the junction's
     # sample is the state's own, not the replan's doing)
-    check_joint_limits(robot, out.t[1:], out.q[1:], out.v[1:])
+    try:
+        check_joint_limits(robot, out.t[1:], out.q[1:], out.v[1:])
+    except JointLimitError as exc:
+        if not crossing:
+            raise
+        # the crossing step is the capture rule's last choice: a joint it takes past its limits refuses the state
+        raise _not_capturable(capture, t_j, moved, ahead, f"the crossing step, after: {tried[-1]}: {exc}") from None
     record["seconds"] = time.perf_counter() - started
     out.meta["replan"] = record
     out.meta["timings"] = {"newton_s": report.seconds, "total_s": record["seconds"]}
@@ -1249,6 +1367,8 @@ def _retarget_record(gait: GaitReference, t_bend: float) -> list:
     if not (np.any(delta) or retimed):
         return []
     out = {"step": ph.step, "t_s": t_bend, "from": [float(x) for x in ph.swing_to - delta]}
+    if gait.crossing:
+        out["crossing"] = True
     if retimed:
         out["single_support_from"] = float(t1_old - ph.t0)
     return [out]
@@ -1340,6 +1460,22 @@ def closing_step(last: Footstep, robot: Robot, walk: WalkDescription) -> Footste
     lateral = robot.foot_lateral[other] - robot.foot_lateral[last.foot]
     return Footstep(other, last.x - np.sin(last.yaw) * lateral, last.y + np.cos(last.yaw) * lateral, last.z,
                     last.yaw, walk.single_support, walk.double_support)
+
+
+def crossing_ahead(gait: GaitReference, step: Footstep, k: int, sole_size: tuple) -> np.ndarray:
+    """The move (x, y) [m] along the stance foot's heading that puts footstep ``k`` (``step``, the
+    swing under way) with its sole ahead of the stance sole by the feet's gap (``FOOT_GAP``) and
+    :data:`CROSSING_AHEAD`, so that it may land across the stance foot (0 if it is that far ahead
+    already): the stance foot's pose is its last footstep before ``k`` (or its standing place)."""
+    other = "left" if step.foot == "right" else "right"
+    stance = np.asarray(gait.start[other], dtype=float)
+    for fs in gait.footsteps[:k - 1]:
+        if fs.foot == other:
+            stance = np.array([fs.x, fs.y, fs.z, fs.yaw])
+    heading = np.array([np.cos(stance[3]), np.sin(stance[3])])
+    ahead = float((np.array([step.x, step.y]) - stance[:2]) @ heading)
+    need = sole_size[0] + FOOT_GAP + CROSSING_AHEAD
+    return heading * max(0.0, need - ahead)
 
 
 def _moved(steps: list[Footstep], shift: np.ndarray, follow: bool = False) -> list[Footstep]:
