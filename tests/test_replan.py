@@ -129,10 +129,11 @@ def test_a_state_pushed_naively_is_replanned_from_exactly(default_plan, paper_ro
     assert np.min(sole_margin(new, paper_robot)) >= 0.005
 
 
-@pytest.mark.parametrize("push, why", [((0.0, -0.3), "crosses the feet"), ((0.8, 0.0), "out of reach")])
+@pytest.mark.parametrize("push, why", [((0.0, -0.3), "brings the legs together"), ((0.8, 0.0), "out of reach")])
 def test_uncapturable_state_is_refused(talos_plan, push, why):
-    """Pushed inward (towards the stance foot) the swing would have to land across it; pushed hard
-    forward, further than the leg reaches."""
+    """Pushed inward (towards the stance foot) the swing would have to land across it, and the
+    crossing step (the capture rule's last choice) brings the knees together; pushed hard forward,
+    further than the leg reaches."""
     plan, _ = talos_plan
     with pytest.raises(NotCapturableError, match=why) as info:
         replan_walk(plan, TALOS_SS, pushed_state(plan, TALOS_SS, push), horizon=2)
@@ -141,6 +142,9 @@ def test_uncapturable_state_is_refused(talos_plan, push, why):
     assert np.sign(info.value.needed_step[axis]) == np.sign(push[axis])
     assert "DCM" in str(info.value) and "mm" in str(info.value)
     assert info.value.exit_code == 1
+    if axis == 1:  # every other choice crossed the feet; the crossing step was chosen and its knees' hulls meet
+        message = str(info.value)
+        assert "crossing (ok)" in message and "leg_left_4_link" in message and "leg_right_4_link" in message
 
 
 def test_the_capture_rule_retimes_the_swing_when_no_place_captures(talos_plan, talos):
@@ -439,3 +443,84 @@ def test_a_replan_past_a_joint_limit_is_refused_as_a_plan_is(talos_plan, talos):
     with pytest.raises(JointLimitError, match="leg_left_4_joint"):
         replan_walk(plan, TALOS_SS, robot=tight)
     replan_walk(plan, TALOS_SS, robot=talos)
+
+
+#: G1, default walk: footstep 2 (the right foot) swings 2.6-3.3 s, the robot on its left foot
+G1_SS = 2.95
+
+
+def test_a_push_past_the_crossed_feet_refusal_is_captured_by_a_crossing_step(g1_plan):
+    """Pushed 0.24 m/s towards its stance foot (left) in mid single support, no place and no timing of
+    the swing alone or with the footsteps after it captures the G1 without crossing the feet; the
+    crossing step does: the right foot lands ahead of the left sole and across it, having moved
+    forward first (its sideways move waits for CROSSING_FORWARD_SHARE of the rest of the swing), the
+    left foot steps out behind it, then forward, and the walk ends uncrossed. Exact, continuous, and
+    the legs' hulls stay LEG_CLEARANCE apart at every sample."""
+    from walkgen.planner.feasibility import FOOT_GAP, LEG_CLEARANCE, check_leg_clearance
+    from walkgen.planner.replan import CROSSING_FORWARD_SHARE, UNCROSSING_ALONG
+
+    plan, _ = g1_plan
+    robot = load_robot("g1")
+    state = pushed_state(plan, G1_SS, [0.0, 0.24])
+    new = replan_walk(plan, G1_SS, state, horizon=3, latency=0.1)
+    check_junction(new, state, robot)
+    record = new.meta["replan"]
+    assert record["capture_crossing"] and record["capture_tried"][-1].endswith("crossing (ok)")
+    assert "every footstep (refused)" in record["capture_tried"][-1]  # tried only after the other choices
+    steps = {fs["step"]: fs for fs in new.meta["footsteps"] if fs["step"] >= 1}
+    left1, right2, left3 = steps[1], steps[2], steps[3]
+    assert right2["y"] > left1["y"] + 0.01  # landed across the stance foot
+    assert right2["x"] - left1["x"] >= robot.sole_length + FOOT_GAP - 1e-9  # its sole ahead of the stance sole
+    assert left3["y"] > right2["y"] + 0.1  # the next footstep uncrosses the feet
+    last = {fs["foot"]: fs for fs in new.meta["footsteps"]}  # the last pose of each foot
+    assert last["left"]["y"] > last["right"]["y"] + 0.1
+    check_leg_clearance(robot, new.t, new.q)  # raises if a pair of the legs' hulls is closer than LEG_CLEARANCE
+    assert LEG_CLEARANCE == 0.002
+    model, data = robot.model, robot.model.createData()
+
+    def sole(side, t):
+        k = int(round((t - new.t[0]) / 0.005))
+        pin.framesForwardKinematics(model, data, new.q[k])
+        return data.oMf[robot.frame_id(robot.sole_frames[side])].translation.copy()
+
+    # forward first: until t_c the right sole is on its old line (y), then it moves across
+    t_bend, t_down = record["retargets"][-1]["t_s"], right2["touch_down_s"]
+    t_c = t_bend + CROSSING_FORWARD_SHARE * (t_down - t_bend)
+    y_old = plan.meta["footsteps"][3]["y"]
+    before = sole("right", t_c - 0.005)
+    assert abs(before[1] - y_old) < 1e-6 and before[0] > sole("right", t_bend)[0] + 0.01
+    assert sole("right", t_down)[1] == pytest.approx(right2["y"], abs=1e-6)
+    # the uncrossing swing: across first, its forward move only over the last UNCROSSING_ALONG of it
+    t0, t1 = left3["lift_off_s"], left3["touch_down_s"]
+    t_f = t1 - UNCROSSING_ALONG * (t1 - t0)
+    assert abs(sole("left", t_f)[0] - left1["x"]) < 1e-6 and sole("left", t_f)[1] > right2["y"]
+
+
+def test_only_the_capture_rule_may_cross_the_feet(talos_plan, talos):
+    """The placement check lets only the capture rule's crossing footstep cross the feet, refuses a walk
+    that would end crossed, and a replan over crossed footsteps a user gives is refused as a plan is."""
+    import types
+
+    from walkgen.errors import UnreachableStepError
+    from walkgen.planner.feasibility import check_placement
+    from walkgen.planner.gait import GaitReference
+    from walkgen.planner.walk import Footstep, WalkDescription
+
+    def placement(steps, crossing=0):
+        walk = WalkDescription.for_robot("talos").copy_with(footsteps=tuple(steps))
+        gait = GaitReference(walk, talos.foot_lateral, (talos.sole_length, talos.sole_width))
+        check_placement(types.SimpleNamespace(robot=talos, gait=gait), crossing)
+
+    crossed = Footstep("left", 0.25, -0.15)  # ahead of the right sole and across it
+    out = Footstep("right", 0.45, -0.32)  # the right foot steps out again
+    with pytest.raises(UnreachableStepError, match="footstep 1 .* crosses the feet"):
+        placement([crossed, out])
+    placement([crossed, out], crossing=1)
+    with pytest.raises(UnreachableStepError, match="footstep 2 .* crosses the feet"):
+        placement([crossed, Footstep("right", 0.45, -0.085)], crossing=1)  # the next footstep does not uncross
+    with pytest.raises(UnreachableStepError, match="no footstep after it uncrosses them"):
+        placement([crossed], crossing=1)
+    plan, _ = talos_plan
+    with pytest.raises(UnreachableStepError, match="crosses the feet"):
+        walkgen.replan(plan, TALOS_SS, footsteps=[{"foot": "left", "x": 0.25, "y": -0.15},
+                                                             {"foot": "right", "x": 0.45, "y": -0.32}])
