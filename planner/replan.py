@@ -183,9 +183,11 @@ class PlanSource:
                 steps[r["step"] - 1]["single_support"] = r["single_support_from"]
             walks.insert(0, walks[0].copy_with(footsteps=tuple(steps)))
         gait = GaitReference(walks[0], robot.foot_lateral, size)
+        uncrossing = ()  # the swings after the crossing steps bent so far
         for walk, r in zip(walks[1:], self.retargets):
             gait = RetargetedGait(walk, robot.foot_lateral, size, gait, r["t_s"], r["step"],
-                                  crossing=bool(r.get("crossing", False)))
+                                  crossing=bool(r.get("crossing", False)), uncrossing=uncrossing)
+            uncrossing = gait.uncrossing
         return gait
 
 
@@ -212,13 +214,46 @@ class CachedShapesGait(GaitReference):
     """A :class:`GaitReference` on given treads (``boxes``: the first plan's, the terrain the robot
     walks on; None: built from the walk's footsteps, as a plan from rest does) that takes its swings'
     shapes (apex, delay, clearance: the costly part over terrain) from ``shapes``, a dict shared by
-    the walks one replan tries, keyed on the swing's end poses, the foot lift and the treads."""
+    the walks one replan tries, keyed on the swing's end poses, the foot lift and the treads.
+    ``uncrossing``: the footsteps (1-based) whose swings uncross the feet after a crossing step
+    (:meth:`_uncrossing`)."""
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, shapes: dict | None = None,
-                 boxes: list | None = None):
+                 boxes: list | None = None, uncrossing: tuple = ()):
         self._shapes = {} if shapes is None else shapes
         self._given_boxes = boxes
+        self.uncrossing = tuple(sorted(set(uncrossing)))
         super().__init__(walk, foot_lateral, sole_size)
+
+    def _foot(self, side: str, t: np.ndarray) -> Trajectory:
+        out = super()._foot(side, t)
+        for step in self.uncrossing:
+            out = self._uncrossing(side, step, np.atleast_1d(np.asarray(t, dtype=float)), out)
+        return out
+
+    def _uncrossing(self, side: str, step: int, t: np.ndarray, out: Trajectory) -> Trajectory:
+        """The swing of footstep ``step`` after a crossing step (the old stance foot's, uncrossing the
+        feet): across its heading over the first :data:`UNCROSSING_ACROSS` of the swing (behind the
+        crossed foot), along it over the last :data:`UNCROSSING_ALONG` (each by the gait's own
+        forward profile)."""
+        ph = next((p for p in self.phases if p.kind == "single" and p.step == step and p.swing == side), None)
+        if ph is None:
+            return out
+        tau = (t - ph.t0) / ph.duration
+        inside = (tau > 0.0) & (tau < 1.0)
+        if not inside.any():
+            return out
+        delta = ph.swing_to - ph.swing_from
+        heading = np.array([np.cos(ph.swing_to[3]), np.sin(ph.swing_to[3])])
+        along = heading * float(delta[:2] @ heading)
+        across = delta[:2] - along
+        a, f, T = UNCROSSING_ACROSS, UNCROSSING_ALONG, ph.duration
+        sa, dsa, ddsa = swing_forward(np.clip(tau[inside] / a, 0.0, 1.0), ph.delay)
+        sf, dsf, ddsf = swing_forward(np.clip((tau[inside] - (1 - f)) / f, 0.0, 1.0), ph.delay)
+        out.pos[inside, :2] = ph.swing_from[:2] + sa[:, None] * across + sf[:, None] * along
+        out.vel[inside, :2] = (dsa / (a * T))[:, None] * across + (dsf / (f * T))[:, None] * along
+        out.acc[inside, :2] = (ddsa / (a * T) ** 2)[:, None] * across + (ddsf / (f * T) ** 2)[:, None] * along
+        return out
 
     def _build(self) -> None:
         if self._given_boxes is not None:
@@ -249,12 +284,14 @@ class RetargetedGait(CachedShapesGait):
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, old: GaitReference,
                  t_junction: float, step: int, shapes: dict | None = None, boxes: list | None = None,
-                 crossing: bool = False):
+                 crossing: bool = False, uncrossing: tuple = ()):
         self.old, self.t_junction, self._step, self._swings = old, t_junction, step, 0
         #: a crossing step (the capture rule's): the move's part across the swing's heading waits until
-        #: :data:`CROSSING_FORWARD_SHARE` of the rest of the swing is over (forward first, then across)
+        #: :data:`CROSSING_FORWARD_SHARE` of the rest of the swing is over (forward first, then across),
+        #: and the next footstep's swing uncrosses the feet
         self.crossing = crossing
-        super().__init__(walk, foot_lateral, sole_size, shapes, boxes)
+        super().__init__(walk, foot_lateral, sole_size, shapes, boxes,
+                         tuple(uncrossing) + ((step + 1,) if crossing else ()))
         self.retarget = None  #: (side, phase, change of the target (x, y, z, yaw), old touch-down t1 [s])
         phase = next(p for p in self.phases if p.kind == "single" and p.step == step)
         before = next(p for p in old.phases if p.kind == "single" and p.step == step)
@@ -281,8 +318,6 @@ class RetargetedGait(CachedShapesGait):
 
     def _foot(self, side: str, t: np.ndarray) -> Trajectory:
         out = super()._foot(side, t)
-        if self.retarget is not None and self.crossing and side != self.retarget[0]:
-            return self._uncrossing(side, np.atleast_1d(np.asarray(t, dtype=float)), out)
         if self.retarget is None or side != self.retarget[0]:
             return out
         _, ph, delta, t1_old = self.retarget
@@ -315,31 +350,6 @@ class RetargetedGait(CachedShapesGait):
         out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * ahead + dc[:, None] * across
         out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
                            + (dds / span**2)[:, None] * ahead + ddc[:, None] * across)
-        return out
-
-
-    def _uncrossing(self, side: str, t: np.ndarray, out: Trajectory) -> Trajectory:
-        """The swing after a crossing step (the old stance foot's, uncrossing the feet): across its
-        heading over the first :data:`UNCROSSING_ACROSS` of the swing (behind the crossed foot), along
-        it over the last :data:`UNCROSSING_ALONG` (each by the gait's own forward profile)."""
-        ph = next((p for p in self.phases if p.kind == "single" and p.step == self._step + 1 and p.swing == side),
-                  None)
-        if ph is None:
-            return out
-        tau = (t - ph.t0) / ph.duration
-        inside = (tau > 0.0) & (tau < 1.0)
-        if not inside.any():
-            return out
-        delta = ph.swing_to - ph.swing_from
-        heading = np.array([np.cos(ph.swing_to[3]), np.sin(ph.swing_to[3])])
-        along = heading * float(delta[:2] @ heading)
-        across = delta[:2] - along
-        a, f, T = UNCROSSING_ACROSS, UNCROSSING_ALONG, ph.duration
-        sa, dsa, ddsa = swing_forward(np.clip(tau[inside] / a, 0.0, 1.0), ph.delay)
-        sf, dsf, ddsf = swing_forward(np.clip((tau[inside] - (1 - f)) / f, 0.0, 1.0), ph.delay)
-        out.pos[inside, :2] = ph.swing_from[:2] + sa[:, None] * across + sf[:, None] * along
-        out.vel[inside, :2] = (dsa / (a * T))[:, None] * across + (dsf / (f * T))[:, None] * along
-        out.acc[inside, :2] = (ddsa / (a * T) ** 2)[:, None] * across + (ddsf / (f * T) ** 2)[:, None] * along
         return out
 
 
@@ -1078,11 +1088,15 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         t_bend = t_j + round(latency / h) * h
 
     cut = horizon is not None and len(given) > horizon  # the horizon stops before the walk does
+    # a crossing step only while its swing is under way when the new plan takes effect (bent from then on):
+    # a swing bent at the junction but followed on its old path until the latency is over lands where it was
+    crossing_allowed = not robot.planar and t_bend - t_j >= latency - 1e-9
 
     # a crossing step that has landed (an earlier replan's) stays allowed: the footstep after it uncrosses
     crossed_landed = tuple(r["step"] for r in source.retargets if r.get("crossing") and r["step"] < junction.next_step)
     # an earlier replan's crossing swing still under way keeps its shape and the uncrossing swing after it
     crossing_under_way = any(r.get("crossing") and r["step"] == junction.next_step for r in source.retargets)
+    uncrossed = tuple(r["step"] + 1 for r in source.retargets if r.get("crossing"))  # their uncrossing swings
     shapes: dict = {}  # the swings' shapes, shared by the walks this replan tries
     flat: dict = {}
 
@@ -1097,9 +1111,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         boxes, cache = ([], flat) if light else (old_gait.boxes, shapes)
         if junction.phase.kind == "single":
             gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step, cache,
-                                  boxes, crossing or crossing_under_way)
+                                  boxes, crossing or crossing_under_way, uncrossed)
         else:
-            gait = CachedShapesGait(new_walk, robot.foot_lateral, size, cache, boxes)
+            gait = CachedShapesGait(new_walk, robot.foot_lateral, size, cache, boxes, uncrossed)
         if light:
             return types.SimpleNamespace(gait=gait)
         return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
@@ -1211,7 +1225,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         nonlocal ahead, moved, dae, t_grid, basis, window_end, carried, capture, follow, timing, warm, expected
         nonlocal crossing
         chosen = capture_timing(lambda st, fo, crossing=False: attempt(st, fo, bias, crossing), build, ahead_given,
-                                junction.phase, t_bend, h, robot, state, closing, crossing=not robot.planar)
+                                junction.phase, t_bend, h, robot, state, closing, crossing=crossing_allowed)
         if chosen.result is None:
             exc = chosen.refusal
             if exc is None:
