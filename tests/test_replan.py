@@ -494,6 +494,14 @@ def test_a_push_past_the_crossed_feet_refusal_is_captured_by_a_crossing_step(g1_
     t0, t1 = left3["lift_off_s"], left3["touch_down_s"]
     t_f = t1 - UNCROSSING_ALONG * (t1 - t0)
     assert abs(sole("left", t_f)[0] - left1["x"]) < 1e-6 and sole("left", t_f)[1] > right2["y"]
+    # a later replan rebuilds the crossing and the uncrossing swings from the record: the plan's own soles
+    from walkgen.planner.replan import PlanSource
+
+    gait = PlanSource.of(new, robot).gait()
+    for side in ("left", "right"):
+        rebuilt = gait.sole(side, new.t[::10]).pos
+        for k, row in zip(range(0, len(new.t), 10), rebuilt):
+            assert np.max(np.abs(sole(side, new.t[k]) - row)) < 1e-8
 
 
 def test_only_the_capture_rule_may_cross_the_feet(talos_plan, talos):
