@@ -1034,6 +1034,19 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
         modes.append((True, False))
         if crossing and single:
             modes.append((True, True))
+
+    def tried_step(steps, ss, mode):
+        """``attempt`` of ``steps`` as ``mode`` asks: (its result, or None if it failed outright;
+        whether the footstep checks refused it, recorded in ``tried``)."""
+        nonlocal refusal
+        follow, cross = mode
+        try:
+            return (attempt(steps, follow, crossing=True) if cross else attempt(steps, follow)), False
+        except UnreachableStepError as exc:
+            tried.append((ss, mode, "refused"))
+            refusal = refusal or exc
+            return None, True
+
     for mode in modes:
         follow, cross = mode
         for ss in times:
@@ -1043,11 +1056,8 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
                     planned_share = swing_speed_share(build(ahead, True).gait, robot, state, phase.swing, t_bend,
                                                       phase.t1, h)
                 if cross:  # the path goes round the stance foot: its speed depends on the move, known after it
-                    try:
-                        result = attempt(steps, follow, crossing=True)
-                    except UnreachableStepError as exc:
-                        tried.append((ss, mode, "refused"))
-                        refusal = refusal or exc
+                    result, refused = tried_step(steps, ss, mode)
+                    if refused:
                         continue
                     if result is None:
                         return TimingChoice(None, None, tried)
@@ -1063,11 +1073,8 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
                     too_fast.add(ss)  # (the same timing moving more footsteps is as fast)
                     tried.append((ss, mode, "too fast"))
                     continue
-            try:
-                result = attempt(steps, follow)
-            except UnreachableStepError as exc:
-                tried.append((ss, mode, "refused"))
-                refusal = refusal or exc
+            result, refused = tried_step(steps, ss, mode)
+            if refused:
                 continue
             if result is None:
                 return TimingChoice(None, None, tried)
