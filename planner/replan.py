@@ -65,7 +65,7 @@ from walkgen.planner.feasibility import (
     check_walk,
     refuse_blocked_by_reach,
 )
-from walkgen.planner.gait import GaitReference, Phase, Trajectory, smoothstep, smoothstep7, swing_forward
+from walkgen.planner.gait import OTHER, GaitReference, Phase, Trajectory, smoothstep, smoothstep7, swing_forward
 from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.plan import Plan, PlanTable
 from walkgen.planner.terrain import sole_polygon, swing_clearance
@@ -218,6 +218,13 @@ def walk_of_meta(meta: Mapping, source: str) -> WalkDescription:
 
 
 # ---------------------------------------------------------------------- references
+def along_and_across(move: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the part along the heading ``yaw`` [rad], the part across it) of a horizontal ``move`` (2,) [m]."""
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    along = heading * float(move @ heading)
+    return along, move - along
+
+
 class CachedShapesGait(GaitReference):
     """A :class:`GaitReference` on given treads (``boxes``: the first plan's, the terrain the robot
     walks on; None: built from the walk's footsteps, as a plan from rest does) that takes its swings'
@@ -251,10 +258,7 @@ class CachedShapesGait(GaitReference):
         inside = (tau > 0.0) & (tau < 1.0)
         if not inside.any():
             return out
-        delta = ph.swing_to - ph.swing_from
-        heading = np.array([np.cos(ph.swing_to[3]), np.sin(ph.swing_to[3])])
-        along = heading * float(delta[:2] @ heading)
-        across = delta[:2] - along
+        along, across = along_and_across((ph.swing_to - ph.swing_from)[:2], ph.swing_to[3])
         a, f, T = UNCROSSING_ACROSS, UNCROSSING_ALONG, ph.duration
         sa, dsa, ddsa = swing_forward(np.clip(tau[inside] / a, 0.0, 1.0), ph.delay)
         sf, dsf, ddsf = swing_forward(np.clip((tau[inside] - (1 - f)) / f, 0.0, 1.0), ph.delay)
@@ -338,26 +342,24 @@ class RetargetedGait(CachedShapesGait):
         shift = t1_old - ph.t1  # the warped clock τ = t + shift s7 (0 if the timing stays)
         tau, dtau, ddtau = t[inside] + shift * s, 1.0 + shift * ds / span, shift * dds / span**2
         old = self.old._foot(side, tau)
-        if not self.crossing:
-            out.pos[inside] = old.pos + s[:, None] * delta
-            out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * delta
-            out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
-                               + (dds / span**2)[:, None] * delta)
-            return out
-        # a crossing step: the move along the swing's heading (and in z, yaw) by s7 over the rest of the
-        # swing, the move across it by s7 over the last (1 - CROSSING_FORWARD_SHARE) of it only
-        heading = np.array([np.cos(ph.swing_to[3]), np.sin(ph.swing_to[3])])
-        ahead = delta.copy()
-        ahead[:2] = heading * float(delta[:2] @ heading)
-        across = delta - ahead
-        t_c = self.t_junction + CROSSING_FORWARD_SHARE * span
-        late = ph.t1 - t_c
-        c, dc, ddc = smoothstep7(np.clip((t[inside] - t_c) / late, 0.0, 1.0))
-        dc, ddc = dc / late, ddc / late**2
-        out.pos[inside] = old.pos + s[:, None] * ahead + c[:, None] * across
-        out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * ahead + dc[:, None] * across
+        # the move by s7 over the rest of the swing; a crossing step's: only its part along the swing's
+        # heading (and in z, yaw), the part across it by s7 over the last (1 - CROSSING_FORWARD_SHARE)
+        ahead, across = delta, None
+        if self.crossing:
+            along, across_xy = along_and_across(delta[:2], ph.swing_to[3])
+            ahead, across = delta.copy(), np.zeros_like(delta)
+            ahead[:2], across[:2] = along, across_xy
+        out.pos[inside] = old.pos + s[:, None] * ahead
+        out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * ahead
         out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
-                           + (dds / span**2)[:, None] * ahead + ddc[:, None] * across)
+                           + (dds / span**2)[:, None] * ahead)
+        if across is not None:
+            t_c = self.t_junction + CROSSING_FORWARD_SHARE * span
+            late = ph.t1 - t_c
+            c, dc, ddc = smoothstep7(np.clip((t[inside] - t_c) / late, 0.0, 1.0))
+            out.pos[inside] += c[:, None] * across
+            out.vel[inside] += (dc / late)[:, None] * across
+            out.acc[inside] += (ddc / late**2)[:, None] * across
         return out
 
 
@@ -1285,6 +1287,11 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     tried = []  # what the capture rule tried, each time it chose (capture_timing)
     rechosen = False  # the choice made again with the exact solve's correction (at most once)
 
+    def crossing_refused(exc: Exception) -> NotCapturableError:
+        """The crossing step is the capture rule's last choice: a step it cannot make, or a joint it
+        takes past its limits, refuses the state."""
+        return _not_capturable(capture, t_j, moved, ahead, f"the crossing step, after: {tried[-1]}: {exc}")
+
     def choose(bias):
         """capture_timing over the footsteps as given; adopts its answer or refuses the state."""
         nonlocal ahead, moved, dae, t_grid, basis, window_end, carried, capture, follow, timing, warm, expected
@@ -1354,12 +1361,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         except ConvergenceError as exc:
             try:
                 if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
-
                     refuse_blocked_by_reach(dae, exc)
             except UnreachableStepError as refusal:
-                if crossing:  # the crossing step is the rule's last choice: a step it cannot make refuses the state
-                    raise _not_capturable(capture, t_j, moved, ahead,
-                                          f"the crossing step, after: {tried[-1]}: {refusal}") from None
+                if crossing:
+                    raise crossing_refused(refusal) from None
                 raise
             raise ConvergenceError(f"replan at t = {t_j:.3f} s: {exc}", exc.iterations, exc.residual,
                                    reach=exc.reach) from None
@@ -1422,8 +1427,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     except JointLimitError as exc:
         if not crossing:
             raise
-        # the crossing step is the capture rule's last choice: a joint it takes past its limits refuses the state
-        raise _not_capturable(capture, t_j, moved, ahead, f"the crossing step, after: {tried[-1]}: {exc}") from None
+        raise crossing_refused(exc) from None
     record["seconds"] = time.perf_counter() - started
     out.meta["replan"] = record
     out.meta["timings"] = {"newton_s": report.seconds, "total_s": record["seconds"]}
@@ -1547,7 +1551,7 @@ def crossing_ahead(gait: GaitReference, step: Footstep, k: int, sole_size: tuple
     swing under way) with its sole ahead of the stance sole by the feet's gap (``FOOT_GAP``) and
     :data:`CROSSING_AHEAD`, so that it may land across the stance foot (0 if it is that far ahead
     already): the stance foot's pose is its last footstep before ``k`` (or its standing place)."""
-    other = "left" if step.foot == "right" else "right"
+    other = OTHER[step.foot]
     stance = np.asarray(gait.start[other], dtype=float)
     for fs in gait.footsteps[:k - 1]:
         if fs.foot == other:
