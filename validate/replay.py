@@ -205,11 +205,9 @@ class ContactMeter:
 
     def __init__(self, m, rr: ReplayRobot):
         self.m = m
-        self.floor = m.geom(rr.floor_geom).id
-        self.ground = np.array([self.floor, *terrain_geom_ids(m)])
-        # geom id -> whether it is ground: a table look-up per contact instead of np.isin at every step
+        # geom id -> whether it is ground (the floor or a tread box): a table look-up per contact
         self.is_ground = np.zeros(m.ngeom, dtype=bool)
-        self.is_ground[self.ground] = True
+        self.is_ground[[m.geom(rr.floor_geom).id, *terrain_geom_ids(m)]] = True
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
