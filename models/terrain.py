@@ -116,9 +116,8 @@ def polygon_penetration(a: np.ndarray, b: np.ndarray) -> float:
     separates them (0 if they do not overlap)."""
     depth = np.inf
     for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        for e in edges:
-            n = np.array([-e[1], e[0]]) / max(np.linalg.norm(e), 1e-300)
+        for n in _edge_normals(poly):
+            n = n / max(np.linalg.norm(n), 1e-300)
             pa, pb = a @ n, b @ n
             overlap = min(pa.max() - pb.min(), pb.max() - pa.min())
             if overlap <= 0:
