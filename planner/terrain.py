@@ -90,15 +90,6 @@ def floor_box(footsteps, start_xy) -> Box:
                                                                        FLOOR_HALF_THICKNESS), 0.0, "floor")
 
 
-def sole_box_distance(pose: np.ndarray, sole_size: tuple, box: Box) -> float:
-    """Distance [m] between a flat sole at pose (x, y, z, yaw) and a box (0 if they touch)."""
-    d = polygon_distance(sole_polygon(pose, sole_size), box.corners_xy())
-    above = float(pose[2]) - box.top
-    if above >= 0:
-        return float(np.hypot(d, above))
-    return d
-
-
 def swing_clearance(poses: np.ndarray, pose_from: np.ndarray, pose_to: np.ndarray, boxes, sole_size: tuple) -> float:
     """Smallest distance [m] from the swinging sole (poses (n, 4) along the swing) to the boxes.
 
