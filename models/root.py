@@ -103,6 +103,11 @@ class Root:
         ``R``, ``o``: the base body's orientation and position in MuJoCo."""
         raise NotImplementedError
 
+    def pinocchio_ground_reaction(self, tau0, R, o, point) -> tuple[np.ndarray, float]:
+        """:meth:`ground_reaction` of the root rows of Pinocchio's inverse dynamics ``tau0`` (``pin.rnea``,
+        whose root rows are in the root joint's own frame); ``R``, ``o``: that joint's placement."""
+        raise NotImplementedError
+
     def root_residual(self, tau, R) -> np.ndarray:
         """The root rows of ``tau`` (MuJoCo dofs) as reported in ``base_residual``."""
         raise NotImplementedError
@@ -171,6 +176,10 @@ class FreeFlyerRoot(Root):
         F = np.array(tau0[:3], dtype=float)
         moment = R @ tau0[3:6] + cross(o - point, F)
         return F, float(moment[2])
+
+    def pinocchio_ground_reaction(self, tau0, R, o, point):
+        # Pinocchio's free flyer: the force and the moment about the origin both in the base frame
+        return self.ground_reaction(np.concatenate([R @ tau0[:3], tau0[3:6]]), R, o, point)
 
     def root_residual(self, tau, R):
         # [F (world), moment about the base origin (world axes)]; with the force rows zero, the
@@ -255,6 +264,9 @@ class PlanarRoot(Root):
     def ground_reaction(self, tau0, R, o, point):
         # root rows of PX -> PZ -> RY: the force along x and z; no free moment in the plane
         return np.array([tau0[0], 0.0, tau0[1]]), 0.0
+
+    def pinocchio_ground_reaction(self, tau0, R, o, point):
+        return self.ground_reaction(tau0, R, o, point)  # the same joints, in the same order
 
     def root_residual(self, tau, R):
         return np.array(tau[:3], dtype=float)  # [F_x, F_z, M_pitch about the base origin]

@@ -77,10 +77,9 @@ def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp:
 
     model = robot.model
     data = model.createData()
-    planar = robot.planar
-    n_root = robot.root.nv
+    root, n_root = robot.root, robot.root.nv
+    n_h = len(root.horizontal)
     sole_ids = [robot.frame_id(robot.sole_frames[s]) for s in ("left", "right")]
-    base = model.frames[robot.frame_id(robot.base_frame)].parentJoint if not planar else None
     arm = np.zeros(model.nv)
     for name in robot.planned_joints:
         arm[model.joints[model.getJointId(name)].idx_v] = armature
@@ -92,14 +91,13 @@ def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp:
         pin.updateFramePlacements(model, data)
         sole = np.array([data.oMf[i].translation for i in sole_ids])
         down = sole[:, 2] - ground_height(sole[:, :2], terrain) < CONTACT_HEIGHT
-        share, pts = split_ground_reaction(zmp[k, :len(robot.root.horizontal)], sole, down)
-        if planar:  # root PX -> PZ -> RY: the force along x and z, no free moment in the plane
-            force, moment_z = np.array([tau[0], 0.0, tau[1]]), 0.0
-        else:  # free flyer: the base's local force and moment about its origin
-            oMb = data.oMi[base]
-            force = oMb.rotation @ tau[:3]
-            point = np.array([zmp[k, 0], zmp[k, 1], float(np.mean(sole[:, 2]))])
-            moment_z = float((oMb.rotation @ tau[3:6] + np.cross(oMb.translation - point, force))[2])
+        share, pts = split_ground_reaction(zmp[k, :n_h], sole, down)
+        # the root rows as the ground's force and its free moment about the vertical through the ZMP
+        point = np.zeros(3)
+        point[:n_h] = zmp[k, :n_h]
+        point[2] = float(np.mean(sole[:, 2]))
+        oMr = data.oMi[root.n_joints]  # the root's last joint: the frame of its rows in rnea
+        force, moment_z = root.pinocchio_ground_reaction(tau, oMr.rotation, oMr.translation, point)
         for i in range(2):
             if share[i] <= 0.0:
                 continue

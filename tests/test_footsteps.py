@@ -450,6 +450,28 @@ def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+
+@uses_example("talos_turn")
+def test_a_turning_plans_feedforward_is_the_replays(examples):
+    """On a walk that turns (the base yawed, so its frame is not the world's), plan.json's
+    feed-forward (Pinocchio's inverse dynamics, the root's rows in the base frame) is the torque the
+    replay feeds forward (MuJoCo's, the force rows in world axes), to the file's digits."""
+    from walkgen.planner.effort import feedforward_torques
+    from walkgen.validation.options import ReplayOptions
+    from walkgen.validation.reference import build_reference
+    from walkgen.validation.robots import replay_robot_for
+
+    plan, _ = examples["talos_turn"]
+    table = plan.to_table()
+    rr = replay_robot_for(table)
+    opts = ReplayOptions().resolved(rr.robot)
+    ref = build_reference(table, rr, rr.load_model(opts.contact, 0.001, opts.armature), opts.contact_height)
+    yaw = np.unwrap(2 * np.arctan2(plan.q[:, 5], plan.q[:, 6]))
+    assert np.ptp(yaw) > 0.5  # it turns
+    ff = feedforward_torques(rr.robot, plan.q, plan.v, plan.a, plan.zmp, (), opts.armature)
+    assert np.max(np.abs(ff - ref.tau_ff)) < 1e-8 * np.max(np.abs(ref.tau_ff))
+
+
 # ---------------------------------------------------------------------- files
 @pytest.mark.parametrize("name", [on_example("planar_stairs_up"), on_example("talos_turn")])
 def test_figures_show_footsteps_and_treads(examples, tmp_path, name):
