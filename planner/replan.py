@@ -1359,6 +1359,15 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         try:
             nodes, report = solver.solve(np.zeros((len(t_grid), dae.n_i)))
         except ConvergenceError as exc:
+            blocked = exc.reach is not None or not np.isfinite(exc.residual)  # blocked by reach, or no start
+            if blocked and not own_state and not user_steps and not crossing:
+                # a state off the plan whose capture, as the rule chose it, needs the base where a leg
+                # cannot follow (or has no configuration to start from): the state is refused, not the walk
+                where = f" at t = {exc.reach[0]:.2f} s {exc.reach[1]}" if exc.reach is not None else f": {exc}"
+                chose = f" (the capture rule's choice: {tried[-1]})" if tried else ""
+                raise _not_capturable(capture, t_j, moved if np.any(moved) else None, ahead,
+                                      f"its motion to rest over these footsteps{chose} needs the base where a leg "
+                                      f"cannot follow{where}") from None
             try:
                 if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
                     refuse_blocked_by_reach(dae, exc)

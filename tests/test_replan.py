@@ -216,6 +216,23 @@ def test_a_push_after_the_last_footstep_is_refused_as_uncapturable(default_plan)
     assert info.value.needed_step is None and info.value.dcm_offset[0] > 0.1
 
 
+
+def test_a_push_whose_capture_needs_the_base_beyond_a_leg_is_refused_as_uncapturable(g1_plan):
+    """The G1 pushed 0.1 m/s forward in mid double support (2.5 s, before footstep 2 lifts off):
+    by the time the right foot can land, the pendulum's DCM has run so far ahead that the capture
+    rule moves that footstep about 0.28 m, and the base then has to go where the rear leg cannot
+    follow before it lifts off. That is the state refused (the DCM offset and the step it would
+    take named), not a solver failure nor the footsteps the user never gave."""
+    plan, _ = g1_plan
+    t = 2.5
+    with pytest.raises(NotCapturableError, match="where a leg cannot follow") as info:
+        replan_walk(plan, t, pushed_state(plan, t, [0.1, 0.0]), horizon=2)
+    message = str(info.value)
+    assert "leg is out of reach" in message and "DCM" in message
+    assert info.value.dcm_offset[0] > 0.01 and info.value.needed_step[0] > 0.1
+    assert info.value.exit_code == 1
+
+
 def test_receding_horizon_ends_at_rest_and_the_next_replan_walks_on(talos_plan, talos):
     plan, _ = talos_plan
     first = walkgen.replan(plan, TALOS_SS, horizon=2)
