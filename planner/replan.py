@@ -923,6 +923,9 @@ def capture_step(capture: CaptureModel, basis: np.ndarray, allowed: np.ndarray, 
 # ---------------------------------------------------------------------- capture: the step's timing
 #: [s] spacing of the touch-down times the timing rule tries for the swing under way
 TIMING_STEP = 0.05
+#: choices of the capture rule the exact solve may find blocked (the base where a leg cannot follow, a
+#: joint past its limits) before the state is refused: each is a failed solve (about 0.5 s on the G1)
+MAX_BLOCKED_CHOICES = 4
 #: [s] the latest the timing rule may put off a swing's touch-down
 MAX_SWING_DELAY = 0.2
 #: share of each swing-leg joint's velocity limit (the URDF's) a retimed swing may ask for: the
@@ -945,6 +948,23 @@ def swing_times(phase: Phase, t_bend: float, h: float) -> list[float]:
         if not (ok_sooner or ok_later):
             return [round(x / h) * h for x in out]
         out += ([sooner] if ok_sooner else []) + ([later] if ok_later else [])
+        n += 1
+
+
+def next_swing_times(nominal: float, h: float) -> list[float]:
+    """Single-support durations [s] the timing rule tries for the next swing when it is not under way
+    yet (the junction in the double support before it, the swing starting after the new plan takes
+    effect), by least change: the planned one, then landing :data:`TIMING_STEP` sooner, later, 2
+    steps sooner, ... (sooner first), no later than :data:`MAX_SWING_DELAY` and no shorter than
+    :data:`MIN_WINDOW`. On the sample grid (h)."""
+    out = [nominal]
+    n = 1
+    while True:
+        ok_sooner = nominal - n * TIMING_STEP >= MIN_WINDOW - 1e-9
+        ok_later = n * TIMING_STEP <= MAX_SWING_DELAY + 1e-9
+        if not (ok_sooner or ok_later):
+            return [round(x / h) * h for x in out]
+        out += ([nominal - n * TIMING_STEP] if ok_sooner else []) + ([nominal + n * TIMING_STEP] if ok_later else [])
         n += 1
 
 
@@ -1003,6 +1023,7 @@ class TimingChoice:
     tried: list  #: (single support [s] or None, (follow, crossing), "ok" | "refused" | "too fast") in order
     follow: bool = False  #: the footsteps after the next one move with it
     crossing: bool = False  #: the next footstep lands ahead of the stance foot, across it if need be
+    key: tuple | None = None  #: (single support or None, (follow, crossing)) of the choice, for ``skip``
 
     def describe(self) -> str:
         kinds = {(False, False): "one footstep", (True, False): "every footstep",
@@ -1013,7 +1034,8 @@ class TimingChoice:
 
 def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], phase: Phase, t_bend: float,
                    h: float, robot: Robot, state: RobotState, closing: bool = False,
-                   crossing: bool = False) -> TimingChoice:
+                   crossing: bool = False, takes_effect: float | None = None,
+                   skip: frozenset = frozenset()) -> TimingChoice:
     """The capture rule's choice of step (``docs/replanning.md``), by least change: first the next
     footstep alone, then the next footstep and every later one of the horizon moved with it (the
     walk displaced: for a push outward, the swing lands near the stance foot and the stance foot
@@ -1026,11 +1048,25 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
     ``crossing`` (a swing under way only, with a footstep after it): last, a crossing step, the
     footsteps moved as in the second choice with the next one landing ahead of the stance sole, across
     the stance foot if need be (``attempt(..., crossing=True)``), its path forward first, then across
-    (:class:`RetargetedGait`), each timing's speed checked since its path changes."""
+    (:class:`RetargetedGait`), each timing's speed checked since its path changes.
+
+    In the double support before a footstep whose swing starts no sooner than ``takes_effect`` (the
+    time the new plan takes effect), that swing's single support is the unknown instead
+    (:func:`next_swing_times`), its speed checked the same way. ``skip``: choices (``TimingChoice.key``)
+    not to make again (the exact solve found them blocked: :func:`replan_walk`)."""
     tried, refusal = [], None
     planned_share, too_fast = None, set()
     single = phase.kind == "single"
-    times = swing_times(phase, t_bend, h) if single else [None]
+    upcoming = (phase.kind == "double" and phase.step >= 1 and bool(ahead) and takes_effect is not None
+                and phase.t1 >= takes_effect - 1e-9)
+    if single:  # the swing under way: (its side, when its single support began, its planned duration)
+        side, swing_t0, nominal, speed_from = phase.swing, phase.t0, phase.duration, t_bend
+        times = swing_times(phase, t_bend, h)
+    elif upcoming:  # the swing the double support leads to
+        side, swing_t0, nominal, speed_from = ahead[0].foot, phase.t1, ahead[0].single_support, phase.t1
+        times = next_swing_times(nominal, h)
+    else:
+        times = [None]
     modes = [(False, False)]
     if len(ahead) - int(closing) > 1:
         modes.append((True, False))
@@ -1052,25 +1088,27 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
     for mode in modes:
         follow, cross = mode
         for ss in times:
+            if (ss, mode) in skip:
+                tried.append((ss, mode, "blocked"))
+                continue
             steps = list(ahead) if ss is None else [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
-            if ss is not None and (abs(ss - phase.duration) > 1e-9 or cross):
+            if ss is not None and (abs(ss - nominal) > 1e-9 or cross):
                 if planned_share is None:
-                    planned_share = swing_speed_share(build(ahead, True).gait, robot, state, phase.swing, t_bend,
-                                                      phase.t1, h)
+                    planned_share = swing_speed_share(build(ahead, True).gait, robot, state, side, speed_from,
+                                                      swing_t0 + nominal, h)
                 if cross:  # the path goes round the stance foot: its speed depends on the move, known after it
                     result, refused = tried_step(steps, ss, mode)
                     if refused:
                         continue
                     if result is None:
                         return TimingChoice(None, None, tried)
-                    share = swing_speed_share(result[2].gait, robot, state, phase.swing, t_bend, phase.t0 + ss, h)
+                    share = swing_speed_share(result[2].gait, robot, state, side, speed_from, swing_t0 + ss, h)
                     if share > max(SWING_SPEED_SHARE, planned_share):
                         tried.append((ss, mode, "too fast"))
                         continue
                     tried.append((ss, mode, "ok"))
-                    return TimingChoice(result, None, tried, follow, True)
-                share = swing_speed_share(build(steps, True).gait, robot, state, phase.swing, t_bend,
-                                          phase.t0 + ss, h)
+                    return TimingChoice(result, None, tried, follow, True, (ss, mode))
+                share = swing_speed_share(build(steps, True).gait, robot, state, side, speed_from, swing_t0 + ss, h)
                 if ss in too_fast or share > max(SWING_SPEED_SHARE, planned_share):
                     too_fast.add(ss)  # (the same timing moving more footsteps is as fast)
                     tried.append((ss, mode, "too fast"))
@@ -1081,7 +1119,7 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
             if result is None:
                 return TimingChoice(None, None, tried)
             tried.append((ss, mode, "ok"))
-            return TimingChoice(result, None, tried, follow)
+            return TimingChoice(result, None, tried, follow, key=(ss, mode))
     return TimingChoice(None, refusal, tried)
 
 
@@ -1286,6 +1324,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     expected = capture.amplitude(basis)  # the amplitude the pendulum expects of the walk being solved
     tried = []  # what the capture rule tried, each time it chose (capture_timing)
     rechosen = False  # the choice made again with the exact solve's correction (at most once)
+    choice = None  # the capture rule's last choice (TimingChoice.key)
+    chosen_bias = 0.0  # the amplitude's correction it was made with
+    blocked_why = ""  # why the exact solve found the last of them blocked
+    blocked_choices: list = []  # its choices the exact solve found blocked by a leg's reach, not made again
 
     def crossing_refused(exc: Exception) -> NotCapturableError:
         """The crossing step is the capture rule's last choice: a step it cannot make, or a joint it
@@ -1295,11 +1337,18 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     def choose(bias):
         """capture_timing over the footsteps as given; adopts its answer or refuses the state."""
         nonlocal ahead, moved, dae, t_grid, basis, window_end, carried, capture, follow, timing, warm, expected
-        nonlocal crossing
+        nonlocal crossing, choice, chosen_bias
+        chosen_bias = bias
         chosen = capture_timing(lambda st, fo, crossing=False: attempt(st, fo, bias, crossing), build, ahead_given,
-                                junction.phase, t_bend, h, robot, state, closing, crossing=crossing_allowed)
+                                junction.phase, t_bend, h, robot, state, closing, crossing=crossing_allowed,
+                                takes_effect=t_j + latency, skip=frozenset(blocked_choices))
+        choice = chosen.key
         if chosen.result is None:
             exc = chosen.refusal
+            if exc is None and blocked_choices:  # every choice left was blocked in the exact solve
+                raise _not_capturable(capture, t_j, moved if np.any(moved) else None, ahead,
+                                      f"every choice of the capture rule was blocked or refused (tried: "
+                                      f"{chosen.describe()}); the last one's motion to rest {blocked_why}")
             if exc is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
             raise _not_capturable(capture, t_j, exc.moved, exc.steps,
@@ -1310,15 +1359,31 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         if crossing:  # the move counts from the footsteps as given: the step ahead of the stance sole is part of it
             moved = np.array([ahead[0].x - ahead_given[0].x, ahead[0].y - ahead_given[0].y])[:dae.n_i]
         timing = None
-        if junction.phase.kind == "single" and abs(ahead[0].single_support - junction.phase.duration) > 1e-9:
-            timing = {"single_support_from_s": float(junction.phase.duration),
+        ph = junction.phase
+        # the swing retimed: the one under way (single support), or the one the double support leads to
+        swing_t0, planned = ((ph.t0, ph.duration) if ph.kind == "single" else (ph.t1, ahead_given[0].single_support))
+        if abs(ahead[0].single_support - planned) > 1e-9:
+            timing = {"single_support_from_s": float(planned),
                       "single_support_s": float(ahead[0].single_support),
-                      "touch_down_from_s": float(junction.phase.t1),
-                      "touch_down_s": float(junction.phase.t0 + ahead[0].single_support)}
+                      "touch_down_from_s": float(swing_t0 + planned),
+                      "touch_down_s": float(swing_t0 + ahead[0].single_support)}
         warm = warm_for(dae)
         rounds.append([float(x) for x in moved])
 
-    for round_ in range(CAPTURE_ROUNDS + 1):
+    def solve(d: DaeSystem, warm_from: WarmStart | None):
+        """The exact solve of walk ``d`` on the current grid: (nodes, report, solver)."""
+        full_t = d.gait.times()
+        solver = JunctionSolver(d, t_grid, state, basis, lambda d=d, tf=full_t: _pendulum_guess(d, tf, node, state),
+                                warm=warm_from, zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
+                                progress=progress, previous=source.q[k_old - 1] if hold_previous else None)
+        nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
+        return nodes, report, solver
+
+    failure = None  # the exact solve's ConvergenceError, when it is not the state's refusal
+    capture_off_plan = not own_state and not user_steps  # a state off the plan, the footsteps the plan's
+    round_ = -1
+    while round_ < CAPTURE_ROUNDS:
+        round_ += 1
         zmp_ref = nominal(dae)[:, :dae.n_i]
         fraction = _polygon_fraction(dae.gait, t_grid, basis, zmp_ref, robot.planar)
         if solution is None:
@@ -1350,24 +1415,42 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                 choose(solution[1] - expected)
         elif solution is not None:
             break
-        full_t = dae.gait.times()
-        solver = JunctionSolver(dae, t_grid, state, basis,
-                                lambda d=dae, tf=full_t: _pendulum_guess(d, tf, node, state),
-                                warm=warm, zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
-                                progress=progress,
-                                previous=source.q[k_old - 1] if hold_previous else None)
-        try:
-            nodes, report = solver.solve(np.zeros((len(t_grid), dae.n_i)))
-        except ConvergenceError as exc:
-            blocked = exc.reach is not None or not np.isfinite(exc.residual)  # blocked by reach, or no start
-            if blocked and not own_state and not user_steps and not crossing:
-                # a state off the plan whose capture, as the rule chose it, needs the base where a leg
-                # cannot follow (or has no configuration to start from): the state is refused, not the walk
+        while True:
+            try:
+                nodes, report, solver = solve(dae, warm)
+            except ConvergenceError as exc:
+                blocked = exc.reach is not None or not np.isfinite(exc.residual)  # blocked by reach, or no start
+                if not (blocked and capture_off_plan and not crossing):
+                    failure = exc
+                    break
                 where = f" at t = {exc.reach[0]:.2f} s {exc.reach[1]}" if exc.reach is not None else f": {exc}"
-                chose = f" (the capture rule's choice: {tried[-1]})" if tried else ""
-                raise _not_capturable(capture, t_j, moved if np.any(moved) else None, ahead,
-                                      f"its motion to rest over these footsteps{chose} needs the base where a leg "
-                                      f"cannot follow{where}") from None
+                why = f"needs the base where a leg cannot follow{where}"
+            else:
+                if choice is None or not capture_off_plan or crossing:
+                    break
+                try:  # (the plan's own check, made on the result below, made here on the capture rule's choice)
+                    check_joint_limits(robot, solver.t[2:], nodes.q[2:],
+                                       finite_difference_velocity(dae.model, nodes.q, solver.h)[0][2:])
+                    break
+                except JointLimitError as exc:
+                    why = f"takes a joint past its limits: {exc}"
+            blocked_why = why
+            if choice is not None and len(blocked_choices) < MAX_BLOCKED_CHOICES:
+                # the capture rule's choice (or its moves with the exact amplitude) is one the legs
+                # cannot make: its next choice, whose moves get their rounds again
+                blocked_choices.append(choice)
+                rounds.clear()
+                choose(chosen_bias)
+                round_ = 0
+                continue
+            # a state off the plan whose capture, as the rule chose it, needs the base where a leg
+            # cannot follow (or has no configuration to start from), or a joint past its limits: the
+            # state is refused, not the walk
+            chose = f" (the capture rule's choice, after: {tried[-1]})" if tried else ""
+            raise _not_capturable(capture, t_j, moved if np.any(moved) else None, ahead,
+                                  f"its motion to rest over these footsteps{chose} {why}") from None
+        if failure is not None:
+            exc, failure = failure, None
             try:
                 if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
                     refuse_blocked_by_reach(dae, exc)

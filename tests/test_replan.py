@@ -217,20 +217,38 @@ def test_a_push_after_the_last_footstep_is_refused_as_uncapturable(default_plan)
 
 
 
-def test_a_push_whose_capture_needs_the_base_beyond_a_leg_is_refused_as_uncapturable(g1_plan):
-    """The G1 pushed 0.1 m/s forward in mid double support (2.5 s, before footstep 2 lifts off):
-    by the time the right foot can land, the pendulum's DCM has run so far ahead that the capture
-    rule moves that footstep about 0.28 m, and the base then has to go where the rear leg cannot
-    follow before it lifts off. That is the state refused (the DCM offset and the step it would
-    take named), not a solver failure nor the footsteps the user never gave."""
+def test_a_push_in_double_support_is_captured_by_the_next_swing_landing_sooner(g1_plan):
+    """The G1 pushed 0.1 m/s forward in mid double support (2.5 s, before its right foot lifts off
+    at 2.6 s). Landing as planned (3.3 s), the pendulum's DCM would run so far ahead that the step
+    moves about 0.28 m and the rear leg cannot follow the base before lift-off: the exact solve
+    finds that choice blocked, and the next ones by least change of timing, until the right foot
+    lands sooner, 0.6 s after lift-off instead of 0.7 s, with a shorter move. Exact and continuous;
+    the right sole in the air 0.1 s before the new touch-down, down at it. Taking effect 0.2 s
+    later (after lift-off), only the planned timing can be chosen: blocked, the state is refused,
+    naming the DCM offset, every blocked choice and the leg."""
     plan, _ = g1_plan
+    robot = load_robot("g1")
     t = 2.5
+    state = pushed_state(plan, t, [0.1, 0.0])
+    new = replan_walk(plan, t, state, horizon=2)
+    check_junction(new, state, robot)
+    record = new.meta["replan"]
+    timing = record["capture_timing"]
+    assert timing["touch_down_from_s"] == pytest.approx(3.3) and timing["touch_down_s"] < 3.3 - 0.04
+    assert "(blocked)" in record["capture_tried"][-1] and record["capture_tried"][-1].endswith("(ok)")
+    assert 0.0 < record["capture_step_moved_m"][0] < 0.2
+    model, data = robot.model, robot.model.createData()
+
+    def right_height(t_s):
+        pin.framesForwardKinematics(model, data, new.q[int(round((t_s - new.t[0]) / 0.005))])
+        return data.oMf[robot.frame_id(robot.sole_frames["right"])].translation[2]
+
+    assert right_height(timing["touch_down_s"] - 0.1) > 0.005 and abs(right_height(timing["touch_down_s"])) < 1e-6
     with pytest.raises(NotCapturableError, match="where a leg cannot follow") as info:
-        replan_walk(plan, t, pushed_state(plan, t, [0.1, 0.0]), horizon=2)
+        replan_walk(plan, t, state, horizon=2, latency=0.2)
     message = str(info.value)
-    assert "leg is out of reach" in message and "DCM" in message
+    assert "blocked" in message and "leg is out of reach" in message and "DCM" in message
     assert info.value.dcm_offset[0] > 0.01 and info.value.needed_step[0] > 0.1
-    assert info.value.exit_code == 1
 
 
 def test_receding_horizon_ends_at_rest_and_the_next_replan_walks_on(talos_plan, talos):
