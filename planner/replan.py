@@ -1187,10 +1187,19 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     ahead = given if horizon is None else given[:horizon]
     if not (isinstance(latency, (int, float)) and not isinstance(latency, bool) and 0.0 <= latency < 10.0):
         raise ReplanError(f"replan: latency is a time >= 0 [s], got {latency!r}")
-    # the swing under way is bent from the time the new plan takes effect, if enough of it is left then
+    # the swing under way is bent from the time the new plan takes effect, if enough of it is left then:
+    # the junction's, or the one a double support leads to if it lifts off before then
+    t_effect = t_j + round(latency / h) * h
+    swing_phase, ph = None, junction.phase
+    if ph.kind == "single":
+        swing_phase = ph
+    elif ph.kind == "double" and ph.step >= 1 and ph.t1 < t_effect - 1e-9:
+        lifted = next(p for p in old_gait.phases if p.kind == "single" and p.step == ph.step)
+        if lifted.t1 - t_effect >= MIN_WINDOW - 1e-9:
+            swing_phase = lifted
     t_bend = t_j
-    if junction.phase.kind == "single" and junction.phase.t1 - (t_j + latency) >= MIN_WINDOW - 1e-9:
-        t_bend = t_j + round(latency / h) * h
+    if swing_phase is not None and swing_phase.t1 - t_effect >= MIN_WINDOW - 1e-9:
+        t_bend = t_effect
 
     cut = horizon is not None and len(given) > horizon  # the horizon stops before the walk does
     # a crossing step only while its swing is under way when the new plan takes effect (bent from then on):
@@ -1214,7 +1223,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         if cut and settle is not None:
             new_walk = new_walk.copy_with(stand_after=float(settle))
         boxes, cache = ([], flat) if light else (old_gait.boxes, shapes)
-        if junction.phase.kind == "single":
+        if swing_phase is not None:
             gait = RetargetedGait(new_walk, robot.foot_lateral, size, old_gait, t_bend, junction.next_step, cache,
                                   boxes, crossing or crossing_under_way, uncrossed)
         else:
@@ -1340,7 +1349,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         nonlocal crossing, choice, chosen_bias
         chosen_bias = bias
         chosen = capture_timing(lambda st, fo, crossing=False: attempt(st, fo, bias, crossing), build, ahead_given,
-                                junction.phase, t_bend, h, robot, state, closing, crossing=crossing_allowed,
+                                swing_phase or junction.phase, t_bend, h, robot, state, closing,
+                                crossing=crossing_allowed,
                                 takes_effect=t_j + latency, skip=frozenset(blocked_choices))
         choice = chosen.key
         if chosen.result is None:
@@ -1359,7 +1369,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         if crossing:  # the move counts from the footsteps as given: the step ahead of the stance sole is part of it
             moved = np.array([ahead[0].x - ahead_given[0].x, ahead[0].y - ahead_given[0].y])[:dae.n_i]
         timing = None
-        ph = junction.phase
+        ph = swing_phase or junction.phase
         # the swing retimed: the one under way (single support), or the one the double support leads to
         swing_t0, planned = ((ph.t0, ph.duration) if ph.kind == "single" else (ph.t1, ahead_given[0].single_support))
         if abs(ahead[0].single_support - planned) > 1e-9:

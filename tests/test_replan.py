@@ -217,15 +217,18 @@ def test_a_push_after_the_last_footstep_is_refused_as_uncapturable(default_plan)
 
 
 
-def test_a_push_in_double_support_is_captured_by_the_next_swing_landing_sooner(g1_plan):
+def test_a_push_in_double_support_is_captured_by_the_next_swing_landing_sooner(g1_plan, monkeypatch):
     """The G1 pushed 0.1 m/s forward in mid double support (2.5 s, before its right foot lifts off
     at 2.6 s). Landing as planned (3.3 s), the pendulum's DCM would run so far ahead that the step
     moves about 0.28 m and the rear leg cannot follow the base before lift-off: the exact solve
     finds that choice blocked, and the next ones by least change of timing, until the right foot
     lands sooner, 0.6 s after lift-off instead of 0.7 s, with a shorter move. Exact and continuous;
     the right sole in the air 0.1 s before the new touch-down, down at it. Taking effect 0.2 s
-    later (after lift-off), only the planned timing can be chosen: blocked, the state is refused,
-    naming the DCM offset, every blocked choice and the leg."""
+    later, after lift-off, the swing then under way is the one bent (its old path kept up to
+    2.7 s, and recorded for later replans). With no blocked choice allowed, the state is refused,
+    naming the DCM offset, the leg and the choice."""
+    from walkgen.planner import replan as replan_module
+
     plan, _ = g1_plan
     robot = load_robot("g1")
     t = 2.5
@@ -239,15 +242,23 @@ def test_a_push_in_double_support_is_captured_by_the_next_swing_landing_sooner(g
     assert 0.0 < record["capture_step_moved_m"][0] < 0.2
     model, data = robot.model, robot.model.createData()
 
-    def right_height(t_s):
-        pin.framesForwardKinematics(model, data, new.q[int(round((t_s - new.t[0]) / 0.005))])
-        return data.oMf[robot.frame_id(robot.sole_frames["right"])].translation[2]
+    def right_sole(plan_, t_s):
+        pin.framesForwardKinematics(model, data, plan_.q[int(round((t_s - plan_.t[0]) / 0.005))])
+        return data.oMf[robot.frame_id(robot.sole_frames["right"])].translation.copy()
 
-    assert right_height(timing["touch_down_s"] - 0.1) > 0.005 and abs(right_height(timing["touch_down_s"])) < 1e-6
+    assert right_sole(new, timing["touch_down_s"] - 0.1)[2] > 0.005
+    assert abs(right_sole(new, timing["touch_down_s"])[2]) < 1e-6
+    late = replan_walk(plan, t, state, horizon=2, latency=0.2)
+    check_junction(late, state, robot)
+    assert late.meta["replan"]["retargets"][-1]["t_s"] == pytest.approx(2.7)
+    for t_s in (2.65, 2.7):  # lifted off at 2.6 s: on the old path until the new plan takes effect
+        assert np.max(np.abs(right_sole(late, t_s) - right_sole(plan, t_s))) < 1e-8
+    assert np.max(np.abs(right_sole(late, 2.9) - right_sole(plan, 2.9))) > 1e-3
+    monkeypatch.setattr(replan_module, "MAX_BLOCKED_CHOICES", 0)
     with pytest.raises(NotCapturableError, match="where a leg cannot follow") as info:
-        replan_walk(plan, t, state, horizon=2, latency=0.2)
+        replan_walk(plan, t, state, horizon=2)
     message = str(info.value)
-    assert "blocked" in message and "leg is out of reach" in message and "DCM" in message
+    assert "leg is out of reach" in message and "0.70 s moving one footstep" in message
     assert info.value.dcm_offset[0] > 0.01 and info.value.needed_step[0] > 0.1
 
 
