@@ -34,7 +34,7 @@ from walkgen.geometry import quaternion_product, xyzw_to_wxyz
 from walkgen.planner.terrain import Box
 
 DIRECTIONS = {"forward": (1.0, 0.0), "backward": (-1.0, 0.0), "left": (0.0, 1.0), "right": (0.0, -1.0)}
-PHASES = ("mid_single_support", "start_double_support")
+PHASES = ("mid_single_support", "start_double_support", "mid_double_support")
 GROUPS = ("trunk", "legs")
 
 #: [s] how long a push lasts by default
@@ -169,8 +169,9 @@ class Push(Perturbation):
     (0.1 s), through MuJoCo's ``xfrc_applied`` at the body's centre of mass; a duration must be a
     whole number of simulation steps. ``direction`` forward (+x), backward, left (+y), right
     (left/right only on 3D robots). ``phase``: ``mid_single_support`` (the force is centred on the
-    middle of the single support of footstep ``step``) or ``start_double_support`` (it starts at
-    the touchdown that ends the single support of footstep ``step``); the times come from the
+    middle of the single support of footstep ``step``), ``start_double_support`` (it starts at
+    the touchdown that ends the single support of footstep ``step``) or ``mid_double_support``
+    (centred on the middle of the double support after that touchdown); the times come from the
     plan's phases (``plan.json``'s ``phases``). A push of I N·s changes the robot's momentum by I,
     its centre-of-mass velocity by I / total mass."""
 
@@ -198,6 +199,10 @@ class Push(Perturbation):
         dur = self.params["duration"]
         if self.params["phase"] == "mid_single_support":
             mid = 0.5 * (single["t0"] + single["t1"])
+            return mid - dur / 2, mid + dur / 2
+        if self.params["phase"] == "mid_double_support":
+            double = next(ph for ph in phases if ph["kind"] == "double" and abs(ph["t0"] - single["t1"]) < 1e-9)
+            mid = 0.5 * (double["t0"] + double["t1"])
             return mid - dur / 2, mid + dur / 2
         return single["t1"], single["t1"] + dur
 
