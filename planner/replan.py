@@ -924,8 +924,8 @@ def capture_step(capture: CaptureModel, basis: np.ndarray, allowed: np.ndarray, 
 #: [s] spacing of the touch-down times the timing rule tries for the swing under way
 TIMING_STEP = 0.05
 #: choices of the capture rule the exact solve may find blocked (the base where a leg cannot follow, a
-#: joint past its limits) before the state is refused: each is a failed solve (about 0.5 s on the G1)
-MAX_BLOCKED_CHOICES = 4
+#: joint past its limits) before the state is refused: each is a failed solve (0.1-0.5 s on the G1)
+MAX_BLOCKED_CHOICES = 2
 #: [s] the latest the timing rule may put off a swing's touch-down
 MAX_SWING_DELAY = 0.2
 #: share of each swing-leg joint's velocity limit (the URDF's) a retimed swing may ask for: the
@@ -1035,7 +1035,7 @@ class TimingChoice:
 def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], phase: Phase, t_bend: float,
                    h: float, robot: Robot, state: RobotState, closing: bool = False,
                    crossing: bool = False, takes_effect: float | None = None,
-                   skip: frozenset = frozenset()) -> TimingChoice:
+                   skip: frozenset = frozenset(), memo: dict | None = None) -> TimingChoice:
     """The capture rule's choice of step (``docs/replanning.md``), by least change: first the next
     footstep alone, then the next footstep and every later one of the horizon moved with it (the
     walk displaced: for a push outward, the swing lands near the stance foot and the stance foot
@@ -1053,7 +1053,10 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
     In the double support before a footstep whose swing starts no sooner than ``takes_effect`` (the
     time the new plan takes effect), that swing's single support is the unknown instead
     (:func:`next_swing_times`), its speed checked the same way. ``skip``: choices (``TimingChoice.key``)
-    not to make again (the exact solve found them blocked: :func:`replan_walk`)."""
+    not to make again (the exact solve found them blocked: :func:`replan_walk`), and with each the
+    later timings of its kind (landing later, the DCM runs further: a step too far for the legs
+    gets farther). ``memo``: the footstep checks' answers of an earlier call with the same
+    ``attempt`` (dict, filled in)."""
     tried, refusal = [], None
     planned_share, too_fast = None, set()
     single = phase.kind == "single"
@@ -1078,18 +1081,31 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
         whether the footstep checks refused it, recorded in ``tried``)."""
         nonlocal refusal
         follow, cross = mode
-        try:
-            return (attempt(steps, follow, crossing=True) if cross else attempt(steps, follow)), False
-        except UnreachableStepError as exc:
+        if (ss, mode) not in memo:
+            try:
+                memo[ss, mode] = (attempt(steps, follow, crossing=True) if cross else attempt(steps, follow)), None
+            except UnreachableStepError as exc:
+                memo[ss, mode] = None, exc
+        result, exc = memo[ss, mode]
+        if exc is not None:
             tried.append((ss, mode, "refused"))
             refusal = refusal or exc
             return None, True
+        return result, False
+
+    def later_than_blocked(ss, mode) -> bool:
+        return any(m == mode and s is not None and ss is not None and ss > s for s, m in skip)
+
+    memo = {} if memo is None else memo
 
     for mode in modes:
         follow, cross = mode
         for ss in times:
             if (ss, mode) in skip:
                 tried.append((ss, mode, "blocked"))
+                continue
+            if later_than_blocked(ss, mode) and memo.get((ss, mode), (None, None))[1] is None:
+                tried.append((ss, mode, "later than a blocked one"))
                 continue
             steps = list(ahead) if ss is None else [dataclasses.replace(ahead[0], single_support=ss), *ahead[1:]]
             if ss is not None and (abs(ss - nominal) > 1e-9 or cross):
@@ -1127,7 +1143,7 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
 def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *, horizon: int | None = None,
                 settle: float | None = None, warm_start: bool = True, robot: Robot | None = None,
                 tol: float = 1e-10, progress: Callable[[str], None] | None = None,
-                hold_previous: bool = False, latency: float = 0.0) -> Plan:
+                hold_previous: bool = False, latency: float = 0.0, capture_retries: int | None = None) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, starting at ``state`` (default: the plan's own at
     t), over ``footsteps`` (default: the plan's remaining ones), ending at rest.
 
@@ -1144,6 +1160,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     ``latency`` [s]: the new plan takes effect this long after t (the loop's compute budget), the old
     one being followed until then: a swing under way is bent (moved, retimed) only from then on, and
     lands no sooner than its minimum swing time after it (:func:`capture_timing`).
+    ``capture_retries``: how many of the capture rule's choices the exact solve may find blocked
+    before the state is refused (default :data:`MAX_BLOCKED_CHOICES`; each is a failed solve).
 
     The new plan's samples run from t_j to the end; q and the central-difference velocity at t_j
     are the state's, and its desired ZMP (``zmp_ref``) includes the solved amplitude over the
@@ -1187,6 +1205,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     ahead = given if horizon is None else given[:horizon]
     if not (isinstance(latency, (int, float)) and not isinstance(latency, bool) and 0.0 <= latency < 10.0):
         raise ReplanError(f"replan: latency is a time >= 0 [s], got {latency!r}")
+    if capture_retries is None:
+        capture_retries = MAX_BLOCKED_CHOICES
+    if isinstance(capture_retries, bool) or not isinstance(capture_retries, int) or capture_retries < 0:
+        raise ReplanError(f"replan: capture_retries is a number of choices >= 0, got {capture_retries!r}")
     # the swing under way is bent from the time the new plan takes effect, if enough of it is left then:
     # the junction's, or the one a double support leads to if it lifts off before then
     t_effect = t_j + round(latency / h) * h
@@ -1336,6 +1358,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     choice = None  # the capture rule's last choice (TimingChoice.key)
     chosen_bias = 0.0  # the amplitude's correction it was made with
     blocked_why = ""  # why the exact solve found the last of them blocked
+    memos: dict = {}  # per amplitude correction: the footstep checks' answers, for the rule's next choice
     blocked_choices: list = []  # its choices the exact solve found blocked by a leg's reach, not made again
 
     def crossing_refused(exc: Exception) -> NotCapturableError:
@@ -1351,7 +1374,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         chosen = capture_timing(lambda st, fo, crossing=False: attempt(st, fo, bias, crossing), build, ahead_given,
                                 swing_phase or junction.phase, t_bend, h, robot, state, closing,
                                 crossing=crossing_allowed,
-                                takes_effect=t_j + latency, skip=frozenset(blocked_choices))
+                                takes_effect=t_j + latency, skip=frozenset(blocked_choices),
+                                memo=memos.setdefault(np.asarray(bias, dtype=float).tobytes(), {}))
         choice = chosen.key
         if chosen.result is None:
             exc = chosen.refusal
@@ -1445,7 +1469,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                 except JointLimitError as exc:
                     why = f"takes a joint past its limits: {exc}"
             blocked_why = why
-            if choice is not None and len(blocked_choices) < MAX_BLOCKED_CHOICES:
+            if choice is not None and len(blocked_choices) < capture_retries:
                 # the capture rule's choice (or its moves with the exact amplitude) is one the legs
                 # cannot make: its next choice, whose moves get their rounds again
                 blocked_choices.append(choice)

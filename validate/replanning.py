@@ -258,6 +258,7 @@ class ReplanningControl:
         self.touchdowns = self._touchdowns(self.table)
         self.touchdown_due = False  # a touchdown passed while the planner was busy
         self.busy_until = 0  # sample before which the planner is still busy with the last replan
+        self.refused = False  # the last replan refused the state (NotCapturableError or another failure)
 
     def command(self, step: int, t: float, planned: np.ndarray) -> np.ndarray:
         loop = self.loop
@@ -327,7 +328,8 @@ class ReplanningControl:
         try:
             state = self.states.state(self.current, t, dc, dcdot)
             plan = replan_walk(self.current, t, state, self._footsteps_for(t, reason), horizon=self.horizon,
-                               robot=self.rr.robot, latency=self.budget)
+                               robot=self.rr.robot, latency=self.budget,
+                               capture_retries=0 if self.refused and reason != "touchdown" else None)
             loop = self.loop
             new_ref = plan_reference(plan, self.rr, self.nominal_model, loop.opts.contact_height, self.ref.terrain)
         except WalkgenError as exc:
@@ -336,6 +338,9 @@ class ReplanningControl:
             plan = None
         except PositionAnalysisError as exc:
             record.outcome, record.message, plan = "failed", str(exc), None
+        # a state refused stays refused until a touchdown or a plan: its next replans make the capture
+        # rule's first choice only (each blocked one costs a failed solve)
+        self.refused = plan is None
         record.compute_s = time.perf_counter() - started
         self.records.append(record)
         k_effect = min(k + int(math.ceil(self.budget / self.ref.dt - 1e-9)), self.ref.t.size - 1)
