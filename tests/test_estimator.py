@@ -98,6 +98,8 @@ def test_the_sensors_at_rest_read_gravity_and_quantized_angles(robot):
     d.qpos[:], d.qvel[:] = rr.to_mujoco(q0, np.zeros(rr.model.nv))
     mujoco.mj_forward(m, d)
     d.qacc[:] = 0.0  # at rest: held still (the accelerometer reads the accelerations of qacc)
+    mujoco.mj_rnePostConstraint(m, d)  # MuJoCo's accelerometer sensor, again on this qacc
+    mujoco.mj_sensorAcc(m, d)
     models = rr.robot.sensors
     exact = SimulatedSensors(m, rr, models.scaled(0.0), 5, 10, np.random.default_rng(0))
     weight = np.array([0.0, 0.0, 1.0])
@@ -123,6 +125,111 @@ def test_the_sensors_at_rest_read_gravity_and_quantized_angles(robot):
     counts = noisy.read(0).joints / models.encoders.resolution
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)  # whole counts
     assert np.max(np.abs(noisy.read(0).joints - q0[rr.q_index])) <= models.encoders.resolution / 2 + 1e-12
+
+
+def test_the_imu_is_mujocos_gyro_and_accelerometer_at_the_base_origin():
+    """The model's IMU sensors (a site at the base body's origin) read, on a moving state after
+    ``mj_forward``, the base body frame's angular velocity and linear acceleration (specific
+    force) in its own axes, as ``mj_objectVelocity`` / ``mj_objectAcceleration`` after
+    ``mj_rnePostConstraint`` compute them, to round-off."""
+    import mujoco
+
+    from walkgen.models.urdf_mujoco import imu_sensor_names
+    from walkgen.validation.robots import replay_robot
+
+    rr = replay_robot("talos")
+    m = rr.load_model(None, timestep=0.001, armature=0.05)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    d.qpos[:], d.qvel[:] = rr.to_mujoco(rr.robot.q_neutral, rng.normal(0.0, 0.5, rr.model.nv))
+    mujoco.mj_forward(m, d)
+    gyro, accel = (m.sensor(n) for n in imu_sensor_names())
+    v6, a6 = np.zeros(6), np.zeros(6)
+    mujoco.mj_rnePostConstraint(m, d)
+    base = int(m.jnt_bodyid[0])
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, base, v6, 1)
+    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_XBODY, base, a6, 1)
+    assert np.linalg.norm(v6[:3]) > 0.1 and np.linalg.norm(a6[3:] - [0.0, 0.0, 9.81]) > 1.0  # moving
+    np.testing.assert_allclose(d.sensordata[gyro.adr[0]:gyro.adr[0] + 3], v6[:3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(d.sensordata[accel.adr[0]:accel.adr[0] + 3], a6[3:], rtol=0, atol=1e-12)
+
+
+def test_the_noise_is_one_draw_per_sample_in_the_order_they_are_taken():
+    """Sensors at different rates and latencies (encoders and feet 500 Hz, 2 ms; IMU 1 kHz, 1 ms)
+    on a still state, read at 200 Hz: every reading is its samples' value plus the mean of their
+    noise, the noise being the generator's draws one sample at a time, per step the encoders', the
+    IMU's (gyro, accelerometer), the feet's (forces, moments), after the biases'. A draw given to
+    the wrong sample or the wrong step fails it."""
+    from dataclasses import replace
+
+    import mujoco
+
+    from walkgen.validation.robots import replay_robot
+    from walkgen.validation.sensors import SimulatedSensors
+
+    rr = replay_robot("talos")
+    m = rr.load_model(None, timestep=0.001, armature=0.05)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = rr.to_mujoco(rr.robot.q_neutral, np.zeros(rr.model.nv))
+    mujoco.mj_forward(m, d)
+    s = rr.robot.sensors
+    models = replace(s, encoders=replace(s.encoders, noise=1e-3, resolution=0.0, rate=500.0, latency=0.002),
+                     imu=replace(s.imu, rate=1000.0, latency=0.001), feet=replace(s.feet, rate=500.0, latency=0.002))
+    n_steps, tick = 40, 5
+    sensors = SimulatedSensors(m, rr, models, tick, n_steps, np.random.default_rng(11))
+    q = rr.robot.q_neutral[rr.q_index]
+    fz, mom = np.array([400.0, 300.0]), np.tile([10.0, -5.0, 2.0, 1.0], (2, 1))
+    fz_steps, mom_steps = np.tile(fz, (n_steps, 1)), np.tile(mom, (n_steps, 1, 1))
+    sensors.start(d, q, fz, mom)
+    readings = {}
+    for step in range(n_steps):
+        sensors.sample_encoders(step, q)
+        if step % tick == 0:
+            readings[step] = sensors.read(step)
+        sensors.sample(step, d, fz_steps, mom_steps)
+    # the same draws, one sample at a time
+    rng = np.random.default_rng(11)
+    gyro_bias, accel_bias = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3)
+    force_bias, moment_bias = rng.normal(0.0, 1.0, (2, 3)), rng.normal(0.0, 1.0, (2, 2))
+    draws = {"enc": {}, "imu": {}, "ft": {}}
+    for step in range(-1, n_steps):
+        if step < 0 or sensors.enc.needed[step]:
+            draws["enc"][step] = rng.normal(0.0, 1.0, q.size)
+        draws["imu"][step] = rng.normal(0.0, 1.0, 6)  # every step
+        if step < 0 or step % 2 == 0:
+            draws["ft"][step] = rng.normal(0.0, 1.0, 10)
+    assert sensors.enc.needed.sum() == 8  # the steps some tick reads: 2 ms before each tick, on the even steps
+    gyro0 = d.sensordata[m.sensor("base_imu_gyro").adr[0]:][:3]
+    accel0 = d.sensordata[m.sensor("base_imu_accel").adr[0]:][:3]
+    read_to = {"imu": -np.inf, "ft": -np.inf}
+
+    def window(kind: str, step: int, delay: int) -> list:
+        """The samples a tick averages: those since the last tick, else the latest."""
+        new = [k for k in draws[kind] if read_to[kind] < k <= step - delay]
+        read_to[kind] = max(read_to[kind], step - delay)
+        return new or [max(k for k in draws[kind] if k <= max(step - delay, -1))]
+
+    for step, r in readings.items():
+        imu, ft = window("imu", step, 1), window("ft", step, 2)
+        enc = max(k for k in draws["enc"] if k <= step - 2) if step >= 2 else -1
+        np.testing.assert_allclose(r.joints, q + draws["enc"][enc] * 1e-3, rtol=0, atol=1e-15)
+        assert r.joints_time == pytest.approx(enc * 0.001)
+        gyro = gyro0 + gyro_bias * models.imu.gyro_bias + np.mean([draws["imu"][k][:3] for k in imu], axis=0) * \
+            models.imu.gyro_noise_density * math.sqrt(1000.0)
+        np.testing.assert_allclose(r.gyro, gyro, rtol=0, atol=1e-15)
+        accel = accel0 + accel_bias * models.imu.accel_bias + np.mean([draws["imu"][k][3:] for k in imu], axis=0) * \
+            models.imu.accel_noise_density * math.sqrt(1000.0)
+        np.testing.assert_allclose(r.accel, accel, rtol=0, atol=1e-14)
+        noise = np.mean([draws["ft"][k][:6].reshape(2, 3) for k in ft], axis=0) * models.feet.force_noise
+        torque = np.mean([draws["ft"][k][6:].reshape(2, 2) for k in ft], axis=0) * models.feet.torque_noise
+        R = d.site_xmat[[m.site(rr.sole_sites[side]).id for side in ("left", "right")]].reshape(2, 3, 3)
+        force = np.einsum("jab,ja->jb", R, np.column_stack([mom[:, 2:], fz]))
+        np.testing.assert_allclose(r.force - force, force_bias * models.feet.force_bias + noise, rtol=0, atol=1e-9)
+        p = d.site_xpos[[m.site(rr.sole_sites[side]).id for side in ("left", "right")]]
+        cop = (mom[:, :2] + p[:, 2:] * mom[:, 2:]) / fz[:, None] - p[:, :2]  # world axes, from the sole centre
+        moment = fz[:, None] * np.einsum("jab,ja->jb", R[:, :2, :2], cop)
+        np.testing.assert_allclose(r.moment - moment, moment_bias * models.feet.torque_bias + torque, rtol=0, atol=1e-9)
+    assert len(readings) == 8
 
 
 # ---------------------------------------------------------------------- the estimator's laws

@@ -14,9 +14,11 @@ sample is read. Each sample carries its noise:
 * **encoders**: the actuated joints' angles rounded to ``resolution``, plus white noise;
 * **IMU** at the base body's origin (the root frame of the Pinocchio model): the gyroscope reads
   the base's angular velocity in base axes, the accelerometer the specific force
-  :math:`R^T(\ddot p - g)` in base axes (MuJoCo's ``mj_objectAcceleration`` after
-  ``mj_rnePostConstraint``: at rest it reads +9.81 m/s² up), each plus white noise of standard
-  deviation :math:`N \sqrt{f}` (N the noise density, f the rate) and a bias drawn once per run;
+  :math:`R^T(\ddot p - g)` in base axes (at rest it reads +9.81 m/s² up): MuJoCo's own ``gyro``
+  and ``accelerometer`` sensors on the site :data:`~walkgen.models.urdf_mujoco.IMU_SITE`, which
+  MuJoCo computes inside each step's forward pass, all at the step's start state; each plus white
+  noise of standard deviation :math:`N \sqrt{f}` (N the noise density, f the rate) and a bias
+  drawn once per run;
 * **foot force-torque sensors**: per foot, the contact force in sole axes and the tilting moments
   about the sole centre, written :math:`F_z\,c` with c the centre of pressure on the sole plane
   from the sole centre (sole axes x, y), each the mean of the contact forces over the sample
@@ -25,16 +27,24 @@ sample is read. Each sample carries its noise:
 A planar robot's sensors are planar: its gyroscope has the pitch axis only, its accelerometer x
 and z, its foot sensors no y. Everything random comes from the generator passed in (seeded by the
 replay's ``seed``): the same seed, the same readings.
+
+Speed: a simulation step only stores what its samples are made of (the IMU's MuJoCo readings, the
+foot sensors' force sums and sole poses, the encoders' angles); a tick turns the samples taken
+since the last one into readings at once, arrays of samples at a time: the noise of all of them in
+one draw (:class:`_NoiseStream`: the same numbers, in the same order, as one draw per sample), the
+feet's world sums into sole axes in one product.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from walkgen.models.sensors import SensorModels
+from walkgen.models.urdf_mujoco import imu_sensor_names
 
 
 @dataclass(frozen=True)
@@ -50,9 +60,10 @@ class SensorReading:
 
 
 class _Channel:
-    """One sensor's sampling: its period and latency in simulation steps, the steps whose samples
-    some tick will read (every sample when ``averaged``: the tick reads their mean), and the
-    latest samples."""
+    """One sensor's sampling: its period and latency in simulation steps, the steps it samples
+    (every sample when ``averaged``: a tick reads their mean; else only those some tick reads), in
+    order, the first (-1) before the first step, and how many of them are taken so far, and, of
+    those, finished (their noise added: :meth:`SimulatedSensors._finish`) and read by a tick."""
 
     def __init__(self, rate: float, latency: float, dt: float, tick_steps: int, n_steps: int, least_delay: int,
                  averaged: bool = False):
@@ -65,32 +76,59 @@ class _Channel:
             ticks = np.arange(0, n_steps + tick_steps, tick_steps)
             used = (ticks - self.delay) // self.period * self.period
             self.needed[used[(used >= 0) & (used <= n_steps)]] = True
-        self.samples: list = []  # (step, value), oldest first
-        self.read_up_to = -np.inf  # the last step whose samples a tick has averaged
+        self.steps = [-1] + np.flatnonzero(self.needed).tolist()  #: the sampled steps, in order
+        self.taken = 0  #: samples stored (the first ``taken`` of ``steps``)
+        self.finished = 0  #: of those, the ones whose noise is added
+        self.read_to = 0  #: samples before this one have been averaged by a tick
 
-    def store(self, step: int, value) -> None:
-        self.samples.append((step, value))
-        if len(self.samples) > 64:
-            del self.samples[:32]
+    def take(self) -> int:
+        """The row of the next sample (the samples are taken in the order of ``steps``)."""
+        self.taken += 1
+        return self.taken - 1
 
-    def latest(self, step: int):
-        """(step, value) of the latest sample taken at or before ``step - delay``; the first one
-        before it exists."""
-        limit = step - self.delay
-        for s, value in reversed(self.samples):
-            if s <= limit:
-                return s, value
-        return self.samples[0]
+    def latest(self, step: int) -> int:
+        """The row of the latest sample taken at or before ``step - delay``; the first one before it
+        exists."""
+        return max(bisect.bisect_right(self.steps, step - self.delay, 0, self.taken) - 1, 0)
 
-    def mean_since_last(self, step: int):
-        """The mean of the samples taken since the last call, at or before ``step - delay`` (each
-        value a tuple of arrays); the latest sample when no new one was taken."""
-        limit = step - self.delay
-        new = [v for s, v in self.samples if self.read_up_to < s <= limit]
-        self.read_up_to = limit
-        if not new:
-            return self.latest(step)[1]
-        return tuple(np.mean([v[i] for v in new], axis=0) for i in range(len(new[0])))
+    def since_last(self, step: int) -> slice:
+        """The rows of the samples taken since the last call, at or before ``step - delay`` (a tick
+        reads their mean); the latest sample's when no new one was taken."""
+        end = bisect.bisect_right(self.steps, step - self.delay, 0, self.taken)
+        rows = slice(self.read_to, end) if end > self.read_to else slice(max(end - 1, 0), max(end, 1))
+        self.read_to = max(self.read_to, end)
+        return rows
+
+
+class _NoiseStream:
+    """The standard normal draws of the sensors' white noise, in the order the samples are taken
+    (per simulation step: the encoders', the IMU's (gyroscope, accelerometer), the feet's (forces,
+    moments)), after the biases' draws: :meth:`draw` gives each channel's draws for its samples
+    taken since the last call, drawn at once: the same numbers as one draw per sample.
+
+    ``channels``: (channel, values per sample) in the per-step order."""
+
+    def __init__(self, rng, channels: list):
+        self.rng, self.channels = rng, channels
+        steps = np.concatenate([c.steps for c, _ in channels])
+        kind = np.concatenate([np.full(len(c.steps), i) for i, (c, _) in enumerate(channels)])
+        width = np.concatenate([np.full(len(c.steps), w) for c, w in channels])
+        sequence = np.lexsort((kind, steps))  # by step, then by channel
+        start = np.zeros(steps.size, dtype=int)
+        start[sequence] = np.concatenate([[0], np.cumsum(width[sequence])[:-1]])
+        bounds = np.cumsum([0] + [len(c.steps) for c, _ in channels])
+        #: per channel, (samples, values per sample): the position of each draw in the sequence
+        self.index = [start[bounds[i]:bounds[i + 1], None] + np.arange(w) for i, (_, w) in enumerate(channels)]
+        self.drawn = 0  #: draws made so far
+
+    def draw(self) -> list:
+        """Per channel, (samples taken since the last call, values per sample) standard normal draws."""
+        end = max((int(index[c.taken - 1, -1]) + 1 for index, (c, _) in zip(self.index, self.channels) if c.taken),
+                  default=self.drawn)
+        z = self.rng.normal(0.0, 1.0, end - self.drawn)
+        out = [z[index[c.finished:c.taken] - self.drawn] for index, (c, _) in zip(self.index, self.channels)]
+        self.drawn = end
+        return out
 
 
 class SimulatedSensors:
@@ -100,8 +138,13 @@ class SimulatedSensors:
     def __init__(self, m, rr, models: SensorModels, tick_steps: int, n_steps: int, rng):
         self.m, self.rr, self.models, self.rng = m, rr, models, rng
         self.dt = dt = float(m.opt.timestep)
-        self.base = int(m.jnt_bodyid[0])  # the root joint's body: the IMU is at its origin
-        self.sites = [m.site(rr.sole_sites[s]).id for s in ("left", "right")]
+        sites = [m.site(rr.sole_sites[s]).id for s in ("left", "right")]
+        # a step copies the block of MuJoCo's sites from the first sole's to the last (a few sites:
+        # faster than picking two rows); the soles' rows in it
+        self._site_block, self._soles = slice(min(sites), max(sites) + 1), np.array(sites) - min(sites)
+        gyro, accel = (m.sensor(name) for name in imu_sensor_names())
+        self._gyro_rows = slice(int(gyro.adr[0]), int(gyro.adr[0]) + 3)
+        self._accel_rows = slice(int(accel.adr[0]), int(accel.adr[0]) + 3)
         e, i, f = models.encoders, models.imu, models.feet
         self.enc = _Channel(e.rate, e.latency, dt, tick_steps, n_steps, 0)  # sampled at a step's start
         # from a step's forward pass; a tick reads the mean of the samples since the last tick
@@ -118,22 +161,33 @@ class SimulatedSensors:
         self.accel_bias = rng.normal(0.0, 1.0, 3) * i.accel_bias * self.accel_axes
         self.force_bias = rng.normal(0.0, 1.0, (2, 3)) * f.force_bias * self.foot_axes
         self.moment_bias = rng.normal(0.0, 1.0, (2, 2)) * f.torque_bias * self.foot_axes[:2]
-        self._v6 = np.zeros(6)
-        self._a6 = np.zeros(6)
+        nu = len(rr.q_index)
+        self.noise = _NoiseStream(rng, [(self.enc, nu), (self.imu, 6), (self.ft, 10)])
+        # the samples, one row each: the encoders' angles [rad]; the IMU's gyro [rad/s] and
+        # accelerometer [m/s^2]; the feet's meter sums (:meth:`_feet`) and sole poses (world), then
+        # their force [N] and F_z * CoP [N m] in sole axes
+        self.joints = np.zeros((len(self.enc.steps), nu))
+        self.gyro = np.zeros((len(self.imu.steps), 3))
+        self.accel = np.zeros((len(self.imu.steps), 3))
+        n_ft = len(self.ft.steps)
+        self.fz, self.mom = np.zeros((n_ft, 2)), np.zeros((n_ft, 2, 4))
+        n_sites = self._site_block.stop - self._site_block.start
+        self.site_rotation, self.site_position = np.zeros((n_ft, n_sites, 9)), np.zeros((n_ft, n_sites, 3))
+        self.force, self.moment = np.zeros((n_ft, 2, 3)), np.zeros((n_ft, 2, 2))
 
     # ------------------------------------------------------------------ samples
     def start(self, d, joints: np.ndarray, fz: np.ndarray, mom: np.ndarray) -> None:
         """The samples every sensor holds before the first step: of the initial state (MuJoCo data
         ``d`` after ``mj_forward``), ``fz`` (2,) and ``mom`` (2, 4) the contact meter's records."""
-        self.enc.store(-1, self._encoders(joints))
-        self.imu.store(-1, self._imu(d))
-        self.ft.store(-1, self._feet(d, fz, mom))
+        self.joints[self.enc.take()] = joints
+        self._store_imu(d)
+        self._store_feet(d, fz, mom)
 
     def sample_encoders(self, step: int, joints: np.ndarray) -> None:
         """The encoders' sample at the start of simulation step ``step`` (``joints``: the actuated
         joint angles then), if some tick reads it (:attr:`_Channel.needed`)."""
         if self.enc.needed[step]:
-            self.enc.store(step, self._encoders(joints))
+            self.joints[self.enc.take()] = joints
 
     def sample(self, step: int, d, fz_steps: np.ndarray, mom_steps: np.ndarray) -> None:
         """Take the IMU's and foot sensors' samples of simulation step ``step`` that some tick will
@@ -142,59 +196,81 @@ class SimulatedSensors:
         per-foot records of every step so far (:meth:`walkgen.validation.replay.ContactMeter.measure`);
         a foot sensor's sample is their mean over its sample period."""
         if self.imu.needed[step]:
-            self.imu.store(step, self._imu(d))
+            self._store_imu(d)
         if self.ft.needed[step]:
             lo = max(step + 1 - self.ft.period, 0)
             if lo == step:  # sampled at every step: the step's own reading (the mean of one)
                 fz, mom = fz_steps[step], mom_steps[step]
             else:
                 fz, mom = fz_steps[lo:step + 1].mean(axis=0), mom_steps[lo:step + 1].mean(axis=0)
-            self.ft.store(step, self._feet(d, fz, mom))
+            self._store_feet(d, fz, mom)
 
     def read(self, step: int) -> SensorReading:
         """What the controller gets at the tick of simulation step ``step``."""
-        gyro, accel = self.imu.mean_since_last(step)
-        force, moment = self.ft.mean_since_last(step)
-        at, joints = self.enc.latest(step)
-        return SensorReading(joints=joints, gyro=gyro, accel=accel, force=force, moment=moment,
-                             joints_time=at * self.dt)
+        self._finish()
+        imu, ft = self.imu.since_last(step), self.ft.since_last(step)
+        at = self.enc.latest(step)
+        return SensorReading(joints=self.joints[at].copy(), gyro=self.gyro[imu].mean(axis=0),
+                             accel=self.accel[imu].mean(axis=0), force=self.force[ft].mean(axis=0),
+                             moment=self.moment[ft].mean(axis=0), joints_time=self.enc.steps[at] * self.dt)
 
-    def _encoders(self, q: np.ndarray) -> np.ndarray:
-        e = self.models.encoders
-        out = np.round(q / e.resolution) * e.resolution if e.resolution > 0 else q.copy()
-        return out + self.rng.normal(0.0, 1.0, q.shape) * e.noise
+    def _store_imu(self, d) -> None:
+        row, sd = self.imu.take(), d.sensordata
+        self.gyro[row] = sd[self._gyro_rows]
+        self.accel[row] = sd[self._accel_rows]
 
-    def _imu(self, d):
-        # lazy: MuJoCo is loaded only by the code that needs it
-        import mujoco
+    def _store_feet(self, d, fz: np.ndarray, mom: np.ndarray) -> None:
+        row = self.ft.take()
+        self.fz[row], self.mom[row] = fz, mom
+        self.site_rotation[row] = d.site_xmat[self._site_block]
+        self.site_position[row] = d.site_xpos[self._site_block]
 
-        mujoco.mj_rnePostConstraint(self.m, d)
-        mujoco.mj_objectVelocity(self.m, d, mujoco.mjtObj.mjOBJ_XBODY, self.base, self._v6, 1)
-        mujoco.mj_objectAcceleration(self.m, d, mujoco.mjtObj.mjOBJ_XBODY, self.base, self._a6, 1)
-        gyro = self._v6[:3] * self.gyro_axes + self.gyro_bias + \
-            self.rng.normal(0.0, 1.0, 3) * self.gyro_sigma * self.gyro_axes
-        accel = self._a6[3:] * self.accel_axes + self.accel_bias + \
-            self.rng.normal(0.0, 1.0, 3) * self.accel_sigma * self.accel_axes
-        return gyro, accel
+    # ------------------------------------------------------------------ readings
+    def _finish(self) -> None:
+        """Turn the samples taken since the last call into readings, in place: quantization, sole
+        axes, bias and noise (drawn only when some noise is not zero: a noise of zero adds
+        nothing)."""
+        e, f = self.models.encoders, self.models.feet
+        noisy = (e.noise, self.gyro_sigma, self.accel_sigma, f.force_noise, f.torque_noise)
+        z_enc, z_imu, z_ft = self.noise.draw() if any(noisy) else (None, None, None)
+        rows = slice(self.enc.finished, self.enc.taken)
+        if e.resolution > 0:
+            self.joints[rows] = np.round(self.joints[rows] / e.resolution) * e.resolution
+        if e.noise:
+            self.joints[rows] += z_enc * e.noise
+        rows = slice(self.imu.finished, self.imu.taken)
+        self.gyro[rows] = self.gyro[rows] * self.gyro_axes + self.gyro_bias
+        self.accel[rows] = self.accel[rows] * self.accel_axes + self.accel_bias
+        if self.gyro_sigma:
+            self.gyro[rows] += z_imu[:, :3] * self.gyro_sigma * self.gyro_axes
+        if self.accel_sigma:
+            self.accel[rows] += z_imu[:, 3:] * self.accel_sigma * self.accel_axes
+        rows = slice(self.ft.finished, self.ft.taken)
+        soles = self._soles
+        force, moment = self._feet(self.fz[rows], self.mom[rows], self.site_rotation[rows][:, soles],
+                                   self.site_position[rows][:, soles])
+        force += self.force_bias
+        moment += self.moment_bias
+        if f.force_noise:
+            force += z_ft[:, :6].reshape(-1, 2, 3) * f.force_noise
+        if f.torque_noise:
+            moment += z_ft[:, 6:].reshape(-1, 2, 2) * f.torque_noise
+        self.force[rows] = force * self.foot_axes
+        self.moment[rows] = moment * self.foot_axes[:2]
+        self.enc.finished, self.imu.finished, self.ft.finished = self.enc.taken, self.imu.taken, self.ft.taken
 
-    def _feet(self, d, fz: np.ndarray, mom: np.ndarray):
-        """Force (sole axes) and F_z * CoP (sole axes) of each foot, from the meter's world sums
-        (sum F_z x - F_x z, sum F_z y - F_y z, sum F_x, sum F_y)."""
-        f = self.models.feet
-        force = np.zeros((2, 3))
-        moment = np.zeros((2, 2))
-        xmat, xpos = d.site_xmat, d.site_xpos
-        for j, site in enumerate(self.sites):
-            R = xmat[site].reshape(3, 3)
-            fz_j = float(fz[j])
-            mx, my, fx_w, fy_w = mom[j].tolist()
-            force[j] = R.T @ (fx_w, fy_w, fz_j)
-            if fz_j > 1e-9:
-                sx, sy, sz = xpos[site].tolist()
-                # the CoP on the sole's plane (world), from the sole centre, in the sole's axes, times F_z
-                moment[j] = fz_j * (R[:2, :2].T @ ((mx + sz * fx_w) / fz_j - sx, (my + sz * fy_w) / fz_j - sy))
-        n = self.rng.normal(0.0, 1.0, (2, 3)) * f.force_noise
-        nm = self.rng.normal(0.0, 1.0, (2, 2)) * f.torque_noise
-        force = (force + self.force_bias + n) * self.foot_axes
-        moment = (moment + self.moment_bias + nm) * self.foot_axes[:2]
-        return force, moment
+    @staticmethod
+    def _feet(fz: np.ndarray, mom: np.ndarray, rotation: np.ndarray, position: np.ndarray):
+        """Force (k, 2, 3) (sole axes) and F_z * CoP (k, 2, 2) (sole axes) of each foot at k samples,
+        from the meter's world sums ``fz`` (k, 2), ``mom`` (k, 2, 4) = (sum F_z x - F_x z,
+        sum F_z y - F_y z, sum F_x, sum F_y) and the soles' rotations (k, 2, 9) (row-major, sole to
+        world) and centres (k, 2, 3) [m]."""
+        R = rotation.reshape(-1, 2, 3, 3)
+        force_world = np.concatenate([mom[..., 2:], fz[..., None]], axis=-1)
+        force = (force_world[..., None, :] @ R)[..., 0, :]  # R^T f
+        loaded = fz > 1e-9
+        fz_loaded = np.where(loaded, fz, 1.0)[..., None]
+        # the CoP on the sole's plane (world), from the sole centre, in the sole's axes, times F_z
+        cop_world = (mom[..., :2] + position[..., 2:] * force_world[..., :2]) / fz_loaded - position[..., :2]
+        moment = fz[..., None] * (cop_world[..., None, :] @ R[..., :2, :2])[..., 0, :]
+        return force, np.where(loaded[..., None], moment, 0.0)
