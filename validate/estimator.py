@@ -168,8 +168,12 @@ class StateEstimator:
         self.t_prev = None
         self.H = _measurement_model()
         foot = [self.s.kinematic_noise] * 3 + [self.s.velocity_noise] * 3 + [self.s.height_noise]
-        self._contact_noise = np.array(foot + foot)  # H's rows of a foot in contact [m, m/s, m]
+        contact_noise = np.array(foot + foot)  # H's rows of a foot in contact [m, m/s, m]
+        #: (left in contact, right in contact) -> the variance of H's rows (``swing_noise`` for a foot in the air)
+        self._measurement_variance = {(a, b): np.where(np.repeat([a, b], 7), contact_noise, self.s.swing_noise) ** 2
+                                      for a in (False, True) for b in (False, True)}
         self._eye12 = np.eye(12)
+        self._diag12, self._diag14 = np.diag_indices(12), np.diag_indices(14)
         self._F, self._F_dt = np.eye(12), None
 
     def _rotation_of(self, q: np.ndarray) -> np.ndarray:
@@ -177,14 +181,23 @@ class StateEstimator:
             return rotation_y(q[2])
         return self.pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
 
-    def _configuration(self, position: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    def _orientation(self):
+        """The base's orientation coordinates of the attitude R: the pitch [rad] (planar), or the
+        quaternion (x, y, z, w)."""
+        if self.planar:
+            return math.atan2(self.R[0, 2], self.R[0, 0])
+        return matrix_quaternion(self.R)
+
+    def _configuration(self, position: np.ndarray, joints: np.ndarray, orientation) -> np.ndarray:
+        """The configuration with the base at ``position`` (3,) [m], turned by ``orientation``
+        (:meth:`_orientation`), the joints at ``joints``."""
         q = np.zeros(self.model.nq)
         if self.planar:
             q[0], q[1] = position[0], position[2]
-            q[2] = math.atan2(self.R[0, 2], self.R[0, 0])
+            q[2] = orientation
         else:
             q[:3] = position
-            q[3:7] = matrix_quaternion(self.R)
+            q[3:7] = orientation
         q[self.q_index] = joints
         return q
 
@@ -232,13 +245,14 @@ class StateEstimator:
         g_body = r.accel - self.R.T @ self.acc_world
         norm = float(np.linalg.norm(g_body))
         correction = np.zeros(3)
-        if norm > 0.5 * GRAVITY:
-            correction = cross(g_body / norm, self.R.T @ np.array([0.0, 0.0, 1.0])) / s.attitude_time
+        if norm > 0.5 * GRAVITY:  # g_meas x (R^T e_z), R^T e_z the third row of R
+            correction = cross(g_body / norm, self.R[2]) / s.attitude_time
         if not first:
             self.R = self.R @ pin.exp3((omega + correction) * dt)
 
         # kinematics on the estimated attitude, base at the origin
-        q_local = self._configuration(np.zeros(3), r.joints)
+        orientation = self._orientation()
+        q_local = self._configuration(np.zeros(3), r.joints, orientation)
         v_local = self._velocity(np.zeros(3), omega, self.qdot)
         c_rel = pin.centerOfMass(self.model, self.data, q_local, v_local).copy()
         vc_rel = self.data.vcom[0].copy()
@@ -264,16 +278,17 @@ class StateEstimator:
         self.x[0:3] += 0.5 * dt * dt * a
         self.x[3:6] += dt * a
         q_feet = [s.foot_process if c else s.swing_process for c in self.contact]
-        Q = np.diag([1e-8] * 3 + [s.acceleration_process ** 2 * dt] * 3 +
-                    [q_feet[0] ** 2 * dt] * 3 + [q_feet[1] ** 2 * dt] * 3)
-        self.P = F @ self.P @ F.T + Q
+        self.P = F @ self.P @ F.T  # + Q, diagonal: (1e-8, acceleration_process^2 dt, each sole's process^2 dt)
+        self.P[self._diag12] += np.repeat([1e-8, s.acceleration_process ** 2 * dt, q_feet[0] ** 2 * dt,
+                                           q_feet[1] ** 2 * dt], 3)
         # ... and correct with each foot's kinematics, velocity and height (H: _measurement_model)
         H = self.H
-        y = np.concatenate([-rel[0], -rel_v[0], self.sole_heights[k, :1], -rel[1], -rel_v[1], self.sole_heights[k, 1:]])
-        on = np.repeat(self.contact, 7)  # rows 0-6 the left foot's, 7-13 the right's
-        noise = np.where(on, self._contact_noise, s.swing_noise)
-        S = H @ self.P @ H.T + np.diag(noise ** 2)
-        K = np.linalg.solve(S, H @ self.P).T
+        # rows 0-6 the left foot's, 7-13 the right's
+        y = np.concatenate([-rel, -rel_v, self.sole_heights[k, :, None]], axis=1).ravel()
+        HP = H @ self.P
+        S = HP @ H.T
+        S[self._diag14] += self._measurement_variance[bool(self.contact[0]), bool(self.contact[1])]
+        K = np.linalg.solve(S, HP).T
         v_before = self.x[3:6].copy()
         self.x = self.x + K @ (y - H @ self.x)
         self.P = (self._eye12 - K @ H) @ self.P
@@ -298,7 +313,7 @@ class StateEstimator:
         sole_v = np.where(self.contact[:, None], 0.0, v + rel_v)  # a foot in contact is the filter's still foot
         com = p + c_rel
         com_v = v + vc_rel
-        return Estimate(q=self._configuration(p, r.joints), q_local=q_local, rotation=self.R.copy(),
+        return Estimate(q=self._configuration(p, r.joints, orientation), q_local=q_local, rotation=self.R.copy(),
                         base_position=p, base_velocity=v, angular_velocity=omega.copy(), contact=self.contact.copy(),
                         force=force, cop=cop, soles=p + rel, sole_velocity=sole_v, com=com, com_velocity=com_v,
                         dcm=com + com_v / self.omega0)
@@ -352,17 +367,20 @@ class EstimateErrors:
             p, vw = q[:3], R @ v[:3]
         w = R @ pin.log3(R.T @ est.rotation)  # world axes
         self.times.append(t)
-        self.rows.append([float(np.linalg.norm(w)), float(np.linalg.norm(w[:2])),
-                          float(np.linalg.norm(est.base_position - p)), float(np.linalg.norm(est.base_velocity - vw)),
-                          float(np.linalg.norm(est.com - c)), float(np.linalg.norm(est.com_velocity - cd)),
-                          float(np.linalg.norm((est.dcm - (c + cd / self.omega0))[:2])),
-                          float(np.mean(est.contact != touching))])
+        # the error vectors, side by side (their norms are taken by summary, all ticks at once)
+        self.rows.append(np.concatenate([w, est.base_position - p, est.base_velocity - vw, est.com - c,
+                                         est.com_velocity - cd, (est.dcm - (c + cd / self.omega0))[:2],
+                                         [np.mean(est.contact != touching)]]))
 
     def summary(self, until: float) -> dict:
         """name -> {"rms", "max"} over the ticks up to time ``until`` [s] (contact: the share of
         ticks and feet where the estimated contact is not MuJoCo's, as rms and max both)."""
         t = np.asarray(self.times)
-        x = np.asarray(self.rows).reshape(-1, len(ERROR_QUANTITIES))[t <= until + 1e-9]
+        vectors = np.asarray(self.rows).reshape(-1, 18)[t <= until + 1e-9]
+        # per tick: |w|, its tilt |w_xy|, then each error vector's norm, and the contact mismatch
+        norms = [np.linalg.norm(vectors[:, a:b], axis=1) for a, b in ((0, 3), (0, 2), (3, 6), (6, 9), (9, 12),
+                                                                     (12, 15), (15, 17))]
+        x = np.column_stack(norms + [vectors[:, 17]])
         out = {}
         for i, (name, unit) in enumerate(ERROR_QUANTITIES.items()):
             col = x[:, i]

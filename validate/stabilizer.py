@@ -150,7 +150,7 @@ SWING_SHARE = 1e-6
 def in_double_support(stance: np.ndarray, w: np.ndarray) -> bool:
     """Whether the CoM admittance treats the tick as double support: not when one foot is measured
     in contact and the plan gives the other at most :data:`SWING_SHARE` of the vertical force."""
-    return not (int(np.sum(stance)) == 1 and float(np.min(w)) <= SWING_SHARE)
+    return not (int(np.count_nonzero(stance)) == 1 and float(w.min()) <= SWING_SHARE)
 
 
 @dataclass(frozen=True)
@@ -216,6 +216,7 @@ class ControlLaws:
     def __init__(self, gains: StabilizerGains, omega: float, dim: int, half: np.ndarray):
         self.gains, self.omega, self.dim = gains, omega, dim
         self.half = np.asarray(half, dtype=float)[:dim]
+        self._axes: dict = {}  # heading [rad] -> sole_axes: a tick asks for the same two headings often
 
     # ------------------------------------------------------------------ DCM
     def dcm_error(self, err: np.ndarray, err_rate: np.ndarray, rate: np.ndarray | None,
@@ -251,7 +252,14 @@ class ControlLaws:
         is ``axes.T @ v`` in the sole's. The identity for a planar robot."""
         if self.dim == 1:
             return np.eye(1)
-        return rotation_z(float(yaw))[:2, :2]
+        yaw = float(yaw)
+        axes = self._axes.get(yaw)
+        if axes is None:
+            if len(self._axes) >= 8:  # the last few headings only
+                self._axes.clear()
+            axes = self._axes[yaw] = rotation_z(yaw)[:2, :2]
+            axes.flags.writeable = False  # shared by every caller of this heading
+        return axes
 
     def support(self, rel_stance: np.ndarray, yaw_stance=None) -> tuple[np.ndarray, np.ndarray]:
         """The box (lo, hi) (dim,) [m] in world axes the desired ZMP is clipped to: the smallest
@@ -524,6 +532,13 @@ class Stabilizer:
         self.w, self.r_plan, self.p_plan, self.cop_plan = w, r, p, offset
         self.w_dot = np.gradient(w, ref.dt, axis=0)  # [1/s]
         self.r_plan_dot = np.gradient(r, ref.dt, axis=0)  # [m/s]
+        # every planned quantity a tick interpolates, side by side: one interpolation per tick (_plan_at)
+        parts = {"w": self.w, "r": self.r_plan, "w_dot": self.w_dot, "r_dot": self.r_plan_dot, "p": self.p_plan,
+                 "cop": self.cop_plan, "sole_pose": self.sole_pose_plan}
+        self._table = np.concatenate([x.reshape(T, -1) for x in parts.values()], axis=1)
+        ends = np.cumsum([x[0].size for x in parts.values()])
+        self._columns = {name: (slice(end - x[0].size, end), x.shape[1:])
+                         for (name, x), end in zip(parts.items(), ends)}
         self.omega = math.sqrt(GRAVITY / float(np.mean(heights)))
         # each foot's planned swings: [lift-off, touchdown) times [s]
         self.swings = []
@@ -541,10 +556,19 @@ class Stabilizer:
         self.laws = ControlLaws(self.gains, self.omega, self.dim, self.half)
 
     def _at(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The plan's samples ``x`` (T, ...) at t [s], linearly interpolated (held outside the plan)."""
         s = min(max((t - self.t0) / self.dt, 0.0), self.T - 1.0)
         k = min(int(s), self.T - 2)
         f = s - k
         return (1 - f) * x[k] + f * x[k + 1]
+
+    def _plan_at(self, t: float) -> dict:
+        """name -> the planned quantity at t [s] (:meth:`_at` of each): ``w`` (2,) anchor weights,
+        ``r`` (dim,) c - a [m], ``w_dot`` (2,) [1/s], ``r_dot`` (dim,) [m/s], ``p`` (dim,) ZMP from
+        the anchor [m], ``cop`` (2, dim) each foot's CoP in its sole's axes [m], ``sole_pose``
+        (2, 3) (:meth:`_sole_pose`)."""
+        row = self._at(self._table, t)
+        return {name: row[cols].reshape(shape) for name, (cols, shape) in self._columns.items()}
 
     def _swing(self, j: int, t: float):
         for t0, t1 in self.swings[j]:
@@ -565,11 +589,12 @@ class Stabilizer:
         the last tick: the kinematics of the estimated configuration (base at the origin), the DCM
         error from the estimated CoM and sole velocities, the contacts and foot forces."""
         q = est.q_local
-        w = self._at(self.w, t)
+        plan = self._plan_at(t)
+        w = plan["w"]
         r, rel, _, soles = self._relative(q, w)
-        err = r - self._at(self.r_plan, t)
-        a_dot = w @ est.sole_velocity + self._at(self.w_dot, t) @ soles
-        err_rate = (est.com_velocity - a_dot)[:self.dim] - self._at(self.r_plan_dot, t)
+        err = r - plan["r"]
+        a_dot = w @ est.sole_velocity + plan["w_dot"] @ soles
+        err_rate = (est.com_velocity - a_dot)[:self.dim] - plan["r_dot"]
         xi_err, self.r_dot = self.laws.dcm_error(err, err_rate, self.r_dot, dt)
         return Observation(q=q, rel=rel, xi_err=xi_err, fz=est.force[:, 2].copy(), cop=est.cop[:, :self.dim],
                            stance=np.asarray(est.contact, dtype=bool), sole_pose=self._sole_pose(),
@@ -580,9 +605,11 @@ class Stabilizer:
         joints' position-reference offsets dq (nu,) [rad]."""
         laws, stance = self.laws, o.stance
         yaw = np.zeros(2) if o.yaw is None else np.asarray(o.yaw, dtype=float)
-        w = self._at(self.w, t)
+        plan = self._plan_at(t)
+        w = plan["w"]
+        swings = [self._swing(j, t) for j in range(2)]  # each foot's planned swing now (None: it stands)
         # DCM feedback and CoM admittance
-        p_plan = self._at(self.p_plan, t)
+        p_plan = plan["p"]
         p_d = laws.dcm_feedback(p_plan, o.xi_err)
         if stance.any():
             lo, hi = laws.support(o.rel[stance], yaw[stance])
@@ -596,7 +623,7 @@ class Stabilizer:
         dp = p_d - p_plan
 
         # foot damping, each foot in its sole's own axes
-        cop_plan = self._at(self.cop_plan, t)
+        cop_plan = plan["cop"]
         for j in range(2):
             cop_d = laws.desired_cop(cop_plan[j, :self.dim], dp, yaw[j]) if stance[j] else None
             cop = laws.sole_axes(yaw[j]).T @ o.cop[j]
@@ -605,7 +632,7 @@ class Stabilizer:
 
         # step adjustment: the swing foot lands where the DCM error will be at touchdown
         for j in range(2):
-            swing = self._swing(j, t) if self.gains.step_adjustment > 0 else None
+            swing = swings[j] if self.gains.step_adjustment > 0 else None
             if swing is None:
                 self.swinging[j] = False
                 continue
@@ -620,11 +647,11 @@ class Stabilizer:
         # (turns in world axes: the foot angles about each sole's axes, the tilt about the stance sole's)
         lifts = np.zeros(2)
         turns = np.array([laws.sole_turn(yaw[j], self.theta[j]) for j in range(2)])
-        swinging = [self._swing(j, t) is not None for j in range(2)]
+        swinging = [swing is not None for swing in swings]
         if o.sole_pose is not None and self.gains.swing_pose > 0 and sum(swinging) == 1:
             j = swinging.index(True)
-            plan = self._at(self.sole_pose_plan, t)
-            lifts[j], tilt = laws.swing_pose(plan[j, 0], o.sole_pose[j, 0], plan[j, 1:], o.sole_pose[j, 1:])
+            pose = plan["sole_pose"]
+            lifts[j], tilt = laws.swing_pose(pose[j, 0], o.sole_pose[j, 0], pose[j, 1:], o.sole_pose[j, 1:])
             turns[j] = turns[j] + laws.sole_turn(yaw[1 - j], tilt)
 
         self._track(o.xi_err)
@@ -639,25 +666,33 @@ class Stabilizer:
         axes; a planar robot's rows x, z, pitch)."""
         pin, dim = self.pin, self.dim
         pin.computeJointJacobians(self.model, self.data, q)
+        target = np.zeros((2, 6))
+        target[:, :dim] = sole_moves
+        target[:, 3:5] = turns
+        if lifts is not None:
+            target[:, 2] = lifts
+        blocks = [pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)[self._leg_block[j]]
+                  for j, fid in enumerate(self.sole_ids)]
+        rhs = target[:, self.rows]
+        solutions = None
+        if all(b.shape == (len(self.rows), len(self.rows)) for b in blocks):  # square: both legs in one solve
+            try:
+                solutions = np.linalg.solve(np.stack(blocks), rhs[..., None])[..., 0]
+            except np.linalg.LinAlgError:  # a singular leg (exactly): the least-squares solution below
+                pass
+        if solutions is None:
+            solutions = [np.linalg.lstsq(b, y, rcond=None)[0] for b, y in zip(blocks, rhs)]
         dv = np.zeros(self.model.nv)
-        for j, fid in enumerate(self.sole_ids):
-            J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-            target = np.zeros(6)
-            target[:dim] = sole_moves[j]
-            target[3:5] = turns[j]
-            if lifts is not None:
-                target[2] = lifts[j]
-            sol, *_ = np.linalg.lstsq(J[self._leg_block[j]], target[self.rows], rcond=None)
-            dv[self.leg_dofs[j]] += sol
+        for dofs, sol in zip(self.leg_dofs, solutions):
+            dv[dofs] += sol
         return dv[self.v_index]
 
     def _track(self, xi_err: np.ndarray) -> None:
         """Keep the largest magnitudes of the tick (:meth:`effort`)."""
         peaks = self.peaks
-        peaks["dcm_error_m"] = max(peaks["dcm_error_m"], float(np.max(np.abs(xi_err))))
-        peaks["base_offset_m"] = max(peaks["base_offset_m"], float(np.max(np.abs(self.dx))))
-        peaks["foot_angle_rad"] = max(peaks["foot_angle_rad"], float(np.max(np.abs(self.theta))))
-        peaks["step_adjustment_m"] = max(peaks["step_adjustment_m"], float(np.max(np.abs(self.offset))))
+        for key, x in (("dcm_error_m", xi_err), ("base_offset_m", self.dx), ("foot_angle_rad", self.theta),
+                       ("step_adjustment_m", self.offset)):
+            peaks[key] = max(peaks[key], *map(abs, np.ravel(x).tolist()))
 
     def effort(self) -> dict:
         """How hard it worked: the largest magnitudes of the DCM error [m], the base offset [m], the
