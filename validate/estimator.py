@@ -174,6 +174,7 @@ class StateEstimator:
                                       for a in (False, True) for b in (False, True)}
         self._eye12 = np.eye(12)
         self._diag12, self._diag14 = np.diag_indices(12), np.diag_indices(14)
+        self._process: dict = {}  # (dt, contacts) -> the diagonal of Q (_process_variance)
         self._F, self._F_dt = np.eye(12), None
 
     def _rotation_of(self, q: np.ndarray) -> np.ndarray:
@@ -201,12 +202,13 @@ class StateEstimator:
         q[self.q_index] = joints
         return q
 
-    def _velocity(self, v_world: np.ndarray, omega: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+    def _local_velocity(self, omega: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """The velocity of the base-at-the-origin configuration: the base still but turning at
+        ``omega`` (base axes) [rad/s], the joints at ``qdot``."""
         v = np.zeros(self.model.nv)
         if self.planar:
-            v[0], v[1], v[2] = v_world[0], v_world[2], omega[1]
+            v[2] = omega[1]
         else:
-            v[:3] = self.R.T @ v_world
             v[3:6] = omega
         v[self.v_index] = qdot
         return v
@@ -253,7 +255,7 @@ class StateEstimator:
         # kinematics on the estimated attitude, base at the origin
         orientation = self._orientation()
         q_local = self._configuration(np.zeros(3), r.joints, orientation)
-        v_local = self._velocity(np.zeros(3), omega, self.qdot)
+        v_local = self._local_velocity(omega, self.qdot)
         c_rel = pin.centerOfMass(self.model, self.data, q_local, v_local).copy()
         vc_rel = self.data.vcom[0].copy()
         pin.computeJointJacobians(self.model, self.data, q_local)
@@ -277,10 +279,8 @@ class StateEstimator:
         self.x = F @ self.x
         self.x[0:3] += 0.5 * dt * dt * a
         self.x[3:6] += dt * a
-        q_feet = [s.foot_process if c else s.swing_process for c in self.contact]
-        self.P = F @ self.P @ F.T  # + Q, diagonal: (1e-8, acceleration_process^2 dt, each sole's process^2 dt)
-        self.P[self._diag12] += np.repeat([1e-8, s.acceleration_process ** 2 * dt, q_feet[0] ** 2 * dt,
-                                           q_feet[1] ** 2 * dt], 3)
+        self.P = F @ self.P @ F.T
+        self.P[self._diag12] += self._process_variance(dt)
         # ... and correct with each foot's kinematics, velocity and height (H: _measurement_model)
         H = self.H
         # rows 0-6 the left foot's, 7-13 the right's
@@ -317,6 +317,21 @@ class StateEstimator:
                         base_position=p, base_velocity=v, angular_velocity=omega.copy(), contact=self.contact.copy(),
                         force=force, cop=cop, soles=p + rel, sole_velocity=sole_v, com=com, com_velocity=com_v,
                         dcm=com + com_v / self.omega0)
+
+    def _process_variance(self, dt: float) -> np.ndarray:
+        """The diagonal of the process noise Q (12,) over ``dt`` [s] for the feet's contacts now:
+        (1e-8, acceleration_process^2 dt, each sole's foot_process^2 dt in contact, swing_process^2 dt
+        in the air), each for 3 axes; kept per (dt, contacts): a replay's ticks share a few."""
+        key = (dt, bool(self.contact[0]), bool(self.contact[1]))
+        q = self._process.get(key)
+        if q is None:
+            s = self.s
+            q_feet = [s.foot_process if c else s.swing_process for c in key[1:]]
+            if len(self._process) >= 16:
+                self._process.clear()
+            q = self._process[key] = np.repeat([1e-8, s.acceleration_process ** 2 * dt, q_feet[0] ** 2 * dt,
+                                                q_feet[1] ** 2 * dt], 3)
+        return q
 
     def _plan_index(self, t: float) -> int:
         return int(min(max(round((t - self.t0) / self.dt_plan), 0), self.sole_heights.shape[0] - 1))
@@ -370,7 +385,7 @@ class EstimateErrors:
         # the error vectors, side by side (their norms are taken by summary, all ticks at once)
         self.rows.append(np.concatenate([w, est.base_position - p, est.base_velocity - vw, est.com - c,
                                          est.com_velocity - cd, (est.dcm - (c + cd / self.omega0))[:2],
-                                         [np.mean(est.contact != touching)]]))
+                                         [np.count_nonzero(est.contact != touching) / touching.size]]))
 
     def summary(self, until: float) -> dict:
         """name -> {"rms", "max"} over the ticks up to time ``until`` [s] (contact: the share of

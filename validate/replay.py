@@ -433,7 +433,7 @@ class StabilizedControl:
         tick = step % self.period_steps == 0
         if tick or self.sensors.enc.needed[step]:  # the state at the step's start: the encoders and the truth
             loop, rr = self.loop, self.rr
-            q, v = rr.from_mujoco(loop.d.qpos, loop.d.qvel)
+            q, v = loop.state_at_start(step)
             self.sensors.sample_encoders(step, q[rr.q_index])
         if tick:
             est = self.estimator.update(self.sensors.read(step), t)
@@ -552,6 +552,15 @@ class ReplayLoop:
         self.seed = seed
         self.falls = FallChecks(m, ref, opts)
         self.record = SampleRecorder(rr, self.sites, self.n_samples, ref.q.shape[1], ref.v.shape[1], self.act.size)
+
+    def state_at_start(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) in plan coordinates of the state now, at the start of simulation step ``i``: the
+        sample's record when ``i`` starts a sample (recorded just before), else converted from
+        MuJoCo's."""
+        k, j = divmod(i, self.substeps)
+        if j == 0:
+            return self.record.q[k], self.record.qdot[k]
+        return self.rr.from_mujoco(self.d.qpos, self.d.qvel)
 
     def step(self, i: int) -> tuple[float, int]:
         """Simulation step ``i`` (class docstring) up to the meter; (its start time t [s], the geom id

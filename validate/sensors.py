@@ -210,9 +210,10 @@ class SimulatedSensors:
         self._finish()
         imu, ft = self.imu.since_last(step), self.ft.since_last(step)
         at = self.enc.latest(step)
-        return SensorReading(joints=self.joints[at].copy(), gyro=self.gyro[imu].mean(axis=0),
-                             accel=self.accel[imu].mean(axis=0), force=self.force[ft].mean(axis=0),
-                             moment=self.moment[ft].mean(axis=0), joints_time=self.enc.steps[at] * self.dt)
+        n_imu, n_ft = imu.stop - imu.start, ft.stop - ft.start  # the means, as np.mean takes them
+        return SensorReading(joints=self.joints[at].copy(), gyro=self.gyro[imu].sum(axis=0) / n_imu,
+                             accel=self.accel[imu].sum(axis=0) / n_imu, force=self.force[ft].sum(axis=0) / n_ft,
+                             moment=self.moment[ft].sum(axis=0) / n_ft, joints_time=self.enc.steps[at] * self.dt)
 
     def _store_imu(self, d) -> None:
         row, sd = self.imu.take(), d.sensordata

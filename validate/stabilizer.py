@@ -217,6 +217,7 @@ class ControlLaws:
         self.gains, self.omega, self.dim = gains, omega, dim
         self.half = np.asarray(half, dtype=float)[:dim]
         self._axes: dict = {}  # heading [rad] -> sole_axes: a tick asks for the same two headings often
+        self._reaches: dict = {}  # heading [rad] -> _reach
 
     # ------------------------------------------------------------------ DCM
     def dcm_error(self, err: np.ndarray, err_rate: np.ndarray, rate: np.ndarray | None,
@@ -261,14 +262,24 @@ class ControlLaws:
             axes.flags.writeable = False  # shared by every caller of this heading
         return axes
 
+    def _reach(self, yaw: float) -> np.ndarray:
+        """(dim,) [m]: how far a sole of heading ``yaw`` [rad], shrunk by ``margin``, spans from its
+        centre along the world axes, ``|R(yaw)| (half - margin)`` (kept per heading, as its axes)."""
+        yaw = float(yaw)
+        reach = self._reaches.get(yaw)
+        if reach is None:
+            if len(self._reaches) >= 8:
+                self._reaches.clear()
+            reach = self._reaches[yaw] = np.abs(self.sole_axes(yaw)) @ (self.half - self.gains.margin)
+        return reach
+
     def support(self, rel_stance: np.ndarray, yaw_stance=None) -> tuple[np.ndarray, np.ndarray]:
         """The box (lo, hi) (dim,) [m] in world axes the desired ZMP is clipped to: the smallest
         one around the stance soles (their centres ``rel_stance`` (n, dim), from the anchor, their
         headings ``yaw_stance`` (n,) [rad], None: 0), each shrunk by ``margin`` in its own axes: a
         sole turned by psi spans ``|R(psi)| (half - margin)`` about its centre in world axes."""
-        g = self.gains
         yaws = np.zeros(len(rel_stance)) if yaw_stance is None else np.asarray(yaw_stance, dtype=float)
-        reach = np.array([np.abs(self.sole_axes(y)) @ (self.half - g.margin) for y in yaws])
+        reach = np.array([self._reach(y) for y in yaws])
         return (np.min(rel_stance - reach, axis=0),
                 np.max(rel_stance + reach, axis=0))
 
