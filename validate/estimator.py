@@ -189,9 +189,11 @@ class StateEstimator:
             return math.atan2(self.R[0, 2], self.R[0, 0])
         return matrix_quaternion(self.R)
 
-    def _configuration(self, position: np.ndarray, joints: np.ndarray, orientation) -> np.ndarray:
+    def _configuration(self, position: np.ndarray, joints: np.ndarray, orientation=None) -> np.ndarray:
         """The configuration with the base at ``position`` (3,) [m], turned by ``orientation``
-        (:meth:`_orientation`), the joints at ``joints``."""
+        (:meth:`_orientation`; None: R's), the joints at ``joints``."""
+        if orientation is None:
+            orientation = self._orientation()
         q = np.zeros(self.model.nq)
         if self.planar:
             q[0], q[1] = position[0], position[2]
