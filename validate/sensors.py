@@ -161,6 +161,8 @@ class SimulatedSensors:
         self.accel_bias = rng.normal(0.0, 1.0, 3) * i.accel_bias * self.accel_axes
         self.force_bias = rng.normal(0.0, 1.0, (2, 3)) * f.force_bias * self.foot_axes
         self.moment_bias = rng.normal(0.0, 1.0, (2, 2)) * f.torque_bias * self.foot_axes[:2]
+        #: some bias is not zero (perfect sensors, noise scale 0, add none)
+        self._biased = any(np.any(b) for b in (self.gyro_bias, self.accel_bias, self.force_bias, self.moment_bias))
         nu = len(rr.q_index)
         self.noise = _NoiseStream(rng, [(self.enc, nu), (self.imu, 6), (self.ft, 10)])
         # the samples, one row each: the encoders' angles [rad]; the IMU's gyro [rad/s] and
@@ -240,8 +242,11 @@ class SimulatedSensors:
         if e.noise:
             self.joints[rows] += z_enc * e.noise
         rows = slice(self.imu.finished, self.imu.taken)
-        self.gyro[rows] = self.gyro[rows] * self.gyro_axes + self.gyro_bias
-        self.accel[rows] = self.accel[rows] * self.accel_axes + self.accel_bias
+        self.gyro[rows] *= self.gyro_axes
+        self.accel[rows] *= self.accel_axes
+        if self._biased:
+            self.gyro[rows] += self.gyro_bias
+            self.accel[rows] += self.accel_bias
         if self.gyro_sigma:
             self.gyro[rows] += z_imu[:, :3] * self.gyro_sigma * self.gyro_axes
         if self.accel_sigma:
@@ -250,8 +255,9 @@ class SimulatedSensors:
         soles = self._soles
         force, moment = self._feet(self.fz[rows], self.mom[rows], self.site_rotation[rows][:, soles],
                                    self.site_position[rows][:, soles])
-        force += self.force_bias
-        moment += self.moment_bias
+        if self._biased:
+            force += self.force_bias
+            moment += self.moment_bias
         if f.force_noise:
             force += z_ft[:, :6].reshape(-1, 2, 3) * f.force_noise
         if f.torque_noise:

@@ -507,8 +507,8 @@ class Stabilizer:
         robot)."""
         if self.dim == 1:
             return np.zeros(2)
-        return np.array([math.atan2(self.data.oMf[f].rotation[1, 0], self.data.oMf[f].rotation[0, 0])
-                         for f in self.sole_ids])
+        rotations = [self.data.oMf[f].rotation for f in self.sole_ids]
+        return np.array([math.atan2(R[1, 0], R[0, 0]) for R in rotations])
 
     def _relative(self, q: np.ndarray, w: np.ndarray):
         """Horizontal (c - a, soles - a (2, dim)), and c, soles (2, 3) of configuration q with anchor
