@@ -15,11 +15,6 @@ through the spec:
 * the collision geoms of each sole's body are replaced by a box of the sole rectangle
   (``legs.sole_length`` x ``legs.sole_width`` x ``replay.sole_thickness``), its bottom face on
   the sole frame, and a site ``<side>_sole`` at the sole's centre;
-* the IMU: a site ``base_imu`` at the base body's origin (no offset, no turn: the root frame of
-  the Pinocchio model) with a ``gyro`` and an ``accelerometer`` sensor (:func:`imu_sensor_names`),
-  which MuJoCo computes in C inside every step's forward pass, at the step's start state: the
-  base's angular velocity and specific force in base axes, what the simulated IMU reads
-  (:mod:`walkgen.validation.sensors`);
 * per sole box a MuJoCo contact sensor ``<side>_sole_contact`` (:func:`foot_contact_sensors`):
   the number of the box's contacts and their net wrench (``reduce="netforce"``: force and torque
   in world axes at the force-weighted centroid of the contacts, as the box pushes on the ground),
@@ -142,15 +137,6 @@ FOOT_SENSOR_FIELDS = ("found", "force", "torque", "pos")
 _NETFORCE = 3  # the sensor's reduce values: none, mindist, maxforce, netforce (no enum in the bindings)
 
 
-#: the IMU's site: at the base body's origin, in its axes (the root frame of the Pinocchio model)
-IMU_SITE = "base_imu"
-
-
-def imu_sensor_names() -> tuple:
-    """Names of the IMU's gyro and accelerometer sensors on :data:`IMU_SITE`, in that order."""
-    return "base_imu_gyro", "base_imu_accel"
-
-
 def sole_sites() -> dict:
     """side -> name of the site at the sole's centre."""
     return {s: f"{s}_sole" for s in ("left", "right")}
@@ -204,7 +190,6 @@ def build_spec(robot, contact: ContactParams | None = None, *, timestep: float =
     model = robot.model
     base_body = spec.worldbody.first_body()
     robot.root.add_mujoco_joints(base_body)
-    _add_imu(spec, base_body)
     friction = [c.friction, c.torsional_friction, c.rolling_friction]
     for geom in spec.geoms:
         geom.contype, geom.conaffinity = 2, 1  # robot: collides with the floor only
@@ -266,21 +251,6 @@ def build_spec(robot, contact: ContactParams | None = None, *, timestep: float =
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.forcerange = [-limits[joint.name], limits[joint.name]]
     return spec
-
-
-def _add_imu(spec, base_body) -> None:
-    """The IMU (module docstring): the site :data:`IMU_SITE` on the base body, a gyro and an
-    accelerometer on it."""
-    # lazy: MuJoCo is loaded only by the code that needs it
-    import mujoco
-
-    site = base_body.add_site()
-    site.name = IMU_SITE
-    kinds = (mujoco.mjtSensor.mjSENS_GYRO, mujoco.mjtSensor.mjSENS_ACCELEROMETER)
-    for name, kind in zip(imu_sensor_names(), kinds):
-        sensor = spec.add_sensor()
-        sensor.name, sensor.type = name, kind
-        sensor.objtype, sensor.objname = mujoco.mjtObj.mjOBJ_SITE, IMU_SITE
 
 
 def _body_of_joint(spec, model, joint_id: int, root):

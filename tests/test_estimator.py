@@ -98,8 +98,6 @@ def test_the_sensors_at_rest_read_gravity_and_quantized_angles(robot):
     d.qpos[:], d.qvel[:] = rr.to_mujoco(q0, np.zeros(rr.model.nv))
     mujoco.mj_forward(m, d)
     d.qacc[:] = 0.0  # at rest: held still (the accelerometer reads the accelerations of qacc)
-    mujoco.mj_rnePostConstraint(m, d)  # MuJoCo's accelerometer sensor, again on this qacc
-    mujoco.mj_sensorAcc(m, d)
     models = rr.robot.sensors
     exact = SimulatedSensors(m, rr, models.scaled(0.0), 5, 10, np.random.default_rng(0))
     weight = np.array([0.0, 0.0, 1.0])
@@ -125,33 +123,6 @@ def test_the_sensors_at_rest_read_gravity_and_quantized_angles(robot):
     counts = noisy.read(0).joints / models.encoders.resolution
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)  # whole counts
     assert np.max(np.abs(noisy.read(0).joints - q0[rr.q_index])) <= models.encoders.resolution / 2 + 1e-12
-
-
-def test_the_imu_is_mujocos_gyro_and_accelerometer_at_the_base_origin():
-    """The model's IMU sensors (a site at the base body's origin) read, on a moving state after
-    ``mj_forward``, the base body frame's angular velocity and linear acceleration (specific
-    force) in its own axes, as ``mj_objectVelocity`` / ``mj_objectAcceleration`` after
-    ``mj_rnePostConstraint`` compute them, to round-off."""
-    import mujoco
-
-    from walkgen.models.urdf_mujoco import imu_sensor_names
-    from walkgen.validation.robots import replay_robot
-
-    rr = replay_robot("talos")
-    m = rr.load_model(None, timestep=0.001, armature=0.05)
-    d = mujoco.MjData(m)
-    rng = np.random.default_rng(3)
-    d.qpos[:], d.qvel[:] = rr.to_mujoco(rr.robot.q_neutral, rng.normal(0.0, 0.5, rr.model.nv))
-    mujoco.mj_forward(m, d)
-    gyro, accel = (m.sensor(n) for n in imu_sensor_names())
-    v6, a6 = np.zeros(6), np.zeros(6)
-    mujoco.mj_rnePostConstraint(m, d)
-    base = int(m.jnt_bodyid[0])
-    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, base, v6, 1)
-    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_XBODY, base, a6, 1)
-    assert np.linalg.norm(v6[:3]) > 0.1 and np.linalg.norm(a6[3:] - [0.0, 0.0, 9.81]) > 1.0  # moving
-    np.testing.assert_allclose(d.sensordata[gyro.adr[0]:gyro.adr[0] + 3], v6[:3], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(d.sensordata[accel.adr[0]:accel.adr[0] + 3], a6[3:], rtol=0, atol=1e-12)
 
 
 def test_the_noise_is_one_draw_per_sample_in_the_order_they_are_taken():
@@ -199,8 +170,11 @@ def test_the_noise_is_one_draw_per_sample_in_the_order_they_are_taken():
         if step < 0 or step % 2 == 0:
             draws["ft"][step] = rng.normal(0.0, 1.0, 10)
     assert sensors.enc.needed.sum() == 8  # the steps some tick reads: 2 ms before each tick, on the even steps
-    gyro0 = d.sensordata[m.sensor("base_imu_gyro").adr[0]:][:3]
-    accel0 = d.sensordata[m.sensor("base_imu_accel").adr[0]:][:3]
+    v6, a6 = np.zeros(6), np.zeros(6)  # the IMU's reading of the state, noise aside
+    mujoco.mj_rnePostConstraint(m, d)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, int(m.jnt_bodyid[0]), v6, 1)
+    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_XBODY, int(m.jnt_bodyid[0]), a6, 1)
+    gyro0, accel0 = v6[:3], a6[3:]
     read_to = {"imu": -np.inf, "ft": -np.inf}
 
     def window(kind: str, step: int, delay: int) -> list:

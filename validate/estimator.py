@@ -394,10 +394,10 @@ class EstimateErrors:
         ticks and feet where the estimated contact is not MuJoCo's, as rms and max both)."""
         t = np.asarray(self.times)
         vectors = np.asarray(self.rows).reshape(-1, 18)[t <= until + 1e-9]
-        # per tick: |w|, its tilt |w_xy|, then each error vector's norm, and the contact mismatch
-        norms = [np.linalg.norm(vectors[:, a:b], axis=1) for a, b in ((0, 3), (0, 2), (3, 6), (6, 9), (9, 12),
-                                                                     (12, 15), (15, 17))]
-        x = np.column_stack(norms + [vectors[:, 17]])
+        # per tick: |w|, its tilt |w_xy|, then each error vector's norm (np.linalg.norm's arithmetic,
+        # sqrt(v . v)), and the contact mismatch
+        spans = ((0, 3), (0, 2), (3, 6), (6, 9), (9, 12), (12, 15), (15, 17))
+        x = np.array([[math.sqrt(v[a:b] @ v[a:b]) for a, b in spans] + [v[17]] for v in vectors]).reshape(-1, 8)
         out = {}
         for i, (name, unit) in enumerate(ERROR_QUANTITIES.items()):
             col = x[:, i]

@@ -14,11 +14,10 @@ sample is read. Each sample carries its noise:
 * **encoders**: the actuated joints' angles rounded to ``resolution``, plus white noise;
 * **IMU** at the base body's origin (the root frame of the Pinocchio model): the gyroscope reads
   the base's angular velocity in base axes, the accelerometer the specific force
-  :math:`R^T(\ddot p - g)` in base axes (at rest it reads +9.81 m/s² up): MuJoCo's own ``gyro``
-  and ``accelerometer`` sensors on the site :data:`~walkgen.models.urdf_mujoco.IMU_SITE`, which
-  MuJoCo computes inside each step's forward pass, all at the step's start state; each plus white
-  noise of standard deviation :math:`N \sqrt{f}` (N the noise density, f the rate) and a bias
-  drawn once per run;
+  :math:`R^T(\ddot p - g)` in base axes (MuJoCo's ``mj_objectAcceleration`` after
+  ``mj_rnePostConstraint``, called after the step: at rest it reads +9.81 m/s² up), each plus
+  white noise of standard deviation :math:`N \sqrt{f}` (N the noise density, f the rate) and a
+  bias drawn once per run;
 * **foot force-torque sensors**: per foot, the contact force in sole axes and the tilting moments
   about the sole centre, written :math:`F_z\,c` with c the centre of pressure on the sole plane
   from the sole centre (sole axes x, y), each the mean of the contact forces over the sample
@@ -44,7 +43,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from walkgen.models.sensors import SensorModels
-from walkgen.models.urdf_mujoco import imu_sensor_names
 
 
 @dataclass(frozen=True)
@@ -142,9 +140,8 @@ class SimulatedSensors:
         # a step copies the block of MuJoCo's sites from the first sole's to the last (a few sites:
         # faster than picking two rows); the soles' rows in it
         self._site_block, self._soles = slice(min(sites), max(sites) + 1), np.array(sites) - min(sites)
-        gyro, accel = (m.sensor(name) for name in imu_sensor_names())
-        self._gyro_rows = slice(int(gyro.adr[0]), int(gyro.adr[0]) + 3)
-        self._accel_rows = slice(int(accel.adr[0]), int(accel.adr[0]) + 3)
+        self.base = int(m.jnt_bodyid[0])  # the root joint's body: the IMU is at its origin
+        self._v6, self._a6 = np.zeros(6), np.zeros(6)
         e, i, f = models.encoders, models.imu, models.feet
         self.enc = _Channel(e.rate, e.latency, dt, tick_steps, n_steps, 0)  # sampled at a step's start
         # from a step's forward pass; a tick reads the mean of the samples since the last tick
@@ -218,9 +215,15 @@ class SimulatedSensors:
                              moment=self.moment[ft].sum(axis=0) / n_ft, joints_time=self.enc.steps[at] * self.dt)
 
     def _store_imu(self, d) -> None:
-        row, sd = self.imu.take(), d.sensordata
-        self.gyro[row] = sd[self._gyro_rows]
-        self.accel[row] = sd[self._accel_rows]
+        # lazy: MuJoCo is loaded only by the code that needs it
+        import mujoco
+
+        row = self.imu.take()
+        mujoco.mj_rnePostConstraint(self.m, d)
+        mujoco.mj_objectVelocity(self.m, d, mujoco.mjtObj.mjOBJ_XBODY, self.base, self._v6, 1)
+        mujoco.mj_objectAcceleration(self.m, d, mujoco.mjtObj.mjOBJ_XBODY, self.base, self._a6, 1)
+        self.gyro[row] = self._v6[:3]
+        self.accel[row] = self._a6[3:]
 
     def _store_feet(self, d, fz: np.ndarray, mom: np.ndarray) -> None:
         row = self.ft.take()

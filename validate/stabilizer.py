@@ -682,17 +682,12 @@ class Stabilizer:
         target[:, 3:5] = turns
         if lifts is not None:
             target[:, 2] = lifts
-        blocks = [pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)[self._leg_block[j]]
-                  for j, fid in enumerate(self.sole_ids)]
         rhs = target[:, self.rows]
-        solutions = None
-        if all(b.shape == (len(self.rows), len(self.rows)) for b in blocks):  # square: both legs in one solve
-            try:
-                solutions = np.linalg.solve(np.stack(blocks), rhs[..., None])[..., 0]
-            except np.linalg.LinAlgError:  # a singular leg (exactly): the least-squares solution below
-                pass
-        if solutions is None:
-            solutions = [np.linalg.lstsq(b, y, rcond=None)[0] for b, y in zip(blocks, rhs)]
+        # a leg's least squares (not np.linalg.solve on the square legs, which is 3x cheaper: its
+        # round-off, 1e-17 rad, changed a noisy Talos walk's CoP RMS by 0.01 mm)
+        solutions = [np.linalg.lstsq(pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+                                     [self._leg_block[j]], rhs[j], rcond=None)[0]
+                     for j, fid in enumerate(self.sole_ids)]
         dv = np.zeros(self.model.nv)
         for dofs, sol in zip(self.leg_dofs, solutions):
             dv[dofs] += sol
