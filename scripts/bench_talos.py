@@ -10,6 +10,9 @@ Plans the robot's default walk (Talos: 6 steps of 0.2 m, bvp planner) or reads `
   reporting the best real-time factor of the simulation loop (simulated time / wall-clock
   time, one core) and the figures of merit;
 * with PD alone at the same gains;
+* with the stabilizer on the robot's simulated sensors (noiseless, the replay's default), ``--repeat``
+  times (its real-time factor: the state estimator and the stabilizer's laws in Python at every
+  5 ms control tick);
 * (sweep) for the two gain constants of the robot file's ``[[replay.gains]]`` groups (all set
   alike): the saturation error (``kp = effort / e``) and the derivative time (``kd = T_d kp``);
   then for leg armature
@@ -109,8 +112,10 @@ def main(argv=None) -> int:
                      "replays": {}, "gain_sweep": [], "sweep": []}
     start = time.perf_counter()
     print(f"{robot.name} replays of {path}:")
+    stabilized = ReplayOptions(robot=args.robot, stabilizer=True).resolved()
     for label, opts, repeat in (("PD + feed-forward", base, args.repeat),
-                                ("PD alone", replace(base, feedforward=False), 1)):
+                                ("PD alone", replace(base, feedforward=False), 1),
+                                ("stabilizer", stabilized, args.repeat)):
         row = run(path, opts, repeat)
         results["replays"][label] = row
         print(f"  {label:<18} {fmt(row)}")
