@@ -280,8 +280,7 @@ class ControlLaws:
         sole turned by psi spans ``|R(psi)| (half - margin)`` about its centre in world axes."""
         yaws = np.zeros(len(rel_stance)) if yaw_stance is None else np.asarray(yaw_stance, dtype=float)
         reach = np.array([self._reach(y) for y in yaws])
-        return (np.min(rel_stance - reach, axis=0),
-                np.max(rel_stance + reach, axis=0))
+        return (rel_stance - reach).min(axis=0), (rel_stance + reach).max(axis=0)
 
     @staticmethod
     def measured_zmp(fz: np.ndarray, rel: np.ndarray, cop: np.ndarray) -> np.ndarray:
