@@ -140,8 +140,14 @@ class SimulatedSensors:
         # a step copies the block of MuJoCo's sites from the first sole's to the last (a few sites:
         # faster than picking two rows); the soles' rows in it
         self._site_block, self._soles = slice(min(sites), max(sites) + 1), np.array(sites) - min(sites)
+        # lazy: MuJoCo is loaded only by the code that needs it
+        import mujoco
+
         self.base = int(m.jnt_bodyid[0])  # the root joint's body: the IMU is at its origin
         self._v6, self._a6 = np.zeros(6), np.zeros(6)
+        # what a step's IMU sample calls (looked up once: a sample is taken at every step)
+        self._mujoco = (mujoco.mj_rnePostConstraint, mujoco.mj_objectVelocity, mujoco.mj_objectAcceleration,
+                        mujoco.mjtObj.mjOBJ_XBODY)
         e, i, f = models.encoders, models.imu, models.feet
         self.enc = _Channel(e.rate, e.latency, dt, tick_steps, n_steps, 0)  # sampled at a step's start
         # from a step's forward pass; a tick reads the mean of the samples since the last tick
@@ -215,13 +221,11 @@ class SimulatedSensors:
                              moment=self.moment[ft].sum(axis=0) / n_ft, joints_time=self.enc.steps[at] * self.dt)
 
     def _store_imu(self, d) -> None:
-        # lazy: MuJoCo is loaded only by the code that needs it
-        import mujoco
-
         row = self.imu.take()
-        mujoco.mj_rnePostConstraint(self.m, d)
-        mujoco.mj_objectVelocity(self.m, d, mujoco.mjtObj.mjOBJ_XBODY, self.base, self._v6, 1)
-        mujoco.mj_objectAcceleration(self.m, d, mujoco.mjtObj.mjOBJ_XBODY, self.base, self._a6, 1)
+        rne_post_constraint, object_velocity, object_acceleration, xbody = self._mujoco
+        rne_post_constraint(self.m, d)
+        object_velocity(self.m, d, xbody, self.base, self._v6, 1)
+        object_acceleration(self.m, d, xbody, self.base, self._a6, 1)
         self.gyro[row] = self._v6[:3]
         self.accel[row] = self._a6[3:]
 
