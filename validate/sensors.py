@@ -115,16 +115,17 @@ class _NoiseStream:
         start = np.zeros(steps.size, dtype=int)
         start[sequence] = np.concatenate([[0], np.cumsum(width[sequence])[:-1]])
         bounds = np.cumsum([0] + [len(c.steps) for c, _ in channels])
-        #: per channel, (samples, values per sample): the position of each draw in the sequence
-        self.index = [start[bounds[i]:bounds[i + 1], None] + np.arange(w) for i, (_, w) in enumerate(channels)]
+        #: per channel, the position of each sample's first draw in the sequence
+        self.start = [start[bounds[i]:bounds[i + 1]] for i in range(len(channels))]
         self.drawn = 0  #: draws made so far
 
     def draw(self) -> list:
         """Per channel, (samples taken since the last call, values per sample) standard normal draws."""
-        end = max((int(index[c.taken - 1, -1]) + 1 for index, (c, _) in zip(self.index, self.channels) if c.taken),
+        end = max((int(start[c.taken - 1]) + w for start, (c, w) in zip(self.start, self.channels) if c.taken),
                   default=self.drawn)
         z = self.rng.normal(0.0, 1.0, end - self.drawn)
-        out = [z[index[c.finished:c.taken] - self.drawn] for index, (c, _) in zip(self.index, self.channels)]
+        out = [z[(start[c.finished:c.taken] - self.drawn)[:, None] + np.arange(w)]
+               for start, (c, w) in zip(self.start, self.channels)]
         self.drawn = end
         return out
 
