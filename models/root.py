@@ -202,9 +202,10 @@ class FreeFlyerRoot(Root):
                 "base_roll": (w[:, 0], "rad"), "base_pitch": (w[:, 1], "rad"), "base_yaw": (w[:, 2], "rad")}
 
     def tilt(self, q, q_plan):
-        # one configuration each (a replay's fall check, at every sample): 3x3 products, not stacks
-        R, Rp = (quaternion_matrix(x / math.sqrt(float(x @ x))) for x in (q[3:7], q_plan[3:7]))
-        w = log3(R @ Rp.T)
+        # one configuration each (a replay's fall check, at every sample): Pinocchio's quaternion and
+        # log3, 7 µs against 29 for the batched helpers on one configuration (the same to round-off)
+        R, Rp = (pin.Quaternion(x / math.sqrt(float(x @ x))).matrix() for x in (q[3:7], q_plan[3:7]))
+        w = pin.log3(R @ Rp.T)
         return float(w[1]), float(w[0])
 
     def normalized(self, q):
