@@ -1504,9 +1504,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     if np.any(moved) or timing is not None or crossed_landed:
 
         try:
-            check_leg_clearance(robot, t_grid[1::LEG_CHECK_EVERY], nodes.q[1::LEG_CHECK_EVERY],
-                                f"the capture step ({ahead[0].foot} foot moved by "
-                                + ", ".join(f"{a} {x * 1e3:+.0f} mm" for a, x in zip("xy", moved)) + ")",
+            what = ("the walk after the crossing step" if not ahead else  # (no footstep left: the walk ends)
+                    f"the capture step ({ahead[0].foot} foot moved by "
+                    + ", ".join(f"{a} {x * 1e3:+.0f} mm" for a, x in zip("xy", moved)) + ")")
+            check_leg_clearance(robot, t_grid[1::LEG_CHECK_EVERY], nodes.q[1::LEG_CHECK_EVERY], what,
                                 junction.next_step)
         except UnreachableStepError as exc:
             chose = f" (the capture rule's choice, after: {tried[-1]})" if tried else ""
@@ -1533,7 +1534,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "capture_steps_moved": 0 if not np.any(moved) else (len(ahead) - int(closing) if follow else 1),
         "start": solver.started,
         "retargets": list(source.retargets) + _retarget_record(dae.gait, t_bend),
-        "footsteps_after_horizon": [fs.to_dict() for fs in given[horizon:]] if horizon is not None else [],
+        "footsteps_after_horizon": [fs.to_dict() for fs in _after_horizon(given, horizon, ahead, ahead_given, closing,
+                                                                         follow, bool(old_gait.boxes))],
         "closing_step": closing,
         "junction_previous_node": "the plan's own sample (held)" if hold_previous else "ghost (the state's velocity)",
         "state_constraint_residual": float(np.max(np.abs(_state_phi(dae, state, t_j)))),
@@ -1558,6 +1560,20 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     out.meta["replan"] = record
     out.meta["timings"] = {"newton_s": report.seconds, "total_s": record["seconds"]}
     return out
+
+
+def _after_horizon(given: list[Footstep], horizon: int | None, ahead: list[Footstep], ahead_given: list[Footstep],
+                   closing: bool, follow: bool, treads: bool) -> list[Footstep]:
+    """The footsteps beyond a receding horizon (planned by a later replan): as given, or, when the
+    capture rule displaced the horizon's footsteps together (a second step, a crossing step), displaced
+    with them, so that the walk goes on from where its feet now are (on flat ground only: a footstep
+    on a tread keeps its place, checked when a horizon reaches it)."""
+    after = list(given[horizon:]) if horizon is not None else []
+    last = len(ahead) - 1 - int(closing)  # the horizon's last footstep of the walk (not the closing one)
+    if not (after and follow and not treads and last >= 0):
+        return after
+    dx, dy = ahead[last].x - ahead_given[last].x, ahead[last].y - ahead_given[last].y
+    return [dataclasses.replace(fs, x=fs.x + dx, y=fs.y + dy) for fs in after]
 
 
 def _polygon_fraction(gait: GaitReference, t: np.ndarray, basis: np.ndarray, zmp_ref: np.ndarray, planar: bool):

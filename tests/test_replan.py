@@ -541,6 +541,12 @@ def test_a_push_past_the_crossed_feet_refusal_is_captured_by_a_crossing_step(g1_
     assert left3["y"] > right2["y"] + 0.1  # the next footstep uncrosses the feet
     last = {fs["foot"]: fs for fs in new.meta["footsteps"]}  # the last pose of each foot
     assert last["left"]["y"] > last["right"]["y"] + 0.1
+    # the footsteps beyond the horizon go on from where the displaced walk's feet are
+    given = {fs["step"]: fs for fs in plan.meta["footsteps"] if fs["step"] >= 1}
+    shift = np.array([steps[4]["x"] - given[4]["x"], steps[4]["y"] - given[4]["y"]])
+    assert np.linalg.norm(shift) > 0.1
+    for k, fs in enumerate(record["footsteps_after_horizon"], start=5):
+        assert [fs["x"] - given[k]["x"], fs["y"] - given[k]["y"]] == pytest.approx(list(shift), abs=1e-12)
     check_leg_clearance(robot, new.t, new.q)  # raises if a pair of the legs' hulls is closer than LEG_CLEARANCE
     assert LEG_CLEARANCE == 0.002
     model, data = robot.model, robot.model.createData()
