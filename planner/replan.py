@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.interpolate import CubicSpline
 from scipy.spatial import ConvexHull
 
 from walkgen.errors import (
@@ -55,7 +56,7 @@ from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, t
 from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.constraints import PostureRow
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import BodySet, finite_difference_velocity
+from walkgen.planner.discrete import BodySet, finite_difference_velocity, zmp_terms
 from walkgen.planner.feasibility import (
     FOOT_GAP,
     check_joint_limits,
@@ -109,7 +110,14 @@ WARM_START_TOL = 1e-7
 #: sampled ZMP by about δ z / (g h²) (Talos 3700 δ m/rad), 4e-12 m at this. A plan's own states have
 #: them exactly at the posture; an estimated state does not (then every body is solved for)
 RIGID_TOL = 1e-15
-HELD_STRIDE = 8
+#: the warm start's correction (:meth:`JunctionSolver._coarse_correction`) samples the ZMP at every this
+#: many nodes (20 ms on Talos): every 8th aliased the swings' 1-2 mm ripple into it (warm start 1.9 mm
+#: instead of 0.5-0.9 mm on Talos's horizons; every 2nd is no better and costs twice the projections)
+COARSE_STRIDE = 4
+#: [m, rad] the warm start's last projection, from splines through the corrected nodes (1e-6 off):
+#: Newton lands there at 1e-12 in one step, and a node left at WARM_START_TOL (1e-7) beside ones at
+#: 1e-12 is noise the sampled ZMP magnifies (3700x on Talos) enough to stall the first line search
+FINAL_PROJECTION_TOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -448,20 +456,23 @@ def pendulum_change(t: np.ndarray, omega: float, dp: np.ndarray, basis: np.ndarr
     earlier plan to rest there): a tridiagonal system bordered by Δα's column, per axis."""
     T, ni = dp.shape
     h = float(t[1] - t[0])
-    c = 1.0 / (omega * h) ** 2
+    omegas = np.broadcast_to(np.asarray(omega, dtype=float), (ni,))
     n = T - 2  # unknowns Δχ_2 .. Δχ_{T-1} (column u: node u + 2), then Δα; row r: node r + 1
-    upper = np.full(n, -c)  # rows 0 .. n-1, node r + 2 (column r)
-    upper[0] = -2 * c  # the junction's row: Δχ_2 directly and through the ghost (Δχ_1 known)
-    lower = np.full(n - 1, -c)  # rows 2 .. n, node r (column r - 2)
-    lower[-1] = -2 * c  # the last row: the mirrored end
     k = np.flatnonzero(basis[1:])  # rows of the profile's nodes
     rows = np.r_[np.arange(n), np.arange(1, n + 1), np.arange(2, n + 1), k]
     cols = np.r_[np.arange(n), np.arange(n), np.arange(n - 1), np.full(k.size, n)]
-    vals = np.r_[upper, np.full(n, 1 + 2 * c), lower, -basis[1:][k]]
-    A = sp.csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
-    lu = spla.splu(A)
+    factors = {}
     out, bump = np.zeros((T, ni)), np.zeros(ni)
     for i in range(ni):
+        c = 1.0 / (omegas[i] * h) ** 2
+        if c not in factors:
+            upper = np.full(n, -c)  # rows 0 .. n-1, node r + 2 (column r)
+            upper[0] = -2 * c  # the junction's row: Δχ_2 directly and through the ghost (Δχ_1 known)
+            lower = np.full(n - 1, -c)  # rows 2 .. n, node r (column r - 2)
+            lower[-1] = -2 * c  # the last row: the mirrored end
+            vals = np.r_[upper, np.full(n, 1 + 2 * c), lower, -basis[1:][k]]
+            factors[c] = spla.splu(sp.csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1)))
+        lu = factors[c]
         rhs = dp[1:, i].copy()
         rhs[0] -= 2 * h * c * rate[i]  # -c Δχ_0 = -c Δχ_2 + 2 h c rate
         rhs[-1] += 2 * h * c * end_rate[i]  # -c Δχ_N+1 = -c Δχ_N-1 - 2 h c end_rate
@@ -566,7 +577,7 @@ class JunctionSolver(BvpSolver):
     #: a warm start's second step typically leaves 2e-8 m from 4e-5 m: the stale-G prediction 1.1e-11 m
     #: missed the plans from rest's 10× margin by a hair, and G kept gives 2.4e-11 m (tolerance 1e-10):
     #: Talos's warm horizons 1.07-1.12× faster, the rest unchanged (measured, best of 3 interleaved)
-    stale_margin = 3.0
+    stale_margin = float("inf")
 
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """:meth:`BvpSolver.sweep` with the junction and the ghost put in, the profile's amplitude
@@ -606,11 +617,17 @@ class JunctionSolver(BvpSolver):
         return super().start(chi)[0], None
 
     def _warm(self, warm: WarmStart) -> np.ndarray:
-        """The earlier plan's configurations, moved to χ_old + Δχ with Δχ the pendulum's answer to
-        the change of desired ZMP and of the junction's velocity (:func:`pendulum_change`, which
-        also gives the amplitude to start from); held at the last configuration the earlier plan
-        has on this walk's constraints where they part, and projected onto the constraints
-        (position analysis, all nodes at once) where they are off them."""
+        """The earlier plan's configurations moved to a target χ (``docs/replanning.md``, "Speed"):
+        χ_old + Δχ, Δχ the answer of the sampled motion's own pendulum (:meth:`_pendulum_response`:
+        Δzmp = α Δχ - β Δχ̈ at the state) to the change of desired ZMP and of the junction's velocity
+        (:func:`pendulum_change`, which also gives the amplitude to start from); where the new walk
+        parts from the earlier plan (a horizon that stops where the plan walks on, a footstep the plan
+        does not make), to the new walk's own pendulum (:meth:`_parted_change`). Then projected onto
+        the constraints (position analysis, all nodes at once) at every :data:`COARSE_STRIDE`-th
+        node, the target corrected by the pendulum for the ZMP sampled there
+        (:meth:`_coarse_correction`), those nodes projected again, and the others started from cubic
+        splines through them (of the change from the earlier plan where it gives the motion, of the
+        configurations where it does not) and projected to :data:`FINAL_PROJECTION_TOL`."""
         q = np.where(np.isfinite(warm.q), warm.q, np.nan)
         have = np.all(np.isfinite(q), axis=1)
         have[:2] = True
@@ -623,29 +640,125 @@ class JunctionSolver(BvpSolver):
         c = self.dae.constraints
         c.at(self.state.q)
         rate = c.independent_jacobian() @ self.state.v - warm.chi_rate
-        dchi, bump = pendulum_change(self.t, self.omega(), self.zmp_ref.pos[:, :self.n_i] - warm.zmp_ref,
-                                     self.basis, rate, -warm.end_rate)
-        self.bump = warm.bump + bump
-        target = chi_old + dchi
+        alpha, beta = self._pendulum_response(self.state.q)
+        gain = np.diag(alpha).copy()  # per axis (the cross terms are below 1 % on Talos)
+        omega = np.sqrt(gain / np.diag(beta))
+        dp = (self.zmp_ref.pos[:, :self.n_i] - warm.zmp_ref) / gain
         hold = ~warm.given
         hold[:2] = False
-        q[hold] = q[int(np.flatnonzero(~hold)[-1])] if hold.any() else q[hold]
-        tol = WARM_START_TOL
+        if hold.any():
+            k_held = int(np.flatnonzero(~hold)[-1])
+            dp[hold] = self._parted_change(k_held, q[k_held], chi_old, omega, warm.end_rate)[hold]
+            q[hold] = q[k_held]
+        dchi, bump = pendulum_change(self.t, omega, dp, self.basis, rate, -warm.end_rate)
+        self.bump = warm.bump + gain * bump
+        target = chi_old + dchi
+        tol, T = WARM_START_TOL, len(self.t)
         off = hold | (np.max(np.abs(phi), axis=1) > tol) | (np.max(np.abs(dchi), axis=1) > tol)
         off[:2] = False
-        held = np.flatnonzero(hold)
-        if HELD_STRIDE and held.size > 2 * HELD_STRIDE:
-            # the held posture is far from the new motion (a foot a stride away): projected first at
-            # every HELD_STRIDE-th held node (and the last node before them), then a cubic spline
-            # through those starts the held nodes closer than the posture does
-            knots = np.unique(np.r_[held[0] - 1, held[::HELD_STRIDE], held[-1]])
+        final_tol = tol
+        if off.any() and T > 4 * COARSE_STRIDE:
+            grid = np.arange(1, T, COARSE_STRIDE)  # from the junction
+            held = np.flatnonzero(hold)
+            knots = np.unique(np.r_[grid[1:], held[:1] - 1, T - 1]).astype(int)
+            start = q.copy()
+            q[knots], Hk = self._project_each(q[knots], knots, target, tol)
+            H_new = H[grid].copy()  # (the junction's: the state's)
+            H_new[1:] = Hk[np.searchsorted(knots, grid[1:])]
+            dchi_c, dbump = self._coarse_correction(grid, H_new, H[grid], hold, warm.zmp_ref, omega, gain)
+            target = target + dchi_c
+            self.bump = self.bump + gain * dbump
+            off |= np.max(np.abs(target - chi_old), axis=1) > tol
+            off[:2] = False
             q[knots] = self._project_each(q[knots], knots, target, tol)[0]
-            q[held] = self._spline(knots, q[knots], held)
+            if held.size:
+                at = knots[knots >= held[0] - 1]
+                q[held] = self._spline(at, q[at], held)
+            at = np.r_[1, knots[~hold[knots]]]  # the junction and the nodes the earlier plan gives
+            given = np.flatnonzero(off & ~hold)
+            given = given[given < at[-1]]
+            if given.size:
+                change = CubicSpline(at, q[at] - start[at], axis=0)(given)
+                q[given] = self.kinematics.normalize(start[given] + change)
+            final_tol = FINAL_PROJECTION_TOL
         nodes = np.flatnonzero(off)
         if nodes.size:
-            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
+            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, final_tol)
         self._start_placements = H  # at q (the held and projected nodes: the projection's last)
         return q
+
+    def _parted_change(self, k_held: int, q_held: np.ndarray, chi_old: np.ndarray, omega: float,
+                       end_rate: np.ndarray) -> np.ndarray:
+        """Δp (T, n_i) [m, χ's units] that takes χ_old to the new walk's own pendulum where the new walk
+        parts from the earlier plan: the pendulum's χ - χ̈/ω² = χ_s, χ_s the static balance (centre of
+        mass c on the desired ZMP p) of the configuration held at node ``k_held`` (χ_h, c_h, the centre
+        of mass's share κ = ∂c/∂χ along Φ = const) carried along by the soles' midpoint m:
+        c_h + κ (χ_s - χ_h) + (I - κ)(m - m_h) = p. So Δp = χ_s - (χ_old - χ̈_old/ω²), central
+        differences, the end's ghost at the earlier plan's velocity there (``end_rate``). (χ_old + Δχ
+        with the change of desired ZMP alone keeps the earlier plan's steps there, 1-3 cm off on Talos.)"""
+        model, data, c = self.dae.model, self.dae.data, self.dae.constraints
+        c.at(q_held)
+        chi_h = c.independent()
+        com_h = pin.centerOfMass(model, data, q_held)[:self.n_i]
+        kappa = pin.jacobianCenterOfMass(model, data, q_held)[:self.n_i] @ self.dae.tangent()
+        gait, axes = self.dae.gait, list(c.independent_axes)
+        feet = 0.5 * (gait.sole("left", self.t).pos + gait.sole("right", self.t).pos)[:, axes]
+        moved = feet - feet[k_held]
+        shift = self.zmp_ref.pos[:, :self.n_i] - com_h - moved @ (np.eye(self.n_i) - kappa).T
+        chi_new = chi_h + np.linalg.solve(kappa, shift.T).T
+        h2 = (np.asarray(omega) * self.h) ** 2
+        p_old = chi_old.copy()
+        p_old[1:-1] -= (chi_old[2:] - 2 * chi_old[1:-1] + chi_old[:-2]) / h2
+        p_old[-1] -= 2 * (chi_old[-2] + self.h * end_rate - chi_old[-1]) / h2
+        return chi_new - p_old
+
+    def _coarse_zmp(self, nodes: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """The sampled ZMP (len(nodes), n_i) [m] of the placements H at ``nodes``, every COARSE_STRIDE-th
+        node, as if sampled at that period (the ends mirrored: only the interior is meaningful)."""
+        Hb = H[:, list(self.bodies.joint_ids)]
+        R = Hb[..., :3, :3]
+        plane = None if self.zmp_plane is None else self.zmp_plane[nodes]
+        return zmp_terms(self.bodies, self.bodies.centres(Hb[..., :3, 3], R), R, COARSE_STRIDE * self.h,
+                         plane)[0][:, :self.n_i]
+
+    def _coarse_correction(self, grid, H_new, H_old, hold, zmp_old, omega, gain) -> tuple:
+        """(δχ (T, n_i), δα (n_i)): the pendulum's correction of the target for the sampled ZMP's
+        error at every COARSE_STRIDE-th node (``grid``, from the junction), sampled at that period:
+        where the earlier plan gives the motion, the change of that coarse ZMP from the earlier
+        plan's configurations to the new ones against the change of the desired ZMP (the earlier
+        plan's ZMP is exact: the coarse sampling's own error cancels); elsewhere the coarse ZMP
+        against the desired ZMP. Linear between the grid's nodes."""
+        z_new, z_old = self._coarse_zmp(grid, H_new), self._coarse_zmp(grid, H_old)
+        inner = grid[1:-1]
+        want = self.zmp_ref.pos[inner, :self.n_i] + self.basis[inner, None] * self.bump[None, :]
+        base = np.where(hold[inner, None], 0.0, z_old[1:-1] - zmp_old[inner])
+        err = z_new[1:-1] - want - base
+        e = np.zeros((len(self.t), self.n_i))
+        for i in range(self.n_i):
+            e[1:, i] = np.interp(np.arange(1, len(self.t)), inner, err[:, i])
+        zero = np.zeros(self.n_i)
+        return pendulum_change(self.t, omega, -e / gain, self.basis, zero, zero)
+
+    def _pendulum_response(self, q: np.ndarray, eps: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+        """(α, β) (n_i, n_i): the sampled ZMP's response to the base's χ moved along Φ = const at ``q``,
+        Δzmp ≈ α Δχ - β Δχ̈ (the pendulum's α = I, β = I / ω²), by finite differences of
+        the sampled ZMP on three nodes."""
+        dae, c, ni = self.dae, self.dae.constraints, self.n_i
+        c.at(q)
+        N = dae.tangent()
+        groups = [np.array([q, q, q])]
+        for a in range(ni):
+            qp = pin.integrate(dae.model, q, eps * N[:, a])
+            groups += [np.array([qp, qp, qp]), np.array([q, qp, q])]
+        Q = np.concatenate(groups)
+        H, _ = self.kinematics(Q, False)
+        Hb = H[:, list(self.bodies.joint_ids)]
+        R = Hb[..., :3, :3]
+        plane = None if self.zmp_plane is None else np.full(len(Q), self.zmp_plane[1])
+        z = zmp_terms(self.bodies, self.bodies.centres(Hb[..., :3, 3], R), R, self.h, plane)[0][1::3, :ni]
+        alpha = np.column_stack([(z[1 + 2 * a] - z[0]) / eps for a in range(ni)])
+        middle = np.column_stack([(z[2 + 2 * a] - z[0]) / eps for a in range(ni)])
+        return alpha, (middle - alpha) * self.h**2 / 2
 
     def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray,
                       tol: float) -> tuple[np.ndarray, np.ndarray]:
