@@ -114,10 +114,6 @@ RIGID_TOL = 1e-15
 #: many nodes (20 ms on Talos): every 8th aliased the swings' 1-2 mm ripple into it (warm start 1.9 mm
 #: instead of 0.5-0.9 mm on Talos's horizons; every 2nd is no better and costs twice the projections)
 COARSE_STRIDE = 4
-#: [m, rad] the warm start's last projection, from splines through the corrected nodes (1e-6 off):
-#: Newton lands there at 1e-12 in one step, and a node left at WARM_START_TOL (1e-7) beside ones at
-#: 1e-12 is noise the sampled ZMP magnifies (3700x on Talos) enough to stall the first line search
-FINAL_PROJECTION_TOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -627,7 +623,7 @@ class JunctionSolver(BvpSolver):
         node, the target corrected by the pendulum for the ZMP sampled there
         (:meth:`_coarse_correction`), those nodes projected again, and the others started from cubic
         splines through them (of the change from the earlier plan where it gives the motion, of the
-        configurations where it does not) and projected to :data:`FINAL_PROJECTION_TOL`."""
+        configurations where it does not) and projected."""
         q = np.where(np.isfinite(warm.q), warm.q, np.nan)
         have = np.all(np.isfinite(q), axis=1)
         have[:2] = True
@@ -656,7 +652,6 @@ class JunctionSolver(BvpSolver):
         tol, T = WARM_START_TOL, len(self.t)
         off = hold | (np.max(np.abs(phi), axis=1) > tol) | (np.max(np.abs(dchi), axis=1) > tol)
         off[:2] = False
-        final_tol = tol
         if off.any() and T > 4 * COARSE_STRIDE:
             grid = np.arange(1, T, COARSE_STRIDE)  # from the junction
             held = np.flatnonzero(hold)
@@ -680,10 +675,9 @@ class JunctionSolver(BvpSolver):
             if given.size:
                 change = CubicSpline(at, q[at] - start[at], axis=0)(given)
                 q[given] = self.kinematics.normalize(start[given] + change)
-            final_tol = FINAL_PROJECTION_TOL
         nodes = np.flatnonzero(off)
         if nodes.size:
-            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, final_tol)
+            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
         self._start_placements = H  # at q (the held and projected nodes: the projection's last)
         return q
 
