@@ -216,9 +216,20 @@ def test_a_push_after_the_last_footstep_is_refused_as_uncapturable(default_plan)
     assert info.value.needed_step is None and info.value.dcm_offset[0] > 0.1
 
 
+def warm_history(plan) -> list:
+    """The Newton residual history [m] of a warm replan (checked warm)."""
+    assert plan.meta["replan"]["start"] == "warm"
+    return plan.meta["solver"]["residual_history_m"]
+
+
 def test_receding_horizon_ends_at_rest_and_the_next_replan_walks_on(talos_plan, talos):
+    """Also the warm start of a changed motion (docs/replanning.md, "Speed"): the horizon stops where
+    the full plan walks on, and the next one, chained, takes a step its source does not make. The
+    warm start is within 0.8 / 1.3 mm of the exact ZMP (33 / 31 mm with χ_old + the linear
+    pendulum's Δχ), and Newton converges in 2 steps (3 before)."""
     plan, _ = talos_plan
     first = walkgen.replan(plan, TALOS_SS, horizon=2)
+    assert len(warm_history(first)) == 3 and warm_history(first)[0] <= 1.5e-3
     check_junction(first, RobotState(*(x[int(round(TALOS_SS / 0.005))] for x in (plan.q, plan.v))), talos)
     assert len(first.meta["replan"]["footsteps_after_horizon"]) == 4  # 6 steps: 1, 2 planned, 3-6 kept
     assert first.t[-1] < plan.t[-1] - 3.0
@@ -227,12 +238,23 @@ def test_receding_horizon_ends_at_rest_and_the_next_replan_walks_on(talos_plan, 
     second = walkgen.replan(first, t, horizon=2)
     k = int(round((t - first.t[0]) / 0.005))
     check_junction(second, RobotState(first.q[k], first.v[k]), talos)
-    assert second.meta["replan"]["start"] == "warm"
+    assert len(warm_history(second)) == 3 and warm_history(second)[0] <= 2.5e-3
     assert [fs["step"] for fs in second.meta["footsteps"]][-2:] == [2, 3]
     assert second.meta["footsteps"][-1]["x"] == pytest.approx(plan.meta["footsteps"][4]["x"])
     # The horizon's spliced motion continues the first plan exactly up to the junction.
     q = splice(first, second)
     assert np.array_equal(q[:k], first.q[:k]) and np.array_equal(q[k:], second.q)
+
+
+def test_paper_biped_warm_horizon_starts_from_its_own_pendulum_where_it_parts(default_plan, paper_robot):
+    """The horizon from standing stops (a closing step, then rest) where the plan walks on: there the
+    warm start's target is the new walk's own pendulum carried by the soles (3.4 cm off the exact ZMP,
+    then 3 Newton steps; from χ_old + the linear pendulum's Δχ 17 cm and 4 steps)."""
+    plan, _ = default_plan
+    t = PAPER_TIMES["standing"]
+    new = replan_walk(plan, t, horizon=2)
+    check_junction(new, RobotState(*(x[int(round(t / 0.005))] for x in (plan.q, plan.v))), paper_robot)
+    assert len(warm_history(new)) == 4 and warm_history(new)[0] <= 4e-2
 
 
 def test_new_footsteps_in_single_support_bend_the_swing_smoothly(default_plan, paper_robot):
