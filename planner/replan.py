@@ -39,6 +39,7 @@ import pinocchio as pin
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.interpolate import CubicSpline
+from scipy.linalg import solve_banded
 from scipy.spatial import ConvexHull
 
 from walkgen.errors import (
@@ -443,42 +444,35 @@ class WarmStart:
     end_rate: np.ndarray  #: (n_i) [m/s] its χ̇ at the grid's last time (0 where it is at rest)
 
 
-def pendulum_change(t: np.ndarray, omega: float, dp: np.ndarray, basis: np.ndarray, rate: np.ndarray,
+def pendulum_change(t: np.ndarray, omega: float | np.ndarray, dp: np.ndarray, basis: np.ndarray, rate: np.ndarray,
                     end_rate: np.ndarray, offset: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The linear inverted pendulum's version of the junction problem, for a change: Δχ (T, n_i)
     and Δα (n_i) with Δχ - Δχ̈/ω² = Δp + Δα b at nodes 1.. (central differences), Δχ = ``offset``
     (default 0) at the junction (node 1), the ghost at Δχ_2 - 2 h ``rate`` (the change of the junction's velocity)
     and the end's ghost at Δχ_{N-1} + 2 h ``end_rate`` (the change of velocity that brings the
-    earlier plan to rest there): a tridiagonal system bordered by Δα's column, per axis."""
+    earlier plan to rest there): a tridiagonal system bordered by Δα's column, per axis (``omega``
+    [1/s] one, or one per axis), solved for the right-hand side and Δα's column, then the junction's
+    row for Δα."""
     T, ni = dp.shape
     h = float(t[1] - t[0])
     omegas = np.broadcast_to(np.asarray(omega, dtype=float), (ni,))
-    n = T - 2  # unknowns Δχ_2 .. Δχ_{T-1} (column u: node u + 2), then Δα; row r: node r + 1
-    k = np.flatnonzero(basis[1:])  # rows of the profile's nodes
-    rows = np.r_[np.arange(n), np.arange(1, n + 1), np.arange(2, n + 1), k]
-    cols = np.r_[np.arange(n), np.arange(n), np.arange(n - 1), np.full(k.size, n)]
-    factors = {}
+    n = T - 2  # unknowns Δχ_2 .. Δχ_{T-1} (rows: nodes 2 .. T-1, tridiagonal), then Δα (row: the junction's)
+    off = np.zeros(ni) if offset is None else np.asarray(offset, dtype=float)
     out, bump = np.zeros((T, ni)), np.zeros(ni)
     for i in range(ni):
         c = 1.0 / (omegas[i] * h) ** 2
-        if c not in factors:
-            upper = np.full(n, -c)  # rows 0 .. n-1, node r + 2 (column r)
-            upper[0] = -2 * c  # the junction's row: Δχ_2 directly and through the ghost (Δχ_1 known)
-            lower = np.full(n - 1, -c)  # rows 2 .. n, node r (column r - 2)
-            lower[-1] = -2 * c  # the last row: the mirrored end
-            vals = np.r_[upper, np.full(n, 1 + 2 * c), lower, -basis[1:][k]]
-            factors[c] = spla.splu(sp.csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1)))
-        lu = factors[c]
-        rhs = dp[1:, i].copy()
-        rhs[0] -= 2 * h * c * rate[i]  # -c Δχ_0 = -c Δχ_2 + 2 h c rate
-        rhs[-1] += 2 * h * c * end_rate[i]  # -c Δχ_N+1 = -c Δχ_N-1 - 2 h c end_rate
-        if offset is not None:  # the junction's Δχ_1, known: its terms to the right-hand side
-            rhs[0] -= (1 + 2 * c) * offset[i]
-            rhs[1] += c * offset[i]
-        x = lu.solve(rhs)
-        out[2:, i], bump[i] = x[:n], x[n]
-    if offset is not None:
-        out[1] = offset
+        bands = np.empty((3, n))
+        bands[0], bands[1], bands[2] = -c, 1 + 2 * c, -c
+        bands[2, -2] = -2 * c  # the last row: the mirrored end
+        rhs = np.column_stack([dp[2:, i], basis[2:]])
+        rhs[0, 0] += c * off[i]  # node 2's neighbour Δχ_1, known
+        rhs[-1, 0] += 2 * h * c * end_rate[i]  # -c Δχ_N+1 = -c Δχ_N-1 - 2 h c end_rate
+        Y = solve_banded((1, 1), bands, rhs)
+        # the junction's row: (1 + 2c) Δχ_1 - c Δχ_0 - c Δχ_2 - b_1 Δα = Δp_1, Δχ_0 = Δχ_2 - 2 h rate
+        r0 = dp[1, i] - (1 + 2 * c) * off[i] - 2 * h * c * rate[i]
+        bump[i] = (r0 + 2 * c * Y[0, 0]) / (-2 * c * Y[0, 1] - basis[1])
+        out[2:, i] = Y[:, 0] + bump[i] * Y[:, 1]
+    out[1] = off
     out[0] = out[2] - 2 * h * rate
     return out, bump
 
