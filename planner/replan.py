@@ -657,9 +657,12 @@ class JunctionSolver(BvpSolver):
             dchi_c, dbump = self._coarse_correction(grid, H_new, H[grid], hold, warm.zmp_ref, omega, gain)
             target = target + dchi_c
             self.bump = self.bump + gain * dbump
-            off |= np.max(np.abs(target - chi_old), axis=1) > tol
-            off[:2] = False
             q[knots] = self._project_each(q[knots], knots, target, tol)[0]
+            # the nodes the correction moves, and the knots (projected, maybe within tol of χ_old now):
+            # projected again below, so that the placements the first sweep takes are theirs
+            off |= np.max(np.abs(target - chi_old), axis=1) > tol
+            off[knots] = True
+            off[:2] = False
             if held.size:
                 at = knots[knots >= held[0] - 1]
                 q[held] = self._spline(at, q[at], held)
