@@ -564,10 +564,15 @@ class JunctionSolver(BvpSolver):
                 @ pin.dDifference(model, q0, q_next, pin.ArgumentPosition.ARG1))
 
     lazy_jacobians = True  # a warm start is often the solution (0 Newton steps)
-    #: a warm start's second step typically leaves 2e-8 m from 4e-5 m: the stale-G prediction 1.1e-11 m
-    #: missed the plans from rest's 10× margin by a hair, and G kept gives 2.4e-11 m (tolerance 1e-10):
-    #: Talos's warm horizons 1.07-1.12× faster, the rest unchanged (measured, best of 3 interleaved)
-    stale_margin = float("inf")
+    @property
+    def stale_margin(self) -> float:
+        """The margin of :meth:`BvpSolver.solve`'s prediction that a step with the previous point's ZMP
+        Jacobian G converges. From the pendulum (a cold start), 3: its third step, from 2e-8 m after
+        4e-5 m, is predicted at 1.1e-11 m (just over the plans from rest's 10× margin) and leaves
+        2.4e-11 m. From a warm start none: its second step, from 3e-8-2e-7 m after 0.7-2 mm, is
+        predicted at 1e-12-1e-11 m and leaves 1.1e-10-5.4e-10 m with G kept (tolerance 1e-10), so a
+        kept G costs a third step (Talos's warm horizons, measured)."""
+        return 3.0 if self.started.startswith("cold") else float("inf")
 
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """:meth:`BvpSolver.sweep` with the junction and the ghost put in, the profile's amplitude
@@ -617,7 +622,10 @@ class JunctionSolver(BvpSolver):
         node, the target corrected by the pendulum for the ZMP sampled there
         (:meth:`_coarse_correction`), those nodes projected again, and the others started from cubic
         splines through them (of the change from the earlier plan where it gives the motion, of the
-        configurations where it does not) and projected."""
+        configurations where it does not) and projected. Where the new walk follows the earlier plan
+        throughout (a pushed state's replan of the same footsteps) the correction is left out: the
+        pendulum's target is within 0.3-1.2 mm there (Talos), and the correction saved no Newton step
+        on Talos and one on the paper biped, at the cost of one on its 1300-1700 nodes."""
         q = np.where(np.isfinite(warm.q), warm.q, np.nan)
         have = np.all(np.isfinite(q), axis=1)
         have[:2] = True
@@ -646,7 +654,7 @@ class JunctionSolver(BvpSolver):
         tol, T = WARM_START_TOL, len(self.t)
         off = hold | (np.max(np.abs(phi), axis=1) > tol) | (np.max(np.abs(dchi), axis=1) > tol)
         off[:2] = False
-        if off.any() and T > 4 * COARSE_STRIDE:
+        if hold.any() and T > 4 * COARSE_STRIDE:
             grid = np.arange(1, T, COARSE_STRIDE)  # from the junction
             held = np.flatnonzero(hold)
             knots = np.unique(np.r_[grid[1:], held[:1] - 1, T - 1]).astype(int)
