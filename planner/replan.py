@@ -564,15 +564,14 @@ class JunctionSolver(BvpSolver):
                 @ pin.dDifference(model, q0, q_next, pin.ArgumentPosition.ARG1))
 
     lazy_jacobians = True  # a warm start is often the solution (0 Newton steps)
-    @property
-    def stale_margin(self) -> float:
-        """The margin of :meth:`BvpSolver.solve`'s prediction that a step with the previous point's ZMP
-        Jacobian G converges. From the pendulum (a cold start), 3: its third step, from 2e-8 m after
-        4e-5 m, is predicted at 1.1e-11 m (just over the plans from rest's 10× margin) and leaves
-        2.4e-11 m. From a warm start none: its second step, from 3e-8-2e-7 m after 0.7-2 mm, is
-        predicted at 1e-12-1e-11 m and leaves 1.1e-10-5.4e-10 m with G kept (tolerance 1e-10), so a
-        kept G costs a third step (Talos's warm horizons, measured)."""
-        return 3.0 if self.started.startswith("cold") else float("inf")
+    #: from the pendulum (and from the warm start of before, 3 cm off) the second step leaves 2e-8 m
+    #: from 4e-5 m: the stale-G prediction for the third, 1.1e-11 m, missed the plans from rest's 10×
+    #: margin by a hair, and G kept gives 2.4e-11 m (tolerance 1e-10; 1.07-1.12× faster). From the warm
+    #: start of now (0.7-1.3 mm) the second step, from 3e-8-1e-7 m, is predicted at 1e-12-5e-12 m and
+    #: leaves 4e-12-6e-11 m with G kept (8 % faster than a fresh G); the prediction is up to 35×
+    #: optimistic there (from a 2 mm start it left 1.1e-10-5.4e-10 m), so a start much worse than the
+    #: bench's takes a third step, as before
+    stale_margin = 3.0
 
     def sweep(self, q: np.ndarray, jacobians: bool, known: tuple | None = None) -> Nodes:
         """:meth:`BvpSolver.sweep` with the junction and the ghost put in, the profile's amplitude
