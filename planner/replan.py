@@ -622,9 +622,11 @@ class JunctionSolver(BvpSolver):
         (:meth:`_coarse_correction`), those nodes projected again, and the others started from cubic
         splines through them (of the change from the earlier plan where it gives the motion, of the
         configurations where it does not) and projected. Where the new walk follows the earlier plan
-        throughout (a pushed state's replan of the same footsteps) the correction is left out: the
-        pendulum's target is within 0.3-1.2 mm there (Talos), and the correction saved no Newton step
-        on Talos and one on the paper biped, at the cost of one on its 1300-1700 nodes."""
+        throughout (a pushed state's replan of the same footsteps) the linear pendulum and no
+        correction, as before: the change there is the junction's velocity, the sampled motion's
+        pendulum started no closer on Talos (2.6-8.8 mm off against 1.2-12 mm) and took a Newton step
+        more on the paper biped from standing, and the correction saved no Newton step on Talos's
+        1300-1700 nodes."""
         q = np.where(np.isfinite(warm.q), warm.q, np.nan)
         have = np.all(np.isfinite(q), axis=1)
         have[:2] = True
@@ -637,12 +639,14 @@ class JunctionSolver(BvpSolver):
         c = self.dae.constraints
         c.at(self.state.q)
         rate = c.independent_jacobian() @ self.state.v - warm.chi_rate
-        alpha, beta = self._pendulum_response(self.state.q)
-        gain = np.diag(alpha).copy()  # per axis (the cross terms are below 1 % on Talos)
-        omega = np.sqrt(gain / np.diag(beta))
-        dp = (self.zmp_ref.pos[:, :self.n_i] - warm.zmp_ref) / gain
         hold = ~warm.given
         hold[:2] = False
+        gain, omega = np.ones(self.n_i), self.omega()
+        if hold.any():
+            alpha, beta = self._pendulum_response(self.state.q)
+            gain = np.diag(alpha).copy()  # per axis (the cross terms are below 1 % on Talos)
+            omega = np.sqrt(gain / np.diag(beta))
+        dp = (self.zmp_ref.pos[:, :self.n_i] - warm.zmp_ref) / gain
         if hold.any():
             k_held = int(np.flatnonzero(~hold)[-1])
             dp[hold] = self._parted_change(k_held, q[k_held], chi_old, omega, warm.end_rate)[hold]
