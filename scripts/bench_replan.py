@@ -152,8 +152,15 @@ def worker(robot: str) -> int:
         except WalkgenError as exc:  # a case this version refuses (e.g. a leg out of reach): said, not timed
             print(json.dumps({"refused": str(exc)}), flush=True)
             continue
-        print(json.dumps([time.process_time() - c0, new.meta["solver"]["newton_iterations"], len(new.t)]), flush=True)
+        history = new.meta["solver"]["residual_history_m"]
+        print(json.dumps([time.process_time() - c0, new.meta["solver"]["newton_iterations"], len(new.t), history[0]]),
+              flush=True)
     return 0
+
+
+def _start(error: float | None) -> str:
+    """", from 7.6e-04 m": a row's starting max |ZMP - ref| after its Newton steps (nothing if unknown)."""
+    return "" if error is None else f", from {error:.1e} m"
 
 
 def side_by_side(args) -> int:
@@ -195,11 +202,16 @@ def side_by_side(args) -> int:
                 row = {"robot": robot, "phase": phase, "case": case, "nodes": info["this"][2],
                        "cpu_time_ms": 1e3 * best["this"], "newton_iterations": info["this"][1],
                        "other_cpu_time_ms": 1e3 * best["other"], "other_newton_iterations": info["other"][1],
+                       # the starting point's max |ZMP - ref| [m] (an older worker may not report it)
+                       "start_zmp_error_m": info["this"][3] if len(info["this"]) > 3 else None,
+                       "other_start_zmp_error_m": info["other"][3] if len(info["other"]) > 3 else None,
                        "aim_ms": aim, "aim_met": None if aim is None else bool(1e3 * best["this"] <= aim)}
                 rows.append(row)
                 print(f"{robot:12} {phase:15} {case:30} {row['nodes']:>6} this {row['cpu_time_ms']:>6.0f} ms "
-                      f"({row['newton_iterations']})  other {row['other_cpu_time_ms']:>6.0f} ms "
-                      f"({row['other_newton_iterations']})  other/this {best['other'] / best['this']:.2f}", flush=True)
+                      f"({row['newton_iterations']}{_start(row['start_zmp_error_m'])})  other "
+                      f"{row['other_cpu_time_ms']:>6.0f} ms ({row['other_newton_iterations']}"
+                      f"{_start(row['other_start_zmp_error_m'])})  other/this {best['other'] / best['this']:.2f}",
+                      flush=True)
         for p in procs.values():
             p.stdin.close()
             p.wait()
