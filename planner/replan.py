@@ -613,7 +613,7 @@ class JunctionSolver(BvpSolver):
     def _warm(self, warm: WarmStart) -> np.ndarray:
         """The earlier plan's configurations moved to a target χ (``docs/replanning.md``, "Speed"):
         χ_old + Δχ, Δχ the answer of the sampled motion's own pendulum (:meth:`_pendulum_response`:
-        Δzmp = α Δχ - β Δχ̈ at the state) to the change of desired ZMP and of the junction's velocity
+        Δzmp = A Δχ - B Δχ̈ at the state) to the change of desired ZMP and of the junction's velocity
         (:func:`pendulum_change`, which also gives the amplitude to start from); where the new walk
         parts from the earlier plan (a horizon that stops where the plan walks on, a footstep the plan
         does not make), to the new walk's own pendulum (:meth:`_parted_change`). Then projected onto
@@ -742,9 +742,11 @@ class JunctionSolver(BvpSolver):
         return pendulum_change(self.t, omega, -e / gain, self.basis, zero, zero)
 
     def _pendulum_response(self, q: np.ndarray, eps: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
-        """(α, β) (n_i, n_i): the sampled ZMP's response to the base's χ moved along Φ = const at ``q``,
-        Δzmp ≈ α Δχ - β Δχ̈ (the pendulum's α = I, β = I / ω²), by finite differences of
-        the sampled ZMP on three nodes."""
+        """(A, B) (n_i, n_i): the sampled ZMP's response to the base's χ moved along Φ = const at ``q``,
+        Δzmp ≈ A Δχ - B Δχ̈ (the linear pendulum's A = I, B = I / ω²; Talos A = 0.85 I,
+        B = 0.083 s² I), by finite differences of the sampled ZMP on three nodes (one
+        configuration, the same moved by ``eps`` [m] along each axis, and it moved at the middle node
+        only)."""
         dae, c, ni = self.dae, self.dae.constraints, self.n_i
         c.at(q)
         N = dae.tangent()
