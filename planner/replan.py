@@ -1522,13 +1522,25 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         rounds.append([float(x) for x in moved])
 
     def solve(d: DaeSystem, warm_from: WarmStart | None):
-        """The exact solve of walk ``d`` on the current grid: (nodes, report, solver)."""
+        """The exact solve of walk ``d`` on the current grid: (nodes, report, solver). Newton from the
+        warm start, and if that fails, once more from the pendulum (a warm start can put Newton where
+        its steps diverge: a G1 loop trial's replan whose full step sent the base 20 m away solved in
+        3 steps from the pendulum)."""
+        nonlocal cold_restarts
         full_t = d.gait.times()
         solver = JunctionSolver(d, t_grid, state, basis, lambda d=d, tf=full_t: _pendulum_guess(d, tf, node, state),
                                 warm=warm_from, zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
                                 progress=progress, previous=source.q[k_old - 1] if hold_previous else None)
-        nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
+        try:
+            nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
+        except ConvergenceError:
+            if warm_from is None:
+                raise
+            cold_restarts += 1
+            return solve(d, None)
         return nodes, report, solver
+
+    cold_restarts = 0  # warm solves that failed and were made again from the pendulum
 
     failure = None  # the exact solve's ConvergenceError, when it is not the state's refusal
     capture_off_plan = not own_state and not user_steps  # a state off the plan, the footsteps the plan's
@@ -1649,7 +1661,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "capture_step_moved_m": [float(x) for x in moved] if np.any(moved) else None,
         "capture_rounds": rounds, "capture_timing": timing, "capture_tried": tried, "capture_crossing": crossing,
         "capture_steps_moved": 0 if not np.any(moved) else (len(ahead) - int(closing) if follow else 1),
-        "start": solver.started,
+        "start": solver.started, "cold_restarts": cold_restarts,
         "retargets": list(source.retargets) + _retarget_record(dae.gait, t_bend),
         "footsteps_after_horizon": [fs.to_dict() for fs in _after_horizon(given, horizon, ahead, ahead_given, closing,
                                                                          follow, bool(old_gait.boxes))],

@@ -90,6 +90,25 @@ def test_a_push_that_fells_the_stabilized_g1_is_recovered_by_replanning(g1_plan)
     assert tracked["footstep_max_error_m"] < 0.5 * replanned.metrics["footstep_max_error_m"]
 
 
+
+@pytest.mark.long  # two G1 replays of 6 s with the planner in the loop (about 40 s)
+def test_a_push_in_mid_double_support_that_fells_the_stabilized_g1_is_recovered_by_replanning(g1_plan):
+    """Measured (docs/replanning.md, in the loop): the G1 pushed 13 N s forward in mid double support
+    (before footstep 2 lifts off) falls with the stabilizer alone. With replanning it stays up: the
+    capture rule's replans include one whose warm start sent Newton's full step 20 m away (a warm
+    solve that fails is made again from the pendulum); without that second solve the state was
+    refused there and the robot fell at 5.3 s."""
+    from walkgen.planner.plan import read_plan_csv
+
+    table = read_plan_csv(g1_plan[1])
+    push = [Perturbation.make("push", impulse=13.0, direction="forward", phase="mid_double_support", step=1)]
+    alone = validate_plan_table(table, ReplayOptions(stabilizer=True), perturbations=push)
+    assert not alone.walked
+    replanned = validate_plan_table(table, ReplayOptions(stabilizer=True, replan=True), perturbations=push)
+    assert replanned.walked, replanned.verdict
+    assert any(r["outcome"] == "replanned" and r["reason"] == "dcm_band" for r in replanned.replans)
+
+
 def test_options_that_cannot_act_are_refused(default_plan, tmp_path, capsys):
     """Replanning without the stabilizer, a budget or state source without replanning, an unknown
     state source: refused by the options, the API, the command line (exit 2, one line) and sweep
