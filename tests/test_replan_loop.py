@@ -68,18 +68,26 @@ def test_each_replan_is_recorded_in_validation_json(paper_runs, tmp_path):
     assert len(first["footsteps_after"]) == len(first["footsteps_before"])
 
 
+def _falls_alone_walks_replanned(plan_fixture, **push):
+    """The replay of ``plan_fixture``'s plan pushed by ``push``: it falls with the stabilizer alone
+    (asserted); returned with the stabilizer and replanning, having walked (asserted)."""
+    from walkgen.planner.plan import read_plan_csv
+
+    table = read_plan_csv(plan_fixture[1])
+    pushes = [Perturbation.make("push", **push)]
+    alone = validate_plan_table(table, ReplayOptions(stabilizer=True), perturbations=pushes)
+    assert not alone.walked
+    replanned = validate_plan_table(table, ReplayOptions(stabilizer=True, replan=True), perturbations=pushes)
+    assert replanned.walked, replanned.verdict
+    return replanned
+
+
 def test_a_push_that_fells_the_stabilized_g1_is_recovered_by_replanning(g1_plan):
     """Measured (docs/replanning.md, in the loop): the G1 pushed outward (left, on its left foot) by
     4 N s in mid single support of footstep 2 falls with the stabilizer alone; replanning moves
     the swinging right foot out (the capture rule) and it walks on."""
-    from walkgen.planner.plan import read_plan_csv
-
-    table = read_plan_csv(g1_plan[1])
-    push = [Perturbation.make("push", impulse=4.0, direction="left", phase="mid_single_support", step=2)]
-    alone = validate_plan_table(table, ReplayOptions(stabilizer=True), perturbations=push)
-    assert not alone.walked
-    replanned = validate_plan_table(table, ReplayOptions(stabilizer=True, replan=True), perturbations=push)
-    assert replanned.walked, replanned.verdict
+    replanned = _falls_alone_walks_replanned(g1_plan, impulse=4.0, direction="left", phase="mid_single_support",
+                                             step=2)
     band = [r for r in replanned.replans if r["reason"] == "dcm_band" and r["outcome"] == "replanned"]
     assert band and band[0]["capture_step_moved_m"][1] > 0.03  # the swing lands further out (left)
     moved = band[0]["footsteps_after"][0]
@@ -90,7 +98,6 @@ def test_a_push_that_fells_the_stabilized_g1_is_recovered_by_replanning(g1_plan)
     assert tracked["footstep_max_error_m"] < 0.5 * replanned.metrics["footstep_max_error_m"]
 
 
-
 @pytest.mark.long  # two G1 replays of 6 s with the planner in the loop (about 40 s)
 def test_a_push_in_mid_double_support_that_fells_the_stabilized_g1_is_recovered_by_replanning(g1_plan):
     """Measured (docs/replanning.md, in the loop): the G1 pushed 13 N s forward in mid double support
@@ -98,14 +105,8 @@ def test_a_push_in_mid_double_support_that_fells_the_stabilized_g1_is_recovered_
     capture rule's replans include one whose warm start sent Newton's full step 20 m away (a warm
     solve that fails is made again from the pendulum); without that second solve the state was
     refused there and the robot fell at 5.3 s."""
-    from walkgen.planner.plan import read_plan_csv
-
-    table = read_plan_csv(g1_plan[1])
-    push = [Perturbation.make("push", impulse=13.0, direction="forward", phase="mid_double_support", step=1)]
-    alone = validate_plan_table(table, ReplayOptions(stabilizer=True), perturbations=push)
-    assert not alone.walked
-    replanned = validate_plan_table(table, ReplayOptions(stabilizer=True, replan=True), perturbations=push)
-    assert replanned.walked, replanned.verdict
+    replanned = _falls_alone_walks_replanned(g1_plan, impulse=13.0, direction="forward",
+                                             phase="mid_double_support", step=1)
     assert any(r["outcome"] == "replanned" and r["reason"] == "dcm_band" for r in replanned.replans)
 
 
