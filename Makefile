@@ -24,8 +24,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-# the long tests, deselected by `make test`: the 30 s walks on command of Talos and the G1 (minutes each) and
-# the whole-process ones (Ray instances, signals to a process group, a pip install); CI runs them
+# the long tests, deselected by `make test`: the 30 s walks on command of Talos and the G1 (minutes each), a G1
+# push replanned in the loop (two 6 s replays) and the whole-process ones (Ray instances, signals to a process
+# group, a pip install); CI runs them
 test-long: $(STAMP)
 	$(PY) -m pytest -q -m long
 
