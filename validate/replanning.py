@@ -75,6 +75,15 @@ DEFAULT_REPLAN_BUDGET = 0.1
 STATE_SOURCES = ("estimator", "simulation")
 #: the state source used when none is given
 DEFAULT_STATE_SOURCE = "estimator"
+#: how many of the capture rule's choices a replan in the loop may find blocked before it refuses the
+#: state (``replan_walk(..., capture_retries=)``): none, its first choice only. Measured on the G1
+#: (docs/benchmarks.md, double support): with the planner's default of 2, a 9 N s push backward at a
+#: touchdown was captured by second choices that the next replans, 0.1 s apart, kept moving back and
+#: forth by 40-110 mm, and the robot fell (with the first choice only it stays up, as before); the
+#: pushes in mid double support that the double-support timing saves are saved with the first choice
+#: too, and each blocked choice costs a failed solve (a G1 trial past what it can take: 10 s of
+#: replanning against 5 s)
+LOOP_CAPTURE_RETRIES = 0
 
 
 @dataclass
@@ -258,7 +267,6 @@ class ReplanningControl:
         self.touchdowns = self._touchdowns(self.table)
         self.touchdown_due = False  # a touchdown passed while the planner was busy
         self.busy_until = 0  # sample before which the planner is still busy with the last replan
-        self.refused = False  # the last replan refused the state (NotCapturableError or another failure)
 
     def command(self, step: int, t: float, planned: np.ndarray) -> np.ndarray:
         loop = self.loop
@@ -328,8 +336,7 @@ class ReplanningControl:
         try:
             state = self.states.state(self.current, t, dc, dcdot)
             plan = replan_walk(self.current, t, state, self._footsteps_for(t, reason), horizon=self.horizon,
-                               robot=self.rr.robot, latency=self.budget,
-                               capture_retries=0 if self.refused and reason != "touchdown" else None)
+                               robot=self.rr.robot, latency=self.budget, capture_retries=LOOP_CAPTURE_RETRIES)
             loop = self.loop
             new_ref = plan_reference(plan, self.rr, self.nominal_model, loop.opts.contact_height, self.ref.terrain)
         except WalkgenError as exc:
@@ -338,9 +345,6 @@ class ReplanningControl:
             plan = None
         except PositionAnalysisError as exc:
             record.outcome, record.message, plan = "failed", str(exc), None
-        # a state refused stays refused until a touchdown or a plan: its next replans make the capture
-        # rule's first choice only (each blocked one costs a failed solve)
-        self.refused = plan is None
         record.compute_s = time.perf_counter() - started
         self.records.append(record)
         k_effect = min(k + int(math.ceil(self.budget / self.ref.dt - 1e-9)), self.ref.t.size - 1)
