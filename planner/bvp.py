@@ -238,7 +238,9 @@ class BvpSolver:
 
     def out_of_reach(self, chi: np.ndarray) -> tuple | None:
         """(time [s], cause) of the node where the base at χ = ``chi`` (T, n_i) puts a foot
-        farthest beyond its leg's reach, or None if every leg reaches its foot."""
+        farthest beyond its leg's reach, or None if every leg reaches its foot, or if a hip is more
+        than a leg's reach beyond it (a Newton step that diverged, not a leg that cannot follow: a
+        G1 replan's full step once put the base 20 m away, and that was reported as the leg's fault)."""
         hips, ankles = self.dae.hip_ankle_targets(self.t)
         excess = np.full(len(self.t), -np.inf)
         for side in hips:
@@ -246,7 +248,7 @@ class BvpSolver:
             hip[:, :self.n_i] += chi
             excess = np.maximum(excess, np.linalg.norm(hip - ankles[side], axis=1) - self.dae.robot.leg_reach)
         k = int(np.argmax(excess))
-        if not excess[k] > 0:
+        if not 0 < excess[k] <= self.dae.robot.leg_reach:
             return None
         return float(self.t[k]), self.dae.reach_diagnosis(chi[k], self.ref.pos[k], self.t[k])
 

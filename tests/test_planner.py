@@ -156,6 +156,24 @@ def test_bvp_converges_from_crude_guesses():
         assert report.iterations <= 8  # achieved 5 and 6
 
 
+
+def test_a_base_beyond_the_legs_is_out_of_reach_and_a_diverged_one_is_not():
+    """The line search's reach check (``out_of_reach``): the pendulum's course reaches; the base
+    0.5 m ahead of it takes a leg out of reach (named); 20 m ahead is a Newton step that diverged,
+    not a leg that cannot follow: no reach is blamed."""
+    from walkgen.planner.api import initial_guess
+    from walkgen.planner.bvp import BvpSolver
+
+    dae = make_dae(WalkDescription())
+    t = dae.gait.times()
+    solver = BvpSolver(dae, t)
+    chi = initial_guess(dae, t, standing_guess(dae))
+    assert solver.out_of_reach(chi) is None
+    blocked = solver.out_of_reach(chi + 0.5)
+    assert blocked is not None and "leg is out of reach" in blocked[1]
+    assert solver.out_of_reach(chi + 20.0) is None
+
+
 def test_other_foot_first_swaps_left_and_right(default_plan):
     plan, _ = default_plan
     mirror = plan_walk(WalkDescription(first_foot="right"))
