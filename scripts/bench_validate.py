@@ -9,7 +9,8 @@ Plans the default 4-step walk and a 10-step walk with the bvp planner (or reads 
 * with the default replay options (PD + feed-forward), ``--repeat`` times, reporting the best
   real-time factor of the simulation loop (simulated time / wall-clock time, one core);
 * with PD alone at the same gains, and with PD alone at 10x the stiffness;
-* with the stabilizer on its simulated sensors (default noise), ``--repeat`` times;
+* with the stabilizer on its simulated sensors (noiseless, the replay's default; a sweep's
+  ``sensor_noise`` adds noise), ``--repeat`` times;
 * (sweep) at the default gains for friction 0.5 / 0.8 / 1.0 and joint armature 0 / 0.05 kg m^2,
   the two settings the replay is sensitive to (see ``validate/options.py``).
 
