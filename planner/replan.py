@@ -1051,37 +1051,32 @@ SWING_SPEED_SHARE = 0.5
 
 
 def swing_times(phase: Phase, t_bend: float, h: float) -> list[float]:
-    """Single-support durations [s] the timing rule tries for the swing under way in ``phase``, by
-    least change: the planned one, then landing :data:`TIMING_STEP` sooner, later, 2 steps sooner,
-    ... (sooner first), no later than :data:`MAX_SWING_DELAY`, and leaving at least :data:`MIN_WINDOW`
-    of swing after ``t_bend`` (when the new plan takes effect). On the sample grid (h)."""
-    nominal = phase.duration
-    out = [nominal]
-    n = 1
-    while True:
-        sooner, later = nominal - n * TIMING_STEP, nominal + n * TIMING_STEP
-        ok_sooner = phase.t0 + sooner - t_bend >= MIN_WINDOW - 1e-9
-        ok_later = n * TIMING_STEP <= MAX_SWING_DELAY + 1e-9
-        if not (ok_sooner or ok_later):
-            return [round(x / h) * h for x in out]
-        out += ([sooner] if ok_sooner else []) + ([later] if ok_later else [])
-        n += 1
+    """Single-support durations [s] the timing rule tries for the swing under way in ``phase``
+    (:func:`_least_change_times`), leaving at least :data:`MIN_WINDOW` of swing after ``t_bend``
+    (when the new plan takes effect)."""
+    return _least_change_times(phase.duration, t_bend - phase.t0 + MIN_WINDOW, h)
 
 
 def next_swing_times(nominal: float, h: float) -> list[float]:
     """Single-support durations [s] the timing rule tries for the next swing when it is not under way
     yet (the junction in the double support before it, the swing starting after the new plan takes
-    effect), by least change: the planned one, then landing :data:`TIMING_STEP` sooner, later, 2
-    steps sooner, ... (sooner first), no later than :data:`MAX_SWING_DELAY` and no shorter than
-    :data:`MIN_WINDOW`. On the sample grid (h)."""
+    effect; :func:`_least_change_times`), none shorter than :data:`MIN_WINDOW`."""
+    return _least_change_times(nominal, MIN_WINDOW, h)
+
+
+def _least_change_times(nominal: float, shortest: float, h: float) -> list[float]:
+    """Single-support durations [s] by least change from ``nominal``: it, then landing
+    :data:`TIMING_STEP` sooner, later, 2 steps sooner, ... (sooner first), none shorter than
+    ``shortest`` nor more than :data:`MAX_SWING_DELAY` longer than ``nominal``. On the sample grid (h)."""
     out = [nominal]
     n = 1
     while True:
-        ok_sooner = nominal - n * TIMING_STEP >= MIN_WINDOW - 1e-9
+        sooner, later = nominal - n * TIMING_STEP, nominal + n * TIMING_STEP
+        ok_sooner = sooner >= shortest - 1e-9
         ok_later = n * TIMING_STEP <= MAX_SWING_DELAY + 1e-9
         if not (ok_sooner or ok_later):
             return [round(x / h) * h for x in out]
-        out += ([nominal - n * TIMING_STEP] if ok_sooner else []) + ([nominal + n * TIMING_STEP] if ok_later else [])
+        out += ([sooner] if ok_sooner else []) + ([later] if ok_later else [])
         n += 1
 
 
