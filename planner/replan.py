@@ -57,7 +57,7 @@ from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, t
 from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.constraints import PostureRow
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
-from walkgen.planner.discrete import BodySet, finite_difference_velocity, zmp_terms
+from walkgen.planner.discrete import BodySet, discrete_zmp, finite_difference_velocity
 from walkgen.planner.feasibility import (
     FOOT_GAP,
     check_joint_limits,
@@ -720,8 +720,7 @@ class JunctionSolver(BvpSolver):
         Hb = H[:, list(self.bodies.joint_ids)]
         R = Hb[..., :3, :3]
         plane = None if self.zmp_plane is None else self.zmp_plane[nodes]
-        return zmp_terms(self.bodies, self.bodies.centres(Hb[..., :3, 3], R), R, COARSE_STRIDE * self.h,
-                         plane)[0][:, :self.n_i]
+        return discrete_zmp(self.bodies, Hb[..., :3, 3], R, COARSE_STRIDE * self.h, plane)[:, :self.n_i]
 
     def _coarse_correction(self, grid, H_new, H_old, hold, zmp_old, omega, gain) -> tuple:
         """(δχ (T, n_i), δα (n_i)): the pendulum's correction of the target for the sampled ZMP's
@@ -759,7 +758,7 @@ class JunctionSolver(BvpSolver):
         Hb = H[:, list(self.bodies.joint_ids)]
         R = Hb[..., :3, :3]
         plane = None if self.zmp_plane is None else np.full(len(Q), self.zmp_plane[1])
-        z = zmp_terms(self.bodies, self.bodies.centres(Hb[..., :3, 3], R), R, self.h, plane)[0][1::3, :ni]
+        z = discrete_zmp(self.bodies, Hb[..., :3, 3], R, self.h, plane)[1::3, :ni]
         alpha = np.column_stack([(z[1 + 2 * a] - z[0]) / eps for a in range(ni)])
         middle = np.column_stack([(z[2 + 2 * a] - z[0]) / eps for a in range(ni)])
         return alpha, (middle - alpha) * self.h**2 / 2
