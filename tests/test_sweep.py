@@ -86,6 +86,9 @@ def test_push_times_come_from_the_plan_phases(replay_model):
                                phase="mid_double_support").force_in(m, table.meta)
     assert 0.5 * (mid_ds.t0 + mid_ds.t1) == pytest.approx(0.5 * (double["t0"] + double["t1"]))
     assert mid_ds.t1 - mid_ds.t0 == pytest.approx(0.1) and double["t0"] < mid_ds.t0 < mid_ds.t1 < double["t1"] + 1e-9
+    no_double = {**table.meta, "phases": [ph for ph in table.meta["phases"] if ph is not double]}
+    with pytest.raises(ConfigError, match="no double support starting at its touchdown"):
+        Perturbation.make("push", impulse=1, direction="forward", phase="mid_double_support").force_in(m, no_double)
     with pytest.raises(ConfigError, match="footsteps are 1, 2"):
         Perturbation.make("push", impulse=1, direction="forward", step=7).force_in(m, table.meta)
 

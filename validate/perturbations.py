@@ -201,7 +201,11 @@ class Push(Perturbation):
             mid = 0.5 * (single["t0"] + single["t1"])
             return mid - dur / 2, mid + dur / 2
         if self.params["phase"] == "mid_double_support":
-            double = next(ph for ph in phases if ph["kind"] == "double" and abs(ph["t0"] - single["t1"]) < 1e-9)
+            double = next((ph for ph in phases if ph["kind"] == "double" and abs(ph["t0"] - single["t1"]) < 1e-9),
+                          None)
+            if double is None:
+                raise ConfigError(f"push in mid double support after footstep {step}: the plan's phases have no "
+                                  f"double support starting at its touchdown (t = {single['t1']:.3f} s)")
             mid = 0.5 * (double["t0"] + double["t1"])
             return mid - dur / 2, mid + dur / 2
         return single["t1"], single["t1"] + dur
