@@ -55,10 +55,19 @@ class JointMapping:
         return cls(root.nq, root.nv, np.array(qpos, dtype=int), np.array(dof, dtype=int), names)
 
     def _joints(self, root_part: np.ndarray, joints: np.ndarray, index: np.ndarray) -> np.ndarray:
-        out = np.zeros(len(root_part) + len(self.joint_names))
-        out[:len(root_part)] = root_part
-        out[index] = joints
+        """MuJoCo's vector (..., n) of a root part (..., r) and the joints' values (..., n - r) in
+        Pinocchio's order (one state, or a stack of them)."""
+        r = root_part.shape[-1]
+        out = np.zeros(root_part.shape[:-1] + (r + len(self.joint_names),))
+        out[..., :r] = root_part
+        out[..., index] = joints
         return out
+
+
+def _turn(R: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """R x (..., 3) of rotations R (..., 3, 3) and vectors x (..., 3) (a stacked matmul: the rounding
+    of one ``R @ x``)."""
+    return (R @ x[..., None])[..., 0]
 
 
 class Root:
@@ -90,7 +99,8 @@ class Root:
         raise NotImplementedError
 
     def to_mujoco(self, mp: JointMapping, q, v, a=None):
-        """(qpos, qvel[, qacc]) of Pinocchio (q, v[, a])."""
+        """(qpos, qvel[, qacc]) of Pinocchio (q, v[, a]): one state (nq,), (nv,), or a stack of
+        them (T, nq), (T, nv) (the same numbers, row by row)."""
         raise NotImplementedError
 
     def from_mujoco(self, mp: JointMapping, qpos, qvel):
@@ -152,16 +162,21 @@ class FreeFlyerRoot(Root):
         body.add_freejoint(name=FREE_JOINT)
 
     def to_mujoco(self, mp, q, v, a=None):
-        R = quaternion_matrix(q[3:7] / np.linalg.norm(q[3:7]))
-        qpos = mp._joints(np.concatenate([q[:3], [q[6]], q[3:6]]), q[7:], mp.qpos_index)
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        quat = q[..., 3:7]
+        # the norm as a matmul: the rounding of the 1-D dot, for one state or a stack alike
+        R = quaternion_matrix(quat / np.sqrt((quat[..., None, :] @ quat[..., :, None])[..., 0]))
+        qpos = mp._joints(np.concatenate([q[..., :3], q[..., 6:7], q[..., 3:6]], axis=-1), q[..., 7:], mp.qpos_index)
         # MuJoCo's free-joint linear velocity is in the world frame; the angular one in the body
         # frame, as Pinocchio's
-        qvel = mp._joints(np.concatenate([R @ v[:3], v[3:6]]), v[6:], mp.dof_index)
+        qvel = mp._joints(np.concatenate([_turn(R, v[..., :3]), v[..., 3:6]], axis=-1), v[..., 6:], mp.dof_index)
         if a is None:
             return qpos, qvel
+        a = np.asarray(a, dtype=float)
         # Pinocchio's free-flyer acceleration is the derivative of the local twist; MuJoCo's linear
         # part that of the world velocity R v_lin: R (a_lin + omega x v_lin)
-        qacc = mp._joints(np.concatenate([R @ (a[:3] + cross(v[3:6], v[:3])), a[3:6]]), a[6:], mp.dof_index)
+        lin = _turn(R, a[..., :3] + cross(v[..., 3:6], v[..., :3]))
+        qacc = mp._joints(np.concatenate([lin, a[..., 3:6]], axis=-1), a[..., 6:], mp.dof_index)
         return qpos, qvel, qacc
 
     def from_mujoco(self, mp, qpos, qvel):
@@ -257,7 +272,8 @@ class PlanarRoot(Root):
 
     def to_mujoco(self, mp, q, v, a=None):
         pairs = [(q, mp.qpos_index), (v, mp.dof_index)] + ([(a, mp.dof_index)] if a is not None else [])
-        return tuple(mp._joints(x[:3], x[3:], index) for x, index in pairs)
+        return tuple(mp._joints(x[..., :3], x[..., 3:], index) for x, index in
+                     ((np.asarray(x, dtype=float), index) for x, index in pairs))
 
     def from_mujoco(self, mp, qpos, qvel):
         return (np.concatenate([qpos[:3], qpos[mp.qpos_index]]), np.concatenate([qvel[:3], qvel[mp.dof_index]]))

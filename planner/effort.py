@@ -29,35 +29,54 @@ import pinocchio as pin
 
 
 def split_ground_reaction(zmp, sole: np.ndarray, down: np.ndarray) -> tuple[np.ndarray, list]:
-    """Shares of the ground reaction carried by each sole and where each acts.
+    """Shares of the ground reaction carried by each sole and where each acts, at one instant:
+    :func:`split_ground_reactions` of one sample (``zmp`` (x, y) or x alone, ``sole`` (2, 3),
+    ``down`` (2,)); (share (2,), [point of the left sole, of the right one])."""
+    zmp = np.atleast_1d(np.asarray(zmp, dtype=float))
+    share, points = split_ground_reactions(zmp[None, :min(zmp.size, 2)], np.asarray(sole)[None], np.asarray(down)[None])
+    return share[0], [points[0, 0], points[0, 1]]
 
-    ``zmp`` is (x, y), or x alone (then only x is considered, as for a planar robot).
+
+def split_ground_reactions(zmp: np.ndarray, sole: np.ndarray, down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Shares of the ground reaction carried by each sole and where each acts, at T samples at once.
+
+    ``zmp`` (T, 2) (x, y) [m], or (T, 1) x alone (then only x is considered, as for a planar
+    robot); ``sole`` (T, 2, 3) the sole centres, left and right [m]; ``down`` (T, 2) bool.
 
     One sole down: it carries everything, at the ZMP. Both down: the share of the left sole is
     where the ZMP projects on the segment from the right sole centre to the left one,
     ``(p_r - zmp) . (p_r - p_l) / |p_r - p_l|^2`` clipped to [0, 1] (half each when the centres
     coincide), and both points are the sole centres shifted by the same horizontal vector so
     that the share-weighted centre of pressure is the ZMP. No sole down: nothing (the plan is then
-    not consistent; the imbalance shows in the base residual).
+    not consistent; the imbalance shows in the base residual). Returns (share (T, 2), points
+    (T, 2, 3) [m]).
     """
-    zmp = np.atleast_1d(np.asarray(zmp, dtype=float))
-    axes = slice(0, 1) if zmp.size == 1 else slice(0, 2)
-    z = zmp[axes]
-    share = np.zeros(2)
-    pts = [sole[0].copy(), sole[1].copy()]
-    if down.all():
-        span = sole[1, axes] - sole[0, axes]  # left -> right
-        length2 = float(span @ span)
-        share[0] = 0.5 if length2 < 1e-12 else float(np.clip((sole[1, axes] - z) @ span / length2, 0.0, 1.0))
-        share[1] = 1.0 - share[0]
-        shift = z - (share[0] * sole[0, axes] + share[1] * sole[1, axes])
-        for p in pts:
-            p[axes] += shift
-    elif down.any():
-        i = int(np.argmax(down))
-        share[i] = 1.0
-        pts[i][axes] = z
-    return share, pts
+    zmp, sole, down = np.asarray(zmp, dtype=float), np.asarray(sole, dtype=float), np.asarray(down, dtype=bool)
+    n = zmp.shape[1]
+    share = np.zeros(sole.shape[:2])
+    points = sole.copy()
+    both, one = down.all(axis=1), down.any(axis=1) & ~down.all(axis=1)
+    # both down
+    left, right = sole[both, 0, :n], sole[both, 1, :n]
+    span = right - left  # left -> right
+    length2, along = _dot(span, span), _dot(right - zmp[both], span)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share_left = np.where(length2 < 1e-12, 0.5, np.clip(along / length2, 0.0, 1.0))
+    share[both, 0], share[both, 1] = share_left, 1.0 - share_left
+    shift = zmp[both] - (share_left[:, None] * left + (1.0 - share_left)[:, None] * right)
+    points[both, :, :n] += shift[:, None, :]
+    # one down: all of it there, at the ZMP
+    k = np.flatnonzero(one)
+    i = np.argmax(down[k], axis=1)
+    share[k, i] = 1.0
+    points[k, i, :n] = zmp[k]
+    return share, points
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Row-wise dot products (T,) of x, y (T, n): numpy's stacked matmul, whose rounding is the
+    1-D ``x @ y``'s (an elementwise sum's is not, in the last bit)."""
+    return (x[:, None, :] @ y[:, :, None])[:, 0, 0]
 
 
 #: [m] a sole lower than this above the terrain under it is down (the replay's

@@ -26,6 +26,7 @@ from walkgen.models import PAPER_BIPED, load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.effort import split_ground_reaction, split_ground_reactions
 from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
 from walkgen.validation import (
     ReplayOptions,
@@ -34,7 +35,7 @@ from walkgen.validation import (
     validate_plan_file,
     validate_plan_table,
 )
-from walkgen.validation.reference import build_reference, split_ground_reaction
+from walkgen.validation.reference import build_reference
 from walkgen.validation.robots import replay_robot, replay_robot_for
 
 #: robot -> the session fixture (conftest.py) of its default plan
@@ -347,6 +348,24 @@ def test_planned_ground_reaction_has_its_centre_of_pressure_at_the_zmp_in_x_and_
     np.testing.assert_allclose(share, [0.0, 1.0])
     np.testing.assert_allclose(pts[1][:2], [0.21, -0.08])
 
+
+
+def test_the_ground_reaction_of_many_samples_is_each_samples():
+    """Samples with both soles down (the centres apart and on top of each other), one down (either)
+    and none, in one call: row by row what each alone gives, the left foot's share in [0, 1]."""
+    sole = np.array([[[0.0, 0.085, 0.0], [0.2, -0.085, 0.0]]] * 3 + [[[0.1, 0.0, 0.0], [0.1, 0.0, 0.0]]]
+                    + [[[0.0, 0.085, 0.02], [0.3, -0.085, 0.0]]] * 3)
+    down = np.array([[True, True]] * 4 + [[True, False], [False, True], [False, False]])
+    zmp = np.array([[0.05, 0.03], [0.5, 0.2], [-0.1, 0.0], [0.1, 0.0], [0.02, 0.08], [0.29, -0.08], [0.1, 0.0]])
+    share, points = split_ground_reactions(zmp, sole, down)
+    for k in range(len(zmp)):
+        one_share, one_points = split_ground_reaction(zmp[k], sole[k], down[k])
+        np.testing.assert_array_equal(share[k], one_share)
+        np.testing.assert_array_equal(points[k], np.array(one_points))
+    np.testing.assert_array_equal(share[1:4, 0], [0.0, 1.0, 0.5])  # clipped ahead, behind; coinciding: half
+    np.testing.assert_array_equal(share[4:], [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(points[4, 0, :2], zmp[4])
+    np.testing.assert_array_equal(points[6], sole[6])  # none down: nothing moved
 
 #: robot -> (the session fixture of its default plan, atol of tau_ff [N m], bound of Pinocchio's
 #: root rows after the ground wrench [N, N m]: a planar root's force rows vanish by construction,

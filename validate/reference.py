@@ -50,7 +50,7 @@ import numpy as np
 
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.discrete import finite_difference_velocity
-from walkgen.planner.effort import split_ground_reaction  # the same law as plan.json's feed-forward
+from walkgen.planner.effort import split_ground_reactions  # plan.json's law
 from walkgen.planner.plan import PlanTable
 from walkgen.planner.terrain import ground_height
 from walkgen.validation.robots import SIDE_ORDER, ReplayRobot, replay_robot
@@ -107,37 +107,40 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float, te
     site = [m.site(rr.sole_sites[s]).id for s in SIDE_ORDER]
     dofs = rr.actuated_dofs(m)
     T = t.size
+    qpos, qvel, qacc = rr.to_mujoco(q, v, a)  # (T, ·) each
+    # the soles where the plan puts them (MuJoCo's kinematics), then who carries what, all samples at once
     sole = np.zeros((T, 2, 3))
+    for k in range(T):
+        d.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(m, d)
+        sole[k] = d.site_xpos[site]
+    ground = np.column_stack([ground_height(sole[:, i, :2], terrain) for i in range(2)])
+    contact = sole[:, :, 2] - ground < contact_height
+    share, pts = split_ground_reactions(zmp, sole, contact)
+    zmp_point = np.column_stack([zmp[:, 0], zmp[:, 1], np.mean(sole[:, :, 2], axis=1)])
     grf = np.zeros((T, 2, 3))
     free = np.zeros((T, 2))
-    point = np.full((T, 2, 3), np.nan)
+    point = np.where((share > 0.0)[..., None], pts, np.nan)
     tau_ff = np.zeros((T, dofs.size))
     residual = np.zeros((T, rr.root.nv))
     jacp = np.zeros((3, m.nv))
     jacr = np.zeros((3, m.nv))
     for k in range(T):
-        d.qpos[:], d.qvel[:], d.qacc[:] = rr.to_mujoco(q[k], v[k], a[k])
+        d.qpos[:], d.qvel[:], d.qacc[:] = qpos[k], qvel[k], qacc[k]
         mujoco.mj_inverse(m, d)  # runs kinematics and comPos too, as mj_jac needs
         tau = d.qfrc_inverse.copy()
-        sole[k] = [d.site_xpos[i] for i in site]
-        down = sole[k, :, 2] - ground_height(sole[k, :, :2], terrain) < contact_height
-        share, pts = split_ground_reaction(zmp[k], sole[k], down)
-        zmp_point = np.array([zmp[k, 0], zmp[k, 1], float(np.mean(sole[k, :, 2]))])
-        force, moment_z = rr.ground_reaction(d, tau, zmp_point)
+        force, moment_z = rr.ground_reaction(d, tau, zmp_point[k])
         for i in range(2):
-            if share[i] <= 0.0:
+            if share[k, i] <= 0.0:
                 continue
-            grf[k, i] = share[i] * force
-            point[k, i] = pts[i]
-            mujoco.mj_jac(m, d, jacp, jacr, pts[i], foot_body[i])
+            grf[k, i] = share[k, i] * force
+            mujoco.mj_jac(m, d, jacp, jacr, pts[k, i], foot_body[i])
             tau -= jacp.T @ grf[k, i]
             if moment_z != 0.0:
-                free[k, i] = share[i] * moment_z
+                free[k, i] = share[k, i] * moment_z
                 tau -= jacr[2] * free[k, i]
         tau_ff[k] = tau[dofs]
         residual[k] = rr.root_residual(d, tau)
-    ground = np.column_stack([ground_height(sole[:, i, :2], terrain) for i in range(2)])
-    contact = sole[:, :, 2] - ground < contact_height
     plane = table.columns.get("zmp_ref_z")
     return ReplayReference(t=t, q=q, v=v, a=a, zmp=zmp, sole=sole, contact=contact, grf=grf,
                            grf_point=point, tau_ff=tau_ff, base_residual=residual, free_moment=free, robot=rr,

@@ -131,7 +131,7 @@ class ReplayRobot:
         return zmp
 
     def to_mujoco(self, q, v, a=None):
-        """(qpos, qvel[, qacc]) of plan (q, v[, a])."""
+        """(qpos, qvel[, qacc]) of plan (q, v[, a]): one state or a stack (T, ·)."""
         return self.root.to_mujoco(self.mapping, q, v, a)
 
     def from_mujoco(self, qpos, qvel):

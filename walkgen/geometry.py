@@ -187,7 +187,12 @@ def quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b (..., 3) of stacks of vectors, written out: ``np.cross`` costs more than the arithmetic
-    on the planner's (T, 3) stacks."""
+    on the planner's (T, 3) stacks; two single vectors in Python floats (the same IEEE operations,
+    a tenth of the time of numpy's on length-3 arrays: the replay's per-sample inverse dynamics)."""
+    if np.ndim(a) == 1 and np.ndim(b) == 1:
+        a0, a1, a2 = np.asarray(a).tolist()
+        b0, b1, b2 = np.asarray(b).tolist()
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
