@@ -5,6 +5,7 @@ readings, and the estimate against MuJoCo's true state in real replays at the ro
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -150,14 +151,14 @@ def test_the_noise_is_one_draw_per_sample_in_the_order_they_are_taken():
     sensors = SimulatedSensors(m, rr, models, tick, n_steps, np.random.default_rng(11))
     q = rr.robot.q_neutral[rr.q_index]
     fz, mom = np.array([400.0, 300.0]), np.tile([10.0, -5.0, 2.0, 1.0], (2, 1))
-    fz_steps, mom_steps = np.tile(fz, (n_steps, 1)), np.tile(mom, (n_steps, 1, 1))
+    plates = SimpleNamespace(fz=np.tile(fz, (n_steps, 1)), moment=np.tile(mom, (n_steps, 1, 1)))  # as ForcePlates
     sensors.start(d, q, fz, mom)
     readings = {}
     for step in range(n_steps):
         sensors.sample_encoders(step, q)
         if step % tick == 0:
             readings[step] = sensors.read(step)
-        sensors.sample(step, d, fz_steps, mom_steps)
+        sensors.sample(step, d, plates)
     # the same draws, one sample at a time
     rng = np.random.default_rng(11)
     gyro_bias, accel_bias = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3)

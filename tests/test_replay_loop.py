@@ -11,6 +11,7 @@ from walkgen.validation.options import ReplayOptions
 from walkgen.validation.perturbations import PushForce
 from walkgen.validation.replay import (
     CommandQueue,
+    ContactMeter,
     ExternalForces,
     FallChecks,
     ForcePlates,
@@ -66,17 +67,26 @@ def test_external_forces_push_in_their_windows_only(replay_parts):
 
 def test_the_force_plates_average_windows_and_take_the_cop_on_the_plane():
     """Synthetic readings: the control-tick mean, each sample's window mean, the CoP as moment
-    over force on the plane z0 (x = (sum F_z x - sum (z - z0) F_x) / sum F_z), NaN without contact."""
+    over force on the plane z0 (x = (sum F_z x - sum (z - z0) F_x) / sum F_z), NaN without contact;
+    the sensors' values stored per step turned into the meter's wrenches when read, whenever read."""
     n_steps, substeps, width = 9, 2, 3
     plates = ForcePlates(meter=None, n_steps=n_steps)
     rng = np.random.default_rng(0)
-    plates.fz[:] = rng.uniform(100.0, 200.0, (n_steps, 2))
-    plates.fx[:] = rng.uniform(-5.0, 5.0, (n_steps, 2))
-    plates.moment[:] = rng.uniform(-1.0, 1.0, (n_steps, 2, 4))
-    plates.touching[:] = True
-    plates.touching[6:] = False  # the last steps in the air
-    plates.fz[6:], plates.fx[6:], plates.moment[6:] = 0.0, 0.0, 0.0
-    plates.steps_done = n_steps
+    raw = rng.uniform(-1.0, 1.0, (n_steps, 2, 10))
+    raw[..., 0] = 2.0  # contacts found
+    raw[..., 3] = -rng.uniform(100.0, 200.0, (n_steps, 2))  # the box pushes the ground down
+    raw[6:] = 0.0  # the last steps in the air
+    for i in range(n_steps):
+        plates.raw[i] = raw[i].ravel()
+        plates.steps_done = i + 1
+        if i == 3:  # read mid-way: the steps stored later are turned when read again
+            np.testing.assert_array_equal(plates.fz[:4], -raw[:4, :, 3])
+    for i in range(n_steps):
+        fz, fx, moment, touching = ContactMeter.wrenches(plates.raw[i])
+        np.testing.assert_array_equal(plates.fz[i], fz)
+        np.testing.assert_array_equal(plates.moment[i], moment)
+        np.testing.assert_array_equal(plates.touching[i], touching)
+    np.testing.assert_array_equal(plates.touching, raw[..., 0] > 0)
     fz, mom = plates.mean(2, 5)
     np.testing.assert_allclose(fz, plates.fz[2:5].mean(axis=0), rtol=1e-15)
     np.testing.assert_allclose(mom, plates.moment[2:5].mean(axis=0), rtol=1e-15)

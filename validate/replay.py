@@ -70,6 +70,9 @@ from walkgen.validation.robots import SIDE_ORDER, ReplayRobot
 from walkgen.validation.sensors import SimulatedSensors
 from walkgen.validation.stabilizer import Stabilizer
 
+#: values of a foot's contact sensor: found, force (3), torque (3), position (3) (FOOT_SENSOR_FIELDS)
+FOOT_SENSOR_WIDTH = 10
+
 FALL_REASONS = ("link_touched_ground", "trunk_too_low", "trunk_pitched_over", "trunk_rolled_over",
                 "simulation_unstable")
 
@@ -211,37 +214,45 @@ class ContactMeter:
         self.side_of_geom = np.full(m.ngeom, -1)
         for i, s in enumerate(SIDE_ORDER):
             self.side_of_geom[m.geom(rr.foot_geoms[s]).id] = i
-        width = 10  # found, force (3), torque (3), pos (3): FOOT_SENSOR_FIELDS
-        self.sensor_rows = []
+        width = FOOT_SENSOR_WIDTH
+        columns = []
         for s in SIDE_ORDER:
             sensor = m.sensor(foot_contact_sensors()[s])
             if int(sensor.dim[0]) != width:
                 raise ValueError(f"foot contact sensor {sensor.name!r} has {int(sensor.dim[0])} values, not {width}")
             adr = int(sensor.adr[0])
-            self.sensor_rows.append(slice(adr, adr + width))
+            columns.append(np.arange(adr, adr + width))
+        self.columns = np.concatenate(columns)  #: sensordata addresses of the left foot's values, then the right's
 
     def measure(self, d):
         """(fz[2], fx[2], moment[2, 4], touching[2], intruder geom id or -1); moment[j] = the sums over
-        the contacts of foot j of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring).
+        the contacts of foot j of (F_z x - F_x z, F_z y - F_y z, F_x, F_y), world axes (module docstring):
+        :meth:`wrenches` of :meth:`read`."""
+        raw, intruder = self.read(d)
+        return *self.wrenches(raw), intruder
+
+    def read(self, d) -> tuple[np.ndarray, int]:
+        """(the feet's sensor values (2 x 10) in a row, the geom id of a non-foot geom touching the
+        ground or -1) of ``d``'s forward pass."""
+        raw = d.sensordata[self.columns]
+        found = raw[0] + raw[FOOT_SENSOR_WIDTH]  # the feet's contacts
+        return raw, (self._intruder(d) if d.ncon > found else -1)
+
+    @staticmethod
+    def wrenches(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(fz (..., 2), fx (..., 2), moment (..., 2, 4), touching (..., 2)) of sensor rows ``raw``
+        (..., 20) of :meth:`read`, one or many steps at once (the same operations).
 
         From foot j's sensor: the wrench the box exerts on the ground (force f, torque tau at the
         contacts' centroid p, world axes); the ground's on the foot is its opposite, F = -f, and its
         moment about the world origin M = p x F - tau, whose y and x components are the first two
         sums: sum (F_z x - F_x z) = -M_y and sum (F_z y - F_y z) = M_x."""
-        sd = d.sensordata
-        fz, fx, moment, touching = [0.0, 0.0], [0.0, 0.0], [], [False, False]
-        found = 0
-        for j, rows in enumerate(self.sensor_rows):
-            n, fxw, fyw, fzw, tx, ty, _, px, py, pz = sd[rows].tolist()
-            Fx, Fy, Fz = -fxw, -fyw, -fzw
-            Mx = py * Fz - pz * Fy - tx
-            My = pz * Fx - px * Fz - ty
-            fz[j], fx[j] = Fz, Fx
-            moment.append([-My, Mx, Fx, Fy])
-            touching[j] = n > 0
-            found += int(n)
-        intruder = self._intruder(d) if d.ncon > found else -1
-        return np.array(fz), np.array(fx), np.array(moment), np.array(touching), intruder
+        r = np.asarray(raw).reshape(raw.shape[:-1] + (2, FOOT_SENSOR_WIDTH))
+        n, fxw, fyw, fzw, tx, ty, px, py, pz = (r[..., c] for c in (0, 1, 2, 3, 4, 5, 7, 8, 9))
+        Fx, Fy, Fz = -fxw, -fyw, -fzw
+        Mx = py * Fz - pz * Fy - tx
+        My = pz * Fx - px * Fz - ty
+        return Fz, Fx, np.stack([-My, Mx, Fx, Fy], axis=-1), n > 0
 
     def _intruder(self, d) -> int:
         """The geom id of a non-foot geom touching the ground (penetrating: distance < 0) in ``d``'s
@@ -258,22 +269,58 @@ class ContactMeter:
 class ForcePlates:
     """The feet's contact forces at every simulation step (one :class:`ContactMeter` reading per
     step), and their means: over a run of steps (what a foot force-torque sensor reports at a
-    control tick) and over each sample's window (the trace's force plates, module docstring)."""
+    control tick) and over each sample's window (the trace's force plates, module docstring).
+
+    A step stores the sensors' values as they are; :attr:`fz`, :attr:`fx`, :attr:`moment` and
+    :attr:`touching` turn the steps stored since they were last read into wrenches, all at once
+    (:meth:`ContactMeter.wrenches`)."""
 
     def __init__(self, meter: ContactMeter, n_steps: int):
         self.meter = meter
-        self.fz, self.fx = np.zeros((n_steps, 2)), np.zeros((n_steps, 2))
-        self.moment = np.zeros((n_steps, 2, 4))
-        self.touching = np.zeros((n_steps, 2), dtype=bool)
+        self.raw = np.zeros((n_steps, 2 * FOOT_SENSOR_WIDTH))
+        self._fz, self._fx = np.zeros((n_steps, 2)), np.zeros((n_steps, 2))
+        self._moment = np.zeros((n_steps, 2, 4))
+        self._touching = np.zeros((n_steps, 2), dtype=bool)
         self.steps_done = 0  #: steps recorded so far (0 .. steps_done - 1)
+        self._finished = 0  #: steps turned into wrenches so far
 
     def record(self, i: int, d) -> int:
-        """Measure step ``i`` from the forward pass in ``d``; the geom id of a non-foot geom touching
-        the ground, or -1."""
-        fz, fx, mom, touching, intruder = self.meter.measure(d)
-        self.fz[i], self.fx[i], self.moment[i], self.touching[i] = fz, fx, mom, touching
+        """Store step ``i``'s readings from the forward pass in ``d``; the geom id of a non-foot geom
+        touching the ground, or -1."""
+        self.raw[i], intruder = self.meter.read(d)
         self.steps_done = i + 1
         return intruder
+
+    def _finish(self) -> None:
+        lo, hi = self._finished, self.steps_done
+        if hi > lo:
+            self._fz[lo:hi], self._fx[lo:hi], self._moment[lo:hi], self._touching[lo:hi] = \
+                ContactMeter.wrenches(self.raw[lo:hi])
+            self._finished = hi
+
+    @property
+    def fz(self) -> np.ndarray:
+        """(n_steps, 2) vertical force on each foot [N] (rows up to ``steps_done``)."""
+        self._finish()
+        return self._fz
+
+    @property
+    def fx(self) -> np.ndarray:
+        """(n_steps, 2) force along x on each foot [N]."""
+        self._finish()
+        return self._fx
+
+    @property
+    def moment(self) -> np.ndarray:
+        """(n_steps, 2, 4) the moment sums of :meth:`ContactMeter.measure` of each foot."""
+        self._finish()
+        return self._moment
+
+    @property
+    def touching(self) -> np.ndarray:
+        """(n_steps, 2) bool: the foot's box has a contact."""
+        self._finish()
+        return self._touching
 
     def mean(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         """Per foot mean vertical force (2,) [N] and moment sums (2, 4) over the steps [lo, hi)."""
@@ -444,8 +491,7 @@ class StabilizedControl:
         return planned + self.offset
 
     def after_step(self, step: int) -> None:
-        plates = self.loop.plates
-        self.sensors.sample(step, self.loop.d, plates.fz, plates.moment)
+        self.sensors.sample(step, self.loop.d, self.loop.plates)
 
     def effort(self) -> dict:
         return self.stabilizer.effort()

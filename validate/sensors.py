@@ -176,6 +176,8 @@ class SimulatedSensors:
         self.gyro = np.zeros((len(self.imu.steps), 3))
         self.accel = np.zeros((len(self.imu.steps), 3))
         n_ft = len(self.ft.steps)
+        self._ft_steps = np.array(self.ft.steps)  #: the step of each foot sensor's sample (the first: -1, the start)
+        self._plates = None  #: the contact meter's records (:meth:`sample`)
         self.fz, self.mom = np.zeros((n_ft, 2)), np.zeros((n_ft, 2, 4))
         n_sites = self._site_block.stop - self._site_block.start
         self.site_rotation, self.site_position = np.zeros((n_ft, n_sites, 9)), np.zeros((n_ft, n_sites, 3))
@@ -187,7 +189,8 @@ class SimulatedSensors:
         ``d`` after ``mj_forward``), ``fz`` (2,) and ``mom`` (2, 4) the contact meter's records."""
         self.joints[self.enc.take()] = joints
         self._store_imu(d)
-        self._store_feet(d, fz, mom)
+        row = self._store_soles(d)
+        self.fz[row], self.mom[row] = fz, mom
 
     def sample_encoders(self, step: int, joints: np.ndarray) -> None:
         """The encoders' sample at the start of simulation step ``step`` (``joints``: the actuated
@@ -195,21 +198,18 @@ class SimulatedSensors:
         if self.enc.needed[step]:
             self.joints[self.enc.take()] = joints
 
-    def sample(self, step: int, d, fz_steps: np.ndarray, mom_steps: np.ndarray) -> None:
+    def sample(self, step: int, d, plates) -> None:
         """Take the IMU's and foot sensors' samples of simulation step ``step`` that some tick will
         read, from MuJoCo data ``d`` right after its ``mj_step`` (whose forward pass ran at the
-        step's start state): ``fz_steps`` (n, 2) and ``mom_steps`` (n, 2, 4) the contact meter's
-        per-foot records of every step so far (:meth:`walkgen.validation.replay.ContactMeter.measure`);
-        a foot sensor's sample is their mean over its sample period."""
+        step's start state). ``plates`` (:class:`walkgen.validation.replay.ForcePlates`) holds the
+        contact meter's per-foot records of every step, ``fz`` (n, 2) and ``moment`` (n, 2, 4)
+        (:meth:`walkgen.validation.replay.ContactMeter.measure`); a foot sensor's sample is their
+        mean over its sample period, taken from them when a tick reads it (:meth:`_finish`)."""
         if self.imu.needed[step]:
             self._store_imu(d)
         if self.ft.needed[step]:
-            lo = max(step + 1 - self.ft.period, 0)
-            if lo == step:  # sampled at every step: the step's own reading (the mean of one)
-                fz, mom = fz_steps[step], mom_steps[step]
-            else:
-                fz, mom = fz_steps[lo:step + 1].mean(axis=0), mom_steps[lo:step + 1].mean(axis=0)
-            self._store_feet(d, fz, mom)
+            self._plates = plates
+            self._store_soles(d)
 
     def read(self, step: int) -> SensorReading:
         """What the controller gets at the tick of simulation step ``step``."""
@@ -230,11 +230,36 @@ class SimulatedSensors:
         self.gyro[row] = self._v6[:3]
         self.accel[row] = self._a6[3:]
 
-    def _store_feet(self, d, fz: np.ndarray, mom: np.ndarray) -> None:
+    def _store_soles(self, d) -> int:
+        """A foot sensors' sample: the soles' poses now (the meter's means come at :meth:`_finish`); its row."""
         row = self.ft.take()
-        self.fz[row], self.mom[row] = fz, mom
         self.site_rotation[row] = d.site_xmat[self._site_block]
         self.site_position[row] = d.site_xpos[self._site_block]
+        return row
+
+    def _meter_means(self, first: int, stop: int) -> None:
+        """The foot sensors' samples ``first`` .. ``stop`` - 1 (after the start's) as the means of the
+        contact meter's records over their sample periods, row after row summed in order, as
+        ``np.mean`` over the period sums them (the same numbers)."""
+        first = max(first, 1)
+        if first >= stop:
+            return
+        fz_steps, mom_steps, period = self._plates.fz, self._plates.moment, self.ft.period
+        while first < stop and self._ft_steps[first] + 1 < period:  # the first: fewer steps before it
+            hi = self._ft_steps[first] + 1
+            self.fz[first], self.mom[first] = fz_steps[:hi].mean(axis=0), mom_steps[:hi].mean(axis=0)
+            first += 1
+        if first >= stop:
+            return
+        # the others: consecutive periods, (n, period, ...) of the steps from the first's period on
+        n = stop - first
+        lo = self._ft_steps[first] + 1 - period
+        fz = fz_steps[lo:lo + n * period].reshape(n, period, 2)
+        mom = mom_steps[lo:lo + n * period].reshape(n, period, 2, 4)
+        fz_sum, mom_sum = fz[:, 0], mom[:, 0]
+        for j in range(1, period):
+            fz_sum, mom_sum = fz_sum + fz[:, j], mom_sum + mom[:, j]
+        self.fz[first:stop], self.mom[first:stop] = fz_sum / period, mom_sum / period
 
     # ------------------------------------------------------------------ readings
     def _finish(self) -> None:
@@ -260,6 +285,7 @@ class SimulatedSensors:
         if self.accel_sigma:
             self.accel[rows] += z_imu[:, 3:] * self.accel_sigma * self.accel_axes
         rows = slice(self.ft.finished, self.ft.taken)
+        self._meter_means(rows.start, rows.stop)
         soles = self._soles
         force, moment = self._feet(self.fz[rows], self.mom[rows], self.site_rotation[rows][:, soles],
                                    self.site_position[rows][:, soles])
