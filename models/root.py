@@ -110,7 +110,8 @@ class Root:
     def ground_reaction(self, tau0, R, o, point) -> tuple[np.ndarray, float]:
         """(F, M_z): the root rows of MuJoCo's contact-free inverse dynamics ``tau0`` as the total
         ground force [N] (world) and the free moment about the vertical through ``point`` [N m];
-        ``R``, ``o``: the base body's orientation and position in MuJoCo."""
+        ``R``, ``o``: the base body's orientation and position in MuJoCo. One sample, or a stack of
+        them (T, ·) (then M_z is (T,))."""
         raise NotImplementedError
 
     def pinocchio_ground_reaction(self, tau0, R, o, point) -> tuple[np.ndarray, float]:
@@ -188,13 +189,15 @@ class FreeFlyerRoot(Root):
     def ground_reaction(self, tau0, R, o, point):
         # rows 0-2: the world force; rows 3-5: the moment about the base origin in the base
         # frame. Moved to `point`: M_p = R tau_rot + (o - p) x F.
-        F = np.array(tau0[:3], dtype=float)
-        moment = R @ tau0[3:6] + cross(o - point, F)
-        return F, float(moment[2])
+        tau0 = np.asarray(tau0, dtype=float)
+        F = tau0[..., :3].copy()
+        moment_z = (_turn(R, tau0[..., 3:6]) + cross(o - point, F))[..., 2]
+        return F, (float(moment_z) if moment_z.ndim == 0 else moment_z)
 
     def pinocchio_ground_reaction(self, tau0, R, o, point):
         # Pinocchio's free flyer: the force and the moment about the origin both in the base frame
-        return self.ground_reaction(np.concatenate([R @ tau0[:3], tau0[3:6]]), R, o, point)
+        tau0 = np.asarray(tau0, dtype=float)
+        return self.ground_reaction(np.concatenate([_turn(R, tau0[..., :3]), tau0[..., 3:6]], axis=-1), R, o, point)
 
     def root_residual(self, tau, R):
         # [F (world), moment about the base origin (world axes)]; with the force rows zero, the
@@ -280,7 +283,9 @@ class PlanarRoot(Root):
 
     def ground_reaction(self, tau0, R, o, point):
         # root rows of PX -> PZ -> RY: the force along x and z; no free moment in the plane
-        return np.array([tau0[0], 0.0, tau0[1]]), 0.0
+        tau0 = np.asarray(tau0, dtype=float)
+        zero = np.zeros(tau0.shape[:-1])
+        return np.stack([tau0[..., 0], zero, tau0[..., 1]], axis=-1), (0.0 if tau0.ndim == 1 else zero)
 
     def pinocchio_ground_reaction(self, tau0, R, o, point):
         return self.ground_reaction(tau0, R, o, point)  # the same joints, in the same order

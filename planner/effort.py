@@ -27,6 +27,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from walkgen.geometry import skew
+
 
 def split_ground_reaction(zmp, sole: np.ndarray, down: np.ndarray) -> tuple[np.ndarray, list]:
     """Shares of the ground reaction carried by each sole and where each acts, at one instant:
@@ -90,7 +92,10 @@ def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp:
     model's order) of the motion (q, v, a) with the ground reaction at ``zmp`` (T, 2) (x, y) [m],
     shared by the soles that are down: within :data:`CONTACT_HEIGHT` of the tread boxes
     ``terrain`` (:mod:`walkgen.planner.terrain`) or the floor. ``armature`` [kg m^2] is added at
-    ``robot.planned_joints``."""
+    ``robot.planned_joints``.
+
+    Pinocchio sample by sample (RNEA, the soles' placements and Jacobians), then the ground
+    reaction's split and the torques it takes for all samples at once."""
     # here, not at the top: an import cycle (planner -> planner.api -> planner.effort)
     from walkgen.planner.terrain import ground_height
 
@@ -103,31 +108,38 @@ def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp:
     for name in robot.planned_joints:
         arm[model.joints[model.getJointId(name)].idx_v] = armature
     zmp = np.asarray(zmp, dtype=float)
-    out = np.zeros((len(q), model.nv - n_root))
-    for k in range(len(q)):
-        tau = pin.rnea(model, data, q[k], v[k], a[k]) + arm * a[k]
+    T = len(q)
+    tau0 = np.zeros((T, model.nv))
+    sole = np.zeros((T, 2, 3))
+    J = np.zeros((T, 2, 6, model.nv))  # the soles' Jacobians (world axes at the sole)
+    R, o = np.zeros((T, 3, 3)), np.zeros((T, 3))  # the root's last joint: the frame of its rows in rnea
+    for k in range(T):
+        tau0[k] = pin.rnea(model, data, q[k], v[k], a[k]) + arm * a[k]
         pin.computeJointJacobians(model, data, q[k])
         pin.updateFramePlacements(model, data)
-        sole = np.array([data.oMf[i].translation for i in sole_ids])
-        down = sole[:, 2] - ground_height(sole[:, :2], terrain) < CONTACT_HEIGHT
-        share, pts = split_ground_reaction(zmp[k, :n_h], sole, down)
-        # the root rows as the ground's force and its free moment about the vertical through the ZMP
-        point = np.zeros(3)
-        point[:n_h] = zmp[k, :n_h]
-        point[2] = float(np.mean(sole[:, 2]))
-        oMr = data.oMi[root.n_joints]  # the root's last joint: the frame of its rows in rnea
-        force, moment_z = root.pinocchio_ground_reaction(tau, oMr.rotation, oMr.translation, point)
-        for i in range(2):
-            if share[i] <= 0.0:
-                continue
-            J = pin.getFrameJacobian(model, data, sole_ids[i], pin.LOCAL_WORLD_ALIGNED)
-            # the point pts[i] on the foot: v_p = v_sole + w x (p - sole)
-            Jp = J[:3] - pin.skew(pts[i] - sole[i]) @ J[3:]
-            tau = tau - Jp.T @ (share[i] * force)
-            if moment_z != 0.0:
-                tau = tau - J[5] * (share[i] * moment_z)
-        out[k] = tau[n_root:]
-    return out
+        for i, fid in enumerate(sole_ids):
+            sole[k, i] = data.oMf[fid].translation
+            J[k, i] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        oMr = data.oMi[root.n_joints]
+        R[k], o[k] = oMr.rotation, oMr.translation
+    ground = np.column_stack([ground_height(sole[:, i, :2], terrain) for i in range(2)])
+    share, pts = split_ground_reactions(zmp[:, :n_h], sole, sole[:, :, 2] - ground < CONTACT_HEIGHT)
+    # the root rows as the ground's force and its free moment about the vertical through the ZMP
+    point = np.zeros((T, 3))
+    point[:, :n_h] = zmp[:, :n_h]
+    point[:, 2] = np.mean(sole[:, :, 2], axis=1)
+    force, moment_z = root.pinocchio_ground_reaction(tau0, R, o, point)
+    tau = tau0
+    for i in range(2):
+        carried = share[:, i] > 0.0
+        # the point pts on the foot: v_p = v_sole + w x (p - sole)
+        Jp = J[:, i, :3] - skew(pts[:, i] - sole[:, i]) @ J[:, i, 3:]
+        f = share[:, i, None] * force
+        correction = (np.swapaxes(Jp, 1, 2) @ f[:, :, None])[:, :, 0]
+        tau = np.where(carried[:, None], tau - correction, tau)
+        twisted = carried & (moment_z != 0.0)
+        tau = np.where(twisted[:, None], tau - J[:, i, 5] * (share[:, i] * moment_z)[:, None], tau)
+    return tau[:, n_root:]
 
 
 def effort_report(robot, tau_ff: np.ndarray) -> dict:
