@@ -102,6 +102,30 @@ def _distinct_values(pixels):
     return len(np.unique(packed))
 
 
+class _Columns(dict):
+    """component -> (times [ns], values (a list of instances per row)) of one entity, each component's
+    chunks turned into Python lists when first asked for (most of a recording's are never read)."""
+
+    def __init__(self):
+        super().__init__()
+        self.chunks: dict = {}
+
+    def add(self, name: str, t: np.ndarray, column) -> None:
+        self.chunks.setdefault(name, []).append((t, column))
+        self[name] = None  # (the key exists: ``in`` and iteration see it)
+
+    def __getitem__(self, name: str):
+        value = super().__getitem__(name)
+        if value is None:
+            parts = self.chunks.pop(name)
+            value = (np.concatenate([t for t, _ in parts]), [v for _, c in parts for v in c.to_pylist()])
+            self[name] = value
+        return value
+
+    def get(self, name: str, default=None):
+        return self[name] if name in self else default
+
+
 def _plan_times_ns(plan_csv):
     return np.round(read_plan_csv(plan_csv).t * 1e9).astype(np.int64)
 
@@ -694,9 +718,9 @@ class _Rrd:
                 continue
             t = rb.column("time").cast("int64").to_numpy()
             times[path] = np.unique(np.concatenate([times.get(path, t[:0]), t]))
+            columns = temporal.setdefault(path, _Columns())
             for name in comps:
-                prev_t, prev_v = temporal.setdefault(path, {}).get(name, (t[:0], []))
-                temporal[path][name] = (np.concatenate([prev_t, t]), prev_v + rb.column(name).to_pylist())
+                columns.add(name, t, rb.column(name))
         self._read = times, static, temporal
         return self._read
 
