@@ -97,15 +97,7 @@ class Plan:
         return np.column_stack([self.t, self.q, zmp, com, self.contact.astype(float)])
 
     def to_csv_text(self) -> str:
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(self.columns())
-        for row in self.table():
-            # the shortest text that reads back as the same double: 15 digits would add a round-off of
-            # up to 5e-16 X at X metres from the origin, which the ZMP's second differences turn into
-            # 6e-10 m 36 m from it (docs/long-walks.md)
-            writer.writerow([repr(float(x)) for x in row])
-        return buf.getvalue()
+        return csv_text(self.columns(), self.table())
 
     def summary(self) -> dict:
         return {
@@ -187,14 +179,21 @@ class PlanTable:
 
 def write_plan_table(table: PlanTable, path: str | Path) -> Path:
     """Write a (possibly edited) plan table back to a CSV file, atomically, at full precision."""
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
     names = list(table.columns)
-    writer.writerow(names)
-    for row in np.column_stack([table.columns[n] for n in names]):
-        writer.writerow([repr(float(x)) for x in row])
-    write_text(path, buf.getvalue())
+    write_text(path, csv_text(names, np.column_stack([table.columns[n] for n in names])))
     return Path(path)
+
+
+def csv_text(names: list, rows: np.ndarray) -> str:
+    """A plan's CSV: the header ``names``, then each row of ``rows`` (T, len(names)) at full
+    precision, every number the shortest text that reads back as the same double (``repr``): 15
+    digits would add a round-off of up to 5e-16 X at X metres from the origin, which the ZMP's
+    second differences turn into 6e-10 m 36 m from it (docs/long-walks.md). (A float's ``repr``
+    holds no delimiter, quote or line break: the rows need no CSV quoting.)"""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(names)
+    buf.writelines(",".join(map(repr, row)) + "\n" for row in np.asarray(rows, dtype=float).tolist())
+    return buf.getvalue()
 
 
 #: The columns a plan of the planar paper biped has, in order.
