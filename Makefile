@@ -21,14 +21,17 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) scripts/plan_and_validate.py -o out
 
+# PYTHONDONTWRITEBYTECODE= : Python's own bytecode caches (__pycache__, ignored by git), which some
+# environments turn off: with them pytest does not rewrite and compile the test modules again in each of
+# its workers at every run (about 2.5 s of each worker's start)
 test: $(STAMP)
-	$(PY) -m pytest -q
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q
 
 # the long tests, deselected by `make test`: the 30 s walks on command of Talos and the G1 (minutes each), a G1
 # push replanned in the loop (two 6 s replays) and the whole-process ones (Ray instances, signals to a process
 # group, a pip install); CI runs them
 test-long: $(STAMP)
-	$(PY) -m pytest -q -m long
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -m long
 
 docs: $(STAMP)
 	$(VENV)/bin/sphinx-build -E -q -W --keep-going -b html docs/api docs/_build/html
