@@ -266,6 +266,23 @@ class ContactMeter:
         return int(other[intruders[0]]) if intruders.size else -1
 
 
+class _Finished:
+    """An array of :class:`ForcePlates`, read once the steps stored since the last read are turned
+    into wrenches (a descriptor: ``plates.fz`` finishes, then gives ``plates._fz``)."""
+
+    def __init__(self, doc: str):
+        self.__doc__ = doc
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.stored = "_" + name
+
+    def __get__(self, plates, owner=None):
+        if plates is None:
+            return self
+        plates._finish()
+        return getattr(plates, self.stored)
+
+
 class ForcePlates:
     """The feet's contact forces at every simulation step (one :class:`ContactMeter` reading per
     step), and their means: over a run of steps (what a foot force-torque sensor reports at a
@@ -298,29 +315,10 @@ class ForcePlates:
                 ContactMeter.wrenches(self.raw[lo:hi])
             self._finished = hi
 
-    @property
-    def fz(self) -> np.ndarray:
-        """(n_steps, 2) vertical force on each foot [N] (rows up to ``steps_done``)."""
-        self._finish()
-        return self._fz
-
-    @property
-    def fx(self) -> np.ndarray:
-        """(n_steps, 2) force along x on each foot [N]."""
-        self._finish()
-        return self._fx
-
-    @property
-    def moment(self) -> np.ndarray:
-        """(n_steps, 2, 4) the moment sums of :meth:`ContactMeter.measure` of each foot."""
-        self._finish()
-        return self._moment
-
-    @property
-    def touching(self) -> np.ndarray:
-        """(n_steps, 2) bool: the foot's box has a contact."""
-        self._finish()
-        return self._touching
+    fz = _Finished("(n_steps, 2) vertical force on each foot [N] (rows up to ``steps_done``)")
+    fx = _Finished("(n_steps, 2) force along x on each foot [N]")
+    moment = _Finished("(n_steps, 2, 4) the moment sums of :meth:`ContactMeter.measure` of each foot")
+    touching = _Finished("(n_steps, 2) bool: the foot's box has a contact")
 
     def mean(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         """Per foot mean vertical force (2,) [N] and moment sums (2, 4) over the steps [lo, hi)."""
