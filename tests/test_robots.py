@@ -89,6 +89,32 @@ def test_mujoco_model_matches_pinocchio(name):
         np.testing.assert_allclose(T.T @ M_mj @ T, M_pin, atol=1e-9)
 
 
+
+@pytest.mark.parametrize("name", ["paper_biped", *FILE_ROBOTS])
+def test_a_stack_of_states_converts_as_each_state(name):
+    """The root's conversions and ground reaction take one state or a stack of them (the replay's
+    reference and plan.json's feed-forward convert all samples at once): row by row the same
+    numbers, bit for bit, as each state alone."""
+    from walkgen.models.root import JointMapping
+    from walkgen.models.urdf_mujoco import load_mujoco_robot
+
+    robot = load_robot(name)
+    root, pm = robot.root, robot.model
+    mp = JointMapping.between(pm, load_mujoco_robot(robot), root)
+    rng = np.random.default_rng(5)
+    q = np.array([pin.integrate(pm, robot.q_neutral, rng.normal(size=pm.nv) * 0.3) for _ in range(5)])
+    q[:, 3:7] *= 1.0 + 1e-9 * (not root.planar)  # a quaternion a little off unit norm, as read from a file
+    v, a, tau0 = rng.normal(size=(3, 5, pm.nv))
+    R = np.array([pin.exp3(w) for w in rng.normal(size=(5, 3))])
+    o, point = rng.normal(size=(2, 5, 3))
+    stacked = (*root.to_mujoco(mp, q, v, a), *root.ground_reaction(tau0, R, o, point),
+               *root.pinocchio_ground_reaction(tau0, R, o, point))
+    for k in range(5):
+        each = (*root.to_mujoco(mp, q[k], v[k], a[k]), *root.ground_reaction(tau0[k], R[k], o[k], point[k]),
+                *root.pinocchio_ground_reaction(tau0[k], R[k], o[k], point[k]))
+        for many, one in zip(stacked, each):
+            np.testing.assert_array_equal(np.asarray(many)[k], one)
+
 @pytest.mark.parametrize("name", FILE_ROBOTS)
 def test_foot_boxes_sit_on_the_soles(name):
     """Each box's bottom face is the sole, so a planned sole at z = 0 touches the floor."""
