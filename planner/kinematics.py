@@ -61,6 +61,10 @@ class BatchKinematics:
         self._aligned = {j: (a, (a + 1) % 3, (a + 2) % 3) for j, _, _, kind, axis, _, _ in self.joints
                          if kind in ("revolute", "revolute_unbounded")
                          for a in [int(np.argmax(np.abs(axis)))] if np.array_equal(axis, np.eye(3)[a])}
+        #: joints placed in their parent without a rotation (Talos: 32 of 33) or without an offset: the
+        #: products with the placement's rotation (the identity) or offset (zero) skipped, the same numbers
+        self._unrotated = {j for j, _, placement, *_ in self.joints if np.array_equal(placement[:3, :3], np.eye(3))}
+        self._unmoved = {j for j, _, placement, *_ in self.joints if not np.any(placement[:3, 3])}
 
     def __call__(self, q: np.ndarray, jacobians: bool = True):
         if not self.vectorised:
@@ -88,7 +92,7 @@ class BatchKinematics:
                     c, s = q[:, iq], q[:, iq + 1]
                 if j in self._aligned:  # (Rp P) R_a(θ): columns i, k turn by θ, column a stays
                     a, i, k = self._aligned[j]
-                    X = Rp @ PR
+                    X = Rp if j in self._unrotated else Rp @ PR
                     Xi, Xk = X[..., i], X[..., k]
                     Rj = R[j]
                     Rj[..., a] = X[..., a]
@@ -99,7 +103,7 @@ class BatchKinematics:
                     # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
                     local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
                     R[j] = Rp @ local
-                p[j] = pp + Rp @ Pt
+                p[j] = pp if j in self._unmoved else pp + Rp @ Pt
             elif kind == "prismatic":
                 R[j] = Rp @ PR
                 p[j] = pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
