@@ -30,6 +30,8 @@ transfer onto the first stance foot, the walk's ``double_support``).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -270,20 +272,17 @@ class GaitReference:
     def _support(self, t: np.ndarray, axes) -> Trajectory:
         """The desired ZMP's coordinates ``axes`` of (x, y, plane z), with derivatives."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        n = len(axes)
-        pos, vel, acc = (np.zeros((t.size, n)) for _ in range(3))
+        axes = list(axes)
+        # every time's phase, its start, duration and ZMP move gathered at once (the same arithmetic
+        # as phase by phase: a replan evaluates this a dozen times on 400-1700 nodes)
         index = self.phase_index(t)
-        for i, ph in enumerate(self.phases):
-            mask = index == i
-            if not mask.any():
-                continue
-            s, ds, dds = smoothstep((t[mask] - ph.t0) / ph.duration)
-            start = ph.zmp_from[list(axes)]
-            delta = ph.zmp_to[list(axes)] - start
-            pos[mask] = start + s[:, None] * delta
-            vel[mask] = (ds / ph.duration)[:, None] * delta
-            acc[mask] = (dds / ph.duration**2)[:, None] * delta
-        return Trajectory(pos, vel, acc)
+        t0 = np.array([ph.t0 for ph in self.phases])[index]
+        duration = np.array([ph.duration for ph in self.phases])[index]
+        start = np.array([ph.zmp_from[axes] for ph in self.phases])
+        delta = (np.array([ph.zmp_to[axes] for ph in self.phases]) - start)[index]
+        s, ds, dds = smoothstep((t - t0) / duration)
+        return Trajectory(start[index] + s[:, None] * delta, (ds / duration)[:, None] * delta,
+                          (dds / duration**2)[:, None] * delta)
 
     def zmp(self, t: np.ndarray) -> Trajectory:
         """Desired ZMP (x, y) [m] with derivatives."""
@@ -320,14 +319,44 @@ class GaitReference:
             acc[inside, 2] = ddb / T**2
         return Trajectory(pos, vel, acc)
 
+    #: the soles' poses kept inside :meth:`kept_feet`: (side, times) -> :meth:`_foot`'s answer; None outside
+    _kept: dict | None = None
+
+    @contextmanager
+    def kept_feet(self) -> Iterator[None]:
+        """Inside it, each sole's pose (:meth:`_foot`) at the same times is computed once, however
+        many of :meth:`sole`, :meth:`sole_yaw` and :meth:`base_yaw` read it (a constraint set's
+        references read each sole three times: 0.25 ms a call on Talos's 740 nodes). Kept only
+        inside: nothing outlives the block to be read stale."""
+        outer = self._kept is None
+        if outer:
+            self._kept = {}
+        try:
+            yield
+        finally:
+            if outer:
+                self._kept = None
+
+    def _foot_kept(self, side: str, t: np.ndarray) -> Trajectory:
+        """:meth:`_foot`, computed once per (side, times) inside :meth:`kept_feet` (and handed out as
+        copies there: callers may change what they get)."""
+        if self._kept is None:
+            return self._foot(side, t)
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        key = (side, t.shape, t.tobytes())
+        if key not in self._kept:
+            self._kept[key] = self._foot(side, t)
+        f = self._kept[key]
+        return Trajectory(f.pos.copy(), f.vel.copy(), f.acc.copy())
+
     def sole(self, side: str, t: np.ndarray) -> Trajectory:
         """Sole-point position (x, y, z) [m] of ``side`` with derivatives."""
-        f = self._foot(side, t)
+        f = self._foot_kept(side, t)
         return Trajectory(f.pos[:, :3], f.vel[:, :3], f.acc[:, :3])
 
     def sole_yaw(self, side: str, t: np.ndarray) -> Trajectory:
         """Sole yaw [rad] of ``side`` about +z, (T, 1), with derivatives."""
-        f = self._foot(side, t)
+        f = self._foot_kept(side, t)
         return Trajectory(f.pos[:, 3:], f.vel[:, 3:], f.acc[:, 3:])
 
     def base_yaw(self, t: np.ndarray) -> Trajectory:
