@@ -323,7 +323,8 @@ class DrivingConstraints:
         standing joint values.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        refs = [r.references(t) for r in self.rows]
+        with self.gait.kept_feet():  # the soles' poses once for the base yaw, the soles and their yaws
+            refs = [r.references(t) for r in self.rows]
         return Trajectory(*(np.hstack([getattr(tr, f) for tr in refs]) for f in ("pos", "vel", "acc")))
 
     # ------------------------------------------------------------------ kinematics

@@ -228,7 +228,11 @@ class DaeSystem:
         return out
 
     def _hip_ankle_targets(self, t: np.ndarray):
-        t = np.atleast_1d(t)
+        with self.gait.kept_feet():  # the soles' poses once for the base yaw, the soles and their yaws
+            return self._hip_ankle_targets_kept(np.atleast_1d(t))
+
+    def _hip_ankle_targets_kept(self, t: np.ndarray):
+        """(hips, ankles) of :meth:`hip_ankle_targets` at ``t`` (inside ``kept_feet``)."""
         g, w = self.gait, self.gait.walk
         Rb = rotation_y(w.base_pitch)
         Rf = rotation_y(w.foot_pitch)
