@@ -93,6 +93,20 @@ class Nodes:
         return float(np.sum(self.phi**2) + np.sum(self.zmp_error**2))
 
 
+#: model id -> (model, its BodySet, its BatchKinematics): made once per robot model in a process
+#: (Talos: 1.4 ms, at every solver a replan makes for each walk it tries). Models are not changed
+#: once loaded; the entry holds its model, so that id is not reused while it is cached.
+_MODEL_TABLES: dict = {}
+
+
+def model_tables(model) -> tuple[BodySet, BatchKinematics]:
+    """(``BodySet.of(model)``, ``BatchKinematics(model)``), made once per model."""
+    entry = _MODEL_TABLES.get(id(model))
+    if entry is None or entry[0] is not model:
+        entry = _MODEL_TABLES[id(model)] = (model, BodySet.of(model), BatchKinematics(model))
+    return entry[1], entry[2]
+
+
 class BvpSolver:
     """Full-space Newton on [Φ; ZMP error] at every node of the grid ``t``."""
 
@@ -111,9 +125,8 @@ class BvpSolver:
         self.progress = progress or (lambda msg: None)
         self.precheck = precheck  #: called with the initial guess's nodes, before any Newton step
         self.ref, self.zmp_ref = dae.references(t)
-        self.bodies = BodySet.of(dae.model)
+        self.bodies, self.kinematics = model_tables(dae.model)
         self.n_i = dae.n_i
-        self.kinematics = BatchKinematics(dae.model)
         self.blocks = BlockSolver.of(dae.constraints.jacobian_pattern())  #: [Φ_q; S] x = r, block by block
         gait = dae.gait
         #: ZMP plane height per node (stairs), None on flat ground

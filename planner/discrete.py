@@ -251,7 +251,8 @@ def _derivative_chunk(bodies: BodySet, c, zmp, terms, h: float, lo: int, hi: int
     om, Iw0, Iw1 = omega[j], Iw[lo:hi + 1], Iw[lo + 1:hi + 2]
     IhJ = Ih[j][..., :2, :] @ jlog3(phi[j]) / h
     D0 = 0.5 * _inertia_turn_rows(Iw0, om) - IhJ
-    D1 = 0.5 * _inertia_turn_rows(Iw1, om) + IhJ @ np.swapaxes(A[j], -1, -2)
+    # (the transposes copied: matmul on a transposed view takes numpy's slow strided loop, 7× slower here)
+    D1 = 0.5 * _inertia_turn_rows(Iw1, om) + IhJ @ np.ascontiguousarray(np.swapaxes(A[j], -1, -2))
     # ∂dL_k/∂δ_{k+s-1}, dL_k = (L_{k+1} - L_k)/h: -D0_k, D0_{k+1} - D1_k, D1_{k+1}; x = ... - dL_y, y = ... + dL_x.
     scale = (1.0 / (h * Fzc))[:, None, None]
     Gr = np.empty((n, 3, rows, nb, 3))
