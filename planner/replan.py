@@ -36,8 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.interpolate import CubicSpline
 from scipy.linalg import solve_banded
 from scipy.spatial import ConvexHull
@@ -812,7 +810,7 @@ class JunctionSolver(BvpSolver):
             \\begin{bmatrix} A & c \\\\ r & d \\end{bmatrix}
             \\begin{bmatrix} Δχ \\\\ Δα \\end{bmatrix} = \\begin{bmatrix} f \\\\ f_1 \\end{bmatrix},
 
-        A the block-tridiagonal rows of nodes 2.. (SuperLU), c = -b_k at the profile's nodes, r the
+        A the block-tridiagonal rows of nodes 2.. (banded LU, LAPACK's gbsv), c = -b_k at the profile's nodes, r the
         junction's row (on Δχ_2 only), d = -b_1: Δα = S⁻¹ (f_1 - r A⁻¹ f), S = d - r A⁻¹ c (n_i x n_i),
         Δχ = A⁻¹ (f - c Δα).
         """
@@ -832,29 +830,32 @@ class JunctionSolver(BvpSolver):
         idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)
         B = G @ Nk[idx]  # (T, 3, ni, ni): ∂zmp_k/∂χ at node idx[k, s] (the ghost's through node 2)
         f = -nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
-        col_node = np.where(idx == 0, 2, idx)
-        keep = col_node >= 2
-        keep[0] = False  # the ghost's own row is not imposed
+        col_node = np.where(idx == 0, 2, idx)  # the ghost's column is node 2's (through J_g)
+        keep = col_node >= 2  # the junction's column is known (Δq_1 = 0)
         keep[-1, 2] = False  # the folded mirror at the end
         n = (T - 2) * ni
-        rows = np.broadcast_to((np.arange(T)[:, None, None, None] - 1) * ni + np.arange(ni)[None, None, :, None],
+        # A, banded: node k's rows ((k - 2) n_i + r) touch nodes k-1..k+1's columns, within 2 n_i - 1 of
+        # the diagonal; stored as LAPACK's band (row u + i - j of column j holds A[i, j])
+        band = 2 * ni - 1
+        rows = np.broadcast_to((np.arange(T)[:, None, None, None] - 2) * ni + np.arange(ni)[None, None, :, None],
                                B.shape)
         cols = np.broadcast_to((col_node[:, :, None, None] - 2) * ni + np.arange(ni)[None, None, None, :], B.shape)
-        k_bump = np.flatnonzero(self.basis[1:]) + 1
-        r_b = ((k_bump - 1)[:, None] * ni + np.arange(ni)[None, :]).ravel()
-        c_b = np.tile(n + np.arange(ni), k_bump.size)
-        v_b = np.repeat(-self.basis[k_bump], ni)
-        K = sp.csr_matrix((np.r_[B[keep].ravel(), v_b],
-                           (np.r_[rows[keep].ravel(), r_b], np.r_[cols[keep].ravel(), c_b])), shape=(n + ni, n + ni))
+        inner = keep.copy()
+        inner[:2] = False  # the ghost's own row is not imposed; the junction's is the border r
+        ab = np.zeros((2 * band + 1, n))
+        ab[band + rows[inner] - cols[inner], cols[inner]] = B[inner]
+        r = np.zeros((ni, n))  # the junction's row: on Δχ_2, twice (directly and through the ghost), summed
+        np.add.at(r, (rows[1][keep[1]] + ni, cols[1][keep[1]]), B[1][keep[1]])
+        k_bump = np.flatnonzero(self.basis[2:]) + 2
+        c = np.zeros((n, ni))
+        c[(k_bump - 2)[:, None] * ni + np.arange(ni)[None, :], np.arange(ni)[None, :]] = -self.basis[k_bump, None]
+        d = -self.basis[1] * np.eye(ni)
         rhs_all = f[1:].ravel()
-        border, rest = K[:ni], K[ni:]
-        A, c = rest[:, :n].tocsc(), rest[:, n:].toarray()
-        r, d = border[:, :n], border[:, n:].toarray()
         try:
-            lu = spla.splu(A)
-        except RuntimeError as exc:
+            Y = solve_banded((band, band), ab, np.column_stack([rhs_all[ni:], c]), overwrite_ab=True,
+                             overwrite_b=True, check_finite=False)
+        except np.linalg.LinAlgError as exc:
             raise PositionAnalysisError(f"singular Newton matrix ({exc})", "singular") from None
-        Y = lu.solve(np.column_stack([rhs_all[ni:], c]))
         y0, Yc = Y[:, 0], Y[:, 1:]
         S = d - r @ Yc
         dbump = np.linalg.solve(S, rhs_all[:ni] - r @ y0)
