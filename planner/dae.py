@@ -26,6 +26,7 @@ solver (``walkgen.planner.bvp``) imposes it at every node of a time grid.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -77,7 +78,6 @@ class DaeSystem:
         self.model = robot.model
         self.constraints = DrivingConstraints(robot, gait, posture_joints)
         self.data = self.constraints.data  # one Data: the last kinematics computed is the one read
-        self.centroidal = CentroidalZmp(self.model)
         self.n_i = self.constraints.n_independent
         self.tol = tol  #: position analysis tolerance on ``max |Φ|`` [m, rad]
         self.max_iter = max_iter
@@ -86,6 +86,12 @@ class DaeSystem:
             raise ValueError(f"{robot.name}: {self.constraints.m} constraints + {self.n_i} independent "
                              f"coordinates do not match nv = {self.model.nv}")
         self._reach_setup()
+
+    @cached_property
+    def centroidal(self) -> CentroidalZmp:
+        """The ZMP rows and multibody ZMP by centroidal dynamics, made when first asked for (its two
+        Pinocchio Data cost 1 ms on Talos, at every walk a replan tries, which does not use them)."""
+        return CentroidalZmp(self.model)
 
     # ------------------------------------------------------------------ references
     def references(self, t):

@@ -71,48 +71,64 @@ class BatchKinematics:
             return self._pinocchio(q, jacobians)
         model = self.model
         T = q.shape[0]
-        # Joint-major (each joint's stack of placements together), written in place: H is a view.
-        Hj = np.empty((model.njoints, T, 4, 4))  # every entry written below (the skipped joints: NaN)
-        Hj[..., 3, :3] = 0.0
-        Hj[..., 3, 3] = 1.0
-        R, p = Hj[..., :3, :3], Hj[..., :3, 3]
-        R[0], p[0] = np.eye(3), 0.0
+        # Component-major while recursing: each joint's R (3, 3, T) and p (3, T), so that the column
+        # updates of the revolute joints about a coordinate axis (all but the root on the robots here)
+        # run on contiguous stacks over the nodes (Talos, 740 nodes: 1.5 -> 1.1 ms); H, joint-major
+        # (njoints, T, 4, 4), is written at the end. The same arithmetic as node-major, the same numbers.
+        R = {0: np.broadcast_to(np.eye(3)[:, :, None], (3, 3, T))}
+        p = {0: np.zeros((3, T))}
         Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
-        if self.skip:
-            Hj[list(self.skip)] = np.nan
         for j, parent, placement, kind, axis, iq, iv in self.joints:
             if j in self.skip:
                 continue
             PR, Pt = placement[:3, :3], placement[:3, 3]
             Rp, pp = R[parent], p[parent]
-            if kind in ("revolute", "revolute_unbounded"):
-                if kind == "revolute":
-                    c, s = np.cos(q[:, iq]), np.sin(q[:, iq])
-                else:
-                    c, s = q[:, iq], q[:, iq + 1]
-                if j in self._aligned:  # (Rp P) R_a(θ): columns i, k turn by θ, column a stays
-                    a, i, k = self._aligned[j]
-                    X = Rp if j in self._unrotated else Rp @ PR
-                    Xi, Xk = X[..., i], X[..., k]
-                    Rj = R[j]
-                    Rj[..., a] = X[..., a]
-                    Rj[..., i] = c[:, None] * Xi + s[:, None] * Xk
-                    Rj[..., k] = c[:, None] * Xk - s[:, None] * Xi
-                else:
-                    K = skew(axis)
-                    # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
-                    local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
-                    R[j] = Rp @ local
-                p[j] = pp if j in self._unmoved else pp + Rp @ Pt
-            elif kind == "prismatic":
-                R[j] = Rp @ PR
-                p[j] = pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
-            else:  # free-flyer: xyz, quaternion (x, y, z, w)
-                R[j] = Rp @ (PR @ quaternion_matrix(q[:, iq + 3:iq + 7]))
-                p[j] = pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0]
-            if jacobians:
-                self._jacobian_columns(Jt, j, kind, axis, iv, R[j], p[j])
+            if j in self._aligned:  # (Rp P) R_a(θ): columns i, k turn by θ, column a stays
+                c, s = (np.cos(q[:, iq]), np.sin(q[:, iq])) if kind == "revolute" else (q[:, iq], q[:, iq + 1])
+                a, i, k = self._aligned[j]
+                X = Rp if j in self._unrotated else np.ascontiguousarray((_nodes_first(Rp) @ PR).transpose(1, 2, 0))
+                Rj = np.empty((3, 3, T))
+                Rj[:, a] = X[:, a]
+                Rj[:, i] = c * X[:, i] + s * X[:, k]
+                Rj[:, k] = c * X[:, k] - s * X[:, i]
+                pj = pp if j in self._unmoved else pp + (_nodes_first(Rp) @ Pt).T
+                if jacobians:
+                    w = Rj[:, a]
+                    Jt[iv, 3:] = w
+                    Jt[iv, :3] = cross(pj.T, w.T).T
+            else:
+                Rj_n, pj_n = self._placement(j, kind, axis, iq, PR, Pt, _nodes_first(Rp), pp.T, q)
+                if jacobians:
+                    self._jacobian_columns(Jt, j, kind, axis, iv, Rj_n, pj_n)
+                Rj, pj = np.ascontiguousarray(Rj_n.transpose(1, 2, 0)), np.ascontiguousarray(pj_n.T)
+            R[j], p[j] = Rj, pj
+        Hj = np.empty((model.njoints, T, 4, 4))  # joint by joint (a strided fill of all at once costs more)
+        for j in range(model.njoints):
+            if j in self.skip:  # not computed: NaN
+                Hj[j] = np.nan
+            else:
+                Hj[j, :, :3, :3] = R[j].transpose(2, 0, 1)
+                Hj[j, :, :3, 3] = p[j].T
+                Hj[j, :, 3] = (0.0, 0.0, 0.0, 1.0)
         return np.swapaxes(Hj, 0, 1), (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
+
+    @staticmethod
+    def _placement(j: int, kind: str, axis, iq: int, PR: np.ndarray, Pt: np.ndarray, Rp: np.ndarray,
+                   pp: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint j's (R (T, 3, 3), p (T, 3)) from its parent's Rp (T, 3, 3), pp (T, 3), node-major: the
+        joints that are not revolute about a coordinate axis (a free-flyer, a prismatic joint, a
+        revolute joint about another axis)."""
+        if kind in ("revolute", "revolute_unbounded"):
+            c, s = (np.cos(q[:, iq]), np.sin(q[:, iq])) if kind == "revolute" else (q[:, iq], q[:, iq + 1])
+            K = skew(axis)
+            # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
+            local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
+            return Rp @ local, pp + Rp @ Pt
+        if kind == "prismatic":
+            return Rp @ PR, pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
+        # free-flyer: xyz, quaternion (x, y, z, w)
+        return (Rp @ (PR @ quaternion_matrix(q[:, iq + 3:iq + 7])),
+                pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0])
 
     def jacobians(self, H: np.ndarray) -> np.ndarray:
         """J (T, 6, nv) from placements H (T, njoints, 4, 4) of ``kin(q, False)``: the same numbers as
@@ -199,6 +215,12 @@ class BatchKinematics:
             if jacobians:
                 J[k] = data.J
         return H, J
+
+
+def _nodes_first(R: np.ndarray) -> np.ndarray:
+    """A component-major stack R (3, 3, T) node-major, (T, 3, 3), contiguous: numpy's matmul rounds a
+    product on the transposed view differently (the same numbers as the node-major recursion's)."""
+    return np.ascontiguousarray(R.transpose(2, 0, 1))
 
 
 def _normalised(x: np.ndarray) -> np.ndarray:
