@@ -270,9 +270,10 @@ def initial_guess(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray, kind: str 
     lu = spla.splu(A)
     p = g.zmp(t).pos
     x = np.column_stack([lu.solve(-w2 * p[:, i]) for i in range(len(axes))])
-    if dae.robot.planar or not np.any(g.base_yaw(t).pos):
+    yaw = None if dae.robot.planar else g.base_yaw(t).pos[:, 0]
+    if yaw is None or not np.any(yaw):
         return x - com[axes] + chi_stand
-    yaw = g.base_yaw(t).pos[:, 0]  # the standing base-CoM offset turns with the base
+    # the standing base-CoM offset turns with the base
     d = com[:2] - chi_stand
     offset = np.column_stack([np.cos(yaw) * d[0] - np.sin(yaw) * d[1], np.sin(yaw) * d[0] + np.cos(yaw) * d[1]])
     return x - offset

@@ -264,9 +264,8 @@ class GaitReference:
         idx = self.phase_index(t)
         swinging = np.array([p.kind == "single" and p.swing == side for p in self.phases])
         t = np.asarray(t)
-        inside = np.array([(tt > self.phases[i].t0 + 1e-9) and (tt < self.phases[i].t1 - 1e-9)
-                           for tt, i in zip(np.atleast_1d(t), np.atleast_1d(idx))])
-        return ~(swinging[idx] & inside.reshape(np.shape(idx)))
+        t0, t1 = np.array([p.t0 for p in self.phases])[idx], np.array([p.t1 for p in self.phases])[idx]
+        return ~(swinging[idx] & (t > t0 + 1e-9) & (t < t1 - 1e-9))
 
     # ------------------------------------------------------------------ references
     def _support(self, t: np.ndarray, axes) -> Trajectory:
