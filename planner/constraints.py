@@ -76,16 +76,26 @@ class NodeStack:
         """The velocity columns (bool, nv) that move frame ``fid`` (its supporting joints)."""
         return self.frame_info[fid][2] > 0
 
+    def column_index(self, fid: int) -> slice | np.ndarray:
+        """:meth:`columns` as an index: a slice where they are one run (the base's, a leg's next to
+        the base's; numpy writes and copies a slice faster than a mask), else the mask."""
+        cols = np.flatnonzero(self.columns(fid))
+        if cols.size and cols[-1] - cols[0] + 1 == cols.size:
+            return slice(int(cols[0]), int(cols[-1]) + 1)
+        return self.columns(fid)
+
     def frame(self, fid: int):
         """(p (T, 3), R (T, 3, 3), J (T, 6, nc) or None): the frame's placement and its
         LOCAL_WORLD_ALIGNED Jacobian on its supporting columns only (the others are zero)."""
         if fid not in self._frames:
-            parent, Mf, mask = self.frame_info[fid]
+            parent, Mf, _ = self.frame_info[fid]
             Hf = self.H[:, parent] @ Mf
             pf, Rf = Hf[:, :3, 3], Hf[:, :3, :3]
             Jf = None
             if self.J is not None:
-                Jf = self.J[:, :, mask > 0]  # (T, 6, nc); linear rows about the frame's origin: v_O - p × ω
+                index = self.column_index(fid)
+                Jf = self.J[:, :, index] if isinstance(index, np.ndarray) else self.J[:, :, index].copy()
+                # (T, 6, nc) (a copy); linear rows about the frame's origin: v_O - p × ω
                 w, px, py, pz = Jf[:, 3:], pf[:, 0, None], pf[:, 1, None], pf[:, 2, None]
                 Jf[:, 0] -= py * w[:, 2] - pz * w[:, 1]
                 Jf[:, 1] -= pz * w[:, 0] - px * w[:, 2]
@@ -146,7 +156,7 @@ class FrameRow(ConstraintRow):
 
     def _write_jacobian(self, nodes: NodeStack, jac: np.ndarray | None) -> None:
         if jac is not None:
-            jac[:, :, nodes.columns(self.fid)] = nodes.frame(self.fid)[2][:, self.jacobian_rows]
+            jac[:, :, nodes.column_index(self.fid)] = nodes.frame(self.fid)[2][:, self.jacobian_rows]
 
 
 class TranslationRow(FrameRow):
@@ -217,7 +227,7 @@ class RotationRow(ConstraintRow):
         err = log3(np.swapaxes(target, -1, -2) @ Rf)
         phi[:] = err
         if jac is not None:  # Jlog3 times the LOCAL angular Jacobian R^T J_ang
-            jac[:, :, nodes.columns(self.fid)] = jlog3(err) @ (np.swapaxes(Rf, -1, -2) @ Jf[:, 3:])
+            jac[:, :, nodes.column_index(self.fid)] = jlog3(err) @ (np.swapaxes(Rf, -1, -2) @ Jf[:, 3:])
 
 
 class PostureRow(ConstraintRow):
@@ -390,7 +400,7 @@ class DrivingConstraints:
             r.evaluate(nodes, q, ref_pos[:, rows], phi[:, rows], None if M is None else M[:, rows])
         pb, _, Jb = nodes.frame(self.base_id)
         if Jb is not None:
-            M[:, self.m:, nodes.columns(self.base_id)] = Jb[:, self.independent_axes]
+            M[:, self.m:, nodes.column_index(self.base_id)] = Jb[:, self.independent_axes]
         return phi, pb[:, list(self.independent_axes)].copy(), M
 
     def _frame_tables(self) -> None:

@@ -632,7 +632,6 @@ class JunctionSolver(BvpSolver):
         last = int(np.flatnonzero(have)[-1])
         q[~have] = q[last]
         H, _ = self.kinematics(q, False)
-        H = np.ascontiguousarray(H)
         phi, chi_old, _, _ = self.dae.constraints.evaluate(q, H, self.ref.pos, None, self.t)
         c = self.dae.constraints
         c.at(self.state.q)
