@@ -297,25 +297,33 @@ class GaitReference:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         pos, vel, acc = (np.zeros((t.size, 4)) for _ in range(3))
         pos[:] = self.start[side]
-        for ph in self.phases:
-            if ph.kind != "single" or ph.swing != side:
-                continue
-            tau = (t - ph.t0) / ph.duration
-            after = tau >= 1.0
-            pos[after] = ph.swing_to
-            inside = (tau > 0.0) & (tau < 1.0)
-            if not inside.any():
-                continue
-            s, ds, dds = swing_forward(tau[inside], ph.delay)
-            b, db, ddb = swing_lift(tau[inside], ph.swing_from[2], ph.apex, ph.swing_to[2])
-            delta = ph.swing_to - ph.swing_from
-            T = ph.duration
-            pos[inside] = ph.swing_from + s[:, None] * delta
-            vel[inside] = (ds / T)[:, None] * delta
-            acc[inside] = (dds / T**2)[:, None] * delta
-            pos[inside, 2] = b
-            vel[inside, 2] = db / T
-            acc[inside, 2] = ddb / T**2
+        swings = [ph for ph in self.phases if ph.kind == "single" and ph.swing == side]
+        which, tau = np.full(t.size, -1), np.zeros(t.size)  # the swing under way at each time, its fraction
+        for n, ph in enumerate(swings):
+            tau_n = (t - ph.t0) / ph.duration
+            pos[tau_n >= 1.0] = ph.swing_to
+            inside = (tau_n > 0.0) & (tau_n < 1.0)
+            which[inside], tau[inside] = n, tau_n[inside]
+        at = np.flatnonzero(which >= 0)
+        if not at.size:
+            return Trajectory(pos, vel, acc)
+        # every swing's profile at once, its parameters gathered per time (the same arithmetic as swing
+        # by swing: a swing without delay runs over (τ - 0) / 1, exactly τ)
+        k, tau = which[at], tau[at]
+        start, end = np.array([ph.swing_from for ph in swings])[k], np.array([ph.swing_to for ph in swings])[k]
+        T = np.array([ph.duration for ph in swings])[k]
+        a, b = (np.array([ph.delay[i] for ph in swings])[k] for i in (0, 1))
+        span = 1.0 - a - b
+        s, ds, dds = SWING_FORWARD((tau - a) / span)
+        ds, dds = ds / span, dds / span**2
+        z, dz, ddz = swing_lift(tau, start[:, 2], np.array([ph.apex for ph in swings])[k], end[:, 2])
+        delta = end - start
+        pos[at] = start + s[:, None] * delta
+        vel[at] = (ds / T)[:, None] * delta
+        acc[at] = (dds / T**2)[:, None] * delta
+        pos[at, 2] = z
+        vel[at, 2] = dz / T
+        acc[at, 2] = ddz / T**2
         return Trajectory(pos, vel, acc)
 
     #: the soles' poses kept inside :meth:`kept_feet`: (side, times) -> :meth:`_foot`'s answer; None outside

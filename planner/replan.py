@@ -1522,11 +1522,13 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         3 steps from the pendulum)."""
         nonlocal cold_restarts
         full_t = d.gait.times()
-        solver = JunctionSolver(d, t_grid, state, basis, lambda d=d, tf=full_t: _pendulum_guess(d, tf, node, state),
-                                warm=warm_from, zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
-                                progress=progress, previous=source.q[k_old - 1] if hold_previous else None)
         try:
-            nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
+            with d.gait.kept_feet():  # the soles' poses on the grid once, for the references and the warm start
+                solver = JunctionSolver(d, t_grid, state, basis,
+                                        lambda d=d, tf=full_t: _pendulum_guess(d, tf, node, state), warm=warm_from,
+                                        zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
+                                        progress=progress, previous=source.q[k_old - 1] if hold_previous else None)
+                nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
         except ConvergenceError:
             if warm_from is None:
                 raise
