@@ -57,6 +57,9 @@ class BatchKinematics:
                 self.vectorised = False
             self.joints.append((j, model.parents[j], model.jointPlacements[j].homogeneous, kind, axis,
                                 jm.idx_q, jm.idx_v))
+        #: the joints skipped and the others (the universe included), as runs of consecutive ids (slices)
+        self._skipped_runs = _runs(sorted(self.skip))
+        self._computed_runs = _runs([j for j in range(model.njoints) if j not in self.skip])
         #: revolute joints about a coordinate axis: joint id -> (axis index, the two others in cyclic order)
         self._aligned = {j: (a, (a + 1) % 3, (a + 2) % 3) for j, _, _, kind, axis, _, _ in self.joints
                          if kind in ("revolute", "revolute_unbounded")
@@ -102,14 +105,14 @@ class BatchKinematics:
                     self._jacobian_columns(Jt, j, kind, axis, iv, Rj_n, pj_n)
                 Rj, pj = np.ascontiguousarray(Rj_n.transpose(1, 2, 0)), np.ascontiguousarray(pj_n.T)
             R[j], p[j] = Rj, pj
-        Hj = np.empty((model.njoints, T, 4, 4))  # joint by joint (a strided fill of all at once costs more)
-        for j in range(model.njoints):
-            if j in self.skip:  # not computed: NaN
-                Hj[j] = np.nan
-            else:
-                Hj[j, :, :3, :3] = R[j].transpose(2, 0, 1)
-                Hj[j, :, :3, 3] = p[j].T
-                Hj[j, :, 3] = (0.0, 0.0, 0.0, 1.0)
+        Hj = np.empty((model.njoints, T, 4, 4))
+        for run in self._skipped_runs:  # not computed: NaN
+            Hj[run] = np.nan
+        for run in self._computed_runs:  # (a strided fill of the skipped joints' rows too costs more)
+            Hj[run, :, 3] = (0.0, 0.0, 0.0, 1.0)
+        for j in R:
+            Hj[j, :, :3, :3] = R[j].transpose(2, 0, 1)
+            Hj[j, :, :3, 3] = p[j].T
         return np.swapaxes(Hj, 0, 1), (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
 
     @staticmethod
@@ -215,6 +218,17 @@ class BatchKinematics:
             if jacobians:
                 J[k] = data.J
         return H, J
+
+
+def _runs(ids: list) -> list[slice]:
+    """Sorted ids as slices of consecutive ones: [0, 1, 2, 5, 6] -> [0:3, 5:7]."""
+    out = []
+    for j in ids:
+        if out and out[-1].stop == j:
+            out[-1] = slice(out[-1].start, j + 1)
+        else:
+            out.append(slice(j, j + 1))
+    return out
 
 
 def _nodes_first(R: np.ndarray) -> np.ndarray:
