@@ -54,7 +54,53 @@ def test_swing_feet_start_and_stop_at_rest():
         assert mid.pos[0, 2] > 0.5 * g.walk.foot_lift
 
 
+def test_kept_feet_computes_each_sole_once_and_hands_out_copies():
+    """Inside gait.kept_feet a sole's pose on the same times is computed once however many of
+    sole, sole_yaw and base_yaw read it, each reader gets its own arrays (changing them changes no
+    later answer), the same numbers as outside; nothing is kept after the block."""
+    dae = make_dae(WalkDescription())
+    g = dae.gait
+    t = np.linspace(0.0, g.duration, 301)
+    fresh = dae.constraints.references(t)  # (itself inside the block)
+    calls = []
+    foot = type(g)._foot
+
+    def counted(side, tt):
+        calls.append(side)
+        return foot(g, side, tt)
+
+    g._foot = counted
+    try:
+        with g.kept_feet():
+            first = g.sole("left", t)
+            first.pos[:] = np.nan  # a reader changing its arrays
+            again = g.sole("left", t)
+            assert g.sole_yaw("left", t.copy()).pos.shape == (t.size, 1)  # the same times, another array
+            kept = dae.constraints.references(t)
+        assert calls == ["left", "right"]  # the left sole once for four reads, the right one once
+        assert np.all(np.isfinite(again.pos)) and g._kept is None
+        for field in ("pos", "vel", "acc"):
+            assert np.array_equal(getattr(kept, field), getattr(fresh, field))
+        g.sole("left", t)
+        assert calls == ["left", "right", "left"]  # outside the block: computed again
+    finally:
+        del g._foot
+
+
 # ---------------------------------------------------------------------- standing start
+def test_standing_states_are_kept_per_walk_start(dae):
+    """A standing state asked for again is the one found (a copy), and a walk standing otherwise
+    (another base height: other references at t = 0) gets its own, not the one kept."""
+    q1, q2 = standing_guess(dae), standing_guess(dae)
+    assert np.array_equal(q1, q2) and q1 is not q2
+    q1[:] = 0.0  # the caller's copy
+    assert np.array_equal(standing_guess(dae), q2)
+    lower = make_dae(WalkDescription(base_height=WalkDescription().base_height - 0.02))
+    q3 = standing_guess(lower)
+    ref, _ = lower.references(0.0)
+    assert lower.constraint_residual(q3, ref.pos[0]) < 1e-10 and not np.allclose(q3, q2)
+
+
 def test_standing_state_has_com_over_the_desired_zmp(dae):
     """Section 4: zero velocity and acceleration satisfy the ZMP equation."""
     q = standing_guess(dae)
