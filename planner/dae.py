@@ -68,12 +68,6 @@ class NodeState:
         return np.linalg.solve(self.rho_A, -self.rho_0)
 
 
-#: standing states found (:meth:`DaeSystem.standing_state`), keyed on all they depend on: a replan's
-#: capture check starts its pendulum from the walk's first one, the same at every replan of a walk
-#: (1.4 ms on Talos); the entry holds its model, so that id is not reused while it is kept
-_STANDING: dict = {}
-
-
 class DaeSystem:
     """The ZMP equation plus driving constraints of one robot on one gait."""
 
@@ -201,13 +195,6 @@ class DaeSystem:
         c, model, data = self.constraints, self.model, self.data
         ref, zmp = self.references(t)
         q = (self.robot.q_neutral if q_guess is None else q_guess).copy()
-        # everything the answer depends on: the model, the start, what the rows hold there, the tolerances
-        key = (id(model), q.tobytes(), tuple(c.row_labels()), ref.pos[0].tobytes(), zmp.pos[0, :self.n_i].tobytes(),
-               self.tol, self.max_iter)
-        known = _STANDING.get(key)
-        if known is not None and known[0] is model:
-            c.at(known[1])  # the kinematics left at the answer, as when found
-            return known[1].copy()
         axes = list(c.independent_axes)
         err = np.inf
         for _ in range(self.max_iter):
@@ -216,9 +203,6 @@ class DaeSystem:
             F = np.concatenate([com[axes] - zmp.pos[0, :self.n_i], c.residual(q, ref.pos[0])])
             err = np.max(np.abs(F))
             if err <= self.tol:
-                if len(_STANDING) >= 64:
-                    del _STANDING[next(iter(_STANDING))]  # the oldest
-                _STANDING[key] = (model, q.copy())
                 return q
             Jc = pin.jacobianCenterOfMass(model, data, q)[axes]
             dq = np.linalg.solve(np.vstack([Jc, c.jacobian()]), -F)

@@ -88,19 +88,6 @@ def test_kept_feet_computes_each_sole_once_and_hands_out_copies():
 
 
 # ---------------------------------------------------------------------- standing start
-def test_standing_states_are_kept_per_walk_start(dae):
-    """A standing state asked for again is the one found (a copy), and a walk standing otherwise
-    (another base height: other references at t = 0) gets its own, not the one kept."""
-    q1, q2 = standing_guess(dae), standing_guess(dae)
-    assert np.array_equal(q1, q2) and q1 is not q2
-    q1[:] = 0.0  # the caller's copy
-    assert np.array_equal(standing_guess(dae), q2)
-    lower = make_dae(WalkDescription(base_height=WalkDescription().base_height - 0.02))
-    q3 = standing_guess(lower)
-    ref, _ = lower.references(0.0)
-    assert lower.constraint_residual(q3, ref.pos[0]) < 1e-10 and not np.allclose(q3, q2)
-
-
 def test_standing_state_has_com_over_the_desired_zmp(dae):
     """Section 4: zero velocity and acceleration satisfy the ZMP equation."""
     q = standing_guess(dae)
