@@ -94,7 +94,7 @@ class Nodes:
 
 
 #: model id -> (model, its BodySet, its BatchKinematics): made once per robot model in a process
-#: (Talos: 1.4 ms, at every solver a replan makes for each walk it tries). Models are not changed
+#: (Talos: 2.3 ms, at every solver a replan makes for each walk it tries). Models are not changed
 #: once loaded; the entry holds its model, so that id is not reused while it is cached.
 _MODEL_TABLES: dict = {}
 

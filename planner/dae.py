@@ -90,7 +90,7 @@ class DaeSystem:
     @cached_property
     def centroidal(self) -> CentroidalZmp:
         """The ZMP rows and multibody ZMP by centroidal dynamics, made when first asked for (its two
-        Pinocchio Data cost 1 ms on Talos, at every walk a replan tries, which does not use them)."""
+        Pinocchio Data cost 2.5 ms on Talos, at every walk a replan tries, which does not use them)."""
         return CentroidalZmp(self.model)
 
     # ------------------------------------------------------------------ references
