@@ -1006,7 +1006,7 @@ class CaptureModel:
 
 def capture_model(dae: DaeSystem, source: PlanSource, k_old: int, state: RobotState, t: np.ndarray,
                   zmp_new: np.ndarray, old_gait: GaitReference) -> CaptureModel:
-    model, data, ni = dae.model, dae.model.createData(), dae.n_i
+    model, data, ni = dae.model, pin.Data(dae.model), dae.n_i  # (pin.Data: createData's, faster)
     plane = 0.0 if dae.gait.flat else float(dae.gait.zmp_plane(t[1:2]).pos[0, 0])
 
     def dcm(q, v, omega=None):
@@ -1106,7 +1106,7 @@ def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side
     rate (roll and pitch held), v_base the state's base velocity (the leg's configuration changes
     little over the rest of a swing; this is the estimate the timing rule uses)."""
     model = robot.model
-    data = model.createData()
+    data = pin.Data(model)  # (createData's, faster)
     pin.computeJointJacobians(model, data, state.q)
     pin.updateFramePlacements(model, data)
     J = pin.getFrameJacobian(model, data, robot.frame_id(robot.sole_frames[side]), pin.LOCAL_WORLD_ALIGNED)
