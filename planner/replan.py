@@ -659,13 +659,14 @@ class JunctionSolver(BvpSolver):
             held = np.flatnonzero(hold)
             knots = np.unique(np.r_[grid[1:], held[:1] - 1, T - 1]).astype(int)
             start = q.copy()
-            q[knots], Hk = self._project_each(q[knots], knots, target, tol)
+            Hk = np.empty_like(H)  # (only the knots' rows written)
+            q[knots] = self._project_each(q[knots], knots, target, tol, into=Hk)
             H_new = H[grid].copy()  # (the junction's: the state's)
-            H_new[1:] = Hk[np.searchsorted(knots, grid[1:])]
+            H_new[1:] = Hk[grid[1:]]
             dchi_c, dbump = self._coarse_correction(grid, H_new, H[grid], hold, warm.zmp_ref, omega, gain)
             target = target + dchi_c
             self.bump = self.bump + gain * dbump
-            q[knots] = self._project_each(q[knots], knots, target, tol)[0]
+            q[knots] = self._project_each(q[knots], knots, target, tol)
             # the nodes the correction moves, and the knots (projected, maybe within tol of χ_old now):
             # projected again below, so that the placements the first sweep takes are theirs
             off |= np.max(np.abs(target - chi_old), axis=1) > tol
@@ -682,7 +683,7 @@ class JunctionSolver(BvpSolver):
                 q[given] = self.kinematics.normalize(start[given] + change)
         nodes = np.flatnonzero(off)
         if nodes.size:
-            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
+            q[nodes] = self._project_each(q[nodes], nodes, target, tol, into=H)
         self._start_placements = H  # at q (the held and projected nodes: the projection's last)
         return q
 
@@ -760,15 +761,15 @@ class JunctionSolver(BvpSolver):
         middle = np.column_stack([(z[2 + 2 * a] - z[0]) / eps for a in range(ni)])
         return alpha, (middle - alpha) * self.h**2 / 2
 
-    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray,
-                      tol: float) -> tuple[np.ndarray, np.ndarray]:
+    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray, tol: float,
+                      into: np.ndarray | None = None) -> np.ndarray:
         """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` from q (len(nodes), nq), each node to ``tol`` and
         then left alone (:meth:`BvpSolver._project` iterates them all until the last is done): the nodes
         the earlier plan gives converge in 2-3 steps, the held ones, 7 cm off, in 4-5. Jacobians only
-        of the nodes not done. Returns q and the placements (len(nodes), njoints, 4, 4) there."""
+        of the nodes not done. Returns q; the placements there are written into ``into`` (the grid's
+        (T, njoints, 4, 4), at ``nodes``' rows) if given."""
         dae, c = self.dae, self.dae.constraints
         q = np.array(q, copy=True)
-        placements = np.empty((len(nodes), dae.model.njoints, 4, 4))
         active = np.arange(len(nodes))
         err = np.zeros(0)
         for _ in range(dae.max_iter):
@@ -778,9 +779,10 @@ class JunctionSolver(BvpSolver):
             F = np.concatenate([phi, chi_q - chi[at]], axis=1)
             err = np.max(np.abs(F), axis=1)
             left = err > tol
-            placements[active[~left]] = H[~left]
+            if into is not None:
+                into[at[~left]] = H[~left]
             if not left.any():
-                return q, placements
+                return q
             active, at, H, F = active[left], at[left], H[left], F[left]
             J = self.kinematics.jacobians(H)
             _, _, M = c.evaluate_stacked(q[active], H, self.ref.pos[at], J, self.t[at])
