@@ -76,8 +76,9 @@ class BatchKinematics:
         T = q.shape[0]
         # Component-major while recursing: each joint's R (3, 3, T) and p (3, T), so that the column
         # updates of the revolute joints about a coordinate axis (all but the root on the robots here)
-        # run on contiguous stacks over the nodes (Talos, 740 nodes: 1.5 -> 1.1 ms); H, joint-major
-        # (njoints, T, 4, 4), is written at the end. The same arithmetic as node-major, the same numbers.
+        # run on contiguous stacks over the nodes; H, joint-major (njoints, T, 4, 4), is written at the
+        # end (Talos, 740 nodes: 2.0 -> 1.1 ms with the placement shortcuts). The same arithmetic as
+        # node-major, the same numbers.
         R = {0: np.broadcast_to(np.eye(3)[:, :, None], (3, 3, T))}
         p = {0: np.zeros((3, T))}
         Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
@@ -108,7 +109,7 @@ class BatchKinematics:
         Hj = np.empty((model.njoints, T, 4, 4))
         for run in self._skipped_runs:  # not computed: NaN
             Hj[run] = np.nan
-        for run in self._computed_runs:  # (a strided fill of the skipped joints' rows too costs more)
+        for run in self._computed_runs:  # run by run: one strided fill over every joint costs 0.2 ms
             Hj[run, :, 3] = (0.0, 0.0, 0.0, 1.0)
         for j in R:
             Hj[j, :, :3, :3] = R[j].transpose(2, 0, 1)
