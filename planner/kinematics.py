@@ -68,6 +68,11 @@ class BatchKinematics:
         #: products with the placement's rotation (the identity) or offset (zero) skipped, the same numbers
         self._unrotated = {j for j, _, placement, *_ in self.joints if np.array_equal(placement[:3, :3], np.eye(3))}
         self._unmoved = {j for j, _, placement, *_ in self.joints if not np.any(placement[:3, 3])}
+        #: (joint ids, axis indices, v indices) of the revolute joints about a coordinate axis not skipped:
+        #: their Jacobian columns (w, p × w) computed together
+        aligned = [(j, self._aligned[j][0], iv) for j, *_, iv in self.joints
+                   if j in self._aligned and j not in self.skip]
+        self._aligned_columns = tuple(np.array([x[i] for x in aligned], dtype=int) for i in range(3))
 
     def __call__(self, q: np.ndarray, jacobians: bool = True):
         if not self.vectorised:
@@ -96,16 +101,17 @@ class BatchKinematics:
                 Rj[:, i] = c * X[:, i] + s * X[:, k]
                 Rj[:, k] = c * X[:, k] - s * X[:, i]
                 pj = pp if j in self._unmoved else pp + (_nodes_first(Rp) @ Pt).T
-                if jacobians:
-                    w = Rj[:, a]
-                    Jt[iv, 3:] = w
-                    Jt[iv, :3] = cross(pj.T, w.T).T
             else:
                 Rj_n, pj_n = self._placement(j, kind, axis, iq, PR, Pt, _nodes_first(Rp), pp.T, q)
                 if jacobians:
                     self._jacobian_columns(Jt, j, kind, axis, iv, Rj_n, pj_n)
                 Rj, pj = np.ascontiguousarray(Rj_n.transpose(1, 2, 0)), np.ascontiguousarray(pj_n.T)
             R[j], p[j] = Rj, pj
+        js, axes, ivs = self._aligned_columns
+        if jacobians and js.size:  # the revolute joints about a coordinate axis at once: w and p × w
+            w = np.stack([R[j][:, a] for j, a in zip(js, axes)]).transpose(0, 2, 1)  # (n, T, 3)
+            Jt[ivs, 3:] = w.transpose(0, 2, 1)
+            Jt[ivs, :3] = cross(np.stack([p[j] for j in js]).transpose(0, 2, 1), w).transpose(0, 2, 1)
         Hj = np.empty((model.njoints, T, 4, 4))
         for run in self._skipped_runs:  # not computed: NaN
             Hj[run] = np.nan
@@ -142,8 +148,13 @@ class BatchKinematics:
         T = H.shape[0]
         Jt = np.zeros((self.model.nv, 6, T))
         R, p = H[..., :3, :3], H[..., :3, 3]
+        js, axes, ivs = self._aligned_columns
+        if js.size:  # the revolute joints about a coordinate axis at once: their axis w and p × w
+            w = H[:, js, :3, axes]  # (n, T, 3): column a of each joint's R
+            Jt[ivs, 3:] = w.transpose(0, 2, 1)
+            Jt[ivs, :3] = cross(np.swapaxes(p[:, js], 0, 1), w).transpose(0, 2, 1)
         for j, _, _, kind, axis, _, iv in self.joints:
-            if j not in self.skip:
+            if j not in self.skip and j not in self._aligned:
                 self._jacobian_columns(Jt, j, kind, axis, iv, R[:, j], p[:, j])
         return np.ascontiguousarray(Jt.transpose(2, 1, 0))
 
