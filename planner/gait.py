@@ -30,6 +30,8 @@ transfer onto the first stance foot, the walk's ``double_support``).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -262,28 +264,24 @@ class GaitReference:
         idx = self.phase_index(t)
         swinging = np.array([p.kind == "single" and p.swing == side for p in self.phases])
         t = np.asarray(t)
-        inside = np.array([(tt > self.phases[i].t0 + 1e-9) and (tt < self.phases[i].t1 - 1e-9)
-                           for tt, i in zip(np.atleast_1d(t), np.atleast_1d(idx))])
-        return ~(swinging[idx] & inside.reshape(np.shape(idx)))
+        t0, t1 = np.array([p.t0 for p in self.phases])[idx], np.array([p.t1 for p in self.phases])[idx]
+        return ~(swinging[idx] & (t > t0 + 1e-9) & (t < t1 - 1e-9))
 
     # ------------------------------------------------------------------ references
     def _support(self, t: np.ndarray, axes) -> Trajectory:
         """The desired ZMP's coordinates ``axes`` of (x, y, plane z), with derivatives."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        n = len(axes)
-        pos, vel, acc = (np.zeros((t.size, n)) for _ in range(3))
+        axes = list(axes)
+        # every time's phase, its start, duration and ZMP move gathered at once (the same arithmetic
+        # as phase by phase: a replan evaluates this a dozen times on 400-1700 nodes)
         index = self.phase_index(t)
-        for i, ph in enumerate(self.phases):
-            mask = index == i
-            if not mask.any():
-                continue
-            s, ds, dds = smoothstep((t[mask] - ph.t0) / ph.duration)
-            start = ph.zmp_from[list(axes)]
-            delta = ph.zmp_to[list(axes)] - start
-            pos[mask] = start + s[:, None] * delta
-            vel[mask] = (ds / ph.duration)[:, None] * delta
-            acc[mask] = (dds / ph.duration**2)[:, None] * delta
-        return Trajectory(pos, vel, acc)
+        t0 = np.array([ph.t0 for ph in self.phases])[index]
+        duration = np.array([ph.duration for ph in self.phases])[index]
+        start = np.array([ph.zmp_from[axes] for ph in self.phases])
+        delta = (np.array([ph.zmp_to[axes] for ph in self.phases]) - start)[index]
+        s, ds, dds = smoothstep((t - t0) / duration)
+        return Trajectory(start[index] + s[:, None] * delta, (ds / duration)[:, None] * delta,
+                          (dds / duration**2)[:, None] * delta)
 
     def zmp(self, t: np.ndarray) -> Trajectory:
         """Desired ZMP (x, y) [m] with derivatives."""
@@ -299,35 +297,73 @@ class GaitReference:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         pos, vel, acc = (np.zeros((t.size, 4)) for _ in range(3))
         pos[:] = self.start[side]
-        for ph in self.phases:
-            if ph.kind != "single" or ph.swing != side:
-                continue
-            tau = (t - ph.t0) / ph.duration
-            after = tau >= 1.0
-            pos[after] = ph.swing_to
-            inside = (tau > 0.0) & (tau < 1.0)
-            if not inside.any():
-                continue
-            s, ds, dds = swing_forward(tau[inside], ph.delay)
-            b, db, ddb = swing_lift(tau[inside], ph.swing_from[2], ph.apex, ph.swing_to[2])
-            delta = ph.swing_to - ph.swing_from
-            T = ph.duration
-            pos[inside] = ph.swing_from + s[:, None] * delta
-            vel[inside] = (ds / T)[:, None] * delta
-            acc[inside] = (dds / T**2)[:, None] * delta
-            pos[inside, 2] = b
-            vel[inside, 2] = db / T
-            acc[inside, 2] = ddb / T**2
+        swings = [ph for ph in self.phases if ph.kind == "single" and ph.swing == side]
+        which, tau = np.full(t.size, -1), np.zeros(t.size)  # the swing under way at each time, its fraction
+        for n, ph in enumerate(swings):
+            tau_n = (t - ph.t0) / ph.duration
+            pos[tau_n >= 1.0] = ph.swing_to
+            inside = (tau_n > 0.0) & (tau_n < 1.0)
+            which[inside], tau[inside] = n, tau_n[inside]
+        at = np.flatnonzero(which >= 0)
+        if not at.size:
+            return Trajectory(pos, vel, acc)
+        # every swing's profile at once, its parameters gathered per time (the same arithmetic as swing
+        # by swing: a swing without delay runs over (τ - 0) / 1, exactly τ)
+        k, tau = which[at], tau[at]
+        start, end = np.array([ph.swing_from for ph in swings])[k], np.array([ph.swing_to for ph in swings])[k]
+        T = np.array([ph.duration for ph in swings])[k]
+        a, b = (np.array([ph.delay[i] for ph in swings])[k] for i in (0, 1))
+        span = 1.0 - a - b
+        s, ds, dds = SWING_FORWARD((tau - a) / span)
+        ds, dds = ds / span, dds / span**2
+        z, dz, ddz = swing_lift(tau, start[:, 2], np.array([ph.apex for ph in swings])[k], end[:, 2])
+        delta = end - start
+        pos[at] = start + s[:, None] * delta
+        vel[at] = (ds / T)[:, None] * delta
+        acc[at] = (dds / T**2)[:, None] * delta
+        pos[at, 2] = z
+        vel[at, 2] = dz / T
+        acc[at, 2] = ddz / T**2
         return Trajectory(pos, vel, acc)
+
+    #: the soles' poses kept inside :meth:`kept_feet`: (side, times) -> :meth:`_foot`'s answer; None outside
+    _kept: dict | None = None
+
+    @contextmanager
+    def kept_feet(self) -> Iterator[None]:
+        """Inside it, each sole's pose (:meth:`_foot`) at the same times is computed once, however
+        many of :meth:`sole`, :meth:`sole_yaw` and :meth:`base_yaw` read it (a constraint set's
+        references read each sole three times: 0.25 ms a call on Talos's 740 nodes). Kept only
+        inside: nothing outlives the block to be read stale."""
+        outer = self._kept is None
+        if outer:
+            self._kept = {}
+        try:
+            yield
+        finally:
+            if outer:
+                self._kept = None
+
+    def _foot_kept(self, side: str, t: np.ndarray) -> Trajectory:
+        """:meth:`_foot`, computed once per (side, times) inside :meth:`kept_feet` (and handed out as
+        copies there: callers may change what they get)."""
+        if self._kept is None:
+            return self._foot(side, t)
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        key = (side, t.shape, t.tobytes())
+        if key not in self._kept:
+            self._kept[key] = self._foot(side, t)
+        f = self._kept[key]
+        return Trajectory(f.pos.copy(), f.vel.copy(), f.acc.copy())
 
     def sole(self, side: str, t: np.ndarray) -> Trajectory:
         """Sole-point position (x, y, z) [m] of ``side`` with derivatives."""
-        f = self._foot(side, t)
+        f = self._foot_kept(side, t)
         return Trajectory(f.pos[:, :3], f.vel[:, :3], f.acc[:, :3])
 
     def sole_yaw(self, side: str, t: np.ndarray) -> Trajectory:
         """Sole yaw [rad] of ``side`` about +z, (T, 1), with derivatives."""
-        f = self._foot(side, t)
+        f = self._foot_kept(side, t)
         return Trajectory(f.pos[:, 3:], f.vel[:, 3:], f.acc[:, 3:])
 
     def base_yaw(self, t: np.ndarray) -> Trajectory:

@@ -57,58 +57,88 @@ class BatchKinematics:
                 self.vectorised = False
             self.joints.append((j, model.parents[j], model.jointPlacements[j].homogeneous, kind, axis,
                                 jm.idx_q, jm.idx_v))
+        #: the joints skipped and the others (the universe included), as runs of consecutive ids (slices)
+        self._skipped_runs = _runs(sorted(self.skip))
+        self._computed_runs = _runs([j for j in range(model.njoints) if j not in self.skip])
         #: revolute joints about a coordinate axis: joint id -> (axis index, the two others in cyclic order)
         self._aligned = {j: (a, (a + 1) % 3, (a + 2) % 3) for j, _, _, kind, axis, _, _ in self.joints
                          if kind in ("revolute", "revolute_unbounded")
                          for a in [int(np.argmax(np.abs(axis)))] if np.array_equal(axis, np.eye(3)[a])}
+        #: joints placed in their parent without a rotation (Talos: 32 of 33) or without an offset: the
+        #: products with the placement's rotation (the identity) or offset (zero) skipped, the same numbers
+        self._unrotated = {j for j, _, placement, *_ in self.joints if np.array_equal(placement[:3, :3], np.eye(3))}
+        self._unmoved = {j for j, _, placement, *_ in self.joints if not np.any(placement[:3, 3])}
+        #: (joint ids, axis indices, v indices) of the revolute joints about a coordinate axis not skipped:
+        #: their Jacobian columns (w, p × w) computed together
+        aligned = [(j, self._aligned[j][0], iv) for j, *_, iv in self.joints
+                   if j in self._aligned and j not in self.skip]
+        self._aligned_columns = tuple(np.array([x[i] for x in aligned], dtype=int) for i in range(3))
 
     def __call__(self, q: np.ndarray, jacobians: bool = True):
         if not self.vectorised:
             return self._pinocchio(q, jacobians)
         model = self.model
         T = q.shape[0]
-        # Joint-major (each joint's stack of placements together), written in place: H is a view.
-        Hj = np.empty((model.njoints, T, 4, 4))  # every entry written below (the skipped joints: NaN)
-        Hj[..., 3, :3] = 0.0
-        Hj[..., 3, 3] = 1.0
-        R, p = Hj[..., :3, :3], Hj[..., :3, 3]
-        R[0], p[0] = np.eye(3), 0.0
+        # Component-major while recursing: each joint's R (3, 3, T) and p (3, T), so that the column
+        # updates of the revolute joints about a coordinate axis (all but the root on the robots here)
+        # run on contiguous stacks over the nodes; H, joint-major (njoints, T, 4, 4), is written at the
+        # end (Talos, 740 nodes: 2.0 -> 1.1 ms with the placement shortcuts). The same arithmetic as
+        # node-major, the same numbers.
+        R = {0: np.broadcast_to(np.eye(3)[:, :, None], (3, 3, T))}
+        p = {0: np.zeros((3, T))}
         Jt = np.zeros((model.nv, 6, T)) if jacobians else None  # column-major while filling
-        if self.skip:
-            Hj[list(self.skip)] = np.nan
         for j, parent, placement, kind, axis, iq, iv in self.joints:
             if j in self.skip:
                 continue
             PR, Pt = placement[:3, :3], placement[:3, 3]
             Rp, pp = R[parent], p[parent]
-            if kind in ("revolute", "revolute_unbounded"):
-                if kind == "revolute":
-                    c, s = np.cos(q[:, iq]), np.sin(q[:, iq])
-                else:
-                    c, s = q[:, iq], q[:, iq + 1]
-                if j in self._aligned:  # (Rp P) R_a(θ): columns i, k turn by θ, column a stays
-                    a, i, k = self._aligned[j]
-                    X = Rp @ PR
-                    Xi, Xk = X[..., i], X[..., k]
-                    Rj = R[j]
-                    Rj[..., a] = X[..., a]
-                    Rj[..., i] = c[:, None] * Xi + s[:, None] * Xk
-                    Rj[..., k] = c[:, None] * Xk - s[:, None] * Xi
-                else:
-                    K = skew(axis)
-                    # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
-                    local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
-                    R[j] = Rp @ local
-                p[j] = pp + Rp @ Pt
-            elif kind == "prismatic":
-                R[j] = Rp @ PR
-                p[j] = pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
-            else:  # free-flyer: xyz, quaternion (x, y, z, w)
-                R[j] = Rp @ (PR @ quaternion_matrix(q[:, iq + 3:iq + 7]))
-                p[j] = pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0]
-            if jacobians:
-                self._jacobian_columns(Jt, j, kind, axis, iv, R[j], p[j])
+            if j in self._aligned:  # (Rp P) R_a(θ): columns i, k turn by θ, column a stays
+                c, s = (np.cos(q[:, iq]), np.sin(q[:, iq])) if kind == "revolute" else (q[:, iq], q[:, iq + 1])
+                a, i, k = self._aligned[j]
+                X = Rp if j in self._unrotated else np.ascontiguousarray((_nodes_first(Rp) @ PR).transpose(1, 2, 0))
+                Rj = np.empty((3, 3, T))
+                Rj[:, a] = X[:, a]
+                Rj[:, i] = c * X[:, i] + s * X[:, k]
+                Rj[:, k] = c * X[:, k] - s * X[:, i]
+                pj = pp if j in self._unmoved else pp + (_nodes_first(Rp) @ Pt).T
+            else:
+                Rj_n, pj_n = self._placement(j, kind, axis, iq, PR, Pt, _nodes_first(Rp), pp.T, q)
+                if jacobians:
+                    self._jacobian_columns(Jt, j, kind, axis, iv, Rj_n, pj_n)
+                Rj, pj = np.ascontiguousarray(Rj_n.transpose(1, 2, 0)), np.ascontiguousarray(pj_n.T)
+            R[j], p[j] = Rj, pj
+        js, axes, ivs = self._aligned_columns
+        if jacobians and js.size:  # the revolute joints about a coordinate axis at once: w and p × w
+            w = np.stack([R[j][:, a] for j, a in zip(js, axes)]).transpose(0, 2, 1)  # (n, T, 3)
+            Jt[ivs, 3:] = w.transpose(0, 2, 1)
+            Jt[ivs, :3] = cross(np.stack([p[j] for j in js]).transpose(0, 2, 1), w).transpose(0, 2, 1)
+        Hj = np.empty((model.njoints, T, 4, 4))
+        for run in self._skipped_runs:  # not computed: NaN
+            Hj[run] = np.nan
+        for run in self._computed_runs:  # run by run: one strided fill over every joint costs 0.2 ms
+            Hj[run, :, 3] = (0.0, 0.0, 0.0, 1.0)
+        for j in R:
+            Hj[j, :, :3, :3] = R[j].transpose(2, 0, 1)
+            Hj[j, :, :3, 3] = p[j].T
         return np.swapaxes(Hj, 0, 1), (np.ascontiguousarray(Jt.transpose(2, 1, 0)) if jacobians else None)
+
+    @staticmethod
+    def _placement(j: int, kind: str, axis, iq: int, PR: np.ndarray, Pt: np.ndarray, Rp: np.ndarray,
+                   pp: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint j's (R (T, 3, 3), p (T, 3)) from its parent's Rp (T, 3, 3), pp (T, 3), node-major: the
+        joints that are not revolute about a coordinate axis (a free-flyer, a prismatic joint, a
+        revolute joint about another axis)."""
+        if kind in ("revolute", "revolute_unbounded"):
+            c, s = (np.cos(q[:, iq]), np.sin(q[:, iq])) if kind == "revolute" else (q[:, iq], q[:, iq + 1])
+            K = skew(axis)
+            # P R(θ) = P + sin θ (P K) + (1 - cos θ) (P K²): Rodrigues, premultiplied by the placement.
+            local = PR + s[:, None, None] * (PR @ K) + (1.0 - c)[:, None, None] * (PR @ K @ K)
+            return Rp @ local, pp + Rp @ Pt
+        if kind == "prismatic":
+            return Rp @ PR, pp + (Rp @ (Pt + q[:, iq, None] * (PR @ axis))[:, :, None])[:, :, 0]
+        # free-flyer: xyz, quaternion (x, y, z, w)
+        return (Rp @ (PR @ quaternion_matrix(q[:, iq + 3:iq + 7])),
+                pp + (Rp @ (Pt + q[:, iq:iq + 3] @ PR.T)[:, :, None])[:, :, 0])
 
     def jacobians(self, H: np.ndarray) -> np.ndarray:
         """J (T, 6, nv) from placements H (T, njoints, 4, 4) of ``kin(q, False)``: the same numbers as
@@ -118,8 +148,13 @@ class BatchKinematics:
         T = H.shape[0]
         Jt = np.zeros((self.model.nv, 6, T))
         R, p = H[..., :3, :3], H[..., :3, 3]
+        js, axes, ivs = self._aligned_columns
+        if js.size:  # the revolute joints about a coordinate axis at once: their axis w and p × w
+            w = H[:, js, :3, axes]  # (n, T, 3): column a of each joint's R
+            Jt[ivs, 3:] = w.transpose(0, 2, 1)
+            Jt[ivs, :3] = cross(np.swapaxes(p[:, js], 0, 1), w).transpose(0, 2, 1)
         for j, _, _, kind, axis, _, iv in self.joints:
-            if j not in self.skip:
+            if j not in self.skip and j not in self._aligned:
                 self._jacobian_columns(Jt, j, kind, axis, iv, R[:, j], p[:, j])
         return np.ascontiguousarray(Jt.transpose(2, 1, 0))
 
@@ -195,6 +230,23 @@ class BatchKinematics:
             if jacobians:
                 J[k] = data.J
         return H, J
+
+
+def _runs(ids: list) -> list[slice]:
+    """Sorted ids as slices of consecutive ones: [0, 1, 2, 5, 6] -> [0:3, 5:7]."""
+    out = []
+    for j in ids:
+        if out and out[-1].stop == j:
+            out[-1] = slice(out[-1].start, j + 1)
+        else:
+            out.append(slice(j, j + 1))
+    return out
+
+
+def _nodes_first(R: np.ndarray) -> np.ndarray:
+    """A component-major stack R (3, 3, T) node-major, (T, 3, 3), contiguous: numpy's matmul rounds a
+    product on the transposed view differently (the same numbers as the node-major recursion's)."""
+    return np.ascontiguousarray(R.transpose(2, 0, 1))
 
 
 def _normalised(x: np.ndarray) -> np.ndarray:

@@ -36,8 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.interpolate import CubicSpline
 from scipy.linalg import solve_banded
 from scipy.spatial import ConvexHull
@@ -634,7 +632,6 @@ class JunctionSolver(BvpSolver):
         last = int(np.flatnonzero(have)[-1])
         q[~have] = q[last]
         H, _ = self.kinematics(q, False)
-        H = np.ascontiguousarray(H)
         phi, chi_old, _, _ = self.dae.constraints.evaluate(q, H, self.ref.pos, None, self.t)
         c = self.dae.constraints
         c.at(self.state.q)
@@ -662,13 +659,14 @@ class JunctionSolver(BvpSolver):
             held = np.flatnonzero(hold)
             knots = np.unique(np.r_[grid[1:], held[:1] - 1, T - 1]).astype(int)
             start = q.copy()
-            q[knots], Hk = self._project_each(q[knots], knots, target, tol)
+            Hk = np.empty_like(H)  # (only the knots' rows written)
+            q[knots] = self._project_each(q[knots], knots, target, tol, into=Hk)
             H_new = H[grid].copy()  # (the junction's: the state's)
-            H_new[1:] = Hk[np.searchsorted(knots, grid[1:])]
+            H_new[1:] = Hk[grid[1:]]
             dchi_c, dbump = self._coarse_correction(grid, H_new, H[grid], hold, warm.zmp_ref, omega, gain)
             target = target + dchi_c
             self.bump = self.bump + gain * dbump
-            q[knots] = self._project_each(q[knots], knots, target, tol)[0]
+            q[knots] = self._project_each(q[knots], knots, target, tol)
             # the nodes the correction moves, and the knots (projected, maybe within tol of χ_old now):
             # projected again below, so that the placements the first sweep takes are theirs
             off |= np.max(np.abs(target - chi_old), axis=1) > tol
@@ -685,7 +683,7 @@ class JunctionSolver(BvpSolver):
                 q[given] = self.kinematics.normalize(start[given] + change)
         nodes = np.flatnonzero(off)
         if nodes.size:
-            q[nodes], H[nodes] = self._project_each(q[nodes], nodes, target, tol)
+            q[nodes] = self._project_each(q[nodes], nodes, target, tol, into=H)
         self._start_placements = H  # at q (the held and projected nodes: the projection's last)
         return q
 
@@ -763,15 +761,15 @@ class JunctionSolver(BvpSolver):
         middle = np.column_stack([(z[2 + 2 * a] - z[0]) / eps for a in range(ni)])
         return alpha, (middle - alpha) * self.h**2 / 2
 
-    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray,
-                      tol: float) -> tuple[np.ndarray, np.ndarray]:
+    def _project_each(self, q: np.ndarray, nodes: np.ndarray, chi: np.ndarray, tol: float,
+                      into: np.ndarray | None = None) -> np.ndarray:
         """Newton on [Φ; χ(q) - χ] = 0 at ``nodes`` from q (len(nodes), nq), each node to ``tol`` and
         then left alone (:meth:`BvpSolver._project` iterates them all until the last is done): the nodes
         the earlier plan gives converge in 2-3 steps, the held ones, 7 cm off, in 4-5. Jacobians only
-        of the nodes not done. Returns q and the placements (len(nodes), njoints, 4, 4) there."""
+        of the nodes not done. Returns q; the placements there are written into ``into`` (the grid's
+        (T, njoints, 4, 4), at ``nodes``' rows) if given."""
         dae, c = self.dae, self.dae.constraints
         q = np.array(q, copy=True)
-        placements = np.empty((len(nodes), dae.model.njoints, 4, 4))
         active = np.arange(len(nodes))
         err = np.zeros(0)
         for _ in range(dae.max_iter):
@@ -781,9 +779,10 @@ class JunctionSolver(BvpSolver):
             F = np.concatenate([phi, chi_q - chi[at]], axis=1)
             err = np.max(np.abs(F), axis=1)
             left = err > tol
-            placements[active[~left]] = H[~left]
+            if into is not None:
+                into[at[~left]] = H[~left]
             if not left.any():
-                return q, placements
+                return q
             active, at, H, F = active[left], at[left], H[left], F[left]
             J = self.kinematics.jacobians(H)
             _, _, M = c.evaluate_stacked(q[active], H, self.ref.pos[at], J, self.t[at])
@@ -812,7 +811,7 @@ class JunctionSolver(BvpSolver):
             \\begin{bmatrix} A & c \\\\ r & d \\end{bmatrix}
             \\begin{bmatrix} Δχ \\\\ Δα \\end{bmatrix} = \\begin{bmatrix} f \\\\ f_1 \\end{bmatrix},
 
-        A the block-tridiagonal rows of nodes 2.. (SuperLU), c = -b_k at the profile's nodes, r the
+        A the block-tridiagonal rows of nodes 2.. (banded LU, LAPACK's gbsv), c = -b_k at the profile's nodes, r the
         junction's row (on Δχ_2 only), d = -b_1: Δα = S⁻¹ (f_1 - r A⁻¹ f), S = d - r A⁻¹ c (n_i x n_i),
         Δχ = A⁻¹ (f - c Δα).
         """
@@ -832,29 +831,32 @@ class JunctionSolver(BvpSolver):
         idx = np.clip(np.arange(T)[:, None] + np.arange(-1, 2)[None, :], 0, T - 1)
         B = G @ Nk[idx]  # (T, 3, ni, ni): ∂zmp_k/∂χ at node idx[k, s] (the ghost's through node 2)
         f = -nodes.zmp_error - np.einsum("ksrv,ksv->kr", G, a[idx])
-        col_node = np.where(idx == 0, 2, idx)
-        keep = col_node >= 2
-        keep[0] = False  # the ghost's own row is not imposed
+        col_node = np.where(idx == 0, 2, idx)  # the ghost's column is node 2's (through J_g)
+        keep = col_node >= 2  # the junction's column is known (Δq_1 = 0)
         keep[-1, 2] = False  # the folded mirror at the end
         n = (T - 2) * ni
-        rows = np.broadcast_to((np.arange(T)[:, None, None, None] - 1) * ni + np.arange(ni)[None, None, :, None],
+        # A, banded: node k's rows ((k - 2) n_i + r) touch nodes k-1..k+1's columns, within 2 n_i - 1 of
+        # the diagonal; stored as LAPACK's band (row u + i - j of column j holds A[i, j])
+        band = 2 * ni - 1
+        rows = np.broadcast_to((np.arange(T)[:, None, None, None] - 2) * ni + np.arange(ni)[None, None, :, None],
                                B.shape)
         cols = np.broadcast_to((col_node[:, :, None, None] - 2) * ni + np.arange(ni)[None, None, None, :], B.shape)
-        k_bump = np.flatnonzero(self.basis[1:]) + 1
-        r_b = ((k_bump - 1)[:, None] * ni + np.arange(ni)[None, :]).ravel()
-        c_b = np.tile(n + np.arange(ni), k_bump.size)
-        v_b = np.repeat(-self.basis[k_bump], ni)
-        K = sp.csr_matrix((np.r_[B[keep].ravel(), v_b],
-                           (np.r_[rows[keep].ravel(), r_b], np.r_[cols[keep].ravel(), c_b])), shape=(n + ni, n + ni))
+        inner = keep.copy()
+        inner[:2] = False  # the ghost's own row is not imposed; the junction's is the border r
+        ab = np.zeros((2 * band + 1, n))
+        ab[band + rows[inner] - cols[inner], cols[inner]] = B[inner]
+        r = np.zeros((ni, n))  # the junction's row: on Δχ_2, twice (directly and through the ghost), summed
+        np.add.at(r, (rows[1][keep[1]] + ni, cols[1][keep[1]]), B[1][keep[1]])
+        k_bump = np.flatnonzero(self.basis[2:]) + 2
+        c = np.zeros((n, ni))
+        c[(k_bump - 2)[:, None] * ni + np.arange(ni)[None, :], np.arange(ni)[None, :]] = -self.basis[k_bump, None]
+        d = -self.basis[1] * np.eye(ni)
         rhs_all = f[1:].ravel()
-        border, rest = K[:ni], K[ni:]
-        A, c = rest[:, :n].tocsc(), rest[:, n:].toarray()
-        r, d = border[:, :n], border[:, n:].toarray()
         try:
-            lu = spla.splu(A)
-        except RuntimeError as exc:
+            Y = solve_banded((band, band), ab, np.column_stack([rhs_all[ni:], c]), overwrite_ab=True,
+                             overwrite_b=True, check_finite=False)
+        except np.linalg.LinAlgError as exc:
             raise PositionAnalysisError(f"singular Newton matrix ({exc})", "singular") from None
-        Y = lu.solve(np.column_stack([rhs_all[ni:], c]))
         y0, Yc = Y[:, 0], Y[:, 1:]
         S = d - r @ Yc
         dbump = np.linalg.solve(S, rhs_all[:ni] - r @ y0)
@@ -1006,7 +1008,7 @@ class CaptureModel:
 
 def capture_model(dae: DaeSystem, source: PlanSource, k_old: int, state: RobotState, t: np.ndarray,
                   zmp_new: np.ndarray, old_gait: GaitReference) -> CaptureModel:
-    model, data, ni = dae.model, dae.model.createData(), dae.n_i
+    model, data, ni = dae.model, pin.Data(dae.model), dae.n_i  # (pin.Data: createData's, faster)
     plane = 0.0 if dae.gait.flat else float(dae.gait.zmp_plane(t[1:2]).pos[0, 0])
 
     def dcm(q, v, omega=None):
@@ -1106,7 +1108,7 @@ def swing_speed_share(gait: GaitReference, robot: Robot, state: RobotState, side
     rate (roll and pitch held), v_base the state's base velocity (the leg's configuration changes
     little over the rest of a swing; this is the estimate the timing rule uses)."""
     model = robot.model
-    data = model.createData()
+    data = pin.Data(model)  # (createData's, faster)
     pin.computeJointJacobians(model, data, state.q)
     pin.updateFramePlacements(model, data)
     J = pin.getFrameJacobian(model, data, robot.frame_id(robot.sole_frames[side]), pin.LOCAL_WORLD_ALIGNED)
@@ -1522,11 +1524,13 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         3 steps from the pendulum)."""
         nonlocal cold_restarts
         full_t = d.gait.times()
-        solver = JunctionSolver(d, t_grid, state, basis, lambda d=d, tf=full_t: _pendulum_guess(d, tf, node, state),
-                                warm=warm_from, zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
-                                progress=progress, previous=source.q[k_old - 1] if hold_previous else None)
         try:
-            nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
+            with d.gait.kept_feet():  # the soles' poses on the grid once, for the references and the warm start
+                solver = JunctionSolver(d, t_grid, state, basis,
+                                        lambda d=d, tf=full_t: _pendulum_guess(d, tf, node, state), warm=warm_from,
+                                        zmp_offset=carried, tol=zmp_tol, constraint_tol=constraint_tol,
+                                        progress=progress, previous=source.q[k_old - 1] if hold_previous else None)
+                nodes, report = solver.solve(np.zeros((len(t_grid), d.n_i)))
         except ConvergenceError:
             if warm_from is None:
                 raise
