@@ -86,6 +86,11 @@ def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 CONTACT_HEIGHT = 1e-5
 
 
+#: samples batched at once by :func:`feedforward_torques`: bounds what a long walk keeps (the soles'
+#: Jacobians, 2 x 6 x nv numbers a sample: 3.6 MB on Talos per batch)
+FEEDFORWARD_BATCH = 1000
+
+
 def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp: np.ndarray,
                         terrain=(), armature: float = 0.0) -> np.ndarray:
     """(T, n_joints) feed-forward torques [N m] of the joints (every joint after the root, the
@@ -95,51 +100,66 @@ def feedforward_torques(robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp:
     ``robot.planned_joints``.
 
     Pinocchio sample by sample (RNEA, the soles' placements and Jacobians), then the ground
-    reaction's split and the torques it takes for all samples at once."""
-    # here, not at the top: an import cycle (planner -> planner.api -> planner.effort)
-    from walkgen.planner.terrain import ground_height
-
+    reaction's split and the torques it takes for :data:`FEEDFORWARD_BATCH` samples at once."""
     model = robot.model
-    data = model.createData()
-    root, n_root = robot.root, robot.root.nv
-    n_h = len(root.horizontal)
-    sole_ids = [robot.frame_id(robot.sole_frames[s]) for s in ("left", "right")]
     arm = np.zeros(model.nv)
     for name in robot.planned_joints:
         arm[model.joints[model.getJointId(name)].idx_v] = armature
     zmp = np.asarray(zmp, dtype=float)
-    T = len(q)
-    tau0 = np.zeros((T, model.nv))
-    sole = np.zeros((T, 2, 3))
-    J = np.zeros((T, 2, 6, model.nv))  # the soles' Jacobians (world axes at the sole)
-    R, o = np.zeros((T, 3, 3)), np.zeros((T, 3))  # the root's last joint: the frame of its rows in rnea
-    for k in range(T):
-        tau0[k] = pin.rnea(model, data, q[k], v[k], a[k]) + arm * a[k]
-        pin.computeJointJacobians(model, data, q[k])
-        pin.updateFramePlacements(model, data)
-        for i, fid in enumerate(sole_ids):
-            sole[k, i] = data.oMf[fid].translation
-            J[k, i] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        oMr = data.oMi[root.n_joints]
-        R[k], o[k] = oMr.rotation, oMr.translation
-    ground = np.column_stack([ground_height(sole[:, i, :2], terrain) for i in range(2)])
-    share, pts = split_ground_reactions(zmp[:, :n_h], sole, sole[:, :, 2] - ground < CONTACT_HEIGHT)
-    # the root rows as the ground's force and its free moment about the vertical through the ZMP
-    point = np.zeros((T, 3))
-    point[:, :n_h] = zmp[:, :n_h]
-    point[:, 2] = np.mean(sole[:, :, 2], axis=1)
-    force, moment_z = root.pinocchio_ground_reaction(tau0, R, o, point)
-    tau = tau0
-    for i in range(2):
-        carried = share[:, i] > 0.0
-        # the point pts on the foot: v_p = v_sole + w x (p - sole)
-        Jp = J[:, i, :3] - skew(pts[:, i] - sole[:, i]) @ J[:, i, 3:]
-        f = share[:, i, None] * force
-        correction = (np.swapaxes(Jp, 1, 2) @ f[:, :, None])[:, :, 0]
-        tau = np.where(carried[:, None], tau - correction, tau)
-        twisted = carried & (moment_z != 0.0)
-        tau = np.where(twisted[:, None], tau - J[:, i, 5] * (share[:, i] * moment_z)[:, None], tau)
-    return tau[:, n_root:]
+    batch = _FeedforwardBatch(robot, arm, terrain)
+    out = np.zeros((len(q), model.nv - robot.root.nv))
+    for lo in range(0, len(q), FEEDFORWARD_BATCH):
+        rows = slice(lo, lo + FEEDFORWARD_BATCH)
+        out[rows] = batch.torques(q[rows], v[rows], a[rows], zmp[rows])
+    return out
+
+
+class _FeedforwardBatch:
+    """:func:`feedforward_torques` of a batch of samples."""
+
+    def __init__(self, robot, armature: np.ndarray, terrain):
+        self.robot, self.model, self.arm, self.terrain = robot, robot.model, armature, terrain
+        self.data = self.model.createData()
+        self.sole_ids = [robot.frame_id(robot.sole_frames[s]) for s in ("left", "right")]
+
+    def torques(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, zmp: np.ndarray) -> np.ndarray:
+        # here, not at the top: an import cycle (planner -> planner.api -> planner.effort)
+        from walkgen.planner.terrain import ground_height
+
+        model, data, root = self.model, self.data, self.robot.root
+        n_h = len(root.horizontal)
+        T = len(q)
+        tau0 = np.zeros((T, model.nv))
+        sole = np.zeros((T, 2, 3))
+        J = np.zeros((T, 2, 6, model.nv))  # the soles' Jacobians (world axes at the sole)
+        R, o = np.zeros((T, 3, 3)), np.zeros((T, 3))  # the root's last joint: the frame of its rows in rnea
+        for k in range(T):
+            tau0[k] = pin.rnea(model, data, q[k], v[k], a[k]) + self.arm * a[k]
+            pin.computeJointJacobians(model, data, q[k])
+            pin.updateFramePlacements(model, data)
+            for i, fid in enumerate(self.sole_ids):
+                sole[k, i] = data.oMf[fid].translation
+                J[k, i] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            oMr = data.oMi[root.n_joints]
+            R[k], o[k] = oMr.rotation, oMr.translation
+        ground = np.column_stack([ground_height(sole[:, i, :2], self.terrain) for i in range(2)])
+        share, pts = split_ground_reactions(zmp[:, :n_h], sole, sole[:, :, 2] - ground < CONTACT_HEIGHT)
+        # the root rows as the ground's force and its free moment about the vertical through the ZMP
+        point = np.zeros((T, 3))
+        point[:, :n_h] = zmp[:, :n_h]
+        point[:, 2] = np.mean(sole[:, :, 2], axis=1)
+        force, moment_z = root.pinocchio_ground_reaction(tau0, R, o, point)
+        tau = tau0
+        for i in range(2):
+            carried = share[:, i] > 0.0
+            # the point pts on the foot: v_p = v_sole + w x (p - sole)
+            Jp = J[:, i, :3] - skew(pts[:, i] - sole[:, i]) @ J[:, i, 3:]
+            f = share[:, i, None] * force
+            correction = (np.swapaxes(Jp, 1, 2) @ f[:, :, None])[:, :, 0]
+            tau = np.where(carried[:, None], tau - correction, tau)
+            twisted = carried & (moment_z != 0.0)
+            tau = np.where(twisted[:, None], tau - J[:, i, 5] * (share[:, i] * moment_z)[:, None], tau)
+        return tau[:, root.nv:]
 
 
 def effort_report(robot, tau_ff: np.ndarray) -> dict:
