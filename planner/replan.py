@@ -70,7 +70,7 @@ from walkgen.planner.kinematics import BatchKinematics
 from walkgen.planner.plan import Plan, PlanTable
 from walkgen.planner.terrain import sole_polygon, swing_clearance
 from walkgen.planner.tolerance import tolerances
-from walkgen.planner.walk import Footstep, WalkDescription, parse_footsteps
+from walkgen.planner.walk import Footstep, WalkDescription, parse_footsteps, whole_periods
 from walkgen.planner.zmp import GRAVITY
 
 #: [s] shortest window for the ZMP's unknown amplitude: a junction closer than this to the end of
@@ -920,7 +920,7 @@ def remaining_footsteps(footsteps, walk: WalkDescription, robot: Robot, gait: Ga
     for n, fs in enumerate(out, start=1):
         for key in ("single_support", "double_support"):
             value = getattr(fs, key)
-            if not (isinstance(value, (int, float)) and value > 0 and abs(value / h - round(value / h)) < 1e-6):
+            if not (isinstance(value, (int, float)) and value > 0 and whole_periods(value, h)):
                 raise ReplanError(f"replan: footstep {n}: {key} = {value!r} s is not a positive whole number of "
                                   f"sample periods ({h} s)")
     t_j, ph = junction.time, junction.phase
@@ -1293,8 +1293,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     if settle is not None:
         if horizon is None:
             raise ReplanError("replan: settle is the stand at the end of a receding horizon; give horizon too")
-        n = settle / h if isinstance(settle, (int, float)) and not isinstance(settle, bool) else float("nan")
-        if not (n >= 2 and abs(n - round(n)) < 1e-6):
+        number = isinstance(settle, (int, float)) and not isinstance(settle, bool)
+        if not (number and settle / h >= 2 and whole_periods(settle, h)):
             raise ReplanError(f"replan: settle = {settle!r} s is not a whole number (>= 2) of sample periods ({h} s)")
     k_old = source.node(t)
     size = (robot.sole_length, robot.sole_width)

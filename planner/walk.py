@@ -28,6 +28,13 @@ STRAIGHT_WALK_KEYS = ("steps", "step_length", "first_foot")
 SPATIAL_FOOTSTEP_KEYS = ("y", "yaw")
 
 
+def whole_periods(duration: float, period: float) -> bool:
+    """Whether ``duration`` [s] is a whole number of ``period`` s (to 1e-6 of a period); a ratio
+    too large to be a number (a period of 1e-311 s) is not."""
+    n = duration / period
+    return math.isfinite(n) and abs(n - round(n)) <= 1e-6
+
+
 @dataclass(frozen=True)
 class Footstep:
     """One foot moved to a new sole pose. Units: metres, radians, seconds.
@@ -143,8 +150,7 @@ class WalkDescription:
         if not isinstance(self.robot, str):
             raise ConfigError(f"walk key 'robot' must be a string, got {self.robot!r}")
         for key in ("single_support", "double_support", "stand_before", "stand_after"):
-            n = getattr(self, key) / self.sample_period
-            if abs(n - round(n)) > 1e-6:
+            if not whole_periods(getattr(self, key), self.sample_period):
                 raise ConfigError(f"walk key {key!r} = {getattr(self, key)} s is not a whole number of "
                                   f"sample periods ({self.sample_period} s)")
         if not isinstance(self.footsteps, (tuple, list)):
@@ -164,8 +170,7 @@ class WalkDescription:
                 value = fs.get(key) if isinstance(fs, dict) else None
                 if value is None:
                     continue
-                n = value / self.sample_period
-                if abs(n - round(n)) > 1e-6:
+                if not whole_periods(value, self.sample_period):
                     raise ConfigError(f"footstep {i}: {key!r} = {value} s is not a whole number of sample "
                                       f"periods ({self.sample_period} s)")
         if self.commands is not None:

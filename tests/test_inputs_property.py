@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from robot_variants import REPLAY_ALL_JOINTS
 
@@ -49,6 +49,7 @@ def _feasible(walk: WalkDescription) -> None:
 
 @FAST
 @given(st.dictionaries(walk_key, value, max_size=6))
+@example({"sample_period": 2.225073858507e-311})  # the phases' counts of periods overflowed to inf
 def test_any_walk_mapping_is_a_walk_or_a_walkgen_error(data):
     walk = _only_walkgen_errors(lambda: WalkDescription.from_mapping(data))
     if walk is not None:

@@ -380,8 +380,9 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
         replan_walk(plan, 1.5, horizon=0)
     with pytest.raises(ReplanError, match="give horizon too"):
         replan_walk(plan, 1.5, settle=0.5)
-    with pytest.raises(ReplanError, match="not a whole number"):
-        replan_walk(plan, 1.5, horizon=2, settle=0.0123)
+    for settle in (0.0123, 1e308, float("inf"), float("nan")):  # 1e308 / h overflows: not an OverflowError
+        with pytest.raises(ReplanError, match="not a whole number"):
+            replan_walk(plan, 1.5, horizon=2, settle=settle)
     with pytest.raises(WalkgenError, match="unknown key 'length'"):
         replan_walk(plan, 1.9, footsteps=[{"foot": "left", "x": 0.4, "length": 1}])
     with pytest.raises(WalkgenError, match="warm_start"):
