@@ -524,17 +524,22 @@ class Stabilizer:
         fz = ref.grf[:, :, 2]
         total = fz.sum(axis=1)
         w = np.where(total[:, None] > 0, fz / np.where(total > 0, total, 1.0)[:, None], 0.5)
-        r = np.zeros((T, self.dim))
-        p = np.zeros((T, self.dim))
-        heights = np.zeros(T)
+        # the plan's kinematics sample by sample (Pinocchio), the rest for all samples at once
+        com, soles = np.zeros((T, 3)), np.zeros((T, 2, 3))
         self.sole_pose_plan = np.zeros((T, 2, 3))
         yaw = np.zeros((T, 2))
         for k in range(T):
-            r[k], _, c, soles = self._relative(ref.q[k], w[k])
+            com[k] = self.pin.centerOfMass(self.model, self.data, ref.q[k])
+            self.pin.updateFramePlacements(self.model, self.data)
+            for j, fid in enumerate(self.sole_ids):
+                soles[k, j] = self.data.oMf[fid].translation
             self.sole_pose_plan[k] = self._sole_pose()
             yaw[k] = self._sole_yaw()
-            p[k] = ref.zmp[k, :self.dim] - (w[k] @ soles)[:self.dim]
-            heights[k] = c[2] - float(w[k] @ soles[:, 2])
+        # the anchor a = w . soles (stacked matmuls: the rounding of each sample's own products)
+        anchor = w[:, 0, None] * soles[:, 0] + w[:, 1, None] * soles[:, 1]
+        r = (com - anchor)[:, :self.dim]
+        p = ref.zmp[:, :self.dim] - (w[:, None, :] @ soles)[:, 0, :self.dim]
+        heights = com[:, 2] - (w[:, None, :] @ soles[:, :, 2:3])[:, 0, 0]
         offset = np.where(np.isfinite(ref.grf_point[:, :, :2]), ref.grf_point[:, :, :2] - ref.sole[:, :, :2], 0.0)
         if self.dim == 2:  # each foot's planned CoP in its planned sole's own axes: R(psi)^T offset
             offset = np.einsum("tjab,tja->tjb", rotation_z(yaw)[..., :2, :2], offset)
