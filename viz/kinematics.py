@@ -18,13 +18,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from walkgen.errors import PlanFileError
 from walkgen.geometry import matrix_quaternion, pitch_angle, quaternion_rpy
 from walkgen.models.description import SIDES
 from walkgen.models.registry import robot_of_plan
 from walkgen.models.robot import Robot
+from walkgen.planner.kinematics import BatchKinematics
 
 _EPS = 1e-9  # [m] below this, two points are the same point
 
@@ -110,30 +110,39 @@ def link_segments(robot: Robot) -> tuple[Segment, ...]:
     return tuple(segments)
 
 
-def stick_pose(robot: Robot, q: np.ndarray) -> StickPose:
-    """Forward kinematics of every sample of ``q`` (T, nq) into drawable points."""
+def _forward(robot: Robot, q: np.ndarray):
+    """Forward kinematics of every sample of ``q`` (T, nq) at once
+    (:class:`~walkgen.planner.kinematics.BatchKinematics`: Pinocchio's placements to round-off, far
+    below what a figure or the recording's float32 shows): (the joints' placements (T, njoints, 4, 4),
+    ``frames(ids)`` -> the frames' (T, len(ids), 4, 4), the centre of mass (T, 3))."""
     model = robot.model
-    data = model.createData()
-    segments = link_segments(robot)
     q = np.atleast_2d(np.asarray(q, dtype=float))
     if q.shape[1] != model.nq:
         raise ValueError(f"configuration has {q.shape[1]} coordinates; robot {robot.name!r} has {model.nq}")
-    n = q.shape[0]
+    joints, _ = BatchKinematics(model)(q, jacobians=False)  # data.oMi
+
+    def frames(ids) -> np.ndarray:
+        parents = [model.frames[f].parentJoint for f in ids]
+        offsets = np.array([model.frames[f].placement.homogeneous for f in ids])
+        return joints[:, parents] @ offsets
+
+    mass = np.array([model.inertias[j].mass for j in range(model.njoints)])
+    lever = np.array([model.inertias[j].lever for j in range(model.njoints)])
+    centres = (joints[..., :3, :3] @ lever[None, :, :, None])[..., 0] + joints[..., :3, 3]
+    return joints, frames, np.einsum("j,tjk->tk", mass, centres) / mass.sum()
+
+
+def stick_pose(robot: Robot, q: np.ndarray) -> StickPose:
+    """Forward kinematics of every sample of ``q`` (T, nq) into drawable points."""
+    model = robot.model
+    segments = link_segments(robot)
+    joints, frames, com = _forward(robot, q)
     mass_joints = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
     sole_ids = {s: robot.frame_id(robot.sole_frames[s]) for s in SIDES}
-    joint_pos = np.zeros((n, model.njoints, 3))
-    frame_pos = {f: np.zeros((n, 3)) for f in sole_ids.values()}
-    frame_rot = {f: np.zeros((n, 3, 3)) for f in sole_ids.values()}
-    com = np.zeros((n, 3))
-    for k in range(n):
-        pin.forwardKinematics(model, data, q[k])
-        pin.updateFramePlacements(model, data)
-        for j in range(model.njoints):
-            joint_pos[k, j] = data.oMi[j].translation
-        for f in frame_pos:
-            frame_pos[f][k] = data.oMf[f].translation
-            frame_rot[f][k] = data.oMf[f].rotation
-        com[k] = pin.centerOfMass(model, data, q[k], False)
+    joint_pos = joints[..., :3, 3]
+    placed = frames(list(sole_ids.values()))
+    frame_pos = {f: placed[:, i, :3, 3] for i, f in enumerate(sole_ids.values())}
+    frame_rot = {f: placed[:, i, :3, :3] for i, f in enumerate(sole_ids.values())}
     half = 0.5 * robot.sole_length
 
     def point(ref: tuple) -> np.ndarray:
@@ -229,34 +238,15 @@ class LinkPoses:
 
 def link_poses(robot: Robot, q: np.ndarray, links) -> LinkPoses:
     """Forward kinematics of every sample of ``q`` (T, nq): the placements of ``links`` (frames of
-    the robot's model, e.g. the URDF's link names), the soles and the centre of mass."""
-    model = robot.model
-    data = model.createData()
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    if q.shape[1] != model.nq:
-        raise ValueError(f"configuration has {q.shape[1]} coordinates; robot {robot.name!r} has {model.nq}")
+    the robot's model, e.g. the URDF's link names), the soles and the centre of mass (:func:`_forward`)."""
     links = tuple(links)
-    frame_ids = [robot.frame_id(name) for name in links]
-    sole_ids = {s: robot.frame_id(robot.sole_frames[s]) for s in SIDES}
-    n = q.shape[0]
-    pos = np.zeros((n, len(links), 3))
-    rot = np.zeros((n, len(links), 3, 3))
-    sole_pos = {s: np.zeros((n, 3)) for s in SIDES}
-    sole_rot = {s: np.zeros((n, 3, 3)) for s in SIDES}
-    com = np.zeros((n, 3))
-    oMf = data.oMf
-    for k in range(n):
-        com[k] = pin.centerOfMass(model, data, q[k], False)  # also runs the forward kinematics
-        pin.updateFramePlacements(model, data)
-        H = np.array([oMf[f].homogeneous for f in frame_ids]).reshape(-1, 4, 4)  # one accessor a frame: faster
-        pos[k] = H[:, :3, 3]
-        rot[k] = H[:, :3, :3]
-        for s, f in sole_ids.items():
-            sole_pos[s][k] = data.oMf[f].translation
-            sole_rot[s][k] = data.oMf[f].rotation
-    quat = matrix_quaternion(rot)  # x y z w
-    return LinkPoses(links=links, translations=pos, quaternions=quat, soles=sole_pos, sole_rotations=sole_rot,
-                     com=com)
+    _, frames, com = _forward(robot, q)
+    H = frames([robot.frame_id(name) for name in links])
+    soles = frames([robot.frame_id(robot.sole_frames[s]) for s in SIDES])
+    quat = matrix_quaternion(H[..., :3, :3])  # x y z w
+    return LinkPoses(links=links, translations=H[..., :3, 3].copy(), quaternions=quat,
+                     soles={s: soles[:, i, :3, 3].copy() for i, s in enumerate(SIDES)},
+                     sole_rotations={s: soles[:, i, :3, :3].copy() for i, s in enumerate(SIDES)}, com=com)
 
 
 def base_rpy(table_or_trace) -> np.ndarray:
