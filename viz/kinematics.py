@@ -24,6 +24,7 @@ from walkgen.geometry import matrix_quaternion, pitch_angle, quaternion_rpy
 from walkgen.models.description import SIDES
 from walkgen.models.registry import robot_of_plan
 from walkgen.models.robot import Robot
+from walkgen.planner.discrete import BodySet
 from walkgen.planner.kinematics import BatchKinematics
 
 _EPS = 1e-9  # [m] below this, two points are the same point
@@ -126,10 +127,10 @@ def _forward(robot: Robot, q: np.ndarray):
         offsets = np.array([model.frames[f].placement.homogeneous for f in ids])
         return joints[:, parents] @ offsets
 
-    mass = np.array([model.inertias[j].mass for j in range(model.njoints)])
-    lever = np.array([model.inertias[j].lever for j in range(model.njoints)])
-    centres = (joints[..., :3, :3] @ lever[None, :, :, None])[..., 0] + joints[..., :3, 3]
-    return joints, frames, np.einsum("j,tjk->tk", mass, centres) / mass.sum()
+    bodies = BodySet.of(model)  # the bodies with mass, as the planner's ZMP counts them
+    placed = joints[:, list(bodies.joint_ids)]
+    centres = bodies.centres(placed[..., :3, 3], placed[..., :3, :3])
+    return joints, frames, np.einsum("i,kij->kj", bodies.mass, centres) / bodies.mass.sum()
 
 
 def stick_pose(robot: Robot, q: np.ndarray) -> StickPose:
