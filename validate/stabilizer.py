@@ -442,6 +442,12 @@ class Observation:
     yaw: np.ndarray | None = None
 
 
+def _anchor(w: np.ndarray, soles: np.ndarray) -> np.ndarray:
+    """The anchor a = w_l p_l + w_r p_r (..., 3) [m] of the soles (..., 2, 3) with weights w (..., 2),
+    one instant or many (the same operations)."""
+    return w[..., 0, None] * soles[..., 0, :] + w[..., 1, None] * soles[..., 1, :]
+
+
 class Stabilizer:
     """The stabilizer of one replay (module docstring): built on the plan's reference, then
     :meth:`update` once per control tick: :meth:`observe` the sensors, then the
@@ -512,12 +518,16 @@ class Stabilizer:
     def _relative(self, q: np.ndarray, w: np.ndarray):
         """Horizontal (c - a, soles - a (2, dim)), and c, soles (2, 3) of configuration q with anchor
         weights w."""
-        pin, dim = self.pin, self.dim
-        c = pin.centerOfMass(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        soles = np.array([self.data.oMf[i].translation for i in self.sole_ids])
-        a = w[0] * soles[0] + w[1] * soles[1]
+        dim = self.dim
+        c, soles = self._kinematics(q)
+        a = _anchor(w, soles)
         return (c - a)[:dim].copy(), (soles - a)[:, :dim].copy(), c, soles
+
+    def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(c (3,), soles (2, 3)) [m] of configuration q; leaves the frames placed (:meth:`_sole_pose`)."""
+        c = self.pin.centerOfMass(self.model, self.data, q)
+        self.pin.updateFramePlacements(self.model, self.data)
+        return c, np.array([self.data.oMf[i].translation for i in self.sole_ids])
 
     def _plan(self, ref) -> None:
         T = ref.t.size
@@ -529,15 +539,11 @@ class Stabilizer:
         self.sole_pose_plan = np.zeros((T, 2, 3))
         yaw = np.zeros((T, 2))
         for k in range(T):
-            com[k] = self.pin.centerOfMass(self.model, self.data, ref.q[k])
-            self.pin.updateFramePlacements(self.model, self.data)
-            for j, fid in enumerate(self.sole_ids):
-                soles[k, j] = self.data.oMf[fid].translation
+            com[k], soles[k] = self._kinematics(ref.q[k])
             self.sole_pose_plan[k] = self._sole_pose()
             yaw[k] = self._sole_yaw()
-        # the anchor a = w . soles (stacked matmuls: the rounding of each sample's own products)
-        anchor = w[:, 0, None] * soles[:, 0] + w[:, 1, None] * soles[:, 1]
-        r = (com - anchor)[:, :self.dim]
+        r = (com - _anchor(w, soles))[:, :self.dim]
+        # w . soles as stacked matmuls: the rounding of each sample's own product
         p = ref.zmp[:, :self.dim] - (w[:, None, :] @ soles)[:, 0, :self.dim]
         heights = com[:, 2] - (w[:, None, :] @ soles[:, :, 2:3])[:, 0, 0]
         offset = np.where(np.isfinite(ref.grf_point[:, :, :2]), ref.grf_point[:, :, :2] - ref.sole[:, :, :2], 0.0)
