@@ -31,13 +31,12 @@ MUTATIONS = [
     ("rate filter: drop the leak", "rate = rate + alpha * (err_rate - rate)", "rate = rate + alpha * err_rate"),
     ("observation: anchor rate sign", "err_rate = (est.com_velocity - a_dot)[:self.dim]",
      "err_rate = (est.com_velocity + a_dot)[:self.dim]"),
-    ("observation: drop the plan's rate", "- self._at(self.r_plan_dot, t)", ""),
+    ("observation: drop the plan's rate", ' - plan["r_dot"]', ""),
     ("dcm feedback: sign", "return p_plan + self.gains.dcm * xi_err", "return p_plan - self.gains.dcm * xi_err"),
-    ("observation: err sign", "err = r - self._at(self.r_plan, t)", "err = self._at(self.r_plan, t) - r"),
+    ("observation: err sign", 'err = r - plan["r"]', 'err = plan["r"] - r'),
     ("measured zmp: - cop", "return (fz @ (rel + cop)) / fz.sum()", "return (fz @ (rel - cop)) / fz.sum()"),
-    ("support: margin sign", "@ (self.half - g.margin) for y in yaws]", "@ (self.half + g.margin) for y in yaws]"),
-    ("support: soles unturned", "reach = np.array([np.abs(self.sole_axes(y)) @",
-     "reach = np.array([np.eye(self.dim) @"),
+    ("support: margin sign", "@ (self.half - self.gains.margin)", "@ (self.half + self.gains.margin)"),
+    ("support: soles unturned", "= np.abs(self.sole_axes(yaw)) @ (self.half", "= np.eye(self.dim) @ (self.half"),
     # CoM admittance
     ("zmp filter: sign", "filtered = filtered + dt / (self.gains.zmp_filter + dt) * (zmp_err - filtered)",
      "filtered = filtered - dt / (self.gains.zmp_filter + dt) * (zmp_err - filtered)"),
@@ -100,14 +99,14 @@ MUTATIONS = [
      "k * (np.asarray(tilt) - np.asarray(tilt_plan))"),
     ("swing pose: tilt not turned to world axes", "turns[j] = turns[j] + laws.sole_turn(yaw[1 - j], tilt)",
      "turns[j] = turns[j] + tilt"),
-    ("swing pose: drop the lift", "target[2] = lifts[j]", "target[2] = 0.0"),
-    ("swing pose: on the stance foot", "lifts[j], tilt = laws.swing_pose(plan[j, 0], o.sole_pose[j, 0]",
-     "lifts[1 - j], tilt = laws.swing_pose(plan[j, 0], o.sole_pose[j, 0]"),
+    ("swing pose: drop the lift", "target[:, 2] = lifts", "target[:, 2] = 0.0"),
+    ("swing pose: on the stance foot", "lifts[j], tilt = laws.swing_pose(pose[j, 0], o.sole_pose[j, 0]",
+     "lifts[1 - j], tilt = laws.swing_pose(pose[j, 0], o.sole_pose[j, 0]"),
     # to joints
     ("to joints: + dx", "self.joint_offsets(o.q, self.offset - self.dx, turns, lifts)",
      "self.joint_offsets(o.q, self.offset + self.dx, turns, lifts)"),
-    ("to joints: - theta", "target[3:5] = turns[j]", "target[3:5] = -turns[j]"),
-    ("to joints: - move", "target[:dim] = sole_moves[j]", "target[:dim] = -sole_moves[j]"),
+    ("to joints: - theta", "target[:, 3:5] = turns", "target[:, 3:5] = -turns"),
+    ("to joints: - move", "target[:, :dim] = sole_moves", "target[:, :dim] = -sole_moves"),
 ]
 
 
