@@ -478,3 +478,16 @@ def test_a_turned_walk_gets_the_same_joint_offsets_and_foot_angles_as_the_unturn
     np.testing.assert_allclose(theta1, theta0, atol=1e-9)
     np.testing.assert_allclose(off1, off0 @ axes.T, atol=1e-9)
     np.testing.assert_allclose(dq1, dq0, atol=1e-7 * np.max(np.abs(dq0)))
+
+
+def test_every_mutation_of_the_script_names_text_the_stabilizer_has():
+    """``scripts/mutate_stabilizer.py`` flips each law by replacing its text: each text must occur
+    exactly once in the stabilizer, or the script stops (a law rewritten would go unmutated)."""
+    import runpy
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    mutations = runpy.run_path(str(root / "scripts" / "mutate_stabilizer.py"), run_name="mutations")["MUTATIONS"]
+    source = (root / "validate" / "stabilizer.py").read_text()
+    assert len(mutations) >= 50
+    assert [name for name, text, _ in mutations if source.count(text) != 1] == []
