@@ -47,6 +47,7 @@ import pinocchio as pin
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import continuous_quaternions, matrix_quaternion
+from walkgen.planner.walk import whole_periods
 
 FORMAT = "walkgen reference motion"
 FORMAT_VERSION = 1
@@ -114,7 +115,7 @@ def _sample_period_for(rate: float, current: float, walk) -> float | None:
     durations = [walk.single_support, walk.double_support, walk.stand_before, walk.stand_after]
     for k in sorted(range(1, 41), key=lambda k: abs(1 / (rate * k) - current)):
         h = 1.0 / (rate * k)
-        if all(abs(d / h - round(d / h)) <= 1e-6 for d in durations):
+        if all(whole_periods(d, h) for d in durations):
             return float(f"{h:.12g}")
     return None
 

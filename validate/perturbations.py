@@ -32,6 +32,7 @@ import numpy as np
 from walkgen.errors import ConfigError
 from walkgen.geometry import quaternion_product, xyzw_to_wxyz
 from walkgen.planner.terrain import Box
+from walkgen.planner.walk import whole_periods
 
 DIRECTIONS = {"forward": (1.0, 0.0), "backward": (-1.0, 0.0), "left": (0.0, 1.0), "right": (0.0, -1.0)}
 PHASES = ("mid_single_support", "start_double_support", "mid_double_support")
@@ -227,8 +228,7 @@ def check_push_steps(p: Perturbation, step: float) -> None:
     """Refuse a push whose ``duration`` is not a whole number of simulation steps ``step`` [s]:
     the force acts on whole steps, so it would deliver another impulse than asked (the sweep file's
     check and the replay's)."""
-    n = p.params["duration"] / step
-    if abs(n - round(n)) > 1e-6 or round(n) < 1:
+    if not whole_periods(p.params["duration"], step) or round(p.params["duration"] / step) < 1:
         raise ConfigError(f"push duration {p.params['duration']:g} s is not a whole number of simulation steps "
                           f"({step * 1e3:g} ms): the force acts on whole steps and would deliver another impulse "
                           f"than the {p.params['impulse']:g} N s asked; use a multiple of {step * 1e3:g} ms")
