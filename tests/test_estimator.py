@@ -148,17 +148,17 @@ def test_the_noise_is_one_draw_per_sample_in_the_order_they_are_taken():
     models = replace(s, encoders=replace(s.encoders, noise=1e-3, resolution=0.0, rate=500.0, latency=0.002),
                      imu=replace(s.imu, rate=1000.0, latency=0.001), feet=replace(s.feet, rate=500.0, latency=0.002))
     n_steps, tick = 40, 5
-    sensors = SimulatedSensors(m, rr, models, tick, n_steps, np.random.default_rng(11))
     q = rr.robot.q_neutral[rr.q_index]
     fz, mom = np.array([400.0, 300.0]), np.tile([10.0, -5.0, 2.0, 1.0], (2, 1))
     plates = SimpleNamespace(fz=np.tile(fz, (n_steps, 1)), moment=np.tile(mom, (n_steps, 1, 1)))  # as ForcePlates
+    sensors = SimulatedSensors(m, rr, models, tick, n_steps, np.random.default_rng(11), plates)
     sensors.start(d, q, fz, mom)
     readings = {}
     for step in range(n_steps):
         sensors.sample_encoders(step, q)
         if step % tick == 0:
             readings[step] = sensors.read(step)
-        sensors.sample(step, d, plates)
+        sensors.sample(step, d)
     # the same draws, one sample at a time
     rng = np.random.default_rng(11)
     gyro_bias, accel_bias = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3)

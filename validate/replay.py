@@ -464,7 +464,7 @@ class StabilizedControl:
         self.stabilizer = Stabilizer(loop.ref, loop.kp, self.gains)
         m, d, rr = loop.m, loop.d, loop.rr
         self.sensors = SimulatedSensors(m, rr, rr.robot.sensors.scaled(self.noise_scale), self.period_steps,
-                                        loop.plates.fz.shape[0], np.random.default_rng(self.seed))
+                                        loop.plates.fz.shape[0], np.random.default_rng(self.seed), loop.plates)
         d.ctrl[loop.act] = loop.ctrl[0]  # the first command: the accelerometer and foot sensors read its forward pass
         mujoco.mj_forward(m, d)
         fz, _, mom, touching, _ = loop.plates.meter.measure(d)  # what the sensors hold before the first step
@@ -489,7 +489,7 @@ class StabilizedControl:
         return planned + self.offset
 
     def after_step(self, step: int) -> None:
-        self.sensors.sample(step, self.loop.d, self.loop.plates)
+        self.sensors.sample(step, self.loop.d)
 
     def effort(self) -> dict:
         return self.stabilizer.effort()

@@ -134,8 +134,13 @@ class SimulatedSensors:
     """The sensors of one replay on MuJoCo model ``m``: :meth:`sample` after every simulation step,
     :meth:`read` at every control tick."""
 
-    def __init__(self, m, rr, models: SensorModels, tick_steps: int, n_steps: int, rng):
+    def __init__(self, m, rr, models: SensorModels, tick_steps: int, n_steps: int, rng, plates=None):
+        """``plates`` (:class:`walkgen.validation.replay.ForcePlates`): the contact meter's per-foot
+        records of every step, ``fz`` (n, 2) and ``moment`` (n, 2, 4)
+        (:meth:`walkgen.validation.replay.ContactMeter.measure`), whose means over a sample period
+        are a foot sensor's sample (read when a tick reads it; None: no step is sampled)."""
         self.m, self.rr, self.models, self.rng = m, rr, models, rng
+        self._plates = plates
         self.dt = dt = float(m.opt.timestep)
         sites = [m.site(rr.sole_sites[s]).id for s in ("left", "right")]
         # a step copies the block of MuJoCo's sites from the first sole's to the last (a few sites:
@@ -177,7 +182,6 @@ class SimulatedSensors:
         self.accel = np.zeros((len(self.imu.steps), 3))
         n_ft = len(self.ft.steps)
         self._ft_steps = np.array(self.ft.steps)  #: the step of each foot sensor's sample (the first: -1, the start)
-        self._plates = None  #: the contact meter's records (:meth:`sample`)
         self.fz, self.mom = np.zeros((n_ft, 2)), np.zeros((n_ft, 2, 4))
         n_sites = self._site_block.stop - self._site_block.start
         self.site_rotation, self.site_position = np.zeros((n_ft, n_sites, 9)), np.zeros((n_ft, n_sites, 3))
@@ -198,17 +202,14 @@ class SimulatedSensors:
         if self.enc.needed[step]:
             self.joints[self.enc.take()] = joints
 
-    def sample(self, step: int, d, plates) -> None:
+    def sample(self, step: int, d) -> None:
         """Take the IMU's and foot sensors' samples of simulation step ``step`` that some tick will
         read, from MuJoCo data ``d`` right after its ``mj_step`` (whose forward pass ran at the
-        step's start state). ``plates`` (:class:`walkgen.validation.replay.ForcePlates`) holds the
-        contact meter's per-foot records of every step, ``fz`` (n, 2) and ``moment`` (n, 2, 4)
-        (:meth:`walkgen.validation.replay.ContactMeter.measure`); a foot sensor's sample is their
-        mean over its sample period, taken from them when a tick reads it (:meth:`_finish`)."""
+        step's start state); a foot sensor's sample is the mean of the plates' records over its
+        sample period, taken from them when a tick reads it (:meth:`_finish`)."""
         if self.imu.needed[step]:
             self._store_imu(d)
         if self.ft.needed[step]:
-            self._plates = plates
             self._store_soles(d)
 
     def read(self, step: int) -> SensorReading:
