@@ -26,7 +26,7 @@ from walkgen.models import PAPER_BIPED, load_robot
 from walkgen.planner import WalkDescription
 from walkgen.planner.api import make_dae
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
-from walkgen.planner.effort import split_ground_reaction, split_ground_reactions
+from walkgen.planner.effort import split_ground_reactions
 from walkgen.planner.plan import PLANAR_REQUIRED, PlanTable, read_plan_csv, write_plan_table
 from walkgen.validation import (
     ReplayOptions,
@@ -35,7 +35,7 @@ from walkgen.validation import (
     validate_plan_file,
     validate_plan_table,
 )
-from walkgen.validation.reference import build_reference
+from walkgen.validation.reference import build_reference, split_ground_reaction
 from walkgen.validation.robots import replay_robot, replay_robot_for
 
 #: robot -> the session fixture (conftest.py) of its default plan

@@ -50,7 +50,7 @@ import numpy as np
 
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.discrete import finite_difference_velocity
-from walkgen.planner.effort import split_ground_reactions  # plan.json's law
+from walkgen.planner.effort import split_ground_reaction, split_ground_reactions  # noqa: F401 (the single form: importable here, as it was)
 from walkgen.planner.plan import PlanTable
 from walkgen.planner.terrain import ground_height
 from walkgen.validation.robots import SIDE_ORDER, ReplayRobot, replay_robot
