@@ -388,8 +388,9 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
     with pytest.raises(WalkgenError, match="warm_start"):
         walkgen.replan(plan, 1.5, warm_start="yes")
     for bad in (-1, 1.5, True, "2"):
-        with pytest.raises(ReplanError, match="capture_retries is a number of choices >= 0"):
-            replan_walk(plan, 1.5, capture_retries=bad)
+        for door in (replan_walk, walkgen.replan):  # the planner's and the public API's
+            with pytest.raises(ReplanError, match="capture_retries is a number of choices >= 0"):
+                door(plan, 1.5, capture_retries=bad)
     table = walkgen.read_plan(csv_path)
     from dataclasses import replace
 
