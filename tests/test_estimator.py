@@ -126,6 +126,45 @@ def test_the_sensors_at_rest_read_gravity_and_quantized_angles(robot):
     assert np.max(np.abs(noisy.read(0).joints - q0[rr.q_index])) <= models.encoders.resolution / 2 + 1e-12
 
 
+
+@pytest.mark.parametrize("rate", [500.0, 1000.0, 250.0])
+def test_a_foot_sensor_sample_is_the_meters_mean_over_its_period(rate):
+    """Perfect foot sensors at 1, 2 and 4 simulation steps a sample, on meter records that differ at
+    every step: each sample (the start's given, then one per period, the first ones over the steps
+    there are) is the mean of the records over its period, read by ticks of 5 steps."""
+    from dataclasses import replace
+
+    import mujoco
+
+    from walkgen.validation.robots import replay_robot
+    from walkgen.validation.sensors import SimulatedSensors
+
+    rr = replay_robot("paper_biped")
+    m = rr.load_model(None, timestep=0.001, armature=0.0)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    s = rr.robot.sensors.scaled(0.0)
+    models = replace(s, feet=replace(s.feet, rate=rate, latency=0.002))
+    n_steps = 23
+    rng = np.random.default_rng(4)
+    plates = SimpleNamespace(fz=rng.uniform(100.0, 300.0, (n_steps, 2)), moment=rng.uniform(-5.0, 5.0, (n_steps, 2, 4)))
+    sensors = SimulatedSensors(m, rr, models, 5, n_steps, rng, plates)
+    fz0, mom0 = np.array([200.0, 200.0]), np.zeros((2, 4))
+    sensors.start(d, rr.robot.q_neutral[rr.q_index], fz0, mom0)
+    for step in range(n_steps):
+        if step % 5 == 0:
+            sensors.read(step)
+        sensors.sample(step, d)
+    sensors.read(n_steps)
+    period = sensors.ft.period
+    assert period == round(1.0 / (rate * 0.001))
+    np.testing.assert_array_equal(sensors.fz[0], fz0)
+    for row, step in enumerate(sensors.ft.steps[1:sensors.ft.taken], start=1):
+        lo = max(step + 1 - period, 0)
+        np.testing.assert_array_equal(sensors.fz[row], plates.fz[lo:step + 1].mean(axis=0))
+        np.testing.assert_array_equal(sensors.mom[row], plates.moment[lo:step + 1].mean(axis=0))
+    assert sensors.ft.taken == 1 + len(range(0, n_steps, period))
+
 def test_the_noise_is_one_draw_per_sample_in_the_order_they_are_taken():
     """Sensors at different rates and latencies (encoders and feet 500 Hz, 2 ms; IMU 1 kHz, 1 ms)
     on a still state, read at 200 Hz: every reading is its samples' value plus the mean of their
