@@ -139,3 +139,38 @@ def test_the_actuators_alone_saturate_at_the_effort_limits(robot):
     assert not m.jnt_actfrclimited.any()
     assert [m.actuator(a).name for a in range(m.nu) if m.actuator_forcelimited[a]] == ["l_hip", "r_knee"]
     np.testing.assert_allclose(m.actuator("r_knee").forcerange, [-200.0, 200.0])
+
+
+def test_replay_models_are_compiled_once_and_handed_out_as_copies(robot):
+    """ReplayRobot.load_model keeps the compiled model: a second call with the same inputs gives a
+    copy of it (what a perturbation changes in one replay's model is not in the next one's), and
+    each input it depends on (timestep, armature, terrain, effort limits, contact) gives a model of its own."""
+    from walkgen.models.terrain import Box
+    from walkgen.validation.robots import replay_robot
+
+    rr = replay_robot(robot)
+    first = rr.load_model(None, timestep=0.001, armature=0.0)
+    mass = first.body_mass.copy()
+    first.body_mass[:] *= 2.0
+    first.opt.gravity[:] = 0.0
+    second = rr.load_model(None, timestep=0.001, armature=0.0)
+    assert second is not first
+    np.testing.assert_array_equal(second.body_mass, mass)
+    assert second.opt.gravity[2] == pytest.approx(-GRAVITY)
+    fresh = build_spec(robot, None, timestep=0.001, armature=0.0).compile()
+    for field in ("body_mass", "body_inertia", "dof_armature", "geom_size", "actuator_gainprm"):
+        np.testing.assert_array_equal(getattr(second, field), getattr(fresh, field), err_msg=field)
+
+    tread = Box(center=(0.5, 0.0, 0.025), half_size=(0.2, 0.3, 0.025))
+    knee = {LEG_JOINTS[1]: 50.0}
+    variants = {"timestep": (rr.load_model(None, timestep=0.002, armature=0.0), lambda m: m.opt.timestep == 0.002),
+                "armature": (rr.load_model(None, timestep=0.001, armature=0.05),
+                             lambda m: m.dof_armature.max() == 0.05),
+                "terrain": (rr.load_model(None, timestep=0.001, armature=0.0, terrain=[tread]),
+                            lambda m: m.ngeom == fresh.ngeom + 1),
+                "effort limits": (rr.load_model(None, timestep=0.001, armature=0.0, effort_limits=knee),
+                                  lambda m: bool(m.actuator_forcelimited.any())),
+                "contact": (rr.load_model(ContactParams(friction=0.5), timestep=0.001, armature=0.0),
+                            lambda m: m.geom_friction[:, 0].min() == 0.5)}
+    for name, (m, changed) in variants.items():
+        assert changed(m) and not changed(second), name

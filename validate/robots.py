@@ -24,17 +24,35 @@ the one given; nothing is inferred from a plan's columns.
 
 from __future__ import annotations
 
+import copy
+from collections import OrderedDict
+
 import numpy as np
 
 from walkgen.errors import PlanFileError
 from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.models.root import JointMapping
-from walkgen.models.terrain import add_terrain
+from walkgen.models.terrain import add_terrain, tread_boxes
 from walkgen.models.urdf_mujoco import FLOOR_GEOM, build_spec, foot_geoms, sole_sites
 from walkgen.planner.plan import PlanTable
 
 SIDE_ORDER = ("left", "right")
+
+#: How many compiled MuJoCo models :meth:`ReplayRobot.load_model` keeps (the most recently used):
+#: compiling costs Talos and the G1 about 60 ms a replay (a URDF import and mesh processing), a
+#: copy of the compiled model 3-20 ms, and a sweep or a test session replays the same robot on
+#: the same terrain many times.
+COMPILED_MODELS = 8
+_COMPILED: OrderedDict = OrderedDict()
+
+
+def _model_key(robot: Robot, contact, timestep: float, armature: float, terrain, effort_limits) -> tuple:
+    """What a compiled model of :meth:`ReplayRobot.load_model` depends on. The robot by identity:
+    robots are frozen, and the registry gives one object per robot file (and file hash)."""
+    boxes = tuple(repr(box.to_dict()) for box in tread_boxes(terrain))  # what add_terrain builds
+    limits = None if effort_limits is None else tuple(sorted((j, float(e)) for j, e in effort_limits.items()))
+    return id(robot), contact, float(timestep), float(armature), boxes, limits
 
 
 class ReplayRobot:
@@ -75,9 +93,17 @@ class ReplayRobot:
     def load_model(self, contact, timestep: float, armature: float, terrain=(), effort_limits: dict | None = None):
         """The compiled ``mujoco.MjModel``, with the tread boxes ``terrain`` (:mod:`walkgen.models.terrain`);
         the actuators of ``effort_limits`` (joint -> [N m], :meth:`saturation`) saturate there."""
-        spec = build_spec(self.robot, contact, timestep=timestep, armature=armature, effort_limits=effort_limits)
-        add_terrain(spec, terrain, contact)
-        return self.attach(spec.compile())
+        key = _model_key(self.robot, contact, timestep, armature, terrain, effort_limits)
+        cached = _COMPILED.get(key)
+        if cached is None:
+            spec = build_spec(self.robot, contact, timestep=timestep, armature=armature, effort_limits=effort_limits)
+            add_terrain(spec, terrain, contact)
+            cached = _COMPILED[key] = (self.robot, spec.compile())  # the robot held: its id stays its own
+            while len(_COMPILED) > COMPILED_MODELS:
+                _COMPILED.popitem(last=False)
+        else:
+            _COMPILED.move_to_end(key)
+        return self.attach(copy.copy(cached[1]))  # a copy: the caller's perturbations change only theirs
 
     def attach(self, m):
         """Map plan coordinates to those of ``m``, a MuJoCo model of this robot (:meth:`load_model`
