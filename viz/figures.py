@@ -33,6 +33,14 @@ from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, robot_for_pla
 from walkgen.viz.trace import SimTrace, Validation
 
 DPI = 100
+#: Labels are plain Unicode (x₁, θ₄, −), not mathtext: the same symbols, without parsing TeX for
+#: every text of every figure (about a sixth of a figure's drawing time)
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def _subscript(n: int) -> str:
+    return str(n).translate(_SUBSCRIPTS)
+
 #: name -> size in inches; the PNG is size * DPI pixels.
 FIGURE_SIZES = {
     "fig4": (9.0, 4.0),
@@ -117,11 +125,15 @@ def _new(name: str, nrows: int = 1, ncols: int = 1, horizontal: tuple = ("x",), 
 def _save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as a PNG, once: should an axes legend cover data in the figure as laid out
     (:func:`_lay_out`, what savefig lays out, without rasterising it), it is moved first
-    (:func:`_clear_legends`)."""
+    (:func:`_clear_legends`), and the figure laid out again to see it clear."""
     path = Path(path)
     if any(ax.get_legend() is not None for ax in fig.axes):
         _lay_out(fig)
-        if not _clear_legends(fig) and fig.get_layout_engine() is not None:
+        settled = True
+        if _clear_legends(fig):
+            _lay_out(fig)  # as it will be drawn, with the new y ranges' tick labels
+            settled = not _move_legends_out(fig)
+        if settled and fig.get_layout_engine() is not None:
             fig.set_layout_engine("none")  # laid out as it will be drawn: savefig need not lay it out again
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
@@ -150,28 +162,33 @@ def _lay_out(fig: Figure) -> None:
 
 
 def _clear_legends(fig: Figure, tries: int = 2) -> bool:
-    """Move every axes legend off the plotted lines of ``fig`` as last laid out: first
-    by leaving room at the top of the axes (:func:`_headroom`, at most ``tries`` times), then, if
-    it still covers data, outside the axes on the right. Returns whether anything was moved (the
-    figure is then to be saved again)."""
+    """Leave room at the top of every axes whose legend covers a plotted line of ``fig`` as last
+    laid out (:func:`_headroom`, at most ``tries`` times). A y range changes the data's place in the
+    axes at once, without a new layout (the legend and the axes stay where they are; only the tick
+    labels change, which the next layout takes in). Returns whether a range was changed."""
     legends = [ax for ax in fig.axes if ax.get_legend() is not None]
     changed = False
-    for k in range(tries):
-        if k:
-            _lay_out(fig)
+    for _ in range(tries):
         covering = [ax for ax in legends if _legend_covers_data(ax)]
         if not covering:
-            return changed
+            break
         for ax in covering:
             _headroom(ax, 0.25)
         changed = True
-    _lay_out(fig)
-    for ax in legends:
-        if _legend_covers_data(ax):
+    return changed
+
+
+def _move_legends_out(fig: Figure) -> bool:
+    """Move every axes legend that still covers data in ``fig`` as last laid out outside its axes,
+    on the right; whether one was moved (the figure is then to be laid out again)."""
+    moved = False
+    for ax in fig.axes:
+        if ax.get_legend() is not None and _legend_covers_data(ax):
             old = ax.get_legend()
             ax.legend(old.legend_handles, [t.get_text() for t in old.get_texts()], loc="upper left",
                       bbox_to_anchor=(1.01, 1.0), fontsize="small", framealpha=0.9)
-    return changed
+            moved = True
+    return moved
 
 
 def _spans(mask: np.ndarray, t: np.ndarray):
@@ -242,12 +259,12 @@ def fig4_desired_zmp(table, path: str | Path, data: _PlanData | None = None) -> 
         ax = axes[k, 0]
         _shade_single_support(ax, data)
         _shade_support(ax, data, a)
-        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=2.0, label=f"desired ZMP ${a}$")
+        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=2.0, label=f"desired ZMP {a}")
         if table.get(f"zmp_{a}") is not None:
             err = np.max(np.abs(table.get(f"zmp_{a}") - table.get(f"zmp_ref_{a}")))
             ax.plot(data.t, table.get(f"zmp_{a}"), color=PLANNED, lw=1.2, ls="--",
-                    label=f"planned multibody ZMP ${a}$ (max error {err:.1e} m)")
-        _finish(ax, f"ZMP ${a}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
+                    label=f"planned multibody ZMP {a} (max error {err:.1e} m)")
+        _finish(ax, f"ZMP {a} [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
     axes[0, 0].set_title("Fig. 4  Desired ZMP trajectory")
     return _save(fig, path)
 
@@ -262,10 +279,10 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
         axes[0, 0].plot(data.t, pose.soles[side][:, 0], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
         axes[0, 1].plot(data.t, pose.soles[side][:, 2], lw=1.6, label=f"{side} foot (sole centre)", **style[side])
         theta = 4 if side == "left" else 7
-        axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot $\\theta_{{{theta}}}$",
+        axes[1, 1].plot(data.t, pose.sole_pitch(side), lw=1.6, label=f"{side} foot θ{_subscript(theta)}",
                         **style[side])
-    axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height $y_1$")
-    axes[1, 1].plot(data.t, base_pitch(table), color="0.15", lw=1.0, ls=":", label="hip (base) $\\theta_1$")
+    axes[1, 0].plot(data.t, table.get("base_z"), color="0.15", lw=1.6, label="hip (base) height y₁")
+    axes[1, 1].plot(data.t, base_pitch(table), color="0.15", lw=1.0, ls=":", label="hip (base) θ₁")
     for k, top in enumerate(sorted({b.top for b in _boxes(data)})):
         axes[0, 1].axhline(top, color=TREAD, lw=2.0, zorder=0, label="tread heights" if k == 0 else None)
     z = table.get("base_z")
@@ -274,14 +291,14 @@ def fig5_prescribed_motions(table, path: str | Path, data: _PlanData | None = No
     pitch = np.concatenate([base_pitch(table), *(pose.sole_pitch(s) for s in SIDES)])
     if np.ptp(pitch) < 1e-3:
         axes[1, 1].set_ylim(pitch.mean() - 0.1, pitch.mean() + 0.1)
-    axes[0, 0].set_title("(a) feet, forward $x$")
+    axes[0, 0].set_title("(a) feet, forward x")
     axes[0, 1].set_title("(b) feet, height")
     axes[1, 0].set_title("(c) hip, height")
     axes[1, 1].set_title("(d) hip and feet, pitch")
     _headroom(axes[0, 1])  # the legend sits above the swing apexes, not on the first one
-    _finish(axes[0, 0], "$x$ [m]", xlabel=None, loc="upper left")
-    _finish(axes[0, 1], "height $z$ [m]", xlabel=None, loc="upper left")
-    _finish(axes[1, 0], "height $z$ [m]")
+    _finish(axes[0, 0], "x [m]", xlabel=None, loc="upper left")
+    _finish(axes[0, 1], "height z [m]", xlabel=None, loc="upper left")
+    _finish(axes[1, 0], "height z [m]")
     _finish(axes[1, 1], "pitch [rad]")
     fig.suptitle("Fig. 5  Prescribed motions of the hip and feet")
     return _save(fig, path)
@@ -294,15 +311,15 @@ def fig6_hip_x(table, path: str | Path, validation: Validation | None = None,
     fig, axes = _new("fig6", len(data.axes), 1, horizontal=data.axes, sharex=True)
     for k, a in enumerate(data.axes):
         ax = axes[k, 0]
-        sym = f"{a}_1"
+        sym = f"{a}₁"
         _shade_single_support(ax, data)
-        ax.plot(data.t, table.get(f"base_{a}"), color=PLANNED, lw=2.0, label=f"${sym}$ planned (DAE method)")
+        ax.plot(data.t, table.get(f"base_{a}"), color=PLANNED, lw=2.0, label=f"{sym} planned (DAE method)")
         if validation is not None:
             tr = validation.trace
-            ax.plot(tr.t, tr.get(f"base_{a}"), color=SIMULATED, lw=1.2, ls="--", label=f"${sym}$ simulated (MuJoCo)")
+            ax.plot(tr.t, tr.get(f"base_{a}"), color=SIMULATED, lw=1.2, ls="--", label=f"{sym} simulated (MuJoCo)")
             _mark_fall(validation, [ax], data.t[-1])
-        _finish(ax, f"${sym}$ [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
-    axes[0, 0].set_title(f"Fig. 6  {', '.join(f'${a}_1$' for a in data.axes)} of the hip (base {', '.join(data.axes)})")
+        _finish(ax, f"{sym} [m]", xlabel="time t [s]" if k == len(data.axes) - 1 else None, loc="upper left")
+    axes[0, 0].set_title(f"Fig. 6  {', '.join(f'{a}₁' for a in data.axes)} of the hip (base {', '.join(data.axes)})")
     return _save(fig, path)
 
 
@@ -344,8 +361,8 @@ def _draw_sticks(ax, pose, times: np.ndarray, t: np.ndarray, robot, contact=None
     margin = 0.1
     ax.set_xlim(lo[0] - margin, hi[0] + margin)
     ax.set_ylim(-0.05, hi[2] + 0.05)
-    ax.set_xlabel("$x$ [m]")
-    ax.set_ylabel("$z$ [m]")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
     ax.grid(True, lw=0.3, alpha=0.5)
     for side in ("left", "right", None):
         ax.plot([], [], color=SIDE_COLORS[side], lw=1.5, label=f"{side} leg" if side else "trunk")
@@ -439,15 +456,15 @@ def validation_cop(table, validation: Validation, path: str | Path, data: _PlanD
     for k, a in enumerate(data.axes):
         ax = axes[k, 0]
         _shade_support(ax, data, a)
-        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=0.8, ls=":", label=f"desired ZMP ${a}$")
+        ax.plot(data.t, table.get(f"zmp_ref_{a}"), color=DESIRED, lw=0.8, ls=":", label=f"desired ZMP {a}")
         zmp[a] = table.get(f"zmp_{a}", table.get(f"zmp_ref_{a}"))  # plans made elsewhere may lack the planned ZMP
-        ax.plot(data.t, zmp[a], color=PLANNED, lw=1.8, label=f"planned ZMP ${a}$")
+        ax.plot(data.t, zmp[a], color=PLANNED, lw=1.8, label=f"planned ZMP {a}")
         ax.plot(tr.t, tr.get(f"cop_{a}"), color=SIMULATED, lw=1.0,
-                label=f"measured CoP ${a}$ (MuJoCo contact forces)")
+                label=f"measured CoP {a} (MuJoCo contact forces)")
     _mark_fall(validation, [axes[k, 0] for k in range(rows + 1)], data.t[-1])
     axes[0, 0].set_title(f"Validation: measured CoP against the planned ZMP  ({_status(validation)})")
     for k, a in enumerate(data.axes):
-        _finish(axes[k, 0], f"${a}$ [m]", xlabel=None, loc="upper left")
+        _finish(axes[k, 0], f"{a} [m]", xlabel=None, loc="upper left")
     n = min(len(tr.t), len(data.t))
     ax2 = axes[rows, 0]
     ax2.axhline(0.0, color="0.4", lw=0.8)
@@ -455,7 +472,7 @@ def validation_cop(table, validation: Validation, path: str | Path, data: _PlanD
         err = 1e3 * (tr.get(f"cop_{a}")[:n] - zmp[a][:n])
         finite = np.isfinite(err)
         rms = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
-        what = "CoP $-$ planned ZMP" if rows == 1 else f"CoP ${a}$ $-$ planned ZMP ${a}$"  # the axis, if several
+        what = "CoP − planned ZMP" if rows == 1 else f"CoP {a} − planned ZMP {a}"  # the axis, if several
         ax2.plot(tr.t[:n], err, color=color, lw=1.0, label=f"{what} (RMS {rms:.1f} mm)")
     _finish(ax2, "error [mm]", loc="upper left")
     return _save(fig, path)
@@ -479,8 +496,8 @@ def validation_base(table, validation: Validation, path: str | Path, data: _Plan
     _mark_fall(validation, [a, b], data.t[-1])
     what = "base height, roll and pitch" if rolls else "base height and pitch"
     a.set_title(f"Validation: {what}, planned against simulated  ({_status(validation)})")
-    _finish(a, "base height $z$ [m]", xlabel=None)
-    _finish(b, "base roll, pitch [rad]" if rolls else "base pitch $\\theta_1$ [rad]")
+    _finish(a, "base height z [m]", xlabel=None)
+    _finish(b, "base roll, pitch [rad]" if rolls else "base pitch θ₁ [rad]")
     return _save(fig, path)
 
 
@@ -537,7 +554,7 @@ def footsteps_figure(table, path: str | Path, data: _PlanData | None = None) -> 
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title("Footsteps (numbered, heading marked) and treads, top view")
     ax.autoscale_view()
-    _finish(ax, "$y$ [m]" if top_view else "height $z$ [m]", xlabel="$x$ [m]", loc="best")
+    _finish(ax, "y [m]" if top_view else "height z [m]", xlabel="x [m]", loc="best")
     return _save(fig, path)
 
 
