@@ -82,6 +82,28 @@ def default_plan(tmp_path_factory):
     return _plan(tmp_path_factory, "default")
 
 
+def _replay(tmp_path_factory, name: str, plan_csv):
+    """The default replay (``validate_plan_file``, open loop) of ``plan_csv``, once per session."""
+    def make():
+        from walkgen.validation import validate_plan_file
+
+        return validate_plan_file(plan_csv)
+
+    return once_per_session(tmp_path_factory, f"replay_{name}", make)
+
+
+@pytest.fixture(scope="session")
+def default_result(tmp_path_factory, default_plan):
+    """The ValidationResult of the default walk's replay (PD + feed-forward, open loop)."""
+    return _replay(tmp_path_factory, "default", default_plan[1])
+
+
+@pytest.fixture(scope="session")
+def talos_result(tmp_path_factory, talos_plan):
+    """The ValidationResult of Talos' default walk's replay (PD + feed-forward, open loop)."""
+    return _replay(tmp_path_factory, "talos", talos_plan[1])
+
+
 @pytest.fixture(scope="session")
 def ten_step_plan(tmp_path_factory):
     """(Plan, path to plan.csv) of a 10-step walk."""

@@ -5,7 +5,6 @@ checked against the tread boxes, and infeasible requests refused with exit 2 bef
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -356,9 +355,9 @@ def test_example_terrain_is_in_mujoco(examples):
 
 
 # ---------------------------------------------------------------------- refusals
-def _cli(*args, cwd=None):
-    """The real command line in a process of its own: exit code and output."""
-    return subprocess.run([sys.executable, "-m", "walkgen.cli", *args], capture_output=True, text=True, cwd=cwd)
+#: ``python -m walkgen.cli ARGS``, as :class:`helpers.PreloadedPython` runs it: the real command line in a
+#: process of its own, forked from one with the heavy libraries loaded (walkgen imported afresh)
+_CLI = "import runpy; runpy.run_module('walkgen.cli', run_name='__main__', alter_sys=True)"
 
 
 def _main(*args):
@@ -374,9 +373,10 @@ def _main(*args):
     return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
-def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path):
+@pytest.mark.xdist_group("preloaded_python")
+def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path, preloaded_python):
     """It used to end in exit 1, 'line search found no decrease', after 14 Newton iterations."""
-    r = _cli("plan", "--step-length", "0.40", "-q", "-o", str(tmp_path / "out"))
+    r = preloaded_python.run(["-c", _CLI, "plan", "--step-length", "0.40", "-q", "-o", tmp_path / "out"], cwd=tmp_path)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "footstep 1" in lines[0] and "too long for its timing" in lines[0]

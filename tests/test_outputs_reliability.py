@@ -79,9 +79,10 @@ def test_another_live_writers_temporary_file_is_left_alone(tmp_path):
     assert mine.exists()
 
 
-@pytest.fixture(scope="module")
-def result(default_plan):
-    return walkgen.validate(default_plan[0])
+@pytest.fixture
+def result(default_result):
+    """The default walk's replay (the session's, conftest.py)."""
+    return default_result
 
 
 def test_a_validation_written_before_its_plan_is_kept(default_plan, result, tmp_path):

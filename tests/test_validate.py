@@ -124,18 +124,8 @@ def default_table(default_plan):
 
 
 @pytest.fixture(scope="module")
-def default_result(default_plan):
-    return validate_plan_file(default_plan[1])
-
-
-@pytest.fixture(scope="module")
 def talos_table(talos_plan):
     return read_plan_csv(talos_plan[1])
-
-
-@pytest.fixture(scope="module")
-def talos_result(talos_plan):
-    return validate_plan_file(talos_plan[1])
 
 
 @pytest.fixture(params=ROBOT_NAMES)
