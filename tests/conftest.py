@@ -105,6 +105,26 @@ def talos_result(tmp_path_factory, talos_plan):
 
 
 @pytest.fixture(scope="session")
+def short_plan(tmp_path_factory):
+    """(Plan, path to plan.csv) of the paper biped's 2-step walk of 0.25 m steps, half a second of
+    standing at each end (the stabilizer's and the estimator's tests)."""
+    return _plan(tmp_path_factory, "short", steps=2, step_length=0.25, stand_before=0.5, stand_after=0.5)
+
+
+@pytest.fixture(scope="session")
+def short_stabilized(tmp_path_factory, short_plan):
+    """The stabilized replay of ``short_plan`` read back from its files, noiseless sensors, settling
+    0.3 s after the plan (seed 0), once per session."""
+    def make():
+        from walkgen.planner.plan import read_plan_csv
+        from walkgen.validation import ReplayOptions, validate_plan_table
+
+        return validate_plan_table(read_plan_csv(short_plan[1]), ReplayOptions(stabilizer=True, settle=0.3))
+
+    return once_per_session(tmp_path_factory, "short_stabilized", make)
+
+
+@pytest.fixture(scope="session")
 def ten_step_plan(tmp_path_factory):
     """(Plan, path to plan.csv) of a 10-step walk."""
     return _plan(tmp_path_factory, "ten", steps=10)

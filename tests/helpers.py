@@ -170,6 +170,14 @@ class PreloadedPython:
             raise RuntimeError(f"the preloaded Python exited with {self.proc.wait()}")
         return subprocess.CompletedProcess(list(args), json.loads(line), out.read_text(), err.read_text())
 
+    def walkgen(self, *args, cwd):
+        """``python -m walkgen.cli ARGS`` (the real command line) in a process of its own."""
+        return self.run(["-c", _WALKGEN_CLI, *args], cwd=cwd)
+
     def close(self):
         self.proc.stdin.close()
         self.proc.wait(timeout=60)
+
+
+#: ``python -m walkgen.cli``, as a ``-c`` program (the module run as __main__, its arguments in sys.argv)
+_WALKGEN_CLI = "import runpy; runpy.run_module('walkgen.cli', run_name='__main__', alter_sys=True)"

@@ -3,28 +3,21 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 from helpers import run_main
 
 from walkgen.planner.plan import PLANAR_REQUIRED
 
-
-def walkgen_process(*args, cwd=None):
-    """The real command line, ``python -m walkgen.cli``, in a process of its own."""
-    return subprocess.run([sys.executable, "-m", "walkgen.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
-
-
 #: The other cases call the same entry point in this process (a process each re-imports Pinocchio).
 walkgen = run_main
 
 
-def test_plan_writes_csv_and_json(tmp_path):
+@pytest.mark.xdist_group("preloaded_python")
+def test_plan_writes_csv_and_json(tmp_path, preloaded_python):
+    """The real command line, ``python -m walkgen.cli``, in a process of its own."""
     out = tmp_path / "out"
-    r = walkgen_process("plan", "--steps", "2", "-o", str(out))
+    r = preloaded_python.walkgen("plan", "--steps", "2", "-o", out, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     header = (out / "plan.csv").read_text().splitlines()[0].split(",")
     assert tuple(header[: len(PLANAR_REQUIRED)]) == PLANAR_REQUIRED

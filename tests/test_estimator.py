@@ -15,14 +15,11 @@ from walkgen.validation.perturbations import Perturbation
 
 
 @pytest.fixture(scope="module")
-def short_table(tmp_path_factory):
+def short_table(short_plan):
     """The paper biped's 2-step walk of 0.25 m steps, half a second of standing at each end."""
-    from walkgen.planner import WalkDescription, plan_walk
     from walkgen.planner.plan import read_plan_csv
 
-    out = tmp_path_factory.mktemp("est_short")
-    plan_walk(WalkDescription(steps=2, step_length=0.25, stand_before=0.5, stand_after=0.5), "bvp").write(out)
-    return read_plan_csv(out / "plan.csv")
+    return read_plan_csv(short_plan[1])
 
 
 @pytest.fixture(scope="module")
@@ -292,11 +289,11 @@ def test_contact_has_hysteresis(short_ref):
 
 
 # ---------------------------------------------------------------------- against MuJoCo's state
-def test_the_estimate_follows_the_true_state_at_the_default_noise(short_table):
+def test_the_estimate_follows_the_true_state_at_the_default_noise(short_table, short_stabilized):
     """The stabilized short walk with the paper biped's default sensors: the estimate's errors
     against MuJoCo's state, as validation.json reports them, stay within bounds close to what it
     achieves; the walk is walked and followed, its CoP within 1.5 x of the noiseless sensors'."""
-    exact, noisy = _validate(short_table), _validate(short_table, noise=1.0)
+    exact, noisy = short_stabilized, _validate(short_table, noise=1.0)  # exact: _validate(short_table)
     assert noisy.walked and noisy.followed_plan, noisy.tracking_issue
     assert noisy.metrics["cop_rms_error_m"] < 1.5 * exact.metrics["cop_rms_error_m"]
     m = noisy.metrics

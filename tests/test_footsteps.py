@@ -355,9 +355,6 @@ def test_example_terrain_is_in_mujoco(examples):
 
 
 # ---------------------------------------------------------------------- refusals
-#: ``python -m walkgen.cli ARGS``, as :class:`helpers.PreloadedPython` runs it: the real command line in a
-#: process of its own, forked from one with the heavy libraries loaded (walkgen imported afresh)
-_CLI = "import runpy; runpy.run_module('walkgen.cli', run_name='__main__', alter_sys=True)"
 
 
 def _main(*args):
@@ -376,7 +373,8 @@ def _main(*args):
 @pytest.mark.xdist_group("preloaded_python")
 def test_step_too_long_for_its_timing_exits_2_before_newton(tmp_path, preloaded_python):
     """It used to end in exit 1, 'line search found no decrease', after 14 Newton iterations."""
-    r = preloaded_python.run(["-c", _CLI, "plan", "--step-length", "0.40", "-q", "-o", tmp_path / "out"], cwd=tmp_path)
+    # the real command line in a process of its own (forked from one with the heavy libraries loaded)
+    r = preloaded_python.walkgen("plan", "--step-length", "0.40", "-q", "-o", tmp_path / "out", cwd=tmp_path)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "footstep 1" in lines[0] and "too long for its timing" in lines[0]

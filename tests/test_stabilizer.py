@@ -12,15 +12,12 @@ from walkgen.validation.perturbations import Perturbation
 
 
 @pytest.fixture(scope="module")
-def short_table(tmp_path_factory):
+def short_table(short_plan):
     """The paper biped's 2-step walk of 0.25 m steps, half a second of standing at each end, read
     back from its files."""
-    from walkgen.planner import WalkDescription, plan_walk
     from walkgen.planner.plan import read_plan_csv
 
-    out = tmp_path_factory.mktemp("stab_short")
-    plan_walk(WalkDescription(steps=2, step_length=0.25, stand_before=0.5, stand_after=0.5), "bvp").write(out)
-    return read_plan_csv(out / "plan.csv")
+    return read_plan_csv(short_plan[1])
 
 
 @pytest.fixture(scope="module")
@@ -86,11 +83,11 @@ def test_bad_stabilizer_gains_are_named():
 
 
 # ---------------------------------------------------------------------- nominal walks
-def test_the_stabilizer_keeps_a_nominal_walk_walked_and_followed(short_table, short_open_loop):
+def test_the_stabilizer_keeps_a_nominal_walk_walked_and_followed(short_stabilized, short_open_loop):
     """The 0.25 m-step walk: walked, followed, and the CoP no further from the plan's ZMP than open
     loop by more than 1 mm RMS (the paper's default walk and Talos': ``test_validate.py``; every
     footstep example: ``scripts/examples_table.py``)."""
-    closed = _validate(short_table, stabilizer=True)
+    closed = short_stabilized  # _validate(short_table, stabilizer=True)
     assert closed.walked and closed.followed_plan, closed.tracking_issue
     assert closed.metrics["cop_rms_error_m"] < short_open_loop.metrics["cop_rms_error_m"] + 1e-3
     assert closed.options["stabilizer"]["dcm"] >= 1.0  # recorded with the result

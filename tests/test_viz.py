@@ -619,13 +619,13 @@ FLOAT32 = 2e-6  # [m] Rerun stores translations and quaternions as float32
 # ---------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def short_talos_plan(tmp_path_factory):
-    """(Plan, path to plan.csv) of a 2-step Talos walk (bvp planner)."""
-    from walkgen.planner import WalkDescription, plan_walk
+    """(Plan, path to plan.csv) of a 2-step Talos walk (bvp planner), planned once per session (a
+    test that asks for it by name, the fall's recording, may run on either worker)."""
+    from conftest import _plan
 
-    plan = plan_walk(WalkDescription.for_robot("talos", steps=2), "bvp")
-    out = tmp_path_factory.mktemp("talos_short")
-    plan.write(out)
-    return plan, out / "plan.csv"
+    from walkgen.planner import WalkDescription
+
+    return _plan(tmp_path_factory, "talos_short", WalkDescription.for_robot("talos", steps=2))
 
 
 def _fake_talos_validation(plan_csv, folder, fall_time=None):
