@@ -346,6 +346,11 @@ def test_round_trips_through_the_api_doors(default_plan, tmp_path):
     inside = walkgen.replan(a, 1.95)
     assert inside.meta["solver"]["newton_iterations"] == 0 and inside.meta["replan"]["zmp_carried_m"] > 1e-3
     assert np.max(np.abs(inside.q - a.q[10:])) <= 1e-12
+    # a latency reaches the planner: the step the push moves is bent from t + 0.1 s on, as replan_walk's
+    shoved = pushed_state(plan, PAPER_TIMES["single support"], [0.4])
+    late = walkgen.replan(plan, PAPER_TIMES["single support"], shoved, horizon=2, latency=0.1)
+    assert late.meta["replan"]["retargets"][-1]["t_s"] == pytest.approx(PAPER_TIMES["single support"] + 0.1)
+    assert np.array_equal(late.q, replan_walk(plan, PAPER_TIMES["single support"], shoved, horizon=2, latency=0.1).q)
     a.write(tmp_path)
     again = walkgen.replan(tmp_path / "plan.csv", 2.3)
     k = int(round((2.3 - t) / 0.005))
@@ -391,6 +396,10 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
         for door in (replan_walk, walkgen.replan):  # the planner's and the public API's
             with pytest.raises(ReplanError, match="capture_retries is a number of choices >= 0"):
                 door(plan, 1.5, capture_retries=bad)
+    for bad in (-0.1, True, "0.1", float("nan"), float("inf")):
+        for door in (replan_walk, walkgen.replan):
+            with pytest.raises(ReplanError, match="latency is a time >= 0"):
+                door(plan, 1.5, latency=bad)
     table = walkgen.read_plan(csv_path)
     from dataclasses import replace
 

@@ -94,7 +94,8 @@ def read_plan(path: str | os.PathLike) -> PlanTable:
 
 def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, footsteps=None, *,
            horizon: int | None = None, settle: float | None = None, warm_start: bool = True,
-           capture_retries: int | None = None, progress: Callable[[str], None] | None = None) -> Plan:
+           latency: float = 0.0, capture_retries: int | None = None,
+           progress: Callable[[str], None] | None = None) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, from ``state`` over ``footsteps``, ending at rest
     (:func:`walkgen.planner.replan.replan_walk`; ``docs/replanning.md``).
 
@@ -107,6 +108,8 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
     that many footsteps, then stop (the others are kept in ``meta["replan"]`` for the next replan),
     standing ``settle`` seconds at the end (default: the walk's ``stand_after``).
     ``warm_start=False`` starts Newton from the pendulum instead of ``plan``'s configurations.
+    ``latency`` [s]: the new plan takes effect this long after ``t`` (a controller's compute time,
+    the old plan followed until then): a swing under way is moved or retimed only from then on.
     ``capture_retries``: how many times the capture rule chooses again when the exact solve finds
     its choice blocked (None: the planner's default, ``MAX_BLOCKED_CHOICES``).
     """
@@ -118,7 +121,7 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
     if not isinstance(warm_start, bool):
         raise ConfigError(f"walkgen.replan(): warm_start is True or False, got {warm_start!r}")
     return replan_walk(plan, t, state, footsteps, horizon=horizon, settle=settle, warm_start=warm_start,
-                       capture_retries=capture_retries, progress=progress)
+                       latency=latency, capture_retries=capture_retries, progress=progress)
 
 
 def dataset(spec, out_dir: str | os.PathLike = "dataset", *, jobs: int | None = None, ray: str | None = None,
