@@ -169,7 +169,7 @@ class PlanSource:
 
     def node(self, t: float) -> int:
         """Index of the sample nearest ``t``; refuses a time outside the plan or too near its end."""
-        if not np.isfinite(t):
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not np.isfinite(t):
             raise ReplanError(f"replan: t = {t!r} is not a finite time")
         k = int(round((t - self.t[0]) / self.h))
         if k < 0 or k > len(self.t) - 4 or abs(t - self.t[min(max(k, 0), len(self.t) - 1)]) > self.h:

@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import walkgen
 from walkgen.errors import NotCapturableError, PlanFileError, ReplanError, WalkgenError
@@ -637,3 +639,30 @@ def test_only_the_capture_rule_may_cross_the_feet(talos_plan, talos):
     with pytest.raises(UnreachableStepError, match="crosses the feet"):
         walkgen.replan(plan, TALOS_SS, footsteps=[{"foot": "left", "x": 0.25, "y": -0.15},
                                                              {"foot": "right", "x": 0.45, "y": -0.32}])
+
+
+#: what a user may pass walkgen.replan: junk, and values some of which get past the first checks
+_JUNK = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
+                  st.text(max_size=4), st.lists(st.floats(-1, 1), max_size=3),
+                  st.dictionaries(st.sampled_from(["q", "v", "foot", "x"]), st.integers(-2, 2), max_size=2))
+_PLAUSIBLE = st.one_of(st.integers(0, 4), st.sampled_from([0.0, 0.05, 0.1, 0.5, 1.0]),
+                       st.just([{"foot": "right", "x": 0.8}]))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_replan_request_is_a_plan_or_a_walkgen_error(default_plan, data):
+    """walkgen.replan(plan, t, **keywords) with any time and keywords (state, footsteps, horizon,
+    settle, warm_start, latency, capture_retries): a plan starting at t, or a WalkgenError naming
+    the cause, never another exception. Times near the walk's end, where a replan is cheap."""
+    plan, _ = default_plan
+    keys = st.sampled_from(["state", "footsteps", "horizon", "settle", "warm_start", "latency", "capture_retries"])
+    kwargs = data.draw(st.dictionaries(keys, st.one_of(_JUNK, _PLAUSIBLE), max_size=3))
+    t = data.draw(st.one_of(st.sampled_from([4.4, 4.9]), _JUNK))
+    try:
+        new = walkgen.replan(plan, t, **kwargs)
+    except WalkgenError as exc:
+        assert str(exc)
+        return
+    assert new.t[0] == pytest.approx(float(t), abs=0.0026) and np.max(np.abs(new.v[-1])) <= 1e-12
