@@ -1902,10 +1902,15 @@ def pushed_state(plan: Plan | PlanTable, t: float, base_velocity, robot: Robot |
     dae = DaeSystem(source.robot, GaitReference(source.walk, source.robot.foot_lateral,
                                                 (source.robot.sole_length, source.robot.sole_width)),
                     posture_joints=source.robot.posture_joints)
-    dv = np.asarray(base_velocity, dtype=float)
+    try:
+        dv = np.asarray(base_velocity, dtype=float)
+    except (TypeError, ValueError):
+        raise ReplanError(f"pushed_state: base_velocity is not an array of numbers: {base_velocity!r}") from None
     if dv.shape != (dae.n_i,):
         raise ReplanError(f"pushed_state: base_velocity has shape {dv.shape}; this robot's base moves in "
                           f"{dae.n_i} horizontal axes")
+    if not np.all(np.isfinite(dv)):
+        raise ReplanError(f"pushed_state: base_velocity {dv.tolist()} is not finite")
     q = source.q[k]
     dae.constraints.at(q)
     return RobotState(q.copy(), source.v[k] + dae.tangent() @ dv)

@@ -666,3 +666,17 @@ def test_any_replan_request_is_a_plan_or_a_walkgen_error(default_plan, data):
         assert str(exc)
         return
     assert new.t[0] == pytest.approx(float(t), abs=0.0026) and np.max(np.abs(new.v[-1])) <= 1e-12
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(t=st.one_of(st.floats(0.0, 5.0), _JUNK), push=st.one_of(_JUNK, st.lists(_JUNK, min_size=1, max_size=2)))
+def test_any_push_is_a_state_or_a_walkgen_error(default_plan, t, push):
+    """pushed_state(plan, t, base_velocity), the documented way to make a pushed state: a state of
+    the robot's size, finite, or a WalkgenError."""
+    try:
+        state = pushed_state(default_plan[0], t, push)
+    except WalkgenError as exc:
+        assert str(exc)
+        return
+    assert state.q.shape == (9,) and np.all(np.isfinite(state.v))
