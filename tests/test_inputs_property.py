@@ -145,8 +145,10 @@ def test_any_sweep_file_loads_or_is_a_walkgen_error(short_plan, tmp_path_factory
     _only_walkgen_errors(lambda: load_sweep(path))
 
 
-option_key = st.sampled_from(["feedforward", "kp", "kd", "settle", "timestep", "armature", "robot", "contact_height",
-                              "fall_drop", "after_fall", "cop_window", "stabilizer", "kpp"])
+option_key = st.sampled_from(["feedforward", "kp", "kd", "settle", "timestep", "armature", "contact", "robot",
+                              "contact_height", "fall_drop", "fall_pitch", "fall_roll", "after_fall", "cop_window",
+                              "stabilizer", "torque_limits", "replan", "replan_budget", "replan_state", "commands",
+                              "kpp"])
 
 
 @FAST
