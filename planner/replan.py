@@ -428,6 +428,10 @@ def largest_fraction(index, regions, p: np.ndarray, shift: np.ndarray, margin: f
 
 
 # ---------------------------------------------------------------------- warm starts
+class WarmStartFailed(Exception):
+    """The warm start cannot be made from the state (internal: the solver starts cold instead)."""
+
+
 @dataclass(frozen=True)
 class WarmStart:
     """An earlier plan on the solver's grid: its configurations (T, nq) (NaN where it has none),
@@ -603,7 +607,7 @@ class JunctionSolver(BvpSolver):
                 q = self._warm(self.warm)
                 self.started = "warm"
                 return q, None
-            except PositionAnalysisError:
+            except (PositionAnalysisError, WarmStartFailed):
                 self.started = "cold (the warm start failed)"
         chi, self.bump = self.chi_guess()
         return super().start(chi)[0], None
@@ -642,7 +646,11 @@ class JunctionSolver(BvpSolver):
         if hold.any():
             alpha, beta = self._pendulum_response(self.state.q)
             gain = np.diag(alpha).copy()  # per axis (the cross terms are below 1 % on Talos)
-            omega = np.sqrt(gain / np.diag(beta))
+            ratio = gain / np.diag(beta)
+            if not np.all(np.isfinite(ratio) & (ratio > 0)):  # a state whose sampled ZMP is no pendulum's
+                raise WarmStartFailed(f"the sampled motion's pendulum at the state has gain {gain.tolist()} and "
+                                      f"lag {np.diag(beta).tolist()} s^2: no rate to move it by")
+            omega = np.sqrt(ratio)
         dp = (self.zmp_ref.pos[:, :self.n_i] - warm.zmp_ref) / gain
         if hold.any():
             k_held = int(np.flatnonzero(~hold)[-1])

@@ -680,3 +680,27 @@ def test_any_push_is_a_state_or_a_walkgen_error(default_plan, t, push):
         assert str(exc)
         return
     assert state.q.shape == (9,) and np.all(np.isfinite(state.v))
+
+
+def test_a_warm_start_with_no_pendulum_at_the_state_starts_cold(default_plan, paper_robot, monkeypatch):
+    """The warm start of a horizon that stops where the plan walks on moves χ by the sampled
+    motion's own pendulum at the state (``_pendulum_response``); a state where that response is
+    no pendulum's (a negative lag: seen on the G1 pushed 16 N·s backward, at its sensor noise, in
+    the loop, where numpy's NaN rate then reached the banded solve as a ValueError) starts Newton
+    from the pendulum instead, and the replan is made, exact."""
+    from walkgen.planner.replan import JunctionSolver
+
+    plan, _ = default_plan
+    t = PAPER_TIMES["single support"]
+    assert replan_walk(plan, t, horizon=2).meta["replan"]["start"] == "warm"
+    response = JunctionSolver._pendulum_response
+
+    def negative_lag(self, q, eps=1e-4):
+        alpha, beta = response(self, q, eps)
+        return alpha, -beta
+
+    monkeypatch.setattr(JunctionSolver, "_pendulum_response", negative_lag)
+    new = replan_walk(plan, t, horizon=2)
+    assert new.meta["replan"]["start"] == "cold (the warm start failed)"
+    k = int(round(t / 0.005))
+    check_junction(new, RobotState(plan.q[k], plan.v[k]), paper_robot)
