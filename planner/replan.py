@@ -607,7 +607,7 @@ class JunctionSolver(BvpSolver):
                 q = self._warm(self.warm)
                 self.started = "warm"
                 return q, None
-            except (PositionAnalysisError, WarmStartFailed):
+            except (PositionAnalysisError, WarmStartFailed, np.linalg.LinAlgError):  # (a singular pendulum too)
                 self.started = "cold (the warm start failed)"
         chi, self.bump = self.chi_guess()
         return super().start(chi)[0], None
