@@ -682,12 +682,14 @@ def test_any_push_is_a_state_or_a_walkgen_error(default_plan, t, push):
     assert state.q.shape == (9,) and np.all(np.isfinite(state.v))
 
 
-def test_a_warm_start_with_no_pendulum_at_the_state_starts_cold(default_plan, paper_robot, monkeypatch):
+@pytest.mark.parametrize("fault", ["negative lag", "singular"])
+def test_a_warm_start_with_no_pendulum_at_the_state_starts_cold(default_plan, paper_robot, monkeypatch, fault):
     """The warm start of a horizon that stops where the plan walks on moves χ by the sampled
     motion's own pendulum at the state (``_pendulum_response``); a state where that response is
     no pendulum's (a negative lag: seen on the G1 pushed 16 N·s backward, at its sensor noise, in
     the loop, where numpy's NaN rate then reached the banded solve as a ValueError) starts Newton
-    from the pendulum instead, and the replan is made, exact."""
+    from the pendulum instead, and the replan is made, exact; so does a warm start whose linear
+    algebra fails."""
     from walkgen.planner.replan import JunctionSolver
 
     plan, _ = default_plan
@@ -696,6 +698,8 @@ def test_a_warm_start_with_no_pendulum_at_the_state_starts_cold(default_plan, pa
     response = JunctionSolver._pendulum_response
 
     def negative_lag(self, q, eps=1e-4):
+        if fault == "singular":  # (as a singular solve in the warm start raises it)
+            raise np.linalg.LinAlgError("Singular matrix")
         alpha, beta = response(self, q, eps)
         return alpha, -beta
 
