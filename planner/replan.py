@@ -29,6 +29,7 @@ Entry point: :func:`replan_walk`; the API's door is ``walkgen.replan``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 import types
 from collections.abc import Callable, Mapping, Sequence
@@ -169,9 +170,17 @@ class PlanSource:
 
     def node(self, t: float) -> int:
         """Index of the sample nearest ``t``; refuses a time outside the plan or too near its end."""
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not np.isfinite(t):
+        finite = not isinstance(t, bool) and isinstance(t, (int, float, np.integer, np.floating))
+        if finite:
+            try:
+                finite = math.isfinite(float(t))
+            except OverflowError:  # an int beyond the floats
+                finite = False
+        if not finite:
             raise ReplanError(f"replan: t = {t!r} is not a finite time")
-        k = int(round((t - self.t[0]) / self.h))
+        t = float(t)
+        inside = self.t[0] - self.h <= t <= self.t[-1] + self.h  # (before dividing: a far t's periods overflow)
+        k = int(round((t - self.t[0]) / self.h)) if inside else -1
         if k < 0 or k > len(self.t) - 4 or abs(t - self.t[min(max(k, 0), len(self.t) - 1)]) > self.h:
             raise ReplanError(f"replan: t = {t:.4f} s is outside the plan: it runs from {self.t[0]:.3f} s to "
                               f"{self.t[-1]:.3f} s, and a replan needs at least 3 samples after t "

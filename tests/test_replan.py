@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import walkgen
@@ -362,7 +362,7 @@ def test_round_trips_through_the_api_doors(default_plan, tmp_path):
 def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
     plan, csv_path = default_plan
     q, v = plan.q[300], plan.v[300]
-    for t in (-0.5, plan.t[-1], 99.0, float("nan")):
+    for t in (-0.5, plan.t[-1], 99.0, float("nan"), 1e308, -1e308, 10**400, None, "1.5"):  # (1e308 s overflowed)
         with pytest.raises(ReplanError, match="outside the plan|not a finite"):
             replan_walk(plan, t)
     with pytest.raises(ReplanError, match=r"state q has shape \(8,\).*needs \(9,\)"):
@@ -671,6 +671,8 @@ def test_any_replan_request_is_a_plan_or_a_walkgen_error(default_plan, data):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(t=st.one_of(st.floats(0.0, 5.0), _JUNK), push=st.one_of(_JUNK, st.lists(_JUNK, min_size=1, max_size=2)))
+@example(t=1.5, push="x")
+@example(t=1e308, push=[0.1])  # the count of periods to t overflowed
 def test_any_push_is_a_state_or_a_walkgen_error(default_plan, t, push):
     """pushed_state(plan, t, base_velocity), the documented way to make a pushed state: a state of
     the robot's size, finite, or a WalkgenError."""
