@@ -104,9 +104,10 @@ def memory_estimate(dae: DaeSystem, nodes: int) -> float:
 def available_memory() -> float | None:
     """[bytes] memory available to this process: MemAvailable of /proc/meminfo (None elsewhere)."""
     try:
-        for line in open("/proc/meminfo"):
-            if line.startswith("MemAvailable:"):
-                return float(line.split()[1]) * 1024
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
     except OSError:
         return None
     return None
