@@ -42,7 +42,7 @@ SIDE_ORDER = ("left", "right")
 #: How many compiled MuJoCo models :meth:`ReplayRobot.load_model` keeps (the most recently used):
 #: compiling costs Talos and the G1 about 60 ms a replay (a URDF import and mesh processing), a
 #: copy of the compiled model 3-20 ms, and a sweep or a test session replays the same robot on
-#: the same terrain many times.
+#: the same terrain many times. Memory: a model holds its meshes (the G1's 34 MB, Talos's 6 MB).
 COMPILED_MODELS = 8
 _COMPILED: OrderedDict = OrderedDict()
 
