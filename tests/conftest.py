@@ -6,6 +6,14 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+#: The property tests (Hypothesis) draw new examples at every local run. On CI (the CI variable,
+#: set where .ci/run runs) they draw the same ones every run, so that a run's verdict is the code's
+#: and not the draw's: an escape found locally is fixed and kept as an @example.
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("MUJOCO_GL", "egl")
