@@ -38,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.errors import ConfigError, RobotFileError
-from walkgen.inputs import unknown_keys
+from walkgen.inputs import finite_number, unknown_keys
 from walkgen.models.conventions import RobotAxes, knee_flexion, robot_axes
 from walkgen.models.description import SIDES
 from walkgen.models.robot import Robot
@@ -681,7 +681,7 @@ def _walk_defaults(walk: _Table) -> tuple[dict, dict]:
         value = walk.data.get(key)
         if value is None:
             continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        if not finite_number(value) or value <= 0:
             raise walk.error(f"[walk] {key!r} must be a positive number, got {value!r}")
         limits[key] = float(value)
     return {k: v for k, v in walk.data.items() if k not in COMMAND_LIMIT_KEYS}, limits
@@ -744,7 +744,7 @@ def _replay_settings(t: _Table, joints: tuple) -> ReplaySettings:
         raise t.error(f"replay.armature must not be negative [kg m^2], got {armature!r}")
     stabilizer = t.table("stabilizer")
     for key, value in stabilizer.data.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        if not finite_number(value) or value < 0:
             raise stabilizer.error(f"replay.stabilizer.{key} must be a non-negative number, got {value!r}")
     groups = t.get("gains", list, None)
     if not groups:

@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass, fields, replace
 
 from walkgen.errors import RobotFileError
-from walkgen.inputs import unknown_keys
+from walkgen.inputs import finite_number, unknown_keys
 
 #: [rad/s] of 1 degree per second, [m/s^2] of 1 g: datasheet units.
 DEG = math.pi / 180.0
@@ -137,7 +137,7 @@ def read_sensor_table(data: dict, file: str) -> SensorModels:
         values = {}
         for key, value in table.items():
             where = f"sensors.{kind}.{key}"
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not finite_number(value):
                 raise error(f"key {where!r} must be a number, got {value!r}")
             if key == "rate" and not value > 0:
                 raise error(f"key {where!r} must be positive [Hz], got {value!r}")

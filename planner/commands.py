@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.errors import ConfigError, UnreachableStepError
-from walkgen.inputs import check_table
+from walkgen.inputs import check_table, finite_number
 from walkgen.models.robot_file import COMMAND_LIMIT_KEYS
 
 COMMAND_KEYS = ("t", "vx", "vy", "wz")
@@ -251,7 +251,7 @@ def pop_schedule(data: dict, source: str) -> CommandSchedule | None:
 
 
 def _number(value, where: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not finite_number(value):
         raise ConfigError(f"{where} must be a finite number, got {value!r}")
     if positive and not value > 0:
         raise ConfigError(f"{where} must be positive [s], got {value!r}")
@@ -382,7 +382,7 @@ def check_limit_keys(values: Mapping, where: str) -> dict:
         if key not in values:
             continue
         value = values[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        if not finite_number(value) or value <= 0:
             raise ConfigError(f"{where}: {key!r} must be a positive number, got {value!r}")
         if key == "min_foot_gap" and value < FOOT_GAP:
             raise ConfigError(f"{where}: 'min_foot_gap' = {value:g} m is below the {FOOT_GAP:g} m the footstep "

@@ -58,7 +58,6 @@ import hashlib
 import io
 import itertools
 import json
-import math
 import os
 import time
 from collections.abc import Mapping
@@ -69,7 +68,7 @@ from walkgen.atomic import atomic_files, atomic_path, json_text
 from walkgen.atomic import remove_stale_temporaries as remove_atomic_temporaries
 from walkgen.batch import connect_runner, read_records, run_batch
 from walkgen.errors import ConfigError, UnreachableStepError, WalkgenError
-from walkgen.inputs import check_table, read_toml, unknown_keys
+from walkgen.inputs import check_table, finite_number, read_toml, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
 from walkgen.planner.api import check_memory, initial_guess, make_dae, plan_walk, standing_guess
 from walkgen.planner.commands import CommandSchedule
@@ -284,7 +283,7 @@ def _grid(grid, source: str) -> dict:
 
 
 def _number(value, where: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not finite_number(value):
         raise ConfigError(f"{where} must be a finite number, got {value!r}")
     if positive and not value > 0:
         raise ConfigError(f"{where} must be positive, got {value!r}")

@@ -47,6 +47,7 @@ import pinocchio as pin
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import continuous_quaternions, matrix_quaternion
+from walkgen.inputs import finite_number
 from walkgen.planner.walk import whole_periods
 
 FORMAT = "walkgen reference motion"
@@ -85,7 +86,7 @@ def output_stride(rate, sample_period: float, walk=None) -> int:
     ``sample_period`` [s]; :class:`~walkgen.errors.ConfigError` when ``1 / rate`` is not a whole
     number of sample periods, naming the nearest rates that are and (given the ``walk``, whose
     phase durations a sample period must divide) a sample period that keeps ``rate``."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
+    if not finite_number(rate) or rate <= 0:
         raise ConfigError(f"rate must be a positive number [Hz], got {rate!r}")
     plan_rate = 1.0 / sample_period
     ratio = plan_rate / rate

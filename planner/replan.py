@@ -29,7 +29,6 @@ Entry point: :func:`replan_walk`; the API's door is ``walkgen.replan``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 import types
 from collections.abc import Callable, Mapping, Sequence
@@ -50,6 +49,7 @@ from walkgen.errors import (
     ReplanError,
     UnreachableStepError,
 )
+from walkgen.inputs import finite_number
 from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, terrain_record, walk_extent
@@ -170,13 +170,7 @@ class PlanSource:
 
     def node(self, t: float) -> int:
         """Index of the sample nearest ``t``; refuses a time outside the plan or too near its end."""
-        finite = not isinstance(t, bool) and isinstance(t, (int, float, np.integer, np.floating))
-        if finite:
-            try:
-                finite = math.isfinite(float(t))
-            except OverflowError:  # an int beyond the floats
-                finite = False
-        if not finite:
+        if not finite_number(t, (int, float, np.integer, np.floating)):
             raise ReplanError(f"replan: t = {t!r} is not a finite time")
         t = float(t)
         inside = self.t[0] - self.h <= t <= self.t[-1] + self.h  # (before dividing: a far t's periods overflow)
@@ -992,7 +986,7 @@ def check_state(state, robot: Robot) -> RobotState:
     for name, x, n in (("q", q, model.nq), ("v", v, model.nv)):
         try:
             x = np.asarray(x, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # (an int past the floats)
             raise ReplanError(f"replan: state {name} is not an array of numbers") from None
         if x.shape != (n,):
             raise ReplanError(f"replan: state {name} has shape {x.shape}; robot {robot.name!r} needs ({n},) "
@@ -1310,8 +1304,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     if settle is not None:
         if horizon is None:
             raise ReplanError("replan: settle is the stand at the end of a receding horizon; give horizon too")
-        number = isinstance(settle, (int, float)) and not isinstance(settle, bool)
-        if not (number and settle / h >= 2 and whole_periods(settle, h)):
+        if not (finite_number(settle) and whole_periods(settle, h) and settle / h >= 2):
             raise ReplanError(f"replan: settle = {settle!r} s is not a whole number (>= 2) of sample periods ({h} s)")
     k_old = source.node(t)
     size = (robot.sole_length, robot.sole_width)
@@ -1921,7 +1914,7 @@ def pushed_state(plan: Plan | PlanTable, t: float, base_velocity, robot: Robot |
                     posture_joints=source.robot.posture_joints)
     try:
         dv = np.asarray(base_velocity, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # (an int past the floats)
         raise ReplanError(f"pushed_state: base_velocity is not an array of numbers: {base_velocity!r}") from None
     if dv.shape != (dae.n_i,):
         raise ReplanError(f"pushed_state: base_velocity has shape {dv.shape}; this robot's base moves in "

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from walkgen.errors import ConfigError
-from walkgen.inputs import check_table, read_toml, refuse_unknown_keys, unknown_keys
+from walkgen.inputs import check_table, finite_number, read_toml, refuse_unknown_keys, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
 from walkgen.planner.commands import CommandSchedule, command_footsteps, pop_schedule
 
@@ -30,8 +30,11 @@ SPATIAL_FOOTSTEP_KEYS = ("y", "yaw")
 
 def whole_periods(duration: float, period: float) -> bool:
     """Whether ``duration`` [s] is a whole number of ``period`` s (to 1e-6 of a period); a ratio
-    too large to be a number (a period of 1e-311 s) is not."""
-    n = duration / period
+    too large to be a number (a period of 1e-311 s, an int duration beyond the floats) is not."""
+    try:
+        n = duration / period
+    except OverflowError:
+        return False
     return math.isfinite(n) and abs(n - round(n)) <= 1e-6
 
 
@@ -84,7 +87,7 @@ def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
             if key not in item:
                 continue
             value = item[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not finite_number(value):
                 raise ConfigError(f"{where}: key {key!r} must be a finite number, got {value!r}")
             values[key] = float(value)
         if values.get("z", 0.0) < 0:
@@ -259,6 +262,8 @@ class WalkDescription:
         clean = {}
         for key, value in data.items():
             if types[key] == "float" and isinstance(value, int) and not isinstance(value, bool):
+                if not finite_number(value):  # an int past the floats
+                    raise ConfigError(f"{source}: key {key!r} must be a finite number, got {value!r}")
                 value = float(value)
             if types[key] == "float" and not isinstance(value, float):
                 raise ConfigError(f"{source}: key {key!r} must be a number, got {value!r}")

@@ -9,7 +9,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+from hypothesis import strategies as st
 
+#: values no input should be given (Hypothesis): none, bools, ints (one past the floats), any float,
+#: short text, lists and tables; each property test adds the plausible values of its input
+JUNK = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.just(10**400),
+                 st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+                 st.lists(st.integers(-3, 3), max_size=3),
+                 st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
 
 def write_validation_folder(folder: Path, plan_csv: Path, cols: dict, summary: dict, keep=None) -> Path:
     """A validation folder as ``walkgen validate`` writes it (``sim.csv`` with ``cols``, rows

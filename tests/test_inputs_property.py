@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from helpers import JUNK
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from robot_variants import REPLAY_ALL_JOINTS
@@ -20,10 +21,7 @@ from walkgen.planner.walk import FOOTSTEP_KEYS
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-junk = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
-                 st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
-                 st.lists(st.integers(-3, 3), max_size=3),
-                 st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+junk = JUNK
 #: plausible values, so that some inputs get past the first checks
 plausible = st.one_of(st.integers(-2, 12), st.floats(-1.0, 2.0), st.sampled_from(["left", "right", "talos", "g1"]))
 value = st.one_of(junk, plausible)
@@ -50,6 +48,7 @@ def _feasible(walk: WalkDescription) -> None:
 @FAST
 @given(st.dictionaries(walk_key, value, max_size=6))
 @example({"sample_period": 2.225073858507e-311})  # the phases' counts of periods overflowed to inf
+@example({"single_support": 10**400})  # an int past the floats: its count of periods overflowed
 def test_any_walk_mapping_is_a_walk_or_a_walkgen_error(data):
     walk = _only_walkgen_errors(lambda: WalkDescription.from_mapping(data))
     if walk is not None:
@@ -230,3 +229,42 @@ def test_an_arm_or_a_quadruped_is_refused_in_terms_of_its_robot_file(tmp_path, c
 def test_a_keyword_of_the_wrong_type_is_named():
     with pytest.raises(WalkgenError, match="replay option 'kp' must be a number or None, got 'x'"):
         walkgen.validate("no/such/plan.csv", kp="x")
+
+
+def test_a_number_is_finite_of_its_kinds_and_no_bool():
+    """walkgen.inputs.finite_number, the check of every number a user gives: an int too large for a
+    float (which a dict or a call can hold) is not finite; math.isfinite raised OverflowError on it."""
+    import numpy as np
+
+    from walkgen.inputs import finite_number
+
+    assert finite_number(1) and finite_number(-2.5) and finite_number(10**300)
+    for bad in (10**400, -(10**400), float("inf"), float("nan"), True, "1", None, [1.0]):
+        assert not finite_number(bad), bad
+    assert not finite_number(np.int64(3)) and finite_number(np.int64(3), (int, float, np.integer))
+
+
+@pytest.mark.parametrize("keyword, value", [("timestep", float("inf")), ("cop_window", float("inf")),
+                                            ("after_fall", float("inf")), ("timestep", 10**400), ("kp", 10**400),
+                                            ("settle", 10**400), ("armature", float("inf"))])
+def test_replay_options_a_replay_cannot_count_are_refused_before_the_plan_is_read(keyword, value):
+    """A time the replay counts in simulation steps, or a gain it turns into a float, that is not a
+    finite number: a ConfigError naming the option (an infinite timestep divided by zero, an infinite
+    CoP window or an int past the floats overflowed), before the plan is read."""
+    with pytest.raises(WalkgenError, match=f"replay option '{keyword}' must be"):
+        walkgen.validate("no/such/plan.csv", **{keyword: value})
+    with pytest.raises(WalkgenError, match="replay option 'replan_budget' must be a non-negative number"):
+        walkgen.validate("no/such/plan.csv", stabilizer=True, replan=True, replan_budget=10**400)
+
+
+def test_an_int_past_the_floats_is_refused_through_every_walk_door():
+    """A phase of 10**400 s: a mapping's key is refused as not a finite number, a WalkDescription
+    built directly as not a whole number of sample periods (the count of periods overflowed)."""
+    from walkgen.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="key 'single_support' must be a finite number"):
+        WalkDescription.from_mapping({"single_support": 10**400})
+    with pytest.raises(ConfigError, match="'single_support' = .* is not a whole number of sample periods"):
+        WalkDescription(single_support=10**400)
+    with pytest.raises(ConfigError, match="must be a finite number"):
+        walkgen.walk_description(None, single_support=10**400)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import JUNK
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -371,6 +372,8 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
         replan_walk(plan, 1.5, {"q": q, "v": np.r_[v, 0.0]})
     with pytest.raises(ReplanError, match="non-finite"):
         replan_walk(plan, 1.5, (q, np.r_[np.nan, v[1:]]))
+    with pytest.raises(ReplanError, match="state q is not an array of numbers"):  # (an int past the floats)
+        replan_walk(plan, 1.5, ([10**400, *q[1:].tolist()], v))
     with pytest.raises(ReplanError, match=r"off the walk.s prescribed motions .* \(row"):
         replan_walk(plan, 1.5, (q + 0.01, v))
     steps = plan.meta["footsteps"]
@@ -387,7 +390,7 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
         replan_walk(plan, 1.5, horizon=0)
     with pytest.raises(ReplanError, match="give horizon too"):
         replan_walk(plan, 1.5, settle=0.5)
-    for settle in (0.0123, 1e308, float("inf"), float("nan")):  # 1e308 / h overflows: not an OverflowError
+    for settle in (0.0123, 1e308, float("inf"), float("nan"), 10**400):  # 1e308 / h overflows: not an OverflowError
         with pytest.raises(ReplanError, match="not a whole number"):
             replan_walk(plan, 1.5, horizon=2, settle=settle)
     with pytest.raises(WalkgenError, match="unknown key 'length'"):
@@ -641,9 +644,9 @@ def test_only_the_capture_rule_may_cross_the_feet(talos_plan, talos):
                                                              {"foot": "right", "x": 0.45, "y": -0.32}])
 
 
-#: what a user may pass walkgen.replan: junk, and values some of which get past the first checks
-_JUNK = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
-                  st.text(max_size=4), st.lists(st.floats(-1, 1), max_size=3),
+#: what a user may pass walkgen.replan: junk (with lists of floats and tables of a state's or a
+#: footstep's keys), and values some of which get past the first checks
+_JUNK = st.one_of(JUNK, st.lists(st.floats(-1, 1), max_size=3),
                   st.dictionaries(st.sampled_from(["q", "v", "foot", "x"]), st.integers(-2, 2), max_size=2))
 _PLAUSIBLE = st.one_of(st.integers(0, 4), st.sampled_from([0.0, 0.05, 0.1, 0.5, 1.0]),
                        st.just([{"foot": "right", "x": 0.8}]))

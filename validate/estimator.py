@@ -72,6 +72,7 @@ import pinocchio as pin
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import GRAVITY, cross, matrix_quaternion, rotation_y
+from walkgen.inputs import finite_number
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,7 @@ class EstimatorSettings:
         for f in fields(self):
             value = getattr(self, f.name)
             low_pass = f.name in ("force_filter", "joint_velocity_filter")  # 0: no filter
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            if not finite_number(value) \
                     or value < 0 or (value == 0 and not low_pass):
                 kind = "non-negative" if low_pass else "positive"
                 raise ConfigError(f"estimator setting {f.name!r} must be a {kind} number, got {value!r}")

@@ -12,6 +12,7 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 from walkgen.errors import ConfigError
+from walkgen.inputs import finite_number
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
 from walkgen.models.urdf_mujoco import ContactParams
@@ -100,16 +101,19 @@ class ReplayOptions:
             raise ConfigError(f"replay option 'contact' must be ContactParams or None, got {self.contact!r}")
         for key in ("kp", "kd", "settle"):
             value = getattr(self, key)
-            if value is not None and not (value >= 0 and value < float("inf")):
+            if value is not None and not (finite_number(value) and value >= 0):
                 raise ConfigError(f"replay option {key!r} must be a non-negative number, got {value!r}")
         if self.torque_limits not in (None, True, False):
             raise ConfigError(f"replay option 'torque_limits' must be true, false or None (the robot's limits), "
                               f"got {self.torque_limits!r}")
-        if self.armature is not None and not self.armature >= 0:
-            raise ConfigError(f"replay option 'armature' must not be negative [kg m^2], got {self.armature!r}")
+        if self.armature is not None and not (finite_number(self.armature) and self.armature >= 0):
+            raise ConfigError(f"replay option 'armature' must be a finite number >= 0 [kg m^2], got {self.armature!r}")
         for key in ("timestep", "contact_height", "fall_drop", "fall_pitch", "fall_roll", "cop_window"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"replay option {key!r} must be positive, got {getattr(self, key)!r}")
+        for key in ("timestep", "cop_window", "after_fall"):  # counted in simulation steps: a finite time
+            if not finite_number(getattr(self, key)):
+                raise ConfigError(f"replay option {key!r} must be a finite time [s], got {getattr(self, key)!r}")
         if not self.after_fall >= 0:
             raise ConfigError(f"replay option 'after_fall' must not be negative [s], got {self.after_fall!r}")
         self._check_replan()
@@ -136,8 +140,7 @@ class ReplayOptions:
             raise ConfigError("replay option 'replan' needs the stabilizer: each replanned walk is tracked by "
                               "it, and it holds the robot while a replan computes; give stabilizer = true too")
         budget = self.replan_budget
-        if budget is not None and (isinstance(budget, bool) or not isinstance(budget, (int, float))
-                                   or not 0 <= budget < float("inf")):
+        if budget is not None and not (finite_number(budget) and budget >= 0):
             raise ConfigError(f"replay option 'replan_budget' must be a non-negative number of seconds, got {budget!r}")
         if self.replan_state is not None and self.replan_state not in STATE_SOURCES:
             raise ConfigError(f"replay option 'replan_state' must be one of {', '.join(STATE_SOURCES)}, "

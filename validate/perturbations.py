@@ -31,6 +31,7 @@ import numpy as np
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import quaternion_product, xyzw_to_wxyz
+from walkgen.inputs import finite_number
 from walkgen.planner.terrain import Box
 from walkgen.planner.walk import whole_periods
 
@@ -44,7 +45,7 @@ PUSH_DURATION = 0.1
 
 def _number(lo=None, hi=None, lo_open=False, integer=False):
     def check(kind, key, value):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not finite_number(value):
             raise ConfigError(f"perturbation {kind!r}: {key} must be a number, got {value!r}")
         if integer and int(value) != value:
             raise ConfigError(f"perturbation {kind!r}: {key} must be a whole number, got {value!r}")

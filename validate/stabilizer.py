@@ -139,6 +139,7 @@ import pinocchio as pin
 
 from walkgen.errors import ConfigError
 from walkgen.geometry import GRAVITY, rotation_z
+from walkgen.inputs import finite_number
 from walkgen.validation.robots import SIDE_ORDER
 
 #: a foot whose planned share of the vertical ground force is at most this is the swing foot: the
@@ -181,7 +182,7 @@ class StabilizerGains:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not finite_number(value):
                 raise ConfigError(f"stabilizer gain {f.name!r} must be a number, got {value!r}")
             if value < 0 or (value == 0 and f.name in ("com_leak", "cop_time", "foot_leak",
                                                            "control_period", "zmp_filter")):

@@ -6,6 +6,7 @@ not valid TOML (with the parser's line and column).
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Mapping
@@ -58,3 +59,15 @@ def unknown_keys(data, valid, name=repr) -> str | None:
         return None
     return f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(name(k) for k in unknown)}"
 
+
+
+def finite_number(value, kinds: tuple = (int, float)) -> bool:
+    """Whether ``value`` is a number of one of ``kinds`` (never a bool) whose value is finite: the
+    check of every number a user gives. An int too large for a float is not (``math.isfinite``
+    raises OverflowError on it: a dict or a call can hold one, a TOML file cannot)."""
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
