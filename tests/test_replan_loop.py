@@ -186,3 +186,34 @@ def test_the_recording_draws_each_replans_footsteps(paper_runs, default_plan, tm
     _, times = _read_rrd(record_plan(default_plan[1], tmp_path / "v", tmp_path / "walk.rrd"))
     effect = [r["effect_t_s"] for r in replanned.replans if r["outcome"] == "replanned"]
     assert np.array_equal(times["/world/replans/footsteps"], np.round(np.array(effect) * 1e9).astype(np.int64))
+
+
+def test_a_band_replan_without_a_step_is_not_adopted_when_the_rule_says_so(default_plan, monkeypatch):
+    """With ``ADOPT_BAND_REPLANS_WITHOUT_A_STEP`` False, the paper walk pushed 20 N s forward in mid
+    single support: its first band replan captures with the desired ZMP alone (no step moved or
+    retimed); it is recorded as not adopted, takes no effect, and the loop tracks only the plans it
+    adopted. (Measured: with the default, True, that replan is adopted and the walk stays up; the
+    rule's trade-off on every robot is in docs/benchmarks.md.)"""
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    monkeypatch.setattr(replanning, "ADOPT_BAND_REPLANS_WITHOUT_A_STEP", False)
+    pushes = [Perturbation.make("push", impulse=20.0, direction="forward", phase="mid_single_support", step=2)]
+    result = validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True),
+                                 perturbations=pushes)
+    band = [r for r in result.replans if r["reason"] == "dcm_band"]
+    assert band and band[0]["outcome"] == "not_adopted", band[:1]
+    first = band[0]
+    assert first["effect_t_s"] is None and first["capture_step_moved_m"] is None and first["capture_timing"] is None
+    assert "ADOPT_BAND_REPLANS_WITHOUT_A_STEP" in first["message"]
+    adopted = [r for r in result.replans if r["outcome"] == "replanned"]
+    assert all(r["outcome"] != "not_adopted" or r["reason"] == "dcm_band" for r in result.replans)
+    assert result.metrics["against_tracked_plan"]["replans_in_effect"] == len(adopted)
+
+
+def test_steps_differently_reads_the_capture_rules_record():
+    from walkgen.validation.replanning import steps_differently
+
+    assert not steps_differently({"capture_step_moved_m": None, "capture_timing": None})
+    assert steps_differently({"capture_step_moved_m": [0.0, 0.05], "capture_timing": None})
+    assert steps_differently({"capture_step_moved_m": None, "capture_timing": {"single_support_s": [0.6, 0.55]}})

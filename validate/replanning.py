@@ -37,6 +37,16 @@ state with the robot's DCM offset. ``"estimator"`` (the default): c, ċ and the 
 sensors only (at the loop's sensor noise: the ``sensor_noise`` perturbation's scale, noiseless
 by default); ``"simulation"``: from MuJoCo's state (the truth, for studies).
 
+**Band replans without a step.** A replan for the DCM band whose capture moves or retimes no
+step (:func:`steps_differently`: it shifts only the desired ZMP inside the support) is adopted
+like any other unless :data:`ADOPT_BAND_REPLANS_WITHOUT_A_STEP` is False; then it is recorded as
+``not_adopted`` and the last plan kept. The case for leaving them out: an offset the stance foot
+can absorb is what the stabilizer's DCM feedback absorbs at the ankle anyway, and adopting the
+plan moves the reference DCM onto the robot's while a push still under way (the band is left tens
+of milliseconds into it) keeps the offset growing, so the stabilizer's step adjustment, which acts
+on the offset from the reference, asks less. Measured, it helps Talos and hurts the paper biped
+(the constant's comment). Touchdown replans are always adopted (they carry the horizon on).
+
 **Failures.** A state no step can capture (:class:`~walkgen.errors.NotCapturableError`) or a
 replan that fails (any :class:`~walkgen.errors.WalkgenError`, a failed position analysis) keeps
 the last plan; each is recorded with its message (``outcome``).
@@ -71,6 +81,14 @@ DCM_BAND = 0.02
 #: replans with a moved step of ``scripts/bench_replan.py`` (docs/replanning.md: the paper biped
 #: 70-89 ms of CPU time; Talos's 214-278 ms need ``replan_budget`` 0.3)
 DEFAULT_REPLAN_BUDGET = 0.1
+#: whether a replan for the DCM band whose capture moves and retimes no step is adopted (module
+#: docstring, "Band replans that step"): yes, by default. Measured on 1 N s grids with False
+#: (docs/benchmarks.md, "Band replans without a step"): Talos pushed towards its swing foot holds
+#: 42 N s (first fall 43) instead of 35 (36), forward 35 (36) instead of 32 (33), backward 41 (42)
+#: instead of 40 (41); but the paper biped pushed forward in mid single support falls at 20 and
+#: 21 N s, which it walks with True (and with the stabilizer alone), and the G1 pushed forward
+#: holds 15 (16) instead of 16 (17): mixed, so the loop keeps adopting them
+ADOPT_BAND_REPLANS_WITHOUT_A_STEP = True
 #: where the replanner's state comes from (module docstring)
 STATE_SOURCES = ("estimator", "simulation")
 #: the state source used when none is given
@@ -86,13 +104,21 @@ DEFAULT_STATE_SOURCE = "estimator"
 LOOP_CAPTURE_RETRIES = 0
 
 
+def steps_differently(info: dict) -> bool:
+    """Whether the replan of ``info`` (a plan's ``meta["replan"]``) moved or retimed a step (the
+    capture rule's, :func:`walkgen.planner.replan.capture_timing`)."""
+    return info.get("capture_step_moved_m") is not None or info.get("capture_timing") is not None
+
+
 @dataclass
 class ReplanRecord:
     """One replan of the loop (module docstring), as ``validation.json`` lists it."""
 
     t_s: float  #: [s] the junction: the state's time, the new plan's first sample
     reason: str  #: "touchdown" or "dcm_band"
-    outcome: str  #: "replanned", "not_capturable" (the last plan kept) or "failed" (the last plan kept)
+    #: "replanned", "not_adopted" (a band replan that steps no differently: the last plan kept),
+    #: "not_capturable" (the last plan kept) or "failed" (the last plan kept)
+    outcome: str
     budget_s: float  #: [s] simulated time the replan took (the plan takes effect t_s + budget_s)
     compute_s: float  #: [s] measured wall time of the replan call (recorded, not simulated)
     effect_t_s: float | None  #: [s] when the new plan took effect (None: kept the last plan)
@@ -357,6 +383,12 @@ class ReplanningControl:
         record.capture_timing = info.get("capture_timing")
         record.newton_iterations = int(plan.meta["solver"]["newton_iterations"])
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
+        if reason == "dcm_band" and not ADOPT_BAND_REPLANS_WITHOUT_A_STEP and not steps_differently(info):
+            record.outcome = "not_adopted"
+            record.message = ("the capture needs no step moved or retimed, only the desired ZMP inside the "
+                              "support: left to the stabilizer, which tracks the last plan "
+                              "(ADOPT_BAND_REPLANS_WITHOUT_A_STEP)")
+            return
         loop = self.loop
         self.pending = (k_effect * loop.substeps, new_ref, plan, record, k_effect)
 

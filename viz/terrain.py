@@ -72,14 +72,16 @@ def on_zmp_plane(points: np.ndarray, table) -> np.ndarray:
 def log_replans(rec, replans: list, robot, timeline: str) -> None:
     """Each replan of the loop (``validation.json``'s ``replans``): from the time its plan took effect,
     its footsteps not yet landed as outlined boxes (``world/replans/footsteps``), and an event
-    naming its reason and outcome (a warning when the last plan was kept)."""
+    naming its reason and outcome (a warning when a failure kept the last plan)."""
     L, W = robot.sole_length, robot.sole_width
     for r in replans or ():
         t = r.get("effect_t_s") if r.get("outcome") == "replanned" else r.get("t_s")
         rec.set_time(timeline, duration=np.timedelta64(int(round(float(t) * 1e9)), "ns"))
         if r.get("outcome") != "replanned":
+            # a band replan not adopted (it stepped no differently) is the rule, not a failure
+            level = rr.TextLogLevel.INFO if r.get("outcome") == "not_adopted" else rr.TextLogLevel.WARN
             rec.log("events", rr.TextLog(f"replan at t = {r['t_s']:.3f} s ({r['reason']}) kept the last plan: "
-                                         f"{r.get('message')}", level=rr.TextLogLevel.WARN))
+                                         f"{r.get('message')}", level=level))
             continue
         steps = r.get("footsteps_after") or []
         moved = r.get("capture_step_moved_m")
