@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.errors import ConfigError, UnreachableStepError
-from walkgen.inputs import check_table, finite_number
+from walkgen.inputs import check_table, checked_number, finite_number
 from walkgen.models.robot_file import COMMAND_LIMIT_KEYS
 
 COMMAND_KEYS = ("t", "vx", "vy", "wz")
@@ -65,7 +65,7 @@ class Command:
 
     def __post_init__(self) -> None:
         for key in COMMAND_KEYS:
-            _number(getattr(self, key), f"Command key {key!r}")
+            checked_number(getattr(self, key), f"Command key {key!r}")
 
     def to_dict(self) -> dict:
         return {"t": self.t, "vx": self.vx, "vy": self.vy, "wz": self.wz}
@@ -87,7 +87,7 @@ class CommandSchedule:
         if not isinstance(self.commands, tuple) or not self.commands or \
                 not all(isinstance(c, Command) for c in self.commands):
             raise ConfigError(f"a command schedule is a non-empty tuple of Command, got {self.commands!r}")
-        _number(self.duration, "'duration'", positive=True)
+        checked_number(self.duration, "'duration'", positive=True, unit="s")
         if self.commands[0].t != 0.0:
             raise ConfigError(f"{self.commands[0].label(1)}: the first command must start at t = 0 (when the "
                               f"walk starts), got t = {self.commands[0].t:g} s")
@@ -108,7 +108,7 @@ class CommandSchedule:
         command (1-based) and the key."""
         if isinstance(items, CommandSchedule):
             if duration is not None:
-                return cls(items.commands, _number(duration, f"{source}: 'duration'", positive=True))
+                return cls(items.commands, checked_number(duration, f"{source}: 'duration'", positive=True, unit="s"))
             return items
         if isinstance(items, Mapping) and set(items) <= {"command", "duration"}:  # to_dict's form
             if duration is None:
@@ -122,7 +122,7 @@ class CommandSchedule:
         if duration is None:
             raise ConfigError(f"{source}: a command schedule needs a 'duration' [s] (how long the commands "
                               f"drive the walk; the feet then come side by side)")
-        duration = _number(duration, f"{source}: 'duration'", positive=True)
+        duration = checked_number(duration, f"{source}: 'duration'", positive=True, unit="s")
         out = []
         for n, item in enumerate(items, start=1):
             where = f"{source}: command {n}"
@@ -132,7 +132,7 @@ class CommandSchedule:
             if "t" not in item and n > 1:
                 raise ConfigError(f"{where}: missing key 't' (the time [s] it starts; only the first command "
                                   f"may leave it out, starting at 0)")
-            values = {k: _number(item[k], f"{where}: key {k!r}") for k in COMMAND_KEYS if k in item}
+            values = {k: checked_number(item[k], f"{where}: key {k!r}") for k in COMMAND_KEYS if k in item}
             out.append(Command(**values))
         return cls(tuple(out), duration)
 
@@ -248,14 +248,6 @@ def pop_schedule(data: dict, source: str) -> CommandSchedule | None:
                           f" to a straight walk; a walk driven by [[command]] tables takes its steps from the "
                           f"commands: remove {'it' if one else 'them'}")
     return CommandSchedule.from_input(items, duration, source)
-
-
-def _number(value, where: str, positive: bool = False) -> float:
-    if not finite_number(value):
-        raise ConfigError(f"{where} must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise ConfigError(f"{where} must be positive [s], got {value!r}")
-    return float(value)
 
 
 # ---------------------------------------------------------------------- limits

@@ -68,7 +68,7 @@ from walkgen.atomic import atomic_files, atomic_path, json_text
 from walkgen.atomic import remove_stale_temporaries as remove_atomic_temporaries
 from walkgen.batch import connect_runner, read_records, run_batch
 from walkgen.errors import ConfigError, UnreachableStepError, WalkgenError
-from walkgen.inputs import check_table, finite_number, read_toml, unknown_keys
+from walkgen.inputs import check_table, checked_number, read_toml, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
 from walkgen.planner.api import check_memory, initial_guess, make_dae, plan_walk, standing_guess
 from walkgen.planner.commands import CommandSchedule
@@ -134,7 +134,7 @@ class DatasetDescription:
         if "rate" not in data:
             raise ConfigError(f"{source}: missing key 'rate': the output rate [Hz], e.g. rate = 50 (it must divide "
                               f"the plans' sample rate, 200 Hz at the default sample period)")
-        rate = _number(data["rate"], f"{source}: 'rate' [Hz]", positive=True)
+        rate = checked_number(data["rate"], f"{source}: 'rate' [Hz]", positive=True)
         robot = data.get("robot", cls.robot)
         if not isinstance(robot, str) or not robot:
             raise ConfigError(f"{source}: 'robot' must be a registered robot's name or a robot file path, got "
@@ -277,17 +277,9 @@ def _grid(grid, source: str) -> dict:
         values = list(values) if isinstance(values, (list, tuple)) else [values]
         if not values:
             raise ConfigError(f"{source}: [grid] {key} is an empty list")
-        out[key] = [_number(v, f"{source}: [grid] {key} (value {i + 1})", positive=key == "duration")
+        out[key] = [checked_number(v, f"{source}: [grid] {key} (value {i + 1})", positive=key == "duration")
                     for i, v in enumerate(values)]
     return out
-
-
-def _number(value, where: str, positive: bool = False) -> float:
-    if not finite_number(value):
-        raise ConfigError(f"{where} must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise ConfigError(f"{where} must be positive, got {value!r}")
-    return float(value)
 
 
 def inputs_sha256(walk, robot_identity: dict, rate: float, horizon: int | None) -> str:

@@ -71,3 +71,13 @@ def finite_number(value, kinds: tuple = (int, float)) -> bool:
         return math.isfinite(value)
     except OverflowError:
         return False
+
+
+def checked_number(value, where: str, positive: bool = False, unit: str = "") -> float:
+    """``value`` as a float if it is a finite number (:func:`finite_number`), and above 0 if
+    ``positive``; else a ConfigError naming ``where`` (and the ``unit`` a positive value is in)."""
+    if not finite_number(value):
+        raise ConfigError(f"{where} must be a finite number, got {value!r}")
+    if positive and not value > 0:
+        raise ConfigError(f"{where} must be positive{f' [{unit}]' if unit else ''}, got {value!r}")
+    return float(value)
