@@ -28,7 +28,7 @@ test: $(STAMP)
 	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q
 
 # the long tests, deselected by `make test`: the 30 s walks on command of Talos and the G1 (minutes each), a G1
-# push replanned in the loop (two 6 s replays) and the whole-process ones (Ray instances, signals to a process
+# push and a Talos push replanned in the loop (two 6 s replays each) and the whole-process ones (Ray instances, signals to a process
 # group, a pip install); CI runs them
 test-long: $(STAMP)
 	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -m long

@@ -189,15 +189,15 @@ def test_the_recording_draws_each_replans_footsteps(paper_runs, default_plan, tm
 
 
 def test_a_band_replan_without_a_step_is_not_adopted_when_the_rule_says_so(default_plan, monkeypatch):
-    """With ``ADOPT_BAND_REPLANS_WITHOUT_A_STEP`` False, the paper walk pushed 20 N s forward in mid
-    single support: its first band replan captures with the desired ZMP alone (no step moved or
-    retimed); it is recorded as not adopted, takes no effect, and the loop tracks only the plans it
-    adopted. (Measured: with the default, True, that replan is adopted and the walk stays up; the
-    rule's trade-off on every robot is in docs/benchmarks.md.)"""
+    """With ``STEPLESS_BAND_REPLANS = "none"``, the paper walk pushed 20 N s forward in mid single
+    support: its first band replan captures with the desired ZMP alone (no step moved or retimed);
+    it is recorded as not adopted, takes no effect, and the loop tracks only the plans it adopted.
+    (With the default, "sagittal", that replan, along the planar robot's heading, is adopted and
+    the walk stays up; the rule's trade-off on every robot is in docs/benchmarks.md.)"""
     import walkgen.validation.replanning as replanning
     from walkgen.planner.plan import read_plan_csv
 
-    monkeypatch.setattr(replanning, "ADOPT_BAND_REPLANS_WITHOUT_A_STEP", False)
+    monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "none")
     pushes = [Perturbation.make("push", impulse=20.0, direction="forward", phase="mid_single_support", step=2)]
     result = validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True),
                                  perturbations=pushes)
@@ -205,7 +205,7 @@ def test_a_band_replan_without_a_step_is_not_adopted_when_the_rule_says_so(defau
     assert band and band[0]["outcome"] == "not_adopted", band[:1]
     first = band[0]
     assert first["effect_t_s"] is None and first["capture_step_moved_m"] is None and first["capture_timing"] is None
-    assert "ADOPT_BAND_REPLANS_WITHOUT_A_STEP" in first["message"]
+    assert "STEPLESS_BAND_REPLANS = 'none'" in first["message"]
     adopted = [r for r in result.replans if r["outcome"] == "replanned"]
     assert all(r["outcome"] != "not_adopted" or r["reason"] == "dcm_band" for r in result.replans)
     assert result.metrics["against_tracked_plan"]["replans_in_effect"] == len(adopted)
@@ -217,3 +217,52 @@ def test_steps_differently_reads_the_capture_rules_record():
     assert not steps_differently({"capture_step_moved_m": None, "capture_timing": None})
     assert steps_differently({"capture_step_moved_m": [0.0, 0.05], "capture_timing": None})
     assert steps_differently({"capture_step_moved_m": None, "capture_timing": {"single_support_s": [0.6, 0.55]}})
+
+
+def test_stepless_band_replans_are_adopted_by_the_direction_of_the_offset(monkeypatch):
+    """"sagittal": adopted when the DCM offset lies more along the walk's heading (the next
+    footstep's yaw, the last one's once all have landed) than across it; a planar robot's always;
+    "all" and "none" whatever the offset; any other choice is refused."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.validation.replanning import adopts_stepless, walk_heading
+
+    assert replanning.STEPLESS_BAND_REPLANS == "sagittal"
+    assert adopts_stepless(np.array([0.03, 0.01]), 0.0)  # mostly forward
+    assert not adopts_stepless(np.array([0.01, -0.03]), 0.0)  # mostly sideways
+    assert adopts_stepless(np.array([0.01, -0.03]), np.pi / 2)  # walking along +y: along the heading
+    assert not adopts_stepless(np.array([0.03, 0.01]), np.pi / 2)
+    assert adopts_stepless(np.array([0.05]), 0.0)  # planar: along the heading
+    monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "all")
+    assert adopts_stepless(np.array([0.01, -0.03]), 0.0)
+    monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "none")
+    assert not adopts_stepless(np.array([0.03, 0.0]), 0.0)
+    monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "lateral")
+    with pytest.raises(ValueError, match="STEPLESS_BAND_REPLANS"):
+        adopts_stepless(np.array([0.03, 0.0]), 0.0)
+    meta = {"footsteps": [{"step": 0, "yaw": 9.0}, {"step": 1, "yaw": 0.1, "touch_down_s": 1.0},
+                          {"step": 2, "yaw": 0.4, "touch_down_s": 2.0}]}
+    assert walk_heading(meta, 0.5) == 0.1 and walk_heading(meta, 1.5) == 0.4
+    assert walk_heading(meta, 3.0) == 0.4  # every footstep landed: the last one's
+    assert walk_heading({}, 1.0) == 0.0
+
+
+@pytest.mark.long  # two Talos replays of 6 s pushed, with the planner in the loop (about 40 s)
+def test_talos_pushed_towards_its_swing_foot_walks_when_the_lateral_stepless_replans_are_left_out(talos_plan,
+                                                                                                  monkeypatch):
+    """Measured (docs/benchmarks.md, "Band replans without a step"): Talos pushed 39 N s left (towards
+    its swing foot) in mid single support of footstep 3 walks with the default rule, its first band
+    replan (the push still on, no step moved) left to the stabilizer; adopting it ("all") it falls
+    (and with the stabilizer alone too)."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    table = read_plan_csv(talos_plan[1])
+    pushes = [Perturbation.make("push", impulse=39.0, direction="left", phase="mid_single_support", step=3)]
+    options = ReplayOptions(stabilizer=True, replan=True)
+    left_out = validate_plan_table(table, options, perturbations=pushes)
+    assert left_out.walked, left_out.verdict
+    assert any(r["outcome"] == "not_adopted" for r in left_out.replans)
+    monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "all")
+    adopted = validate_plan_table(table, options, perturbations=pushes)
+    assert not adopted.walked
+    assert not any(r["outcome"] == "not_adopted" for r in adopted.replans)

@@ -39,13 +39,16 @@ by default); ``"simulation"``: from MuJoCo's state (the truth, for studies).
 
 **Band replans without a step.** A replan for the DCM band whose capture moves or retimes no
 step (:func:`steps_differently`: it shifts only the desired ZMP inside the support) is adopted
-like any other unless :data:`ADOPT_BAND_REPLANS_WITHOUT_A_STEP` is False; then it is recorded as
-``not_adopted`` and the last plan kept. The case for leaving them out: an offset the stance foot
-can absorb is what the stabilizer's DCM feedback absorbs at the ankle anyway, and adopting the
-plan moves the reference DCM onto the robot's while a push still under way (the band is left tens
-of milliseconds into it) keeps the offset growing, so the stabilizer's step adjustment, which acts
-on the offset from the reference, asks less. Measured, it helps Talos and hurts the paper biped
-(the constant's comment). Touchdown replans are always adopted (they carry the horizon on).
+when the DCM offset it answers lies more along the walk's heading than across it, and recorded as
+``not_adopted`` (the last plan kept) when it lies across (:data:`STEPLESS_BAND_REPLANS` =
+``"sagittal"``, :func:`adopts_stepless`). Across the heading the sole is narrow: such a plan puts
+the desired ZMP near the sole's edge for the offset the push has made so far (the band is left
+tens of milliseconds into a push), the stabilizer then follows a reference DCM moved onto the
+robot's, and when the push goes on its step adjustment, which acts on the offset from that
+reference, asks less than it would have, with the ankle already spent. Along the heading the
+sole is long, and the exact plan's shift of the desired ZMP is worth more than the stabilizer's
+feedback makes of it. Measured in docs/benchmarks.md ("Band replans without a step"). Touchdown
+replans are always adopted (they carry the horizon on).
 
 **Failures.** A state no step can capture (:class:`~walkgen.errors.NotCapturableError`) or a
 replan that fails (any :class:`~walkgen.errors.WalkgenError`, a failed position analysis) keeps
@@ -81,14 +84,12 @@ DCM_BAND = 0.02
 #: replans with a moved step of ``scripts/bench_replan.py`` (docs/replanning.md: the paper biped
 #: 70-89 ms of CPU time; Talos's 214-278 ms need ``replan_budget`` 0.3)
 DEFAULT_REPLAN_BUDGET = 0.1
-#: whether a replan for the DCM band whose capture moves and retimes no step is adopted (module
-#: docstring, "Band replans that step"): yes, by default. Measured on 1 N s grids with False
-#: (docs/benchmarks.md, "Band replans without a step"): Talos pushed towards its swing foot holds
-#: 42 N s (first fall 43) instead of 35 (36), forward 35 (36) instead of 32 (33), backward 41 (42)
-#: instead of 40 (41); but the paper biped pushed forward in mid single support falls at 20 and
-#: 21 N s, which it walks with True (and with the stabilizer alone), and the G1 pushed forward
-#: holds 15 (16) instead of 16 (17): mixed, so the loop keeps adopting them
-ADOPT_BAND_REPLANS_WITHOUT_A_STEP = True
+#: which replans for the DCM band whose capture moves and retimes no step are adopted (module
+#: docstring, "Band replans without a step"): "all", "sagittal" (those whose DCM offset lies more
+#: along the walk's heading than across it) or "none"
+STEPLESS_BAND_REPLANS = "sagittal"
+#: the choices of :data:`STEPLESS_BAND_REPLANS`
+STEPLESS_CHOICES = ("all", "sagittal", "none")
 #: where the replanner's state comes from (module docstring)
 STATE_SOURCES = ("estimator", "simulation")
 #: the state source used when none is given
@@ -110,13 +111,39 @@ def steps_differently(info: dict) -> bool:
     return info.get("capture_step_moved_m") is not None or info.get("capture_timing") is not None
 
 
+def adopts_stepless(dxi: np.ndarray, heading: float) -> bool:
+    """Whether a band replan that steps no differently, made at the DCM offset ``dxi`` (n,) [m]
+    while the walk heads along ``heading`` [rad] (:func:`walk_heading`), is adopted
+    (:data:`STEPLESS_BAND_REPLANS`). A planar robot's offset is along its heading."""
+    if STEPLESS_BAND_REPLANS not in STEPLESS_CHOICES:
+        raise ValueError(f"STEPLESS_BAND_REPLANS must be one of {STEPLESS_CHOICES}, got {STEPLESS_BAND_REPLANS!r}")
+    if STEPLESS_BAND_REPLANS != "sagittal":
+        return STEPLESS_BAND_REPLANS == "all"
+    dxi = np.asarray(dxi, dtype=float)
+    if dxi.size < 2:
+        return True
+    along = dxi[0] * math.cos(heading) + dxi[1] * math.sin(heading)
+    across = -dxi[0] * math.sin(heading) + dxi[1] * math.cos(heading)
+    return abs(along) >= abs(across)
+
+
+def walk_heading(meta: dict, t: float) -> float:
+    """[rad] the walk's heading at ``t``: the yaw of the next footstep to land after ``t`` (of the
+    last one once every footstep has landed; 0 for a plan without footsteps)."""
+    steps = [fs for fs in (meta or {}).get("footsteps", ()) if fs.get("step", 0) >= 1]
+    ahead = [fs for fs in steps if fs["touch_down_s"] > t + 1e-9]
+    chosen = ahead[0] if ahead else (steps[-1] if steps else None)
+    return float(chosen.get("yaw", 0.0)) if chosen else 0.0
+
+
 @dataclass
 class ReplanRecord:
     """One replan of the loop (module docstring), as ``validation.json`` lists it."""
 
     t_s: float  #: [s] the junction: the state's time, the new plan's first sample
     reason: str  #: "touchdown" or "dcm_band"
-    #: "replanned", "not_adopted" (a band replan that steps no differently: the last plan kept),
+    #: "replanned", "not_adopted" (a band replan that steps no differently, left to the stabilizer:
+    #: :func:`adopts_stepless`; the last plan kept),
     #: "not_capturable" (the last plan kept) or "failed" (the last plan kept)
     outcome: str
     budget_s: float  #: [s] simulated time the replan took (the plan takes effect t_s + budget_s)
@@ -383,11 +410,13 @@ class ReplanningControl:
         record.capture_timing = info.get("capture_timing")
         record.newton_iterations = int(plan.meta["solver"]["newton_iterations"])
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
-        if reason == "dcm_band" and not ADOPT_BAND_REPLANS_WITHOUT_A_STEP and not steps_differently(info):
+        if (reason == "dcm_band" and not steps_differently(info)
+                and not adopts_stepless(dxi, walk_heading(self._meta(self.current), t))):
             record.outcome = "not_adopted"
-            record.message = ("the capture needs no step moved or retimed, only the desired ZMP inside the "
-                              "support: left to the stabilizer, which tracks the last plan "
-                              "(ADOPT_BAND_REPLANS_WITHOUT_A_STEP)")
+            across = " and the DCM offset lies across the walk's heading" if STEPLESS_BAND_REPLANS == "sagittal" else ""
+            record.message = (f"the capture needs no step moved or retimed, only the desired ZMP inside the "
+                              f"support{across}: left to the stabilizer, which tracks the last plan "
+                              f"(STEPLESS_BAND_REPLANS = {STEPLESS_BAND_REPLANS!r})")
             return
         loop = self.loop
         self.pending = (k_effect * loop.substeps, new_ref, plan, record, k_effect)
