@@ -211,6 +211,18 @@ def test_a_band_replan_without_a_step_is_not_adopted_when_the_rule_says_so(defau
     assert result.metrics["against_tracked_plan"]["replans_in_effect"] == len(adopted)
 
 
+def test_a_bad_stepless_setting_is_refused_before_the_replay(default_plan, monkeypatch):
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "lateral")
+    steps = []
+    monkeypatch.setattr(replanning.ReplanningControl, "command", lambda self, *a: steps.append(a))
+    with pytest.raises(ConfigError, match="STEPLESS_BAND_REPLANS must be one of"):
+        validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True))
+    assert not steps  # no simulation step was taken
+
+
 def test_steps_differently_reads_the_capture_rules_record():
     from walkgen.validation.replanning import steps_differently
 
@@ -237,7 +249,7 @@ def test_stepless_band_replans_are_adopted_by_the_direction_of_the_offset(monkey
     monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "none")
     assert not adopts_stepless(np.array([0.03, 0.0]), 0.0)
     monkeypatch.setattr(replanning, "STEPLESS_BAND_REPLANS", "lateral")
-    with pytest.raises(ValueError, match="STEPLESS_BAND_REPLANS"):
+    with pytest.raises(ConfigError, match="STEPLESS_BAND_REPLANS"):
         adopts_stepless(np.array([0.03, 0.0]), 0.0)
     meta = {"footsteps": [{"step": 0, "yaw": 9.0}, {"step": 1, "yaw": 0.1, "touch_down_s": 1.0},
                           {"step": 2, "yaw": 0.4, "touch_down_s": 2.0}]}

@@ -69,7 +69,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pinocchio as pin
 
-from walkgen.errors import WalkgenError
+from walkgen.errors import ConfigError, WalkgenError
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.plan import PlanTable
 from walkgen.planner.replan import PlanSource, RobotState, replan_walk
@@ -111,12 +111,18 @@ def steps_differently(info: dict) -> bool:
     return info.get("capture_step_moved_m") is not None or info.get("capture_timing") is not None
 
 
+def check_stepless_choice() -> None:
+    """A ConfigError unless :data:`STEPLESS_BAND_REPLANS` is one of :data:`STEPLESS_CHOICES`
+    (checked when a replanning loop is made, before the replay, and at each use)."""
+    if STEPLESS_BAND_REPLANS not in STEPLESS_CHOICES:
+        raise ConfigError(f"STEPLESS_BAND_REPLANS must be one of {STEPLESS_CHOICES}, got {STEPLESS_BAND_REPLANS!r}")
+
+
 def adopts_stepless(dxi: np.ndarray, heading: float) -> bool:
     """Whether a band replan that steps no differently, made at the DCM offset ``dxi`` (n,) [m]
     while the walk heads along ``heading`` [rad] (:func:`walk_heading`), is adopted
     (:data:`STEPLESS_BAND_REPLANS`). A planar robot's offset is along its heading."""
-    if STEPLESS_BAND_REPLANS not in STEPLESS_CHOICES:
-        raise ValueError(f"STEPLESS_BAND_REPLANS must be one of {STEPLESS_CHOICES}, got {STEPLESS_BAND_REPLANS!r}")
+    check_stepless_choice()
     if STEPLESS_BAND_REPLANS != "sagittal":
         return STEPLESS_BAND_REPLANS == "all"
     dxi = np.asarray(dxi, dtype=float)
@@ -296,6 +302,7 @@ class ReplanningControl:
     def __init__(self, table, nominal_model, inner=None, *, budget: float = DEFAULT_REPLAN_BUDGET,
                  state_source: str = DEFAULT_STATE_SOURCE,
                  horizon: int = HORIZON_FOOTSTEPS, band: float = DCM_BAND):
+        check_stepless_choice()  # (a module setting for studies: refused before the replay, not in it)
         self.inner, self.table, self.nominal_model = inner, table, nominal_model
         self.budget, self.state_source, self.horizon, self.band = float(budget), state_source, horizon, band
         self.records: list[ReplanRecord] = []
