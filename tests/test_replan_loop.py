@@ -5,6 +5,7 @@ the options that cannot act are refused through every door, and each replan is r
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -278,3 +279,59 @@ def test_talos_pushed_towards_its_swing_foot_walks_when_the_lateral_stepless_rep
     adopted = validate_plan_table(table, options, perturbations=pushes)
     assert not adopted.walked
     assert not any(r["outcome"] == "not_adopted" for r in adopted.replans)
+
+
+def test_a_band_replan_is_stale_when_the_robot_is_nearer_the_last_plan(monkeypatch):
+    """The rule on the two DCM offsets measured when the plan is due: the last plan is kept when the
+    robot is nearer it than the new plan (a tie takes the new one); off, every band replan is taken."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.validation.replanning import keeps_last_plan
+
+    assert replanning.STALE_BAND_REPLANS is True
+    assert keeps_last_plan(np.array([0.005, 0.0]), np.array([0.0, 0.012]))
+    assert not keeps_last_plan(np.array([0.012, 0.0]), np.array([0.0, -0.005]))
+    assert not keeps_last_plan(np.array([0.01]), np.array([-0.01]))  # a tie: the new plan
+    assert keeps_last_plan(np.array([-0.004]), np.array([0.02]))  # planar
+    monkeypatch.setattr(replanning, "STALE_BAND_REPLANS", False)
+    assert not keeps_last_plan(np.array([0.005, 0.0]), np.array([0.0, 0.012]))
+
+
+def test_a_stale_band_replan_takes_no_effect(default_plan):
+    """The paper walk pushed 22 N s forward in mid single support: one of its band replans is due
+    when the stabilizer has brought the robot back nearer the last plan's DCM; it is recorded
+    ``stale`` with both distances, takes no effect, and the loop tracks only the plans it adopted."""
+    from walkgen.planner.plan import read_plan_csv
+
+    pushes = [Perturbation.make("push", impulse=22.0, direction="forward", phase="mid_single_support", step=2)]
+    result = validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True),
+                                 perturbations=pushes)
+    stale = [r for r in result.replans if r["outcome"] == "stale"]
+    assert stale, [(r["t_s"], r["outcome"]) for r in result.replans]
+    assert all(r["reason"] == "dcm_band" and r["effect_t_s"] is None for r in stale)
+    distances = [float(x) for x in re.findall(r"DCM was ([0-9.]+) mm from the last plan's and ([0-9.]+) mm",
+                                               stale[0]["message"])[0]]
+    assert distances[0] < distances[1], stale[0]["message"]
+    adopted = [r for r in result.replans if r["outcome"] == "replanned"]
+    assert result.metrics["against_tracked_plan"]["replans_in_effect"] == len(adopted)
+
+
+@pytest.mark.long  # two G1 replays of 8 s with sensor noise and the planner in the loop (about 50 s)
+def test_the_g1_pushed_outward_at_its_sensor_noise_walks_without_stale_replans(g1_plan, monkeypatch):
+    """Measured (docs/benchmarks.md, "Stale band replans"): the G1 pushed 3 N s outward in mid single
+    support at its own sensor noise (seed 0) walks; taking every band replan when due (the rule
+    off), its replans 0.1 s apart move the swing foot back and forth against an offset the
+    stabilizer has meanwhile corrected, and it falls (with the stabilizer alone it walks)."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    table = read_plan_csv(g1_plan[1])
+    pushes = [Perturbation.make("push", impulse=3.0, direction="left", phase="mid_single_support", step=2),
+              Perturbation.make("sensor_noise", scale=1.0)]
+    options = ReplayOptions(stabilizer=True, replan=True)
+    kept = validate_plan_table(table, options, perturbations=pushes, seed=0)
+    assert kept.walked, kept.verdict
+    assert any(r["outcome"] == "stale" for r in kept.replans)
+    monkeypatch.setattr(replanning, "STALE_BAND_REPLANS", False)
+    taken = validate_plan_table(table, options, perturbations=pushes, seed=0)
+    assert not taken.walked
+    assert not any(r["outcome"] == "stale" for r in taken.replans)

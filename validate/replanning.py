@@ -50,6 +50,16 @@ sole is long, and the exact plan's shift of the desired ZMP is worth more than t
 feedback makes of it. Measured in docs/benchmarks.md ("Band replans without a step"). Touchdown
 replans are always adopted (they carry the horizon on).
 
+**Stale band replans.** A replan for the DCM band is made from the state at t_j and takes effect
+``replan_budget`` later, while the stabilizer has gone on correcting the offset against the last
+plan. When it is due, the DCM offset of the state then is measured against both plans at that
+sample (:func:`keeps_last_plan`): if the robot is nearer the last plan's DCM than the new plan's,
+the new plan answers an offset that is no longer there (taking it would correct it a second
+time), and it is recorded as ``stale``, the last plan kept (:data:`STALE_BAND_REPLANS` = True).
+Without it, the G1 pushed 3 N s outward at its sensor noise chattered: band replans 0.1 s apart
+moved its swing foot +76, -59, +62, -48 mm against DCM offsets that flipped sign and grew, and it
+fell where the stabilizer alone walks. Touchdown replans are always adopted.
+
 **Failures.** A state no step can capture (:class:`~walkgen.errors.NotCapturableError`) or a
 replan that fails (any :class:`~walkgen.errors.WalkgenError`, a failed position analysis) keeps
 the last plan; each is recorded with its message (``outcome``).
@@ -88,6 +98,9 @@ DEFAULT_REPLAN_BUDGET = 0.1
 #: docstring, "Band replans without a step"): "all", "sagittal" (those whose DCM offset lies more
 #: along the walk's heading than across it) or "none"
 STEPLESS_BAND_REPLANS = "sagittal"
+#: whether a band replan is dropped (outcome "stale") when, at the sample it was to take effect, the
+#: robot's DCM is nearer the last plan's than the new plan's (module docstring, "Stale band replans")
+STALE_BAND_REPLANS = True
 #: the choices of :data:`STEPLESS_BAND_REPLANS`
 STEPLESS_CHOICES = ("all", "sagittal", "none")
 #: where the replanner's state comes from (module docstring)
@@ -133,6 +146,16 @@ def adopts_stepless(dxi: np.ndarray, heading: float) -> bool:
     return abs(along) >= abs(across)
 
 
+def keeps_last_plan(offset_last: np.ndarray, offset_new: np.ndarray) -> bool:
+    """Whether a band replan due now is stale (:data:`STALE_BAND_REPLANS`): the robot's DCM offset
+    from the last plan's, ``offset_last`` (n,) [m], is smaller than from the new plan's,
+    ``offset_new`` (n,) [m], both at the sample the new plan was to take effect (a tie takes the
+    new plan)."""
+    if not STALE_BAND_REPLANS:
+        return False
+    return float(np.linalg.norm(offset_last)) < float(np.linalg.norm(offset_new))
+
+
 def walk_heading(meta: dict, t: float) -> float:
     """[rad] the walk's heading at ``t``: the yaw of the next footstep to land after ``t`` (of the
     last one once every footstep has landed; 0 for a plan without footsteps)."""
@@ -149,7 +172,8 @@ class ReplanRecord:
     t_s: float  #: [s] the junction: the state's time, the new plan's first sample
     reason: str  #: "touchdown" or "dcm_band"
     #: "replanned", "not_adopted" (a band replan that steps no differently, left to the stabilizer:
-    #: :func:`adopts_stepless`; the last plan kept),
+    #: :func:`adopts_stepless`; the last plan kept), "stale" (a band replan the robot was farther
+    #: from than from the last plan when it was due: :func:`keeps_last_plan`; the last plan kept),
     #: "not_capturable" (the last plan kept) or "failed" (the last plan kept)
     outcome: str
     budget_s: float  #: [s] simulated time the replan took (the plan takes effect t_s + budget_s)
@@ -331,7 +355,10 @@ class ReplanningControl:
     def command(self, step: int, t: float, planned: np.ndarray) -> np.ndarray:
         loop = self.loop
         if self.pending is not None and step >= self.pending[0]:
-            self._take_effect(step)
+            if self._is_stale():
+                self.pending = None
+            else:
+                self._take_effect(step)
         out = self.inner.command(step, t, loop.ctrl[step])  # its tick's sensors read first
         if step % loop.substeps == 0:
             self._decide(step // loop.substeps, t)
@@ -354,9 +381,11 @@ class ReplanningControl:
         return {int(round((fs["touch_down_s"] - t0) / h)) for fs in self._meta(plan).get("footsteps", ())
                 if fs.get("step", 0) >= 1}
 
-    def _offsets(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(Δc, Δċ) (2,) of the state now against the tracked plan's at sample k (module docstring)."""
-        ref, rr, d = self.ref, self.rr, self.loop.d
+    def _offsets(self, k: int, ref: ReplayReference | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(Δc, Δċ) (2,) of the state now against the tracked plan's at sample k (module docstring;
+        ``ref``: against that reference instead)."""
+        ref = self.ref if ref is None else ref
+        rr, d = self.rr, self.loop.d
         fz = ref.grf[k, :, 2]
         w = fz / fz.sum() if fz.sum() > 0 else np.full(2, 0.5)
         if self.state_source == "estimator":  # from the sensors only: this tick's estimate
@@ -368,6 +397,30 @@ class ReplanningControl:
         r_plan, cd_plan = self.states.com_from_soles(ref.q[k], ref.v[k], w)
         return r - r_plan, cd - cd_plan
 
+    def _dcm_offset(self, k: int, ref: ReplayReference | None = None) -> np.ndarray:
+        """The DCM offset Δc + Δċ/ω (n,) [m] of the state now from ``ref``'s (None: the tracked
+        plan's) at sample k."""
+        dc, dcdot = self._offsets(k, ref)
+        n = 1 if self.rr.planar else 2
+        return (dc + dcdot / self.inner.stabilizer.omega)[:n]
+
+    def _is_stale(self) -> bool:
+        """Whether the pending plan, now due, is a band replan the robot has moved away from
+        (:func:`keeps_last_plan`); if so it is recorded ``stale``."""
+        _, new_ref, _, record, k = self.pending
+        if record.reason != "dcm_band" or not STALE_BAND_REPLANS:
+            return False
+        last = self._dcm_offset(k)
+        new = self._dcm_offset(k, splice_reference(self.ref, new_ref, k))
+        if not keeps_last_plan(last, new):
+            return False
+        record.outcome = "stale"
+        record.message = (f"when it was due (t = {float(self.ref.t[k]):.3f} s) the robot's DCM was "
+                          f"{np.linalg.norm(last) * 1e3:.1f} mm from the last plan's and "
+                          f"{np.linalg.norm(new) * 1e3:.1f} mm from the new plan's: the offset it answered "
+                          f"was corrected meanwhile; the last plan kept (STALE_BAND_REPLANS)")
+        return True
+
     def _decide(self, k: int, t: float) -> None:
         ref = self.ref
         T_plan = self.table.t.size
@@ -378,9 +431,8 @@ class ReplanningControl:
         reason = "touchdown" if self.touchdown_due else None
         self.touchdown_due = False
         dc, dcdot = self._offsets(k)
-        omega = self.inner.stabilizer.omega
         n = 1 if self.rr.planar else 2
-        dxi = (dc + dcdot / omega)[:n]
+        dxi = (dc + dcdot / self.inner.stabilizer.omega)[:n]
         if reason is None and np.max(np.abs(dxi)) > self.band:
             reason = "dcm_band"
         if reason is None:

@@ -78,8 +78,8 @@ def log_replans(rec, replans: list, robot, timeline: str) -> None:
         t = r.get("effect_t_s") if r.get("outcome") == "replanned" else r.get("t_s")
         rec.set_time(timeline, duration=np.timedelta64(int(round(float(t) * 1e9)), "ns"))
         if r.get("outcome") != "replanned":
-            # a band replan not adopted (it stepped no differently) is the rule, not a failure
-            level = rr.TextLogLevel.INFO if r.get("outcome") == "not_adopted" else rr.TextLogLevel.WARN
+            # a band replan not adopted (it stepped no differently) or stale is the rule, not a failure
+            level = rr.TextLogLevel.INFO if r.get("outcome") in ("not_adopted", "stale") else rr.TextLogLevel.WARN
             rec.log("events", rr.TextLog(f"replan at t = {r['t_s']:.3f} s ({r['reason']}) kept the last plan: "
                                          f"{r.get('message')}", level=level))
             continue
