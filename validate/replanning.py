@@ -397,12 +397,14 @@ class ReplanningControl:
         r_plan, cd_plan = self.states.com_from_soles(ref.q[k], ref.v[k], w)
         return r - r_plan, cd - cd_plan
 
-    def _dcm_offset(self, k: int, ref: ReplayReference | None = None) -> np.ndarray:
-        """The DCM offset Δc + Δċ/ω (n,) [m] of the state now from ``ref``'s (None: the tracked
-        plan's) at sample k."""
-        dc, dcdot = self._offsets(k, ref)
+    def _dcm(self, dc: np.ndarray, dcdot: np.ndarray) -> np.ndarray:
+        """The DCM offset Δc + Δċ/ω (n,) [m] of the offsets (Δc, Δċ) (2,) (a planar robot's x only)."""
         n = 1 if self.rr.planar else 2
         return (dc + dcdot / self.inner.stabilizer.omega)[:n]
+
+    def _dcm_offset(self, k: int, ref: ReplayReference | None = None) -> np.ndarray:
+        """The DCM offset (n,) [m] of the state now from ``ref``'s (None: the tracked plan's) at sample k."""
+        return self._dcm(*self._offsets(k, ref))
 
     def _is_stale(self) -> bool:
         """Whether the pending plan, now due, is a band replan the robot has moved away from
@@ -431,8 +433,7 @@ class ReplanningControl:
         reason = "touchdown" if self.touchdown_due else None
         self.touchdown_due = False
         dc, dcdot = self._offsets(k)
-        n = 1 if self.rr.planar else 2
-        dxi = (dc + dcdot / self.inner.stabilizer.omega)[:n]
+        dxi = self._dcm(dc, dcdot)
         if reason is None and np.max(np.abs(dxi)) > self.band:
             reason = "dcm_band"
         if reason is None:
