@@ -296,15 +296,21 @@ def test_a_band_replan_is_stale_when_the_robot_is_nearer_the_last_plan(monkeypat
     assert not keeps_last_plan(np.array([0.005, 0.0]), np.array([0.0, 0.012]))
 
 
-def test_a_stale_band_replan_takes_no_effect(default_plan):
-    """The paper walk pushed 22 N s forward in mid single support: one of its band replans is due
-    when the stabilizer has brought the robot back nearer the last plan's DCM; it is recorded
-    ``stale`` with both distances, takes no effect, and the loop tracks only the plans it adopted."""
+@pytest.fixture(scope="module")
+def paper_pushed_forward(default_plan):
+    """The paper walk stabilized and replanned, pushed 22 N s forward in mid single support of step 2."""
     from walkgen.planner.plan import read_plan_csv
 
     pushes = [Perturbation.make("push", impulse=22.0, direction="forward", phase="mid_single_support", step=2)]
-    result = validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True),
-                                 perturbations=pushes)
+    return validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True),
+                               perturbations=pushes)
+
+
+def test_a_stale_band_replan_takes_no_effect(paper_pushed_forward):
+    """The paper walk pushed 22 N s forward in mid single support: one of its band replans is due
+    when the stabilizer has brought the robot back nearer the last plan's DCM; it is recorded
+    ``stale`` with both distances, takes no effect, and the loop tracks only the plans it adopted."""
+    result = paper_pushed_forward
     stale = [r for r in result.replans if r["outcome"] == "stale"]
     assert stale, [(r["t_s"], r["outcome"]) for r in result.replans]
     assert all(r["reason"] == "dcm_band" and r["effect_t_s"] is None for r in stale)
@@ -335,3 +341,41 @@ def test_the_g1_pushed_outward_at_its_sensor_noise_walks_without_stale_replans(g
     taken = validate_plan_table(table, options, perturbations=pushes, seed=0)
     assert not taken.walked
     assert not any(r["outcome"] == "stale" for r in taken.replans)
+
+
+def test_no_band_replan_is_decided_while_the_last_one_settles(paper_pushed_forward, monkeypatch):
+    """After a band replan takes effect, the next band replan comes one pendulum time constant 1/ω
+    later at the earliest (the paper biped: ω about 4.5/s, 1/ω about 0.22 s; without the settling
+    band replans come every budget, 0.1 s); touchdown replans are not held."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.validation.replanning import settle_samples
+
+    assert replanning.BAND_SETTLE_TIME_CONSTANTS == 1.0
+    assert settle_samples(3.37, 0.005) == 60  # 1/ω = 0.297 s on 5 ms samples, rounded up
+    records = paper_pushed_forward.replans
+    taken = [r for r in records if r["reason"] == "dcm_band" and r["effect_t_s"] is not None]
+    assert taken, [(r["t_s"], r["reason"], r["outcome"]) for r in records]
+    for r in taken:
+        later = [x for x in records if x["reason"] == "dcm_band" and x["t_s"] >= r["effect_t_s"] - 1e-9]
+        if later:
+            assert later[0]["t_s"] - r["effect_t_s"] >= 0.2 - 1e-9, (r["effect_t_s"], later[0]["t_s"])
+    monkeypatch.setattr(replanning, "BAND_SETTLE_TIME_CONSTANTS", 0.0)
+    assert settle_samples(3.37, 0.005) == 0
+
+
+@pytest.mark.long  # two Talos replays of 6 s pushed, with the planner in the loop (about 55 s)
+def test_talos_pushed_forward_walks_when_band_replans_settle(talos_plan, monkeypatch):
+    """Measured (docs/benchmarks.md, "Settling after a band replan"): Talos pushed 34 N s forward in
+    mid single support of footstep 3 walks with replanning; deciding band replans again as soon as
+    the planner is free (no settling), it falls (the stabilizer alone holds 35 N s)."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    table = read_plan_csv(talos_plan[1])
+    pushes = [Perturbation.make("push", impulse=34.0, direction="forward", phase="mid_single_support", step=3)]
+    options = ReplayOptions(stabilizer=True, replan=True)
+    settled = validate_plan_table(table, options, perturbations=pushes)
+    assert settled.walked, settled.verdict
+    monkeypatch.setattr(replanning, "BAND_SETTLE_TIME_CONSTANTS", 0.0)
+    unsettled = validate_plan_table(table, options, perturbations=pushes)
+    assert not unsettled.walked

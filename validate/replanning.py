@@ -60,6 +60,13 @@ Without it, the G1 pushed 3 N s outward at its sensor noise chattered: band repl
 moved its swing foot +76, -59, +62, -48 mm against DCM offsets that flipped sign and grew, and it
 fell where the stabilizer alone walks. Touchdown replans are always adopted.
 
+**Settling after a band replan.** For one pendulum time constant 1/ω after a band replan takes
+effect (:data:`BAND_SETTLE_TIME_CONSTANTS`), no band replan is decided (touchdown replans go on):
+the new plan's effect on the DCM shows over that time, and an offset measured before it is
+mostly the switch itself, the stabilizer still following the new plan. Without it, Talos pushed
+forward in mid single support fell from 33 N s with replanning (35 with the stabilizer alone):
+band replans 0.1 s apart asked for steps its knees and ankles could not make in the swing left.
+
 **Failures.** A state no step can capture (:class:`~walkgen.errors.NotCapturableError`) or a
 replan that fails (any :class:`~walkgen.errors.WalkgenError`, a failed position analysis) keeps
 the last plan; each is recorded with its message (``outcome``).
@@ -101,6 +108,9 @@ STEPLESS_BAND_REPLANS = "sagittal"
 #: whether a band replan is dropped (outcome "stale") when, at the sample it was to take effect, the
 #: robot's DCM is nearer the last plan's than the new plan's (module docstring, "Stale band replans")
 STALE_BAND_REPLANS = True
+#: [1/ω] no band replan is decided for this many pendulum time constants 1/ω after one takes effect
+#: (module docstring, "Settling after a band replan"; 0: none)
+BAND_SETTLE_TIME_CONSTANTS = 1.0
 #: the choices of :data:`STEPLESS_BAND_REPLANS`
 STEPLESS_CHOICES = ("all", "sagittal", "none")
 #: where the replanner's state comes from (module docstring)
@@ -154,6 +164,12 @@ def keeps_last_plan(offset_last: np.ndarray, offset_new: np.ndarray) -> bool:
     if not STALE_BAND_REPLANS:
         return False
     return float(np.linalg.norm(offset_last)) < float(np.linalg.norm(offset_new))
+
+
+def settle_samples(omega: float, dt: float) -> int:
+    """Samples of ``dt`` [s] in :data:`BAND_SETTLE_TIME_CONSTANTS` pendulum time constants 1/``omega``
+    [1/s] (rounded up)."""
+    return int(math.ceil(BAND_SETTLE_TIME_CONSTANTS / omega / dt - 1e-9))
 
 
 def walk_heading(meta: dict, t: float) -> float:
@@ -351,6 +367,7 @@ class ReplanningControl:
         self.touchdowns = self._touchdowns(self.table)
         self.touchdown_due = False  # a touchdown passed while the planner was busy
         self.busy_until = 0  # sample before which the planner is still busy with the last replan
+        self.settle_until = 0  # sample before which no band replan is decided (BAND_SETTLE_TIME_CONSTANTS)
 
     def command(self, step: int, t: float, planned: np.ndarray) -> np.ndarray:
         loop = self.loop
@@ -432,6 +449,8 @@ class ReplanningControl:
             return
         reason = "touchdown" if self.touchdown_due else None
         self.touchdown_due = False
+        if reason is None and k < self.settle_until:
+            return
         dc, dcdot = self._offsets(k)
         dxi = self._dcm(dc, dcdot)
         if reason is None and np.max(np.abs(dxi)) > self.band:
@@ -509,6 +528,8 @@ class ReplanningControl:
         self.plans.append(plan)
         self.touchdowns = self._touchdowns(plan)
         record.effect_t_s = float(spliced.t[k])
+        if record.reason == "dcm_band":
+            self.settle_until = k + settle_samples(self.inner.stabilizer.omega, self.ref.dt)
 
     @staticmethod
     def _meta(plan) -> dict:
