@@ -321,12 +321,13 @@ def test_a_stale_band_replan_takes_no_effect(paper_pushed_forward):
     assert result.metrics["against_tracked_plan"]["replans_in_effect"] == len(adopted)
 
 
-@pytest.mark.long  # two G1 replays of 8 s with sensor noise and the planner in the loop (about 50 s)
-def test_the_g1_pushed_outward_at_its_sensor_noise_walks_without_stale_replans(g1_plan, monkeypatch):
+@pytest.mark.long  # three G1 replays of 8 s with sensor noise and the planner in the loop (about 40 s)
+def test_the_g1_pushed_outward_at_its_sensor_noise_walks_with_either_timing_rule(g1_plan, monkeypatch):
     """Measured (docs/benchmarks.md, "Stale band replans"): the G1 pushed 3 N s outward in mid single
-    support at its own sensor noise (seed 0) walks; taking every band replan when due (the rule
-    off), its replans 0.1 s apart move the swing foot back and forth against an offset the
-    stabilizer has meanwhile corrected, and it falls (with the stabilizer alone it walks)."""
+    support at its own sensor noise (seed 0) walks with replanning; with the settling off it still
+    walks, its second band replan dropped as stale; with both rules off its replans 0.1 s apart move
+    the swing foot back and forth against an offset the stabilizer has meanwhile corrected, and it
+    falls (with the stabilizer alone it walks)."""
     import walkgen.validation.replanning as replanning
     from walkgen.planner.plan import read_plan_csv
 
@@ -334,13 +335,16 @@ def test_the_g1_pushed_outward_at_its_sensor_noise_walks_without_stale_replans(g
     pushes = [Perturbation.make("push", impulse=3.0, direction="left", phase="mid_single_support", step=2),
               Perturbation.make("sensor_noise", scale=1.0)]
     options = ReplayOptions(stabilizer=True, replan=True)
-    kept = validate_plan_table(table, options, perturbations=pushes, seed=0)
-    assert kept.walked, kept.verdict
-    assert any(r["outcome"] == "stale" for r in kept.replans)
+    both = validate_plan_table(table, options, perturbations=pushes, seed=0)
+    assert both.walked, both.verdict
+    monkeypatch.setattr(replanning, "BAND_SETTLE_TIME_CONSTANTS", 0.0)
+    stale_only = validate_plan_table(table, options, perturbations=pushes, seed=0)
+    assert stale_only.walked, stale_only.verdict
+    assert any(r["outcome"] == "stale" for r in stale_only.replans)
     monkeypatch.setattr(replanning, "STALE_BAND_REPLANS", False)
-    taken = validate_plan_table(table, options, perturbations=pushes, seed=0)
-    assert not taken.walked
-    assert not any(r["outcome"] == "stale" for r in taken.replans)
+    neither = validate_plan_table(table, options, perturbations=pushes, seed=0)
+    assert not neither.walked
+    assert not any(r["outcome"] == "stale" for r in neither.replans)
 
 
 def test_no_band_replan_is_decided_while_the_last_one_settles(paper_pushed_forward, monkeypatch):

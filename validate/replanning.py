@@ -56,7 +56,7 @@ plan. When it is due, the DCM offset of the state then is measured against both 
 sample (:func:`keeps_last_plan`): if the robot is nearer the last plan's DCM than the new plan's,
 the new plan answers an offset that is no longer there (taking it would correct it a second
 time), and it is recorded as ``stale``, the last plan kept (:data:`STALE_BAND_REPLANS` = True).
-Without it, the G1 pushed 3 N s outward at its sensor noise chattered: band replans 0.1 s apart
+Without it and the settling below, the G1 pushed 3 N s outward at its sensor noise chattered: band replans 0.1 s apart
 moved its swing foot +76, -59, +62, -48 mm against DCM offsets that flipped sign and grew, and it
 fell where the stabilizer alone walks. Touchdown replans are always adopted.
 
