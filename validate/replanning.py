@@ -286,6 +286,13 @@ def tracked_metrics(control: ReplanningControl, full: dict) -> dict:
     return out
 
 
+def _kept_last_plan(record: ReplanRecord, exc: Exception) -> None:
+    """Record on ``record`` the failure ``exc`` of a replan (the last plan kept): ``not_capturable``
+    for a :class:`~walkgen.errors.NotCapturableError`, ``failed`` for any other, with its message."""
+    record.outcome = "not_capturable" if type(exc).__name__ == "NotCapturableError" else "failed"
+    record.message = str(exc)
+
+
 class StateFromOffsets:
     """The state handed to the planner (module docstring): the tracked plan's at t_j with the
     measured CoM offset from the soles, and its velocity."""
@@ -372,10 +379,12 @@ class ReplanningControl:
     def command(self, step: int, t: float, planned: np.ndarray) -> np.ndarray:
         loop = self.loop
         if self.pending is not None and step >= self.pending[0]:
-            if self._is_stale():
+            _, new_ref, _, _, k = self.pending
+            spliced = splice_reference(self.ref, new_ref, k)  # the last plan, then the new one from k
+            if self._is_stale(spliced):
                 self.pending = None
             else:
-                self._take_effect(step)
+                self._take_effect(step, spliced)
         out = self.inner.command(step, t, loop.ctrl[step])  # its tick's sensors read first
         if step % loop.substeps == 0:
             self._decide(step // loop.substeps, t)
@@ -423,14 +432,15 @@ class ReplanningControl:
         """The DCM offset (n,) [m] of the state now from ``ref``'s (None: the tracked plan's) at sample k."""
         return self._dcm(*self._offsets(k, ref))
 
-    def _is_stale(self) -> bool:
-        """Whether the pending plan, now due, is a band replan the robot has moved away from
-        (:func:`keeps_last_plan`); if so it is recorded ``stale``."""
-        _, new_ref, _, record, k = self.pending
+    def _is_stale(self, spliced: ReplayReference) -> bool:
+        """Whether the pending plan, now due (``spliced``: the tracked reference with it from its
+        effect sample on), is a band replan the robot has moved away from (:func:`keeps_last_plan`);
+        if so it is recorded ``stale``."""
+        _, _, _, record, k = self.pending
         if record.reason != "dcm_band" or not STALE_BAND_REPLANS:
             return False
         last = self._dcm_offset(k)
-        new = self._dcm_offset(k, splice_reference(self.ref, new_ref, k))
+        new = self._dcm_offset(k, spliced)
         if not keeps_last_plan(last, new):
             return False
         record.outcome = "stale"
@@ -465,18 +475,25 @@ class ReplanningControl:
                               effect_t_s=None, dcm_offset_m=[float(x) for x in dxi], footsteps_before=before,
                               footsteps_after=[], state_source=self.state_source)
         started = time.perf_counter()
+        plan = new_ref = None
+        left_out = False
         try:
             state = self.states.state(self.current, t, dc, dcdot)
             plan = replan_walk(self.current, t, state, self._footsteps_for(t, reason), horizon=self.horizon,
                                robot=self.rr.robot, latency=self.budget, capture_retries=LOOP_CAPTURE_RETRIES)
-            loop = self.loop
-            new_ref = plan_reference(plan, self.rr, self.nominal_model, loop.opts.contact_height, self.ref.terrain)
-        except WalkgenError as exc:
-            record.outcome = "not_capturable" if type(exc).__name__ == "NotCapturableError" else "failed"
-            record.message = str(exc)
-            plan = None
-        except PositionAnalysisError as exc:
-            record.outcome, record.message, plan = "failed", str(exc), None
+        except (WalkgenError, PositionAnalysisError) as exc:
+            _kept_last_plan(record, exc)
+        if plan is not None:
+            # a plan left to the stabilizer is not tracked: no reference is built for it
+            left_out = (reason == "dcm_band" and not steps_differently(plan.meta["replan"])
+                        and not adopts_stepless(dxi, walk_heading(self._meta(self.current), t)))
+            if not left_out:
+                try:
+                    new_ref = plan_reference(plan, self.rr, self.nominal_model, self.loop.opts.contact_height,
+                                             self.ref.terrain)
+                except (WalkgenError, PositionAnalysisError) as exc:
+                    _kept_last_plan(record, exc)
+                    plan = None
         record.compute_s = time.perf_counter() - started
         self.records.append(record)
         k_effect = min(k + int(math.ceil(self.budget / self.ref.dt - 1e-9)), self.ref.t.size - 1)
@@ -489,8 +506,7 @@ class ReplanningControl:
         record.capture_timing = info.get("capture_timing")
         record.newton_iterations = int(plan.meta["solver"]["newton_iterations"])
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
-        if (reason == "dcm_band" and not steps_differently(info)
-                and not adopts_stepless(dxi, walk_heading(self._meta(self.current), t))):
+        if left_out:
             record.outcome = "not_adopted"
             across = " and the DCM offset lies across the walk's heading" if STEPLESS_BAND_REPLANS == "sagittal" else ""
             record.message = (f"the capture needs no step moved or retimed, only the desired ZMP inside the "
@@ -505,16 +521,16 @@ class ReplanningControl:
         (a command source regenerates them: :mod:`walkgen.validation.commanded`)."""
         return None
 
-    def _take_effect(self, step: int) -> None:
-        """The pending plan becomes the tracked one from sample ``k_effect`` on: the servo references,
-        the stabilizer's plan and the fall checks switch to it."""
+    def _take_effect(self, step: int, spliced: ReplayReference) -> None:
+        """The pending plan becomes the tracked one from sample ``k_effect`` on (``spliced``: the
+        tracked reference with it from there): the servo references, the stabilizer's plan and the
+        fall checks switch to it."""
         # here, not at the top: an import cycle (validation -> validation.api -> validation.replanning)
         from walkgen.validation.replay import interpolate_references
 
-        _, new_ref, plan, record, k = self.pending
+        _, _, plan, record, k = self.pending
         self.pending = None
         loop = self.loop
-        spliced = splice_reference(self.ref, new_ref, k)
         rr = self.rr
         q_ref, v_ref, tau_ff = interpolate_references(spliced, loop.substeps, loop.settle_samples,
                                                       spliced.q[:, rr.q_index], spliced.v[:, rr.v_index])
