@@ -224,6 +224,24 @@ def test_a_bad_stepless_setting_is_refused_before_the_replay(default_plan, monke
     assert not steps  # no simulation step was taken
 
 
+@pytest.mark.parametrize("name, value, match", [
+    ("STALE_BAND_REPLANS", "yes", "STALE_BAND_REPLANS must be True or False"),
+    ("BAND_SETTLE_TIME_CONSTANTS", -1.0, "BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0"),
+    ("BAND_SETTLE_TIME_CONSTANTS", float("nan"), "BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0"),
+    ("BAND_SETTLE_TIME_CONSTANTS", "1/omega", "BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0"),
+])
+def test_bad_band_replan_timing_settings_are_refused_before_the_replay(default_plan, monkeypatch, name, value, match):
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    monkeypatch.setattr(replanning, name, value)
+    steps = []
+    monkeypatch.setattr(replanning.ReplanningControl, "command", lambda self, *a: steps.append(a))
+    with pytest.raises(ConfigError, match=match):
+        validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True))
+    assert not steps  # no simulation step was taken
+
+
 def test_steps_differently_reads_the_capture_rules_record():
     from walkgen.validation.replanning import steps_differently
 

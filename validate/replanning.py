@@ -87,6 +87,7 @@ import numpy as np
 import pinocchio as pin
 
 from walkgen.errors import ConfigError, WalkgenError
+from walkgen.inputs import finite_number
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.plan import PlanTable
 from walkgen.planner.replan import PlanSource, RobotState, replan_walk
@@ -139,6 +140,19 @@ def check_stepless_choice() -> None:
     (checked when a replanning loop is made, before the replay, and at each use)."""
     if STEPLESS_BAND_REPLANS not in STEPLESS_CHOICES:
         raise ConfigError(f"STEPLESS_BAND_REPLANS must be one of {STEPLESS_CHOICES}, got {STEPLESS_BAND_REPLANS!r}")
+
+
+def check_loop_settings() -> None:
+    """A ConfigError unless the module's settings for studies are ones the loop can act on:
+    :data:`STEPLESS_BAND_REPLANS` one of its choices, :data:`STALE_BAND_REPLANS` True or False,
+    :data:`BAND_SETTLE_TIME_CONSTANTS` a finite number >= 0 (checked when a replanning loop is
+    made, before the replay)."""
+    check_stepless_choice()
+    if not isinstance(STALE_BAND_REPLANS, bool):
+        raise ConfigError(f"STALE_BAND_REPLANS must be True or False, got {STALE_BAND_REPLANS!r}")
+    if not finite_number(BAND_SETTLE_TIME_CONSTANTS) or BAND_SETTLE_TIME_CONSTANTS < 0:
+        raise ConfigError(f"BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0 (time constants 1/omega; "
+                          f"0: no settling), got {BAND_SETTLE_TIME_CONSTANTS!r}")
 
 
 def adopts_stepless(dxi: np.ndarray, heading: float) -> bool:
@@ -349,7 +363,7 @@ class ReplanningControl:
     def __init__(self, table, nominal_model, inner=None, *, budget: float = DEFAULT_REPLAN_BUDGET,
                  state_source: str = DEFAULT_STATE_SOURCE,
                  horizon: int = HORIZON_FOOTSTEPS, band: float = DCM_BAND):
-        check_stepless_choice()  # (a module setting for studies: refused before the replay, not in it)
+        check_loop_settings()  # (module settings for studies: refused before the replay, not in it)
         self.inner, self.table, self.nominal_model = inner, table, nominal_model
         self.budget, self.state_source, self.horizon, self.band = float(budget), state_source, horizon, band
         self.records: list[ReplanRecord] = []
