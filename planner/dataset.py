@@ -66,7 +66,7 @@ from pathlib import Path
 
 from walkgen.atomic import atomic_files, atomic_path, json_text
 from walkgen.atomic import remove_stale_temporaries as remove_atomic_temporaries
-from walkgen.batch import connect_runner, read_records, run_batch
+from walkgen.batch import connect_runner, crash_record, read_records, run_batch
 from walkgen.errors import ConfigError, UnreachableStepError, WalkgenError
 from walkgen.inputs import check_table, checked_number, read_toml, unknown_keys
 from walkgen.models.registry import is_robot_file, load_robot
@@ -337,7 +337,9 @@ def load_dataset(spec) -> Dataset:
 # ---------------------------------------------------------------------- one entry
 def run_entry(entry: Entry) -> dict:
     """Plan one entry (in a worker): ``{"record": ..., "npz": bytes}``, or ``{"record": ...}`` with
-    status ``failed`` and the error's message when the plan failed."""
+    status ``failed`` and the error's message when the plan failed (an error other than a
+    :class:`~walkgen.errors.WalkgenError`, a bug, with ``"internal_error": true`` and its traceback:
+    :func:`walkgen.batch.crash_record`)."""
     start = time.perf_counter()
     record = {"id": entry.id, "name": entry.name, "inputs_sha256": entry.inputs_sha256}
     try:
@@ -347,6 +349,11 @@ def run_entry(entry: Entry) -> dict:
         arrays = reference_motion(plan, robot, entry.stride, walk.commands)
     except WalkgenError as exc:
         return {"record": {**record, "status": "failed", "error": type(exc).__name__, "message": str(exc),
+                           "wall_s": time.perf_counter() - start}}
+    except Exception as exc:  # a bug: this entry's record says so, and the dataset goes on
+        crash = crash_record(exc)
+        return {"record": {**record, "status": "failed", "error": crash["error_type"], "message": crash["error"],
+                           "internal_error": True, "traceback": crash["traceback"],
                            "wall_s": time.perf_counter() - start}}
     solver = plan.meta["solver"]
     summary = {"max_zmp_error_m": plan.max_zmp_error(), "max_constraint_residual": plan.max_constraint_residual(),

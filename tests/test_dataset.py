@@ -27,6 +27,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import walkgen
+from walkgen.batch import read_records
+from walkgen.cli import main
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.planner.dataset import (
     ENTRIES_FILE,
@@ -352,6 +354,38 @@ def test_plans_that_fail_are_recorded_and_counted(tmp_path):
     assert r.returncode == 1 and "0 plans run, 2 already in" in r.stdout
     r = run_main("dataset", path, "-o", tmp_path / "out", "-q", "--retry-failed")
     assert r.returncode == 1 and "2 plans run, 0 already in" in r.stdout
+
+
+def test_a_plan_that_fails_on_a_bug_is_recorded_and_the_others_are_planned(tmp_path, capsys, monkeypatch):
+    """An error that is not a WalkgenError in one entry (a fault put into the vx = 0.4 m/s walk's
+    reading: the workers are forked from this process, so they plan with it) is that entry's
+    failed record, named an internal error, with its traceback; the other entries are planned and
+    the command exits 1, listing it; --retry-failed without the fault plans it."""
+    import walkgen.planner.dataset as dataset_module
+
+    real = dataset_module.WalkDescription
+
+    class Faulty:
+        @staticmethod
+        def from_mapping(walk, source=None):
+            if source and source.startswith("vx=0.4"):  # the worker's reading, not the file's check
+                raise KeyError("a fault put into this entry")
+            return real.from_mapping(walk, source=source)
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    monkeypatch.setattr(dataset_module, "WalkDescription", Faulty)
+    assert main(["dataset", str(path), "-o", str(tmp_path / "out"), "--jobs", "1", "-q"]) == 1
+    out = capsys.readouterr()
+    assert "1 of 3 plans failed" in out.err and "internal error (KeyError: 'a fault put into this entry')" in out.out
+    records = {r["name"]: r for r in read_records(tmp_path / "out" / ENTRIES_FILE)}
+    crash = records["vx=0.4 vy=0 wz=0 duration=1.6"]
+    assert crash["status"] == "failed" and crash["internal_error"] and crash["error"] == "KeyError"
+    assert "raise KeyError" in crash["traceback"]
+    assert [r["status"] for n, r in sorted(records.items()) if n != crash["name"]] == ["ok", "ok"]
+    monkeypatch.setattr(dataset_module, "WalkDescription", real)
+    assert main(["dataset", str(path), "-o", str(tmp_path / "out"), "-q", "--retry-failed"]) == 0
+    assert "1 plans run, 2 already in" in capsys.readouterr().out
 
 
 # ---------------------------------------------------------------------- bad files

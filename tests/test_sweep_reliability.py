@@ -234,3 +234,43 @@ def test_jobs_that_are_not_a_count_are_refused_through_the_api(tmp_path, short_p
         with pytest.raises(ConfigError, match="jobs must be a whole number >= 1"):
             run_sweep(sweep, tmp_path / "out", jobs=jobs, show_progress=False)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_trial_that_fails_on_a_bug_is_recorded_and_the_sweep_goes_on(tmp_path, short_plan, capsys, monkeypatch):
+    """An error that is not a WalkgenError in one trial (a fault put into the replay of the 2 N s
+    push: the workers are forked from this process, so they replay with it) is that trial's record,
+    with its traceback; the other trials run and are recorded; the command lists the trial and
+    exits 1. Run again without the fault, only that trial runs, and its record replaces the crash."""
+    import walkgen.validation.sweep as sweep_module
+
+    replay = sweep_module.validate_plan_table
+
+    def faulty(table, opts, perturbations=(), **kw):
+        if any(p.kind == "push" and p.params["impulse"] == 2 for p in perturbations):
+            raise ZeroDivisionError("a fault put into this trial")
+        return replay(table, opts, perturbations=perturbations, **kw)
+
+    sweep_file = _sweep_file(tmp_path, short_plan, "[[push]]\nimpulse = [1, 2]\ndirection = 'forward'\n")
+    out = tmp_path / "out"
+    monkeypatch.setattr(sweep_module, "validate_plan_table", faulty)
+    assert main(["sweep", str(sweep_file), "-o", str(out), "--jobs", "1", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "1 of the trials failed on an internal error" in err and "impulse=2" in err
+    assert "ZeroDivisionError: a fault put into this trial" in err
+    records = {(r["perturbation"] or {}).get("impulse"): r for r in read_trials(out)}
+    assert set(records) == {None, 1, 2}
+    crash = records[2]
+    assert crash["verdict"] == "error" and crash["internal_error"] and crash["error_type"] == "ZeroDivisionError"
+    assert "raise ZeroDivisionError" in crash["traceback"] and "walked" not in crash
+    assert records[None]["walked"] and records[1]["walked"]
+    summary = json.loads((out / "robustness.json").read_text())
+    (plan,) = summary["plans"].values()
+    assert plan["pass_rate"]["push"]["errors"] == 1
+
+    monkeypatch.setattr(sweep_module, "validate_plan_table", replay)
+    assert main(["sweep", str(sweep_file), "-o", str(out), "--jobs", "1", "-q"]) == 0
+    assert "1 trials run, 2 already in" in capsys.readouterr().out
+    again = {(r["perturbation"] or {}).get("impulse"): r for r in read_trials(out)}
+    assert len(read_trials(out)) == 3 and set(again) == {None, 1, 2}
+    assert again[2]["walked"] and "internal_error" not in again[2]
+    assert again[1] == records[1]  # not run again

@@ -55,6 +55,10 @@ fraction of a second, the finished trials' records kept; a second signal ends it
 replay is deterministic (MuJoCo on one thread; what is drawn at random, the ``sensor_noise``
 perturbation's noise, comes from a generator seeded with the sweep's ``seed``), so a trial
 gives the same record every time, except its ``wall_s``, and another seed draws other noise.
+A trial whose replay cannot be made (a :class:`~walkgen.errors.WalkgenError`) is recorded with
+``"verdict": "error"`` and its message; one that fails on anything else, a walkgen bug, is
+recorded so too, with ``"internal_error": true`` and its traceback, and the sweep goes on (one
+trial's bug does not lose the others); the next run of the same sweep runs such trials again.
 
 :func:`robustness` then finds, per plan, direction and phase, the largest push survived: the
 largest impulse of the grid *below the first fall* (falls are not monotonic in the impulse, so a
@@ -75,8 +79,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from walkgen.atomic import write_json
-from walkgen.batch import BatchInterrupted, connect_runner, read_records, run_batch
+from walkgen.atomic import write_json, write_text
+from walkgen.batch import BatchInterrupted, connect_runner, crash_record, read_records, run_batch
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
 from walkgen.planner.plan import read_plan_csv
@@ -296,6 +300,8 @@ def run_trial(trial: Trial) -> dict:
                                      perturbations=perturbations, seed=trial.seed)
     except WalkgenError as exc:
         return {**record, "verdict": "error", "error": str(exc), "wall_s": time.perf_counter() - start}
+    except Exception as exc:  # a bug: this trial's record says so, and the sweep goes on (module docstring)
+        return {**record, "verdict": "error", **crash_record(exc), "wall_s": time.perf_counter() - start}
     m = result.metrics
     cop = {k: m[k] for k in ("cop_rms_error_m", "cop_x_rms_error_m", "cop_y_rms_error_m") if k in m}
     verdict = "fell" if not result.walked else ("walked" if result.followed_plan else "off the plan")
@@ -331,7 +337,12 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     write robustness.json from every record of this sweep (the figure:
     :func:`walkgen.viz.robustness.plot_robustness`). ``ray_address``: run the trials as Ray tasks
     instead; the records are the same. The runner is :func:`walkgen.batch.run_batch`. Returns
-    ``{"done": n run now, "skipped": n already there, "remaining": n, "robustness": ...}``.
+    ``{"done": n run now, "skipped": n already there, "remaining": n, "robustness": ...,
+    "errors": the records of the trials that ended in an error (:func:`error_trials`)}``.
+
+    A trial that ends in an error that is not a :class:`~walkgen.errors.WalkgenError` (a bug) is
+    recorded with ``"internal_error": true`` and its traceback (:func:`walkgen.batch.crash_record`),
+    and the sweep goes on; the next run of the same sweep runs it again.
 
     SIGINT or SIGTERM (in the main thread) cancels the trials not finished, ends the workers and
     raises :class:`SweepInterrupted`; the finished trials' records stay, and the same sweep run
@@ -339,6 +350,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     connect_runner(jobs, ray_address, "trials")  # before the output folder is made: a bad address leaves nothing
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    forget_internal_errors(out)  # run again: a bug fixed since gives them a result
     pending = _pending(sweep, out)
     skipped = len(sweep.trials) - len(pending)
     if max_trials is not None:
@@ -352,12 +364,30 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, jobs: int | None = None,
     summary = robustness(sweep, records)
 
     write_json(out / ROBUSTNESS_FILE, summary)
-    return {"done": len(pending), "skipped": skipped, "remaining": remaining, "robustness": summary}
+    return {"done": len(pending), "skipped": skipped, "remaining": remaining, "robustness": summary,
+            "errors": error_trials(records)}
 
 
 def _pending(sweep: Sweep, out: Path) -> list:
-    done = {r["id"] for r in read_trials(out)}
+    done = {r["id"] for r in read_trials(out) if not r.get("internal_error")}
     return [t for t in sweep.trials if t.id not in done]
+
+
+def forget_internal_errors(out_dir: str | os.PathLike) -> int:
+    """Remove from ``DIR/trials.jsonl`` the records of trials that ended in an internal error
+    (module docstring), which are then run again; how many were removed."""
+    path = Path(out_dir) / TRIALS_FILE
+    records = read_trials(out_dir)
+    kept = [r for r in records if not r.get("internal_error")]
+    if len(kept) != len(records):
+        write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+    return len(records) - len(kept)
+
+
+def error_trials(records: list[dict]) -> list[dict]:
+    """The records (of ``trials.jsonl``) of trials that ended in an error, the internal ones first."""
+    errors = [r for r in records if r.get("verdict") == "error"]
+    return sorted(errors, key=lambda r: not r.get("internal_error"))
 
 
 def pending_trials(sweep: Sweep, out_dir: str | os.PathLike, max_trials: int | None = None) -> int:

@@ -12,6 +12,9 @@ line, each with an ``"id"``). :func:`run_batch`
   atomically, before its record is kept) and appends the record it returns as one line, flushed,
   so that an interrupted batch resumes from :func:`read_records` (a last line cut short is dropped);
 - shows a tqdm progress bar;
+- leaves a task's errors to the task: a task records a :class:`~walkgen.errors.WalkgenError` as
+  its item's result, and anything else (a bug, or a library's error that walkgen did not turn
+  into one) with :func:`crash_record`, so that one item's bug does not end a night's batch;
 - on SIGINT or SIGTERM (in the main thread) cancels what has not finished, ends the workers (or
   cancels the Ray tasks) and raises :class:`BatchInterrupted` within a fraction of a second, the
   finished records kept; a second signal ends the process at once (exit 130).
@@ -35,6 +38,7 @@ import socket
 import subprocess
 import sys
 import threading
+import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -57,6 +61,23 @@ class BatchInterrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
         self.recorded = 0
+
+
+#: how many characters of a crashed task's traceback its record keeps (the last ones)
+CRASH_TRACEBACK_CHARS = 4000
+
+
+# ---------------------------------------------------------------------- a task's bug
+def crash_record(exc: BaseException) -> dict:
+    """What a task records of an exception that is not a :class:`~walkgen.errors.WalkgenError`
+    (module docstring): ``{"internal_error": True, "error_type": its class, "error": a message
+    that says it is walkgen's bug, "traceback": the last :data:`CRASH_TRACEBACK_CHARS` characters
+    of its traceback}``."""
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return {"internal_error": True, "error_type": type(exc).__name__,
+            "error": f"internal error ({type(exc).__name__}: {exc}): a walkgen bug, not a result of the "
+                     f"inputs; please report it with the traceback in this record",
+            "traceback": text[-CRASH_TRACEBACK_CHARS:]}
 
 
 # ---------------------------------------------------------------------- the record file

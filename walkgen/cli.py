@@ -207,7 +207,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"wrote {out / TRIALS_FILE}, {out / ROBUSTNESS_FILE} and {out / FIGURE_FILE}")
     if result["remaining"]:
         print(f"{result['remaining']} trials not run yet: run the same command again to resume")
+    errors = result["errors"]
+    for r in errors[:SWEEP_ERRORS_SHOWN]:
+        print(f"  error in trial {r['id']} ({_trial_name(r)}): {r['error']}", file=sys.stderr)
+    if len(errors) > SWEEP_ERRORS_SHOWN:
+        print(f"  ... and {len(errors) - SWEEP_ERRORS_SHOWN} more (\"verdict\": \"error\" in {out / TRIALS_FILE})",
+              file=sys.stderr)
+    internal = sum(bool(r.get("internal_error")) for r in errors)
+    if internal:
+        print(f"walkgen sweep: {internal} of the trials failed on an internal error (a walkgen bug; each record in "
+              f"{out / TRIALS_FILE} has its traceback); the other trials are recorded, and the same command run "
+              f"again runs those trials again", file=sys.stderr)
+        return 1
     return 0
+
+
+#: how many of the trials that ended in an error ``walkgen sweep`` lists at its end
+SWEEP_ERRORS_SHOWN = 10
+
+
+def _trial_name(record: dict) -> str:
+    """A trial's plan, perturbation and controller in a few words (one record of trials.jsonl)."""
+    p = record.get("perturbation")
+    what = "nominal" if not p else p["kind"] + "(" + ", ".join(f"{k}={v}" for k, v in p.items() if k != "kind") + ")"
+    how = [name for name, on in (("stabilizer", record.get("stabilizer")), ("replanning", record.get("replan"))) if on]
+    if record.get("sensor_noise"):
+        how.append(f"sensors x{record['sensor_noise']:g}")
+    return ", ".join([str(record.get("plan")), what, *how])
 
 
 # ---------------------------------------------------------------------- dataset
@@ -355,7 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Replay every (plan, perturbation) trial of a sweep file in MuJoCo, in separate "
                                    "processes; append each result to DIR/trials.jsonl (an interrupted sweep "
                                    "resumes, skipping the trials there); write DIR/robustness.json and "
-                                   "DIR/robustness.png. Exit 0: the sweep ran; 2: a bad sweep file (nothing run).")
+                                   "DIR/robustness.png. Exit 0: the sweep ran; 1: it ran, but a trial failed on an "
+                                   "internal error (a bug: its traceback is in its record; the others are "
+                                   "recorded); 2: a bad sweep file (nothing run).")
     p.add_argument("sweep", help="sweep file (TOML; see walkgen.validation.sweep)")
     p.add_argument("-o", "--output", default="sweep", help="output folder (default: sweep)")
     p.add_argument("--jobs", type=int, default=None, help="processes at a time (default: every core)")
