@@ -401,3 +401,30 @@ def test_talos_pushed_forward_walks_when_band_replans_settle(talos_plan, monkeyp
     monkeypatch.setattr(replanning, "BAND_SETTLE_TIME_CONSTANTS", 0.0)
     unsettled = validate_plan_table(table, options, perturbations=pushes)
     assert not unsettled.walked
+
+
+def test_the_summary_table_counts_the_replans_as_validation_json_lists_them(paper_pushed_forward, paper_runs):
+    """The replanning row of the printed summary: how many replans and why, what came of each, the
+    largest step moved, their compute time, from the same records validation.json lists; a replay
+    without replanning has no such row."""
+    import io
+
+    from walkgen.validation.result import print_validation_table
+
+    result = paper_pushed_forward
+    out = io.StringIO()
+    print_validation_table(result, file=out)
+    (row,) = [line for line in out.getvalue().splitlines() if line.strip().startswith("replanning")]
+    r = result.replans
+    band = sum(x["reason"] == "dcm_band" for x in r)
+    assert f"{len(r)} ({len(r) - band} at touchdowns, {band} for the DCM band)" in row
+    for outcome, name in (("replanned", "took effect"), ("stale", "stale")):
+        n = sum(x["outcome"] == outcome for x in r)
+        assert n and f"{n} {name}" in row, row
+    moved = max(np.linalg.norm(x["capture_step_moved_m"]) for x in r
+                if x["capture_step_moved_m"] is not None and x["outcome"] == "replanned")
+    assert f"a step moved by up to {moved * 1e3:.0f} mm" in row
+    assert f"{max(x['compute_s'] for x in r) * 1e3:.0f} ms (a 0.1 s budget" in row
+    out = io.StringIO()
+    print_validation_table(paper_runs[1], file=out)
+    assert "replanning" not in out.getvalue()

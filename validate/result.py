@@ -293,6 +293,8 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
         ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
+    if result.replans is not None:
+        rows.append(("replanning", _replanning_line(result.replans, result.options)))
     if result.command_changes is not None:  # a walk on command (walkgen.validation.commanded)
         done = sum(c["outcome"] == "replanned" for c in result.command_changes)
         rows.append(("command changes", f"{len(result.command_changes)} ({done} replanned)"
@@ -311,6 +313,30 @@ def _stabilizer_line(m: dict) -> str:
             f"{m['stabilizer_max_base_offset_m'] * 1e3:.1f} mm, foot angle "
             f"{m['stabilizer_max_foot_angle_rad']:.3f} rad, step adjustment "
             f"{m['stabilizer_max_step_adjustment_m'] * 1e3:.1f} mm")
+
+
+#: how the replanning row of :func:`print_validation_table` names each outcome of a replan
+#: (:class:`walkgen.validation.replanning.ReplanRecord`)
+REPLAN_OUTCOMES = {"replanned": "took effect", "stale": "stale", "not_adopted": "left to the stabilizer",
+                   "not_capturable": "not capturable", "failed": "failed"}
+
+
+def _replanning_line(replans: list[dict], options: dict) -> str:
+    """The replans of a replay in one line: how many and why, what came of them, the largest step
+    the capture rule moved, and their compute time against the budget (``validation.json`` lists each)."""
+    if not replans:
+        return "on; no replan (no touchdown, no DCM outside its band)"
+    why = {r: sum(x["reason"] == r for x in replans) for r in ("touchdown", "dcm_band")}
+    outcomes = [(name, sum(x["outcome"] == o for x in replans)) for o, name in REPLAN_OUTCOMES.items()]
+    moved = [float(np.linalg.norm(x["capture_step_moved_m"])) for x in replans
+             if x.get("capture_step_moved_m") is not None and x["outcome"] == "replanned"]
+    compute = [x["compute_s"] for x in replans]
+    budget = options.get("replan_budget")
+    return (f"{len(replans)} ({why['touchdown']} at touchdowns, {why['dcm_band']} for the DCM band): "
+            + ", ".join(f"{n} {name}" for name, n in outcomes if n)
+            + (f"; a step moved by up to {max(moved) * 1e3:.0f} mm" if moved else "; no step moved")
+            + f"; compute {min(compute) * 1e3:.0f}-{max(compute) * 1e3:.0f} ms"
+            + ("" if budget is None else f" (a {budget:g} s budget in simulated time)"))
 
 
 def _touchdown_line(m: dict) -> str:
