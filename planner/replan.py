@@ -158,9 +158,7 @@ class PlanSource:
             return cls(plan.t, plan.q, plan.v, walk, robot or load_robot(walk.robot), plan.zmp_ref[:, :2],
                        *_replan_history(plan.meta))
         if isinstance(plan, PlanTable):
-            if not plan.meta:
-                raise PlanFileError(f"plan {plan.path!r} has no plan.json beside it: replanning needs the walk "
-                                    f"it follows (its footsteps and timing)")
+            check_replannable(plan)
             robot = robot or robot_of_plan(plan)
             q = plan.q()
             v = finite_difference_velocity(robot.model, q, plan.dt)[0]
@@ -210,6 +208,22 @@ def _replan_history(meta: Mapping) -> tuple[tuple, tuple, bool, float | None]:
     pending = tuple(Footstep(**fs) for fs in record.get("footsteps_after_horizon") or ())
     return (tuple(record.get("retargets") or ()), pending, bool(record.get("closing_step")),
             record.get("walk_stand_after_s"))
+
+
+def check_replannable(plan: Plan | PlanTable) -> None:
+    """A :class:`~walkgen.errors.PlanFileError` unless ``plan`` records what a replan of it needs:
+    the walk it follows (its ``plan.json``'s ``walk``, footsteps and timing, in a form this version
+    reads). Checked before a replay that replans the plan, so that a plan made elsewhere without its
+    ``plan.json`` is refused rather than replayed without a replan."""
+    if isinstance(plan, PlanTable):
+        if not plan.meta:
+            raise PlanFileError(f"plan {plan.path!r} has no plan.json beside it: replanning needs the walk "
+                                f"it follows (its footsteps and timing)")
+        walk_of_meta(plan.meta, plan.path)
+    elif isinstance(plan, Plan):
+        walk_of_meta(plan.meta, "the plan")
+    else:
+        raise ReplanError(f"replan: a plan is a Plan, a PlanTable or a plan.csv path, not {type(plan).__name__}")
 
 
 def walk_of_meta(meta: Mapping, source: str) -> WalkDescription:

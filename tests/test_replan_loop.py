@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from walkgen.cli import main
-from walkgen.errors import ConfigError
+from walkgen.errors import ConfigError, PlanFileError
 from walkgen.validation import ReplayOptions, validate_plan_table
 from walkgen.validation.perturbations import Perturbation
-from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET, ReplanRecord
+from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET, ReplanningControl, ReplanRecord
 
 RECORD_KEYS = set(ReplanRecord.__dataclass_fields__)
 
@@ -140,6 +140,46 @@ def test_options_that_cannot_act_are_refused(default_plan, tmp_path, capsys):
     sweep.write_text(f'plans = ["{default_plan[1]}"]\nstabilizer = true\nreplan = "yes"\n')
     with pytest.raises(ConfigError, match="replan must be true, false"):
         load_sweep(sweep)
+
+
+def test_a_plan_without_the_walk_it_follows_is_refused_for_replanning(default_plan, tmp_path, capsys):
+    """A plan.csv made elsewhere, without its plan.json: it replays (with --robot), but replanning
+    needs its footsteps and timing, so --replan is refused (exit 2, one line, no output folder)
+    through the command line, the API, a ReplanningControl made directly and a sweep file, before
+    any model is built or trial run; with its plan.json it replans (the rest of this file)."""
+    import shutil
+
+    import walkgen
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.sweep import load_sweep
+
+    bare = tmp_path / "bare" / "plan.csv"
+    bare.parent.mkdir()
+    shutil.copy(default_plan[1], bare)
+    out = tmp_path / "v"
+    assert main(["validate", str(bare), "--robot", "paper_biped", "--stabilizer", "--replan", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "has no plan.json beside it: replanning needs the walk it follows" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    with pytest.raises(PlanFileError, match="no plan.json beside it"):
+        walkgen.validate(str(bare), robot="paper_biped", stabilizer=True, replan=True)
+    with pytest.raises(PlanFileError, match="no plan.json beside it"):
+        ReplanningControl(read_plan_csv(bare), None)
+    # a plan.json that names its robot but records no walk (another tool's, or an older version's)
+    other = tmp_path / "other" / "plan.csv"
+    other.parent.mkdir()
+    shutil.copy(default_plan[1], other)
+    meta = json.loads(default_plan[1].with_name("plan.json").read_text())
+    del meta["walk"]
+    other.with_name("plan.json").write_text(json.dumps(meta))
+    assert main(["validate", str(other), "--stabilizer", "--replan", "-o", str(out)]) == 2
+    assert "its plan.json records no walk" in capsys.readouterr().err and not out.exists()
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'plans = ["{other}"]\nstabilizer = true\nreplan = [false, true]\n')
+    with pytest.raises(ConfigError, match="cannot be replanned .* records no walk"):
+        load_sweep(sweep)
+    sweep.write_text(f'plans = ["{other}"]\nstabilizer = true\n')
+    assert load_sweep(sweep).trials  # without replanning it is a plan like any other
 
 
 def test_a_sweep_runs_the_stabilized_trials_with_and_without_replanning(default_plan, tmp_path):

@@ -23,6 +23,7 @@ import numpy as np
 from walkgen.errors import ConfigError, PlanFileError
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.planner.replan import check_replannable
 from walkgen.validation.commanded import CommandedReplanning, CommandSource
 from walkgen.validation.metrics import compute_metrics
 from walkgen.validation.options import ReplayOptions
@@ -61,6 +62,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
     opts = options.resolved(rr.robot)
+    if opts.replan:  # before any model is built: a plan without the walk it follows cannot be replanned
+        check_replannable(table)
     commands = None
     if opts.commands is not None:  # checked before any model is built or replay run
 

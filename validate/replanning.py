@@ -90,7 +90,7 @@ from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import finite_number
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.plan import PlanTable
-from walkgen.planner.replan import PlanSource, RobotState, replan_walk
+from walkgen.planner.replan import PlanSource, RobotState, check_replannable, replan_walk
 from walkgen.validation.reference import ReplayReference, build_reference
 from walkgen.validation.robots import SIDE_ORDER
 
@@ -364,6 +364,7 @@ class ReplanningControl:
                  state_source: str = DEFAULT_STATE_SOURCE,
                  horizon: int = HORIZON_FOOTSTEPS, band: float = DCM_BAND):
         check_loop_settings()  # (module settings for studies: refused before the replay, not in it)
+        check_replannable(table)  # a plan without the walk it follows: refused, not replayed unreplanned
         self.inner, self.table, self.nominal_model = inner, table, nominal_model
         self.budget, self.state_source, self.horizon, self.band = float(budget), state_source, horizon, band
         self.records: list[ReplanRecord] = []

@@ -84,6 +84,7 @@ from walkgen.batch import BatchInterrupted, connect_runner, crash_record, read_r
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
 from walkgen.planner.plan import read_plan_csv
+from walkgen.planner.replan import check_replannable
 from walkgen.validation.api import validate_plan_table
 from walkgen.validation.options import DEFAULT_SETTLE, ReplayOptions, simulation_step, stabilizer_gains
 from walkgen.validation.perturbations import KINDS, PUSH_DURATION, Perturbation, check_push_steps
@@ -252,6 +253,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             rr = replay_robot_for(table)
         except WalkgenError as exc:
             raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} cannot be replayed: {exc}") from None
+        if True in replans:
+            try:
+                check_replannable(table)
+            except WalkgenError as exc:
+                raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} cannot be replanned (replan = "
+                                  f"{data.get('replan')!r}): {exc}") from None
         limits = rr.effort_limits
         step = simulation_step(table.dt, ReplayOptions().timestep)
         for pert in perturbations:
