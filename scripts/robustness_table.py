@@ -53,7 +53,7 @@ def _grid(values: list) -> str:
 
 def column_rows(trials: list[dict]) -> list[str]:
     """The three-column table (module docstring) of the trial records ``trials``."""
-    clean = [r for r in trials if not r.get("sensor_noise") and "error" not in r]
+    clean = [r for r in trials if not r.get("sensor_noise") and ("error" not in r or r.get("perturbation"))]
     cases = {}
     nominal = {}
     for r in clean:
@@ -66,7 +66,8 @@ def column_rows(trials: list[dict]) -> list[str]:
             continue
         params = pert.get("params", pert)
         key = (r["plan"], params["direction"], params["phase"], params.get("step"))
-        cases.setdefault(key, {}).setdefault(col, []).append((float(params["impulse"]), not r["walked"]))
+        fell = None if "error" in r else not r["walked"]  # None: the trial ended in an error
+        cases.setdefault(key, {}).setdefault(col, []).append((float(params["impulse"]), fell))
     lines = ["| plan, push | " + " | ".join(name for name, _ in COLUMNS) + " | grids [N·s] |",
              "|---" * (len(COLUMNS) + 2) + "|"]
     for (plan, direction, phase, step), cols in sorted(cases.items()):
@@ -82,7 +83,7 @@ def column_rows(trials: list[dict]) -> list[str]:
                 continue
             res = largest_survived(pairs)
             best = "fell at the smallest" if res["largest_survived_Ns"] is None else f"{res['largest_survived_Ns']:g}"
-            cells.append(f">= {best}" if res["no_fall_on_grid"] else f"{best} ({res['first_fall_Ns']:g})")
+            cells.append(_cell(best, res))
             grids.append(_grid(res["grid_Ns"]))
         label = f"{Path(plan).parent.name}, {direction}, {phase.replace('_', ' ')} of footstep {step}"
         lines.append(f"| {label} | " + " | ".join(cells) + " | " + "; ".join(grids) + " |")
@@ -95,12 +96,24 @@ def column_rows(trials: list[dict]) -> list[str]:
     return lines
 
 
+def _cell(best: str, res: dict) -> str:
+    """A three-column cell: the largest push survived, the first fall in brackets (">= X": none on
+    the grid), and the impulses whose trial ended in an error (no result)."""
+    if res["no_fall_on_grid"]:
+        return f">= {best}"
+    text = best if res["first_fall_Ns"] is None else f"{best} ({res['first_fall_Ns']:g})"
+    errors = res.get("errors_Ns") or []
+    return text + (f", error at {', '.join(f'{i:g}' for i in errors)}" if errors else "")
+
+
 def _push(cell: dict | None) -> str:
     if cell is None:
         return "-"
     best = cell["largest_survived_Ns"]
     text = "fell at 0" if best is None else f"{best:g}"
-    return f">= {text}" if cell["no_fall_on_grid"] else text
+    errors = cell.get("errors_Ns") or []
+    return (f">= {text}" if cell["no_fall_on_grid"] else text) + (
+        f" (error at {', '.join(f'{i:g}' for i in errors)})" if errors else "")
 
 
 def rows(summary: dict) -> tuple[list[str], list[tuple[str, list[str]]]]:

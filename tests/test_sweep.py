@@ -187,6 +187,12 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     assert r["largest_survived_Ns"] == 4 and r["first_fall_Ns"] == 8 and r["survived_above_first_fall_Ns"] == [12]
     assert largest_survived([(0, False), (5, False)])["no_fall_on_grid"]
     assert largest_survived([(2, True)])["largest_survived_Ns"] is None
+    # a trial that ended in an error (None) has no result: the largest survived stops below it, and
+    # a grid with one is not "no fall on the grid"
+    r = largest_survived([(0, False), (4, None), (8, False), (12, True)])
+    assert r["largest_survived_Ns"] == 0 and r["first_fall_Ns"] == 12 and r["errors_Ns"] == [4]
+    r = largest_survived([(0, False), (4, False), (8, None)])
+    assert r["largest_survived_Ns"] == 4 and r["first_fall_Ns"] is None and not r["no_fall_on_grid"]
 
 
 # ---------------------------------------------------------------------- bad sweep files

@@ -254,7 +254,7 @@ def test_a_trial_that_fails_on_a_bug_is_recorded_and_the_sweep_goes_on(tmp_path,
     out = tmp_path / "out"
     monkeypatch.setattr(sweep_module, "validate_plan_table", faulty)
     assert main(["sweep", str(sweep_file), "-o", str(out), "--jobs", "1", "-q"]) == 1
-    err = capsys.readouterr().err
+    out_text, err = capsys.readouterr()
     assert "1 of the trials failed on an internal error" in err and "impulse=2" in err
     assert "ZeroDivisionError: a fault put into this trial" in err
     records = {(r["perturbation"] or {}).get("impulse"): r for r in read_trials(out)}
@@ -266,6 +266,9 @@ def test_a_trial_that_fails_on_a_bug_is_recorded_and_the_sweep_goes_on(tmp_path,
     summary = json.loads((out / "robustness.json").read_text())
     (plan,) = summary["plans"].values()
     assert plan["pass_rate"]["push"]["errors"] == 1
+    (forward,) = plan["largest_push"]["forward"].values()  # 2 N s has no result: not "no fall on the grid"
+    assert forward["largest_survived_Ns"] == 1 and forward["errors_Ns"] == [2] and not forward["no_fall_on_grid"]
+    assert "2 N s ended in an error (no result)" in out_text
 
     monkeypatch.setattr(sweep_module, "validate_plan_table", replay)
     assert main(["sweep", str(sweep_file), "-o", str(out), "--jobs", "1", "-q"]) == 0

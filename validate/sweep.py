@@ -64,7 +64,9 @@ trial's bug does not lose the others); the next run of the same sweep runs such 
 largest impulse of the grid *below the first fall* (falls are not monotonic in the impulse, so a
 bisection bound can overstate it), for every combination of the other push parameters (a
 duration other than 0.1 s is named in the case: ``"mid_single_support, step 2, 0.05 s"``), and
-the pass rate (did not fall) per perturbation class.
+the pass rate (did not fall) per perturbation class. A push whose trial ended in an error has no
+result: the largest push survived stops below it too, the case lists it (``errors_Ns``), and
+it is not "no fall on the grid".
 """
 
 from __future__ import annotations
@@ -415,17 +417,24 @@ def estimated_seconds(sweep: Sweep, trials: int | None = None, jobs: int | None 
 
 
 # ---------------------------------------------------------------------- analysis
-def largest_survived(impulses_fell: list[tuple[float, bool]]) -> dict:
-    """Largest impulse below the first fall on a grid of (impulse, fell) pairs."""
-    grid_ = sorted(impulses_fell)
-    largest, first_fall = None, None
+def largest_survived(impulses_fell: list[tuple[float, bool | None]]) -> dict:
+    """Largest impulse below the first fall on a grid of (impulse, fell) pairs; ``fell`` None: the
+    trial ended in an error, so what it would have done is not known and the scan for the largest
+    survived stops there too (``errors_Ns``; ``no_fall_on_grid`` only when every trial has a result)."""
+    grid_ = sorted(impulses_fell, key=lambda pair: pair[0])
+    largest, first_fall, stopped = None, None, False
     for impulse, fell in grid_:
         if fell:
             first_fall = impulse
             break
-        largest = impulse
-    survived_above = [i for i, fell in grid_ if not fell and first_fall is not None and i > first_fall]
-    return {"largest_survived_Ns": largest, "first_fall_Ns": first_fall, "no_fall_on_grid": first_fall is None,
+        if fell is None:
+            stopped = True
+        if not stopped:
+            largest = impulse
+    errors = [i for i, fell in grid_ if fell is None]
+    survived_above = [i for i, fell in grid_ if fell is False and first_fall is not None and i > first_fall]
+    return {"largest_survived_Ns": largest, "first_fall_Ns": first_fall,
+            "no_fall_on_grid": first_fall is None and not errors, "errors_Ns": errors,
             "survived_above_first_fall_Ns": survived_above, "grid_Ns": [i for i, _ in grid_]}
 
 
@@ -456,10 +465,11 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
             c["followed_plan"] += bool(r.get("followed_plan"))
             c["fell"] += r["verdict"] == "fell"
             c["errors"] += r["verdict"] == "error"
-            if t.kind == "push" and r["verdict"] != "error":
+            if t.kind == "push":
                 a = t.perturbation.params
                 key = (a["direction"], push_case(a), a["duration"])
-                pushes.setdefault(key, []).append((a["impulse"], r["verdict"] == "fell"))
+                fell = None if r["verdict"] == "error" else r["verdict"] == "fell"
+                pushes.setdefault(key, []).append((a["impulse"], fell))
         for c in classes.values():
             c["pass_rate"] = c["walked"] / c["trials"]
         largest: dict = {}

@@ -201,7 +201,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for direction, phases in plan["largest_push"].items():
             for phase, r in phases.items():
                 s = r["largest_survived_Ns"]
-                more = " (no fall on the grid)" if r["no_fall_on_grid"] else f", first fall {r['first_fall_Ns']:g} N s"
+                more = (" (no fall on the grid)" if r["no_fall_on_grid"] else
+                        "" if r["first_fall_Ns"] is None else f", first fall {r['first_fall_Ns']:g} N s")
+                if r["errors_Ns"]:
+                    more += f"; {', '.join(f'{i:g}' for i in r['errors_Ns'])} N s ended in an error (no result)"
                 print(f"  {label}: largest push survived {direction}, {phase}: "
                       f"{'none' if s is None else f'{s:g} N s'}{more}")
     print(f"wrote {out / TRIALS_FILE}, {out / ROBUSTNESS_FILE} and {out / FIGURE_FILE}")
