@@ -79,10 +79,12 @@ MIN_GROUND_FORCE = 0.2
 JOINT_LIMIT_MARGIN = 0.01
 
 
-def check_joint_limits(robot, t: np.ndarray, q: np.ndarray, v: np.ndarray) -> None:
+def check_joint_limits(robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, margin: float | None = None) -> None:
     """Refuse a motion (q, v) (T, nq), (T, nv) on times ``t`` that takes a joint of ``robot``
-    beyond its position limits (planned joints: less than :data:`JOINT_LIMIT_MARGIN` inside them)
-    or its velocity limit; the joint furthest beyond is named, with when and by how much."""
+    beyond its position limits (planned joints: less than ``margin`` inside them, default
+    :data:`JOINT_LIMIT_MARGIN`) or its velocity limit; the joint furthest beyond is named, with
+    when and by how much."""
+    planned_margin = JOINT_LIMIT_MARGIN if margin is None else float(margin)
     model = robot.model
     planned = set(robot.planned_joints)
     worst = None  # (excess, joint, k, what)
@@ -94,7 +96,7 @@ def check_joint_limits(robot, t: np.ndarray, q: np.ndarray, v: np.ndarray) -> No
         i, iv = joint.idx_q, joint.idx_v
         lo, hi = float(model.lowerPositionLimit[i]), float(model.upperPositionLimit[i])
         if np.isfinite(lo) and np.isfinite(hi) and lo < hi and hi - lo < 1e3:
-            margin = JOINT_LIMIT_MARGIN if name in planned else 0.0
+            margin = planned_margin if name in planned else 0.0
             below, above = lo + margin - q[:, i], q[:, i] - (hi - margin)
             for excess, side, bound in ((below, "lower", lo), (above, "upper", hi)):
                 k = int(np.argmax(excess))

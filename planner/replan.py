@@ -1281,7 +1281,8 @@ def capture_timing(attempt: Callable, build: Callable, ahead: list[Footstep], ph
 def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *, horizon: int | None = None,
                 settle: float | None = None, warm_start: bool = True, robot: Robot | None = None,
                 tol: float = 1e-10, progress: Callable[[str], None] | None = None,
-                hold_previous: bool = False, latency: float = 0.0, capture_retries: int | None = None) -> Plan:
+                hold_previous: bool = False, latency: float = 0.0, capture_retries: int | None = None,
+                joint_limit_margin: float | None = None) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, starting at ``state`` (default: the plan's own at
     t), over ``footsteps`` (default: the plan's remaining ones), ending at rest.
 
@@ -1300,6 +1301,10 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     lands no sooner than its minimum swing time after it (:func:`capture_timing`).
     ``capture_retries``: how many of the capture rule's choices the exact solve may find blocked
     before the state is refused (default :data:`MAX_BLOCKED_CHOICES`; each is a failed solve).
+    ``joint_limit_margin`` [rad, or m]: how far inside its position limits a planned joint of the new
+    plan must stay (default :data:`~walkgen.planner.feasibility.JOINT_LIMIT_MARGIN`, as a plan from
+    rest; the replanning loop asks less of an emergency step:
+    :data:`walkgen.validation.replanning.LOOP_JOINT_LIMIT_MARGIN`).
 
     The new plan's samples run from t_j to the end; q and the central-difference velocity at t_j
     are the state's, and its desired ZMP (``zmp_ref``) includes the solved amplitude over the
@@ -1342,6 +1347,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     ahead = given if horizon is None else given[:horizon]
     if not (isinstance(latency, (int, float)) and not isinstance(latency, bool) and 0.0 <= latency < 10.0):
         raise ReplanError(f"replan: latency is a time >= 0 [s], got {latency!r}")
+    if joint_limit_margin is not None and not (finite_number(joint_limit_margin) and 0.0 <= joint_limit_margin < 1.0):
+        raise ReplanError(f"replan: joint_limit_margin is how far inside its limits a planned joint stays, "
+                          f"0 <= margin < 1 [rad or m], got {joint_limit_margin!r}")
     if capture_retries is None:
         capture_retries = MAX_BLOCKED_CHOICES
     if isinstance(capture_retries, bool) or not isinstance(capture_retries, int) or capture_retries < 0:
@@ -1615,7 +1623,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
                     break
                 try:  # (the plan's own check, made on the result below, made here on the capture rule's choice)
                     check_joint_limits(robot, solver.t[2:], nodes.q[2:],
-                                       finite_difference_velocity(dae.model, nodes.q, solver.h)[0][2:])
+                                       finite_difference_velocity(dae.model, nodes.q, solver.h)[0][2:],
+                                       joint_limit_margin)
                     break
                 except JointLimitError as exc:
                     why = f"takes a joint past its limits: {exc}"
@@ -1702,7 +1711,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     # as a plan from rest is: a replan that takes a joint past its limits is refused (the junction's
     # sample is the state's own, not the replan's doing)
     try:
-        check_joint_limits(robot, out.t[1:], out.q[1:], out.v[1:])
+        check_joint_limits(robot, out.t[1:], out.q[1:], out.v[1:], joint_limit_margin)
     except JointLimitError as exc:
         if not crossing:
             raise

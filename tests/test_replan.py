@@ -405,6 +405,10 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
         for door in (replan_walk, walkgen.replan):
             with pytest.raises(ReplanError, match="latency is a time >= 0"):
                 door(plan, 1.5, latency=bad)
+    for bad in (-0.01, 1.0, True, "0", float("nan")):
+        for door in (replan_walk, walkgen.replan):
+            with pytest.raises(ReplanError, match="joint_limit_margin is how far inside its limits"):
+                door(plan, 1.5, joint_limit_margin=bad)
     table = walkgen.read_plan(csv_path)
     from dataclasses import replace
 
@@ -547,6 +551,14 @@ def test_a_replan_past_a_joint_limit_is_refused_as_a_plan_is(talos_plan, talos):
     with pytest.raises(JointLimitError, match="leg_left_4_joint"):
         replan_walk(plan, TALOS_SS, robot=tight)
     replan_walk(plan, TALOS_SS, robot=talos)
+    # the knee 0.01 - margin/2 inside the tight limit: refused at the plan's margin, taken at half of it
+    # (the loop's replans keep none: walkgen.validation.replanning.LOOP_JOINT_LIMIT_MARGIN)
+    model.upperPositionLimit[i] = float(np.max(plan.q[k + 1:, i])) + JOINT_LIMIT_MARGIN / 2
+    with pytest.raises(JointLimitError, match=r"leg_left_4_joint.*\(0.01 rad margin\)"):
+        replan_walk(plan, TALOS_SS, robot=tight)
+    replan_walk(plan, TALOS_SS, robot=tight, joint_limit_margin=JOINT_LIMIT_MARGIN / 4)
+    with pytest.raises(JointLimitError, match="leg_left_4_joint"):
+        replan_walk(plan, TALOS_SS, robot=tight, joint_limit_margin=JOINT_LIMIT_MARGIN * 0.75)
 
 
 #: G1, default walk: footstep 2 (the right foot) swings 2.6-3.3 s, the robot on its left foot

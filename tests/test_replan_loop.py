@@ -5,6 +5,7 @@ the options that cannot act are refused through every door, and each replan is r
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import numpy as np
@@ -269,6 +270,9 @@ def test_a_bad_stepless_setting_is_refused_before_the_replay(default_plan, monke
     ("BAND_SETTLE_TIME_CONSTANTS", -1.0, "BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0"),
     ("BAND_SETTLE_TIME_CONSTANTS", float("nan"), "BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0"),
     ("BAND_SETTLE_TIME_CONSTANTS", "1/omega", "BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0"),
+    ("BAND_SETTLE_DIRECTIONS", "lateral", "BAND_SETTLE_DIRECTIONS must be one of"),
+    ("LOOP_JOINT_LIMIT_MARGIN", -0.01, "LOOP_JOINT_LIMIT_MARGIN must be a number in"),
+    ("LOOP_JOINT_LIMIT_MARGIN", float("nan"), "LOOP_JOINT_LIMIT_MARGIN must be a number in"),
 ])
 def test_bad_band_replan_timing_settings_are_refused_before_the_replay(default_plan, monkeypatch, name, value, match):
     import walkgen.validation.replanning as replanning
@@ -383,9 +387,10 @@ def test_a_stale_band_replan_takes_no_effect(paper_pushed_forward):
 def test_the_g1_pushed_outward_at_its_sensor_noise_walks_with_either_timing_rule(g1_plan, monkeypatch):
     """Measured (docs/benchmarks.md, "Stale band replans"): the G1 pushed 3 N s outward in mid single
     support at its own sensor noise (seed 0) walks with replanning; with the settling off it still
-    walks, its second band replan dropped as stale; with both rules off its replans 0.1 s apart move
-    the swing foot back and forth against an offset the stabilizer has meanwhile corrected, and it
-    falls (with the stabilizer alone it walks)."""
+    walks, its second band replan dropped as stale (the settling does not follow a band replan made
+    across the heading anyway: BAND_SETTLE_DIRECTIONS); with both rules off its replans 0.1 s apart
+    move the swing foot back and forth against an offset the stabilizer has meanwhile corrected, and
+    it falls (with the stabilizer alone it walks)."""
     import walkgen.validation.replanning as replanning
     from walkgen.planner.plan import read_plan_csv
 
@@ -403,6 +408,50 @@ def test_the_g1_pushed_outward_at_its_sensor_noise_walks_with_either_timing_rule
     neither = validate_plan_table(table, options, perturbations=pushes, seed=0)
     assert not neither.walked
     assert not any(r["outcome"] == "stale" for r in neither.replans)
+
+
+def test_the_settling_follows_the_band_replans_made_along_the_heading(monkeypatch):
+    """settles_after: along the heading (forward, backward, a planar robot's offset) the settling
+    follows a band replan; across it (the narrow sole, a step that cannot wait) it does not, unless
+    BAND_SETTLE_DIRECTIONS = "all"."""
+    import walkgen.validation.replanning as replanning
+
+    assert replanning.settles_after([0.03, 0.01], 0.0) and replanning.settles_after([-0.03, 0.0], 0.0)
+    assert not replanning.settles_after([0.01, 0.03], 0.0) and not replanning.settles_after([0.0, -0.03], 0.0)
+    assert replanning.settles_after([0.01, 0.03], math.pi / 2)  # heading +y: that offset is along it
+    assert replanning.settles_after([0.03], 0.0)  # planar
+    monkeypatch.setattr(replanning, "BAND_SETTLE_DIRECTIONS", "all")
+    assert replanning.settles_after([0.0, -0.03], 0.0)
+
+
+@pytest.mark.long  # three G1 replays of 8 s with the planner in the loop (about 50 s)
+def test_the_g1_pushed_10_ns_outward_walks_by_a_crossing_step_taken_at_once(g1_plan, monkeypatch):
+    """Measured (docs/benchmarks.md, "Outward: the settling along the heading, the ankle's last
+    hundredth"): the G1 pushed 10 N s outward (left, standing on its left foot) in mid single support
+    of footstep 2 walks with replanning: the first band replan moves the swing foot 100 mm towards
+    the stance foot, the next, 0.1 s after it took effect, a crossing step further. With the settling
+    after every band replan, that second replan is not decided in time, and with the 0.01 rad joint
+    margin of a plan from rest its crossing step is refused (the right ankle's roll 1 mrad inside its
+    limit): it falls either way."""
+    import walkgen.validation.replanning as replanning
+    from walkgen.planner.plan import read_plan_csv
+
+    table = read_plan_csv(g1_plan[1])
+    pushes = [Perturbation.make("push", impulse=10.0, direction="left", phase="mid_single_support", step=2)]
+    options = ReplayOptions(stabilizer=True, replan=True)
+    now = validate_plan_table(table, options, perturbations=pushes)
+    assert now.walked, now.verdict
+    band = [r for r in now.replans if r["reason"] == "dcm_band" and r["outcome"] == "replanned"]
+    assert len(band) >= 2 and band[1]["t_s"] - band[0]["t_s"] < 0.15
+    assert band[1]["capture_step_moved_m"][1] > band[0]["capture_step_moved_m"][1] > 0.05  # towards +y
+    monkeypatch.setattr(replanning, "BAND_SETTLE_DIRECTIONS", "all")
+    settled = validate_plan_table(table, options, perturbations=pushes)
+    assert not settled.walked
+    monkeypatch.setattr(replanning, "BAND_SETTLE_DIRECTIONS", "sagittal")
+    monkeypatch.setattr(replanning, "LOOP_JOINT_LIMIT_MARGIN", 0.01)
+    margin = validate_plan_table(table, options, perturbations=pushes)
+    assert not margin.walked
+    assert any("past its limits" in (r["message"] or "") for r in margin.replans)
 
 
 def test_no_band_replan_is_decided_while_the_last_one_settles(paper_pushed_forward, monkeypatch):

@@ -66,6 +66,16 @@ the new plan's effect on the DCM shows over that time, and an offset measured be
 mostly the switch itself, the stabilizer still following the new plan. Without it, Talos pushed
 forward in mid single support fell from 33 N s with replanning (35 with the stabilizer alone):
 band replans 0.1 s apart asked for steps its knees and ankles could not make in the swing left.
+It follows the band replans whose DCM offset lies along the walk's heading
+(:data:`BAND_SETTLE_DIRECTIONS`, :func:`settles_after`): across it the sole is narrow and the
+answer is a step, sideways or across, that cannot wait 1/ω. The G1 pushed 10 N s outward in mid
+single support walks only so: its second band replan, 0.1 s after the first took effect, finds the
+crossing step 179 mm further out that the first one's 100 mm fell short of.
+
+**Joint limits.** The loop's replans keep their planned joints :data:`LOOP_JOINT_LIMIT_MARGIN` (0)
+inside their position limits instead of the 0.01 rad of a plan from rest: that G1 crossing step
+takes its right ankle's roll to -0.261 rad against its -0.262 rad limit, 1 mrad inside it, and a
+capture refused for the last hundredth of a radian leaves the robot to fall.
 
 **Failures.** A state no step can capture (:class:`~walkgen.errors.NotCapturableError`) or a
 replan that fails (any :class:`~walkgen.errors.WalkgenError`, a failed position analysis) keeps
@@ -112,6 +122,18 @@ STALE_BAND_REPLANS = True
 #: [1/ω] no band replan is decided for this many pendulum time constants 1/ω after one takes effect
 #: (module docstring, "Settling after a band replan"; 0: none)
 BAND_SETTLE_TIME_CONSTANTS = 1.0
+#: after which band replans the settling holds: "sagittal" (those whose DCM offset lies more along
+#: the walk's heading than across it, :func:`along_heading`) or "all" (module docstring, "Settling
+#: after a band replan")
+BAND_SETTLE_DIRECTIONS = "sagittal"
+#: the choices of :data:`BAND_SETTLE_DIRECTIONS`
+SETTLE_CHOICES = ("all", "sagittal")
+#: [rad, or m] how far inside its position limits a planned joint of a replan made in the loop must
+#: stay (``replan_walk(..., joint_limit_margin=)``; a plan from rest keeps
+#: :data:`walkgen.planner.feasibility.JOINT_LIMIT_MARGIN`, 0.01 rad). The loop's replans answer a
+#: state the robot is already in: a capture that needs the last hundredth of a radian of an ankle's
+#: range is better taken than refused (module docstring, "Joint limits")
+LOOP_JOINT_LIMIT_MARGIN = 0.0
 #: the choices of :data:`STEPLESS_BAND_REPLANS`
 STEPLESS_CHOICES = ("all", "sagittal", "none")
 #: where the replanner's state comes from (module docstring)
@@ -145,14 +167,32 @@ def check_stepless_choice() -> None:
 def check_loop_settings() -> None:
     """A ConfigError unless the module's settings for studies are ones the loop can act on:
     :data:`STEPLESS_BAND_REPLANS` one of its choices, :data:`STALE_BAND_REPLANS` True or False,
-    :data:`BAND_SETTLE_TIME_CONSTANTS` a finite number >= 0 (checked when a replanning loop is
-    made, before the replay)."""
+    :data:`BAND_SETTLE_TIME_CONSTANTS` a finite number >= 0, :data:`BAND_SETTLE_DIRECTIONS` one of
+    its choices, :data:`LOOP_JOINT_LIMIT_MARGIN` in [0, 1) (checked when a replanning loop is made,
+    before the replay)."""
     check_stepless_choice()
     if not isinstance(STALE_BAND_REPLANS, bool):
         raise ConfigError(f"STALE_BAND_REPLANS must be True or False, got {STALE_BAND_REPLANS!r}")
     if not finite_number(BAND_SETTLE_TIME_CONSTANTS) or BAND_SETTLE_TIME_CONSTANTS < 0:
         raise ConfigError(f"BAND_SETTLE_TIME_CONSTANTS must be a finite number >= 0 (time constants 1/omega; "
                           f"0: no settling), got {BAND_SETTLE_TIME_CONSTANTS!r}")
+    if BAND_SETTLE_DIRECTIONS not in SETTLE_CHOICES:
+        raise ConfigError(f"BAND_SETTLE_DIRECTIONS must be one of {SETTLE_CHOICES}, got {BAND_SETTLE_DIRECTIONS!r}")
+    if not finite_number(LOOP_JOINT_LIMIT_MARGIN) or not 0.0 <= LOOP_JOINT_LIMIT_MARGIN < 1.0:
+        raise ConfigError(f"LOOP_JOINT_LIMIT_MARGIN must be a number in [0, 1) [rad, or m], "
+                          f"got {LOOP_JOINT_LIMIT_MARGIN!r}")
+
+
+def along_heading(dxi: np.ndarray, heading: float) -> bool:
+    """Whether the DCM offset ``dxi`` (n,) [m] lies more along the walk's heading ``heading`` [rad]
+    (:func:`walk_heading`) than across it (a tie counts as along; a planar robot's offset is along
+    its heading)."""
+    dxi = np.asarray(dxi, dtype=float)
+    if dxi.size < 2:
+        return True
+    along = dxi[0] * math.cos(heading) + dxi[1] * math.sin(heading)
+    across = -dxi[0] * math.sin(heading) + dxi[1] * math.cos(heading)
+    return abs(along) >= abs(across)
 
 
 def adopts_stepless(dxi: np.ndarray, heading: float) -> bool:
@@ -162,12 +202,15 @@ def adopts_stepless(dxi: np.ndarray, heading: float) -> bool:
     check_stepless_choice()
     if STEPLESS_BAND_REPLANS != "sagittal":
         return STEPLESS_BAND_REPLANS == "all"
-    dxi = np.asarray(dxi, dtype=float)
-    if dxi.size < 2:
-        return True
-    along = dxi[0] * math.cos(heading) + dxi[1] * math.sin(heading)
-    across = -dxi[0] * math.sin(heading) + dxi[1] * math.cos(heading)
-    return abs(along) >= abs(across)
+    return along_heading(dxi, heading)
+
+
+def settles_after(dxi: np.ndarray, heading: float) -> bool:
+    """Whether the settling (:data:`BAND_SETTLE_TIME_CONSTANTS`) follows a band replan made at the
+    DCM offset ``dxi`` (n,) [m] while the walk heads along ``heading`` [rad]
+    (:data:`BAND_SETTLE_DIRECTIONS`: after every band replan, or after those whose offset lies
+    along the heading, :func:`along_heading`)."""
+    return BAND_SETTLE_DIRECTIONS == "all" or along_heading(dxi, heading)
 
 
 def keeps_last_plan(offset_last: np.ndarray, offset_new: np.ndarray) -> bool:
@@ -495,7 +538,8 @@ class ReplanningControl:
         try:
             state = self.states.state(self.current, t, dc, dcdot)
             plan = replan_walk(self.current, t, state, self._footsteps_for(t, reason), horizon=self.horizon,
-                               robot=self.rr.robot, latency=self.budget, capture_retries=LOOP_CAPTURE_RETRIES)
+                               robot=self.rr.robot, latency=self.budget, capture_retries=LOOP_CAPTURE_RETRIES,
+                               joint_limit_margin=LOOP_JOINT_LIMIT_MARGIN)
         except (WalkgenError, PositionAnalysisError) as exc:
             _kept_last_plan(record, exc)
         if plan is not None:
@@ -559,7 +603,8 @@ class ReplanningControl:
         self.plans.append(plan)
         self.touchdowns = self._touchdowns(plan)
         record.effect_t_s = float(spliced.t[k])
-        if record.reason == "dcm_band":
+        heading = walk_heading(self._meta(plan), record.t_s)
+        if record.reason == "dcm_band" and settles_after(record.dcm_offset_m, heading):
             self.settle_until = k + settle_samples(self.inner.stabilizer.omega, self.ref.dt)
 
     @staticmethod

@@ -94,7 +94,7 @@ def read_plan(path: str | os.PathLike) -> PlanTable:
 
 def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, footsteps=None, *,
            horizon: int | None = None, settle: float | None = None, warm_start: bool = True,
-           latency: float = 0.0, capture_retries: int | None = None,
+           latency: float = 0.0, capture_retries: int | None = None, joint_limit_margin: float | None = None,
            progress: Callable[[str], None] | None = None) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, from ``state`` over ``footsteps``, ending at rest
     (:func:`walkgen.planner.replan.replan_walk`; ``docs/replanning.md``).
@@ -112,6 +112,8 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
     the old plan followed until then): a swing under way is moved or retimed only from then on.
     ``capture_retries``: how many times the capture rule chooses again when the exact solve finds
     its choice blocked (None: the planner's default, ``MAX_BLOCKED_CHOICES``).
+    ``joint_limit_margin`` [rad, or m]: how far inside its limits a planned joint must stay (None:
+    a plan's 0.01 rad; the replanning loop's replans use 0).
     """
     if not isinstance(plan, (Plan, PlanTable)):
         if not isinstance(plan, (str, os.PathLike)):
@@ -121,7 +123,8 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
     if not isinstance(warm_start, bool):
         raise ConfigError(f"walkgen.replan(): warm_start is True or False, got {warm_start!r}")
     return replan_walk(plan, t, state, footsteps, horizon=horizon, settle=settle, warm_start=warm_start,
-                       latency=latency, capture_retries=capture_retries, progress=progress)
+                       latency=latency, capture_retries=capture_retries, joint_limit_margin=joint_limit_margin,
+                       progress=progress)
 
 
 def dataset(spec, out_dir: str | os.PathLike = "dataset", *, jobs: int | None = None, ray: str | None = None,
