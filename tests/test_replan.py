@@ -669,10 +669,12 @@ _PLAUSIBLE = st.one_of(st.integers(0, 4), st.sampled_from([0.0, 0.05, 0.1, 0.5, 
 @given(data=st.data())
 def test_any_replan_request_is_a_plan_or_a_walkgen_error(default_plan, data):
     """walkgen.replan(plan, t, **keywords) with any time and keywords (state, footsteps, horizon,
-    settle, warm_start, latency, capture_retries): a plan starting at t, or a WalkgenError naming
-    the cause, never another exception. Times near the walk's end, where a replan is cheap."""
+    settle, warm_start, latency, capture_retries, joint_limit_margin): a plan starting at t, or a
+    WalkgenError naming the cause, never another exception. Times near the walk's end, where a
+    replan is cheap."""
     plan, _ = default_plan
-    keys = st.sampled_from(["state", "footsteps", "horizon", "settle", "warm_start", "latency", "capture_retries"])
+    keys = st.sampled_from(["state", "footsteps", "horizon", "settle", "warm_start", "latency", "capture_retries",
+                            "joint_limit_margin"])
     kwargs = data.draw(st.dictionaries(keys, st.one_of(_JUNK, _PLAUSIBLE), max_size=3))
     t = data.draw(st.one_of(st.sampled_from([4.4, 4.9]), _JUNK))
     try:
