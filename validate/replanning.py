@@ -92,11 +92,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from walkgen.errors import ConfigError, WalkgenError
+from walkgen.errors import ConfigError, NotCapturableError, WalkgenError
 from walkgen.inputs import finite_number
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
 from walkgen.planner.plan import PlanTable
@@ -346,8 +347,18 @@ def tracked_metrics(control: ReplanningControl, full: dict) -> dict:
 def _kept_last_plan(record: ReplanRecord, exc: Exception) -> None:
     """Record on ``record`` the failure ``exc`` of a replan (the last plan kept): ``not_capturable``
     for a :class:`~walkgen.errors.NotCapturableError`, ``failed`` for any other, with its message."""
-    record.outcome = "not_capturable" if type(exc).__name__ == "NotCapturableError" else "failed"
+    record.outcome = "not_capturable" if isinstance(exc, NotCapturableError) else "failed"
     record.message = str(exc)
+
+
+class PendingPlan(NamedTuple):
+    """A replan made in the loop, waiting for its compute budget to pass."""
+
+    step: int  #: the simulation step at which it takes effect
+    ref: ReplayReference  #: its reference (MuJoCo's inverse dynamics of the new plan)
+    plan: object  #: the new plan (:class:`~walkgen.planner.Plan`)
+    record: ReplanRecord
+    k: int  #: the sample of the plan's grid at which it takes effect
 
 
 class StateFromOffsets:
@@ -428,7 +439,7 @@ class ReplanningControl:
         self.states = StateFromOffsets(self.rr.robot)
         self.current = self.table  #: the plan being tracked (PlanTable, then Plan)
         self.ref = loop.ref
-        self.pending = None  # (effect step, spliced reference, plan, record)
+        self.pending: PendingPlan | None = None
         self.touchdowns = self._touchdowns(self.table)
         self.touchdown_due = False  # a touchdown passed while the planner was busy
         self.busy_until = 0  # sample before which the planner is still busy with the last replan
@@ -436,9 +447,8 @@ class ReplanningControl:
 
     def command(self, step: int, t: float, planned: np.ndarray) -> np.ndarray:
         loop = self.loop
-        if self.pending is not None and step >= self.pending[0]:
-            _, new_ref, _, _, k = self.pending
-            spliced = splice_reference(self.ref, new_ref, k)  # the last plan, then the new one from k
+        if self.pending is not None and step >= self.pending.step:
+            spliced = splice_reference(self.ref, self.pending.ref, self.pending.k)  # the last plan, then the new one
             if self._is_stale(spliced):
                 self.pending = None
             else:
@@ -494,7 +504,7 @@ class ReplanningControl:
         """Whether the pending plan, now due (``spliced``: the tracked reference with it from its
         effect sample on), is a band replan the robot has moved away from (:func:`keeps_last_plan`);
         if so it is recorded ``stale``."""
-        _, _, _, record, k = self.pending
+        record, k = self.pending.record, self.pending.k
         if record.reason != "dcm_band" or not STALE_BAND_REPLANS:
             return False
         last = self._dcm_offset(k)
@@ -573,7 +583,7 @@ class ReplanningControl:
                               f"(STEPLESS_BAND_REPLANS = {STEPLESS_BAND_REPLANS!r})")
             return
         loop = self.loop
-        self.pending = (k_effect * loop.substeps, new_ref, plan, record, k_effect)
+        self.pending = PendingPlan(k_effect * loop.substeps, new_ref, plan, record, k_effect)
 
     def _footsteps_for(self, t: float, reason: str):
         """The footsteps a replan at ``t`` (for ``reason``) plans over; None: the tracked plan's own
@@ -587,7 +597,7 @@ class ReplanningControl:
         # here, not at the top: an import cycle (validation -> validation.api -> validation.replanning)
         from walkgen.validation.replay import interpolate_references
 
-        _, _, plan, record, k = self.pending
+        plan, record, k = self.pending.plan, self.pending.record, self.pending.k
         self.pending = None
         loop = self.loop
         rr = self.rr
@@ -603,8 +613,8 @@ class ReplanningControl:
         self.plans.append(plan)
         self.touchdowns = self._touchdowns(plan)
         record.effect_t_s = float(spliced.t[k])
-        heading = walk_heading(self._meta(plan), record.t_s)
-        if record.reason == "dcm_band" and settles_after(record.dcm_offset_m, heading):
+        if record.reason == "dcm_band" and settles_after(record.dcm_offset_m,
+                                                         walk_heading(self._meta(plan), record.t_s)):
             self.settle_until = k + settle_samples(self.inner.stabilizer.omega, self.ref.dt)
 
     @staticmethod
