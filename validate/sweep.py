@@ -81,8 +81,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from walkgen.atomic import write_json, write_text
-from walkgen.batch import BatchInterrupted, connect_runner, crash_record, read_records, run_batch
+from walkgen.atomic import write_json
+from walkgen.batch import BatchInterrupted, connect_runner, crash_record, drop_records, read_records, run_batch
 from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
 from walkgen.planner.plan import read_plan_csv
@@ -385,12 +385,7 @@ def _pending(sweep: Sweep, out: Path) -> list:
 def forget_internal_errors(out_dir: str | os.PathLike) -> int:
     """Remove from ``DIR/trials.jsonl`` the records of trials that ended in an internal error
     (module docstring), which are then run again; how many were removed."""
-    path = Path(out_dir) / TRIALS_FILE
-    records = read_trials(out_dir)
-    kept = [r for r in records if not r.get("internal_error")]
-    if len(kept) != len(records):
-        write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
-    return len(records) - len(kept)
+    return drop_records(Path(out_dir) / TRIALS_FILE, lambda r: bool(r.get("internal_error")))
 
 
 def error_trials(records: list[dict]) -> list[dict]:

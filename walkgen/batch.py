@@ -104,6 +104,21 @@ def read_records(path: str | os.PathLike) -> list[dict]:
     return records
 
 
+def record_line(record: dict) -> str:
+    """One record as a line of the record file (what :func:`run_batch` appends)."""
+    return json.dumps(record, sort_keys=True) + "\n"
+
+
+def drop_records(path: str | os.PathLike, drop: Callable[[dict], bool]) -> int:
+    """Remove from the record file the records for which ``drop(record)`` is true (atomically);
+    how many were removed. Their items are then run again, their ids being missing."""
+    records = read_records(path)
+    kept = [r for r in records if not drop(r)]
+    if len(kept) != len(records):
+        write_text(Path(path), "".join(map(record_line, kept)))
+    return len(records) - len(kept)
+
+
 # ---------------------------------------------------------------------- local processes
 def _worker_signals() -> None:
     """A local worker's signals: a Ctrl-C to the terminal's process group is the batch's to handle
@@ -297,7 +312,7 @@ def run_batch(task: Callable, items: Iterable, records_path: str | os.PathLike, 
             with Path(records_path).open("a") as f:
                 for result in runner:
                     rec = finish(result)
-                    f.write(json.dumps(rec, sort_keys=True) + "\n")
+                    f.write(record_line(rec))
                     f.flush()
                     records.append(rec)
                     bar.update(1)

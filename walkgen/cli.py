@@ -211,8 +211,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if result["remaining"]:
         print(f"{result['remaining']} trials not run yet: run the same command again to resume")
     errors = result["errors"]
+    trials = {t.id: t for t in sweep.trials}
     for r in errors[:SWEEP_ERRORS_SHOWN]:
-        print(f"  error in trial {r['id']} ({_trial_name(r)}): {r['error']}", file=sys.stderr)
+        t = trials[r["id"]]
+        what = "nominal" if t.perturbation is None else t.perturbation.label()
+        print(f"  error in trial {r['id']} ({t.label}, {what}): {r['error']}", file=sys.stderr)
     if len(errors) > SWEEP_ERRORS_SHOWN:
         print(f"  ... and {len(errors) - SWEEP_ERRORS_SHOWN} more (\"verdict\": \"error\" in {out / TRIALS_FILE})",
               file=sys.stderr)
@@ -227,16 +230,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 #: how many of the trials that ended in an error ``walkgen sweep`` lists at its end
 SWEEP_ERRORS_SHOWN = 10
-
-
-def _trial_name(record: dict) -> str:
-    """A trial's plan, perturbation and controller in a few words (one record of trials.jsonl)."""
-    p = record.get("perturbation")
-    what = "nominal" if not p else p["kind"] + "(" + ", ".join(f"{k}={v}" for k, v in p.items() if k != "kind") + ")"
-    how = [name for name, on in (("stabilizer", record.get("stabilizer")), ("replanning", record.get("replan"))) if on]
-    if record.get("sensor_noise"):
-        how.append(f"sensors x{record['sensor_noise']:g}")
-    return ", ".join([str(record.get("plan")), what, *how])
 
 
 # ---------------------------------------------------------------------- dataset
