@@ -231,11 +231,16 @@ def check_treads(dae: DaeSystem, boxes: list) -> None:
     :attr:`~walkgen.planner.gait.GaitReference.boxes`; a walk's treads are built from its own
     footsteps, so a footstep moved by the capture rule would otherwise carry its tread along):
     a raised footstep's sole lies inside a tread of its height, a floor footstep's sole keeps
-    :data:`~walkgen.planner.terrain.EDGE_CLEARANCE` from every tread."""
-    if not boxes:
-        return
+    :data:`~walkgen.planner.terrain.EDGE_CLEARANCE` from every tread. On flat ground (no treads) every
+    footstep is on the floor: a replan cannot make a tread the robot was not planned on."""
     g = dae.gait
     for k, fs in enumerate(g.footsteps, start=1):
+        if not boxes:
+            if abs(fs.z) > 1e-9:
+                raise UnreachableStepError(
+                    f"{_label(dae, k)} would land {fs.z:.3f} m above the ground, but the plan was made on flat "
+                    f"ground (no tread there): give z = 0", step=k, excess=abs(fs.z))
+            continue
         sole = sole_polygon(np.array([fs.x, fs.y, fs.z, fs.yaw]), g.sole_size)
         if fs.z > 0.0:
             inside = [b for b in boxes if abs(b.top - fs.z) < 1e-9]

@@ -518,6 +518,33 @@ def test_the_capture_rule_keeps_each_footstep_on_its_tread():
         check_treads(DaeSystem(robot, GaitReference(moved, robot.foot_lateral, size)), old.boxes)
 
 
+def test_footsteps_given_to_a_replan_stay_on_the_plan_s_terrain(default_plan):
+    """A replan's footsteps given by the user are held to the plan's treads as the capture rule's
+    moves are (both were accepted before: a plan onto a tread that is not there): up the paper
+    biped's stairs, footstep 3 put half over its tread's edge, or at a lower tread's height on it,
+    is refused; on the flat default walk a footstep 0.1 m up is refused. The footsteps as planned
+    are taken."""
+    from pathlib import Path
+
+    from walkgen.errors import UnreachableStepError
+
+    walk = Path(__file__).resolve().parents[1] / "examples" / "walks" / "planar_stairs_up.toml"
+    stairs = walkgen.plan(str(walk))
+    steps = [{k: fs[k] for k in ("foot", "x", "z")} for fs in stairs.meta["footsteps"][3:]]  # footsteps 2-4
+    t = 2.55  # footstep 2 swings 2.3-3.0 s
+    replan_walk(stairs, t, footsteps=steps)
+    for change, why in (({"x": steps[1]["x"] - 0.12}, r"footstep 3 .* off its 0.150 m tread by"),
+                        ({"z": 0.10}, r"footstep 3 .* rests under the 0.150 m tread")):
+        with pytest.raises(UnreachableStepError, match=why):
+            replan_walk(stairs, t, footsteps=[steps[0], {**steps[1], **change}, steps[2]])
+    plan, _ = default_plan
+    flat = [{"foot": fs["foot"], "x": fs["x"]} for fs in plan.meta["footsteps"][3:]]
+    replan_walk(plan, 2.1, footsteps=flat)
+    with pytest.raises(UnreachableStepError, match=r"footstep 3 .* 0.100 m above the ground, but the plan was "
+                                                   r"made on flat ground"):
+        replan_walk(plan, 2.1, footsteps=[flat[0], {**flat[1], "z": 0.1}, *flat[2:]])
+
+
 def test_the_swing_speed_is_measured_on_each_leg_of_any_root(default_plan, paper_robot):
     """The timing rule's joint-speed share of a swing, on the paper biped (a planar root of three
     joints): each leg's own joints, the base's shared ones left out (a crash before)."""
