@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import walkgen
 from walkgen.errors import ConfigError, UnreachableStepError
 from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.planner import WalkDescription, plan_walk
@@ -450,6 +451,19 @@ def test_validate_refuses_a_stairs_plan_without_its_plan_json(examples, tmp_path
 
 
 @uses_example("talos_turn")
+def test_a_plan_that_starts_on_a_tread_is_replayed_standing_on_it(examples):
+    """The paper biped up its stairs, replanned in single support on the first tread (z = 0.05 m)
+    and in the double support between the second and third (0.10, 0.15 m), each replayed from its
+    first sample: the robot is lowered only by the contact's static penetration (under 1 mm) onto
+    the tread it stands on and walks. Lowered by its lowest sole's height above z = 0, as before,
+    it started 5-10 cm inside the tread and fell at once (a shank in the tread)."""
+    plan, _ = examples["planar_stairs_up"]
+    for t in (2.55, 3.5):
+        result = walkgen.validate(walkgen.replan(plan, t))
+        assert -1e-3 < result.sim.base_offset <= 0.0
+        assert result.verdict.startswith("walked"), (t, result.verdict)
+
+
 def test_a_turning_plans_feedforward_is_the_replays(examples):
     """On a walk that turns (the base yawed, so its frame is not the world's), plan.json's
     feed-forward (Pinocchio's inverse dynamics, the root's rows in the base frame) is the torque the

@@ -15,7 +15,8 @@ is unstable at a 1 ms step). Gains: :class:`walkgen.validation.options.ReplayOpt
 
 Start: the plan's first sample with the whole robot lowered by the static penetration of the
 soft contact, found with ``mj_inverse`` (vertical force balance at rest), so the feet rest on
-the floor and nothing drops.
+the ground under them (the floor or a tread: a plan that starts mid-walk may stand on a tread)
+and nothing drops.
 
 Everything robot-specific (model, coordinate conversion, actuated joints, feet, base pose) comes
 from the reference's :class:`~walkgen.validation.robots.ReplayRobot`; the loop is the same for all.
@@ -63,6 +64,7 @@ import numpy as np
 from walkgen.models.paper_biped import LEG_JOINTS, PLANAR_COORDINATES
 from walkgen.models.terrain import terrain_geom_ids
 from walkgen.models.urdf_mujoco import foot_contact_sensors
+from walkgen.planner.terrain import ground_height
 from walkgen.validation.estimator import EstimateErrors, StateEstimator
 from walkgen.validation.options import ReplayOptions
 from walkgen.validation.reference import ReplayReference
@@ -153,11 +155,13 @@ def cop_windows(n: int, substeps: int, width: int, steps_done: int) -> tuple[np.
     return np.clip(centre, 0, steps_done), np.clip(centre + width, 0, steps_done)
 
 
-def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
-    """Base-height offset [m] at which the robot in posture qpos0 (MuJoCo) rests on the floor (<= 0: sinks in).
+def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot, terrain=()) -> float:
+    """Base-height offset [m] at which the robot in posture qpos0 (MuJoCo) rests on the ground (<= 0: sinks in).
 
     Solves, with ``mj_inverse`` at zero velocity and acceleration, for the height at which the
-    floor's soft contact carries the robot's weight: the vertical root-row force is zero.
+    ground's soft contact carries the robot's weight: the vertical root-row force is zero. The
+    ground under each sole is the floor or the highest of the plan's tread boxes ``terrain`` there
+    (a plan replanned mid-walk may start on a tread: measured from z = 0, it was lowered into it).
     """
     # lazy: MuJoCo is loaded only by the code that needs it
     import mujoco
@@ -175,7 +179,8 @@ def resting_offset(m, d, qpos0: np.ndarray, rr: ReplayRobot) -> float:
 
     d.qpos[:] = qpos0
     mujoco.mj_kinematics(m, d)
-    touching = -min(float(d.site_xpos[m.site(rr.sole_sites[s]).id][2]) for s in SIDE_ORDER)
+    sole = np.array([d.site_xpos[m.site(rr.sole_sites[s]).id] for s in SIDE_ORDER])
+    touching = -float(np.min(sole[:, 2] - ground_height(sole[:, :2], terrain)))
     if vertical_imbalance(touching) <= 0:  # already carried (a plan with soles below the floor)
         return touching
     deep = touching - 0.01
@@ -580,7 +585,7 @@ class ReplayLoop:
         self.t_rec = ref.t[0] + np.arange(self.n_samples) * ref.dt
 
         qpos0, qvel0 = rr.to_mujoco(ref.q[0], ref.v[0])
-        self.offset = resting_offset(m, d, qpos0, rr)
+        self.offset = resting_offset(m, d, qpos0, rr, ref.terrain)
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos0
         d.qpos[rr.base_z_qpos] += self.offset
