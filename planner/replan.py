@@ -1700,6 +1700,9 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         "closing_step": closing,
         "junction_previous_node": "the plan's own sample (held)" if hold_previous else "ghost (the state's velocity)",
         "state_constraint_residual": float(np.max(np.abs(_state_phi(dae, state, t_j)))),
+        # the node before the junction (the ghost of the state's velocity, or the plan's own sample): with it
+        # the first sample's velocity and acceleration are the plan's, which plan.csv alone does not hold
+        "previous_node": dict(zip(robot.coordinate_names, (float(x) for x in nodes.q[0]))),
     }
     solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
                    "residual_history_m": report.residual_history, "line_search_steps": report.step_history,

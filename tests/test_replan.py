@@ -360,6 +360,34 @@ def test_round_trips_through_the_api_doors(default_plan, tmp_path):
     assert np.max(np.abs(again.q - a.q[k:])) <= 1e-6
 
 
+def test_a_replan_of_a_walk_under_way_is_replayed_under_way(default_plan, tmp_path):
+    """The paper's walk replanned from its own state in mid single support and in mid double support
+    (the base moving forward at 0.05 and 1.0 m/s), replayed on its own, in memory and from its
+    written plan.csv and plan.json: it starts moving as the plan does (its first velocity the
+    state's, from the node before it that plan.json records) and walks with the CoP within 10 mm RMS of the plan (the whole walk: about
+    5 mm). Started from rest, as before, it left the plan (CoP 40 mm RMS; in double support the base
+    ended 69 mm off)."""
+    from walkgen.validation import validate_plan_file
+
+    plan, _ = default_plan
+    for t in (PAPER_TIMES["single support"], PAPER_TIMES["double support"]):
+        new = walkgen.replan(plan, t)
+        assert plan.v[int(round(t / 0.005)), 0] > 0.05  # under way
+        new.write(tmp_path / f"{t}")
+        for result in (walkgen.validate(new), validate_plan_file(tmp_path / f"{t}" / "plan.csv")):
+            assert result.verdict == "walked", (t, result.verdict)
+            assert result.metrics["cop_rms_error_m"] <= 0.010
+    import json
+
+    from walkgen.errors import PlanFileError
+
+    meta = json.loads((tmp_path / f"{t}" / "plan.json").read_text())
+    meta["replan"]["previous_node"][next(iter(meta["replan"]["previous_node"]))] = "fast"
+    (tmp_path / f"{t}" / "plan.json").write_text(json.dumps(meta))
+    with pytest.raises(PlanFileError, match="replan.previous_node is not a number"):
+        validate_plan_file(tmp_path / f"{t}" / "plan.csv")
+
+
 def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
     plan, csv_path = default_plan
     q, v = plan.q[300], plan.v[300]

@@ -48,6 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from walkgen.errors import PlanFileError
+from walkgen.inputs import finite_number
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.discrete import finite_difference_velocity
 from walkgen.planner.effort import split_ground_reaction, split_ground_reactions  # noqa: F401 (the single form: importable here, as it was)
@@ -98,7 +100,7 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float, te
     t = np.asarray(table.t, dtype=float)
     q = rr.plan_q(table)
     h = table.dt
-    v, a = finite_difference_velocity(rr.model, q, h)
+    v, a = _velocities(rr, table, q, h)
     zmp = rr.plan_zmp(table)
 
     m = _copy_for_inverse_dynamics(mj_model)
@@ -145,6 +147,25 @@ def build_reference(table: PlanTable, robot, mj_model, contact_height: float, te
     return ReplayReference(t=t, q=q, v=v, a=a, zmp=zmp, sole=sole, contact=contact, grf=grf,
                            grf_point=point, tau_ff=tau_ff, base_residual=residual, free_moment=free, robot=rr,
                            zmp_plane=None if plane is None else np.asarray(plane, dtype=float), terrain=terrain)
+
+
+def _velocities(rr: ReplayRobot, table: PlanTable, q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The plan's velocities and accelerations (central differences). At the first sample a plan from
+    rest is at rest (the first row mirrored); a replanned plan starts moving, and its ``plan.json``
+    records the node before it (``replan.previous_node``), which gives the first sample's velocity and
+    acceleration as the planner had them (replayed from rest instead, a replan of a walk under way
+    started with its base stopped, and fell or left the plan)."""
+    record = (table.meta or {}).get("replan")
+    previous = record.get("previous_node") if isinstance(record, dict) else None
+    if previous is None:
+        return finite_difference_velocity(rr.model, q, h)
+    values = [previous.get(n) for n in rr.coordinate_names] if isinstance(previous, dict) else [None]
+    if not all(finite_number(x) for x in values):
+        raise PlanFileError(f"{table.path}: plan.json's replan.previous_node is not a number for each of the "
+                            f"plan's coordinates ({', '.join(rr.coordinate_names)})")
+    before = rr.root.normalized(np.array([values], dtype=float))
+    v, a = finite_difference_velocity(rr.model, np.vstack([before, q]), h)
+    return v[1:], a[1:]
 
 
 def _copy_for_inverse_dynamics(mj_model):
