@@ -52,6 +52,7 @@ from walkgen.errors import (
 from walkgen.inputs import finite_number
 from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
+from walkgen.models.terrain import tread_boxes
 from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, terrain_record, walk_extent
 from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.constraints import PostureRow
@@ -144,6 +145,10 @@ class PlanSource:
     closing: bool = False
     #: [s] the stand at the end of the walk before a receding horizon shortened it (None: not shortened)
     stand_after: float | None = None
+    #: the treads the plan walks on (its ``plan.json`` terrain, the floor left out; None: not recorded,
+    #: built from the walk's footsteps). A replan keeps the first plan's treads while its footsteps move,
+    #: so its gait is rebuilt on those, not on treads made from its own footsteps
+    treads: tuple | None = None
 
     @property
     def h(self) -> float:
@@ -156,14 +161,15 @@ class PlanSource:
         if isinstance(plan, Plan):
             walk = walk_of_meta(plan.meta, "the plan")
             return cls(plan.t, plan.q, plan.v, walk, robot or load_robot(walk.robot), plan.zmp_ref[:, :2],
-                       *_replan_history(plan.meta))
+                       *_replan_history(plan.meta), treads=_plan_treads(plan.meta, "the plan"))
         if isinstance(plan, PlanTable):
             check_replannable(plan)
             robot = robot or robot_of_plan(plan)
             q = plan.q()
             v = finite_difference_velocity(robot.model, q, plan.dt)[0]
             zmp_ref = np.column_stack([plan.columns["zmp_ref_x"], plan.get("zmp_ref_y", np.zeros(len(q)))])
-            return cls(plan.t, q, v, walk_of_meta(plan.meta, plan.path), robot, zmp_ref, *_replan_history(plan.meta))
+            return cls(plan.t, q, v, walk_of_meta(plan.meta, plan.path), robot, zmp_ref, *_replan_history(plan.meta),
+                       treads=_plan_treads(plan.meta, plan.path))
         raise ReplanError(f"replan: a plan is a Plan, a PlanTable or a plan.csv path, not {type(plan).__name__}")
 
     def node(self, t: float) -> int:
@@ -194,10 +200,11 @@ class PlanSource:
             if "single_support_from" in r:  # the swing was retimed too
                 steps[r["step"] - 1]["single_support"] = r["single_support_from"]
             walks.insert(0, walks[0].copy_with(footsteps=tuple(steps)))
-        gait = GaitReference(walks[0], robot.foot_lateral, size)
+        treads = None if self.treads is None else list(self.treads)
+        gait = CachedShapesGait(walks[0], robot.foot_lateral, size, None, treads)
         uncrossing = ()  # the swings after the crossing steps bent so far
         for walk, r in zip(walks[1:], self.retargets):
-            gait = RetargetedGait(walk, robot.foot_lateral, size, gait, r["t_s"], r["step"],
+            gait = RetargetedGait(walk, robot.foot_lateral, size, gait, r["t_s"], r["step"], None, treads,
                                   crossing=bool(r.get("crossing", False)), uncrossing=uncrossing)
             uncrossing = gait.uncrossing
         return gait
@@ -208,6 +215,17 @@ def _replan_history(meta: Mapping) -> tuple[tuple, tuple, bool, float | None]:
     pending = tuple(Footstep(**fs) for fs in record.get("footsteps_after_horizon") or ())
     return (tuple(record.get("retargets") or ()), pending, bool(record.get("closing_step")),
             record.get("walk_stand_after_s"))
+
+
+def _plan_treads(meta: Mapping | None, source: str) -> tuple | None:
+    """The treads of a plan's ``terrain`` record (None if it records none)."""
+    boxes = ((meta or {}).get("terrain") or {}).get("boxes") if isinstance(meta, Mapping) else None
+    if boxes is None:
+        return None
+    try:
+        return tuple(tread_boxes(boxes))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise PlanFileError(f"replan: the terrain recorded with {source} is malformed: {exc}") from None
 
 
 def check_replannable(plan: Plan | PlanTable) -> None:

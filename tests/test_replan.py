@@ -388,6 +388,26 @@ def test_a_replan_of_a_walk_under_way_is_replayed_under_way(default_plan, tmp_pa
         validate_plan_file(tmp_path / f"{t}" / "plan.csv")
 
 
+def test_a_replan_on_treads_with_turned_footsteps_is_its_own_solution(talos):
+    """Talos up its two treads, replanned in the double support before footstep 2 with the
+    remaining footsteps turned 0.1 rad: replanned again from its own state (in that double support,
+    in footstep 2's swing, in footstep 3's), the plan is itself, no Newton step. Its gait is rebuilt
+    on the treads the replan kept (plan.json's terrain); rebuilt on treads made from its own turned
+    footsteps, as before, the swings took other shapes and the knee and ankle differed by up to
+    0.1 rad."""
+    from pathlib import Path
+
+    plan = walkgen.plan(str(Path(__file__).resolve().parents[1] / "examples" / "walks" / "talos_stairs.toml"))
+    new = walkgen.replan(plan, 2.6, None, [dict(foot="right", x=0.28, z=0.08, yaw=0.1),
+                                           dict(foot="left", x=0.56, z=0.16, yaw=0.1),
+                                           dict(foot="right", x=0.56, z=0.16, yaw=0.1)])
+    for t in (2.65, 2.9, 3.6):
+        again = walkgen.replan(new, t)
+        k = int(round((t - 2.6) / 0.005))
+        assert np.max(np.abs(again.q - new.q[k:k + len(again.q)])) <= 1e-12
+        assert again.meta["solver"]["newton_iterations"] == 0
+
+
 def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
     plan, csv_path = default_plan
     q, v = plan.q[300], plan.v[300]
