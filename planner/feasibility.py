@@ -53,7 +53,13 @@ import pinocchio as pin
 from walkgen.errors import JointLimitError, UnreachableStepError
 from walkgen.geometry import GRAVITY
 from walkgen.planner.dae import DaeSystem
-from walkgen.planner.terrain import EDGE_CLEARANCE, polygon_distance, polygon_penetration, sole_polygon
+from walkgen.planner.terrain import (
+    EDGE_CLEARANCE,
+    ground_height,
+    polygon_distance,
+    polygon_penetration,
+    sole_polygon,
+)
 
 #: Fraction of the straight-leg reach usable: a straight knee is a kinematic singularity.
 REACH_MARGIN = 0.99
@@ -220,9 +226,9 @@ def check_terrain(dae: DaeSystem) -> None:
     for ph in g.phases:
         if ph.kind == "single" and ph.clearance < EDGE_CLEARANCE:
             raise UnreachableStepError(
-                f"the swing of {_label(dae, ph.step)} passes {max(ph.clearance, 0.0):.3f} m from a tread edge "
-                f"(it needs {EDGE_CLEARANCE:.3f} m): lengthen the step or move the footstep "
-                f"{EDGE_CLEARANCE - max(ph.clearance, 0.0):.3f} m away from the edge", step=ph.step,
+                f"the swing of {_label(dae, ph.step)} passes {max(ph.clearance, 0.0) * 1e3:.1f} mm from a tread "
+                f"edge (it needs {EDGE_CLEARANCE * 1e3:.0f} mm): lengthen the step or move the footstep "
+                f"{(EDGE_CLEARANCE - max(ph.clearance, 0.0)) * 1e3:.1f} mm away from the edge", step=ph.step,
                 excess=EDGE_CLEARANCE - max(ph.clearance, 0.0))
 
 
@@ -247,9 +253,11 @@ def check_treads(dae: DaeSystem, boxes: list) -> None:
             depth = [_inside_by(sole, b.corners_xy()) for b in inside]
             if not depth or max(depth) < 0.0:
                 off = -max(depth) if depth else float("inf")
+                under = float(ground_height(np.array([[fs.x, fs.y]]), boxes)[0])
+                there = f"; the ground there is {under:.3f} m high" if abs(under - fs.z) > 1e-9 else ""
                 raise UnreachableStepError(
                     f"{_label(dae, k)} would land off its {fs.z:.3f} m tread"
-                    + (f" by {off * 1e3:.1f} mm" if depth else " (no tread of that height)"), step=k,
+                    + (f" by {off * 1e3:.1f} mm" if depth else " (no tread of that height)") + there, step=k,
                     excess=off if depth else 0.0)
             continue
         for b in boxes:

@@ -1434,8 +1434,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         raise ReplanError(f"replan: t = {t_j:.3f} s leaves {len(t_grid) - 2} samples to plan; at least 3 are needed")
     _check_state_on_references(dae, state, t_j, robot)
     if user_steps:  # the footsteps given stay on the plan's terrain, as the capture rule's moves do
+        check_treads(dae, old_gait.boxes)  # (first: a footstep off the terrain fails the walk's checks too)
         check_walk(dae, t_grid[1:], crossed_landed)
-        check_treads(dae, old_gait.boxes)
     # far from the origin round-off bounds how exactly the ZMP can be computed (docs/long-walks.md)
     zmp_tol, constraint_tol = tolerances(tol, CONSTRAINT_TOL, walk_extent(dae), walk.base_height, h)
 

@@ -364,9 +364,9 @@ def test_a_replan_of_a_walk_under_way_is_replayed_under_way(default_plan, tmp_pa
     """The paper's walk replanned from its own state in mid single support and in mid double support
     (the base moving forward at 0.05 and 1.0 m/s), replayed on its own, in memory and from its
     written plan.csv and plan.json: it starts moving as the plan does (its first velocity the
-    state's, from the node before it that plan.json records) and walks with the CoP within 10 mm RMS of the plan (the whole walk: about
-    5 mm). Started from rest, as before, it left the plan (CoP 40 mm RMS; in double support the base
-    ended 69 mm off)."""
+    state's, from the node before it that plan.json records) and walks with the CoP within 10 mm
+    RMS of the plan (the whole walk: about 5 mm). Started from rest, as before, it left the plan
+    (CoP 40 mm RMS; in double support the base ended 69 mm off)."""
     from walkgen.validation import validate_plan_file
 
     plan, _ = default_plan
@@ -582,7 +582,9 @@ def test_footsteps_given_to_a_replan_stay_on_the_plan_s_terrain(default_plan):
     t = 2.55  # footstep 2 swings 2.3-3.0 s
     replan_walk(stairs, t, footsteps=steps)
     for change, why in (({"x": steps[1]["x"] - 0.12}, r"footstep 3 .* off its 0.150 m tread by"),
-                        ({"z": 0.10}, r"footstep 3 .* rests under the 0.150 m tread")):
+                        ({"z": 0.10}, r"footstep 3 .* off its 0.100 m tread by .* the ground there is 0.150 m"),
+                        ({"z": 0.12}, r"footstep 3 .* off its 0.120 m tread \(no tread of that height\); the "
+                                      r"ground there is 0.150 m high")):
         with pytest.raises(UnreachableStepError, match=why):
             replan_walk(stairs, t, footsteps=[steps[0], {**steps[1], **change}, steps[2]])
     plan, _ = default_plan
