@@ -315,6 +315,13 @@ def test_bad_values_in_a_robot_file_are_named_with_the_file(tmp_path):
     path.write_text(_copy(tmp_path).read_text().replace("[replay]", "[replay]\ncontact = { condim = 5 }"))
     with pytest.raises(RobotFileError, match=r"g1.toml'.*condim must be one of"):
         load_robot(str(path))
+    # a stabilizer gain is read only by a stabilized replay: robot check names a misspelt one (it passed)
+    from walkgen.robot_check import check_robot
+
+    path.write_text(_copy(tmp_path).read_text() + "\n[replay.stabilizer]\ndcmm = 2.0\n")
+    load_robot(str(path))  # (the file itself reads)
+    with pytest.raises(RobotFileError, match=r"g1.toml.*\[replay.stabilizer\]: unknown stabilizer gain 'dcmm'"):
+        check_robot(str(path))
 
 
 def test_a_plan_names_its_builtin_robot_wherever_the_package_is(tmp_path):

@@ -23,13 +23,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from walkgen.errors import RobotFileError, UnreachableStepError
+from walkgen.errors import ConfigError, RobotFileError, UnreachableStepError
 from walkgen.models.description import SIDES
 from walkgen.models.registry import load_robot
 from walkgen.models.urdf_mujoco import load_mujoco_robot
 from walkgen.planner.api import make_dae
 from walkgen.planner.feasibility import check_reach
 from walkgen.planner.walk import WalkDescription
+from walkgen.validation.options import stabilizer_gains
 
 
 @dataclass
@@ -177,6 +178,10 @@ def check_robot(spec: str) -> RobotCheck:
         tilt = float(np.linalg.norm(pin.log3(soles[side].rotation)))
         if tilt > SOLE_TILT:
             raise RobotFileError(_sole_tilt_message(robot, side, soles[side].rotation))
+    try:  # the robot file's [replay.stabilizer] gains, read only by a stabilized replay: checked here too
+        stabilizer_gains(dict(robot.replay.stabilizer) if robot.replay is not None else {}, None, robot.label)
+    except ConfigError as exc:
+        raise RobotFileError(str(exc)) from None
     beyond = robot.joints_beyond_limits(q)
     if beyond:
         raise RobotFileError(f"robot {robot.name!r}: its standing posture puts joints beyond their URDF limits: "
