@@ -45,6 +45,7 @@
 
 from __future__ import annotations
 
+import re
 import weakref
 
 import numpy as np
@@ -317,6 +318,9 @@ def leg_geometry(robot):
             legs = [chains[0] - chains[1], chains[1] - chains[0]]  # less the joints both share (the base's)
             objects = [[i for i, o in enumerate(geom.geometryObjects) if o.parentJoint in leg] for leg in legs]
             for o in geom.geometryObjects:
+                turn = collada_up_rotation(o.meshPath)
+                if turn is not None:  # coal reads a COLLADA mesh's vertices as they are, whatever its up axis
+                    o.placement = o.placement * pin.SE3(turn, np.zeros(3))
                 if isinstance(o.geometry, coal.BVHModelBase):
                     o.geometry.buildConvexRepresentation(False)
                     o.geometry = o.geometry.convex
@@ -337,6 +341,29 @@ def leg_geometry(robot):
                     out = (geom, pin.GeometryData(geom), keep)
     _LEGS[key] = out
     return out
+
+
+#: rotations taking a COLLADA file's coordinates to z up, by its ``<up_axis>`` (the COLLADA spec's, as
+#: ROS's viewers apply it: Y_UP (x, y, z) -> (x, -z, y), X_UP (x, y, z) -> (-z, y, x))
+COLLADA_UP = {"Y_UP": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+              "X_UP": np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])}
+
+
+def collada_up_rotation(path: str) -> np.ndarray | None:
+    """The rotation (3, 3) from a COLLADA (``.dae``) mesh's coordinates to the link's, for a file whose
+    ``<up_axis>`` is not Z_UP (:data:`COLLADA_UP`); None for a Z_UP file (the URDF's own convention)
+    or any other mesh. coal (through assimp) keeps the file's coordinates: iCub's Y_UP feet were read
+    turned 90 degrees, across the robot, 41 mm apart standing instead of 75, and an outward push's
+    capture step was refused as bringing the legs together."""
+    if not str(path).lower().endswith(".dae"):
+        return None
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8192).decode("utf-8", "replace")
+    except OSError:
+        return None
+    found = re.search(r"<up_axis>\s*([XYZ]_UP)\s*</up_axis>", head)
+    return None if found is None else COLLADA_UP.get(found.group(1))
 
 
 def check_leg_clearance(robot, t: np.ndarray, q: np.ndarray, what: str = "the walk", step: int = 0) -> None:

@@ -532,6 +532,33 @@ def test_leg_clearance_sees_the_legs_touch():
         check_leg_clearance(robot, np.array([0.0]), q[None, :])
 
 
+def test_collada_meshes_are_turned_to_z_up_for_the_leg_check(tmp_path):
+    """A COLLADA mesh is in its file's up axis; the leg check reads it with coal, which keeps the
+    file's coordinates, so a Y_UP or X_UP file is turned to the URDF's z up (the COLLADA spec's
+    conversion): a point up in the file (0, 1, 0) or (1, 0, 0) is up, (0, 0, 1), on the link; a
+    Z_UP file, a file without the element and any other mesh format are left as they are. (iCub's
+    Y_UP feet were read across the robot, 41 mm apart standing instead of 75: an outward push of
+    3 N s that its capture step survives was refused as bringing the legs together.)"""
+    from walkgen.planner.feasibility import collada_up_rotation
+
+    def dae(name, up):
+        path = tmp_path / name
+        element = f"<up_axis>{up}</up_axis>" if up else ""
+        path.write_text(f'<?xml version="1.0"?><COLLADA><asset>{element}</asset></COLLADA>')
+        return str(path)
+
+    for up, axis in (("Y_UP", [0.0, 1.0, 0.0]), ("X_UP", [1.0, 0.0, 0.0])):
+        turn = collada_up_rotation(dae(f"{up}.dae", up))
+        assert turn @ np.array(axis) == pytest.approx([0.0, 0.0, 1.0])
+        assert np.linalg.det(turn) == pytest.approx(1.0) and turn @ turn.T == pytest.approx(np.eye(3))
+    assert collada_up_rotation(dae("z.dae", "Z_UP")) is None
+    assert collada_up_rotation(dae("none.dae", None)) is None
+    assert collada_up_rotation(str(tmp_path / "missing.dae")) is None
+    stl = tmp_path / "mesh.stl"
+    stl.write_text("<up_axis>Y_UP</up_axis>")
+    assert collada_up_rotation(str(stl)) is None
+
+
 def test_the_capture_rule_keeps_each_footstep_on_its_tread():
     """The paper's biped climbing stairs (examples/walks/planar_stairs_up.toml), pushed forward in mid
     single support of footstep 2 (onto the 0.10 m tread): the step the planned timing needs lands
