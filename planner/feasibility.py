@@ -110,19 +110,19 @@ def check_joint_limits(robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, margi
                 if excess[k] > 0 and (worst is None or excess[k] > worst[0]):
                     worst = (float(excess[k]), name, k,
                              f"{q[k, i]:+.3f} rad against its {side} limit {bound:+.3f} rad"
-                             f"{f' ({margin} rad margin)' if margin else ''}")
+                             f"{f' ({margin} rad margin)' if margin else ''}", "rad")
         vmax = float(model.velocityLimit[iv])
         if 0 < vmax < 1e3:
             excess = np.abs(v[:, iv]) - vmax
             k = int(np.argmax(excess))
             if excess[k] > 0 and (worst is None or excess[k] > worst[0]):
                 worst = (float(excess[k]), name, k, f"speed {abs(v[k, iv]):.2f} rad/s against its velocity limit "
-                                                    f"{vmax:.2f} rad/s")
+                                                    f"{vmax:.2f} rad/s", "rad/s")
     if worst is None:
         return
-    excess, name, k, what = worst
+    excess, name, k, what, unit = worst
     raise JointLimitError(
-        f"the plan takes joint {name!r} beyond its limit by {excess:.3f} at t = {t[k]:.2f} s ({what}); "
+        f"the plan takes joint {name!r} beyond its limit by {excess:.3f} {unit} at t = {t[k]:.2f} s ({what}); "
         f"the robot cannot walk it: change the base height, the step length or timing, the foot lift or "
         f"the foot pitch", joint=name, time=float(t[k]), excess=excess)
 

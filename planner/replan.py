@@ -1667,6 +1667,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             try:
                 if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
                     refuse_blocked_by_reach(dae, exc)
+                if user_steps:  # footsteps given that the legs cannot make in their timing: named, as a plan's are
+                    check_pendulum(dae, t_grid[1:], _pendulum_guess(dae, dae.gait.times(), node, state)[0][1:])
             except UnreachableStepError as refusal:
                 if crossing:
                     raise crossing_refused(refusal) from None

@@ -532,6 +532,21 @@ def test_leg_clearance_sees_the_legs_touch():
         check_leg_clearance(robot, np.array([0.0]), q[None, :])
 
 
+def test_footsteps_given_too_long_for_their_timing_are_named_as_a_plan_s_are():
+    """Talos down its two treads, replanned at 5.6 s with its last tread skipped (the left foot from
+    the 0.16 m tread straight to the floor at 1.12 m): the exact solve finds no start, and the replan
+    is refused as a walk file with those footsteps is, naming the footstep and how much too long it
+    is (it was a ConvergenceError, 'computation failed', naming no footstep)."""
+    from pathlib import Path
+
+    from walkgen.errors import UnreachableStepError
+
+    plan = walkgen.plan(str(Path(__file__).resolve().parents[1] / "examples" / "walks" / "talos_stairs_down.toml"))
+    with pytest.raises(UnreachableStepError, match=r"footstep 5 \(left foot to x = 1.120 m.* is too long for its "
+                                                   r"timing by about"):
+        walkgen.replan(plan, 5.6, None, [dict(foot="left", x=1.12, z=0.0), dict(foot="right", x=1.12, z=0.0)])
+
+
 def test_collada_meshes_are_turned_to_z_up_for_the_leg_check(tmp_path):
     """A COLLADA mesh is in its file's up axis; the leg check reads it with coal, which keeps the
     file's coordinates, so a Y_UP or X_UP file is turned to the URDF's z up (the COLLADA spec's
