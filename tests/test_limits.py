@@ -94,6 +94,16 @@ def test_a_drive_at_its_limit_is_in_the_verdict(default_plan):
     assert weak.followed_plan and weak.verdict.startswith("walked, but saturated: l_hip for 0.0")
     assert m["feedforward_over_effort_limit_x"]["l_hip"] == pytest.approx(1.10, abs=0.01)
     assert weak.to_json()["saturation"] == weak.saturation_note
+    # a few control steps read in ms; past the first five joints the verdict counts the rest
+    from dataclasses import replace
+
+    times = {f"j{i}": 0.5 - 0.1 * i for i in range(5)} | {"brief": 0.003, "blip": 0.001}
+    many = replace(weak, metrics={**m, "saturation_s": times, "saturation_start_s": dict.fromkeys(times, 2.0)})
+    assert many.saturation_note == ("j0 for 0.50 s from t = 2.00 s; j1 for 0.40 s from t = 2.00 s; j2 for 0.30 s "
+                                    "from t = 2.00 s; j3 for 0.20 s from t = 2.00 s; j4 for 0.10 s from t = 2.00 s; "
+                                    "and 2 more joints (validation.json)")
+    few = replace(weak, metrics={**m, "saturation_s": {"brief": 0.003}, "saturation_start_s": {"brief": 1.0}})
+    assert few.saturation_note == "brief for 3 ms from t = 1.00 s"
     weaker = validate_plan_table(table, ReplayOptions(robot=_with_effort(load_robot(), hip=80.0)))
     assert weaker.walked and not weaker.followed_plan
     assert weaker.metrics["saturation_max_s"] > SATURATION_LIMIT

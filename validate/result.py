@@ -72,6 +72,10 @@ def worst_scuff(metrics: dict) -> dict | None:
 SIM_COLUMNS = sim_columns(PLANAR_COORDINATES, LEG_JOINTS)
 
 
+#: the saturated joints a verdict names (longest first; validation.json lists them all)
+SATURATIONS_SHOWN = 5
+
+
 @dataclass
 class ValidationResult:
     """Outcome of :func:`validate.validate_plan_table`: verdict, figures of merit, simulated trace."""
@@ -115,7 +119,14 @@ class ValidationResult:
             return None
         start = m.get("saturation_start_s") or {}
         order = sorted(times, key=lambda j: -times[j])
-        return "; ".join(f"{j} for {times[j]:.2f} s from t = {start.get(j, float('nan')):.2f} s" for j in order)
+
+        def took(s: float) -> str:  # a few control steps read in ms, not as "0.00 s"
+            return f"{s:.2f} s" if s >= 0.01 else f"{s * 1e3:.0f} ms"
+
+        shown = "; ".join(f"{j} for {took(times[j])} from t = {start.get(j, float('nan')):.2f} s"
+                          for j in order[:SATURATIONS_SHOWN])
+        more = len(order) - SATURATIONS_SHOWN
+        return shown + (f"; and {more} more joint{'s' if more > 1 else ''} (validation.json)" if more > 0 else "")
 
     @property
     def tracking_issue(self) -> str | None:
