@@ -249,7 +249,8 @@ def test_commands_that_cannot_act_are_refused_through_every_door(talos_short, tm
     assert main(["validate", str(out / "plan.csv"), "--stabilizer", "--commands", str(path),
                  "-o", str(tmp_path / "v")]) == 2
     err = capsys.readouterr().err
-    assert "acts only when the loop replans" in err and len(err.strip().splitlines()) == 1
+    assert "--commands acts only when the replay replans: give --replan too" in err
+    assert len(err.strip().splitlines()) == 1
     with pytest.raises(ConfigError, match="needs the stabilizer"):
         walkgen.validate(plan, replan=True, commands=[{"vx": 0.1}])
     with pytest.raises(ConfigError, match="command file"):

@@ -130,7 +130,10 @@ def test_options_that_cannot_act_are_refused(default_plan, tmp_path, capsys):
         walkgen.validate(default_plan[0], replan=True)
     assert main(["validate", str(default_plan[1]), "--replan", "-o", str(tmp_path / "v")]) == 2
     err = capsys.readouterr().err
-    assert "needs the stabilizer" in err and len(err.strip().splitlines()) == 1
+    assert "--replan needs --stabilizer" in err and len(err.strip().splitlines()) == 1  # (the flags named)
+    assert not (tmp_path / "v").exists()
+    assert main(["validate", str(default_plan[1]), "--replan-state", "simulation", "-o", str(tmp_path / "v")]) == 2
+    assert "--replan-state acts only when the replay replans: give --replan too" in capsys.readouterr().err
     assert not (tmp_path / "v").exists()
     from walkgen.validation.sweep import load_sweep
 

@@ -141,6 +141,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
     stabilizer = None  # open loop; True: the robot's gains; a dict: these over the robot's
     if args.stabilizer or args.stabilizer_gain:
         stabilizer = dict(_gain(g) for g in args.stabilizer_gain or ()) or True
+    # the replay options' own checks name their API keys (replan = true ...): the flags' here
+    if not args.replan:
+        for flag, value in (("--replan-budget", args.replan_budget), ("--replan-state", args.replan_state),
+                            ("--commands", args.commands)):
+            if value is not None:
+                raise ConfigError(f"{flag} acts only when the replay replans: give --replan too, or leave {flag} out")
+    elif stabilizer is None:
+        raise ConfigError("--replan needs --stabilizer: each replanned walk is tracked by the walking stabilizer, "
+                          "which holds the robot while a replan computes")
     options = ReplayOptions(feedforward=not args.no_feedforward, kp=args.kp, kd=args.kd, settle=args.settle,
                             robot=args.robot, stabilizer=stabilizer,
                             torque_limits=False if args.no_torque_limits else None,
