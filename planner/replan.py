@@ -942,7 +942,10 @@ def remaining_footsteps(footsteps, walk: WalkDescription, robot: Robot, gait: Ga
     k = junction.next_step
     if footsteps is None:
         mine = list(old[k - 1:])
-        if closing and pending and k < len(old):
+        # the step that only closed the horizon goes, unless its swing is under way (in the double support
+        # before it, it has not started: kept, the walk would bring the feet together and then step on)
+        closing_under_way = k == len(old) and junction.phase.kind == "single"
+        if closing and pending and k <= len(old) and not closing_under_way:
             mine = mine[:-1]
         return mine + list(pending)
     if isinstance(footsteps, (str, bytes)) or not isinstance(footsteps, Sequence):

@@ -294,6 +294,21 @@ def test_receding_horizon_ends_at_rest_and_the_next_replan_walks_on(talos_plan, 
     assert np.array_equal(q[:k], first.q[:k]) and np.array_equal(q[k:], second.q)
 
 
+def test_horizons_of_one_footstep_chained_at_touchdowns_walk_the_plan_s_footsteps(default_plan):
+    """The paper's walk in horizons of one footstep, each replanned from the last at the next
+    touchdown: the step a horizon adds only to close it (the rear foot alongside) is dropped by the
+    next replan in the double support before it, so the chain makes the plan's own footsteps
+    (L 0.36, R 0.72, L 1.08, R 1.08) and closes only at the end. Kept there, as before, the feet
+    were brought together at 0.36 m and the right foot then stepped twice in a row."""
+    plan, _ = default_plan
+    made = walkgen.replan(plan, 1.5, horizon=1)
+    assert made.meta["replan"]["closing_step"]
+    for t in (1.8, 2.6, 3.4):  # the touchdowns of footsteps 1-3
+        made = walkgen.replan(made, t, horizon=1)
+    steps = [(fs["foot"], round(fs["x"], 6)) for fs in made.meta["footsteps"][2:]]
+    assert steps == [(fs["foot"], round(fs["x"], 6)) for fs in plan.meta["footsteps"][2:]]
+
+
 def test_paper_biped_warm_horizon_starts_from_its_own_pendulum_where_it_parts(default_plan, paper_robot):
     """The horizon from standing stops (a closing step, then rest) where the plan walks on: there the
     warm start's target is the new walk's own pendulum carried by the soles (3.4 cm off the exact ZMP,
