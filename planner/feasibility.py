@@ -45,6 +45,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import weakref
 
 import numpy as np
@@ -226,6 +227,10 @@ def check_terrain(dae: DaeSystem) -> None:
                 excess=EDGE_CLEARANCE - max(ph.clearance, 0.0))
 
 
+#: [m] spacing of the places on the floor :func:`onto_terrain` tries
+TERRAIN_SEARCH_STEP = 0.005
+
+
 def check_treads(dae: DaeSystem, boxes: list) -> None:
     """A replanned walk stays on the terrain it was planned on (``boxes``: the first plan's treads,
     :attr:`~walkgen.planner.gait.GaitReference.boxes`; a walk's treads are built from its own
@@ -235,29 +240,88 @@ def check_treads(dae: DaeSystem, boxes: list) -> None:
     footstep is on the floor: a replan cannot make a tread the robot was not planned on."""
     g = dae.gait
     for k, fs in enumerate(g.footsteps, start=1):
-        if not boxes:
-            if abs(fs.z) > 1e-9:
-                raise UnreachableStepError(
-                    f"{_label(dae, k)} would land {fs.z:.3f} m above the ground, but the plan was made on flat "
-                    f"ground (no tread there): give z = 0", step=k, excess=abs(fs.z))
-            continue
-        sole = sole_polygon(np.array([fs.x, fs.y, fs.z, fs.yaw]), g.sole_size)
-        if fs.z > 0.0:
-            inside = [b for b in boxes if abs(b.top - fs.z) < 1e-9]
-            depth = [_inside_by(sole, b.corners_xy()) for b in inside]
-            if not depth or max(depth) < 0.0:
-                off = -max(depth) if depth else float("inf")
-                raise UnreachableStepError(
-                    f"{_label(dae, k)} would land off its {fs.z:.3f} m tread"
-                    + (f" by {off * 1e3:.1f} mm" if depth else " (no tread of that height)"), step=k,
-                    excess=off if depth else 0.0)
-            continue
-        for b in boxes:
-            d = polygon_distance(sole, b.corners_xy())
-            if d < EDGE_CLEARANCE:
-                raise UnreachableStepError(
-                    f"{_label(dae, k)} would land {d:.3f} m from the {b.top:.3f} m tread (a floor sole keeps "
-                    f"{EDGE_CLEARANCE:.3f} m from it)", step=k, excess=EDGE_CLEARANCE - d)
+        refusal = tread_refusal(fs, boxes, g.sole_size)
+        if refusal is not None:
+            why, excess = refusal
+            raise UnreachableStepError(f"{_label(dae, k)} {why}", step=k, excess=excess)
+
+
+def tread_refusal(fs, boxes: list, sole_size: tuple, inset: float = 0.0) -> tuple[str, float] | None:
+    """Why footstep ``fs`` does not stand on the terrain ``boxes`` (:func:`check_treads`'s rule), and by
+    how much [m]; None if it does. ``inset`` [m]: a raised sole must lie this far inside its tread."""
+    if not boxes:
+        if abs(fs.z) > 1e-9:
+            return (f"would land {fs.z:.3f} m above the ground, but the plan was made on flat ground (no tread "
+                    f"there): give z = 0", abs(fs.z))
+        return None
+    sole = sole_polygon(np.array([fs.x, fs.y, fs.z, fs.yaw]), sole_size)
+    if fs.z > 0.0:
+        inside = [b for b in boxes if abs(b.top - fs.z) < 1e-9]
+        depth = [_inside_by(sole, b.corners_xy()) - inset for b in inside]
+        if not depth or max(depth) < 0.0:
+            off = -max(depth) if depth else float("inf")
+            return (f"would land off its {fs.z:.3f} m tread" + (f" by {off * 1e3:.1f} mm" if depth else
+                                                               " (no tread of that height)"),
+                    off if depth else 0.0)
+        return None
+    for b in boxes:
+        d = polygon_distance(sole, b.corners_xy())
+        if d < EDGE_CLEARANCE:
+            return (f"would land {d:.3f} m from the {b.top:.3f} m tread (a floor sole keeps {EDGE_CLEARANCE:.3f} m "
+                    f"from it)", EDGE_CLEARANCE - d)
+    return None
+
+
+def onto_terrain(fs, direction: np.ndarray, boxes: list, sole_size: tuple, reach: float, inset: float,
+                 back: float = 0.0):
+    """Footstep ``fs`` (a place the capture rule chose, moved along ``direction``, a unit (x, y)
+    vector) put on the terrain ``boxes`` by :func:`check_treads`'s rule, taking the height of what it
+    then stands on: the nearest place within ``reach`` [m] that is not behind it along ``direction``
+    and lies inside a tread by ``inset`` [m] (at the tread's top) or on the floor clear of every
+    tread; if there is none, the nearest such place at most ``back`` [m] behind it. ``fs`` itself if
+    it stands already; None if no place qualifies. A tread's places are a convex polygon (every sole
+    corner inside every edge, each a half-plane in the sole's position): the nearest point of it is
+    the nearest feasible one of the place itself, its projections on each edge and the edges'
+    intersections. The floor's are searched along ``direction`` every :data:`TERRAIN_SEARCH_STEP`."""
+    if tread_refusal(fs, boxes, sole_size) is None:
+        return fs
+    from scipy.spatial import ConvexHull
+
+    u = np.asarray(direction, dtype=float)[:2]
+    w = np.array([fs.x, fs.y])
+    offsets = sole_polygon(np.array([fs.x, fs.y, fs.z, fs.yaw]), sole_size) - w  # the corners about the place
+
+    def nearest_on(box, behind):
+        eq = ConvexHull(box.corners_xy()).equations  # n . p + c <= 0 inside
+        A = np.vstack([eq[:, :2], -u])  # every corner inside every edge by inset; not more than behind back
+        b = np.r_[-(eq[:, 2] + inset + np.max(offsets @ eq[:, :2].T, axis=0)), behind - u @ w]
+        points = [w] + [w - (a @ w - bi) / (a @ a) * a for a, bi in zip(A, b)]
+        for i in range(len(A)):
+            for j in range(i + 1, len(A)):
+                M = np.array([A[i], A[j]])
+                if abs(np.linalg.det(M)) > 1e-12:
+                    points.append(np.linalg.solve(M, [b[i], b[j]]))
+        ok = [p for p in points if np.all(A @ p <= b + 1e-12) and np.hypot(*(p - w)) <= reach + 1e-12]
+        return min(((float(np.hypot(*(p - w))), tuple(p)) for p in ok), default=None)
+
+    def floor_at(ds):
+        for d in ds:
+            floor = dataclasses.replace(fs, x=float(fs.x + d * u[0]), y=float(fs.y + d * u[1]), z=0.0)
+            if tread_refusal(floor, boxes, sole_size) is None:
+                return abs(float(d)), floor
+        return None
+
+    step = TERRAIN_SEARCH_STEP
+    for behind, floors in ((0.0, np.arange(0.0, reach + 1e-12, step)), (back, -np.arange(step, back + 1e-12, step))):
+        found = [(c[0], c[1], b.top) for b in boxes if (c := nearest_on(b, behind)) is not None]
+        tread = min(found) if found else None
+        floor = floor_at(floors)
+        if floor is not None and (tread is None or floor[0] <= tread[0]):
+            return floor[1]
+        if tread is not None:
+            (x, y), top = tread[1], tread[2]
+            return dataclasses.replace(fs, x=float(x), y=float(y), z=float(top))
+    return None
 
 
 def _inside_by(points: np.ndarray, polygon: np.ndarray) -> float:

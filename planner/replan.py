@@ -64,7 +64,9 @@ from walkgen.planner.feasibility import (
     check_pendulum,
     check_treads,
     check_walk,
+    onto_terrain,
     refuse_blocked_by_reach,
+    tread_refusal,
 )
 from walkgen.planner.gait import OTHER, GaitReference, Phase, Trajectory, smoothstep, smoothstep7, swing_forward
 from walkgen.planner.kinematics import BatchKinematics
@@ -95,6 +97,19 @@ UNCROSSING_ACROSS = 0.4
 UNCROSSING_ALONG = 0.8
 #: [m] a crossing step lands this much further ahead of the stance sole than the soles' gap needs
 CROSSING_AHEAD = 0.02
+#: share of the rest of a bent swing that lands on another tread over which its height changes: a
+#: swing up rises to its new apex over the first share, a swing down drops to its new tread over the
+#: last share (:class:`RetargetedGait`); the move in x, y runs over the whole rest
+TREAD_CHANGE_SHARE = 0.5
+#: [m] how much further along its move the capture rule may put a footstep it moved off its tread, to
+#: stand on the terrain: on the next tread (at its height, :data:`TREAD_INSET` inside its edges) or the
+#: floor (:func:`~walkgen.planner.feasibility.onto_terrain`)
+TREAD_SNAP_REACH = 0.15
+#: [m] a footstep the capture rule puts onto a tread lies this far inside the tread's edges
+TREAD_INSET = 0.01
+#: [m] how far back along its move such a footstep may go instead, if nothing ahead within
+#: :data:`TREAD_SNAP_REACH` stands on the terrain (a move past the tread's far edge, back onto it)
+TREAD_SNAP_BACK = 0.05
 #: [s] the pendulum's starting guess (:func:`_pendulum_guess`) starts from rest this long before the
 #: junction, not at the walk's start: its cost does not grow with the walk behind the junction, and
 #: the rest it starts from fades as e^{-ω t} (below 1e-4 of the offset after 3 s at ω ≈ 3.5/s).
@@ -198,7 +213,8 @@ class PlanSource:
         uncrossing = ()  # the swings after the crossing steps bent so far
         for walk, r in zip(walks[1:], self.retargets):
             gait = RetargetedGait(walk, robot.foot_lateral, size, gait, r["t_s"], r["step"],
-                                  crossing=bool(r.get("crossing", False)), uncrossing=uncrossing)
+                                  crossing=bool(r.get("crossing", False)), uncrossing=uncrossing,
+                                  apex_change=float(r.get("apex_change_m", 0.0)))
             uncrossing = gait.uncrossing
         return gait
 
@@ -316,7 +332,7 @@ class RetargetedGait(CachedShapesGait):
 
     def __init__(self, walk: WalkDescription, foot_lateral: dict, sole_size: tuple, old: GaitReference,
                  t_junction: float, step: int, shapes: dict | None = None, boxes: list | None = None,
-                 crossing: bool = False, uncrossing: tuple = ()):
+                 crossing: bool = False, uncrossing: tuple = (), apex_change: float | None = None):
         self.old, self.t_junction, self._step, self._swings = old, t_junction, step, 0
         #: a crossing step (the capture rule's): the move's part across the swing's heading waits until
         #: :data:`CROSSING_FORWARD_SHARE` of the rest of the swing is over (forward first, then across),
@@ -332,6 +348,14 @@ class RetargetedGait(CachedShapesGait):
         bent = getattr(old, "retarget", None)  # the old swing already bent at an earlier junction: it keeps
         if np.any(delta) or retimed or (bent is not None and bent[1].step == step):  # its path, moved (maybe 0)
             self.retarget = (phase.swing, phase, delta, before.t1)
+        #: [m] a swing onto another tread: the change of its apex, from the old swing's to the one a swing
+        #: from its lift-off to the new target takes over the treads (the rise to it early, the rest late);
+        #: ``apex_change`` given: a plan's record of it (:meth:`PlanSource.gait`)
+        self.apex_change = 0.0 if apex_change is None else apex_change
+        if apex_change is None and abs(delta[2]) > 1e-9:
+            fresh = CachedShapesGait._swing_shape(self, phase.swing_from, phase.swing_to)[0]
+            prior = old.apex_change if bent is not None and bent[1].step == step else 0.0
+            self.apex_change = max(fresh - before.apex - prior, 0.0)
         if self.boxes and self.retarget is not None:  # the bent path's own clearance
 
             ts = np.linspace(phase.t0, phase.t1, 201)
@@ -369,10 +393,24 @@ class RetargetedGait(CachedShapesGait):
             along, across_xy = along_and_across(delta[:2], ph.swing_to[3])
             ahead, across = delta.copy(), np.zeros_like(delta)
             ahead[:2], across[:2] = along, across_xy
+        if abs(delta[2]) > 1e-9:  # onto another tread: the height by its own windows (below)
+            ahead = ahead.copy()
+            ahead[2] = 0.0
         out.pos[inside] = old.pos + s[:, None] * ahead
         out.vel[inside] = old.vel * dtau[:, None] + (ds / span)[:, None] * ahead
         out.acc[inside] = (old.acc * dtau[:, None] ** 2 + old.vel * ddtau[:, None]
                            + (dds / span**2)[:, None] * ahead)
+        if abs(delta[2]) > 1e-9:
+            # up to the new apex over the first share of the rest, the rest of the height change over the last
+            share = TREAD_CHANGE_SHARE * span
+            for amount, t0 in ((self.apex_change, self.t_junction),
+                               (delta[2] - self.apex_change, ph.t1 - share)):
+                if amount == 0.0:
+                    continue
+                z, dz, ddz = smoothstep7(np.clip((t[inside] - t0) / share, 0.0, 1.0))
+                out.pos[inside, 2] += amount * z
+                out.vel[inside, 2] += amount * dz / share
+                out.acc[inside, 2] += amount * ddz / share**2
         if across is not None:
             t_c = self.t_junction + CROSSING_FORWARD_SHARE * span
             late = ph.t1 - t_c
@@ -971,10 +1009,10 @@ def remaining_footsteps(footsteps, walk: WalkDescription, robot: Robot, gait: Ga
         if first.foot != ph.swing:
             raise ReplanError(f"replan: footstep 1 moves the {first.foot} foot, but {where}: the footsteps start "
                               f"with its landing")
-        if first.single_support != swing.single_support or first.z != swing.z:
+        if first.single_support != swing.single_support:
             raise ReplanError(f"replan: footstep 1 changes the swing under way (single_support "
-                              f"{swing.single_support} -> {first.single_support} s, z {swing.z} -> {first.z} m); "
-                              f"{where}: its timing and tread stay, its x, y and yaw may change")
+                              f"{swing.single_support} -> {first.single_support} s); {where}: its timing stays, "
+                              f"its place (x, y, yaw) and tread (z) may change")
     return out
 
 
@@ -1314,6 +1352,35 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     footsteps the robot cannot make.
     """
     started = time.perf_counter()
+    options = dict(horizon=horizon, settle=settle, warm_start=warm_start, robot=robot, tol=tol, progress=progress,
+                   hold_previous=hold_previous, latency=latency, capture_retries=capture_retries,
+                   joint_limit_margin=joint_limit_margin)
+    off_terrain: list = []
+    try:
+        return _replan_walk(plan, t, state, footsteps, started=started, onto_treads=False, off_terrain=off_terrain,
+                            **options)
+    except NotCapturableError as refused:
+        if not off_terrain:
+            raise
+        # a choice the rule made was refused for landing off the terrain: once more, each such footstep put
+        # on along its move onto the next tread or the floor (onto_terrain), and refused if that fails too
+        try:
+            return _replan_walk(plan, t, state, footsteps, started=started, onto_treads=True, off_terrain=[],
+                                **options)
+        except NotCapturableError as again:
+            raise NotCapturableError(
+                f"{refused}; with its moved footsteps put onto the treads along their moves, as well: {again}",
+                refused.time, refused.dcm_offset, refused.needed_step) from None
+
+
+def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *, horizon: int | None = None,
+                 settle: float | None = None, warm_start: bool = True, robot: Robot | None = None,
+                 tol: float = 1e-10, progress: Callable[[str], None] | None = None,
+                 hold_previous: bool = False, latency: float = 0.0, capture_retries: int | None = None,
+                 joint_limit_margin: float | None = None, started: float, onto_treads: bool,
+                 off_terrain: list) -> Plan:
+    """:func:`replan_walk`, the capture rule's footsteps put onto the terrain along their moves or not
+    (``onto_treads``); the tread refusals of its choices are appended to ``off_terrain``."""
     source = PlanSource.of(plan, robot)
     robot, walk, h = source.robot, source.walk, source.h
     if source.stand_after is not None:  # the walk's own end, which an earlier horizon shortened
@@ -1456,6 +1523,12 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
         out = _moved(steps, shift, follow)
         if crossing:  # ahead of the stance sole, the footsteps after it with it
             out = _moved(out, crossing_ahead(old_gait, out[0], junction.next_step, size), True)
+        if onto_treads and old_gait.boxes and np.any(shift):  # on along the move, onto the terrain
+            direction = np.r_[shift, 0.0][:2] / np.hypot(*np.r_[shift, 0.0][:2])
+            placed = onto_terrain(out[0], direction, old_gait.boxes, size, TREAD_SNAP_REACH, TREAD_INSET,
+                                  TREAD_SNAP_BACK)
+            if placed is not None:
+                out[0] = placed
         if closing:
             out[-1] = closing_step(out[-2], robot, walk)
         d = build(out, crossing=crossing)
@@ -1463,6 +1536,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             check_walk(d, tg[1:], crossed_landed + ((junction.next_step,) if crossing else ()))
             check_treads(d, old_gait.boxes)
         except UnreachableStepError as exc:
+            if old_gait.boxes and tread_refusal(out[0], old_gait.boxes, size) is not None:
+                off_terrain.append(exc)  # (the moved footstep off the terrain: onto_treads may place it)
             return out, d, exc
         return out, d, None
 
@@ -1485,6 +1560,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
             if shift is None:
                 return None
         out, d, refusal = moved_walk(steps, shift, follow, tg, crossing)
+        if not crossing and np.any(shift):  # the move as made: on along it onto the terrain, maybe
+            shift = np.array([out[0].x - steps[0].x, out[0].y - steps[0].y])[:d.n_i]
         if refusal is not None:
             refusal.moved, refusal.steps = shift, out  # for the refusal's message
             raise refusal
@@ -1756,6 +1833,8 @@ def _retarget_record(gait: GaitReference, t_bend: float) -> list:
     out = {"step": ph.step, "t_s": t_bend, "from": [float(x) for x in ph.swing_to - delta]}
     if gait.crossing:
         out["crossing"] = True
+    if gait.apex_change:
+        out["apex_change_m"] = float(gait.apex_change)
     if retimed:
         out["single_support_from"] = float(t1_old - ph.t0)
     return [out]

@@ -545,6 +545,114 @@ def test_footsteps_given_to_a_replan_stay_on_the_plan_s_terrain(default_plan):
         replan_walk(plan, 2.1, footsteps=[flat[0], {**flat[1], "z": 0.1}, *flat[2:]])
 
 
+def test_a_moved_footstep_is_put_on_the_terrain_nearest_along_its_move():
+    """onto_terrain on Talos's two treads (examples/walks/talos_stairs.toml: 0.155-0.405 m at 0.08 m,
+    0.435-0.685 m at 0.16 m; a 0.21 x 0.13 m sole): a place on its tread stays; at the riser, moving
+    forward, it goes on onto the next tread at that tread's height (not back onto its own); past the
+    next tread's far edge it comes back onto it, by at most ``back``; across a tread's side it is
+    brought in; moving back off the first tread it lands on the floor, clear of the tread. Every place
+    given satisfies the tread rule; none is found when none lies within reach."""
+    from pathlib import Path
+
+    from walkgen.planner.feasibility import onto_terrain, tread_refusal
+    from walkgen.planner.gait import GaitReference
+    from walkgen.planner.terrain import EDGE_CLEARANCE
+    from walkgen.planner.walk import Footstep, WalkDescription
+
+    robot = load_robot("talos")
+    size = (robot.sole_length, robot.sole_width)
+    walk = WalkDescription.from_toml(Path(__file__).resolve().parents[1] / "examples" / "walks" / "talos_stairs.toml")
+    boxes = GaitReference(walk, robot.foot_lateral, size).boxes
+    lo2 = min(b.center[0] - b.half_size[0] for b in boxes if b.top == 0.16)
+    hi2 = max(b.center[0] + b.half_size[0] for b in boxes if b.top == 0.16)
+    lo1 = min(b.center[0] - b.half_size[0] for b in boxes if b.top == 0.08)
+    right = min(b.center[1] - b.half_size[1] for b in boxes if b.top == 0.16)  # the tread's right side
+    inset, half = 0.01, size[0] / 2
+    forward, backward = np.array([1.0, 0.0]), np.array([-1.0, 0.0])
+
+    def put(x, y=-0.085, z=0.08, direction=forward):
+        return onto_terrain(Footstep("right", x, y, z), direction, boxes, size, 0.15, inset, 0.05)
+
+    assert put(0.28) == Footstep("right", 0.28, -0.085, 0.08)
+    up = put(0.42)
+    assert (up.x, up.y, up.z) == pytest.approx((lo2 + half + inset, -0.085, 0.16), abs=1e-12)
+    far = put(hi2 - half + 0.03, z=0.16)
+    assert (far.x, far.z) == pytest.approx((hi2 - half - inset, 0.16), abs=1e-12)
+    assert put(hi2 - half + 0.07, z=0.16) is None  # 0.08 m back is more than back; the floor beyond, out of reach
+    wide = put(0.5, y=right + 0.02)
+    assert (wide.y, wide.z) == pytest.approx((right + size[1] / 2 + inset, 0.16), abs=1e-12)
+    floor = put(0.17, direction=backward)
+    assert floor.z == 0.0 and floor.x <= lo1 - half - EDGE_CLEARANCE + 1e-12
+    assert floor.x > lo1 - half - EDGE_CLEARANCE - 0.005  # the nearest, on the search's 5 mm grid
+    for placed in (up, far, wide, floor):
+        assert tread_refusal(placed, boxes, size) is None
+
+
+def test_the_swing_under_way_is_bent_onto_the_next_tread_clear_of_its_edge(talos):
+    """Talos up its two treads (step-to), replanned in mid single support of footstep 2 with that
+    footstep put on the second tread instead (x 0.28 -> 0.56 m, z 0.08 -> 0.16 m): the plan is exact
+    after the junction and continuous at it, the sole lands on the new spot, and it crosses the second
+    tread's near edge (x = 0.435 m) at least EDGE_CLEARANCE above it: the bent swing rises to the new
+    apex over the first half of the rest of the swing (with the old swing's shape moved by s7, as a
+    move on one tread is, it passed 0.000 m from the edge and was refused). Replanned again from its
+    own state, the plan reproduces itself."""
+    import dataclasses
+    from pathlib import Path
+
+    from walkgen.planner.replan import PlanSource
+    from walkgen.planner.terrain import EDGE_CLEARANCE
+
+    plan = walkgen.plan(str(Path(__file__).resolve().parents[1] / "examples" / "walks" / "talos_stairs.toml"))
+    steps = list(PlanSource.of(plan, talos).gait().footsteps)
+    t = 3.0  # footstep 2 (right) swings 2.7-3.5 s from the floor at x = 0 to the first tread
+    new = walkgen.replan(plan, t, footsteps=[dataclasses.replace(steps[1], x=0.56, z=0.16), steps[2]])
+    k = int(round(t / 0.005))
+    check_junction(new, RobotState(plan.q[k], plan.v[k]), talos)
+    record = new.meta["replan"]["retargets"][0]
+    assert record["from"][2] == 0.08 and record["apex_change_m"] == pytest.approx(0.08)
+    model, data = talos.model, talos.model.createData()
+    fid = talos.frame_id(talos.sole_frames["right"])
+    sole = []
+    for q in new.q:
+        pin.framesForwardKinematics(model, data, q)
+        sole.append(data.oMf[fid].translation.copy())
+    sole = np.array(sole)
+    landed = int(round((3.5 - t) / 0.005))
+    assert sole[landed] == pytest.approx([0.56, steps[1].y, 0.16], abs=1e-6)
+    front = sole[:landed, 0] + talos.sole_length / 2
+    crossing = np.flatnonzero((front[:-1] < 0.435) & (front[1:] >= 0.435))
+    assert len(crossing) == 1
+    assert sole[crossing[0] + 1, 2] - 0.16 >= EDGE_CLEARANCE
+    # the plan records the bent swing (its apex change too): replanned from its own state, it is itself
+    again = walkgen.replan(new, 3.2)
+    k = int(round((3.2 - t) / 0.005))
+    assert np.max(np.abs(again.q - new.q[k:k + len(again.q)])) <= 1e-6
+
+
+def test_a_push_up_the_stairs_is_captured_by_a_step_onto_the_next_tread(talos):
+    """Talos up its two treads, pushed 0.3 m/s forward at 2.94 s (footstep 2, the right foot, swings
+    from the floor to the first tread, 0.28 m): the step the pendulum asks lands at the riser, under
+    the second tread, and every choice of the rule is refused there; tried again with the moved
+    footstep put on along its move onto the terrain, the swing lands on the second tread (0.16 m),
+    inside it, and the motion to rest is exact."""
+    from pathlib import Path
+
+    from walkgen.planner.gait import GaitReference
+
+    plan = walkgen.plan(str(Path(__file__).resolve().parents[1] / "examples" / "walks" / "talos_stairs.toml"))
+    t = 2.94
+    new = walkgen.replan(plan, t, pushed_state(plan, t, [0.3, 0.0]))
+    step = new.meta["footsteps"][3]  # footstep 2 (after the two standing feet and footstep 1)
+    assert step["foot"] == "right" and step["z"] == 0.16
+    boxes = GaitReference(walkgen.planner.WalkDescription.from_record(plan.meta["walk"], "plan"),
+                          talos.foot_lateral, (talos.sole_length, talos.sole_width)).boxes
+    (tread,) = [b for b in boxes if b.top == 0.16]
+    lo, hi = tread.center[0] - tread.half_size[0], tread.center[0] + tread.half_size[0]
+    assert lo + talos.sole_length / 2 <= step["x"] <= hi - talos.sole_length / 2
+    ev = evaluate(new.to_table(), talos)
+    assert np.max(np.abs(ev.error[1:])) <= 1e-10
+
+
 def test_the_swing_speed_is_measured_on_each_leg_of_any_root(default_plan, paper_robot):
     """The timing rule's joint-speed share of a swing, on the paper biped (a planar root of three
     joints): each leg's own joints, the base's shared ones left out (a crash before)."""
