@@ -44,13 +44,15 @@ from __future__ import annotations
 import math
 import re
 import tempfile
+import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from walkgen.errors import ConfigError
+from walkgen.errors import ConfigError, RobotFileError
 from walkgen.geometry import GRAVITY, matrix_quaternion, xyzw_to_wxyz
+from walkgen.models.urdf_repair import bad_inertias
 
 FLOOR_GEOM = "floor"
 
@@ -179,7 +181,10 @@ def build_spec(robot, contact: ContactParams | None = None, *, timestep: float =
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{robot.name}.urdf"
         path.write_text(_urdf_text(robot))
-        spec = mujoco.MjSpec.from_file(str(path))
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+        except ValueError as exc:  # mujoco's URDF import errors
+            raise mujoco_refusal(robot, exc) from None
     spec.modelname = robot.name
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -264,4 +269,34 @@ def _body_of_joint(spec, model, joint_id: int, root):
 def load_mujoco_robot(robot, contact: ContactParams | None = None, *, timestep: float = 0.001,
                       armature: float = 0.0, effort_limits: dict | None = None):
     """Compiled ``mujoco.MjModel`` of ``robot`` (arguments: :func:`build_spec`)."""
-    return build_spec(robot, contact, timestep=timestep, armature=armature, effort_limits=effort_limits).compile()
+    return compile_spec(robot, build_spec(robot, contact, timestep=timestep, armature=armature,
+                                          effort_limits=effort_limits))
+
+
+def compile_spec(robot, spec):
+    """``spec.compile()``, MuJoCo's refusal made a :func:`mujoco_refusal`."""
+    try:
+        return spec.compile()
+    except ValueError as exc:  # mujoco's compile errors
+        raise mujoco_refusal(robot, exc) from None
+
+
+def mujoco_refusal(robot, exc: Exception) -> RobotFileError:
+    """The :class:`RobotFileError` for MuJoCo refusing ``robot``'s URDF (``exc``: its error), naming the
+    links whose own inertia tensor is not positive definite when it is an inertia MuJoCo refused:
+    MuJoCo checks each URDF link's tensor before it merges fixed links, so a link the robot's own
+    check passes (its tensor summed with the moving link it is fixed to) can be one, and MuJoCo's
+    message names none (iCub's ankles: zero tensors but an ixz of 1e-20)."""
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else type(exc).__name__
+    message = f"robot {robot.name!r}: MuJoCo cannot build its model from {str(robot.urdf.urdf)!r}: {first}"
+    if "inertia" in text:
+        try:
+            bad = bad_inertias(ET.fromstring(robot.urdf.text()))
+        except ET.ParseError:
+            bad = []
+        if bad:
+            message += ("; the URDF's links whose own inertia tensor is not positive definite: "
+                        + "; ".join(b.describe() for b in bad)
+                        + ". Fix them in a copy of the URDF, or set [urdf] repair_inertia")
+    return RobotFileError(message)

@@ -34,7 +34,7 @@ from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.models.root import JointMapping
 from walkgen.models.terrain import add_terrain, tread_boxes
-from walkgen.models.urdf_mujoco import FLOOR_GEOM, build_spec, foot_geoms, sole_sites
+from walkgen.models.urdf_mujoco import FLOOR_GEOM, build_spec, compile_spec, foot_geoms, sole_sites
 from walkgen.planner.plan import PlanTable
 
 SIDE_ORDER = ("left", "right")
@@ -98,7 +98,7 @@ class ReplayRobot:
         if cached is None:
             spec = build_spec(self.robot, contact, timestep=timestep, armature=armature, effort_limits=effort_limits)
             add_terrain(spec, terrain, contact)
-            cached = _COMPILED[key] = (self.robot, spec.compile())  # the robot held: its id stays its own
+            cached = _COMPILED[key] = (self.robot, compile_spec(self.robot, spec))  # the robot held: its id stays
             while len(_COMPILED) > COMPILED_MODELS:
                 _COMPILED.popitem(last=False)
         else:

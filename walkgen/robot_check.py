@@ -160,11 +160,7 @@ def check_robot(spec: str) -> RobotCheck:
     reach = step_reach(robot, walk)
     mj = None
     if robot.urdf is not None:
-        try:
-            m = load_mujoco_robot(robot)
-        except ValueError as exc:  # mujoco's compile errors
-            raise RobotFileError(f"robot {robot.name!r}: MuJoCo cannot build its model from "
-                                 f"{str(robot.urdf.urdf)!r}: {str(exc).strip().splitlines()[0]}") from None
+        m = load_mujoco_robot(robot)  # (MuJoCo's refusal: a RobotFileError naming the links it can)
         mass = float(sum(m.body_mass))
         mj = f"builds: {m.nbody - 1} bodies, {m.nu} actuators, {mass:.2f} kg"
         changed = [n for n in model.names[1 + robot.root.n_joints:] if not np.allclose(
