@@ -21,6 +21,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,12 +42,14 @@ class BadInertia:
     link: str
     mass: float  #: [kg]
     tensor: np.ndarray  #: (3, 3) [kg m^2], in the ``<inertial>`` frame
+    unrepaired: str | None = None  #: why ``repair_inertia = "geometry"`` could not repair it, if it was asked
 
     def describe(self) -> str:
         t = self.tensor
         eig = np.linalg.eigvalsh(t)
         return (f"link {self.link!r} ({self.mass:g} kg) has inertia ixx={t[0, 0]:g} ixy={t[0, 1]:g} ixz={t[0, 2]:g} "
-                f"iyy={t[1, 1]:g} iyz={t[1, 2]:g} izz={t[2, 2]:g} (eigenvalues {', '.join(f'{e:.3g}' for e in eig)})")
+                f"iyy={t[1, 1]:g} iyz={t[1, 2]:g} izz={t[2, 2]:g} (eigenvalues {', '.join(f'{e:.3g}' for e in eig)})"
+                + (f", not repaired from its geometry: {self.unrepaired}" if self.unrepaired else ""))
 
 
 def _tensor(inertia: ET.Element) -> np.ndarray:
@@ -170,6 +173,7 @@ def repair_inertias(root: ET.Element, how: str, resolve_uri, only: set | None = 
     through the plane half-way between the two links (normal along the line joining them) and
     turned back into the link's inertial frame."""
     done, left = [], []
+    why = {}  # link -> why "geometry" could not repair it
     links = {link.get("name"): link for link in root.findall("link")}
     good = {n: t for n, t in ((n, lk.find("inertial/inertia")) for n, lk in links.items()) if t is not None}
     bad_names = {b.link for b in bad_inertias(root)}
@@ -178,6 +182,7 @@ def repair_inertias(root: ET.Element, how: str, resolve_uri, only: set | None = 
         inertial = link.find("inertial")
         tensor = None
         if how == "geometry":
+            unread = []  # the collision shapes it could not read
             for collision in link.findall("collision"):
                 geometry = collision.find("geometry")
                 shape = None if geometry is None else _shape_inertia(geometry, bad.mass, resolve_uri)
@@ -187,13 +192,20 @@ def repair_inertias(root: ET.Element, how: str, resolve_uri, only: set | None = 
                     tensor = Ri.T @ (Rg @ shape @ Rg.T) @ Ri
                     source = f"its collision {next(iter(geometry)).tag}"
                     break
+                first = None if geometry is None else next(iter(geometry), None)
+                unread.append("an empty <geometry>" if first is None else
+                              f"the mesh {Path(first.get('filename', '')).name!r}, which MuJoCo cannot read"
+                              if first.tag == "mesh" else f"a <{first.tag}>")
+            if tensor is None:
+                why[bad.link] = ("it has no collision geometry" if not unread else
+                                 "its collision geometry is " + ", ".join(unread))
         else:
             twin = next((t for t in _twin(bad.link) if t in good and t not in bad_names), None)
             if twin is not None and placements and bad.link in placements and twin in placements:
                 tensor = _mirrored(links, placements, twin, bad.link)
                 source = f"its twin {twin!r}, mirrored"
         if tensor is None:
-            left.append(bad)
+            left.append(dataclasses.replace(bad, unrepaired=why.get(bad.link)))
             continue
         inertia = inertial.find("inertia")
         if inertia is None:

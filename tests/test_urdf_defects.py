@@ -102,6 +102,27 @@ def test_a_zero_inertia_repaired_from_the_collision_geometry(tmp_path):
     np.testing.assert_allclose(np.sort(m.body_inertia[m.joint("leg_left_3_joint").bodyid[0]]), mine, rtol=1e-6)
 
 
+def test_a_geometry_repair_that_cannot_act_says_why(tmp_path):
+    """repair_inertia = "geometry" on a zeroed link whose collision mesh MuJoCo cannot read (a COLLADA
+    file, as iCub's are), and on one with no collision geometry: each link is named with why its
+    geometry gave no tensor (before, the message was the one without the repair, advising it)."""
+    root = ET.fromstring(_zeroed(ZEROED))
+    link = next(lk for lk in root.findall("link") if lk.get("name") == ZEROED)
+    mesh = link.find("collision/geometry/mesh")
+    (tmp_path / "leg.dae").write_text("<COLLADA/>")
+    mesh.set("filename", str(tmp_path / "leg.dae"))
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"), '\nrepair_inertia = "geometry"')
+    with pytest.raises(RobotFileError, match=rf"link '{ZEROED}' .* not repaired from its geometry: its collision "
+                                             r"geometry is the mesh 'leg.dae', which MuJoCo cannot read\. Fix them"):
+        load_robot(str(path))
+    for collision in link.findall("collision"):
+        link.remove(collision)
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"), '\nrepair_inertia = "geometry"')
+    with pytest.raises(RobotFileError, match=rf"link '{ZEROED}' .* not repaired from its geometry: it has no "
+                                             r"collision geometry"):
+        load_robot(str(path))
+
+
 def test_srdf_joints_the_urdf_lacks_are_named(tmp_path):
     srdf = (example_robot_data_root() / "example-robot-data/robots/talos_data/srdf/talos.srdf").read_text()
     srdf = srdf.replace('<joint name="torso_1_joint" value="0" />',
