@@ -195,6 +195,21 @@ def test_jobs_with_ray_is_refused_as_an_option_that_cannot_act(tmp_path, short_p
     assert not (tmp_path / "out").exists()
 
 
+def test_a_trial_record_says_why_a_replan_kept_the_last_plan(tmp_path, short_plan):
+    """The paper biped pushed 30 N s forward, replanning: the replans that kept the last plan (not
+    capturable, failed, stale) carry their message in the sweep's record, cut to
+    REPLAN_MESSAGE_CHARS; the ones that took effect carry none."""
+    from walkgen.validation.sweep import REPLAN_MESSAGE_CHARS
+
+    sweep = load_sweep(_sweep_file(tmp_path, short_plan, "stabilizer = true\nreplan = true\n[[push]]\n"
+                                                         "impulse = 30\ndirection = 'forward'\n"))
+    record = run_trial(next(t for t in sweep.trials if t.perturbation is not None))
+    kept = [r for r in record["replans"] if r["effect_t_s"] is None]
+    assert kept and all(0 < len(r["message"]) <= REPLAN_MESSAGE_CHARS for r in kept)
+    assert any("cannot be brought to rest" in r["message"] for r in kept)
+    assert all("message" not in r for r in record["replans"] if r["effect_t_s"] is not None)
+
+
 def test_replan_budgets_are_an_axis_of_the_replanned_trials_and_act(tmp_path, short_plan):
     """`replan_budget = [0.1, 0.35]`: every replanned trial once per budget, apart in ids and
     labels (the other trials as without it), and a replanned trial's plans take effect a budget

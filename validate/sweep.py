@@ -320,9 +320,18 @@ def run_trial(trial: Trial) -> dict:
             "tracking_issue": result.tracking_issue if result.walked else None,
             **cop, "final_base_error_m": m["final_base_error_m"], "wall_s": time.perf_counter() - start,
             **({} if result.replans is None else {"replans": [
-                {k: r[k] for k in ("t_s", "reason", "outcome", "budget_s", "effect_t_s", "compute_s",
-                                   "capture_step_moved_m")}
+                {**{k: r[k] for k in ("t_s", "reason", "outcome", "budget_s", "effect_t_s", "compute_s",
+                                      "capture_step_moved_m")},
+                 **({"message": _short(r["message"])} if r.get("message") else {})}  # why the last plan was kept
                 for r in result.replans]})}
+
+
+#: characters of a replan's message a trial's record keeps (the loop's messages list every choice tried)
+REPLAN_MESSAGE_CHARS = 400
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= REPLAN_MESSAGE_CHARS else text[:REPLAN_MESSAGE_CHARS - 1] + "…"
 
 
 # ---------------------------------------------------------------------- the results file
