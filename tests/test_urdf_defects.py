@@ -123,6 +123,26 @@ def test_a_geometry_repair_that_cannot_act_says_why(tmp_path):
         load_robot(str(path))
 
 
+def test_a_sole_frame_turned_wrong_is_noted_though_the_legs_level_it(tmp_path):
+    """Talos with its left sole frame given by sole_rpy pitched 0.2 rad (its foot is flat with every
+    joint at zero) and the knees solved for flat soles: the solve levels the wrong frame, so the
+    foot stands tilted and the check passes; robot check notes the frame turned at zero (it passed
+    in silence). The right sole, given the same way without the turn, is not noted."""
+    text = builtin_files()["talos"].read_text()
+    text = text.replace('[legs.left]\nsole = "left_sole_link"', '[legs.left]\nsole_link = "leg_left_6_link"\n'
+                        'sole_offset = [0.0, 0.0, -0.107]\nsole_rpy = [0.0, 0.2, 0.0]')
+    text = text.replace('[legs.right]\nsole = "right_sole_link"', '[legs.right]\nsole_link = "leg_right_6_link"\n'
+                        'sole_offset = [0.0, 0.0, -0.107]')
+    text = text.replace('state = "half_sitting"', 'state = "half_sitting"\nknees = ["leg_left_4_joint", '
+                        '"leg_right_4_joint"]\nbase_height = 1.0')
+    path = tmp_path / "talos.toml"
+    path.write_text(text)
+    check = run_main("robot", "check", path)
+    assert check.returncode == 0, check.stderr
+    assert "the left sole frame 'left_sole' is turned 0.20 rad from flat with every joint at zero" in check.stdout
+    assert "the right sole frame" not in check.stdout
+
+
 def test_srdf_joints_the_urdf_lacks_are_named(tmp_path):
     srdf = (example_robot_data_root() / "example-robot-data/robots/talos_data/srdf/talos.srdf").read_text()
     srdf = srdf.replace('<joint name="torso_1_joint" value="0" />',

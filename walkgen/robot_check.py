@@ -46,7 +46,7 @@ class RobotCheck:
     walk_base_height: float
     walk_step_length: float
     mujoco: str | None = None  #: a line about the MuJoCo model, None for none built
-    problems: list = field(default_factory=list)
+    problems: list = field(default_factory=list)  #: what looks wrong but does not stop the robot (printed as notes)
 
     def lines(self) -> list[tuple[str, str]]:
         r = self.robot
@@ -73,7 +73,7 @@ class RobotCheck:
                                    f"(default step {self.walk_step_length:.3f} m)"))
         if self.mujoco:
             rows.append(("MuJoCo model", self.mujoco))
-        rows += [("note", note) for note in r.notes]
+        rows += [("note", note) for note in (*r.notes, *self.problems)]
         return rows
 
 
@@ -81,24 +81,30 @@ class RobotCheck:
 SOLE_TILT = 0.05
 
 
+def _zero_joint_tilt(robot, side: str) -> float:
+    """[rad] the ``side`` sole frame's angle from flat with every joint at zero (the robot's axes as
+    standing)."""
+    model, data = robot.model, robot.model.createData()
+    q = robot.q_neutral.copy()
+    for j in range(1 + robot.root.n_joints, model.njoints):
+        joint = model.joints[j]
+        q[joint.idx_q:joint.idx_q + joint.nq] = pin.neutral(model)[joint.idx_q:joint.idx_q + joint.nq]
+    pin.framesForwardKinematics(model, data, q)
+    return float(np.linalg.norm(pin.log3(data.oMf[robot.frame_id(robot.sole_frames[side])].rotation)))
+
+
 def _sole_tilt_message(robot, side: str, R: np.ndarray) -> str:
     """Why the standing ``side`` sole (rotation ``R``) is not flat: a tilted posture when the same sole
     is flat with every joint at zero (the robot's axes as standing), else a sole frame whose axes
     are not the foot's."""
-    model, data = robot.model, robot.model.createData()
-    q = robot.q_neutral.copy()
-    joints = [model.joints[j] for j in range(1 + robot.root.n_joints, model.njoints)]
-    for j in joints:
-        q[j.idx_q:j.idx_q + j.nq] = pin.neutral(model)[j.idx_q:j.idx_q + j.nq]
-    pin.framesForwardKinematics(model, data, q)
-    zero = float(np.linalg.norm(pin.log3(data.oMf[robot.frame_id(robot.sole_frames[side])].rotation)))
+    zero = _zero_joint_tilt(robot, side)
     roll, pitch, _ = pin.rpy.matrixToRpy(R)
     frame, tilt = robot.sole_frames[side], float(np.linalg.norm(pin.log3(R)))
     if zero <= SOLE_TILT:
         return (f"robot {robot.name!r}: its standing posture is tilted: the {side} sole {frame!r} is turned "
                 f"{tilt:.2f} rad from flat (roll {roll:+.3f}, pitch {pitch:+.3f} rad) although it is flat "
-                f"({zero:.3f} rad) with every joint at zero, so the sole frame is right and the posture "
-                f"({robot.source}) does not stand flat on that foot; correct the ankles with posture.angles, or "
+                f"({zero:.3f} rad) with every joint at zero, so the sole frame is right and the standing posture "
+                f"does not stand flat on that foot; correct the ankles with posture.angles, or "
                 f"give posture.base_height and posture.knees to solve the legs for flat soles (sole_rpy would "
                 f"turn the sole frame: the wrong fix)")
     return (f"robot {robot.name!r}: the {side} sole frame {frame!r} is turned {tilt:.2f} rad from the world's axes in "
@@ -178,6 +184,13 @@ def check_robot(spec: str) -> RobotCheck:
         stabilizer_gains(dict(robot.replay.stabilizer) if robot.replay is not None else {}, None, robot.label)
     except ConfigError as exc:
         raise RobotFileError(str(exc)) from None
+    for side in SIDES:  # flat standing, but not with every joint at zero: the legs' solve may level a wrong frame
+        zero = _zero_joint_tilt(robot, side)
+        if zero > SOLE_TILT:
+            check.problems.append(
+                f"the {side} sole frame {robot.sole_frames[side]!r} is turned {zero:.2f} rad from flat with every "
+                f"joint at zero: if the foot is flat there, its sole_rpy (or sole_link) is wrong, and the standing "
+                f"posture levels that frame, not the foot")
     beyond = robot.joints_beyond_limits(q)
     if beyond:
         raise RobotFileError(f"robot {robot.name!r}: its standing posture puts joints beyond their URDF limits: "
