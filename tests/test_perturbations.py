@@ -116,3 +116,44 @@ def test_model_perturbations_do_nothing_in_the_loop_and_loop_ones_nothing_to_the
         assert p.unseen_ground(meta, 0) == []
     for f in fields:
         np.testing.assert_array_equal(getattr(m, f), before[f])
+
+
+def test_one_replay_takes_perturbations_through_every_door(default_plan, tmp_path, capsys):
+    """A push (and sensor noise, with a seed) for one replay: walkgen.validate with Perturbation
+    objects or mappings, and `walkgen validate --perturb`, replay the same (the same CoP error, the
+    same fall or none), record them in validation.json and print them; a push the plan cannot take
+    (no footstep 9), an unknown kind, a malformed --perturb are refused with their cause (exit 2,
+    nothing written)."""
+    import json
+
+    import walkgen
+    from walkgen.cli import main
+
+    plan, csv_path = default_plan
+    push = {"kind": "push", "impulse": 22, "direction": "forward", "step": 2}
+    noise = {"kind": "sensor_noise", "scale": 1}
+    a = walkgen.validate(csv_path, stabilizer=True, perturbations=[push, noise], seed=3)
+    b = walkgen.validate(plan, stabilizer=True, seed=3,
+                         perturbations=[Perturbation.make("push", impulse=22, direction="forward", step=2),
+                                        Perturbation.make("sensor_noise", scale=1)])
+    plain = walkgen.validate(plan, stabilizer=True)
+    assert a.metrics["cop_rms_error_m"] == b.metrics["cop_rms_error_m"] != plain.metrics["cop_rms_error_m"]
+    assert main(["validate", str(csv_path), "--stabilizer", "--perturb", "push:impulse=22,direction=forward,step=2",
+                 "--perturb", "sensor_noise:scale=1", "--seed", "3", "-o", str(tmp_path / "v")]) in (0, 1)
+    printed = capsys.readouterr().out
+    doc = json.loads((tmp_path / "v" / "validation.json").read_text())
+    assert doc["metrics"]["cop_rms_error_m"] == a.metrics["cop_rms_error_m"] and doc["walked"] == a.walked
+    assert [p["kind"] for p in doc["options"]["perturbations"]] == ["push", "sensor_noise"]
+    assert "push impulse 22.0, direction forward" in printed and "(seed 3)" in printed
+    with pytest.raises(ConfigError, match="push at footstep 9: the plan's footsteps are"):
+        walkgen.validate(plan, perturbations=[{**push, "step": 9}])
+    with pytest.raises(ConfigError, match="unknown perturbation 'shove'"):
+        walkgen.validate(plan, perturbations=[{"kind": "shove"}])
+    with pytest.raises(ConfigError, match="perturbation 1 is a Perturbation or a mapping with its 'kind'"):
+        walkgen.validate(plan, perturbations=["push"])
+    for bad, why in (("push:impulse", "expected KIND:KEY=VALUE"), ("push:impulse=lots,direction=forward", "impulse"),
+                     ("shove:impulse=1", "unknown perturbation 'shove'")):
+        assert main(["validate", str(csv_path), "--perturb", bad, "-o", str(tmp_path / "w")]) == 2
+        err = capsys.readouterr().err
+        assert why in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert not (tmp_path / "w").exists()

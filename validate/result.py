@@ -304,6 +304,10 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
         ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
+    if result.options.get("perturbations"):
+        rows.append(("perturbations", "; ".join(
+            p["kind"] + " " + ", ".join(f"{k} {v}" for k, v in p.items() if k != "kind")
+            for p in result.options["perturbations"]) + f" (seed {result.options.get('seed', 0)})"))
     if result.replans is not None:
         rows.append(("replanning", _replanning_line(result.replans, result.options)))
     if result.command_changes is not None:  # a walk on command (walkgen.validation.commanded)

@@ -28,6 +28,7 @@ from walkgen.planner.dataset import load_dataset, run_dataset
 from walkgen.planner.plan import PlanTable, read_plan_csv
 from walkgen.planner.replan import replan_walk
 from walkgen.validation import ReplayOptions, ValidationResult, validate_plan_table
+from walkgen.validation.perturbations import Perturbation
 
 WalkLike = "str | os.PathLike | WalkDescription | Mapping | None"
 
@@ -66,13 +67,21 @@ def plan(walk: WalkLike = None, method: str = "bvp", *, progress: Callable[[str]
 
 
 def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions | None = None, *,
-             progress: Callable[[str], None] | None = None, **option_overrides) -> ValidationResult:
+             progress: Callable[[str], None] | None = None, perturbations=(), seed: int = 0,
+             **option_overrides) -> ValidationResult:
     """Replay a plan in MuJoCo with foot contact and judge it (walked / off the plan / fell).
 
     ``plan``: a :class:`~walkgen.planner.Plan` (in memory: nothing is written), a table read by
     :func:`read_plan`, or the path of a ``plan.csv``. ``options`` or keyword overrides of
     :class:`~walkgen.validation.ReplayOptions` (e.g. ``feedforward=False``, ``kp=2000``).
+    ``perturbations``: what a sweep file's perturbation tables give, for this one replay: each a
+    :class:`~walkgen.validation.perturbations.Perturbation` or a mapping with its ``kind`` and
+    parameters (e.g. ``{"kind": "push", "impulse": 30, "direction": "forward", "step": 2}``);
+    ``seed``: of what they draw at random (sensor noise).
     """
+    perturbations = [_perturbation(p, n) for n, p in enumerate(perturbations or (), start=1)]
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"walkgen.validate(): seed is a whole number, got {seed!r}")
     if option_overrides:
         try:
             options = replace(options or ReplayOptions(), **option_overrides)
@@ -84,7 +93,17 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
         table = plan
     else:
         table = read_plan_csv(plan)
-    return validate_plan_table(table, options, progress)
+    return validate_plan_table(table, options, progress, perturbations=perturbations, seed=seed)
+
+
+def _perturbation(p, n: int) -> Perturbation:
+    if isinstance(p, Perturbation):
+        return p
+    if not isinstance(p, Mapping) or "kind" not in p:
+        raise ConfigError(f"walkgen.validate(): perturbation {n} is a Perturbation or a mapping with its 'kind', "
+                          f"not {p!r}")
+    params = {k: v for k, v in p.items() if k != "kind"}
+    return Perturbation.make(p["kind"], **params)
 
 
 def read_plan(path: str | os.PathLike) -> PlanTable:

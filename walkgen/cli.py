@@ -23,6 +23,8 @@ from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_da
 from walkgen.planner.plan import read_plan_csv
 from walkgen.robot_check import check_robot
 from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
+from walkgen.validation.perturbations import KINDS as PERTURBATION_KINDS
+from walkgen.validation.perturbations import Perturbation
 from walkgen.validation.result import check_validation_folder
 from walkgen.validation.sweep import (
     FIGURE_FILE,
@@ -155,13 +157,37 @@ def cmd_validate(args: argparse.Namespace) -> int:
                             torque_limits=False if args.no_torque_limits else None,
                             replan=args.replan, replan_budget=args.replan_budget, replan_state=args.replan_state,
                             commands=args.commands)
+    perturbations = [_perturbation(text) for text in args.perturb or ()]
     table = read_plan_csv(args.plan)
     out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
-    result = validate_plan_table(table, options, progress=_progress(args.quiet))
+    result = validate_plan_table(table, options, progress=_progress(args.quiet), perturbations=perturbations,
+                                 seed=args.seed)
     path = result.write(out)
     print_validation_table(result)
     print(f"wrote {path}")
     return 0 if result.walked else 1
+
+
+def _perturbation(text: str) -> Perturbation:
+    """KIND:KEY=VALUE,... of --perturb (numbers as numbers, the rest as words)."""
+    kind, _, rest = text.partition(":")
+    params = {}
+    for item in filter(None, (i.strip() for i in rest.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--perturb {text!r}: expected KIND:KEY=VALUE,..., e.g. "
+                              f"push:impulse=30,direction=forward")
+        params[key.strip()] = _word_or_number(value.strip())
+    return Perturbation.make(kind.strip(), **params)
+
+
+def _word_or_number(text: str):
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def _gain(text: str) -> tuple[str, float]:
@@ -379,6 +405,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a velocity command schedule ([[command]] tables, optional duration) followed in the loop: "
                         "the remaining footsteps regenerated at the next touchdown after each command (with "
                         "--replan; see walkgen.validation.commanded)")
+    p.add_argument("--perturb", action="append", metavar="KIND:KEY=VALUE,...",
+                   help="a perturbation of the replay, as a sweep file's (repeatable), e.g. "
+                        "push:impulse=30,direction=forward,phase=mid_single_support,step=2 or sensor_noise:scale=1 "
+                        "(kinds: " + ", ".join(PERTURBATION_KINDS) + "; see walkgen.validation.perturbations)")
+    p.add_argument("--seed", type=int, default=0, help="seed of what a perturbation draws at random (sensor noise)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
