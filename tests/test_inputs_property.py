@@ -166,6 +166,30 @@ def test_any_replay_keywords_are_options_or_a_walkgen_error(tmp_path_factory, kw
         _only_walkgen_errors(lambda: opts.resolved(load_robot("paper_biped")))
 
 
+perturbation_key = st.sampled_from(["kind", "impulse", "direction", "phase", "step", "duration", "scale", "mu",
+                                     "height", "x", "group", "junk"])
+perturbation_value = st.one_of(value, st.sampled_from(["push", "sensor_noise", "friction", "bump", "forward",
+                                                       "mid_single_support", "legs"]))
+
+
+@FAST
+@given(st.lists(st.one_of(value, st.dictionaries(perturbation_key, perturbation_value, max_size=4)), max_size=2),
+       st.one_of(st.integers(-3, 3), junk),
+       st.lists(st.text(alphabet="push:sensor_noise=,.0123456789-impulsedirectionforwardstep", max_size=40),
+                max_size=2))
+@example([{"kind": ["push"]}], 0, [])
+@example([{1: 2, "kind": "push"}], 0, [])
+def test_any_perturbations_of_one_replay_are_taken_or_a_walkgen_error(perturbations, seed, flags):
+    """walkgen.validate(PLAN, perturbations=..., seed=...) and --perturb texts: each is a
+    perturbation or a WalkgenError, before the plan is read (a plan that does not exist: a
+    PlanFileError when they are good)."""
+    from walkgen.cli import _perturbation
+
+    _only_walkgen_errors(lambda: walkgen.validate("no/such/plan.csv", perturbations=perturbations, seed=seed))
+    for text in flags:
+        _only_walkgen_errors(lambda text=text: _perturbation(text))
+
+
 @FAST
 @given(st.dictionaries(walk_key.filter(lambda k: k not in ("walk", "footsteps")), value, max_size=4))
 def test_any_plan_keywords_are_a_walk_or_a_walkgen_error(kwargs):

@@ -103,6 +103,8 @@ def _perturbation(p, n: int) -> Perturbation:
         raise ConfigError(f"walkgen.validate(): perturbation {n} is a Perturbation or a mapping with its 'kind', "
                           f"not {p!r}")
     params = {k: v for k, v in p.items() if k != "kind"}
+    if not isinstance(p["kind"], str) or not all(isinstance(k, str) for k in params):
+        raise ConfigError(f"walkgen.validate(): perturbation {n}: its kind and keys are names (text), got {p!r}")
     return Perturbation.make(p["kind"], **params)
 
 
