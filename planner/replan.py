@@ -89,6 +89,11 @@ STATE_TOLERANCE = 1e-4
 LEG_CHECK_EVERY = 4
 #: exact solves the capture rule may take to bring the ZMP inside the support polygon.
 CAPTURE_ROUNDS = 3
+#: smallest effect of the next footstep's place on the weighed desired ZMP, as a share of the
+#: amplitude's (B_step / B_alpha, :func:`capture_step`) for which the rule moves it: below, the step
+#: lands after the window and the move the formula gives is meaningless (-10.5 m for a horizon of
+#: one footstep replanned in the double support before the next; pushed states give 0.10-0.5)
+STEP_INFLUENCE_MIN = 0.02
 #: share of the rest of a crossing swing (from the bend to touch-down) spent moving forward only: the
 #: move across the stance foot starts after it (:class:`RetargetedGait`, ``docs/replanning.md``)
 CROSSING_FORWARD_SHARE = 0.3
@@ -1690,7 +1695,11 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
             # after it follow (capture_timing)
             choose(0.0)
         elif lam < 1.0:  # the ZMP can go only lam of the way: the next footstep takes the rest
-            shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried, follow)
+            try:
+                shift = _capture_move(dae, capture, basis, wanted, lam, zmp_ref, t_grid, ahead, build, carried,
+                                      follow)
+            except UnreachableStepError as exc:
+                raise _not_capturable(capture, t_j, None, ahead, str(exc)) from None
             if shift is None:
                 raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
             moved = moved + shift
@@ -1987,6 +1996,14 @@ def _capture_move(dae, capture: CaptureModel, basis, wanted, lam, zmp_ref, t, ah
     probed = build(_moved(ahead, np.r_[probe, np.zeros(dae.n_i - 1)], follow), True)
     moved_zmp = probed.gait.zmp(t).pos[:, :dae.n_i] + carried[:, :dae.n_i]
     B_alpha = float(capture.weights @ basis)
+    B_step = float(capture.weights @ ((moved_zmp[:, 0] - zmp_ref[:, 0]) / probe))
+    if abs(B_step) < STEP_INFLUENCE_MIN * abs(B_alpha):  # the step hardly acts where the capture is weighed
+        refusal = UnreachableStepError(
+            f"moving the next footstep ({ahead[0].foot} foot) hardly moves the desired ZMP where the capture is "
+            f"weighed (by {abs(B_step / B_alpha):.1%} of what the ZMP's amplitude does: it lands after that "
+            f"window): no place of it brings the state to rest", step=0, excess=0.0)
+        refusal.moved, refusal.steps = None, ahead
+        raise refusal
     excess = dataclasses.replace(capture, needed=B_alpha * (1.0 - lam) * wanted)
     return capture_step(excess, basis, np.zeros(dae.n_i), zmp_ref, moved_zmp, probe)
 

@@ -309,6 +309,20 @@ def test_horizons_of_one_footstep_chained_at_touchdowns_walk_the_plan_s_footstep
     assert steps == [(fs["foot"], round(fs["x"], 6)) for fs in plan.meta["footsteps"][2:]]
 
 
+def test_a_step_that_lands_after_the_capture_window_is_not_moved_by_metres():
+    """The paper biped up its stairs in a horizon of one footstep standing 0.3 s, replanned at the
+    next touchdown: in that double support the next footstep's place hardly moves the desired ZMP the
+    capture weighs (0.6 % of what the amplitude does), so the rule does not move it; the state is
+    refused saying so (the formula's move was -10.5 m, "out of reach by 9.5 m")."""
+    from pathlib import Path
+
+    plan = walkgen.plan(str(Path(__file__).resolve().parents[1] / "examples" / "walks" / "planar_stairs_up.toml"))
+    horizon = walkgen.replan(plan, 1.65, horizon=1, settle=0.3)
+    with pytest.raises(NotCapturableError, match=r"moving the next footstep \(right foot\) hardly moves the "
+                                                 r"desired ZMP where the capture is weighed \(by 0.6%"):
+        walkgen.replan(horizon, 2.0, horizon=1, settle=0.3)
+
+
 def test_paper_biped_warm_horizon_starts_from_its_own_pendulum_where_it_parts(default_plan, paper_robot):
     """The horizon from standing stops (a closing step, then rest) where the plan walks on: there the
     warm start's target is the new walk's own pendulum carried by the soles (3.4 cm off the exact ZMP,
