@@ -253,6 +253,8 @@ def test_an_arm_or_a_quadruped_is_refused_in_terms_of_its_robot_file(tmp_path, c
 def test_a_keyword_of_the_wrong_type_is_named():
     with pytest.raises(WalkgenError, match="replay option 'kp' must be a number or None, got 'x'"):
         walkgen.validate("no/such/plan.csv", kp="x")
+    with pytest.raises(WalkgenError, match="unknown replay option 'bogus'; the options are after_fall, .* stabilizer"):
+        walkgen.validate("no/such/plan.csv", bogus=1)  # (it was Python's TypeError text, naming no option)
 
 
 def test_a_number_is_finite_of_its_kinds_and_no_bool():

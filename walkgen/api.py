@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping
-from dataclasses import replace
+from dataclasses import fields, replace
 
 from walkgen.errors import ConfigError
 from walkgen.outputs import check_output_dir
@@ -83,6 +83,11 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ConfigError(f"walkgen.validate(): seed is a whole number, got {seed!r}")
     if option_overrides:
+        known = {f.name for f in fields(ReplayOptions)}
+        unknown = sorted(str(k) for k in option_overrides if k not in known)
+        if unknown:
+            raise ConfigError(f"walkgen.validate(): unknown replay option {', '.join(map(repr, unknown))}; the "
+                              f"options are {', '.join(sorted(known))} (and perturbations, seed, progress)")
         try:
             options = replace(options or ReplayOptions(), **option_overrides)
         except TypeError as exc:
