@@ -183,12 +183,12 @@ class PlanSource:
             return cls(plan.t, plan.q, plan.v, walk, robot or load_robot(walk.robot), plan.zmp_ref[:, :2],
                        *_replan_history(plan.meta), treads=_plan_treads(plan.meta, "the plan"))
         if isinstance(plan, PlanTable):
-            check_replannable(plan)
+            walk = check_replannable(plan)
             robot = robot or robot_of_plan(plan)
             q = plan.q()
             v = finite_difference_velocity(robot.model, q, plan.dt)[0]
             zmp_ref = np.column_stack([plan.columns["zmp_ref_x"], plan.get("zmp_ref_y", np.zeros(len(q)))])
-            return cls(plan.t, q, v, walk_of_meta(plan.meta, plan.path), robot, zmp_ref, *_replan_history(plan.meta),
+            return cls(plan.t, q, v, walk, robot, zmp_ref, *_replan_history(plan.meta),
                        treads=_plan_treads(plan.meta, plan.path))
         raise ReplanError(f"replan: a plan is a Plan, a PlanTable or a plan.csv path, not {type(plan).__name__}")
 
@@ -249,20 +249,19 @@ def _plan_treads(meta: Mapping | None, source: str) -> tuple | None:
         raise PlanFileError(f"replan: the terrain recorded with {source} is malformed: {exc}") from None
 
 
-def check_replannable(plan: Plan | PlanTable) -> None:
-    """A :class:`~walkgen.errors.PlanFileError` unless ``plan`` records what a replan of it needs:
-    the walk it follows (its ``plan.json``'s ``walk``, footsteps and timing, in a form this version
-    reads). Checked before a replay that replans the plan, so that a plan made elsewhere without its
-    ``plan.json`` is refused rather than replayed without a replan."""
+def check_replannable(plan: Plan | PlanTable) -> WalkDescription:
+    """The walk ``plan`` follows, or a :class:`~walkgen.errors.PlanFileError` unless it records what
+    a replan of it needs: that walk (its ``plan.json``'s ``walk``, footsteps and timing, in a form
+    this version reads). Checked before a replay that replans the plan, so that a plan made elsewhere
+    without its ``plan.json`` is refused rather than replayed without a replan."""
     if isinstance(plan, PlanTable):
         if not plan.meta:
             raise PlanFileError(f"plan {plan.path!r} has no plan.json beside it: replanning needs the walk "
                                 f"it follows (its footsteps and timing)")
-        walk_of_meta(plan.meta, plan.path)
-    elif isinstance(plan, Plan):
-        walk_of_meta(plan.meta, "the plan")
-    else:
-        raise ReplanError(f"replan: a plan is a Plan, a PlanTable or a plan.csv path, not {type(plan).__name__}")
+        return walk_of_meta(plan.meta, plan.path)
+    if isinstance(plan, Plan):
+        return walk_of_meta(plan.meta, "the plan")
+    raise ReplanError(f"replan: a plan is a Plan, a PlanTable or a plan.csv path, not {type(plan).__name__}")
 
 
 def walk_of_meta(meta: Mapping, source: str) -> WalkDescription:
@@ -1121,10 +1120,17 @@ def capture_step(capture: CaptureModel, basis: np.ndarray, allowed: np.ndarray, 
     """The move (n_i,) [m] of the next footstep that absorbs what the ZMP's amplitude ``allowed``
     leaves of the needed DCM change: (needed - B_α α) / B_step, B_α = Σ w b, B_step = Σ w ∂p/∂(step),
     the latter from the desired ZMP with the step moved by ``probe`` m in x (``moved_zmp``)."""
-    B_alpha = float(capture.weights @ basis)
-    beta = (moved_zmp[:, 0] - zmp_ref[:, 0]) / probe
-    B_step = float(capture.weights @ beta)
+    B_alpha, B_step = capture_gains(capture, basis, zmp_ref, moved_zmp, probe)
     return (capture.needed - B_alpha * allowed) / B_step
+
+
+def capture_gains(capture: CaptureModel, basis: np.ndarray, zmp_ref: np.ndarray, moved_zmp: np.ndarray,
+                  probe: float) -> tuple[float, float]:
+    """(B_α, B_step) of :func:`capture_step`: the weighed effect on the desired ZMP of the amplitude's
+    profile ``basis`` and of the next footstep moved ``probe`` m in x (``moved_zmp``)."""
+    B_alpha = float(capture.weights @ basis)
+    B_step = float(capture.weights @ ((moved_zmp[:, 0] - zmp_ref[:, 0]) / probe))
+    return B_alpha, B_step
 
 
 # ---------------------------------------------------------------------- capture: the step's timing
@@ -1586,7 +1592,7 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
             if shift is None:
                 return None
         out, d, refusal = moved_walk(steps, shift, follow, tg, crossing)
-        if not crossing and np.any(shift):  # the move as made: on along it onto the terrain, maybe
+        if onto_treads and not crossing and np.any(shift):  # the move as made: on along it onto the terrain
             shift = np.array([out[0].x - steps[0].x, out[0].y - steps[0].y])[:d.n_i]
         if refusal is not None:
             refusal.moved, refusal.steps = shift, out  # for the refusal's message
@@ -1995,8 +2001,7 @@ def _capture_move(dae, capture: CaptureModel, basis, wanted, lam, zmp_ref, t, ah
     probe = 0.01
     probed = build(_moved(ahead, np.r_[probe, np.zeros(dae.n_i - 1)], follow), True)
     moved_zmp = probed.gait.zmp(t).pos[:, :dae.n_i] + carried[:, :dae.n_i]
-    B_alpha = float(capture.weights @ basis)
-    B_step = float(capture.weights @ ((moved_zmp[:, 0] - zmp_ref[:, 0]) / probe))
+    B_alpha, B_step = capture_gains(capture, basis, zmp_ref, moved_zmp, probe)
     if abs(B_step) < STEP_INFLUENCE_MIN * abs(B_alpha):  # the step hardly acts where the capture is weighed
         refusal = UnreachableStepError(
             f"moving the next footstep ({ahead[0].foot} foot) hardly moves the desired ZMP where the capture is "
