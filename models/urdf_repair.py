@@ -173,14 +173,13 @@ def repair_inertias(root: ET.Element, how: str, resolve_uri, only: set | None = 
     through the plane half-way between the two links (normal along the line joining them) and
     turned back into the link's inertial frame."""
     done, left = [], []
-    why = {}  # link -> why "geometry" could not repair it
     links = {link.get("name"): link for link in root.findall("link")}
     good = {n: t for n, t in ((n, lk.find("inertial/inertia")) for n, lk in links.items()) if t is not None}
     bad_names = {b.link for b in bad_inertias(root)}
     for bad in bad_inertias(root, only):
         link = links[bad.link]
         inertial = link.find("inertial")
-        tensor = None
+        tensor, unrepaired = None, None  # (unrepaired: why "geometry" could not repair it)
         if how == "geometry":
             unread = []  # the collision shapes it could not read
             for collision in link.findall("collision"):
@@ -197,15 +196,15 @@ def repair_inertias(root: ET.Element, how: str, resolve_uri, only: set | None = 
                               f"the mesh {Path(first.get('filename', '')).name!r}, which MuJoCo cannot read"
                               if first.tag == "mesh" else f"a <{first.tag}>")
             if tensor is None:
-                why[bad.link] = ("it has no collision geometry" if not unread else
-                                 "its collision geometry is " + ", ".join(unread))
+                unrepaired = ("it has no collision geometry" if not unread else
+                              "its collision geometry is " + ", ".join(unread))
         else:
             twin = next((t for t in _twin(bad.link) if t in good and t not in bad_names), None)
             if twin is not None and placements and bad.link in placements and twin in placements:
                 tensor = _mirrored(links, placements, twin, bad.link)
                 source = f"its twin {twin!r}, mirrored"
         if tensor is None:
-            left.append(dataclasses.replace(bad, unrepaired=why.get(bad.link)))
+            left.append(dataclasses.replace(bad, unrepaired=unrepaired))
             continue
         inertia = inertial.find("inertia")
         if inertia is None:
