@@ -144,7 +144,7 @@ def test_one_replay_takes_perturbations_through_every_door(default_plan, tmp_pat
     doc = json.loads((tmp_path / "v" / "validation.json").read_text())
     assert doc["metrics"]["cop_rms_error_m"] == a.metrics["cop_rms_error_m"] and doc["walked"] == a.walked
     assert [p["kind"] for p in doc["options"]["perturbations"]] == ["push", "sensor_noise"]
-    assert "push impulse 22.0, direction forward" in printed and "(seed 3)" in printed
+    assert "push(impulse=22.0, direction=forward" in printed and "(seed 3)" in printed
     with pytest.raises(ConfigError, match="push at footstep 9: the plan's footsteps are"):
         walkgen.validate(plan, perturbations=[{**push, "step": 9}])
     with pytest.raises(ConfigError, match="unknown perturbation 'shove'"):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from typing import ClassVar
 
 import numpy as np
@@ -116,6 +117,17 @@ class Perturbation:
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, **self.params}
+
+    @staticmethod
+    def from_dict(data, where: str = "perturbation") -> Perturbation:
+        """The perturbation of a mapping with its ``kind`` and parameters (what :meth:`to_dict` gives),
+        checked; ``where`` names it in the error."""
+        if not isinstance(data, Mapping) or not isinstance(data.get("kind"), str):
+            raise ConfigError(f"{where} is a mapping with its 'kind' (a name) and parameters, not {data!r}")
+        params = {k: v for k, v in data.items() if k != "kind"}
+        if not all(isinstance(k, str) for k in params):
+            raise ConfigError(f"{where}: its parameters' keys are names (text), got {data!r}")
+        return Perturbation.make(data["kind"], **params)
 
     def label(self) -> str:
         return self.kind + "(" + ", ".join(f"{k}={v}" for k, v in self.params.items()) + ")"

@@ -32,6 +32,7 @@ from walkgen.errors import OutputError
 from walkgen.models.paper_biped import LEG_JOINTS, PLANAR_COORDINATES
 from walkgen.outputs import PLAN_CSV, SIM_CSV, VALIDATION_JSON, check_output_dir, sha256_file, sha256_text
 from walkgen.validation.metrics import SWING_LOAD
+from walkgen.validation.perturbations import Perturbation
 from walkgen.validation.replay import SimTrace
 
 
@@ -305,9 +306,9 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
     if result.options.get("perturbations"):
-        rows.append(("perturbations", "; ".join(
-            p["kind"] + " " + ", ".join(f"{k} {v}" for k, v in p.items() if k != "kind")
-            for p in result.options["perturbations"]) + f" (seed {result.options.get('seed', 0)})"))
+        rows.append(("perturbations", "; ".join(Perturbation.from_dict(p).label()
+                                                for p in result.options["perturbations"])
+                     + f" (seed {result.options.get('seed', 0)})"))
     if result.replans is not None:
         rows.append(("replanning", _replanning_line(result.replans, result.options)))
     if result.command_changes is not None:  # a walk on command (walkgen.validation.commanded)

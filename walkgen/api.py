@@ -107,10 +107,7 @@ def _perturbation(p, n: int) -> Perturbation:
     if not isinstance(p, Mapping) or "kind" not in p:
         raise ConfigError(f"walkgen.validate(): perturbation {n} is a Perturbation or a mapping with its 'kind', "
                           f"not {p!r}")
-    params = {k: v for k, v in p.items() if k != "kind"}
-    if not isinstance(p["kind"], str) or not all(isinstance(k, str) for k in params):
-        raise ConfigError(f"walkgen.validate(): perturbation {n}: its kind and keys are names (text), got {p!r}")
-    return Perturbation.make(p["kind"], **params)
+    return Perturbation.from_dict(p, f"walkgen.validate(): perturbation {n}")
 
 
 def read_plan(path: str | os.PathLike) -> PlanTable:
