@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 from walkgen.atomic import write_json, write_text  # noqa: E402
 from walkgen.errors import WalkgenError  # noqa: E402
 from walkgen.models import load_robot  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.evaluate import evaluate  # noqa: E402
 from walkgen.planner.plan import library_versions, read_plan_csv  # noqa: E402
@@ -344,6 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     out = Path(args.output)
     steps = [4] if args.quick else args.steps
@@ -402,4 +404,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("bench.py", main))

@@ -39,6 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.cli import positive_int  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.planner.plan import library_versions  # noqa: E402
 
 STEP_PERIOD = 0.8  #: [s] the paper's single (0.6 s) and double (0.2 s) support
@@ -122,7 +124,7 @@ def run_case(robot: str, seconds: float, horizon: int | None, tmp: Path, timeout
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--horizon", type=int, default=3, help="footsteps per horizon (default 3)")
+    parser.add_argument("--horizon", type=positive_int, default=3, help="footsteps per horizon (default 3)")
     parser.add_argument("--walks", default="10,60,300", help="paper biped walk lengths [s]")
     parser.add_argument("--whole-up-to", type=float, default=300.0,
                         help="plan the whole-horizon walk only up to this length [s]")
@@ -133,6 +135,7 @@ def main() -> int:
                              "times are then not the planner's)")
     parser.add_argument("-o", "--output", default="bench_out")
     args = parser.parse_args()
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     cases = [("paper_biped", float(s)) for s in args.walks.split(",") if s]
     cases += [("talos", float(s)) for s in args.talos.split(",") if s]
     rows = []
@@ -178,4 +181,6 @@ def summary_line(row: dict) -> str:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("bench_long_walks.py", main))

@@ -27,6 +27,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.cli import positive_int  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.plan import library_versions  # noqa: E402
 
@@ -107,10 +109,11 @@ def peak_rss(robot: str, steps: int) -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=positive_int, default=3)
     parser.add_argument("--quick", action="store_true", help="planar 4 and 10 steps and Talos 6 steps, no memory runs")
     parser.add_argument("-o", "--output", default="bench_out")
     args = parser.parse_args()
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     walks = [w for w in WALKS if not args.quick or w[0] in ("planar, 4 steps", "planar, 10 steps", "Talos, 6 steps")]
     rows = []
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -158,4 +161,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("bench_planner.py", main))

@@ -57,7 +57,9 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.cli import positive_int  # noqa: E402
 from walkgen.errors import WalkgenError  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.plan import library_versions  # noqa: E402
 from walkgen.planner.replan import pushed_state, replan_walk  # noqa: E402
@@ -228,7 +230,7 @@ def side_by_side(args) -> int:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=positive_int, default=3)
     parser.add_argument("--robots", default="paper_biped,talos")
     parser.add_argument("--baseline", help="an earlier run's bench_replan.json, printed beside (CPU time)")
     parser.add_argument("--side-by-side", help="another checkout (with its .venv): time both, alternating")
@@ -236,6 +238,7 @@ def main() -> int:
     parser.add_argument("--root", help=argparse.SUPPRESS)
     parser.add_argument("-o", "--output", default="bench_out")
     args = parser.parse_args()
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     if args.worker:
         return worker(args.worker)
     if args.side_by_side:
@@ -314,4 +317,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("bench_replan.py", main))

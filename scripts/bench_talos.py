@@ -37,7 +37,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.cli import positive_int  # noqa: E402
 from walkgen.models.registry import load_robot  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
 
 KEYS = ("cop_x_rms_error_m", "cop_x_max_error_m", "cop_y_rms_error_m", "cop_y_max_error_m", "final_base_error_m",
@@ -99,9 +101,10 @@ def main(argv=None) -> int:
     parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     parser.add_argument("--robot", default="talos", help="robot: a name or a robot file (default: talos)")
     parser.add_argument("--plan", help="plan.csv of a walk of that robot (default: plan its default walk)")
-    parser.add_argument("--repeat", type=int, default=3, help="replays for the real-time factor")
+    parser.add_argument("--repeat", type=positive_int, default=3, help="replays for the real-time factor")
     parser.add_argument("--no-sweep", action="store_true", help="skip the gain, armature and friction sweeps")
     args = parser.parse_args(argv)
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     out = Path(args.output)
     robot = load_robot(args.robot)
     robot_file = Path(robot.file)
@@ -142,4 +145,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("bench_talos.py", main))

@@ -30,6 +30,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from walkgen.atomic import write_json  # noqa: E402
+from walkgen.cli import positive_int  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.validation import ReplayOptions, validate_plan_file  # noqa: E402
 
 
@@ -79,9 +81,10 @@ def main(argv=None) -> int:
     parser.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     parser.add_argument("--plan4", help="plan.csv of the 4-step walk (default: plan it)")
     parser.add_argument("--plan10", help="plan.csv of the 10-step walk (default: plan it)")
-    parser.add_argument("--repeat", type=int, default=3, help="replays per walk for the real-time factor")
+    parser.add_argument("--repeat", type=positive_int, default=3, help="replays per walk for the real-time factor")
     parser.add_argument("--no-sweep", action="store_true", help="skip the friction x armature sweep")
     args = parser.parse_args(argv)
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     out = Path(args.output)
     plans = {"4 steps": Path(args.plan4) if args.plan4 else plan(out, 4),
              "10 steps": Path(args.plan10) if args.plan10 else plan(out, 10)}
@@ -117,4 +120,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("bench_validate.py", main))

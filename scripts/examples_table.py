@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from walkgen.models.registry import load_robot  # noqa: E402
 from walkgen.models.terrain import Box, polygon_distance, rectangle  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.planner import WalkDescription, plan_walk  # noqa: E402
 from walkgen.planner.evaluate import evaluate  # noqa: E402
 from walkgen.planner.plan import read_plan_csv  # noqa: E402
@@ -124,6 +125,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", default="out/examples", help="folder for the plans and validations")
     args = parser.parse_args()
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     out = Path(args.output)
     print("| example | robot | footsteps | ZMP error, independent [m] | Newton iterations | planning [s] | "
           "replay verdict | CoP RMS [mm] (x / y) | with the stabilizer | CoP RMS [mm] | with replanning | "
@@ -144,4 +146,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("examples_table.py", main))

@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import walkgen
 from walkgen.atomic import atomic_path
+from walkgen.cli import positive_int
+from walkgen.outputs import check_output_file
 from walkgen.validation.api import validate_plan_table
 from walkgen.validation.perturbations import Perturbation
 
@@ -39,9 +42,10 @@ def main() -> None:
     ap.add_argument("--step", type=int, default=2)
     ap.add_argument("--impulses", type=float, nargs="+", default=[3, 4, 5, 6, 7, 8, 9])
     ap.add_argument("--budgets", type=float, nargs="+", default=[0.1, 0.35])
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=positive_int, default=2)
     ap.add_argument("-o", "--output", default="out/replan_budget.json")
     a = ap.parse_args()
+    check_output_file(a.output)  # before the long work: a file in the way, no permission
     out = Path(a.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     plan_dir = out.parent / f"replan_budget_{a.robot}"
@@ -61,4 +65,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("replan_budget_pushes.py", main))

@@ -141,6 +141,9 @@ def main() -> int:
     parser.add_argument("--columns", action="store_true",
                         help="the three-column table (open loop / stabilizer / + replanning) of trials.jsonl")
     args = parser.parse_args()
+    needed = Path(args.sweep_dir) / ("trials.jsonl" if args.columns else "robustness.json")
+    if not needed.is_file():
+        parser.error(f"{needed} does not exist: give the output folder of a `walkgen sweep`")
     if args.columns:
         path = Path(args.sweep_dir) / "trials.jsonl"
         trials = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
@@ -163,4 +166,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("robustness_table.py", main))

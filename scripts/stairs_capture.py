@@ -19,7 +19,6 @@ A report, not a test: ``tests/test_replan.py`` checks a capture onto the next tr
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -28,6 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import walkgen  # noqa: E402
+from walkgen.atomic import write_json  # noqa: E402
+from walkgen.outputs import check_output_file  # noqa: E402
 from walkgen.planner import replan as replanning  # noqa: E402
 from walkgen.planner.replan import pushed_state  # noqa: E402
 
@@ -40,6 +41,7 @@ def main() -> int:
     parser.add_argument("-o", "--output", default="out/stairs_capture.json")
     parser.add_argument("--no-terrain-pass", action="store_true", help="the capture rule without its second pass")
     args = parser.parse_args()
+    check_output_file(args.output)  # before the long work: a file in the way, no permission
     if args.no_terrain_pass:  # the rule's first pass only: a refusal off the terrain is not tried again
         inner = replanning._replan_walk
 
@@ -71,12 +73,13 @@ def main() -> int:
     print(f"captured {captured} of {len(outcomes)} pushed states ({time.perf_counter() - started:.0f} s)"
           + (" without the terrain pass" if args.no_terrain_pass else ""))
     out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"terrain_pass": not args.no_terrain_pass, "captured": captured,
-                               "states": len(outcomes), "outcomes": outcomes}, indent=1))
+    write_json(out, {"terrain_pass": not args.no_terrain_pass, "captured": captured,
+                     "states": len(outcomes), "outcomes": outcomes})
     print(f"wrote {out}")
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("stairs_capture.py", main))

@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 import walkgen  # noqa: E402
 from walkgen.models.registry import load_robot  # noqa: E402
+from walkgen.outputs import check_output_dir  # noqa: E402
 from walkgen.planner.plan import read_plan_csv  # noqa: E402
 from walkgen.validation.commanded import commands_option  # noqa: E402
 from walkgen.viz.commands import paths_figure  # noqa: E402
@@ -73,10 +74,14 @@ def main() -> int:
                         help="one schedule per robot (default: examples/commands/<robot>_30s.toml)")
     parser.add_argument("--figure", default=None, help="the paths figure (default: OUTPUT/paths.png)")
     args = parser.parse_args()
+    check_output_dir(args.output)  # before the long work: a file in the way, no permission
     out = Path(args.output)
     files = args.commands or [ROOT / "examples" / "commands" / f"{r}_30s.toml" for r in args.robots]
     if len(files) != len(args.robots):
         parser.error("give one --commands file per robot")
+    for robot, commands in zip(args.robots, files):  # every robot and schedule read before the first walk
+        load_robot(robot)
+        commands_option(str(Path(commands).resolve()))
     print(HEADER)
     runs = []
     for robot, commands in zip(args.robots, files):
@@ -89,4 +94,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from walkgen.cli import guarded  # a WalkgenError: its message and exit code, no traceback
+
+    sys.exit(guarded("walk_on_command.py", main))

@@ -86,6 +86,51 @@ def test_example_runs(script, tmp_path, preloaded_python):
     assert "Traceback" not in r.stderr
 
 
+#: each script under scripts/ and input it must refuse at once: (arguments, words the message must name).
+#: ``FILE`` is an existing file where a folder (or a file's folder) is asked for.
+BAD_SCRIPT_INPUTS = {
+    "bench.py": [(["--quick", "-o", "FILE"], "existing file")],
+    "bench_long_walks.py": [(["--horizon", "0"], "--horizon"), (["-o", "FILE"], "existing file")],
+    "bench_planner.py": [(["--repeat", "0"], "--repeat"), (["--quick", "-o", "FILE"], "existing file")],
+    "bench_replan.py": [(["--robots", "nosuch"], "unknown robot 'nosuch'"), (["--repeat", "x"], "--repeat"),
+                        (["-o", "FILE"], "existing file")],
+    "bench_talos.py": [(["--repeat", "-1"], "--repeat"), (["-o", "FILE"], "existing file")],
+    "bench_validate.py": [(["--repeat", "0"], "--repeat"), (["-o", "FILE"], "existing file")],
+    "examples_table.py": [(["-o", "FILE"], "existing file")],
+    "plan_and_validate.py": [(["--robot", "nosuch"], "unknown robot 'nosuch'")],
+    "replan_budget_pushes.py": [(["--jobs", "0"], "--jobs"), (["-o", "FILE/x.json"], "existing file")],
+    "robustness_table.py": [(["no/such/sweep"], "robustness.json does not exist"),
+                            (["FILE", "--columns"], "trials.jsonl does not exist")],
+    "sensor_noise_table.py": [(["--jobs", "0"], "--jobs")],
+    "stairs_capture.py": [(["-o", "FILE/x.json"], "existing file")],
+    "walk_on_command.py": [(["--robots", "nosuch"], "unknown robot 'nosuch'"),
+                           (["--robots", "g1", "--commands", "no/such.toml"], "does not exist"),
+                           (["--robots", "g1", "-o", "FILE"], "existing file")],
+}
+#: scripts that take no user input to refuse (tools of the repository's own checks)
+SCRIPTS_WITHOUT_INPUT = {"lint_layers.py", "mutate_stabilizer.py"}
+
+
+def test_every_script_has_its_bad_inputs_listed():
+    scripts = {p.name for p in (ROOT / "scripts").glob("*.py")}
+    assert sorted(scripts - SCRIPTS_WITHOUT_INPUT - set(BAD_SCRIPT_INPUTS)) == []
+    assert sorted(set(BAD_SCRIPT_INPUTS) - scripts) == []
+
+
+@pytest.mark.xdist_group("preloaded_python")
+@pytest.mark.parametrize("script,args,named", [(s, a, n) for s, cases in BAD_SCRIPT_INPUTS.items() for a, n in cases],
+                         ids=lambda v: " ".join(v) if isinstance(v, list) else str(v))
+def test_a_script_refuses_bad_input_at_once_with_exit_2_and_no_traceback(script, args, named, tmp_path,
+                                                                         preloaded_python):
+    """Bad input to a script: one message naming the cause, exit 2, before any long work, nothing written."""
+    (tmp_path / "FILE").write_text("in the way\n")
+    args = [a.replace("FILE", str(tmp_path / "FILE")) for a in args]
+    r = preloaded_python.run([str(ROOT / "scripts" / script), *args], cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout[-2000:], r.stderr[-2000:])
+    assert "Traceback" not in r.stderr and named in r.stderr, r.stderr[-2000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"]  # nothing made, nothing half-written
+
+
 def test_api_errors_are_walkgen_errors():
     with pytest.raises(walkgen.ConfigError, match="unknown key 'stepz'"):
         walkgen.plan(stepz=3)
