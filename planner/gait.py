@@ -40,6 +40,16 @@ from walkgen.planner.terrain import EDGE_CLEARANCE, Box, swing_clearance, terrai
 from walkgen.planner.walk import Footstep, WalkDescription
 
 OTHER = {"left": "right", "right": "left"}
+TIMELINE_DECIMALS = 12  #: a phase's start and end [s] are kept to the picosecond
+
+
+def timeline(t: float) -> float:
+    """A time of the gait's timeline [s], a sum of phase durations, rounded to ``TIMELINE_DECIMALS``.
+
+    The sums then are the decimal times they stand for (1.8 s, not 1.7999999999999998 s), in the
+    plan's files as in memory, and a time read back from plan.json is the same float.
+    """
+    return round(float(t), TIMELINE_DECIMALS)
 
 
 def smoothstep(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -188,29 +198,29 @@ class GaitReference:
 
         t = 0.0
         zmp = mid()
-        self.phases.append(Phase("stand", t, t + w.stand_before, ("left", "right"), zmp_from=zmp, zmp_to=zmp))
-        t += w.stand_before
+        self.phases.append(Phase("stand", t, timeline(t + w.stand_before), ("left", "right"), zmp_from=zmp, zmp_to=zmp))
+        t = timeline(t + w.stand_before)
         ds = w.double_support
         for k, fs in enumerate(self.footsteps, start=1):
             side = fs.foot
             stance = OTHER[side]
             zmp_next = feet[stance][:3].copy()
-            self.phases.append(Phase("double", t, t + ds, ("left", "right"), step=k, zmp_from=zmp, zmp_to=zmp_next))
-            t += ds
+            self.phases.append(Phase("double", t, timeline(t + ds), ("left", "right"), step=k, zmp_from=zmp, zmp_to=zmp_next))
+            t = timeline(t + ds)
             target = _pose(fs)
             apex, delay, clearance = self._swing_shape(feet[side], target)
-            self.phases.append(Phase("single", t, t + fs.single_support, (stance,), step=k, swing=side,
+            self.phases.append(Phase("single", t, timeline(t + fs.single_support), (stance,), step=k, swing=side,
                                      swing_from=feet[side].copy(), swing_to=target,
                                      zmp_from=zmp_next, zmp_to=zmp_next, apex=apex, delay=delay,
                                      clearance=clearance))
-            t += fs.single_support
+            t = timeline(t + fs.single_support)
             feet[side] = target
             zmp = zmp_next
             ds = fs.double_support
-        self.phases.append(Phase("double", t, t + ds, ("left", "right"), zmp_from=zmp, zmp_to=mid()))
-        t += ds
-        self.phases.append(Phase("stand", t, t + w.stand_after, ("left", "right"), zmp_from=mid(), zmp_to=mid()))
-        self.duration = t + w.stand_after
+        self.phases.append(Phase("double", t, timeline(t + ds), ("left", "right"), zmp_from=zmp, zmp_to=mid()))
+        t = timeline(t + ds)
+        self.phases.append(Phase("stand", t, timeline(t + w.stand_after), ("left", "right"), zmp_from=mid(), zmp_to=mid()))
+        self.duration = timeline(t + w.stand_after)
         self.final_feet = feet
 
     def _swing_shape(self, pose_from, pose_to) -> tuple[float, tuple, float]:

@@ -367,7 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(replaces the walk file's commands; needs --duration; see docs/footsteps.md)")
     p.add_argument("--duration", type=float, metavar="T", help="how long [s] the commands drive the walk")
     p.add_argument("--robot", help="robot: a registered name or a robot file PATH.toml (default: paper_biped)")
-    p.add_argument("--horizon", type=positive_int, metavar="N",
+    p.add_argument("--horizon", type=int, metavar="N",
                    help="plan by receding horizons of N footsteps (long walks; docs/long-walks.md)")
     p.add_argument("--keep-partial", action="store_true", help="ivp: write the plan up to divergence")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
