@@ -205,7 +205,12 @@ class DaeSystem:
             if err <= self.tol:
                 return q
             Jc = pin.jacobianCenterOfMass(model, data, q)[axes]
-            dq = np.linalg.solve(np.vstack([Jc, c.jacobian()]), -F)
+            try:
+                dq = np.linalg.solve(np.vstack([Jc, c.jacobian()]), -F)
+            except np.linalg.LinAlgError:  # a leg at a singularity (straight): no step changes its length
+                raise PositionAnalysisError(
+                    f"standing state not found at t = {t} s: the legs' constraint Jacobian is singular at the "
+                    f"posture (a straight knee? bend the robot's standing knees)", "standing") from None
             q = pin.integrate(model, q, dq)
         raise PositionAnalysisError(f"standing state not found at t = {t} s (residual {err:.2e})", "standing")
 

@@ -9,6 +9,7 @@ frame), the mass matrix, the body and sole placements.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -176,6 +177,24 @@ def test_broken_robot_files_name_the_cause(tmp_path, edit, fragment):
     path = _copy(tmp_path)
     path.write_text(edit(path.read_text()))
     with pytest.raises(RobotFileError, match=fragment.replace("(", r"\(").replace("[", r"\[").replace("*", r"\*")):
+        load_robot(str(path))
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (lambda s: s.replace('state = "half_sitting"', 'state = "sitting"'),
+     "the SRDF has no group state 'sitting'; it has: half_sitting"),
+    (lambda s: s.replace('state = "half_sitting"',
+                         'state = "half_sitting"\nangles = { leg_left_4_joint = 0.0, leg_right_4_joint = 0.0 }'),
+     "the left knee 'leg_left_4_joint' is straight standing"),
+    (lambda s: s.replace('state = "half_sitting"', 'state = "half_sitting"\nangles = { leg_right_4_joint = 0.03 }'),
+     "the right knee 'leg_right_4_joint' is straight standing (flexed +0.030 rad"),
+])
+def test_broken_talos_postures_name_the_cause(tmp_path, edit, fragment):
+    """A misspelt SRDF state lists the file's states; a knee standing straight (a singularity of the leg,
+    where the planner's Newton steps cannot change its length) is refused before any plan."""
+    path = _copy(tmp_path, "talos")
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(RobotFileError, match=re.escape(fragment)):
         load_robot(str(path))
 
 
