@@ -39,7 +39,7 @@ import pinocchio as pin
 
 from walkgen.errors import ConfigError, RobotFileError
 from walkgen.inputs import finite_number, unknown_keys
-from walkgen.models.conventions import STRAIGHT_KNEE, RobotAxes, knee_flexion, robot_axes
+from walkgen.models.conventions import RobotAxes, knee_flexion, robot_axes
 from walkgen.models.description import SIDES
 from walkgen.models.robot import Robot
 from walkgen.models.root import FREE_FLYER, ROOTS, Root
@@ -339,7 +339,6 @@ def read_robot_file(path: str | Path) -> Robot:
     reach, lateral = _leg_reach(model, posture.q, legs)
     knees = {s: knee_flexion(model, posture.q, model.frames[model.getFrameId(legs.knees[s])].parentJoint,
                              legs.hips[s], legs.ankles[s]) for s in SIDES}
-    _check_knees_bent(top, knees, base, model, posture.q, legs)
     walk_defaults, command_limits = _walk_defaults(top.table("walk"))
     replay = _replay_settings(top.table("replay", required=True), joints)
     try:
@@ -693,26 +692,6 @@ def _walk_defaults(walk: _Table) -> tuple[dict, dict]:
             raise walk.error(f"[walk] {key!r} must be a positive number, got {value!r}")
         limits[key] = float(value)
     return {k: v for k, v in walk.data.items() if k not in COMMAND_LIMIT_KEYS}, limits
-
-
-def _check_knees_bent(top: _Table, knees: dict, base: str, model, q: np.ndarray, legs: Legs) -> None:
-    """Refuse a posture standing on a straight knee: there the leg's Jacobian loses the rank that
-    changes its length, so no Newton step of the planner (the standing state, eqs. (14)-(16)) can
-    lower or raise the base over it (a singular matrix, not a walk)."""
-    for side, knee in knees.items():
-        flexion = knee.direction * (knee.standing - knee.straight)
-        if abs(flexion) >= STRAIGHT_KNEE:
-            continue
-        data = model.createData()
-        pin.framesForwardKinematics(model, data, q)
-        height = (data.oMf[model.getFrameId(base)].translation[2]
-                  - np.mean([data.oMf[model.getFrameId(f)].translation[2] for f in legs.soles.values()]))
-        raise top.error(
-            f"posture: the {side} knee {knee.joint!r} is straight standing (flexed {flexion:+.3f} rad from its "
-            f"straight angle {knee.straight + 0.0:+.3f} rad; at least {STRAIGHT_KNEE} rad needed): a straight knee is a "
-            f"singularity of the leg, where the planner cannot change the leg's length; bend the knees: "
-            f"posture.base_height a few centimetres below this posture's base height {height:.3f} m, with "
-            f"posture.knees, or an SRDF state or posture.angles with them bent")
 
 
 def _bend_knees(model, q0, base, legs: Legs, planned, knees, height, t: _Table, root: Root) -> np.ndarray:

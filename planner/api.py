@@ -13,6 +13,7 @@ import scipy.sparse.linalg as spla
 
 from walkgen.errors import ConfigError, ConvergenceError, DivergenceError, ResourceError, RobotFileError
 from walkgen.geometry import GRAVITY
+from walkgen.models.conventions import STRAIGHT_KNEE
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
 from walkgen.planner import bvp, ivp
@@ -39,16 +40,39 @@ from walkgen.planner.walk import WalkDescription
 LEG_JOINTS_NEEDED = 6
 
 
-def check_two_legs(robot: Robot) -> None:
+def check_legs(robot: Robot) -> None:
     """Refuse a robot that does not have two legs, each its own chain of at least
     :data:`LEG_JOINTS_NEEDED` joints from the base to its sole (an arm, a quadruped's legs of three
-    joints): :class:`~walkgen.errors.RobotFileError` in terms of the robot file, before the DAE
-    is set up (whose row count would not match)."""
-    if robot.planar:
-        return
-
-    model = robot.model
+    joints), or that stands on a straight knee: :class:`~walkgen.errors.RobotFileError` in terms of
+    the robot file, before the DAE is set up (whose row count would not match, or whose standing
+    state's Newton matrix would be singular)."""
     where = f"robot file {robot.file!r}" if robot.file else f"robot {robot.name!r}"
+    if not robot.planar:
+        _check_two_chains(robot, where)
+    _check_knees_bent(robot, where)
+
+
+def _check_knees_bent(robot: Robot, where: str) -> None:
+    """A straight knee is a singularity of the leg: its Jacobian loses the rank that changes the leg's
+    length, so no Newton step of the standing state (eqs. (14)-(16)) can lower or raise the base."""
+    for side, knee in (robot.knees or {}).items():
+        flexion = knee.direction * (knee.standing - knee.straight)
+        if abs(flexion) >= STRAIGHT_KNEE:
+            continue
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, robot.q_neutral)
+        height = (data.oMf[robot.frame_id(robot.base_frame)].translation[2]
+                  - np.mean([data.oMf[robot.frame_id(f)].translation[2] for f in robot.sole_frames.values()]))
+        raise RobotFileError(
+            f"{where}: the {side} knee {knee.joint!r} is straight standing (flexed {flexion:+.3f} rad from its "
+            f"straight angle {knee.straight + 0.0:+.3f} rad; at least {STRAIGHT_KNEE} rad needed): a straight knee "
+            f"is a singularity of the leg, where the planner cannot change the leg's length; bend the knees: "
+            f"posture.base_height a few centimetres below this posture's base height {height:.3f} m, with "
+            f"posture.knees, or an SRDF state or posture.angles with them bent")
+
+
+def _check_two_chains(robot: Robot, where: str) -> None:
+    model = robot.model
     chains = {}
     for side, frame in robot.sole_frames.items():
         joint = model.frames[model.getFrameId(frame)].parentJoint
@@ -70,7 +94,7 @@ def check_two_legs(robot: Robot) -> None:
 
 def make_dae(walk: WalkDescription, robot: Robot | None = None) -> DaeSystem:
     robot = robot or load_robot(walk.robot)
-    check_two_legs(robot)
+    check_legs(robot)
     gait = GaitReference(walk, robot.foot_lateral, (robot.sole_length, robot.sole_width))
     return DaeSystem(robot, gait, posture_joints=robot.posture_joints)
 

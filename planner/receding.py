@@ -44,7 +44,7 @@ import pinocchio as pin
 from walkgen.errors import ConfigError, UnreachableStepError
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
-from walkgen.planner.api import check_two_legs, initial_guess, make_dae, plan_walk, standing_guess, terrain_record
+from walkgen.planner.api import check_legs, initial_guess, make_dae, plan_walk, standing_guess, terrain_record
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.discrete import finite_difference_velocity
 from walkgen.planner.effort import effort_report, feedforward_torques
@@ -118,7 +118,7 @@ def plan_receding(walk: WalkDescription, horizon: int, *, robot: Robot | None = 
     started = time.perf_counter()
     progress = progress or (lambda msg: None)
     robot = robot or load_robot(walk.robot)
-    check_two_legs(robot)
+    check_legs(robot)
     size = (robot.sole_length, robot.sole_width)
     whole = GaitReference(walk, robot.foot_lateral, size)
     steps = whole.footsteps

@@ -994,12 +994,11 @@ def remaining_footsteps(footsteps, walk: WalkDescription, robot: Robot, gait: Ga
         raise ReplanError(f"replan: footsteps are a list of Footstep or of mappings, not {type(footsteps).__name__}")
     out = []
     for n, fs in enumerate(footsteps, start=1):
-        if isinstance(fs, Footstep):
-            out.append(fs)
-            continue
-        if not isinstance(fs, Mapping):
+        if not isinstance(fs, (Footstep, Mapping)):
             raise ReplanError(f"replan: footstep {n} is a {type(fs).__name__}, not a Footstep or a mapping")
-        (values,) = parse_footsteps([dict(fs)], robot.planar, robot.name, f"replan: footstep {n}")
+    # a Footstep as the table that says the same: what it leaves out is the walk's, as for a mapping
+    tables = [fs.given() if isinstance(fs, Footstep) else dict(fs) for fs in footsteps]
+    for values in parse_footsteps(tables, robot.planar, robot.name, "replan"):
         side = values["foot"]
         out.append(Footstep(side, values["x"], values.get("y", robot.foot_lateral[side]), values.get("z", 0.0),
                             values.get("yaw", 0.0), values.get("single_support", walk.single_support),

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,12 +46,14 @@ class Footstep:
     ``x``, ``y`` are the world position of the sole point (the sole frame under the ankle), ``z``
     the height of the tread the foot lands on, ``yaw`` the sole's heading about +z.
     ``single_support`` is this swing's duration, ``double_support`` the double support that
-    follows it (None: the walk's defaults).
+    follows it. As in a ``[[footstep]]`` table, what is left out takes the walk's own value: ``y``
+    None is the foot's standing lateral offset (planar robots have none), ``yaw`` 0, the timings
+    None the walk's. A footstep made by the planner has every value.
     """
 
     foot: str
     x: float
-    y: float = 0.0
+    y: float | None = None
     z: float = 0.0
     yaw: float = 0.0
     single_support: float | None = None
@@ -60,8 +63,9 @@ class Footstep:
         return dataclasses.asdict(self)
 
     def given(self) -> dict:
-        """The keys of a ``[[footstep]]`` table that say the same (None timings left out)."""
-        return {k: v for k, v in self.to_dict().items() if v is not None}
+        """The keys of a ``[[footstep]]`` table that say the same: a None left out, and a yaw of 0 (a
+        table's default, and a planar robot's only heading)."""
+        return {k: v for k, v in self.to_dict().items() if v is not None and not (k == "yaw" and v == 0.0)}
 
 
 def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
@@ -87,7 +91,7 @@ def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
             if key not in item:
                 continue
             value = item[key]
-            if not finite_number(value):
+            if not finite_number(value, (numbers.Real,)):  # numpy's integers too: each is stored as a float
                 raise ConfigError(f"{where}: key {key!r} must be a finite number, got {value!r}")
             values[key] = float(value)
         if values.get("z", 0.0) < 0:
@@ -230,8 +234,12 @@ class WalkDescription:
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "walk description") -> WalkDescription:
-        """Keys not given take the robot's defaults (``Robot.walk_defaults``), then the class's."""
+        """Keys not given take the robot's defaults (``Robot.walk_defaults``), then the class's. A
+        plan.json's ``walk`` record (:meth:`record`: it lists the keys ``given``) is read as the walk
+        it records."""
         data = dict(data)
+        if isinstance(data.get("given"), list):
+            data = cls._record_keys(data, source)
         if "walk" in data and isinstance(data["walk"], dict):  # optional [walk] table: the top level wins
             data = {**data.pop("walk"), **data}
         if "footstep" in data:
@@ -367,6 +375,21 @@ class WalkDescription:
             out["footstep"] = [dict(fs) for fs in self.footsteps]
         if "commands" in self.given and self.commands is not None:
             out.update(self.commands.to_dict())  # [[command]] tables and duration
+        return out
+
+    @staticmethod
+    def _record_keys(record: dict, source: str) -> dict:
+        """The walk keys a :meth:`record` says were given, as a walk file writes them."""
+        given = record["given"]
+        missing = [k for k in given if k not in record]
+        if missing or not all(isinstance(k, str) for k in given):
+            raise ConfigError(f"{source}: a walk record (plan.json's 'walk') whose 'given' keys {missing or given} "
+                              f"it does not hold")
+        out = {k: record[k] for k in given if k not in ("footsteps", "commands")}
+        if "footsteps" in given:
+            out["footstep"] = record["footsteps"]
+        if "commands" in given and record["commands"] is not None:
+            out.update(record["commands"])
         return out
 
     def record(self) -> dict:

@@ -983,3 +983,29 @@ def test_a_warm_start_with_no_pendulum_at_the_state_starts_cold(default_plan, pa
     assert new.meta["replan"]["start"] == "cold (the warm start failed)"
     k = int(round(t / 0.005))
     check_junction(new, RobotState(plan.q[k], plan.v[k]), paper_robot)
+
+
+def test_footstep_objects_mean_what_the_same_mappings_mean(default_plan, g1_plan):
+    """A Footstep leaves out what a [[footstep]] table leaves out, with the same meaning (y: the foot's
+    standing offset; yaw 0; the timings: the walk's), through the plan's door and the replan's. Before,
+    a planar walk of Footstep objects was refused for a y and a yaw it was never given, a replan took an
+    object's None timings as given ("single_support = None s"), and an object's missing y was 0."""
+    from walkgen.planner import Footstep, WalkDescription
+
+    planar = [{"foot": "right", "x": 0.3}, {"foot": "left", "x": 0.6}, {"foot": "right", "x": 0.6}]
+    by_objects = walkgen.plan(WalkDescription(robot="paper_biped", footsteps=tuple(Footstep(**f) for f in planar)))
+    by_tables = walkgen.plan(WalkDescription(robot="paper_biped", footsteps=tuple(planar)))
+    np.testing.assert_array_equal(by_objects.q, by_tables.q)
+    with pytest.raises(walkgen.ConfigError, match="key 'yaw' is for 3D robots"):  # a yaw given is still refused
+        WalkDescription(robot="paper_biped", footsteps=(Footstep("right", 0.3, yaw=0.1),))
+
+    plan, _ = g1_plan
+    tables = [{"foot": fs["foot"], "x": fs["x"]} for fs in plan.meta["footsteps"][2:]]  # no y, no timings
+    mine = replan_walk(plan, 2.1, footsteps=[Footstep(**f) for f in tables])
+    theirs = replan_walk(plan, 2.1, footsteps=tables)
+    np.testing.assert_array_equal(mine.q, theirs.q)
+    lateral = load_robot("g1").foot_lateral
+    assert [fs["y"] for fs in mine.meta["footsteps"] if fs["step"] > 0][-len(tables):] == \
+        [lateral[f["foot"]] for f in tables]  # the feet's standing offsets, not 0
+    with pytest.raises(walkgen.ConfigError, match=r"replan: footstep 2: 'foot' must be 'left' or 'right'"):
+        replan_walk(plan, 2.1, footsteps=[tables[0], {**tables[1], "foot": "up"}])  # numbered once, rightly

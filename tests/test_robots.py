@@ -16,6 +16,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import walkgen
+
 from walkgen.errors import ConfigError, RobotFileError
 from walkgen.models import load_robot, robot_names
 from walkgen.models.registry import builtin_files
@@ -192,10 +194,13 @@ def test_broken_robot_files_name_the_cause(tmp_path, edit, fragment):
 def test_broken_talos_postures_name_the_cause(tmp_path, edit, fragment):
     """A misspelt SRDF state lists the file's states; a knee standing straight (a singularity of the leg,
     where the planner's Newton steps cannot change its length) is refused before any plan."""
+    from walkgen.robot_check import check_robot
+
     path = _copy(tmp_path, "talos")
     path.write_text(edit(path.read_text()))
-    with pytest.raises(RobotFileError, match=re.escape(fragment)):
-        load_robot(str(path))
+    for door in (check_robot, lambda p: walkgen.plan(robot=p)):  # `robot check`, then before the plan's DAE
+        with pytest.raises(RobotFileError, match=re.escape(fragment)):
+            door(str(path))
 
 
 def test_a_user_file_with_a_relative_urdf_path(tmp_path):

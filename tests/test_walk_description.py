@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import walkgen
@@ -108,3 +109,19 @@ def test_a_half_turn_of_a_foot_is_reported_as_a_turn_beyond_the_hips():
     steps = [{"foot": "left", "x": 0.2, "yaw": math.pi}, {"foot": "right", "x": 0.2, "yaw": math.pi}]
     with pytest.raises(UnreachableStepError, match=r"footstep 1 .* beyond the left hip's yaw range"):
         walkgen.plan(WalkDescription(robot="talos", footsteps=steps))
+
+
+@pytest.mark.parametrize("walk", [
+    {"robot": "paper_biped", "steps": 3, "step_length": 0.3},
+    {"robot": "paper_biped", "footstep": [{"foot": "right", "x": 0.3, "single_support": 0.7},
+                                          {"foot": "left", "x": 0.3, "z": 0.0}]},
+    {"robot": "g1", "command": [{"t": 0.0, "vx": 0.1}, {"t": 1.0, "vx": 0.0, "wz": 0.2}], "duration": 2.0},
+], ids=["straight", "footsteps", "commands"])
+def test_plan_json_s_walk_record_plans_the_same_walk_again(walk):
+    """plan.json's ``walk`` (every value, and the keys given) is a walk walkgen.plan takes back: the same
+    plan, bit for bit (its footsteps were under 'footsteps', which a walk file calls 'footstep')."""
+    plan = walkgen.plan(walk)
+    record = json.loads(json.dumps(plan.meta["walk"]))  # as read back from the file
+    np.testing.assert_array_equal(walkgen.plan(record).q, plan.q)
+    with pytest.raises(walkgen.ConfigError, match="a walk record .* whose 'given' keys"):
+        walkgen.plan({**record, "given": [*record["given"], "stride"]})
