@@ -205,7 +205,8 @@ class GaitReference:
             side = fs.foot
             stance = OTHER[side]
             zmp_next = feet[stance][:3].copy()
-            self.phases.append(Phase("double", t, timeline(t + ds), ("left", "right"), step=k, zmp_from=zmp, zmp_to=zmp_next))
+            self.phases.append(Phase("double", t, timeline(t + ds), ("left", "right"), step=k, zmp_from=zmp,
+                                     zmp_to=zmp_next))
             t = timeline(t + ds)
             target = _pose(fs)
             apex, delay, clearance = self._swing_shape(feet[side], target)
@@ -219,7 +220,8 @@ class GaitReference:
             ds = fs.double_support
         self.phases.append(Phase("double", t, timeline(t + ds), ("left", "right"), zmp_from=zmp, zmp_to=mid()))
         t = timeline(t + ds)
-        self.phases.append(Phase("stand", t, timeline(t + w.stand_after), ("left", "right"), zmp_from=mid(), zmp_to=mid()))
+        self.phases.append(Phase("stand", t, timeline(t + w.stand_after), ("left", "right"), zmp_from=mid(),
+                                 zmp_to=mid()))
         self.duration = timeline(t + w.stand_after)
         self.final_feet = feet
 

@@ -17,7 +17,6 @@ import pinocchio as pin
 import pytest
 
 import walkgen
-
 from walkgen.errors import ConfigError, RobotFileError
 from walkgen.models import load_robot, robot_names
 from walkgen.models.registry import builtin_files
