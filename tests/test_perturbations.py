@@ -157,3 +157,25 @@ def test_one_replay_takes_perturbations_through_every_door(default_plan, tmp_pat
         err = capsys.readouterr().err
         assert why in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
         assert not (tmp_path / "w").exists()
+
+
+def test_a_perturbation_one_replay_would_not_feel_is_refused(default_plan, tmp_path, capsys):
+    """Sensor noise on a replay without the stabilizer (nothing reads the sensors: the replay was the
+    same as without it, and recorded the noise), a seed with nothing drawn at random: refused by
+    walkgen.validate and `walkgen validate` before the plan is read, exit 2, nothing written."""
+    import walkgen
+    from walkgen.cli import main
+
+    plan, csv_path = default_plan
+    noise = {"kind": "sensor_noise", "scale": 3}
+    push = {"kind": "push", "impulse": 10, "direction": "forward", "step": 2}
+    with pytest.raises(ConfigError, match=r"sensor_noise\(scale=3.0\) acts on the sensors, .* add stabilizer=True"):
+        walkgen.validate("no/such/plan.csv", perturbations=[noise])
+    with pytest.raises(ConfigError, match="seed seeds what a perturbation draws at random .* leave seed out"):
+        walkgen.validate("no/such/plan.csv", stabilizer=True, perturbations=[push], seed=1)
+    for argv, why in ((["--perturb", "sensor_noise:scale=3"], "add --stabilizer"),
+                      (["--stabilizer", "--seed", "1"], "leave --seed out")):
+        assert main(["validate", str(csv_path), *argv, "-o", str(tmp_path / "w")]) == 2
+        err = capsys.readouterr().err
+        assert why in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert not (tmp_path / "w").exists()

@@ -80,6 +80,10 @@ class Perturbation:
 
     kind: ClassVar[str]
     parameters: ClassVar[dict]
+    #: acts through the sensors, which only the stabilizer reads (an open-loop replay reads none)
+    reads_sensors: ClassVar[bool] = False
+    #: draws at random, from the replay's ``seed``
+    draws_at_random: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
@@ -156,6 +160,21 @@ class Perturbation:
     def join(self, loop, meta: dict | None) -> None:
         """Act in the replay: add to ``loop`` (a :class:`~walkgen.validation.replay.ReplayLoop`,
         before it runs) an external force, a command delay or a sensor filter."""
+
+
+def check_one_replay(perturbations, stabilized: bool, seed_given: bool, flags: bool = False) -> None:
+    """Refuse what one replay's ``perturbations`` would not do: one that acts through the sensors on
+    a replay without the stabilizer (nothing reads them), a ``seed`` given with nothing that draws at
+    random. ``flags``: name the command line's flags rather than the API's keywords."""
+    stabilizer, seed = ("--stabilizer", "--seed") if flags else ("stabilizer=True", "seed")
+    for p in perturbations:
+        if p.reads_sensors and not stabilized:
+            raise ConfigError(f"perturbation {p.label()} acts on the sensors, which only the stabilizer reads (an "
+                              f"open-loop replay reads none, and would be the same without it): add {stabilizer}")
+    if seed_given and not any(p.draws_at_random for p in perturbations):
+        random = ", ".join(kind for kind, cls in KINDS.items() if cls.draws_at_random)
+        raise ConfigError(f"{seed} seeds what a perturbation draws at random ({random}), and none of this replay's "
+                          f"does: add one, or leave {seed} out")
 
 
 def base_body(m) -> int:
@@ -399,6 +418,8 @@ class SensorNoise(Perturbation):
 
     kind = "sensor_noise"
     parameters = {"scale": (_number(0.0, 100.0), 1.0)}
+    reads_sensors = True
+    draws_at_random = True
 
     def join(self, loop, meta):
         loop.sensor_noise = max(loop.sensor_noise, self.params["scale"])

@@ -28,7 +28,7 @@ from walkgen.planner.dataset import load_dataset, run_dataset
 from walkgen.planner.plan import PlanTable, read_plan_csv
 from walkgen.planner.replan import replan_walk
 from walkgen.validation import ReplayOptions, ValidationResult, validate_plan_table
-from walkgen.validation.perturbations import Perturbation
+from walkgen.validation.perturbations import Perturbation, check_one_replay
 
 WalkLike = "str | os.PathLike | WalkDescription | Mapping | None"
 
@@ -67,7 +67,7 @@ def plan(walk: WalkLike = None, method: str = "bvp", *, progress: Callable[[str]
 
 
 def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions | None = None, *,
-             progress: Callable[[str], None] | None = None, perturbations=(), seed: int = 0,
+             progress: Callable[[str], None] | None = None, perturbations=(), seed: int | None = None,
              **option_overrides) -> ValidationResult:
     """Replay a plan in MuJoCo with foot contact and judge it (walked / off the plan / fell).
 
@@ -77,10 +77,11 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
     ``perturbations``: what a sweep file's perturbation tables give, for this one replay: each a
     :class:`~walkgen.validation.perturbations.Perturbation` or a mapping with its ``kind`` and
     parameters (e.g. ``{"kind": "push", "impulse": 30, "direction": "forward", "step": 2}``);
-    ``seed``: of what they draw at random (sensor noise).
+    ``seed``: of what they draw at random (sensor noise; None: 0). A perturbation that would do
+    nothing is refused: sensor noise without the stabilizer, a seed with nothing drawn at random.
     """
     perturbations = [_perturbation(p, n) for n, p in enumerate(perturbations or (), start=1)]
-    if isinstance(seed, bool) or not isinstance(seed, int):
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
         raise ConfigError(f"walkgen.validate(): seed is a whole number, got {seed!r}")
     if option_overrides:
         known = {f.name for f in fields(ReplayOptions)}
@@ -92,13 +93,14 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
             options = replace(options or ReplayOptions(), **option_overrides)
         except TypeError as exc:
             raise ConfigError(f"walkgen.validate(): {exc}") from None
+    check_one_replay(perturbations, (options or ReplayOptions()).stabilizer not in (None, False), seed is not None)
     if isinstance(plan, Plan):
         table = plan.to_table()
     elif isinstance(plan, PlanTable):
         table = plan
     else:
         table = read_plan_csv(plan)
-    return validate_plan_table(table, options, progress, perturbations=perturbations, seed=seed)
+    return validate_plan_table(table, options, progress, perturbations=perturbations, seed=seed or 0)
 
 
 def _perturbation(p, n: int) -> Perturbation:

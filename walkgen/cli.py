@@ -24,7 +24,7 @@ from walkgen.planner.plan import read_plan_csv
 from walkgen.robot_check import check_robot
 from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
 from walkgen.validation.perturbations import KINDS as PERTURBATION_KINDS
-from walkgen.validation.perturbations import Perturbation
+from walkgen.validation.perturbations import Perturbation, check_one_replay
 from walkgen.validation.result import check_validation_folder
 from walkgen.validation.sweep import (
     FIGURE_FILE,
@@ -158,10 +158,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
                             replan=args.replan, replan_budget=args.replan_budget, replan_state=args.replan_state,
                             commands=args.commands)
     perturbations = [_perturbation(text) for text in args.perturb or ()]
+    check_one_replay(perturbations, stabilizer is not None, args.seed is not None, flags=True)
     table = read_plan_csv(args.plan)
     out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
     result = validate_plan_table(table, options, progress=_progress(args.quiet), perturbations=perturbations,
-                                 seed=args.seed)
+                                 seed=args.seed or 0)
     path = result.write(out)
     print_validation_table(result)
     print(f"wrote {path}")
@@ -409,7 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a perturbation of the replay, as a sweep file's (repeatable), e.g. "
                         "push:impulse=30,direction=forward,phase=mid_single_support,step=2 or sensor_noise:scale=1 "
                         "(kinds: " + ", ".join(PERTURBATION_KINDS) + "; see walkgen.validation.perturbations)")
-    p.add_argument("--seed", type=int, default=0, help="seed of what a perturbation draws at random (sensor noise)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of what a perturbation draws at random (sensor noise; default 0)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
