@@ -105,6 +105,10 @@ def robot_of_plan(table, robot: str | None = None) -> Robot:
     r = load_robot(robot)
     missing = [c for c in r.coordinate_names if c not in table.columns]
     if missing:
+        recorded = (table.meta or {}).get("robot")
+        other = recorded.get("name") if isinstance(recorded, dict) else None
+        whose = (f": its plan.json says it is for robot {other!r}; leave --robot out, or give that robot"
+                 if other and other != r.name else "")
         raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
-                            f"{', '.join(missing)} of robot {r.name!r}")
+                            f"{', '.join(missing[:6])}{' …' if len(missing) > 6 else ''} of robot {r.name!r}{whose}")
     return r

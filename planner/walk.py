@@ -27,6 +27,9 @@ FOOTSTEP_KEYS = ("foot", "x", "y", "z", "yaw", "single_support", "double_support
 #: The keys that generate a straight walk's footsteps (meaningless beside explicit footsteps).
 STRAIGHT_WALK_KEYS = ("steps", "step_length", "first_foot")
 SPATIAL_FOOTSTEP_KEYS = ("y", "yaw")
+#: [m] the least swing apex over the floor (``foot_lift``): Talos's two steps with 0.01 m walk (a swing
+#: touching 40 ms early), with 0 they fall, the swinging sole dragged along the floor
+MIN_FOOT_LIFT = 0.01
 
 
 def whole_periods(duration: float, period: float) -> bool:
@@ -150,6 +153,10 @@ class WalkDescription:
         for key in self._NONNEGATIVE:
             if getattr(self, key) < 0:
                 raise ConfigError(f"walk key {key!r} must not be negative [m], got {getattr(self, key)!r}")
+        if self.foot_lift < MIN_FOOT_LIFT:
+            raise ConfigError(f"walk key 'foot_lift' = {self.foot_lift:g} m: a swing foot must rise at least "
+                              f"{MIN_FOOT_LIFT:g} m above the floor it leaves (a sole skimming it scuffs it: the "
+                              f"tracking error of a swing foot is a few millimetres, and a plan with none falls)")
         if not self.base_height > 0:
             raise ConfigError(f"walk key 'base_height' must be positive [m], got {self.base_height!r}")
         if self.first_foot not in ("left", "right"):

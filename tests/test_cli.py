@@ -81,3 +81,26 @@ def test_ivp_divergence_exits_1_with_time_and_cause(tmp_path):
     assert "Traceback" not in r.stderr
     assert "diverged at t = 1." in r.stderr and "leg" in r.stderr
     assert not out.exists()
+
+
+def test_a_plan_replayed_on_another_robot_or_without_its_plan_json_says_why(default_plan, tmp_path):
+    """`validate --robot` naming another robot than plan.json's: the message says whose plan it is
+    (it listed the missing columns only); a replanned plan.csv alone (no plan.json: no first
+    velocity) is replayed from rest, and the replay says so first."""
+    import shutil
+
+    import walkgen
+
+    plan, csv_path = default_plan
+    r = run_main("validate", str(csv_path), "--robot", "g1", "-o", str(tmp_path / "v"))
+    assert r.returncode == 2 and "its plan.json says it is for robot 'paper_biped'" in r.stderr
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    walkgen.replan(plan, 2.1).write(tmp_path / "replanned")
+    shutil.copy(tmp_path / "replanned" / "plan.csv", alone / "plan.csv")
+    said = []
+    walkgen.validate(alone / "plan.csv", robot="paper_biped", progress=said.append)
+    assert any("starts at t = 2.100 s and has no plan.json" in line for line in said)
+    said.clear()
+    walkgen.validate(tmp_path / "replanned" / "plan.csv", progress=said.append)
+    assert not any("has no plan.json" in line for line in said)

@@ -125,3 +125,16 @@ def test_plan_json_s_walk_record_plans_the_same_walk_again(walk):
     np.testing.assert_array_equal(walkgen.plan(record).q, plan.q)
     with pytest.raises(walkgen.ConfigError, match="a walk record .* whose 'given' keys"):
         walkgen.plan({**record, "given": [*record["given"], "stride"]})
+
+
+def test_a_swing_that_does_not_leave_the_floor_is_refused():
+    """foot_lift below MIN_FOOT_LIFT (a swinging sole dragged along the floor: Talos's two steps with 0
+    planned exactly and fell in MuJoCo) is refused by every door; the least lift is taken."""
+    from walkgen.planner.walk import MIN_FOOT_LIFT
+
+    for lift in (0.0, 0.5 * MIN_FOOT_LIFT):
+        with pytest.raises(ConfigError, match=r"walk key 'foot_lift' = .* a swing foot must rise at least 0.01 m"):
+            WalkDescription(robot="talos", foot_lift=lift)
+        with pytest.raises(ConfigError, match="foot_lift"):
+            walkgen.plan({"robot": "paper_biped", "foot_lift": lift})
+    assert WalkDescription(robot="talos", foot_lift=MIN_FOOT_LIFT).foot_lift == MIN_FOOT_LIFT

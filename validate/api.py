@@ -61,6 +61,10 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     _check_time(table)
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
+    if table.meta is None and table.t[0] > 0:  # a replan's plan.csv alone: its first velocity is in its plan.json
+        progress(f"warning: the plan starts at t = {table.t[0]:.3f} s and has no plan.json beside it: if it is a "
+                 f"replan of a walk under way, its first velocity is recorded there (replan.previous_node), and "
+                 f"without it the replay starts the plan from rest")
     opts = options.resolved(rr.robot)
     if opts.replan:  # before any model is built: a plan without the walk it follows cannot be replanned
         check_replannable(table)
