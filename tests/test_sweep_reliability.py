@@ -151,7 +151,8 @@ def test_pushes_of_several_durations_are_reported_apart(tmp_path, short_plan):
     ("stabilizer = false\n[stabilizer_gains]\ndcm = 2.5\n", "add stabilizer = [true]"),
     ("stabilizer = true\n[stabilizer_gains]\nstep_limit = 0.2\n",
      "'step_limit' acts only through step adjustment, which"),
-    ("[[shove]]\nimpulse = 1\n", "the keys are seed, plans, stabilizer, stabilizer_gains and the perturbations"),
+    ("[[shove]]\nimpulse = 1\n", "the keys are seed, plans, stabilizer, stabilizer_gains, replan, replan_budget, "
+                                  "sensor_noise_scales and the perturbations"),
 ])
 def test_what_a_sweep_could_not_do_as_asked_is_refused_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)
@@ -199,11 +200,13 @@ def test_a_trial_record_says_why_a_replan_kept_the_last_plan(tmp_path, short_pla
     """The paper biped pushed 30 N s forward, replanning: the replans that kept the last plan (not
     capturable, failed, stale) carry their message in the sweep's record, cut to
     REPLAN_MESSAGE_CHARS; the ones that took effect carry none."""
+    from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET
     from walkgen.validation.sweep import REPLAN_MESSAGE_CHARS
 
     sweep = load_sweep(_sweep_file(tmp_path, short_plan, "stabilizer = true\nreplan = true\n[[push]]\n"
                                                          "impulse = 30\ndirection = 'forward'\n"))
     record = run_trial(next(t for t in sweep.trials if t.perturbation is not None))
+    assert record["replan_budget_s"] == DEFAULT_REPLAN_BUDGET  # the budget in force, though the file gave none
     kept = [r for r in record["replans"] if r["effect_t_s"] is None]
     assert kept and all(0 < len(r["message"]) <= REPLAN_MESSAGE_CHARS for r in kept)
     assert any("cannot be brought to rest" in r["message"] for r in kept)

@@ -90,6 +90,7 @@ from walkgen.planner.replan import check_replannable
 from walkgen.validation.api import validate_plan_table
 from walkgen.validation.options import DEFAULT_SETTLE, ReplayOptions, simulation_step, stabilizer_gains
 from walkgen.validation.perturbations import KINDS, PUSH_DURATION, Perturbation, check_push_steps
+from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET
 from walkgen.validation.robots import replay_robot_for
 from walkgen.validation.stabilizer import StabilizerGains
 
@@ -182,8 +183,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     data = read_toml(path, "sweep file")
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
+        keys = ", ".join(k for k in TOP_KEYS if k not in KINDS)
         raise ConfigError(f"sweep file {str(path)!r}: unknown key {', '.join(map(repr, unknown))}; the keys are "
-                          f"seed, plans, stabilizer, stabilizer_gains and the perturbations {', '.join(KINDS)}")
+                          f"{keys} and the perturbations {', '.join(KINDS)}")
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"sweep file {str(path)!r}: seed must be a non-negative whole number, got {seed!r}")
@@ -295,8 +297,8 @@ def run_trial(trial: Trial) -> dict:
     record = {"id": trial.id, "plan": trial.plan_label, "plan_sha256": trial.plan_sha256, "seed": trial.seed,
               "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict(),
               "stabilizer": None if trial.stabilizer is None else trial.stabilizer.to_dict(), "replan": trial.replan}
-    if trial.replan_budget is not None:
-        record["replan_budget_s"] = trial.replan_budget
+    if trial.replan:  # the budget in force (the default's value when the sweep file gives none)
+        record["replan_budget_s"] = DEFAULT_REPLAN_BUDGET if trial.replan_budget is None else trial.replan_budget
     perturbations = () if trial.perturbation is None else (trial.perturbation,)
     if trial.sensor_noise:
         record["sensor_noise"] = trial.sensor_noise
@@ -480,7 +482,8 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
         for (direction, case, duration), pairs in sorted(pushes.items()):
             largest.setdefault(direction, {})[case] = {**largest_survived(pairs), "duration_s": duration}
         plans[label] = {"path": path, "sha256": sha, "stabilizer": on, "replan": first.replan,
-                        "replan_budget_s": first.replan_budget,
+                        "replan_budget_s": None if not first.replan else (
+                            DEFAULT_REPLAN_BUDGET if first.replan_budget is None else first.replan_budget),
                         "sensor_noise": first.sensor_noise, "trials": len(trials), "largest_push": largest,
                         "pass_rate": dict(sorted(classes.items()))}
     return {"sweep": str(sweep.path), "seed": sweep.seed, "trials": len(sweep.trials),
