@@ -1079,3 +1079,18 @@ def test_talos_torques_markers_and_plot_axes(short_talos_plan, fake_talos_valida
     summary = rrd.static["/summary"]["TextDocument:text"][0]
     check_markers_explained(scene, rrd.entities, summary)
     check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)
+
+
+def test_a_figure_s_title_says_the_verdict_s_words():
+    """A walk off the plan is titled so, not "walked" (the verdict says "walked, but off the plan")."""
+    from walkgen.viz.figures import _status
+    from walkgen.viz.trace import Validation
+
+    def title(**summary):
+        return _status(Validation("folder", summary, None))
+
+    assert title(walked=True, followed_plan=True) == "simulation: walked"
+    assert title(walked=True, followed_plan=False) == "simulation: walked, but off the plan"
+    assert title(walked=True, followed_plan=True, saturation="hip for 0.1 s") == "simulation: walked, but saturated"
+    assert title(walked=False, fall={"time_s": 2.5, "reason": "trunk_tilted"}) == \
+        "simulation: FELL at t = 2.50 s (trunk_tilted)"

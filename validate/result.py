@@ -286,9 +286,10 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
     ]
     if "peak_torque_over_effort_limit_max_x" in m:
         over = m["joints_over_effort_limit"]
-        rows.append(("peak torque / effort limit", f"{m['peak_torque_over_effort_limit_max_x']:.2f} "
-                     f"({m['peak_torque_over_effort_limit_joint']}); "
-                     f"{'over the limit: ' + ', '.join(over) if over else 'all within the limits'}"))
+        peak = m["peak_torque_over_effort_limit_max_x"]
+        where = ("over the limit: " + ", ".join(over) if over else
+                 "at the limit: the drives saturate (below)" if peak >= 1.0 - 1e-6 else "all within the limits")
+        rows.append(("peak torque / effort limit", f"{peak:.2f} ({m['peak_torque_over_effort_limit_joint']}); {where}"))
     if m.get("torque_limited_joints"):
         note = result.saturation_note
         rows.append(("torque saturation", f"{note}" if note else

@@ -114,7 +114,7 @@ def print_plan_summary(plan) -> None:
         ("method", plan.method),
         ("steps", sum(1 for f in meta["footsteps"] if f["step"] > 0)),
         ("duration", f"{s['duration_s']:.3f} s ({s['samples']} samples at {s['sample_period_s'] * 1e3:g} ms)"),
-        ("max |zmp_x - zmp_ref_x|", f"{s['max_zmp_error_m']:.3e} m"),
+        ("max |zmp_x - zmp_ref_x|" if plan.planar else "max |zmp - zmp_ref| (x, y)", f"{s['max_zmp_error_m']:.3e} m"),
         ("max constraint residual", f"{s['max_constraint_residual']:.3e}"),
         ("newton iterations", iters),
         *([("receding horizons", f"{len(meta['receding_horizon']['horizons'])} of "
