@@ -258,6 +258,8 @@ def test_robot_check_measures_what_it_prints():
     (lambda s: s.replace('joints = ["waist_*"]\nsaturation_error = 0.05',
                          'joints = ["waist_*"]\nsaturation_error = 0.05\neffort = -1'),
      "'replay.gains[3].effort' must be positive"),
+    (lambda s: s.replace("[replay]\n", "[replay.contact]\nsolref_timeconst = 0.0005\n\n[replay]\n"),
+     "[replay.contact]: contact time constant 0.0005 s is shorter than twice the timestep"),
 ])
 def test_robot_check_fails_clearly_on_broken_files(tmp_path, capsys, edit, fragment):
     from walkgen.cli import main
@@ -404,3 +406,19 @@ def test_package_uris_of_a_users_urdf_resolve_in_its_ros_layout(tmp_path, capsys
     mine = load_robot(str(robot_file))
     meshes = load_meshes(mine, "world/planned/robot", "planned/")  # Rerun reads them
     assert len(meshes.mesh_paths) >= 30
+
+
+def test_robot_check_notes_a_model_with_nothing_to_collide_but_the_soles(tmp_path, capsys):
+    """A robot whose MuJoCo model touches the ground with its sole boxes only (a URDF with no collision
+    geometry, or collisions = "soles") is noted: a knee on the ground is then no contact. A URDF
+    without geometry also leaves the replanner's leg check nothing to keep apart."""
+    from walkgen.cli import main
+
+    assert main(["robot", "check", "g1"]) == 0
+    assert "no collision geometry" not in capsys.readouterr().out
+    path = _copy(tmp_path)
+    path.write_text(path.read_text().replace("[replay]\n", '[replay]\ncollisions = "soles"\n'))
+    assert main(["robot", "check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "the MuJoCo model has no collision geometry but the sole boxes" in out
+    assert "the legs have no collision geometry" not in out  # the URDF's are still there for the leg check

@@ -26,11 +26,17 @@ import pinocchio as pin
 from walkgen.errors import ConfigError, RobotFileError, UnreachableStepError
 from walkgen.models.description import SIDES
 from walkgen.models.registry import load_robot
-from walkgen.models.urdf_mujoco import load_mujoco_robot
+from walkgen.models.urdf_mujoco import (
+    FLOOR_GEOM,
+    ContactParams,
+    checked_settings,
+    foot_geoms,
+    load_mujoco_robot,
+)
 from walkgen.planner.api import make_dae
-from walkgen.planner.feasibility import check_reach
+from walkgen.planner.feasibility import check_reach, leg_geometry
 from walkgen.planner.walk import WalkDescription
-from walkgen.validation.options import stabilizer_gains
+from walkgen.validation.options import ReplayOptions, stabilizer_gains
 
 
 @dataclass
@@ -164,7 +170,7 @@ def check_robot(spec: str) -> RobotCheck:
     base_height = float(data.oMf[robot.frame_id(robot.base_frame)].translation[2] - floor)
     walk = WalkDescription(robot=robot.file or robot.name)
     reach = step_reach(robot, walk)
-    mj = None
+    mj, notes = None, []
     if robot.urdf is not None:
         m = load_mujoco_robot(robot)  # (MuJoCo's refusal: a RobotFileError naming the links it can)
         mass = float(sum(m.body_mass))
@@ -174,12 +180,28 @@ def check_robot(spec: str) -> RobotCheck:
             np.linalg.eigvalsh(model.inertias[model.getJointId(n)].inertia), rtol=1e-6, atol=1e-12)]
         if changed:
             mj += f"; inertia balanced by MuJoCo (differs from the URDF) at the bodies of {', '.join(changed)}"
+        bare = {FLOOR_GEOM, *foot_geoms().values()}
+        touching = [g for g in range(m.ngeom)
+                    if m.geom(g).name not in bare and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        if not touching:
+            notes.append("the MuJoCo model has no collision geometry but the sole boxes (the URDF has none, or "
+                         "collisions = \"soles\"): a knee or the trunk on the ground is not seen as contact (a fall "
+                         "is still seen by the trunk's tilt and height)")
+    if robot.urdf is not None and leg_geometry(robot) is None:
+        notes.append("the legs have no collision geometry to keep apart (the URDF's, on both legs): a replan's "
+                     "moved footsteps are not checked for the legs touching")
     check = RobotCheck(robot, {s: soles[s].translation.copy() for s in SIDES}, com, margin, base_height, reach,
-                       walk.base_height, walk.step_length, mj)
+                       walk.base_height, walk.step_length, mj, problems=notes)
     for side in SIDES:
         tilt = float(np.linalg.norm(pin.log3(soles[side].rotation)))
         if tilt > SOLE_TILT:
             raise RobotFileError(_sole_tilt_message(robot, side, soles[side].rotation))
+    if robot.replay is not None:  # [replay.contact] against the replay's default (largest) step, as a replay checks it
+        try:
+            checked_settings(ContactParams(**robot.replay.contact), ReplayOptions.timestep, robot.replay.armature)
+        except ConfigError as exc:
+            raise RobotFileError(f"robot {robot.name!r}, [replay.contact]: {exc}, with the replay's default timestep; "
+                                 f"a replay with a smaller 'timestep' option takes it") from None
     try:  # the robot file's [replay.stabilizer] gains, read only by a stabilized replay: checked here too
         stabilizer_gains(dict(robot.replay.stabilizer) if robot.replay is not None else {}, None, robot.label)
     except ConfigError as exc:
