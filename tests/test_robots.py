@@ -258,6 +258,8 @@ def test_robot_check_measures_what_it_prints():
     (lambda s: s.replace('joints = ["waist_*"]\nsaturation_error = 0.05',
                          'joints = ["waist_*"]\nsaturation_error = 0.05\neffort = -1'),
      "'replay.gains[3].effort' must be positive"),
+    (lambda s: s.replace("[walk]\nbase_height = 0.72\n", "[walk]\nbase_height = 0.85\n"),
+     "its walk's base height 0.850 m is out of the legs' reach even standing, with no step (the base height"),
     (lambda s: s.replace("[replay]\n", "[replay.contact]\nsolref_timeconst = 0.0005\n\n[replay]\n"),
      "[replay.contact]: contact time constant 0.0005 s is shorter than twice the timestep"),
 ])

@@ -220,6 +220,19 @@ def check_robot(spec: str) -> RobotCheck:
     if margin < 0:
         raise RobotFileError(f"robot {robot.name!r} cannot stand in its posture: its centre of mass is "
                              f"{-margin * 1e3:.0f} mm outside the support polygon of its soles")
+    if reach == 0.0:  # not even standing: the base height, or the legs' frames that measure the legs
+        dae = make_dae(walk.replace(step_length=0.0), robot)
+        try:
+            check_reach(dae, dae.gait.times())
+            why = ""
+        except UnreachableStepError as exc:
+            why = f" ({exc})"
+        raise RobotFileError(
+            f"robot {robot.name!r}: its walk's base height {walk.base_height:.3f} m is out of the legs' reach even "
+            f"standing, with no step{why}; its posture stands the base {base_height:.3f} m above the soles and "
+            f"the legs reach {robot.leg_reach:.3f} m (hip to ankle): check walk.base_height, and the frames the legs "
+            f"are measured by (legs.*.hip, knee, ankle, sole_link and sole_offset: a sole frame above the ankle "
+            f"or at it, or a knee that is not between hip and ankle, changes the legs' length)")
     if walk.step_length > reach:
         raise RobotFileError(f"robot {robot.name!r}: its default step, {walk.step_length:.3f} m, is out of the "
                              f"legs' reach at base height {walk.base_height:.3f} m (at most {reach:.3f} m)")
