@@ -26,6 +26,7 @@ from walkgen.planner.feasibility import (
     check_joint_limits,
     check_pendulum,
     check_walk,
+    name_the_stall,
     refuse_blocked_by_reach,
 )
 from walkgen.planner.gait import GaitReference
@@ -220,7 +221,7 @@ def _solve_bvp(dae: DaeSystem, t: np.ndarray, q_stand: np.ndarray, tol: float, p
     except ConvergenceError as exc:
         if exc.reach is not None:  # the ZMP's course needs the base where the legs cannot follow
             refuse_blocked_by_reach(dae, exc)
-        raise
+        raise name_the_stall(dae, exc) from None
     solver_meta = {"newton_iterations": report.iterations, "newton_matrices": report.jacobians,
                    "residual_history_m": report.residual_history,
                    "line_search_steps": report.step_history, "tolerance_m": zmp_tol,

@@ -386,12 +386,12 @@ class BvpSolver:
                 raise ConvergenceError(
                     f"bvp: the line search found no decrease at iteration {it}: max ZMP error {err:.3e} m "
                     f"at t = {self.t[worst]:.3f} s", it, err,
-                    reach=None if full_step_chi is None else self.out_of_reach(full_step_chi))
+                    reach=None if full_step_chi is None else self.out_of_reach(full_step_chi), at=float(self.t[worst]))
             report.step_history.append(alpha)
             nodes = trial
         raise ConvergenceError(
             f"bvp: no convergence in {self.max_iter} Newton iterations: max ZMP error {err:.3e} m at "
-            f"t = {self.t[worst]:.3f} s (tolerance {self.tol:.1e} m)", self.max_iter, err)
+            f"t = {self.t[worst]:.3f} s (tolerance {self.tol:.1e} m)", self.max_iter, err, at=float(self.t[worst]))
 
 
 class BlockSolver:

@@ -52,7 +52,7 @@ import weakref
 import numpy as np
 import pinocchio as pin
 
-from walkgen.errors import JointLimitError, UnreachableStepError
+from walkgen.errors import ConvergenceError, JointLimitError, UnreachableStepError
 from walkgen.geometry import GRAVITY
 from walkgen.planner.dae import DaeSystem
 from walkgen.planner.terrain import (
@@ -667,6 +667,23 @@ def check_ground_force(dae: DaeSystem, t: np.ndarray, centres: np.ndarray) -> No
         f"to {fz[k]:.0f} N at t = {t[k]:.2f} s, below {MIN_GROUND_FORCE:.0%} of the weight ({weight:.0f} N) by "
         f"{MIN_GROUND_FORCE * weight - fz[k]:.0f} N, as the feet and the base accelerate; lift the foot less or "
         f"give the step more time", step=step, excess=float(MIN_GROUND_FORCE * weight - fz[k]))
+
+
+def name_the_stall(dae: DaeSystem, exc) -> ConvergenceError:
+    """Newton stalled on a walk the checks before solving let through (``exc``: the solver's
+    :class:`~walkgen.errors.ConvergenceError`, its ``at`` the time of its largest ZMP error): the same
+    error, naming the footstep then swinging (or the last one landed) and what to change. Still a
+    solver's failure (exit 1), not a refusal: no check showed the walk cannot be walked."""
+    if exc.at is None:
+        return exc
+    step = _responsible_step(dae.gait, float(exc.at))
+    if not step:
+        return exc
+    phase = dae.gait.support_phase_at(float(exc.at))
+    return ConvergenceError(
+        f"{exc}, in the {phase.kind} support of {_label(dae, step)}: Newton could not bring the ZMP onto its "
+        f"course there; shorten that step or raise it less, or lengthen its single support", exc.iterations,
+        exc.residual, exc.reach, exc.at)
 
 
 def refuse_blocked_by_reach(dae: DaeSystem, exc) -> None:

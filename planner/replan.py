@@ -65,6 +65,7 @@ from walkgen.planner.feasibility import (
     check_pendulum,
     check_treads,
     check_walk,
+    name_the_stall,
     onto_terrain,
     refuse_blocked_by_reach,
     tread_refusal,
@@ -1767,8 +1768,9 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
                 if crossing:
                     raise crossing_refused(refusal) from None
                 raise
-            raise ConvergenceError(f"replan at t = {t_j:.3f} s: {exc}", exc.iterations, exc.residual,
-                                   reach=exc.reach) from None
+            named = name_the_stall(dae, exc) if user_steps else exc  # footsteps given: the one where it stalled
+            raise ConvergenceError(f"replan at t = {t_j:.3f} s: {named}", exc.iterations, exc.residual,
+                                   reach=exc.reach, at=exc.at) from None
         solution = (nodes, solver.bump.copy(), solver, report)
         c = dae.constraints
         c.at(state.q)

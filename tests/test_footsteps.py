@@ -550,3 +550,20 @@ def test_a_link_on_a_tread_edge_is_a_link_on_the_ground():
     mujoco.mj_forward(m, d)
     fz, fx, moment, touching, intruder = meter.measure(d)
     assert intruder == -1 and touching[0]
+
+
+def test_a_walk_newton_stalls_on_names_the_footstep_where_it_stalled(tmp_path):
+    """A walk the checks before solving let through but Newton cannot solve (a 0.64 m stride down off
+    a 0.06 m tread, the paper biped): still the solver's failure (exit 1), now naming the footstep
+    swinging where the ZMP stayed farthest off its course, and what to change (it named only a time)."""
+    treads = [(0.28, 0.06), (0.56, 0.12), (0.56, 0.12), (0.84, 0.06), (1.20, 0.0), (1.42, 0.0), (1.68, 0.06),
+              (1.68, 0.06)]
+    steps = [{"foot": "right" if k % 2 == 0 else "left", "x": x, "z": z} for k, (x, z) in enumerate(treads)]
+    steps[3]["single_support"] = steps[4]["single_support"] = 0.8
+    walk = tmp_path / "valley.toml"
+    walk.write_text('robot = "paper_biped"\n' + "".join(
+        "[[footstep]]\n" + "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in fs.items()) for fs in steps))
+    r = _main("plan", "-q", "-o", str(tmp_path / "out"), str(walk))
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "in the single support of footstep 5 (right foot to x = 1.200 m)" in r.stderr
+    assert "shorten that step" in r.stderr and not (tmp_path / "out" / "plan.csv").exists()

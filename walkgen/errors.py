@@ -58,12 +58,14 @@ class ConvergenceError(WalkgenError):
 
     exit_code = 1
 
-    def __init__(self, message: str, iterations: int, residual: float, reach: tuple | None = None):
+    def __init__(self, message: str, iterations: int, residual: float, reach: tuple | None = None,
+                 at: float | None = None):
         super().__init__(message)
         self.iterations = iterations
         self.residual = residual  #: last residual norm, in the solver's units
         #: (time [s], cause) when the last step was blocked by a leg out of reach, else None
         self.reach = reach
+        self.at = at  #: [s] where the residual was largest, when the solver knows it
 
 
 class DivergenceError(WalkgenError):
