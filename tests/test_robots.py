@@ -226,7 +226,7 @@ def test_robot_check_passes_for_every_builtin_robot(name, capsys):
     assert main(["robot", "check", name]) == 0
     out = capsys.readouterr().out
     assert "check passed" in out and "inside the support polygon" in out
-    for key in ("mass", "leg length", "left sole", "right sole", "standing CoM", "step reach"):
+    for key in ("mass", "leg length", "left sole", "right sole", "standing CoM", "step reach", "sensors"):
         assert key in out, key
     assert "MuJoCo model" in out and "inertia balanced" not in out  # built from the URDF as it is
 
