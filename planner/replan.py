@@ -1446,6 +1446,9 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
     ahead = given if horizon is None else given[:horizon]
     if not (isinstance(latency, (int, float)) and not isinstance(latency, bool) and 0.0 <= latency < 10.0):
         raise ReplanError(f"replan: latency is a time >= 0 [s], got {latency!r}")
+    if t_j + latency > old_gait.duration - h + 1e-9:  # the new plan would take effect after the walk it replans
+        raise ReplanError(f"replan: latency {latency:g} s takes the new plan's effect to t = {t_j + latency:.3f} s, "
+                          f"past the plan's end at t = {old_gait.duration:.3f} s")
     if joint_limit_margin is not None and not (finite_number(joint_limit_margin) and 0.0 <= joint_limit_margin < 1.0):
         raise ReplanError(f"replan: joint_limit_margin is how far inside its limits a planned joint stays, "
                           f"0 <= margin < 1 [rad or m], got {joint_limit_margin!r}")

@@ -30,6 +30,9 @@ SPATIAL_FOOTSTEP_KEYS = ("y", "yaw")
 #: [m] the least swing apex over the floor (``foot_lift``): Talos's two steps with 0.01 m walk (a swing
 #: touching 40 ms early), with 0 they fall, the swinging sole dragged along the floor
 MIN_FOOT_LIFT = 0.01
+#: [m] the farthest a footstep's x, y or z may be from the walk's start (hours of walking): a value past
+#: it is a typo or an overflow, and its numbers would overflow the gait's arithmetic
+FOOTSTEP_RANGE = 1e4
 
 
 def whole_periods(duration: float, period: float) -> bool:
@@ -96,6 +99,9 @@ def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
             value = item[key]
             if not finite_number(value, (numbers.Real,)):  # numpy's integers too: each is stored as a float
                 raise ConfigError(f"{where}: key {key!r} must be a finite number, got {value!r}")
+            if key in ("x", "y", "z") and abs(float(value)) > FOOTSTEP_RANGE:
+                raise ConfigError(f"{where}: {key} = {float(value):g} m is more than {FOOTSTEP_RANGE:g} m from where "
+                                  f"the walk starts: not a place a footstep can be")
             values[key] = float(value)
         if values.get("z", 0.0) < 0:
             raise ConfigError(f"{where}: 'z' = {values['z']} m is below the floor; treads are at z >= 0")

@@ -294,3 +294,16 @@ def test_an_int_past_the_floats_is_refused_through_every_walk_door():
         WalkDescription(single_support=10**400)
     with pytest.raises(ConfigError, match="must be a finite number"):
         walkgen.walk_description(None, single_support=10**400)
+
+
+def test_inputs_that_cannot_mean_what_they_say_are_refused_with_their_cause(default_plan):
+    """A footstep thousands of kilometres away (its numbers overflowed the gait and the message printed
+    a 300-digit x), a replan's latency past the plan's end (accepted), perturbations given as one
+    mapping instead of a list (refused as "not 'kind'", the mapping's first key)."""
+    plan, _ = default_plan
+    with pytest.raises(WalkgenError, match=r"footstep 1: x = 1e\+308 m is more than 10000 m from where the walk"):
+        walkgen.plan({"robot": "talos", "footstep": [{"foot": "left", "x": 1e308}]})
+    with pytest.raises(WalkgenError, match=r"latency 5 s takes the new plan.s effect to t = 7.000 s, past"):
+        walkgen.replan(plan, 2.0, latency=5.0)
+    with pytest.raises(WalkgenError, match="perturbations is a list of perturbations .* got one dict: put it in a"):
+        walkgen.validate(plan, perturbations={"kind": "push", "impulse": 5, "direction": "forward", "step": 2})

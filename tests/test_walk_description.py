@@ -138,3 +138,13 @@ def test_a_swing_that_does_not_leave_the_floor_is_refused():
         with pytest.raises(ConfigError, match="foot_lift"):
             walkgen.plan({"robot": "paper_biped", "foot_lift": lift})
     assert WalkDescription(robot="talos", foot_lift=MIN_FOOT_LIFT).foot_lift == MIN_FOOT_LIFT
+
+
+def test_a_straight_walk_flag_beside_a_footstep_file_names_the_flag(tmp_path, capsys):
+    """`walkgen plan FOOTSTEPS.toml --steps 3`: the flag is named, not the file (the message said the
+    file's 'steps' generates a straight walk, a key the file does not have)."""
+    walk = Path(__file__).resolve().parents[1] / "examples" / "walks" / "talos_turn.toml"
+    assert main(["plan", str(walk), "--steps", "3", "-q", "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--steps makes a straight walk" in err and "[[footstep]] tables: leave --steps out" in err
+    assert not (tmp_path / "o").exists()

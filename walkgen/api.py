@@ -80,6 +80,9 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
     ``seed``: of what they draw at random (sensor noise; None: 0). A perturbation that would do
     nothing is refused: sensor noise without the stabilizer, a seed with nothing drawn at random.
     """
+    if isinstance(perturbations, (Mapping, Perturbation, str)):
+        raise ConfigError(f"walkgen.validate(): perturbations is a list of perturbations (each a Perturbation or "
+                          f"a mapping with its 'kind'), got one {type(perturbations).__name__}: put it in a list")
     perturbations = [_perturbation(p, n) for n, p in enumerate(perturbations or (), start=1)]
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
         raise ConfigError(f"walkgen.validate(): seed is a whole number, got {seed!r}")

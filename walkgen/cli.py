@@ -21,6 +21,7 @@ from walkgen.planner import WalkDescription, plan_walk
 from walkgen.planner.api import METHODS
 from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_dataset, run_dataset
 from walkgen.planner.plan import read_plan_csv
+from walkgen.planner.walk import STRAIGHT_WALK_KEYS
 from walkgen.robot_check import check_robot
 from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
 from walkgen.validation.perturbations import KINDS as PERTURBATION_KINDS
@@ -60,6 +61,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
              "sample_period": args.sample_period, "robot": args.robot}
     flags = {k: v for k, v in flags.items() if v is not None}
     data = WalkDescription.read_toml(args.config) if args.config else {}
+    made = "[[footstep]] tables" if "footstep" in data else "[[command]] tables" if "command" in data else None
+    straight = [k for k in STRAIGHT_WALK_KEYS if k in flags and (k != "first_foot" or "footstep" in data)]
+    if made and straight:  # the file's message would blame the file for a flag
+        raise ConfigError(f"--{straight[0].replace('_', '-')} makes a straight walk, and {args.config} walks its "
+                          f"{made}: leave --{straight[0].replace('_', '-')} out")
     flags.update(_velocity_flags(args, data))
     walk = WalkDescription.from_mapping({**data, **flags}, source=args.config or "command line")
     out = check_output_dir(args.output)
