@@ -266,7 +266,13 @@ class ReplanRecord:
     footsteps_after_horizon: int = 0  #: footsteps planned later (beyond the horizon)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The record as validation.json lists it, its times to the nanosecond (a loop's time is a sum of
+        steps: 3.3 s, not 3.3000000000000003 s)."""
+        out = asdict(self)
+        for key in ("t_s", "effect_t_s"):
+            if out[key] is not None:
+                out[key] = round(out[key], 9)
+        return out
 
 
 def remaining_footsteps(meta: dict, t: float) -> list:
