@@ -567,3 +567,12 @@ def test_a_walk_newton_stalls_on_names_the_footstep_where_it_stalled(tmp_path):
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     assert "in the single support of footstep 5 (right foot to x = 1.200 m)" in r.stderr
     assert "shorten that step" in r.stderr and not (tmp_path / "out" / "plan.csv").exists()
+
+
+def test_phase_times_are_the_decimal_times_they_stand_for(g1_plan):
+    """The gait's timeline is a sum of phase durations, each sum rounded to the picosecond
+    (gait.timeline): plan.json's phase and touchdown times are 1.8 s, not 1.7999999999999998 s."""
+    plan, _ = g1_plan
+    times = [t for ph in plan.meta["phases"] for t in (ph["t0"], ph["t1"])]
+    times += [fs["touch_down_s"] for fs in plan.meta["footsteps"] if fs["step"] > 0]
+    assert times and all(len(repr(t)) <= 8 for t in times), [t for t in times if len(repr(t)) > 8]
