@@ -424,3 +424,23 @@ def test_robot_check_notes_a_model_with_nothing_to_collide_but_the_soles(tmp_pat
     out = capsys.readouterr().out
     assert "the MuJoCo model has no collision geometry but the sole boxes" in out
     assert "the legs have no collision geometry" not in out  # the URDF's are still there for the leg check
+
+
+def test_robot_check_notes_mesh_files_it_cannot_find(tmp_path, capsys):
+    """A URDF read from its own path with package:// folders that do not hold its meshes: MuJoCo refuses
+    the collision meshes it cannot open; visual meshes only (collisions = "soles") are noted, how many
+    and where they were looked for (they passed in silence, and the recording then failed)."""
+    from walkgen.cli import main
+
+    g1 = load_robot("g1")
+    path = _copy(tmp_path)
+    path.write_text(path.read_text().replace('package = "g1_description"\nfile = "urdf/g1_29dof_rev_1_0.urdf"',
+                                             f'path = "{g1.urdf.urdf}"\npackage_dirs = ["{tmp_path}"]'))
+    assert main(["robot", "check", str(path)]) == 2  # MuJoCo reads the collision meshes: its error names one
+    assert "Error opening file" in capsys.readouterr().err
+    path.write_text(path.read_text().replace("[replay]\n", '[replay]\ncollisions = "soles"\n'))  # visuals only
+    assert main(["robot", "check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "mesh files of the URDF cannot be found" in out and "give [urdf] package_dirs" in out
+    assert main(["robot", "check", "g1"]) == 0
+    assert "cannot be found" not in capsys.readouterr().out

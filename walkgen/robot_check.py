@@ -192,6 +192,14 @@ def check_robot(spec: str) -> RobotCheck:
             notes.append("the MuJoCo model has no collision geometry but the sole boxes (the URDF has none, or "
                          "collisions = \"soles\"): a knee or the trunk on the ground is not seen as contact (a fall "
                          "is still seen by the trunk's tilt and height)")
+    if robot.urdf is not None:  # the meshes MuJoCo's collisions and the recording read: each file found
+        missing = sorted({m.get("filename") for m in robot.urdf.tree().iter("mesh") if m.get("filename")
+                          and not robot.urdf.resolve_uri(m.get("filename")).is_file()})
+        if missing:
+            notes.append(f"{len(missing)} mesh file{'s' if len(missing) > 1 else ''} of the URDF cannot be found "
+                         f"(e.g. {missing[0]!r}; package:// is looked up in "
+                         f"{', '.join(map(str, robot.urdf.package_dirs)) or 'no folder'}): those links are drawn "
+                         f"without them and collide without them; give [urdf] package_dirs")
     if robot.urdf is not None and leg_geometry(robot) is None:
         notes.append("the legs have no collision geometry to keep apart (the URDF's, on both legs): a replan's "
                      "moved footsteps are not checked for the legs touching")
