@@ -441,8 +441,11 @@ def _load_model(top: _Table, source: UrdfSource, root: Root) -> tuple[pin.Model,
     if bad:
         how = ("; repair_inertia = \"twin\" found no mirror twin with a valid tensor for "
                + ", ".join(repr(b.link) for b in bad)) if source.repair_inertia == "twin" else ""
+        has_geometry = any(True for _ in tree.iter("collision"))
         fix = (f"Fix the URDF, or set [urdf] repair_inertia = \"geometry\" (from the link's collision geometry) or "
-               f"\"twin\" (from its mirror twin){how}")
+               f"\"twin\" (from its mirror twin){how}" if has_geometry else
+               f"Fix the URDF, or set [urdf] repair_inertia = \"twin\" (from its mirror twin; the URDF has no "
+               f"collision geometry for \"geometry\" to repair from){how}")
         if source.repair_inertia == "geometry":  # (each link says why its geometry could not give it one)
             fix = "Fix them in a copy of the URDF, or try repair_inertia = \"twin\" (from the mirror twin)"
         raise top.error(f"the URDF {str(source.urdf)!r} has a body with mass and an inertia tensor that is not "

@@ -224,3 +224,16 @@ def test_walk_keys_of_a_robot_file_are_the_walk_descriptions():
     fields = {f.name: f.type for f in dataclasses.fields(WalkDescription)}
     assert set(WALK_KEYS) == set(WalkDescription.keys()) - {"robot", "footstep", "command", "duration"}
     assert all(fields[k] == kind.__name__ for k, kind in WALK_KEYS.items())
+
+
+def test_a_zero_inertia_in_a_urdf_without_collision_geometry_is_not_told_to_repair_from_it(tmp_path):
+    """With no <collision> anywhere in the URDF, the advice is the twin repair alone (it offered the
+    geometry repair first, which then could only say it found no geometry)."""
+    root = ET.fromstring(_zeroed(ZEROED))
+    for link in root.findall("link"):
+        for collision in link.findall("collision"):
+            link.remove(collision)
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"), extra_urdf="\n")
+    with pytest.raises(RobotFileError, match=r"repair_inertia = \"twin\" \(from its mirror twin; the URDF has no "
+                                             r"collision geometry for \"geometry\" to repair from\)"):
+        load_robot(str(path))
