@@ -520,3 +520,49 @@ def test_the_summary_table_counts_the_replans_as_validation_json_lists_them(pape
     out = io.StringIO()
     print_validation_table(paper_runs[1], file=out)
     assert "replanning" not in out.getvalue()
+
+
+def test_a_replanned_walk_s_tracked_plan_is_written_and_drawn_as_the_planned_robot(default_plan, tmp_path):
+    """A pushed walk replanned in the loop: tracked.csv holds the plan the loop tracked (the given plan
+    up to the first replan's effect, the replans after it), validation.json its SHA-256, and the
+    recording draws it as the planned robot, ZMP and support areas (they stayed on the given plan,
+    160 mm from where a moved step landed). A later run without replanning removes it; an edited
+    one is refused."""
+    from walkgen.errors import PlanFileError
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.perturbations import Perturbation
+    from walkgen.viz.recording import make_scene, tracked_table
+    from walkgen.viz.trace import read_validation
+
+    table = read_plan_csv(default_plan[1])
+    push = Perturbation.make("push", impulse=12, direction="forward", phase="mid_single_support", step=2)
+    result = validate_plan_table(table, ReplayOptions(stabilizer=True, replan=True), perturbations=(push,))
+    assert result.walked and result.tracked is not None
+    result.write(tmp_path)
+    doc = json.loads((tmp_path / "validation.json").read_text())
+    assert doc["files"]["tracked_csv"] == "tracked.csv" and doc["files"]["tracked_csv_sha256"]
+    validation = read_validation(tmp_path, table.sha256)
+    tracked = validation.tracked
+    first = min(r["effect_t_s"] for r in result.replans if r["effect_t_s"] is not None)
+    before = table.t < first - 1e-9
+    np.testing.assert_allclose(tracked["base_x"][before], table.get("base_x")[before], atol=1e-9)
+    assert np.max(np.abs(tracked["base_x"] - table.get("base_x"))) > 0.02  # the push's replans changed the walk
+    scene = make_scene(tracked_table(table, validation), validation)
+    drawn = make_scene(table, validation)
+    assert np.max(np.abs(scene.pose.com[:, 0] - drawn.pose.com[:, 0])) > 0.02  # the tracked plan, not the given
+    assert np.array_equal(scene.contact["left"], tracked["left_contact"] > 0.5)
+    from rerun.chunk import RrdReader
+
+    from walkgen.viz.recording import record_plan
+
+    rrd = record_plan(default_plan[1], tmp_path, tmp_path / "walk.rrd")
+    com = np.concatenate([np.array(c.to_record_batch().column("Points3D:positions").to_pylist())[:, 0]
+                          for c in RrdReader(rrd).store().stream().collect().stream()
+                          if str(c.entity_path) == "/world/planned/com" and not c.is_static])
+    np.testing.assert_allclose(com, scene.pose.com[: len(com)], atol=1e-5)  # the recording's planned CoM: tracked
+    (tmp_path / "tracked.csv").write_text((tmp_path / "tracked.csv").read_text().replace("1", "2", 1))
+    with pytest.raises(PlanFileError, match="is not the tracked plan"):
+        read_validation(tmp_path, table.sha256)
+    plain = validate_plan_table(table, ReplayOptions(stabilizer=True))
+    plain.write(tmp_path)
+    assert not (tmp_path / "tracked.csv").exists() and read_validation(tmp_path, table.sha256).tracked is None

@@ -31,7 +31,7 @@ from walkgen.validation.perturbations import apply_to_model, ground_boxes
 from walkgen.validation.reference import build_reference
 from walkgen.validation.replanning import ReplanningControl, tracked_metrics
 from walkgen.validation.replay import simulate
-from walkgen.validation.result import ValidationResult
+from walkgen.validation.result import ValidationResult, tracked_columns
 from walkgen.validation.robots import replay_robot_for
 
 
@@ -133,7 +133,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
               "duration_s": float(table.t[-1] - table.t[0])},
         torque_groups=dict(rr.torque_groups),
         replans=None if controller is None else controller.replans(),
-        command_changes=getattr(controller, "command_changes", lambda: None)())
+        command_changes=getattr(controller, "command_changes", lambda: None)(),
+        tracked=None if controller is None or not controller.took_effect() else
+        tracked_columns(controller.ref, rr.coordinate_names, rr.planar))
 
 
 def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:

@@ -629,3 +629,7 @@ class ReplanningControl:
 
     def replans(self) -> list[dict]:
         return [r.to_dict() for r in self.records]
+
+    def took_effect(self) -> bool:
+        """Whether a replan took effect: the plan tracked is then not the plan given."""
+        return any(r.effect_t_s is not None for r in self.records)

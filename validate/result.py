@@ -8,13 +8,17 @@
      "sample_period_s", "duration_s"},
      "replans": [...] (only when the loop replans: walkgen.validation.replanning.ReplanRecord),
      "command_changes": [...] (only with commands in the loop: walkgen.validation.commanded.CommandChange),
-     "files": {"sim_csv": "sim.csv", "sim_csv_sha256"}, "versions": {...}}
+     "files": {"sim_csv": "sim.csv", "sim_csv_sha256", and when a replan took effect "tracked_csv":
+     "tracked.csv", "tracked_csv_sha256"}, "versions": {...}}
 
 ``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
 ``t``, the plan's coordinate columns (3D: base pose and joints, Pinocchio's convention, as in
 ``plan.csv``), ``cop_x, cop_y, fz_left, fz_right``, then ``tau_<joint>`` for every actuated joint
 (:func:`sim_columns`; for the planar robot :data:`SIM_COLUMNS`). ``cop_x``/``cop_y`` are
 ``nan`` where no foot touches.
+
+``tracked.csv`` (a replanning replay in which a replan took effect): the plan the loop tracked, at
+the plan's sample times (:func:`tracked_columns`); the recording draws it as the planned robot.
 """
 
 from __future__ import annotations
@@ -30,7 +34,15 @@ import numpy as np
 from walkgen.atomic import atomic_files, json_text
 from walkgen.errors import OutputError
 from walkgen.models.paper_biped import LEG_JOINTS, PLANAR_COORDINATES
-from walkgen.outputs import PLAN_CSV, SIM_CSV, VALIDATION_JSON, check_output_dir, sha256_file, sha256_text
+from walkgen.outputs import (
+    PLAN_CSV,
+    SIM_CSV,
+    TRACKED_CSV,
+    VALIDATION_JSON,
+    check_output_dir,
+    sha256_file,
+    sha256_text,
+)
 from walkgen.validation.metrics import SWING_LOAD
 from walkgen.validation.perturbations import Perturbation
 from walkgen.validation.replay import SimTrace
@@ -95,6 +107,8 @@ class ValidationResult:
     #: every change of the commands in the loop (:class:`walkgen.validation.commanded.CommandChange`),
     #: None: no commands
     command_changes: list | None = None
+    #: the plan the loop tracked, when a replan took effect (:func:`tracked_columns`): name -> (T,)
+    tracked: dict | None = None
 
     @property
     def verdict(self) -> str:
@@ -211,10 +225,45 @@ class ValidationResult:
         text = self.sim_csv_text()
         out = self.to_json()
         out["files"] = {"sim_csv": SIM_CSV, "sim_csv_sha256": sha256_text(text)}
-        with atomic_files([folder / SIM_CSV, folder / VALIDATION_JSON]) as (sim_tmp, json_tmp):
-            sim_tmp.write_text(text)  # both files whole, then renamed: sim.csv first, validation.json last
+        if self.tracked is None:
+            with atomic_files([folder / SIM_CSV, folder / VALIDATION_JSON]) as (sim_tmp, json_tmp):
+                sim_tmp.write_text(text)  # both files whole, then renamed: sim.csv first, validation.json last
+                json_tmp.write_text(json_text(out))
+            (folder / TRACKED_CSV).unlink(missing_ok=True)  # an earlier replanned run's: not this run's plan
+            return folder / VALIDATION_JSON
+        tracked = columns_csv_text(self.tracked)
+        out["files"].update({"tracked_csv": TRACKED_CSV, "tracked_csv_sha256": sha256_text(tracked)})
+        with atomic_files([folder / SIM_CSV, folder / TRACKED_CSV, folder / VALIDATION_JSON]) as (sim_tmp, tr_tmp,
+                                                                                                  json_tmp):
+            sim_tmp.write_text(text)
+            tr_tmp.write_text(tracked)
             json_tmp.write_text(json_text(out))
         return folder / VALIDATION_JSON
+
+
+def tracked_columns(ref, coordinate_names: tuple, planar: bool) -> dict:
+    """The plan a replanning loop tracked (``ref``: its spliced
+    :class:`~walkgen.validation.reference.ReplayReference`) as plan columns: ``t``, the coordinates,
+    the planned ZMP (``zmp_x``, 3D ``zmp_y``) and as the desired ZMP the same (every plan the loop
+    tracked follows its desired ZMP to 1e-10 m), and each sole's planned contact (1/0)."""
+    out = {"t": ref.t}
+    out.update({name: ref.q[:, i] for i, name in enumerate(coordinate_names)})
+    for k, axis in enumerate("x" if planar else "xy"):
+        out[f"zmp_{axis}"] = ref.zmp[:, k]
+        out[f"zmp_ref_{axis}"] = ref.zmp[:, k]
+    for k, side in enumerate(("left", "right")):
+        out[f"{side}_contact"] = ref.contact[:, k].astype(float)
+    return out
+
+
+def columns_csv_text(columns: dict) -> str:
+    """A CSV of named columns (12 significant digits, as ``sim.csv``)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(list(columns))
+    for row in np.column_stack(list(columns.values())):
+        writer.writerow([f"{x:.12g}" for x in row])
+    return buf.getvalue()
 
 
 def check_validation_folder(out_dir: str | Path, plan_sha256: str | None) -> Path:

@@ -41,6 +41,7 @@ import os
 import shutil
 import sys
 import uuid
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -164,7 +165,7 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
         validation_dir = Path(plan_path).parent
     validation = read_validation(validation_dir, table.sha256) if with_validation and validation_dir is not None \
         else None
-    scene = make_scene(table, validation, robot)
+    scene = make_scene(tracked_table(table, validation), validation, robot)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     blueprint = scene.blueprint()
     if spawn:
@@ -183,6 +184,20 @@ def record_plan(plan_path: str | Path, validation_dir: str | Path | None = None,
         scene.log(rec)
         rec.disconnect()  # writes the footer; the file is complete only after this
     return output
+
+
+def tracked_table(table, validation: Validation | None):
+    """The plan to draw as planned: ``table``, or, for a replanning replay in which a replan took
+    effect, the plan the loop tracked (its ``tracked.csv``: the given plan spliced with each replan),
+    with the given plan's ``plan.json`` (its treads and footsteps are drawn as given)."""
+    if validation is None or validation.tracked is None:
+        return table
+    columns = validation.tracked
+    if columns["t"].shape != table.t.shape or not np.allclose(columns["t"], table.t, atol=1e-9):
+        raise PlanFileError(f"the tracked plan in {validation.folder!r} is not on the sample times of plan "
+                            f"{table.path!r}; validate the plan again")
+    coordinates = tuple(n for n in table.coordinate_names if n in columns)
+    return replace(table, columns=columns, coordinate_names=coordinates)
 
 
 def _log_provenance(rec, table, validation: Validation | None) -> None:

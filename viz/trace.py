@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from walkgen.errors import PlanFileError
-from walkgen.outputs import PLAN_CSV, SIM_CSV, VALIDATION_JSON, sha256_file
+from walkgen.outputs import PLAN_CSV, SIM_CSV, TRACKED_CSV, VALIDATION_JSON, sha256_file
 
 #: The columns every trace must have; the robot's coordinates are checked where plan and trace meet.
 SIM_REQUIRED = ("t", "cop_x", "cop_y", "fz_left", "fz_right")
@@ -57,6 +57,8 @@ class Validation:
     folder: str
     summary: dict
     trace: SimTrace
+    #: the plan a replanning replay tracked (``tracked.csv``: name -> (T,)), None when it tracked the plan given
+    tracked: dict | None = None
 
     @property
     def walked(self) -> bool:
@@ -140,4 +142,25 @@ def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Valid
     if sim_path.is_file() and sha256_file(sim_path) != sim_digest:
         raise PlanFileError(f"{str(sim_path)!r} is not the simulated run that {str(summary_path)!r} describes "
                             f"(its SHA-256 differs from the one recorded); validate the plan again")
-    return Validation(str(folder), summary, read_sim_csv(sim_path))
+    files = summary.get("files") or {}
+    tracked = None
+    if files.get("tracked_csv"):  # a replanning replay: the plan it tracked
+        tracked_path = folder / TRACKED_CSV
+        if not tracked_path.is_file() or sha256_file(tracked_path) != files.get("tracked_csv_sha256"):
+            raise PlanFileError(f"{str(tracked_path)!r} is missing or is not the tracked plan that "
+                                f"{str(summary_path)!r} describes (its SHA-256 differs); validate the plan again")
+        tracked = read_columns_csv(tracked_path)
+    return Validation(str(folder), summary, read_sim_csv(sim_path), tracked)
+
+
+def read_columns_csv(path: Path) -> dict:
+    """A CSV of named numeric columns (``tracked.csv``): name -> (T,) array."""
+    with path.open(newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    try:
+        data = np.array([[float(c) for c in r] for r in rows[1:]])
+    except ValueError as exc:
+        raise PlanFileError(f"{str(path)!r} has a non-numeric value: {exc}") from None
+    if len(rows) < 2 or data.ndim != 2 or data.shape[1] != len(rows[0]):
+        raise PlanFileError(f"{str(path)!r}: no samples, or rows of another length than its header")
+    return {name.strip(): data[:, i] for i, name in enumerate(rows[0])}

@@ -24,6 +24,8 @@ PLAN_CSV = "plan.csv"
 PLAN_JSON = "plan.json"
 VALIDATION_JSON = "validation.json"
 SIM_CSV = "sim.csv"
+#: the plan a replanning replay tracked (the given plan spliced with each replan that took effect)
+TRACKED_CSV = "tracked.csv"
 RECORDING = "walk.rrd"
 #: figure name -> file name of the figures :func:`walkgen.viz.write_figures` can write (the paper's
 #: Figs. 4-7, the footsteps, the validation's); :data:`walkgen.viz.figures.FIGURES` adds their sizes.
