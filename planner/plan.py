@@ -177,6 +177,26 @@ class PlanTable:
         return self.columns.get(name, default)
 
 
+#: a base quaternion whose norm is this far from 1 is refused (a plan written with 6 decimals is 1e-6 off;
+#: within the tolerance each is normalised, as a rotation has only unit quaternions)
+QUATERNION_NORM_TOL = 0.01
+
+
+def check_unit_quaternions(table: PlanTable, columns: tuple) -> None:
+    """Refuse a plan whose base orientation (the quaternion ``columns``, x y z w) is not a rotation
+    at some sample: a norm more than :data:`QUATERNION_NORM_TOL` from 1 (zero: no orientation at all),
+    :class:`PlanFileError` naming the first such sample. Closer to 1, readers normalise it."""
+    if not columns or not all(c in table.columns for c in columns):
+        return
+    norm = np.linalg.norm(np.column_stack([table.columns[c] for c in columns]), axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > QUATERNION_NORM_TOL)
+    if bad.size:
+        k = int(bad[0])
+        raise PlanFileError(f"plan {table.path!r}, sample {k + 1} (t = {table.t[k]:.6g} s): the base quaternion "
+                            f"({', '.join(columns)}) has norm {norm[k]:.6g}, not 1: it is no orientation "
+                            f"({bad.size} sample{'s' if bad.size > 1 else ''} so); write unit quaternions")
+
+
 def write_plan_table(table: PlanTable, path: str | Path) -> Path:
     """Write a (possibly edited) plan table back to a CSV file, atomically, at full precision."""
     names = list(table.columns)
@@ -218,14 +238,12 @@ def read_plan_csv(path: str | Path, required: tuple = ("t",)) -> PlanTable:
             text = fh.read()
     except (OSError, UnicodeDecodeError) as exc:
         raise PlanFileError(f"cannot read plan file {str(path)!r}: {exc}") from None
+    text = text.removeprefix("\ufeff")  # a byte-order mark (a spreadsheet's "CSV UTF-8") is not part of the header
     lines = text.splitlines()
     if not lines:
         raise PlanFileError(f"plan file {str(path)!r} is empty")
     header = [h.strip() for h in next(csv.reader(lines[:1]), [])]
-    missing = [c for c in required if c not in header]
-    if missing:
-        raise PlanFileError(f"plan file {str(path)!r} is missing column{'s' if len(missing) > 1 else ''} "
-                            f"{', '.join(missing)}; it has: {', '.join(header)}")
+    _check_header(path, header, required)
     data, line_of = _fast_values(lines, len(header))
     if data is None:  # blank or quoted lines, a short row, a cell that is not a number: row by row, cell by cell
         body = [(i + 2, r) for i, r in enumerate(csv.reader(lines[1:])) if r and any(c.strip() for c in r)]
@@ -250,6 +268,30 @@ def read_plan_csv(path: str | Path, required: tuple = ("t",)) -> PlanTable:
     names = tuple(h for h in header if h != "t" and not _is_extra(h))
     digest = sha256_file(path)
     return PlanTable(str(path), cols, names, sha256=digest, meta=read_plan_meta(path, digest))
+
+
+def _check_header(path: Path, header: list, required: tuple) -> None:
+    """A plan file's header: the ``required`` columns, no name twice, none empty, else
+    :class:`PlanFileError` saying what is wrong (and the likely cause)."""
+    where = f"plan file {str(path)!r}"
+    if header and header[0].startswith("#"):
+        raise PlanFileError(f"{where}: its first line is a comment ({header[0][:60]!r}); the first line is the header "
+                            f"(t, then the columns): remove the comment lines")
+    if "" in header:
+        k = header.index("")
+        hint = " (a comma at the end of each line?)" if k == len(header) - 1 else ""
+        raise PlanFileError(f"{where}: column {k + 1} of the header has no name{hint}")
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        at = [i + 1 for i, h in enumerate(header) if h == twice[0]]
+        raise PlanFileError(f"{where}: column {twice[0]!r} appears {len(at)} times (columns "
+                            f"{', '.join(map(str, at))}); each column once")
+    missing = [c for c in required if c not in header]
+    if missing:
+        case = [h for h in header if h.lower() in {c.lower() for c in missing}]
+        hint = f" (names are lower case: {case[0]!r} is not {case[0].lower()!r})" if case else ""
+        raise PlanFileError(f"{where} is missing column{'s' if len(missing) > 1 else ''} "
+                            f"{', '.join(missing)}{hint}; it has: {', '.join(header)}")
 
 
 def _fast_values(lines: list, width: int) -> tuple[np.ndarray | None, list]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import shutil
 import time
 
@@ -211,3 +212,43 @@ def test_every_figure_is_a_derived_file_of_its_plan():
     assert set(FIGURES) == set(FIGURE_FILES)  # one list of names: the figure module's are the outputs'
     assert all(FIGURES[name][0] == file for name, file in FIGURE_FILES.items())
     assert set(FIGURE_FILES.values()) <= set(DERIVED_FILES)
+
+
+def test_a_plan_csv_from_another_tool_is_read_or_refused_for_its_cause(default_plan, g1_plan, tmp_path, capsys):
+    """Files other tools write: a byte-order mark (a spreadsheet's "CSV UTF-8") is read as the same
+    table (it was "missing column t; it has: t, …"); a comment line, a trailing comma, upper-case
+    names and a column given twice (the last copy won, and the robot fell) are refused saying so;
+    a base quaternion that is no rotation (all zeros: a traceback in validate, a recording of NaN
+    poses in view) is refused by validate and view, naming the sample."""
+    from walkgen.viz.recording import record_plan
+
+    plain = default_plan[1].read_text()
+    expected = read_plan_csv(default_plan[1])
+
+    def table(name: str, text: str):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "plan.csv").write_text(text)
+        return tmp_path / name / "plan.csv"
+
+    bom = read_plan_csv(table("bom", "\ufeff" + plain))
+    assert all(np.array_equal(bom.columns[c], expected.columns[c]) for c in expected.columns)
+    header, *rows = plain.splitlines()
+    for name, text, why in (
+            ("comment", "# written by my_tool 1.2\n" + plain, "its first line is a comment"),
+            ("comma", "\n".join(line + "," for line in plain.splitlines()), "has no name (a comma at the end of"),
+            ("upper", "\n".join([header.upper(), *rows]), "(names are lower case: 'T' is not 't')"),
+            ("twice", "\n".join([header + ",base_x", *(r + ",1.0" for r in rows)]),
+             "column 'base_x' appears 2 times (columns 2, ")):
+        with pytest.raises(PlanFileError, match=re.escape(why)):
+            read_plan_csv(table(name, text))
+    _, g1_csv = g1_plan
+    g1 = g1_csv.read_text().splitlines()
+    at = g1[0].split(",").index("base_qw")
+    zeroed = [g1[0], *(",".join("0" if i in range(at - 3, at + 1) else c for i, c in enumerate(r.split(",")))
+                       for r in g1[1:])]
+    path = table("quaternion", "\n".join(zeroed) + "\n")
+    assert main(["validate", str(path), "--robot", "g1", "-q", "-o", str(tmp_path / "v")]) == 2
+    _user_error(capsys, "sample 1 (t = 0 s): the base quaternion", "has norm 0, not 1")
+    with pytest.raises(PlanFileError, match="has norm 0, not 1"):
+        record_plan(path, output=tmp_path / "walk.rrd", with_validation=False, robot="g1")
+    assert not (tmp_path / "v").exists() and not (tmp_path / "walk.rrd").exists()

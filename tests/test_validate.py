@@ -542,3 +542,19 @@ def test_cop_window_is_at_least_5_ms_whatever_the_sample_period():
     # 2 ms plan: 5 steps around each sample, overlapping.
     lo, hi = cop_windows(5, 2, width(2), 9)
     assert (lo.tolist(), hi.tolist()) == ([0, 0, 2, 4, 6], [3, 5, 7, 9, 9])
+
+
+@pytest.mark.parametrize("period, samples, followed", [(0.005, 4, True), (0.005, 5, False), (0.0075, 3, True),
+                                                       (0.0075, 4, False), (0.01, 2, True), (0.01, 3, False)])
+def test_the_early_touchdown_limit_is_counted_in_the_plan_s_samples(period, samples, followed):
+    """A swing foot loaded before its touchdown is measured in the plan's samples, so the 20 ms limit
+    is taken in whole samples: at 7.5 ms, 3 of them (22.5 ms) follow the plan (the same walk spline-
+    resampled to 7.5 ms was judged off the plan, at 0.5-20 ms it walked)."""
+    from walkgen.validation.result import ValidationResult
+
+    metrics = {"final_base_error_m": 0.0, "cop_rms_error_m": 0.0,
+               "touchdowns": [{"foot": "left", "loaded_before_s": samples * period, "peak_load_x": 0.3,
+                               "planned_s": 2.0}]}
+    r = ValidationResult(walked=True, fall_time=None, fall_reason=None, fall_message=None, metrics=metrics,
+                         sim=None, options={}, plan={"planar": True, "sample_period_s": period})
+    assert r.followed_plan is followed, r.tracking_issue

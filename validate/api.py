@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from walkgen.errors import ConfigError, PlanFileError
+from walkgen.models.root import SPATIAL_BASE
 from walkgen.models.terrain import tread_boxes
-from walkgen.planner.plan import PlanTable, read_plan_csv
+from walkgen.planner.plan import PlanTable, check_unit_quaternions, read_plan_csv
 from walkgen.planner.replan import check_replannable
 from walkgen.validation.commanded import CommandedReplanning, CommandSource
 from walkgen.validation.metrics import compute_metrics
@@ -61,6 +62,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     _check_time(table)
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
+    check_unit_quaternions(table, tuple(c for c in SPATIAL_BASE[3:] if c in rr.coordinate_names))
     if table.meta is None and table.t[0] > 0:  # a replan's plan.csv alone: its first velocity is in its plan.json
         progress(f"warning: the plan starts at t = {table.t[0]:.3f} s and has no plan.json beside it: if it is a "
                  f"replan of a walk under way, its first velocity is recorded there (replan.previous_node), and "

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -170,11 +171,14 @@ class ValidationResult:
         if not cop <= limit:
             issues.append(f"CoP {cop * 1e3:.0f} mm RMS from the planned ZMP, limit {limit * 1e3:.0f} mm")
         scuff = worst_scuff(m)
-        if scuff is not None and scuff["loaded_before_s"] > SCUFF_LIMIT:
+        h = self.plan.get("sample_period_s")
+        # counted in the plan's samples: the limit in whole samples (at 7.5 ms, 3 of them: 22.5 ms)
+        scuff_limit = SCUFF_LIMIT if not h else max(SCUFF_LIMIT, math.ceil(SCUFF_LIMIT / h - 1e-9) * h)
+        if scuff is not None and scuff["loaded_before_s"] > scuff_limit + 1e-12:
             issues.append(f"the {scuff['foot']} swing foot carried more than {SWING_LOAD:.0%} of the weight for "
                           f"{scuff['loaded_before_s'] * 1e3:.0f} ms before its planned touchdown at "
                           f"t = {scuff['planned_s']:.2f} s (up to {scuff['peak_load_x']:.0%}), limit "
-                          f"{SCUFF_LIMIT * 1e3:.0f} ms")
+                          f"{scuff_limit * 1e3:.3g} ms")
         longest = m.get("saturation_max_s", 0.0)
         if longest > SATURATION_LIMIT:
             issues.append(f"saturated: {self.saturation_note}; limit {SATURATION_LIMIT:.2f} s")

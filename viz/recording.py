@@ -51,8 +51,9 @@ import rerun.blueprint as rrb
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
 from walkgen.models.description import SIDES
+from walkgen.models.root import SPATIAL_BASE
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
-from walkgen.planner.plan import read_plan_csv
+from walkgen.planner.plan import check_unit_quaternions, read_plan_csv
 from walkgen.viz.commands import COMMAND_MARKERS
 from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, link_poses, robot_for_plan
 from walkgen.viz.meshes import link_transform_columns, load_meshes
@@ -213,6 +214,7 @@ def make_scene(table, validation: Validation | None = None, robot=None):
     ``plan.json`` names. Raises :class:`PlanFileError` when there is none, or when
     the validation's trace lacks the robot's coordinates (the run of another robot)."""
     robot = robot_for_plan(table, robot)
+    check_unit_quaternions(table, tuple(c for c in SPATIAL_BASE[3:] if c in robot.coordinate_names))
     if validation is not None:
         missing = [c for c in robot.coordinate_names if c not in validation.trace.columns]
         if missing:
