@@ -558,3 +558,24 @@ def test_the_early_touchdown_limit_is_counted_in_the_plan_s_samples(period, samp
     r = ValidationResult(walked=True, fall_time=None, fall_reason=None, fall_message=None, metrics=metrics,
                          sim=None, options={}, plan={"planar": True, "sample_period_s": period})
     assert r.followed_plan is followed, r.tracking_issue
+
+
+def test_a_plan_beyond_its_robots_joint_limits_is_never_a_success(default_plan, tmp_path):
+    """A plan made elsewhere with one sample's knee 0.3 rad off (60 rad/s by finite differences,
+    against the paper biped's 30 rad/s): the replay says so first, records it, and the verdict is not
+    "walked" whatever the robot did (validate did not check a plan it did not make)."""
+    import walkgen
+
+    lines = default_plan[1].read_text().splitlines()
+    header = lines[0].split(",")
+    k = header.index("l_knee")
+    cells = lines[51].split(",")
+    cells[k] = repr(float(cells[k]) + 0.3)
+    (tmp_path / "plan.csv").write_text("\n".join([*lines[:51], ",".join(cells), *lines[52:]]) + "\n")
+    said = []
+    r = walkgen.validate(tmp_path / "plan.csv", robot="paper_biped", progress=said.append)
+    beyond = r.metrics["plan_beyond_joint_limits"]
+    assert beyond.startswith("the plan takes joint 'l_knee' beyond its limit by") and "rad/s" in beyond
+    assert any(line == f"warning: {beyond}" for line in said)
+    assert not r.followed_plan and (not r.walked or beyond in r.verdict)
+    assert walkgen.validate(default_plan[1]).metrics["plan_beyond_joint_limits"] is None

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from walkgen.errors import ConfigError, PlanFileError
+from walkgen.errors import ConfigError, JointLimitError, PlanFileError
 from walkgen.models.root import SPATIAL_BASE
 from walkgen.models.terrain import tread_boxes
+from walkgen.planner.feasibility import check_joint_limits
 from walkgen.planner.plan import PlanTable, check_unit_quaternions, read_plan_csv
 from walkgen.planner.replan import check_replannable
 from walkgen.validation.commanded import CommandedReplanning, CommandSource
@@ -85,6 +86,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     model = rr.load_model(opts.contact, timestep=h / substeps, armature=opts.armature, terrain=[*terrain, *unseen],
                           effort_limits=saturation)
     ref = build_reference(table, rr, model, opts.contact_height, terrain)
+    beyond = plan_beyond_joint_limits(ref, rr)
+    if beyond:
+        progress(f"warning: {beyond}")
     over = feedforward_over_limits(ref, rr)
     if over:
         progress("warning: the plan's feed-forward torque exceeds the effort limit of "
@@ -113,6 +117,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     if controller is not None:  # the walk replanned: its figures of merit against the plan it tracked too
         metrics["against_tracked_plan"] = tracked_metrics(controller, on_tracked)
     metrics["total_time_s"] = time.perf_counter() - start
+    metrics["plan_beyond_joint_limits"] = beyond  # a plan made elsewhere can be: never a success then
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)
     if perturbations:
@@ -154,6 +159,17 @@ def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:
                           f"{', '.join(missing[:6])}{' …' if len(missing) > 6 else ''} ({len(missing)} joints): "
                           f"give them an effort in the robot file's [[replay.gains]] or leave torque_limits unset")
     return limits
+
+
+def plan_beyond_joint_limits(ref, rr) -> str | None:
+    """What the plan itself asks beyond the robot's joint limits (position, or velocity by finite
+    differences; the first joint furthest beyond, when and by how much), or None. walkgen's own plans
+    never are (the planner refuses them); a plan made elsewhere can be, and is then not a success."""
+    try:
+        check_joint_limits(rr.robot, ref.t, ref.q, ref.v, margin=0.0)
+    except JointLimitError as exc:
+        return str(exc).split("; the robot cannot walk it")[0]
+    return None
 
 
 def feedforward_over_limits(ref, rr) -> dict:

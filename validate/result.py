@@ -179,6 +179,8 @@ class ValidationResult:
                           f"{scuff['loaded_before_s'] * 1e3:.0f} ms before its planned touchdown at "
                           f"t = {scuff['planned_s']:.2f} s (up to {scuff['peak_load_x']:.0%}), limit "
                           f"{scuff_limit * 1e3:.3g} ms")
+        if m.get("plan_beyond_joint_limits"):  # the plan asked what the robot cannot do
+            issues.append(m["plan_beyond_joint_limits"])
         longest = m.get("saturation_max_s", 0.0)
         if longest > SATURATION_LIMIT:
             issues.append(f"saturated: {self.saturation_note}; limit {SATURATION_LIMIT:.2f} s")
