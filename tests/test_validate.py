@@ -579,3 +579,29 @@ def test_a_plan_beyond_its_robots_joint_limits_is_never_a_success(default_plan, 
     assert any(line == f"warning: {beyond}" for line in said)
     assert not r.followed_plan and (not r.walked or beyond in r.verdict)
     assert walkgen.validate(default_plan[1]).metrics["plan_beyond_joint_limits"] is None
+
+
+def test_a_plan_whose_zmp_columns_are_not_its_motions_is_warned_about(default_plan, default_result):
+    """The replay judges the CoP against the plan's ZMP columns; a plan made elsewhere whose columns are
+    not the ZMP of its own motion (zmp_x shifted 10 cm), or whose desired ZMP is not its planned one
+    (zmp_ref_x shifted), is warned about with by how much (it was judged against them in silence).
+    walkgen's own plans: the recomputed ZMP is the column's."""
+    from dataclasses import replace
+
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.api import ZMP_COLUMN_TOL, plan_zmp_check
+    from walkgen.validation.robots import replay_robot_for
+
+    table = read_plan_csv(default_plan[1])
+    rr = replay_robot_for(table)
+    own = plan_zmp_check(table, rr)
+    assert own["warnings"] == [] and own["plan_zmp_column_off_motion_m"] < 1e-9
+    assert default_result.metrics["plan_zmp_column_off_motion_m"] < 1e-9
+    assert default_result.metrics["plan_zmp_planned_off_desired_m"] < 1e-9
+    for column, says in (("zmp_x", "up to 100 mm from the ZMP of its own motion"),
+                         ("zmp_ref_x", "desired ZMP (zmp_ref_*) is up to 100 mm from its planned ZMP")):
+        shifted = replace(table, columns={**table.columns, column: table.columns[column] + 0.1})
+        check = plan_zmp_check(shifted, rr)
+        assert any(says in w for w in check["warnings"]), check
+    small = replace(table, columns={**table.columns, "zmp_x": table.columns["zmp_x"] + 0.5 * ZMP_COLUMN_TOL})
+    assert [w for w in plan_zmp_check(small, rr)["warnings"] if "own motion" in w] == []

@@ -23,6 +23,7 @@ import numpy as np
 from walkgen.errors import ConfigError, JointLimitError, PlanFileError
 from walkgen.models.root import SPATIAL_BASE
 from walkgen.models.terrain import tread_boxes
+from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
 from walkgen.planner.feasibility import check_joint_limits
 from walkgen.planner.plan import PlanTable, check_unit_quaternions, read_plan_csv
 from walkgen.planner.replan import check_replannable
@@ -89,6 +90,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     beyond = plan_beyond_joint_limits(ref, rr)
     if beyond:
         progress(f"warning: {beyond}")
+    zmp_check = plan_zmp_check(table, rr)
+    for warning in zmp_check.pop("warnings"):
+        progress(f"warning: {warning}")
     over = feedforward_over_limits(ref, rr)
     if over:
         progress("warning: the plan's feed-forward torque exceeds the effort limit of "
@@ -118,6 +122,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         metrics["against_tracked_plan"] = tracked_metrics(controller, on_tracked)
     metrics["total_time_s"] = time.perf_counter() - start
     metrics["plan_beyond_joint_limits"] = beyond  # a plan made elsewhere can be: never a success then
+    metrics.update(zmp_check)
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)
     if perturbations:
@@ -159,6 +164,41 @@ def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:
                           f"{', '.join(missing[:6])}{' …' if len(missing) > 6 else ''} ({len(missing)} joints): "
                           f"give them an effort in the robot file's [[replay.gains]] or leave torque_limits unset")
     return limits
+
+
+#: [m] a plan whose ZMP columns disagree by more than this, with the ZMP of its own motion or with each
+#: other, is warned about (walkgen's plans: 1e-10 m; one written with 6 decimals, well under a millimetre)
+ZMP_COLUMN_TOL = 0.005
+
+
+def plan_zmp_check(table: PlanTable, rr) -> dict:
+    """The plan's ZMP columns against its motion: the largest distance [m] of ``zmp_x`` (3D: and
+    ``zmp_y``) from the multibody ZMP recomputed from the plan's configurations (eq. (2),
+    :mod:`walkgen.planner.discrete`; the first and last two samples left out, where a plan that does
+    not start or end at rest differs by its first velocity), and of the desired ZMP (``zmp_ref_*``)
+    from the planned one; ``warnings`` for those past :data:`ZMP_COLUMN_TOL`. The replay compares
+    the CoP with these columns: a plan whose columns are not its motion's ZMP is judged against them."""
+    axes = rr.root.horizontal
+    planned = np.column_stack([table.columns[f"zmp_{a}"] for a in axes])
+    bodies = BodySet.of(rr.robot.model)
+    q = np.column_stack([table.columns[n] for n in rr.coordinate_names])
+    p, R = sample_bodies(rr.robot.model, rr.root.normalized(q), bodies)
+    motion = discrete_zmp(bodies, p, R, table.dt, table.columns.get("zmp_ref_z"))[:, :len(axes)]
+    inner = slice(2, -2) if len(table.t) > 6 else slice(None)
+    off_motion = float(np.max(np.abs(planned[inner] - motion[inner])))
+    out = {"plan_zmp_column_off_motion_m": off_motion, "warnings": []}
+    if off_motion > ZMP_COLUMN_TOL:
+        k = int(np.argmax(np.max(np.abs(planned[inner] - motion[inner]), axis=1))) + (inner.start or 0)
+        out["warnings"].append(f"the plan's ZMP columns are up to {off_motion * 1e3:.0f} mm from the ZMP of its own "
+                               f"motion (at t = {table.t[k]:.3f} s): the CoP is judged against the columns")
+    if all(f"zmp_ref_{a}" in table.columns for a in axes):
+        desired = np.column_stack([table.columns[f"zmp_ref_{a}"] for a in axes])
+        apart = float(np.max(np.abs(desired - planned)))
+        out["plan_zmp_planned_off_desired_m"] = apart
+        if apart > ZMP_COLUMN_TOL:
+            out["warnings"].append(f"the plan's desired ZMP (zmp_ref_*) is up to {apart * 1e3:.0f} mm from its planned "
+                                   f"ZMP (zmp_*): the plan does not follow its own desired ZMP")
+    return out
 
 
 def plan_beyond_joint_limits(ref, rr) -> str | None:
