@@ -560,6 +560,23 @@ def test_a_replanned_walk_s_tracked_plan_is_written_and_drawn_as_the_planned_rob
                           for c in RrdReader(rrd).store().stream().collect().stream()
                           if str(c.entity_path) == "/world/planned/com" and not c.is_static])
     np.testing.assert_allclose(com, scene.pose.com[: len(com)], atol=1e-5)  # the recording's planned CoM: tracked
+    summary = scene.summary_markdown()
+    assert "- perturbation: push(impulse=12.0" in summary and "the plan the loop tracked (tracked.csv)" in summary
+    assert f"- verdict: **{result.verdict}**" in summary
+    import rerun.blueprint as rrb
+
+    views = []
+
+    def walk(node):
+        views.append(node)
+        for child in getattr(node, "contents", None) or []:
+            if not isinstance(child, str):
+                walk(child)
+
+    walk(scene.blueprint().root_container)
+    assert any(isinstance(v, rrb.TextLogView) and str(v.origin).strip("/") == "events" for v in views)
+    above = next(v for v in views if isinstance(v, rrb.Spatial3DView) and "from above" in str(v.name))
+    assert "+ $origin/replans/**" in str(above.contents) and "+ $origin/footsteps/**" in str(above.contents)
     (tmp_path / "tracked.csv").write_text((tmp_path / "tracked.csv").read_text().replace("1", "2", 1))
     with pytest.raises(PlanFileError, match="is not the tracked plan"):
         read_validation(tmp_path, table.sha256)

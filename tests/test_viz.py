@@ -869,8 +869,9 @@ def test_simulated_robot_is_a_translucent_copy(talos_recording):
 def test_summary_names_the_robot_and_skips_per_joint_tables(talos_recording):
     _, rrd = talos_recording
     text = rrd.static["/summary"]["TextDocument:text"][0]
-    assert "talos" in text and "walked: **yes**" in text
-    assert "peak_torque_Nm: per joint" in text and "130" not in text
+    assert "talos" in text and "- verdict: **walked" in text  # the verdict's words (it said "walked: yes")
+    assert "peak_torque_Nm: a table" in text and "130" not in text
+    assert "sand-coloured boxes" not in text and "black arrow" not in text  # no treads, no commands: not listed
 
 
 def test_without_plan_json_the_robot_is_named_by_the_caller(short_talos_plan, tmp_path, capsys):

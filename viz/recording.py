@@ -403,7 +403,9 @@ class RobotScene(Scene):
         ground = rrb.Spatial3DView(
             origin="world", name="ground from above: footprints, ZMP, CoP, CoM up to now",
             contents=["+ $origin/ground", "+ $origin/support/left", "+ $origin/support/right", "+ $origin/zmp/**",
-                      "+ $origin/cop/**", "+ $origin/planned/com_ground", "+ $origin/simulated/com_ground"],
+                      "+ $origin/cop/**", "+ $origin/planned/com_ground", "+ $origin/simulated/com_ground",
+                      "+ $origin/footsteps/**", "+ $origin/replans/**",
+                      "+ $origin/commanded/**"],
             overrides={f"/world/{path}": rr.Points3D.from_fields(radii=[radius])
                        for path, radius in TRAIL_RADII.items()},
             eye_controls=above, line_grid=False,
@@ -437,6 +439,8 @@ class RobotScene(Scene):
             *([self._view("plots/contact_force", "foot normal force [N]", sim("fz_left"), sim("fz_right"))]
               if self.validation is not None else []),
             name="base and contact"))
+        if self.validation is not None:  # the replans, the commands' changes, the fall: one line each
+            tabs.append(rrb.TextLogView(origin="events", name="events (replans, commands, fall)"))
         left = rrb.Vertical(scene3d, rrb.Horizontal(ground, rrb.TextDocumentView(origin="summary", name="summary")),
                             row_shares=[3, 2])
         return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs, active_tab=0), column_shares=[3, 2]),

@@ -132,6 +132,16 @@ def time_columns(t: np.ndarray) -> list:
                           .astype("timedelta64[ns]"))]
 
 
+
+def summary_verdict(summary: dict) -> str:
+    """The verdict of a ``validation.json`` (``summary``) in the words `walkgen validate` prints."""
+    if not summary.get("walked"):
+        fall = summary.get("fall") or {}
+        return f"fell at t = {fall.get('time_s')} s ({fall.get('reason')}: {fall.get('message')})"
+    if summary.get("followed_plan") is False:
+        return f"walked, but off the plan ({summary.get('tracking_issue')})"
+    return "walked" if not summary.get("saturation") else f"walked, but saturated: {summary['saturation']}"
+
 class Scene:
     """What a recording of a plan (and of its replay) logs in the same way for either kind of plan.
 
@@ -253,23 +263,36 @@ class Scene:
         lines += ["", "**In the 3D view**", "", *(f"- {text}" for _, text in self.markers()), "", self.LEGEND]
         if self.validation is not None:
             v = self.validation.summary
-            lines += ["", "## Validation (MuJoCo)", "",
-                      f"- walked: **{'yes' if self.validation.walked else 'no'}**"]
-            if not self.validation.walked:
-                val = self.validation
-                lines.append(f"- fell at t = {val.fall_time} s: {val.fall_reason}"
-                             + (f" ({val.fall_message})" if val.fall_message else ""))
+            lines += ["", "## Validation (MuJoCo)", "", f"- verdict: **{summary_verdict(v)}**"]
+            options = v.get("options") or {}
+            for p in options.get("perturbations") or ():
+                lines.append(f"- perturbation: {p.get('kind')}(" + ", ".join(f"{k}={x}" for k, x in p.items()
+                                                                              if k != "kind") + ")")
+            replans = v.get("replans")
+            if replans is not None:
+                took = sum(r.get("effect_t_s") is not None for r in replans)
+                lines.append(f"- replanning: {len(replans)} replans, {took} took effect"
+                             + ("; the planned robot is the plan the loop tracked (tracked.csv)" if took else ""))
             for key, value in (v.get("metrics") or {}).items():
-                if isinstance(value, dict):  # per joint: too long for the panel
-                    lines.append(f"- {key}: per joint, in validation.json")
+                if isinstance(value, dict):  # a table (per joint, or against the tracked plan): too long here
+                    lines.append(f"- {key}: a table, in validation.json")
                 else:
                     lines.append(f"- {key}: {value:.4g}" if isinstance(value, float) else f"- {key}: {value}")
         return "\n".join(lines) + "\n"
 
     def markers(self) -> list[tuple[tuple[str, ...], str]]:
-        """(entity paths, what they show) of everything this recording's 3D view draws."""
+        """(entity paths, what they show) of everything this recording's 3D view draws (the treads
+        only on a plan that has some, replanned and commanded footsteps only for a run that has them)."""
+        v = self.validation.summary if self.validation is not None else None
+        absent = set()
+        if not [b for b in ((self.meta.get("terrain") or {}).get("boxes") or []) if b.get("name") != "floor"]:
+            absent.add("world/terrain")
+        if v is None or not v.get("replans"):
+            absent.add("world/replans/footsteps")
+        if v is None or not v.get("command_changes"):
+            absent.update(("world/command", "world/commanded/footsteps"))
         return [(paths, text) for paths, text, with_validation in self.MARKERS
-                if not with_validation or self.validation is not None]
+                if (not with_validation or self.validation is not None) and not set(paths) <= absent]
 
     # ------------------------------------------------------------------ layout
     def _view(self, origin: str, name: str, *series, **kwargs) -> rrb.TimeSeriesView:
