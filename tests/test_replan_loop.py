@@ -583,3 +583,16 @@ def test_a_replanned_walk_s_tracked_plan_is_written_and_drawn_as_the_planned_rob
     plain = validate_plan_table(table, ReplayOptions(stabilizer=True))
     plain.write(tmp_path)
     assert not (tmp_path / "tracked.csv").exists() and read_validation(tmp_path, table.sha256).tracked is None
+
+
+def test_a_fallen_robot_is_not_replanned(default_plan):
+    """The paper biped pushed 30 N·s forward falls with replanning; no replan is decided after the fall
+    (five were, in the 0.5 s the replay runs on after it, and counted in the summary)."""
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.perturbations import Perturbation
+
+    push = Perturbation.make("push", impulse=30, direction="forward", phase="mid_single_support", step=2)
+    r = validate_plan_table(read_plan_csv(default_plan[1]), ReplayOptions(stabilizer=True, replan=True),
+                            perturbations=(push,))
+    assert not r.walked and r.replans
+    assert all(x["t_s"] <= r.fall_time + 1e-9 for x in r.replans), (r.fall_time, [x["t_s"] for x in r.replans])

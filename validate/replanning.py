@@ -460,7 +460,7 @@ class ReplanningControl:
             else:
                 self._take_effect(step, spliced)
         out = self.inner.command(step, t, loop.ctrl[step])  # its tick's sensors read first
-        if step % loop.substeps == 0:
+        if step % loop.substeps == 0 and loop.fall is None:  # a fallen robot is not replanned
             self._decide(step // loop.substeps, t)
         return out
 

@@ -600,6 +600,7 @@ class ReplayLoop:
         self.sensor_noise = 0.0
         self.seed = seed
         self.falls = FallChecks(m, ref, opts)
+        self.fall: FallEvent | None = None  #: the fall, once detected (a replanning controller then stops)
         self.record = SampleRecorder(rr, self.sites, self.n_samples, ref.q.shape[1], ref.v.shape[1], self.act.size)
 
     def state_at_start(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -639,6 +640,7 @@ class ReplayLoop:
         self.controller.start(self)
         peak = np.zeros(self.act.size)
         fall: FallEvent | None = None
+        self.fall = None
         stop_sample = n_samples
         walk_steps = (T_plan - 1) * substeps
         report_every = max(1, n_samples // 10)
@@ -660,6 +662,7 @@ class ReplayLoop:
                     if fall is None and j == 0:
                         fall = self.falls.state(d, q, k, self.t_rec[k])
                     if fall is not None:
+                        self.fall = fall  # what the controllers may read (a replanning one stops replanning)
                         after = 0 if fall.reason == "simulation_unstable" else int(round(opts.after_fall / ref.dt))
                         stop_sample = min(n_samples, k + 1 + after)
                         self.progress(f"  fell at t = {fall.time:.3f} s: {fall.message}")
