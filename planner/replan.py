@@ -170,6 +170,9 @@ class PlanSource:
     #: built from the walk's footsteps). A replan keeps the first plan's treads while its footsteps move,
     #: so its gait is rebuilt on those, not on treads made from its own footsteps
     treads: tuple | None = None
+    #: the velocity at the first sample is the plan's own (a table whose plan.json records the node before
+    #: it, ``replan.previous_node``), not the rest a finite difference mirrors there
+    first_velocity_known: bool = False
 
     @property
     def h(self) -> float:
@@ -187,10 +190,14 @@ class PlanSource:
             walk = check_replannable(plan)
             robot = robot or robot_of_plan(plan)
             q = plan.q()
-            v = finite_difference_velocity(robot.model, q, plan.dt)[0]
+            before = previous_node(plan, robot)
+            if before is None:
+                v = finite_difference_velocity(robot.model, q, plan.dt)[0]
+            else:  # a replanned plan starts moving: its plan.json's node before the junction gives the velocity
+                v = finite_difference_velocity(robot.model, np.vstack([before, q]), plan.dt)[0][1:]
             zmp_ref = np.column_stack([plan.columns["zmp_ref_x"], plan.get("zmp_ref_y", np.zeros(len(q)))])
             return cls(plan.t, q, v, walk, robot, zmp_ref, *_replan_history(plan.meta),
-                       treads=_plan_treads(plan.meta, plan.path))
+                       treads=_plan_treads(plan.meta, plan.path), first_velocity_known=before is not None)
         raise ReplanError(f"replan: a plan is a Plan, a PlanTable or a plan.csv path, not {type(plan).__name__}")
 
     def node(self, t: float) -> int:
@@ -230,6 +237,21 @@ class PlanSource:
                                   apex_change=float(r.get("apex_change_m", 0.0)))
             uncrossing = gait.uncrossing
         return gait
+
+
+def previous_node(table: PlanTable, robot: Robot) -> np.ndarray | None:
+    """The configuration (nq,) one sample before a replanned plan's first, as its plan.json records it
+    (``replan.previous_node``, by coordinate name), or None; a record that is not a number for every
+    coordinate is a :class:`~walkgen.errors.PlanFileError`."""
+    record = (table.meta or {}).get("replan")
+    node = record.get("previous_node") if isinstance(record, Mapping) else None
+    if node is None:
+        return None
+    values = [node.get(n) for n in robot.coordinate_names] if isinstance(node, Mapping) else [None]
+    if not all(finite_number(x) for x in values):
+        raise PlanFileError(f"{table.path}: plan.json's replan.previous_node is not a number for each of the "
+                            f"plan's coordinates ({', '.join(robot.coordinate_names)})")
+    return robot.root.normalized(np.array([values], dtype=float))[0]
 
 
 def _replan_history(meta: Mapping) -> tuple[tuple, tuple, bool, float | None]:
@@ -1435,7 +1457,7 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
     if hold_previous and not (own_state and k_old >= 1):
         raise ReplanError("replan: hold_previous keeps the plan's own sample before t: it needs the plan's own "
                           "state (no state given) and a sample before t")
-    if own_state and k_old == 0 and source.t[0] > h / 2:
+    if own_state and k_old == 0 and source.t[0] > h / 2 and not source.first_velocity_known:
         raise ReplanError(f"replan: t = {t_j:.3f} s is the first sample of a replanned plan.csv, whose velocity "
                           f"there the file does not hold; replan at a later sample or give the state")
     given = remaining_footsteps(footsteps, walk, robot, old_gait, junction, source.pending, source.closing)

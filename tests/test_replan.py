@@ -1009,3 +1009,24 @@ def test_footstep_objects_mean_what_the_same_mappings_mean(default_plan, g1_plan
         [lateral[f["foot"]] for f in tables]  # the feet's standing offsets, not 0
     with pytest.raises(walkgen.ConfigError, match=r"replan: footstep 2: 'foot' must be 'left' or 'right'"):
         replan_walk(plan, 2.1, footsteps=[tables[0], {**tables[1], "foot": "up"}])  # numbered once, rightly
+
+
+def test_a_replanned_plan_file_is_replanned_at_its_first_sample_from_its_recorded_previous_node(default_plan,
+                                                                                               tmp_path):
+    """A replanned plan.csv starts moving; its plan.json records the node before its first sample, which
+    gives the velocity there: a replan at that first sample reproduces the plan (it was refused: "whose
+    velocity there the file does not hold"). Without that record it is still refused."""
+    import json
+
+    plan, _ = default_plan
+    replanned = walkgen.replan(plan, 2.1)
+    replanned.write(tmp_path)
+    again = walkgen.replan(tmp_path / "plan.csv", 2.1)
+    assert again.meta["solver"]["newton_iterations"] == 0
+    np.testing.assert_allclose(again.q, replanned.q, atol=1e-12)
+    np.testing.assert_allclose(again.v[0], replanned.v[0], atol=1e-9)
+    meta = json.loads((tmp_path / "plan.json").read_text())
+    del meta["replan"]["previous_node"]
+    (tmp_path / "plan.json").write_text(json.dumps(meta))
+    with pytest.raises(ReplanError, match="is the first sample of a replanned plan.csv"):
+        walkgen.replan(tmp_path / "plan.csv", 2.1)
