@@ -55,8 +55,9 @@ def walk_on_command(robot: str, commands: Path, out: Path) -> tuple[str, tuple]:
     m = result.metrics
 
     def path(prefix: str) -> str:
+        heading = round(m[prefix + "_end_heading_rad"] * 57.29578, 1) + 0.0  # + 0.0: no "-0.0"
         return (f"{m[prefix + '_path_rms_m'] * 1e3:.0f}, {m[prefix + '_path_max_m'] * 1e3:.0f}, "
-                f"{m[prefix + '_end_position_m'] * 1e3:.0f}, {m[prefix + '_end_heading_rad'] * 57.29578:.1f}")
+                f"{m[prefix + '_end_position_m'] * 1e3:.0f}, {heading:.1f}")
 
     changes = result.command_changes or []
     row = (f"| {robot} | `{commands.relative_to(ROOT) if commands.is_relative_to(ROOT) else commands}` | "

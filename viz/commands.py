@@ -88,7 +88,7 @@ def draw_paths(ax, table, validation: Validation, robot, title: str) -> None:
     def errors(prefix: str) -> str:
         return (f"{m.get(prefix + '_path_rms_m', float('nan')) * 1e3:.0f} mm RMS, ends "
                 f"{m.get(prefix + '_end_position_m', float('nan')) * 1e3:.0f} mm and "
-                f"{np.degrees(m.get(prefix + '_end_heading_rad', float('nan'))):.1f}° off")
+                f"{round(float(np.degrees(m.get(prefix + '_end_heading_rad', float('nan')))), 1) + 0.0:.1f}° off")
 
     ax.set_title(f"{title}: {status}; walked path from the commands as sent: {errors('command')};\n"
                  f"as stepped (each from its touchdown): {errors('stepped')}", fontsize=8.5)
