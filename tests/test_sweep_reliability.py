@@ -197,14 +197,14 @@ def test_jobs_with_ray_is_refused_as_an_option_that_cannot_act(tmp_path, short_p
 
 
 def test_a_trial_record_says_why_a_replan_kept_the_last_plan(tmp_path, short_plan):
-    """The paper biped pushed 30 N s forward, replanning: the replans that kept the last plan (not
+    """The paper biped pushed 22 N s forward, replanning: the replans that kept the last plan (not
     capturable, failed, stale) carry their message in the sweep's record, cut to
     REPLAN_MESSAGE_CHARS; the ones that took effect carry none."""
     from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET
     from walkgen.validation.sweep import REPLAN_MESSAGE_CHARS
 
     sweep = load_sweep(_sweep_file(tmp_path, short_plan, "stabilizer = true\nreplan = true\n[[push]]\n"
-                                                         "impulse = 30\ndirection = 'forward'\n"))
+                                                         "impulse = 22\ndirection = 'forward'\n"))
     record = run_trial(next(t for t in sweep.trials if t.perturbation is not None))
     assert record["replan_budget_s"] == DEFAULT_REPLAN_BUDGET  # the budget in force, though the file gave none
     kept = [r for r in record["replans"] if r["effect_t_s"] is None]
