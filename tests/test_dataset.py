@@ -283,7 +283,7 @@ def test_a_dataset_on_a_local_ray_instance_gives_the_local_files(tiny, tmp_path)
     lines = (remote / ENTRIES_FILE).read_text().splitlines(keepends=True)
     (remote / ENTRIES_FILE).write_text("".join(lines[1:]))
     (remote / json.loads(lines[0])["file"]).unlink()
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False)  # its own, whatever runs
     try:
         run = run_dataset(load_dataset(path), remote, show_progress=False, ray_address="auto")
     finally:

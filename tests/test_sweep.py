@@ -306,7 +306,7 @@ def test_a_sweep_on_a_local_ray_instance_gives_the_local_records(tmp_path, small
     kept = [ln for ln in lines if json.loads(ln)["class"] != "nominal"]
     assert len(kept) == 2
     (remote / "trials.jsonl").write_text("".join(kept))
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False)  # its own, whatever runs
     try:
         done = run_sweep(sweep, remote, show_progress=False, ray_address="auto")
     finally:
