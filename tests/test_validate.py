@@ -605,3 +605,5 @@ def test_a_plan_whose_zmp_columns_are_not_its_motions_is_warned_about(default_pl
         assert any(says in w for w in check["warnings"]), check
     small = replace(table, columns={**table.columns, "zmp_x": table.columns["zmp_x"] + 0.5 * ZMP_COLUMN_TOL})
     assert [w for w in plan_zmp_check(small, rr)["warnings"] if "own motion" in w] == []
+    rounded = replace(table, columns={k: np.round(v, 6) for k, v in table.columns.items()})  # written with %.6f
+    assert plan_zmp_check(rounded, rr)["warnings"] == []  # its rounding noise, differentiated, is no disagreement

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from walkgen.errors import ConfigError, JointLimitError, PlanFileError
 from walkgen.models.root import SPATIAL_BASE
@@ -167,13 +168,19 @@ def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:
 
 
 #: [m] a plan whose ZMP columns disagree by more than this, with the ZMP of its own motion or with each
-#: other, is warned about (walkgen's plans: 1e-10 m; one written with 6 decimals, well under a millimetre)
+#: other, is warned about (walkgen's plans: 1e-10 m)
 ZMP_COLUMN_TOL = 0.005
+#: [s] the ZMP recomputed from the motion is compared with the columns averaged over this window: the
+#: rounding of a plan's numbers, differentiated twice, is noise (walkgen's plans written with 6 decimals:
+#: 4.7-6.7 mm at a sample, 0.5-2.3 mm averaged over 50 ms; with 5 decimals Talos's is 18 mm, and such
+#: a plan does not replay as planned)
+ZMP_CHECK_WINDOW = 0.05
 
 
 def plan_zmp_check(table: PlanTable, rr) -> dict:
     """The plan's ZMP columns against its motion: the largest distance [m] of ``zmp_x`` (3D: and
-    ``zmp_y``) from the multibody ZMP recomputed from the plan's configurations (eq. (2),
+    ``zmp_y``), averaged over :data:`ZMP_CHECK_WINDOW`, from the multibody ZMP recomputed from the
+    plan's configurations (eq. (2),
     :mod:`walkgen.planner.discrete`; the first and last two samples left out, where a plan that does
     not start or end at rest differs by its first velocity), and of the desired ZMP (``zmp_ref_*``)
     from the planned one; ``warnings`` for those past :data:`ZMP_COLUMN_TOL`. The replay compares
@@ -185,10 +192,12 @@ def plan_zmp_check(table: PlanTable, rr) -> dict:
     p, R = sample_bodies(rr.robot.model, rr.root.normalized(q), bodies)
     motion = discrete_zmp(bodies, p, R, table.dt, table.columns.get("zmp_ref_z"))[:, :len(axes)]
     inner = slice(2, -2) if len(table.t) > 6 else slice(None)
-    off_motion = float(np.max(np.abs(planned[inner] - motion[inner])))
+    window = max(1, int(round(ZMP_CHECK_WINDOW / table.dt)))
+    apart = uniform_filter1d(planned[inner] - motion[inner], window, axis=0, mode="nearest")
+    off_motion = float(np.max(np.abs(apart)))
     out = {"plan_zmp_column_off_motion_m": off_motion, "warnings": []}
     if off_motion > ZMP_COLUMN_TOL:
-        k = int(np.argmax(np.max(np.abs(planned[inner] - motion[inner]), axis=1))) + (inner.start or 0)
+        k = int(np.argmax(np.max(np.abs(apart), axis=1))) + (inner.start or 0)
         out["warnings"].append(f"the plan's ZMP columns are up to {off_motion * 1e3:.0f} mm from the ZMP of its own "
                                f"motion (at t = {table.t[k]:.3f} s): the CoP is judged against the columns")
     if all(f"zmp_ref_{a}" in table.columns for a in axes):
