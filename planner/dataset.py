@@ -231,6 +231,12 @@ class DatasetDescription:
             horizon = None
             if self.horizon is not None and self.horizon < walk.n_steps:
                 horizon = check_horizon(self.horizon, walk.n_steps)
+            if horizon is None:  # first: the checks below go over every sample of a walk that may not fit
+                try:
+                    check_memory(dae, t)
+                except WalkgenError as exc:
+                    raise type(exc)(f"{where}: {exc}; a dataset's 'horizon' plans long walks in bounded "
+                                    f"memory") from None
             try:
                 check_walk(dae, t)  # the checks plan_walk makes before solving
                 if horizon is None:  # (receding horizons check each horizon's pendulum themselves)
@@ -239,12 +245,6 @@ class DatasetDescription:
                 origin = walk.commands.origin(exc.step, walk.single_support + walk.double_support) if exc.step else ""
                 raise UnreachableStepError(f"{where}: {exc}" + (f"; {origin}" if origin else ""), step=exc.step,
                                            excess=exc.excess) from None
-            if horizon is None:
-                try:
-                    check_memory(dae, t)
-                except WalkgenError as exc:
-                    raise type(exc)(f"{where}: {exc}; a dataset's 'horizon' plans long walks in bounded "
-                                    f"memory") from None
             inputs = inputs_sha256(walk, identity, self.rate, horizon)
             entry = Entry(id=inputs[:16], name=name, walk=walk.to_dict(), schedule=schedule, horizon=horizon,
                           rate=self.rate, stride=strides[h], inputs_sha256=inputs,

@@ -415,6 +415,8 @@ def test_a_plan_that_fails_on_a_bug_is_recorded_and_the_others_are_planned(tmp_p
     ("rate = 50\n[[schedule]]\nduration = 2\ncommand = [{t = 1, vx = 0.2}]\n", "must start at t = 0"),
     ("rate = 50\n[[schedule]]\nname = 'x'\ncommand = [{vx = 0.2, vq = 1}]\nduration = 2\n", "unknown key 'vq'"),
     ("rate = 50\n[grid\n", "is not valid TOML"),
+    # the memory check before the checks that go over every sample (they took longer than 300 s here)
+    ("rate = 50\n[grid]\nvx = 0.1\nduration = 100000.0\n", "this walk has 20000601 nodes; planning it needs"),
 ])
 def test_bad_dataset_files_exit_2_before_any_planning(tmp_path, body, cause):
     path = tmp_path / "bad.toml"

@@ -153,6 +153,9 @@ def test_pushes_of_several_durations_are_reported_apart(tmp_path, short_plan):
      "'step_limit' acts only through step adjustment, which"),
     ("[[shove]]\nimpulse = 1\n", "the keys are seed, plans, stabilizer, stabilizer_gains, replan, replan_budget, "
                                   "sensor_noise_scales and the perturbations"),
+    # the same trial run twice and counted twice in the pass rates
+    ("[[friction]]\nmu = [0.5, 0.5]\n", "the perturbation friction(mu=0.5) is listed twice"),
+    ("[[friction]]\nmu = [0.5, 0.8]\n[[friction]]\nmu = 0.8\n", "the perturbation friction(mu=0.8) is listed twice"),
 ])
 def test_what_a_sweep_could_not_do_as_asked_is_refused_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)
@@ -166,6 +169,14 @@ def test_an_empty_plans_list_is_told_so(tmp_path, capsys):
     path.write_text("plans = []\n")
     assert main(["sweep", str(path), "-q"]) == 2
     assert "plans lists no plan" in capsys.readouterr().err
+    path.write_text("seed = 1\n")
+    assert main(["sweep", str(path), "-q"]) == 2
+    assert "missing key 'plans'" in capsys.readouterr().err
+    (tmp_path / "folder").mkdir()
+    path.write_text('plans = ["folder"]\n')
+    assert main(["sweep", str(path), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "plan 'folder' is a folder" in err and "give its plan.csv (folder/plan.csv)" in err
 
 
 def test_a_push_that_cannot_be_applied_exactly_is_refused_by_the_replay_too(short_plan):

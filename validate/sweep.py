@@ -190,6 +190,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"sweep file {str(path)!r}: seed must be a non-negative whole number, got {seed!r}")
     plans = data.get("plans")
+    if plans is None:
+        raise ConfigError(f"sweep file {str(path)!r}: missing key 'plans' (the plan.csv paths to replay, e.g. "
+                          f"plans = [\"out/plan.csv\"])")
     if isinstance(plans, str):
         plans = [plans]
     if plans == []:
@@ -246,10 +249,18 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         tables = data.get(kind, [])
         for table in tables if isinstance(tables, list) else [tables]:
             perturbations.extend(grid(kind, table))
+    keys = [p.key() for p in perturbations]
+    twice = next((p for p, k in zip(perturbations, keys) if keys.count(k) > 1), None)
+    if twice is not None:  # the same trial twice: run twice and counted twice in the pass rates
+        raise ConfigError(f"sweep file {str(path)!r}: the perturbation {twice.label()} is listed twice (a value "
+                          f"given twice in a grid, or two tables that overlap); list each once")
     loaded, costs = {}, {}
     trials = []
     for label in plans:
         p = Path(label) if Path(label).is_absolute() else path.parent / label
+        if p.is_dir():
+            raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} is a folder ({str(p)!r}); give its "
+                              f"plan.csv ({label.rstrip('/')}/plan.csv)")
         if not p.is_file():
             raise ConfigError(f"sweep file {str(path)!r}: plan {label!r} does not exist ({str(p)!r})")
         try:
