@@ -89,6 +89,8 @@ GRID_KEYS = ("vx", "vy", "wz", "duration")
 SCHEDULE_KEYS = ("name", "duration", "command")
 #: walk keys a dataset's ``[walk]`` table cannot set: the robot is the dataset's, the commands make the steps
 NOT_WALK_OPTIONS = ("robot", "steps", "step_length", "footstep", "command", "duration")
+#: the keys a dataset's ``[walk]`` table takes
+WALK_TABLE_KEYS = tuple(k for k in WalkDescription.keys() if k not in NOT_WALK_OPTIONS)
 ENTRIES_FILE = "entries.jsonl"
 INDEX_JSON = "index.json"
 INDEX_CSV = "index.csv"
@@ -147,6 +149,10 @@ class DatasetDescription:
         walk = data.get("walk", {})
         if not isinstance(walk, Mapping):
             raise ConfigError(f"{source}: [walk] must be a table of walk keys, got {walk!r}")
+        unknown = unknown_keys(walk, WALK_TABLE_KEYS)
+        if unknown and not any(k in NOT_WALK_OPTIONS for k in walk):  # the keys [walk] takes, not every walk's
+            raise ConfigError(f"{source}: [walk] {unknown}; the keys of a dataset's [walk]: "
+                              f"{', '.join(WALK_TABLE_KEYS)}")
         refused = [k for k in NOT_WALK_OPTIONS if k in walk]
         if refused:
             raise ConfigError(f"{source}: [walk] {', '.join(map(repr, refused))}: the robot is the dataset's "

@@ -409,6 +409,8 @@ def test_a_plan_that_fails_on_a_bug_is_recorded_and_the_others_are_planned(tmp_p
     ("rate = 50\nhorizon = 5\n[grid]\nvx = 0.2\nduration = 1.6\n", "horizon = 5 would change nothing"),
     ("rate = 50\nhorizon = 0\n[grid]\nvx = 0.2\nduration = 1.6\n", "'horizon' must be a number of footsteps"),
     ("rate = 50\n[walk]\nsteps = 3\n[grid]\nvx = 0.2\nduration = 1.6\n", "[walk] 'steps'"),
+    ("rate = 50\n[walk]\nstand_befor = 1\n[grid]\nvx = 0.2\nduration = 1.6\n",
+     "[walk] unknown key 'stand_befor'; the keys of a dataset's [walk]: base_height,"),
     ("rate = 50\n[walk]\nsingle_support = 0.6025\n[grid]\nvx = 0.2\nduration = 1.6\n", "not a whole number"),
     ("rate = 50\nrobot = 'atlas'\n[grid]\nvx = 0.2\nduration = 1.6\n", "robot 'atlas'"),
     ("rate = 50\n[[schedule]]\nduration = 2\n", "schedule 1 ('schedule 1'): missing key 'command'"),

@@ -193,6 +193,13 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     assert r["largest_survived_Ns"] == 0 and r["first_fall_Ns"] == 12 and r["errors_Ns"] == [4]
     r = largest_survived([(0, False), (4, False), (8, None)])
     assert r["largest_survived_Ns"] == 4 and r["first_fall_Ns"] is None and not r["no_fall_on_grid"]
+    # a sweep stopped early (--max-trials): the impulses not run yet stop the scan, and the grid is not
+    # "no fall on the grid" (it said so with 16 N s not run)
+    r = largest_survived([(0, False), (8, False)], pending=(4, 16))
+    assert r["largest_survived_Ns"] == 0 and not r["no_fall_on_grid"] and r["pending_Ns"] == [4, 16]
+    assert r["errors_Ns"] == [] and r["grid_Ns"] == [0, 8]
+    r = largest_survived([(0, False), (8, False)], pending=(16,))
+    assert r["largest_survived_Ns"] == 8 and not r["no_fall_on_grid"]
 
 
 # ---------------------------------------------------------------------- bad sweep files

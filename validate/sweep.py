@@ -434,13 +434,15 @@ def estimated_seconds(sweep: Sweep, trials: int | None = None, jobs: int | None 
 
 
 # ---------------------------------------------------------------------- analysis
-def largest_survived(impulses_fell: list[tuple[float, bool | None]]) -> dict:
+def largest_survived(impulses_fell: list[tuple[float, bool | None]], pending: tuple = ()) -> dict:
     """Largest impulse below the first fall on a grid of (impulse, fell) pairs; ``fell`` None: the
     trial ended in an error, so what it would have done is not known and the scan for the largest
-    survived stops there too (``errors_Ns``; ``no_fall_on_grid`` only when every trial has a result)."""
-    grid_ = sorted(impulses_fell, key=lambda pair: pair[0])
+    survived stops there too (``errors_Ns``), as it does at an impulse not run yet (``pending``: a
+    sweep stopped early, ``pending_Ns``); ``no_fall_on_grid`` only when every trial has a result."""
+    runs = [(i, fell, False) for i, fell in impulses_fell] + [(i, None, True) for i in pending]
+    grid_ = sorted(runs, key=lambda run: run[0])
     largest, first_fall, stopped = None, None, False
-    for impulse, fell in grid_:
+    for impulse, fell, _ in grid_:
         if fell:
             first_fall = impulse
             break
@@ -448,11 +450,14 @@ def largest_survived(impulses_fell: list[tuple[float, bool | None]]) -> dict:
             stopped = True
         if not stopped:
             largest = impulse
-    errors = [i for i, fell in grid_ if fell is None]
-    survived_above = [i for i, fell in grid_ if fell is False and first_fall is not None and i > first_fall]
-    return {"largest_survived_Ns": largest, "first_fall_Ns": first_fall,
-            "no_fall_on_grid": first_fall is None and not errors, "errors_Ns": errors,
-            "survived_above_first_fall_Ns": survived_above, "grid_Ns": [i for i, _ in grid_]}
+    errors = [i for i, fell, waiting in grid_ if fell is None and not waiting]
+    survived_above = [i for i, fell, _ in grid_ if fell is False and first_fall is not None and i > first_fall]
+    out = {"largest_survived_Ns": largest, "first_fall_Ns": first_fall,
+           "no_fall_on_grid": first_fall is None and not errors and not pending, "errors_Ns": errors,
+           "survived_above_first_fall_Ns": survived_above, "grid_Ns": [i for i, _, waiting in grid_ if not waiting]}
+    if pending:
+        out["pending_Ns"] = sorted(pending)
+    return out
 
 
 def push_case(params: dict) -> str:
@@ -475,6 +480,11 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
         trials = [(t, by_id[t.id]) for t in sweep.trials if t.label == label and t.id in by_id]
         classes: dict = {}
         pushes: dict = {}
+        waiting: dict = {}  # the pushes of the grid not run yet (a sweep stopped early): no boundary past them
+        for t in sweep.trials:
+            if t.label == label and t.kind == "push" and t.id not in by_id:
+                a = t.perturbation.params
+                waiting.setdefault((a["direction"], push_case(a), a["duration"]), []).append(a["impulse"])
         for t, r in trials:
             c = classes.setdefault(t.kind, {"trials": 0, "walked": 0, "followed_plan": 0, "fell": 0, "errors": 0})
             c["trials"] += 1
@@ -490,8 +500,11 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
         for c in classes.values():
             c["pass_rate"] = c["walked"] / c["trials"]
         largest: dict = {}
-        for (direction, case, duration), pairs in sorted(pushes.items()):
-            largest.setdefault(direction, {})[case] = {**largest_survived(pairs), "duration_s": duration}
+        for key in sorted(set(pushes) | set(waiting)):
+            direction, case, duration = key
+            largest.setdefault(direction, {})[case] = {**largest_survived(pushes.get(key, []),
+                                                                          tuple(waiting.get(key, ()))),
+                                                       "duration_s": duration}
         plans[label] = {"path": path, "sha256": sha, "stabilizer": on, "replan": first.replan,
                         "replan_budget_s": None if not first.replan else (
                             DEFAULT_REPLAN_BUDGET if first.replan_budget is None else first.replan_budget),

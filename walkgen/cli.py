@@ -247,6 +247,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                         "" if r["first_fall_Ns"] is None else f", first fall {r['first_fall_Ns']:g} N s")
                 if r["errors_Ns"]:
                     more += f"; {', '.join(f'{i:g}' for i in r['errors_Ns'])} N s ended in an error (no result)"
+                if r.get("pending_Ns"):
+                    more += f"; {', '.join(f'{i:g}' for i in r['pending_Ns'])} N s not run yet"
                 print(f"  {label}: largest push survived {direction}, {phase}: "
                       f"{'none' if s is None else f'{s:g} N s'}{more}")
     print(f"wrote {out / TRIALS_FILE}, {out / ROBUSTNESS_FILE} and {out / FIGURE_FILE}")
