@@ -54,7 +54,8 @@ trials not finished, ends the worker processes (or cancels the Ray tasks) and ex
 fraction of a second, the finished trials' records kept; a second signal ends it at once. A
 replay is deterministic (MuJoCo on one thread; what is drawn at random, the ``sensor_noise``
 perturbation's noise, comes from a generator seeded with the sweep's ``seed``), so a trial
-gives the same record every time, except its ``wall_s``, and another seed draws other noise.
+gives the same record every time, except its ``wall_s`` and each replan's ``compute_s`` (wall times,
+recorded, not simulated: the walk is the same), and another seed draws other noise.
 A trial whose replay cannot be made (a :class:`~walkgen.errors.WalkgenError`) is recorded with
 ``"verdict": "error"`` and its message; one that fails on anything else, a walkgen bug, is
 recorded so too, with ``"internal_error": true`` and its traceback, and the sweep goes on (one
