@@ -125,6 +125,22 @@ def test_a_ray_address_where_nothing_listens_is_exit_2_naming_it(tmp_path, short
     assert not (tmp_path / "out").exists()
 
 
+def test_ray_auto_without_a_cluster_says_how_to_start_one(tmp_path, short_plan):
+    """`--ray auto` with no Ray running on the machine (Ray's own files in a folder of the test's, no
+    RAY_ADDRESS): exit 2 saying how to start one or give an address (Ray's message named its own
+    --address flag and RAY_ADDRESS)."""
+    pytest.importorskip("ray")  # (make test installs it: walkgen[cluster])
+    sweep_file = _sweep_file(tmp_path, short_plan, "[[push]]\nimpulse = 1\ndirection = 'forward'\n")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    (tmp_path / "ray").mkdir()
+    r = subprocess.run([sys.executable, "-m", "walkgen.cli", "sweep", str(sweep_file), "-o", str(tmp_path / "out"),
+                        "--ray", "auto", "-q"], capture_output=True, text=True, timeout=120,
+                       env={**env, "RAY_TMPDIR": str(tmp_path / "ray")})
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "--ray auto found no Ray cluster running on this machine: start one (ray start --head" in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
 def test_pushes_of_several_durations_are_reported_apart(tmp_path, short_plan):
     """Two push grids that differ only in duration: each keeps its own largest push survived (the
     records are made up here: the analysis is what is checked, not the replays)."""

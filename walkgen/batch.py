@@ -207,6 +207,9 @@ def connect_ray(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
     try:
         ray.init(address=address, log_to_driver=False)
     except (ConnectionError, ValueError, RuntimeError, TimeoutError) as exc:
+        if address == "auto":  # Ray's own advice names its flags (--address, RAY_ADDRESS), not walkgen's
+            raise ConfigError("--ray auto found no Ray cluster running on this machine: start one "
+                              "(ray start --head --num-cpus N) or give its address (--ray HOST:PORT)") from None
         raise ConfigError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
 
 
