@@ -176,7 +176,11 @@ class DatasetDescription:
             if "command" not in item:
                 raise ConfigError(f"{where} ({name!r}): missing key 'command' (a list of tables with keys t, vx, "
                                   f"vy, wz)")
-            schedule = CommandSchedule.from_input(item["command"], item.get("duration"), f"{where} ({name!r})")
+            try:
+                schedule = CommandSchedule.from_input(item["command"], item.get("duration"), f"{where} ({name!r})")
+            except ConfigError as exc:  # (some of the schedule's own messages do not name where it is)
+                message = str(exc)
+                raise ConfigError(message if message.startswith(where) else f"{where} ({name!r}): {message}") from None
             schedules.append({"name": name, **schedule.to_dict()})
         if grid is None and not schedules:
             raise ConfigError(f"{source}: no command to plan: give a [grid] (vx, vy, wz, duration) or [[schedule]] "
