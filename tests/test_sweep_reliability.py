@@ -322,3 +322,21 @@ def test_a_trial_that_fails_on_a_bug_is_recorded_and_the_sweep_goes_on(tmp_path,
     assert len(read_trials(out)) == 3 and set(again) == {None, 1, 2}
     assert again[2]["walked"] and "internal_error" not in again[2]
     assert again[1] == records[1]  # not run again
+
+
+def test_a_second_sweep_file_into_the_same_folder_says_the_summary_changes(tmp_path, short_plan, capsys):
+    """Two sweep files into one folder: trials.jsonl keeps both, robustness.json and its figure then
+    summarise the second; the second run says so (it replaced the first's summary in silence)."""
+    first = tmp_path / "a.toml"
+    first.write_text(f'plans = ["{short_plan}"]\n[[friction]]\nmu = 0.8\n')
+    second = tmp_path / "b.toml"
+    second.write_text(f'plans = ["{short_plan}"]\n[[friction]]\nmu = 0.6\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(first), "-o", str(out), "--jobs", "1", "-q"]) == 0
+    assert "note:" not in capsys.readouterr().err
+    assert main(["sweep", str(first), "-o", str(out), "--jobs", "1", "-q"]) == 0  # the same file again: no note
+    assert "note:" not in capsys.readouterr().err
+    assert main(["sweep", str(second), "-o", str(out), "--jobs", "1", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert f"summarised sweep file {first}; they will summarise {second}" in err
+    assert json.loads((out / "robustness.json").read_text())["sweep"] == str(second)

@@ -8,6 +8,7 @@ one message, never a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -213,6 +214,14 @@ def _gain(text: str) -> tuple[str, float]:
 LONG_SWEEP_S = 3600.0
 
 
+def _summarised_sweep(path: Path) -> str | None:
+    """The sweep file a folder's robustness.json summarises (None: none, or not readable)."""
+    try:
+        return json.loads(path.read_text()).get("sweep")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
@@ -220,6 +229,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-trials must not be negative, got {args.max_trials}")
     sweep = load_sweep(args.sweep)
     out = check_output_dir(args.output)
+    before = _summarised_sweep(out / ROBUSTNESS_FILE)
+    if before is not None and Path(before).resolve() != Path(sweep.path).resolve():
+        print(f"walkgen sweep: note: {out / ROBUSTNESS_FILE} and {FIGURE_FILE} summarised sweep file {before}; they "
+              f"will summarise {sweep.path} (its trials; {TRIALS_FILE} keeps the other file's too)", file=sys.stderr)
     pending = pending_trials(sweep, out, args.max_trials)
     seconds = estimated_seconds(sweep, pending, None if args.ray else args.jobs)
     if seconds > LONG_SWEEP_S:
