@@ -173,6 +173,8 @@ class DatasetDescription:
             name = item.get("name", f"schedule {n}")
             if not isinstance(name, str) or not name.strip():
                 raise ConfigError(f"{where}: 'name' must be a non-empty string, got {name!r}")
+            if any(other["name"] == name for other in schedules):  # the index names entries by it
+                raise ConfigError(f"{where}: the name {name!r} is another schedule's; give each its own")
             if "command" not in item:
                 raise ConfigError(f"{where} ({name!r}): missing key 'command' (a list of tables with keys t, vx, "
                                   f"vy, wz)")

@@ -414,6 +414,8 @@ def test_a_plan_that_fails_on_a_bug_is_recorded_and_the_others_are_planned(tmp_p
     ("rate = 50\n[walk]\nsingle_support = 0.6025\n[grid]\nvx = 0.2\nduration = 1.6\n", "not a whole number"),
     ("rate = 50\nrobot = 'atlas'\n[grid]\nvx = 0.2\nduration = 1.6\n", "robot 'atlas'"),
     ("rate = 50\n[[schedule]]\nduration = 2\n", "schedule 1 ('schedule 1'): missing key 'command'"),
+    ("rate = 50\n[[schedule]]\nname = 'a'\nduration = 2\ncommand = [{t = 0, vx = 0.2}]\n[[schedule]]\nname = 'a'\n"
+     "duration = 2\ncommand = [{t = 0, vx = 0.3}]\n", "schedule 2: the name 'a' is another schedule's"),
     ("rate = 50\n[[schedule]]\nduration = 2\ncommand = [{t = 1, vx = 0.2}]\n",
      "bad.toml': schedule 1 ('schedule 1'): command 1 (t = 1 s"),
     ("rate = 50\n[[schedule]]\nname = 'x'\ncommand = [{vx = 0.2, vq = 1}]\nduration = 2\n", "unknown key 'vq'"),
