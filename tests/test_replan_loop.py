@@ -231,6 +231,12 @@ def test_the_recording_draws_each_replans_footsteps(paper_runs, default_plan, tm
     _, times = _read_rrd(record_plan(default_plan[1], tmp_path / "v", tmp_path / "walk.rrd"))
     effect = [r["effect_t_s"] for r in replanned.replans if r["outcome"] == "replanned"]
     assert np.array_equal(times["/world/replans/footsteps"], np.round(np.array(effect) * 1e9).astype(np.int64))
+    # and each one's horizon: its desired ZMP course from its junction to its plan's end
+    assert np.array_equal(times["/world/replans/horizon"], times["/world/replans/footsteps"])
+    for r in replanned.replans:
+        course = np.array(r["horizon_zmp"])
+        assert course[0, 0] == pytest.approx(r["t_s"], abs=1e-9) and course.shape[1] == 4
+        assert np.all(np.diff(course[:, 0]) > 0) and np.max(np.diff(course[:, 0])) <= 0.05 + 1e-9
 
 
 def test_a_band_replan_without_a_step_is_not_adopted_when_the_rule_says_so(default_plan, monkeypatch):

@@ -113,6 +113,8 @@ DCM_BAND = 0.02
 #: replans with a moved step of ``scripts/bench_replan.py`` (docs/replanning.md: the paper biped
 #: 70-89 ms of CPU time; Talos's 214-278 ms need ``replan_budget`` 0.3)
 DEFAULT_REPLAN_BUDGET = 0.1
+#: [s] spacing of the points of each replan's horizon (its desired ZMP course) in validation.json
+HORIZON_PATH_PERIOD = 0.05
 #: which replans for the DCM band whose capture moves and retimes no step are adopted (module
 #: docstring, "Band replans without a step"): "all", "sagittal" (those whose DCM offset lies more
 #: along the walk's heading than across it) or "none"
@@ -264,6 +266,10 @@ class ReplanRecord:
     capture_timing: dict | None = None
     newton_iterations: int | None = None
     footsteps_after_horizon: int = 0  #: footsteps planned later (beyond the horizon)
+    #: the new plan's horizon: its desired ZMP course [[t, x, y, z], ...] (z: the plane it is taken on)
+    #: every HORIZON_PATH_PERIOD from the junction to its end [s, m] (None: no plan made), which the
+    #: recording draws
+    horizon_zmp: list | None = None
 
     def to_dict(self) -> dict:
         """The record as validation.json lists it, its times to the nanosecond (a loop's time is a sum of
@@ -581,6 +587,12 @@ class ReplanningControl:
         record.capture_timing = info.get("capture_timing")
         record.newton_iterations = int(plan.meta["solver"]["newton_iterations"])
         record.footsteps_after_horizon = len(info.get("footsteps_after_horizon") or ())
+        every = max(1, int(round(HORIZON_PATH_PERIOD / self.ref.dt)))
+        keep = np.unique(np.r_[np.arange(0, plan.t.size, every), plan.t.size - 1])
+        plane = plan.zmp_plane if plan.zmp_plane is not None else np.zeros(plan.t.size)
+        record.horizon_zmp = [[round(float(plan.t[i]), 9), round(float(plan.zmp_ref[i, 0]), 5),
+                               round(float(plan.zmp_ref[i, 1]) if plan.zmp_ref.shape[1] > 1 else 0.0, 5),
+                               round(float(plane[i]), 5)] for i in keep]
         if left_out:
             record.outcome = "not_adopted"
             across = " and the DCM offset lies across the walk's heading" if STEPLESS_BAND_REPLANS == "sagittal" else ""

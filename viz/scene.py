@@ -288,7 +288,7 @@ class Scene:
         if not [b for b in ((self.meta.get("terrain") or {}).get("boxes") or []) if b.get("name") != "floor"]:
             absent.add("world/terrain")
         if v is None or not v.get("replans"):
-            absent.add("world/replans/footsteps")
+            absent.update(("world/replans/footsteps", "world/replans/horizon"))
         if v is None or not v.get("command_changes"):
             absent.update(("world/command", "world/commanded/footsteps"))
         return [(paths, text) for paths, text, with_validation in self.MARKERS

@@ -28,7 +28,11 @@ TERRAIN_MARKERS = (
 REPLAN_MARKERS = (
     (("world/replans/footsteps",), "outlined boxes: the footsteps of the last replan in the loop, from the time it "
      "took effect (blue left, red right)", True),
+    (("world/replans/horizon",), "dark yellow line on the ground: the last replan's horizon, its desired ZMP from "
+     "its junction to the end of its plan", True),
 )
+#: colour of a replan's horizon (the desired ZMP's yellow, darker)
+HORIZON_COLOR = (170, 140, 0, 255)
 #: [m] drawn thickness of a footstep's sole box.
 FOOTSTEP_THICKNESS = 0.004
 
@@ -88,6 +92,11 @@ def log_replans(rec, replans: list, robot, timeline: str) -> None:
         rec.log("events", rr.TextLog(f"replanned at t = {r['t_s']:.3f} s ({r['reason']}), in effect from {t:.3f} s"
                                      + ("" if not moved else ", next step moved by "
                                         + ", ".join(f"{x * 1e3:+.0f} mm" for x in moved))))
+        course = r.get("horizon_zmp")
+        if course:  # the horizon: the new plan's desired ZMP from its junction to its end
+            rec.log("world/replans/horizon", rr.LineStrips3D(
+                [[[x, y, z + 3 * FOOTSTEP_THICKNESS] for _, x, y, z in course]], colors=[HORIZON_COLOR], radii=[0.004],
+                labels=[f"horizon of the replan at t = {r['t_s']:.2f} s"]))
         rec.log("world/replans/footsteps", rr.Boxes3D(
             centers=[[f["x"], f["y"], f.get("z", 0.0) + 2 * FOOTSTEP_THICKNESS] for f in steps],
             half_sizes=[[L / 2, W / 2, FOOTSTEP_THICKNESS]] * len(steps),
