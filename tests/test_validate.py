@@ -607,3 +607,23 @@ def test_a_plan_whose_zmp_columns_are_not_its_motions_is_warned_about(default_pl
     assert [w for w in plan_zmp_check(small, rr)["warnings"] if "own motion" in w] == []
     rounded = replace(table, columns={k: np.round(v, 6) for k, v in table.columns.items()})  # written with %.6f
     assert plan_zmp_check(rounded, rr)["warnings"] == []  # its rounding noise, differentiated, is no disagreement
+
+
+def test_a_joint_a_rounding_past_its_limit_is_not_a_plan_beyond_it(default_plan):
+    """A joint held at its limit and written with a few decimals passes it by a rounding: not flagged
+    (PLAN_LIMIT_TOL); past it by more, it is."""
+    from types import SimpleNamespace
+
+    from walkgen.planner.plan import read_plan_csv
+    from walkgen.validation.api import PLAN_LIMIT_TOL, plan_beyond_joint_limits
+    from walkgen.validation.robots import replay_robot_for
+
+    table = read_plan_csv(default_plan[1])
+    rr = replay_robot_for(table)
+    q = np.column_stack([table.columns[n] for n in rr.coordinate_names])
+    k = list(rr.coordinate_names).index("l_knee")  # its lower limit is 0 (straight)
+    for past, flagged in ((0.5 * PLAN_LIMIT_TOL, False), (2 * PLAN_LIMIT_TOL, True)):
+        held = q.copy()
+        held[:, k] = -past  # held there: no speed
+        ref = SimpleNamespace(t=table.t, q=held, v=np.zeros_like(held))
+        assert (plan_beyond_joint_limits(ref, rr) is not None) is flagged, past

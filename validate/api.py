@@ -210,6 +210,11 @@ def plan_zmp_check(table: PlanTable, rr) -> dict:
     return out
 
 
+#: [rad, rad/s] what a plan made elsewhere may pass a joint limit by unnoticed: the rounding of a joint
+#: held at its limit (Talos's grippers are at theirs in half_sitting), not a motion the robot cannot make
+PLAN_LIMIT_TOL = 1e-4
+
+
 def plan_beyond_joint_limits(ref, rr) -> str | None:
     """What the plan itself asks beyond the robot's joint limits (position, or velocity by finite
     differences; the first joint furthest beyond, when and by how much), or None. walkgen's own plans
@@ -217,6 +222,8 @@ def plan_beyond_joint_limits(ref, rr) -> str | None:
     try:
         check_joint_limits(rr.robot, ref.t, ref.q, ref.v, margin=0.0)
     except JointLimitError as exc:
+        if exc.excess < PLAN_LIMIT_TOL:  # a joint held at its limit, written with a few decimals
+            return None
         return str(exc).split("; the robot cannot walk it")[0]
     return None
 
