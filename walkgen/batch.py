@@ -205,7 +205,7 @@ def connect_ray(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
     if address != "auto":  # something may listen there that is not Ray, and ray.init waits for it forever
         _probe_ray(address, RAY_INIT_TIMEOUT)
     try:
-        ray.init(address=address, log_to_driver=False)
+        ray.init(address=address, log_to_driver=False, logging_level="WARNING")  # no INFO lines: the output is ours
     except (ConnectionError, ValueError, RuntimeError, TimeoutError) as exc:
         if address == "auto":  # Ray's own advice names its flags (--address, RAY_ADDRESS), not walkgen's
             raise ConfigError("--ray auto found no Ray cluster running on this machine: start one "
