@@ -627,3 +627,25 @@ def test_a_joint_a_rounding_past_its_limit_is_not_a_plan_beyond_it(default_plan)
         held[:, k] = -past  # held there: no speed
         ref = SimpleNamespace(t=table.t, q=held, v=np.zeros_like(held))
         assert (plan_beyond_joint_limits(ref, rr) is not None) is flagged, past
+
+
+def test_a_joint_trajectory_without_zmp_columns_is_judged_against_the_zmp_of_its_motion(default_table):
+    """A plan made elsewhere with the motion alone (no zmp_* column): its ZMP is computed from its motion
+    (eq. (2), as the planner's), the replay says so and judges the CoP against it, the same replay as
+    the plan with its columns (it was refused: "missing column zmp_x"); with some columns only, the
+    missing one is still named."""
+    from walkgen.planner.evaluate import with_motion_zmp
+    from walkgen.validation.robots import replay_robot_for
+
+    bare = {k: v for k, v in default_table.columns.items() if not k.startswith("zmp_")}
+    table = PlanTable("x", bare, default_table.coordinate_names)
+    rr = replay_robot_for(table, "paper_biped")
+    filled = with_motion_zmp(table, rr.robot)
+    np.testing.assert_allclose(filled.columns["zmp_x"], default_table.columns["zmp_x"], atol=1e-12)
+    said = []
+    r = validate_plan_table(table, ReplayOptions(robot="paper_biped"), progress=said.append)
+    full = validate_plan_table(default_table)
+    assert r.metrics["plan_zmp_from_motion"] and not full.metrics["plan_zmp_from_motion"]
+    assert any("has no ZMP columns: its ZMP is computed from its motion" in line for line in said)
+    assert r.verdict == full.verdict
+    assert r.metrics["cop_rms_error_m"] == pytest.approx(full.metrics["cop_rms_error_m"], abs=1e-9)

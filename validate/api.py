@@ -25,6 +25,7 @@ from walkgen.errors import ConfigError, JointLimitError, PlanFileError
 from walkgen.models.root import SPATIAL_BASE
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
+from walkgen.planner.evaluate import with_motion_zmp
 from walkgen.planner.feasibility import check_joint_limits
 from walkgen.planner.plan import PlanTable, check_unit_quaternions, read_plan_csv
 from walkgen.planner.replan import check_replannable
@@ -64,7 +65,13 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     progress = progress or (lambda msg: None)
     _check_time(table)
     rr = replay_robot_for(table, options.robot)
-    _check_finite(table, ("t", *rr.coordinate_names, *rr.zmp_columns))
+    _check_finite(table, ("t", *rr.coordinate_names))
+    given = table
+    table = with_motion_zmp(table, rr.robot)
+    if table is not given:
+        progress("note: the plan has no ZMP columns: its ZMP is computed from its motion (eq. (2)), and the CoP is "
+                 "judged against it")
+    _check_finite(table, rr.zmp_columns)
     check_unit_quaternions(table, tuple(c for c in SPATIAL_BASE[3:] if c in rr.coordinate_names))
     if table.meta is None and table.t[0] > 0:  # a replan's plan.csv alone: its first velocity is in its plan.json
         progress(f"warning: the plan starts at t = {table.t[0]:.3f} s and has no plan.json beside it: if it is a "
@@ -123,6 +130,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         metrics["against_tracked_plan"] = tracked_metrics(controller, on_tracked)
     metrics["total_time_s"] = time.perf_counter() - start
     metrics["plan_beyond_joint_limits"] = beyond  # a plan made elsewhere can be: never a success then
+    metrics["plan_zmp_from_motion"] = table is not given  # it had no ZMP columns
     metrics.update(zmp_check)
     fall = sim.fall
     options_out = opts.to_dict(rr.robot)

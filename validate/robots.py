@@ -205,7 +205,8 @@ def replay_robot_for(table: PlanTable, robot=None) -> ReplayRobot:
     ``plan.json`` records (:func:`walkgen.models.registry.robot_of_plan`).
 
     Raises :class:`PlanFileError` if neither names a robot, or if the plan lacks one of the
-    robot's configuration or ZMP columns.
+    robot's configuration columns, or some of its ZMP columns (a plan with none has its ZMP
+    computed from its motion by its reader).
     """
     if isinstance(robot, Robot):
         r = robot
@@ -216,7 +217,10 @@ def replay_robot_for(table: PlanTable, robot=None) -> ReplayRobot:
     else:
         r = robot_of_plan(table, robot)
     rr = replay_robot(r)
-    missing = [c for c in ("t", *rr.zmp_columns) if c not in table.columns]
+    zmp = [c for c in (*rr.zmp_columns, *(f"zmp_ref_{a}" for a in rr.root.horizontal)) if c in table.columns]
+    # no ZMP column at all: a joint trajectory whose ZMP its reader computes from its motion
+    # (walkgen.planner.evaluate.with_motion_zmp); some of them only: the others are missing
+    missing = [c for c in ("t", *(rr.zmp_columns if zmp else ())) if c not in table.columns]
     if missing:
         raise PlanFileError(f"plan {table.path!r} is missing column{'s' if len(missing) > 1 else ''} "
                             f"{', '.join(missing)} (the MuJoCo check needs the configuration and the ZMP)")

@@ -53,6 +53,7 @@ from walkgen.errors import PlanFileError, WalkgenError
 from walkgen.models.description import SIDES
 from walkgen.models.root import SPATIAL_BASE
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
+from walkgen.planner.evaluate import with_motion_zmp
 from walkgen.planner.plan import check_unit_quaternions, read_plan_csv
 from walkgen.viz.commands import COMMAND_MARKERS
 from walkgen.viz.kinematics import base_pitch, base_rpy, contacts, link_poses, robot_for_plan
@@ -215,6 +216,7 @@ def make_scene(table, validation: Validation | None = None, robot=None):
     the validation's trace lacks the robot's coordinates (the run of another robot)."""
     robot = robot_for_plan(table, robot)
     check_unit_quaternions(table, tuple(c for c in SPATIAL_BASE[3:] if c in robot.coordinate_names))
+    table = with_motion_zmp(table, robot)  # a joint trajectory without ZMP columns: its motion's
     if validation is not None:
         missing = [c for c in robot.coordinate_names if c not in validation.trace.columns]
         if missing:
