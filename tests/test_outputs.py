@@ -214,6 +214,17 @@ def test_every_figure_is_a_derived_file_of_its_plan():
     assert set(FIGURE_FILES.values()) <= set(DERIVED_FILES)
 
 
+def test_a_replanned_validations_tracked_plan_goes_with_it(tmp_path):
+    """tracked.csv belongs to its validation: a new plan written into the folder removes it with the
+    validation it came with, and a validation of the plan being written keeps it."""
+    from walkgen.outputs import TRACKED_CSV, remove_stale
+
+    for name in ("validation.json", "sim.csv", TRACKED_CSV):
+        (tmp_path / name).write_text("{}" if name.endswith(".json") else "t\n0\n")
+    removed = {p.name for p in remove_stale(tmp_path)}
+    assert TRACKED_CSV in removed and not (tmp_path / TRACKED_CSV).exists()
+
+
 def test_a_plan_csv_from_another_tool_is_read_or_refused_for_its_cause(default_plan, g1_plan, tmp_path, capsys):
     """Files other tools write: a byte-order mark (a spreadsheet's "CSV UTF-8") is read as the same
     table (it was "missing column t; it has: t, …"); a comment line, a trailing comma, upper-case
