@@ -104,3 +104,16 @@ def test_a_plan_replayed_on_another_robot_or_without_its_plan_json_says_why(defa
     said.clear()
     walkgen.validate(tmp_path / "replanned" / "plan.csv", progress=said.append)
     assert not any("has no plan.json" in line for line in said)
+
+
+def test_validate_draws_the_figures_when_asked(default_plan, tmp_path):
+    """`walkgen validate --figures`: the validation and every figure it allows, into the output folder
+    (figures of a validation needed walkgen.viz.write_figures or a script); without it, none."""
+    from walkgen.outputs import FIGURE_FILES
+
+    _, csv_path = default_plan
+    r = run_main("validate", str(csv_path), "--figures", "-o", str(tmp_path / "with"), "-q")
+    assert r.returncode == 0, r.stderr
+    assert set(FIGURE_FILES.values()) <= {p.name for p in (tmp_path / "with").iterdir()}
+    r = run_main("validate", str(csv_path), "-o", str(tmp_path / "without"), "-q")
+    assert r.returncode == 0 and not [p for p in (tmp_path / "without").iterdir() if p.suffix == ".png"]

@@ -173,6 +173,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
     path = result.write(out)
     print_validation_table(result)
     print(f"wrote {path}")
+    if args.figures:
+        # lazy: matplotlib is loaded only by the code that draws
+        from walkgen.viz import read_validation, write_figures
+        from walkgen.viz.recording import tracked_table
+
+        validation = read_validation(out, table.sha256)
+        drawn = write_figures(tracked_table(table, validation), out, validation, robot=args.robot)
+        print(f"wrote {', '.join(Path(p).name for p in drawn.values())} in {out}")
     return 0 if result.walked else 1
 
 
@@ -402,6 +410,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("plan", help="plan.csv (any uniform sampling period)")
     p.add_argument("-o", "--output", default=None, help="output folder (default: beside the plan)")
     p.add_argument("--no-feedforward", action="store_true", help="PD tracking alone")
+    p.add_argument("--figures", action="store_true",
+                   help="also draw the figures (the paper's, the footsteps, the CoP check) into the output folder; "
+                        "a replanned replay's are of the plan it tracked")
     p.add_argument("--no-torque-limits", action="store_true",
                    help="unlimited actuators (for studies); by default each saturates at its effort limit")
     p.add_argument("--kp", type=float, default=None,
