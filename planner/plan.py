@@ -13,6 +13,7 @@ import csv
 import io
 import json
 import platform
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -24,6 +25,7 @@ import scipy
 
 from walkgen.atomic import atomic_files, json_text, write_text
 from walkgen.errors import PlanFileError
+from walkgen.inputs import finite_number
 from walkgen.outputs import PLAN_CSV, PLAN_JSON, remove_stale, sha256_file, sha256_text
 
 
@@ -195,6 +197,22 @@ def check_unit_quaternions(table: PlanTable, columns: tuple) -> None:
         raise PlanFileError(f"plan {table.path!r}, sample {k + 1} (t = {table.t[k]:.6g} s): the base quaternion "
                             f"({', '.join(columns)}) has norm {norm[k]:.6g}, not 1: it is no orientation "
                             f"({bad.size} sample{'s' if bad.size > 1 else ''} so); write unit quaternions")
+
+
+def previous_node(table: PlanTable, robot) -> np.ndarray | None:
+    """The configuration (nq,) one sample before a replanned plan's first, as its plan.json records it
+    (``replan.previous_node``, by coordinate name), or None; a record that is not a number for every
+    coordinate is a :class:`~walkgen.errors.PlanFileError`. ``robot``: anything with the plan's
+    ``coordinate_names`` and ``root`` (a :class:`~walkgen.models.robot.Robot`, a replay robot)."""
+    record = (table.meta or {}).get("replan")
+    node = record.get("previous_node") if isinstance(record, Mapping) else None
+    if node is None:
+        return None
+    values = [node.get(n) for n in robot.coordinate_names] if isinstance(node, Mapping) else [None]
+    if not all(finite_number(x) for x in values):
+        raise PlanFileError(f"{table.path}: plan.json's replan.previous_node is not a number for each of the "
+                            f"plan's coordinates ({', '.join(robot.coordinate_names)})")
+    return robot.root.normalized(np.array([values], dtype=float))[0]
 
 
 def write_plan_table(table: PlanTable, path: str | Path) -> Path:

@@ -72,7 +72,7 @@ from walkgen.planner.feasibility import (
 )
 from walkgen.planner.gait import OTHER, GaitReference, Phase, Trajectory, smoothstep, smoothstep7, swing_forward
 from walkgen.planner.kinematics import BatchKinematics
-from walkgen.planner.plan import Plan, PlanTable
+from walkgen.planner.plan import Plan, PlanTable, previous_node
 from walkgen.planner.terrain import sole_polygon, swing_clearance
 from walkgen.planner.tolerance import tolerances
 from walkgen.planner.walk import Footstep, WalkDescription, parse_footsteps, whole_periods
@@ -237,21 +237,6 @@ class PlanSource:
                                   apex_change=float(r.get("apex_change_m", 0.0)))
             uncrossing = gait.uncrossing
         return gait
-
-
-def previous_node(table: PlanTable, robot: Robot) -> np.ndarray | None:
-    """The configuration (nq,) one sample before a replanned plan's first, as its plan.json records it
-    (``replan.previous_node``, by coordinate name), or None; a record that is not a number for every
-    coordinate is a :class:`~walkgen.errors.PlanFileError`."""
-    record = (table.meta or {}).get("replan")
-    node = record.get("previous_node") if isinstance(record, Mapping) else None
-    if node is None:
-        return None
-    values = [node.get(n) for n in robot.coordinate_names] if isinstance(node, Mapping) else [None]
-    if not all(finite_number(x) for x in values):
-        raise PlanFileError(f"{table.path}: plan.json's replan.previous_node is not a number for each of the "
-                            f"plan's coordinates ({', '.join(robot.coordinate_names)})")
-    return robot.root.normalized(np.array([values], dtype=float))[0]
 
 
 def _replan_history(meta: Mapping) -> tuple[tuple, tuple, bool, float | None]:

@@ -48,12 +48,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from walkgen.errors import PlanFileError
-from walkgen.inputs import finite_number
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.discrete import finite_difference_velocity
 from walkgen.planner.effort import split_ground_reaction, split_ground_reactions  # noqa: F401 (the single form: importable here, as it was)
-from walkgen.planner.plan import PlanTable
+from walkgen.planner.plan import PlanTable, previous_node
 from walkgen.planner.terrain import ground_height
 from walkgen.validation.robots import SIDE_ORDER, ReplayRobot, replay_robot
 
@@ -155,15 +153,9 @@ def _velocities(rr: ReplayRobot, table: PlanTable, q: np.ndarray, h: float) -> t
     records the node before it (``replan.previous_node``), which gives the first sample's velocity and
     acceleration as the planner had them (replayed from rest instead, a replan of a walk under way
     started with its base stopped, and fell or left the plan)."""
-    record = (table.meta or {}).get("replan")
-    previous = record.get("previous_node") if isinstance(record, dict) else None
-    if previous is None:
+    before = previous_node(table, rr)
+    if before is None:
         return finite_difference_velocity(rr.model, q, h)
-    values = [previous.get(n) for n in rr.coordinate_names] if isinstance(previous, dict) else [None]
-    if not all(finite_number(x) for x in values):
-        raise PlanFileError(f"{table.path}: plan.json's replan.previous_node is not a number for each of the "
-                            f"plan's coordinates ({', '.join(rr.coordinate_names)})")
-    before = rr.root.normalized(np.array([values], dtype=float))
     v, a = finite_difference_velocity(rr.model, np.vstack([before, q]), h)
     return v[1:], a[1:]
 
