@@ -205,12 +205,7 @@ class ValidationResult:
     def sim_csv_text(self) -> str:
         s = self.sim
         table = np.column_stack([s.t, s.q, s.cop, s.fz_left, s.fz_right, s.torque])
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(sim_columns(s.coordinate_names, s.actuated))
-        for row in table:
-            writer.writerow([f"{x:.12g}" for x in row])
-        return buf.getvalue()
+        return columns_csv_text(dict(zip(sim_columns(s.coordinate_names, s.actuated), table.T)))
 
     def write(self, out_dir: str | Path | None = None) -> Path:
         """Write ``validation.json`` and ``sim.csv`` atomically, as one unit, into ``out_dir``
@@ -263,7 +258,7 @@ def tracked_columns(ref, coordinate_names: tuple, planar: bool) -> dict:
 
 
 def columns_csv_text(columns: dict) -> str:
-    """A CSV of named columns (12 significant digits, as ``sim.csv``)."""
+    """A CSV of named columns, 12 significant digits (``sim.csv``, ``tracked.csv``)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(list(columns))

@@ -91,22 +91,12 @@ def read_sim_csv(path: str | Path) -> SimTrace:
     path = Path(path)
     if not path.is_file():
         raise PlanFileError(f"simulated trace {str(path)!r} does not exist")
-    with path.open(newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
-    if len(rows) < 2:
-        raise PlanFileError(f"simulated trace {str(path)!r} has no samples")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in SIM_REQUIRED if c not in header]
+    columns = read_columns_csv(path, "simulated trace")
+    missing = [c for c in SIM_REQUIRED if c not in columns]
     if missing:
         raise PlanFileError(f"simulated trace {str(path)!r} is missing columns {', '.join(missing)}; "
-                            f"it has: {', '.join(header)}")
-    try:
-        data = np.array([[float(c) if c.strip() else math.nan for c in r] for r in rows[1:]])
-    except ValueError as exc:
-        raise PlanFileError(f"simulated trace {str(path)!r} has a non-numeric value: {exc}") from None
-    if data.ndim != 2 or data.shape[1] != len(header):
-        raise PlanFileError(f"simulated trace {str(path)!r}: rows do not all have {len(header)} values")
-    return SimTrace(str(path), {name: data[:, i] for i, name in enumerate(header)})
+                            f"it has: {', '.join(columns)}")
+    return SimTrace(str(path), columns)
 
 
 def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Validation:
@@ -153,14 +143,18 @@ def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Valid
     return Validation(str(folder), summary, read_sim_csv(sim_path), tracked)
 
 
-def read_columns_csv(path: Path) -> dict:
-    """A CSV of named numeric columns (``tracked.csv``): name -> (T,) array."""
-    with path.open(newline="") as fh:
+def read_columns_csv(path: Path, what: str = "tracked plan") -> dict:
+    """A CSV of named numeric columns (``sim.csv``, ``tracked.csv``; an empty cell is NaN): name ->
+    (T,) array; :class:`PlanFileError` naming ``what`` for no samples, a non-number, a short row."""
+    with Path(path).open(newline="") as fh:
         rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    if len(rows) < 2:
+        raise PlanFileError(f"{what} {str(path)!r} has no samples")
+    header = [h.strip() for h in rows[0]]
     try:
-        data = np.array([[float(c) for c in r] for r in rows[1:]])
+        data = np.array([[float(c) if c.strip() else math.nan for c in r] for r in rows[1:]])
     except ValueError as exc:
-        raise PlanFileError(f"{str(path)!r} has a non-numeric value: {exc}") from None
-    if len(rows) < 2 or data.ndim != 2 or data.shape[1] != len(rows[0]):
-        raise PlanFileError(f"{str(path)!r}: no samples, or rows of another length than its header")
-    return {name.strip(): data[:, i] for i, name in enumerate(rows[0])}
+        raise PlanFileError(f"{what} {str(path)!r} has a non-numeric value: {exc}") from None
+    if data.ndim != 2 or data.shape[1] != len(header):
+        raise PlanFileError(f"{what} {str(path)!r}: rows do not all have {len(header)} values")
+    return {name: data[:, i] for i, name in enumerate(header)}
