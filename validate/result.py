@@ -2,7 +2,7 @@
 
 ``validation.json``::
 
-    {"walked": bool, "fall": null | {"time_s", "reason", "message"}, "followed_plan": bool,
+    {"walked": bool, "verdict": str (as printed), "fall": null | {"time_s", "reason", "message"}, "followed_plan": bool,
      "tracking_issue": null | str, "saturation": null | str, "metrics": {...},
      "options": {...}, "plan": {"path", "sha256", "robot", "robot_file", "planar", "samples",
      "sample_period_s", "duration_s"},
@@ -194,7 +194,7 @@ class ValidationResult:
     def to_json(self) -> dict:
         fall = None if self.walked else {"time_s": self.fall_time, "reason": self.fall_reason,
                                          "message": self.fall_message}
-        return {"walked": self.walked, "fall": fall, "followed_plan": self.followed_plan,
+        return {"walked": self.walked, "verdict": self.verdict, "fall": fall, "followed_plan": self.followed_plan,
                 "tracking_issue": self.tracking_issue if self.walked else None,
                 "saturation": self.saturation_note,
                 "metrics": _finite(self.metrics), "options": self.options,

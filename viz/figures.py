@@ -228,9 +228,7 @@ def _mark_fall(validation: Validation | None, axes, plan_end: float | None = Non
 
 def _status(validation: Validation) -> str:
     if validation.walked:
-        if validation.summary.get("followed_plan") is False:  # the verdict's words ("followed_plan" since always)
-            return "simulation: walked, but off the plan"
-        return "simulation: walked" if not validation.summary.get("saturation") else "simulation: walked, but saturated"
+        return f"simulation: {validation.outcome}"
     reason = validation.fall_reason or "fell"
     when = f" at t = {validation.fall_time:.2f} s" if validation.fall_time is not None else ""
     return f"simulation: FELL{when} ({reason})"

@@ -132,16 +132,6 @@ def time_columns(t: np.ndarray) -> list:
                           .astype("timedelta64[ns]"))]
 
 
-
-def summary_verdict(summary: dict) -> str:
-    """The verdict of a ``validation.json`` (``summary``) in the words `walkgen validate` prints."""
-    if not summary.get("walked"):
-        fall = summary.get("fall") or {}
-        return f"fell at t = {fall.get('time_s')} s ({fall.get('reason')}: {fall.get('message')})"
-    if summary.get("followed_plan") is False:
-        return f"walked, but off the plan ({summary.get('tracking_issue')})"
-    return "walked" if not summary.get("saturation") else f"walked, but saturated: {summary['saturation']}"
-
 class Scene:
     """What a recording of a plan (and of its replay) logs in the same way for either kind of plan.
 
@@ -263,7 +253,7 @@ class Scene:
         lines += ["", "**In the 3D view**", "", *(f"- {text}" for _, text in self.markers()), "", self.LEGEND]
         if self.validation is not None:
             v = self.validation.summary
-            lines += ["", "## Validation (MuJoCo)", "", f"- verdict: **{summary_verdict(v)}**"]
+            lines += ["", "## Validation (MuJoCo)", "", f"- verdict: **{self.validation.verdict}**"]
             options = v.get("options") or {}
             for p in options.get("perturbations") or ():
                 lines.append(f"- perturbation: {p.get('kind')}(" + ", ".join(f"{k}={x}" for k, x in p.items()

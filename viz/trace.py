@@ -64,6 +64,27 @@ class Validation:
     def walked(self) -> bool:
         return bool(self.summary.get("walked", False))
 
+    @property
+    def outcome(self) -> str:
+        """The verdict's first words: "walked", "walked, but off the plan", "walked, but saturated"
+        or "fell" (a figure's title)."""
+        if not self.walked:
+            return "fell"
+        if self.summary.get("followed_plan") is False:
+            return "walked, but off the plan"
+        return "walked, but saturated" if self.summary.get("saturation") else "walked"
+
+    @property
+    def verdict(self) -> str:
+        """The verdict as `walkgen validate` printed it (``validation.json``'s ``verdict``; a file
+        written before it was recorded: :attr:`outcome`, and when and why a robot fell)."""
+        recorded = self.summary.get("verdict")
+        if recorded:
+            return recorded
+        if self.walked:
+            return self.outcome
+        return f"fell at t = {self.fall_time} s ({self.fall_reason}: {self.fall_message})"
+
     def _fall(self) -> dict:
         """The fall, from ``"fall": {"time_s", "reason", "message"}`` or top-level ``fall_time``/``fall_reason``."""
         fall = self.summary.get("fall")
