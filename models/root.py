@@ -84,6 +84,8 @@ class Root:
     rotations: tuple  #: the base's rotations, by name: ("pitch",) in the plane, else roll, pitch and yaw
     base_z_q: int  #: q (= MuJoCo qpos) index of the base height
     base_z_v: int  #: v (= MuJoCo dof) index of the base's vertical translation
+    #: plan.csv names of the base orientation's quaternion (x, y, z, w; none for a planar root)
+    quaternion_columns: tuple = ()
 
     @property
     def zmp_columns(self) -> tuple:
@@ -151,6 +153,7 @@ class Root:
 class FreeFlyerRoot(Root):
     name, planar = "free_flyer", False
     coordinates, n_joints, nq, nv = SPATIAL_BASE, 1, 7, 6
+    quaternion_columns = SPATIAL_BASE[3:]
     mujoco_joints = (FREE_JOINT,)
     horizontal = ("x", "y")
     rotations = ("roll", "pitch", "yaw")

@@ -59,11 +59,20 @@ def evaluate(table: PlanTable, robot: Robot) -> ZmpEvaluation:
     return ZmpEvaluation(table.t, zmp, ref)
 
 
+def motion_zmp(table: PlanTable, robot: Robot) -> np.ndarray:
+    """(T, 2) the multibody ZMP (x, y) [m] of ``table``'s motion, eq. (2): its columns by
+    ``robot``'s coordinate names, base quaternions normalised, the ends taken at rest, on the plane
+    ``zmp_ref_z`` where the plan gives one."""
+    q = robot.root.normalized(np.column_stack([table.columns[n] for n in robot.coordinate_names]))
+    bodies = BodySet.of(robot.model)
+    p, R = sample_bodies(robot.model, q, bodies)
+    return discrete_zmp(bodies, p, R, table.dt, table.columns.get("zmp_ref_z"))
+
+
 def with_motion_zmp(table: PlanTable, robot: Robot) -> PlanTable:
     """``table``, or, when it has none of its robot's ZMP columns (a joint trajectory made by another
-    tool), the same table with them: the planned ZMP (``zmp_x``, 3D ``zmp_y``) computed from its
-    motion by eq. (2) as :func:`evaluate` does (quaternions normalised, the ends taken at rest, on
-    the plane ``zmp_ref_z`` where the plan gives one), and the desired ZMP (``zmp_ref_*``) the same.
+    tool), the same table with them: the planned ZMP (``zmp_x``, 3D ``zmp_y``) of its motion
+    (:func:`motion_zmp`), and the desired ZMP (``zmp_ref_*``) the same.
     A table with some of them only is returned as it is (its reader names the missing one)."""
     axes = robot.root.horizontal
     if any(f"zmp_{a}" in table.columns or f"zmp_ref_{a}" in table.columns for a in axes):
@@ -71,10 +80,7 @@ def with_motion_zmp(table: PlanTable, robot: Robot) -> PlanTable:
     missing = [n for n in robot.coordinate_names if n not in table.columns]
     if missing:
         return table
-    q = robot.root.normalized(np.column_stack([table.columns[n] for n in robot.coordinate_names]))
-    bodies = BodySet.of(robot.model)
-    p, R = sample_bodies(robot.model, q, bodies)
-    zmp = discrete_zmp(bodies, p, R, table.dt, table.columns.get("zmp_ref_z"))
+    zmp = motion_zmp(table, robot)
     columns = dict(table.columns)
     for k, a in enumerate(axes):
         columns[f"zmp_{a}"] = zmp[:, k]

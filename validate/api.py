@@ -22,10 +22,8 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from walkgen.errors import ConfigError, JointLimitError, PlanFileError
-from walkgen.models.root import SPATIAL_BASE
 from walkgen.models.terrain import tread_boxes
-from walkgen.planner.discrete import BodySet, discrete_zmp, sample_bodies
-from walkgen.planner.evaluate import with_motion_zmp
+from walkgen.planner.evaluate import motion_zmp, with_motion_zmp
 from walkgen.planner.feasibility import check_joint_limits
 from walkgen.planner.plan import PlanTable, check_unit_quaternions, read_plan_csv
 from walkgen.planner.replan import check_replannable
@@ -72,7 +70,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         progress("note: the plan has no ZMP columns: its ZMP is computed from its motion (eq. (2)), and the CoP is "
                  "judged against it")
     _check_finite(table, rr.zmp_columns)
-    check_unit_quaternions(table, tuple(c for c in SPATIAL_BASE[3:] if c in rr.coordinate_names))
+    check_unit_quaternions(table, rr.root.quaternion_columns)
     if table.meta is None and table.t[0] > 0:  # a replan's plan.csv alone: its first velocity is in its plan.json
         progress(f"warning: the plan starts at t = {table.t[0]:.3f} s and has no plan.json beside it: if it is a "
                  f"replan of a walk under way, its first velocity is recorded there (replan.previous_node), and "
@@ -188,17 +186,14 @@ ZMP_CHECK_WINDOW = 0.05
 def plan_zmp_check(table: PlanTable, rr) -> dict:
     """The plan's ZMP columns against its motion: the largest distance [m] of ``zmp_x`` (3D: and
     ``zmp_y``), averaged over :data:`ZMP_CHECK_WINDOW`, from the multibody ZMP recomputed from the
-    plan's configurations (eq. (2),
-    :mod:`walkgen.planner.discrete`; the first and last two samples left out, where a plan that does
+    plan's configurations (:func:`~walkgen.planner.evaluate.motion_zmp`; the first and last two
+    samples left out, where a plan that does
     not start or end at rest differs by its first velocity), and of the desired ZMP (``zmp_ref_*``)
     from the planned one; ``warnings`` for those past :data:`ZMP_COLUMN_TOL`. The replay compares
     the CoP with these columns: a plan whose columns are not its motion's ZMP is judged against them."""
     axes = rr.root.horizontal
     planned = np.column_stack([table.columns[f"zmp_{a}"] for a in axes])
-    bodies = BodySet.of(rr.robot.model)
-    q = np.column_stack([table.columns[n] for n in rr.coordinate_names])
-    p, R = sample_bodies(rr.robot.model, rr.root.normalized(q), bodies)
-    motion = discrete_zmp(bodies, p, R, table.dt, table.columns.get("zmp_ref_z"))[:, :len(axes)]
+    motion = motion_zmp(table, rr.robot)[:, :len(axes)]
     inner = slice(2, -2) if len(table.t) > 6 else slice(None)
     window = max(1, int(round(ZMP_CHECK_WINDOW / table.dt)))
     apart = uniform_filter1d(planned[inner] - motion[inner], window, axis=0, mode="nearest")

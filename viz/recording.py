@@ -51,7 +51,6 @@ import rerun.blueprint as rrb
 from walkgen.atomic import atomic_path
 from walkgen.errors import PlanFileError, WalkgenError
 from walkgen.models.description import SIDES
-from walkgen.models.root import SPATIAL_BASE
 from walkgen.outputs import RECORDING, VALIDATION_JSON, check_output_file
 from walkgen.planner.evaluate import with_motion_zmp
 from walkgen.planner.plan import check_unit_quaternions, read_plan_csv
@@ -215,7 +214,7 @@ def make_scene(table, validation: Validation | None = None, robot=None):
     ``plan.json`` names. Raises :class:`PlanFileError` when there is none, or when
     the validation's trace lacks the robot's coordinates (the run of another robot)."""
     robot = robot_for_plan(table, robot)
-    check_unit_quaternions(table, tuple(c for c in SPATIAL_BASE[3:] if c in robot.coordinate_names))
+    check_unit_quaternions(table, robot.root.quaternion_columns)
     table = with_motion_zmp(table, robot)  # a joint trajectory without ZMP columns: its motion's
     if validation is not None:
         missing = [c for c in robot.coordinate_names if c not in validation.trace.columns]
