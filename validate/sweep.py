@@ -137,6 +137,14 @@ class Trial:
     def kind(self) -> str:
         return "nominal" if self.perturbation is None else self.perturbation.kind
 
+    @property
+    def budget_in_force(self) -> float | None:
+        """[s] the compute budget a replanned trial's replans take (the default when the file gives
+        none); None for a trial that does not replan."""
+        if not self.replan:
+            return None
+        return DEFAULT_REPLAN_BUDGET if self.replan_budget is None else self.replan_budget
+
 
 @dataclass(frozen=True)
 class Sweep:
@@ -310,7 +318,7 @@ def run_trial(trial: Trial) -> dict:
               "class": trial.kind, "perturbation": None if trial.perturbation is None else trial.perturbation.to_dict(),
               "stabilizer": None if trial.stabilizer is None else trial.stabilizer.to_dict(), "replan": trial.replan}
     if trial.replan:  # the budget in force (the default's value when the sweep file gives none)
-        record["replan_budget_s"] = DEFAULT_REPLAN_BUDGET if trial.replan_budget is None else trial.replan_budget
+        record["replan_budget_s"] = trial.budget_in_force
     perturbations = () if trial.perturbation is None else (trial.perturbation,)
     if trial.sensor_noise:
         record["sensor_noise"] = trial.sensor_noise
@@ -507,8 +515,7 @@ def robustness(sweep: Sweep, records: list[dict]) -> dict:
                                                                           tuple(waiting.get(key, ()))),
                                                        "duration_s": duration}
         plans[label] = {"path": path, "sha256": sha, "stabilizer": on, "replan": first.replan,
-                        "replan_budget_s": None if not first.replan else (
-                            DEFAULT_REPLAN_BUDGET if first.replan_budget is None else first.replan_budget),
+                        "replan_budget_s": first.budget_in_force,
                         "sensor_noise": first.sensor_noise, "trials": len(trials), "largest_push": largest,
                         "pass_rate": dict(sorted(classes.items()))}
     return {"sweep": str(sweep.path), "seed": sweep.seed, "trials": len(sweep.trials),
