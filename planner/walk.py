@@ -251,8 +251,13 @@ class WalkDescription:
         plan.json's ``walk`` record (:meth:`record`: it lists the keys ``given``) is read as the walk
         it records."""
         data = dict(data)
-        if isinstance(data.get("given"), list):
-            data = cls._record_keys(data, source)
+        if isinstance(data.get("given"), list):  # plan.json's walk record: the walk it recorded
+            given = data["given"]
+            missing = [k for k in given if not isinstance(k, str) or k not in data]
+            if missing:
+                raise ConfigError(f"{source}: a walk record (plan.json's 'walk') whose 'given' keys {missing} it "
+                                  f"does not hold")
+            return cls.from_record(data, source)
         if "walk" in data and isinstance(data["walk"], dict):  # optional [walk] table: the top level wins
             data = {**data.pop("walk"), **data}
         if "footstep" in data:
@@ -388,21 +393,6 @@ class WalkDescription:
             out["footstep"] = [dict(fs) for fs in self.footsteps]
         if "commands" in self.given and self.commands is not None:
             out.update(self.commands.to_dict())  # [[command]] tables and duration
-        return out
-
-    @staticmethod
-    def _record_keys(record: dict, source: str) -> dict:
-        """The walk keys a :meth:`record` says were given, as a walk file writes them."""
-        given = record["given"]
-        missing = [k for k in given if k not in record]
-        if missing or not all(isinstance(k, str) for k in given):
-            raise ConfigError(f"{source}: a walk record (plan.json's 'walk') whose 'given' keys {missing or given} "
-                              f"it does not hold")
-        out = {k: record[k] for k in given if k not in ("footsteps", "commands")}
-        if "footsteps" in given:
-            out["footstep"] = record["footsteps"]
-        if "commands" in given and record["commands"] is not None:
-            out.update(record["commands"])
         return out
 
     def record(self) -> dict:
