@@ -130,6 +130,11 @@ def _plan_times_ns(plan_csv):
     return np.round(read_plan_csv(plan_csv).t * 1e9).astype(np.int64)
 
 
+def _sim_times_ns(folder):
+    """The sample times [ns] of a validation folder's sim.csv (the plan's, then the settling's)."""
+    return np.round(np.loadtxt(folder / "sim.csv", delimiter=",", skiprows=1, usecols=0) * 1e9).astype(np.int64)
+
+
 # ---------------------------------------------------------------------- recordings
 def test_recording_with_validation_reads_back(default_plan, fake_validation, tmp_path):
     from walkgen.viz.recording import joint_entities, leg_joints, plan_entities, record_plan, validation_entities
@@ -191,6 +196,51 @@ def test_recording_of_a_fall_has_an_event_and_a_shorter_simulation(request, name
     assert "/events" in times
     sim = times[f"/world/simulated/tf/{base}"]
     assert sim[-1] <= fall_time * 1e9 and len(sim) < len(times[f"/world/planned/tf/{base}"])
+
+
+def test_recording_runs_through_the_settling_and_draws_the_push_and_a_late_fall(default_plan, tmp_path):
+    """A replay goes on after the plan (settling): the simulated robot is drawn to its last sample,
+    so a fall while settling is drawn and its event is at the fall, not at the plan's end; a push
+    is an arrow pointing at the simulated base while it acts, and gone after."""
+    from walkgen.validation.perturbations import Push
+    from walkgen.viz.recording import record_plan
+
+    plan_csv = default_plan[1]
+    table = read_plan_csv(plan_csv)
+    folder = _fake_validation(plan_csv, tmp_path / "late")
+    cols = {}
+    with open(folder / "sim.csv") as f:
+        header = f.readline().strip().split(",")
+    rows = np.loadtxt(folder / "sim.csv", delimiter=",", skiprows=1)
+    dt, extra = float(table.dt), 60  # 0.3 s of settling at the plan's period
+    more = np.repeat(rows[-1:], extra, axis=0)
+    more[:, 0] = table.t[-1] + dt * np.arange(1, extra + 1)
+    rows = np.vstack([rows, more])
+    for k, name in enumerate(header):
+        cols[name] = rows[:, k]
+    fall = float(table.t[-1] + 0.2)
+    push = Push(impulse=12.0, direction="backward", step=2)
+    t0, t1 = push.window(table.meta)
+    summary = {"walked": False, "fall_time": fall, "fall_reason": "trunk_too_low",
+               "metrics": {"cop_zmp_rms_m": 0.0035}, "options": {"perturbations": [push.to_dict()]}}
+    folder = write_validation_folder(tmp_path / "late", plan_csv, cols, summary)
+    rrd = _Rrd(record_plan(plan_csv, folder, tmp_path / "late.rrd"))
+    t_sim = np.round(cols["t"] * 1e9).astype(np.int64)
+    assert np.array_equal(rrd.times["/world/simulated/tf/trunk"], t_sim)
+    assert np.array_equal(rrd.times["/plots/base_x/simulated"], t_sim)
+    assert np.array_equal(rrd.times["/world/planned/tf/trunk"], _plan_times_ns(plan_csv))  # the plan ends
+    events = rrd.temporal["/events"]["TextLog:text"]
+    at_fall = [t for t, text in zip(*events) if "fell" in str(text)]
+    assert len(at_fall) == 1 and 0 <= at_fall[0] * 1e-9 - fall < dt, (at_fall, fall)  # in the settling
+    # the push: an arrow at each sample of its window, cleared at the next one, pointing backward
+    arrows = rrd.temporal["/world/perturbations/push"]
+    t_arrow, vectors = arrows["Arrows3D:vectors"]
+    acting = (cols["t"] >= t0 - 1e-9) & (cols["t"] < t1 - 1e-9)
+    assert np.array_equal(np.unique(t_arrow), t_sim[acting])
+    assert all(v[0][0] < 0 and v[0][1] == 0 for v in vectors)  # backward, 1 cm per N·s
+    assert np.isclose(np.linalg.norm(vectors[0][0]), 0.12)
+    assert rrd.times["/world/perturbations/push"][-1] == t_sim[np.flatnonzero(acting)[-1] + 1]  # the clear
+    assert any("push 12 N·s backward" in str(text) for _, text in zip(*events))
 
 
 def test_view_command(default_plan, fake_validation, tmp_path, capsys):
@@ -367,7 +417,11 @@ def test_recording_and_figures_of_the_real_validation(default_plan, main_job):
     assert {f"/{p}" for p in validation_entities(load_robot())} <= set(times)
     t_plan = _plan_times_ns(out / "plan.csv")
     assert np.array_equal(t_plan, _plan_times_ns(default_plan[1]))  # the default walk, planned again
-    assert np.array_equal(np.unique(np.concatenate([t for t in times.values() if t is not None])), t_plan)
+    # One time line: the plan's samples, and the replay's, which go on through the settling.
+    t_sim = _sim_times_ns(out)
+    assert t_sim[-1] > t_plan[-1] and np.array_equal(t_sim[:len(t_plan)], t_plan)
+    assert np.array_equal(times["/world/simulated/tf/trunk"], t_sim)
+    assert np.array_equal(np.unique(np.concatenate([t for t in times.values() if t is not None])), t_sim)
 
 
 def _run_demo_here(*args, cwd, monkeypatch):
@@ -734,10 +788,6 @@ class _Rrd:
         return {p for p in self.entities if p.startswith(prefix)}
 
 
-def _plan_times_ns(plan_csv):
-    return np.round(read_plan_csv(plan_csv).t * 1e9).astype(np.int64)
-
-
 def _urdf_mesh_links():
     """Links of the Talos URDF with a mesh visual, read from the file itself."""
     import xml.etree.ElementTree as ET
@@ -946,9 +996,11 @@ def test_recording_of_the_real_replay(talos_main_job):
     assert (out / "validation.json").is_file() and (out / "sim.csv").is_file()
     rrd = _Rrd(out / "walk.rrd")
     assert {f"/{p}" for p in validation_entities(load_robot("talos"))} <= rrd.entities
-    t_plan = _plan_times_ns(out / "plan.csv")
-    assert np.array_equal(np.unique(np.concatenate(list(rrd.times.values()))), t_plan)
-    assert np.array_equal(rrd.times["/plots/joint_torques/leg_left_4_joint"], t_plan)
+    t_plan, t_sim = _plan_times_ns(out / "plan.csv"), _sim_times_ns(out)
+    assert t_sim[-1] > t_plan[-1] and np.array_equal(t_sim[:len(t_plan)], t_plan)  # and on through the settling
+    assert np.array_equal(np.unique(np.concatenate(list(rrd.times.values()))), t_sim)
+    assert np.array_equal(rrd.times["/plots/joint_torques/leg_left_4_joint"], t_sim)
+    assert np.array_equal(rrd.times["/world/planned/tf/base_link"], t_plan)
 
 
 # ---------------------------------------------------------------------- figures and the main job

@@ -63,6 +63,7 @@ from walkgen.viz.scene import (
     COP_MEASURED,
     GROUND,
     LIFT,
+    PUSH_ENTITY,
     SIDE_SERIES,
     TIMELINE,
     ZMP_DESIRED,
@@ -271,6 +272,7 @@ class RobotScene(Scene):
         (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
          "ground projection", True),
         (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
+        ((PUSH_ENTITY,), "red arrow pointing at the simulated base: a push while it acts (1 cm per N·s)", True),
     ) + TERRAIN_MARKERS + REPLAN_MARKERS + COMMAND_MARKERS
     LEGEND = ("The view of the ground from above leaves the robots out and draws every footprint and the ZMP, "
               "CoP and CoM paths up to the time cursor. In the plots planned is the wide blue line under the "
@@ -289,7 +291,7 @@ class RobotScene(Scene):
         self.sim_pose = None
         if validation is not None:
             # PlanFileError if a coordinate is missing
-            q_sim = validation.trace.q(self.robot.coordinate_names)[self.sim_keep]
+            q_sim = validation.trace.q(self.robot.coordinate_names)
             self.meshes["simulated"] = load_meshes(self.robot, "world/simulated/robot", "simulated/")
             self.sim_pose = link_poses(self.robot, q_sim, self.links)
 
@@ -385,6 +387,7 @@ class RobotScene(Scene):
             self._series(rec, f"plots/contact_force/{side}", ts, tr["fz_" + side], SIDE_SERIES[side],
                          f"{side} foot Fz [N]")
         self._log_replans(rec)
+        self._log_pushes(rec)
         self._log_fall(rec)
 
     # ------------------------------------------------------------------ layout

@@ -12,11 +12,16 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from walkgen.models.description import SIDES
+from walkgen.validation.perturbations import DIRECTIONS, Perturbation
 from walkgen.viz.kinematics import support_rectangle
 from walkgen.viz.trace import Validation
 
 #: The recording's one time line (seconds, one sample per plan sample).
 TIMELINE = "time"
+#: where a push is drawn, its colour, and [m per N·s] its arrow's length (at least 5 cm)
+PUSH_ENTITY = "world/perturbations/push"
+PUSH_COLOR = (220, 30, 30, 255)
+PUSH_ARROW_M_PER_NS = 0.01
 
 #: RGBA colours; planned and simulated robots must read apart at a glance.
 COLORS = {
@@ -146,21 +151,21 @@ class Scene:
     LEGEND = ""
 
     def _setup(self, table, validation: Validation | None, robot) -> None:
-        """What every scene has: the plan, its robot, and the replay on the plan's time line.
+        """What every scene has: the plan, its robot, and the replay on one time line.
 
-        The replay may go on after the plan (settling); the recording keeps the plan's time line,
-        so only the simulated samples within the plan's horizon (``self.sim_keep``) are shown.
+        The replay goes on after the plan for its settling time (and on after a fall, to record
+        it), at the plan's sample period: the simulated robot, the CoP and the simulated plots run
+        through all of it, so that a fall while settling is drawn; the planned robot stands at the
+        plan's last sample from its end on (Rerun shows an entity's latest value).
         """
         self.table = table
         self.validation = validation
         self.meta = table.meta or {}
         self.robot = robot
         self.t = table.t
-        self.sim = self.sim_keep = None
+        self.sim = None
         if validation is not None:
-            tr = validation.trace
-            self.sim_keep = tr.t <= self.t[-1] + 1e-9
-            self.sim = {name: col[self.sim_keep] for name, col in tr.columns.items()}
+            self.sim = dict(validation.trace.columns)
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -179,7 +184,7 @@ class Scene:
                          columns=rr.Points3D.columns(positions=positions[valid]).partition(valid.astype(int)))
 
     def _sim(self, name: str):
-        """The replay's column ``name`` within the plan's horizon (None without a validation)."""
+        """The replay's column ``name`` (None without a validation)."""
         return None if self.sim is None else self.sim.get(name)
 
     def _torque_color(self, joint: str) -> tuple:
@@ -229,14 +234,47 @@ class Scene:
             stand = float((self.meta.get("walk") or {}).get("stand_before", 0.0))
             log_commands(rec, self.validation, self.robot, stand, TIMELINE)
 
+    def _log_pushes(self, rec) -> None:
+        """Each push of the replay (``validation.json``'s perturbations of kind ``push``) as an arrow
+        pointing at the simulated base while the force acts (:meth:`Push.window
+        <walkgen.validation.perturbations.Push.window>` on the given plan's phases), its length
+        :data:`PUSH_ARROW_M_PER_NS` per N·s, and an event when it starts."""
+        pushes = [Perturbation.from_dict(p) for p in (self.validation.summary.get("options") or {}).get(
+            "perturbations") or () if p.get("kind") == "push"]
+        if not pushes:
+            return
+        ts = self.sim["t"]
+        zeros = np.zeros(len(ts))
+        base = np.column_stack([self.sim.get(f"base_{a}", zeros) for a in "xyz"])
+        rec.log(PUSH_ENTITY, rr.Arrows3D.from_fields(colors=[PUSH_COLOR], radii=[0.012]), static=True)
+        for push in pushes:
+            t0, t1 = push.window(self.meta)
+            ux, uy = DIRECTIONS[push.params["direction"]]
+            impulse = float(push.params["impulse"])
+            vector = np.array([ux, uy, 0.0]) * max(impulse * PUSH_ARROW_M_PER_NS, 0.05)
+            acting = np.flatnonzero((ts >= t0 - 1e-9) & (ts < t1 - 1e-9))
+            label = f"push {impulse:g} N·s {push.params['direction']}"
+            for k in acting:
+                rec.set_time(TIMELINE, duration=np.timedelta64(int(round(ts[k] * 1e9)), "ns"))
+                rec.log(PUSH_ENTITY, rr.Arrows3D(origins=[base[k] - vector], vectors=[vector], labels=[label]))
+            if acting.size:
+                rec.set_time(TIMELINE, duration=np.timedelta64(int(round(ts[acting[0]] * 1e9)), "ns"))
+                rec.log("events", rr.TextLog(f"{label} from t = {t0:.3f} to {t1:.3f} s ({push.params['phase']} "
+                                             f"of footstep {push.params['step']})", level=rr.TextLogLevel.INFO))
+                after = acting[-1] + 1
+                if after < len(ts):  # the arrow goes when the force stops
+                    rec.set_time(TIMELINE, duration=np.timedelta64(int(round(ts[after] * 1e9)), "ns"))
+                    rec.log(PUSH_ENTITY, rr.Clear(recursive=False))
+
     def _log_fall(self, rec) -> None:
-        """An error event at the fall, on the plan's nearest sample."""
+        """An error event at the fall, on the replay's first sample at or after it (the replay's
+        samples, settling included, are on the time line)."""
         if not self.validation.walked and self.validation.fall_time is not None:
             fall = self.validation.fall_time
             reason = self.validation.fall_reason or "fell"
-            # On the plan's nearest sample (a fall while settling is shown at the plan's end).
-            k = min(int(np.searchsorted(self.t, fall)), len(self.t) - 1)
-            rec.set_time(TIMELINE, duration=np.timedelta64(int(round(self.t[k] * 1e9)), "ns"))
+            ts = self.sim["t"]
+            k = min(int(np.searchsorted(ts, fall - 1e-9)), len(ts) - 1)
+            rec.set_time(TIMELINE, duration=np.timedelta64(int(round(ts[k] * 1e9)), "ns"))
             rec.log("events", rr.TextLog(f"the simulated robot fell at t = {fall:.3f} s: {reason}",
                                          level=rr.TextLogLevel.ERROR))
 
@@ -279,6 +317,8 @@ class Scene:
             absent.add("world/terrain")
         if v is None or not v.get("replans"):
             absent.update(("world/replans/footsteps", "world/replans/horizon"))
+        if v is None or not any(p.get("kind") == "push" for p in (v.get("options") or {}).get("perturbations") or ()):
+            absent.add(PUSH_ENTITY)
         if v is None or not v.get("command_changes"):
             absent.update(("world/command", "world/commanded/footsteps"))
         return [(paths, text) for paths, text, with_validation in self.MARKERS
