@@ -1147,3 +1147,69 @@ def test_a_figure_s_title_says_the_verdict_s_words():
     assert title(walked=True, followed_plan=True, saturation="hip for 0.1 s") == "simulation: walked, but saturated"
     assert title(walked=False, fall={"time_s": 2.5, "reason": "trunk_tilted"}) == \
         "simulation: FELL at t = 2.50 s (trunk_tilted)"
+
+
+# ---------------------------------------------------------------------- a pushed walk, with and without replanning
+def test_the_dcm_is_twice_the_diverging_motion_and_none_of_the_converging_one():
+    """ξ = c + ċ/ω of the linear pendulum's two modes, c = a e^{ωt} + b e^{-ωt}: 2 a e^{ωt}."""
+    from walkgen.viz.recovery import dcm
+
+    omega, t = 3.3, np.linspace(0.0, 1.0, 2001)
+    up, down = 0.01 * np.exp(omega * t), 0.05 * np.exp(-omega * t)
+    com = np.column_stack([up + down, -(up + down), np.full_like(t, 0.9)])
+    xi = dcm(t, com, omega)
+    assert np.allclose(xi[1:-1, 0], 2 * up[1:-1], atol=2e-6) and np.allclose(xi[1:-1, 1], -2 * up[1:-1], atol=2e-6)
+    assert np.allclose(xi[:, 2], 0.9)
+
+
+def test_the_recovery_figure_draws_where_the_soles_stood_the_tracked_footsteps_and_every_replan(short_talos_plan,
+                                                                                               tmp_path):
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    from walkgen.validation.perturbations import Push
+    from walkgen.viz.kinematics import stick_pose
+    from walkgen.viz.recovery import MIN_STANCE, draw_recovery, recovery_figure, stood
+    from walkgen.viz.trace import read_validation
+
+    plan_csv = short_talos_plan[1]
+    table, robot = read_plan_csv(plan_csv), load_robot("talos")
+    folder = _fake_talos_validation(plan_csv, tmp_path / "pushed")
+    summary = json.loads((folder / "validation.json").read_text())
+    last = table.meta["footsteps"][-1]
+    moved = {**last, "y": last["y"] - 0.05}
+    summary["options"] = {"perturbations": [Push(impulse=20.0, direction="right", step=1).to_dict()]}
+    summary["replans"] = [{"t_s": 1.0, "effect_t_s": 1.1, "reason": "dcm_band", "outcome": "replanned",
+                           "footsteps_after": [moved]},
+                          {"t_s": 1.3, "reason": "touchdown", "outcome": "refused"}]
+    (folder / "validation.json").write_text(json.dumps(summary))
+    validation = read_validation(folder, table.sha256)
+    # Where the soles stood: one stance per stretch of the plan's contact of at least MIN_STANCE, under the sole
+    pose = stick_pose(robot, validation.trace.q(robot.coordinate_names))
+    stances = stood(robot, validation, pose)
+    for side in SIDES:
+        on = table.columns[f"{side}_contact"] > 0.5
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+        spans = [(table.t[a], table.t[b - 1]) for a, b in zip(edges[::2], edges[1::2])
+                 if table.t[b - 1] - table.t[a] >= MIN_STANCE]
+        mine = [(t0, t1) for s, _, _, t0, t1 in stances if s == side]
+        assert np.allclose(mine, spans), side
+    fig = Figure()
+    top, along = fig.subplots(2, 1)
+    draw_recovery((top, along), table, validation, robot, "pushed")
+
+    def centre(patch):  # a rectangle drawn by _rect: its centre in data coordinates
+        return (patch.get_transform() - top.transData).transform([[0.5, 0.5]])[0]
+
+    outlined = [centre(p) for p in top.patches if isinstance(p, Rectangle) and not p.get_fill() and p.get_lw() > 1]
+    # the footsteps the loop tracked: the plan's, the one the replan moved where it moved it
+    steps = [fs for fs in table.meta["footsteps"] if fs["step"] >= 1]
+    assert len(outlined) == len(steps)
+    assert any(np.allclose(c, [moved["x"], moved["y"]]) for c in outlined)
+    assert not any(np.allclose(c, [last["x"], last["y"]]) for c in outlined)
+    lines = [ln for ln in along.get_lines() if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1]]
+    assert sorted(float(ln.get_xdata()[0]) for ln in lines) == [1.1, 1.3]  # in effect at 1.1; kept at 1.3
+    png = recovery_figure([("stabilizer", table, validation, robot), ("replanning", table, validation, robot)],
+                          tmp_path / "recovery.png")
+    width, height, distinct, _ = _png(png)
+    assert (width, height) == (1430, 935) and distinct > 100
