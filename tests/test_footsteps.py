@@ -330,6 +330,7 @@ EARLY_TOUCHDOWNS = {"talos_timing"}
 def test_example_replays_walked_and_followed(replays, name):
     r = replays[name]
     assert r.walked, r.fall_message
+    assert r.metrics["plan_soles_in_ground"] is None  # every stance sole on its tread, every swing above the terrain
     if name in EARLY_TOUCHDOWNS:
         assert r.tracking_issue.startswith("the left swing foot carried more than 5% of the weight for 35 ms "
                                            "before its planned touchdown"), r.verdict

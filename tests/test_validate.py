@@ -581,6 +581,51 @@ def test_a_plan_beyond_its_robots_joint_limits_is_never_a_success(default_plan, 
     assert walkgen.validate(default_plan[1]).metrics["plan_beyond_joint_limits"] is None
 
 
+def test_a_plan_that_puts_a_sole_into_the_ground_is_never_a_success(default_plan, default_result, tmp_path):
+    """A plan made elsewhere whose base sinks 20 mm from mid-walk, the joints as they were (its soles
+    20 mm into the floor): MuJoCo's floor holds the feet up and the robot rides higher than planned,
+    within the base limit. The replay says so first, records it, and the verdict is not "walked"
+    (validate did not check a plan it did not make; it said "walked")."""
+    from dataclasses import replace
+
+    import walkgen
+    from walkgen.planner.plan import read_plan_csv, write_plan_table
+
+    table = read_plan_csv(default_plan[1])
+    ramp = np.clip((table.t - 2.0) / 0.5, 0.0, 1.0)  # down 20 mm over 0.5 s from t = 2 s, then held
+    write_plan_table(replace(table, columns={**table.columns, "base_z": table.columns["base_z"] - 0.02 * ramp}),
+                     tmp_path / "plan.csv")
+    said = []
+    r = walkgen.validate(tmp_path / "plan.csv", robot="paper_biped", progress=said.append)
+    sunk = r.metrics["plan_soles_in_ground"]
+    assert sunk.startswith("the plan puts the ") and " 20.0 mm into the ground" in sunk, sunk
+    assert any(line == f"warning: {sunk}" for line in said)
+    assert not r.followed_plan and (not r.walked or sunk in r.verdict)
+    assert default_result.metrics["plan_soles_in_ground"] is None
+
+
+def test_a_sole_a_rounding_below_the_ground_is_not_a_plan_into_it():
+    """MuJoCo's soft contact takes a sole a millimetre into the floor: within SOLE_IN_GROUND_TOL a plan is
+    not flagged, past it it is; on a tread, the depth is from the tread's top."""
+    from types import SimpleNamespace
+
+    from walkgen.models.terrain import Box
+    from walkgen.validation.api import SOLE_IN_GROUND_TOL, plan_soles_in_ground
+
+    t = np.arange(0.0, 1.0, 0.005)
+    tread = Box(center=(1.0, 0.0, 0.05), half_size=(0.2, 0.5, 0.05), name="step")  # its top at 0.1 m
+    for x, top in ((0.0, 0.0), (1.0, 0.1)):
+        for below, flagged in ((0.5 * SOLE_IN_GROUND_TOL, False), (2 * SOLE_IN_GROUND_TOL, True)):
+            sole = np.zeros((t.size, 2, 3))
+            sole[:, :, 0], sole[:, 0, 2], sole[:, 1, 2] = x, top, top + 0.05
+            sole[50:60, 0, 2] = top - below
+            ref = SimpleNamespace(t=t, dt=0.005, sole=sole, terrain=(tread,))
+            said = plan_soles_in_ground(ref)
+            assert (said is not None) is flagged, (x, below)
+            if flagged:
+                assert f"left sole {below * 1e3:.1f} mm into the ground at t = 0.250 s" in said, said
+
+
 def test_a_plan_whose_zmp_columns_are_not_its_motions_is_warned_about(default_plan, default_result):
     """The replay judges the CoP against the plan's ZMP columns; a plan made elsewhere whose columns are
     not the ZMP of its own motion (zmp_x shifted 10 cm), or whose desired ZMP is not its planned one

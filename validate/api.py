@@ -27,6 +27,7 @@ from walkgen.planner.evaluate import motion_zmp, with_motion_zmp
 from walkgen.planner.feasibility import check_joint_limits
 from walkgen.planner.plan import PlanTable, check_unit_quaternions, read_plan_csv
 from walkgen.planner.replan import check_replannable
+from walkgen.planner.terrain import ground_height
 from walkgen.validation.commanded import CommandedReplanning, CommandSource
 from walkgen.validation.metrics import compute_metrics
 from walkgen.validation.options import ReplayOptions
@@ -35,7 +36,7 @@ from walkgen.validation.reference import build_reference
 from walkgen.validation.replanning import ReplanningControl, tracked_metrics
 from walkgen.validation.replay import simulate
 from walkgen.validation.result import ValidationResult, tracked_columns
-from walkgen.validation.robots import replay_robot_for
+from walkgen.validation.robots import SIDE_ORDER, replay_robot_for
 
 
 def validate_plan_file(path: str | Path, options: ReplayOptions | None = None,
@@ -96,6 +97,9 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     beyond = plan_beyond_joint_limits(ref, rr)
     if beyond:
         progress(f"warning: {beyond}")
+    sunk = plan_soles_in_ground(ref)
+    if sunk:
+        progress(f"warning: {sunk}")
     zmp_check = plan_zmp_check(table, rr)
     for warning in zmp_check.pop("warnings"):
         progress(f"warning: {warning}")
@@ -128,6 +132,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         metrics["against_tracked_plan"] = tracked_metrics(controller, on_tracked)
     metrics["total_time_s"] = time.perf_counter() - start
     metrics["plan_beyond_joint_limits"] = beyond  # a plan made elsewhere can be: never a success then
+    metrics["plan_soles_in_ground"] = sunk  # likewise
     metrics["plan_zmp_from_motion"] = table is not given  # it had no ZMP columns
     metrics.update(zmp_check)
     fall = sim.fall
@@ -229,6 +234,31 @@ def plan_beyond_joint_limits(ref, rr) -> str | None:
             return None
         return str(exc).split("; the robot cannot walk it")[0]
     return None
+
+
+#: [m] how far a plan made elsewhere may put a sole below the ground under it unnoticed: MuJoCo's soft
+#: contact gives about a millimetre; walkgen's own plans put a stance sole on its tread to 1e-15 m
+SOLE_IN_GROUND_TOL = 0.002
+
+
+def plan_soles_in_ground(ref) -> str | None:
+    """Where the plan itself puts a sole below the ground under it (the floor, or the tread its
+    ``plan.json`` records) by more than :data:`SOLE_IN_GROUND_TOL`: the sole deepest in, when and
+    by how much, and for how long; or None. The replay cannot follow such a plan (the ground holds
+    the foot up, the base rides higher than planned), so it is not a success; walkgen's own plans
+    never are (their stance soles are on their treads, their swings above them)."""
+    ground = np.column_stack([ground_height(ref.sole[:, i, :2], ref.terrain) for i in range(2)])
+    depth = ground - ref.sole[:, :, 2]  # (T, 2) [m], > 0 below the ground
+    k, i = np.unravel_index(int(np.argmax(depth)), depth.shape)
+    if not depth[k, i] > SOLE_IN_GROUND_TOL:
+        return None
+    below = depth[:, i] > SOLE_IN_GROUND_TOL
+    first = int(np.argmax(below))
+    return (f"the plan puts the {SIDE_ORDER[i]} sole {depth[k, i] * 1e3:.1f} mm into the ground at "
+            f"t = {ref.t[k]:.3f} s "
+            f"(more than {SOLE_IN_GROUND_TOL * 1e3:g} mm from t = {ref.t[first]:.3f} s, for "
+            f"{np.count_nonzero(below) * ref.dt:.2f} s of the plan): the ground holds the foot up, the robot cannot "
+            f"walk it as planned")
 
 
 def feedforward_over_limits(ref, rr) -> dict:

@@ -44,6 +44,7 @@ from walkgen.outputs import (
     sha256_file,
     sha256_text,
 )
+from walkgen.planner.plan import csv_text
 from walkgen.validation.metrics import SWING_LOAD
 from walkgen.validation.perturbations import Perturbation
 from walkgen.validation.replay import SimTrace
@@ -179,8 +180,9 @@ class ValidationResult:
                           f"{scuff['loaded_before_s'] * 1e3:.0f} ms before its planned touchdown at "
                           f"t = {scuff['planned_s']:.2f} s (up to {scuff['peak_load_x']:.0%}), limit "
                           f"{scuff_limit * 1e3:.3g} ms")
-        if m.get("plan_beyond_joint_limits"):  # the plan asked what the robot cannot do
-            issues.append(m["plan_beyond_joint_limits"])
+        for key in ("plan_beyond_joint_limits", "plan_soles_in_ground"):  # the plan asked what the robot cannot do
+            if m.get(key):
+                issues.append(m[key])
         longest = m.get("saturation_max_s", 0.0)
         if longest > SATURATION_LIMIT:
             issues.append(f"saturated: {self.saturation_note}; limit {SATURATION_LIMIT:.2f} s")
@@ -232,7 +234,7 @@ class ValidationResult:
                 json_tmp.write_text(json_text(out))
             (folder / TRACKED_CSV).unlink(missing_ok=True)  # an earlier replanned run's: not this run's plan
             return folder / VALIDATION_JSON
-        tracked = columns_csv_text(self.tracked)
+        tracked = csv_text(list(self.tracked), np.column_stack(list(self.tracked.values())))  # a plan: full precision
         out["files"].update({"tracked_csv": TRACKED_CSV, "tracked_csv_sha256": sha256_text(tracked)})
         with atomic_files([folder / SIM_CSV, folder / TRACKED_CSV, folder / VALIDATION_JSON]) as (sim_tmp, tr_tmp,
                                                                                                   json_tmp):
@@ -246,7 +248,14 @@ def tracked_columns(ref, coordinate_names: tuple, planar: bool) -> dict:
     """The plan a replanning loop tracked (``ref``: its spliced
     :class:`~walkgen.validation.reference.ReplayReference`) as plan columns: ``t``, the coordinates,
     the planned ZMP (``zmp_x``, 3D ``zmp_y``) and as the desired ZMP the same (every plan the loop
-    tracked follows its desired ZMP to 1e-10 m), and each sole's planned contact (1/0)."""
+    tracked follows its desired ZMP to 1e-10 m), and each sole's contact as the replay reads it
+    from the plan (1/0: the sole within ``contact_height`` of the ground).
+
+    The splice is the loop's references, not one motion: each replan starts from the state estimated
+    when it was decided and takes effect after its compute budget, so at each splice the
+    configuration steps by how far the robot had drifted from the earlier plan (the PD targets step
+    there, towards where the robot is), and the ZMP of the file's motion there is no ZMP (two
+    motions mixed in its second differences). Between splices it is each replan's motion, exact."""
     out = {"t": ref.t}
     out.update({name: ref.q[:, i] for i, name in enumerate(coordinate_names)})
     for k, axis in enumerate("x" if planar else "xy"):
@@ -258,7 +267,8 @@ def tracked_columns(ref, coordinate_names: tuple, planar: bool) -> dict:
 
 
 def columns_csv_text(columns: dict) -> str:
-    """A CSV of named columns, 12 significant digits (``sim.csv``, ``tracked.csv``)."""
+    """A CSV of named columns, 12 significant digits (``sim.csv``; ``tracked.csv``, a plan, is written at a
+    plan's full precision: :func:`~walkgen.planner.plan.csv_text`)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(list(columns))
