@@ -29,6 +29,7 @@ Entry point: :func:`replan_walk`; the API's door is ``walkgen.replan``.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 import types
 from collections.abc import Callable, Mapping, Sequence
@@ -72,7 +73,7 @@ from walkgen.planner.feasibility import (
 )
 from walkgen.planner.gait import OTHER, GaitReference, Phase, Trajectory, smoothstep, smoothstep7, swing_forward
 from walkgen.planner.kinematics import BatchKinematics
-from walkgen.planner.plan import Plan, PlanTable, previous_node
+from walkgen.planner.plan import Plan, PlanTable, previous_node, read_plan_csv
 from walkgen.planner.terrain import sole_polygon, swing_clearance
 from walkgen.planner.tolerance import tolerances
 from walkgen.planner.walk import Footstep, WalkDescription, parse_footsteps, whole_periods
@@ -180,8 +181,10 @@ class PlanSource:
 
     @classmethod
     def of(cls, plan: Plan | PlanTable, robot: Robot | None = None) -> PlanSource:
-        """From a :class:`Plan` (in memory) or a :class:`PlanTable` (a ``plan.csv`` with its
-        ``plan.json``)."""
+        """From a :class:`Plan` (in memory), a :class:`PlanTable` (a ``plan.csv`` with its
+        ``plan.json``) or the path of a ``plan.csv``."""
+        if isinstance(plan, (str, os.PathLike)):
+            plan = read_plan_csv(plan)  # PlanFileError naming the file
         if isinstance(plan, Plan):
             walk = walk_of_meta(plan.meta, "the plan")
             return cls(plan.t, plan.q, plan.v, walk, robot or load_robot(walk.robot), plan.zmp_ref[:, :2],
@@ -2065,7 +2068,8 @@ def assemble(dae: DaeSystem, solver: JunctionSolver, nodes: Nodes, zmp_ref: np.n
                 zmp_plane=None if gait.flat else solver.zmp_plane[1:])
 
 
-def pushed_state(plan: Plan | PlanTable, t: float, base_velocity, robot: Robot | None = None) -> RobotState:
+def pushed_state(plan: Plan | PlanTable | str | os.PathLike, t: float, base_velocity,
+                 robot: Robot | None = None) -> RobotState:
     """The plan's state at ``t`` with ``base_velocity`` (n_i,) [m/s] added to the base's horizontal
     velocity χ̇, the joints moving so that every prescribed motion keeps its velocity (eq. 17:
     v + ∂q/∂χ Δχ̇): a push on the trunk with the stance foot held by the ground."""

@@ -1030,3 +1030,16 @@ def test_a_replanned_plan_file_is_replanned_at_its_first_sample_from_its_recorde
     (tmp_path / "plan.json").write_text(json.dumps(meta))
     with pytest.raises(ReplanError, match="is the first sample of a replanned plan.csv"):
         walkgen.replan(tmp_path / "plan.csv", 2.1)
+
+
+def test_a_pushed_state_of_a_plan_csv_path_is_the_plans(default_plan):
+    """pushed_state takes what walkgen.replan takes: a plan.csv path (a str or a Path) too; it said "a plan
+    is a Plan, a PlanTable or a plan.csv path, not str"."""
+    plan, path = default_plan
+    t = float(plan.t[len(plan.t) // 2])
+    from_plan = pushed_state(plan, t, [0.1])
+    for source in (path, str(path)):
+        state = pushed_state(source, t, [0.1])
+        assert np.allclose(state.q, from_plan.q, atol=1e-8) and np.allclose(state.v, from_plan.v, atol=1e-6)
+    with pytest.raises(walkgen.PlanFileError, match="does not exist"):
+        pushed_state("no/such/plan.csv", t, [0.1])
