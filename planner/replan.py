@@ -48,13 +48,21 @@ from walkgen.errors import (
     NotCapturableError,
     PlanFileError,
     ReplanError,
+    ResourceError,
     UnreachableStepError,
 )
 from walkgen.inputs import finite_number
 from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.models.terrain import tread_boxes
-from walkgen.planner.api import CONSTRAINT_TOL, initial_guess, standing_guess, terrain_record, walk_extent
+from walkgen.planner.api import (
+    CONSTRAINT_TOL,
+    check_memory,
+    initial_guess,
+    standing_guess,
+    terrain_record,
+    walk_extent,
+)
 from walkgen.planner.bvp import BvpSolver, Nodes
 from walkgen.planner.constraints import PostureRow
 from walkgen.planner.dae import DaeSystem, PositionAnalysisError
@@ -187,8 +195,10 @@ class PlanSource:
             plan = read_plan_csv(plan)  # PlanFileError naming the file
         if isinstance(plan, Plan):
             walk = walk_of_meta(plan.meta, "the plan")
+            # in memory, a replanned plan holds its velocity at its first sample (the state's)
             return cls(plan.t, plan.q, plan.v, walk, robot or load_robot(walk.robot), plan.zmp_ref[:, :2],
-                       *_replan_history(plan.meta), treads=_plan_treads(plan.meta, "the plan"))
+                       *_replan_history(plan.meta), treads=_plan_treads(plan.meta, "the plan"),
+                       first_velocity_known=True)
         if isinstance(plan, PlanTable):
             walk = check_replannable(plan)
             robot = robot or robot_of_plan(plan)
@@ -1060,8 +1070,9 @@ def check_state(state, robot: Robot) -> RobotState:
     if isinstance(state, RobotState):
         q, v = state.q, state.v
     elif isinstance(state, Mapping):
-        if "q" not in state or "v" not in state:
-            raise ReplanError(f"replan: a state mapping needs keys 'q' and 'v', got {sorted(state)}")
+        if "q" not in state or "v" not in state or len(state) != 2:
+            raise ReplanError(f"replan: a state mapping has the keys 'q' and 'v' (and no other), got "
+                              f"{sorted(map(str, state))}")
         q, v = state["q"], state["v"]
     elif isinstance(state, Sequence) and len(state) == 2:
         q, v = state
@@ -1082,7 +1093,7 @@ def check_state(state, robot: Robot) -> RobotState:
             raise ReplanError(f"replan: state {name} has a non-finite entry at index {int(np.argmax(~np.isfinite(x)))}")
         out.append(x.copy())
     q = out[0]
-    if abs(np.linalg.norm(pin.normalize(model, q) - q)) > 1e-6:
+    if not pin.isNormalized(model, q, 1e-6):  # (a quaternion of zeros normalises to itself)
         raise ReplanError("replan: state q's base orientation is not a unit quaternion (off by more than 1e-6)")
     return RobotState(q, out[1])
 
@@ -1394,6 +1405,8 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     footsteps the robot cannot make.
     """
     started = time.perf_counter()
+    if progress is not None and not callable(progress):
+        raise ReplanError(f"replan: progress is a function of one message (e.g. print), got {progress!r}")
     options = dict(horizon=horizon, settle=settle, warm_start=warm_start, robot=robot, tol=tol, progress=progress,
                    hold_previous=hold_previous, latency=latency, capture_retries=capture_retries,
                    joint_limit_margin=joint_limit_margin)
@@ -1434,6 +1447,11 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
             raise ReplanError("replan: settle is the stand at the end of a receding horizon; give horizon too")
         if not (finite_number(settle) and whole_periods(settle, h) and settle / h >= 2):
             raise ReplanError(f"replan: settle = {settle!r} s is not a whole number (>= 2) of sample periods ({h} s)")
+        # before its grid is made: a stand of 1e9 s asked for 1.5 TiB (MemoryError)
+        try:
+            check_memory(types.SimpleNamespace(model=robot.model), types.SimpleNamespace(size=int(settle / h)))
+        except ResourceError as exc:
+            raise ResourceError(f"replan: settle = {settle:g} s: {exc}") from None
     k_old = source.node(t)
     size = (robot.sole_length, robot.sole_width)
     old_gait = source.gait()
@@ -1514,6 +1532,7 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
     dae = build(ahead)
     t_full = dae.gait.times()
     t_grid = t_full[node - 1:] if node >= 1 else np.r_[-h, t_full]
+    check_memory(dae, t_grid)  # many footsteps given: the solve's memory, as a plan from rest's
     closing = False
     if len(ahead) < len(given) and ahead:  # a receding horizon: can the robot stop in its last stride?
 
@@ -1576,7 +1595,12 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
                 out[0] = placed
         if closing:
             out[-1] = closing_step(out[-2], robot, walk)
-        d = build(out, crossing=crossing)
+        try:
+            d = build(out, crossing=crossing)
+        except ConfigError as exc:  # a move past any place a footstep can be (a state pushed at 1e6 m/s)
+            far = float(np.hypot(*np.r_[shift, 0.0][:2]))
+            return out, None, UnreachableStepError(f"footstep {junction.next_step} moved {far:.3g} m: {exc}",
+                                                   junction.next_step, far)
         try:
             check_walk(d, tg[1:], crossed_landed + ((junction.next_step,) if crossing else ()))
             check_treads(d, old_gait.boxes)
@@ -1612,6 +1636,10 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
             raise refusal
         return out, shift, d, fr, min(lam_, 1.0) * want
 
+    none_left = "no footstep remains to step with"  # the refusal when no footstep is left to move
+    if user_steps and not given:
+        none_left += (" (footsteps = [] ends the walk in the support it is in; the walk's DCM, moving on with the "
+                      "walk, cannot be stopped over it: give the next footstep)")
     moved = np.zeros(dae.n_i)  # the capture rule's move of the next footstep [m]
     follow = False  # the capture rule moves the footsteps after the next one with it
     crossing = False  # the capture rule's step is a crossing step (docs/replanning.md)
@@ -1652,7 +1680,7 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
                                       f"every choice of the capture rule was blocked or refused (tried: "
                                       f"{chosen.describe()}); the last one's motion to rest {blocked_why}")
             if exc is None:
-                raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
+                raise _not_capturable(capture, t_j, None, ahead, none_left)
             raise _not_capturable(capture, t_j, exc.moved, exc.steps,
                                   f"{exc} (tried: {chosen.describe()})") from None
         ahead, moved, dae, (t_grid, basis, window_end, carried, capture), expected = chosen.result
@@ -1720,7 +1748,7 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
             except UnreachableStepError as exc:
                 raise _not_capturable(capture, t_j, None, ahead, str(exc)) from None
             if shift is None:
-                raise _not_capturable(capture, t_j, None, ahead, "no footstep remains to step with")
+                raise _not_capturable(capture, t_j, None, ahead, none_left)
             moved = moved + shift
             before = ahead[0]
             ahead, dae, refusal = moved_walk(ahead, shift, follow, t_grid, crossing)
@@ -1814,6 +1842,7 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
         "t_s": t_j, "t_requested_s": float(t), "from_plan_state": own_state,
         "footsteps_given": user_steps, "horizon_footsteps": horizon, "footsteps_planned": len(ahead),
         "settle_s": dae.gait.walk.stand_after, "walk_stand_after_s": walk.stand_after,
+        "latency_s": float(latency), "takes_effect_s": t_j + float(latency),
         "zmp_amplitude_m": [float(x) for x in bump], "zmp_window_s": [t_j, float(window_end)],
         "zmp_profile": "1 - smoothstep over the window (walkgen.planner.replan.bump_basis)",
         "zmp_polygon_margin_m": float(np.min(margin)),

@@ -167,3 +167,12 @@ def test_the_repository_stands_alone():
     offenders = [f for f in tracked if f.endswith((".py", ".md", ".toml", ".rst", ".txt", ".cfg"))
                  and f != "tests/test_library.py" and pattern.search((ROOT / f).read_text(errors="replace"))]
     assert offenders == []
+
+
+def test_every_walkgen_error_is_importable_from_walkgen():
+    """A user catches what the API raises by its name in walkgen (ResourceError and RobotFileError were
+    only in walkgen.errors)."""
+    import walkgen.errors
+
+    kinds = {n for n, c in vars(walkgen.errors).items() if isinstance(c, type) and issubclass(c, Exception)}
+    assert kinds <= set(walkgen.__all__) and all(getattr(walkgen, n) is getattr(walkgen.errors, n) for n in kinds)

@@ -1043,3 +1043,40 @@ def test_a_pushed_state_of_a_plan_csv_path_is_the_plans(default_plan):
         assert np.allclose(state.q, from_plan.q, atol=1e-8) and np.allclose(state.v, from_plan.v, atol=1e-6)
     with pytest.raises(walkgen.PlanFileError, match="does not exist"):
         pushed_state("no/such/plan.csv", t, [0.1])
+
+
+def test_the_replan_door_refuses_what_it_cannot_do_as_walkgen_errors(default_plan, talos_plan):
+    """What a new user tried: each is a WalkgenError naming the cause (they were a TypeError, a
+    MemoryError, a NaN warning then a stalled solve, a footstep-range ConfigError, or accepted)."""
+    plan = default_plan[0]
+    with pytest.raises(walkgen.ConfigError, match="unknown option 'horzion'; the options are .*horizon"):
+        walkgen.replan(plan, 2.6, horzion=2)
+    with pytest.raises(walkgen.ReplanError, match="progress is a function of one message"):
+        walkgen.replan(plan, 2.6, progress=5)
+    with pytest.raises(walkgen.ResourceError, match=r"settle = 1e\+09 s: .* GB"):
+        walkgen.replan(plan, 2.6, horizon=2, settle=1e9)  # before its grid (1.5 TiB) is made
+    k = int(round(2.1 / (plan.t[1] - plan.t[0])))
+    with pytest.raises(walkgen.ReplanError, match="the keys 'q' and 'v' \\(and no other\\), got \\['a', 'q', 'v'\\]"):
+        walkgen.replan(plan, 2.1, {"q": plan.q[k], "v": plan.v[k], "a": plan.v[k]})
+    with pytest.raises(walkgen.NotCapturableError, match="DCM .* off the plan's by x \\+\\d+ mm"):
+        walkgen.replan(plan, 2.1, pushed_state(plan, 2.1, [1e6]))  # a step past any place a footstep can be
+    talos = talos_plan[0]
+    k = int(round(2.1 / (talos.t[1] - talos.t[0])))
+    q = talos.q[k].copy()
+    q[3:7] = 0.0  # a base quaternion of zeros
+    with pytest.raises(walkgen.ReplanError, match="not a unit quaternion"):
+        walkgen.replan(talos, 2.1, (q, talos.v[k]))
+    with pytest.raises(walkgen.NotCapturableError, match="footsteps = \\[\\] ends the walk in the support it is in"):
+        walkgen.replan(talos, 2.55, footsteps=[])  # mid double support: the walk cannot stop there
+
+
+def test_a_replanned_plan_in_memory_is_replanned_at_its_first_sample_and_records_its_latency(default_plan):
+    """A replanned Plan holds the state's velocity at its first sample: replanned there from its own
+    state it reproduces itself with no Newton step, as its written plan.csv does (it was refused,
+    naming a file the user never wrote); meta["replan"] records the latency it was made with."""
+    plan = default_plan[0]
+    new = walkgen.replan(plan, 2.1, pushed_state(plan, 2.1, [0.1]), latency=0.05)
+    assert new.meta["replan"]["latency_s"] == 0.05 and new.meta["replan"]["takes_effect_s"] == pytest.approx(2.15)
+    again = walkgen.replan(new, 2.1)
+    assert again.meta["solver"]["newton_iterations"] == 0
+    assert np.array_equal(again.q, new.q) and np.array_equal(again.v, new.v)

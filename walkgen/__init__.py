@@ -23,6 +23,8 @@ from walkgen.errors import (
     OutputError,
     PlanFileError,
     ReplanError,
+    ResourceError,
+    RobotFileError,
     UnreachableStepError,
     WalkgenError,
 )
@@ -63,6 +65,8 @@ __all__ = [
     "OutputError",
     "PlanFileError",
     "ReplanError",
+    "ResourceError",
+    "RobotFileError",
     "UnreachableStepError",
     "WalkgenError",
 ]

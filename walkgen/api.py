@@ -17,6 +17,7 @@ names its cause.
 
 from __future__ import annotations
 
+import inspect
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import fields, replace
@@ -123,7 +124,7 @@ def read_plan(path: str | os.PathLike) -> PlanTable:
 def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, footsteps=None, *,
            horizon: int | None = None, settle: float | None = None, warm_start: bool = True,
            latency: float = 0.0, capture_retries: int | None = None, joint_limit_margin: float | None = None,
-           progress: Callable[[str], None] | None = None) -> Plan:
+           progress: Callable[[str], None] | None = None, **unknown) -> Plan:
     """A new plan from time ``t`` of ``plan`` on, from ``state`` over ``footsteps``, ending at rest
     (:func:`walkgen.planner.replan.replan_walk`; ``docs/replanning.md``).
 
@@ -143,6 +144,10 @@ def replan(plan: Plan | PlanTable | str | os.PathLike, t: float, state=None, foo
     ``joint_limit_margin`` [rad, or m]: how far inside its limits a planned joint must stay (None:
     a plan's 0.01 rad; the replanning loop's replans use 0).
     """
+    if unknown:
+        known = [n for n in inspect.signature(replan).parameters if n not in ("unknown",)]
+        raise ConfigError(f"walkgen.replan(): unknown option {', '.join(map(repr, sorted(map(str, unknown))))}; "
+                          f"the options are {', '.join(known)}")
     if not isinstance(plan, (Plan, PlanTable)):
         if not isinstance(plan, (str, os.PathLike)):
             raise ConfigError(f"walkgen.replan(): a plan is a Plan, a PlanTable or a plan.csv path, not "
