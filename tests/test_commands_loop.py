@@ -166,6 +166,27 @@ def test_the_paths_figure_draws_commanded_against_walked(talos_run, tmp_path):
     assert path.stat().st_size > 10_000
 
 
+def test_a_planar_robots_command_change_is_replanned_at_its_touchdown(default_plan):
+    """The paper biped (planar) on its default walk (0.36 m steps: vx = 0.45 m/s at its 0.8 s
+    period), slowed to 0.2 m/s at t = 0.8 s: the change acts at the first touchdown (t = 1.8 s),
+    its footsteps 0.16 m apart along x and replanned, and the robot walks onto them. Before, every
+    replan of a planar robot's regenerated footsteps was refused for the y they carried ("key 'y'
+    is for 3D robots") and the walk went on unchanged."""
+    plan, _ = default_plan
+    result = walkgen.validate(plan, stabilizer=True, replan=True, commands=[{"vx": 0.45}, {"t": 0.8, "vx": 0.2}])
+    assert result.walked and result.followed_plan, result.verdict
+    (ch,) = result.command_changes
+    assert ch["outcome"] == "replanned", ch["message"]
+    assert ch["t_s"] == pytest.approx(1.8, abs=1e-9) and ch["command_time_s"] == pytest.approx(0.8, abs=1e-9)
+    assert ch["stance"]["x"] == pytest.approx(0.36, abs=1e-12)
+    after = ch["footsteps_after"]
+    assert [fs["x"] for fs in after] == pytest.approx([0.52, 0.68, 0.68], abs=1e-12)  # the last: alongside
+    assert all(fs["y"] == 0.0 and fs["yaw"] == 0.0 for fs in after)
+    (replan,) = [r for r in result.replans if abs(r["t_s"] - ch["t_s"]) < 1e-9]
+    assert [fs["x"] for fs in replan["footsteps_after"]] == pytest.approx([fs["x"] for fs in after], abs=1e-9)
+    assert result.sim.sole[-1, :, 0] == pytest.approx([0.68, 0.68], abs=0.002)  # both soles on the last footsteps
+
+
 # ---------------------------------------------------------------------- refused
 @pytest.fixture(scope="module")
 def talos_short(talos_run):

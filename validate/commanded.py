@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -272,7 +272,14 @@ class CommandSource:
                              stance={k: stance[k] for k in ("step", "foot", "x", "y", "yaw")},
                              footsteps_before=before,
                              footsteps_after=footstep_dicts(steps, stance["step"] + 1, t, stance["double_support"]),
-                             replan=None), steps, len(arrived)
+                             replan=None), self._as_given(steps), len(arrived)
+
+    def _as_given(self, steps: list) -> list:
+        """The regenerated footsteps as the replan takes them: a planar robot's without the y and yaw
+        it has none of (a [[footstep]] table of a planar robot refuses them; its stepper makes y = 0)."""
+        if not self.robot.planar:
+            return steps
+        return [replace(fs, y=None, yaw=0.0) for fs in steps]
 
     def stepped_schedule(self, changes: list) -> CommandSchedule:
         """The schedule the loop walked: the plan's own (its ``[[command]]`` tables; for a plan of
