@@ -257,6 +257,31 @@ def test_bad_command_files_exit_2_with_one_line_and_no_output(talos_short, tmp_p
     assert not (tmp_path / "v" / "validation.json").exists()
 
 
+def test_a_schedule_whose_footsteps_fail_the_timing_check_is_refused_before_the_replay(default_plan, tmp_path,
+                                                                                        capsys):
+    """The paper biped's default walk at 0.2 m/s, then 0.5 m/s from t = 1 s: the change's footstep 3
+    is 0.4 m from the stance foot, longer than the pendulum allows at the 0.6 s single support (a
+    plan refuses steps of 0.39 m). Refused before the replay, naming the footstep, by how much and
+    the command (number and time) that made it, through the API and the command line (exit 2, one
+    line, nothing written). Before, each replan of that change failed in the loop on the same
+    check and the run ended "walked" with the command never followed."""
+    import re
+
+    plan, csv = default_plan
+    commands = [{"vx": 0.2}, {"t": 1.0, "vx": 0.5}]
+    expected = (r"commands in the loop: footstep 3 \(left foot to x = 0\.920 m\) is too long for its timing by "
+                r"about 4\.6 mm: .*; footstep 3 is made by command 2 \(t = 1 s: vx = 0\.5 m/s")
+    with pytest.raises(walkgen.UnreachableStepError, match=expected) as exc:
+        walkgen.validate(plan, stabilizer=True, replan=True, commands=commands)
+    assert exc.value.step == 3 and exc.value.excess == pytest.approx(4.6e-3, abs=1e-4)
+    path = tmp_path / "commands.toml"
+    path.write_text(_toml({"command": commands}))
+    code = main(["validate", str(csv), "--stabilizer", "--replan", "--commands", str(path), "-o", str(tmp_path / "v")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(expected, err), err
+    assert not (tmp_path / "v").exists()
+
+
 def test_commands_that_cannot_act_are_refused_through_every_door(talos_short, tmp_path, capsys):
     """Commands without replanning (options, API with a list, a dict, a CommandSchedule, a path; the
     command line), a command file that is not there, a plan on terrain."""

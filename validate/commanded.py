@@ -25,8 +25,10 @@ footsteps:
   the same message as planning), times inside the walk (every command must reach a touchdown
   that still has footsteps after it, and the commanded footsteps must land by the plan's last
   touchdown: the replay runs on the plan's clock), flat ground, and the footsteps the schedule
-  makes on the unperturbed walk (:func:`~walkgen.planner.feasibility.check_walk`, naming the
-  command that made a refused footstep).
+  makes on the unperturbed walk (:func:`~walkgen.planner.feasibility.check_walk` and the
+  pendulum's timing check :func:`~walkgen.planner.feasibility.check_pendulum` from rest, naming
+  the command that made a refused footstep). What depends on the state a replan starts from (its
+  solve, its own timing check, the joint limits) is known only in the loop.
 
 ``duration`` may be left out: it is then the plan's walking time (its last touchdown less one
 step period, the walk's length when the plan was made from commands).
@@ -47,9 +49,9 @@ import numpy as np
 
 from walkgen.errors import ConfigError, PlanFileError, UnreachableStepError
 from walkgen.inputs import read_toml, refuse_unknown_keys
-from walkgen.planner.api import make_dae
+from walkgen.planner.api import initial_guess, make_dae, standing_guess
 from walkgen.planner.commands import Command, CommandSchedule, command_footsteps_from
-from walkgen.planner.feasibility import check_walk
+from walkgen.planner.feasibility import check_pendulum, check_walk
 from walkgen.planner.replan import walk_of_meta
 from walkgen.planner.walk import Footstep
 from walkgen.validation.replanning import ReplanningControl, remaining_footsteps
@@ -233,10 +235,14 @@ class CommandSource:
         return dicts
 
     def _check(self, steps, origin) -> None:
-        """The footstep checks of planning on the commanded walk (a refused footstep named with its command)."""
+        """The checks planning makes before solving, on the commanded walk: the footstep checks and
+        the pendulum's timing check (the linear inverted pendulum from rest over the whole walk); a
+        refused footstep named with the command that made it."""
         dae = make_dae(self.walk.copy_with(footsteps=tuple(steps)), self.robot)
+        t = dae.gait.times()
         try:
-            check_walk(dae, dae.gait.times())
+            check_walk(dae, t)
+            check_pendulum(dae, t, initial_guess(dae, t, standing_guess(dae)))
         except UnreachableStepError as exc:
             if not exc.step or exc.step not in origin:
                 raise
