@@ -87,7 +87,6 @@ class CommandSchedule:
         if not isinstance(self.commands, tuple) or not self.commands or \
                 not all(isinstance(c, Command) for c in self.commands):
             raise ConfigError(f"a command schedule is a non-empty tuple of Command, got {self.commands!r}")
-        checked_number(self.duration, "'duration'", positive=True, unit="s")
         if self.commands[0].t != 0.0:
             raise ConfigError(f"{self.commands[0].label(1)}: the first command must start at t = 0 (when the "
                               f"walk starts), got t = {self.commands[0].t:g} s")
@@ -96,7 +95,8 @@ class CommandSchedule:
             if not b.t > a.t:
                 raise ConfigError(f"{b.label(i + 1)}: command times must increase; t = {b.t:g} s is not after "
                                   f"command {i}'s t = {a.t:g} s")
-        if not self.duration > self.commands[-1].t:
+        checked_number(self.duration, "'duration'", positive=True, unit="s")  # after the commands: a duration
+        if not self.duration > self.commands[-1].t:  # left out is derived from them (commands_option)
             raise ConfigError(f"'duration' = {self.duration:g} s must be after the last command's time "
                               f"(t = {self.commands[-1].t:g} s, {self.commands[-1].label(len(self.commands))})")
 
@@ -116,25 +116,12 @@ class CommandSchedule:
             items = items.get("command")
         if isinstance(items, (Command, Mapping)):
             items = [items]
-        if not isinstance(items, (list, tuple)) or not items:
-            raise ConfigError(f"{source}: 'command' must be a non-empty list of tables ([[command]]) with keys "
-                              f"{', '.join(COMMAND_KEYS)}, got {items!r}")
-        if duration is None:
+        if isinstance(items, (list, tuple)) and items and duration is None:
             raise ConfigError(f"{source}: a command schedule needs a 'duration' [s] (how long the commands "
                               f"drive the walk; the feet then come side by side)")
-        duration = checked_number(duration, f"{source}: 'duration'", positive=True, unit="s")
-        out = []
-        for n, item in enumerate(items, start=1):
-            where = f"{source}: command {n}"
-            if isinstance(item, Command):
-                item = item.to_dict()
-            check_table(item, COMMAND_KEYS, where)
-            if "t" not in item and n > 1:
-                raise ConfigError(f"{where}: missing key 't' (the time [s] it starts; only the first command "
-                                  f"may leave it out, starting at 0)")
-            values = {k: checked_number(item[k], f"{where}: key {k!r}") for k in COMMAND_KEYS if k in item}
-            out.append(Command(**values))
-        return cls(tuple(out), duration)
+        if duration is not None:
+            duration = checked_number(duration, f"{source}: 'duration'", positive=True, unit="s")
+        return cls(parse_commands(items, source), duration)
 
     def to_dict(self) -> dict:
         """``{"duration": ..., "command": [...]}``: the walk file's form, read back by :meth:`from_input`."""
@@ -204,6 +191,27 @@ class CommandSchedule:
         made = [f"{self.commands[i].label(i + 1)}" for i, c in enumerate(self.commands)
                 if any(c is p for p, _ in self.pieces(t0, t1))]
         return f"footstep {step} is made by {' and '.join(made)} over command time {t0:g}-{t1:g} s"
+
+
+def parse_commands(items, source: str) -> tuple:
+    """:class:`Command` s from ``[[command]]`` tables (dicts, or :class:`Command` objects: the same
+    list of either means the same); each table's keys and numbers checked, not yet their order
+    (:class:`CommandSchedule` does that). Errors name the command (1-based) and the key."""
+    if not isinstance(items, (list, tuple)) or not items:
+        raise ConfigError(f"{source}: 'command' must be a non-empty list of tables ([[command]]) with keys "
+                          f"{', '.join(COMMAND_KEYS)}, got {items!r}")
+    out = []
+    for n, item in enumerate(items, start=1):
+        where = f"{source}: command {n}"
+        if isinstance(item, Command):
+            item = item.to_dict()
+        check_table(item, COMMAND_KEYS, where)
+        if "t" not in item and n > 1:
+            raise ConfigError(f"{where}: missing key 't' (the time [s] it starts; only the first command "
+                              f"may leave it out, starting at 0)")
+        values = {k: checked_number(item[k], f"{where}: key {k!r}") for k in COMMAND_KEYS if k in item}
+        out.append(Command(**values))
+    return tuple(out)
 
 
 def names_the_command(plan_walk):

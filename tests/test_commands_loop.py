@@ -324,6 +324,46 @@ def test_every_door_gives_the_same_schedule(tmp_path):
     assert commands_option(items)["duration"] is None and forms[0]["source"] == str(path)
 
 
+def test_command_objects_mean_what_the_same_dicts_mean(default_plan):
+    """A list of Command objects is the same schedule as the same list of dicts, its duration left out
+    (the plan's walking time). Before, the objects' times were read as 0 and the schedule refused
+    for a duration the user never gave ("'duration' = 1 s must be after the last command's time")."""
+    from walkgen.models.registry import load_robot
+    from walkgen.planner.commands import Command
+
+    plan, _ = default_plan
+    dicts = commands_option([{"vx": 0.2}, {"t": 1.2, "vx": 0.1}])
+    objects = commands_option([Command(vx=0.2), Command(t=1.2, vx=0.1)])
+    assert objects == dicts and objects["duration"] is None
+    source = CommandSource.of(objects, plan.to_table(), load_robot("paper_biped"))
+    assert source.schedule == CommandSource.of(dicts, plan.to_table(), load_robot("paper_biped")).schedule
+    assert source.schedule.duration == pytest.approx(2.4, abs=1e-9)  # the plan's walking time
+
+
+@pytest.mark.parametrize("commands, toml, match", [
+    ([{"t": -1.0, "vx": 0.2}], "[[command]]\nt = -1.0\nvx = 0.2\n",
+     r"command 1 \(t = -1 s: .*\): the first command must start at t = 0 \(when the walk starts\), got t = -1 s"),
+    ([{"vx": 0.2}, {"t": math.inf, "vx": 0.1}], "[[command]]\nvx = 0.2\n[[command]]\nt = inf\nvx = 0.1\n",
+     r"command 2: key 't' must be a finite number, got inf"),
+])
+def test_a_bad_command_time_is_named_when_the_duration_is_left_out(default_plan, tmp_path, capsys, commands, toml,
+                                                                   match):
+    """A first command before t = 0, a later one at t = inf, without a 'duration': the message names the
+    command and its time, through the API and a command file (exit 2, one line). Before, both blamed
+    the duration the user never gave ("'duration' must be positive [s], got 0.0", "'duration' must be
+    a finite number, got inf")."""
+    import re
+
+    plan, csv = default_plan
+    with pytest.raises(ConfigError, match=match):
+        walkgen.validate(plan, stabilizer=True, replan=True, commands=commands)
+    path = tmp_path / "commands.toml"
+    path.write_text(toml)
+    code = main(["validate", str(csv), "--stabilizer", "--replan", "--commands", str(path), "-o", str(tmp_path / "v")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(match, err) and "duration" not in err, err
+
+
 def test_any_malformed_schedule_is_refused_with_a_config_error():
     """Hypothesis: command tables with any keys and values are either read or refused with a
     ConfigError naming the command (never another exception)."""

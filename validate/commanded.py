@@ -41,6 +41,7 @@ included) and after (the regenerated ones), the replan's outcome and when it too
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -50,7 +51,7 @@ import numpy as np
 from walkgen.errors import ConfigError, PlanFileError, UnreachableStepError
 from walkgen.inputs import read_toml, refuse_unknown_keys
 from walkgen.planner.api import initial_guess, make_dae, standing_guess
-from walkgen.planner.commands import Command, CommandSchedule, command_footsteps_from
+from walkgen.planner.commands import Command, CommandSchedule, command_footsteps_from, parse_commands
 from walkgen.planner.feasibility import check_pendulum, check_walk
 from walkgen.planner.replan import walk_of_meta
 from walkgen.planner.walk import Footstep
@@ -90,12 +91,13 @@ def commands_option(value) -> dict | None:
         raise ConfigError(f"{where}: no commands ([[command]] tables)")
     duration = value.get("duration")
     items = value["command"]
-    probe = duration
-    if probe is None:  # the plan's walking time, known later: check the commands' form now
-        last = [c.get("t", 0.0) if isinstance(c, Mapping) else 0.0 for c in (items if isinstance(items, list) else [])]
-        numbers = [t for t in last if isinstance(t, (int, float)) and not isinstance(t, bool)]
-        probe = (max(numbers) if numbers else 0.0) + 1.0
-    schedule = CommandSchedule.from_input(items, probe, where)
+    if duration is None:  # the plan's walking time, known later (CommandSource.of): check the commands now
+        commands = parse_commands(items, where)
+        # a duration just after the last command's time, only for CommandSchedule's checks of the
+        # commands (first at 0, times increasing), which come before its duration's
+        schedule = CommandSchedule(commands, math.nextafter(max(commands[-1].t, 0.0), math.inf))
+    else:
+        schedule = CommandSchedule.from_input(items, duration, where)
     return {"command": [c.to_dict() for c in schedule.commands],
             "duration": None if duration is None else schedule.duration, "source": source}
 
