@@ -312,6 +312,33 @@ def test_commands_that_cannot_act_are_refused_through_every_door(talos_short, tm
         CommandSource.of(commands_option([{"vx": 0.1}]), replace(table, meta=meta), load_robot("talos"))
 
 
+def test_a_single_command_table_a_repeated_or_an_empty_commands_are_refused(default_plan, tmp_path, capsys):
+    """A command file's [command] (one table, not an array of tables) is refused as command = [] is,
+    saying to write [[command]]; --commands given twice is refused (argparse kept the last alone); an
+    empty path says so (it was read as '.'). Exit 2, one line, nothing written; the API the same."""
+    plan, csv = default_plan
+    one = tmp_path / "one.toml"
+    one.write_text("[command]\nvx = 0.2\n")
+    other = tmp_path / "other.toml"
+    other.write_text("[[command]]\nvx = 0.2\n")
+    for flags, message in (
+            (["--commands", str(one)], f"command file {str(one)!r}: 'command' is one table ([command]); the "
+                                       f"commands are an array of tables, one per command: write [[command]]"),
+            (["--commands", str(other), "--commands", str(one)],
+             f"--commands given 2 times ({str(other)!r}, {str(one)!r}): the loop follows one schedule; give "
+             f"--commands once"),
+            (["--commands", ""], "command file: the path is empty ('')")):
+        code = main(["validate", str(csv), "--stabilizer", "--replan", *flags, "-o", str(tmp_path / "v")])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and err == f"walkgen validate: error: {message}", err
+    assert not (tmp_path / "v").exists()
+    with pytest.raises(ConfigError, match=r"replay option 'commands': 'command' is one table \(\[command\]\); .*"
+                                          r"write \[\[command\]\]"):
+        walkgen.validate(plan, stabilizer=True, replan=True, commands={"command": {"vx": 0.2}, "duration": 2.0})
+    with pytest.raises(ConfigError, match=r"^command file: the path is empty \(''\)$"):
+        walkgen.validate(plan, stabilizer=True, replan=True, commands="")
+
+
 def test_every_door_gives_the_same_schedule(tmp_path):
     """A path, a dict, a list and a CommandSchedule give the same canonical option."""
     path = tmp_path / "c.toml"

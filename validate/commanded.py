@@ -91,6 +91,9 @@ def commands_option(value) -> dict | None:
         raise ConfigError(f"{where}: no commands ([[command]] tables)")
     duration = value.get("duration")
     items = value["command"]
+    if isinstance(items, Mapping):  # a file's [command]: one table, not an array of them
+        raise ConfigError(f"{where}: 'command' is one table ([command]); the commands are an array of tables, "
+                          f"one per command: write [[command]]")
     if duration is None:  # the plan's walking time, known later (CommandSource.of): check the commands now
         commands = parse_commands(items, where)
         # a duration just after the last command's time, only for CommandSchedule's checks of the

@@ -151,9 +151,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if args.stabilizer or args.stabilizer_gain:
         stabilizer = dict(_gain(g) for g in args.stabilizer_gain or ()) or True
     # the replay options' own checks name their API keys (replan = true ...): the flags' here
+    if args.commands is not None and len(args.commands) > 1:  # (append: argparse would keep the last alone)
+        raise ConfigError(f"--commands given {len(args.commands)} times "
+                          f"({', '.join(repr(c) for c in args.commands)}): the loop follows one schedule; give "
+                          f"--commands once")
+    commands = args.commands[0] if args.commands else None
     if not args.replan:
         for flag, value in (("--replan-budget", args.replan_budget), ("--replan-state", args.replan_state),
-                            ("--commands", args.commands)):
+                            ("--commands", commands)):
             if value is not None:
                 raise ConfigError(f"{flag} acts only when the replay replans: give --replan too, or leave {flag} out")
     elif stabilizer is None:
@@ -163,7 +168,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                             robot=args.robot, stabilizer=stabilizer,
                             torque_limits=False if args.no_torque_limits else None,
                             replan=args.replan, replan_budget=args.replan_budget, replan_state=args.replan_state,
-                            commands=args.commands)
+                            commands=commands)
     perturbations = [_perturbation(text) for text in args.perturb or ()]
     check_one_replay(perturbations, stabilizer is not None, args.seed is not None, flags=True)
     table = read_plan_csv(args.plan)
@@ -434,10 +439,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replan-state", default=None, metavar="SOURCE",
                    help="where the replanner's state comes from (with --replan): estimator (the state estimated "
                         "from the sensors, the default) or simulation (MuJoCo's state)")
-    p.add_argument("--commands", default=None, metavar="FILE.toml",
+    p.add_argument("--commands", action="append", default=None, metavar="FILE.toml",
                    help="a velocity command schedule ([[command]] tables, optional duration) followed in the loop: "
                         "the remaining footsteps regenerated at the next touchdown after each command (with "
-                        "--replan; see walkgen.validation.commanded)")
+                        "--replan, once; see walkgen.validation.commanded)")
     p.add_argument("--perturb", action="append", metavar="KIND:KEY=VALUE,...",
                    help="a perturbation of the replay, as a sweep file's (repeatable), e.g. "
                         "push:impulse=30,direction=forward,phase=mid_single_support,step=2 or sensor_noise:scale=1 "

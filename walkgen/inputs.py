@@ -22,6 +22,8 @@ from walkgen.errors import ConfigError
 
 def read_toml(path: str | os.PathLike, what: str) -> dict:
     """The TOML file at ``path`` as a dict; ``what`` names it in messages ("walk description")."""
+    if isinstance(path, str) and not path:  # Path("") is ".", the current folder: "cannot read '.'"
+        raise ConfigError(f"{what}: the path is empty ('')")
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())
