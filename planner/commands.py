@@ -179,7 +179,7 @@ class CommandSchedule:
                 step = abs(value) * period
                 if step > limit.value + 1e-12:
                     raise ConfigError(
-                        f"{c.label(i)}: {step:.3f} {unit} {timing}, beyond the robot's {limit.name} "
+                        f"{c.label(i)}: {step:.4g} {unit} {timing}, beyond the robot's {limit.name} "
                         f"{limit.value:.3f} {unit} ({limit.why}) by {step - limit.value:.3g} {unit} "
                         f"({(step - limit.value) / period:.3g} {unit}/s); command less or shorten the steps")
 
