@@ -314,7 +314,7 @@ BAD = [
     ({"command": [{"vx": 0.1}, {"t": 1.0, "wz": 0.3}], "duration": 2.0, "robot": "paper_biped"},
      r"command 2 \(t = 1 s.*is planar"),
     ({"command": [{"wz": 0.5}], "duration": 2.0, "robot": "talos"},
-     r"command 1 \(t = 0 s.*0\.500 rad per step period .* max_step_turn 0\.283 rad .* by 0\.217 rad"),
+     r"command 1 \(t = 0 s.*0\.5 rad per step period .* max_step_turn 0\.283 rad .* by 0\.217 rad"),
 ]
 
 
