@@ -179,3 +179,44 @@ def test_a_perturbation_one_replay_would_not_feel_is_refused(default_plan, tmp_p
         err = capsys.readouterr().err
         assert why in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
         assert not (tmp_path / "w").exists()
+
+
+def test_a_seed_is_a_non_negative_whole_number_through_every_door(default_plan, tmp_path, capsys):
+    """A negative seed: the sweep file's rule ("seed must be a non-negative whole number") through
+    `walkgen validate --seed` (a numpy traceback, exit 1, before) and walkgen.validate (a plain
+    ValueError) too, before the plan is read; numpy's integers as a seed and numpy's floats as a
+    perturbation's numbers are taken (they were refused as not whole numbers, not numbers)."""
+    import walkgen
+    from walkgen.cli import main
+    from walkgen.errors import PlanFileError
+    from walkgen.validation.api import validate_plan_table
+    from walkgen.validation.sweep import load_sweep
+
+    _, csv_path = default_plan
+    noise = {"kind": "sensor_noise", "scale": 1}
+    argv = ["validate", str(csv_path), "--stabilizer", "--perturb", "sensor_noise:scale=1", "--seed", "-1",
+            "-o", str(tmp_path / "w")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == "walkgen validate: error: --seed must be a non-negative whole number, got -1"
+    assert not (tmp_path / "w").exists()
+    for bad in (-1, np.int64(-2), True, 1.0, "3"):
+        with pytest.raises(ConfigError, match=r"walkgen.validate\(\): seed must be a non-negative whole number, got"):
+            walkgen.validate("no/such/plan.csv", stabilizer=True, perturbations=[noise], seed=bad)
+    with pytest.raises(ConfigError, match="seed must be a non-negative whole number, got -1"):
+        validate_plan_table(walkgen.read_plan(csv_path), seed=-1)
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'seed = -1\nplans = ["{csv_path}"]\nstabilizer = true\nsensor_noise_scales = [1]\n')
+    with pytest.raises(ConfigError, match=r"sweep file .*: seed must be a non-negative whole number, got -1"):
+        load_sweep(sweep)
+    # numpy's numbers: past the seed's and the perturbation's checks to the missing plan
+    for seed in (np.int64(3), np.uint8(3)):
+        with pytest.raises(PlanFileError):
+            walkgen.validate("no/such/plan.csv", stabilizer=True, seed=seed,
+                             perturbations=[{"kind": "sensor_noise", "scale": np.float32(2)}])
+    p = Perturbation.make("push", impulse=np.float32(5), direction="forward", step=np.int64(2),
+                          duration=np.float64(0.1))
+    assert p.params == {"impulse": 5.0, "direction": "forward", "phase": "mid_single_support", "step": 2,
+                        "duration": 0.1}
+    assert type(p.params["impulse"]) is float and type(p.params["step"]) is int
+    assert Perturbation.make("sensor_noise", scale=np.float32(2)) == Perturbation.make("sensor_noise", scale=2)

@@ -31,7 +31,7 @@ from walkgen.planner.terrain import ground_height
 from walkgen.validation.commanded import CommandedReplanning, CommandSource
 from walkgen.validation.metrics import compute_metrics
 from walkgen.validation.options import ReplayOptions
-from walkgen.validation.perturbations import apply_to_model, ground_boxes
+from walkgen.validation.perturbations import apply_to_model, checked_seed, ground_boxes
 from walkgen.validation.reference import build_reference
 from walkgen.validation.replanning import ReplanningControl, tracked_metrics
 from walkgen.validation.replay import simulate
@@ -62,6 +62,7 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     """
     options = options or ReplayOptions()
     progress = progress or (lambda msg: None)
+    seed = checked_seed(seed, "seed")
     _check_time(table)
     rr = replay_robot_for(table, options.robot)
     _check_finite(table, ("t", *rr.coordinate_names))

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from collections.abc import Mapping
 from typing import ClassVar
 
@@ -46,7 +47,7 @@ PUSH_DURATION = 0.1
 
 def _number(lo=None, hi=None, lo_open=False, integer=False):
     def check(kind, key, value):
-        if not finite_number(value):
+        if not finite_number(value, (numbers.Real,)):  # numpy's numbers too: each is stored as a Python one
             raise ConfigError(f"perturbation {kind!r}: {key} must be a number, got {value!r}")
         if integer and int(value) != value:
             raise ConfigError(f"perturbation {kind!r}: {key} must be a whole number, got {value!r}")
@@ -160,6 +161,16 @@ class Perturbation:
     def join(self, loop, meta: dict | None) -> None:
         """Act in the replay: add to ``loop`` (a :class:`~walkgen.validation.replay.ReplayLoop`,
         before it runs) an external force, a command delay or a sensor filter."""
+
+
+def checked_seed(seed, where: str) -> int:
+    """``seed`` as an int if it is a non-negative whole number (an int or a numpy integer, never a
+    bool: what numpy's generators take); else a :class:`ConfigError` ``"WHERE must be a non-negative
+    whole number, got ..."``: the rule of every door (the sweep file's ``seed``, ``walkgen validate
+    --seed``, ``walkgen.validate(seed=...)``)."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ConfigError(f"{where} must be a non-negative whole number, got {seed!r}")
+    return int(seed)
 
 
 def check_one_replay(perturbations, stabilized: bool, seed_given: bool, flags: bool = False) -> None:

@@ -90,7 +90,7 @@ from walkgen.planner.plan import read_plan_csv
 from walkgen.planner.replan import check_replannable
 from walkgen.validation.api import validate_plan_table
 from walkgen.validation.options import DEFAULT_SETTLE, ReplayOptions, simulation_step, stabilizer_gains
-from walkgen.validation.perturbations import KINDS, PUSH_DURATION, Perturbation, check_push_steps
+from walkgen.validation.perturbations import KINDS, PUSH_DURATION, Perturbation, check_push_steps, checked_seed
 from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET
 from walkgen.validation.robots import replay_robot_for
 from walkgen.validation.stabilizer import StabilizerGains
@@ -195,9 +195,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         keys = ", ".join(k for k in TOP_KEYS if k not in KINDS)
         raise ConfigError(f"sweep file {str(path)!r}: unknown key {', '.join(map(repr, unknown))}; the keys are "
                           f"{keys} and the perturbations {', '.join(KINDS)}")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"sweep file {str(path)!r}: seed must be a non-negative whole number, got {seed!r}")
+    seed = checked_seed(data.get("seed", 0), f"sweep file {str(path)!r}: seed")
     plans = data.get("plans")
     if plans is None:
         raise ConfigError(f"sweep file {str(path)!r}: missing key 'plans' (the plan.csv paths to replay, e.g. "

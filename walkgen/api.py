@@ -29,7 +29,7 @@ from walkgen.planner.dataset import load_dataset, run_dataset
 from walkgen.planner.plan import PlanTable, read_plan_csv
 from walkgen.planner.replan import replan_walk
 from walkgen.validation import ReplayOptions, ValidationResult, validate_plan_table
-from walkgen.validation.perturbations import Perturbation, check_one_replay
+from walkgen.validation.perturbations import Perturbation, check_one_replay, checked_seed
 
 WalkLike = "str | os.PathLike | WalkDescription | Mapping | None"
 
@@ -85,8 +85,8 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
         raise ConfigError(f"walkgen.validate(): perturbations is a list of perturbations (each a Perturbation or "
                           f"a mapping with its 'kind'), got one {type(perturbations).__name__}: put it in a list")
     perturbations = [_perturbation(p, n) for n, p in enumerate(perturbations or (), start=1)]
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-        raise ConfigError(f"walkgen.validate(): seed is a whole number, got {seed!r}")
+    if seed is not None:
+        seed = checked_seed(seed, "walkgen.validate(): seed")
     if option_overrides:
         known = {f.name for f in fields(ReplayOptions)}
         unknown = sorted(str(k) for k in option_overrides if k not in known)

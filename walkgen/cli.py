@@ -26,7 +26,7 @@ from walkgen.planner.walk import STRAIGHT_WALK_KEYS
 from walkgen.robot_check import check_robot
 from walkgen.validation import ReplayOptions, print_validation_table, validate_plan_table
 from walkgen.validation.perturbations import KINDS as PERTURBATION_KINDS
-from walkgen.validation.perturbations import Perturbation, check_one_replay
+from walkgen.validation.perturbations import Perturbation, check_one_replay, checked_seed
 from walkgen.validation.result import check_validation_folder
 from walkgen.validation.sweep import (
     FIGURE_FILE,
@@ -170,6 +170,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
                             replan=args.replan, replan_budget=args.replan_budget, replan_state=args.replan_state,
                             commands=commands)
     perturbations = [_perturbation(text) for text in args.perturb or ()]
+    if args.seed is not None:
+        checked_seed(args.seed, "--seed")
     check_one_replay(perturbations, stabilizer is not None, args.seed is not None, flags=True)
     table = read_plan_csv(args.plan)
     out = check_validation_folder(args.output if args.output is not None else Path(args.plan).parent, table.sha256)
@@ -448,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "push:impulse=30,direction=forward,phase=mid_single_support,step=2 or sensor_noise:scale=1 "
                         "(kinds: " + ", ".join(PERTURBATION_KINDS) + "; see walkgen.validation.perturbations)")
     p.add_argument("--seed", type=int, default=None,
-                   help="seed of what a perturbation draws at random (sensor noise; default 0)")
+                   help="seed of what a perturbation draws at random (sensor noise; a whole number >= 0, default 0)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
