@@ -220,3 +220,18 @@ def test_a_seed_is_a_non_negative_whole_number_through_every_door(default_plan, 
                         "duration": 0.1}
     assert type(p.params["impulse"]) is float and type(p.params["step"]) is int
     assert Perturbation.make("sensor_noise", scale=np.float32(2)) == Perturbation.make("sensor_noise", scale=2)
+
+
+def test_a_key_given_twice_in_one_perturb_is_refused(default_plan, tmp_path, capsys):
+    """`--perturb sensor_noise:scale=1,scale=2` ran scale 2 and `push:impulse=5,...,impulse=50` 50 N·s,
+    the last value silently winning: refused naming the key, exit 2, nothing written."""
+    from walkgen.cli import main
+
+    _, csv_path = default_plan
+    for text, key, values in (("sensor_noise:scale=1,scale=2", "scale", "(1 and 2)"),
+                              ("push:impulse=5,direction=forward,step=2,impulse=50", "impulse", "(5 and 50)")):
+        assert main(["validate", str(csv_path), "--stabilizer", "--perturb", text, "-o", str(tmp_path / "w")]) == 2
+        err = capsys.readouterr().err
+        assert err.strip() == (f"walkgen validate: error: --perturb {text!r}: key {key!r} is given twice {values}; "
+                               f"give each key once")
+        assert not (tmp_path / "w").exists()

@@ -200,7 +200,11 @@ def _perturbation(text: str) -> Perturbation:
         if not sep or not key.strip():
             raise ConfigError(f"--perturb {text!r}: expected KIND:KEY=VALUE,..., e.g. "
                               f"push:impulse=30,direction=forward")
-        params[key.strip()] = _word_or_number(value.strip())
+        key = key.strip()
+        if key in params:  # the last one silently won: scale=1,scale=2 ran scale 2
+            raise ConfigError(f"--perturb {text!r}: key {key!r} is given twice ({params[key]!r} and "
+                              f"{_word_or_number(value.strip())!r}); give each key once")
+        params[key] = _word_or_number(value.strip())
     return Perturbation.make(kind.strip(), **params)
 
 
@@ -446,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the remaining footsteps regenerated at the next touchdown after each command (with "
                         "--replan, once; see walkgen.validation.commanded)")
     p.add_argument("--perturb", action="append", metavar="KIND:KEY=VALUE,...",
-                   help="a perturbation of the replay, as a sweep file's (repeatable), e.g. "
+                   help="a perturbation of the replay, as a sweep file's (repeatable; each key once), e.g. "
                         "push:impulse=30,direction=forward,phase=mid_single_support,step=2 or sensor_noise:scale=1 "
                         "(kinds: " + ", ".join(PERTURBATION_KINDS) + "; see walkgen.validation.perturbations)")
     p.add_argument("--seed", type=int, default=None,
