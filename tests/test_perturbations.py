@@ -173,8 +173,13 @@ def test_a_perturbation_one_replay_would_not_feel_is_refused(default_plan, tmp_p
         walkgen.validate("no/such/plan.csv", perturbations=[noise])
     with pytest.raises(ConfigError, match="seed seeds what a perturbation draws at random .* leave seed out"):
         walkgen.validate("no/such/plan.csv", stabilizer=True, perturbations=[push], seed=1)
+    zero = r"none of this replay's does \(sensor_noise\(scale=0.0\) draws nothing\): add one, or leave seed out"
+    with pytest.raises(ConfigError, match=zero):  # a seed of zero-scale noise draws nothing: refused
+        walkgen.validate("no/such/plan.csv", stabilizer=True, perturbations=[push, {**noise, "scale": 0}], seed=3)
     for argv, why in ((["--perturb", "sensor_noise:scale=3"], "add --stabilizer"),
-                      (["--stabilizer", "--seed", "1"], "leave --seed out")):
+                      (["--stabilizer", "--seed", "1"], "leave --seed out"),
+                      (["--stabilizer", "--perturb", "sensor_noise:scale=0", "--seed", "3"],
+                       "(sensor_noise(scale=0.0) draws nothing): add one, or leave --seed out")):
         assert main(["validate", str(csv_path), *argv, "-o", str(tmp_path / "w")]) == 2
         err = capsys.readouterr().err
         assert why in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
@@ -235,3 +240,25 @@ def test_a_key_given_twice_in_one_perturb_is_refused(default_plan, tmp_path, cap
         assert err.strip() == (f"walkgen validate: error: --perturb {text!r}: key {key!r} is given twice {values}; "
                                f"give each key once")
         assert not (tmp_path / "w").exists()
+
+
+def test_the_summary_names_the_seed_only_when_something_was_drawn(default_result):
+    """The perturbations row of `walkgen validate`'s summary: "(seed 3)" after noise that drew, not
+    after a push alone or noise at scale 0 (it printed "(seed 3)" though nothing was drawn)."""
+    import io
+    from dataclasses import replace
+
+    from walkgen.validation import print_validation_table
+
+    push = {"kind": "push", "impulse": 10.0, "direction": "forward", "phase": "mid_single_support", "step": 2,
+            "duration": 0.1}
+
+    def row(*perturbations):
+        out = io.StringIO()
+        options = {**default_result.options, "perturbations": list(perturbations), "seed": 3}
+        print_validation_table(replace(default_result, options=options), file=out)
+        return next(line for line in out.getvalue().splitlines() if line.strip().startswith("perturbations"))
+
+    assert row(push, {"kind": "sensor_noise", "scale": 1.0}).endswith("sensor_noise(scale=1.0) (seed 3)")
+    assert row(push, {"kind": "sensor_noise", "scale": 0.0}).endswith("sensor_noise(scale=0.0)")
+    assert row(push).endswith("duration=0.1)")

@@ -40,7 +40,7 @@ def replay_model(short_plan):
 
 def _sweep_file(tmp_path, plan, body: str) -> str:
     path = tmp_path / "sweep.toml"
-    path.write_text(f'seed = 0\nplans = ["{plan}"]\n' + body)
+    path.write_text(f'plans = ["{plan}"]\n' + body)  # seed 0, the default (a seed given with no noise is refused)
     return str(path)
 
 
@@ -225,6 +225,14 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     ("stabilizer = true\nsensor_noise_scales = [1, 1]\n", "must be a list of distinct scales"),
     ("stabilizer = true\nsensor_noise_scales = [-1]\n", "must be a list of distinct scales"),
     ("[[sensor_noise]]\nencoder = 0.001\n", "no parameter 'encoder'; its parameters are scale"),
+    # options that cannot act: noise no trial reads, a seed of nothing drawn at random
+    ("stabilizer = [false]\n[[sensor_noise]]\nscale = [1]\n", "[[sensor_noise]] acts on the sensors, which only "
+                                                               "the stabilizer reads"),
+    ("[[sensor_noise]]\nscale = 0\n", "add stabilizer = [true] (or [false, true]: then it runs on the stabilized"),
+    ("seed = 3\n[[push]]\nimpulse = 1\ndirection = 'forward'\n", "seed = 3 seeds what a trial draws at random"),
+    ("seed = 0\nstabilizer = [false, true]\n", "and none of this sweep's trials does: add one, or leave seed out"),
+    ("seed = 3\nstabilizer = true\nsensor_noise_scales = [0]\n[[sensor_noise]]\nscale = [0]\n",
+     "none of this sweep's trials does"),
 ])
 def test_bad_sweep_files_exit_2_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)
@@ -357,6 +365,23 @@ def test_a_sweep_runs_stabilized_trials_once_per_sensor_noise(tmp_path, short_pl
     noisy = next(t for t in sweep.trials if t.sensor_noise == 1 and t.perturbation is None)
     record = run_trial(noisy)
     assert record["sensor_noise"] == 1 and record["walked"] and record["followed_plan"]
+
+
+def test_sensor_noise_in_a_sweep_runs_on_its_stabilized_trials_only(tmp_path, short_plan):
+    """``stabilizer = [false, true]`` with a ``[[sensor_noise]]`` table: the noise runs on the
+    stabilized trials only (its open-loop trial ran, recorded as noisy, and repeated the nominal
+    one); a seed is taken when some trial draws (a grid of scales [0, 1], or sensor_noise_scales),
+    and it is the trials' seed."""
+    sweep = load_sweep(_sweep_file(tmp_path, short_plan, "seed = 3\nstabilizer = [false, true]\n"
+                                   "[[sensor_noise]]\nscale = [0, 1]\n"))
+    base = next(iter(sweep.plans))
+    assert [(t.label, t.kind) for t in sweep.trials] == [
+        (base, "nominal"), (base + " + stabilizer", "nominal"), (base + " + stabilizer", "sensor_noise"),
+        (base + " + stabilizer", "sensor_noise")]
+    assert {t.seed for t in sweep.trials} == {3} and sweep.seed == 3
+    scales = load_sweep(_sweep_file(tmp_path, short_plan,
+                                    "seed = 2\nstabilizer = true\nsensor_noise_scales = [0, 1]\n"))
+    assert [t.sensor_noise for t in scales.trials] == [0, 1] and {t.seed for t in scales.trials} == {2}
 
 
 def test_the_example_sweep_files_are_valid():

@@ -39,7 +39,7 @@ def short_plan(tmp_path_factory):
 
 def _sweep_file(tmp_path, plan, body: str) -> Path:
     path = tmp_path / "sweep.toml"
-    path.write_text(f'seed = 0\nplans = ["{plan}"]\n' + body)
+    path.write_text(f'plans = ["{plan}"]\n' + body)  # seed 0, the default (a seed given with no noise is refused)
     return path
 
 

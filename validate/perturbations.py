@@ -134,6 +134,11 @@ class Perturbation:
             raise ConfigError(f"{where}: its parameters' keys are names (text), got {data!r}")
         return Perturbation.make(data["kind"], **params)
 
+    def draws(self) -> bool:
+        """Whether this perturbation, as given, draws anything at random (from the replay's seed): a
+        kind that draws at random (``draws_at_random``), unless its parameters make it draw nothing."""
+        return self.draws_at_random
+
     def label(self) -> str:
         return self.kind + "(" + ", ".join(f"{k}={v}" for k, v in self.params.items()) + ")"
 
@@ -182,10 +187,12 @@ def check_one_replay(perturbations, stabilized: bool, seed_given: bool, flags: b
         if p.reads_sensors and not stabilized:
             raise ConfigError(f"perturbation {p.label()} acts on the sensors, which only the stabilizer reads (an "
                               f"open-loop replay reads none, and would be the same without it): add {stabilizer}")
-    if seed_given and not any(p.draws_at_random for p in perturbations):
+    if seed_given and not any(p.draws() for p in perturbations):
         random = ", ".join(kind for kind, cls in KINDS.items() if cls.draws_at_random)
+        idle = [p.label() for p in perturbations if p.draws_at_random]
+        why = f" ({', '.join(idle)} draws nothing)" if idle else ""
         raise ConfigError(f"{seed} seeds what a perturbation draws at random ({random}), and none of this replay's "
-                          f"does: add one, or leave {seed} out")
+                          f"does{why}: add one, or leave {seed} out")
 
 
 def base_body(m) -> int:
@@ -424,13 +431,18 @@ class SensorNoise(Perturbation):
     readings, as without the perturbation), which the state estimator and so the stabilizer read
     (:mod:`walkgen.validation.sensors`, :mod:`walkgen.validation.estimator`); the noise is drawn
     from a generator seeded by the replay's ``seed`` (the sweep file's): the same seed, the same
-    noise. Several in one replay: the largest scale. An open-loop replay reads no sensor and is not
-    affected (a sweep's open-loop row with it repeats the nominal trial)."""
+    noise; at scale 0 nothing is drawn. Several in one replay: the largest scale. An open-loop
+    replay reads no sensor: one replay refuses it without the stabilizer
+    (:func:`check_one_replay`), a sweep without stabilized trials refuses it, and a sweep with
+    both runs it on its stabilized trials only (:mod:`walkgen.validation.sweep`)."""
 
     kind = "sensor_noise"
     parameters = {"scale": (_number(0.0, 100.0), 1.0)}
     reads_sensors = True
     draws_at_random = True
+
+    def draws(self) -> bool:
+        return self.params["scale"] > 0  # scale 0: perfect sensors, no draw
 
     def join(self, loop, meta):
         loop.sensor_noise = max(loop.sensor_noise, self.params["scale"])

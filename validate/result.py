@@ -367,9 +367,10 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
     if result.options.get("perturbations"):
-        rows.append(("perturbations", "; ".join(Perturbation.from_dict(p).label()
-                                                for p in result.options["perturbations"])
-                     + f" (seed {result.options.get('seed', 0)})"))
+        given = [Perturbation.from_dict(p) for p in result.options["perturbations"]]
+        drawn = any(p.draws() for p in given)  # the seed only when something was drawn from it
+        rows.append(("perturbations", "; ".join(p.label() for p in given)
+                     + (f" (seed {result.options.get('seed', 0)})" if drawn else "")))
     if result.replans is not None:
         rows.append(("replanning", _replanning_line(result.replans, result.options)))
     if result.command_changes is not None:  # a walk on command (walkgen.validation.commanded)

@@ -2,7 +2,7 @@
 
 A sweep file (TOML)::
 
-    seed = 0                                  # recorded with every trial
+    seed = 0                                  # of the sensor noise drawn (default 0), recorded with every trial
     plans = ["bvp/plan.csv", "preview/plan.csv"]   # relative to the sweep file
     stabilizer = [false, true]                # open loop, with the stabilizer, or both (default false)
     replan = [false, true]                    # the stabilized trials also with replanning (default false)
@@ -39,7 +39,13 @@ named ``"<plan> + stabilizer + replanning, budget B s"``. With
 sensor noise, :mod:`walkgen.models.sensors`; default ``[0]``) every stabilized trial runs once per
 scale, on the robot's sensors with every noise times it (the ``sensor_noise`` perturbation, drawn
 from the seed); the results name them ``"<plan> + stabilizer, sensors x1"`` (an open-loop replay
-reads no sensor, so a scale needs ``stabilizer = true``). Everything is checked before any trial runs
+reads no sensor, so a scale needs ``stabilizer = true``). A ``[[sensor_noise]]`` table likewise acts
+only on stabilized trials: without ``stabilizer = true`` it is refused, and with
+``stabilizer = [false, true]`` its trials run with the stabilizer only (an open-loop one would
+repeat the nominal trial; the open-loop rows have no ``sensor_noise`` class). ``seed`` seeds the
+noise the stabilized trials draw (``sensor_noise_scales`` or a ``[[sensor_noise]]`` scale above
+0; a grid of scales [0, 1] draws at 1); a ``seed`` given when no trial draws anything is refused,
+as ``walkgen validate --seed`` is. Everything is checked before any trial runs
 (:func:`load_sweep`): an unknown key or kind, a value out of range, a plan that does not exist,
 a sideways push on a planar robot, a push at a footstep the plan does not have, a push whose
 ``duration`` is not a whole number of simulation steps (it would deliver another impulse than
@@ -256,6 +262,18 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         tables = data.get(kind, [])
         for table in tables if isinstance(tables, list) else [tables]:
             perturbations.extend(grid(kind, table))
+    sensing = next((p for p in perturbations if p.reads_sensors), None)
+    if sensing is not None and True not in settings:
+        raise ConfigError(f"sweep file {str(path)!r}: [[{sensing.kind}]] acts on the sensors, which only the "
+                          f"stabilizer reads (an open-loop trial reads none, and would repeat the nominal one); add "
+                          f"stabilizer = [true] (or [false, true]: then it runs on the stabilized trials only), or "
+                          f"remove the table")
+    drawn = True in settings and (any(scales) or any(p.draws() for p in perturbations))
+    if "seed" in data and not drawn:
+        random = ", ".join(kind for kind, cls in KINDS.items() if cls.draws_at_random)
+        raise ConfigError(f"sweep file {str(path)!r}: seed = {seed} seeds what a trial draws at random (the noise "
+                          f"of a stabilized trial's sensors: sensor_noise_scales above 0, or a {random} table with "
+                          f"a scale above 0), and none of this sweep's trials does: add one, or leave seed out")
     keys = [p.key() for p in perturbations]
     twice = next((p for p, k in zip(perturbations, keys) if keys.count(k) > 1), None)
     if twice is not None:  # the same trial twice: run twice and counted twice in the pass rates
@@ -303,6 +321,8 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             for noise in (scales if on else [0]):
                 for budget in (budgets if replan else [None]):
                     for pert in (None, *perturbations):
+                        if pert is not None and pert.reads_sensors and not on:
+                            continue  # an open-loop trial reads no sensor: it would repeat the nominal one
                         trials.append(Trial(trial_id(table.sha256, pert, seed, stab, noise, replan, budget), str(p),
                                             label, table.sha256, pert, seed, stab, replan, float(noise), budget))
     return Sweep(path, seed, loaded, tuple(trials), tuple(settings), costs)
