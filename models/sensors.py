@@ -99,6 +99,39 @@ class SensorModels:
                                      if f.name not in _TIMING})
         return replace(self, encoders=scale(self.encoders), imu=scale(self.imu), feet=scale(self.feet))
 
+    def timing_problem(self, step: float) -> str | None:
+        """What a replay at simulation step ``step`` [s] cannot simulate as these sensors say, with
+        the fix, or None: a ``rate`` above 1 / step (a sensor samples at most once per step, and
+        the IMU's noise per sample is sized density × √rate: it would be modelled noisier than it
+        is), an IMU's or foot sensors' ``latency`` below one step (their samples come from a step's
+        forward pass, so they are read one step late at least), an encoders' ``latency`` between 0
+        and one step (they are read at a step's start: no latency, or whole steps). Either was
+        silently read otherwise (as one step, as 0). The replay's check (its step), the sweep's and
+        ``walkgen robot check``'s (the replay's default step)."""
+        ms = f"{step * 1e3:g} ms"
+        smaller = "or a smaller replay timestep (the replay option 'timestep')"
+        for kind in _KINDS:
+            model = getattr(self, kind)
+            if model.rate * step > 1.0 + 1e-9:
+                noisier = (f", and its noise, sized density x sqrt(rate), {math.sqrt(model.rate * step):.3g} times "
+                           f"too large" if kind == "imu" else "")
+                return (f"sensors.{kind}.rate = {model.rate:g} Hz is above the replay's simulation rate, "
+                        f"{1.0 / step:g} Hz (a {ms} step): a sensor is sampled at most once per step{noisier}; "
+                        f"give a rate of at most {1.0 / step:g} Hz, {smaller}")
+        for kind in ("imu", "feet"):
+            latency = getattr(self, kind).latency
+            if latency < step * (1.0 - 1e-9):
+                return (f"sensors.{kind}.latency = {latency:g} s is below one simulation step ({ms}): the "
+                        f"{'IMU is' if kind == 'imu' else 'foot sensors are'} read from a step's forward pass, so at "
+                        f"least one step late, and {latency:g} s would be read as {step:g} s; give a latency of at "
+                        f"least {step:g} s, {smaller}")
+        latency = self.encoders.latency
+        if 0.0 < latency < step * (1.0 - 1e-9):
+            return (f"sensors.encoders.latency = {latency:g} s is below one simulation step ({ms}): the encoders "
+                    f"are read at a step's start, with no latency (0) or whole steps, and {latency:g} s would be "
+                    f"read as {round(latency / step) * step:g} s; give 0 or at least {step:g} s, {smaller}")
+        return None
+
     def to_dict(self) -> dict:
         out = {k: {f.name: getattr(getattr(self, k), f.name) for f in fields(cls)} for k, cls in _KINDS.items()}
         return {"source": self.source, **out}

@@ -345,3 +345,76 @@ def test_a_foot_sensor_is_zeroed_in_the_air(short_ref):
     for k in ks:
         e = landed.update(_still(short_ref, force_share=(0.5, 0.5)), float(short_ref.t[k]))
     assert e.contact[1] and landed.force_bias[1, 2] == 0.0
+
+
+def test_a_sensor_the_replay_cannot_sample_as_given_is_refused_at_every_door(tmp_path, capsys):
+    """A rate above the replay's simulation rate (a 2 kHz IMU at the 1 ms step was sampled at 1 kHz
+    with its noise sized for 2 kHz, √2 too noisy) and a latency below one step (an IMU's or foot
+    sensors' 0 or 0.5 ms was read as 1 ms, an encoders' 0.5 ms as 0): refused naming the sensor, the
+    value, the step and the fix, by `walkgen robot check` (at the replay's default step), the
+    stabilized replay (its own step: CLI, API, a smaller timestep making a rate too high) and a sweep,
+    before any replay; a replay at a step that fits takes them."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    import walkgen
+    from walkgen.cli import main
+    from walkgen.errors import ConfigError
+    from walkgen.models.sensors import GENERIC_SENSORS as s
+    from walkgen.validation.sweep import load_sweep
+
+    assert s.timing_problem(0.001) is None and s.timing_problem(0.0005) is None
+    fast = replace(s, imu=replace(s.imu, rate=2000.0))
+    assert fast.timing_problem(0.001) == (
+        "sensors.imu.rate = 2000 Hz is above the replay's simulation rate, 1000 Hz (a 1 ms step): a sensor is "
+        "sampled at most once per step, and its noise, sized density x sqrt(rate), 1.41 times too large; give a "
+        "rate of at most 1000 Hz, or a smaller replay timestep (the replay option 'timestep')")
+    assert fast.timing_problem(0.0005) is None
+    for kind, latency, read_as in (("imu", 0.0, 0.001), ("imu", 0.0005, 0.001), ("feet", 0.0, 0.001),
+                                   ("encoders", 0.0005, 0.0)):
+        late = replace(s, **{kind: replace(getattr(s, kind), latency=latency)})
+        problem = late.timing_problem(0.001)
+        assert problem.startswith(f"sensors.{kind}.latency = {latency:g} s is below one simulation step (1 ms)")
+        assert f"would be read as {read_as:g} s; give " in problem
+        assert problem.endswith("(the replay option 'timestep')")
+        if latency:  # one step at a 0.5 ms step (the encoders': whole steps)
+            assert late.timing_problem(0.0005) is None
+    for kind, latency in (("encoders", 0.0), ("encoders", 0.002), ("imu", 0.001), ("feet", 0.002)):
+        assert replace(s, **{kind: replace(getattr(s, kind), latency=latency)}).timing_problem(0.001) is None
+    from walkgen.validation.robots import replay_robot
+    from walkgen.validation.sensors import SimulatedSensors
+
+    rr = replay_robot("paper_biped")
+    with pytest.raises(ConfigError, match="sensors.imu.rate = 2000 Hz is above"):  # the simulated sensors' own check
+        SimulatedSensors(rr.load_model(None, timestep=0.001, armature=0.0), rr, fast, 5, 10, np.random.default_rng(0))
+
+    # a robot file whose IMU is read at 2 kHz
+    builtin = Path(walkgen.__file__).parent / "models" / "robots"
+    builtin = builtin if builtin.is_dir() else Path(__file__).resolve().parents[1] / "models" / "robots"
+    text = (builtin / "paper_biped.toml").read_text().replace('name = "paper_biped"', 'name = "fast_imu"')
+    text = text.replace('path = "paper_biped.urdf"', f'path = "{builtin}/paper_biped.urdf"')
+    robot = tmp_path / "fast_imu.toml"
+    robot.write_text(text + "\n[sensors.imu]\nrate = 2000.0\n")
+    cause = f"robot 'fast_imu' ({robot}), [sensors], at the replay's default timestep: sensors.imu.rate = 2000 Hz"
+    assert main(["robot", "check", str(robot)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"walkgen robot: error: {cause} is above the replay's simulation rate, 1000 Hz")
+    assert len(err.strip().splitlines()) == 1
+    walkgen.plan(robot=str(robot), steps=2).write(tmp_path / "plan")  # planning reads no sensor
+    csv_path = tmp_path / "plan" / "plan.csv"
+    assert main(["validate", str(csv_path), "--stabilizer", "-o", str(tmp_path / "v")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"walkgen validate: error: robot 'fast_imu' ({robot}): sensors.imu.rate = 2000 Hz is")
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "v").exists()
+    with pytest.raises(ConfigError, match=r"robot 'fast_imu' .*: sensors.imu.rate = 2000 Hz is above .* 1 ms step"):
+        walkgen.validate(csv_path, stabilizer=True)
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'plans = ["{csv_path}"]\nstabilizer = [false, true]\n')
+    with pytest.raises(ConfigError, match=r"sweep file .*, plan .*: robot 'fast_imu' .*: sensors.imu.rate = 2000 Hz"):
+        load_sweep(sweep)
+    sweep.write_text(f'plans = ["{csv_path}"]\nstabilizer = false\n')  # open loop: no sensor is read
+    assert len(load_sweep(sweep).trials) == 1
+    # the built-in robot at a 2.5 ms step: its 1 kHz encoders are above the replay's 400 Hz
+    with pytest.raises(ConfigError, match=r"robot 'paper_biped' .*: sensors.encoders.rate = 1000 Hz is above the "
+                                          r"replay's simulation rate, 400 Hz \(a 2.5 ms step\)"):
+        walkgen.validate(csv_path, stabilizer=True, timestep=0.0025, robot="paper_biped")

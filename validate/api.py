@@ -86,6 +86,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         commands = CommandSource.of(opts.commands, table, rr.robot)
     h = table.dt
     substeps = int(np.ceil(h / opts.timestep - 1e-9))
+    if opts.stabilizer is not None:  # the sensors the stabilizer reads, at this replay's step
+        check_sensor_timing(rr.robot, h / substeps)
     start = time.perf_counter()
     terrain = plan_terrain(table)
     for p in perturbations:
@@ -161,6 +163,15 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
         command_changes=getattr(controller, "command_changes", lambda: None)(),
         tracked=None if controller is None or not controller.took_effect() else
         tracked_columns(controller.ref, rr.coordinate_names, rr.planar))
+
+
+def check_sensor_timing(robot, step: float, where: str = "") -> None:
+    """Refuse a robot whose ``[sensors]`` a replay at simulation step ``step`` [s] cannot simulate
+    as given (:meth:`~walkgen.models.sensors.SensorModels.timing_problem`): a :class:`ConfigError`
+    naming the robot, the sensor, its rate or latency, the step and the fix (``where``: a prefix)."""
+    problem = robot.sensors.timing_problem(step)
+    if problem is not None:
+        raise ConfigError(f"{where}robot {robot.label}: {problem}")
 
 
 def effort_limits_in_force(rr, torque_limits: bool | None) -> dict:

@@ -5,7 +5,10 @@ Each sensor follows its model (:class:`walkgen.models.sensors.SensorModels`, the
 controller's tick gets the latest sample at least ``latency`` old (rounded to whole steps; the
 encoders sample the state at a step's start, so they can have none; the IMU and the foot sensors
 at least one step: their samples come from the forward pass of a simulation step, which runs
-after the step's command was sent). The IMU's and the foot sensors' samples taken since the last
+after the step's command was sent). A rate above one sample per step, or a latency below what
+the sensor can have (between 0 and one step for the encoders), is refused
+(:meth:`walkgen.models.sensors.SensorModels.timing_problem`), by the replay before it runs and
+here. The IMU's and the foot sensors' samples taken since the last
 tick are averaged (what an IMU's delta-angle and delta-velocity outputs give: a contact impulse
 at one 1 ms step enters as the velocity change it causes, not as a 5 ms hold of its acceleration
 spike; and the white noise per tick is the density over √(tick period)); the encoders' latest
@@ -42,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from walkgen.errors import ConfigError
 from walkgen.models.sensors import SensorModels
 
 
@@ -142,6 +146,9 @@ class SimulatedSensors:
         self.m, self.rr, self.models, self.rng = m, rr, models, rng
         self._plates = plates
         self.dt = dt = float(m.opt.timestep)
+        problem = models.timing_problem(dt)  # the replay refused it before: a direct caller's models
+        if problem is not None:
+            raise ConfigError(problem)
         sites = [m.site(rr.sole_sites[s]).id for s in ("left", "right")]
         # a step copies the block of MuJoCo's sites from the first sole's to the last (a few sites:
         # faster than picking two rows); the soles' rows in it

@@ -94,7 +94,7 @@ from walkgen.errors import ConfigError, WalkgenError
 from walkgen.inputs import read_toml
 from walkgen.planner.plan import read_plan_csv
 from walkgen.planner.replan import check_replannable
-from walkgen.validation.api import validate_plan_table
+from walkgen.validation.api import check_sensor_timing, validate_plan_table
 from walkgen.validation.options import DEFAULT_SETTLE, ReplayOptions, simulation_step, stabilizer_gains
 from walkgen.validation.perturbations import KINDS, PUSH_DURATION, Perturbation, check_push_steps, checked_seed
 from walkgen.validation.replanning import DEFAULT_REPLAN_BUDGET
@@ -301,6 +301,8 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
                                   f"{data.get('replan')!r}): {exc}") from None
         limits = rr.effort_limits
         step = simulation_step(table.dt, ReplayOptions().timestep)
+        if True in settings:  # the stabilized trials read the robot's sensors at that step
+            check_sensor_timing(rr.robot, step, f"sweep file {str(path)!r}, plan {label!r}: ")
         for pert in perturbations:
             if pert.kind == "torque_limit" and (limits is None or not all(map(math.isfinite, limits))):
                 raise ConfigError(f"sweep file {str(path)!r}, plan {label!r}: torque_limit needs an effort limit "

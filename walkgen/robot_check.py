@@ -215,6 +215,9 @@ def check_robot(spec: str) -> RobotCheck:
         except ConfigError as exc:
             raise RobotFileError(f"robot {robot.name!r}, [replay.contact]: {exc}, with the replay's default timestep; "
                                  f"a replay with a smaller 'timestep' option takes it") from None
+    problem = robot.sensors.timing_problem(ReplayOptions.timestep)  # as a stabilized replay at its default step
+    if problem is not None:
+        raise RobotFileError(f"robot {robot.label}, [sensors], at the replay's default timestep: {problem}")
     try:  # the robot file's [replay.stabilizer] gains, read only by a stabilized replay: checked here too
         stabilizer_gains(dict(robot.replay.stabilizer) if robot.replay is not None else {}, None, robot.label)
     except ConfigError as exc:
