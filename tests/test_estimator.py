@@ -418,3 +418,43 @@ def test_a_sensor_the_replay_cannot_sample_as_given_is_refused_at_every_door(tmp
     with pytest.raises(ConfigError, match=r"robot 'paper_biped' .*: sensors.encoders.rate = 1000 Hz is above the "
                                           r"replay's simulation rate, 400 Hz \(a 2.5 ms step\)"):
         walkgen.validate(csv_path, stabilizer=True, timestep=0.0025, robot="paper_biped")
+
+
+def test_the_summary_has_a_row_for_the_state_estimator(short_stabilized, default_result):
+    """`walkgen validate --stabilizer` printed nothing of the estimator's errors the replay computes:
+    its row gives the tilt, base position, base velocity and DCM errors (RMS / max, validation.json's
+    numbers), the contacts it got wrong, and the sensors it read (perfect ones unless noise was
+    asked); an open-loop replay, with no estimator, has no such row."""
+    import io
+    import re
+    from dataclasses import replace
+
+    from walkgen.validation import print_validation_table
+
+    def printed(result) -> list:  # the rows, the label and its value one space apart
+        out = io.StringIO()
+        print_validation_table(result, file=out)
+        return [re.sub(r"\s{2,}", " ", line.strip(), count=1) for line in out.getvalue().splitlines()]
+
+    m = short_stabilized.metrics
+    (row,) = [line for line in printed(short_stabilized) if line.startswith("state estimator")]
+    mrad, mm = (lambda x: f"{x * 1e3:.2f}"), (lambda x: f"{x * 1e3:.1f}")
+    assert row == ("state estimator tilt " + f"{mrad(m['estimator_tilt_rms_error_rad'])} / "
+                   f"{mrad(m['estimator_tilt_max_error_rad'])} mrad, base position "
+                   f"{mm(m['estimator_base_position_rms_error_m'])} / "
+                   f"{mm(m['estimator_base_position_max_error_m'])} mm, "
+                   f"base velocity {m['estimator_base_velocity_rms_error_m_s'] * 1e3:.0f} / "
+                   f"{m['estimator_base_velocity_max_error_m_s'] * 1e3:.0f} mm/s, DCM "
+                   f"{mm(m['estimator_dcm_rms_error_m'])} / {mm(m['estimator_dcm_max_error_m'])} mm (RMS / max); "
+                   f"contact wrong at {m['estimator_contact_mismatch_x']:.1%} of ticks; "
+                   f"on perfect sensors (at their rates and latencies)")
+    assert 0 < m["estimator_dcm_rms_error_m"] < 0.005 and 0 < m["estimator_tilt_max_error_rad"] < 0.01
+    noisy = replace(short_stabilized, options={**short_stabilized.options, "seed": 3, "perturbations": [
+        {"kind": "sensor_noise", "scale": 0.0}, {"kind": "sensor_noise", "scale": 2.0}]})
+    (row,) = [line for line in printed(noisy) if line.startswith("state estimator")]
+    assert row.endswith("of ticks; on the robot's sensors x2 (seed 3)")
+    zero = replace(noisy, options={**noisy.options, "perturbations": [{"kind": "sensor_noise", "scale": 0.0}]})
+    assert next(line for line in printed(zero) if line.startswith("state estimator")).endswith("perfect sensors "
+                                                                                             "(at their rates and "
+                                                                                             "latencies)")
+    assert not [line for line in printed(default_result) if line.startswith("state estimator")]

@@ -366,6 +366,8 @@ def print_validation_table(result: ValidationResult, file=None) -> None:
         ("feed-forward", "on" if result.options.get("feedforward") else "off (PD alone)"),
         ("stabilizer", _stabilizer_line(m) if result.options.get("stabilizer") else "off"),
     ]
+    if "estimator_tilt_rms_error_rad" in m:  # the stabilizer's state estimate against MuJoCo's state
+        rows.append(("state estimator", _estimator_line(m, result.options)))
     if result.options.get("perturbations"):
         given = [Perturbation.from_dict(p) for p in result.options["perturbations"]]
         drawn = any(p.draws() for p in given)  # the seed only when something was drawn from it
@@ -391,6 +393,23 @@ def _stabilizer_line(m: dict) -> str:
             f"{m['stabilizer_max_base_offset_m'] * 1e3:.1f} mm, foot angle "
             f"{m['stabilizer_max_foot_angle_rad']:.3f} rad, step adjustment "
             f"{m['stabilizer_max_step_adjustment_m'] * 1e3:.1f} mm")
+
+
+def _estimator_line(m: dict, options: dict) -> str:
+    """The state estimator's errors against MuJoCo's state over the walk (RMS / max, as
+    ``docs/sensors.md`` tabulates them), and the sensors it read: their noise scale and seed, or
+    perfect sensors."""
+    def pair(name: str, unit: str, digits: int) -> str:
+        rms, peak = m[f"estimator_{name}_rms_error_{unit}"], m[f"estimator_{name}_max_error_{unit}"]
+        return f"{rms * 1e3:.{digits}f} / {peak * 1e3:.{digits}f}"
+
+    scales = [p.get("scale", 1.0) for p in options.get("perturbations") or () if p.get("kind") == "sensor_noise"]
+    noise = max(scales, default=0.0)
+    sensors = (f"the robot's sensors x{noise:g} (seed {options.get('seed', 0)})" if noise
+               else "perfect sensors (at their rates and latencies)")
+    return (f"tilt {pair('tilt', 'rad', 2)} mrad, base position {pair('base_position', 'm', 1)} mm, base velocity "
+            f"{pair('base_velocity', 'm_s', 0)} mm/s, DCM {pair('dcm', 'm', 1)} mm (RMS / max); contact wrong at "
+            f"{m['estimator_contact_mismatch_x']:.1%} of ticks; on {sensors}")
 
 
 #: how the replanning row of :func:`print_validation_table` names each outcome of a replan
