@@ -99,6 +99,18 @@ class SensorModels:
                                      if f.name not in _TIMING})
         return replace(self, encoders=scale(self.encoders), imu=scale(self.imu), feet=scale(self.feet))
 
+    def describe(self) -> str:
+        """Every number of these sensors in one line (``walkgen robot check``'s ``sensors`` row), after
+        their ``source`` when there is one."""
+        e, i, f = self.encoders, self.imu, self.feet
+        timing = lambda m: f"{m.rate:g} Hz, latency {m.latency * 1e3:g} ms"  # noqa: E731
+        numbers = (f"encoders {e.resolution:.2e} rad resolution, {e.noise:.3g} rad noise, {timing(e)}; "
+                   f"IMU gyro {i.gyro_noise_density:.2e} rad/s/sqrt(Hz), bias {i.gyro_bias:.2e} rad/s, accel "
+                   f"{i.accel_noise_density:.2e} m/s^2/sqrt(Hz), bias {i.accel_bias:.2e} m/s^2, {timing(i)}; "
+                   f"feet force {f.force_noise:g} N noise, {f.force_bias:g} N bias, moment {f.torque_noise:g} N m "
+                   f"noise, {f.torque_bias:g} N m bias, {timing(f)}")
+        return f"{self.source}: {numbers}" if self.source else numbers
+
     def timing_problem(self, step: float) -> str | None:
         """What a replay at simulation step ``step`` [s] cannot simulate as these sensors say, with
         the fix, or None: a ``rate`` above 1 / step (a sensor samples at most once per step, and

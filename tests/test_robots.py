@@ -444,3 +444,30 @@ def test_robot_check_notes_mesh_files_it_cannot_find(tmp_path, capsys):
     assert "mesh files of the URDF cannot be found" in out and "give [urdf] package_dirs" in out
     assert main(["robot", "check", "g1"]) == 0
     assert "cannot be found" not in capsys.readouterr().out
+
+
+def test_robot_check_prints_every_sensor_number_and_no_empty_source(tmp_path, capsys):
+    """The `sensors` row of `walkgen robot check`: every number of the sensors (it left out the biases,
+    latencies and the encoders' noise) and no stray ": " before them when the robot file's
+    [sensors] gives no source."""
+    from pathlib import Path
+
+    from walkgen.cli import main
+    from walkgen.models.sensors import GENERIC_SENSORS
+
+    folder = Path(__file__).resolve().parents[1] / "models" / "robots"
+    text = (folder / "paper_biped.toml").read_text().replace('name = "paper_biped"', 'name = "sensed"')
+    path = tmp_path / "sensed.toml"
+    path.write_text(text.replace('path = "paper_biped.urdf"', f'path = "{folder}/paper_biped.urdf"')
+                    + "\n[sensors.encoders]\nnoise = 0.001\nlatency = 0.002\n[sensors.imu]\ngyro_bias = 1e-4\n"
+                      "[sensors.feet]\ntorque_bias = 0.3\nrate = 500.0\n")
+    assert main(["robot", "check", str(path)]) == 0
+    (row,) = [line.split(None, 1)[1] for line in capsys.readouterr().out.splitlines()
+              if line.strip().startswith("sensors")]
+    assert row == ("encoders 4.79e-05 rad resolution, 0.001 rad noise, 1000 Hz, latency 2 ms; IMU gyro 2.44e-04 "
+                   "rad/s/sqrt(Hz), bias 1.00e-04 rad/s, accel 1.72e-03 m/s^2/sqrt(Hz), bias 9.81e-03 m/s^2, 1000 Hz, "
+                   "latency 1 ms; feet force 0.5 N noise, 2 N bias, moment 0.02 N m noise, 0.3 N m bias, 500 Hz, "
+                   "latency 1 ms")
+    assert GENERIC_SENSORS.describe().startswith("generic research biped: 17-bit joint encoders, Bosch BMI088-class "
+                                                 "MEMS IMU, strain-gauge F/T: encoders 4.79e-05 rad resolution, 0 "
+                                                 "rad noise, 1000 Hz, latency 0 ms; IMU gyro")

@@ -79,11 +79,7 @@ class RobotCheck:
                                    f"(default step {self.walk_step_length:.3f} m)"))
         if self.mujoco:
             rows.append(("MuJoCo model", self.mujoco))
-        sn = r.sensors
-        rows.append(("sensors", f"{sn.source}: encoders {sn.encoders.resolution:.2e} rad at {sn.encoders.rate:g} Hz; "
-                                f"IMU gyro {sn.imu.gyro_noise_density:.2e} rad/s/sqrt(Hz), accel "
-                                f"{sn.imu.accel_noise_density:.2e} m/s^2/sqrt(Hz) at {sn.imu.rate:g} Hz; feet "
-                                f"{sn.feet.force_noise:g} N at {sn.feet.rate:g} Hz"))
+        rows.append(("sensors", r.sensors.describe()))
         rows += [("note", note) for note in (*r.notes, *self.problems)]
         return rows
 
