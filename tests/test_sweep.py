@@ -218,12 +218,20 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
     ("[[bump]]\nheight = 0.01\nstep = 5\n", "footsteps are 1, 2"),
     ("[[dip]]\ndepth = 0\n", "depth must be > 0"),
     ("[[delay]]\ntime = -0.002\n", "time must be >= 0"),
+    ("stabilizer = true\n[[sensor_noise]]\nscale = [-1]\n", "perturbation 'sensor_noise': scale must be >= 0, "
+                                                            "got -1"),
+    ("stabilizer = true\n[[sensor_noise]]\nscale = [101]\n", "scale must be <= 100, got 101"),
+    ("[[push]]\nimpulse = []\ndirection = 'forward'\n", "[[push]] impulse is an empty list"),
+    ("push = 3\n", "[[push]] must be a table of parameters"),
     ("stabilizer = 'yes'\n", "stabilizer must be true, false or [false, true]"),
     ("stabilizer = true\n[stabilizer_gains]\ngain = 2\n", "unknown stabilizer gain 'gain'"),
     ("stabilizer = true\n[stabilizer_gains]\ndcm = 0.5\n", "'dcm' must be at least 1"),
     ("sensor_noise_scales = [0, 1]\n", "without the stabilizer would change nothing"),
     ("stabilizer = true\nsensor_noise_scales = [1, 1]\n", "must be a list of distinct scales"),
     ("stabilizer = true\nsensor_noise_scales = [-1]\n", "must be a list of distinct scales"),
+    ("stabilizer = true\nsensor_noise_scales = 1\n", "sensor_noise_scales must be a list of distinct scales of the "
+                                                      "robots' sensor noise between 0 and 100 (0: perfect sensors, "
+                                                      "1: their own), got 1"),
     ("[[sensor_noise]]\nencoder = 0.001\n", "no parameter 'encoder'; its parameters are scale"),
     # options that cannot act: noise no trial reads, a seed of nothing drawn at random
     ("stabilizer = [false]\n[[sensor_noise]]\nscale = [1]\n", "[[sensor_noise]] acts on the sensors, which only "
@@ -237,7 +245,9 @@ def test_largest_push_is_below_the_first_fall_not_a_bisection_bound():
 def test_bad_sweep_files_exit_2_before_any_trial(tmp_path, short_plan, capsys, body, cause):
     sweep = _sweep_file(tmp_path, short_plan, body)
     assert main(["sweep", sweep, "-o", str(tmp_path / "out"), "-q"]) == 2
-    assert cause in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert cause in err and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"walkgen sweep: error: sweep file {sweep!r}")  # every one names the file
     assert not (tmp_path / "out").exists()
 
 

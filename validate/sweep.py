@@ -7,7 +7,7 @@ A sweep file (TOML)::
     stabilizer = [false, true]                # open loop, with the stabilizer, or both (default false)
     replan = [false, true]                    # the stabilized trials also with replanning (default false)
     replan_budget = [0.1, 0.35]               # [s] replanned trials at each compute budget (default: the replay's)
-    sensor_noise_scales = [0, 1]              # stabilized trials on perfect and on the robot's own sensors
+    sensor_noise_scales = [0, 1]              # stabilized trials on perfect and on the robot's own sensors (0-100)
 
     [stabilizer_gains]                        # optional: gains other than the defaults
     dcm = 2.5
@@ -183,12 +183,12 @@ def trial_id(plan_sha256: str, perturbation: Perturbation | None, seed: int,
 def grid(kind: str, table: dict) -> list[Perturbation]:
     """Every perturbation of one grid table: the Cartesian product of its list values."""
     if not isinstance(table, dict):
-        raise ConfigError(f"sweep: [[{kind}]] must be a table of parameters")
+        raise ConfigError(f"[[{kind}]] must be a table of parameters")
     keys = list(table)
     axes = [v if isinstance(v, list) else [v] for v in table.values()]
     for key, axis in zip(keys, axes):
         if not axis:
-            raise ConfigError(f"sweep: [[{kind}]] {key} is an empty list")
+            raise ConfigError(f"[[{kind}]] {key} is an empty list")
     return [Perturbation.make(kind, **dict(zip(keys, combo))) for combo in itertools.product(*axes)]
 
 
@@ -246,9 +246,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         StabilizerGains.from_dict(gains_table)
     except ConfigError as exc:
         raise ConfigError(f"sweep file {str(path)!r}: [stabilizer_gains]: {exc}") from None
-    scales = data.get("sensor_noise_scales", [0])
-    scales = scales if isinstance(scales, list) else [scales]
-    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 100 for v in scales)
+    scales = data.get("sensor_noise_scales", [0])  # a list, as its message says (a number alone was taken)
+    numbers = isinstance(scales, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                               and 0 <= v <= 100 for v in scales)
     if not scales or not numbers or len(set(scales)) != len(scales):
         raise ConfigError(f"sweep file {str(path)!r}: sensor_noise_scales must be a list of distinct scales of the "
                           f"robots' sensor noise between 0 and 100 (0: perfect sensors, 1: their own), got "
@@ -261,7 +261,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     for kind in KINDS:
         tables = data.get(kind, [])
         for table in tables if isinstance(tables, list) else [tables]:
-            perturbations.extend(grid(kind, table))
+            try:
+                perturbations.extend(grid(kind, table))
+            except ConfigError as exc:  # named as every other error of the file is
+                raise ConfigError(f"sweep file {str(path)!r}: {exc}") from None
     sensing = next((p for p in perturbations if p.reads_sensors), None)
     if sensing is not None and True not in settings:
         raise ConfigError(f"sweep file {str(path)!r}: [[{sensing.kind}]] acts on the sensors, which only the "
