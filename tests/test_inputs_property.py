@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from helpers import JUNK
 from hypothesis import HealthCheck, example, given, settings
@@ -127,7 +128,8 @@ def test_any_sweep_file_loads_or_is_a_walkgen_error(short_plan, tmp_path_factory
     from walkgen.validation.perturbations import KINDS
     from walkgen.validation.sweep import load_sweep
 
-    top = data.draw(st.dictionaries(st.sampled_from(["seed", "stabilizer", "plans", "junk"]), toml_value, max_size=2))
+    top = data.draw(st.dictionaries(st.sampled_from(["seed", "stabilizer", "plans", "sensor_noise_scales", "junk"]),
+                                    toml_value, max_size=3))
     text = "".join(f"{k} = {v}\n" for k, v in top.items() if k != "plans")
     text += f'plans = ["{short_plan}"]\n' if "plans" not in top else f"plans = {top['plans']}\n"
     if data.draw(st.booleans()):
@@ -188,6 +190,41 @@ def test_any_perturbations_of_one_replay_are_taken_or_a_walkgen_error(perturbati
     _only_walkgen_errors(lambda: walkgen.validate("no/such/plan.csv", perturbations=perturbations, seed=seed))
     for text in flags:
         _only_walkgen_errors(lambda text=text: _perturbation(text))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=WITH_FIXTURES)
+@given(st.one_of(st.integers(-(2**63), 2**63 - 1), st.integers(-5, 5).map(np.int64),
+                 junk.filter(lambda v: v is not None)))  # None: no seed given
+@example(-1)
+@example(np.int64(3))
+def test_a_seed_means_the_same_through_every_door(short_plan, tmp_path_factory, capsys, seed):
+    """A seed is a whole number >= 0 (an int or a numpy integer) for walkgen.validate, `walkgen
+    validate --seed` and a sweep file alike: accepted by all three (their next error is the missing
+    plan, or none) or refused by each as "seed must be a non-negative whole number" (a negative one
+    was numpy's traceback on the command line, a ValueError through the API)."""
+    from walkgen.cli import main
+    from walkgen.errors import PlanFileError
+    from walkgen.validation.sweep import load_sweep
+
+    good = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0
+    noise = [{"kind": "sensor_noise", "scale": 1}]
+    with pytest.raises(WalkgenError) as api:
+        walkgen.validate("no/such/plan.csv", stabilizer=True, perturbations=noise, seed=seed)
+    refused = "seed must be a non-negative whole number" in str(api.value)
+    assert isinstance(api.value, PlanFileError) if good else refused
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):  # what a flag and TOML can hold
+        assert main(["validate", "no/such/plan.csv", "--stabilizer", "--perturb", "sensor_noise:scale=1",
+                     "--seed", str(seed)]) == 2
+        err = capsys.readouterr().err
+        assert ("--seed must be a non-negative whole number" in err) is not good and "Traceback" not in err
+        path = tmp_path_factory.mktemp("seed") / "sweep.toml"
+        path.write_text(f'seed = {int(seed)}\nplans = ["{short_plan}"]\nstabilizer = true\n'
+                        f'sensor_noise_scales = [0, 1]\n')
+        if good:
+            assert {t.seed for t in load_sweep(path).trials} == {int(seed)}
+        else:
+            with pytest.raises(WalkgenError, match="seed must be a non-negative whole number"):
+                load_sweep(path)
 
 
 @FAST
