@@ -458,3 +458,38 @@ def test_the_summary_has_a_row_for_the_state_estimator(short_stabilized, default
                                                                                              "(at their rates and "
                                                                                              "latencies)")
     assert not [line for line in printed(default_result) if line.startswith("state estimator")]
+
+
+def test_the_estimate_is_written_tick_by_tick_beside_the_truth(short_table, tmp_path):
+    """estimate.csv: the estimate and MuJoCo's state at every tick of a stabilized replay, the same
+    numbers validation.json's estimator errors summarise (its DCM and base velocity RMS recomputed from
+    the columns), the truth the simulated run's own (sim.csv's base at the same times); an open-loop
+    replay has no estimator and removes an earlier run's estimate.csv."""
+    import json
+
+    from walkgen.validation import ReplayOptions, validate_plan_table
+
+    r = _validate(short_table, noise=1.0, seed=3)
+    r.write(tmp_path)
+    summary = json.loads((tmp_path / "validation.json").read_text())
+    assert summary["files"]["estimate_csv"] == "estimate.csv"
+    cols = np.genfromtxt(tmp_path / "estimate.csv", delimiter=",", names=True)
+    walk = cols["t"] <= short_table.t[-1] + 1e-9  # the summary's ticks: the walk's, not the settling's
+    m = r.metrics
+    dcm = np.hypot(cols["est_dcm_x"] - cols["true_dcm_x"], 0.0)[walk]
+    assert np.sqrt(np.mean(dcm ** 2)) == pytest.approx(m["estimator_dcm_rms_error_m"], rel=1e-6)
+    vel = np.hypot(cols["est_base_vx"] - cols["true_base_vx"], cols["est_base_vz"] - cols["true_base_vz"])[walk]
+    assert np.sqrt(np.mean(vel ** 2)) == pytest.approx(m["estimator_base_velocity_rms_error_m_s"], rel=1e-6)
+    assert np.sqrt(np.mean(cols["tilt_error_rad"][walk] ** 2)) == pytest.approx(m["estimator_tilt_rms_error_rad"],
+                                                                                 rel=1e-6)
+    assert "est_base_y" not in cols.dtype.names  # a planar robot's
+    # the truth is MuJoCo's: sim.csv's base at the ticks that fall on its samples
+    sim = np.genfromtxt(tmp_path / "sim.csv", delimiter=",", names=True)
+    on = np.isin(np.round(cols["t"], 9), np.round(sim["t"], 9))
+    assert on.sum() > 100
+    k = np.searchsorted(np.round(sim["t"], 9), np.round(cols["t"][on], 9))
+    assert np.allclose(cols["true_base_x"][on], sim["base_x"][k], atol=1e-9)
+    assert 0 < np.mean(np.abs(cols["est_base_vx"] - cols["true_base_vx"])) < 0.05  # noisy, not wrong
+    validate_plan_table(short_table, ReplayOptions(settle=0.3)).write(tmp_path)  # open loop: no estimator
+    assert not (tmp_path / "estimate.csv").exists()
+    assert "estimate_csv" not in json.loads((tmp_path / "validation.json").read_text())["files"]

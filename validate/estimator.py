@@ -369,6 +369,7 @@ class EstimateErrors:
         self.data = self.model.createData()
         self.rows: list = []
         self.times: list = []
+        self.values: list = []  # the estimate and the truth themselves, per tick (:meth:`columns`)
 
     def add(self, est: Estimate, q: np.ndarray, v: np.ndarray, touching: np.ndarray, t: float) -> None:
         """One tick: the estimate ``est`` against the true plan-coordinate state (q, v) and MuJoCo's
@@ -386,9 +387,36 @@ class EstimateErrors:
         w = R @ pin.log3(R.T @ est.rotation)  # world axes
         self.times.append(t)
         # the error vectors, side by side (their norms are taken by summary, all ticks at once)
+        dcm = c + cd / self.omega0
         self.rows.append(np.concatenate([w, est.base_position - p, est.base_velocity - vw, est.com - c,
-                                         est.com_velocity - cd, (est.dcm - (c + cd / self.omega0))[:2],
+                                         est.com_velocity - cd, (est.dcm - dcm)[:2],
                                          [np.count_nonzero(est.contact != touching) / touching.size]]))
+        self.values.append(np.concatenate([est.base_position, p, est.base_velocity, vw, est.dcm[:2], dcm[:2],
+                                           est.contact, touching, [math.hypot(w[0], w[1])]]))
+
+    def columns(self) -> dict:
+        """name -> (ticks,): the estimate against MuJoCo's state at every tick (``estimate.csv``): ``t``;
+        ``est_`` and ``true_`` base position (``base_x``, ``base_y``, ``base_z``) [m], base velocity in
+        world axes (``base_vx`` ...) [m/s], DCM (``dcm_x``, ``dcm_y``, c + ċ/ω with the stabilizer's
+        ω) [m] and each foot's contact (``contact_left``, ``contact_right``: 1/0); ``tilt_error_rad``,
+        the attitude error about the horizontal axes. A planar robot's y columns are left out."""
+        values = np.asarray(self.values, dtype=float).reshape(-1, 21)
+        out = {"t": np.asarray(self.times, dtype=float)}
+        axes = "xz" if self.rr.planar else "xyz"
+        pick = [i for i, a in enumerate("xyz") if a in axes]
+        for who, at in (("est", 0), ("true", 3)):
+            for i in pick:
+                out[f"{who}_base_{'xyz'[i]}"] = values[:, at + i]
+        for who, at in (("est", 6), ("true", 9)):
+            for i in pick:
+                out[f"{who}_base_v{'xyz'[i]}"] = values[:, at + i]
+        for who, at in (("est", 12), ("true", 14)):
+            for i in [0] if self.rr.planar else [0, 1]:
+                out[f"{who}_dcm_{'xy'[i]}"] = values[:, at + i]
+        for who, at in (("est", 16), ("true", 18)):
+            out[f"{who}_contact_left"], out[f"{who}_contact_right"] = values[:, at], values[:, at + 1]
+        out["tilt_error_rad"] = values[:, 20]
+        return out
 
     def summary(self, until: float) -> dict:
         """name -> {"rms", "max"} over the ticks up to time ``until`` [s] (contact: the share of

@@ -479,6 +479,9 @@ class ReplanningControl:
     def estimator_errors(self, until: float) -> dict:
         return self.inner.estimator_errors(until)
 
+    def estimate_columns(self) -> dict:
+        return self.inner.estimate_columns()
+
     # ------------------------------------------------------------------ decisions
     def _touchdowns(self, plan) -> set:
         """Sample indices (of the loop's grid) of the planned touchdowns of ``plan`` (its

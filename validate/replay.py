@@ -123,6 +123,9 @@ class SimTrace:
     #: the state estimator's errors against MuJoCo's state during the walk: quantity -> {unit, rms, max}
     #: (:meth:`walkgen.validation.estimator.EstimateErrors.summary`; None: open loop, no estimator)
     estimator_errors: dict | None = None
+    #: the estimate against MuJoCo's state at every controller tick, as ``estimate.csv`` columns
+    #: (:meth:`walkgen.validation.estimator.EstimateErrors.columns`; None: open loop)
+    estimate: dict | None = None
 
 
 def interpolate_references(ref: ReplayReference, substeps: int, settle_samples: int, q=None, v=None):
@@ -427,6 +430,8 @@ class Controller(Protocol):
 
     def estimator_errors(self, until: float) -> dict | None: ...
 
+    def estimate_columns(self) -> dict | None: ...
+
 
 class OpenLoop:
     """The plan's commands, unchanged."""
@@ -444,6 +449,9 @@ class OpenLoop:
         return None
 
     def estimator_errors(self, until: float) -> None:
+        return None
+
+    def estimate_columns(self) -> None:
         return None
 
 
@@ -501,6 +509,9 @@ class StabilizedControl:
 
     def estimator_errors(self, until: float) -> dict:
         return self.errors.summary(until)
+
+    def estimate_columns(self) -> dict:
+        return self.errors.columns()
 
 
 def controller_for(opts: ReplayOptions, timestep: float, sensor_noise: float = 0.0, seed: int = 0) -> Controller:
@@ -690,7 +701,8 @@ class ReplayLoop:
             peak_torque=peak, wall_time=wall, simulated_time=float(self.d.time - ref.t[0]),
             walk_samples=min(T_plan, n), fall=fall, coordinate_names=tuple(rr.coordinate_names),
             actuated=tuple(rr.actuated), kp=self.kp, kd=self.kd, stabilizer_effort=self.controller.effort(),
-            estimator_errors=self.controller.estimator_errors(float(ref.t[-1]) if fall is None else fall.time))
+            estimator_errors=self.controller.estimator_errors(float(ref.t[-1]) if fall is None else fall.time),
+            estimate=self.controller.estimate_columns())
 
 
 def simulate(ref: ReplayReference, mj_model, options: ReplayOptions, progress=None, perturbations=(),

@@ -9,7 +9,8 @@
      "replans": [...] (only when the loop replans: walkgen.validation.replanning.ReplanRecord),
      "command_changes": [...] (only with commands in the loop: walkgen.validation.commanded.CommandChange),
      "files": {"sim_csv": "sim.csv", "sim_csv_sha256", and when a replan took effect "tracked_csv":
-     "tracked.csv", "tracked_csv_sha256"}, "versions": {...}}
+     "tracked.csv", "tracked_csv_sha256", and with the stabilizer "estimate_csv": "estimate.csv",
+     "estimate_csv_sha256"}, "versions": {...}}
 
 ``sim.csv`` columns (the simulated run at the plan's sample times, through settling; SI units):
 ``t``, the plan's coordinate columns (3D: base pose and joints, Pinocchio's convention, as in
@@ -19,6 +20,11 @@
 
 ``tracked.csv`` (a replanning replay in which a replan took effect): the plan the loop tracked, at
 the plan's sample times (:func:`tracked_columns`); the recording draws it as the planned robot.
+
+``estimate.csv`` (a stabilized replay): the state estimator's estimate beside MuJoCo's state at
+every controller tick, through settling
+(:meth:`walkgen.validation.estimator.EstimateErrors.columns`); ``metrics``' ``estimator_*``
+errors summarise its ticks up to the plan's end (or the fall).
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from walkgen.atomic import atomic_files, json_text
 from walkgen.errors import OutputError
 from walkgen.models.paper_biped import LEG_JOINTS, PLANAR_COORDINATES
 from walkgen.outputs import (
+    ESTIMATE_CSV,
     PLAN_CSV,
     SIM_CSV,
     TRACKED_CSV,
@@ -228,19 +235,23 @@ class ValidationResult:
         text = self.sim_csv_text()
         out = self.to_json()
         out["files"] = {"sim_csv": SIM_CSV, "sim_csv_sha256": sha256_text(text)}
-        if self.tracked is None:
-            with atomic_files([folder / SIM_CSV, folder / VALIDATION_JSON]) as (sim_tmp, json_tmp):
-                sim_tmp.write_text(text)  # both files whole, then renamed: sim.csv first, validation.json last
-                json_tmp.write_text(json_text(out))
-            (folder / TRACKED_CSV).unlink(missing_ok=True)  # an earlier replanned run's: not this run's plan
-            return folder / VALIDATION_JSON
-        tracked = csv_text(list(self.tracked), np.column_stack(list(self.tracked.values())))  # a plan: full precision
-        out["files"].update({"tracked_csv": TRACKED_CSV, "tracked_csv_sha256": sha256_text(tracked)})
-        with atomic_files([folder / SIM_CSV, folder / TRACKED_CSV, folder / VALIDATION_JSON]) as (sim_tmp, tr_tmp,
-                                                                                                  json_tmp):
-            sim_tmp.write_text(text)
-            tr_tmp.write_text(tracked)
-            json_tmp.write_text(json_text(out))
+        files = {SIM_CSV: text}
+        # the files only some replays have: written with it, or an earlier run's removed (not this run's)
+        optional = {TRACKED_CSV: ("tracked_csv", None if self.tracked is None else  # a plan: full precision
+                                  csv_text(list(self.tracked), np.column_stack(list(self.tracked.values())))),
+                    ESTIMATE_CSV: ("estimate_csv", None if self.sim.estimate is None else
+                                   columns_csv_text(self.sim.estimate))}
+        for name, (key, body) in optional.items():
+            if body is not None:
+                files[name] = body
+                out["files"].update({key: name, f"{key}_sha256": sha256_text(body)})
+        names = [*files, VALIDATION_JSON]
+        with atomic_files([folder / n for n in names]) as tmps:  # all whole, then renamed: validation.json last
+            for tmp, name in zip(tmps, names):
+                tmp.write_text(files[name] if name != VALIDATION_JSON else json_text(out))
+        for name in optional:
+            if name not in files:
+                (folder / name).unlink(missing_ok=True)
         return folder / VALIDATION_JSON
 
 

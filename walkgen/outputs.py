@@ -26,6 +26,8 @@ VALIDATION_JSON = "validation.json"
 SIM_CSV = "sim.csv"
 #: the plan a replanning replay tracked (the given plan spliced with each replan that took effect)
 TRACKED_CSV = "tracked.csv"
+#: a stabilized replay's state estimate against MuJoCo's state, tick by tick
+ESTIMATE_CSV = "estimate.csv"
 RECORDING = "walk.rrd"
 #: figure name -> file name of the figures :func:`walkgen.viz.write_figures` can write (the paper's
 #: Figs. 4-7, the footsteps, the validation's); :data:`walkgen.viz.figures.FIGURES` adds their sizes.
@@ -39,7 +41,7 @@ FIGURE_FILES = {
     "footsteps": "footsteps.png",
 }
 #: Files made from a plan.csv; stale once another plan is written into their folder.
-DERIVED_FILES = (VALIDATION_JSON, SIM_CSV, TRACKED_CSV, RECORDING, *FIGURE_FILES.values())
+DERIVED_FILES = (VALIDATION_JSON, SIM_CSV, TRACKED_CSV, ESTIMATE_CSV, RECORDING, *FIGURE_FILES.values())
 
 
 def sha256_text(text: str) -> str:
@@ -93,7 +95,7 @@ def remove_stale(folder: str | os.PathLike, keep: tuple = (), plan_sha256: str |
     With ``plan_sha256``, a validation of that plan (its ``validation.json`` records it, with its
     ``sim.csv``) is not stale and is kept: it was written for the plan now being written."""
     if plan_sha256 is not None and _validation_of(Path(folder), plan_sha256):
-        keep = (*keep, VALIDATION_JSON, SIM_CSV, TRACKED_CSV)
+        keep = (*keep, VALIDATION_JSON, SIM_CSV, TRACKED_CSV, ESTIMATE_CSV)
     removed = []
     for name in DERIVED_FILES:
         path = Path(folder) / name
