@@ -1213,3 +1213,34 @@ def test_the_recovery_figure_draws_where_the_soles_stood_the_tracked_footsteps_a
                           tmp_path / "recovery.png")
     width, height, distinct, _ = _png(png)
     assert (width, height) == (1430, 935) and distinct > 100
+
+
+def test_the_recording_of_a_stabilized_replay_plots_its_state_estimate(default_plan, tmp_path):
+    """A stabilized replay (at the robot's sensor noise) writes estimate.csv; its recording plots the
+    estimated DCM and base velocity over MuJoCo's, at the estimator's ticks, in a tab of their own whose
+    plots have labelled axes."""
+    from rerun.chunk import RrdReader
+    from viz_checks import check_plot_views, read_series, time_series_views
+
+    import walkgen
+    from walkgen.viz.recording import make_scene, record_plan
+    from walkgen.viz.scene import PLOT_HEIGHT
+    from walkgen.viz.trace import read_validation
+
+    plan_csv = tmp_path / "plan.csv"
+    shutil.copy(default_plan[1], plan_csv)
+    shutil.copy(default_plan[1].with_name("plan.json"), tmp_path / "plan.json")
+    walkgen.validate(plan_csv, stabilizer=True, perturbations=[{"kind": "sensor_noise", "scale": 1}]).write(tmp_path)
+    validation = read_validation(tmp_path)
+    est = validation.estimate
+    assert est is not None and {"est_dcm_x", "true_dcm_x", "est_base_vx", "true_base_vx"} <= set(est)
+    path = record_plan(plan_csv, tmp_path, tmp_path / "walk.rrd")
+    entities = {str(p) for p in RrdReader(path).store().schema().entity_paths()}
+    assert {"/plots/estimate/dcm_x/est", "/plots/estimate/dcm_x/true", "/plots/estimate/base_vx/est"} <= entities
+    _, times = _read_rrd(path)
+    assert np.array_equal(times["/plots/estimate/dcm_x/est"], np.unique(np.round(est["t"] * 1e9).astype(np.int64)))
+    scene = make_scene(read_plan_csv(plan_csv), validation)
+    views = {str(v.origin).strip("/") for v, _ in time_series_views(scene.blueprint())}
+    assert {"plots/estimate/dcm_x", "plots/estimate/base_vx"} <= views
+    values, _ = read_series(path)
+    check_plot_views(scene.blueprint(), values, PLOT_HEIGHT)

@@ -61,10 +61,12 @@ from walkgen.viz.scene import (
     COLORS,
     COM_GROUND,
     COP_MEASURED,
+    ESTIMATED_SERIES,
     GROUND,
     LIFT,
     PUSH_ENTITY,
     SIDE_SERIES,
+    SIMULATED_SERIES,
     TIMELINE,
     ZMP_DESIRED,
     ZMP_PLANNED,
@@ -277,7 +279,8 @@ class RobotScene(Scene):
     LEGEND = ("The view of the ground from above leaves the robots out and draws every footprint and the ZMP, "
               "CoP and CoM paths up to the time cursor. In the plots planned is the wide blue line under the "
               "simulated orange one; the joint torques have one colour per joint, the right leg's a lighter shade "
-              "of the left's.")
+              "of the left's; in the state estimate's tab MuJoCo's value is the wide orange line under the "
+              "estimate's thin black one.")
 
     def __init__(self, table, validation: Validation | None, robot):
         self._setup(table, validation, robot)
@@ -386,9 +389,22 @@ class RobotScene(Scene):
                     self._series(rec, f"plots/joint_torques/{j}", ts, tau, self._torque_color(j), f"{j} torque [N m]")
             self._series(rec, f"plots/contact_force/{side}", ts, tr["fz_" + side], SIDE_SERIES[side],
                          f"{side} foot Fz [N]")
+        self._log_estimate(rec)
         self._log_replans(rec)
         self._log_pushes(rec)
         self._log_fall(rec)
+
+    def _log_estimate(self, rec) -> None:
+        """The state estimator's DCM and base velocity against MuJoCo's, per horizontal axis, at its
+        ticks (``estimate.csv``), when the replay had the stabilizer."""
+        est = self.validation.estimate
+        if est is None:
+            return
+        for a in self.robot.root.horizontal:
+            for name, unit in ((f"dcm_{a}", "m"), (f"base_v{a}", "m/s")):
+                for who, color, width in (("true", SIMULATED_SERIES, 2.5), ("est", ESTIMATED_SERIES, 1.2)):
+                    self._series(rec, f"plots/estimate/{name}/{who}", est["t"], est[f"{who}_{name}"], color,
+                                 f"{name} {'MuJoCo' if who == 'true' else 'estimated'} [{unit}]", width)
 
     # ------------------------------------------------------------------ layout
     def blueprint(self) -> rrb.Blueprint:
@@ -443,6 +459,14 @@ class RobotScene(Scene):
             *([self._view("plots/contact_force", "foot normal force [N]", sim("fz_left"), sim("fz_right"))]
               if self.validation is not None else []),
             name="base and contact"))
+        est = self.validation.estimate if self.validation is not None else None
+        if est is not None:  # the state estimate against MuJoCo's state
+            tabs.append(rrb.Vertical(*(
+                self._view(f"plots/estimate/{name}", f"{label} {a}: MuJoCo (wide) and estimated [{unit}]",
+                           est[f"true_{name}"], est[f"est_{name}"])
+                for a in horizontal
+                for name, label, unit in ((f"dcm_{a}", "DCM", "m"), (f"base_v{a}", "base velocity", "m/s"))),
+                name="state estimate"))
         if self.validation is not None:  # the replans, the commands' changes, the fall: one line each
             tabs.append(rrb.TextLogView(origin="events", name="events (replans, commands, fall)"))
         left = rrb.Vertical(scene3d, rrb.Horizontal(ground, rrb.TextDocumentView(origin="summary", name="summary")),

@@ -32,6 +32,9 @@ GROUND = (200, 200, 200, 255)
 SUPPORT = {"left": (60, 160, 60, 110), "right": (150, 200, 60, 110)}
 SUPPORT_POLYGON = (40, 120, 40, 255)
 SIDE_SERIES = {"left": (44, 160, 44, 255), "right": (214, 39, 40, 255)}  # per-leg series (forces)
+#: the state estimate's plots: MuJoCo's value (wide, the simulated orange) under the estimate (thin, black)
+SIMULATED_SERIES = (255, 127, 14, 255)
+ESTIMATED_SERIES = (20, 20, 20, 255)
 #: One colour per joint of a 6-joint leg, root to foot (Talos: hip yaw, hip roll, hip pitch, knee,
 #: ankle pitch, ankle roll); see :func:`leg_joint_color`.
 LEG_JOINT_COLORS = ((148, 103, 189, 255), (255, 127, 14, 255), (31, 119, 180, 255), (214, 39, 40, 255),

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from walkgen.errors import PlanFileError
-from walkgen.outputs import PLAN_CSV, SIM_CSV, TRACKED_CSV, VALIDATION_JSON, sha256_file
+from walkgen.outputs import ESTIMATE_CSV, PLAN_CSV, SIM_CSV, TRACKED_CSV, VALIDATION_JSON, sha256_file
 
 #: The columns every trace must have; the robot's coordinates are checked where plan and trace meet.
 SIM_REQUIRED = ("t", "cop_x", "cop_y", "fz_left", "fz_right")
@@ -59,6 +59,9 @@ class Validation:
     trace: SimTrace
     #: the plan a replanning replay tracked (``tracked.csv``: name -> (T,)), None when it tracked the plan given
     tracked: dict | None = None
+    #: a stabilized replay's state estimate beside MuJoCo's state, tick by tick (``estimate.csv``:
+    #: name -> (ticks,)), None without the stabilizer (or a folder written before it was recorded)
+    estimate: dict | None = None
 
     @property
     def walked(self) -> bool:
@@ -161,7 +164,14 @@ def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Valid
             raise PlanFileError(f"{str(tracked_path)!r} is missing or is not the tracked plan that "
                                 f"{str(summary_path)!r} describes (its SHA-256 differs); validate the plan again")
         tracked = read_columns_csv(tracked_path)
-    return Validation(str(folder), summary, read_sim_csv(sim_path), tracked)
+    estimate = None
+    if files.get("estimate_csv"):  # a stabilized replay: its state estimate against the truth
+        estimate_path = folder / ESTIMATE_CSV
+        if not estimate_path.is_file() or sha256_file(estimate_path) != files.get("estimate_csv_sha256"):
+            raise PlanFileError(f"{str(estimate_path)!r} is missing or is not the state estimate that "
+                                f"{str(summary_path)!r} describes (its SHA-256 differs); validate the plan again")
+        estimate = read_columns_csv(estimate_path, "state estimate")
+    return Validation(str(folder), summary, read_sim_csv(sim_path), tracked, estimate)
 
 
 def read_columns_csv(path: Path, what: str = "tracked plan") -> dict:
