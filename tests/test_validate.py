@@ -694,3 +694,22 @@ def test_a_joint_trajectory_without_zmp_columns_is_judged_against_the_zmp_of_its
     assert any("has no ZMP columns: its ZMP is computed from its motion" in line for line in said)
     assert r.verdict == full.verdict
     assert r.metrics["cop_rms_error_m"] == pytest.approx(full.metrics["cop_rms_error_m"], abs=1e-9)
+
+
+def test_a_walk_on_command_whose_change_was_not_replanned_is_not_followed():
+    """A command change the loop could not replan leaves the robot walking the earlier commands: it did not
+    walk the walk commanded, and the verdict says which change (it said "walked", exit 0, every change of
+    a schedule refused in the loop)."""
+    from walkgen.validation.result import ValidationResult
+
+    metrics = {"final_base_error_m": 0.0, "cop_rms_error_m": 0.0}
+    change = {"t_s": 1.8, "command": {"t": 0.8, "vx": 0.5, "vy": 0.0, "wz": 0.0}}
+    for outcomes, followed in ((["replanned", "replanned"], True), (["replanned", "failed"], False)):
+        changes = [{**change, "outcome": o, "message": None if o == "replanned" else "footstep 2 too long"}
+                   for o in outcomes]
+        r = ValidationResult(walked=True, fall_time=None, fall_reason=None, fall_message=None, metrics=metrics,
+                             sim=None, options={}, plan={"planar": True, "sample_period_s": 0.005},
+                             command_changes=changes)
+        assert r.followed_plan is followed, r.tracking_issue
+    assert r.tracking_issue == ("1 of 2 command changes not replanned (the one at t = 1.80 s, vx 0.5 m/s, vy 0 m/s, "
+                                "wz 0 rad/s: failed, footstep 2 too long)")

@@ -190,6 +190,13 @@ class ValidationResult:
         for key in ("plan_beyond_joint_limits", "plan_soles_in_ground"):  # the plan asked what the robot cannot do
             if m.get(key):
                 issues.append(m[key])
+        kept = [c for c in self.command_changes or () if c.get("outcome") != "replanned"]
+        if kept:  # a walk on command that did not take a command up: not the walk the commands asked for
+            c = kept[0]
+            issues.append(f"{len(kept)} of {len(self.command_changes)} command changes not replanned (the one at "
+                          f"t = {c['t_s']:.2f} s, vx {c['command'].get('vx', 0.0):g} m/s, vy "
+                          f"{c['command'].get('vy', 0.0):g} m/s, wz {c['command'].get('wz', 0.0):g} rad/s: "
+                          f"{c.get('outcome')}, {c.get('message')})")
         longest = m.get("saturation_max_s", 0.0)
         if longest > SATURATION_LIMIT:
             issues.append(f"saturated: {self.saturation_note}; limit {SATURATION_LIMIT:.2f} s")
