@@ -195,7 +195,7 @@ class StabilizerGains:
     @classmethod
     def from_dict(cls, data: dict) -> StabilizerGains:
         names = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - names)
+        unknown = sorted(set(data) - names, key=str)  # (keys of mixed kinds: 1 and 'x')
         if unknown:
             raise ConfigError(f"unknown stabilizer gain {', '.join(map(repr, unknown))}; the gains are "
                               f"{', '.join(sorted(names))}")

@@ -55,8 +55,9 @@ def refuse_unknown_keys(data, valid, where: str) -> None:
 def unknown_keys(data, valid, name=repr) -> str | None:
     """``"unknown key 'x'"`` / ``"unknown keys 'x', 'y'"`` for the keys of ``data`` not in ``valid``
     (each shown by ``name``), or None: the first half of every unknown-key message, which goes on
-    to list the valid keys where they are."""
-    unknown = sorted(set(data) - set(valid))
+    to list the valid keys where they are. Keys of mixed kinds (a mapping given through the API can
+    hold 1 and 'x') are ordered by their text: sorting them as they are raised TypeError."""
+    unknown = sorted(set(data) - set(valid), key=str)
     if not unknown:
         return None
     return f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(name(k) for k in unknown)}"
