@@ -70,8 +70,11 @@ class Footstep:
 
     def given(self) -> dict:
         """The keys of a ``[[footstep]]`` table that say the same: a None left out, and a yaw of 0 (a
-        table's default, and a planar robot's only heading)."""
-        return {k: v for k, v in self.to_dict().items() if v is not None and not (k == "yaw" and v == 0.0)}
+        table's default, and a planar robot's only heading); a yaw that is no number is kept, for
+        :func:`parse_footsteps` to refuse (``v == 0.0`` of an array has no truth value: ValueError)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # (asdict deep-copies)
+        return {k: v for k, v in values.items()
+                if v is not None and not (k == "yaw" and isinstance(v, numbers.Real) and v == 0.0)}
 
 
 def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
@@ -90,7 +93,7 @@ def parse_footsteps(items, planar: bool, robot: str, source: str) -> tuple:
             if given:
                 raise ConfigError(f"{where}: key {given[0]!r} is for 3D robots; robot {robot!r} is planar "
                                   f"(its footsteps take foot, x, z, single_support, double_support)")
-        if item["foot"] not in ("left", "right"):
+        if not isinstance(item["foot"], str) or item["foot"] not in ("left", "right"):  # (an array: no truth value)
             raise ConfigError(f"{where}: 'foot' must be 'left' or 'right', got {item['foot']!r}")
         values = {"foot": item["foot"]}
         for key in FOOTSTEP_KEYS[1:]:
