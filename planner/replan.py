@@ -51,7 +51,7 @@ from walkgen.errors import (
     ResourceError,
     UnreachableStepError,
 )
-from walkgen.inputs import finite_number
+from walkgen.inputs import describe, finite_number, real_array
 from walkgen.models.registry import load_robot, robot_of_plan
 from walkgen.models.robot import Robot
 from walkgen.models.terrain import tread_boxes
@@ -1082,10 +1082,9 @@ def check_state(state, robot: Robot) -> RobotState:
     model = robot.model
     out = []
     for name, x, n in (("q", q, model.nq), ("v", v, model.nv)):
-        try:
-            x = np.asarray(x, dtype=float)
-        except (TypeError, ValueError, OverflowError):  # (an int past the floats)
-            raise ReplanError(f"replan: state {name} is not an array of numbers") from None
+        given, x = x, real_array(x)
+        if x is None:  # (a complex array was cast with a ComplexWarning, its imaginary part dropped)
+            raise ReplanError(f"replan: state {name} is not an array of real numbers, got {describe(given)}")
         if x.shape != (n,):
             raise ReplanError(f"replan: state {name} has shape {x.shape}; robot {robot.name!r} needs ({n},) "
                               f"({'configuration' if name == 'q' else 'velocity'} coordinates)")
@@ -2107,10 +2106,10 @@ def pushed_state(plan: Plan | PlanTable | str | os.PathLike, t: float, base_velo
     dae = DaeSystem(source.robot, GaitReference(source.walk, source.robot.foot_lateral,
                                                 (source.robot.sole_length, source.robot.sole_width)),
                     posture_joints=source.robot.posture_joints)
-    try:
-        dv = np.asarray(base_velocity, dtype=float)
-    except (TypeError, ValueError, OverflowError):  # (an int past the floats)
-        raise ReplanError(f"pushed_state: base_velocity is not an array of numbers: {base_velocity!r}") from None
+    dv = real_array(base_velocity)
+    if dv is None:  # (a complex array was cast with a ComplexWarning, its imaginary part dropped)
+        raise ReplanError(f"pushed_state: base_velocity is not an array of real numbers [m/s], got "
+                          f"{describe(base_velocity)}")
     if dv.shape != (dae.n_i,):
         raise ReplanError(f"pushed_state: base_velocity has shape {dv.shape}; this robot's base moves in "
                           f"{dae.n_i} horizontal axes")

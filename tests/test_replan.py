@@ -449,7 +449,7 @@ def test_bad_requests_are_refused_with_their_cause(default_plan, paper_robot):
         replan_walk(plan, 1.5, {"q": q, "v": np.r_[v, 0.0]})
     with pytest.raises(ReplanError, match="non-finite"):
         replan_walk(plan, 1.5, (q, np.r_[np.nan, v[1:]]))
-    with pytest.raises(ReplanError, match="state q is not an array of numbers"):  # (an int past the floats)
+    with pytest.raises(ReplanError, match="state q is not an array of real numbers"):  # (an int past the floats)
         replan_walk(plan, 1.5, ([10**400, *q[1:].tolist()], v))
     with pytest.raises(ReplanError, match=r"off the walk.s prescribed motions .* \(row"):
         replan_walk(plan, 1.5, (q + 0.01, v))

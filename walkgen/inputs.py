@@ -12,6 +12,8 @@ import sys
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -84,3 +86,27 @@ def checked_number(value, where: str, positive: bool = False, unit: str = "") ->
     if positive and not value > 0:
         raise ConfigError(f"{where} must be positive{f' [{unit}]' if unit else ''}, got {value!r}")
     return float(value)
+
+
+def real_array(value) -> np.ndarray | None:
+    """``value`` (an array, a list, a tuple) as an array of floats, or None if it is not one of real
+    numbers: text (which numpy would parse: ``"0.1"``), bools, complex numbers (numpy's cast dropped
+    their imaginary part with a ComplexWarning), a ragged list, an int past the floats."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if raw.dtype.kind not in "iufO":  # (O: a list of ints past the floats, or of objects: each cast below)
+        return None
+    try:
+        return raw.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def describe(value, limit: int = 60) -> str:
+    """``value`` in a message: an array by its shape and dtype, anything else by its repr, cut at ``limit``."""
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} of {value.dtype}"
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
