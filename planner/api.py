@@ -13,6 +13,7 @@ import scipy.sparse.linalg as spla
 
 from walkgen.errors import ConfigError, ConvergenceError, DivergenceError, ResourceError, RobotFileError
 from walkgen.geometry import GRAVITY
+from walkgen.inputs import describe
 from walkgen.models.conventions import STRAIGHT_KNEE
 from walkgen.models.registry import load_robot
 from walkgen.models.robot import Robot
@@ -177,8 +178,10 @@ def plan_walk(walk: WalkDescription, method: str = "bvp", *, robot: Robot | None
     reached, :class:`~walkgen.errors.ConvergenceError` if Newton stalls, and for "ivp"
     :class:`~walkgen.errors.DivergenceError` (with the plan up to divergence attached).
     """
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:  # (a list is unhashable: TypeError)
         raise ConfigError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if progress is not None and not callable(progress):  # (an array: no truth value; a number: not callable)
+        raise ConfigError(f"plan: progress is a function of one message (e.g. print), got {describe(progress)}")
     progress = progress or (lambda msg: None)
     if horizon is not None:
         # here, not at the top: an import cycle (planner -> planner.api)
