@@ -22,6 +22,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from walkgen.errors import ConfigError, JointLimitError, PlanFileError
+from walkgen.inputs import describe
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.evaluate import motion_zmp, with_motion_zmp
 from walkgen.planner.feasibility import check_joint_limits
@@ -60,6 +61,8 @@ def validate_plan_table(table: PlanTable, options: ReplayOptions | None = None,
     during the replay; they are recorded in the result's options. ``seed`` seeds what is drawn at
     random (the ``sensor_noise`` perturbation's noise): the same seed, the same replay.
     """
+    if progress is not None and not callable(progress):  # (an array: no truth value; a number: not callable)
+        raise ConfigError(f"validate: progress is a function of one message (e.g. print), got {describe(progress)}")
     options = options or ReplayOptions()
     progress = progress or (lambda msg: None)
     seed = checked_seed(seed, "seed")

@@ -103,7 +103,7 @@ class ReplayOptions:
             value = getattr(self, key)
             if value is not None and not (finite_number(value) and value >= 0):
                 raise ConfigError(f"replay option {key!r} must be a non-negative number, got {value!r}")
-        if self.torque_limits not in (None, True, False):
+        if not (self.torque_limits is None or isinstance(self.torque_limits, bool)):  # (`in` of an array: ValueError)
             raise ConfigError(f"replay option 'torque_limits' must be true, false or None (the robot's limits), "
                               f"got {self.torque_limits!r}")
         if self.armature is not None and not (finite_number(self.armature) and self.armature >= 0):
@@ -142,7 +142,8 @@ class ReplayOptions:
         budget = self.replan_budget
         if budget is not None and not (finite_number(budget) and budget >= 0):
             raise ConfigError(f"replay option 'replan_budget' must be a non-negative number of seconds, got {budget!r}")
-        if self.replan_state is not None and self.replan_state not in STATE_SOURCES:
+        if self.replan_state is not None and not (isinstance(self.replan_state, str)
+                                                  and self.replan_state in STATE_SOURCES):
             raise ConfigError(f"replay option 'replan_state' must be one of {', '.join(STATE_SOURCES)}, "
                               f"got {self.replan_state!r}")
 

@@ -23,6 +23,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import fields, replace
 
 from walkgen.errors import ConfigError
+from walkgen.inputs import describe
 from walkgen.outputs import check_output_dir
 from walkgen.planner import Plan, WalkDescription, plan_walk
 from walkgen.planner.dataset import load_dataset, run_dataset
@@ -81,9 +82,16 @@ def validate(plan: Plan | PlanTable | str | os.PathLike, options: ReplayOptions 
     ``seed``: of what they draw at random (sensor noise; None: 0). A perturbation that would do
     nothing is refused: sensor noise without the stabilizer, a seed with nothing drawn at random.
     """
+    if options is not None and not isinstance(options, ReplayOptions):  # (its .stabilizer read: AttributeError)
+        raise ConfigError(f"walkgen.validate(): options is a ReplayOptions or None (or give the options as "
+                          f"keywords: kp=2000), got {describe(options)}")
     if isinstance(perturbations, (Mapping, Perturbation, str)):
         raise ConfigError(f"walkgen.validate(): perturbations is a list of perturbations (each a Perturbation or "
                           f"a mapping with its 'kind'), got one {type(perturbations).__name__}: put it in a list")
+    if perturbations is not None and not isinstance(perturbations, (list, tuple)):  # (a number: "not iterable",
+        # TypeError; an array: no truth value, ValueError)
+        raise ConfigError(f"walkgen.validate(): perturbations is a list of perturbations (each a Perturbation or "
+                          f"a mapping with its 'kind'), got {describe(perturbations)}")
     perturbations = [_perturbation(p, n) for n, p in enumerate(perturbations or (), start=1)]
     if seed is not None:
         seed = checked_seed(seed, "walkgen.validate(): seed")
