@@ -52,6 +52,8 @@ def load_robot(spec: str = DEFAULT_ROBOT) -> Robot:
     if not isinstance(spec, str):
         raise ConfigError(f"a robot is a name or a .toml file, got {spec!r}")
     if is_robot_file(spec):
+        if "\x00" in spec:  # (resolve() raised ValueError: embedded null byte)
+            raise RobotFileError(f"robot file {spec!r}: a path cannot hold a NUL character ('\\x00')")
         path = Path(spec).expanduser().resolve()
         if not path.is_file():
             raise RobotFileError(f"robot file {spec!r} does not exist")

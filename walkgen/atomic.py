@@ -69,6 +69,8 @@ def _temporary(path: Path) -> Path:
         fd, tmp = tempfile.mkstemp(prefix=f"{_tmp_prefix(path)}{os.getpid()}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
         raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    except ValueError as exc:  # a NUL in the path: "embedded null byte"
+        raise OutputError(f"cannot write {str(path)!r}: {exc} (a path cannot hold a NUL character)") from None
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; a normal file is 0666 less the umask

@@ -26,6 +26,8 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
     """The TOML file at ``path`` as a dict; ``what`` names it in messages ("walk description")."""
     if isinstance(path, str) and not path:  # Path("") is ".", the current folder: "cannot read '.'"
         raise ConfigError(f"{what}: the path is empty ('')")
+    if "\x00" in os.fspath(path):  # (open() raised ValueError: embedded null byte)
+        raise ConfigError(f"{what} {os.fspath(path)!r}: a path cannot hold a NUL character ('\\x00')")
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())

@@ -62,6 +62,8 @@ def check_output_dir(path: str | os.PathLike, what: str = "output folder") -> Pa
     file of that name, a parent that is a file, no permission, a read-only filesystem.
     """
     path = Path(path)
+    if "\x00" in str(path):  # (exists() says no, the first write raised ValueError: embedded null byte)
+        raise OutputError(f"{what} {str(path)!r}: a path cannot hold a NUL character ('\\x00')")
     if path.exists() and not path.is_dir():
         raise OutputError(f"{what} {str(path)!r} is an existing file, not a folder")
     existing = path
