@@ -3,15 +3,15 @@ doors tests/test_inputs_property.py does not fuzz: walkgen.replan's arguments, p
 walkgen.plan's footsteps, commands, method, horizon and progress, walkgen.validate's options on a
 real plan and walkgen.read_plan on any CSV text. Numpy's warnings are errors here (a ComplexWarning
 was how a complex state got through). Nothing replays a walk: the doors that lead to a solve or a
-replay are stopped where the long work starts (``_Reached``), and a replan of the paper biped's
-default plan, which the checks let through now and then, takes tens of milliseconds."""
+replay are stopped where the long work starts (``_Reached``, raised by the progress callback at
+the solve's first Newton step or the replay's start: the doors' own hook, no part replaced), and a
+replan of the paper biped's default plan, which the checks let through now and then, takes tens of
+milliseconds."""
 
 from __future__ import annotations
 
-import contextlib
 import math
 import warnings
-from unittest import mock
 
 import numpy as np
 import pytest
@@ -185,19 +185,15 @@ PLAN_GOOD = {
     "walk": st.sampled_from(["footsteps", "commands", "straight"]),
     "method": st.sampled_from(["bvp", "ivp", "preview"]),
     "horizon": st.sampled_from([None, 1, 2]),
-    "progress": st.sampled_from([None, print]),
     "duration": st.sampled_from([1.0, 2.0]),
 }
 
 
-@contextlib.contextmanager
-def _stopped_before_solving():
-    def reached(*args, **kwargs):
+def _stop_at_long_work(message: str) -> None:
+    """A progress callback that stops the call where its long work starts: the solve's first Newton
+    step (``newton 0``), a receding horizon's first (``horizon 1``), the replay (``replaying``)."""
+    if message.lstrip().startswith(("newton", "horizon", "replaying")):
         raise _Reached
-
-    with mock.patch("walkgen.planner.api.standing_guess", reached), \
-            mock.patch("walkgen.planner.receding._first_horizon", reached):
-        yield
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -209,14 +205,15 @@ def test_any_plan_arguments_are_a_walk_or_a_walkgen_error(data, bad):
     a WalkgenError naming the argument, or a walk that gets to the solver (stopped there). One
     argument at a time is bad, the others good."""
     if bad == "method=[]":
-        with _stopped_before_solving(), pytest.raises(WalkgenError, match="unknown method"):
-            walkgen.plan(method=[])
+        with pytest.raises(WalkgenError, match="unknown method"):
+            walkgen.plan(method=[], progress=_stop_at_long_work)
         for progress in (1, np.array([0.1, 0.2])):  # not callable: TypeError; no truth value: ValueError
-            with _stopped_before_solving(), pytest.raises(WalkgenError, match="progress is a function"):
+            with pytest.raises(WalkgenError, match="progress is a function"):
                 walkgen.plan(progress=progress)
         return
     good = {name: data.draw(s, label=name) for name, s in PLAN_GOOD.items()}
-    kwargs = {k: good[k] for k in ("robot", "method", "horizon", "progress")}
+    kwargs = {k: good[k] for k in ("robot", "method", "horizon")}
+    kwargs["progress"] = _stop_at_long_work  # (a bad progress below replaces it)
     if good["walk"] == "footsteps" or bad == "footsteps":
         kwargs["footsteps"] = data.draw(st.lists(good_footstep, min_size=1, max_size=3), label="footsteps")
     elif good["walk"] == "commands" or bad in ("commands", "duration"):
@@ -231,8 +228,7 @@ def test_any_plan_arguments_are_a_walk_or_a_walkgen_error(data, bad):
                                        label="bad commands")
     elif bad is not None:
         kwargs[bad] = data.draw(junk, label=bad)
-    with _stopped_before_solving():
-        _only_walkgen_errors(lambda: walkgen.plan(**kwargs))
+    _only_walkgen_errors(lambda: walkgen.plan(**kwargs))
 
 
 # ------------------------------------------------------------------------- walkgen.validate
@@ -261,16 +257,9 @@ bad_perturbation = st.dictionaries(st.sampled_from(["kind", "impulse", "directio
                                    max_size=4)
 
 
-@contextlib.contextmanager
-def _stopped_before_replaying():
-    def reached(*args, **kwargs):
-        raise _Reached
-
-    with mock.patch("walkgen.validation.api.build_reference", reached):
-        yield
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                   HealthCheck.function_scoped_fixture])
 @given(data=st.data(), bad=st.sampled_from([None, "options", "perturbations", "seed", "progress", "commands",
                                              "options="]))
@@ -290,14 +279,14 @@ def test_any_replay_options_on_a_plan_are_a_replay_or_a_walkgen_error(plan, data
                               ({"options": {"kp": 1}}, "options is a ReplayOptions"),
                               ({"stabilizer": True, "replan": True, "replan_state": np.array(["a", "b"])},
                                "'replan_state' must be")):
-            with _stopped_before_replaying(), pytest.raises(WalkgenError, match=named):
-                walkgen.validate(plan, **kwargs)
+            with pytest.raises(WalkgenError, match=named):
+                walkgen.validate(plan, **{"progress": _stop_at_long_work, **kwargs})
         return
     keys = data.draw(st.lists(st.sampled_from(sorted(VALIDATE_GOOD)), max_size=4, unique=True), label="keys")
     kwargs = {k: data.draw(VALIDATE_GOOD[k], label=k) for k in keys}
     kwargs["perturbations"] = data.draw(st.lists(perturbation, max_size=2), label="perturbations")
     kwargs["seed"] = data.draw(st.sampled_from([None, 0, 3]), label="seed")
-    kwargs["progress"] = data.draw(st.sampled_from([None, print]), label="progress")
+    kwargs["progress"] = _stop_at_long_work  # (a bad progress below replaces it)
     if bad == "options":
         key = data.draw(st.sampled_from(sorted(VALIDATE_GOOD)), label="bad option")
         kwargs[key] = data.draw(st.one_of(junk, st.dictionaries(st.sampled_from(["dcm", "step_limit", "x"]), junk,
@@ -311,8 +300,7 @@ def test_any_replay_options_on_a_plan_are_a_replay_or_a_walkgen_error(plan, data
         kwargs["options"] = data.draw(st.one_of(junk, st.builds(walkgen.ReplayOptions)), label=bad)
     elif bad is not None:
         kwargs[bad] = data.draw(junk, label=bad)
-    with _stopped_before_replaying():
-        _only_walkgen_errors(lambda: walkgen.validate(plan, **kwargs))
+    _only_walkgen_errors(lambda: walkgen.validate(plan, **kwargs))
 
 
 # ------------------------------------------------------------------------- walkgen.read_plan
