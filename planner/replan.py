@@ -57,8 +57,10 @@ from walkgen.models.robot import Robot
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.api import (
     CONSTRAINT_TOL,
+    available_memory,
     check_memory,
     initial_guess,
+    memory_estimate,
     standing_guess,
     terrain_record,
     walk_extent,
@@ -1447,10 +1449,10 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
         if not (finite_number(settle) and whole_periods(settle, h) and settle / h >= 2):
             raise ReplanError(f"replan: settle = {settle!r} s is not a whole number (>= 2) of sample periods ({h} s)")
         # before its grid is made: a stand of 1e9 s asked for 1.5 TiB (MemoryError)
-        try:
-            check_memory(types.SimpleNamespace(model=robot.model), types.SimpleNamespace(size=int(settle / h)))
-        except ResourceError as exc:
-            raise ResourceError(f"replan: settle = {settle:g} s: {exc}") from None
+        need, have = memory_estimate(types.SimpleNamespace(model=robot.model), settle / h), available_memory()
+        if have is not None and need > have:
+            raise ResourceError(f"replan: settle = {settle:g} s stands {settle / h:.3g} samples, which need about "
+                                f"{need / 1e9:.3g} GB to plan, and {have / 1e9:.1f} GB are available: stand less long")
     k_old = source.node(t)
     size = (robot.sole_length, robot.sole_width)
     old_gait = source.gait()

@@ -1053,7 +1053,7 @@ def test_the_replan_door_refuses_what_it_cannot_do_as_walkgen_errors(default_pla
         walkgen.replan(plan, 2.6, horzion=2)
     with pytest.raises(walkgen.ReplanError, match="progress is a function of one message"):
         walkgen.replan(plan, 2.6, progress=5)
-    with pytest.raises(walkgen.ResourceError, match=r"settle = 1e\+09 s: .* GB"):
+    with pytest.raises(walkgen.ResourceError, match=r"settle = 1e\+09 s stands 2e\+11 samples, which need about .* GB"):
         walkgen.replan(plan, 2.6, horizon=2, settle=1e9)  # before its grid (1.5 TiB) is made
     k = int(round(2.1 / (plan.t[1] - plan.t[0])))
     with pytest.raises(walkgen.ReplanError, match="the keys 'q' and 'v' \\(and no other\\), got \\['a', 'q', 'v'\\]"):
