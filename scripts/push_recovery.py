@@ -28,17 +28,19 @@ sys.path.insert(0, str(ROOT))
 
 import walkgen  # noqa: E402
 from walkgen.cli import guarded  # noqa: E402
+from walkgen.errors import ConfigError  # noqa: E402
 from walkgen.models.registry import load_robot  # noqa: E402
 from walkgen.outputs import check_output_dir, check_output_file  # noqa: E402
 from walkgen.planner.plan import read_plan_csv  # noqa: E402
 from walkgen.validation.perturbations import DIRECTIONS, PHASES, Perturbation  # noqa: E402
 from walkgen.viz.recording import record_plan  # noqa: E402
-from walkgen.viz.recovery import recovery_figure  # noqa: E402
+from walkgen.viz.recovery import figure_format, recovery_figure  # noqa: E402
 from walkgen.viz.trace import read_validation  # noqa: E402
 
 HEADER = ("| replay | verdict | replans (in effect) | next step moved [mm] | CoP RMS from the plan tracked [mm] | "
           "replay [s] |\n"
           "|---|---|---|---|---|---|")
+FIGURE = "push_recovery.png"  #: the figure's name in the output folder, by default
 REPLAYS = (("stabilizer alone", "stabilizer", dict(stabilizer=True)),
            ("stabilizer + replanning", "replanning", dict(stabilizer=True, replan=True)))
 
@@ -54,8 +56,12 @@ def main() -> int:
     parser.add_argument("--figure", default=None, help="the figure (default: OUTPUT/push_recovery.png)")
     args = parser.parse_args()
     check_output_dir(args.output)  # before the long work: a file in the way, no permission
-    figure = Path(args.figure) if args.figure else Path(args.output) / "push_recovery.png"
+    figure = Path(args.figure) if args.figure else Path(args.output) / FIGURE
     check_output_file(figure)
+    figure_format(figure)  # .png, .pdf or .svg
+    if not args.impulse > 0:
+        raise ConfigError(f"--impulse {args.impulse:g}: a push of {args.impulse:g} N·s pushes nothing; give an "
+                          f"impulse > 0 [N·s]")
     robot = load_robot(args.robot)
     push = Perturbation.make("push", impulse=args.impulse, direction=args.direction, step=args.step,
                              phase=args.phase)
@@ -83,6 +89,9 @@ def main() -> int:
               f"{on['cop_rms_error_m'] * 1e3:.1f} | {took:.0f} |", flush=True)
         runs.append((title, table, read_validation(out / folder, table.sha256), robot))
     recovery_figure(runs, figure)
+    stale = out / FIGURE
+    if figure.resolve() != stale.resolve() and stale.is_file():  # an earlier run's, of another plan perhaps
+        stale.unlink()
     print(f"\nwrote {figure}; the plan under {out}, each replay's validation.json, sim.csv and walk.rrd in "
           f"{out / 'stabilizer'} and {out / 'replanning'}")
     return 0

@@ -222,7 +222,8 @@ def test_recording_runs_through_the_settling_and_draws_the_push_and_a_late_fall(
     push = Push(impulse=12.0, direction="backward", step=2)
     t0, t1 = push.window(table.meta)
     summary = {"walked": False, "fall_time": fall, "fall_reason": "trunk_too_low",
-               "metrics": {"cop_zmp_rms_m": 0.0035}, "options": {"perturbations": [push.to_dict()]}}
+               "metrics": {"cop_zmp_rms_m": 0.0035},
+               "options": {"perturbations": [push.to_dict(), Push(impulse=0.0, direction="left", step=1).to_dict()]}}
     folder = write_validation_folder(tmp_path / "late", plan_csv, cols, summary)
     rrd = _Rrd(record_plan(plan_csv, folder, tmp_path / "late.rrd"))
     t_sim = np.round(cols["t"] * 1e9).astype(np.int64)
@@ -241,6 +242,7 @@ def test_recording_runs_through_the_settling_and_draws_the_push_and_a_late_fall(
     assert np.isclose(np.linalg.norm(vectors[0][0]), 0.12)
     assert rrd.times["/world/perturbations/push"][-1] == t_sim[np.flatnonzero(acting)[-1] + 1]  # the clear
     assert any("push 12 N·s backward" in str(text) for _, text in zip(*events))
+    assert not any("push 0 N·s" in str(text) for _, text in zip(*events))  # a 0 N·s push pushes nothing: not drawn
 
 
 def test_view_command(default_plan, fake_validation, tmp_path, capsys):
@@ -251,6 +253,14 @@ def test_view_command(default_plan, fake_validation, tmp_path, capsys):
     assert out.is_file() and "rerun" in capsys.readouterr().out
     assert main(["view", str(default_plan[1]), "--validation", str(tmp_path / "nowhere")]) == 2
     assert "nowhere" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("x")
+    assert main(["view", str(default_plan[1]), "--validation", str(tmp_path / "afile"), "-o", str(out)]) == 2
+    assert "'afile' is a file, not a folder" in capsys.readouterr().err.replace(str(tmp_path) + "/", "")
+    # the two options ask opposite things: refused, not the plan drawn alone in silence
+    assert main(["view", str(default_plan[1]), "--validation", str(fake_validation), "--no-validation", "-o",
+                 str(tmp_path / "both.rrd")]) == 2
+    assert "--no-validation ask for opposite things" in capsys.readouterr().err
+    assert not (tmp_path / "both.rrd").exists()
 
 
 def test_validation_folder_errors(tmp_path):

@@ -228,7 +228,7 @@ class Push(Perturbation):
 
     kind = "push"
     parameters = {"impulse": (_number(0.0, 1e4), None), "direction": (_choice(tuple(DIRECTIONS)), None),
-                  "phase": (_choice(PHASES), "mid_single_support"), "step": (_number(0, integer=True), 1),
+                  "phase": (_choice(PHASES), "mid_single_support"), "step": (_number(1, integer=True), 1),
                   "duration": (_number(0.0, 2.0, lo_open=True), PUSH_DURATION)}
 
     def check_for(self, planar, meta):

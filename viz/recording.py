@@ -274,7 +274,8 @@ class RobotScene(Scene):
         (("world/simulated/com_ground",), "purple dot on the ground, beside the planned one: the simulated CoM's "
          "ground projection", True),
         (("world/cop/measured",), "orange dot on the ground: the measured centre of pressure (CoP)", True),
-        ((PUSH_ENTITY,), "red arrow pointing at the simulated base: a push while it acts (1 cm per N·s)", True),
+        ((PUSH_ENTITY,), "red arrow pointing at the simulated base: a push while it acts (1 cm per N·s, at least "
+         "5 cm)", True),
     ) + TERRAIN_MARKERS + REPLAN_MARKERS + COMMAND_MARKERS
     LEGEND = ("The view of the ground from above leaves the robots out and draws every footprint and the ZMP, "
               "CoP and CoM paths up to the time cursor. In the plots planned is the wide blue line under the "

@@ -26,6 +26,7 @@ from matplotlib.patches import Rectangle
 from matplotlib.transforms import Affine2D
 
 from walkgen.atomic import atomic_path
+from walkgen.errors import OutputError
 from walkgen.models.description import SIDES
 from walkgen.validation.perturbations import DIRECTIONS, Perturbation
 from walkgen.viz.commands import FOOT_COLORS, commanded_footsteps
@@ -35,15 +36,23 @@ from walkgen.viz.trace import Validation
 DPI = 110
 #: share of the robot's weight on a sole above which it is drawn as standing (MuJoCo's normal force)
 STANDING_SHARE = 0.2
-#: [s] a shorter stretch on a sole is not drawn as standing (a foot tapping, or tumbling in a fall)
-MIN_STANCE = 0.05
+#: [s] a shorter stretch on a sole is not drawn as standing (a foot brushing the floor for a sample or
+#: two; a landing that takes the weight early, 20 ms or more, is drawn)
+MIN_STANCE = 0.02
 G = 9.81
+#: [m] the push arrow's length in the view from above (fixed: its impulse is written beside it)
+PUSH_ARROW_M = 0.15
+#: the legend's words for the soles: from above, where each stood; along the push, the span it covered
+SOLES_LABEL = (f"a simulated sole on the ground (over {STANDING_SHARE:.0%} of the weight, {MIN_STANCE * 1e3:.0f} ms or "
+               f"more):\nabove, where it stood; below, its span (blue left, red right)")
+#: the figure's file formats, by the file's extension
+FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
 
 
 def pushes(validation: Validation) -> list[Perturbation]:
     """The pushes of a replay (``validation.json``'s perturbations of kind ``push``)."""
     return [Perturbation.from_dict(p) for p in (validation.summary.get("options") or {}).get("perturbations") or ()
-            if p.get("kind") == "push"]
+            if p.get("kind") == "push" and p.get("impulse", 0) > 0]  # a 0 N·s push pushes nothing
 
 
 def dcm(t: np.ndarray, com: np.ndarray, omega: float) -> np.ndarray:
@@ -103,7 +112,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
     k_fall = int(np.searchsorted(t, validation.fall_time)) if fell else len(t)
     if top is not None:
         for fs in meta.get("footsteps", ()):
-            _rect(top, fs["x"], fs["y"], fs.get("yaw", 0.0), L, W, fill=False, lw=0.8, ec="0.55", ls="--", zorder=2)
+            _rect(top, fs["x"], fs["y"], fs.get("yaw", 0.0), L, W, fill=False, lw=0.8, ec="0.45", ls="--", zorder=4)
         top.plot([], [], color="0.55", ls="--", lw=0.8, label="planned footsteps")
         if any(r.get("outcome") == "replanned" for r in replans):
             for fs in commanded_footsteps(meta, replans):
@@ -112,7 +121,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
             top.plot([], [], color="k", lw=1.2, label="footsteps the loop tracked (replanned; blue left, red right)")
         for side, p, yaw, _, _ in stood(robot, validation, pose, k_fall):
             _rect(top, p[0], p[1], yaw, L, W, fc=FOOT_COLORS[side], alpha=0.25, ec="none", zorder=1)
-        top.fill([], [], fc="0.5", alpha=0.25, label="where MuJoCo's soles stood")
+        top.fill([], [], fc="0.5", alpha=0.25, label=SOLES_LABEL)
         top.plot(pose.com[:k_fall, 0], pose.com[:k_fall, 1], color="tab:orange", lw=1.5, label="simulated CoM",
                  zorder=4)
         top.plot(xi[:k_fall, 0], xi[:k_fall, 1], color="tab:purple", lw=0.9, label="simulated DCM", zorder=4)
@@ -120,13 +129,21 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
             t0, _ = p.window(meta)
             k = min(int(np.searchsorted(t, t0)), len(t) - 1)
             c = pose.com[k]
-            d = 0.15 * np.array(DIRECTIONS[p.params["direction"]])
+            u2 = np.array(DIRECTIONS[p.params["direction"]])
+            d = PUSH_ARROW_M * u2
             top.annotate("", xy=c[:2], xytext=c[:2] - d, arrowprops=dict(color="red", width=2, headwidth=7),
                          zorder=6)
-            top.annotate(f"{p.params['impulse']:g} N·s", c[:2] - d, textcoords="offset points", xytext=(5, -4),
-                         color="red", fontsize=8, zorder=6)
+            # beside the arrow's tail, across it: not on its shaft
+            top.annotate(f"{p.params['impulse']:g} N·s", c[:2] - d, textcoords="offset points",
+                         xytext=tuple(10 * np.array([-u2[1], u2[0]]) - 12 * u2), ha="center", va="center",
+                         color="red", fontsize=8, zorder=7,
+                         bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+        if push:
+            top.plot([], [], color="red", lw=2, label=f"push at its start, at the CoM\n({PUSH_ARROW_M:g} m long, its "
+                                                       f"impulse labelled)")
         if fell:
-            top.plot(*pose.com[min(k_fall, len(t) - 1), :2], "kx", ms=9, mew=2, label="fell", zorder=6)
+            top.plot(*pose.com[min(k_fall, len(t) - 1), :2], "kx", ms=9, mew=2, label="fell (the CoM then)",
+                     zorder=6)
         top.set_aspect("equal", adjustable="datalim")
         top.set_xlabel("x [m]")
         top.set_ylabel("y [m]")
@@ -137,7 +154,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
         half = abs(L / 2 * np.cos(yaw) if a == 0 else L / 2 * np.sin(yaw)) + abs(
             W / 2 * np.sin(yaw) if a == 0 else W / 2 * np.cos(yaw))
         along.fill_between([t_on, t_end], p[a] - half, p[a] + half, color=FOOT_COLORS[side], alpha=0.2, lw=0)
-    along.fill_between([], [], [], color="0.5", alpha=0.2, label="soles on the ground (blue left, red right)")
+    along.fill_between([], [], [], color="0.5", alpha=0.25, label=SOLES_LABEL)
     along.plot(table.t, planned.com[:, a], color="tab:blue", lw=2.5, alpha=0.5, label="planned CoM (the plan given)")
     if validation.tracked is not None:  # the plan the loop tracked (the given one spliced with each replan)
         tracked = stick_pose(robot, np.column_stack([validation.tracked[n] for n in robot.coordinate_names]))
@@ -159,11 +176,12 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
         if len(took) < len(replans):
             along.plot([], [], color="0.6", ls=":", lw=0.8, label=f"replan, plan kept ({len(replans) - len(took)})")
     if fell:
-        along.axvline(validation.fall_time, color="k", lw=1.2, label=f"fell at {validation.fall_time:.2f} s")
+        along.axvline(validation.fall_time, color="k", lw=1.2, label="fell (when: the panel's title)")
     lo = min(t[0], table.t[0])
     along.set_xlim(lo, t[-1])
     along.set_xlabel("time t [s]")
-    along.set_ylabel(f"{axis} [m] (along the push)")
+    sign = "+" if u["xy".index(axis)] > 0 else "−"
+    along.set_ylabel(f"{axis} [m] (the push along {sign}{axis})")
     along.grid(True, lw=0.3)
     if top is None:
         along.set_title(_title(title, validation), fontsize=9)
@@ -182,8 +200,26 @@ def recovery_figure(runs: list, path: str | Path) -> Path:
     for ax in axes.ravel():
         for h, label in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(label, h)
-    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=min(4, len(handles)), fontsize=7.5)
+    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=min(3, len(handles)), fontsize=7.5)
+    for row in axes:  # the same limits across the columns: the replays side by side, to scale
+        lo = np.min([ax.get_xlim()[0] for ax in row]), np.min([ax.get_ylim()[0] for ax in row])
+        hi = np.max([ax.get_xlim()[1] for ax in row]), np.max([ax.get_ylim()[1] for ax in row])
+        for ax in row:
+            if ax.get_aspect() == 1.0:  # a view from above: to scale, its box fitted to the shared limits
+                ax.set_aspect("equal", adjustable="box")
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
     path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
+        fig.savefig(tmp, format=figure_format(path), dpi=DPI)
     return path
+
+
+def figure_format(path: str | Path) -> str:
+    """The file format of a figure written at ``path``, by its extension (:data:`FORMATS`), or an
+    :class:`~walkgen.errors.OutputError` naming the ones there are."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        raise OutputError(f"figure {str(path)!r}: its extension {suffix or '(none)'!r} is no figure format; give "
+                          f"{', '.join(FORMATS)}")
+    return FORMATS[suffix]

@@ -243,7 +243,7 @@ class Scene:
         <walkgen.validation.perturbations.Push.window>` on the given plan's phases), its length
         :data:`PUSH_ARROW_M_PER_NS` per N·s, and an event when it starts."""
         pushes = [Perturbation.from_dict(p) for p in (self.validation.summary.get("options") or {}).get(
-            "perturbations") or () if p.get("kind") == "push"]
+            "perturbations") or () if p.get("kind") == "push" and p.get("impulse", 0) > 0]  # 0 N·s: no push
         if not pushes:
             return
         ts = self.sim["t"]
@@ -320,7 +320,8 @@ class Scene:
             absent.add("world/terrain")
         if v is None or not v.get("replans"):
             absent.update(("world/replans/footsteps", "world/replans/horizon"))
-        if v is None or not any(p.get("kind") == "push" for p in (v.get("options") or {}).get("perturbations") or ()):
+        if v is None or not any(p.get("kind") == "push" and p.get("impulse", 0) > 0
+                                for p in (v.get("options") or {}).get("perturbations") or ()):
             absent.add(PUSH_ENTITY)
         if v is None or not v.get("command_changes"):
             absent.update(("world/command", "world/commanded/footsteps"))

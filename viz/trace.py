@@ -132,7 +132,8 @@ def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Valid
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise PlanFileError(f"validation folder {str(folder)!r} does not exist")
+        what = "is a file, not a folder" if folder.exists() else "does not exist"
+        raise PlanFileError(f"validation folder {str(folder)!r} {what}")
     summary_path = folder / VALIDATION_JSON
     if not summary_path.is_file():
         raise PlanFileError(f"validation folder {str(folder)!r} has no validation.json "

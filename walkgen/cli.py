@@ -17,7 +17,7 @@ from pathlib import Path
 
 from walkgen.batch import BatchInterrupted
 from walkgen.errors import ConfigError, DivergenceError, WalkgenError
-from walkgen.outputs import SIM_CSV, VALIDATION_JSON, check_output_dir
+from walkgen.outputs import ESTIMATE_CSV, SIM_CSV, TRACKED_CSV, VALIDATION_JSON, check_output_dir
 from walkgen.planner import WalkDescription, plan_walk
 from walkgen.planner.api import METHODS
 from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_dataset, run_dataset
@@ -179,7 +179,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
                                  seed=args.seed or 0)
     path = result.write(out)
     print_validation_table(result)
-    print(f"wrote {path}")
+    files = json.loads(path.read_text())["files"].values()
+    written = [name for name in (SIM_CSV, TRACKED_CSV, ESTIMATE_CSV) if name in files]
+    print(f"wrote {path} (with {', '.join(written)})")
     if args.figures:
         # lazy: matplotlib is loaded only by the code that draws
         from walkgen.viz import read_validation, write_figures
@@ -341,6 +343,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- view
 def cmd_view(args: argparse.Namespace) -> int:
+    if args.no_validation and args.validation is not None:
+        raise ConfigError(f"--validation {args.validation} and --no-validation ask for opposite things: give one")
     path = record_plan(args.plan, validation_dir=args.validation, output=args.output, spawn=args.spawn,
                        with_validation=not args.no_validation, robot=args.robot)
     folder = Path(args.plan).parent
