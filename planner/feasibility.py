@@ -124,8 +124,9 @@ def check_joint_limits(robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, margi
     excess, name, k, what, unit = worst
     raise JointLimitError(
         f"the plan takes joint {name!r} beyond its limit by {excess:.3f} {unit} at t = {t[k]:.2f} s ({what}); "
-        f"the robot cannot walk it: change the base height, the step length or timing, the foot lift, "
-        f"the foot pitch or the stance width (the posture's hip roll)", joint=name, time=float(t[k]),
+        f"the robot cannot walk it: change the base height, the base pitch (walk key base_pitch, + leans the "
+        f"trunk forward), the step length or timing, the foot lift, the foot pitch or the stance width (the "
+        f"posture's hip roll)", joint=name, time=float(t[k]),
         excess=excess)
 
 
