@@ -448,6 +448,9 @@ def _load_model(top: _Table, source: UrdfSource, root: Root) -> tuple[pin.Model,
                f"collision geometry for \"geometry\" to repair from){how}")
         if source.repair_inertia == "geometry":  # (each link says why its geometry could not give it one)
             fix = "Fix them in a copy of the URDF, or try repair_inertia = \"twin\" (from the mirror twin)"
+        elif source.repair_inertia == "twin":  # the twins repaired what they could: the rest is the user's
+            fix = (f"Fix them in a copy of the URDF{how}" + (", or try repair_inertia = \"geometry\" (from the "
+                   "links' collision geometry: boxes, cylinders, spheres, STL or OBJ meshes)" if has_geometry else ""))
         raise top.error(f"the URDF {str(source.urdf)!r} has a body with mass and an inertia tensor that is not "
                         f"positive definite, which MuJoCo refuses: {'; '.join(b.describe() for b in bad)}. {fix}")
     text = ET.tostring(tree, encoding="unicode")

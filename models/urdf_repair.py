@@ -75,6 +75,13 @@ def moving_links(root: ET.Element, model) -> set:
         inertia = model.inertias[j]
         if inertia.mass > 0 and np.linalg.eigvalsh(inertia.inertia)[0] <= MIN_EIGENVALUE:
             out.add(root_link if j == 1 else child.get(model.names[j]))
+    # MuJoCo reads a tensor with a product of inertia as given (fullinertia) and checks it before it
+    # merges a fixed link: a link with off-diagonal terms and no positive definite tensor is refused
+    # even where it is merged (iCub's l_ankle_2: ixz = 1.4e-20, the rest 0; named only after a first
+    # round of repairs before). A diagonal tensor of zeros is merged in silence (Talos's ft links).
+    for bad in bad_inertias(root):
+        if np.any(bad.tensor[np.triu_indices(3, 1)] != 0.0):
+            out.add(bad.link)
     return out
 
 

@@ -70,22 +70,26 @@ def test_a_zero_inertia_is_named_and_repaired_from_the_mirror_twin(tmp_path):
         load_robot(str(path))  # an option that cannot act is refused
 
 
-def test_a_link_mujoco_refuses_is_named_though_the_robot_loads(tmp_path):
+def test_a_link_mujoco_refuses_is_named_though_pinocchio_merges_it(tmp_path):
     """A link fixed to a moving one (Talos's wrist force-torque link, 0.1 kg) with a zero tensor but
     for an ixz of 1e-20, as iCub's ankles have: Pinocchio merges it into the wrist's body, which is
-    positive definite, so the robot loads; MuJoCo checks each URDF link's own tensor ('inertia must
-    have positive eigenvalues' in fullinertia, naming none) and robot check names the link."""
+    positive definite, but MuJoCo checks each URDF link's own tensor with a product of inertia
+    ('inertia must have positive eigenvalues' in fullinertia, naming none). It is named with the
+    others when the robot file is read, in one pass (on iCub it came only after a first round of
+    repairs, with the MuJoCo model); a diagonal tensor of zeros, which MuJoCo merges, is not."""
     root = ET.parse(load_robot("talos").urdf.urdf).getroot()
     inertia = next(lk for lk in root.findall("link") if lk.get("name") == "wrist_left_ft_link").find("inertial/inertia")
     for key in ("ixx", "ixy", "iyy", "iyz", "izz"):
         inertia.set(key, "0")
     inertia.set("ixz", "1e-20")
     path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
-    load_robot(str(path))
+    with pytest.raises(RobotFileError, match=r"link 'wrist_left_ft_link' \(0.1 kg\) has inertia ixx=0 ixy=0 ixz=1e-20"):
+        load_robot(str(path))
     check = run_main("robot", "check", path)
     assert check.returncode == 2 and "Traceback" not in check.stderr
-    assert "MuJoCo cannot build its model" in check.stderr
     assert "link 'wrist_left_ft_link' (0.1 kg) has inertia ixx=0 ixy=0 ixz=1e-20" in check.stderr, check.stderr
+    inertia.set("ixz", "0")  # Talos's own: zeros, merged by both
+    load_robot(str(_talos_file(tmp_path, ET.tostring(root, encoding="unicode"))))
 
 
 def test_a_zero_inertia_repaired_from_the_collision_geometry(tmp_path):
