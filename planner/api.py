@@ -87,6 +87,12 @@ def _check_two_chains(robot: Robot, where: str) -> None:
                              f"{' …' if len(shared) > 3 else ''}): walking needs two legs, each its own chain of "
                              f"joints from the base to its sole (is this a robot with two legs?)")
     for side, chain in chains.items():
+        if len(chain) > LEG_JOINTS_NEEDED:  # (a ValueError of the constraints' count before)
+            raise RobotFileError(f"{where}: the {side} leg has {len(chain)} joints between the base and its sole "
+                                 f"({', '.join(chain)}); the planner solves a leg's {LEG_JOINTS_NEEDED} joints from "
+                                 f"its sole's position and orientation, so more make the leg redundant: list the "
+                                 f"{LEG_JOINTS_NEEDED} of each leg to plan in [legs] planned (the others are held at "
+                                 f"the posture)")
         if len(chain) < LEG_JOINTS_NEEDED:
             raise RobotFileError(f"{where}: the {side} leg has {len(chain)} joint{'s' if len(chain) != 1 else ''} "
                                  f"between the base and its sole ({', '.join(chain) or 'none'}); placing a sole "

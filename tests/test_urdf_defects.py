@@ -241,3 +241,31 @@ def test_a_zero_inertia_in_a_urdf_without_collision_geometry_is_not_told_to_repa
     with pytest.raises(RobotFileError, match=r"repair_inertia = \"twin\" \(from its mirror twin; the URDF has no "
                                              r"collision geometry for \"geometry\" to repair from\)"):
         load_robot(str(path))
+
+
+def test_a_leg_of_seven_joints_is_refused_naming_them(tmp_path):
+    """A leg with a seventh joint (a shank twist between Talos's left knee and ankle): the planner solves
+    six joints from the sole's pose; it was a ValueError of the constraints' count ("40 constraints + 2
+    independent coordinates do not match nv = 43"), a traceback on the command line."""
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
+    ankle = next(j for j in root.findall("joint") if j.get("name") == "leg_left_5_joint")
+    ankle.find("parent").set("link", "leg_left_twist_link")
+    link = ET.SubElement(root, "link", name="leg_left_twist_link")
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "mass", value="0.1")
+    ET.SubElement(inertial, "inertia", ixx="1e-4", iyy="1e-4", izz="1e-4", ixy="0", ixz="0", iyz="0")
+    twist = ET.SubElement(root, "joint", name="leg_left_twist_4_joint", type="revolute")
+    ET.SubElement(twist, "parent", link="leg_left_4_link")
+    ET.SubElement(twist, "child", link="leg_left_twist_link")
+    ET.SubElement(twist, "axis", xyz="0 0 1")
+    ET.SubElement(twist, "limit", lower="-0.5", upper="0.5", effort="100", velocity="5")
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
+    from walkgen.planner.api import check_legs
+
+    with pytest.raises(RobotFileError, match=r"the left leg has 7 joints between the base and its sole \(.*"
+                                             r"leg_left_twist_4_joint.*the 6 of each leg to plan in \[legs\] planned"):
+        check_legs(load_robot(str(path)))  # before any plan
+    for command in (("robot", "check", path), ("plan", "--robot", path, "-o", tmp_path / "out")):
+        r = run_main(*command)
+        assert r.returncode == 2 and "Traceback" not in r.stderr and "7 joints" in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
