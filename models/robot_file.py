@@ -425,6 +425,7 @@ def _load_model(top: _Table, source: UrdfSource, root: Root) -> tuple[pin.Model,
         tree = ET.parse(source.urdf).getroot()
     except ET.ParseError as exc:
         raise top.error(f"the URDF {str(source.urdf)!r} is not valid XML: {exc}") from None
+    _check_masses(top, source, tree, model, root)
     suspects = moving_links(tree, model)
     if not suspects:
         if source.repair_inertia:
@@ -455,6 +456,36 @@ def _load_model(top: _Table, source: UrdfSource, root: Root) -> tuple[pin.Model,
                         f"positive definite, which MuJoCo refuses: {'; '.join(b.describe() for b in bad)}. {fix}")
     text = ET.tostring(tree, encoding="unicode")
     return _build_model(top, source, text, root), notes, text
+
+
+#: [kg] MuJoCo's smallest mass of a moving body (mjMINVAL): below it, it refuses the model naming none
+MUJOCO_MIN_MASS = 1e-15
+
+
+def _check_masses(top: _Table, source: UrdfSource, tree: ET.Element, model: pin.Model, root: Root) -> None:
+    """Refuse, naming the links, a URDF link of negative mass (the standing state's Newton then diverged:
+    "residual 1.19e+16"), and a body that moves on a joint of its own with no mass, its fixed children's
+    included: MuJoCo refuses it ("mass and inertia of moving bodies must be larger than mjMINVAL", naming
+    none), while the planner would plan it (a virtual link of a 2- or 3-axis joint, as in
+    example-robot-data's human)."""
+    negative = [(link.get("name"), float(m.get("value", 0.0))) for link in tree.findall("link")
+                for m in [link.find("inertial/mass")] if m is not None and float(m.get("value", 0.0)) < 0.0]
+    if negative:
+        raise top.error(f"the URDF {str(source.urdf)!r} gives a negative mass to "
+                        + ", ".join(f"link {name!r} ({mass:g} kg)" for name, mass in negative)
+                        + ": a mass is >= 0; fix it in a copy of the URDF")
+    child = {j.get("name"): j.find("child").get("link") for j in tree.findall("joint")}
+    base = next(link.get("name") for link in tree.findall("link") if link.get("name") not in child.values())
+    # from the root's last joint, which carries the base link (a free flyer's, a planar root's pitch), on
+    massless = [(model.names[j], base if j == root.n_joints else child.get(model.names[j], model.names[j]))
+                for j in range(root.n_joints, model.njoints) if model.inertias[j].mass < MUJOCO_MIN_MASS]
+    if massless:
+        raise top.error(f"the URDF {str(source.urdf)!r} has bodies that move on a joint of their own with no mass "
+                        f"(with their fixed children's), which MuJoCo refuses: "
+                        + ", ".join(f"link {link!r} (joint {joint!r})" for joint, link in massless[:8])
+                        + (f" and {len(massless) - 8} more" if len(massless) > 8 else "")
+                        + "; give each a small mass and inertia in a copy of the URDF (a virtual link of a "
+                          "multi-axis joint: 1 g, 1e-9 kg m^2 on the diagonal)")
 
 
 def _build_model(top: _Table, source: UrdfSource, text: str | None, root: Root) -> pin.Model:

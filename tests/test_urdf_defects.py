@@ -269,3 +269,18 @@ def test_a_leg_of_seven_joints_is_refused_naming_them(tmp_path):
         r = run_main(*command)
         assert r.returncode == 2 and "Traceback" not in r.stderr and "7 joints" in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("mass, named", [("0", r"bodies that move on a joint of their own with no mass .*: link "
+                                                r"'leg_left_3_link' \(joint 'leg_left_3_joint'\); give each"),
+                                         ("-6.8", r"a negative mass to link 'leg_left_3_link' \(-6.8 kg\)")])
+def test_a_moving_link_without_mass_or_of_negative_mass_is_named(tmp_path, mass, named):
+    """MuJoCo refuses a moving body without mass naming none ("must be larger than mjMINVAL"), and the
+    planner planned it (validate then failed); a negative mass made the standing state's Newton diverge
+    ("residual 1.19e+16"). Both are named when the robot file is read."""
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
+    link = next(lk for lk in root.findall("link") if lk.get("name") == ZEROED)
+    link.find("inertial/mass").set("value", mass)
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
+    with pytest.raises(RobotFileError, match=named):
+        load_robot(str(path))
