@@ -52,6 +52,19 @@ def check_legs(robot: Robot) -> None:
     if not robot.planar:
         _check_two_chains(robot, where)
     _check_knees_bent(robot, where)
+    check_posture_limits(robot)
+
+
+def check_posture_limits(robot: Robot) -> None:
+    """Refuse a standing posture past the URDF's joint limits (:class:`RobotFileError` naming the joints):
+    every plan starts and ends there, so a plan refused it after its whole solve, advising a walk's
+    changes that cannot help."""
+    beyond = robot.joints_beyond_limits(robot.q_neutral)
+    if beyond:
+        raise RobotFileError(f"robot {robot.name!r}: its standing posture puts joints beyond their URDF limits: "
+                             + ", ".join(f"{j} by {e:.3f}" for j, e in beyond.items())
+                             + "; change the posture (posture.angles, posture.knees, an SRDF state) or, if the URDF's "
+                               "limits are wrong, fix them in a copy")
 
 
 def _check_knees_bent(robot: Robot, where: str) -> None:

@@ -284,3 +284,20 @@ def test_a_moving_link_without_mass_or_of_negative_mass_is_named(tmp_path, mass,
     path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
     with pytest.raises(RobotFileError, match=named):
         load_robot(str(path))
+
+
+def test_a_posture_past_the_joint_limits_is_refused_before_any_plan(tmp_path):
+    """Every plan starts and ends in the posture: a posture past the URDF's limits is refused by robot
+    check and by a plan before it solves (a plan of example-robot-data's simple_humanoid refused it
+    after its whole solve, advising a change of base height or step that could not help)."""
+    import walkgen
+
+    text = builtin_files()["talos"].read_text()
+    assert "[posture]" in text
+    path = tmp_path / "talos.toml"
+    path.write_text(text.replace("[posture]", "[posture]\nangles = { arm_left_4_joint = 0.5 }", 1))
+    message = r"standing posture puts joints beyond their URDF limits: arm_left_4_joint by 0\.500; change the posture"
+    with pytest.raises(RobotFileError, match=message):
+        walkgen.plan(robot=str(path))
+    r = run_main("robot", "check", path)
+    assert r.returncode == 2 and "arm_left_4_joint by 0.500" in r.stderr, r.stderr

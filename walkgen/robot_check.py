@@ -33,7 +33,7 @@ from walkgen.models.urdf_mujoco import (
     foot_geoms,
     load_mujoco_robot,
 )
-from walkgen.planner.api import make_dae
+from walkgen.planner.api import check_posture_limits, make_dae
 from walkgen.planner.feasibility import check_reach, leg_geometry
 from walkgen.planner.walk import WalkDescription
 from walkgen.validation.options import ReplayOptions, stabilizer_gains
@@ -225,10 +225,7 @@ def check_robot(spec: str) -> RobotCheck:
                 f"the {side} sole frame {robot.sole_frames[side]!r} is turned {zero:.2f} rad from flat with every "
                 f"joint at zero: if the foot is flat there, its sole_rpy (or sole_link) is wrong, and the standing "
                 f"posture levels that frame, not the foot")
-    beyond = robot.joints_beyond_limits(q)
-    if beyond:
-        raise RobotFileError(f"robot {robot.name!r}: its standing posture puts joints beyond their URDF limits: "
-                             + ", ".join(f"{j} by {e:.3f}" for j, e in beyond.items()))
+    check_posture_limits(robot)  # (q is the posture)
     if margin < 0:
         raise RobotFileError(f"robot {robot.name!r} cannot stand in its posture: its centre of mass is "
                              f"{-margin * 1e3:.0f} mm outside the support polygon of its soles")
