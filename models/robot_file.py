@@ -497,7 +497,13 @@ def _build_model(top: _Table, source: UrdfSource, text: str | None, root: Root) 
                         f"{str(exc).strip().splitlines()[0] if str(exc).strip() else exc}") from None
     model.name = top.get("name", str)
     for j in model.names[1 + root.n_joints:]:
-        if model.joints[model.getJointId(j)].nq != 1:
+        joint = model.joints[model.getJointId(j)]
+        if joint.nq != 1:
+            if joint.shortname().startswith("JointModelRUB"):  # a URDF "continuous" joint: 1 DoF, (cos, sin)
+                raise top.error(f"joint {j!r} is continuous (a revolute joint without limits): walkgen plans, holds "
+                                f"and replays revolute joints with limits and prismatic ones; make it type "
+                                f"\"revolute\" with a <limit> (e.g. lower=\"-3.14\" upper=\"3.14\") in a copy of the "
+                                f"URDF")
             raise top.error(f"joint {j!r} is not a 1-DoF joint (revolute or prismatic); only those are supported")
     return model
 

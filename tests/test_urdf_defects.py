@@ -301,3 +301,14 @@ def test_a_posture_past_the_joint_limits_is_refused_before_any_plan(tmp_path):
         walkgen.plan(robot=str(path))
     r = run_main("robot", "check", path)
     assert r.returncode == 2 and "arm_left_4_joint by 0.500" in r.stderr, r.stderr
+
+
+def test_a_continuous_joint_is_named_as_such(tmp_path):
+    """A URDF "continuous" joint is one degree of freedom (Pinocchio's unbounded revolute, two
+    coordinates): it was refused as "not a 1-DoF joint"; the message now says what it is and the fix."""
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
+    wrist = next(j for j in root.findall("joint") if j.get("name") == "arm_left_7_joint")
+    wrist.set("type", "continuous")
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
+    with pytest.raises(RobotFileError, match=r"joint 'arm_left_7_joint' is continuous .* make it type \"revolute\""):
+        load_robot(str(path))
