@@ -52,7 +52,37 @@ def check_legs(robot: Robot) -> None:
     if not robot.planar:
         _check_two_chains(robot, where)
     _check_knees_bent(robot, where)
+    if not robot.planar:
+        _check_legs_move_their_soles(robot, where)
     check_posture_limits(robot)
+
+
+#: the smallest singular value of a leg's Jacobian (its sole's twist against its planned joints, at the
+#: posture) over the largest, below which the leg cannot move its sole every way: Talos, the G1 and
+#: Romeo stand at 0.05-0.06; a leg with two parallel axes where a third is needed (a loop-cut Cassie) 1e-5
+LEG_DEXTERITY_MIN = 1e-3
+
+
+def _check_legs_move_their_soles(robot: Robot, where: str) -> None:
+    """A leg of six joints that cannot turn or move its sole in some direction at the posture (two
+    parallel axes where the sole needs three): the standing state's Newton stalls ("standing state
+    not found, residual 1.72"), naming no cause."""
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.q_neutral)
+    for side, frame in robot.sole_frames.items():
+        fid = model.getFrameId(frame)
+        joints = [j for j in model.supports[model.frames[fid].parentJoint]
+                  if j > robot.root.n_joints and model.names[j] not in robot.posture_joints]
+        jac = pin.computeFrameJacobian(model, data, robot.q_neutral, fid, pin.LOCAL)[:, [model.joints[j].idx_v
+                                                                                         for j in joints]]
+        sv = np.linalg.svd(jac, compute_uv=False)
+        if sv.size and sv[-1] < LEG_DEXTERITY_MIN * sv[0]:
+            raise RobotFileError(f"{where}: the {side} leg's joints ({', '.join(model.names[j] for j in joints)}) "
+                                 f"cannot move its sole in every direction at the standing posture: their Jacobian's "
+                                 f"smallest singular value is {sv[-1] / sv[0]:.1e} of its largest (two axes "
+                                 f"parallel where the sole needs three, or a joint that does not move it); the "
+                                 f"planner solves each leg's joints from its sole's position and orientation")
 
 
 def check_posture_limits(robot: Robot) -> None:

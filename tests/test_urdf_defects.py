@@ -327,3 +327,22 @@ def test_one_foot_or_link_named_for_both_legs_is_refused_as_such(tmp_path, edit,
     path.write_text(builtin_files()["talos"].read_text().replace(*edit, 1))
     with pytest.raises(RobotFileError, match=named):
         load_robot(str(path))
+
+
+def test_a_leg_whose_axes_cannot_move_its_sole_every_way_is_refused(tmp_path):
+    """Talos's left hip roll turned into a second hip pitch: six joints, but one roll axis for the sole's
+    roll and its sideways move, so the leg's Jacobian has rank 5. It passed robot check, and the plan's
+    standing state stalled, naming no cause (a loop-cut Cassie, "standing state not found, residual 1.72")."""
+    from walkgen.planner.api import LEG_DEXTERITY_MIN, check_legs
+
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
+    roll = next(j for j in root.findall("joint") if j.get("name") == "leg_left_2_joint")
+    roll.find("axis").set("xyz", "0 1 0")
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
+    with pytest.raises(RobotFileError, match=r"the left leg's joints \(leg_left_1_joint, .*\) cannot move its sole "
+                                             r"in every direction at the standing posture"):
+        check_legs(load_robot(str(path)))
+    r = run_main("robot", "check", path)
+    assert r.returncode == 2 and "cannot move its sole in every direction" in r.stderr, r.stderr
+    check_legs(load_robot("talos"))  # its own legs: about 0.06, far above LEG_DEXTERITY_MIN
+    assert LEG_DEXTERITY_MIN < 0.01
