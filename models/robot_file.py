@@ -538,6 +538,19 @@ def _legs(legs: _Table, model) -> Legs:
         leg.known(("sole", "sole_link", "sole_offset", "sole_rpy", "hip", "knee", "ankle"))
         soles[side] = _sole(leg, model, side)
         hips[side], knees[side], ankles[side] = (_frame(leg, model, k) for k in ("hip", "knee", "ankle"))
+    for side in SIDES:  # the hip, knee and ankle are on the chain from the base to the sole, in that order
+        chain = list(model.supports[model.frames[model.getFrameId(soles[side])].parentJoint])
+        at = {}
+        for key, frames in (("hip", hips), ("knee", knees), ("ankle", ankles)):
+            joint = model.frames[model.getFrameId(frames[side])].parentJoint
+            if joint not in chain:
+                raise legs.error(f"legs.{side}.{key} = {frames[side]!r} is not on the chain of joints from the base to "
+                                 f"the {side} sole {soles[side]!r} ({', '.join(model.names[j] for j in chain[1:])}): "
+                                 f"the sole frame is on another limb, or the {key} on another leg")
+            at[key] = chain.index(joint)
+        if not at["hip"] <= at["knee"] <= at["ankle"]:
+            raise legs.error(f"legs.{side}: the hip {hips[side]!r}, knee {knees[side]!r} and ankle {ankles[side]!r} "
+                             f"are not in that order from the base to the sole {soles[side]!r}")
     # one foot named for both legs: named so, before the axes are read off two soles that are one
     # ("cannot tell which way the robot faces", "the left sole is -0.000 m to the right")
     foot = {s: model.frames[model.getFrameId(soles[s])].parentJoint for s in SIDES}
@@ -759,8 +772,13 @@ def _bend_knees(model, q0, base, legs: Legs, planned, knees, height, t: _Table, 
     base_z = data.oMf[model.getFrameId(base)].translation[2]
     drop = base_z - np.mean([target[s].translation[2] for s in target]) - height
     if drop < 0:
+        standing = base_z - np.mean([target[s].translation[2] for s in target])
+        why = (": the soles are above the base, so a sole frame is on the wrong link or upside down (legs.*.sole, "
+               "sole_link, sole_rpy)" if standing <= 0 else
+               "; if that is far below the robot's height, a sole frame is on the wrong link (legs.*.sole or "
+               "sole_link: on the foot, below the ankle)")
         raise t.error(f"posture.base_height = {height:g} m is higher than the straight-leg standing height "
-                      f"{base_z - np.mean([target[s].translation[2] for s in target]):.3f} m")
+                      f"{standing:.3f} m{why}")
     for s in target:
         target[s].translation[2] += drop  # soles rise relative to a fixed base: the base is lower over them
         target[s].rotation = pin.rpy.rpyToMatrix(0.0, 0.0, pin.rpy.matrixToRpy(target[s].rotation)[2])  # flat

@@ -346,3 +346,33 @@ def test_a_leg_whose_axes_cannot_move_its_sole_every_way_is_refused(tmp_path):
     assert r.returncode == 2 and "cannot move its sole in every direction" in r.stderr, r.stderr
     check_legs(load_robot("talos"))  # its own legs: about 0.06, far above LEG_DEXTERITY_MIN
     assert LEG_DEXTERITY_MIN < 0.01
+
+
+@pytest.mark.parametrize("edit, named", [
+    (('sole = "left_sole_link"', 'sole = "arm_left_7_link"'),
+     r"legs.left.hip = 'leg_left_3_link' is not on the chain of joints from the base to the left sole"),
+    (('knee = "leg_left_4_link"', 'knee = "leg_left_2_link"'),
+     r"legs.left: the hip 'leg_left_3_link', knee 'leg_left_2_link' and ankle 'leg_left_5_link' are not in that order"),
+])
+def test_a_leg_whose_links_are_not_on_its_sole_s_chain_is_refused_naming_them(tmp_path, edit, named):
+    """A sole on the hand, or the knee above the hip: refused naming the link and the sole's chain (a sole on
+    the shin said "posture.base_height = 1 m is higher than the straight-leg standing height 0.836 m", on
+    the hand a traceback)."""
+    path = tmp_path / "talos.toml"
+    path.write_text(builtin_files()["talos"].read_text().replace(*edit, 1))
+    with pytest.raises(RobotFileError, match=named):
+        load_robot(str(path))
+
+
+def test_swapped_legs_are_suggested_when_the_soles_come_out_half_a_turn_round(tmp_path):
+    """legs.left naming the right leg and legs.right the left: the robot's facing, read off the soles, is
+    backwards and every sole frame half a turn round; the message said to give sole_rpy (the wrong fix)."""
+    text = builtin_files()["talos"].read_text()
+    left, right = text.index("[legs.left]"), text.index("[legs.right]")
+    end = text.index("[walk]")
+    swapped = (text[:left] + "[legs.left]" + text[right + len("[legs.right]"):end] + "[legs.right]"
+               + text[left + len("[legs.left]"):right] + text[end:])
+    path = tmp_path / "talos.toml"
+    path.write_text(swapped)
+    r = run_main("robot", "check", path)
+    assert r.returncode == 2 and "legs.left and legs.right may be swapped" in r.stderr, r.stderr

@@ -114,9 +114,13 @@ def _sole_tilt_message(robot, side: str, R: np.ndarray) -> str:
                 f"does not stand flat on that foot; correct the ankles with posture.angles, or "
                 f"give posture.base_height and posture.knees to solve the legs for flat soles (sole_rpy would "
                 f"turn the sole frame: the wrong fix)")
+    # a half turn about the vertical, both soles alike: the robot's facing was read off soles on the wrong sides
+    about_up = abs(float(pin.log3(R)[2])) > 0.9 * np.pi and abs(R[2, 2] - 1.0) < 0.1
+    swapped = (" If every sole frame is turned half a turn about the vertical, legs.left and legs.right may be "
+               "swapped: the facing is read off the soles, the left one on the robot's left") if about_up else ""
     return (f"robot {robot.name!r}: the {side} sole frame {frame!r} is turned {tilt:.2f} rad from the world's axes in "
             f"the standing posture (and {zero:.2f} rad with every joint at zero); a sole frame must have x forward "
-            f"and z up (give sole_link, sole_offset and sole_rpy)")
+            f"and z up (give sole_link, sole_offset and sole_rpy).{swapped}")
 
 
 def support_margin(points: np.ndarray, corners: np.ndarray) -> float:
