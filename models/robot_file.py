@@ -538,6 +538,12 @@ def _legs(legs: _Table, model) -> Legs:
         leg.known(("sole", "sole_link", "sole_offset", "sole_rpy", "hip", "knee", "ankle"))
         soles[side] = _sole(leg, model, side)
         hips[side], knees[side], ankles[side] = (_frame(leg, model, k) for k in ("hip", "knee", "ankle"))
+    # one foot named for both legs: named so, before the axes are read off two soles that are one
+    # ("cannot tell which way the robot faces", "the left sole is -0.000 m to the right")
+    foot = {s: model.frames[model.getFrameId(soles[s])].parentJoint for s in SIDES}
+    if foot["left"] == foot["right"]:
+        raise legs.error(f"legs.left and legs.right place their soles ({soles['left']!r}, {soles['right']!r}) on the "
+                         f"same body (joint {model.names[foot['left']]!r}): each leg names its own foot")
     for side in SIDES:  # the hip, knee and ankle are on the chain from the base to the sole, in that order
         chain = list(model.supports[model.frames[model.getFrameId(soles[side])].parentJoint])
         at = {}
@@ -551,16 +557,6 @@ def _legs(legs: _Table, model) -> Legs:
         if not at["hip"] <= at["knee"] <= at["ankle"]:
             raise legs.error(f"legs.{side}: the hip {hips[side]!r}, knee {knees[side]!r} and ankle {ankles[side]!r} "
                              f"are not in that order from the base to the sole {soles[side]!r}")
-    # one foot named for both legs: named so, before the axes are read off two soles that are one
-    # ("cannot tell which way the robot faces", "the left sole is -0.000 m to the right")
-    foot = {s: model.frames[model.getFrameId(soles[s])].parentJoint for s in SIDES}
-    if foot["left"] == foot["right"]:
-        raise legs.error(f"legs.left and legs.right place their soles ({soles['left']!r}, {soles['right']!r}) on the "
-                         f"same body (joint {model.names[foot['left']]!r}): each leg names its own foot")
-    for key, frames in (("hip", hips), ("knee", knees), ("ankle", ankles)):
-        if frames["left"] == frames["right"]:
-            raise legs.error(f"legs.left.{key} and legs.right.{key} are the same link {frames['left']!r}: each "
-                             f"leg names its own")
     return Legs(sole_length, sole_width, soles, hips, knees, ankles)
 
 

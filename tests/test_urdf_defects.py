@@ -318,9 +318,9 @@ def test_a_continuous_joint_is_named_as_such(tmp_path):
     (('sole = "right_sole_link"', 'sole = "left_sole_link"'),
      r"place their soles \('left_sole_link', 'left_sole_link'\) on the same body"),
     (('knee = "leg_right_4_link"', 'knee = "leg_left_4_link"'),
-     r"legs.left.knee and legs.right.knee are the same link"),
+     r"legs.right.knee = 'leg_left_4_link' is not on the chain of joints from the base to the right sole"),
 ])
-def test_one_foot_or_link_named_for_both_legs_is_refused_as_such(tmp_path, edit, named):
+def test_one_foot_or_knee_named_for_both_legs_is_refused_as_such(tmp_path, edit, named):
     """A leg listed twice was refused as "cannot tell which way the robot faces", or "the left sole is
     -0.000 m to the right of the right sole" with the axes given: it is named as what it is."""
     path = tmp_path / "talos.toml"
