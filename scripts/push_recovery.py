@@ -4,7 +4,7 @@ stabilizer alone and with replanning in the loop, and one figure of both (where 
 the centre of mass and the DCM, the replans: :mod:`walkgen.viz.recovery`).
 
     .venv/bin/python scripts/push_recovery.py [-o out/push_recovery] [--robot g1] [--impulse 9]
-        [--direction left] [--step 2] [--phase mid_single_support] [--figure docs/push_recovery.png]
+        [--direction outward] [--step 2] [--phase mid_single_support] [--figure docs/push_recovery.png]
 
 The default is the Unitree G1 pushed 9 N·s (0.27 m/s) outward, to its left while it stands on its
 left foot, in mid single support of footstep 2: the stabilizer alone falls, replanning moves the
@@ -32,7 +32,7 @@ from walkgen.errors import ConfigError  # noqa: E402
 from walkgen.models.registry import load_robot  # noqa: E402
 from walkgen.outputs import check_output_dir, check_output_file  # noqa: E402
 from walkgen.planner.plan import read_plan_csv  # noqa: E402
-from walkgen.validation.perturbations import DIRECTIONS, PHASES, Perturbation  # noqa: E402
+from walkgen.validation.perturbations import DIRECTIONS, PHASES, STANCE_DIRECTIONS, Perturbation  # noqa: E402
 from walkgen.viz.recording import record_plan  # noqa: E402
 from walkgen.viz.recovery import figure_format, recovery_figure  # noqa: E402
 from walkgen.viz.trace import read_validation  # noqa: E402
@@ -50,7 +50,8 @@ def main() -> int:
     parser.add_argument("-o", "--output", default="out/push_recovery", help="folder for the plan and the replays")
     parser.add_argument("--robot", default="g1", help="a robot's name or robot file (default: g1)")
     parser.add_argument("--impulse", type=float, default=9.0, help="[N·s] (default: 9)")
-    parser.add_argument("--direction", default="left", choices=sorted(DIRECTIONS))
+    parser.add_argument("--direction", default="outward", choices=[*DIRECTIONS, *STANCE_DIRECTIONS],
+                        help="world axes, or outward / inward from the stance foot (default: outward)")
     parser.add_argument("--step", type=int, default=2, help="the footstep the push is timed on (default: 2)")
     parser.add_argument("--phase", default="mid_single_support", choices=PHASES)
     parser.add_argument("--figure", default=None, help="the figure (default: OUTPUT/push_recovery.png)")

@@ -262,3 +262,22 @@ def test_the_summary_names_the_seed_only_when_something_was_drawn(default_result
     assert row(push, {"kind": "sensor_noise", "scale": 1.0}).endswith("sensor_noise(scale=1.0) (seed 3)")
     assert row(push, {"kind": "sensor_noise", "scale": 0.0}).endswith("sensor_noise(scale=0.0)")
     assert row(push).endswith("duration=0.1)")
+
+
+def test_an_outward_push_is_to_the_stance_foot_s_side_and_an_inward_one_to_the_swing_foot_s():
+    """"outward" and "inward" (the words of the robustness tables) are taken from the plan's single
+    support of the footstep: standing on the left foot, outward is +y; on the right, -y. A planar robot
+    refuses them as it refuses left and right."""
+    from walkgen.errors import ConfigError
+    from walkgen.validation.perturbations import Perturbation
+
+    meta = {"phases": [{"kind": "single", "t0": 1.7, "t1": 2.4, "stance": ["right"], "step": 1},
+                       {"kind": "single", "t0": 2.6, "t1": 3.3, "stance": ["left"], "step": 2}]}
+    for step, outward in ((1, -1.0), (2, 1.0)):
+        for direction, sign in (("outward", 1.0), ("inward", -1.0)):
+            push = Perturbation.make("push", impulse=9.0, direction=direction, step=step)
+            assert push.unit(meta) == (0.0, sign * outward)
+            push.check_for(False, meta)
+            with pytest.raises(ConfigError, match="on a planar robot"):
+                push.check_for(True, meta)
+    assert Perturbation.make("push", impulse=9.0, direction="left", step=1).unit(meta) == (0.0, 1.0)

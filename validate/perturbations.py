@@ -38,6 +38,10 @@ from walkgen.planner.terrain import Box
 from walkgen.planner.walk import whole_periods
 
 DIRECTIONS = {"forward": (1.0, 0.0), "backward": (-1.0, 0.0), "left": (0.0, 1.0), "right": (0.0, -1.0)}
+#: sideways directions named from the stance foot of the push's footstep (its single support's
+#: ``stance`` in plan.json): outward, to the stance foot's side (left when standing on the left foot),
+#: inward, to the swing foot's
+STANCE_DIRECTIONS = {"outward": 1.0, "inward": -1.0}
 PHASES = ("mid_single_support", "start_double_support", "mid_double_support")
 GROUPS = ("trunk", "legs")
 
@@ -218,8 +222,10 @@ class PushForce:
 class Push(Perturbation):
     """A constant force ``impulse / duration`` on the base body (the trunk) for ``duration``
     (0.1 s), through MuJoCo's ``xfrc_applied`` at the body's centre of mass; a duration must be a
-    whole number of simulation steps. ``direction`` forward (+x), backward, left (+y), right
-    (left/right only on 3D robots). ``phase``: ``mid_single_support`` (the force is centred on the
+    whole number of simulation steps. ``direction`` forward (+x), backward, left (+y), right, or
+    outward (to the side of the foot footstep ``step`` stands on in its single support: left
+    while standing on the left foot) and inward (the other side); the sideways ones on 3D robots
+    only. ``phase``: ``mid_single_support`` (the force is centred on the
     middle of the single support of footstep ``step``), ``start_double_support`` (it starts at
     the touchdown that ends the single support of footstep ``step``) or ``mid_double_support``
     (centred on the middle of the double support after that touchdown); the times come from the
@@ -227,12 +233,13 @@ class Push(Perturbation):
     its centre-of-mass velocity by I / total mass."""
 
     kind = "push"
-    parameters = {"impulse": (_number(0.0, 1e4), None), "direction": (_choice(tuple(DIRECTIONS)), None),
+    parameters = {"impulse": (_number(0.0, 1e4), None),
+                  "direction": (_choice((*DIRECTIONS, *STANCE_DIRECTIONS)), None),
                   "phase": (_choice(PHASES), "mid_single_support"), "step": (_number(1, integer=True), 1),
                   "duration": (_number(0.0, 2.0, lo_open=True), PUSH_DURATION)}
 
     def check_for(self, planar, meta):
-        if planar and DIRECTIONS[self.params["direction"]][1] != 0.0:
+        if planar and self.params["direction"] not in ("forward", "backward"):
             raise ConfigError(f"push {self.params['direction']!r} on a planar robot: it walks in the x-z plane; "
                               f"use forward or backward")
         self.window(meta)
@@ -261,12 +268,23 @@ class Push(Perturbation):
             return mid - dur / 2, mid + dur / 2
         return single["t1"], single["t1"] + dur
 
+    def unit(self, meta: dict | None) -> tuple[float, float]:
+        """The push's direction (x, y) in world axes: ``direction``'s, or for ``outward`` / ``inward``
+        the side of the stance foot of footstep ``step``'s single support in the plan (``meta``)."""
+        direction = self.params["direction"]
+        if direction in DIRECTIONS:
+            return DIRECTIONS[direction]
+        single = next(ph for ph in (meta or {}).get("phases") or () if ph["kind"] == "single"
+                      and ph.get("step") == self.params["step"])  # (window() refused a step without one)
+        side = 1.0 if (single.get("stance") or ["left"])[0] == "left" else -1.0
+        return 0.0, STANCE_DIRECTIONS[direction] * side
+
     def force_in(self, m, meta: dict | None) -> PushForce:
         """The push on MuJoCo model ``m`` with its times in the plan (``meta``): the force the loop
         applies. A duration that is not a whole number of ``m``'s steps is refused."""
         check_push_steps(self, float(m.opt.timestep))
         t0, t1 = self.window(meta)
-        ux, uy = DIRECTIONS[self.params["direction"]]
+        ux, uy = self.unit(meta)
         f = self.params["impulse"] / (t1 - t0)
         return PushForce(base_body(m), t0, t1, np.array([ux * f, uy * f, 0.0]))
 

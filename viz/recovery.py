@@ -28,7 +28,7 @@ from matplotlib.transforms import Affine2D
 from walkgen.atomic import atomic_path
 from walkgen.errors import OutputError
 from walkgen.models.description import SIDES
-from walkgen.validation.perturbations import DIRECTIONS, Perturbation
+from walkgen.validation.perturbations import Perturbation
 from walkgen.viz.commands import FOOT_COLORS, commanded_footsteps
 from walkgen.viz.kinematics import stick_pose
 from walkgen.viz.trace import Validation
@@ -104,7 +104,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
     omega = float(np.sqrt(G / max(float(np.mean(planned.com[:, 2] - planned.soles["left"][:, 2])), 1e-3)))
     xi = dcm(t, pose.com, omega)
     push = pushes(validation)
-    u = np.array([*DIRECTIONS[push[0].params["direction"]], 0.0]) if push else np.array([1.0, 0.0, 0.0])
+    u = np.array([*push[0].unit(meta), 0.0]) if push else np.array([1.0, 0.0, 0.0])
     axis = "y" if abs(u[1]) > abs(u[0]) else "x"
     L, W = robot.sole_length, robot.sole_width
     replans = validation.summary.get("replans") or []
@@ -129,7 +129,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
             t0, _ = p.window(meta)
             k = min(int(np.searchsorted(t, t0)), len(t) - 1)
             c = pose.com[k]
-            u2 = np.array(DIRECTIONS[p.params["direction"]])
+            u2 = np.array(p.unit(meta))
             d = PUSH_ARROW_M * u2
             top.annotate("", xy=c[:2], xytext=c[:2] - d, arrowprops=dict(color="red", width=2, headwidth=7),
                          zorder=6)

@@ -12,7 +12,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from walkgen.models.description import SIDES
-from walkgen.validation.perturbations import DIRECTIONS, Perturbation
+from walkgen.validation.perturbations import Perturbation
 from walkgen.viz.kinematics import support_rectangle
 from walkgen.viz.trace import Validation
 
@@ -252,7 +252,7 @@ class Scene:
         rec.log(PUSH_ENTITY, rr.Arrows3D.from_fields(colors=[PUSH_COLOR], radii=[0.012]), static=True)
         for push in pushes:
             t0, t1 = push.window(self.meta)
-            ux, uy = DIRECTIONS[push.params["direction"]]
+            ux, uy = push.unit(self.meta)
             impulse = float(push.params["impulse"])
             vector = np.array([ux, uy, 0.0]) * max(impulse * PUSH_ARROW_M_PER_NS, 0.05)
             acting = np.flatnonzero((ts >= t0 - 1e-9) & (ts < t1 - 1e-9))
