@@ -332,7 +332,7 @@ def read_robot_file(path: str | Path) -> Robot:
     joints = tuple(model.names[1 + root.n_joints:])
     base = _frame(top, model, "base_link")
     legs_t = top.table("legs", required=True)
-    legs = _legs(legs_t, model)
+    legs = _legs(legs_t, model, root)
     planned = _planned_joints(legs_t, model, legs, base, root)
     posture = _posture(top, model, base, legs, planned, root)
     base_frame = _base_frame(top, model, base, posture.axes)
@@ -526,7 +526,7 @@ def _joint_names(t: _Table, model, key: str, root: Root) -> tuple:
     return names
 
 
-def _legs(legs: _Table, model) -> Legs:
+def _legs(legs: _Table, model, root: Root) -> Legs:
     """``[legs]``: the sole rectangle and, per side, the sole frame (added to the model when given
     as a link and an offset) and the hip, knee and ankle links."""
     legs.known(("sole_length", "sole_width", "planned", *SIDES))
@@ -542,8 +542,11 @@ def _legs(legs: _Table, model) -> Legs:
     # ("cannot tell which way the robot faces", "the left sole is -0.000 m to the right")
     foot = {s: model.frames[model.getFrameId(soles[s])].parentJoint for s in SIDES}
     if foot["left"] == foot["right"]:
-        raise legs.error(f"legs.left and legs.right place their soles ({soles['left']!r}, {soles['right']!r}) on the "
-                         f"same body (joint {model.names[foot['left']]!r}): each leg names its own foot")
+        shared = [model.names[j] for j in model.supports[foot["left"]] if j > root.n_joints]
+        raise legs.error(f"the left and right soles hang from the same joints ({', '.join(shared[:3])}"
+                         f"{' …' if len(shared) > 3 else ''}): legs.left and legs.right place their soles "
+                         f"({soles['left']!r}, {soles['right']!r}) on the same body; walking needs two legs, each "
+                         f"its own chain of joints from the base to its sole (is this a robot with two legs?)")
     for side in SIDES:  # the hip, knee and ankle are on the chain from the base to the sole, in that order
         chain = list(model.supports[model.frames[model.getFrameId(soles[side])].parentJoint])
         at = {}

@@ -316,7 +316,8 @@ def test_a_continuous_joint_is_named_as_such(tmp_path):
 
 @pytest.mark.parametrize("edit, named", [
     (('sole = "right_sole_link"', 'sole = "left_sole_link"'),
-     r"place their soles \('left_sole_link', 'left_sole_link'\) on the same body"),
+     r"the left and right soles hang from the same joints \(leg_left_1_joint, leg_left_2_joint, leg_left_3_joint "
+     r"…\): legs.left and legs.right place their soles \('left_sole_link', 'left_sole_link'\) on the same body"),
     (('knee = "leg_right_4_link"', 'knee = "leg_left_4_link"'),
      r"legs.right.knee = 'leg_left_4_link' is not on the chain of joints from the base to the right sole"),
 ])
