@@ -420,11 +420,12 @@ def _load_model(top: _Table, source: UrdfSource, root: Root) -> tuple[pin.Model,
     """The Pinocchio model (with its ``root``) of the URDF, its bodies' inertias checked (and repaired
     if the file asks: :mod:`~walkgen.models.urdf_repair`); returns it with one note per repair and
     the repaired URDF text (None: nothing repaired)."""
-    model = _build_model(top, source, None, root)
     try:
         tree = ET.parse(source.urdf).getroot()
     except ET.ParseError as exc:
         raise top.error(f"the URDF {str(source.urdf)!r} is not valid XML: {exc}") from None
+    _check_tree(top, source, tree)
+    model = _build_model(top, source, None, root)
     _check_masses(top, source, tree, model, root)
     suspects = moving_links(tree, model)
     if not suspects:
@@ -456,6 +457,25 @@ def _load_model(top: _Table, source: UrdfSource, root: Root) -> tuple[pin.Model,
                         f"positive definite, which MuJoCo refuses: {'; '.join(b.describe() for b in bad)}. {fix}")
     text = ET.tostring(tree, encoding="unicode")
     return _build_model(top, source, text, root), notes, text
+
+
+def _check_tree(top: _Table, source: UrdfSource, tree: ET.Element) -> None:
+    """Refuse a URDF whose links do not form a tree: a link that is the child of two joints closes a
+    kinematic loop (Cassie's Achilles rods), which Pinocchio refused as "Model does not have any body
+    named ..."."""
+    parents: dict = {}
+    for joint in tree.findall("joint"):
+        child = joint.find("child")
+        if child is not None:
+            parents.setdefault(child.get("link"), []).append(joint.get("name"))
+    loops = {link: joints for link, joints in parents.items() if len(joints) > 1}
+    if loops:
+        link, joints = next(iter(loops.items()))
+        raise top.error(f"the URDF {str(source.urdf)!r} is not a tree: link {link!r} is the child of the joints "
+                        f"{', '.join(map(repr, joints))}, which closes a kinematic loop"
+                        + (f" ({len(loops) - 1} more such links)" if len(loops) > 1 else "")
+                        + "; walkgen models open chains only: cut each loop in a copy of the URDF (keep one joint, "
+                          "hold or drop the other link)")
 
 
 #: [kg] MuJoCo's smallest mass of a moving body (mjMINVAL): below it, it refuses the model naming none

@@ -377,3 +377,18 @@ def test_swapped_legs_are_suggested_when_the_soles_come_out_half_a_turn_round(tm
     path.write_text(swapped)
     r = run_main("robot", "check", path)
     assert r.returncode == 2 and "legs.left and legs.right may be swapped" in r.stderr, r.stderr
+
+
+def test_a_urdf_with_a_closed_loop_is_refused_as_such(tmp_path):
+    """A link that is the child of two joints (a rod closing a loop, as Cassie's Achilles rods): refused
+    as a loop walkgen cannot model (Pinocchio said "Model does not have any body named ...")."""
+    root = ET.parse(load_robot("talos").urdf.urdf).getroot()
+    rod = ET.SubElement(root, "joint", name="leg_left_rod_joint", type="revolute")
+    ET.SubElement(rod, "parent", link="base_link")
+    ET.SubElement(rod, "child", link="leg_left_4_link")
+    ET.SubElement(rod, "axis", xyz="0 1 0")
+    ET.SubElement(rod, "limit", lower="-1", upper="1", effort="10", velocity="1")
+    path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
+    with pytest.raises(RobotFileError, match=r"is not a tree: link 'leg_left_4_link' is the child of the joints "
+                                             r"'leg_left_4_joint', 'leg_left_rod_joint', which closes a kinematic"):
+        load_robot(str(path))
