@@ -45,6 +45,15 @@ def _zeroed(link: str) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def _add_revolute(root: ET.Element, name: str, parent: str, child: str, axis: str) -> None:
+    """A revolute joint ``name`` about ``axis`` from link ``parent`` to link ``child`` added to a URDF."""
+    joint = ET.SubElement(root, "joint", name=name, type="revolute")
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    ET.SubElement(joint, "axis", xyz=axis)
+    ET.SubElement(joint, "limit", lower="-0.5", upper="0.5", effort="100", velocity="5")
+
+
 def _body_inertia(robot, link: str) -> np.ndarray:
     frame = robot.model.frames[robot.model.getFrameId(link)]
     return robot.model.inertias[frame.parentJoint].inertia
@@ -254,11 +263,7 @@ def test_a_leg_of_seven_joints_is_refused_naming_them(tmp_path):
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "mass", value="0.1")
     ET.SubElement(inertial, "inertia", ixx="1e-4", iyy="1e-4", izz="1e-4", ixy="0", ixz="0", iyz="0")
-    twist = ET.SubElement(root, "joint", name="leg_left_twist_4_joint", type="revolute")
-    ET.SubElement(twist, "parent", link="leg_left_4_link")
-    ET.SubElement(twist, "child", link="leg_left_twist_link")
-    ET.SubElement(twist, "axis", xyz="0 0 1")
-    ET.SubElement(twist, "limit", lower="-0.5", upper="0.5", effort="100", velocity="5")
+    _add_revolute(root, "leg_left_twist_4_joint", "leg_left_4_link", "leg_left_twist_link", "0 0 1")
     path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
     from walkgen.planner.api import check_legs
 
@@ -383,11 +388,7 @@ def test_a_urdf_with_a_closed_loop_is_refused_as_such(tmp_path):
     """A link that is the child of two joints (a rod closing a loop, as Cassie's Achilles rods): refused
     as a loop walkgen cannot model (Pinocchio said "Model does not have any body named ...")."""
     root = ET.parse(load_robot("talos").urdf.urdf).getroot()
-    rod = ET.SubElement(root, "joint", name="leg_left_rod_joint", type="revolute")
-    ET.SubElement(rod, "parent", link="base_link")
-    ET.SubElement(rod, "child", link="leg_left_4_link")
-    ET.SubElement(rod, "axis", xyz="0 1 0")
-    ET.SubElement(rod, "limit", lower="-1", upper="1", effort="10", velocity="1")
+    _add_revolute(root, "leg_left_rod_joint", "base_link", "leg_left_4_link", "0 1 0")
     path = _talos_file(tmp_path, ET.tostring(root, encoding="unicode"))
     with pytest.raises(RobotFileError, match=r"is not a tree: link 'leg_left_4_link' is the child of the joints "
                                              r"'leg_left_4_joint', 'leg_left_rod_joint', which closes a kinematic"):
