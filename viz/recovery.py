@@ -28,7 +28,6 @@ from matplotlib.transforms import Affine2D
 from walkgen.atomic import atomic_path
 from walkgen.errors import OutputError
 from walkgen.models.description import SIDES
-from walkgen.validation.perturbations import Perturbation
 from walkgen.viz.commands import FOOT_COLORS, commanded_footsteps
 from walkgen.viz.kinematics import stick_pose
 from walkgen.viz.trace import Validation
@@ -47,12 +46,6 @@ SOLES_LABEL = (f"a simulated sole on the ground (over {STANDING_SHARE:.0%} of th
                f"more):\nabove, where it stood; below, its span (blue left, red right)")
 #: the figure's file formats, by the file's extension
 FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
-
-
-def pushes(validation: Validation) -> list[Perturbation]:
-    """The pushes of a replay (``validation.json``'s perturbations of kind ``push``)."""
-    return [Perturbation.from_dict(p) for p in (validation.summary.get("options") or {}).get("perturbations") or ()
-            if p.get("kind") == "push" and p.get("impulse", 0) > 0]  # a 0 N·s push pushes nothing
 
 
 def dcm(t: np.ndarray, com: np.ndarray, omega: float) -> np.ndarray:
@@ -103,13 +96,14 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
     planned = stick_pose(robot, np.column_stack([table.columns[n] for n in robot.coordinate_names]))
     omega = float(np.sqrt(G / max(float(np.mean(planned.com[:, 2] - planned.soles["left"][:, 2])), 1e-3)))
     xi = dcm(t, pose.com, omega)
-    push = pushes(validation)
+    push = validation.pushes()
     u = np.array([*push[0].unit(meta), 0.0]) if push else np.array([1.0, 0.0, 0.0])
     axis = "y" if abs(u[1]) > abs(u[0]) else "x"
     L, W = robot.sole_length, robot.sole_width
     replans = validation.summary.get("replans") or []
     fell = not validation.walked and validation.fall_time is not None
     k_fall = int(np.searchsorted(t, validation.fall_time)) if fell else len(t)
+    stances = stood(robot, validation, pose, k_fall)  # drawn from above and along the push
     if top is not None:
         for fs in meta.get("footsteps", ()):
             _rect(top, fs["x"], fs["y"], fs.get("yaw", 0.0), L, W, fill=False, lw=0.8, ec="0.45", ls="--", zorder=4)
@@ -119,7 +113,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
                 _rect(top, fs["x"], fs["y"], fs.get("yaw", 0.0), L, W, fill=False, lw=1.2,
                       ec=FOOT_COLORS.get(fs["foot"], "gray"), zorder=3)
             top.plot([], [], color="k", lw=1.2, label="footsteps the loop tracked (replanned; blue left, red right)")
-        for side, p, yaw, _, _ in stood(robot, validation, pose, k_fall):
+        for side, p, yaw, _, _ in stances:
             _rect(top, p[0], p[1], yaw, L, W, fc=FOOT_COLORS[side], alpha=0.25, ec="none", zorder=1)
         top.fill([], [], fc="0.5", alpha=0.25, label=SOLES_LABEL)
         top.plot(pose.com[:k_fall, 0], pose.com[:k_fall, 1], color="tab:orange", lw=1.5, label="simulated CoM",
@@ -150,7 +144,7 @@ def draw_recovery(axes, table, validation: Validation, robot, title: str) -> Non
         top.grid(True, lw=0.3)
         top.set_title(_title(title, validation), fontsize=9)
     a = "xy".index(axis)
-    for side, p, yaw, t_on, t_end in stood(robot, validation, pose, k_fall):
+    for side, p, yaw, t_on, t_end in stances:
         half = abs(L / 2 * np.cos(yaw) if a == 0 else L / 2 * np.sin(yaw)) + abs(
             W / 2 * np.sin(yaw) if a == 0 else W / 2 * np.cos(yaw))
         along.fill_between([t_on, t_end], p[a] - half, p[a] + half, color=FOOT_COLORS[side], alpha=0.2, lw=0)

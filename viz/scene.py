@@ -12,7 +12,6 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from walkgen.models.description import SIDES
-from walkgen.validation.perturbations import Perturbation
 from walkgen.viz.kinematics import support_rectangle
 from walkgen.viz.trace import Validation
 
@@ -242,8 +241,7 @@ class Scene:
         pointing at the simulated base while the force acts (:meth:`Push.window
         <walkgen.validation.perturbations.Push.window>` on the given plan's phases), its length
         :data:`PUSH_ARROW_M_PER_NS` per N·s, and an event when it starts."""
-        pushes = [Perturbation.from_dict(p) for p in (self.validation.summary.get("options") or {}).get(
-            "perturbations") or () if p.get("kind") == "push" and p.get("impulse", 0) > 0]  # 0 N·s: no push
+        pushes = self.validation.pushes()
         if not pushes:
             return
         ts = self.sim["t"]
@@ -320,8 +318,7 @@ class Scene:
             absent.add("world/terrain")
         if v is None or not v.get("replans"):
             absent.update(("world/replans/footsteps", "world/replans/horizon"))
-        if v is None or not any(p.get("kind") == "push" and p.get("impulse", 0) > 0
-                                for p in (v.get("options") or {}).get("perturbations") or ()):
+        if v is None or not self.validation.pushes():
             absent.add(PUSH_ENTITY)
         if v is None or not v.get("command_changes"):
             absent.update(("world/command", "world/commanded/footsteps"))

@@ -19,6 +19,7 @@ import numpy as np
 
 from walkgen.errors import PlanFileError
 from walkgen.outputs import ESTIMATE_CSV, PLAN_CSV, SIM_CSV, TRACKED_CSV, VALIDATION_JSON, sha256_file
+from walkgen.validation.perturbations import Perturbation
 
 #: The columns every trace must have; the robot's coordinates are checked where plan and trace meet.
 SIM_REQUIRED = ("t", "cop_x", "cop_y", "fz_left", "fz_right")
@@ -87,6 +88,13 @@ class Validation:
         if self.walked:
             return self.outcome
         return f"fell at t = {self.fall_time} s ({self.fall_reason}: {self.fall_message})"
+
+    def pushes(self) -> list:
+        """The pushes of the replay (``validation.json``'s perturbations of kind ``push``, as
+        :class:`~walkgen.validation.perturbations.Perturbation` s); a 0 N·s push pushes nothing and is
+        left out (what the recording and the figures draw)."""
+        return [Perturbation.from_dict(p) for p in (self.summary.get("options") or {}).get("perturbations") or ()
+                if p.get("kind") == "push" and p.get("impulse", 0) > 0]
 
     def _fall(self) -> dict:
         """The fall, from ``"fall": {"time_s", "reason", "message"}`` or top-level ``fall_time``/``fall_reason``."""
@@ -158,21 +166,23 @@ def read_validation(folder: str | Path, plan_sha256: str | None = None) -> Valid
         raise PlanFileError(f"{str(sim_path)!r} is not the simulated run that {str(summary_path)!r} describes "
                             f"(its SHA-256 differs from the one recorded); validate the plan again")
     files = summary.get("files") or {}
-    tracked = None
-    if files.get("tracked_csv"):  # a replanning replay: the plan it tracked
-        tracked_path = folder / TRACKED_CSV
-        if not tracked_path.is_file() or sha256_file(tracked_path) != files.get("tracked_csv_sha256"):
-            raise PlanFileError(f"{str(tracked_path)!r} is missing or is not the tracked plan that "
-                                f"{str(summary_path)!r} describes (its SHA-256 differs); validate the plan again")
-        tracked = read_columns_csv(tracked_path)
-    estimate = None
-    if files.get("estimate_csv"):  # a stabilized replay: its state estimate against the truth
-        estimate_path = folder / ESTIMATE_CSV
-        if not estimate_path.is_file() or sha256_file(estimate_path) != files.get("estimate_csv_sha256"):
-            raise PlanFileError(f"{str(estimate_path)!r} is missing or is not the state estimate that "
-                                f"{str(summary_path)!r} describes (its SHA-256 differs); validate the plan again")
-        estimate = read_columns_csv(estimate_path, "state estimate")
+    # the files only some replays write: a replanning one the plan it tracked, a stabilized one its estimate
+    tracked = _recorded_csv(folder, files, "tracked_csv", TRACKED_CSV, "tracked plan")
+    estimate = _recorded_csv(folder, files, "estimate_csv", ESTIMATE_CSV, "state estimate")
     return Validation(str(folder), summary, read_sim_csv(sim_path), tracked, estimate)
+
+
+def _recorded_csv(folder: Path, files: dict, key: str, name: str, what: str) -> dict | None:
+    """The columns of the CSV ``name`` that ``validation.json``'s ``files`` record under ``key`` (with its
+    SHA-256 as ``<key>_sha256``), None when they record none; :class:`PlanFileError` when it is missing or
+    is not the file recorded."""
+    if not files.get(key):
+        return None
+    path = folder / name
+    if not path.is_file() or sha256_file(path) != files.get(f"{key}_sha256"):
+        raise PlanFileError(f"{str(path)!r} is missing or is not the {what} that {str(folder / VALIDATION_JSON)!r} "
+                            f"describes (its SHA-256 differs); validate the plan again")
+    return read_columns_csv(path, what)
 
 
 def read_columns_csv(path: Path, what: str = "tracked plan") -> dict:
