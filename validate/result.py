@@ -243,23 +243,38 @@ class ValidationResult:
         out = self.to_json()
         out["files"] = {"sim_csv": SIM_CSV, "sim_csv_sha256": sha256_text(text)}
         files = {SIM_CSV: text}
-        # the files only some replays have: written with it, or an earlier run's removed (not this run's)
-        optional = {TRACKED_CSV: ("tracked_csv", None if self.tracked is None else  # a plan: full precision
-                                  csv_text(list(self.tracked), np.column_stack(list(self.tracked.values())))),
-                    ESTIMATE_CSV: ("estimate_csv", None if self.sim.estimate is None else
-                                   columns_csv_text(self.sim.estimate))}
-        for name, (key, body) in optional.items():
-            if body is not None:
-                files[name] = body
-                out["files"].update({key: name, f"{key}_sha256": sha256_text(body)})
+        for name, (key, body) in self._optional_files().items():
+            files[name] = body()
+            out["files"].update({key: name, f"{key}_sha256": sha256_text(files[name])})
         names = [*files, VALIDATION_JSON]
         with atomic_files([folder / n for n in names]) as tmps:  # all whole, then renamed: validation.json last
             for tmp, name in zip(tmps, names):
                 tmp.write_text(files[name] if name != VALIDATION_JSON else json_text(out))
-        for name in optional:
+        for name in OPTIONAL_FILES:  # an earlier run's, not this run's
             if name not in files:
                 (folder / name).unlink(missing_ok=True)
         return folder / VALIDATION_JSON
+
+    def written_files(self) -> list[str]:
+        """The names of the files :meth:`write` writes beside ``validation.json``: ``sim.csv``, and
+        ``tracked.csv`` and ``estimate.csv`` when this replay has them."""
+        return [SIM_CSV, *self._optional_files()]
+
+    def _optional_files(self) -> dict:
+        """name -> (its key in validation.json's ``files``, a function giving its text) of the files only
+        some replays write (:data:`OPTIONAL_FILES`): the plan a replanning loop tracked, at a plan's full
+        precision, and a stabilized replay's state estimate."""
+        out = {}
+        if self.tracked is not None:
+            out[TRACKED_CSV] = (OPTIONAL_FILES[TRACKED_CSV],
+                                lambda: csv_text(list(self.tracked), np.column_stack(list(self.tracked.values()))))
+        if self.sim.estimate is not None:
+            out[ESTIMATE_CSV] = (OPTIONAL_FILES[ESTIMATE_CSV], lambda: columns_csv_text(self.sim.estimate))
+        return out
+
+
+#: the files only some replays write beside sim.csv, by their key in validation.json's ``files``
+OPTIONAL_FILES = {TRACKED_CSV: "tracked_csv", ESTIMATE_CSV: "estimate_csv"}
 
 
 def tracked_columns(ref, coordinate_names: tuple, planar: bool) -> dict:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from walkgen.batch import BatchInterrupted
 from walkgen.errors import ConfigError, DivergenceError, WalkgenError
-from walkgen.outputs import ESTIMATE_CSV, SIM_CSV, TRACKED_CSV, VALIDATION_JSON, check_output_dir
+from walkgen.outputs import SIM_CSV, VALIDATION_JSON, check_output_dir
 from walkgen.planner import WalkDescription, plan_walk
 from walkgen.planner.api import METHODS
 from walkgen.planner.dataset import ENTRIES_FILE, INDEX_CSV, INDEX_JSON, load_dataset, run_dataset
@@ -179,9 +179,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                                  seed=args.seed or 0)
     path = result.write(out)
     print_validation_table(result)
-    files = json.loads(path.read_text())["files"].values()
-    written = [name for name in (SIM_CSV, TRACKED_CSV, ESTIMATE_CSV) if name in files]
-    print(f"wrote {path} (with {', '.join(written)})")
+    print(f"wrote {path} (with {', '.join(result.written_files())})")
     if args.figures:
         # lazy: matplotlib is loaded only by the code that draws
         from walkgen.viz import read_validation, write_figures
