@@ -72,8 +72,7 @@ def _check_legs_move_their_soles(robot: Robot, where: str) -> None:
     pin.framesForwardKinematics(model, data, robot.q_neutral)
     for side, frame in robot.sole_frames.items():
         fid = model.getFrameId(frame)
-        joints = [j for j in model.supports[model.frames[fid].parentJoint]
-                  if j > robot.root.n_joints and model.names[j] not in robot.posture_joints]
+        joints = _leg_joints(robot, side)
         jac = pin.computeFrameJacobian(model, data, robot.q_neutral, fid, pin.LOCAL)[:, [model.joints[j].idx_v
                                                                                          for j in joints]]
         sv = np.linalg.svd(jac, compute_uv=False)
@@ -116,14 +115,17 @@ def _check_knees_bent(robot: Robot, where: str) -> None:
             f"posture.knees, or an SRDF state or posture.angles with them bent")
 
 
+def _leg_joints(robot: Robot, side: str) -> list[int]:
+    """The ids of the joints the planner moves between the base and the ``side`` sole (the root's
+    and those held at the posture left out), base to sole."""
+    model = robot.model
+    foot = model.frames[model.getFrameId(robot.sole_frames[side])].parentJoint
+    return [j for j in model.supports[foot] if j > robot.root.n_joints and model.names[j] not in robot.posture_joints]
+
+
 def _check_two_chains(robot: Robot, where: str) -> None:
     model = robot.model
-    chains = {}
-    for side, frame in robot.sole_frames.items():
-        joint = model.frames[model.getFrameId(frame)].parentJoint
-        chains[side] = [model.names[j] for j in model.supports[joint]
-                        if j > 0 and model.joints[j].shortname() != "JointModelFreeFlyer"
-                        and model.names[j] not in robot.posture_joints]
+    chains = {side: [model.names[j] for j in _leg_joints(robot, side)] for side in robot.sole_frames}
     shared = [j for j in chains["left"] if j in chains["right"]]
     if shared:
         raise RobotFileError(f"{where}: the left and right soles hang from the same joints ({', '.join(shared[:3])}"
@@ -188,11 +190,19 @@ def available_memory() -> float | None:
     return None
 
 
+def memory_shortfall(dae: DaeSystem, nodes: float) -> tuple[float, float] | None:
+    """(needed, available) [bytes] when solving ``nodes`` nodes of this robot would not fit in the
+    memory available (:func:`memory_estimate`, :func:`available_memory`), else None."""
+    need, have = memory_estimate(dae, nodes), available_memory()
+    return (need, have) if have is not None and need > have else None
+
+
 def check_memory(dae: DaeSystem, t: np.ndarray) -> None:
     """Refuse, before solving, a walk whose solve would not fit in the memory available
     (:class:`~walkgen.errors.ResourceError` with the estimate)."""
-    need, have = memory_estimate(dae, t.size), available_memory()
-    if have is not None and need > have:
+    short = memory_shortfall(dae, t.size)
+    if short is not None:
+        need, have = short
         raise ResourceError(f"this walk has {t.size} nodes; planning it needs about {need / 1e9:.1f} GB "
                             f"({need / t.size / 1e3:.0f} kB a node) and {have / 1e9:.1f} GB are available: plan "
                             f"fewer steps (or a longer sample period), or on a machine with more memory")

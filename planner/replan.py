@@ -57,10 +57,9 @@ from walkgen.models.robot import Robot
 from walkgen.models.terrain import tread_boxes
 from walkgen.planner.api import (
     CONSTRAINT_TOL,
-    available_memory,
     check_memory,
     initial_guess,
-    memory_estimate,
+    memory_shortfall,
     standing_guess,
     terrain_record,
     walk_extent,
@@ -1407,7 +1406,7 @@ def replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *,
     """
     started = time.perf_counter()
     if progress is not None and not callable(progress):
-        raise ReplanError(f"replan: progress is a function of one message (e.g. print), got {progress!r}")
+        raise ReplanError(f"replan: progress is a function of one message (e.g. print), got {describe(progress)}")
     options = dict(horizon=horizon, settle=settle, warm_start=warm_start, robot=robot, tol=tol, progress=progress,
                    hold_previous=hold_previous, latency=latency, capture_retries=capture_retries,
                    joint_limit_margin=joint_limit_margin)
@@ -1449,8 +1448,9 @@ def _replan_walk(plan: Plan | PlanTable, t: float, state=None, footsteps=None, *
         if not (finite_number(settle) and whole_periods(settle, h) and settle / h >= 2):
             raise ReplanError(f"replan: settle = {settle!r} s is not a whole number (>= 2) of sample periods ({h} s)")
         # before its grid is made: a stand of 1e9 s asked for 1.5 TiB (MemoryError)
-        need, have = memory_estimate(types.SimpleNamespace(model=robot.model), settle / h), available_memory()
-        if have is not None and need > have:
+        short = memory_shortfall(types.SimpleNamespace(model=robot.model), settle / h)
+        if short is not None:
+            need, have = short
             raise ResourceError(f"replan: settle = {settle:g} s stands {settle / h:.3g} samples, which need about "
                                 f"{need / 1e9:.3g} GB to plan, and {have / 1e9:.1f} GB are available: stand less long")
     k_old = source.node(t)
