@@ -568,7 +568,7 @@ def _legs(legs: _Table, model, root: Root) -> Legs:
                          f"({soles['left']!r}, {soles['right']!r}) on the same body; walking needs two legs, each "
                          f"its own chain of joints from the base to its sole (is this a robot with two legs?)")
     for side in SIDES:  # the hip, knee and ankle are on the chain from the base to the sole, in that order
-        chain = list(model.supports[model.frames[model.getFrameId(soles[side])].parentJoint])
+        chain = list(model.supports[foot[side]])
         at = {}
         for key, frames in (("hip", hips), ("knee", knees), ("ankle", ankles)):
             joint = model.frames[model.getFrameId(frames[side])].parentJoint
