@@ -247,13 +247,7 @@ class Push(Perturbation):
     def window(self, meta: dict | None) -> tuple[float, float]:
         """[t0, t1) [s] of the push in a plan whose ``plan.json`` is ``meta``."""
         phases = (meta or {}).get("phases") or []
-        step = self.params["step"]
-        singles = [ph for ph in phases if ph["kind"] == "single" and ph.get("step") == step]
-        if not singles:
-            steps = sorted(ph.get("step") for ph in phases if ph["kind"] == "single")
-            raise ConfigError(f"push at footstep {step}: the plan's footsteps are "
-                              f"{', '.join(map(str, steps)) or 'none (no phases in its plan.json)'}")
-        single = singles[0]
+        single = self._single(meta)
         dur = self.params["duration"]
         if self.params["phase"] == "mid_single_support":
             mid = 0.5 * (single["t0"] + single["t1"])
@@ -262,11 +256,23 @@ class Push(Perturbation):
             double = next((ph for ph in phases if ph["kind"] == "double" and abs(ph["t0"] - single["t1"]) < 1e-9),
                           None)
             if double is None:
-                raise ConfigError(f"push in mid double support after footstep {step}: the plan's phases have no "
-                                  f"double support starting at its touchdown (t = {single['t1']:.3f} s)")
+                raise ConfigError(f"push in mid double support after footstep {self.params['step']}: the plan's "
+                                  f"phases have no double support starting at its touchdown (t = {single['t1']:.3f} s)")
             mid = 0.5 * (double["t0"] + double["t1"])
             return mid - dur / 2, mid + dur / 2
         return single["t1"], single["t1"] + dur
+
+    def _single(self, meta: dict | None) -> dict:
+        """The single support of footstep ``step`` among the plan's phases (``meta``), or a
+        :class:`ConfigError` naming the footsteps the plan has."""
+        phases = (meta or {}).get("phases") or []
+        step = self.params["step"]
+        single = next((ph for ph in phases if ph["kind"] == "single" and ph.get("step") == step), None)
+        if single is None:
+            steps = sorted(ph.get("step") for ph in phases if ph["kind"] == "single")
+            raise ConfigError(f"push at footstep {step}: the plan's footsteps are "
+                              f"{', '.join(map(str, steps)) or 'none (no phases in its plan.json)'}")
+        return single
 
     def unit(self, meta: dict | None) -> tuple[float, float]:
         """The push's direction (x, y) in world axes: ``direction``'s, or for ``outward`` / ``inward``
@@ -274,9 +280,7 @@ class Push(Perturbation):
         direction = self.params["direction"]
         if direction in DIRECTIONS:
             return DIRECTIONS[direction]
-        single = next(ph for ph in (meta or {}).get("phases") or () if ph["kind"] == "single"
-                      and ph.get("step") == self.params["step"])  # (window() refused a step without one)
-        side = 1.0 if (single.get("stance") or ["left"])[0] == "left" else -1.0
+        side = 1.0 if (self._single(meta).get("stance") or ["left"])[0] == "left" else -1.0
         return 0.0, STANCE_DIRECTIONS[direction] * side
 
     def force_in(self, m, meta: dict | None) -> PushForce:
