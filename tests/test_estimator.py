@@ -490,6 +490,8 @@ def test_the_estimate_is_written_tick_by_tick_beside_the_truth(short_table, tmp_
     k = np.searchsorted(np.round(sim["t"], 9), np.round(cols["t"][on], 9))
     assert np.allclose(cols["true_base_x"][on], sim["base_x"][k], atol=1e-9)
     assert 0 < np.mean(np.abs(cols["est_base_vx"] - cols["true_base_vx"])) < 0.05  # noisy, not wrong
-    validate_plan_table(short_table, ReplayOptions(settle=0.3)).write(tmp_path)  # open loop: no estimator
-    assert not (tmp_path / "estimate.csv").exists()
+    assert r.written_files() == ["sim.csv", "estimate.csv"]  # what walkgen validate lists as written
+    open_loop = validate_plan_table(short_table, ReplayOptions(settle=0.3))  # no estimator
+    open_loop.write(tmp_path)
+    assert open_loop.written_files() == ["sim.csv"] and not (tmp_path / "estimate.csv").exists()
     assert "estimate_csv" not in json.loads((tmp_path / "validation.json").read_text())["files"]
